@@ -1,0 +1,277 @@
+//! MPC settings. Defaults are the paper's numbers (Sec. II and IV-B); [`MpcConfig::comfort`] is an opt-in
+//! preset for realistic drivers.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+use crate::model::BicycleModel;
+use crate::safety::SafetyEllipse;
+
+/// Everything that defines one MPC (horizon, model, cost, bounds, safety treatment, solver settings).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MpcConfig {
+    /// Prediction horizon `N`, steps. Paper: 10.
+    pub horizon: usize,
+    /// Sampling time `T`, seconds. Paper: 0.2.
+    pub dt: f64,
+    pub vehicle: BicycleModel,
+    pub weights: CostWeights,
+    pub bounds: Bounds,
+    pub safety: SafetyConfig,
+    /// Penalty on the slacks of the soft `y`, `psi` and `v` bounds (per unit of the bounded quantity).
+    pub state_slack_penalty: SlackPenalty,
+    pub solver: SolverConfig,
+}
+
+impl Default for MpcConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 10,
+            dt: 0.2,
+            vehicle: BicycleModel::default(),
+            weights: CostWeights::default(),
+            bounds: Bounds::default(),
+            safety: SafetyConfig::default(),
+            state_slack_penalty: SlackPenalty::default(),
+            solver: SolverConfig::default(),
+        }
+    }
+}
+
+/// Diagonal weights of the cost `sum ||xi_k - xi_ref||_Q^2 + ||u_k||_R^2 + ||xi_N - xi_ref||_S^2`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CostWeights {
+    /// `diag(Q)` over `(x, y, psi, v)`. Paper: `(0, 0.1, 0.001, 1)`.
+    pub state: [f64; 4],
+    /// `diag(S)`, the terminal weight, counted once. Paper: equal to `Q`.
+    pub terminal: [f64; 4],
+    /// `diag(R)` over `(a, delta)`. Paper: `(3, 0.5)`.
+    pub input: [f64; 2],
+    /// Weights on `(u_k - u_{k-1})^2` (jerk and steering rate per step; `u_{-1}` is the previous applied
+    /// input). Paper: `(0, 0)`: the paper has no rate cost.
+    pub input_rate: [f64; 2],
+}
+
+impl Default for CostWeights {
+    fn default() -> Self {
+        Self { state: [0.0, 0.1, 0.001, 1.0], terminal: [0.0, 0.1, 0.001, 1.0], input: [3.0, 0.5], input_rate: [0.0, 0.0] }
+    }
+}
+
+/// State bounds (soft) and input bounds (hard).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Bounds {
+    /// Lowest lateral position, metres. Paper: `l_veh = 1.0` (half the vehicle width).
+    pub y_min: f64,
+    /// Highest lateral position, metres. Paper: `3 w_lane - l_veh = 14.75`.
+    pub y_max: f64,
+    /// `|psi| <= psi_max`, radians. Paper: 1.2.
+    pub psi_max: f64,
+    /// Lowest speed, metres per second. Paper: 0.
+    pub v_min: f64,
+    /// Highest speed, metres per second. Paper: 70.
+    pub v_max: f64,
+    /// Lowest acceleration (strongest braking), metres per second squared. Paper: -9.
+    pub accel_min: f64,
+    /// Highest acceleration, metres per second squared. Paper: 6.
+    pub accel_max: f64,
+    /// `|delta| <= steer_max`, radians. Paper: 0.52.
+    pub steer_max: f64,
+    /// Optional bound on the lateral acceleration `v0^2 tan(delta) / L`, metres per second squared,
+    /// imposed as a tighter steering bound at the current speed. Paper: none.
+    pub max_lateral_accel: Option<f64>,
+}
+
+impl Default for Bounds {
+    fn default() -> Self {
+        Self {
+            y_min: 1.0,
+            y_max: 14.75,
+            psi_max: 1.2,
+            v_min: 0.0,
+            v_max: 70.0,
+            accel_min: -9.0,
+            accel_max: 6.0,
+            steer_max: 0.52,
+            max_lateral_accel: None,
+        }
+    }
+}
+
+/// Linear + quadratic penalty `linear * s + quadratic * s^2` on a non-negative slack `s`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SlackPenalty {
+    pub linear: f64,
+    pub quadratic: f64,
+}
+
+impl Default for SlackPenalty {
+    fn default() -> Self {
+        Self { linear: 1e4, quadratic: 1e4 }
+    }
+}
+
+/// Where the non-convex safety constraint is linearised for prediction step `k`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearizationMode {
+    /// The current state propagated at constant speed and heading: robust, and it makes the EV brake as in
+    /// the paper.
+    #[default]
+    ConstantSpeed,
+    /// The previous call's planned position for step `k + 1` (time-aligned); constant speed on the first
+    /// call or after a fallback.
+    PreviousPlan,
+}
+
+/// Treatment of the TV safety constraint (eq. 3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SafetyConfig {
+    pub ellipse: SafetyEllipse,
+    /// Penalty on the safety slacks (ellipse-value units). Paper choice here: `1e4 s + 1e4 s^2`.
+    pub slack_penalty: SlackPenalty,
+    pub linearization: LinearizationMode,
+    /// Extra sequential-QP passes: re-linearise at the new plan and solve again. Default 0.
+    pub sqp_iterations: usize,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            ellipse: SafetyEllipse::default(),
+            slack_penalty: SlackPenalty::default(),
+            linearization: LinearizationMode::default(),
+            sqp_iterations: 0,
+        }
+    }
+}
+
+/// clarabel settings exposed to users. Defaults are clarabel's, except iterative refinement, which is
+/// off: on this QP it costs ~40% of the solve time and changes `u` by < 1e-6.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverConfig {
+    pub tol_gap_abs: f64,
+    pub tol_gap_rel: f64,
+    pub tol_feas: f64,
+    pub max_iter: u32,
+    pub iterative_refinement: bool,
+    pub equilibrate: bool,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self { tol_gap_abs: 1e-8, tol_gap_rel: 1e-8, tol_feas: 1e-8, max_iter: 200, iterative_refinement: false, equilibrate: true }
+    }
+}
+
+impl SolverConfig {
+    /// Tight tolerances for comparing optima in tests (`tol_gap_rel = 1e-12`).
+    pub fn tight() -> Self {
+        Self { tol_gap_abs: 1e-12, tol_gap_rel: 1e-12, tol_feas: 1e-12, iterative_refinement: true, ..Self::default() }
+    }
+}
+
+impl MpcConfig {
+    /// The paper's MPC (same as `Default`).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// Opt-in realistic driver: jerk and steering-rate penalties and a 4 m/s^2 lateral-acceleration bound.
+    /// The paper's weights make the MPC steer at the 0.52 rad limit on its first step.
+    pub fn comfort() -> Self {
+        let mut c = Self::default();
+        c.weights.input_rate = [1.0, 200.0];
+        c.weights.input = [3.0, 20.0];
+        c.bounds.max_lateral_accel = Some(4.0);
+        c
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.horizon == 0 || self.horizon > 200 {
+            return Err(ConfigError::new("horizon", format!("must be in 1..=200, got {}", self.horizon)));
+        }
+        require_positive("dt", self.dt)?;
+        self.vehicle.validate()?;
+        let w = &self.weights;
+        for (i, &q) in w.state.iter().enumerate() {
+            require_non_negative(&format!("weights.state[{i}]"), q)?;
+        }
+        for (i, &q) in w.terminal.iter().enumerate() {
+            require_non_negative(&format!("weights.terminal[{i}]"), q)?;
+        }
+        for (i, &r) in w.input.iter().enumerate() {
+            require_positive(&format!("weights.input[{i}]"), r)?;
+        }
+        for (i, &r) in w.input_rate.iter().enumerate() {
+            require_non_negative(&format!("weights.input_rate[{i}]"), r)?;
+        }
+        let b = &self.bounds;
+        require_ordered("bounds.y_min", b.y_min, "bounds.y_max", b.y_max)?;
+        require_positive("bounds.psi_max", b.psi_max)?;
+        require_ordered("bounds.v_min", b.v_min, "bounds.v_max", b.v_max)?;
+        require_ordered("bounds.accel_min", b.accel_min, "bounds.accel_max", b.accel_max)?;
+        require_positive("bounds.steer_max", b.steer_max)?;
+        if b.steer_max >= std::f64::consts::FRAC_PI_2 {
+            return Err(ConfigError::new("bounds.steer_max", "must be below pi/2"));
+        }
+        if let Some(a_lat) = b.max_lateral_accel {
+            require_positive("bounds.max_lateral_accel", a_lat)?;
+        }
+        self.safety.ellipse.validate()?;
+        require_slack_penalty("safety.slack_penalty", &self.safety.slack_penalty)?;
+        require_slack_penalty("state_slack_penalty", &self.state_slack_penalty)?;
+        if self.safety.sqp_iterations > 20 {
+            return Err(ConfigError::new("safety.sqp_iterations", "must be at most 20"));
+        }
+        let s = &self.solver;
+        require_positive("solver.tol_gap_abs", s.tol_gap_abs)?;
+        require_positive("solver.tol_gap_rel", s.tol_gap_rel)?;
+        require_positive("solver.tol_feas", s.tol_feas)?;
+        if s.max_iter == 0 {
+            return Err(ConfigError::new("solver.max_iter", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn require_positive(field: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be a finite number > 0, got {value}")))
+    }
+}
+
+pub(crate) fn require_non_negative(field: &str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be a finite number >= 0, got {value}")))
+    }
+}
+
+pub(crate) fn require_ordered(lo_field: &str, lo: f64, hi_field: &str, hi: f64) -> Result<(), ConfigError> {
+    if !lo.is_finite() {
+        return Err(ConfigError::new(lo_field, format!("must be finite, got {lo}")));
+    }
+    if !hi.is_finite() {
+        return Err(ConfigError::new(hi_field, format!("must be finite, got {hi}")));
+    }
+    if lo >= hi {
+        return Err(ConfigError::new(lo_field, format!("must be below {hi_field} ({hi}), got {lo}")));
+    }
+    Ok(())
+}
+
+fn require_slack_penalty(field: &str, p: &SlackPenalty) -> Result<(), ConfigError> {
+    require_non_negative(&format!("{field}.linear"), p.linear)?;
+    require_positive(&format!("{field}.quadratic"), p.quadratic)
+}

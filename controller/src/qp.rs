@@ -1,0 +1,361 @@
+//! The MPC's quadratic program in clarabel's form `min 1/2 z'Pz + q'z  s.t.  Az + s = b, s in K`.
+//!
+//! Decision vector `z` (sparse, states kept as variables: the condensed form was measured slower):
+//! `u_0..u_{N-1}` (2 each), `xi_1..xi_N` (4 each), the safety slacks `s_1..s_N` (only with safety), then the
+//! soft-bound slacks `(y, psi, v)` for `k = 1..N`. Rows: `4N` dynamics equalities, then `4N` hard input
+//! bounds, `9N` soft state-bound rows and `2N` safety rows (only with safety), all non-negative-cone rows.
+//!
+//! The sparsity pattern is fixed at construction; every MPC call only rewrites values and then uses
+//! clarabel's in-place updates, which require `presolve_enable = false` and keeping structural zeros.
+
+#[cfg(test)]
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
+};
+use nalgebra::Vector4;
+
+use crate::config::MpcConfig;
+use crate::error::ControllerError;
+use crate::linear_model::DiscreteLinearModel;
+use crate::model::{INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
+use crate::safety::HalfPlane;
+use crate::sparse::{FixedPatternMatrix, PatternBuilder};
+
+/// State components with soft bounds, as indices into `(x, y, psi, v)`.
+pub(crate) const BOUNDED_STATES: [usize; 3] = [1, 2, 3];
+
+/// Index arithmetic of the decision vector and constraint rows.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct QpLayout {
+    pub horizon: usize,
+    pub with_safety: bool,
+}
+
+impl QpLayout {
+    pub fn n_vars(&self) -> usize {
+        let n = self.horizon;
+        6 * n + if self.with_safety { n } else { 0 } + 3 * n
+    }
+    pub fn n_rows(&self) -> usize {
+        let n = self.horizon;
+        17 * n + if self.with_safety { 2 * n } else { 0 }
+    }
+    pub fn n_equalities(&self) -> usize {
+        4 * self.horizon
+    }
+    /// Input `i` of step `k` (`k = 0..N-1`).
+    pub fn u(&self, k: usize, i: usize) -> usize {
+        2 * k + i
+    }
+    /// State component `j` of step `k` (`k = 1..N`).
+    pub fn xi(&self, k: usize, j: usize) -> usize {
+        2 * self.horizon + 4 * (k - 1) + j
+    }
+    /// Safety slack of step `k` (`k = 1..N`).
+    pub fn safety_slack(&self, k: usize) -> usize {
+        6 * self.horizon + (k - 1)
+    }
+    /// Soft-bound slack of bounded quantity `q` (index into [`BOUNDED_STATES`]) at step `k`.
+    pub fn bound_slack(&self, k: usize, q: usize) -> usize {
+        6 * self.horizon + if self.with_safety { self.horizon } else { 0 } + 3 * (k - 1) + q
+    }
+    /// Dynamics row producing component `j` of `xi_{k+1}`.
+    fn dynamics_row(&self, k: usize, j: usize) -> usize {
+        4 * k + j
+    }
+    /// Row of `u_{k,i} <= max`; the row after the pair `(max, max)` holds `-u_{k,i} <= -min`.
+    fn input_upper_row(&self, k: usize, i: usize) -> usize {
+        4 * self.horizon + 4 * k + i
+    }
+    fn input_lower_row(&self, k: usize, i: usize) -> usize {
+        self.input_upper_row(k, i) + 2
+    }
+    /// First of the three rows (upper, lower, slack >= 0) of bounded quantity `q` at step `k`.
+    fn bound_rows(&self, k: usize, q: usize) -> usize {
+        8 * self.horizon + 9 * (k - 1) + 3 * q
+    }
+    /// First of the two rows (half-plane, slack >= 0) of the safety constraint at step `k`.
+    fn safety_rows(&self, k: usize) -> usize {
+        17 * self.horizon + 2 * (k - 1)
+    }
+}
+
+/// The raw optimiser output, in `z` coordinates.
+pub(crate) struct QpOutcome {
+    pub status: SolverStatus,
+    pub iterations: u32,
+    pub objective: f64,
+}
+
+/// One persistent QP (and its clarabel solver) for a fixed config and safety on/off.
+pub(crate) struct MpcQp {
+    pub layout: QpLayout,
+    p: FixedPatternMatrix,
+    q: Vec<f64>,
+    a: FixedPatternMatrix,
+    b: Vec<f64>,
+    /// Per step `k = 1..N-1`: slots of `-A` coupling `xi_k` into the row of `xi_{k+1}` (diagonal first).
+    state_coupling_slots: Vec<[usize; 9]>,
+    /// Per step `k = 0..N-1`: slots of `-B` coupling `u_k` into the row of `xi_{k+1}`.
+    input_coupling_slots: Vec<[usize; 4]>,
+    /// Per step `k = 1..N`: slots of the half-plane's `x`, `y` coefficients.
+    safety_slots: Vec<[usize; 2]>,
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    /// Constant added to clarabel's objective so that `objective` equals the MPC cost of eq. 2a.
+    objective_offset: f64,
+}
+
+impl MpcQp {
+    pub fn new(config: &MpcConfig, with_safety: bool) -> Self {
+        let layout = QpLayout { horizon: config.horizon, with_safety };
+        let n = layout.horizon;
+        let (p, q) = build_cost(config, &layout);
+
+        let mut ab = PatternBuilder::new(layout.n_rows(), layout.n_vars());
+        let mut b = vec![0.0; layout.n_rows()];
+        let mut identity_slots = Vec::with_capacity(4 * n);
+        let mut state_coupling_slots = Vec::with_capacity(n.saturating_sub(1));
+        let mut input_coupling_slots = Vec::with_capacity(n);
+        for k in 0..n {
+            for j in 0..4 {
+                identity_slots.push(ab.add(layout.dynamics_row(k, j), layout.xi(k + 1, j)));
+            }
+            if k >= 1 {
+                let mut slots = [0; 9];
+                for j in 0..4 {
+                    slots[j] = ab.add(layout.dynamics_row(k, j), layout.xi(k, j));
+                }
+                for (e, &(r, c)) in STATE_JACOBIAN_PATTERN.iter().enumerate() {
+                    slots[4 + e] = ab.add(layout.dynamics_row(k, r), layout.xi(k, c));
+                }
+                state_coupling_slots.push(slots);
+            }
+            let mut slots = [0; 4];
+            for (e, &(r, c)) in INPUT_JACOBIAN_PATTERN.iter().enumerate() {
+                slots[e] = ab.add(layout.dynamics_row(k, r), layout.u(k, c));
+            }
+            input_coupling_slots.push(slots);
+        }
+        let mut input_bound_slots = Vec::with_capacity(4 * n);
+        for k in 0..n {
+            for i in 0..2 {
+                input_bound_slots.push((ab.add(layout.input_upper_row(k, i), layout.u(k, i)), 1.0));
+                input_bound_slots.push((ab.add(layout.input_lower_row(k, i), layout.u(k, i)), -1.0));
+            }
+        }
+        let bounds = &config.bounds;
+        let limits = [(bounds.y_min, bounds.y_max), (-bounds.psi_max, bounds.psi_max), (bounds.v_min, bounds.v_max)];
+        let mut constant_slots = Vec::with_capacity(7 * n);
+        for k in 1..=n {
+            for (qi, &j) in BOUNDED_STATES.iter().enumerate() {
+                let row = layout.bound_rows(k, qi);
+                let s = layout.bound_slack(k, qi);
+                constant_slots.push((ab.add(row, layout.xi(k, j)), 1.0));
+                constant_slots.push((ab.add(row, s), -1.0));
+                constant_slots.push((ab.add(row + 1, layout.xi(k, j)), -1.0));
+                constant_slots.push((ab.add(row + 1, s), -1.0));
+                constant_slots.push((ab.add(row + 2, s), -1.0));
+                b[row] = limits[qi].1;
+                b[row + 1] = -limits[qi].0;
+            }
+        }
+        let mut safety_slots = Vec::new();
+        if with_safety {
+            for k in 1..=n {
+                let row = layout.safety_rows(k);
+                let s = layout.safety_slack(k);
+                safety_slots.push([ab.add(row, layout.xi(k, 0)), ab.add(row, layout.xi(k, 1))]);
+                constant_slots.push((ab.add(row, s), -1.0));
+                constant_slots.push((ab.add(row + 1, s), -1.0));
+            }
+        }
+        let mut a = ab.finish();
+        for slot in identity_slots {
+            a.set(slot, 1.0);
+        }
+        for (slot, v) in input_bound_slots.into_iter().chain(constant_slots) {
+            a.set(slot, v);
+        }
+
+        let cones = vec![ZeroConeT(layout.n_equalities()), NonnegativeConeT(layout.n_rows() - layout.n_equalities())];
+        let s = &config.solver;
+        let settings = DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            tol_gap_abs: s.tol_gap_abs,
+            tol_gap_rel: s.tol_gap_rel,
+            tol_feas: s.tol_feas,
+            max_iter: s.max_iter,
+            iterative_refinement_enable: s.iterative_refinement,
+            equilibrate_enable: s.equilibrate,
+            ..DefaultSettings::default()
+        };
+        let mut qp = Self {
+            layout,
+            p,
+            q,
+            a,
+            b,
+            state_coupling_slots,
+            input_coupling_slots,
+            safety_slots,
+            cones,
+            settings,
+            solver: None,
+            objective_offset: 0.0,
+        };
+        qp.set_input_bounds(config, config.bounds.steer_max);
+        qp
+    }
+
+    /// Writes the dynamics of the model linearised at `xi0` into `A` and `b`.
+    pub fn set_dynamics(&mut self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) {
+        let n = self.layout.horizon;
+        let first = model.a * xi0 + model.c;
+        for k in 0..n {
+            let rhs = if k == 0 { &first } else { &model.c };
+            for j in 0..4 {
+                self.b[self.layout.dynamics_row(k, j)] = rhs[j];
+            }
+            for (e, &(r, c)) in INPUT_JACOBIAN_PATTERN.iter().enumerate() {
+                self.a.set(self.input_coupling_slots[k][e], -model.b[(r, c)]);
+            }
+        }
+        for slots in &self.state_coupling_slots {
+            for j in 0..4 {
+                self.a.set(slots[j], -model.a[(j, j)]);
+            }
+            for (e, &(r, c)) in STATE_JACOBIAN_PATTERN.iter().enumerate() {
+                self.a.set(slots[4 + e], -model.a[(r, c)]);
+            }
+        }
+    }
+
+    /// Hard input bounds; `steer_bound` may be tighter than the config's (lateral-acceleration limit).
+    pub fn set_input_bounds(&mut self, config: &MpcConfig, steer_bound: f64) {
+        let upper = [config.bounds.accel_max, steer_bound];
+        let lower = [config.bounds.accel_min, -steer_bound];
+        for k in 0..self.layout.horizon {
+            for i in 0..2 {
+                self.b[self.layout.input_upper_row(k, i)] = upper[i];
+                self.b[self.layout.input_lower_row(k, i)] = -lower[i];
+            }
+        }
+    }
+
+    /// Linear cost terms for the reference `(x_ref(k), y_ref, 0, v_ref)` and the previous applied input.
+    pub fn set_reference(&mut self, config: &MpcConfig, x_ref: impl Fn(usize) -> f64, y_ref: f64, v_ref: f64, previous_input: [f64; 2]) {
+        let w = &config.weights;
+        let mut offset = 0.0;
+        for k in 1..=self.layout.horizon {
+            let weights = if k == self.layout.horizon { &w.terminal } else { &w.state };
+            let reference = [x_ref(k), y_ref, 0.0, v_ref];
+            for j in 0..4 {
+                self.q[self.layout.xi(k, j)] = -2.0 * weights[j] * reference[j];
+                offset += weights[j] * reference[j] * reference[j];
+            }
+        }
+        for i in 0..2 {
+            self.q[self.layout.u(0, i)] = -2.0 * w.input_rate[i] * previous_input[i];
+            offset += w.input_rate[i] * previous_input[i] * previous_input[i];
+        }
+        self.objective_offset = offset;
+    }
+
+    /// Replaces the safety constraint of step `k` (`k = 1..N`) by `plane` (soft, with the step's slack).
+    pub fn set_safety(&mut self, k: usize, plane: &HalfPlane) {
+        let [sx, sy] = self.safety_slots[k - 1];
+        // g . p + s >= offset  <=>  -g . p - s <= -offset
+        self.a.set(sx, -plane.normal[0]);
+        self.a.set(sy, -plane.normal[1]);
+        self.b[self.layout.safety_rows(k)] = -plane.offset;
+    }
+
+    pub fn solve(&mut self) -> Result<QpOutcome, ControllerError> {
+        let solver_error = |e: &dyn std::fmt::Display| ControllerError::Solver(e.to_string());
+        match self.solver.as_mut() {
+            Some(solver) => {
+                solver.update_q(&self.q).map_err(|e| solver_error(&e))?;
+                solver.update_A(&self.a.csc.nzval).map_err(|e| solver_error(&e))?;
+                solver.update_b(&self.b).map_err(|e| solver_error(&e))?;
+            }
+            None => {
+                let solver = DefaultSolver::new(&self.p.csc, &self.q, &self.a.csc, &self.b, &self.cones, self.settings.clone())
+                    .map_err(|e| solver_error(&e))?;
+                self.solver = Some(solver);
+            }
+        }
+        let solver = self.solver.as_mut().expect("solver was just created");
+        solver.solve();
+        let sol = &solver.solution;
+        Ok(QpOutcome { status: sol.status, iterations: sol.iterations, objective: sol.obj_val + self.objective_offset })
+    }
+
+    /// Primal solution of the last solve.
+    pub fn primal(&self) -> &[f64] {
+        self.solver.as_ref().map(|s| s.solution.x.as_slice()).unwrap_or(&[])
+    }
+
+    /// Problem data `(P upper triangle, q, A, b)`, for independent KKT checks.
+    #[cfg(test)]
+    pub fn data(&self) -> (&CscMatrix<f64>, &[f64], &CscMatrix<f64>, &[f64]) {
+        (&self.p.csc, &self.q, &self.a.csc, &self.b)
+    }
+
+    /// Dual `z` and primal slack `s` of the last solve.
+    #[cfg(test)]
+    pub fn dual(&self) -> (&[f64], &[f64]) {
+        self.solver.as_ref().map(|s| (s.solution.z.as_slice(), s.solution.s.as_slice())).unwrap_or((&[], &[]))
+    }
+}
+
+/// `P` (upper triangle, constant for a config) and the constant part of `q`.
+fn build_cost(config: &MpcConfig, layout: &QpLayout) -> (FixedPatternMatrix, Vec<f64>) {
+    let n = layout.horizon;
+    let w = &config.weights;
+    let mut pb = PatternBuilder::new(layout.n_vars(), layout.n_vars());
+    let mut values = Vec::new();
+    let rate = w.input_rate;
+    for k in 0..n {
+        for i in 0..2 {
+            let var = layout.u(k, i);
+            // (u_k - u_{k-1})^2 appears for this k and, unless k is the last step, for k + 1.
+            let rate_diagonal = rate[i] * if k + 1 < n { 2.0 } else { 1.0 };
+            values.push((pb.add(var, var), 2.0 * (w.input[i] + rate_diagonal)));
+            if k >= 1 && rate[i] > 0.0 {
+                values.push((pb.add(layout.u(k - 1, i), var), -2.0 * rate[i]));
+            }
+        }
+    }
+    for k in 1..=n {
+        let weights = if k == n { &w.terminal } else { &w.state };
+        for j in 0..4 {
+            let var = layout.xi(k, j);
+            values.push((pb.add(var, var), 2.0 * weights[j]));
+        }
+    }
+    let mut q = vec![0.0; layout.n_vars()];
+    let mut slack = |var: usize, penalty: &crate::config::SlackPenalty, q: &mut Vec<f64>| {
+        values.push((pb.add(var, var), 2.0 * penalty.quadratic));
+        q[var] = penalty.linear;
+    };
+    if layout.with_safety {
+        for k in 1..=n {
+            slack(layout.safety_slack(k), &config.safety.slack_penalty, &mut q);
+        }
+    }
+    for k in 1..=n {
+        for qi in 0..3 {
+            slack(layout.bound_slack(k, qi), &config.state_slack_penalty, &mut q);
+        }
+    }
+    let mut p = pb.finish();
+    for (slot, v) in values {
+        p.add_to(slot, v);
+    }
+    (p, q)
+}
