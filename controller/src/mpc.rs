@@ -130,6 +130,18 @@ impl Mpc {
         &self.config
     }
 
+    /// Replaces the config (validated first), keeping the previous plan; the QPs are rebuilt lazily.
+    pub fn set_config(&mut self, config: MpcConfig) -> Result<(), ControllerError> {
+        config.validate()?;
+        if config.horizon != self.config.horizon {
+            self.previous_plan = None;
+        }
+        self.config = config;
+        self.qp_with_safety = None;
+        self.qp_without_safety = None;
+        Ok(())
+    }
+
     /// Forgets the previous plan (start of a new episode).
     pub fn reset(&mut self) {
         self.previous_plan = None;
@@ -189,13 +201,11 @@ impl Mpc {
 
         let solution = match outcome.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                let (inputs, states) = qp.plan(&linear, &xi0);
+                let inputs = inputs.into_iter().map(ControlInput::from).collect();
+                let states = states.iter().map(VehicleState::from_vector).collect();
                 let z = qp.primal();
                 let layout = qp.layout;
-                let inputs = (0..n).map(|k| ControlInput::new(z[layout.u(k, 0)], z[layout.u(k, 1)])).collect();
-                let mut states = vec![request.state];
-                states.extend((1..=n).map(|k| {
-                    VehicleState::new(z[layout.xi(k, 0)], z[layout.xi(k, 1)], z[layout.xi(k, 2)], z[layout.xi(k, 3)])
-                }));
                 let safety_slacks =
                     if with_safety { (1..=n).map(|k| z[layout.safety_slack(k)].max(0.0)).collect() } else { Vec::new() };
                 let state_bound_slacks = (1..=n)

@@ -30,54 +30,70 @@ pub(crate) const BOUNDED_STATES: [usize; 3] = [1, 2, 3];
 pub(crate) struct QpLayout {
     pub horizon: usize,
     pub with_safety: bool,
+    /// Whether `x` is a decision variable. Without safety constraint and with zero `x` weights nothing
+    /// depends on `x`, so it is left out (~10% faster) and recovered from the dynamics afterwards.
+    pub with_x: bool,
 }
 
 impl QpLayout {
+    pub fn new(config: &MpcConfig, with_safety: bool) -> Self {
+        let x_weighted = config.weights.state[0] != 0.0 || config.weights.terminal[0] != 0.0;
+        Self { horizon: config.horizon, with_safety, with_x: with_safety || x_weighted }
+    }
+    /// First state component that is a decision variable.
+    pub fn first_state(&self) -> usize {
+        if self.with_x { 0 } else { 1 }
+    }
+    fn state_dim(&self) -> usize {
+        4 - self.first_state()
+    }
+    fn n_safety(&self) -> usize {
+        if self.with_safety { self.horizon } else { 0 }
+    }
     pub fn n_vars(&self) -> usize {
-        let n = self.horizon;
-        6 * n + if self.with_safety { n } else { 0 } + 3 * n
+        (2 + self.state_dim() + 3) * self.horizon + self.n_safety()
     }
     pub fn n_rows(&self) -> usize {
-        let n = self.horizon;
-        17 * n + if self.with_safety { 2 * n } else { 0 }
+        self.n_equalities() + 13 * self.horizon + 2 * self.n_safety()
     }
     pub fn n_equalities(&self) -> usize {
-        4 * self.horizon
+        self.state_dim() * self.horizon
     }
     /// Input `i` of step `k` (`k = 0..N-1`).
     pub fn u(&self, k: usize, i: usize) -> usize {
         2 * k + i
     }
-    /// State component `j` of step `k` (`k = 1..N`).
+    /// State component `j >= first_state()` of step `k` (`k = 1..N`).
     pub fn xi(&self, k: usize, j: usize) -> usize {
-        2 * self.horizon + 4 * (k - 1) + j
+        2 * self.horizon + self.state_dim() * (k - 1) + (j - self.first_state())
     }
     /// Safety slack of step `k` (`k = 1..N`).
     pub fn safety_slack(&self, k: usize) -> usize {
-        6 * self.horizon + (k - 1)
+        (2 + self.state_dim()) * self.horizon + (k - 1)
     }
     /// Soft-bound slack of bounded quantity `q` (index into [`BOUNDED_STATES`]) at step `k`.
     pub fn bound_slack(&self, k: usize, q: usize) -> usize {
-        6 * self.horizon + if self.with_safety { self.horizon } else { 0 } + 3 * (k - 1) + q
+        (2 + self.state_dim()) * self.horizon + self.n_safety() + 3 * (k - 1) + q
     }
     /// Dynamics row producing component `j` of `xi_{k+1}`.
     fn dynamics_row(&self, k: usize, j: usize) -> usize {
-        4 * k + j
+        self.state_dim() * k + (j - self.first_state())
     }
-    /// Row of `u_{k,i} <= max`; the row after the pair `(max, max)` holds `-u_{k,i} <= -min`.
+    /// Row of `u_{k,i} <= max`.
     fn input_upper_row(&self, k: usize, i: usize) -> usize {
-        4 * self.horizon + 4 * k + i
+        self.n_equalities() + 4 * k + i
     }
+    /// Row of `-u_{k,i} <= -min`.
     fn input_lower_row(&self, k: usize, i: usize) -> usize {
         self.input_upper_row(k, i) + 2
     }
     /// First of the three rows (upper, lower, slack >= 0) of bounded quantity `q` at step `k`.
     fn bound_rows(&self, k: usize, q: usize) -> usize {
-        8 * self.horizon + 9 * (k - 1) + 3 * q
+        self.n_equalities() + 4 * self.horizon + 9 * (k - 1) + 3 * q
     }
     /// First of the two rows (half-plane, slack >= 0) of the safety constraint at step `k`.
     fn safety_rows(&self, k: usize) -> usize {
-        17 * self.horizon + 2 * (k - 1)
+        self.n_equalities() + 13 * self.horizon + 2 * (k - 1)
     }
 }
 
@@ -95,10 +111,10 @@ pub(crate) struct MpcQp {
     q: Vec<f64>,
     a: FixedPatternMatrix,
     b: Vec<f64>,
-    /// Per step `k = 1..N-1`: slots of `-A` coupling `xi_k` into the row of `xi_{k+1}` (diagonal first).
-    state_coupling_slots: Vec<[usize; 9]>,
-    /// Per step `k = 0..N-1`: slots of `-B` coupling `u_k` into the row of `xi_{k+1}`.
-    input_coupling_slots: Vec<[usize; 4]>,
+    /// Per step `k = 1..N-1`: `(slot, r, c)` of `-A[r, c]` coupling `xi_k` into the row of `xi_{k+1}`.
+    state_coupling_slots: Vec<Vec<(usize, usize, usize)>>,
+    /// Per step `k = 0..N-1`: `(slot, r, c)` of `-B[r, c]` coupling `u_k` into the row of `xi_{k+1}`.
+    input_coupling_slots: Vec<Vec<(usize, usize, usize)>>,
     /// Per step `k = 1..N`: slots of the half-plane's `x`, `y` coefficients.
     safety_slots: Vec<[usize; 2]>,
     cones: Vec<SupportedConeT<f64>>,
@@ -110,7 +126,7 @@ pub(crate) struct MpcQp {
 
 impl MpcQp {
     pub fn new(config: &MpcConfig, with_safety: bool) -> Self {
-        let layout = QpLayout { horizon: config.horizon, with_safety };
+        let layout = QpLayout::new(config, with_safety);
         let n = layout.horizon;
         let (p, q) = build_cost(config, &layout);
 
@@ -119,25 +135,21 @@ impl MpcQp {
         let mut identity_slots = Vec::with_capacity(4 * n);
         let mut state_coupling_slots = Vec::with_capacity(n.saturating_sub(1));
         let mut input_coupling_slots = Vec::with_capacity(n);
+        let first = layout.first_state();
+        let diagonal = (first..4).map(|j| (j, j));
+        let state_pattern: Vec<(usize, usize)> =
+            diagonal.chain(STATE_JACOBIAN_PATTERN).filter(|&(r, c)| r >= first && c >= first).collect();
+        let input_pattern: Vec<(usize, usize)> = INPUT_JACOBIAN_PATTERN.into_iter().filter(|&(r, _)| r >= first).collect();
         for k in 0..n {
-            for j in 0..4 {
+            for j in first..4 {
                 identity_slots.push(ab.add(layout.dynamics_row(k, j), layout.xi(k + 1, j)));
             }
             if k >= 1 {
-                let mut slots = [0; 9];
-                for j in 0..4 {
-                    slots[j] = ab.add(layout.dynamics_row(k, j), layout.xi(k, j));
-                }
-                for (e, &(r, c)) in STATE_JACOBIAN_PATTERN.iter().enumerate() {
-                    slots[4 + e] = ab.add(layout.dynamics_row(k, r), layout.xi(k, c));
-                }
-                state_coupling_slots.push(slots);
+                let slots = state_pattern.iter().map(|&(r, c)| (ab.add(layout.dynamics_row(k, r), layout.xi(k, c)), r, c));
+                state_coupling_slots.push(slots.collect());
             }
-            let mut slots = [0; 4];
-            for (e, &(r, c)) in INPUT_JACOBIAN_PATTERN.iter().enumerate() {
-                slots[e] = ab.add(layout.dynamics_row(k, r), layout.u(k, c));
-            }
-            input_coupling_slots.push(slots);
+            let slots = input_pattern.iter().map(|&(r, c)| (ab.add(layout.dynamics_row(k, r), layout.u(k, c)), r, c));
+            input_coupling_slots.push(slots.collect());
         }
         let mut input_bound_slots = Vec::with_capacity(4 * n);
         for k in 0..n {
@@ -214,23 +226,19 @@ impl MpcQp {
 
     /// Writes the dynamics of the model linearised at `xi0` into `A` and `b`.
     pub fn set_dynamics(&mut self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) {
-        let n = self.layout.horizon;
-        let first = model.a * xi0 + model.c;
-        for k in 0..n {
-            let rhs = if k == 0 { &first } else { &model.c };
-            for j in 0..4 {
+        let first_rhs = model.a * xi0 + model.c;
+        for k in 0..self.layout.horizon {
+            let rhs = if k == 0 { &first_rhs } else { &model.c };
+            for j in self.layout.first_state()..4 {
                 self.b[self.layout.dynamics_row(k, j)] = rhs[j];
             }
-            for (e, &(r, c)) in INPUT_JACOBIAN_PATTERN.iter().enumerate() {
-                self.a.set(self.input_coupling_slots[k][e], -model.b[(r, c)]);
+            for &(slot, r, c) in &self.input_coupling_slots[k] {
+                self.a.set(slot, -model.b[(r, c)]);
             }
         }
         for slots in &self.state_coupling_slots {
-            for j in 0..4 {
-                self.a.set(slots[j], -model.a[(j, j)]);
-            }
-            for (e, &(r, c)) in STATE_JACOBIAN_PATTERN.iter().enumerate() {
-                self.a.set(slots[4 + e], -model.a[(r, c)]);
+            for &(slot, r, c) in slots {
+                self.a.set(slot, -model.a[(r, c)]);
             }
         }
     }
@@ -254,7 +262,7 @@ impl MpcQp {
         for k in 1..=self.layout.horizon {
             let weights = if k == self.layout.horizon { &w.terminal } else { &w.state };
             let reference = [x_ref(k), y_ref, 0.0, v_ref];
-            for j in 0..4 {
+            for j in self.layout.first_state()..4 {
                 self.q[self.layout.xi(k, j)] = -2.0 * weights[j] * reference[j];
                 offset += weights[j] * reference[j] * reference[j];
             }
@@ -295,6 +303,28 @@ impl MpcQp {
         Ok(QpOutcome { status: sol.status, iterations: sol.iterations, objective: sol.obj_val + self.objective_offset })
     }
 
+    /// Planned inputs and states `xi_0..xi_N` of the last solve; a left-out `x` is recovered from the
+    /// dynamics, which is exactly what the QP would have computed.
+    pub fn plan(&self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) -> (Vec<[f64; 2]>, Vec<Vector4<f64>>) {
+        let z = self.primal();
+        let l = &self.layout;
+        let inputs: Vec<[f64; 2]> = (0..l.horizon).map(|k| [z[l.u(k, 0)], z[l.u(k, 1)]]).collect();
+        let mut states = vec![*xi0];
+        for k in 1..=l.horizon {
+            let prev = states[k - 1];
+            let mut xi = Vector4::zeros();
+            for j in l.first_state()..4 {
+                xi[j] = z[l.xi(k, j)];
+            }
+            if !l.with_x {
+                let u = nalgebra::Vector2::new(inputs[k - 1][0], inputs[k - 1][1]);
+                xi[0] = (model.a.row(0) * prev)[0] + (model.b.row(0) * u)[0] + model.c[0];
+            }
+            states.push(xi);
+        }
+        (inputs, states)
+    }
+
     /// Primal solution of the last solve.
     pub fn primal(&self) -> &[f64] {
         self.solver.as_ref().map(|s| s.solution.x.as_slice()).unwrap_or(&[])
@@ -333,7 +363,7 @@ fn build_cost(config: &MpcConfig, layout: &QpLayout) -> (FixedPatternMatrix, Vec
     }
     for k in 1..=n {
         let weights = if k == n { &w.terminal } else { &w.state };
-        for j in 0..4 {
+        for j in layout.first_state()..4 {
             let var = layout.xi(k, j);
             values.push((pb.add(var, var), 2.0 * weights[j]));
         }

@@ -1,0 +1,209 @@
+//! Behaviour of the MPC through its public API: validation, fallbacks, soft bounds, linearisation modes.
+
+use controller::{
+    ControllerError, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcStatus, SafetyEllipse, SolverConfig, VehicleState,
+};
+
+const EV: VehicleState = VehicleState::new(28.0, 7.875, 0.0, 20.0);
+
+fn merging_tv() -> Vec<[f64; 2]> {
+    (1..=10).map(|k| [36.0 + 3.6 * k as f64, (2.625 + 0.8 * k as f64).min(7.875)]).collect()
+}
+
+#[test]
+fn lane_keeping_at_reference_needs_no_input() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let sol = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0)).unwrap();
+    assert_eq!(sol.status, MpcStatus::Solved);
+    assert_eq!(sol.states.len(), 11);
+    assert_eq!(sol.inputs.len(), 10);
+    for u in &sol.inputs {
+        assert!(u.accel.abs() < 1e-5 && u.steer.abs() < 1e-5, "{u:?}");
+    }
+    assert!(sol.safety_slacks.is_empty());
+}
+
+#[test]
+fn merging_tv_ahead_makes_the_ev_brake() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let tv = merging_tv();
+    let sol = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    assert_eq!(sol.status, MpcStatus::Solved);
+    assert!(sol.first_input().accel < -1.0, "{:?}", sol.first_input());
+    let unconstrained = Mpc::new(MpcConfig::default()).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0)).unwrap();
+    assert!(unconstrained.first_input().accel.abs() < 1e-5);
+}
+
+#[test]
+fn default_tolerance_result_matches_tight_solve() {
+    let tv = merging_tv();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let loose = Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
+    let tight = Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
+    for (a, b) in loose.inputs.iter().zip(&tight.inputs) {
+        assert!((a.accel - b.accel).abs() < 1e-5 && (a.steer - b.steer).abs() < 1e-5, "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn nan_state_is_an_error_naming_the_field() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let err = mpc.solve(&MpcRequest::new(VehicleState::new(0.0, f64::NAN, 0.0, 10.0), 7.875, 20.0)).unwrap_err();
+    assert!(matches!(&err, ControllerError::InvalidRequest { field, .. } if field == "state"), "{err}");
+}
+
+#[test]
+fn wrong_number_of_tv_positions_is_rejected() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let tv = vec![[0.0, 0.0]; 3];
+    let err = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap_err();
+    assert!(matches!(&err, ControllerError::InvalidRequest { field, .. } if field == "tv_positions"), "{err}");
+    let mut bad = merging_tv();
+    bad[4][1] = f64::INFINITY;
+    let err = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&bad)).unwrap_err();
+    assert!(err.to_string().contains("tv_positions"), "{err}");
+}
+
+#[test]
+fn state_outside_the_bounds_still_solves_with_positive_slack() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    // Off the road and faster than v_max: the soft bounds keep the QP feasible.
+    let sol = mpc.solve(&MpcRequest::new(VehicleState::new(0.0, -3.0, 0.0, 75.0), 7.875, 20.0)).unwrap();
+    assert_eq!(sol.status, MpcStatus::Solved);
+    assert!(sol.state_bound_slacks[0][0] > 0.1, "y slack {:?}", sol.state_bound_slacks[0]);
+    assert!(sol.state_bound_slacks[0][2] > 0.1, "v slack {:?}", sol.state_bound_slacks[0]);
+    assert!(sol.first_input().accel < -8.9, "must brake hard, got {:?}", sol.first_input());
+}
+
+#[test]
+fn failed_solve_falls_back_to_shifted_plan_then_to_braking() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let tv = merging_tv();
+    let first = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    assert_eq!(first.status, MpcStatus::Solved);
+    let mut starved = MpcConfig::default();
+    starved.solver.max_iter = 1;
+    mpc.set_config(starved).unwrap();
+    let second = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    assert_eq!(second.status, MpcStatus::FallbackShiftedPlan);
+    assert_eq!(second.solver_status, "MaxIterations");
+    assert_eq!(second.inputs[..9], first.inputs[1..]);
+    assert_eq!(second.inputs[9], first.inputs[9]);
+    assert_eq!(second.states.len(), 11);
+    // A fallback plan is not a solved plan: the next failure brakes.
+    let third = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    assert_eq!(third.status, MpcStatus::FallbackBraking);
+    assert!(third.inputs.iter().all(|u| u.accel == -9.0 && u.steer == 0.0));
+    assert!(third.states[10].v < EV.v - 17.0);
+}
+
+#[test]
+fn explicit_linearization_points_override_the_mode() {
+    let tv = merging_tv();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let default = Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
+    let points = default.linearization_points.clone();
+    let explicit = Mpc::new(MpcConfig::default()).unwrap().solve(&request.with_linearization_points(&points)).unwrap();
+    assert_eq!(default.inputs, explicit.inputs);
+    // Points far above the TV give different (looser) half-planes and a different plan.
+    let above: Vec<[f64; 2]> = tv.iter().map(|p| [p[0], p[1] + 5.0]).collect();
+    let other = Mpc::new(MpcConfig::default()).unwrap().solve(&request.with_linearization_points(&above)).unwrap();
+    assert_ne!(other.inputs, default.inputs);
+    assert_eq!(other.linearization_points, above);
+}
+
+#[test]
+fn previous_plan_mode_uses_the_time_aligned_previous_plan() {
+    let mut config = MpcConfig::default();
+    config.safety.linearization = LinearizationMode::PreviousPlan;
+    let mut mpc = Mpc::new(config).unwrap();
+    let tv = merging_tv();
+    let first = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    // First call: constant-speed points.
+    assert_eq!(first.linearization_points[0], [32.0, 7.875]);
+    let second = mpc.solve(&MpcRequest::new(first.states[1], 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    for k in 1..10 {
+        assert_eq!(second.linearization_points[k - 1], first.states[k + 1].position());
+    }
+}
+
+#[test]
+fn sqp_refinements_relinearise_at_the_new_plan() {
+    let tv = merging_tv();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let mut config = MpcConfig::default();
+    config.safety.sqp_iterations = 2;
+    let refined = Mpc::new(config).unwrap().solve(&request).unwrap();
+    let single = Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
+    assert_eq!(refined.status, MpcStatus::Solved);
+    assert!(refined.iterations > single.iterations);
+    // The last pass was linearised at the plan of the pass before it, not at constant-speed points.
+    assert_ne!(refined.linearization_points, single.linearization_points);
+    let ellipse = SafetyEllipse::default();
+    for k in 1..=10 {
+        let e = ellipse.value(refined.states[k].position(), tv[k - 1]);
+        assert!(e > 0.9, "step {k}: refined plan enters the ellipse (e = {e})");
+    }
+}
+
+#[test]
+fn comfort_preset_steers_gently() {
+    let mut paper = Mpc::new(MpcConfig::paper()).unwrap();
+    let mut comfort = Mpc::new(MpcConfig::comfort()).unwrap();
+    let tv_state = VehicleState::new(36.0, 2.625, 0.0, 18.0);
+    let request = MpcRequest::new(tv_state, 7.875, 20.0);
+    let steer_paper = paper.solve(&request).unwrap().first_input().steer;
+    let steer_comfort = comfort.solve(&request).unwrap().first_input().steer;
+    assert!((steer_paper - 0.52).abs() < 1e-4, "paper preset saturates steering, got {steer_paper}");
+    // Lateral acceleration v^2 tan(delta) / L within 4 m/s^2 at 18 m/s.
+    assert!(18.0_f64.powi(2) * steer_comfort.tan() / 3.0 <= 4.0 + 1e-6, "comfort steer {steer_comfort}");
+    assert!(steer_comfort > 0.0);
+}
+
+#[test]
+fn every_config_field_is_validated_by_name() {
+    let cases: Vec<(&str, Box<dyn Fn(&mut MpcConfig)>)> = vec![
+        ("horizon", Box::new(|c| c.horizon = 0)),
+        ("dt", Box::new(|c| c.dt = -0.1)),
+        ("vehicle.l_front", Box::new(|c| c.vehicle.l_front = 0.0)),
+        ("vehicle.l_rear", Box::new(|c| c.vehicle.l_rear = f64::NAN)),
+        ("weights.state[1]", Box::new(|c| c.weights.state[1] = -1.0)),
+        ("weights.terminal[3]", Box::new(|c| c.weights.terminal[3] = f64::INFINITY)),
+        ("weights.input[0]", Box::new(|c| c.weights.input[0] = 0.0)),
+        ("weights.input_rate[1]", Box::new(|c| c.weights.input_rate[1] = -2.0)),
+        ("bounds.y_min", Box::new(|c| c.bounds.y_min = 20.0)),
+        ("bounds.psi_max", Box::new(|c| c.bounds.psi_max = 0.0)),
+        ("bounds.v_min", Box::new(|c| c.bounds.v_min = 80.0)),
+        ("bounds.accel_min", Box::new(|c| c.bounds.accel_min = 7.0)),
+        ("bounds.steer_max", Box::new(|c| c.bounds.steer_max = 2.0)),
+        ("bounds.max_lateral_accel", Box::new(|c| c.bounds.max_lateral_accel = Some(-1.0))),
+        ("safety.ellipse.semi_axis_x", Box::new(|c| c.safety.ellipse.semi_axis_x = 0.0)),
+        ("safety.ellipse.semi_axis_y", Box::new(|c| c.safety.ellipse.semi_axis_y = -1.0)),
+        ("safety.slack_penalty.linear", Box::new(|c| c.safety.slack_penalty.linear = -1.0)),
+        ("state_slack_penalty.quadratic", Box::new(|c| c.state_slack_penalty.quadratic = 0.0)),
+        ("safety.sqp_iterations", Box::new(|c| c.safety.sqp_iterations = 100)),
+        ("solver.tol_gap_rel", Box::new(|c| c.solver.tol_gap_rel = 0.0)),
+        ("solver.max_iter", Box::new(|c| c.solver.max_iter = 0)),
+    ];
+    for (field, mutate) in cases {
+        let mut config = MpcConfig::default();
+        mutate(&mut config);
+        let err = config.validate().unwrap_err();
+        assert_eq!(err.field, field, "{err}");
+        assert!(matches!(Mpc::new(config), Err(ControllerError::Config(_))));
+    }
+    MpcConfig::default().validate().unwrap();
+    MpcConfig::comfort().validate().unwrap();
+}
+
+#[test]
+fn config_json_uses_paper_defaults_and_rejects_unknown_fields() {
+    let config: MpcConfig = serde_json::from_str(r#"{"horizon": 12, "weights": {"input": [1.0, 2.0]}}"#).unwrap();
+    assert_eq!(config.horizon, 12);
+    assert_eq!(config.weights.input, [1.0, 2.0]);
+    assert_eq!(config.weights.state, [0.0, 0.1, 0.001, 1.0]);
+    assert_eq!(config.bounds.steer_max, 0.52);
+    assert_eq!(config.safety.ellipse.semi_axis_x, 7.0);
+    let err = serde_json::from_str::<MpcConfig>(r#"{"horizn": 12}"#).unwrap_err();
+    assert!(err.to_string().contains("horizn"), "{err}");
+}
