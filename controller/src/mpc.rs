@@ -119,6 +119,14 @@ struct PreviousPlan {
     solved: bool,
 }
 
+impl Clone for Mpc {
+    /// Same config and previous plan; the clarabel solvers are rebuilt on the next call (results agree
+    /// to solver tolerance, not bit for bit, because equilibration is recomputed).
+    fn clone(&self) -> Self {
+        Self { config: self.config.clone(), qp_with_safety: None, qp_without_safety: None, previous_plan: self.previous_plan.clone() }
+    }
+}
+
 impl Mpc {
     /// Validates `config` and prepares the controller. The QP is built on the first call.
     pub fn new(config: MpcConfig) -> Result<Self, ControllerError> {

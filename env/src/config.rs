@@ -1,0 +1,102 @@
+//! Simulation settings. Defaults reproduce the paper (SPEC sections 1-3).
+
+use controller::{BicycleModel, MpcConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::EnvError;
+use crate::geometry::Footprint;
+use crate::road::Road;
+use crate::scenario::ScenarioDistribution;
+
+/// Everything about the world and the vehicles' MPCs; drivers are chosen separately.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Control period `T`: inputs are held this long, seconds. Paper: 0.2.
+    pub control_period_s: f64,
+    /// RK4 step of the plant, seconds. Default 0.05 (4 steps per control period).
+    pub integration_step_s: f64,
+    /// Spacing of the recorded position histories, seconds (the predictor's data spacing). Default 0.1.
+    pub history_dt_s: f64,
+    /// Number of positions kept per vehicle history (the GRU's `M`). Default 30.
+    pub history_len: usize,
+    pub road: Road,
+    pub footprint: Footprint,
+    /// Plant model of both vehicles.
+    pub vehicle: BicycleModel,
+    /// MPC of the ego vehicle's MPC drivers; its input bounds are also the EV's physical input limits.
+    pub ev_mpc: MpcConfig,
+    /// MPC of the target vehicle's MPC drivers; its input bounds are also the TV's physical input limits.
+    pub tv_mpc: MpcConfig,
+    /// Randomisation used by `reset` with a seed.
+    pub scenario: ScenarioDistribution,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            control_period_s: 0.2,
+            integration_step_s: 0.05,
+            history_dt_s: 0.1,
+            history_len: 30,
+            road: Road::default(),
+            footprint: Footprint::default(),
+            vehicle: BicycleModel::default(),
+            ev_mpc: MpcConfig::default(),
+            tv_mpc: MpcConfig::default(),
+            scenario: ScenarioDistribution::default(),
+        }
+    }
+}
+
+/// `value / unit` when it is a whole number (within 1e-9), else `None`.
+fn whole_ratio(value: f64, unit: f64) -> Option<usize> {
+    let r = value / unit;
+    ((r - r.round()).abs() < 1e-9 && r.round() >= 1.0).then(|| r.round() as usize)
+}
+
+impl SimConfig {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        for (field, v) in [
+            ("control_period_s", self.control_period_s),
+            ("integration_step_s", self.integration_step_s),
+            ("history_dt_s", self.history_dt_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(EnvError::config(field, format!("must be a finite number > 0, got {v}")));
+            }
+        }
+        if whole_ratio(self.history_dt_s, self.integration_step_s).is_none() {
+            return Err(EnvError::config("history_dt_s", "must be a whole multiple of integration_step_s"));
+        }
+        if whole_ratio(self.control_period_s, self.history_dt_s).is_none() {
+            return Err(EnvError::config("control_period_s", "must be a whole multiple of history_dt_s"));
+        }
+        if self.history_len < 2 || self.history_len > 1000 {
+            return Err(EnvError::config("history_len", format!("must be in 2..=1000, got {}", self.history_len)));
+        }
+        self.road.validate()?;
+        self.footprint.validate()?;
+        self.vehicle.validate().map_err(|e| EnvError::config(e.field, e.reason))?;
+        for (prefix, mpc) in [("ev_mpc", &self.ev_mpc), ("tv_mpc", &self.tv_mpc)] {
+            mpc.validate().map_err(|e| EnvError::from_controller_config(prefix, e))?;
+            if mpc.bounds.y_min < 0.0 || mpc.bounds.y_max > self.road.width() {
+                return Err(EnvError::config(
+                    format!("{prefix}.bounds.y_max"),
+                    format!("lateral bounds must lie on the road [0, {}]", self.road.width()),
+                ));
+            }
+        }
+        self.scenario.validate()
+    }
+
+    /// RK4 steps per control period.
+    pub fn substeps_per_period(&self) -> usize {
+        whole_ratio(self.control_period_s, self.integration_step_s).unwrap_or(1)
+    }
+
+    /// RK4 steps between two history samples.
+    pub fn substeps_per_history_sample(&self) -> usize {
+        whole_ratio(self.history_dt_s, self.integration_step_s).unwrap_or(1)
+    }
+}

@@ -1,0 +1,73 @@
+use std::fmt;
+use std::str::FromStr;
+
+use controller::{BicycleModel, MpcConfig};
+use predictor::{ConstantVelocity, Oracle};
+use serde::{Deserialize, Serialize};
+
+use super::{ConstantSpeedDriver, Driver, MpcDriver, ScriptedLaneChangeDriver};
+use crate::error::EnvError;
+
+/// The built-in drivers, selectable by name (CLI, configs, Python).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriverKind {
+    /// The MPC without safety constraint, following its task (the paper's TV driver).
+    Mpc,
+    /// MPC with the safety constraint on the constant-velocity prediction (the conventional method).
+    CvMpc,
+    /// MPC with the safety constraint on the other vehicle's true future (upper bound).
+    OracleMpc,
+    /// The paper's polynomial lane-change path, tracked with pure pursuit.
+    Scripted,
+    /// Constant speed, lane keeping.
+    ConstantSpeed,
+    /// No driver: the caller supplies every action.
+    External,
+}
+
+impl DriverKind {
+    pub const ALL: [DriverKind; 6] =
+        [Self::Mpc, Self::CvMpc, Self::OracleMpc, Self::Scripted, Self::ConstantSpeed, Self::External];
+
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Mpc => "mpc",
+            Self::CvMpc => "cv_mpc",
+            Self::OracleMpc => "oracle_mpc",
+            Self::Scripted => "scripted",
+            Self::ConstantSpeed => "constant_speed",
+            Self::External => "external",
+        }
+    }
+
+    /// Builds the driver (`None` for [`DriverKind::External`]) with the vehicle's MPC config and plant model.
+    pub fn build(&self, mpc: &MpcConfig, vehicle: &BicycleModel) -> Result<Option<Box<dyn Driver>>, EnvError> {
+        let steer_max = mpc.bounds.steer_max;
+        Ok(Some(match self {
+            Self::Mpc => Box::new(MpcDriver::new(mpc.clone())?),
+            Self::CvMpc => Box::new(MpcDriver::with_predictor(mpc.clone(), Box::new(ConstantVelocity))?),
+            Self::OracleMpc => Box::new(MpcDriver::with_predictor(mpc.clone(), Box::new(Oracle))?),
+            Self::Scripted => Box::new(ScriptedLaneChangeDriver::new(*vehicle, steer_max)),
+            Self::ConstantSpeed => Box::new(ConstantSpeedDriver::new(steer_max)),
+            Self::External => return Ok(None),
+        }))
+    }
+}
+
+impl fmt::Display for DriverKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for DriverKind {
+    type Err = EnvError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL.into_iter().find(|k| k.as_str() == s).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|k| k.as_str()).collect();
+            EnvError::config("driver", format!("unknown driver `{s}`; expected one of {}", names.join(", ")))
+        })
+    }
+}

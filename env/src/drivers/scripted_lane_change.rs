@@ -1,0 +1,68 @@
+use controller::{BicycleModel, ControlInput};
+
+use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision};
+use crate::error::EnvError;
+use crate::road::Road;
+use crate::scenario::DrivingTask;
+
+/// Follows the paper's lane-change path (Sec. III-A): straight until the task's start time, then the cubic
+/// `y(x) = y0 + 3 (yT - y0) s^2 - 2 (yT - y0) s^3`, `s = (x - x0) / (xT - x0)`, over the task's duration at
+/// constant speed, then straight in the target lane. Tracked with pure pursuit.
+#[derive(Debug, Clone)]
+pub struct ScriptedLaneChangeDriver {
+    model: BicycleModel,
+    steer_max: f64,
+    task: Option<DrivingTask>,
+    lane_ys: (f64, f64),
+    /// `(x0, xT)` of stage II, fixed when the manoeuvre starts, metres.
+    manoeuvre: Option<(f64, f64)>,
+}
+
+impl ScriptedLaneChangeDriver {
+    pub fn new(model: BicycleModel, steer_max: f64) -> Self {
+        Self { model, steer_max, task: None, lane_ys: (0.0, 0.0), manoeuvre: None }
+    }
+
+    /// Lateral position of the path at longitudinal position `x`, metres.
+    pub fn path_y(y0: f64, y_target: f64, x0: f64, x_target: f64, x: f64) -> f64 {
+        let s = ((x - x0) / (x_target - x0)).clamp(0.0, 1.0);
+        y0 + 3.0 * (y_target - y0) * s * s - 2.0 * (y_target - y0) * s * s * s
+    }
+}
+
+impl Driver for ScriptedLaneChangeDriver {
+    fn name(&self) -> &str {
+        "scripted"
+    }
+
+    fn reset(&mut self, task: &DrivingTask, road: &Road) {
+        self.task = Some(*task);
+        self.lane_ys = (road.lane_center(task.lane), road.lane_center(task.target_lane));
+        self.manoeuvre = None;
+    }
+
+    fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {
+        let task = self.task.ok_or_else(|| EnvError::State("scripted driver used before reset".into()))?;
+        let own = &ctx.own;
+        let (y0, y_target) = self.lane_ys;
+        if self.manoeuvre.is_none() && task.target_lane != task.lane && ctx.time_s + 1e-9 >= task.lane_change_start_s {
+            self.manoeuvre = Some((own.x, own.x + own.v * task.lane_change_duration_s));
+        }
+        let steer = match self.manoeuvre {
+            Some((x0, x_target)) if own.x < x_target => {
+                let lookahead = (own.v * 0.5).max(4.0);
+                let xl = own.x + lookahead;
+                let yl = Self::path_y(y0, y_target, x0, x_target, xl);
+                let alpha = (yl - own.y).atan2(lookahead) - own.psi;
+                (2.0 * self.model.wheelbase() * alpha.sin() / lookahead).atan().clamp(-self.steer_max, self.steer_max)
+            }
+            Some(_) => lane_keeping_steer(own, y_target, self.steer_max),
+            None => lane_keeping_steer(own, y0, self.steer_max),
+        };
+        Ok(DriverDecision::input(ControlInput::new(0.0, steer)))
+    }
+
+    fn clone_box(&self) -> Box<dyn Driver> {
+        Box::new(self.clone())
+    }
+}

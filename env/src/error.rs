@@ -1,0 +1,27 @@
+use thiserror::Error;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EnvError {
+    /// A configuration value out of range; `field` is its dotted path (e.g. `ev_mpc.horizon`).
+    #[error("invalid config field `{field}`: {reason}")]
+    Config { field: String, reason: String },
+    /// A caller-supplied action that cannot be applied (NaN, missing for an externally driven vehicle).
+    #[error("invalid action for the {vehicle}: {reason}")]
+    InvalidAction { vehicle: String, reason: String },
+    /// `step` called before `reset`, or after the episode ended.
+    #[error("{0}")]
+    State(String),
+    #[error("{vehicle} driver failed: {reason}")]
+    Driver { vehicle: String, reason: String },
+}
+
+impl EnvError {
+    pub fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Config { field: field.into(), reason: reason.into() }
+    }
+
+    /// Re-roots a controller config error under `prefix` (e.g. `ev_mpc`).
+    pub fn from_controller_config(prefix: &str, e: controller::ConfigError) -> Self {
+        Self::config(format!("{prefix}.{}", e.field), e.reason)
+    }
+}

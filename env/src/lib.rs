@@ -1,0 +1,36 @@
+//! # lanechange-env
+//!
+//! A two-vehicle highway lane-change simulation in the setting of Dang et al. 2023: a straight 3-lane road,
+//! an ego vehicle (EV) and a target vehicle (TV), each moved by the nonlinear kinematic bicycle model
+//! (RK4, 0.05 s) with inputs held for the 0.2 s control period, and each decided by a [`Driver`]: the
+//! paper's MPCs, scripted drivers, or the caller's own actions.
+//!
+//! - [`Simulation`]: `reset(seed)` / `reset_to(scenario)` and `step(ev_input, tv_input)`, where `None`
+//!   lets the vehicle's driver act;
+//! - [`rollout`] collects a whole episode as a serde [`Trajectory`];
+//! - [`BatchSimulation`] steps many simulations in parallel.
+
+mod batch;
+mod config;
+mod drivers;
+mod error;
+mod geometry;
+mod road;
+mod scenario;
+mod simulation;
+mod trajectory;
+
+pub use batch::{BatchAction, BatchSimulation};
+pub use config::SimConfig;
+pub use drivers::{
+    ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverKind, MpcDriver, MpcStats, ScriptedLaneChangeDriver,
+};
+pub use error::EnvError;
+pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};
+pub use road::Road;
+pub use scenario::{DrivingTask, Scenario, ScenarioDistribution};
+pub use simulation::{Role, Simulation, StepRecord};
+pub use trajectory::{rollout, rollout_with, Trajectory};
+
+/// Re-exported so users of the env need not depend on the other crates for the basic types.
+pub use controller::{ControlInput, MpcConfig, VehicleState};

@@ -1,0 +1,51 @@
+use serde::{Deserialize, Serialize};
+
+use crate::error::EnvError;
+
+/// A straight highway with parallel lanes; lane 0 is the rightmost (lowest `y`), `y = 0` its outer edge.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Road {
+    /// Number of lanes. Paper: 3.
+    pub lane_count: usize,
+    /// Lane width, metres. Paper: 5.25.
+    pub lane_width: f64,
+}
+
+impl Default for Road {
+    fn default() -> Self {
+        Self { lane_count: 3, lane_width: 5.25 }
+    }
+}
+
+impl Road {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if self.lane_count == 0 || self.lane_count > 10 {
+            return Err(EnvError::config("road.lane_count", format!("must be in 1..=10, got {}", self.lane_count)));
+        }
+        if !(self.lane_width.is_finite() && self.lane_width > 0.0) {
+            return Err(EnvError::config("road.lane_width", format!("must be a finite number > 0, got {}", self.lane_width)));
+        }
+        Ok(())
+    }
+
+    /// Total width, metres.
+    pub fn width(&self) -> f64 {
+        self.lane_count as f64 * self.lane_width
+    }
+
+    /// Lateral position of the centre of `lane`, metres (lane 0: 2.625 with the paper's road).
+    pub fn lane_center(&self, lane: usize) -> f64 {
+        (lane as f64 + 0.5) * self.lane_width
+    }
+
+    /// Lane containing lateral position `y` (clamped to the road).
+    pub fn lane_of(&self, y: f64) -> usize {
+        ((y / self.lane_width).floor().max(0.0) as usize).min(self.lane_count - 1)
+    }
+
+    /// Whether every corner of a footprint is on the road.
+    pub fn contains(&self, corners: &[[f64; 2]; 4]) -> bool {
+        corners.iter().all(|c| c[1] >= 0.0 && c[1] <= self.width())
+    }
+}

@@ -1,0 +1,176 @@
+//! Initial conditions and driving tasks: the paper's scenario (Sec. IV-B) and a seeded distribution of
+//! randomised ones.
+
+use controller::VehicleState;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::EnvError;
+use crate::road::Road;
+
+/// What a vehicle's driver is asked to do in an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DrivingTask {
+    /// Lane the vehicle starts in.
+    pub lane: usize,
+    /// Lane it should end up in (equal to `lane` for lane keeping).
+    pub target_lane: usize,
+    /// Time at which the lane change starts, seconds after reset.
+    pub lane_change_start_s: f64,
+    /// Duration of the lane-change manoeuvre for scripted drivers (stage II of the paper's path), seconds.
+    pub lane_change_duration_s: f64,
+    /// Reference speed, metres per second.
+    pub reference_speed: f64,
+}
+
+impl DrivingTask {
+    /// Keep `lane` at `reference_speed`.
+    pub fn keep_lane(lane: usize, reference_speed: f64) -> Self {
+        Self { lane, target_lane: lane, lane_change_start_s: 0.0, lane_change_duration_s: 4.0, reference_speed }
+    }
+
+    /// Lane whose centre is the reference at time `t_s`.
+    pub fn reference_lane_at(&self, t_s: f64) -> usize {
+        if t_s + 1e-9 >= self.lane_change_start_s { self.target_lane } else { self.lane }
+    }
+}
+
+/// One episode's initial states and tasks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scenario {
+    pub ev_start: VehicleState,
+    pub tv_start: VehicleState,
+    pub ev_task: DrivingTask,
+    pub tv_task: DrivingTask,
+}
+
+impl Scenario {
+    /// The paper's scenario: EV `(28, 7.875, 0, 20)` keeping the middle lane at 20 m/s, TV
+    /// `(36, 2.625, 0, 18)` changing from the bottom lane into the middle lane at once, reference 20 m/s.
+    pub fn paper() -> Self {
+        Self {
+            ev_start: VehicleState::new(28.0, 7.875, 0.0, 20.0),
+            tv_start: VehicleState::new(36.0, 2.625, 0.0, 18.0),
+            ev_task: DrivingTask::keep_lane(1, 20.0),
+            tv_task: DrivingTask { lane: 0, target_lane: 1, lane_change_start_s: 0.0, lane_change_duration_s: 4.0, reference_speed: 20.0 },
+        }
+    }
+
+    pub fn validate(&self, road: &Road) -> Result<(), EnvError> {
+        for (name, s) in [("ev_start", &self.ev_start), ("tv_start", &self.tv_start)] {
+            if !s.is_finite() {
+                return Err(EnvError::config(format!("scenario.{name}"), "must be finite"));
+            }
+        }
+        for (name, t) in [("ev_task", &self.ev_task), ("tv_task", &self.tv_task)] {
+            if t.lane >= road.lane_count || t.target_lane >= road.lane_count {
+                return Err(EnvError::config(format!("scenario.{name}.target_lane"), format!("road has {} lanes", road.lane_count)));
+            }
+            if !(t.reference_speed.is_finite() && t.reference_speed >= 0.0) {
+                return Err(EnvError::config(format!("scenario.{name}.reference_speed"), "must be finite and >= 0"));
+            }
+            if !(t.lane_change_duration_s.is_finite() && t.lane_change_duration_s > 0.0) || !t.lane_change_start_s.is_finite() {
+                return Err(EnvError::config(format!("scenario.{name}.lane_change_duration_s"), "must be finite and > 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Ranges of the seeded scenario randomisation (all uniform).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioDistribution {
+    /// EV initial speed range, metres per second.
+    pub ev_speed: [f64; 2],
+    /// TV initial speed range, metres per second.
+    pub tv_speed: [f64; 2],
+    /// EV reference speed, metres per second (paper: 20).
+    pub ev_reference_speed: f64,
+    /// TV reference speed range, metres per second.
+    pub tv_reference_speed: [f64; 2],
+    /// Longitudinal gap `x_TV - x_EV` range, metres.
+    pub gap: [f64; 2],
+    /// Range of the time at which the TV starts its lane change, seconds.
+    pub lane_change_start: [f64; 2],
+    /// Range of the duration of a scripted lane change, seconds.
+    pub lane_change_duration: [f64; 2],
+    /// Probability that the TV changes into the EV's lane; otherwise it keeps its lane.
+    pub merge_probability: f64,
+}
+
+impl Default for ScenarioDistribution {
+    fn default() -> Self {
+        Self {
+            ev_speed: [17.0, 23.0],
+            tv_speed: [15.0, 22.0],
+            ev_reference_speed: 20.0,
+            tv_reference_speed: [18.0, 22.0],
+            gap: [2.0, 20.0],
+            lane_change_start: [0.0, 2.0],
+            lane_change_duration: [3.0, 6.0],
+            merge_probability: 0.8,
+        }
+    }
+}
+
+impl ScenarioDistribution {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        let ranges = [
+            ("scenario.ev_speed", self.ev_speed),
+            ("scenario.tv_speed", self.tv_speed),
+            ("scenario.tv_reference_speed", self.tv_reference_speed),
+            ("scenario.gap", self.gap),
+            ("scenario.lane_change_start", self.lane_change_start),
+            ("scenario.lane_change_duration", self.lane_change_duration),
+        ];
+        for (field, [lo, hi]) in ranges {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(EnvError::config(field, format!("must be a finite range [lo, hi] with lo <= hi, got [{lo}, {hi}]")));
+            }
+        }
+        if self.ev_speed[0] < 0.0 || self.tv_speed[0] < 0.0 {
+            return Err(EnvError::config("scenario.ev_speed", "speeds must be >= 0"));
+        }
+        if self.lane_change_duration[0] <= 0.0 {
+            return Err(EnvError::config("scenario.lane_change_duration", "must be > 0"));
+        }
+        if !(self.ev_reference_speed.is_finite() && self.ev_reference_speed >= 0.0) {
+            return Err(EnvError::config("scenario.ev_reference_speed", "must be finite and >= 0"));
+        }
+        if !(0.0..=1.0).contains(&self.merge_probability) {
+            return Err(EnvError::config("scenario.merge_probability", "must be in [0, 1]"));
+        }
+        Ok(())
+    }
+
+    /// Draws a scenario: the EV keeps a random lane, the TV starts in an adjacent lane and (with
+    /// `merge_probability`) changes into the EV's lane.
+    pub fn sample(&self, road: &Road, rng: &mut impl Rng) -> Scenario {
+        let ev_lane = rng.random_range(0..road.lane_count);
+        let neighbours: Vec<usize> =
+            [ev_lane.checked_sub(1), Some(ev_lane + 1).filter(|&l| l < road.lane_count)].into_iter().flatten().collect();
+        let tv_lane = if neighbours.is_empty() { ev_lane } else { neighbours[rng.random_range(0..neighbours.len())] };
+        let merges = rng.random_bool(self.merge_probability);
+        let ev_speed = uniform(rng, self.ev_speed);
+        let tv_speed = uniform(rng, self.tv_speed);
+        let gap = uniform(rng, self.gap);
+        let ev_x = 0.0;
+        Scenario {
+            ev_start: VehicleState::new(ev_x, road.lane_center(ev_lane), 0.0, ev_speed),
+            tv_start: VehicleState::new(ev_x + gap, road.lane_center(tv_lane), 0.0, tv_speed),
+            ev_task: DrivingTask::keep_lane(ev_lane, self.ev_reference_speed),
+            tv_task: DrivingTask {
+                lane: tv_lane,
+                target_lane: if merges { ev_lane } else { tv_lane },
+                lane_change_start_s: uniform(rng, self.lane_change_start),
+                lane_change_duration_s: uniform(rng, self.lane_change_duration),
+                reference_speed: uniform(rng, self.tv_reference_speed),
+            },
+        }
+    }
+}
+
+fn uniform<R: Rng + ?Sized>(rng: &mut R, [lo, hi]: [f64; 2]) -> f64 {
+    if hi > lo { rng.random_range(lo..=hi) } else { lo }
+}

@@ -1,0 +1,383 @@
+//! The two-vehicle simulation: both vehicles' drivers act on the same snapshot, then the nonlinear
+//! bicycle plant is integrated with RK4 over the control period with the inputs held constant.
+
+use controller::{ControlInput, MpcConfig, VehicleState};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::config::SimConfig;
+use crate::drivers::{Driver, DriverContext, DriverDecision, DriverKind, MpcStats};
+use crate::error::EnvError;
+use crate::geometry::{rectangle_distance, rectangles_overlap};
+use crate::scenario::Scenario;
+
+/// Which vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// The ego vehicle.
+    Ev,
+    /// The target vehicle.
+    Tv,
+}
+
+impl Role {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Ev => "ev",
+            Self::Tv => "tv",
+        }
+    }
+}
+
+/// Everything that happened in one control period.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// Control periods completed since reset.
+    pub step: usize,
+    /// Time after the step, seconds.
+    pub time_s: f64,
+    pub ev_state: VehicleState,
+    pub tv_state: VehicleState,
+    /// Inputs applied during the step (after clipping to the input limits).
+    pub ev_input: ControlInput,
+    pub tv_input: ControlInput,
+    pub ev_mpc: Option<MpcStats>,
+    pub tv_mpc: Option<MpcStats>,
+    /// The EV driver's prediction of the TV's positions at the next control periods (if it predicts).
+    pub ev_prediction_of_tv: Option<Vec<[f64; 2]>>,
+    /// The TV driver's prediction of the EV (if it predicts).
+    pub tv_prediction_of_ev: Option<Vec<[f64; 2]>>,
+    /// The footprints overlapped at some RK4 sub-step of this period.
+    pub collision: bool,
+    pub ev_off_road: bool,
+    pub tv_off_road: bool,
+    /// Ellipse value `e` of the EV's centre around the TV after the step (dimensionless; `< 1` inside).
+    pub ellipse_value: f64,
+    /// Distance between the footprints after the step, metres.
+    pub rectangle_distance: f64,
+    /// Collision or a vehicle off the road: the episode is over.
+    pub terminated: bool,
+}
+
+struct Vehicle {
+    role: Role,
+    state: VehicleState,
+    driver: Option<Box<dyn Driver>>,
+    /// Positions `history_dt_s` apart, oldest first, last = current.
+    history: Vec<[f64; 2]>,
+    last_input: ControlInput,
+}
+
+impl Vehicle {
+    fn new(role: Role, driver: Option<Box<dyn Driver>>) -> Self {
+        Self { role, state: VehicleState::default(), driver, history: Vec::new(), last_input: ControlInput::ZERO }
+    }
+
+    fn history_slice(&self) -> &[[f64; 2]] {
+        &self.history
+    }
+
+    fn record_position(&mut self) {
+        self.history.rotate_left(1);
+        if let Some(last) = self.history.last_mut() {
+            *last = self.state.position();
+        }
+    }
+}
+
+/// Two vehicles on a straight highway (SPEC sections 1-3, 7).
+pub struct Simulation {
+    config: SimConfig,
+    ev: Vehicle,
+    tv: Vehicle,
+    scenario: Option<Scenario>,
+    time_s: f64,
+    steps_taken: usize,
+    terminated: bool,
+    rng: ChaCha8Rng,
+}
+
+impl Simulation {
+    /// `None` for a vehicle means its actions come from the caller at every `step`.
+    pub fn new(config: SimConfig, ev_driver: Option<Box<dyn Driver>>, tv_driver: Option<Box<dyn Driver>>) -> Result<Self, EnvError> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            ev: Vehicle::new(Role::Ev, ev_driver),
+            tv: Vehicle::new(Role::Tv, tv_driver),
+            scenario: None,
+            time_s: 0.0,
+            steps_taken: 0,
+            terminated: false,
+            rng: ChaCha8Rng::seed_from_u64(0),
+        })
+    }
+
+    /// Builds both drivers from their names with the config's MPC settings.
+    pub fn with_drivers(config: SimConfig, ev: DriverKind, tv: DriverKind) -> Result<Self, EnvError> {
+        config.validate()?;
+        let ev_driver = ev.build(&config.ev_mpc, &config.vehicle)?;
+        let tv_driver = tv.build(&config.tv_mpc, &config.vehicle)?;
+        Self::new(config, ev_driver, tv_driver)
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Starts a randomised episode. With a seed the random generator is re-seeded first (same seed, same
+    /// episode); without one the generator continues from its state.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<&Scenario, EnvError> {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        let scenario = self.config.scenario.sample(&self.config.road, &mut self.rng);
+        self.reset_to(scenario)
+    }
+
+    /// Starts an episode from a given scenario (e.g. [`Scenario::paper`]).
+    pub fn reset_to(&mut self, scenario: Scenario) -> Result<&Scenario, EnvError> {
+        scenario.validate(&self.config.road)?;
+        let road = self.config.road;
+        let (len, dt) = (self.config.history_len, self.config.history_dt_s);
+        for (vehicle, start, task) in
+            [(&mut self.ev, scenario.ev_start, &scenario.ev_task), (&mut self.tv, scenario.tv_start, &scenario.tv_task)]
+        {
+            vehicle.state = start;
+            vehicle.last_input = ControlInput::ZERO;
+            // Before the episode the vehicle drove straight at constant speed.
+            let (sin, cos) = start.psi.sin_cos();
+            vehicle.history = (0..len)
+                .map(|i| {
+                    let back = (len - 1 - i) as f64 * dt * start.v;
+                    [start.x - back * cos, start.y - back * sin]
+                })
+                .collect();
+            if let Some(d) = vehicle.driver.as_mut() {
+                d.reset(task, &road);
+            }
+        }
+        self.time_s = 0.0;
+        self.steps_taken = 0;
+        self.terminated = false;
+        Ok(self.scenario.insert(scenario))
+    }
+
+    /// Advances one control period. `None` lets the vehicle's driver act; an externally driven vehicle
+    /// needs an input. Inputs are clipped to the vehicle's MPC input bounds; non-finite inputs are
+    /// rejected without changing the simulation.
+    pub fn step(&mut self, ev_input: Option<ControlInput>, tv_input: Option<ControlInput>) -> Result<StepRecord, EnvError> {
+        if self.scenario.is_none() {
+            return Err(EnvError::State("call reset before step".into()));
+        }
+        if self.terminated {
+            return Err(EnvError::State("the episode has terminated (collision or off-road); call reset".into()));
+        }
+        for (role, input, has_driver) in
+            [(Role::Ev, ev_input, self.ev.driver.is_some()), (Role::Tv, tv_input, self.tv.driver.is_some())]
+        {
+            match input {
+                Some(u) if !u.is_finite() => {
+                    return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("input must be finite, got {u:?}") })
+                }
+                None if !has_driver => {
+                    return Err(EnvError::InvalidAction {
+                        vehicle: role.as_str().into(),
+                        reason: "the vehicle has no driver (external), so an input is required".into(),
+                    })
+                }
+                _ => {}
+            }
+        }
+        let ev_decision = self.decide(Role::Ev, ev_input)?;
+        let tv_decision = self.decide(Role::Tv, tv_input)?;
+        let ev_u = clip(ev_decision.input, &self.config.ev_mpc);
+        let tv_u = clip(tv_decision.input, &self.config.tv_mpc);
+
+        let substeps = self.config.substeps_per_period();
+        let per_sample = self.config.substeps_per_history_sample();
+        let h = self.config.integration_step_s;
+        let model = self.config.vehicle;
+        let footprint = self.config.footprint;
+        let mut ev = self.ev.state.to_vector();
+        let mut tv = self.tv.state.to_vector();
+        let mut collision = false;
+        for i in 1..=substeps {
+            ev = model.rk4_step(&ev, &ev_u.to_vector(), h);
+            tv = model.rk4_step(&tv, &tv_u.to_vector(), h);
+            let (evs, tvs) = (VehicleState::from_vector(&ev), VehicleState::from_vector(&tv));
+            collision |= rectangles_overlap(&footprint.corners(&evs), &footprint.corners(&tvs));
+            if i % per_sample == 0 {
+                self.ev.state = evs;
+                self.tv.state = tvs;
+                self.ev.record_position();
+                self.tv.record_position();
+            }
+        }
+        self.ev.state = VehicleState::from_vector(&ev);
+        self.tv.state = VehicleState::from_vector(&tv);
+        self.ev.last_input = ev_u;
+        self.tv.last_input = tv_u;
+        self.time_s = (self.steps_taken + 1) as f64 * self.config.control_period_s;
+        self.steps_taken += 1;
+
+        let ev_corners = footprint.corners(&self.ev.state);
+        let tv_corners = footprint.corners(&self.tv.state);
+        let ev_off_road = !self.config.road.contains(&ev_corners);
+        let tv_off_road = !self.config.road.contains(&tv_corners);
+        self.terminated = collision || ev_off_road || tv_off_road;
+        Ok(StepRecord {
+            step: self.steps_taken,
+            time_s: self.time_s,
+            ev_state: self.ev.state,
+            tv_state: self.tv.state,
+            ev_input: ev_u,
+            tv_input: tv_u,
+            ev_mpc: ev_decision.mpc,
+            tv_mpc: tv_decision.mpc,
+            ev_prediction_of_tv: ev_decision.predicted_other,
+            tv_prediction_of_ev: tv_decision.predicted_other,
+            collision,
+            ev_off_road,
+            tv_off_road,
+            ellipse_value: self.ellipse_value(),
+            rectangle_distance: rectangle_distance(&ev_corners, &tv_corners),
+            terminated: self.terminated,
+        })
+    }
+
+    fn decide(&mut self, role: Role, external: Option<ControlInput>) -> Result<DriverDecision, EnvError> {
+        if let Some(u) = external {
+            return Ok(DriverDecision::input(u));
+        }
+        let (own, other) = match role {
+            Role::Ev => (&mut self.ev, &self.tv),
+            Role::Tv => (&mut self.tv, &self.ev),
+        };
+        let future_steps = own.driver.as_ref().map_or(0, |d| d.other_future_steps());
+        let future = if future_steps > 0 {
+            simulate_ahead(&self.config, other, own.state, own.history_slice(), self.time_s, future_steps)
+        } else {
+            None
+        };
+        let driver = own.driver.as_mut().expect("checked in step: a vehicle without input has a driver");
+        let ctx = DriverContext {
+            time_s: self.time_s,
+            own: own.state,
+            other: other.state,
+            other_history: other.history_slice(),
+            history_dt_s: self.config.history_dt_s,
+            other_future: future.as_deref(),
+            previous_input: own.last_input,
+            road: &self.config.road,
+        };
+        driver.act(&ctx)
+    }
+
+    /// Ellipse value of the EV's centre around the TV (EV MPC's ellipse).
+    pub fn ellipse_value(&self) -> f64 {
+        self.config.ev_mpc.safety.ellipse.value(self.ev.state.position(), self.tv.state.position())
+    }
+
+    pub fn state(&self, role: Role) -> VehicleState {
+        self.vehicle(role).state
+    }
+
+    /// Positions `history_dt_s` apart, oldest first, last = current.
+    pub fn history(&self, role: Role) -> &[[f64; 2]] {
+        self.vehicle(role).history_slice()
+    }
+
+    /// The input applied in the last control period.
+    pub fn last_input(&self, role: Role) -> ControlInput {
+        self.vehicle(role).last_input
+    }
+
+    pub fn driver_name(&self, role: Role) -> &str {
+        self.vehicle(role).driver.as_deref().map_or("external", |d| d.name())
+    }
+
+    pub fn has_driver(&self, role: Role) -> bool {
+        self.vehicle(role).driver.is_some()
+    }
+
+    /// Replaces a vehicle's driver (`None` = external); takes effect at the next reset's task.
+    pub fn set_driver(&mut self, role: Role, driver: Option<Box<dyn Driver>>) {
+        let vehicle = match role {
+            Role::Ev => &mut self.ev,
+            Role::Tv => &mut self.tv,
+        };
+        vehicle.driver = driver;
+        if let (Some(d), Some(s)) = (vehicle.driver.as_mut(), self.scenario.as_ref()) {
+            d.reset(if role == Role::Ev { &s.ev_task } else { &s.tv_task }, &self.config.road);
+        }
+    }
+
+    fn vehicle(&self, role: Role) -> &Vehicle {
+        match role {
+            Role::Ev => &self.ev,
+            Role::Tv => &self.tv,
+        }
+    }
+
+    pub fn scenario(&self) -> Option<&Scenario> {
+        self.scenario.as_ref()
+    }
+
+    /// Time since reset, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn steps_taken(&self) -> usize {
+        self.steps_taken
+    }
+
+    pub fn is_terminated(&self) -> bool {
+        self.terminated
+    }
+}
+
+fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {
+    let b = &mpc.bounds;
+    ControlInput::new(u.accel.clamp(b.accel_min, b.accel_max), u.steer.clamp(-b.steer_max, b.steer_max))
+}
+
+/// The true positions of `vehicle` over the next `steps` control periods, obtained by running a copy of
+/// its driver with the requesting vehicle frozen where it is now. `None` if `vehicle` has no driver (its
+/// future depends on the caller) or its driver fails.
+fn simulate_ahead(
+    config: &SimConfig,
+    vehicle: &Vehicle,
+    requester_state: VehicleState,
+    requester_history: &[[f64; 2]],
+    time_s: f64,
+    steps: usize,
+) -> Option<Vec<[f64; 2]>> {
+    let mut driver = vehicle.driver.as_ref()?.clone_box();
+    let mpc = if vehicle.role == Role::Ev { &config.ev_mpc } else { &config.tv_mpc };
+    let mut state = vehicle.state.to_vector();
+    let mut last_input = vehicle.last_input;
+    let mut future = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let ctx = DriverContext {
+            time_s: time_s + k as f64 * config.control_period_s,
+            own: VehicleState::from_vector(&state),
+            other: requester_state,
+            other_history: requester_history,
+            history_dt_s: config.history_dt_s,
+            other_future: None,
+            previous_input: last_input,
+            road: &config.road,
+        };
+        let u = clip(driver.act(&ctx).ok()?.input, mpc);
+        for _ in 0..config.substeps_per_period() {
+            state = config.vehicle.rk4_step(&state, &u.to_vector(), config.integration_step_s);
+        }
+        last_input = u;
+        future.push([state[0], state[1]]);
+    }
+    Some(future)
+}

@@ -1,0 +1,63 @@
+use crate::error::PredictorError;
+
+/// What the ego vehicle knows about the TV when it asks for a prediction.
+#[derive(Debug, Clone, Copy)]
+pub struct PredictionRequest<'a> {
+    /// Observed TV positions `[x, y]` in metres, `history_dt_s` apart, oldest first; the last one is the
+    /// current position.
+    pub history: &'a [[f64; 2]],
+    /// Spacing of `history`, seconds (0.1 in the paper's data).
+    pub history_dt_s: f64,
+    /// Current TV heading, radians.
+    pub heading: f64,
+    /// Current TV speed, metres per second.
+    pub speed: f64,
+    /// Number of future positions wanted (the MPC horizon `N`).
+    pub steps: usize,
+    /// Spacing of the wanted positions, seconds (the MPC sampling time `T`).
+    pub step_dt_s: f64,
+    /// The TV's true positions at those steps, when the simulation can provide them (for [`crate::Oracle`]).
+    pub true_future: Option<&'a [[f64; 2]]>,
+}
+
+impl PredictionRequest<'_> {
+    /// The current TV position (last history point).
+    pub fn current_position(&self) -> Result<[f64; 2], PredictorError> {
+        self.history.last().copied().ok_or_else(|| PredictorError::invalid("history", "needs at least one position"))
+    }
+
+    /// Rejects non-finite numbers so no predictor has to.
+    pub fn validate(&self) -> Result<(), PredictorError> {
+        if self.history.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(PredictorError::invalid("history", "must be finite"));
+        }
+        if !self.heading.is_finite() || !self.speed.is_finite() {
+            return Err(PredictorError::invalid("heading/speed", "must be finite"));
+        }
+        if !(self.step_dt_s > 0.0) || !(self.history_dt_s > 0.0) {
+            return Err(PredictorError::invalid("step_dt_s", "time steps must be > 0"));
+        }
+        self.current_position().map(|_| ())
+    }
+}
+
+/// A TV trajectory predictor: positions at `step_dt_s, 2 step_dt_s, ..., steps * step_dt_s` ahead.
+pub trait TrajectoryPredictor: Send {
+    /// Short identifier used in results (`"cv"`, `"oracle"`, `"gru"`).
+    fn name(&self) -> &str;
+
+    fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError>;
+
+    /// Whether [`PredictionRequest::true_future`] must be filled in (costly for the simulation).
+    fn needs_true_future(&self) -> bool {
+        false
+    }
+
+    fn clone_box(&self) -> Box<dyn TrajectoryPredictor>;
+}
+
+impl Clone for Box<dyn TrajectoryPredictor> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
