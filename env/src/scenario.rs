@@ -106,7 +106,7 @@ impl Default for ScenarioDistribution {
             tv_speed: [15.0, 22.0],
             ev_reference_speed: 20.0,
             tv_reference_speed: [18.0, 22.0],
-            gap: [2.0, 20.0],
+            gap: [8.0, 25.0],
             lane_change_start: [0.0, 2.0],
             lane_change_duration: [3.0, 6.0],
             merge_probability: 0.8,

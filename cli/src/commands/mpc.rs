@@ -1,0 +1,80 @@
+use std::path::PathBuf;
+
+use anyhow::bail;
+use clap::Args;
+use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, VehicleState};
+use serde::{Deserialize, Serialize};
+
+#[derive(Args)]
+pub struct MpcArgs {
+    /// Problem JSON: {"state": [x, y, psi, v], "y_ref": m, "v_ref": m/s, "tv_positions"?: N x [x, y],
+    /// "linearization_points"?: N x [x, y], "previous_input"?: [a, delta], "config"?: {MPC config fields}}.
+    #[arg(long)]
+    problem: PathBuf,
+}
+
+/// One MPC problem as given on the command line.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Problem {
+    state: VehicleState,
+    y_ref: f64,
+    v_ref: f64,
+    #[serde(default)]
+    tv_positions: Option<Vec<[f64; 2]>>,
+    #[serde(default)]
+    linearization_points: Option<Vec<[f64; 2]>>,
+    #[serde(default)]
+    previous_input: Option<ControlInput>,
+    #[serde(default)]
+    config: MpcConfig,
+}
+
+#[derive(Serialize)]
+struct Output {
+    inputs: Vec<ControlInput>,
+    states: Vec<VehicleState>,
+    /// Safety slacks for k = 1..N (empty without `tv_positions`).
+    slacks: Vec<f64>,
+    /// Soft-bound slacks `[y, psi, v]` for k = 1..N.
+    state_bound_slacks: Vec<[f64; 3]>,
+    linearization_points: Vec<[f64; 2]>,
+    status: controller::MpcStatus,
+    solver_status: String,
+    iterations: u32,
+    solve_time_us: f64,
+    objective: Option<f64>,
+}
+
+pub fn run(args: MpcArgs) -> anyhow::Result<()> {
+    let problem: Problem = super::read_json(&args.problem)?;
+    if problem.linearization_points.is_some() && problem.tv_positions.is_none() {
+        bail!("problem field `linearization_points` needs `tv_positions`");
+    }
+    let mut mpc = Mpc::new(problem.config)?;
+    let mut request = MpcRequest::new(problem.state, problem.y_ref, problem.v_ref);
+    if let Some(tv) = problem.tv_positions.as_deref() {
+        request = request.with_tv_positions(tv);
+    }
+    if let Some(points) = problem.linearization_points.as_deref() {
+        request = request.with_linearization_points(points);
+    }
+    if let Some(u) = problem.previous_input {
+        request = request.with_previous_input(u);
+    }
+    let s = mpc.solve(&request)?;
+    let out = Output {
+        inputs: s.inputs,
+        states: s.states,
+        slacks: s.safety_slacks,
+        state_bound_slacks: s.state_bound_slacks,
+        linearization_points: s.linearization_points,
+        status: s.status,
+        solver_status: s.solver_status,
+        iterations: s.iterations,
+        solve_time_us: s.solve_time_us,
+        objective: s.objective.is_finite().then_some(s.objective),
+    };
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}

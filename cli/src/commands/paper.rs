@@ -1,0 +1,66 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use env::{rollout, DriverKind, Scenario, SimConfig, Simulation, Trajectory};
+
+use crate::plot;
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum PredictorChoice {
+    /// Constant-velocity prediction (the conventional method).
+    Cv,
+    /// The TV's true future (upper bound).
+    Oracle,
+}
+
+#[derive(Args)]
+pub struct PaperArgs {
+    /// Output folder for paper_scenario.json and paper_scenario.png.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// TV predictor used by the EV's MPC.
+    #[arg(long, value_enum, default_value = "cv")]
+    predictor: PredictorChoice,
+    /// Number of 0.2 s control periods (the paper shows 11).
+    #[arg(long, default_value_t = 11)]
+    steps: usize,
+    /// Optional SimConfig JSON (any field; missing fields take the paper's values).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) -> anyhow::Result<Trajectory> {
+    let ev = match predictor {
+        PredictorChoice::Cv => DriverKind::CvMpc,
+        PredictorChoice::Oracle => DriverKind::OracleMpc,
+    };
+    let mut sim = Simulation::with_drivers(config, ev, DriverKind::Mpc)?;
+    sim.reset_to(Scenario::paper())?;
+    Ok(rollout(&mut sim, steps)?)
+}
+
+pub fn run(args: PaperArgs) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(path) => super::read_json(path)?,
+        None => SimConfig::default(),
+    };
+    let trajectory = run_paper(config, args.predictor, args.steps)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let json_path = args.out.join("paper_scenario.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&trajectory)?)?;
+    let png_path = args.out.join("paper_scenario.png");
+    plot::paper_figure(&trajectory, &png_path)?;
+
+    let speeds: Vec<f64> = trajectory.ev_states.iter().map(|s| s.v).collect();
+    let min_speed = speeds.iter().copied().fold(f64::INFINITY, f64::min);
+    let tv_final = trajectory.tv_states.last().expect("start state is always present");
+    println!("Paper scenario ({} steps of {} s, EV driver {}, TV driver {})", trajectory.len(), trajectory.dt, trajectory.ev_driver, trajectory.tv_driver);
+    println!("  collision:              {}", trajectory.collision);
+    println!("  min ellipse value:      {:.3}", trajectory.min_ellipse_value);
+    println!("  min rectangle distance: {:.3} m", trajectory.min_rectangle_distance);
+    println!("  EV speed: start {:.2}, min {:.2}, end {:.2} m/s", speeds[0], min_speed, speeds[speeds.len() - 1]);
+    println!("  TV final lateral position: {:.3} m (middle lane centre 7.875)", tv_final.y);
+    println!("  wrote {} and {}", json_path.display(), png_path.display());
+    Ok(())
+}

@@ -1,0 +1,106 @@
+//! PNG figures drawn with plotters (pure Rust; the font is embedded, so no system font is needed).
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::anyhow;
+use env::{Footprint, Road, Trajectory};
+use plotters::prelude::*;
+
+/// Control periods whose vehicle rectangles the paper's Fig. 3 shows.
+const FIGURE_STEPS: [usize; 4] = [1, 4, 7, 11];
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // Embedded bytes of a valid TTF: registration cannot fail.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+/// Blend `color` towards white: `strength` 0 = white, 1 = `color`.
+fn shade(color: RGBColor, strength: f64) -> RGBColor {
+    let mix = |c: u8| (255.0 - (255.0 - c as f64) * strength).round() as u8;
+    RGBColor(mix(color.0), mix(color.1), mix(color.2))
+}
+
+/// The paper's Fig. 3: both trajectories on the road, the vehicles' rectangles at steps 1, 4, 7 and 11
+/// shaded light to dark (EV blue, TV red), and the EV's TV predictions as dotted grey lines.
+pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    let road = Road::default();
+    let footprint = Footprint::default();
+    let xs = t.ev_states.iter().chain(&t.tv_states).map(|s| s.x);
+    let (x_lo, x_hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let (x_lo, x_hi) = (x_lo - 6.0, x_hi + 6.0);
+    let width = 1400u32;
+    let height = ((width as f64) * road.width() / (x_hi - x_lo) * 2.0).clamp(260.0, 700.0) as u32 + 90;
+
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Paper scenario: EV (blue) and TV (red); dotted grey = EV's predictions of the TV", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x_lo..x_hi, 0.0..road.width())
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+
+    // Lane markings: solid road edges, dashed lane separators.
+    for lane in 0..=road.lane_count {
+        let y = lane as f64 * road.lane_width;
+        let style = BLACK.stroke_width(if lane == 0 || lane == road.lane_count { 2 } else { 1 });
+        if lane == 0 || lane == road.lane_count {
+            chart.draw_series(LineSeries::new([(x_lo, y), (x_hi, y)], style)).map_err(|e| anyhow!("{e}"))?;
+        } else {
+            chart.draw_series(DashedLineSeries::new([(x_lo, y), (x_hi, y)], 10, 8, style)).map_err(|e| anyhow!("{e}"))?;
+        }
+    }
+
+    let grey = RGBColor(140, 140, 140);
+    for prediction in t.tv_predictions.iter().filter(|p| !p.is_empty()) {
+        // Constant-velocity predictions can leave the road; draw only the part on the chart.
+        let points: Vec<(f64, f64)> = prediction
+            .iter()
+            .take_while(|p| (0.0..=road.width()).contains(&p[1]) && p[0] <= x_hi)
+            .map(|p| (p[0], p[1]))
+            .collect();
+        chart
+            .draw_series(DottedLineSeries::new(points, 0, 5, move |c| Circle::new(c, 1, grey.filled())))
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+
+    let vehicles = [(&t.ev_states, RGBColor(30, 80, 220), "EV"), (&t.tv_states, RGBColor(220, 40, 40), "TV")];
+    for (states, color, label) in vehicles {
+        let steps: Vec<usize> = FIGURE_STEPS.iter().copied().filter(|&k| k < states.len()).collect();
+        for (i, &k) in steps.iter().enumerate() {
+            let strength = 0.25 + 0.75 * (i + 1) as f64 / steps.len() as f64;
+            let corners: Vec<(f64, f64)> = footprint.corners(&states[k]).iter().map(|c| (c[0], c[1])).collect();
+            chart.draw_series(std::iter::once(Polygon::new(corners.clone(), shade(color, strength).filled()))).map_err(|e| anyhow!("{e}"))?;
+            let mut outline = corners.clone();
+            outline.push(corners[0]);
+            chart.draw_series(LineSeries::new(outline, color.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
+        }
+        chart
+            .draw_series(LineSeries::new(states.iter().map(|s| (s.x, s.y)), color.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

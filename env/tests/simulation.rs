@@ -1,0 +1,271 @@
+//! The simulation's contract: step API, errors that change nothing, determinism, drivers, batching.
+
+use env::{
+    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, ScriptedLaneChangeDriver,
+    SimConfig, Simulation, Trajectory, VehicleState,
+};
+
+fn sim(ev: DriverKind, tv: DriverKind) -> Simulation {
+    Simulation::with_drivers(SimConfig::default(), ev, tv).unwrap()
+}
+
+/// Both vehicles keep the lane they start in, at their initial speed.
+fn straight_scenario(ev: VehicleState, tv: VehicleState) -> Scenario {
+    let road = Road::default();
+    Scenario {
+        ev_start: ev,
+        tv_start: tv,
+        ev_task: DrivingTask::keep_lane(road.lane_of(ev.y), ev.v),
+        tv_task: DrivingTask::keep_lane(road.lane_of(tv.y), tv.v),
+    }
+}
+
+#[test]
+fn step_before_reset_is_an_error() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    assert!(matches!(s.step(None, None), Err(EnvError::State(_))));
+}
+
+#[test]
+fn non_finite_action_is_rejected_and_changes_nothing() {
+    let mut s = sim(DriverKind::External, DriverKind::Mpc);
+    s.reset(Some(3)).unwrap();
+    let before = (s.state(Role::Ev), s.state(Role::Tv), s.time_s(), s.history(Role::Tv).to_vec());
+    let err = s.step(Some(ControlInput::new(f64::NAN, 0.0)), None).unwrap_err();
+    assert!(matches!(&err, EnvError::InvalidAction { vehicle, .. } if vehicle == "ev"), "{err}");
+    assert_eq!(before, (s.state(Role::Ev), s.state(Role::Tv), s.time_s(), s.history(Role::Tv).to_vec()));
+    // An external vehicle needs an action.
+    let err = s.step(None, None).unwrap_err();
+    assert!(err.to_string().contains("input is required"), "{err}");
+    s.step(Some(ControlInput::ZERO), None).unwrap();
+}
+
+#[test]
+fn external_inputs_are_clipped_to_the_input_bounds() {
+    let mut s = sim(DriverKind::External, DriverKind::External);
+    s.reset(Some(0)).unwrap();
+    let r = s.step(Some(ControlInput::new(100.0, -3.0)), Some(ControlInput::new(-100.0, 0.1))).unwrap();
+    assert_eq!(r.ev_input, ControlInput::new(6.0, -0.52));
+    assert_eq!(r.tv_input, ControlInput::new(-9.0, 0.1));
+}
+
+#[test]
+fn same_seed_gives_the_same_episode_and_different_seeds_differ() {
+    let run = |seed| {
+        let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+        s.reset(Some(seed)).unwrap();
+        serde_json::to_string(&rollout(&mut s, 20).unwrap()).unwrap()
+    };
+    assert_eq!(run(42), run(42));
+    assert_ne!(run(42), run(43));
+}
+
+#[test]
+fn reset_without_seed_continues_the_random_stream() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    let a = s.reset(Some(5)).unwrap().clone();
+    let b = s.reset(None).unwrap().clone();
+    assert_ne!(a, b);
+    let a2 = s.reset(Some(5)).unwrap().clone();
+    assert_eq!(a, a2);
+}
+
+#[test]
+fn randomised_scenarios_put_the_tv_in_an_adjacent_lane_within_the_ranges() {
+    let config = SimConfig::default();
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    let mut merges = 0;
+    for seed in 0..200 {
+        let sc = s.reset(Some(seed)).unwrap().clone();
+        assert_eq!(sc.ev_task.lane, sc.ev_task.target_lane);
+        assert_eq!((sc.ev_task.lane as i64 - sc.tv_task.lane as i64).abs(), 1);
+        assert!(sc.tv_task.target_lane == sc.ev_task.lane || sc.tv_task.target_lane == sc.tv_task.lane);
+        merges += (sc.tv_task.target_lane == sc.ev_task.lane) as usize;
+        let gap = sc.tv_start.x - sc.ev_start.x;
+        assert!(gap >= config.scenario.gap[0] && gap <= config.scenario.gap[1]);
+        assert!(sc.ev_start.v >= config.scenario.ev_speed[0] && sc.ev_start.v <= config.scenario.ev_speed[1]);
+        assert_eq!(sc.ev_start.y, config.road.lane_center(sc.ev_task.lane));
+    }
+    // merge_probability 0.8: 160 expected; a binomial 3-sigma band is +-17.
+    assert!((140..=180).contains(&merges), "{merges} merges out of 200");
+}
+
+#[test]
+fn histories_hold_positions_a_tenth_of_a_second_apart() {
+    let mut s = sim(DriverKind::ConstantSpeed, DriverKind::ConstantSpeed);
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(50.0, 7.875, 0.0, 10.0))).unwrap();
+    assert_eq!(s.history(Role::Tv).len(), 30);
+    assert_eq!(*s.history(Role::Tv).last().unwrap(), [50.0, 7.875]);
+    assert!((s.history(Role::Tv)[0][0] - (50.0 - 29.0 * 0.1 * 10.0)).abs() < 1e-9);
+    s.step(None, None).unwrap();
+    let h = s.history(Role::Tv);
+    assert_eq!(h.len(), 30);
+    assert!((h[29][0] - 52.0).abs() < 1e-9 && (h[28][0] - 51.0).abs() < 1e-9 && (h[27][0] - 50.0).abs() < 1e-9);
+}
+
+#[test]
+fn rear_end_collision_terminates_the_episode() {
+    let mut s = sim(DriverKind::External, DriverKind::ConstantSpeed);
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(12.0, 7.875, 0.0, 0.0))).unwrap();
+    let mut last = None;
+    for _ in 0..10 {
+        let r = s.step(Some(ControlInput::ZERO), None).unwrap();
+        let done = r.terminated;
+        last = Some(r);
+        if done {
+            break;
+        }
+    }
+    let r = last.unwrap();
+    assert!(r.collision && r.terminated && r.rectangle_distance == 0.0);
+    // Gap of 7 m between bumpers closes at 20 m/s: the overlap starts in the second control period.
+    assert_eq!(r.step, 2);
+    assert!(matches!(s.step(Some(ControlInput::ZERO), None), Err(EnvError::State(_))));
+}
+
+#[test]
+fn steering_off_the_road_terminates_the_episode() {
+    let mut s = sim(DriverKind::External, DriverKind::ConstantSpeed);
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 2.625, 0.0, 20.0), VehicleState::new(100.0, 7.875, 0.0, 20.0))).unwrap();
+    let mut off = false;
+    for _ in 0..20 {
+        let r = s.step(Some(ControlInput::new(0.0, -0.52)), None).unwrap();
+        if r.terminated {
+            off = r.ev_off_road && !r.collision;
+            break;
+        }
+    }
+    assert!(off);
+}
+
+#[test]
+fn constant_speed_driver_keeps_speed_and_lane() {
+    let mut s = sim(DriverKind::ConstantSpeed, DriverKind::ConstantSpeed);
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 8.5, 0.05, 20.0), VehicleState::new(100.0, 7.875, 0.0, 15.0))).unwrap();
+    let t = rollout(&mut s, 50).unwrap();
+    let ev = t.ev_states.last().unwrap();
+    assert!((ev.v - 20.0).abs() < 1e-9);
+    assert!((ev.y - 7.875).abs() < 0.1 && ev.psi.abs() < 0.01, "{ev:?}");
+}
+
+#[test]
+fn scripted_driver_follows_the_papers_lane_change_path() {
+    let mut s = sim(DriverKind::ConstantSpeed, DriverKind::Scripted);
+    let scenario = Scenario {
+        tv_task: DrivingTask { lane: 0, target_lane: 1, lane_change_start_s: 1.0, lane_change_duration_s: 4.0, reference_speed: 20.0 },
+        ..straight_scenario(VehicleState::new(0.0, 13.125, 0.0, 20.0), VehicleState::new(0.0, 2.625, 0.0, 20.0))
+    };
+    s.reset_to(scenario).unwrap();
+    let t = rollout(&mut s, 40).unwrap();
+    assert_eq!(t.len(), 40);
+    // Stage I: straight until t = 1 s (5 steps); stage II: the cubic from x0 = 20 to xT = 100.
+    for k in 0..=5 {
+        assert!((t.tv_states[k].y - 2.625).abs() < 1e-9);
+    }
+    let mut worst: f64 = 0.0;
+    for st in &t.tv_states[5..] {
+        let expected = ScriptedLaneChangeDriver::path_y(2.625, 7.875, 20.0, 100.0, st.x);
+        worst = worst.max((st.y - expected).abs());
+    }
+    assert!(worst < 0.35, "tracking error {worst} m");
+    let end = t.tv_states.last().unwrap();
+    assert!((end.y - 7.875).abs() < 0.05 && (end.v - 20.0).abs() < 1e-9, "{end:?}");
+}
+
+#[test]
+fn tv_mpc_changes_lane_and_tracks_reference_speed() {
+    let mut s = sim(DriverKind::ConstantSpeed, DriverKind::Mpc);
+    // The EV drives in the top lane, out of the way of the TV's change from the bottom to the middle lane.
+    let mut scenario = Scenario::paper();
+    scenario.ev_start.y = 13.125;
+    scenario.ev_task = DrivingTask::keep_lane(2, 20.0);
+    s.reset_to(scenario).unwrap();
+    let t = rollout(&mut s, 50).unwrap();
+    assert_eq!(t.len(), 50);
+    let tv = t.tv_states.last().unwrap();
+    assert!((tv.y - 7.875).abs() < 0.05 && (tv.v - 20.0).abs() < 0.3, "{tv:?}");
+    assert!(t.tv_mpc.iter().all(|m| m.is_some()));
+}
+
+#[test]
+fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
+    let mut s = sim(DriverKind::OracleMpc, DriverKind::External);
+    s.reset_to(Scenario::paper()).unwrap();
+    let err = s.step(None, Some(ControlInput::ZERO)).unwrap_err();
+    assert!(err.to_string().contains("true_future"), "{err}");
+}
+
+#[test]
+fn batch_rollout_equals_sequential_rollouts() {
+    let seeds: Vec<u64> = (10..16).collect();
+    let mut batch = BatchSimulation::from_fn(seeds.len(), |_| Simulation::with_drivers(SimConfig::default(), DriverKind::CvMpc, DriverKind::Mpc)).unwrap();
+    let parallel: Vec<Trajectory> = batch.rollout(&seeds, 30).unwrap().into_iter().map(Result::unwrap).collect();
+    for (seed, p) in seeds.iter().zip(&parallel) {
+        let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+        s.reset(Some(*seed)).unwrap();
+        // Wall-clock solve times differ; everything serialised must not.
+        assert_eq!(serde_json::to_string(&rollout(&mut s, 30).unwrap()).unwrap(), serde_json::to_string(p).unwrap());
+    }
+    // Stepping: one result per simulation, wrong-length action lists are refused.
+    batch.reset(&seeds).unwrap();
+    let results = batch.step(&vec![(None, None); seeds.len()]).unwrap();
+    assert_eq!(results.len(), seeds.len());
+    assert!(batch.step(&[(None, None)]).is_err());
+}
+
+#[test]
+fn trajectory_json_round_trips() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    s.reset_to(Scenario::paper()).unwrap();
+    let t = rollout(&mut s, 11).unwrap();
+    let json = serde_json::to_value(&t).unwrap();
+    for key in ["dt", "ev_states", "tv_states", "ev_inputs", "tv_predictions", "collision", "min_ellipse_value"] {
+        assert!(json.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(json["ev_states"][0], serde_json::json!([28.0, 7.875, 0.0, 20.0]));
+    let back: Trajectory = serde_json::from_value(json).unwrap();
+    assert_eq!(back.ev_states, t.ev_states);
+    assert_eq!(back.tv_predictions, t.tv_predictions);
+}
+
+#[test]
+fn invalid_configs_name_the_field() {
+    let cases: Vec<(&str, Box<dyn Fn(&mut SimConfig)>)> = vec![
+        ("control_period_s", Box::new(|c| c.control_period_s = 0.25)),
+        ("integration_step_s", Box::new(|c| c.integration_step_s = f64::NAN)),
+        ("history_dt_s", Box::new(|c| c.history_dt_s = 0.07)),
+        ("history_len", Box::new(|c| c.history_len = 1)),
+        ("road.lane_count", Box::new(|c| c.road.lane_count = 0)),
+        ("road.lane_width", Box::new(|c| c.road.lane_width = -5.0)),
+        ("footprint.length", Box::new(|c| c.footprint.length = 0.0)),
+        ("vehicle.l_rear", Box::new(|c| c.vehicle.l_rear = 0.0)),
+        ("ev_mpc.horizon", Box::new(|c| c.ev_mpc.horizon = 0)),
+        ("tv_mpc.weights.input[1]", Box::new(|c| c.tv_mpc.weights.input[1] = -1.0)),
+        ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = 30.0)),
+        ("scenario.gap", Box::new(|c| c.scenario.gap = [10.0, 5.0])),
+        ("scenario.merge_probability", Box::new(|c| c.scenario.merge_probability = 1.5)),
+    ];
+    for (field, mutate) in cases {
+        let mut config = SimConfig::default();
+        mutate(&mut config);
+        match Simulation::with_drivers(config, DriverKind::CvMpc, DriverKind::Mpc) {
+            Err(EnvError::Config { field: f, .. }) => assert_eq!(f, field),
+            Err(e) => panic!("{field}: unexpected error {e}"),
+            Ok(_) => panic!("{field}: accepted"),
+        }
+    }
+    let err = serde_json::from_str::<SimConfig>(r#"{"road": {"lanes": 3}}"#).unwrap_err();
+    assert!(err.to_string().contains("lanes"));
+    assert!("gru_mpc2".parse::<DriverKind>().unwrap_err().to_string().contains("cv_mpc"));
+}
+
+#[test]
+fn invalid_scenarios_are_rejected() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    let mut sc = Scenario::paper();
+    sc.tv_task.target_lane = 3;
+    assert!(matches!(s.reset_to(sc), Err(EnvError::Config { .. })));
+    let mut sc = Scenario::paper();
+    sc.ev_start.v = f64::INFINITY;
+    assert!(s.reset_to(sc).is_err());
+}
