@@ -1,0 +1,133 @@
+//! The `lanechange` binary end to end.
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+fn lanechange() -> Command {
+    Command::cargo_bin("lanechange").unwrap()
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for sub in ["paper", "mpc", "evaluate", "bench"] {
+        let out = lanechange().args([sub, "--help"]).output().unwrap();
+        assert!(out.status.success(), "{sub} --help failed");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{sub}");
+    }
+    assert!(lanechange().arg("--help").output().unwrap().status.success());
+}
+
+#[test]
+fn paper_writes_json_and_png_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |sub: &str| {
+        let out_dir = dir.path().join(sub);
+        let out = lanechange().args(["paper", "--out"]).arg(&out_dir).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stdout).contains("collision:              false"));
+        let png = std::fs::read(out_dir.join("paper_scenario.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        std::fs::read_to_string(out_dir.join("paper_scenario.json")).unwrap()
+    };
+    let a = run("a");
+    assert_eq!(a, run("b"), "same scenario, same JSON");
+    let json: Value = serde_json::from_str(&a).unwrap();
+    assert_eq!(json["dt"], 0.2);
+    assert_eq!(json["ev_states"].as_array().unwrap().len(), 12);
+    assert_eq!(json["tv_states"][0], serde_json::json!([36.0, 2.625, 0.0, 18.0]));
+    assert_eq!(json["ev_inputs"].as_array().unwrap().len(), 11);
+    assert_eq!(json["tv_predictions"].as_array().unwrap().len(), 11);
+    assert_eq!(json["tv_predictions"][0].as_array().unwrap().len(), 10);
+    assert_eq!(json["collision"], false);
+    assert!(json["min_ellipse_value"].as_f64().unwrap() > 1.0);
+}
+
+#[test]
+fn paper_steps_option_changes_the_length() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = lanechange().args(["paper", "--steps", "3", "--predictor", "oracle", "--out"]).arg(dir.path()).output().unwrap();
+    assert!(out.status.success());
+    let json: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("paper_scenario.json")).unwrap()).unwrap();
+    assert_eq!(json["ev_states"].as_array().unwrap().len(), 4);
+    assert_eq!(json["ev_driver"], "oracle_mpc");
+}
+
+fn solve(problem: &str) -> std::process::Output {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("problem.json");
+    std::fs::write(&path, problem).unwrap();
+    lanechange().args(["mpc", "--problem"]).arg(&path).output().unwrap()
+}
+
+#[test]
+fn mpc_solves_a_problem_with_safety_constraint() {
+    let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, (2.625 + 0.8 * k as f64).min(7.875)]).collect();
+    let problem = serde_json::json!({"state": [28.0, 7.875, 0.0, 20.0], "y_ref": 7.875, "v_ref": 20.0, "tv_positions": tv});
+    let out = solve(&problem.to_string());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["inputs"].as_array().unwrap().len(), 10);
+    assert_eq!(json["states"].as_array().unwrap().len(), 11);
+    assert_eq!(json["slacks"].as_array().unwrap().len(), 10);
+    assert_eq!(json["status"], "solved");
+    assert!(json["iterations"].as_u64().unwrap() > 0);
+    assert!(json["solve_time_us"].as_f64().unwrap() > 0.0);
+    assert!(json["inputs"][0][0].as_f64().unwrap() < -1.0, "EV brakes");
+}
+
+#[test]
+fn mpc_accepts_config_overrides_and_linearization_points() {
+    let points: Vec<[f64; 2]> = (1..=5).map(|k| [28.0 + 4.0 * k as f64, 7.875]).collect();
+    let tv: Vec<[f64; 2]> = (1..=5).map(|k| [40.0 + 3.0 * k as f64, 7.875]).collect();
+    let problem = serde_json::json!({"state": [28.0, 7.875, 0.0, 20.0], "y_ref": 7.875, "v_ref": 20.0,
+        "tv_positions": tv, "linearization_points": points, "config": {"horizon": 5}});
+    let out = solve(&problem.to_string());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["inputs"].as_array().unwrap().len(), 5);
+    assert_eq!(json["linearization_points"], serde_json::json!(points));
+}
+
+#[test]
+fn mpc_bad_input_fails_with_a_message_naming_the_problem() {
+    let cases = [
+        (r#"{"state": [0, 1, 2], "y_ref": 1, "v_ref": 1}"#, "state"),
+        (r#"{"state": [0, 1, 0, 2], "v_ref": 1}"#, "y_ref"),
+        (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "speed": 3}"#, "speed"),
+        (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "tv_positions": [[0, 0]]}"#, "tv_positions"),
+        (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": 0}}"#, "horizon"),
+        (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "linearization_points": []}"#, "linearization_points"),
+        ("not json", "invalid JSON"),
+    ];
+    for (problem, needle) in cases {
+        let out = solve(problem);
+        assert_eq!(out.status.code(), Some(2), "{problem}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{problem}: {err}");
+    }
+    let out = lanechange().args(["mpc", "--problem", "/nonexistent.json"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn bench_json_reports_the_documented_keys() {
+    let out = lanechange().args(["bench", "--json", "--repetitions", "20"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["mpc_ev_us", "mpc_tv_us", "sim_step_us", "sim_steps_per_s"] {
+        assert!(json[key].as_f64().unwrap() > 0.0, "{key}");
+    }
+}
+
+#[test]
+fn evaluate_reports_rates_over_seeded_episodes() {
+    let out = lanechange().args(["evaluate", "--episodes", "4", "--steps", "10", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["episodes"], 4);
+    let rate = json["collision_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    let bad = lanechange().args(["evaluate", "--ev", "nonsense"]).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("cv_mpc"));
+}

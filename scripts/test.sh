@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Every test: set up, then the Rust workspace tests (release: the MPC tests solve many QPs) and the
+# Python suite in the project venv.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+echo "==> cargo test --release --workspace"
+cargo test --release --locked --workspace --exclude lanechange-python
+echo "==> pytest"
+.venv/bin/python -m pytest -q
