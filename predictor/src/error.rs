@@ -5,10 +5,17 @@ pub enum PredictorError {
     /// The request lacks what this predictor needs, or holds non-finite numbers.
     #[error("invalid prediction request field `{field}`: {reason}")]
     InvalidRequest { field: String, reason: String },
+    /// A weight file that cannot be used: corrupt, truncated, or not matching its config.
+    #[error("invalid weight file: {0}")]
+    Weights(String),
 }
 
 impl PredictorError {
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::InvalidRequest { field: field.into(), reason: reason.into() }
+    }
+
+    pub fn weights(reason: impl Into<String>) -> Self {
+        Self::Weights(reason.into())
     }
 }

@@ -5,14 +5,24 @@
 //! [`TrajectoryPredictor`], so the ego MPC can be evaluated with any of them:
 //!
 //! - [`ConstantVelocity`]: the conventional method the paper argues against,
-//! - [`Oracle`]: the TV's true future, an upper bound for evaluation.
+//! - [`Oracle`]: the TV's true future, an upper bound for evaluation,
+//! - [`GruPredictor`]: the paper's learned predictor, inferred in pure Rust from a safetensors file.
+//!
+//! [`dataset`] builds the paper's training data (Sec. III-A) and our augmented set; training with tch
+//! lives behind the `train` feature.
 
 mod constant_velocity;
+pub mod dataset;
 mod error;
+pub mod evaluation;
+mod gru;
 mod oracle;
+#[cfg(feature = "train")]
+pub mod train;
 mod traits;
 
 pub use constant_velocity::ConstantVelocity;
 pub use error::PredictorError;
+pub use gru::{resample, Architecture, GruConfig, GruPredictor, GruWeights, CONFIG_KEY};
 pub use oracle::Oracle;
 pub use traits::{PredictionRequest, TrajectoryPredictor};

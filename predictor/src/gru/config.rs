@@ -1,0 +1,111 @@
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::Calibration;
+use crate::error::PredictorError;
+
+/// The two network variants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Architecture {
+    /// The paper's stack (Sec. III-B): GRU(64) + layer norm, FC(64) + ReLU, GRU(128), FC(2); the output at
+    /// history step `i` is future point `i` (sequence-to-sequence with aligned lengths).
+    Paper,
+    /// Encoder-decoder: a GRU encoder reads the whole history, a GRU decoder (fed the encoder's final
+    /// state at every step) emits the future points, FC(2) maps each to a position.
+    Seq2seq,
+}
+
+/// Everything needed to rebuild a trained network; stored in the weight file's metadata.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GruConfig {
+    pub architecture: Architecture,
+    /// Hidden size of the seq2seq encoder and decoder (the paper stack's sizes are fixed: 64, 64, 128).
+    pub hidden: usize,
+    /// History points fed to the network (paper `M` = 30).
+    pub history_len: usize,
+    /// Future points predicted (30 = 3 s).
+    pub future_len: usize,
+    /// Spacing of history and future points, seconds (0.1).
+    pub dt_s: f64,
+    pub calibration: Calibration,
+    /// z-score statistics of the calibrated inputs and targets, per coordinate (x, y), metres.
+    pub input_mean: [f32; 2],
+    pub input_std: [f32; 2],
+    pub target_mean: [f32; 2],
+    pub target_std: [f32; 2],
+}
+
+impl GruConfig {
+    /// Paper stack, paper data conventions, identity normalisation (set from data before training).
+    pub fn paper() -> Self {
+        Self {
+            architecture: Architecture::Paper,
+            hidden: 64,
+            history_len: 30,
+            future_len: 30,
+            dt_s: 0.1,
+            calibration: Calibration::SplittingPointX,
+            input_mean: [0.0; 2],
+            input_std: [1.0; 2],
+            target_mean: [0.0; 2],
+            target_std: [1.0; 2],
+        }
+    }
+
+    /// Encoder-decoder with `hidden` units, calibrated on the last observed point.
+    pub fn seq2seq(hidden: usize) -> Self {
+        Self { architecture: Architecture::Seq2seq, hidden, calibration: Calibration::LastObservedXy, ..Self::paper() }
+    }
+
+    pub fn validate(&self) -> Result<(), PredictorError> {
+        let bad = |field: &str, reason: &str| Err(PredictorError::invalid(format!("config.{field}"), reason));
+        if self.hidden == 0 || self.hidden > 1024 {
+            return bad("hidden", "must be in 1..=1024");
+        }
+        if self.history_len < 2 || self.future_len == 0 {
+            return bad("history_len", "needs at least 2 history points and 1 future point");
+        }
+        if self.architecture == Architecture::Paper && self.history_len != self.future_len {
+            return bad("future_len", "the paper stack emits one future point per history point");
+        }
+        if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
+            return bad("dt_s", "must be > 0");
+        }
+        let stats = [self.input_mean, self.input_std, self.target_mean, self.target_std];
+        if stats.iter().flatten().any(|v| !v.is_finite()) || self.input_std.iter().chain(&self.target_std).any(|&s| s <= 0.0) {
+            return bad("input_std", "normalisation statistics must be finite with positive deviations");
+        }
+        Ok(())
+    }
+
+    /// Names and shapes of every tensor of the network (PyTorch conventions: `weight_ih_l0` is
+    /// `[3 H, I]` with gates r, z, n; `nn.Linear.weight` is `[out, in]`).
+    pub fn tensor_shapes(&self) -> Vec<(String, Vec<usize>)> {
+        let gru = |name: &str, input: usize, hidden: usize| {
+            vec![
+                (format!("{name}.weight_ih_l0"), vec![3 * hidden, input]),
+                (format!("{name}.weight_hh_l0"), vec![3 * hidden, hidden]),
+                (format!("{name}.bias_ih_l0"), vec![3 * hidden]),
+                (format!("{name}.bias_hh_l0"), vec![3 * hidden]),
+            ]
+        };
+        let linear = |name: &str, input: usize, output: usize| {
+            vec![(format!("{name}.weight"), vec![output, input]), (format!("{name}.bias"), vec![output])]
+        };
+        match self.architecture {
+            Architecture::Paper => [
+                gru("gru1", 2, 64),
+                vec![("norm1.weight".into(), vec![64]), ("norm1.bias".into(), vec![64])],
+                linear("fc1", 64, 64),
+                gru("gru2", 64, 128),
+                linear("fc2", 128, 2),
+            ]
+            .concat(),
+            Architecture::Seq2seq => {
+                let h = self.hidden;
+                [gru("encoder", 2, h), gru("decoder", h, h), linear("head", h, 2)].concat()
+            }
+        }
+    }
+}

@@ -1,0 +1,11 @@
+//! The GRU trajectory predictor: network definitions, pure-Rust inference and weight files.
+
+mod config;
+mod layers;
+mod network;
+mod predictor;
+mod weights;
+
+pub use config::{Architecture, GruConfig};
+pub use predictor::{resample, GruPredictor};
+pub use weights::{GruWeights, CONFIG_KEY};

@@ -1,0 +1,135 @@
+use std::path::Path;
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+
+use super::config::GruConfig;
+use super::network::{Network, TensorMap};
+use super::weights::GruWeights;
+use crate::dataset::Calibration;
+use crate::error::PredictorError;
+use crate::traits::{PredictionRequest, TrajectoryPredictor};
+
+/// The GRU predictor, pure Rust (no libtorch) from a weight file.
+#[derive(Debug, Clone)]
+pub struct GruPredictor {
+    config: GruConfig,
+    /// Shared by clones (the weights are immutable), so cloning a driver is cheap.
+    network: Arc<Network>,
+}
+
+impl GruPredictor {
+    pub fn from_weights(weights: &GruWeights) -> Result<Self, PredictorError> {
+        let tensors = TensorMap::new(&weights.config, weights.tensors.clone())?;
+        Ok(Self { config: weights.config.clone(), network: Arc::new(Network::from_tensors(&weights.config, &tensors)) })
+    }
+
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, PredictorError> {
+        Self::from_weights(&GruWeights::from_bytes(bytes)?)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, PredictorError> {
+        Self::from_weights(&GruWeights::load(path)?)
+    }
+
+    pub fn config(&self) -> &GruConfig {
+        &self.config
+    }
+
+    /// Network output for calibrated histories (each `history_len` points, metres) as calibrated futures.
+    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]]) -> Vec<Vec<[f32; 2]>> {
+        let c = &self.config;
+        let batch = histories.len();
+        if batch == 0 {
+            return Vec::new();
+        }
+        let inputs: Vec<DMatrix<f32>> = (0..c.history_len)
+            .map(|t| {
+                DMatrix::from_fn(2, batch, |d, b| (histories[b][t][d] - c.input_mean[d]) / c.input_std[d])
+            })
+            .collect();
+        let outputs = self.network.forward(&inputs, c.future_len);
+        (0..batch)
+            .map(|b| outputs.iter().map(|o| [o[(0, b)] * c.target_std[0] + c.target_mean[0], o[(1, b)] * c.target_std[1] + c.target_mean[1]]).collect())
+            .collect()
+    }
+
+    /// Absolute future positions (`future_len` points, `dt_s` apart, the first `dt_s` after the last
+    /// history point) for absolute histories of at least `history_len` points; uses their last points.
+    /// Calibration and the paper's offset alignment are applied here.
+    pub fn predict_batch(&self, histories: &[&[[f64; 2]]]) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+        let m = self.config.history_len;
+        let mut origins = Vec::with_capacity(histories.len());
+        let mut calibrated: Vec<Vec<[f32; 2]>> = Vec::with_capacity(histories.len());
+        for (i, h) in histories.iter().enumerate() {
+            if h.len() < m {
+                return Err(PredictorError::invalid("history", format!("sample {i}: needs {m} points, got {}", h.len())));
+            }
+            if h.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(PredictorError::invalid("history", format!("sample {i}: must be finite")));
+            }
+            let h = &h[h.len() - m..];
+            let origin = self.config.calibration.origin(h, None);
+            calibrated.push(h.iter().map(|p| [(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]).collect());
+            origins.push((origin, h[m - 1]));
+        }
+        let refs: Vec<&[[f32; 2]]> = calibrated.iter().map(|v| v.as_slice()).collect();
+        let futures = self.forward_calibrated(&refs);
+        Ok(futures
+            .into_iter()
+            .zip(origins)
+            .map(|(f, (origin, current))| {
+                let mut abs: Vec<[f64; 2]> = f.iter().map(|p| [p[0] as f64 + origin[0], p[1] as f64 + origin[1]]).collect();
+                if self.config.calibration == Calibration::SplittingPointX && abs.len() >= 2 {
+                    // Paper Sec. IV-B: shift the prediction so that its start lines up with the TV's
+                    // current position (the point one step before the first predicted one).
+                    let start = [2.0 * abs[0][0] - abs[1][0], 2.0 * abs[0][1] - abs[1][1]];
+                    let offset = [current[0] - start[0], current[1] - start[1]];
+                    for p in &mut abs {
+                        p[0] += offset[0];
+                        p[1] += offset[1];
+                    }
+                }
+                abs
+            })
+            .collect())
+    }
+}
+
+/// Positions at `step_dt_s, 2 step_dt_s, ..` (`steps` of them) by linear interpolation of `future`
+/// (points `dt_s` apart, the first `dt_s` after `current`); beyond the last point it extrapolates linearly.
+pub fn resample(current: [f64; 2], future: &[[f64; 2]], dt_s: f64, steps: usize, step_dt_s: f64) -> Vec<[f64; 2]> {
+    let point = |i: usize| if i == 0 { current } else { future[i - 1] };
+    let n = future.len();
+    (1..=steps)
+        .map(|k| {
+            let u = k as f64 * step_dt_s / dt_s;
+            let i = (u.floor() as usize).min(n.saturating_sub(1));
+            let frac = u - i as f64;
+            let (a, b) = (point(i), point(i + 1));
+            [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1])]
+        })
+        .collect()
+}
+
+impl TrajectoryPredictor for GruPredictor {
+    fn name(&self) -> &str {
+        "gru"
+    }
+
+    fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
+        request.validate()?;
+        if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
+            return Err(PredictorError::invalid(
+                "history_dt_s",
+                format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
+            ));
+        }
+        let future = self.predict_batch(&[request.history])?.remove(0);
+        Ok(resample(request.current_position()?, &future, self.config.dt_s, request.steps, request.step_dt_s))
+    }
+
+    fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
+        Box::new(self.clone())
+    }
+}

@@ -1,0 +1,76 @@
+//! Weight files: safetensors with PyTorch's tensor names (so a model trained in PyTorch loads too) and the
+//! [`GruConfig`] as JSON under the metadata key [`CONFIG_KEY`].
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use safetensors::{tensor::TensorView, Dtype, SafeTensors};
+
+use super::config::GruConfig;
+use crate::error::PredictorError;
+
+/// Metadata key holding the model config (JSON).
+pub const CONFIG_KEY: &str = "lanechange_mpc.gru_config";
+
+/// A model in memory: config and named f32 tensors (row-major, PyTorch shapes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GruWeights {
+    pub config: GruConfig,
+    pub tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+}
+
+impl GruWeights {
+    /// Parses a safetensors file's bytes, rejecting corrupt files, non-f32 tensors and tensors that do not
+    /// match the config.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, PredictorError> {
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| PredictorError::weights(format!("not a safetensors file: {e}")))?;
+        let config_json = header
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get(CONFIG_KEY))
+            .ok_or_else(|| PredictorError::weights(format!("metadata key `{CONFIG_KEY}` (the model config) is missing")))?;
+        let config: GruConfig =
+            serde_json::from_str(config_json).map_err(|e| PredictorError::weights(format!("invalid model config in metadata: {e}")))?;
+        config.validate()?;
+        let file = SafeTensors::deserialize(bytes).map_err(|e| PredictorError::weights(format!("corrupt safetensors file: {e}")))?;
+        let mut tensors = HashMap::new();
+        for (name, view) in file.tensors() {
+            if view.dtype() != Dtype::F32 {
+                return Err(PredictorError::weights(format!("tensor `{name}` is {:?}, expected F32", view.dtype())));
+            }
+            let data: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            if data.iter().any(|v| !v.is_finite()) {
+                return Err(PredictorError::weights(format!("tensor `{name}` holds non-finite values")));
+            }
+            tensors.insert(name, (view.shape().to_vec(), data));
+        }
+        let weights = Self { config, tensors };
+        super::network::TensorMap::new(&weights.config, weights.tensors.clone())?;
+        Ok(weights)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, PredictorError> {
+        let bytes = std::fs::read(path).map_err(|e| PredictorError::weights(format!("cannot read {}: {e}", path.display())))?;
+        Self::from_bytes(&bytes)
+    }
+
+    pub fn to_bytes(&self) -> Result<Vec<u8>, PredictorError> {
+        let raw: Vec<(String, Vec<usize>, Vec<u8>)> = self
+            .tensors
+            .iter()
+            .map(|(name, (shape, data))| (name.clone(), shape.clone(), data.iter().flat_map(|v| v.to_le_bytes()).collect()))
+            .collect();
+        let views = raw
+            .iter()
+            .map(|(name, shape, bytes)| TensorView::new(Dtype::F32, shape.clone(), bytes).map(|v| (name.clone(), v)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| PredictorError::weights(e.to_string()))?;
+        let config = serde_json::to_string(&self.config).map_err(|e| PredictorError::weights(e.to_string()))?;
+        let metadata = HashMap::from([(CONFIG_KEY.to_string(), config)]);
+        safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))
+    }
+
+    pub fn save(&self, path: &Path) -> Result<(), PredictorError> {
+        std::fs::write(path, self.to_bytes()?).map_err(|e| PredictorError::weights(format!("cannot write {}: {e}", path.display())))
+    }
+}
