@@ -1,12 +1,9 @@
 //! `lanechange`: run the paper scenario, solve single MPC problems, evaluate drivers and benchmark.
 
-mod commands;
-mod plot;
-mod progress;
-
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use lanechange_cli::commands;
 
 #[derive(Parser)]
 #[command(name = "lanechange", version, about = "LaneChangeMPC: GRU/MPC highway lane-change simulation (Dang et al. 2023)")]
@@ -23,8 +20,15 @@ enum Command {
     Mpc(commands::mpc::MpcArgs),
     /// Run a pair of drivers over N seeded randomised episodes and print summary metrics.
     Evaluate(commands::evaluate::EvaluateArgs),
-    /// Measure MPC solve and simulation step times on this machine (medians).
+    /// Measure MPC solve, simulation step and GRU inference times on this machine (medians).
     Bench(commands::bench::BenchArgs),
+    /// Build the paper's (or the augmented) trajectory data set; print its summary or write it.
+    Dataset(commands::dataset::DatasetArgs),
+    /// Predict a TV's future from its last 30 positions with a GRU model (default: the shipped one).
+    Predict(commands::predict::PredictArgs),
+    /// Train a GRU predictor with tch (runs the `lanechange-train` binary built beside this one).
+    #[command(disable_help_flag = true)]
+    TrainPredictor(commands::train_predictor::TrainPredictorArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +38,9 @@ fn main() -> ExitCode {
         Command::Mpc(a) => commands::mpc::run(a),
         Command::Evaluate(a) => commands::evaluate::run(a),
         Command::Bench(a) => commands::bench::run(a),
+        Command::Dataset(a) => commands::dataset::run(a),
+        Command::Predict(a) => commands::predict::run(a),
+        Command::TrainPredictor(a) => commands::train_predictor::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -104,3 +104,68 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// Training RMSE per iteration (paper Fig. 1), log-scaled.
+pub fn training_curve(train_rmse: &[f64], title: &str, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    let root = BitMapBackend::new(path, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let finite: Vec<f64> = train_rmse.iter().copied().filter(|v| v.is_finite() && *v > 0.0).collect();
+    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min).max(1e-6);
+    let hi = finite.iter().copied().fold(0.0, f64::max).max(lo * 10.0);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(1usize..train_rmse.len().max(2), (lo * 0.8..hi * 1.2).log_scale())
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("iteration").y_desc("training RMSE [m]").draw().map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(LineSeries::new(
+            train_rmse.iter().enumerate().filter(|(_, v)| v.is_finite() && **v > 0.0).map(|(i, v)| (i + 1, *v)),
+            RGBColor(30, 80, 220).stroke_width(2),
+        ))
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Histogram of per-sample test RMSE (paper Fig. 2), with the constant-velocity baseline's behind it.
+pub fn rmse_histogram(gru: &[f64], cv: &[f64], title: &str, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    let bins = 40usize;
+    let hi = gru.iter().chain(cv).copied().filter(|v| v.is_finite()).fold(0.0, f64::max).max(1e-6);
+    let width = hi / bins as f64;
+    let count = |values: &[f64]| {
+        let mut c = vec![0usize; bins];
+        for v in values.iter().filter(|v| v.is_finite()) {
+            c[((v / width) as usize).min(bins - 1)] += 1;
+        }
+        c
+    };
+    let (gc, cc) = (count(gru), count(cv));
+    let top = gc.iter().chain(&cc).copied().max().unwrap_or(1).max(1);
+    let root = BitMapBackend::new(path, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..hi, 0usize..top + top / 10 + 1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("per-sample test RMSE [m]").y_desc("samples").draw().map_err(|e| anyhow!("{e}"))?;
+    for (counts, color, label) in [(&cc, RGBColor(180, 180, 180), "constant velocity"), (&gc, RGBColor(30, 80, 220), "GRU")] {
+        chart
+            .draw_series(counts.iter().enumerate().map(|(i, &n)| {
+                Rectangle::new([(i as f64 * width, 0), ((i as f64 + 0.9) * width, n)], color.mix(0.75).filled())
+            }))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled()));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

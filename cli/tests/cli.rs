@@ -114,7 +114,7 @@ fn bench_json_reports_the_documented_keys() {
     let out = lanechange().args(["bench", "--json", "--repetitions", "20"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["mpc_ev_us", "mpc_tv_us", "sim_step_us", "sim_steps_per_s"] {
+    for key in ["mpc_ev_us", "mpc_tv_us", "sim_step_us", "sim_steps_per_s", "gru_us", "gru_batch64_us_per_sample"] {
         assert!(json[key].as_f64().unwrap() > 0.0, "{key}");
     }
 }

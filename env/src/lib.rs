@@ -15,6 +15,7 @@ mod config;
 mod drivers;
 mod error;
 mod geometry;
+mod recording;
 mod road;
 mod scenario;
 mod simulation;
@@ -27,6 +28,7 @@ pub use drivers::{
 };
 pub use error::EnvError;
 pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};
+pub use recording::record_tv_trajectories;
 pub use road::Road;
 pub use scenario::{DrivingTask, Scenario, ScenarioDistribution};
 pub use simulation::{Role, Simulation, StepRecord};

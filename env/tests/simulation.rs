@@ -269,3 +269,26 @@ fn invalid_scenarios_are_rejected() {
     sc.ev_start.v = f64::INFINITY;
     assert!(s.reset_to(sc).is_err());
 }
+
+#[test]
+fn recorded_tv_trajectories_start_with_the_pre_episode_history_or_just_before_the_turn() {
+    let config = SimConfig::default();
+    let recorded = env::record_tv_trajectories(&config, &config.tv_mpc, 20, 30, 500).unwrap();
+    assert_eq!(recorded.len(), 20);
+    let mut sim = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    for (e, points) in recorded.iter().enumerate() {
+        let scenario = sim.reset(Some(500 + e as u64)).unwrap().clone();
+        let tv = scenario.tv_task;
+        // 0.1 s spacing at about the TV's speed.
+        let step = points[1][0] - points[0][0];
+        assert!((step - 0.1 * scenario.tv_start.v).abs() < 0.5, "{step}");
+        if tv.target_lane == tv.lane {
+            assert_eq!(points[0][0], scenario.tv_start.x - 2.9 * scenario.tv_start.v, "pre-history kept");
+        } else {
+            // The 30th point (end of the first window's history) is the first one off the straight line.
+            let y0 = scenario.tv_start.y;
+            assert!(points[..29].iter().all(|p| (p[1] - y0).abs() < 1e-4), "episode {e}: turns too early");
+            assert!((points[29][1] - y0).abs() > 1e-2, "episode {e}: first window sees no turn");
+        }
+    }
+}

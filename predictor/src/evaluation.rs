@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Dataset;
-use crate::gru::GruPredictor;
+use crate::gru::{constant_velocity_extension, GruPredictor};
 
 /// Element-wise RMSEs in metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,15 +50,5 @@ pub fn gru_predictions(predictor: &GruPredictor, data: &Dataset) -> Vec<f32> {
 
 /// Constant-velocity extrapolation of each history's last step, flat like `data.futures`.
 pub fn constant_velocity_predictions(data: &Dataset) -> Vec<f32> {
-    let m = data.spec.history;
-    let mut out = Vec::with_capacity(data.futures.len());
-    for i in 0..data.len() {
-        let h = data.history(i);
-        let (last, prev) = ([h[2 * m - 2], h[2 * m - 1]], [h[2 * m - 4], h[2 * m - 3]]);
-        let step = [last[0] - prev[0], last[1] - prev[1]];
-        for k in 1..=data.spec.future {
-            out.extend([last[0] + k as f32 * step[0], last[1] + k as f32 * step[1]]);
-        }
-    }
-    out
+    (0..data.len()).flat_map(|i| constant_velocity_extension(data.history(i), data.spec.future)).collect()
 }

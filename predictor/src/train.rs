@@ -135,10 +135,9 @@ fn coordinate_stats(values: &[f32]) -> ([f32; 2], [f32; 2]) {
     (mean.map(|m| m as f32), std)
 }
 
-/// Sets `config`'s normalisation statistics from the training data.
-pub fn fit_normalisation(config: &mut GruConfig, data: &Dataset) {
-    (config.input_mean, config.input_std) = coordinate_stats(&data.histories);
-    (config.target_mean, config.target_std) = coordinate_stats(&data.futures);
+/// The network's regression targets for every sample of `data`, flat like `data.futures`.
+fn training_targets(config: &GruConfig, data: &Dataset) -> Vec<f32> {
+    (0..data.len()).flat_map(|i| config.targets(data.history(i), data.future(i))).collect()
 }
 
 fn normalised(values: &[f32], mean: [f32; 2], std: [f32; 2], len: usize, indices: &[usize]) -> Tensor {
@@ -157,7 +156,9 @@ fn normalised(values: &[f32], mean: [f32; 2], std: [f32; 2], len: usize, indices
 pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_iteration: impl FnMut(usize, usize, f64)) -> TrainOutcome {
     let started = Instant::now();
     tch::set_num_threads(1);
-    fit_normalisation(&mut config, data);
+    let targets = training_targets(&config, data);
+    (config.input_mean, config.input_std) = coordinate_stats(&data.histories);
+    (config.target_mean, config.target_std) = coordinate_stats(&targets);
     let net = TchNetwork::new(config.clone(), tc.seed);
     let mut opt = nn::Adam::default().build(&net.vs, tc.learning_rate).expect("Adam over a CPU var store");
     let mut rng = ChaCha8Rng::seed_from_u64(tc.seed);
@@ -171,7 +172,7 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
         order.shuffle(&mut rng);
         for batch in order.chunks(tc.batch_size.max(1)) {
             let x = normalised(&data.histories, config.input_mean, config.input_std, config.history_len, batch);
-            let y = normalised(&data.futures, config.target_mean, config.target_std, config.future_len, batch);
+            let y = normalised(&targets, config.target_mean, config.target_std, config.future_len, batch);
             let error = net.forward(&x) - &y;
             let loss = error.square().mean(Kind::Float);
             if tc.grad_clip > 0.0 {
@@ -199,7 +200,9 @@ mod tests {
     /// The pure-Rust forward pass equals tch's on random inputs, for both architectures.
     #[test]
     fn pure_rust_inference_matches_tch_forward() {
-        for config in [GruConfig::paper(), GruConfig::seq2seq(32)] {
+        // Raw network outputs are compared, so the constant-velocity residual is switched off here (it is
+        // plain arithmetic after the network, tested in `gru`).
+        for config in [GruConfig::paper(), GruConfig { residual_over_constant_velocity: false, ..GruConfig::seq2seq(32) }] {
             let mut config = config;
             config.input_mean = [0.3, -0.2];
             config.input_std = [2.0, 0.5];

@@ -3,6 +3,7 @@ use std::time::Instant;
 use clap::Args;
 use controller::{ControlInput, Mpc, MpcRequest};
 use env::{DriverKind, SimConfig, Simulation};
+use predictor::GruPredictor;
 use serde::Serialize;
 
 use crate::commands::paper::{run_paper, PredictorChoice};
@@ -25,6 +26,10 @@ struct BenchResult {
     mpc_tv_us: f64,
     sim_step_us: f64,
     sim_steps_per_s: f64,
+    /// One GRU prediction (pure Rust, shipped model).
+    gru_us: f64,
+    /// 64 GRU predictions at once, per prediction.
+    gru_batch64_us_per_sample: f64,
     repetitions: usize,
 }
 
@@ -35,9 +40,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let reps = args.repetitions.max(10);
-    let bar = progress::bar(3 * reps as u64, "benchmark");
+    let bar = progress::bar(4 * reps as u64 + (reps / 16) as u64, "benchmark");
     // Realistic problem data: the states and predictions of the paper scenario, cycled.
-    let paper = run_paper(SimConfig::default(), PredictorChoice::Cv, 11)?;
+    let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
     let config = SimConfig::default();
 
     let mut ev_mpc = Mpc::new(config.ev_mpc.clone())?;
@@ -77,10 +82,36 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         step_times.push(t.elapsed().as_secs_f64() * 1e6);
         bar.inc(1);
     }
+    // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
+    let gru = GruPredictor::shipped();
+    let history: Vec<[f64; 2]> = (0..30).map(|i| [36.0 - 1.8 * (29 - i) as f64, 2.625]).collect();
+    let mut gru_times = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let t = Instant::now();
+        gru.predict_batch(&[&history])?;
+        gru_times.push(t.elapsed().as_secs_f64() * 1e6);
+        bar.inc(1);
+    }
+    let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
+    let mut batch_times = Vec::with_capacity(reps / 16);
+    for _ in 0..(reps / 16).max(5) {
+        let t = Instant::now();
+        gru.predict_batch(&batch)?;
+        batch_times.push(t.elapsed().as_secs_f64() * 1e6 / 64.0);
+        bar.inc(1);
+    }
     bar.finish_and_clear();
 
     let sim_step_us = median(step_times);
-    let result = BenchResult { mpc_ev_us: median(ev_times), mpc_tv_us: median(tv_times), sim_step_us, sim_steps_per_s: 1e6 / sim_step_us, repetitions: reps };
+    let result = BenchResult {
+        mpc_ev_us: median(ev_times),
+        mpc_tv_us: median(tv_times),
+        sim_step_us,
+        sim_steps_per_s: 1e6 / sim_step_us,
+        gru_us: median(gru_times),
+        gru_batch64_us_per_sample: median(batch_times),
+        repetitions: reps,
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
@@ -88,6 +119,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!("  EV MPC call (with safety)   {:8.1} us", result.mpc_ev_us);
         println!("  TV MPC call                 {:8.1} us", result.mpc_tv_us);
         println!("  simulation step (TV-MPC)    {:8.1} us  ({:.0} steps/s)", result.sim_step_us, result.sim_steps_per_s);
+        println!("  GRU prediction              {:8.1} us", result.gru_us);
+        println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);
     }
     Ok(())
 }

@@ -6,10 +6,10 @@ use crate::progress;
 
 #[derive(Args)]
 pub struct EvaluateArgs {
-    /// EV driver: mpc, cv_mpc, oracle_mpc, scripted, constant_speed.
-    #[arg(long, default_value = "cv_mpc")]
+    /// EV driver: mpc, gru_mpc, cv_mpc, oracle_mpc, scripted, constant_speed.
+    #[arg(long, default_value = "gru_mpc")]
     ev: DriverKind,
-    /// TV driver: mpc, cv_mpc, oracle_mpc, scripted, constant_speed.
+    /// TV driver: mpc, gru_mpc, cv_mpc, oracle_mpc, scripted, constant_speed.
     #[arg(long, default_value = "mpc")]
     tv: DriverKind,
     /// Number of seeded randomised episodes (seeds seed, seed + 1, ...).

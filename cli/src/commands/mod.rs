@@ -1,7 +1,10 @@
 pub mod bench;
+pub mod dataset;
 pub mod evaluate;
 pub mod mpc;
 pub mod paper;
+pub mod predict;
+pub mod train_predictor;
 
 use std::path::Path;
 

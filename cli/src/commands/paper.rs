@@ -8,6 +8,8 @@ use crate::plot;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum PredictorChoice {
+    /// The shipped GRU (the paper's method).
+    Gru,
     /// Constant-velocity prediction (the conventional method).
     Cv,
     /// The TV's true future (upper bound).
@@ -20,7 +22,7 @@ pub struct PaperArgs {
     #[arg(long, default_value = "out")]
     out: PathBuf,
     /// TV predictor used by the EV's MPC.
-    #[arg(long, value_enum, default_value = "cv")]
+    #[arg(long, value_enum, default_value = "gru")]
     predictor: PredictorChoice,
     /// Number of 0.2 s control periods (the paper shows 11).
     #[arg(long, default_value_t = 11)]
@@ -32,6 +34,7 @@ pub struct PaperArgs {
 
 pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) -> anyhow::Result<Trajectory> {
     let ev = match predictor {
+        PredictorChoice::Gru => DriverKind::GruMpc,
         PredictorChoice::Cv => DriverKind::CvMpc,
         PredictorChoice::Oracle => DriverKind::OracleMpc,
     };

@@ -2,7 +2,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use controller::{BicycleModel, MpcConfig};
-use predictor::{ConstantVelocity, Oracle};
+use predictor::{ConstantVelocity, GruPredictor, Oracle};
 use serde::{Deserialize, Serialize};
 
 use super::{ConstantSpeedDriver, Driver, MpcDriver, ScriptedLaneChangeDriver};
@@ -14,6 +14,8 @@ use crate::error::EnvError;
 pub enum DriverKind {
     /// The MPC without safety constraint, following its task (the paper's TV driver).
     Mpc,
+    /// MPC with the safety constraint on the shipped GRU's prediction (the paper's method).
+    GruMpc,
     /// MPC with the safety constraint on the constant-velocity prediction (the conventional method).
     CvMpc,
     /// MPC with the safety constraint on the other vehicle's true future (upper bound).
@@ -27,12 +29,13 @@ pub enum DriverKind {
 }
 
 impl DriverKind {
-    pub const ALL: [DriverKind; 6] =
-        [Self::Mpc, Self::CvMpc, Self::OracleMpc, Self::Scripted, Self::ConstantSpeed, Self::External];
+    pub const ALL: [DriverKind; 7] =
+        [Self::Mpc, Self::GruMpc, Self::CvMpc, Self::OracleMpc, Self::Scripted, Self::ConstantSpeed, Self::External];
 
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::Mpc => "mpc",
+            Self::GruMpc => "gru_mpc",
             Self::CvMpc => "cv_mpc",
             Self::OracleMpc => "oracle_mpc",
             Self::Scripted => "scripted",
@@ -46,6 +49,7 @@ impl DriverKind {
         let steer_max = mpc.bounds.steer_max;
         Ok(Some(match self {
             Self::Mpc => Box::new(MpcDriver::new(mpc.clone())?),
+            Self::GruMpc => Box::new(MpcDriver::with_predictor(mpc.clone(), Box::new(GruPredictor::shipped()))?),
             Self::CvMpc => Box::new(MpcDriver::with_predictor(mpc.clone(), Box::new(ConstantVelocity))?),
             Self::OracleMpc => Box::new(MpcDriver::with_predictor(mpc.clone(), Box::new(Oracle))?),
             Self::Scripted => Box::new(ScriptedLaneChangeDriver::new(*vehicle, steer_max)),

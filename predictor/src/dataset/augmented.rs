@@ -22,7 +22,10 @@ pub struct AugmentationConfig {
     pub speed: [f64; 2],
     /// Constant acceleration range, metres per second squared (speed is kept >= 2 m/s).
     pub accel: [f64; 2],
-    /// Range of the straight part before the manoeuvre, seconds.
+    /// Range of the straight part before the manoeuvre, seconds. Kept below the 3 s of history (as the
+    /// paper's 2 s) so every window's history contains the manoeuvre's onset when its future does (an
+    /// onset that no history shows cannot be predicted, by any model); up to 2.8 s, so that histories
+    /// that have seen only the first 0.1 s of a manoeuvre occur too.
     pub stage1: [f64; 2],
     /// Range of the manoeuvre's duration (stage II), seconds.
     pub stage2: [f64; 2],
@@ -39,7 +42,7 @@ impl Default for AugmentationConfig {
             lane_centres: vec![2.625, 7.875, 13.125],
             speed: [10.0, 40.0],
             accel: [-2.5, 2.0],
-            stage1: [0.5, 4.0],
+            stage1: [0.5, 2.8],
             stage2: [3.0, 6.0],
             stage3: [2.0, 4.0],
             seed: 1,

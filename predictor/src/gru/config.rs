@@ -29,6 +29,10 @@ pub struct GruConfig {
     /// Spacing of history and future points, seconds (0.1).
     pub dt_s: f64,
     pub calibration: Calibration,
+    /// The network predicts the deviation from constant-velocity extrapolation of the last observed step
+    /// instead of the positions themselves (ours; the paper predicts positions).
+    #[serde(default)]
+    pub residual_over_constant_velocity: bool,
     /// z-score statistics of the calibrated inputs and targets, per coordinate (x, y), metres.
     pub input_mean: [f32; 2],
     pub input_std: [f32; 2],
@@ -46,6 +50,7 @@ impl GruConfig {
             future_len: 30,
             dt_s: 0.1,
             calibration: Calibration::SplittingPointX,
+            residual_over_constant_velocity: false,
             input_mean: [0.0; 2],
             input_std: [1.0; 2],
             target_mean: [0.0; 2],
@@ -55,7 +60,13 @@ impl GruConfig {
 
     /// Encoder-decoder with `hidden` units, calibrated on the last observed point.
     pub fn seq2seq(hidden: usize) -> Self {
-        Self { architecture: Architecture::Seq2seq, hidden, calibration: Calibration::LastObservedXy, ..Self::paper() }
+        Self {
+            architecture: Architecture::Seq2seq,
+            hidden,
+            calibration: Calibration::LastObservedXy,
+            residual_over_constant_velocity: true,
+            ..Self::paper()
+        }
     }
 
     pub fn validate(&self) -> Result<(), PredictorError> {
@@ -106,6 +117,27 @@ impl GruConfig {
                 let h = self.hidden;
                 [gru("encoder", 2, h), gru("decoder", h, h), linear("head", h, 2)].concat()
             }
+        }
+    }
+}
+
+/// Constant-velocity extrapolation of a flat `x, y` history's last step over `future_len` points.
+pub fn constant_velocity_extension(history: &[f32], future_len: usize) -> Vec<f32> {
+    let m = history.len() / 2;
+    let last = [history[2 * m - 2], history[2 * m - 1]];
+    let prev = if m >= 2 { [history[2 * m - 4], history[2 * m - 3]] } else { last };
+    let step = [last[0] - prev[0], last[1] - prev[1]];
+    (1..=future_len).flat_map(|k| [last[0] + k as f32 * step[0], last[1] + k as f32 * step[1]]).collect()
+}
+
+impl GruConfig {
+    /// Training targets for one sample: the future itself, or its deviation from constant velocity.
+    pub fn targets(&self, history: &[f32], future: &[f32]) -> Vec<f32> {
+        if self.residual_over_constant_velocity {
+            let cv = constant_velocity_extension(history, self.future_len);
+            future.iter().zip(cv).map(|(f, c)| f - c).collect()
+        } else {
+            future.to_vec()
         }
     }
 }

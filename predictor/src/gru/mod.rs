@@ -6,6 +6,6 @@ mod network;
 mod predictor;
 mod weights;
 
-pub use config::{Architecture, GruConfig};
+pub use config::{constant_velocity_extension, Architecture, GruConfig};
 pub use predictor::{resample, GruPredictor};
 pub use weights::{GruWeights, CONFIG_KEY};

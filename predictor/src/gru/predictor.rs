@@ -3,7 +3,7 @@ use std::sync::Arc;
 
 use nalgebra::DMatrix;
 
-use super::config::GruConfig;
+use super::config::{constant_velocity_extension, GruConfig};
 use super::network::{Network, TensorMap};
 use super::weights::GruWeights;
 use crate::dataset::Calibration;
@@ -18,7 +18,19 @@ pub struct GruPredictor {
     network: Arc<Network>,
 }
 
+/// The shipped default model (seq2seq trained on the augmented data set; see the README for the command
+/// that reproduces it), embedded so that nothing needs a file at run time.
+const SHIPPED_MODEL: &[u8] = include_bytes!("../../models/gru_default.safetensors");
+
 impl GruPredictor {
+    /// The shipped default model, parsed once per process.
+    pub fn shipped() -> Self {
+        static SHIPPED: std::sync::OnceLock<GruPredictor> = std::sync::OnceLock::new();
+        SHIPPED
+            .get_or_init(|| Self::from_bytes(SHIPPED_MODEL).expect("the shipped model file is valid (checked by the predictor tests)"))
+            .clone()
+    }
+
     pub fn from_weights(weights: &GruWeights) -> Result<Self, PredictorError> {
         let tensors = TensorMap::new(&weights.config, weights.tensors.clone())?;
         Ok(Self { config: weights.config.clone(), network: Arc::new(Network::from_tensors(&weights.config, &tensors)) })
@@ -50,7 +62,24 @@ impl GruPredictor {
             .collect();
         let outputs = self.network.forward(&inputs, c.future_len);
         (0..batch)
-            .map(|b| outputs.iter().map(|o| [o[(0, b)] * c.target_std[0] + c.target_mean[0], o[(1, b)] * c.target_std[1] + c.target_mean[1]]).collect())
+            .map(|b| {
+                let base = if c.residual_over_constant_velocity {
+                    let flat: Vec<f32> = histories[b][..c.history_len].iter().flatten().copied().collect();
+                    constant_velocity_extension(&flat, c.future_len)
+                } else {
+                    vec![0.0; 2 * c.future_len]
+                };
+                outputs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, o)| {
+                        [
+                            o[(0, b)] * c.target_std[0] + c.target_mean[0] + base[2 * k],
+                            o[(1, b)] * c.target_std[1] + c.target_mean[1] + base[2 * k + 1],
+                        ]
+                    })
+                    .collect()
+            })
             .collect()
     }
 

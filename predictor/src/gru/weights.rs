@@ -23,7 +23,7 @@ impl GruWeights {
     /// Parses a safetensors file's bytes, rejecting corrupt files, non-f32 tensors and tensors that do not
     /// match the config.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, PredictorError> {
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| PredictorError::weights(format!("not a safetensors file: {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| PredictorError::weights(format!("corrupt or truncated safetensors file: {e}")))?;
         let config_json = header
             .metadata()
             .as_ref()

@@ -1,0 +1,199 @@
+//! `lanechange-train`: builds the data set, trains a GRU with tch, evaluates it with the pure-Rust
+//! predictor against constant velocity, and writes the weights, metrics and the paper's Fig. 1 and 2.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Parser, ValueEnum};
+use controller::MpcConfig;
+use env::{record_tv_trajectories, SimConfig};
+use predictor::dataset::{augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Dataset, Split, WindowSpec};
+use predictor::evaluation::{constant_velocity_predictions, gru_predictions, AccuracyReport};
+use predictor::train::{train, TrainConfig};
+use predictor::{GruConfig, GruPredictor};
+use serde::Serialize;
+
+use crate::{plot, progress};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DataChoice {
+    /// The paper's 301 lane-change paths (3973 train / 2649 test).
+    Paper,
+    /// Synthetic lane changes between any adjacent lanes, lane keeping and speed changes, the paper's
+    /// paths, and TV trajectories recorded from the TV-MPC in randomised scenarios.
+    Augmented,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelChoice {
+    /// The paper's layer stack.
+    Paper,
+    /// Encoder-decoder.
+    Seq2seq,
+}
+
+/// Train a GRU trajectory predictor.
+#[derive(Parser)]
+#[command(name = "lanechange train-predictor", version)]
+pub struct TrainArgs {
+    #[arg(long, value_enum, default_value = "paper")]
+    pub data: DataChoice,
+    #[arg(long, value_enum, default_value = "seq2seq")]
+    pub model: ModelChoice,
+    #[arg(long, default_value_t = 30)]
+    pub epochs: usize,
+    /// Seed of the data split, the initialisation and the mini-batch order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder: model.safetensors, metrics.json, training_curve.png, test_rmse_hist.png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Hidden size of the seq2seq encoder and decoder.
+    #[arg(long, default_value_t = 32)]
+    pub hidden: usize,
+    #[arg(long, default_value_t = 132)]
+    pub batch_size: usize,
+    #[arg(long, default_value_t = 0.01)]
+    pub learning_rate: f64,
+    /// Learning-rate factor applied after every epoch. Default: 1 (constant, as in the paper) for the
+    /// paper model, 0.88 for seq2seq (0.01 -> 2e-4 over 30 epochs).
+    #[arg(long)]
+    pub lr_decay: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct Metrics<'a> {
+    data: DataChoice,
+    model: ModelChoice,
+    epochs: usize,
+    seed: u64,
+    train_samples: usize,
+    test_samples: usize,
+    iterations: usize,
+    wall_time_s: f64,
+    train_rmse: &'a [f64],
+    test_rmse: f64,
+    test_rmse_per_sample: &'a [f64],
+    test_rmse_at_s: At,
+    cv_test_rmse: f64,
+    cv_test_rmse_per_sample: &'a [f64],
+    cv_test_rmse_at_s: At,
+}
+
+#[derive(Serialize)]
+struct At {
+    #[serde(rename = "1")]
+    one: f64,
+    #[serde(rename = "2")]
+    two: f64,
+    #[serde(rename = "3")]
+    three: f64,
+}
+
+impl From<[f64; 3]> for At {
+    fn from(a: [f64; 3]) -> Self {
+        Self { one: a[0], two: a[1], three: a[2] }
+    }
+}
+
+/// The augmented data set, windows 0.2 s apart, calibrated for `config`.
+pub fn augmented_split(config: &GruConfig, seed: u64) -> anyhow::Result<Split> {
+    let spec = WindowSpec { stride: 2, ..WindowSpec::paper() };
+    let mut trajectories = augmented_trajectories(&AugmentationConfig { seed, ..AugmentationConfig::default() });
+    trajectories.extend(paper_paths().iter().map(|p| p.points()));
+    // Every trajectory of the TV-MPC, with the paper's (aggressive) and the comfort preset.
+    let sim = SimConfig::default();
+    for (tv_mpc, episodes) in [(MpcConfig::paper(), 300), (MpcConfig::comfort(), 100)] {
+        trajectories.extend(record_tv_trajectories(&sim, &tv_mpc, episodes, 50, 10_000 + seed)?);
+    }
+    Ok(Dataset::from_trajectories(&trajectories, spec, config.calibration).split(0.6, seed))
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let config = match args.model {
+        ModelChoice::Paper => GruConfig::paper(),
+        ModelChoice::Seq2seq => GruConfig::seq2seq(args.hidden),
+    };
+    config.validate()?;
+    let split = match args.data {
+        DataChoice::Paper => {
+            let s = paper_dataset(args.seed);
+            if config.calibration == s.train.calibration {
+                s
+            } else {
+                // Same paths, windows and shuffle; only the calibration differs.
+                let paths: Vec<Vec<[f64; 2]>> = paper_paths().iter().map(|p| p.points()).collect();
+                Dataset::from_trajectories(&paths, WindowSpec::paper(), config.calibration).split(0.6, args.seed)
+            }
+        }
+        DataChoice::Augmented => augmented_split(&config, args.seed)?,
+    };
+    eprintln!("training on {} samples, testing on {}", split.train.len(), split.test.len());
+    let tc = TrainConfig {
+        epochs: args.epochs,
+        batch_size: args.batch_size,
+        learning_rate: args.learning_rate,
+        lr_decay_per_epoch: args.lr_decay.unwrap_or(match args.model {
+            ModelChoice::Paper => 1.0,
+            ModelChoice::Seq2seq => 0.88,
+        }),
+        seed: args.seed,
+        ..TrainConfig::default()
+    };
+    let bar = progress::bar(1, "training");
+    let outcome = train(config, &split.train, &tc, |i, total, rmse| {
+        bar.set_length(total as u64);
+        bar.set_position(i as u64);
+        bar.set_message(format!("rmse {rmse:.4}"));
+    });
+    bar.finish_and_clear();
+
+    let predictor = GruPredictor::from_weights(&outcome.weights)?;
+    let future_len = predictor.config().future_len;
+    let dt = predictor.config().dt_s;
+    let gru = AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test), &split.test.futures, future_len, dt);
+    let cv = AccuracyReport::from_errors(&constant_velocity_predictions(&split.test), &split.test.futures, future_len, dt);
+
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    outcome.weights.save(&args.out.join("model.safetensors"))?;
+    let metrics = Metrics {
+        data: args.data,
+        model: args.model,
+        epochs: args.epochs,
+        seed: args.seed,
+        train_samples: split.train.len(),
+        test_samples: split.test.len(),
+        iterations: outcome.train_rmse.len(),
+        wall_time_s: outcome.wall_time_s,
+        train_rmse: &outcome.train_rmse,
+        test_rmse: gru.rmse,
+        test_rmse_per_sample: &gru.rmse_per_sample,
+        test_rmse_at_s: gru.rmse_at_s.into(),
+        cv_test_rmse: cv.rmse,
+        cv_test_rmse_per_sample: &cv.rmse_per_sample,
+        cv_test_rmse_at_s: cv.rmse_at_s.into(),
+    };
+    write_json(&args.out.join("metrics.json"), &metrics)?;
+    let name = format!("{:?} model, {:?} data", args.model, args.data).to_lowercase();
+    plot::training_curve(&outcome.train_rmse, &format!("Training RMSE per iteration ({name})"), &args.out.join("training_curve.png"))?;
+    plot::rmse_histogram(&gru.rmse_per_sample, &cv.rmse_per_sample, &format!("Per-sample test RMSE ({name})"), &args.out.join("test_rmse_hist.png"))?;
+    println!(
+        "{name}: {} iterations in {:.1} s; test RMSE {:.4} m (at 1/2/3 s: {:.4} / {:.4} / {:.4}); constant velocity {:.4} m (3 s: {:.4})",
+        outcome.train_rmse.len(),
+        outcome.wall_time_s,
+        gru.rmse,
+        gru.rmse_at_s[0],
+        gru.rmse_at_s[1],
+        gru.rmse_at_s[2],
+        cv.rmse,
+        cv.rmse_at_s[2]
+    );
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(value)?).with_context(|| format!("cannot write {}", path.display()))
+}

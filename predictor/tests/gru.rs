@@ -1,0 +1,143 @@
+//! Pure-Rust GRU inference: weight files, rejection of bad files, resampling, the shipped model.
+
+use predictor::{resample, GruConfig, GruPredictor, GruWeights, PredictionRequest, PredictorError, TrajectoryPredictor, CONFIG_KEY};
+
+fn shipped_bytes() -> Vec<u8> {
+    std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/gru_default.safetensors")).unwrap()
+}
+
+fn straight_history(v: f64, y: f64) -> Vec<[f64; 2]> {
+    (0..30).map(|i| [100.0 + v * 0.1 * i as f64, y]).collect()
+}
+
+#[test]
+fn weights_round_trip_through_safetensors() {
+    let weights = GruWeights::from_bytes(&shipped_bytes()).unwrap();
+    let dir = std::env::temp_dir().join(format!("lanechange-weights-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.safetensors");
+    weights.save(&path).unwrap();
+    let back = GruWeights::load(&path).unwrap();
+    assert_eq!(back, weights);
+    let h = straight_history(20.0, 7.875);
+    let a = GruPredictor::from_weights(&weights).unwrap().predict_batch(&[&h]).unwrap();
+    let b = GruPredictor::load(&path).unwrap().predict_batch(&[&h]).unwrap();
+    assert_eq!(a, b);
+    // PyTorch's names and gate layout are in the file.
+    for name in ["encoder.weight_ih_l0", "encoder.weight_hh_l0", "encoder.bias_ih_l0", "decoder.bias_hh_l0", "head.weight"] {
+        assert!(weights.tensors.contains_key(name), "{name}");
+    }
+    let h = weights.config.hidden;
+    assert_eq!(weights.tensors["encoder.weight_ih_l0"].0, vec![3 * h, 2]);
+}
+
+#[test]
+fn corrupt_truncated_and_mismatched_files_are_rejected() {
+    let bytes = shipped_bytes();
+    let expect_weights_error = |b: &[u8], needle: &str| match GruPredictor::from_bytes(b) {
+        Err(PredictorError::Weights(msg)) => assert!(msg.contains(needle), "{msg}"),
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("accepted a bad file ({needle})"),
+    };
+    expect_weights_error(&bytes[..bytes.len() - 100], "corrupt");
+    expect_weights_error(&bytes[..6], "corrupt");
+    expect_weights_error(b"definitely not a model", "corrupt");
+
+    let mut weights = GruWeights::from_bytes(&bytes).unwrap();
+    weights.tensors.remove("head.bias");
+    expect_weights_error(&weights.to_bytes().unwrap(), "missing tensor `head.bias`");
+
+    let mut weights = GruWeights::from_bytes(&bytes).unwrap();
+    weights.config.hidden += 1;
+    expect_weights_error(&weights.to_bytes().unwrap(), "shape");
+
+    let mut weights = GruWeights::from_bytes(&bytes).unwrap();
+    weights.tensors.get_mut("head.weight").unwrap().1[0] = f32::NAN;
+    expect_weights_error(&weights.to_bytes().unwrap(), "non-finite");
+
+    // No config in the metadata.
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    // Same length, so the 8-byte header size stays valid.
+    let other_key: String = CONFIG_KEY.chars().map(|c| if c == '.' { c } else { 'x' }).collect();
+    let header = std::str::from_utf8(&bytes[8..8 + header_len]).unwrap().replace(CONFIG_KEY, &other_key);
+    let mut patched = bytes[..8].to_vec();
+    patched.extend_from_slice(header.as_bytes());
+    patched.extend_from_slice(&bytes[8 + header_len..]);
+    expect_weights_error(&patched, "metadata key");
+
+    let mut weights = GruWeights::from_bytes(&bytes).unwrap();
+    weights.config.target_std = [0.0, 1.0];
+    assert!(GruPredictor::from_bytes(&weights.to_bytes().unwrap()).is_err());
+    assert!(GruPredictor::load(std::path::Path::new("/nonexistent/model.safetensors")).is_err());
+}
+
+#[test]
+fn resample_interpolates_between_the_current_point_and_the_future() {
+    let future: Vec<[f64; 2]> = (1..=30).map(|i| [i as f64, 2.0 * i as f64]).collect();
+    let r = resample([0.0, 0.0], &future, 0.1, 10, 0.2);
+    assert_eq!(r.len(), 10);
+    for (k, p) in r.iter().enumerate() {
+        let expected = 2.0 * (k + 1) as f64;
+        assert!((p[0] - expected).abs() < 1e-12 && (p[1] - 2.0 * expected).abs() < 1e-12);
+    }
+    let r = resample([0.0, 0.0], &future, 0.1, 3, 0.15);
+    assert!((r[0][0] - 1.5).abs() < 1e-12 && (r[2][0] - 4.5).abs() < 1e-12);
+    // Past the last point: linear extrapolation of the last segment.
+    let r = resample([0.0, 0.0], &future, 0.1, 1, 3.2);
+    assert!((r[0][0] - 32.0).abs() < 1e-9);
+}
+
+#[test]
+fn shipped_model_continues_straight_driving_and_lane_changes() {
+    let mut gru = GruPredictor::shipped();
+    for (v, y) in [(12.0, 2.625), (20.0, 7.875), (35.0, 13.125)] {
+        let h = straight_history(v, y);
+        let future = gru.predict_batch(&[&h]).unwrap().remove(0);
+        assert_eq!(future.len(), 30);
+        let end = future[29];
+        assert!((end[0] - (h[29][0] + 3.0 * v)).abs() < 0.5, "v = {v}: x after 3 s {} vs {}", end[0], h[29][0] + 3.0 * v);
+        assert!((end[1] - y).abs() < 0.3, "v = {v}: y after 3 s {}", end[1]);
+    }
+    // Halfway through the paper's lane change the model finishes it in the target lane.
+    let path = predictor::dataset::LaneChangePath::paper(20.0).points();
+    let history = &path[11..41]; // ends at t = 4 s, the manoeuvre's midpoint
+    let request = PredictionRequest { history, history_dt_s: 0.1, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None };
+    let predicted = gru.predict(&request).unwrap();
+    // MPC step k (0.2 k s ahead) is path point 40 + 2 k.
+    for k in 1..=10 {
+        let (p, truth) = (predicted[k - 1], path[40 + 2 * k]);
+        assert!((p[0] - truth[0]).abs() < 0.3 && (p[1] - truth[1]).abs() < 0.3, "k = {k}: {p:?} vs {truth:?}");
+    }
+    assert_eq!(gru.name(), "gru");
+}
+
+#[test]
+fn gru_requests_are_validated() {
+    let mut gru = GruPredictor::shipped();
+    let h = straight_history(20.0, 7.875);
+    let mut request = PredictionRequest { history: &h, history_dt_s: 0.2, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None };
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("history_dt_s"));
+    request.history_dt_s = 0.1;
+    request.history = &h[..10];
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("needs 30 points"));
+    let mut bad = h.clone();
+    bad[3][0] = f64::NAN;
+    request.history = &bad;
+    assert!(gru.predict(&request).is_err());
+    assert_eq!(GruConfig::seq2seq(32).validate(), Ok(()));
+    assert!(GruConfig { hidden: 0, ..GruConfig::seq2seq(32) }.validate().is_err());
+}
+
+#[test]
+fn batched_inference_equals_one_at_a_time() {
+    let gru = GruPredictor::shipped();
+    let histories: Vec<Vec<[f64; 2]>> = (0..7).map(|i| straight_history(10.0 + 3.0 * i as f64, 2.625 + 0.5 * i as f64)).collect();
+    let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
+    let batched = gru.predict_batch(&refs).unwrap();
+    for (h, b) in histories.iter().zip(&batched) {
+        let single = gru.predict_batch(&[h.as_slice()]).unwrap().remove(0);
+        for (p, q) in single.iter().zip(b) {
+            assert!((p[0] - q[0]).abs() < 1e-4 && (p[1] - q[1]).abs() < 1e-4);
+        }
+    }
+}
