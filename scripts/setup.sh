@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Sets up everything LaneChangeMPC needs on a fresh machine, idempotently:
 #   - the Rust workspace in release mode (binary target/release/lanechange),
-#   - the project venv .venv (Python 3.11) with the pinned tools of requirements-dev.txt,
+#   - the project venv .venv (Python 3.11) with the pinned tools of requirements-dev.txt (including
+#     torch==2.13.0, whose libtorch the GRU trainer links),
+#   - the trainer target/release/lanechange-train (tch, feature `train`),
 #   - the Python package lanechange_mpc built by maturin into that venv.
 # Re-running reuses target/ and .venv; a changed requirements file is re-installed.
 set -euo pipefail
@@ -26,6 +28,9 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
     .venv/bin/python -m pip install --quiet -r requirements-dev.txt
     echo "$want" > "$stamp"
 fi
+
+echo "==> cargo build --release --features train --bin lanechange-train (links the venv's libtorch)"
+PATH="$PWD/.venv/bin:$PATH" LIBTORCH_USE_PYTORCH=1 cargo build --release --locked -p lanechange --features train --bin lanechange-train
 
 echo "==> maturin develop --release (lanechange_mpc into .venv)"
 VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH" .venv/bin/maturin develop --release --locked --quiet

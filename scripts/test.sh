@@ -6,5 +6,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 echo "==> cargo test --release --workspace"
 cargo test --release --locked --workspace --exclude lanechange-python
+echo "==> cargo test --release -p lanechange-predictor --features train (tch against the pure-Rust GRU)"
+PATH="$PWD/.venv/bin:$PATH" LIBTORCH_USE_PYTORCH=1 cargo test --release --locked -p lanechange-predictor --features train
 echo "==> pytest"
 .venv/bin/python -m pytest -q

@@ -9,7 +9,7 @@ fn lanechange() -> Command {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["paper", "mpc", "evaluate", "bench"] {
+    for sub in ["paper", "mpc", "evaluate", "bench", "dataset", "predict"] {
         let out = lanechange().args([sub, "--help"]).output().unwrap();
         assert!(out.status.success(), "{sub} --help failed");
         assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{sub}");
@@ -39,7 +39,8 @@ fn paper_writes_json_and_png_deterministically() {
     assert_eq!(json["tv_predictions"].as_array().unwrap().len(), 11);
     assert_eq!(json["tv_predictions"][0].as_array().unwrap().len(), 10);
     assert_eq!(json["collision"], false);
-    assert!(json["min_ellipse_value"].as_f64().unwrap() > 1.0);
+    assert_eq!(json["ev_driver"], "gru_mpc", "the GRU is the default predictor");
+    assert!(json["min_rectangle_distance"].as_f64().unwrap() > 0.0);
 }
 
 #[test]
@@ -130,4 +131,45 @@ fn evaluate_reports_rates_over_seeded_episodes() {
     let bad = lanechange().args(["evaluate", "--ev", "nonsense"]).output().unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("cv_mpc"));
+}
+
+#[test]
+fn dataset_summary_has_the_papers_counts() {
+    let out = lanechange().args(["dataset", "--paper", "--summary"]).output().unwrap();
+    assert!(out.status.success());
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json, serde_json::json!({"paths": 301, "points_per_path": 81, "samples": 6622, "train": 3973, "test": 2649}));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("paper.json");
+    assert!(lanechange().args(["dataset", "--paper", "--out"]).arg(&path).output().unwrap().status.success());
+    let written: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(written["train"]["histories"].as_array().unwrap().len(), 3973 * 60);
+    assert!(!lanechange().arg("dataset").output().unwrap().status.success(), "augmented sets are built by the trainer");
+}
+
+#[test]
+fn predict_continues_a_history_in_the_absolute_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("history.json");
+    let history: Vec<[f64; 2]> = (0..30).map(|i| [500.0 + 2.0 * i as f64, 7.875]).collect();
+    std::fs::write(&path, serde_json::json!({ "history": history }).to_string()).unwrap();
+    let out = lanechange().args(["predict", "--history"]).arg(&path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let future = json["future"].as_array().unwrap();
+    assert_eq!(future.len(), 30);
+    let last = future[29].as_array().unwrap();
+    assert!((last[0].as_f64().unwrap() - (558.0 + 60.0)).abs() < 1.0, "{last:?}");
+    assert!((last[1].as_f64().unwrap() - 7.875).abs() < 0.3, "{last:?}");
+
+    std::fs::write(&path, r#"{"history": [[0, 0], [1, 0]]}"#).unwrap();
+    let out = lanechange().args(["predict", "--history"]).arg(&path).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("30 points"));
+    let bad_model = dir.path().join("bad.safetensors");
+    std::fs::write(&bad_model, b"garbage").unwrap();
+    std::fs::write(&path, serde_json::json!({ "history": history }).to_string()).unwrap();
+    let out = lanechange().args(["predict", "--history"]).arg(&path).arg("--model").arg(&bad_model).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("corrupt"));
 }

@@ -157,7 +157,8 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
     let started = Instant::now();
     tch::set_num_threads(1);
     let targets = training_targets(&config, data);
-    (config.input_mean, config.input_std) = coordinate_stats(&data.histories);
+    let inputs: Vec<f32> = (0..data.len()).flat_map(|i| config.input_features(data.history(i))).collect();
+    (config.input_mean, config.input_std) = coordinate_stats(&inputs);
     (config.target_mean, config.target_std) = coordinate_stats(&targets);
     let net = TchNetwork::new(config.clone(), tc.seed);
     let mut opt = nn::Adam::default().build(&net.vs, tc.learning_rate).expect("Adam over a CPU var store");
@@ -171,7 +172,7 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
     for _ in 0..tc.epochs {
         order.shuffle(&mut rng);
         for batch in order.chunks(tc.batch_size.max(1)) {
-            let x = normalised(&data.histories, config.input_mean, config.input_std, config.history_len, batch);
+            let x = normalised(&inputs, config.input_mean, config.input_std, config.history_len, batch);
             let y = normalised(&targets, config.target_mean, config.target_std, config.future_len, batch);
             let error = net.forward(&x) - &y;
             let loss = error.square().mean(Kind::Float);
@@ -200,9 +201,12 @@ mod tests {
     /// The pure-Rust forward pass equals tch's on random inputs, for both architectures.
     #[test]
     fn pure_rust_inference_matches_tch_forward() {
-        // Raw network outputs are compared, so the constant-velocity residual is switched off here (it is
-        // plain arithmetic after the network, tested in `gru`).
-        for config in [GruConfig::paper(), GruConfig { residual_over_constant_velocity: false, ..GruConfig::seq2seq(32) }] {
+        // Raw network outputs are compared, so the seq2seq's input and output transforms are switched off
+        // here (plain arithmetic around the network, covered by the predictor tests).
+        for config in [
+            GruConfig::paper(),
+            GruConfig { residual_over_constant_velocity: false, input_displacements: false, ..GruConfig::seq2seq(32) },
+        ] {
             let mut config = config;
             config.input_mean = [0.3, -0.2];
             config.input_std = [2.0, 0.5];

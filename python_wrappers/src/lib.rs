@@ -15,11 +15,11 @@ fn to_py_err(e: EnvError) -> PyErr {
 /// Runs the paper scenario (Sec. IV-B) and returns its trajectory as JSON, byte-identical to the
 /// `paper_scenario.json` written by `lanechange paper`.
 ///
-/// :param ev_driver: EV driver name (``"cv_mpc"`` or ``"oracle_mpc"``, ...).
+/// :param ev_driver: EV driver name (``"gru_mpc"``, ``"cv_mpc"``, ``"oracle_mpc"``, ...).
 /// :param steps: number of 0.2 s control periods.
 /// :param config_json: optional SimConfig as JSON (missing fields take the paper's values).
 #[pyfunction]
-#[pyo3(signature = (ev_driver = "cv_mpc", steps = 11, config_json = None))]
+#[pyo3(signature = (ev_driver = "gru_mpc", steps = 11, config_json = None))]
 fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_json: Option<&str>) -> PyResult<String> {
     let config: SimConfig = match config_json {
         Some(text) => serde_json::from_str(text).map_err(|e| PyValueError::new_err(format!("invalid config: {e}")))?,

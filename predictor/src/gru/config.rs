@@ -33,6 +33,11 @@ pub struct GruConfig {
     /// instead of the positions themselves (ours; the paper predicts positions).
     #[serde(default)]
     pub residual_over_constant_velocity: bool,
+    /// The network reads the history's per-step displacements (0.1 s apart; the first repeated) instead
+    /// of its positions: equivalent information once calibrated on the last point, but the onset of a
+    /// manoeuvre stands out (ours; the paper reads positions).
+    #[serde(default)]
+    pub input_displacements: bool,
     /// z-score statistics of the calibrated inputs and targets, per coordinate (x, y), metres.
     pub input_mean: [f32; 2],
     pub input_std: [f32; 2],
@@ -51,6 +56,7 @@ impl GruConfig {
             dt_s: 0.1,
             calibration: Calibration::SplittingPointX,
             residual_over_constant_velocity: false,
+            input_displacements: false,
             input_mean: [0.0; 2],
             input_std: [1.0; 2],
             target_mean: [0.0; 2],
@@ -65,6 +71,7 @@ impl GruConfig {
             hidden,
             calibration: Calibration::LastObservedXy,
             residual_over_constant_velocity: true,
+            input_displacements: true,
             ..Self::paper()
         }
     }
@@ -131,6 +138,19 @@ pub fn constant_velocity_extension(history: &[f32], future_len: usize) -> Vec<f3
 }
 
 impl GruConfig {
+    /// The network's input sequence (flat `x, y` per step, before normalisation) for a calibrated history.
+    pub fn input_features(&self, history: &[f32]) -> Vec<f32> {
+        if !self.input_displacements || history.len() < 4 {
+            return history.to_vec();
+        }
+        let mut out = Vec::with_capacity(history.len());
+        out.extend([history[2] - history[0], history[3] - history[1]]);
+        for w in history.windows(4).step_by(2) {
+            out.extend([w[2] - w[0], w[3] - w[1]]);
+        }
+        out
+    }
+
     /// Training targets for one sample: the future itself, or its deviation from constant velocity.
     pub fn targets(&self, history: &[f32], future: &[f32]) -> Vec<f32> {
         if self.residual_over_constant_velocity {
@@ -139,5 +159,21 @@ impl GruConfig {
         } else {
             future.to_vec()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn displacement_features_and_residual_targets() {
+        let config = GruConfig::seq2seq(8);
+        let history = [-3.0, 0.0, -2.0, 0.5, -1.0, 0.5, 0.0, 0.0];
+        assert_eq!(config.input_features(&history), vec![1.0, 0.5, 1.0, 0.5, 1.0, 0.0, 1.0, -0.5]);
+        assert_eq!(GruConfig::paper().input_features(&history), history.to_vec());
+        // Constant velocity of the last step (1, -0.5) continued; the targets are the deviations from it.
+        assert_eq!(constant_velocity_extension(&history, 2), vec![1.0, -0.5, 2.0, -1.0]);
+        assert_eq!(config.targets(&history, &[1.0, -0.5, 2.5, -1.0]), vec![0.0, 0.0, 0.5, 0.0]);
     }
 }

@@ -55,10 +55,12 @@ impl GruPredictor {
         if batch == 0 {
             return Vec::new();
         }
+        let features: Vec<Vec<f32>> = histories
+            .iter()
+            .map(|h| c.input_features(&h[..c.history_len].iter().flatten().copied().collect::<Vec<f32>>()))
+            .collect();
         let inputs: Vec<DMatrix<f32>> = (0..c.history_len)
-            .map(|t| {
-                DMatrix::from_fn(2, batch, |d, b| (histories[b][t][d] - c.input_mean[d]) / c.input_std[d])
-            })
+            .map(|t| DMatrix::from_fn(2, batch, |d, b| (features[b][2 * t + d] - c.input_mean[d]) / c.input_std[d]))
             .collect();
         let outputs = self.network.forward(&inputs, c.future_len);
         (0..batch)

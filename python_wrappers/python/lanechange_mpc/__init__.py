@@ -12,11 +12,11 @@ from lanechange_mpc._core import __version__, driver_names, paper_scenario_json
 __all__ = ["__version__", "driver_names", "paper_scenario", "paper_scenario_json"]
 
 
-def paper_scenario(ev_driver: str = "cv_mpc", steps: int = 11, config: dict[str, Any] | None = None) -> dict[str, Any]:
+def paper_scenario(ev_driver: str = "gru_mpc", steps: int = 11, config: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the paper's scenario and return its trajectory.
 
-    :param ev_driver: EV driver, one of :func:`driver_names` with a safety constraint (``"cv_mpc"``,
-        ``"oracle_mpc"``).
+    :param ev_driver: EV driver, one of :func:`driver_names` with a safety constraint (``"gru_mpc"``,
+        ``"cv_mpc"``, ``"oracle_mpc"``).
     :param steps: number of 0.2 s control periods (the paper shows 11).
     :param config: optional simulation config; missing fields take the paper's values.
     :return: the trajectory (keys ``dt``, ``ev_states``, ``tv_states``, ``ev_inputs``, ``tv_predictions``,
