@@ -38,3 +38,13 @@ def test_train_predictor_rejects_bad_arguments(tmp_path: Path) -> None:
     result = subprocess.run([str(CLI), "train-predictor", "--data", "nonsense", "--out", str(tmp_path)], capture_output=True, text=True, check=False)
     assert result.returncode != 0
     assert "nonsense" in result.stderr
+
+
+def test_training_is_deterministic_for_a_seed(tmp_path: Path) -> None:
+    runs = []
+    for name in ["a", "b"]:
+        out = tmp_path / name
+        args = [str(CLI), "train-predictor", "--data", "paper", "--model", "seq2seq", "--epochs", "2", "--hidden", "8", "--seed", "5", "--out", str(out)]
+        subprocess.run(args, capture_output=True, check=True)
+        runs.append((out / "model.safetensors").read_bytes())
+    assert runs[0] == runs[1]
