@@ -10,6 +10,7 @@
 //! - [`rollout`] collects a whole episode as a serde [`Trajectory`];
 //! - [`BatchSimulation`] steps many simulations in parallel.
 
+pub mod agent;
 mod batch;
 mod config;
 mod drivers;

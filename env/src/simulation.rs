@@ -29,6 +29,14 @@ impl Role {
             Self::Tv => "tv",
         }
     }
+
+    /// The other vehicle.
+    pub fn other(&self) -> Role {
+        match self {
+            Self::Ev => Self::Tv,
+            Self::Tv => Self::Ev,
+        }
+    }
 }
 
 /// Everything that happened in one control period.
@@ -252,17 +260,25 @@ impl Simulation {
         if let Some(u) = external {
             return Ok(DriverDecision::input(u));
         }
+        let mut driver = self.vehicle_mut(role).driver.take().expect("checked in step: a vehicle without input has a driver");
+        let decision = self.consult(role, driver.as_mut());
+        self.vehicle_mut(role).driver = Some(driver);
+        decision
+    }
+
+    /// What `driver` would do for `role`'s vehicle now, from the same observations a vehicle's own
+    /// driver gets (used for baseline policies that drive an agent's vehicle).
+    pub fn consult(&self, role: Role, driver: &mut dyn Driver) -> Result<DriverDecision, EnvError> {
         let (own, other) = match role {
-            Role::Ev => (&mut self.ev, &self.tv),
-            Role::Tv => (&mut self.tv, &self.ev),
+            Role::Ev => (&self.ev, &self.tv),
+            Role::Tv => (&self.tv, &self.ev),
         };
-        let future_steps = own.driver.as_ref().map_or(0, |d| d.other_future_steps());
+        let future_steps = driver.other_future_steps();
         let future = if future_steps > 0 {
             simulate_ahead(&self.config, other, own.state, own.history_slice(), self.time_s, future_steps)
         } else {
             None
         };
-        let driver = own.driver.as_mut().expect("checked in step: a vehicle without input has a driver");
         let ctx = DriverContext {
             time_s: self.time_s,
             own: own.state,
@@ -305,13 +321,20 @@ impl Simulation {
 
     /// Replaces a vehicle's driver (`None` = external); takes effect at the next reset's task.
     pub fn set_driver(&mut self, role: Role, driver: Option<Box<dyn Driver>>) {
+        self.vehicle_mut(role).driver = driver;
         let vehicle = match role {
             Role::Ev => &mut self.ev,
             Role::Tv => &mut self.tv,
         };
-        vehicle.driver = driver;
         if let (Some(d), Some(s)) = (vehicle.driver.as_mut(), self.scenario.as_ref()) {
             d.reset(if role == Role::Ev { &s.ev_task } else { &s.tv_task }, &self.config.road);
+        }
+    }
+
+    fn vehicle_mut(&mut self, role: Role) -> &mut Vehicle {
+        match role {
+            Role::Ev => &mut self.ev,
+            Role::Tv => &mut self.tv,
         }
     }
 

@@ -1,16 +1,12 @@
 //! `lanechange_mpc._core`: the Rust core seen from Python. Only this crate depends on pyo3.
 
-use env::{rollout, DriverKind, EnvError, Scenario, SimConfig, Simulation};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
-use pyo3::prelude::*;
+mod agent_env;
+mod errors;
 
-/// Bad input (config, actions, scenario) is a `ValueError`; anything else a `RuntimeError`.
-fn to_py_err(e: EnvError) -> PyErr {
-    match e {
-        EnvError::Config { .. } | EnvError::InvalidAction { .. } => PyValueError::new_err(e.to_string()),
-        EnvError::State(_) | EnvError::Driver { .. } => PyRuntimeError::new_err(e.to_string()),
-    }
-}
+use env::{rollout, DriverKind, Scenario, SimConfig, Simulation};
+use errors::{parse_config, to_py as to_py_err};
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
 
 /// Runs the paper scenario (Sec. IV-B) and returns its trajectory as JSON, byte-identical to the
 /// `paper_scenario.json` written by `lanechange paper`.
@@ -22,7 +18,7 @@ fn to_py_err(e: EnvError) -> PyErr {
 #[pyo3(signature = (ev_driver = "gru_mpc", steps = 11, config_json = None))]
 fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_json: Option<&str>) -> PyResult<String> {
     let config: SimConfig = match config_json {
-        Some(text) => serde_json::from_str(text).map_err(|e| PyValueError::new_err(format!("invalid config: {e}")))?,
+        Some(text) => parse_config("config", text)?,
         None => SimConfig::default(),
     };
     let ev: DriverKind = ev_driver.parse().map_err(to_py_err)?;
@@ -46,5 +42,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
+    m.add_class::<agent_env::AgentEnv>()?;
+    m.add_class::<agent_env::BatchEnv>()?;
+    let py = m.py();
+    m.add("ConfigError", py.get_type::<errors::ConfigError>())?;
+    m.add("InvalidActionError", py.get_type::<errors::InvalidActionError>())?;
+    m.add("EpisodeStateError", py.get_type::<errors::EpisodeStateError>())?;
+    m.add("DriverError", py.get_type::<errors::DriverError>())?;
     Ok(())
 }

@@ -7,9 +7,54 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from lanechange_mpc._core import __version__, driver_names, paper_scenario_json
+from lanechange_mpc._core import (
+    ConfigError,
+    DriverError,
+    EpisodeStateError,
+    InvalidActionError,
+    __version__,
+    driver_names,
+    paper_scenario_json,
+)
 
-__all__ = ["__version__", "driver_names", "paper_scenario", "paper_scenario_json"]
+__all__ = [
+    "ConfigError",
+    "DriverError",
+    "EpisodeStateError",
+    "InvalidActionError",
+    "__version__",
+    "driver_names",
+    "paper_scenario",
+    "paper_scenario_json",
+    "parallel_env",
+    "register_envs",
+]
+
+ENV_ID = "LaneChangeMPC-v0"
+
+
+def register_envs() -> None:
+    """Register ``LaneChangeMPC-v0`` with Gymnasium (idempotent, so subprocess vector envs can call it)."""
+    import gymnasium
+
+    if ENV_ID in gymnasium.registry:
+        return
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="lanechange_mpc.env:LaneChangeEnv",
+        vector_entry_point="lanechange_mpc.vector:make_vector_env",
+        max_episode_steps=50,
+    )
+
+
+def parallel_env(**kwargs: Any):
+    """The PettingZoo two-agent environment (see :mod:`lanechange_mpc.pettingzoo`)."""
+    from lanechange_mpc.pettingzoo import parallel_env as make
+
+    return make(**kwargs)
+
+
+register_envs()
 
 
 def paper_scenario(ev_driver: str = "gru_mpc", steps: int = 11, config: dict[str, Any] | None = None) -> dict[str, Any]:

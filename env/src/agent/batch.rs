@@ -1,0 +1,144 @@
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::config::AgentEnvConfig;
+use super::environment::{AgentEnv, StepInfo};
+use crate::error::EnvError;
+
+/// When a finished sub-environment is reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoresetMode {
+    /// Gymnasium >= 1.0: the step after the last one resets (its action is ignored, reward 0).
+    NextStep,
+    /// stable-baselines3: the last step already returns the new episode's first observation and keeps
+    /// the last one as `final_observation`.
+    SameStep,
+}
+
+/// One step of every sub-environment (single-agent), flat arrays of `num_envs` entries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchStep {
+    /// `num_envs * obs_len`, row per environment.
+    pub observations: Vec<f32>,
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    /// The last observation of an episode that ended in this step ([`AutoresetMode::SameStep`] only).
+    pub final_observations: Vec<Option<Vec<f32>>>,
+    /// `None` for a sub-environment that was reset in this step ([`AutoresetMode::NextStep`]).
+    pub infos: Vec<Option<StepInfo>>,
+}
+
+struct Slot {
+    env: AgentEnv,
+    steps: usize,
+    needs_reset: bool,
+}
+
+/// Many single-agent environments stepped together in Rust threads.
+pub struct BatchAgentEnv {
+    slots: Vec<Slot>,
+    obs_len: usize,
+    max_steps: usize,
+    mode: AutoresetMode,
+}
+
+impl BatchAgentEnv {
+    pub fn new(config: &AgentEnvConfig, num_envs: usize, mode: AutoresetMode) -> Result<Self, EnvError> {
+        if num_envs == 0 {
+            return Err(EnvError::config("num_envs", "must be at least 1"));
+        }
+        if config.agents.len() != 1 {
+            return Err(EnvError::config("agents", "batched environments control one vehicle each"));
+        }
+        let slots = (0..num_envs)
+            .map(|_| AgentEnv::new(config.clone()).map(|env| Slot { env, steps: 0, needs_reset: true }))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { obs_len: slots[0].env.layout().len(), max_steps: config.max_episode_steps, slots, mode })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn obs_len(&self) -> usize {
+        self.obs_len
+    }
+
+    pub fn envs(&self) -> impl Iterator<Item = &AgentEnv> {
+        self.slots.iter().map(|s| &s.env)
+    }
+
+    /// Resets every environment; environment `i` gets seed `seed + i` when a seed is given.
+    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
+        let obs: Vec<Vec<f32>> = self
+            .slots
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, s)| {
+                s.steps = 0;
+                s.needs_reset = false;
+                s.env.reset(seed.map(|v| v + i as u64), None).map(|mut o| o.remove(0))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(obs.concat())
+    }
+
+    /// Steps every environment with its normalised action (`actions.len() == num_envs`).
+    pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<BatchStep, EnvError> {
+        if actions.len() != self.slots.len() {
+            return Err(EnvError::InvalidAction { vehicle: "batch".into(), reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()) });
+        }
+        if let Some((i, a)) = actions.iter().enumerate().find(|(_, a)| !(a[0].is_finite() && a[1].is_finite())) {
+            return Err(EnvError::InvalidAction { vehicle: format!("environment {i}"), reason: format!("action must be finite, got {a:?}") });
+        }
+        let (max_steps, mode) = (self.max_steps, self.mode);
+        type One = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Option<StepInfo>);
+        let results: Vec<One> = self
+            .slots
+            .par_iter_mut()
+            .zip(actions)
+            .map(|(s, a)| -> Result<One, EnvError> {
+                if s.needs_reset {
+                    s.steps = 0;
+                    s.needs_reset = false;
+                    let obs = s.env.reset(None, None)?.remove(0);
+                    return Ok((obs, 0.0, false, false, None, None));
+                }
+                let mut step = s.env.step(&[*a])?;
+                s.steps += 1;
+                let truncated = !step.terminated && s.steps >= max_steps;
+                let mut obs = step.observations.remove(0);
+                let mut final_obs = None;
+                if step.terminated || truncated {
+                    match mode {
+                        AutoresetMode::NextStep => s.needs_reset = true,
+                        AutoresetMode::SameStep => {
+                            s.steps = 0;
+                            final_obs = Some(std::mem::replace(&mut obs, s.env.reset(None, None)?.remove(0)));
+                        }
+                    }
+                }
+                Ok((obs, step.rewards[0], step.terminated, truncated, final_obs, Some(step.info)))
+            })
+            .collect::<Result<_, _>>()?;
+        let mut out = BatchStep {
+            observations: Vec::with_capacity(self.slots.len() * self.obs_len),
+            rewards: Vec::with_capacity(results.len()),
+            terminated: Vec::with_capacity(results.len()),
+            truncated: Vec::with_capacity(results.len()),
+            final_observations: Vec::with_capacity(results.len()),
+            infos: Vec::with_capacity(results.len()),
+        };
+        for (obs, r, term, trunc, fin, info) in results {
+            out.observations.extend(obs);
+            out.rewards.push(r);
+            out.terminated.push(term);
+            out.truncated.push(trunc);
+            out.final_observations.push(fin);
+            out.infos.push(info);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,91 @@
+use serde::{Deserialize, Serialize};
+
+use crate::config::SimConfig;
+use crate::drivers::DriverKind;
+use crate::error::EnvError;
+use crate::simulation::Role;
+
+/// Optional observation blocks beyond the kinematics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservationConfig {
+    /// Append the other vehicle's last 30 positions (0.1 s apart) relative to the agent's vehicle.
+    pub history: bool,
+    /// Append the shipped GRU's prediction of the other vehicle at the MPC's 10 steps (0.2 s apart).
+    pub prediction: bool,
+}
+
+/// `reward = -scale * stage_cost - collision_penalty * collided - off_road_penalty * off_road`, with the
+/// stage cost `||xi - xi_ref||_Q^2 + ||u||_R^2` of the agent's vehicle (its MPC config's `Q` and `R`, its
+/// task's lane and speed as reference).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Default 0.01: the stage cost of 5 m/s below the reference speed (25) becomes -0.25 per step.
+    pub scale: f64,
+    /// Default 10.
+    pub collision_penalty: f64,
+    /// Default 10.
+    pub off_road_penalty: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self { scale: 0.01, collision_penalty: 10.0, off_road_penalty: 10.0 }
+    }
+}
+
+/// Everything about an agent environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentEnvConfig {
+    /// Vehicles controlled by the caller, in action order: `[ev]` (default), `[tv]`, or `[ev, tv]`.
+    pub agents: Vec<Role>,
+    /// Driver of the EV when the agents do not include it. Default: the GRU-MPC baseline.
+    pub ev_driver: DriverKind,
+    /// Driver of the TV when the agents do not include it. Default: the paper's lane-changing MPC.
+    pub tv_driver: DriverKind,
+    pub observation: ObservationConfig,
+    pub reward: RewardConfig,
+    /// Control periods after which an episode is truncated (batches only; single environments get it
+    /// from Gymnasium's `TimeLimit`). Default 50 = 10 s.
+    pub max_episode_steps: usize,
+    pub sim: SimConfig,
+}
+
+impl Default for AgentEnvConfig {
+    fn default() -> Self {
+        Self {
+            agents: vec![Role::Ev],
+            ev_driver: DriverKind::GruMpc,
+            tv_driver: DriverKind::Mpc,
+            observation: ObservationConfig::default(),
+            reward: RewardConfig::default(),
+            max_episode_steps: 50,
+            sim: SimConfig::default(),
+        }
+    }
+}
+
+impl AgentEnvConfig {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if self.agents.is_empty() || self.agents.len() > 2 || (self.agents.len() == 2 && self.agents[0] == self.agents[1]) {
+            return Err(EnvError::config("agents", "must be [\"ev\"], [\"tv\"] or [\"ev\", \"tv\"]"));
+        }
+        for (field, kind, role) in [("ev_driver", self.ev_driver, Role::Ev), ("tv_driver", self.tv_driver, Role::Tv)] {
+            if kind == DriverKind::External && !self.agents.contains(&role) {
+                return Err(EnvError::config(field, "`external` needs the vehicle to be an agent"));
+            }
+        }
+        let r = &self.reward;
+        for (field, v) in [("reward.scale", r.scale), ("reward.collision_penalty", r.collision_penalty), ("reward.off_road_penalty", r.off_road_penalty)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(EnvError::config(field, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        if self.max_episode_steps == 0 {
+            return Err(EnvError::config("max_episode_steps", "must be at least 1"));
+        }
+        self.sim.validate()
+    }
+}

@@ -1,0 +1,215 @@
+use controller::{ControlInput, MpcConfig, VehicleState};
+use predictor::{resample, GruPredictor};
+use serde::{Deserialize, Serialize};
+
+use super::config::AgentEnvConfig;
+use super::observation::ObservationLayout;
+use crate::drivers::{Driver, DriverKind, MpcStats};
+use crate::error::EnvError;
+use crate::scenario::Scenario;
+use crate::simulation::{Role, Simulation, StepRecord};
+
+/// What one step reports besides observations and rewards.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    pub time_s: f64,
+    pub step: usize,
+    /// Distance between the footprints, metres.
+    pub distance_m: f64,
+    /// Ellipse value of the EV around the TV (`< 1` inside the paper's safety ellipse).
+    pub ellipse_value: f64,
+    pub collision: bool,
+    pub ev_off_road: bool,
+    pub tv_off_road: bool,
+    pub ev_state: VehicleState,
+    pub tv_state: VehicleState,
+    pub ev_input: ControlInput,
+    pub tv_input: ControlInput,
+    /// Solve statistics of the non-agent vehicle's MPC driver, if it has one.
+    pub ev_mpc: Option<MpcStats>,
+    pub tv_mpc: Option<MpcStats>,
+    /// Stage cost of each agent's vehicle (before scaling), in agent order.
+    pub stage_costs: Vec<f64>,
+}
+
+/// One step's result, per agent in the config's agent order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentStep {
+    pub observations: Vec<Vec<f32>>,
+    pub rewards: Vec<f64>,
+    /// Collision or a vehicle off the road.
+    pub terminated: bool,
+    pub info: StepInfo,
+}
+
+/// A [`Simulation`] driven through normalised actions by one or two agents.
+pub struct AgentEnv {
+    config: AgentEnvConfig,
+    sim: Simulation,
+    layout: ObservationLayout,
+    predictor: Option<GruPredictor>,
+    /// Drivers consulted for baseline actions of an agent's vehicle, created on first use.
+    baselines: Vec<(Role, DriverKind, Box<dyn Driver>)>,
+    last_record: Option<StepRecord>,
+}
+
+impl AgentEnv {
+    pub fn new(config: AgentEnvConfig) -> Result<Self, EnvError> {
+        config.validate()?;
+        let s = &config.sim;
+        let ev = if config.agents.contains(&Role::Ev) { None } else { config.ev_driver.build(&s.ev_mpc, &s.vehicle)? };
+        let tv = if config.agents.contains(&Role::Tv) { None } else { config.tv_driver.build(&s.tv_mpc, &s.vehicle)? };
+        let sim = Simulation::new(s.clone(), ev, tv)?;
+        let layout = ObservationLayout { config: config.observation };
+        let predictor = config.observation.prediction.then(GruPredictor::shipped);
+        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), last_record: None })
+    }
+
+    pub fn config(&self) -> &AgentEnvConfig {
+        &self.config
+    }
+
+    pub fn layout(&self) -> ObservationLayout {
+        self.layout
+    }
+
+    pub fn simulation(&self) -> &Simulation {
+        &self.sim
+    }
+
+    /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given).
+    pub fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
+        let scenario = match scenario {
+            Some(s) => self.sim.reset_to(s)?.clone(),
+            None => self.sim.reset(seed)?.clone(),
+        };
+        let road = self.sim.config().road;
+        for (role, _, driver) in &mut self.baselines {
+            driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
+        }
+        self.last_record = None;
+        Ok(self.observations())
+    }
+
+    /// Applies one normalised action per agent (`[-1, 1]^2`, mapped linearly onto
+    /// `a in [accel_min, accel_max]`, `delta in [-steer_max, steer_max]`; values outside are clipped,
+    /// non-finite values rejected without changing anything).
+    pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<AgentStep, EnvError> {
+        let agents = &self.config.agents;
+        if actions.len() != agents.len() {
+            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
+        }
+        let mut inputs = [None, None];
+        for (role, a) in agents.iter().zip(actions) {
+            if !(a[0].is_finite() && a[1].is_finite()) {
+                return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("action must be finite, got {a:?}") });
+            }
+            inputs[*role as usize] = Some(self.denormalise(*role, *a));
+        }
+        let record = self.sim.step(inputs[0], inputs[1])?;
+        let stage_costs: Vec<f64> = agents.iter().map(|&r| self.stage_cost(r, &record)).collect();
+        let r = &self.config.reward;
+        let penalty = if record.collision { r.collision_penalty } else { 0.0 }
+            + if record.ev_off_road || record.tv_off_road { r.off_road_penalty } else { 0.0 };
+        let rewards = stage_costs.iter().map(|c| -r.scale * c - penalty).collect();
+        let info = StepInfo {
+            time_s: record.time_s,
+            step: record.step,
+            distance_m: record.rectangle_distance,
+            ellipse_value: record.ellipse_value,
+            collision: record.collision,
+            ev_off_road: record.ev_off_road,
+            tv_off_road: record.tv_off_road,
+            ev_state: record.ev_state,
+            tv_state: record.tv_state,
+            ev_input: record.ev_input,
+            tv_input: record.tv_input,
+            ev_mpc: record.ev_mpc,
+            tv_mpc: record.tv_mpc,
+            stage_costs,
+        };
+        let terminated = record.terminated;
+        self.last_record = Some(record);
+        Ok(AgentStep { observations: self.observations(), rewards, terminated, info })
+    }
+
+    /// The normalised action that `kind`'s driver would take for `role`'s vehicle now (baseline policies).
+    pub fn baseline_action(&mut self, role: Role, kind: DriverKind) -> Result<[f64; 2], EnvError> {
+        if kind == DriverKind::External {
+            return Err(EnvError::config("driver", "`external` has no actions of its own"));
+        }
+        let index = match self.baselines.iter().position(|(r, k, _)| *r == role && *k == kind) {
+            Some(i) => i,
+            None => {
+                let s = self.sim.config();
+                let mpc = if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc };
+                let mut driver = kind.build(mpc, &s.vehicle)?.expect("only `external` has no driver");
+                if let Some(scenario) = self.sim.scenario() {
+                    driver.reset(if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &s.road);
+                }
+                self.baselines.push((role, kind, driver));
+                self.baselines.len() - 1
+            }
+        };
+        let driver = self.baselines[index].2.as_mut();
+        let decision = self.sim.consult(role, driver)?;
+        Ok(self.normalise(role, decision.input))
+    }
+
+    fn mpc(&self, role: Role) -> &MpcConfig {
+        let s = self.sim.config();
+        if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc }
+    }
+
+    fn denormalise(&self, role: Role, a: [f64; 2]) -> ControlInput {
+        let b = &self.mpc(role).bounds;
+        let (a0, a1) = (a[0].clamp(-1.0, 1.0), a[1].clamp(-1.0, 1.0));
+        ControlInput::new(b.accel_min + 0.5 * (a0 + 1.0) * (b.accel_max - b.accel_min), a1 * b.steer_max)
+    }
+
+    fn normalise(&self, role: Role, u: ControlInput) -> [f64; 2] {
+        let b = &self.mpc(role).bounds;
+        [(2.0 * (u.accel - b.accel_min) / (b.accel_max - b.accel_min) - 1.0).clamp(-1.0, 1.0), (u.steer / b.steer_max).clamp(-1.0, 1.0)]
+    }
+
+    /// Reference lane centre of `role`'s vehicle now, metres.
+    fn reference_y(&self, role: Role) -> f64 {
+        let scenario = self.sim.scenario().expect("reset before use");
+        let task = if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task };
+        self.sim.config().road.lane_center(task.reference_lane_at(self.sim.time_s()))
+    }
+
+    /// `||xi - xi_ref||_Q^2 + ||u||_R^2` of `role`'s vehicle after the step (x has no reference).
+    fn stage_cost(&self, role: Role, record: &StepRecord) -> f64 {
+        let (state, input) = if role == Role::Ev { (record.ev_state, record.ev_input) } else { (record.tv_state, record.tv_input) };
+        let scenario = self.sim.scenario().expect("stepping implies a scenario");
+        let v_ref = if role == Role::Ev { scenario.ev_task.reference_speed } else { scenario.tv_task.reference_speed };
+        let w = &self.mpc(role).weights;
+        let dy = state.y - self.reference_y(role);
+        w.state[1] * dy * dy + w.state[2] * state.psi * state.psi + w.state[3] * (state.v - v_ref).powi(2)
+            + w.input[0] * input.accel * input.accel
+            + w.input[1] * input.steer * input.steer
+    }
+
+    fn observations(&self) -> Vec<Vec<f32>> {
+        self.config
+            .agents
+            .iter()
+            .map(|&role| {
+                let other = role.other();
+                let history = self.sim.history(other);
+                let prediction = self.predictor.as_ref().and_then(|p| {
+                    let future = p.predict_batch(&[history]).ok()?.remove(0);
+                    let dt = self.sim.config().control_period_s;
+                    Some(resample(self.sim.state(other).position(), &future, p.config().dt_s, ObservationLayout::PREDICTION_POINTS, dt))
+                });
+                self.layout.build(&self.sim.state(role), self.reference_y(role), &self.sim.state(other), history, prediction.as_deref())
+            })
+            .collect()
+    }
+
+    /// The EV driver's latest prediction of the TV (for rendering), if it predicts.
+    pub fn last_tv_prediction(&self) -> Option<&[[f64; 2]]> {
+        self.last_record.as_ref().and_then(|r| r.ev_prediction_of_tv.as_deref())
+    }
+}

@@ -1,0 +1,15 @@
+//! The simulation seen by learning agents (the Gymnasium / PettingZoo / SB3 environments): one or both
+//! vehicles controlled through normalised actions, ego-centric observations, rewards from the MPC's
+//! stage cost, termination, and batches with autoreset.
+
+mod batch;
+mod config;
+mod environment;
+mod observation;
+mod render;
+
+pub use batch::{AutoresetMode, BatchAgentEnv, BatchStep};
+pub use config::{AgentEnvConfig, ObservationConfig, RewardConfig};
+pub use environment::{AgentEnv, AgentStep, StepInfo};
+pub use observation::ObservationLayout;
+pub use render::render_rgb;

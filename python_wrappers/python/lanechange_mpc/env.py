@@ -1,0 +1,202 @@
+"""The Gymnasium environment ``LaneChangeMPC-v0``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from lanechange_mpc import _core
+from lanechange_mpc._config import agent_env_config
+
+
+class LaneChangeEnv(gym.Env):
+    """Two vehicles on a straight 3-lane highway (Dang et al. 2023); the agent drives one of them.
+
+    ## Description
+    The ego vehicle (EV) and a target vehicle (TV) follow the kinematic bicycle model (RK4 at 0.05 s,
+    inputs held for the 0.2 s control period). By default the agent drives the EV while the TV, driven by
+    the paper's MPC, changes into the EV's lane (randomised scenarios) - the situation the paper's
+    GRU-informed MPC is built for. With ``agent="tv"`` the agent drives the TV against the GRU-MPC EV.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, mapped linearly onto the controlled vehicle's input bounds:
+
+    | Num | Action | Min | Max | Unit |
+    |-----|--------|-----|-----|------|
+    | 0 | acceleration `a` | -9 | 6 | m/s^2 |
+    | 1 | steering angle `delta` | -0.52 | 0.52 | rad |
+
+    Values outside ``[-1, 1]`` are clipped; NaN/inf or a wrong shape raise ``ValueError``.
+
+    ## Observation Space
+    ``Box(float32)``, ego-centric (ego = the agent's vehicle, other = the other vehicle), clipped to:
+
+    | Num | Observation | Min | Max | Unit |
+    |-----|-------------|-----|-----|------|
+    | 0 | ego lateral position `y` | -10 | 30 | m |
+    | 1 | ego heading `psi` | -pi | pi | rad |
+    | 2 | ego speed `v` | 0 | 80 | m/s |
+    | 3 | ego reference lane centre | 0 | 30 | m |
+    | 4 | other `x - x_ego` | -200 | 200 | m |
+    | 5 | other `y - y_ego` | -40 | 40 | m |
+    | 6 | other heading | -pi | pi | rad |
+    | 7 | other speed | 0 | 80 | m/s |
+
+    ``observation="history"`` appends the other vehicle's last 30 positions (0.1 s apart, oldest first) as
+    ``(dx, dy)`` pairs relative to the ego vehicle (60 values, dx in [-200, 200] m, dy in [-40, 40] m);
+    ``"prediction"`` appends the shipped GRU's prediction of the other vehicle at the MPC's 10 steps
+    (0.2 .. 2.0 s ahead) the same way (20 values); ``"history+prediction"`` appends both.
+
+    ## Rewards
+    ``-reward_scale * stage_cost - collision_penalty * collision - off_road_penalty * off_road`` with the
+    MPC stage cost ``||xi - xi_ref||_Q^2 + ||u||_R^2`` of the agent's vehicle (paper's ``Q``, ``R``;
+    reference: its task's lane centre, heading 0, its reference speed).
+
+    ## Starting State
+    ``reset(seed=...)`` draws a scenario: EV in a random lane at 17-23 m/s, TV 8-25 m ahead in an adjacent
+    lane at 15-22 m/s, changing into the EV's lane (probability 0.8) after 0-2 s. Same seed, same episode.
+    ``options={"scenario": "paper"}`` gives the paper's scenario: EV ``(28, 7.875, 0, 20)``, TV
+    ``(36, 2.625, 0, 18)`` changing into the middle lane at once.
+
+    ## Episode End
+    Termination: the vehicles' rectangles overlap (collision) or a vehicle leaves the road. Truncation:
+    ``max_episode_steps`` (default 50 = 10 s, from the registration's ``TimeLimit``).
+
+    ## Arguments
+    ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
+    observation="kinematics", reward_scale=0.01, collision_penalty=10.0, off_road_penalty=10.0,
+    sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``.
+    ``info`` holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
+    states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``iterations``/``max_safety_slack``
+    (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
+    that the same seed and actions give identical infos).
+    Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``scripted``, ``constant_speed``.
+    ``sim_config`` overrides any ``SimConfig`` field (e.g. ``{"ev_mpc": {"horizon": 12}}``); bad values
+    raise ``ValueError`` naming the field.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
+
+    def __init__(
+        self,
+        agent: str = "ev",
+        ev_driver: str = "gru_mpc",
+        tv_driver: str = "mpc",
+        observation: str = "kinematics",
+        reward_scale: float = 0.01,
+        collision_penalty: float = 10.0,
+        off_road_penalty: float = 10.0,
+        sim_config: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+        render_width: int = 640,
+        render_height: int = 200,
+        timing_info: bool = False,
+    ) -> None:
+        if agent not in ("ev", "tv"):
+            raise ValueError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {self.metadata['render_modes']}")
+        self.agent = agent
+        self.render_mode = render_mode
+        self.render_size = (int(render_width), int(render_height))
+        config = agent_env_config(
+            agents=[agent],
+            ev_driver=ev_driver,
+            tv_driver=tv_driver,
+            observation=observation,
+            reward_scale=reward_scale,
+            collision_penalty=collision_penalty,
+            off_road_penalty=off_road_penalty,
+            sim_config=sim_config,
+        )
+        self._core = _core.AgentEnv(config, timing_info)
+        low, high, self.observation_names = self._core.obs_spec()
+        self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._needs_reset = True
+        self._last_info: dict[str, Any] = {}
+        self._figure = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"scenario"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: 'scenario'")
+        # Every episode's scenario is drawn by the Rust core from a seed taken from `np_random`, so the
+        # Gymnasium seeding contract holds (seeded once -> reproducible sequence of episodes).
+        episode_seed = int(self.np_random.integers(0, 2**63 - 1))
+        (obs,) = self._core.reset(episode_seed, options.get("scenario"))
+        self._needs_reset = False
+        self._last_info = {"state": self._core.state()}
+        if self.render_mode == "human":
+            self.render()
+        return obs, dict(self._last_info)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
+        self._needs_reset = bool(terminated)
+        self._last_info = info
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), bool(terminated), False, info
+
+    def baseline_action(self, driver: str = "gru_mpc") -> np.ndarray:
+        """The normalised action the built-in ``driver`` would take for the agent's vehicle now."""
+        return np.asarray(self._core.baseline_action(self.agent, driver), dtype=np.float32)
+
+    def render(self) -> np.ndarray | str | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array', 'human' or 'ansi'")
+            return None
+        if self.render_mode == "ansi":
+            s = self._core.state()
+            ev, tv = s["ev"], s["tv"]
+            return (
+                f"t={s['time_s']:5.1f} s  EV x={ev[0]:7.2f} y={ev[1]:6.3f} psi={ev[2]:+.3f} v={ev[3]:5.2f}  "
+                f"TV x={tv[0]:7.2f} y={tv[1]:6.3f} psi={tv[2]:+.3f} v={tv[3]:5.2f}\n"
+            )
+        frame = self._core.render_rgb(*self.render_size)
+        if self.render_mode == "rgb_array":
+            return frame
+        return self._show(frame)
+
+    def _show(self, frame: np.ndarray) -> None:
+        try:
+            import matplotlib.pyplot as plt
+        except ImportError as e:  # pragma: no cover - depends on the installation
+            raise gym.error.DependencyNotInstalled('render_mode="human" needs matplotlib: pip install "lanechange-mpc[render]"') from e
+        if self._figure is None:
+            plt.ion()
+            self._figure = plt.figure("LaneChangeMPC-v0")
+            self._image = self._figure.gca().imshow(frame)
+            self._figure.gca().set_axis_off()
+        else:
+            self._image.set_data(frame)
+        if plt.get_backend().lower() == "agg":
+            # No display (tests, CI): draw without the interactive event loop, which would only warn.
+            self._figure.canvas.draw()
+        else:
+            self._figure.canvas.draw_idle()
+            plt.pause(1.0 / self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = None

@@ -1,0 +1,87 @@
+"""A PettingZoo ``ParallelEnv`` in which two learned agents, ``"ev"`` and ``"tv"``, drive both vehicles."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from lanechange_mpc import _core
+from lanechange_mpc._config import agent_env_config
+
+try:
+    from pettingzoo import ParallelEnv
+except ImportError as e:  # pragma: no cover - depends on the installation
+    raise ImportError('lanechange_mpc.pettingzoo needs pettingzoo: pip install "lanechange-mpc[pettingzoo]"') from e
+
+
+class LaneChangeParallelEnv(ParallelEnv):
+    """Both vehicles controlled by agents; observations, actions and rewards as in ``LaneChangeMPC-v0``
+    (each ego-centric for its own vehicle, each rewarded with its own vehicle's stage cost)."""
+
+    metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
+
+    def __init__(self, observation: str = "kinematics", max_episode_steps: int = 50, render_mode: str | None = None, **kwargs: Any) -> None:
+        self.possible_agents = ["ev", "tv"]
+        self.agents: list[str] = []
+        self.render_mode = render_mode
+        self.max_episode_steps = int(max_episode_steps)
+        self._core = _core.AgentEnv(agent_env_config(agents=self.possible_agents, observation=observation, max_episode_steps=max_episode_steps, **kwargs))
+        low, high, _ = self._core.obs_spec()
+        self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
+        self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._steps = 0
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_space
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_space
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        scenario = (options or {}).get("scenario")
+        obs = self._core.reset(seed, scenario)
+        self.agents = list(self.possible_agents)
+        self._steps = 0
+        return dict(zip(self.agents, obs)), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise _core.EpisodeStateError("call reset() before step() (the episode has ended)")
+        missing = set(self.agents) - set(actions)
+        if missing:
+            raise ValueError(f"missing actions for {sorted(missing)}")
+        pairs = []
+        for agent in self.possible_agents:
+            a = np.asarray(actions[agent], dtype=np.float64)
+            if a.shape != (2,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"action of {agent!r} must be finite with shape (2,), got {a.tolist()}")
+            pairs.append((float(a[0]), float(a[1])))
+        obs, rewards, terminated, info = self._core.step(pairs)
+        self._steps += 1
+        truncated = not terminated and self._steps >= self.max_episode_steps
+        agents = list(self.agents)
+        if terminated or truncated:
+            self.agents = []
+        return (
+            dict(zip(agents, obs)),
+            {a: float(r) for a, r in zip(agents, rewards)},
+            {a: bool(terminated) for a in agents},
+            {a: bool(truncated) for a in agents},
+            {a: dict(info) for a in agents},
+        )
+
+    def render(self) -> np.ndarray | None:
+        return self._core.render_rgb() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        pass
+
+
+def parallel_env(**kwargs: Any) -> LaneChangeParallelEnv:
+    """The two-agent environment (keyword arguments as for ``gymnasium.make``, except ``agent``)."""
+    return LaneChangeParallelEnv(**kwargs)

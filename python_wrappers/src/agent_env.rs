@@ -1,0 +1,217 @@
+//! `AgentEnv` and `BatchEnv`: the Rust environments behind the Gymnasium, PettingZoo and SB3 adapters.
+
+use env::agent::{render_rgb, AgentEnv as RustAgentEnv, AgentEnvConfig, AutoresetMode, BatchAgentEnv, StepInfo};
+use env::{DriverKind, Role, Scenario};
+use std::sync::{Mutex, MutexGuard};
+
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{parse_config, to_py, ConfigError, InvalidActionError};
+
+fn role(name: &str) -> PyResult<Role> {
+    match name {
+        "ev" => Ok(Role::Ev),
+        "tv" => Ok(Role::Tv),
+        _ => Err(ConfigError::new_err(format!("invalid vehicle `{name}`: expected \"ev\" or \"tv\""))),
+    }
+}
+
+fn scenario(name: Option<&str>) -> PyResult<Option<Scenario>> {
+    match name {
+        None | Some("random") => Ok(None),
+        Some("paper") => Ok(Some(Scenario::paper())),
+        Some(other) => Err(ConfigError::new_err(format!("invalid option `scenario`: `{other}` (expected \"paper\" or \"random\")"))),
+    }
+}
+
+fn array<'py>(py: Python<'py>, v: Vec<f32>) -> Bound<'py, PyArray1<f32>> {
+    PyArray1::from_vec(py, v)
+}
+
+/// `info` as a Python dict (states as `[x, y, psi, v]` lists, inputs as `[a, delta]`). Wall-clock solve
+/// times only with `timing`, so that by default the same seed and actions give identical infos.
+fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("time_s", info.time_s)?;
+    d.set_item("step", info.step)?;
+    d.set_item("distance_m", info.distance_m)?;
+    d.set_item("ellipse_value", info.ellipse_value)?;
+    d.set_item("collision", info.collision)?;
+    d.set_item("ev_off_road", info.ev_off_road)?;
+    d.set_item("tv_off_road", info.tv_off_road)?;
+    d.set_item("ev_state", <[f64; 4]>::from(info.ev_state))?;
+    d.set_item("tv_state", <[f64; 4]>::from(info.tv_state))?;
+    d.set_item("ev_input", <[f64; 2]>::from(info.ev_input))?;
+    d.set_item("tv_input", <[f64; 2]>::from(info.tv_input))?;
+    for (key, stats) in [("ev_mpc", &info.ev_mpc), ("tv_mpc", &info.tv_mpc)] {
+        match stats {
+            Some(s) => {
+                let m = PyDict::new(py);
+                m.set_item("status", format!("{:?}", s.status).to_lowercase())?;
+                m.set_item("iterations", s.iterations)?;
+                if timing {
+                    m.set_item("solve_time_us", s.solve_time_us)?;
+                }
+                m.set_item("max_safety_slack", s.max_safety_slack)?;
+                d.set_item(key, m)?;
+            }
+            None => d.set_item(key, py.None())?,
+        }
+    }
+    d.set_item("stage_costs", info.stage_costs.clone())?;
+    Ok(d)
+}
+
+/// One simulation controlled by one or two agents through normalised actions. The Rust value sits in a
+/// mutex because pyo3 classes must be `Sync` and drivers are only `Send`.
+#[pyclass(module = "lanechange_mpc._core")]
+pub struct AgentEnv {
+    inner: Mutex<RustAgentEnv>,
+    timing: bool,
+}
+
+fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
+    m.lock().map_err(|_| crate::errors::EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
+}
+
+#[pymethods]
+impl AgentEnv {
+    /// :param config_json: an ``AgentEnvConfig`` as JSON (missing fields take their defaults).
+    /// :param timing: add the MPC drivers' wall-clock ``solve_time_us`` to ``info``.
+    #[new]
+    #[pyo3(signature = (config_json, timing = false))]
+    fn new(config_json: &str, timing: bool) -> PyResult<Self> {
+        let config: AgentEnvConfig = parse_config("environment config", config_json)?;
+        Ok(Self { inner: Mutex::new(RustAgentEnv::new(config).map_err(to_py)?), timing })
+    }
+
+    /// Length of one agent's observation vector.
+    #[getter]
+    fn obs_len(&self) -> PyResult<usize> {
+        Ok(lock(&self.inner)?.layout().len())
+    }
+
+    /// ``(low, high, names)`` of the observation entries.
+    fn obs_spec(&self) -> PyResult<(Vec<f32>, Vec<f32>, Vec<String>)> {
+        let layout = lock(&self.inner)?.layout();
+        let (lo, hi) = layout.bounds();
+        Ok((lo, hi, layout.names()))
+    }
+
+    /// Starts an episode; returns one observation per agent.
+    #[pyo3(signature = (seed = None, scenario = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>, scenario: Option<&str>) -> PyResult<Vec<Bound<'py, PyArray1<f32>>>> {
+        let scenario = self::scenario(scenario)?;
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let obs = py.detach(|| env.reset(seed, scenario)).map_err(to_py)?;
+        Ok(obs.into_iter().map(|o| array(py, o)).collect())
+    }
+
+    /// Applies one normalised action per agent; returns ``(observations, rewards, terminated, info)``.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<[f64; 2]>,
+    ) -> PyResult<(Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, Bound<'py, PyDict>)> {
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let step = py.detach(|| env.step(&actions)).map_err(to_py)?;
+        let obs = step.observations.into_iter().map(|o| array(py, o)).collect();
+        Ok((obs, step.rewards, step.terminated, info_dict(py, &step.info, self.timing)?))
+    }
+
+    /// The normalised action a built-in driver would take for a vehicle now.
+    fn baseline_action(&mut self, py: Python<'_>, vehicle: &str, driver: &str) -> PyResult<[f64; 2]> {
+        let (vehicle, driver) = (role(vehicle)?, driver.parse::<DriverKind>().map_err(to_py)?);
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        py.detach(|| env.baseline_action(vehicle, driver)).map_err(to_py)
+    }
+
+    /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``.
+    #[pyo3(signature = (width = 640, height = 200))]
+    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
+        let inner = lock(&self.inner)?;
+        if inner.simulation().scenario().is_none() {
+            return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
+        }
+        let (w, h) = (width.max(16), height.max(16));
+        let frame = render_rgb(inner.simulation(), inner.last_tv_prediction(), w, h);
+        Ok(PyArray1::from_vec(py, frame).reshape([h as usize, w as usize, 3])?.into_any())
+    }
+
+    /// Current states ``{"ev": [x, y, psi, v], "tv": [...]}`` and time.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let inner = lock(&self.inner)?;
+        let sim = inner.simulation();
+        let d = PyDict::new(py);
+        d.set_item("ev", <[f64; 4]>::from(sim.state(Role::Ev)))?;
+        d.set_item("tv", <[f64; 4]>::from(sim.state(Role::Tv)))?;
+        d.set_item("time_s", sim.time_s())?;
+        d.set_item("ev_driver", sim.driver_name(Role::Ev))?;
+        d.set_item("tv_driver", sim.driver_name(Role::Tv))?;
+        Ok(d)
+    }
+}
+
+/// Many single-agent environments stepped in Rust threads, with autoreset.
+#[pyclass(module = "lanechange_mpc._core")]
+pub struct BatchEnv {
+    inner: Mutex<BatchAgentEnv>,
+    timing: bool,
+}
+
+#[pymethods]
+impl BatchEnv {
+    /// :param autoreset: ``"next_step"`` (Gymnasium) or ``"same_step"`` (stable-baselines3).
+    #[new]
+    #[pyo3(signature = (config_json, num_envs, autoreset, timing = false))]
+    fn new(config_json: &str, num_envs: usize, autoreset: &str, timing: bool) -> PyResult<Self> {
+        let config: AgentEnvConfig = parse_config("environment config", config_json)?;
+        let mode = match autoreset {
+            "next_step" => AutoresetMode::NextStep,
+            "same_step" => AutoresetMode::SameStep,
+            other => return Err(ConfigError::new_err(format!("invalid autoreset `{other}`"))),
+        };
+        Ok(Self { inner: Mutex::new(BatchAgentEnv::new(&config, num_envs, mode).map_err(to_py)?), timing })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> PyResult<usize> {
+        Ok(lock(&self.inner)?.num_envs())
+    }
+
+    /// Observations ``(num_envs, obs_len)``; environment ``i`` is seeded with ``seed + i``.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let obs = py.detach(|| env.reset(seed)).map_err(to_py)?;
+        Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
+    }
+
+    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<Option<Bound<'py, PyArray1<f32>>>>, Vec<Option<Bound<'py, PyDict>>>)> {
+        let mut inner = lock(&self.inner)?;
+        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
+        let a = actions.as_array();
+        if a.ncols() != 2 || a.nrows() != n {
+            return Err(InvalidActionError::new_err(format!("actions must have shape ({n}, 2), got {:?}", a.shape())));
+        }
+        let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        let env = &mut *inner;
+        let step = py.detach(|| env.step(&actions)).map_err(to_py)?;
+        let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
+        let finals = step.final_observations.into_iter().map(|o| o.map(|o| array(py, o))).collect();
+        let infos = step.infos.iter().map(|i| i.as_ref().map(|i| info_dict(py, i, self.timing)).transpose()).collect::<PyResult<_>>()?;
+        Ok((obs, step.rewards, step.terminated, step.truncated, finals, infos))
+    }
+}
