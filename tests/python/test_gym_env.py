@@ -1,0 +1,204 @@
+"""LaneChangeMPC-v0 through Gymnasium: registration, checkers, determinism, errors, rendering."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import warnings
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lanechange_mpc
+from lanechange_mpc.policies import MpcPolicy
+
+REPO = Path(__file__).resolve().parents[2]
+CLI = REPO / "target" / "release" / "lanechange"
+
+
+def test_registration_works_with_and_without_import_and_is_idempotent() -> None:
+    env = gym.make("lanechange_mpc:LaneChangeMPC-v0")
+    assert env.spec.max_episode_steps == 50
+    lanechange_mpc.register_envs()
+    lanechange_mpc.register_envs()
+    assert gym.make("LaneChangeMPC-v0").action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"agent": "tv"}, {"observation": "history+prediction"}])
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(kwargs: dict) -> None:
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("LaneChangeMPC-v0", **kwargs).unwrapped)
+        sb3_check_env(gym.make("LaneChangeMPC-v0", **kwargs))
+
+
+def test_observation_sizes_and_bounds() -> None:
+    sizes = {"kinematics": 8, "history": 68, "prediction": 28, "history+prediction": 88}
+    for observation, n in sizes.items():
+        env = gym.make("LaneChangeMPC-v0", observation=observation)
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (n,) and obs.dtype == np.float32
+        assert env.observation_space.contains(obs)
+        assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
+
+
+def rollout(env: gym.Env, seed: int, steps: int = 30) -> list:
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        out.append((obs, reward, terminated, info["distance_m"]))
+        if terminated or truncated:
+            break
+    return out
+
+
+def test_same_seed_same_episode_and_frames() -> None:
+    a = rollout(gym.make("LaneChangeMPC-v0"), 7)
+    b = rollout(gym.make("LaneChangeMPC-v0"), 7)
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(a[0], b[0])
+    for x, y in zip(a[1:], b[1:]):
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1:] == y[1:]
+    c = rollout(gym.make("LaneChangeMPC-v0"), 8)
+    assert not np.array_equal(a[0], c[0])
+    frames = []
+    for _ in range(2):
+        env = gym.make("LaneChangeMPC-v0", render_mode="rgb_array")
+        env.reset(seed=3)
+        env.step(np.zeros(2, np.float32))
+        frames.append(env.render())
+    assert frames[0].shape == (200, 640, 3) and frames[0].dtype == np.uint8
+    np.testing.assert_array_equal(frames[0], frames[1])
+
+
+def test_paper_scenario_through_python_matches_the_cli_json(tmp_path: Path) -> None:
+    subprocess.run([str(CLI), "paper", "--out", str(tmp_path)], check=True, capture_output=True)
+    expected = json.loads((tmp_path / "paper_scenario.json").read_text())
+    env = gym.make("LaneChangeMPC-v0")
+    policy = MpcPolicy(env, "gru_mpc")
+    obs, info = env.reset(options={"scenario": "paper"})
+    assert info["state"]["ev"] == expected["ev_states"][0]
+    for k in range(11):
+        action, _ = policy.predict(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        np.testing.assert_allclose(info["ev_state"], expected["ev_states"][k + 1], atol=1e-5)
+        np.testing.assert_allclose(info["tv_state"], expected["tv_states"][k + 1], atol=1e-5)
+        assert not terminated
+
+
+def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None:
+    # A slow TV 14 m ahead moves into the EV's lane on the paper's path while the agent floors it.
+    cut_in = {"gap": [14.0, 14.0], "tv_speed": [5.0, 5.0], "merge_probability": 1.0, "lane_change_start": [0.0, 0.0], "lane_change_duration": [2.0, 2.0]}
+    env = gym.make("LaneChangeMPC-v0", tv_driver="scripted", sim_config={"scenario": cut_in})
+    env.reset(seed=0)
+    full_throttle_straight = np.array([1.0, 0.0], dtype=np.float32)
+    rewards = []
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(full_throttle_straight)
+        assert isinstance(reward, float) and isinstance(terminated, bool)
+        rewards.append((reward, info))
+        if terminated:
+            break
+    assert terminated and info["collision"]
+    reward, info = rewards[-1]
+    assert reward == pytest.approx(-0.01 * info["stage_costs"][0] - 10.0)
+    first_reward, first_info = rewards[0]
+    v, y = first_info["ev_state"][3], first_info["ev_state"][1]
+    # Stage cost with the paper's Q = diag(0, 0.1, 0.001, 1), R = diag(3, 0.5): a = 6 m/s^2, delta = 0.
+    psi = first_info["ev_state"][2]
+    y_ref = obs[3]
+    expected = 0.1 * (y - y_ref) ** 2 + 0.001 * psi**2 + (v - 20.0) ** 2 + 3 * 36.0
+    assert first_reward == pytest.approx(-0.01 * expected, rel=1e-6)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(full_throttle_straight)
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0], [[0.0, 0.0]], "left"])
+def test_bad_actions_raise_value_error_and_change_nothing(bad) -> None:
+    env = gym.make("LaneChangeMPC-v0")
+    env.reset(seed=1)
+    before = env.unwrapped._core.state()
+    with pytest.raises(ValueError):
+        env.step(bad)
+    assert env.unwrapped._core.state() == before
+    env.step(np.zeros(2, np.float32))
+
+
+def test_invalid_config_names_the_field() -> None:
+    with pytest.raises(ValueError, match="ev_mpc.horizon"):
+        gym.make("LaneChangeMPC-v0", sim_config={"ev_mpc": {"horizon": 0}})
+    with pytest.raises(ValueError, match="road.lanes|lanes"):
+        gym.make("LaneChangeMPC-v0", sim_config={"road": {"lanes": 4}})
+    with pytest.raises(ValueError, match="observation"):
+        gym.make("LaneChangeMPC-v0", observation="pixels")
+    with pytest.raises(ValueError, match="agent"):
+        gym.make("LaneChangeMPC-v0", agent="both")
+    with pytest.raises(ValueError, match="driver"):
+        gym.make("LaneChangeMPC-v0", tv_driver="teleport")
+    with pytest.raises(ValueError, match="tv_driver"):
+        gym.make("LaneChangeMPC-v0", tv_driver="external")
+    with pytest.raises(ValueError, match="reward.scale"):
+        gym.make("LaneChangeMPC-v0", reward_scale=-1.0)
+    with pytest.raises(TypeError):
+        gym.make("LaneChangeMPC-v0", max_speed=3)
+    with pytest.raises(ValueError, match="scenario"):
+        gym.make("LaneChangeMPC-v0").reset(options={"scenario": "moon"})
+    assert issubclass(lanechange_mpc.ConfigError, ValueError)
+
+
+def test_step_before_reset_raises() -> None:
+    env = gym.make("LaneChangeMPC-v0", disable_env_checker=True).unwrapped
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(2, np.float32))
+
+
+def test_agent_tv_drives_against_the_gru_mpc_ev() -> None:
+    env = gym.make("LaneChangeMPC-v0", agent="tv")
+    obs, info = env.reset(seed=2)
+    assert info["state"]["ev_driver"] == "gru_mpc" and info["state"]["tv_driver"] == "external"
+    obs, reward, *_ , info = env.step(np.zeros(2, np.float32))
+    assert info["ev_mpc"]["status"] == "solved" and info["tv_mpc"] is None
+    assert obs[0] == pytest.approx(info["tv_state"][1], abs=1e-5), "ego-centric: ego = the TV"
+
+
+def test_ansi_and_human_render_modes() -> None:
+    env = gym.make("LaneChangeMPC-v0", render_mode="ansi")
+    env.reset(seed=0)
+    text = env.render()
+    assert text.startswith("t=") and "EV x=" in text
+    env = gym.make("LaneChangeMPC-v0", render_mode="human")
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    env.close()
+
+
+def test_record_video_writes_a_file(tmp_path: Path) -> None:
+    from gymnasium.wrappers import RecordVideo
+
+    folder = tmp_path / "videos"
+    env = RecordVideo(gym.make("LaneChangeMPC-v0", render_mode="rgb_array"), str(folder), episode_trigger=lambda e: True, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.zeros(2, np.float32))
+    env.close()
+    videos = list(folder.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0
+
+
+def test_baseline_policies_run_in_evaluate_policy() -> None:
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    env = Monitor(gym.make("LaneChangeMPC-v0"))
+    env.reset(seed=11)
+    for driver in ["gru_mpc", "cv_mpc", "oracle_mpc"]:
+        mean, std = evaluate_policy(MpcPolicy(env, driver), env, n_eval_episodes=2)
+        assert np.isfinite(mean) and np.isfinite(std)
