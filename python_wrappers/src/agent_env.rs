@@ -193,13 +193,16 @@ impl BatchEnv {
         Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
     }
 
-    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``.
+    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``; ``infos`` maps
+    /// each of ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``,
+    /// ``time_s`` to an array over environments, plus ``_info`` (False where an environment was reset
+    /// instead of stepped). Per-environment dicts would cost more than the step itself at 64 envs.
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<Option<Bound<'py, PyArray1<f32>>>>, Vec<Option<Bound<'py, PyDict>>>)> {
+    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<Option<Bound<'py, PyArray1<f32>>>>, Bound<'py, PyDict>)> {
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
         let a = actions.as_array();
@@ -211,7 +214,20 @@ impl BatchEnv {
         let step = py.detach(|| env.step(&actions)).map_err(to_py)?;
         let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
         let finals = step.final_observations.into_iter().map(|o| o.map(|o| array(py, o))).collect();
-        let infos = step.infos.iter().map(|i| i.as_ref().map(|i| info_dict(py, i, self.timing)).transpose()).collect::<PyResult<_>>()?;
+        let infos = PyDict::new(py);
+        let column = |f: fn(&StepInfo) -> f64| step.infos.iter().map(|i| i.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
+        let flag = |f: fn(&StepInfo) -> bool| step.infos.iter().map(|i| i.as_ref().is_some_and(f)).collect::<Vec<bool>>();
+        infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.distance_m)))?;
+        infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.ellipse_value)))?;
+        infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.time_s)))?;
+        infos.set_item("collision", PyArray1::from_vec(py, flag(|i| i.collision)))?;
+        infos.set_item("ev_off_road", PyArray1::from_vec(py, flag(|i| i.ev_off_road)))?;
+        infos.set_item("tv_off_road", PyArray1::from_vec(py, flag(|i| i.tv_off_road)))?;
+        if self.timing {
+            let solve = |i: &StepInfo| i.ev_mpc.or(i.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
+            infos.set_item("solve_time_us", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(f64::NAN, solve)).collect::<Vec<f64>>()))?;
+        }
+        infos.set_item("_info", PyArray1::from_vec(py, step.infos.iter().map(|i| i.is_some()).collect::<Vec<bool>>()))?;
         Ok((obs, step.rewards, step.terminated, step.truncated, finals, infos))
     }
 }

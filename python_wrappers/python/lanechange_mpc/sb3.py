@@ -55,9 +55,10 @@ class LaneChangeVecEnv(VecEnv):
             raise RuntimeError("step_wait() without step_async()")
         obs, rewards, terminated, truncated, finals, infos = self._core.step(self._actions)
         self._actions = None
+        stepped = infos.pop("_info")
         out_infos = []
         for i in range(self.num_envs):
-            info = dict(infos[i] or {})
+            info = {key: values[i].item() for key, values in infos.items()} if stepped[i] else {}
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if finals[i] is not None:
                 info["terminal_observation"] = finals[i]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -17,10 +16,6 @@ from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
 from lanechange_mpc._config import agent_env_config
-
-#: Per-environment scalar entries of ``info`` exposed by the vector env (with ``_key`` masks).
-INFO_KEYS = ("distance_m", "ellipse_value", "collision", "ev_off_road", "tv_off_road", "time_s")
-
 
 class LaneChangeVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments)."""
@@ -63,14 +58,14 @@ class LaneChangeVectorEnv(VectorEnv):
         self._core = None
 
 
-def _vector_infos(infos: list[dict[str, Any] | None]) -> dict[str, Any]:
-    """Gymnasium's vector ``info`` layout: an array per key plus a boolean ``_key`` mask."""
+def _vector_infos(infos: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Gymnasium's vector ``info`` layout: an array per key plus a boolean ``_key`` mask (False where the
+    sub-environment was reset instead of stepped)."""
+    mask = infos.pop("_info")
     out: dict[str, Any] = {}
-    mask = np.array([i is not None for i in infos])
-    for key in INFO_KEYS:
-        values = [i[key] if i is not None else 0 for i in infos]
-        out[key] = np.asarray(values)
-        out["_" + key] = mask.copy()
+    for key, values in infos.items():
+        out[key] = values
+        out["_" + key] = mask
     return out
 
 
@@ -78,5 +73,3 @@ def make_vector_env(num_envs: int = 1, **kwargs: Any) -> LaneChangeVectorEnv:
     """Vector entry point registered with ``LaneChangeMPC-v0``."""
     return LaneChangeVectorEnv(num_envs=num_envs, **kwargs)
 
-
-gym.vector.VectorEnv  # re-exported type for documentation tools
