@@ -1,0 +1,102 @@
+//! The agent-facing environment: action mapping, observations, batches and their autoreset modes.
+
+use env::agent::{render_rgb, AgentEnv, AgentEnvConfig, AutoresetMode, BatchAgentEnv, ObservationConfig};
+use env::{DriverKind, EnvError, Role, Scenario};
+
+#[test]
+fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
+    let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let step = env.step(&[[-1.0, 1.0]]).unwrap();
+    assert_eq!(<[f64; 2]>::from(step.info.ev_input), [-9.0, 0.52]);
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let step = env.step(&[[3.0, 0.0]]).unwrap();
+    assert_eq!(step.info.ev_input.accel, 6.0, "clipped to [-1, 1] first");
+    assert!(matches!(env.step(&[[f64::NAN, 0.0]]), Err(EnvError::InvalidAction { .. })));
+    assert!(env.step(&[[0.0, 0.0], [0.0, 0.0]]).is_err());
+    // The GRU-MPC baseline's action, applied, reproduces the GRU-MPC driver's input.
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let a = env.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap();
+    let step = env.step(&[a]).unwrap();
+    let mut reference = env::Simulation::with_drivers(env::SimConfig::default(), DriverKind::GruMpc, DriverKind::Mpc).unwrap();
+    reference.reset_to(Scenario::paper()).unwrap();
+    let r = reference.step(None, None).unwrap();
+    assert!((step.info.ev_input.accel - r.ev_input.accel).abs() < 1e-12 && (step.info.ev_input.steer - r.ev_input.steer).abs() < 1e-12);
+}
+
+#[test]
+fn observations_are_ego_centric_and_inside_their_bounds() {
+    let config = AgentEnvConfig {
+        agents: vec![Role::Ev, Role::Tv],
+        observation: ObservationConfig { history: true, prediction: true },
+        ..AgentEnvConfig::default()
+    };
+    let mut env = AgentEnv::new(config).unwrap();
+    let obs = env.reset(None, Some(Scenario::paper())).unwrap();
+    let layout = env.layout();
+    assert_eq!(obs.len(), 2);
+    assert_eq!(obs[0].len(), 88);
+    let (lo, hi) = layout.bounds();
+    for o in &obs {
+        assert!(o.iter().zip(&lo).zip(&hi).all(|((v, l), h)| v >= l && v <= h));
+    }
+    // EV view: TV 8 m ahead, 5.25 m to the right; TV view: the mirror image.
+    assert_eq!(&obs[0][..8], &[7.875, 0.0, 20.0, 7.875, 8.0, -5.25, 0.0, 18.0]);
+    assert_eq!(&obs[1][4..6], &[-8.0, 5.25]);
+    // The last history point of the other vehicle is its current position (dx, dy) = (8, -5.25).
+    assert_eq!(&obs[0][8 + 58..8 + 60], &[8.0, -5.25]);
+}
+
+#[test]
+fn batch_autoreset_modes() {
+    let config = AgentEnvConfig { max_episode_steps: 2, ..AgentEnvConfig::default() };
+    for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+        let mut batch = BatchAgentEnv::new(&config, 3, mode).unwrap();
+        batch.reset(Some(0)).unwrap();
+        let actions = vec![[0.0, 0.0]; 3];
+        batch.step(&actions).unwrap();
+        let second = batch.step(&actions).unwrap();
+        assert_eq!(second.truncated, vec![true; 3]);
+        let third = batch.step(&actions).unwrap();
+        match mode {
+            AutoresetMode::NextStep => {
+                assert!(second.final_observations.iter().all(Option::is_none));
+                assert!(third.infos.iter().all(Option::is_none), "the step after the end resets");
+                assert_eq!(third.rewards, vec![0.0; 3]);
+            }
+            AutoresetMode::SameStep => {
+                assert!(second.final_observations.iter().all(Option::is_some));
+                assert!(third.infos.iter().all(Option::is_some), "already reset: this is a real step");
+            }
+        }
+        assert!(batch.step(&actions[..2]).is_err());
+    }
+    assert!(BatchAgentEnv::new(&AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() }, 2, AutoresetMode::NextStep).is_err());
+}
+
+#[test]
+fn invalid_agent_configs_name_the_field() {
+    let bad = [
+        (AgentEnvConfig { agents: vec![], ..AgentEnvConfig::default() }, "agents"),
+        (AgentEnvConfig { agents: vec![Role::Ev, Role::Ev], ..AgentEnvConfig::default() }, "agents"),
+        (AgentEnvConfig { tv_driver: DriverKind::External, ..AgentEnvConfig::default() }, "tv_driver"),
+        (AgentEnvConfig { max_episode_steps: 0, ..AgentEnvConfig::default() }, "max_episode_steps"),
+    ];
+    for (config, field) in bad {
+        match AgentEnv::new(config) {
+            Err(EnvError::Config { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {:?}", other.err()),
+        }
+    }
+}
+
+#[test]
+fn frames_have_the_requested_size_and_show_both_vehicles() {
+    let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let frame = render_rgb(env.simulation(), None, 320, 100);
+    assert_eq!(frame.len(), 320 * 100 * 3);
+    let blue = frame.chunks_exact(3).filter(|p| p[2] > 200 && p[0] < 80).count();
+    let red = frame.chunks_exact(3).filter(|p| p[0] > 200 && p[1] < 80).count();
+    assert!(blue > 20 && red > 20, "blue {blue} red {red}");
+}
