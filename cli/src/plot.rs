@@ -169,3 +169,42 @@ pub fn rmse_histogram(gru: &[f64], cv: &[f64], title: &str, path: &Path) -> anyh
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
+
+/// Empirical distribution functions of one value per episode, one line per driver.
+pub fn empirical_cdf(series: &[(String, Vec<f64>)], x_label: &str, path: &Path) -> anyhow::Result<()> {
+    register_font();
+    let values = series.iter().flat_map(|(_, v)| v.iter().copied()).filter(|v| v.is_finite());
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (0.0, 1.0) };
+    let root = BitMapBackend::new(path, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("Distribution over episodes: {x_label}"), ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(lo..hi, 0.0..1.0)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc(x_label).y_desc("fraction of episodes <= x").draw().map_err(|e| anyhow!("{e}"))?;
+    let colours = [RGBColor(30, 80, 220), RGBColor(220, 40, 40), RGBColor(40, 160, 60), RGBColor(120, 120, 120), RGBColor(200, 120, 0), RGBColor(140, 60, 180)];
+    for (i, (name, v)) in series.iter().enumerate() {
+        let mut sorted: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        sorted.sort_by(f64::total_cmp);
+        let n = sorted.len().max(1) as f64;
+        let colour = colours[i % colours.len()];
+        chart
+            .draw_series(LineSeries::new(sorted.iter().enumerate().map(|(k, &x)| (x, (k + 1) as f64 / n)), colour.stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(name.as_str())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}

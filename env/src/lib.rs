@@ -15,6 +15,7 @@ mod batch;
 mod config;
 mod drivers;
 mod error;
+pub mod evaluation;
 mod geometry;
 mod recording;
 mod road;

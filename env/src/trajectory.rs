@@ -39,7 +39,7 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    fn start(sim: &Simulation) -> Result<Self, EnvError> {
+    pub(crate) fn start(sim: &Simulation) -> Result<Self, EnvError> {
         let scenario = sim.scenario().ok_or_else(|| EnvError::State("call reset before rollout".into()))?.clone();
         let ev = sim.state(Role::Ev);
         let tv = sim.state(Role::Tv);
@@ -67,7 +67,7 @@ impl Trajectory {
         })
     }
 
-    fn push(&mut self, r: StepRecord) {
+    pub(crate) fn push(&mut self, r: StepRecord) {
         self.ev_states.push(r.ev_state);
         self.tv_states.push(r.tv_state);
         self.ev_inputs.push(r.ev_input);

@@ -8,6 +8,7 @@ use crate::drivers::{Driver, DriverKind, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
 use crate::simulation::{Role, Simulation, StepRecord};
+use crate::trajectory::Trajectory;
 
 /// What one step reports besides observations and rewards.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,6 +52,8 @@ pub struct AgentEnv {
     /// Drivers consulted for baseline actions of an agent's vehicle, created on first use.
     baselines: Vec<(Role, DriverKind, Box<dyn Driver>)>,
     last_record: Option<StepRecord>,
+    /// The current episode, for evaluation metrics (bounded by the episode length; replaced at reset).
+    trajectory: Option<Trajectory>,
 }
 
 impl AgentEnv {
@@ -62,7 +65,7 @@ impl AgentEnv {
         let sim = Simulation::new(s.clone(), ev, tv)?;
         let layout = ObservationLayout { config: config.observation };
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
-        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), last_record: None })
+        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), last_record: None, trajectory: None })
     }
 
     pub fn config(&self) -> &AgentEnvConfig {
@@ -88,6 +91,7 @@ impl AgentEnv {
             driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
         self.last_record = None;
+        self.trajectory = Some(Trajectory::start(&self.sim)?);
         Ok(self.observations())
     }
 
@@ -129,6 +133,9 @@ impl AgentEnv {
             stage_costs,
         };
         let terminated = record.terminated;
+        if let Some(t) = self.trajectory.as_mut() {
+            t.push(record.clone());
+        }
         self.last_record = Some(record);
         Ok(AgentStep { observations: self.observations(), rewards, terminated, info })
     }
@@ -206,6 +213,11 @@ impl AgentEnv {
                 self.layout.build(&self.sim.state(role), self.reference_y(role), &self.sim.state(other), history, prediction.as_deref())
             })
             .collect()
+    }
+
+    /// The episode so far (start state included).
+    pub fn trajectory(&self) -> Option<&Trajectory> {
+        self.trajectory.as_ref()
     }
 
     /// The EV driver's latest prediction of the TV (for rendering), if it predicts.

@@ -1,0 +1,224 @@
+//! Evaluation metrics of episodes and their summary per driver (the baseline study): safety, speed,
+//! comfort, solve times and the EV predictor's accuracy. Shared by the CLI, the Python evaluation and
+//! the stable-baselines3 comparison, so every driver is measured the same way.
+
+use serde::{Deserialize, Serialize};
+
+use crate::trajectory::Trajectory;
+
+/// Within this of the reference speed the EV counts as recovered, metres per second.
+pub const RECOVERY_TOLERANCE_M_S: f64 = 0.5;
+
+/// Metrics of one episode (EV = the evaluated vehicle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeMetrics {
+    pub steps: usize,
+    pub collision: bool,
+    pub off_road: bool,
+    pub min_ellipse_value: f64,
+    /// Metres.
+    pub min_distance_m: f64,
+    /// Mean EV speed over the states, metres per second.
+    pub mean_speed_m_s: f64,
+    /// Time from the EV's slowest moment until it is back within 0.5 m/s of its reference speed, seconds;
+    /// 0 if it never fell below that, NaN if it never recovered.
+    pub time_to_recover_s: f64,
+    /// Mean |da/dt| over consecutive control periods, metres per second cubed.
+    pub mean_abs_jerk: f64,
+    /// Mean |d delta/dt|, radians per second.
+    pub mean_abs_steering_rate: f64,
+    /// EV MPC solve times of every step, microseconds (empty for non-MPC drivers).
+    pub solve_times_us: Vec<f64>,
+    /// Element-wise RMSE of the EV driver's TV prediction at 1 s and 2 s ahead, metres (NaN without one).
+    pub prediction_rmse_1s_m: f64,
+    pub prediction_rmse_2s_m: f64,
+}
+
+fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
+    let (s, n) = v.into_iter().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+impl EpisodeMetrics {
+    pub fn from_trajectory(t: &Trajectory) -> Self {
+        let dt = t.dt;
+        let speeds: Vec<f64> = t.ev_states.iter().map(|s| s.v).collect();
+        let v_ref = t.scenario.ev_task.reference_speed;
+        let (i_min, v_min) = speeds.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
+        let time_to_recover_s = if v_min >= v_ref - RECOVERY_TOLERANCE_M_S {
+            0.0
+        } else {
+            speeds[i_min..].iter().position(|&v| v >= v_ref - RECOVERY_TOLERANCE_M_S).map_or(f64::NAN, |k| k as f64 * dt)
+        };
+        let rate = |f: fn(&controller::ControlInput) -> f64| mean(t.ev_inputs.windows(2).map(|w| (f(&w[1]) - f(&w[0])).abs() / dt));
+        let horizon_rmse = |seconds: f64| {
+            let k_ahead = (seconds / dt).round() as usize;
+            let mut sq = Vec::new();
+            for (k, prediction) in t.tv_predictions.iter().enumerate() {
+                let (Some(p), Some(truth)) = (prediction.get(k_ahead - 1), t.tv_states.get(k + k_ahead)) else { continue };
+                sq.push((p[0] - truth.x).powi(2));
+                sq.push((p[1] - truth.y).powi(2));
+            }
+            mean(sq).sqrt()
+        };
+        Self {
+            steps: t.len(),
+            collision: t.collision,
+            off_road: t.off_road,
+            min_ellipse_value: t.min_ellipse_value,
+            min_distance_m: t.min_rectangle_distance,
+            mean_speed_m_s: mean(speeds.iter().copied()),
+            time_to_recover_s,
+            mean_abs_jerk: rate(|u| u.accel),
+            mean_abs_steering_rate: rate(|u| u.steer),
+            solve_times_us: t.ev_mpc.iter().flatten().map(|m| m.solve_time_us).collect(),
+            prediction_rmse_1s_m: horizon_rmse(1.0),
+            prediction_rmse_2s_m: horizon_rmse(2.0),
+        }
+    }
+}
+
+/// One row of the results table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriverSummary {
+    pub driver: String,
+    pub episodes: usize,
+    pub collision_rate: f64,
+    pub off_road_rate: f64,
+    pub mean_min_ellipse_value: f64,
+    pub worst_min_ellipse_value: f64,
+    pub mean_min_distance_m: f64,
+    pub worst_min_distance_m: f64,
+    pub mean_speed_m_s: f64,
+    /// Mean over the episodes that recovered.
+    pub mean_time_to_recover_s: f64,
+    /// Fraction of episodes in which the EV never got back to its reference speed.
+    pub not_recovered_rate: f64,
+    pub mean_abs_jerk: f64,
+    pub mean_abs_steering_rate: f64,
+    pub mean_solve_time_us: f64,
+    pub p99_solve_time_us: f64,
+    pub prediction_rmse_1s_m: f64,
+    pub prediction_rmse_2s_m: f64,
+}
+
+/// Column names of [`DriverSummary`] in table order.
+pub const SUMMARY_COLUMNS: [&str; 17] = [
+    "driver",
+    "episodes",
+    "collision_rate",
+    "off_road_rate",
+    "mean_min_ellipse_value",
+    "worst_min_ellipse_value",
+    "mean_min_distance_m",
+    "worst_min_distance_m",
+    "mean_speed_m_s",
+    "mean_time_to_recover_s",
+    "not_recovered_rate",
+    "mean_abs_jerk",
+    "mean_abs_steering_rate",
+    "mean_solve_time_us",
+    "p99_solve_time_us",
+    "prediction_rmse_1s_m",
+    "prediction_rmse_2s_m",
+];
+
+impl DriverSummary {
+    pub fn from_episodes(driver: &str, episodes: &[EpisodeMetrics]) -> Self {
+        let n = episodes.len().max(1) as f64;
+        let fraction = |f: fn(&EpisodeMetrics) -> bool| episodes.iter().filter(|e| f(e)).count() as f64 / n;
+        let worst = |f: fn(&EpisodeMetrics) -> f64| episodes.iter().map(f).fold(f64::INFINITY, f64::min);
+        let mut times: Vec<f64> = episodes.iter().flat_map(|e| e.solve_times_us.iter().copied()).collect();
+        times.sort_by(f64::total_cmp);
+        let p99 = if times.is_empty() { f64::NAN } else { times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1] };
+        let finite_mean = |f: fn(&EpisodeMetrics) -> f64| mean(episodes.iter().map(f).filter(|v| v.is_finite()));
+        Self {
+            driver: driver.to_string(),
+            episodes: episodes.len(),
+            collision_rate: fraction(|e| e.collision),
+            off_road_rate: fraction(|e| e.off_road),
+            mean_min_ellipse_value: mean(episodes.iter().map(|e| e.min_ellipse_value)),
+            worst_min_ellipse_value: worst(|e| e.min_ellipse_value),
+            mean_min_distance_m: mean(episodes.iter().map(|e| e.min_distance_m)),
+            worst_min_distance_m: worst(|e| e.min_distance_m),
+            mean_speed_m_s: mean(episodes.iter().map(|e| e.mean_speed_m_s)),
+            mean_time_to_recover_s: finite_mean(|e| e.time_to_recover_s),
+            not_recovered_rate: fraction(|e| e.time_to_recover_s.is_nan()),
+            mean_abs_jerk: finite_mean(|e| e.mean_abs_jerk),
+            mean_abs_steering_rate: finite_mean(|e| e.mean_abs_steering_rate),
+            mean_solve_time_us: mean(times.iter().copied()),
+            p99_solve_time_us: p99,
+            prediction_rmse_1s_m: finite_mean(|e| e.prediction_rmse_1s_m),
+            prediction_rmse_2s_m: finite_mean(|e| e.prediction_rmse_2s_m),
+        }
+    }
+
+    fn values(&self) -> [String; 17] {
+        let f = |v: f64| if v.is_finite() { format!("{v:.4}") } else { String::new() };
+        [
+            self.driver.clone(),
+            self.episodes.to_string(),
+            f(self.collision_rate),
+            f(self.off_road_rate),
+            f(self.mean_min_ellipse_value),
+            f(self.worst_min_ellipse_value),
+            f(self.mean_min_distance_m),
+            f(self.worst_min_distance_m),
+            f(self.mean_speed_m_s),
+            f(self.mean_time_to_recover_s),
+            f(self.not_recovered_rate),
+            f(self.mean_abs_jerk),
+            f(self.mean_abs_steering_rate),
+            f(self.mean_solve_time_us),
+            f(self.p99_solve_time_us),
+            f(self.prediction_rmse_1s_m),
+            f(self.prediction_rmse_2s_m),
+        ]
+    }
+}
+
+/// The summaries as CSV (header [`SUMMARY_COLUMNS`]; empty cells for undefined values).
+pub fn summaries_csv(rows: &[DriverSummary]) -> String {
+    let mut out = SUMMARY_COLUMNS.join(",") + "\n";
+    for r in rows {
+        out += &r.values().join(",");
+        out.push('\n');
+    }
+    out
+}
+
+/// The summaries as a Markdown table ("-" for undefined values).
+pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
+    let mut out = format!("| {} |\n|{}\n", SUMMARY_COLUMNS.join(" | "), " --- |".repeat(SUMMARY_COLUMNS.len()));
+    for r in rows {
+        let cells: Vec<String> = r.values().into_iter().map(|v| if v.is_empty() { "-".into() } else { v }).collect();
+        out += &format!("| {} |\n", cells.join(" | "));
+    }
+    out
+}
+
+/// Rolls out `ev` against `tv` over the seeded randomised scenarios `seeds` (and the paper scenario first,
+/// when `include_paper`), `steps` control periods each, in parallel; `on_episode` is called after each.
+pub fn evaluate_episodes(
+    config: &crate::SimConfig,
+    ev: crate::DriverKind,
+    tv: crate::DriverKind,
+    seeds: &[u64],
+    steps: usize,
+    include_paper: bool,
+    on_episode: impl Fn() + Sync,
+) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
+    use rayon::prelude::*;
+    let run = |scenario: Option<u64>| -> Result<EpisodeMetrics, crate::EnvError> {
+        let mut sim = crate::Simulation::with_drivers(config.clone(), ev, tv)?;
+        match scenario {
+            Some(seed) => sim.reset(Some(seed))?,
+            None => sim.reset_to(crate::Scenario::paper())?,
+        };
+        let metrics = EpisodeMetrics::from_trajectory(&crate::rollout(&mut sim, steps)?);
+        on_episode();
+        Ok(metrics)
+    };
+    let jobs: Vec<Option<u64>> = include_paper.then_some(None).into_iter().chain(seeds.iter().map(|&s| Some(s))).collect();
+    jobs.into_par_iter().map(run).collect()
+}
