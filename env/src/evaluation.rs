@@ -6,6 +6,19 @@ use serde::{Deserialize, Serialize};
 
 use crate::trajectory::Trajectory;
 
+/// JSON has no NaN: undefined metrics are written as `null` and read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_none() }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// Within this of the reference speed the EV counts as recovered, metres per second.
 pub const RECOVERY_TOLERANCE_M_S: f64 = 0.5;
 
@@ -15,22 +28,30 @@ pub struct EpisodeMetrics {
     pub steps: usize,
     pub collision: bool,
     pub off_road: bool,
+    #[serde(with = "nan_as_null")]
     pub min_ellipse_value: f64,
     /// Metres.
+    #[serde(with = "nan_as_null")]
     pub min_distance_m: f64,
     /// Mean EV speed over the states, metres per second.
+    #[serde(with = "nan_as_null")]
     pub mean_speed_m_s: f64,
     /// Time from the EV's slowest moment until it is back within 0.5 m/s of its reference speed, seconds;
     /// 0 if it never fell below that, NaN if it never recovered.
+    #[serde(with = "nan_as_null")]
     pub time_to_recover_s: f64,
     /// Mean |da/dt| over consecutive control periods, metres per second cubed.
+    #[serde(with = "nan_as_null")]
     pub mean_abs_jerk: f64,
     /// Mean |d delta/dt|, radians per second.
+    #[serde(with = "nan_as_null")]
     pub mean_abs_steering_rate: f64,
     /// EV MPC solve times of every step, microseconds (empty for non-MPC drivers).
     pub solve_times_us: Vec<f64>,
     /// Element-wise RMSE of the EV driver's TV prediction at 1 s and 2 s ahead, metres (NaN without one).
+    #[serde(with = "nan_as_null")]
     pub prediction_rmse_1s_m: f64,
+    #[serde(with = "nan_as_null")]
     pub prediction_rmse_2s_m: f64,
 }
 
@@ -83,22 +104,37 @@ impl EpisodeMetrics {
 pub struct DriverSummary {
     pub driver: String,
     pub episodes: usize,
+    #[serde(with = "nan_as_null")]
     pub collision_rate: f64,
+    #[serde(with = "nan_as_null")]
     pub off_road_rate: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_min_ellipse_value: f64,
+    #[serde(with = "nan_as_null")]
     pub worst_min_ellipse_value: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_min_distance_m: f64,
+    #[serde(with = "nan_as_null")]
     pub worst_min_distance_m: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_speed_m_s: f64,
     /// Mean over the episodes that recovered.
+    #[serde(with = "nan_as_null")]
     pub mean_time_to_recover_s: f64,
     /// Fraction of episodes in which the EV never got back to its reference speed.
+    #[serde(with = "nan_as_null")]
     pub not_recovered_rate: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_abs_jerk: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_abs_steering_rate: f64,
+    #[serde(with = "nan_as_null")]
     pub mean_solve_time_us: f64,
+    #[serde(with = "nan_as_null")]
     pub p99_solve_time_us: f64,
+    #[serde(with = "nan_as_null")]
     pub prediction_rmse_1s_m: f64,
+    #[serde(with = "nan_as_null")]
     pub prediction_rmse_2s_m: f64,
 }
 

@@ -143,6 +143,13 @@ impl AgentEnv {
         Ok(PyArray1::from_vec(py, frame).reshape([h as usize, w as usize, 3])?.into_any())
     }
 
+    /// Evaluation metrics of the current episode so far (JSON), as the baseline evaluation computes them.
+    fn episode_metrics(&self) -> PyResult<String> {
+        let inner = lock(&self.inner)?;
+        let t = inner.trajectory().ok_or_else(|| crate::errors::EpisodeStateError::new_err("call reset first"))?;
+        serde_json::to_string(&env::evaluation::EpisodeMetrics::from_trajectory(t)).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+    }
+
     /// Current states ``{"ev": [x, y, psi, v], "tv": [...]}`` and time.
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let inner = lock(&self.inner)?;

@@ -31,6 +31,40 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
     .and_then(|t| serde_json::to_string_pretty(&t).map_err(|e| PyRuntimeError::new_err(e.to_string())))
 }
 
+/// Metrics of ``ev_driver`` against ``tv_driver`` over seeded randomised episodes (and the paper scenario
+/// first when ``include_paper``), computed in parallel. Returns a JSON list of per-episode metrics.
+#[pyfunction]
+#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None))]
+fn evaluate_episodes(
+    py: Python<'_>,
+    ev_driver: &str,
+    tv_driver: &str,
+    seeds: Vec<u64>,
+    steps: usize,
+    include_paper: bool,
+    config_json: Option<&str>,
+) -> PyResult<String> {
+    let config: SimConfig = match config_json {
+        Some(text) => parse_config("config", text)?,
+        None => SimConfig::default(),
+    };
+    let (ev, tv): (DriverKind, DriverKind) = (ev_driver.parse().map_err(to_py_err)?, tv_driver.parse().map_err(to_py_err)?);
+    let episodes = py
+        .detach(|| env::evaluation::evaluate_episodes(&config, ev, tv, &seeds, steps, include_paper, || {}))
+        .map_err(to_py_err)?;
+    serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// ``(csv, markdown, summaries_json)`` of ``[(driver, [episode metrics]), ...]`` given as JSON.
+#[pyfunction]
+fn summarise(results_json: &str) -> PyResult<(String, String, String)> {
+    let results: Vec<(String, Vec<env::evaluation::EpisodeMetrics>)> = parse_config("results", results_json)?;
+    let rows: Vec<env::evaluation::DriverSummary> =
+        results.iter().map(|(d, e)| env::evaluation::DriverSummary::from_episodes(d, e)).collect();
+    let json = serde_json::to_string(&rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok((env::evaluation::summaries_csv(&rows), env::evaluation::summaries_markdown(&rows), json))
+}
+
 /// Names of the built-in drivers.
 #[pyfunction]
 fn driver_names() -> Vec<&'static str> {
@@ -42,6 +76,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
+    m.add_function(wrap_pyfunction!(summarise, m)?)?;
     m.add_class::<agent_env::AgentEnv>()?;
     m.add_class::<agent_env::BatchEnv>()?;
     let py = m.py();

@@ -59,7 +59,8 @@ class LaneChangeEnv(gym.Env):
     ``reset(seed=...)`` draws a scenario: EV in a random lane at 17-23 m/s, TV 8-25 m ahead in an adjacent
     lane at 15-22 m/s, changing into the EV's lane (probability 0.8) after 0-2 s. Same seed, same episode.
     ``options={"scenario": "paper"}`` gives the paper's scenario: EV ``(28, 7.875, 0, 20)``, TV
-    ``(36, 2.625, 0, 18)`` changing into the middle lane at once.
+    ``(36, 2.625, 0, 18)`` changing into the middle lane at once; ``options={"scenario_seed": s}`` gives
+    the scenario that ``lanechange evaluate`` and :mod:`lanechange_mpc.evaluate` use for seed ``s``.
 
     ## Episode End
     Termination: the vehicles' rectangles overlap (collision) or a vehicle leaves the road. Truncation:
@@ -126,12 +127,15 @@ class LaneChangeEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
-        unknown = set(options) - {"scenario"}
+        unknown = set(options) - {"scenario", "scenario_seed"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: 'scenario'")
+            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: 'scenario', 'scenario_seed'")
         # Every episode's scenario is drawn by the Rust core from a seed taken from `np_random`, so the
         # Gymnasium seeding contract holds (seeded once -> reproducible sequence of episodes).
+        # `scenario_seed` picks the scenario of `lanechange evaluate`'s seed directly.
         episode_seed = int(self.np_random.integers(0, 2**63 - 1))
+        if "scenario_seed" in options:
+            episode_seed = int(options["scenario_seed"])
         (obs,) = self._core.reset(episode_seed, options.get("scenario"))
         self._needs_reset = False
         self._last_info = {"state": self._core.state()}
@@ -153,6 +157,12 @@ class LaneChangeEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), False, info
+
+    def episode_metrics(self) -> dict[str, Any]:
+        """Evaluation metrics of the current episode, computed as by the baseline evaluation."""
+        import json
+
+        return json.loads(self._core.episode_metrics())
 
     def baseline_action(self, driver: str = "gru_mpc") -> np.ndarray:
         """The normalised action the built-in ``driver`` would take for the agent's vehicle now."""

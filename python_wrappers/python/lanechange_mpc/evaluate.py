@@ -1,0 +1,100 @@
+"""Baseline evaluation: ``python -m lanechange_mpc.evaluate --episodes N --seed S --out DIR``.
+
+Runs GRU-MPC, constant-velocity MPC, oracle MPC and the MPC without safety constraint as the EV over the
+same N seeded randomised scenarios plus the paper scenario (in Rust, in parallel) and writes
+``DIR/results.csv``, ``DIR/results.md``, ``DIR/episodes.json`` and per-driver distribution plots. The
+metrics are those of ``env::evaluation`` (see the README's results section).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lanechange_mpc import _core
+
+BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
+CHUNK = 50
+
+
+def evaluate_drivers(
+    drivers: tuple[str, ...] | list[str] = BASELINES,
+    episodes: int = 100,
+    seed: int = 0,
+    steps: int = 50,
+    tv_driver: str = "mpc",
+    include_paper: bool = True,
+    sim_config: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> list[tuple[str, list[dict[str, Any]]]]:
+    """Per-episode metrics of each driver over seeds ``seed .. seed + episodes - 1`` (+ the paper scenario)."""
+    from tqdm import tqdm
+
+    config = None if sim_config is None else json.dumps(sim_config)
+    seeds = list(range(seed, seed + episodes))
+    results = []
+    with tqdm(total=len(drivers) * (episodes + int(include_paper)), disable=not progress, unit="episode") as bar:
+        for driver in drivers:
+            bar.set_description(driver)
+            metrics: list[dict[str, Any]] = []
+            chunks = [seeds[i : i + CHUNK] for i in range(0, len(seeds), CHUNK)] or [[]]
+            for k, chunk in enumerate(chunks):
+                paper = include_paper and k == 0
+                metrics += json.loads(_core.evaluate_episodes(driver, tv_driver, chunk, steps, paper, config))
+                bar.update(len(chunk) + int(paper))
+            results.append((driver, metrics))
+    return results
+
+
+def write_results(results: list[tuple[str, list[dict[str, Any]]]], out: Path) -> list[dict[str, Any]]:
+    """``results.csv``, ``results.md``, ``episodes.json`` and the distribution plots; returns the summaries."""
+    out.mkdir(parents=True, exist_ok=True)
+    csv, markdown, summaries = _core.summarise(json.dumps(results))
+    (out / "results.csv").write_text(csv)
+    (out / "results.md").write_text(markdown)
+    (out / "episodes.json").write_text(json.dumps(results))
+    plot_distributions(results, out)
+    return json.loads(summaries)
+
+
+def plot_distributions(results: list[tuple[str, list[dict[str, Any]]]], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = [("min_distance_m", "minimum footprint distance [m]"), ("min_ellipse_value", "minimum ellipse value"), ("mean_speed_m_s", "mean EV speed [m/s]"), ("mean_abs_jerk", "mean |jerk| [m/s^3]")]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8))
+    names = [d for d, _ in results]
+    for ax, (key, label) in zip(axes, keys):
+        data = [np.array([e[key] for e in episodes if e[key] is not None and np.isfinite(e[key])]) for _, episodes in results]
+        ax.boxplot(data, tick_labels=names, showfliers=True)
+        ax.set_title(label, fontsize=10)
+        ax.tick_params(axis="x", labelrotation=30)
+    fig.tight_layout()
+    fig.savefig(out / "distributions.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=50)
+    parser.add_argument("--drivers", default=",".join(BASELINES), help="comma-separated EV drivers")
+    parser.add_argument("--tv-driver", default="mpc")
+    parser.add_argument("--out", type=Path, default=Path("out/evaluation"))
+    args = parser.parse_args(argv)
+    results = evaluate_drivers(args.drivers.split(","), args.episodes, args.seed, args.steps, args.tv_driver)
+    summaries = write_results(results, args.out)
+    print((args.out / "results.md").read_text())
+    print(f"wrote {args.out}/results.csv, results.md, episodes.json, distributions.png")
+    return summaries
+
+
+if __name__ == "__main__":
+    main()

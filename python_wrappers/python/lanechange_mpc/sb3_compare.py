@@ -1,0 +1,158 @@
+"""stable-baselines3 against the MPC baselines:
+``python -m lanechange_mpc.sb3_compare --algo ppo|sac --timesteps T --seed S --out DIR [--agent ev|tv]``.
+
+Trains PPO (on the native Rust ``VecEnv``) or SAC on ``LaneChangeMPC-v0``, logs the learning curve
+(``progress.csv``; TensorBoard too when installed), saves ``model.zip``, evaluates the agent on exactly the
+scenarios of the baseline evaluation (seeds ``eval_seed ..`` plus the paper scenario) with the same metrics,
+and writes one table with the RL agent next to the MPC baselines (``results.csv``/``results.md``), the
+learning-curve plot and ``run.json`` (budget, seeds, wall times, versions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import lanechange_mpc
+from lanechange_mpc.evaluate import evaluate_drivers, write_results
+
+
+def train(algo: str, timesteps: int, seed: int, out: Path, agent: str, n_envs: int) -> tuple[Any, float]:
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from lanechange_mpc.sb3 import make_vec_env
+
+    formats = ["csv"]
+    try:
+        import tensorboard  # noqa: F401
+
+        formats.append("tensorboard")
+    except ImportError:
+        pass
+    if algo == "ppo":
+        env = VecMonitor(make_vec_env(n_envs, agent=agent))
+        model = PPO("MlpPolicy", env, n_steps=max(64, 2048 // n_envs), batch_size=256, seed=seed, device="cpu", verbose=0)
+    elif algo == "sac":
+        env = VecMonitor(make_vec_env(1, agent=agent))
+        model = SAC("MlpPolicy", env, learning_starts=1000, seed=seed, device="cpu", verbose=0)
+    else:
+        raise ValueError(f"invalid --algo {algo!r}: expected 'ppo' or 'sac'")
+    env.seed(seed)
+    model.set_logger(configure(str(out), formats))
+    started = time.perf_counter()
+    model.learn(total_timesteps=timesteps, progress_bar=_has_progress_bar())
+    wall = time.perf_counter() - started
+    model.save(out / "model.zip")
+    return model, wall
+
+
+def _has_progress_bar() -> bool:
+    try:
+        import rich  # noqa: F401
+        import tqdm  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def evaluate_agent(model: Any, agent: str, seeds: list[int], include_paper: bool = True) -> list[dict[str, Any]]:
+    """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions)."""
+    env = gym.make("LaneChangeMPC-v0", agent=agent)
+    scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
+    metrics = []
+    for options in scenarios:
+        obs, _ = env.reset(options=options)
+        done = False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+        metrics.append(env.unwrapped.episode_metrics())
+    return metrics
+
+
+def plot_learning_curve(out: Path, title: str) -> None:
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(out / "progress.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("rollout/ep_rew_mean")]
+    if not rows:
+        return
+    steps = [float(r["time/total_timesteps"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, [float(r["rollout/ep_rew_mean"]) for r in rows], label="mean episode return")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [float(r["rollout/ep_len_mean"]) for r in rows], color="grey", linestyle="--", label="mean episode length")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("return")
+    ax2.set_ylabel("length [steps]")
+    ax.set_title(title)
+    fig.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", choices=["ppo", "sac"], required=True)
+    parser.add_argument("--timesteps", type=int, default=200_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
+    parser.add_argument("--n-envs", type=int, default=8, help="PPO's native vectorised environments")
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--eval-seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    model, train_wall = train(args.algo, args.timesteps, args.seed, args.out, args.agent, args.n_envs)
+    plot_learning_curve(args.out, f"{args.algo.upper()} on LaneChangeMPC-v0 (agent {args.agent}, seed {args.seed})")
+    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    started = time.perf_counter()
+    rl = evaluate_agent(model, args.agent, seeds)
+    eval_wall = time.perf_counter() - started
+    name = f"{args.algo}_{args.agent}"
+    if args.agent == "ev":
+        baselines = evaluate_drivers(episodes=args.eval_episodes, seed=args.eval_seed, progress=False)
+    else:
+        # A learned TV against the GRU-MPC EV, next to the TV-MPC against the same EV.
+        baselines = [(f"tv:{d}", m) for d, m in evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, tv_driver="mpc", progress=False)]
+    summaries = write_results([(name, rl)] + baselines, args.out)
+    import stable_baselines3
+    import torch
+
+    run = {
+        "algo": args.algo,
+        "agent": args.agent,
+        "timesteps": args.timesteps,
+        "seed": args.seed,
+        "n_envs": args.n_envs if args.algo == "ppo" else 1,
+        "eval_episodes": args.eval_episodes + 1,
+        "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
+        "train_wall_time_s": train_wall,
+        "eval_wall_time_s": eval_wall,
+        "versions": {"lanechange_mpc": lanechange_mpc.__version__, "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__, "numpy": np.__version__},
+        "summaries": summaries,
+    }
+    (args.out / "run.json").write_text(json.dumps(run, indent=2))
+    print((args.out / "results.md").read_text())
+    print(f"{name}: trained {args.timesteps} steps in {train_wall:.0f} s; wrote {args.out}")
+    return run
+
+
+if __name__ == "__main__":
+    main()
