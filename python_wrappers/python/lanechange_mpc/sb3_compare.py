@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         baselines = evaluate_drivers(episodes=args.eval_episodes, seed=args.eval_seed, progress=False)
     else:
         # A learned TV against the GRU-MPC EV, next to the TV-MPC against the same EV.
-        baselines = [(f"tv:{d}", m) for d, m in evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, tv_driver="mpc", progress=False)]
+        baselines = [("tv_mpc", m) for _, m in evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, tv_driver="mpc", progress=False)]
     summaries = write_results([(name, rl)] + baselines, args.out)
     import stable_baselines3
     import torch

@@ -1,0 +1,78 @@
+//! Evaluation metrics on a hand-made trajectory, against values computed by hand.
+
+use env::evaluation::{summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, SUMMARY_COLUMNS};
+use env::{ControlInput, Scenario, Trajectory, VehicleState};
+
+fn hand_made() -> Trajectory {
+    let speeds = [20.0, 19.0, 18.0, 19.0, 20.0, 20.0];
+    let ev_states: Vec<VehicleState> = speeds.iter().enumerate().map(|(k, &v)| VehicleState::new(4.0 * k as f64, 7.875, 0.0, v)).collect();
+    let tv_states: Vec<VehicleState> = (0..6).map(|k| VehicleState::new(10.0 + 4.0 * k as f64, 7.875, 0.0, 20.0)).collect();
+    let accel = [-5.0, -5.0, 5.0, 5.0, 0.0];
+    let steer = [0.0, 0.1, 0.1, 0.0, 0.0];
+    let ev_inputs: Vec<ControlInput> = accel.iter().zip(steer).map(|(&a, d)| ControlInput::new(a, d)).collect();
+    // The first prediction is 0.3 m / 0.4 m off at 1 s (step 5); the others have no truth left.
+    let mut first: Vec<[f64; 2]> = (1..=10).map(|j| [10.0 + 4.0 * j as f64, 7.875]).collect();
+    first[4] = [30.0 + 0.3, 7.875 + 0.4];
+    let tv_predictions = std::iter::once(first).chain((1..5).map(|_| vec![[0.0, 0.0]; 10])).collect();
+    Trajectory {
+        dt: 0.2,
+        scenario: Scenario::paper(),
+        ev_driver: "hand".into(),
+        tv_driver: "hand".into(),
+        ev_states,
+        tv_states,
+        ev_inputs,
+        tv_inputs: vec![ControlInput::ZERO; 5],
+        tv_predictions,
+        ev_mpc: vec![None; 5],
+        tv_mpc: vec![None; 5],
+        ellipse_values: vec![2.0, 1.5, 1.2, 1.4, 1.6, 1.8],
+        rectangle_distances: vec![5.0, 4.0, 3.0, 3.5, 4.0, 4.5],
+        collision: false,
+        off_road: false,
+        min_ellipse_value: 1.2,
+        min_rectangle_distance: 3.0,
+    }
+}
+
+#[test]
+fn metrics_of_a_hand_made_trajectory() {
+    let m = EpisodeMetrics::from_trajectory(&hand_made());
+    assert_eq!(m.steps, 5);
+    assert!((m.mean_speed_m_s - 116.0 / 6.0).abs() < 1e-12);
+    // Slowest at step 2 (18 m/s); back within 0.5 m/s of 20 at step 4: 0.4 s.
+    assert!((m.time_to_recover_s - 0.4).abs() < 1e-12);
+    // |da| = 0, 10, 0, 5 over 0.2 s -> 0, 50, 0, 25 m/s^3; |d delta| = 0.1, 0, 0.1, 0 -> 0.5, 0, 0.5, 0 rad/s.
+    assert!((m.mean_abs_jerk - 18.75).abs() < 1e-12);
+    assert!((m.mean_abs_steering_rate - 0.25).abs() < 1e-12);
+    assert!((m.prediction_rmse_1s_m - (0.125f64).sqrt()).abs() < 1e-9);
+    assert!(m.prediction_rmse_2s_m.is_nan(), "no truth 2 s after any prediction");
+    assert_eq!((m.min_ellipse_value, m.min_distance_m), (1.2, 3.0));
+    assert!(m.solve_times_us.is_empty());
+}
+
+#[test]
+fn summaries_aggregate_and_format_every_column() {
+    let a = EpisodeMetrics::from_trajectory(&hand_made());
+    let mut b = a.clone();
+    b.collision = true;
+    b.min_distance_m = 0.0;
+    b.time_to_recover_s = f64::NAN;
+    b.solve_times_us = vec![100.0, 300.0];
+    let s = DriverSummary::from_episodes("hand", &[a, b]);
+    assert_eq!((s.collision_rate, s.worst_min_distance_m, s.mean_min_distance_m), (0.5, 0.0, 1.5));
+    assert_eq!((s.not_recovered_rate, s.mean_time_to_recover_s), (0.5, 0.4));
+    assert_eq!((s.mean_solve_time_us, s.p99_solve_time_us), (200.0, 300.0));
+    let csv = summaries_csv(&[s.clone()]);
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap().split(',').collect::<Vec<_>>(), SUMMARY_COLUMNS.to_vec());
+    assert_eq!(lines.next().unwrap().split(',').count(), SUMMARY_COLUMNS.len());
+    let md = summaries_markdown(&[s]);
+    assert_eq!(md.lines().count(), 3);
+    assert!(md.contains("| hand | 2 | 0.5000 |"));
+    // NaN survives a JSON round trip as null.
+    let json = serde_json::to_string(&EpisodeMetrics::from_trajectory(&hand_made())).unwrap();
+    assert!(json.contains("\"prediction_rmse_2s_m\":null"));
+    let back: EpisodeMetrics = serde_json::from_str(&json).unwrap();
+    assert!(back.prediction_rmse_2s_m.is_nan());
+}

@@ -1,0 +1,64 @@
+"""The baseline evaluation and the stable-baselines3 comparison at tiny budgets: every documented file
+and column exists."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+from pathlib import Path
+
+from lanechange_mpc import evaluate, sb3_compare
+
+REPO = Path(__file__).resolve().parents[2]
+CLI = REPO / "target" / "release" / "lanechange"
+COLUMNS = [
+    "driver", "episodes", "collision_rate", "off_road_rate", "mean_min_ellipse_value", "worst_min_ellipse_value",
+    "mean_min_distance_m", "worst_min_distance_m", "mean_speed_m_s", "mean_time_to_recover_s", "not_recovered_rate",
+    "mean_abs_jerk", "mean_abs_steering_rate", "mean_solve_time_us", "p99_solve_time_us", "prediction_rmse_1s_m",
+    "prediction_rmse_2s_m",
+]
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == COLUMNS
+    return rows
+
+
+def test_python_evaluation_writes_every_file(tmp_path: Path) -> None:
+    summaries = evaluate.main(["--episodes", "3", "--seed", "4", "--out", str(tmp_path)])
+    rows = read_csv(tmp_path / "results.csv")
+    assert [r["driver"] for r in rows] == ["gru_mpc", "cv_mpc", "oracle_mpc", "mpc"]
+    assert all(r["episodes"] == "4" for r in rows), "3 seeded + the paper scenario"
+    assert rows[2]["prediction_rmse_1s_m"] == "0.0000", "the oracle's prediction is the truth"
+    assert rows[3]["prediction_rmse_1s_m"] == "", "no predictor without safety constraint"
+    for name in ["results.md", "episodes.json", "distributions.png"]:
+        assert (tmp_path / name).stat().st_size > 0
+    assert len(summaries) == 4
+
+
+def test_rust_cli_evaluation_matches_the_python_one(tmp_path: Path) -> None:
+    subprocess.run([str(CLI), "evaluate", "--episodes", "3", "--seed", "4", "--out", str(tmp_path / "rust")], check=True, capture_output=True)
+    evaluate.main(["--episodes", "3", "--seed", "4", "--out", str(tmp_path / "py")])
+    rust = read_csv(tmp_path / "rust" / "results.csv")
+    py = read_csv(tmp_path / "py" / "results.csv")
+    timing = {"mean_solve_time_us", "p99_solve_time_us"}
+    for r, p in zip(rust, py):
+        assert {k: v for k, v in r.items() if k not in timing} == {k: v for k, v in p.items() if k not in timing}
+    for name in ["results.md", "episodes.json", "min_distance_cdf.png", "min_ellipse_cdf.png"]:
+        assert (tmp_path / "rust" / name).stat().st_size > 0
+
+
+def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
+    run = sb3_compare.main(["--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--seed", "1", "--eval-episodes", "2", "--out", str(tmp_path)])
+    rows = read_csv(tmp_path / "results.csv")
+    assert [r["driver"] for r in rows] == ["ppo_ev", "gru_mpc", "cv_mpc", "oracle_mpc", "mpc"]
+    for name in ["model.zip", "progress.csv", "run.json", "results.md"]:
+        assert (tmp_path / name).stat().st_size > 0
+    recorded = json.loads((tmp_path / "run.json").read_text())
+    assert recorded["timesteps"] == 256 and recorded["seed"] == 1 and recorded["train_wall_time_s"] > 0
+    assert run["summaries"][0]["driver"] == "ppo_ev"
+    tv = sb3_compare.main(["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")])
+    assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc"]
