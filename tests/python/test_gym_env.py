@@ -109,7 +109,7 @@ def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None
             break
     assert terminated and info["collision"]
     reward, info = rewards[-1]
-    assert reward == pytest.approx(-0.01 * info["stage_costs"][0] - 10.0)
+    assert reward == pytest.approx(-0.01 * info["stage_costs"][0] - 100.0)
     first_reward, first_info = rewards[0]
     v, y = first_info["ev_state"][3], first_info["ev_state"][1]
     # Stage cost with the paper's Q = diag(0, 0.1, 0.001, 1), R = diag(3, 0.5): a = 6 m/s^2, delta = 0.

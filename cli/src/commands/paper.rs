@@ -1,8 +1,9 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use env::{rollout, DriverKind, Scenario, SimConfig, Simulation, Trajectory};
+use env::{rollout, DriverKind, MpcDriver, Role, Scenario, SimConfig, Simulation, Trajectory};
+use predictor::GruPredictor;
 
 use crate::plot;
 
@@ -30,15 +31,26 @@ pub struct PaperArgs {
     /// Optional SimConfig JSON (any field; missing fields take the paper's values).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// GRU weight file for `--predictor gru` (default: the shipped model).
+    #[arg(long)]
+    model: Option<PathBuf>,
 }
 
 pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) -> anyhow::Result<Trajectory> {
+    run_paper_with_model(config, predictor, steps, None)
+}
+
+fn run_paper_with_model(config: SimConfig, predictor: PredictorChoice, steps: usize, model: Option<&Path>) -> anyhow::Result<Trajectory> {
     let ev = match predictor {
         PredictorChoice::Gru => DriverKind::GruMpc,
         PredictorChoice::Cv => DriverKind::CvMpc,
         PredictorChoice::Oracle => DriverKind::OracleMpc,
     };
-    let mut sim = Simulation::with_drivers(config, ev, DriverKind::Mpc)?;
+    let mut sim = Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)?;
+    if let (PredictorChoice::Gru, Some(path)) = (predictor, model) {
+        let gru = GruPredictor::load(path)?;
+        sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.ev_mpc.clone(), Box::new(gru))?)));
+    }
     sim.reset_to(Scenario::paper())?;
     Ok(rollout(&mut sim, steps)?)
 }
@@ -48,7 +60,10 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         Some(path) => super::read_json(path)?,
         None => SimConfig::default(),
     };
-    let trajectory = run_paper(config, args.predictor, args.steps)?;
+    if args.model.is_some() && !matches!(args.predictor, PredictorChoice::Gru) {
+        anyhow::bail!("--model needs --predictor gru");
+    }
+    let trajectory = run_paper_with_model(config, args.predictor, args.steps, args.model.as_deref())?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let json_path = args.out.join("paper_scenario.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&trajectory)?)?;

@@ -23,15 +23,16 @@ pub struct ObservationConfig {
 pub struct RewardConfig {
     /// Default 0.01: the stage cost of 5 m/s below the reference speed (25) becomes -0.25 per step.
     pub scale: f64,
-    /// Default 10.
+    /// Default 100: larger than what a poor but surviving driver accumulates over an episode (a random
+    /// policy's ~-25), so ending an episode early never pays; with 10 PPO learned to crash at once.
     pub collision_penalty: f64,
-    /// Default 10.
+    /// Default 100, for the same reason.
     pub off_road_penalty: f64,
 }
 
 impl Default for RewardConfig {
     fn default() -> Self {
-        Self { scale: 0.01, collision_penalty: 10.0, off_road_penalty: 10.0 }
+        Self { scale: 0.01, collision_penalty: 100.0, off_road_penalty: 100.0 }
     }
 }
 

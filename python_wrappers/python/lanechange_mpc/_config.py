@@ -15,8 +15,8 @@ def agent_env_config(
     tv_driver: str = "mpc",
     observation: str = "kinematics",
     reward_scale: float = 0.01,
-    collision_penalty: float = 10.0,
-    off_road_penalty: float = 10.0,
+    collision_penalty: float = 100.0,
+    off_road_penalty: float = 100.0,
     max_episode_steps: int = 50,
     sim_config: dict[str, Any] | None = None,
 ) -> str:

@@ -68,7 +68,7 @@ class LaneChangeEnv(gym.Env):
 
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
-    observation="kinematics", reward_scale=0.01, collision_penalty=10.0, off_road_penalty=10.0,
+    observation="kinematics", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
     sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``.
     ``info`` holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
     states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``iterations``/``max_safety_slack``
@@ -91,8 +91,8 @@ class LaneChangeEnv(gym.Env):
         tv_driver: str = "mpc",
         observation: str = "kinematics",
         reward_scale: float = 0.01,
-        collision_penalty: float = 10.0,
-        off_road_penalty: float = 10.0,
+        collision_penalty: float = 100.0,
+        off_road_penalty: float = 100.0,
         sim_config: dict[str, Any] | None = None,
         render_mode: str | None = None,
         render_width: int = 640,

@@ -28,7 +28,11 @@ def train(algo: str, timesteps: int, seed: int, out: Path, agent: str, n_envs: i
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
+    import torch
+
     from lanechange_mpc.sb3 import make_vec_env
+
+    torch.set_num_threads(1)  # small networks: more threads only contend with the Rust environments
 
     formats = ["csv"]
     try:
