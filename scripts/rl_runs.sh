@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The stable-baselines3 comparison runs reported in the README (background, ~45 min on this machine):
-# PPO at 200k steps with seeds 0, 1, 2 (two at a time), and SAC at 5k steps with seed 0 (SAC runs at
-# ~10-20 steps/s here, so 200k steps would take hours), each evaluated on the baseline evaluation's 100
+# The stable-baselines3 comparison runs reported in the README (background on this 2-core machine):
+# PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~3 min each) and SAC at 200k steps with seed 0
+# (~100 steps/s: ~35 min; one seed only, for time), each evaluated on the baseline evaluation's 100
 # seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,6 +15,6 @@ case "${1:-all}" in
          run ppo_seed1 --algo ppo --timesteps 200000 --seed 1
          wait
          run ppo_seed2 --algo ppo --timesteps 200000 --seed 2 ;;
-    sac) run sac_seed0 --algo sac --timesteps 5000 --seed 0 ;;
+    sac) run sac_seed0 --algo sac --timesteps 200000 --seed 0 ;;
     all) "$0" ppo; "$0" sac ;;
 esac

@@ -122,13 +122,17 @@ fn bench_json_reports_the_documented_keys() {
 
 #[test]
 fn evaluate_reports_rates_over_seeded_episodes() {
-    let out = lanechange().args(["evaluate", "--episodes", "4", "--steps", "10", "--json"]).output().unwrap();
+    let out = lanechange().args(["evaluate", "--episodes", "4", "--steps", "10", "--drivers", "cv_mpc,mpc", "--json"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(json["episodes"], 4);
-    let rate = json["collision_rate"].as_f64().unwrap();
+    let rows = json.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert_eq!((rows[0]["driver"].as_str(), rows[1]["driver"].as_str()), (Some("cv_mpc"), Some("mpc")));
+    assert_eq!(rows[0]["episodes"], 5, "4 seeded + the paper scenario");
+    let rate = rows[0]["collision_rate"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&rate));
-    let bad = lanechange().args(["evaluate", "--ev", "nonsense"]).output().unwrap();
+    assert!(rows[1]["prediction_rmse_1s_m"].is_null(), "no predictor, no prediction error");
+    let bad = lanechange().args(["evaluate", "--drivers", "nonsense"]).output().unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("cv_mpc"));
 }
