@@ -319,16 +319,12 @@ impl Simulation {
         self.vehicle(role).driver.is_some()
     }
 
-    /// Replaces a vehicle's driver (`None` = external); takes effect at the next reset's task.
-    pub fn set_driver(&mut self, role: Role, driver: Option<Box<dyn Driver>>) {
-        self.vehicle_mut(role).driver = driver;
-        let vehicle = match role {
-            Role::Ev => &mut self.ev,
-            Role::Tv => &mut self.tv,
-        };
-        if let (Some(d), Some(s)) = (vehicle.driver.as_mut(), self.scenario.as_ref()) {
+    /// Replaces a vehicle's driver (`None` = external), started on the current episode's task.
+    pub fn set_driver(&mut self, role: Role, mut driver: Option<Box<dyn Driver>>) {
+        if let (Some(d), Some(s)) = (driver.as_mut(), self.scenario.as_ref()) {
             d.reset(if role == Role::Ev { &s.ev_task } else { &s.tv_task }, &self.config.road);
         }
+        self.vehicle_mut(role).driver = driver;
     }
 
     fn vehicle_mut(&mut self, role: Role) -> &mut Vehicle {
