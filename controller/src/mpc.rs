@@ -150,9 +150,13 @@ impl Mpc {
         Ok(())
     }
 
-    /// Forgets the previous plan (start of a new episode).
+    /// Starts afresh (new episode): forgets the previous plan and the solvers, whose equilibration is
+    /// computed from the first problem they see - so an episode's results never depend on the episodes
+    /// that ran before it.
     pub fn reset(&mut self) {
         self.previous_plan = None;
+        self.qp_with_safety = None;
+        self.qp_without_safety = None;
     }
 
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.

@@ -61,6 +61,20 @@ fn same_seed_gives_the_same_episode_and_different_seeds_differ() {
 }
 
 #[test]
+fn an_episode_does_not_depend_on_the_episodes_before_it() {
+    let run = |sim: &mut Simulation, seed| {
+        sim.reset(Some(seed)).unwrap();
+        serde_json::to_string(&rollout(sim, 30).unwrap()).unwrap()
+    };
+    let mut reused = sim(DriverKind::GruMpc, DriverKind::Mpc);
+    for seed in [3, 4, 5] {
+        run(&mut reused, seed);
+    }
+    let after_others = run(&mut reused, 9);
+    assert_eq!(after_others, run(&mut sim(DriverKind::GruMpc, DriverKind::Mpc), 9));
+}
+
+#[test]
 fn reset_without_seed_continues_the_random_stream() {
     let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
     let a = s.reset(Some(5)).unwrap().clone();
