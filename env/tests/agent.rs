@@ -8,10 +8,10 @@ fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
     let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
     env.reset(None, Some(Scenario::paper())).unwrap();
     let step = env.step(&[[-1.0, 1.0]]).unwrap();
-    assert_eq!(<[f64; 2]>::from(step.info.ev_input), [-9.0, 0.52]);
+    assert_eq!(<[f64; 2]>::from(step.info.record.ev_input), [-9.0, 0.52]);
     env.reset(None, Some(Scenario::paper())).unwrap();
     let step = env.step(&[[3.0, 0.0]]).unwrap();
-    assert_eq!(step.info.ev_input.accel, 6.0, "clipped to [-1, 1] first");
+    assert_eq!(step.info.record.ev_input.accel, 6.0, "clipped to [-1, 1] first");
     assert!(matches!(env.step(&[[f64::NAN, 0.0]]), Err(EnvError::InvalidAction { .. })));
     assert!(env.step(&[[0.0, 0.0], [0.0, 0.0]]).is_err());
     // The GRU-MPC baseline's action, applied, reproduces the GRU-MPC driver's input.
@@ -21,7 +21,7 @@ fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
     let mut reference = env::Simulation::with_drivers(env::SimConfig::default(), DriverKind::GruMpc, DriverKind::Mpc).unwrap();
     reference.reset_to(Scenario::paper()).unwrap();
     let r = reference.step(None, None).unwrap();
-    assert!((step.info.ev_input.accel - r.ev_input.accel).abs() < 1e-12 && (step.info.ev_input.steer - r.ev_input.steer).abs() < 1e-12);
+    assert!((step.info.record.ev_input.accel - r.ev_input.accel).abs() < 1e-12 && (step.info.record.ev_input.steer - r.ev_input.steer).abs() < 1e-12);
 }
 
 #[test]

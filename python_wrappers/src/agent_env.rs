@@ -34,18 +34,19 @@ fn array<'py>(py: Python<'py>, v: Vec<f32>) -> Bound<'py, PyArray1<f32>> {
 /// times only with `timing`, so that by default the same seed and actions give identical infos.
 fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("time_s", info.time_s)?;
-    d.set_item("step", info.step)?;
-    d.set_item("distance_m", info.distance_m)?;
-    d.set_item("ellipse_value", info.ellipse_value)?;
-    d.set_item("collision", info.collision)?;
-    d.set_item("ev_off_road", info.ev_off_road)?;
-    d.set_item("tv_off_road", info.tv_off_road)?;
-    d.set_item("ev_state", <[f64; 4]>::from(info.ev_state))?;
-    d.set_item("tv_state", <[f64; 4]>::from(info.tv_state))?;
-    d.set_item("ev_input", <[f64; 2]>::from(info.ev_input))?;
-    d.set_item("tv_input", <[f64; 2]>::from(info.tv_input))?;
-    for (key, stats) in [("ev_mpc", &info.ev_mpc), ("tv_mpc", &info.tv_mpc)] {
+    let r = &info.record;
+    d.set_item("time_s", r.time_s)?;
+    d.set_item("step", r.step)?;
+    d.set_item("distance_m", r.rectangle_distance)?;
+    d.set_item("ellipse_value", r.ellipse_value)?;
+    d.set_item("collision", r.collision)?;
+    d.set_item("ev_off_road", r.ev_off_road)?;
+    d.set_item("tv_off_road", r.tv_off_road)?;
+    d.set_item("ev_state", <[f64; 4]>::from(r.ev_state))?;
+    d.set_item("tv_state", <[f64; 4]>::from(r.tv_state))?;
+    d.set_item("ev_input", <[f64; 2]>::from(r.ev_input))?;
+    d.set_item("tv_input", <[f64; 2]>::from(r.tv_input))?;
+    for (key, stats) in [("ev_mpc", &r.ev_mpc), ("tv_mpc", &r.tv_mpc)] {
         match stats {
             Some(s) => {
                 let m = PyDict::new(py);
@@ -224,14 +225,14 @@ impl BatchEnv {
         let infos = PyDict::new(py);
         let column = |f: fn(&StepInfo) -> f64| step.infos.iter().map(|i| i.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
         let flag = |f: fn(&StepInfo) -> bool| step.infos.iter().map(|i| i.as_ref().is_some_and(f)).collect::<Vec<bool>>();
-        infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.distance_m)))?;
-        infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.ellipse_value)))?;
-        infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.time_s)))?;
-        infos.set_item("collision", PyArray1::from_vec(py, flag(|i| i.collision)))?;
-        infos.set_item("ev_off_road", PyArray1::from_vec(py, flag(|i| i.ev_off_road)))?;
-        infos.set_item("tv_off_road", PyArray1::from_vec(py, flag(|i| i.tv_off_road)))?;
+        infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.record.rectangle_distance)))?;
+        infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.record.ellipse_value)))?;
+        infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.record.time_s)))?;
+        infos.set_item("collision", PyArray1::from_vec(py, flag(|i| i.record.collision)))?;
+        infos.set_item("ev_off_road", PyArray1::from_vec(py, flag(|i| i.record.ev_off_road)))?;
+        infos.set_item("tv_off_road", PyArray1::from_vec(py, flag(|i| i.record.tv_off_road)))?;
         if self.timing {
-            let solve = |i: &StepInfo| i.ev_mpc.or(i.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
+            let solve = |i: &StepInfo| i.record.ev_mpc.or(i.record.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
             infos.set_item("solve_time_us", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(f64::NAN, solve)).collect::<Vec<f64>>()))?;
         }
         infos.set_item("_info", PyArray1::from_vec(py, step.infos.iter().map(|i| i.is_some()).collect::<Vec<bool>>()))?;

@@ -1,34 +1,20 @@
-use controller::{ControlInput, MpcConfig, VehicleState};
+use controller::{ControlInput, MpcConfig};
 use predictor::{resample, GruPredictor};
 use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
 use super::observation::ObservationLayout;
-use crate::drivers::{Driver, DriverKind, MpcStats};
+use crate::drivers::{Driver, DriverKind};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
 use crate::simulation::{Role, Simulation, StepRecord};
 use crate::trajectory::Trajectory;
 
-/// What one step reports besides observations and rewards.
+/// What one step reports besides observations and rewards: the simulation's record of the step and each
+/// agent's stage cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
-    pub time_s: f64,
-    pub step: usize,
-    /// Distance between the footprints, metres.
-    pub distance_m: f64,
-    /// Ellipse value of the EV around the TV (`< 1` inside the paper's safety ellipse).
-    pub ellipse_value: f64,
-    pub collision: bool,
-    pub ev_off_road: bool,
-    pub tv_off_road: bool,
-    pub ev_state: VehicleState,
-    pub tv_state: VehicleState,
-    pub ev_input: ControlInput,
-    pub tv_input: ControlInput,
-    /// Solve statistics of the non-agent vehicle's MPC driver, if it has one.
-    pub ev_mpc: Option<MpcStats>,
-    pub tv_mpc: Option<MpcStats>,
+    pub record: StepRecord,
     /// Stage cost of each agent's vehicle (before scaling), in agent order.
     pub stage_costs: Vec<f64>,
 }
@@ -116,28 +102,12 @@ impl AgentEnv {
         let penalty = if record.collision { r.collision_penalty } else { 0.0 }
             + if record.ev_off_road || record.tv_off_road { r.off_road_penalty } else { 0.0 };
         let rewards = stage_costs.iter().map(|c| -r.scale * c - penalty).collect();
-        let info = StepInfo {
-            time_s: record.time_s,
-            step: record.step,
-            distance_m: record.rectangle_distance,
-            ellipse_value: record.ellipse_value,
-            collision: record.collision,
-            ev_off_road: record.ev_off_road,
-            tv_off_road: record.tv_off_road,
-            ev_state: record.ev_state,
-            tv_state: record.tv_state,
-            ev_input: record.ev_input,
-            tv_input: record.tv_input,
-            ev_mpc: record.ev_mpc,
-            tv_mpc: record.tv_mpc,
-            stage_costs,
-        };
         let terminated = record.terminated;
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
-        self.last_record = Some(record);
-        Ok(AgentStep { observations: self.observations(), rewards, terminated, info })
+        self.last_record = Some(record.clone());
+        Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
     }
 
     /// The normalised action that `kind`'s driver would take for `role`'s vehicle now (baseline policies).
