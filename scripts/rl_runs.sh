@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The stable-baselines3 comparison runs reported in the README (background on this 2-core machine):
 # PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~3 min each) and SAC at 200k steps with seed 0
-# (~100 steps/s: ~35 min; one seed only, for time), each evaluated on the baseline evaluation's 100
+# (~60 steps/s next to other jobs: ~1 h; one seed only, for time), each evaluated on the baseline evaluation's 100
 # seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
