@@ -40,15 +40,3 @@ class MpcPolicy:
         if np.asarray(observation).ndim == 2:
             return action[None, :], None
         return action, None
-
-
-def gru_mpc_policy(env: Any) -> MpcPolicy:
-    return MpcPolicy(env, "gru_mpc")
-
-
-def cv_mpc_policy(env: Any) -> MpcPolicy:
-    return MpcPolicy(env, "cv_mpc")
-
-
-def oracle_mpc_policy(env: Any) -> MpcPolicy:
-    return MpcPolicy(env, "oracle_mpc")
