@@ -15,6 +15,8 @@ case "${1:-all}" in
          run ppo_seed1 --algo ppo --timesteps 200000 --seed 1
          wait
          run ppo_seed2 --algo ppo --timesteps 200000 --seed 2 ;;
-    sac) run sac_seed0 --algo sac --timesteps 200000 --seed 0 ;;
+    sac) run sac_seed0 --algo sac --timesteps 200000 --seed 0 &
+         run sac_seed1 --algo sac --timesteps 200000 --seed 1
+         wait ;;
     all) "$0" ppo; "$0" sac ;;
 esac

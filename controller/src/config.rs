@@ -126,6 +126,13 @@ pub enum LinearizationMode {
     /// The previous call's planned position for step `k + 1` (time-aligned); constant speed on the first
     /// call or after a fallback.
     PreviousPlan,
+    /// Constant speed, except at steps where the TV's predicted centre is laterally within the ellipse's
+    /// semi-axis `b` of that point, i.e. in the EV's path: there the point directly behind the TV (ahead of
+    /// it if the EV leads now), so the half-plane is a pure following distance. With the paper's radial
+    /// projection a cut-in slightly off the EV's line tilts the half-plane, and with the paper's small
+    /// lateral weight the EV then swerves past the TV (or, if faster, accelerates to overtake it);
+    /// here it brakes. Used by [`MpcConfig::defensive`].
+    CarFollowing,
 }
 
 /// Treatment of the TV safety constraint (eq. 3).
@@ -192,6 +199,28 @@ impl MpcConfig {
         c.bounds.max_lateral_accel = Some(4.0);
         c
     }
+
+    /// [`comfort`](Self::comfort) with the [`CarFollowing`](LinearizationMode::CarFollowing) safety
+    /// linearisation: an EV that brakes for a cut-in instead of swerving (the README's evaluation shows
+    /// the difference to the paper's preset).
+    pub fn defensive() -> Self {
+        let mut c = Self::comfort();
+        c.safety.linearization = LinearizationMode::CarFollowing;
+        c
+    }
+
+    /// The preset called `name` (`paper`, `comfort` or `defensive`).
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "comfort" => Ok(Self::comfort()),
+            "defensive" => Ok(Self::defensive()),
+            other => Err(ConfigError::new("preset", format!("unknown MPC preset {other:?}; expected one of {:?}", Self::PRESETS))),
+        }
+    }
+
+    /// Names accepted by [`preset`](Self::preset).
+    pub const PRESETS: [&'static str; 3] = ["paper", "comfort", "defensive"];
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {

@@ -173,7 +173,7 @@ impl Mpc {
         let mut points: Vec<[f64; 2]> = match (with_safety, request.linearization_points) {
             (false, _) => Vec::new(),
             (true, Some(p)) => p.to_vec(),
-            (true, None) => self.default_linearization_points(&request.state),
+            (true, None) => self.default_linearization_points(&request.state, request.tv_positions.unwrap_or(&[])),
         };
 
         let config = &self.config;
@@ -256,7 +256,7 @@ impl Mpc {
         }
     }
 
-    fn default_linearization_points(&self, state: &VehicleState) -> Vec<[f64; 2]> {
+    fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {
         let n = self.config.horizon;
         let constant_speed = || {
             let (sin, cos) = state.psi.sin_cos();
@@ -280,6 +280,14 @@ impl Mpc {
                         }
                     })
                     .collect()
+            }
+            (LinearizationMode::CarFollowing, _) => {
+                let ellipse = &self.config.safety.ellipse;
+                // The side is the current one for the whole horizon: a faster EV's constant-speed points
+                // pass the TV, and projecting those would ask it to overtake.
+                let behind = tv.first().is_none_or(|c| state.x <= c[0]);
+                let points: Vec<[f64; 2]> = constant_speed();
+                points.into_iter().zip(tv).map(|(p, &c)| ellipse.car_following_point(p, c, behind)).collect()
             }
             _ => constant_speed(),
         }

@@ -70,6 +70,18 @@ impl SafetyEllipse {
         [centre[0] + (p[0] - centre[0]) * scale, centre[1] + (p[1] - centre[1]) * scale]
     }
 
+    /// Linearisation point of [`LinearizationMode::CarFollowing`](crate::LinearizationMode): `p` itself
+    /// when the TV centre `centre` is laterally at least `b` away from it (beside the EV's path, where the
+    /// radial projection keeps the EV on its side), else the point directly behind the TV (ahead of it if
+    /// `!behind`), whose tangent half-plane is the pure following distance `x <= c_x - a`.
+    pub fn car_following_point(&self, p: [f64; 2], centre: [f64; 2], behind: bool) -> [f64; 2] {
+        if (p[1] - centre[1]).abs() >= self.semi_axis_y {
+            return p;
+        }
+        let x = if behind { centre[0] - self.semi_axis_x } else { centre[0] + self.semi_axis_x };
+        [x, centre[1]]
+    }
+
     /// Tangent half-plane `g . p >= g . p*` at the projection `p*` of `linearization_point`.
     pub fn tangent_half_plane(&self, linearization_point: [f64; 2], centre: [f64; 2]) -> HalfPlane {
         let p_star = self.project(linearization_point, centre);

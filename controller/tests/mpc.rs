@@ -207,3 +207,64 @@ fn config_json_uses_paper_defaults_and_rejects_unknown_fields() {
     let err = serde_json::from_str::<MpcConfig>(r#"{"horizn": 12}"#).unwrap_err();
     assert!(err.to_string().contains("horizn"), "{err}");
 }
+
+/// A TV 9.5 m ahead, 0.3 m off the EV's line and 4 m/s slower: with the paper's radial projection the
+/// half-planes lean sideways, so the planned states are driven sideways; the car-following points make
+/// every in-path constraint the pure following distance `x_k <= c_x - a`.
+fn slower_tv_just_off_the_line() -> Vec<[f64; 2]> {
+    (1..=10).map(|k| [37.5 + 3.2 * k as f64, 7.875 + 0.3]).collect()
+}
+
+#[test]
+fn car_following_points_sit_directly_behind_an_in_path_tv_and_leave_others_alone() {
+    let e = SafetyEllipse::default();
+    let tv = [30.0, 8.0];
+    assert_eq!(e.car_following_point([25.0, 7.0], tv, true), [23.0, 8.0]);
+    assert_eq!(e.car_following_point([25.0, 7.0], tv, false), [37.0, 8.0]);
+    // At least b = 2.2 m to the side: the constant-speed point itself (radial projection keeps the side).
+    assert_eq!(e.car_following_point([25.0, 10.3], tv, true), [25.0, 10.3]);
+    let plane = e.tangent_half_plane(e.car_following_point([29.0, 8.5], tv, true), tv);
+    assert!(plane.normal[1].abs() < 1e-15 && plane.normal[0] < 0.0, "{plane:?}");
+    assert!((plane.offset / plane.normal[0] - (tv[0] - 7.0)).abs() < 1e-12, "x <= c_x - a: {plane:?}");
+}
+
+#[test]
+fn defensive_preset_brakes_behind_a_slower_tv_where_the_paper_preset_steers() {
+    let tv = slower_tv_just_off_the_line();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let defensive = Mpc::new(MpcConfig::defensive()).unwrap().solve(&request).unwrap();
+    assert_eq!(defensive.status, MpcStatus::Solved);
+    assert!(defensive.first_input().accel < -1.0, "{:?}", defensive.first_input());
+    let lateral = |s: &controller::MpcSolution| s.states.iter().map(|x| (x.y - 7.875).abs()).fold(0.0, f64::max);
+    assert!(lateral(&defensive) < 0.01, "defensive plan leaves its line by {} m", lateral(&defensive));
+    for (k, (p, c)) in defensive.linearization_points.iter().zip(&tv).enumerate() {
+        assert_eq!(*p, [c[0] - 7.0, c[1]], "step {}", k + 1);
+    }
+    let paper = Mpc::new(MpcConfig::paper()).unwrap().solve(&request).unwrap();
+    assert!(lateral(&paper) > 0.1, "paper plan leaves its line by only {} m", lateral(&paper));
+}
+
+#[test]
+fn car_following_keeps_a_faster_ev_behind_instead_of_overtaking() {
+    // EV 22 m/s, TV 15 m/s in the EV's lane 10 m ahead: constant-speed points pass the TV after ~1.4 s.
+    let ev = VehicleState::new(0.0, 7.875, 0.0, 22.0);
+    let tv: Vec<[f64; 2]> = (1..=10).map(|k| [10.0 + 3.0 * k as f64, 7.875]).collect();
+    let mut config = MpcConfig::paper();
+    config.safety.linearization = LinearizationMode::CarFollowing;
+    let sol = Mpc::new(config).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    assert_eq!(sol.status, MpcStatus::Solved);
+    assert!(sol.first_input().accel < -1.0, "{:?}", sol.first_input());
+    assert!(sol.linearization_points.iter().zip(&tv).all(|(p, c)| p[0] < c[0]));
+}
+
+#[test]
+fn presets_by_name() {
+    assert_eq!(MpcConfig::preset("paper").unwrap(), MpcConfig::default());
+    assert_eq!(MpcConfig::preset("comfort").unwrap(), MpcConfig::comfort());
+    let defensive = MpcConfig::preset("defensive").unwrap();
+    assert_eq!(defensive.safety.linearization, LinearizationMode::CarFollowing);
+    assert_eq!(defensive.weights, MpcConfig::comfort().weights);
+    let err = MpcConfig::preset("aggressive").unwrap_err();
+    assert_eq!(err.field, "preset");
+    assert!(err.reason.contains("defensive"), "{}", err.reason);
+}

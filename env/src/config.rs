@@ -25,8 +25,12 @@ pub struct SimConfig {
     /// Plant model of both vehicles.
     pub vehicle: BicycleModel,
     /// MPC of the ego vehicle's MPC drivers; its input bounds are also the EV's physical input limits.
+    /// In JSON either the fields or a preset name (`"paper"`, `"comfort"`, `"defensive"`).
+    #[serde(deserialize_with = "mpc_config_or_preset")]
     pub ev_mpc: MpcConfig,
     /// MPC of the target vehicle's MPC drivers; its input bounds are also the TV's physical input limits.
+    /// Like `ev_mpc`, the fields or a preset name.
+    #[serde(deserialize_with = "mpc_config_or_preset")]
     pub tv_mpc: MpcConfig,
     /// Randomisation used by `reset` with a seed.
     pub scenario: ScenarioDistribution,
@@ -46,6 +50,16 @@ impl Default for SimConfig {
             tv_mpc: MpcConfig::default(),
             scenario: ScenarioDistribution::default(),
         }
+    }
+}
+
+/// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::PRESETS`].
+fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<MpcConfig, D::Error> {
+    use serde::de::Error;
+    // Through a JSON value so that a struct keeps serde's own messages (unknown field, wrong type).
+    match serde_json::Value::deserialize(deserializer)? {
+        serde_json::Value::String(name) => MpcConfig::preset(&name).map_err(|e| D::Error::custom(e.reason)),
+        fields => MpcConfig::deserialize(fields).map_err(D::Error::custom),
     }
 }
 

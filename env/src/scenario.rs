@@ -95,8 +95,69 @@ pub struct ScenarioDistribution {
     pub lane_change_start: [f64; 2],
     /// Range of the duration of a scripted lane change, seconds.
     pub lane_change_duration: [f64; 2],
-    /// Probability that the TV changes into the EV's lane; otherwise it keeps its lane.
+    /// Probability that the TV plans to change into the EV's lane; otherwise it keeps its lane.
     pub merge_probability: f64,
+    /// Which planned cut-ins the TV carries out (`null`: all of them, however close).
+    pub gap_acceptance: Option<GapAcceptance>,
+}
+
+/// MOBIL's safety criterion (Kesting, Treiber & Helbing 2007) for the TV's cut-in: the lane change may
+/// start only when the EV, its new follower, keeps `min_gap_m` bumper to bumper while braking at most
+/// `max_imposed_braking_m_s2` to the TV's speed; both extrapolated at their initial speeds. Without it, a
+/// randomised TV swerves into the EV from beside it, which no EV and no predictor can avoid (a TV
+/// driven by the paper's MPC reaches the next lane within ~0.6 s). The paper's scenario satisfies it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GapAcceptance {
+    /// Smallest bumper-to-bumper gap the EV is left with, metres. Default 2.
+    pub min_gap_m: f64,
+    /// Largest deceleration the cut-in may impose on the EV, metres per second squared. Default 4
+    /// (MOBIL's `b_safe`).
+    pub max_imposed_braking_m_s2: f64,
+}
+
+impl Default for GapAcceptance {
+    fn default() -> Self {
+        Self { min_gap_m: 2.0, max_imposed_braking_m_s2: 4.0 }
+    }
+}
+
+impl GapAcceptance {
+    pub fn validate(&self) -> Result<(), EnvError> {
+        if !(self.min_gap_m.is_finite() && self.min_gap_m >= 0.0) {
+            return Err(EnvError::config("scenario.gap_acceptance.min_gap_m", "must be finite and >= 0"));
+        }
+        if !(self.max_imposed_braking_m_s2.is_finite() && self.max_imposed_braking_m_s2 > 0.0) {
+            return Err(EnvError::config("scenario.gap_acceptance.max_imposed_braking_m_s2", "must be finite and > 0"));
+        }
+        Ok(())
+    }
+
+    /// Whether a cut-in starting `gap_m` (centre to centre, TV ahead positive) in front of an EV at
+    /// `ev_speed` by a TV at `tv_speed` is safe for vehicles `length_m` long.
+    pub fn accepts(&self, gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> bool {
+        let closing = (ev_speed - tv_speed).max(0.0);
+        gap_m - length_m >= self.min_gap_m + closing * closing / (2.0 * self.max_imposed_braking_m_s2)
+    }
+
+    /// The time in `[lo, hi]` nearest to `planned_s` at which the cut-in is acceptable, with the gap
+    /// changing at constant speeds from `initial_gap_m`; `None` if there is none.
+    fn start_time(&self, planned_s: f64, [lo, hi]: [f64; 2], initial_gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> Option<f64> {
+        let accepts = |t: f64| self.accepts(initial_gap_m + (tv_speed - ev_speed) * t, ev_speed, tv_speed, length_m);
+        if accepts(planned_s) {
+            return Some(planned_s);
+        }
+        // The gap is linear in time and the required gap constant, so the acceptable times are a half-line.
+        let closing = (ev_speed - tv_speed).max(0.0);
+        let required = length_m + self.min_gap_m + closing * closing / (2.0 * self.max_imposed_braking_m_s2);
+        let opening_rate = tv_speed - ev_speed;
+        if opening_rate == 0.0 {
+            return None;
+        }
+        let boundary = (required - initial_gap_m) / opening_rate;
+        let reachable = if opening_rate > 0.0 { boundary <= hi } else { boundary >= lo };
+        reachable.then(|| boundary.clamp(lo, hi))
+    }
 }
 
 impl Default for ScenarioDistribution {
@@ -110,6 +171,7 @@ impl Default for ScenarioDistribution {
             lane_change_start: [0.0, 2.0],
             lane_change_duration: [3.0, 6.0],
             merge_probability: 0.8,
+            gap_acceptance: Some(GapAcceptance::default()),
         }
     }
 }
@@ -141,12 +203,14 @@ impl ScenarioDistribution {
         if !(0.0..=1.0).contains(&self.merge_probability) {
             return Err(EnvError::config("scenario.merge_probability", "must be in [0, 1]"));
         }
-        Ok(())
+        self.gap_acceptance.as_ref().map_or(Ok(()), GapAcceptance::validate)
     }
 
     /// Draws a scenario: the EV keeps a random lane, the TV starts in an adjacent lane and (with
-    /// `merge_probability`) changes into the EV's lane.
-    pub fn sample(&self, road: &Road, rng: &mut impl Rng) -> Scenario {
+    /// `merge_probability`) changes into the EV's lane: at the drawn time if the gap acceptance allows,
+    /// else at the nearest time of the `lane_change_start` range that it allows, else never. The number
+    /// of random draws does not depend on the outcome, so a seed's other values stay the same.
+    pub fn sample(&self, road: &Road, vehicle_length_m: f64, rng: &mut impl Rng) -> Scenario {
         let ev_lane = rng.random_range(0..road.lane_count);
         let neighbours: Vec<usize> =
             [ev_lane.checked_sub(1), Some(ev_lane + 1).filter(|&l| l < road.lane_count)].into_iter().flatten().collect();
@@ -155,6 +219,15 @@ impl ScenarioDistribution {
         let ev_speed = uniform(rng, self.ev_speed);
         let tv_speed = uniform(rng, self.tv_speed);
         let gap = uniform(rng, self.gap);
+        let planned_start_s = uniform(rng, self.lane_change_start);
+        let lane_change_duration_s = uniform(rng, self.lane_change_duration);
+        let tv_reference_speed = uniform(rng, self.tv_reference_speed);
+        let cut_in_start_s = match (&self.gap_acceptance, merges) {
+            (Some(acceptance), true) => {
+                acceptance.start_time(planned_start_s, self.lane_change_start, gap, ev_speed, tv_speed, vehicle_length_m)
+            }
+            _ => Some(planned_start_s),
+        };
         let ev_x = 0.0;
         Scenario {
             ev_start: VehicleState::new(ev_x, road.lane_center(ev_lane), 0.0, ev_speed),
@@ -162,10 +235,10 @@ impl ScenarioDistribution {
             ev_task: DrivingTask::keep_lane(ev_lane, self.ev_reference_speed),
             tv_task: DrivingTask {
                 lane: tv_lane,
-                target_lane: if merges { ev_lane } else { tv_lane },
-                lane_change_start_s: uniform(rng, self.lane_change_start),
-                lane_change_duration_s: uniform(rng, self.lane_change_duration),
-                reference_speed: uniform(rng, self.tv_reference_speed),
+                target_lane: if merges && cut_in_start_s.is_some() { ev_lane } else { tv_lane },
+                lane_change_start_s: cut_in_start_s.unwrap_or(planned_start_s),
+                lane_change_duration_s,
+                reference_speed: tv_reference_speed,
             },
         }
     }

@@ -86,8 +86,10 @@ fn reset_without_seed_continues_the_random_stream() {
 
 #[test]
 fn randomised_scenarios_put_the_tv_in_an_adjacent_lane_within_the_ranges() {
-    let config = SimConfig::default();
-    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    // Planned cut-ins, before the gap acceptance (tests/scenario.rs) drops some.
+    let mut config = SimConfig::default();
+    config.scenario.gap_acceptance = None;
+    let mut s = Simulation::with_drivers(config.clone(), DriverKind::CvMpc, DriverKind::Mpc).unwrap();
     let mut merges = 0;
     for seed in 0..200 {
         let sc = s.reset(Some(seed)).unwrap().clone();
@@ -258,6 +260,11 @@ fn invalid_configs_name_the_field() {
         ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = 30.0)),
         ("scenario.gap", Box::new(|c| c.scenario.gap = [10.0, 5.0])),
         ("scenario.merge_probability", Box::new(|c| c.scenario.merge_probability = 1.5)),
+        ("scenario.gap_acceptance.min_gap_m", Box::new(|c| c.scenario.gap_acceptance = Some(env::GapAcceptance { min_gap_m: -1.0, ..Default::default() }))),
+        (
+            "scenario.gap_acceptance.max_imposed_braking_m_s2",
+            Box::new(|c| c.scenario.gap_acceptance = Some(env::GapAcceptance { max_imposed_braking_m_s2: 0.0, ..Default::default() })),
+        ),
     ];
     for (field, mutate) in cases {
         let mut config = SimConfig::default();

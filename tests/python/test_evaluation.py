@@ -8,6 +8,8 @@ import json
 import subprocess
 from pathlib import Path
 
+import pytest
+
 from lanechange_mpc import evaluate, sb3_compare
 
 REPO = Path(__file__).resolve().parents[2]
@@ -51,10 +53,23 @@ def test_rust_cli_evaluation_matches_the_python_one(tmp_path: Path) -> None:
         assert (tmp_path / "rust" / name).stat().st_size > 0
 
 
+def test_ev_mpc_preset_reaches_the_drivers(tmp_path: Path) -> None:
+    # Seed 33: a cut-in that the paper preset answers by steering, the defensive one by braking only.
+    steering = {}
+    for preset in ["paper", "defensive"]:
+        results = evaluate.evaluate_drivers(["gru_mpc"], episodes=1, seed=33, include_paper=False, sim_config={"ev_mpc": preset}, progress=False)
+        steering[preset] = results[0][1][0]["mean_abs_steering_rate"]
+    assert steering["defensive"] < 1e-3 < steering["paper"], steering
+    cli = subprocess.run([str(CLI), "evaluate", "--episodes", "1", "--seed", "33", "--no-paper", "--drivers", "gru_mpc", "--ev-mpc", "defensive", "--json"], check=True, capture_output=True, text=True)
+    assert json.loads(cli.stdout)[0]["mean_abs_steering_rate"] == steering["defensive"]
+    with pytest.raises(ValueError, match="defensive"):
+        evaluate.evaluate_drivers(["gru_mpc"], episodes=1, sim_config={"ev_mpc": "reckless"}, progress=False)
+
+
 def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
     run = sb3_compare.main(["--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--seed", "1", "--eval-episodes", "2", "--out", str(tmp_path)])
     rows = read_csv(tmp_path / "results.csv")
-    assert [r["driver"] for r in rows] == ["ppo_ev", "gru_mpc", "cv_mpc", "oracle_mpc", "mpc"]
+    assert [r["driver"] for r in rows] == ["ppo_ev", "gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "gru_mpc_defensive"]
     for name in ["model.zip", "progress.csv", "run.json", "results.md"]:
         assert (tmp_path / name).stat().st_size > 0
     recorded = json.loads((tmp_path / "run.json").read_text())

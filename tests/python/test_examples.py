@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,3 +19,12 @@ def test_gymnasium_rollout_example_writes_its_frames(tmp_path: Path) -> None:
     )
     assert "gru_mpc" in result.stdout and "random" in result.stdout
     assert (tmp_path / "gym_rollout_frames.png").stat().st_size > 0
+
+
+def test_the_main_job_runs_after_set_up(tmp_path: Path) -> None:
+    """`bash scripts/run.sh`, the README's first command, minus the set-up the test suite has done."""
+    env = {**os.environ, "LANECHANGE_SKIP_SETUP": "1", "OUT": str(tmp_path), "MPLBACKEND": "Agg"}
+    result = subprocess.run(["bash", str(REPO / "scripts" / "run.sh")], cwd=REPO, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    for name in ["paper_scenario.json", "paper_scenario.png", "evaluation_paper/results.md", "evaluation_defensive/results.md", "gym_rollout_frames.png"]:
+        assert (tmp_path / name).stat().st_size > 0, name

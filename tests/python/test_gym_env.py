@@ -95,8 +95,12 @@ def test_paper_scenario_through_python_matches_the_cli_json(tmp_path: Path) -> N
 
 
 def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None:
-    # A slow TV 14 m ahead moves into the EV's lane on the paper's path while the agent floors it.
-    cut_in = {"gap": [14.0, 14.0], "tv_speed": [5.0, 5.0], "merge_probability": 1.0, "lane_change_start": [0.0, 0.0], "lane_change_duration": [2.0, 2.0]}
+    # A slow TV 14 m ahead moves into the EV's lane on the paper's path while the agent floors it (a cut-in
+    # the gap acceptance would forbid, so it is switched off).
+    cut_in = {
+        "gap": [14.0, 14.0], "tv_speed": [5.0, 5.0], "merge_probability": 1.0, "lane_change_start": [0.0, 0.0],
+        "lane_change_duration": [2.0, 2.0], "gap_acceptance": None,
+    }
     env = gym.make("LaneChangeMPC-v0", tv_driver="scripted", sim_config={"scenario": cut_in})
     env.reset(seed=0)
     full_throttle_straight = np.array([1.0, 0.0], dtype=np.float32)

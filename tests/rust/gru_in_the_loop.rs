@@ -1,19 +1,24 @@
-//! The shipped GRU inside the EV's MPC: the paper scenario and 200 randomised scenarios against the
-//! constant-velocity MPC (SPEC 5, issue targets).
+//! The shipped GRU inside the EV's MPC: the paper scenario, and 200 randomised scenarios with the
+//! defensive preset (issue 5's target: no collision).
 
-use env::{rollout, BatchSimulation, DriverKind, Scenario, SimConfig, Simulation};
+use env::{rollout, BatchSimulation, DriverKind, MpcConfig, Scenario, SimConfig, Simulation};
 
-fn collisions(ev: DriverKind, episodes: u64) -> usize {
+/// Collisions and off-road episodes of `ev` over seeds `0..episodes` (50 steps each).
+fn failures(config: &SimConfig, ev: DriverKind, episodes: u64) -> (usize, usize) {
     let seeds: Vec<u64> = (0..episodes).collect();
-    let mut batch = BatchSimulation::from_fn(16, |_| Simulation::with_drivers(SimConfig::default(), ev, DriverKind::Mpc)).unwrap();
-    let mut count = 0;
+    let mut batch = BatchSimulation::from_fn(16, |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
+    let (mut collisions, mut off_road) = (0, 0);
     for chunk in seeds.chunks(16) {
         if chunk.len() < batch.len() {
-            batch = BatchSimulation::from_fn(chunk.len(), |_| Simulation::with_drivers(SimConfig::default(), ev, DriverKind::Mpc)).unwrap();
+            batch = BatchSimulation::from_fn(chunk.len(), |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
         }
-        count += batch.rollout(chunk, 50).unwrap().into_iter().filter(|t| t.as_ref().unwrap().collision).count();
+        for t in batch.rollout(chunk, 50).unwrap() {
+            let t = t.unwrap();
+            collisions += usize::from(t.collision);
+            off_road += usize::from(t.off_road);
+        }
     }
-    count
+    (collisions, off_road)
 }
 
 #[test]
@@ -36,9 +41,7 @@ fn gru_mpc_avoids_the_tv_in_the_paper_scenario() {
 }
 
 #[test]
-fn gru_mpc_collides_no_more_often_than_constant_velocity_mpc_over_200_scenarios() {
-    let gru = collisions(DriverKind::GruMpc, 200);
-    let cv = collisions(DriverKind::CvMpc, 200);
-    eprintln!("collisions over 200 seeded scenarios: GRU-MPC {gru}, CV-MPC {cv}");
-    assert!(gru <= cv, "GRU-MPC {gru} collisions, CV-MPC {cv}");
+fn defensive_gru_mpc_neither_collides_nor_leaves_the_road_over_200_scenarios() {
+    let config = SimConfig { ev_mpc: MpcConfig::defensive(), ..SimConfig::default() };
+    assert_eq!(failures(&config, DriverKind::GruMpc, 200), (0, 0), "(collisions, off-road)");
 }

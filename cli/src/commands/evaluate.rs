@@ -33,16 +33,22 @@ pub struct EvaluateArgs {
     /// Optional SimConfig JSON.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc`.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::PRESETS))]
+    ev_mpc: Option<String>,
     /// Print the summaries as JSON instead of a table.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
-    let config: SimConfig = match &args.config {
+    let mut config: SimConfig = match &args.config {
         Some(path) => super::read_json(path)?,
         None => SimConfig::default(),
     };
+    if let Some(preset) = &args.ev_mpc {
+        config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+    }
     config.validate()?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
     let per_driver = seeds.len() as u64 + u64::from(!args.no_paper);
@@ -59,12 +65,13 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summaries)?);
     } else {
         println!(
-            "{} seeded episodes (seeds {}..{}){} of {} steps, TV driver {}:\n",
+            "{} seeded episodes (seeds {}..{}){} of {} steps, EV MPC preset {}, TV driver {}:\n",
             args.episodes,
             args.seed,
             args.seed + args.episodes,
             if args.no_paper { "" } else { " + the paper scenario" },
             args.steps,
+            args.ev_mpc.as_deref().unwrap_or(if args.config.is_some() { "from --config" } else { "paper" }),
             args.tv
         );
         print!("{}", summaries_markdown(&summaries));

@@ -18,6 +18,7 @@ import numpy as np
 from lanechange_mpc import _core
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
+MPC_PRESETS = ("paper", "comfort", "defensive")  # MpcConfig::PRESETS
 CHUNK = 50
 
 
@@ -87,9 +88,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--drivers", default=",".join(BASELINES), help="comma-separated EV drivers")
     parser.add_argument("--tv-driver", default="mpc")
+    parser.add_argument("--ev-mpc", choices=MPC_PRESETS, default="paper", help="MPC preset of the EV drivers")
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"))
     args = parser.parse_args(argv)
-    results = evaluate_drivers(args.drivers.split(","), args.episodes, args.seed, args.steps, args.tv_driver)
+    sim_config = {"ev_mpc": args.ev_mpc}
+    results = evaluate_drivers(args.drivers.split(","), args.episodes, args.seed, args.steps, args.tv_driver, sim_config=sim_config)
     summaries = write_results(results, args.out)
     print((args.out / "results.md").read_text())
     print(f"wrote {args.out}/results.csv, results.md, episodes.json, distributions.png")

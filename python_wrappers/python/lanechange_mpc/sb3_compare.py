@@ -132,6 +132,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     name = f"{args.algo}_{args.agent}"
     if args.agent == "ev":
         baselines = evaluate_drivers(episodes=args.eval_episodes, seed=args.eval_seed, progress=False)
+        defensive = evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, sim_config={"ev_mpc": "defensive"}, progress=False)
+        baselines += [("gru_mpc_defensive", m) for _, m in defensive]
     else:
         # A learned TV against the GRU-MPC EV, next to the TV-MPC against the same EV.
         baselines = [("tv_mpc", m) for _, m in evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, tv_driver="mpc", progress=False)]
