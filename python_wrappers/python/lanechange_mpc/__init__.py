@@ -16,10 +16,12 @@ from lanechange_mpc._core import (
     driver_names,
     paper_scenario_json,
 )
+from lanechange_mpc._config import EnvOptions
 
 __all__ = [
     "ConfigError",
     "DriverError",
+    "EnvOptions",
     "EpisodeStateError",
     "InvalidActionError",
     "__version__",

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import agent_env_config
+from lanechange_mpc._config import EnvOptions
 
 
 class LaneChangeEnv(gym.Env):
@@ -69,7 +69,9 @@ class LaneChangeEnv(gym.Env):
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
     observation="kinematics", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
-    sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``.
+    sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``; the
+    keywords other than ``agent``, ``render_*`` and ``timing_info`` are those of
+    :class:`lanechange_mpc.EnvOptions`, shared with the vector, SB3 and PettingZoo forms.
     ``info`` holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
     states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``iterations``/``max_safety_slack``
     (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
@@ -87,35 +89,18 @@ class LaneChangeEnv(gym.Env):
     def __init__(
         self,
         agent: str = "ev",
-        ev_driver: str = "gru_mpc",
-        tv_driver: str = "mpc",
-        observation: str = "kinematics",
-        reward_scale: float = 0.01,
-        collision_penalty: float = 100.0,
-        off_road_penalty: float = 100.0,
-        sim_config: dict[str, Any] | None = None,
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 200,
         timing_info: bool = False,
+        **options: Any,
     ) -> None:
-        if agent not in ("ev", "tv"):
-            raise ValueError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {self.metadata['render_modes']}")
+        config = EnvOptions(**options).to_json([agent])
         self.agent = agent
         self.render_mode = render_mode
         self.render_size = (int(render_width), int(render_height))
-        config = agent_env_config(
-            agents=[agent],
-            ev_driver=ev_driver,
-            tv_driver=tv_driver,
-            observation=observation,
-            reward_scale=reward_scale,
-            collision_penalty=collision_penalty,
-            off_road_penalty=off_road_penalty,
-            sim_config=sim_config,
-        )
         self._core = _core.AgentEnv(config, timing_info)
         low, high, self.observation_names = self._core.obs_spec()
         self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import agent_env_config
+from lanechange_mpc._config import EnvOptions
 
 try:
     from pettingzoo import ParallelEnv
@@ -23,12 +23,13 @@ class LaneChangeParallelEnv(ParallelEnv):
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
-    def __init__(self, observation: str = "kinematics", max_episode_steps: int = 50, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
         self.render_mode = render_mode
-        self.max_episode_steps = int(max_episode_steps)
-        self._core = _core.AgentEnv(agent_env_config(agents=self.possible_agents, observation=observation, max_episode_steps=max_episode_steps, **kwargs))
+        env_options = EnvOptions(**options)
+        self.max_episode_steps = env_options.max_episode_steps
+        self._core = _core.AgentEnv(env_options.to_json(self.possible_agents))
         low, high, _ = self._core.obs_spec()
         self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
         self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import agent_env_config
+from lanechange_mpc._config import EnvOptions
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
@@ -25,10 +25,8 @@ class LaneChangeVecEnv(VecEnv):
     termination.
     """
 
-    def __init__(self, num_envs: int = 1, agent: str = "ev", max_episode_steps: int = 50, timing_info: bool = False, **kwargs: Any) -> None:
-        if agent not in ("ev", "tv"):
-            raise ValueError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
-        config = agent_env_config(agents=[agent], max_episode_steps=max_episode_steps, **kwargs)
+    def __init__(self, num_envs: int = 1, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
+        config = EnvOptions(**options).to_json([agent])
         self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
         low, high, _ = _core.AgentEnv(config).obs_spec()
         observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

@@ -15,19 +15,17 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import agent_env_config
+from lanechange_mpc._config import EnvOptions
 
 class LaneChangeVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments)."""
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, agent: str = "ev", max_episode_steps: int = 50, timing_info: bool = False, **kwargs: Any) -> None:
-        if agent not in ("ev", "tv"):
-            raise ValueError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
-        kwargs.pop("render_mode", None)
+    def __init__(self, num_envs: int = 1, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
+        options.pop("render_mode", None)
         self.num_envs = int(num_envs)
-        config = agent_env_config(agents=[agent], max_episode_steps=max_episode_steps, **kwargs)
+        config = EnvOptions(**options).to_json([agent])
         self._core = _core.BatchEnv(config, self.num_envs, "next_step", timing_info)
         low, high, _ = _core.AgentEnv(config).obs_spec()
         self.single_observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
