@@ -100,3 +100,21 @@ fn frames_have_the_requested_size_and_show_both_vehicles() {
     let red = frame.chunks_exact(3).filter(|p| p[0] > 200 && p[1] < 80).count();
     assert!(blue > 20 && red > 20, "blue {blue} red {red}");
 }
+
+#[test]
+fn the_frame_shows_the_ev_drivers_latest_prediction_of_the_tv() {
+    // The agent drives the TV, so the EV is the GRU-MPC driver, which predicts the TV.
+    let mut env = AgentEnv::new(AgentEnvConfig { agents: vec![Role::Tv], ..AgentEnvConfig::default() }).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    assert_eq!(env.last_tv_prediction(), None, "no prediction before the first step");
+    let step = env.step(&[[0.0, 0.0]]).unwrap();
+    let predicted = step.info.record.ev_prediction_of_tv.expect("the GRU-MPC EV predicts the TV");
+    assert_eq!(env.last_tv_prediction(), Some(predicted.as_slice()));
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    assert_eq!(env.last_tv_prediction(), None, "reset forgets it");
+    // An agent-driven EV predicts nothing.
+    let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    env.step(&[[0.0, 0.0]]).unwrap();
+    assert_eq!(env.last_tv_prediction(), None);
+}

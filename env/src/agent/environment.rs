@@ -37,8 +37,8 @@ pub struct AgentEnv {
     predictor: Option<GruPredictor>,
     /// Drivers consulted for baseline actions of an agent's vehicle, created on first use.
     baselines: Vec<(Role, DriverKind, Box<dyn Driver>)>,
-    last_record: Option<StepRecord>,
-    /// The current episode, for evaluation metrics (bounded by the episode length; replaced at reset).
+    /// The current episode, for evaluation metrics and rendering (bounded by the episode length; replaced
+    /// at reset).
     trajectory: Option<Trajectory>,
 }
 
@@ -51,7 +51,7 @@ impl AgentEnv {
         let sim = Simulation::new(s.clone(), ev, tv)?;
         let layout = ObservationLayout { config: config.observation };
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
-        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), last_record: None, trajectory: None })
+        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None })
     }
 
     pub fn config(&self) -> &AgentEnvConfig {
@@ -76,7 +76,6 @@ impl AgentEnv {
         for (role, _, driver) in &mut self.baselines {
             driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
-        self.last_record = None;
         self.trajectory = Some(Trajectory::start(&self.sim)?);
         Ok(self.observations())
     }
@@ -104,9 +103,8 @@ impl AgentEnv {
         let rewards = stage_costs.iter().map(|c| -r.scale * c - penalty).collect();
         let terminated = record.terminated;
         if let Some(t) = self.trajectory.as_mut() {
-            t.push(record.clone());
+            t.push(&record);
         }
-        self.last_record = Some(record.clone());
         Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
     }
 
@@ -192,6 +190,6 @@ impl AgentEnv {
 
     /// The EV driver's latest prediction of the TV (for rendering), if it predicts.
     pub fn last_tv_prediction(&self) -> Option<&[[f64; 2]]> {
-        self.last_record.as_ref().and_then(|r| r.ev_prediction_of_tv.as_deref())
+        self.trajectory.as_ref()?.tv_predictions.last().map(Vec::as_slice).filter(|p| !p.is_empty())
     }
 }
