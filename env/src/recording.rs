@@ -15,9 +15,14 @@ use crate::simulation::{Role, Simulation};
 /// only the first instants of a lane change exist. For a TV that changes lanes it is trimmed to start one
 /// history length before the first position that shows the manoeuvre: a window whose history is all
 /// straight while its future turns holds an onset that no predictor can see.
+///
+/// Every planned lane change is recorded (the scenarios' gap acceptance is switched off): the data are
+/// about how the TV-MPC drives, and they stay those the shipped model was trained on.
 pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: usize, steps: usize, seed: u64) -> Result<Vec<Vec<[f64; 2]>>, EnvError> {
     let ev = DriverKind::CvMpc.build(&config.ev_mpc, &config.vehicle)?;
     let tv: Box<dyn crate::drivers::Driver> = Box::new(MpcDriver::new(tv_mpc.clone())?);
+    let mut config = config.clone();
+    config.scenario.gap_acceptance = None;
     let mut sim = Simulation::new(config.clone(), ev, Some(tv))?;
     let per_step = config.substeps_per_period() / config.substeps_per_history_sample();
     let mut out = Vec::with_capacity(episodes);
