@@ -104,8 +104,9 @@ pub struct ScenarioDistribution {
 /// MOBIL's safety criterion (Kesting, Treiber & Helbing 2007) for the TV's cut-in: the lane change may
 /// start only when the EV, its new follower, keeps `min_gap_m` bumper to bumper while braking at most
 /// `max_imposed_braking_m_s2` to the TV's speed; both extrapolated at their initial speeds. Without it, a
-/// randomised TV swerves into the EV from beside it, which no EV and no predictor can avoid (a TV
-/// driven by the paper's MPC reaches the next lane within ~0.6 s). The paper's scenario satisfies it.
+/// randomised TV may swerve into the EV from beside it (a TV driven by the paper's MPC reaches the next
+/// lane within ~0.6 s), which no predictor can foresee from the TV's past. The paper's scenario
+/// satisfies it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GapAcceptance {
@@ -133,27 +134,30 @@ impl GapAcceptance {
         Ok(())
     }
 
-    /// Whether a cut-in starting `gap_m` (centre to centre, TV ahead positive) in front of an EV at
-    /// `ev_speed` by a TV at `tv_speed` is safe for vehicles `length_m` long.
-    pub fn accepts(&self, gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> bool {
+    /// Centre-to-centre gap (metres) that a cut-in in front of an EV at `ev_speed` by a TV at `tv_speed`
+    /// (metres per second), both `length_m` long, needs.
+    pub fn required_gap_m(&self, ev_speed: f64, tv_speed: f64, length_m: f64) -> f64 {
         let closing = (ev_speed - tv_speed).max(0.0);
-        gap_m - length_m >= self.min_gap_m + closing * closing / (2.0 * self.max_imposed_braking_m_s2)
+        length_m + self.min_gap_m + closing * closing / (2.0 * self.max_imposed_braking_m_s2)
+    }
+
+    /// Whether a cut-in starting `gap_m` (centre to centre, TV ahead positive) in front of the EV is safe.
+    pub fn accepts(&self, gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> bool {
+        gap_m >= self.required_gap_m(ev_speed, tv_speed, length_m)
     }
 
     /// The time in `[lo, hi]` nearest to `planned_s` at which the cut-in is acceptable, with the gap
     /// changing at constant speeds from `initial_gap_m`; `None` if there is none.
     fn start_time(&self, planned_s: f64, [lo, hi]: [f64; 2], initial_gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> Option<f64> {
-        let accepts = |t: f64| self.accepts(initial_gap_m + (tv_speed - ev_speed) * t, ev_speed, tv_speed, length_m);
-        if accepts(planned_s) {
+        let opening_rate = tv_speed - ev_speed;
+        let required = self.required_gap_m(ev_speed, tv_speed, length_m);
+        if initial_gap_m + opening_rate * planned_s >= required {
             return Some(planned_s);
         }
-        // The gap is linear in time and the required gap constant, so the acceptable times are a half-line.
-        let closing = (ev_speed - tv_speed).max(0.0);
-        let required = length_m + self.min_gap_m + closing * closing / (2.0 * self.max_imposed_braking_m_s2);
-        let opening_rate = tv_speed - ev_speed;
         if opening_rate == 0.0 {
             return None;
         }
+        // The gap is linear in time and the required gap constant: the acceptable times are a half-line.
         let boundary = (required - initial_gap_m) / opening_rate;
         let reachable = if opening_rate > 0.0 { boundary <= hi } else { boundary >= lo };
         reachable.then(|| boundary.clamp(lo, hi))
