@@ -57,7 +57,10 @@ class LaneChangeEnv(gym.Env):
 
     ## Starting State
     ``reset(seed=...)`` draws a scenario: EV in a random lane at 17-23 m/s, TV 8-25 m ahead in an adjacent
-    lane at 15-22 m/s, changing into the EV's lane (probability 0.8) after 0-2 s. Same seed, same episode.
+    lane at 15-22 m/s, planning to change into the EV's lane (probability 0.8) after 0-2 s; a cut-in that
+    would leave the EV less than a 2 m gap when braking at 4 m/s^2 starts later or not at all (MOBIL's
+    safety criterion, ``sim_config={"scenario": {"gap_acceptance": None}}`` turns it off). Same seed,
+    same episode.
     ``options={"scenario": "paper"}`` gives the paper's scenario: EV ``(28, 7.875, 0, 20)``, TV
     ``(36, 2.625, 0, 18)`` changing into the middle lane at once; ``options={"scenario_seed": s}`` gives
     the scenario that ``lanechange evaluate`` and :mod:`lanechange_mpc.evaluate` use for seed ``s``.
