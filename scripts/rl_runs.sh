@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The stable-baselines3 comparison runs reported in the README (background on this 2-core machine):
-# PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~3 min each) and SAC at 200k steps with seed 0
-# (~60 steps/s next to other jobs: ~1 h; one seed only, for time), each evaluated on the baseline evaluation's 100
-# seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
+# PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~2 min each alone) and SAC at 200k steps with
+# seeds 0, 1, 2 (all three at once, ~40 steps/s each next to each other: ~1.5 h), each evaluated on the
+# baseline evaluation's 100 seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() {
     local name=$1; shift
+    rm -rf "results/rl/$name"
     mkdir -p "results/rl/$name"
     .venv/bin/python -m lanechange_mpc.sb3_compare "$@" --out "results/rl/$name" > "results/rl/$name/log.txt" 2>&1
 }
@@ -16,7 +17,9 @@ case "${1:-all}" in
          wait
          run ppo_seed2 --algo ppo --timesteps 200000 --seed 2 ;;
     sac) run sac_seed0 --algo sac --timesteps 200000 --seed 0 &
-         run sac_seed1 --algo sac --timesteps 200000 --seed 1
+         run sac_seed1 --algo sac --timesteps 200000 --seed 1 &
+         run sac_seed2 --algo sac --timesteps 200000 --seed 2
          wait ;;
     all) "$0" ppo; "$0" sac ;;
+    *) echo "usage: $0 [ppo|sac|all]" >&2; exit 2 ;;
 esac

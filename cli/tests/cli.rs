@@ -138,6 +138,27 @@ fn evaluate_reports_rates_over_seeded_episodes() {
 }
 
 #[test]
+fn configs_name_mpc_presets_and_bad_fields_inside_them_by_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |config: &str| {
+        let path = dir.path().join("sim.json");
+        std::fs::write(&path, config).unwrap();
+        lanechange().args(["evaluate", "--episodes", "1", "--steps", "2", "--drivers", "cv_mpc", "--config"]).arg(&path).output().unwrap()
+    };
+    assert!(run(r#"{"ev_mpc": "defensive", "tv_mpc": "comfort"}"#).status.success());
+    for (config, named) in [
+        (r#"{"ev_mpc": {"weights": {"input": [1, "x"]}}}"#, "ev_mpc.weights.input[1]"),
+        (r#"{"tv_mpc": {"horizn": 3}}"#, "tv_mpc.horizn"),
+        (r#"{"tv_mpc": "reckless"}"#, "defensive"),
+    ] {
+        let out = run(config);
+        assert!(!out.status.success(), "{config} accepted");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(named), "{config}: {stderr}");
+    }
+}
+
+#[test]
 fn dataset_summary_has_the_papers_counts() {
     let out = lanechange().args(["dataset", "--paper", "--summary"]).output().unwrap();
     assert!(out.status.success());

@@ -131,7 +131,8 @@ pub enum LinearizationMode {
     /// it if the EV leads now), so the half-plane is a pure following distance. With the paper's radial
     /// projection a cut-in slightly off the EV's line tilts the half-plane, and with the paper's small
     /// lateral weight the EV then swerves past the TV (or, if faster, accelerates to overtake it);
-    /// here it brakes. Used by [`MpcConfig::defensive`].
+    /// here it brakes. SQP refinements re-linearise at the new plan by the same rule. Used by
+    /// [`MpcConfig::defensive`].
     CarFollowing,
 }
 
@@ -184,6 +185,10 @@ impl SolverConfig {
     }
 }
 
+/// The named presets, in the order they are listed to users.
+const PRESET_TABLE: [(&str, fn() -> MpcConfig); 3] =
+    [("paper", MpcConfig::paper), ("comfort", MpcConfig::comfort), ("defensive", MpcConfig::defensive)];
+
 impl MpcConfig {
     /// The paper's MPC (same as `Default`).
     pub fn paper() -> Self {
@@ -209,18 +214,23 @@ impl MpcConfig {
         c
     }
 
-    /// The preset called `name` (`paper`, `comfort` or `defensive`).
+    /// The preset called `name`, one of [`PRESETS`](Self::PRESETS).
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
-        match name {
-            "paper" => Ok(Self::paper()),
-            "comfort" => Ok(Self::comfort()),
-            "defensive" => Ok(Self::defensive()),
-            other => Err(ConfigError::new("preset", format!("unknown MPC preset {other:?}; expected one of {:?}", Self::PRESETS))),
-        }
+        PRESET_TABLE.iter().find(|(n, _)| *n == name).map(|(_, make)| make()).ok_or_else(|| {
+            ConfigError::new("preset", format!("unknown MPC preset {name:?}; expected one of {:?}", Self::PRESETS))
+        })
     }
 
     /// Names accepted by [`preset`](Self::preset).
-    pub const PRESETS: [&'static str; 3] = ["paper", "comfort", "defensive"];
+    pub const PRESETS: [&'static str; PRESET_TABLE.len()] = {
+        let mut names = [""; PRESET_TABLE.len()];
+        let mut i = 0;
+        while i < names.len() {
+            names[i] = PRESET_TABLE[i].0;
+            i += 1;
+        }
+        names
+    };
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {

@@ -170,10 +170,10 @@ impl Mpc {
         let steer_bound = self.steer_bound(request.state.v);
         let with_safety = request.tv_positions.is_some();
 
-        let mut points: Vec<[f64; 2]> = match (with_safety, request.linearization_points) {
-            (false, _) => Vec::new(),
-            (true, Some(p)) => p.to_vec(),
-            (true, None) => self.default_linearization_points(&request.state, request.tv_positions.unwrap_or(&[])),
+        let mut points: Vec<[f64; 2]> = match (request.tv_positions, request.linearization_points) {
+            (None, _) => Vec::new(),
+            (Some(_), Some(p)) => p.to_vec(),
+            (Some(tv), None) => self.default_linearization_points(&request.state, tv),
         };
 
         let config = &self.config;
@@ -202,9 +202,10 @@ impl Mpc {
             if !converged {
                 break;
             }
-            if pass + 1 < passes {
+            if let (true, Some(tv)) = (pass + 1 < passes, request.tv_positions) {
                 let z = qp.primal();
-                points = (1..=n).map(|k| [z[qp.layout.xi(k, 0)], z[qp.layout.xi(k, 1)]]).collect();
+                let plan = (1..=n).map(|k| [z[qp.layout.xi(k, 0)], z[qp.layout.xi(k, 1)]]).collect();
+                points = car_following_points(config, &request.state, tv, plan);
             }
         }
         let solve_time_us = started.elapsed().as_secs_f64() * 1e6;
@@ -281,14 +282,7 @@ impl Mpc {
                     })
                     .collect()
             }
-            (LinearizationMode::CarFollowing, _) => {
-                let ellipse = &self.config.safety.ellipse;
-                // The side is the current one for the whole horizon: a faster EV's constant-speed points
-                // pass the TV, and projecting those would ask it to overtake.
-                let behind = tv.first().is_none_or(|c| state.x <= c[0]);
-                let points: Vec<[f64; 2]> = constant_speed();
-                points.into_iter().zip(tv).map(|(p, &c)| ellipse.car_following_point(p, c, behind)).collect()
-            }
+            (LinearizationMode::CarFollowing, _) => car_following_points(&self.config, state, tv, constant_speed()),
             _ => constant_speed(),
         }
     }
@@ -364,6 +358,20 @@ impl Mpc {
         }
         Ok(())
     }
+}
+
+/// With [`LinearizationMode::CarFollowing`], `points` (EV positions for steps 1..N) with each in-path one
+/// replaced by [`SafetyEllipse::car_following_point`](crate::SafetyEllipse::car_following_point); other
+/// modes keep `points`. The side (behind or ahead) is the one at the first prediction step for the
+/// whole horizon: a faster EV's constant-speed points pass the TV, and projecting those would ask it to
+/// overtake.
+fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]], points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    if config.safety.linearization != LinearizationMode::CarFollowing {
+        return points;
+    }
+    let ellipse = &config.safety.ellipse;
+    let behind = tv.first().map_or(true, |c| state.x <= c[0]);
+    points.into_iter().zip(tv).map(|(p, &c)| ellipse.car_following_point(p, c, behind)).collect()
 }
 
 #[cfg(test)]

@@ -242,6 +242,11 @@ fn defensive_preset_brakes_behind_a_slower_tv_where_the_paper_preset_steers() {
     }
     let paper = Mpc::new(MpcConfig::paper()).unwrap().solve(&request).unwrap();
     assert!(lateral(&paper) > 0.1, "paper plan leaves its line by only {} m", lateral(&paper));
+    // SQP refinements re-linearise at the plan by the same rule.
+    let mut refined = MpcConfig::defensive();
+    refined.safety.sqp_iterations = 2;
+    let sol = Mpc::new(refined).unwrap().solve(&request).unwrap();
+    assert_eq!(sol.linearization_points, defensive.linearization_points);
 }
 
 #[test]

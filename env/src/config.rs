@@ -53,14 +53,28 @@ impl Default for SimConfig {
     }
 }
 
-/// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::PRESETS`].
+/// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::PRESETS`]. A visitor rather
+/// than an intermediate JSON value, so that errors inside the fields keep their path (`ev_mpc.horizon`).
 fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<MpcConfig, D::Error> {
-    use serde::de::Error;
-    // Through a JSON value so that a struct keeps serde's own messages (unknown field, wrong type).
-    match serde_json::Value::deserialize(deserializer)? {
-        serde_json::Value::String(name) => MpcConfig::preset(&name).map_err(|e| D::Error::custom(e.reason)),
-        fields => MpcConfig::deserialize(fields).map_err(D::Error::custom),
+    struct PresetOrFields;
+
+    impl<'de> serde::de::Visitor<'de> for PresetOrFields {
+        type Value = MpcConfig;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "MPC config fields or a preset name ({})", MpcConfig::PRESETS.join(", "))
+        }
+
+        fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<MpcConfig, E> {
+            MpcConfig::preset(name).map_err(|e| E::custom(e.reason))
+        }
+
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<MpcConfig, A::Error> {
+            MpcConfig::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+        }
     }
+
+    deserializer.deserialize_any(PresetOrFields)
 }
 
 /// `value / unit` when it is a whole number (within 1e-9), else `None`.

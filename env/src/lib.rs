@@ -32,7 +32,7 @@ pub use error::EnvError;
 pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};
 pub use recording::record_tv_trajectories;
 pub use road::Road;
-pub use scenario::{DrivingTask, GapAcceptance, Scenario, ScenarioDistribution};
+pub use scenario::{first_control_step_at_or_after, DrivingTask, GapAcceptance, Scenario, ScenarioDistribution};
 pub use simulation::{Role, Simulation, StepRecord};
 pub use trajectory::{rollout, rollout_with, Trajectory};
 

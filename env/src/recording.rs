@@ -43,8 +43,7 @@ pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: 
         } else {
             // The reference switches at the first control step at or after the start time; the first
             // position off the straight line is one sample later.
-            let period = config.control_period_s;
-            let onset_s = (task.lane_change_start_s / period - 1e-9).ceil().max(0.0) * period;
+            let onset_s = crate::scenario::first_control_step_at_or_after(task.lane_change_start_s, config.control_period_s);
             let first_turning = pre_history + (onset_s / config.history_dt_s).round() as usize;
             (first_turning + 1).saturating_sub(pre_history).min(points.len())
         };

@@ -97,11 +97,12 @@ pub struct ScenarioDistribution {
     pub lane_change_duration: [f64; 2],
     /// Probability that the TV plans to change into the EV's lane; otherwise it keeps its lane.
     pub merge_probability: f64,
-    /// Which planned cut-ins the TV carries out (`null`: all of them, however close).
+    /// Which planned cut-ins the TV carries out. Default on; `null`: all of them, however close.
     pub gap_acceptance: Option<GapAcceptance>,
 }
 
-/// MOBIL's safety criterion (Kesting, Treiber & Helbing 2007) for the TV's cut-in: the lane change may
+/// A MOBIL-style safety criterion (after Kesting, Treiber & Helbing 2007, with a kinematic braking
+/// distance in place of MOBIL's IDM acceleration) for the TV's cut-in: the lane change may
 /// start only when the EV, its new follower, keeps `min_gap_m` bumper to bumper while braking at most
 /// `max_imposed_braking_m_s2` to the TV's speed; both extrapolated at their initial speeds. Without it, a
 /// randomised TV may swerve into the EV from beside it (a TV driven by the paper's MPC reaches the next
@@ -146,22 +147,39 @@ impl GapAcceptance {
         gap_m >= self.required_gap_m(ev_speed, tv_speed, length_m)
     }
 
-    /// The time in `[lo, hi]` nearest to `planned_s` at which the cut-in is acceptable, with the gap
-    /// changing at constant speeds from `initial_gap_m`; `None` if there is none.
-    fn start_time(&self, planned_s: f64, [lo, hi]: [f64; 2], initial_gap_m: f64, ev_speed: f64, tv_speed: f64, length_m: f64) -> Option<f64> {
-        let opening_rate = tv_speed - ev_speed;
+    /// When a cut-in planned for `planned_s` starts, seconds: then if the gap (changing at constant speeds
+    /// from `initial_gap_m`) is acceptable when the manoeuvre really begins, at the first control step at
+    /// or after it; else at the acceptable control step of `[lo, hi]` nearest to `planned_s`; `None` if
+    /// there is none.
+    #[allow(clippy::too_many_arguments)]
+    fn start_time(
+        &self,
+        planned_s: f64,
+        [lo, hi]: [f64; 2],
+        control_period_s: f64,
+        initial_gap_m: f64,
+        ev_speed: f64,
+        tv_speed: f64,
+        length_m: f64,
+    ) -> Option<f64> {
         let required = self.required_gap_m(ev_speed, tv_speed, length_m);
-        if initial_gap_m + opening_rate * planned_s >= required {
+        let acceptable = |t: f64| initial_gap_m + (tv_speed - ev_speed) * t >= required;
+        if acceptable(first_control_step_at_or_after(planned_s, control_period_s)) {
             return Some(planned_s);
         }
-        if opening_rate == 0.0 {
-            return None;
-        }
-        // The gap is linear in time and the required gap constant: the acceptable times are a half-line.
-        let boundary = (required - initial_gap_m) / opening_rate;
-        let reachable = if opening_rate > 0.0 { boundary <= hi } else { boundary >= lo };
-        reachable.then(|| boundary.clamp(lo, hi))
+        let first = (lo / control_period_s - 1e-9).ceil().max(0.0) as i64;
+        let last = (hi / control_period_s + 1e-9).floor() as i64;
+        (first..=last)
+            .map(|k| k as f64 * control_period_s)
+            .filter(|&t| acceptable(t))
+            .min_by(|a, b| (a - planned_s).abs().total_cmp(&(b - planned_s).abs()))
     }
+}
+
+/// Drivers act at multiples of the control period: a manoeuvre planned for `t_s` begins at the first one
+/// at or after it, seconds.
+pub fn first_control_step_at_or_after(t_s: f64, control_period_s: f64) -> f64 {
+    (t_s / control_period_s - 1e-9).ceil().max(0.0) * control_period_s
 }
 
 impl Default for ScenarioDistribution {
@@ -212,9 +230,10 @@ impl ScenarioDistribution {
 
     /// Draws a scenario: the EV keeps a random lane, the TV starts in an adjacent lane and (with
     /// `merge_probability`) changes into the EV's lane: at the drawn time if the gap acceptance allows,
-    /// else at the nearest time of the `lane_change_start` range that it allows, else never. The number
-    /// of random draws does not depend on the outcome, so a seed's other values stay the same.
-    pub fn sample(&self, road: &Road, vehicle_length_m: f64, rng: &mut impl Rng) -> Scenario {
+    /// else at the nearest control step of the `lane_change_start` range that it allows, else never. The
+    /// number of random draws does not depend on the outcome, so a seed's other values stay the same.
+    /// `vehicle_length_m` (metres) and `control_period_s` (seconds) are the simulation's.
+    pub fn sample(&self, road: &Road, vehicle_length_m: f64, control_period_s: f64, rng: &mut impl Rng) -> Scenario {
         let ev_lane = rng.random_range(0..road.lane_count);
         let neighbours: Vec<usize> =
             [ev_lane.checked_sub(1), Some(ev_lane + 1).filter(|&l| l < road.lane_count)].into_iter().flatten().collect();
@@ -228,7 +247,7 @@ impl ScenarioDistribution {
         let tv_reference_speed = uniform(rng, self.tv_reference_speed);
         let cut_in_start_s = match (&self.gap_acceptance, merges) {
             (Some(acceptance), true) => {
-                acceptance.start_time(planned_start_s, self.lane_change_start, gap, ev_speed, tv_speed, vehicle_length_m)
+                acceptance.start_time(planned_start_s, self.lane_change_start, control_period_s, gap, ev_speed, tv_speed, vehicle_length_m)
             }
             _ => Some(planned_start_s),
         };

@@ -141,7 +141,7 @@ impl Simulation {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
-        let scenario = self.config.scenario.sample(&self.config.road, self.config.footprint.length, &mut self.rng);
+        let scenario = self.config.scenario.sample(&self.config.road, self.config.footprint.length, self.config.control_period_s, &mut self.rng);
         self.reset_to(scenario)
     }
 

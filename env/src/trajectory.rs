@@ -67,12 +67,12 @@ impl Trajectory {
         })
     }
 
-    pub(crate) fn push(&mut self, r: &StepRecord) {
+    pub(crate) fn push(&mut self, r: StepRecord) {
         self.ev_states.push(r.ev_state);
         self.tv_states.push(r.tv_state);
         self.ev_inputs.push(r.ev_input);
         self.tv_inputs.push(r.tv_input);
-        self.tv_predictions.push(r.ev_prediction_of_tv.clone().unwrap_or_default());
+        self.tv_predictions.push(r.ev_prediction_of_tv.unwrap_or_default());
         self.ev_mpc.push(r.ev_mpc);
         self.tv_mpc.push(r.tv_mpc);
         self.ellipse_values.push(r.ellipse_value);
@@ -110,7 +110,7 @@ pub fn rollout_with(
         let (ev, tv) = actions(sim);
         let record = sim.step(ev, tv)?;
         let done = record.terminated;
-        trajectory.push(&record);
+        trajectory.push(record);
         if done {
             break;
         }

@@ -102,7 +102,7 @@ fn frames_have_the_requested_size_and_show_both_vehicles() {
 }
 
 #[test]
-fn the_frame_shows_the_ev_drivers_latest_prediction_of_the_tv() {
+fn the_ev_drivers_latest_prediction_of_the_tv_is_kept_for_rendering() {
     // The agent drives the TV, so the EV is the GRU-MPC driver, which predicts the TV.
     let mut env = AgentEnv::new(AgentEnvConfig { agents: vec![Role::Tv], ..AgentEnvConfig::default() }).unwrap();
     env.reset(None, Some(Scenario::paper())).unwrap();

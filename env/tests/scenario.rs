@@ -1,7 +1,7 @@
 //! The seeded scenario distribution's gap acceptance (MOBIL's safety criterion on the TV's cut-in) and
 //! MPC presets in configs.
 
-use env::{GapAcceptance, MpcConfig, Scenario, SimConfig, Simulation, DriverKind};
+use env::{first_control_step_at_or_after, DriverKind, GapAcceptance, MpcConfig, Scenario, SimConfig, Simulation};
 
 const LENGTH_M: f64 = 5.0;
 
@@ -32,9 +32,12 @@ fn sampled(acceptance: Option<GapAcceptance>, seed: u64) -> Scenario {
 }
 
 #[test]
-fn every_sampled_cut_in_is_acceptable_and_rejected_ones_move_or_become_lane_keeping() {
+fn every_sampled_cut_in_is_acceptable_when_it_begins_and_rejected_ones_move_to_the_nearest_step_or_go() {
     let config = SimConfig::default();
     let [lo, hi] = config.scenario.lane_change_start;
+    let period = config.control_period_s;
+    let steps_in_range: Vec<f64> = (0..=10).map(|k| k as f64 * period).filter(|t| (lo..=hi).contains(t)).collect();
+    assert_eq!(steps_in_range.len(), 11, "0, 0.2, .., 2 s");
     let g = config.scenario.gap_acceptance.unwrap();
     let (mut kept, mut moved, mut dropped) = (0, 0, 0);
     for seed in 0..500 {
@@ -44,31 +47,34 @@ fn every_sampled_cut_in_is_acceptable_and_rejected_ones_move_or_become_lane_keep
         assert_eq!((actual.ev_start, actual.tv_start, actual.ev_task), (planned.ev_start, planned.tv_start, planned.ev_task));
         assert_eq!(actual.tv_task.reference_speed, planned.tv_task.reference_speed);
         let (ev_v, tv_v) = (planned.ev_start.v, planned.tv_start.v);
-        let gap_at = |t: f64| planned.tv_start.x - planned.ev_start.x + (tv_v - ev_v) * t;
+        let acceptable = |t: f64| g.accepts(planned.tv_start.x - planned.ev_start.x + (tv_v - ev_v) * t, ev_v, tv_v, LENGTH_M);
         let cuts_in = |s: &Scenario| s.tv_task.target_lane == s.ev_task.lane;
         if !cuts_in(&planned) {
             assert_eq!(actual, planned, "seed {seed}");
             continue;
         }
+        let planned_start = planned.tv_task.lane_change_start_s;
         if cuts_in(&actual) {
             let t = actual.tv_task.lane_change_start_s;
             assert!((lo..=hi).contains(&t), "seed {seed}: start {t}");
-            assert!(g.accepts(gap_at(t) + 1e-9, ev_v, tv_v, LENGTH_M), "seed {seed}: gap {} at {t} s", gap_at(t));
-            if t == planned.tv_task.lane_change_start_s {
+            // Checked where the drivers really begin the manoeuvre.
+            assert!(acceptable(first_control_step_at_or_after(t, period)), "seed {seed}: starts at {t} s");
+            if t == planned_start {
                 kept += 1;
             } else {
                 moved += 1;
-                assert!(!g.accepts(gap_at(planned.tv_task.lane_change_start_s), ev_v, tv_v, LENGTH_M), "seed {seed}");
+                assert!(!acceptable(first_control_step_at_or_after(planned_start, period)), "seed {seed}");
+                let nearer = steps_in_range.iter().filter(|&&s| (s - planned_start).abs() < (t - planned_start).abs() - 1e-12);
+                assert!(nearer.clone().all(|&s| !acceptable(s)), "seed {seed}: {t} s is not the nearest acceptable step");
             }
         } else {
-            // The gap is linear in time: unacceptable at both ends of the range means at every time in it.
-            assert!(!g.accepts(gap_at(lo), ev_v, tv_v, LENGTH_M) && !g.accepts(gap_at(hi), ev_v, tv_v, LENGTH_M), "seed {seed}");
+            assert!(steps_in_range.iter().all(|&s| !acceptable(s)), "seed {seed} dropped with an acceptable step");
             assert_eq!(actual.tv_task.target_lane, actual.tv_task.lane);
             dropped += 1;
         }
     }
-    eprintln!("cut-ins over 500 seeds: {kept} as drawn, {moved} moved, {dropped} dropped");
-    assert!(kept > 200 && moved > 0 && dropped > 0, "{kept} as drawn, {moved} moved, {dropped} dropped");
+    // The README quotes these counts.
+    assert_eq!((kept, moved, dropped), (355, 45, 8), "cut-ins over 500 seeds: as drawn, moved, dropped");
 }
 
 #[test]

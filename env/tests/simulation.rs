@@ -296,11 +296,14 @@ fn recorded_tv_trajectories_start_with_the_pre_episode_history_or_just_before_th
     let config = SimConfig::default();
     let recorded = env::record_tv_trajectories(&config, &config.tv_mpc, 20, 30, 500).unwrap();
     assert_eq!(recorded.len(), 20);
-    // Every planned lane change is recorded: the gap acceptance plays no part.
+    // Every planned lane change is recorded: the gap acceptance plays no part, though it changes some of
+    // these seeds' scenarios.
     let mut planned = config.clone();
     planned.scenario.gap_acceptance = None;
     assert_eq!(env::record_tv_trajectories(&planned, &config.tv_mpc, 20, 30, 500).unwrap(), recorded);
     let mut sim = Simulation::with_drivers(planned, DriverKind::CvMpc, DriverKind::Mpc).unwrap();
+    let mut accepted = Simulation::with_drivers(config.clone(), DriverKind::CvMpc, DriverKind::Mpc).unwrap();
+    assert!((500..520).any(|seed| sim.reset(Some(seed)).unwrap().clone() != *accepted.reset(Some(seed)).unwrap()));
     for (e, points) in recorded.iter().enumerate() {
         let scenario = sim.reset(Some(500 + e as u64)).unwrap().clone();
         let tv = scenario.tv_task;

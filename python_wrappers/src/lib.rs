@@ -71,11 +71,18 @@ fn driver_names() -> Vec<&'static str> {
     DriverKind::ALL.iter().map(|k| k.as_str()).collect()
 }
 
+/// Names of the MPC presets, accepted wherever a config takes an MPC (`{"ev_mpc": "defensive"}`).
+#[pyfunction]
+fn mpc_presets() -> Vec<&'static str> {
+    env::MpcConfig::PRESETS.to_vec()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
+    m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;
     m.add_class::<agent_env::AgentEnv>()?;

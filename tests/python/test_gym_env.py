@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import lanechange_mpc
+from lanechange_mpc.env import LaneChangeEnv
 from lanechange_mpc.policies import MpcPolicy
 
 REPO = Path(__file__).resolve().parents[2]
@@ -153,6 +154,10 @@ def test_invalid_config_names_the_field() -> None:
         gym.make("LaneChangeMPC-v0", reward_scale=-1.0)
     with pytest.raises(TypeError):
         gym.make("LaneChangeMPC-v0", max_speed=3)
+    with pytest.raises(TypeError, match="gymnasium.make"):
+        LaneChangeEnv(max_episode_steps=5)
+    with pytest.raises(TypeError):
+        LaneChangeEnv("ev", "gru_mpc")  # keywords only after `agent`
     with pytest.raises(ValueError, match="scenario"):
         gym.make("LaneChangeMPC-v0").reset(options={"scenario": "moon"})
     assert issubclass(lanechange_mpc.ConfigError, ValueError)

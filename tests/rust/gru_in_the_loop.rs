@@ -45,3 +45,11 @@ fn defensive_gru_mpc_neither_collides_nor_leaves_the_road_over_200_scenarios() {
     let config = SimConfig { ev_mpc: MpcConfig::defensive(), ..SimConfig::default() };
     assert_eq!(failures(&config, DriverKind::GruMpc, 200), (0, 0), "(collisions, off-road)");
 }
+
+#[test]
+fn with_the_paper_preset_the_safety_constraint_removes_most_collisions() {
+    let config = SimConfig::default();
+    let (with_gru, _) = failures(&config, DriverKind::GruMpc, 100);
+    let (without_constraint, _) = failures(&config, DriverKind::Mpc, 100);
+    assert!(without_constraint >= 10 && 4 * with_gru <= without_constraint, "GRU-MPC {with_gru}, no constraint {without_constraint} collisions");
+}

@@ -103,7 +103,7 @@ impl AgentEnv {
         let rewards = stage_costs.iter().map(|c| -r.scale * c - penalty).collect();
         let terminated = record.terminated;
         if let Some(t) = self.trajectory.as_mut() {
-            t.push(&record);
+            t.push(record.clone());
         }
         Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
     }

@@ -58,9 +58,9 @@ class LaneChangeEnv(gym.Env):
     ## Starting State
     ``reset(seed=...)`` draws a scenario: EV in a random lane at 17-23 m/s, TV 8-25 m ahead in an adjacent
     lane at 15-22 m/s, planning to change into the EV's lane (probability 0.8) after 0-2 s; a cut-in that
-    would leave the EV less than a 2 m gap when braking at 4 m/s^2 starts later or not at all (MOBIL's
-    safety criterion, ``sim_config={"scenario": {"gap_acceptance": None}}`` turns it off). Same seed,
-    same episode.
+    would leave the EV less than a 2 m gap when braking at 4 m/s^2 starts at the nearest acceptable time
+    of those 0-2 s, or not at all (a MOBIL-style safety criterion;
+    ``sim_config={"scenario": {"gap_acceptance": None}}`` turns it off). Same seed, same episode.
     ``options={"scenario": "paper"}`` gives the paper's scenario: EV ``(28, 7.875, 0, 20)``, TV
     ``(36, 2.625, 0, 18)`` changing into the middle lane at once; ``options={"scenario_seed": s}`` gives
     the scenario that ``lanechange evaluate`` and :mod:`lanechange_mpc.evaluate` use for seed ``s``.
@@ -92,6 +92,7 @@ class LaneChangeEnv(gym.Env):
     def __init__(
         self,
         agent: str = "ev",
+        *,
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 200,
@@ -100,6 +101,8 @@ class LaneChangeEnv(gym.Env):
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {self.metadata['render_modes']}")
+        if "max_episode_steps" in options:
+            raise TypeError("LaneChangeEnv takes no `max_episode_steps`: pass it to gymnasium.make, whose TimeLimit truncates")
         config = EnvOptions(**options).to_json([agent])
         self.agent = agent
         self.render_mode = render_mode

@@ -18,7 +18,6 @@ import numpy as np
 from lanechange_mpc import _core
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
-MPC_PRESETS = ("paper", "comfort", "defensive")  # MpcConfig::PRESETS
 CHUNK = 50
 
 
@@ -88,7 +87,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--drivers", default=",".join(BASELINES), help="comma-separated EV drivers")
     parser.add_argument("--tv-driver", default="mpc")
-    parser.add_argument("--ev-mpc", choices=MPC_PRESETS, default="paper", help="MPC preset of the EV drivers")
+    parser.add_argument("--ev-mpc", choices=_core.mpc_presets(), default="paper", help="MPC preset of the EV drivers")
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"))
     args = parser.parse_args(argv)
     sim_config = {"ev_mpc": args.ev_mpc}

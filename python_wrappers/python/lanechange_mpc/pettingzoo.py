@@ -23,7 +23,7 @@ class LaneChangeParallelEnv(ParallelEnv):
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
-    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+    def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
         self.render_mode = render_mode

@@ -25,7 +25,7 @@ class LaneChangeVecEnv(VecEnv):
     termination.
     """
 
-    def __init__(self, num_envs: int = 1, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
+    def __init__(self, num_envs: int = 1, *, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
         config = EnvOptions(**options).to_json([agent])
         self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
         low, high, _ = _core.AgentEnv(config).obs_spec()

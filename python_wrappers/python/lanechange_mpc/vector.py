@@ -22,7 +22,7 @@ class LaneChangeVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
+    def __init__(self, num_envs: int = 1, *, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
         options.pop("render_mode", None)
         self.num_envs = int(num_envs)
         config = EnvOptions(**options).to_json([agent])
