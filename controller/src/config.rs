@@ -214,23 +214,18 @@ impl MpcConfig {
         c
     }
 
-    /// The preset called `name`, one of [`PRESETS`](Self::PRESETS).
+    /// The preset called `name`, one of [`preset_names`](Self::preset_names).
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
         PRESET_TABLE.iter().find(|(n, _)| *n == name).map(|(_, make)| make()).ok_or_else(|| {
-            ConfigError::new("preset", format!("unknown MPC preset {name:?}; expected one of {:?}", Self::PRESETS))
+            let names: Vec<&str> = Self::preset_names().collect();
+            ConfigError::new("preset", format!("unknown MPC preset {name:?}; expected one of {names:?}"))
         })
     }
 
     /// Names accepted by [`preset`](Self::preset).
-    pub const PRESETS: [&'static str; PRESET_TABLE.len()] = {
-        let mut names = [""; PRESET_TABLE.len()];
-        let mut i = 0;
-        while i < names.len() {
-            names[i] = PRESET_TABLE[i].0;
-            i += 1;
-        }
-        names
-    };
+    pub fn preset_names() -> impl Iterator<Item = &'static str> {
+        PRESET_TABLE.iter().map(|(name, _)| *name)
+    }
 
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {

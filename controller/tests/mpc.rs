@@ -254,12 +254,20 @@ fn car_following_keeps_a_faster_ev_behind_instead_of_overtaking() {
     // EV 22 m/s, TV 15 m/s in the EV's lane 10 m ahead: constant-speed points pass the TV after ~1.4 s.
     let ev = VehicleState::new(0.0, 7.875, 0.0, 22.0);
     let tv: Vec<[f64; 2]> = (1..=10).map(|k| [10.0 + 3.0 * k as f64, 7.875]).collect();
+    let request = MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv);
+    let last_tv_x = tv[9][0];
+    // The paper's radial projection of those points lies on the ellipse's front: the plan brakes, then
+    // accelerates at the 6 m/s^2 limit to end up ahead of the TV, i.e. through it.
+    let paper = Mpc::new(MpcConfig::paper()).unwrap().solve(&request).unwrap();
+    let end = paper.states[10];
+    assert!(end.x > last_tv_x && end.v > 25.0 && paper.inputs[5].accel > 5.9, "paper plan ends at {end:?}");
     let mut config = MpcConfig::paper();
     config.safety.linearization = LinearizationMode::CarFollowing;
-    let sol = Mpc::new(config).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    let sol = Mpc::new(config).unwrap().solve(&request).unwrap();
     assert_eq!(sol.status, MpcStatus::Solved);
     assert!(sol.first_input().accel < -1.0, "{:?}", sol.first_input());
     assert!(sol.linearization_points.iter().zip(&tv).all(|(p, c)| p[0] < c[0]));
+    assert!(sol.states[10].x < last_tv_x - 6.9, "car-following plan ends at {:?}", sol.states[10]);
 }
 
 #[test]
@@ -273,3 +281,4 @@ fn presets_by_name() {
     assert_eq!(err.field, "preset");
     assert!(err.reason.contains("defensive"), "{}", err.reason);
 }
+

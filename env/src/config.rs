@@ -53,7 +53,7 @@ impl Default for SimConfig {
     }
 }
 
-/// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::PRESETS`]. A visitor rather
+/// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::preset_names`]. A visitor rather
 /// than an intermediate JSON value, so that errors inside the fields keep their path (`ev_mpc.horizon`).
 fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<MpcConfig, D::Error> {
     struct PresetOrFields;
@@ -62,7 +62,7 @@ fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Re
         type Value = MpcConfig;
 
         fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-            write!(f, "MPC config fields or a preset name ({})", MpcConfig::PRESETS.join(", "))
+            write!(f, "MPC config fields or a preset name ({})", MpcConfig::preset_names().collect::<Vec<_>>().join(", "))
         }
 
         fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<MpcConfig, E> {

@@ -74,7 +74,7 @@ fn driver_names() -> Vec<&'static str> {
 /// Names of the MPC presets, accepted wherever a config takes an MPC (`{"ev_mpc": "defensive"}`).
 #[pyfunction]
 fn mpc_presets() -> Vec<&'static str> {
-    env::MpcConfig::PRESETS.to_vec()
+    env::MpcConfig::preset_names().collect()
 }
 
 #[pymodule]

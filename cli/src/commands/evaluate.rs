@@ -34,7 +34,7 @@ pub struct EvaluateArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc`.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::PRESETS))]
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
     ev_mpc: Option<String>,
     /// Print the summaries as JSON instead of a table.
     #[arg(long)]
