@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
 use crate::model::BicycleModel;
+use crate::qp::{CondensedSettings, QpBackendKind};
 use crate::safety::SafetyEllipse;
 
 /// Everything that defines one MPC (horizon, model, cost, bounds, safety treatment, solver settings).
@@ -159,14 +160,22 @@ impl Default for SafetyConfig {
     }
 }
 
-/// clarabel settings exposed to users. Defaults are clarabel's, except iterative refinement, which is
-/// off: on this QP it costs ~40% of the solve time and changes `u` by < 1e-6.
+/// QP solver settings: which backend solves the MPC's QP, the condensed backend's settings, and
+/// clarabel's (used when `backend = "clarabel"` and whenever clarabel stands in for the condensed backend).
+/// clarabel's defaults are its own, except iterative refinement, which is off: on this QP it costs ~40%
+/// of the solve time and changes `u` by < 1e-6.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverConfig {
+    /// `"condensed"` (default: states eliminated, warm-started active set, dense interior point) or
+    /// `"clarabel"` (the sparse reference solver).
+    pub backend: QpBackendKind,
+    pub condensed: CondensedSettings,
+    /// clarabel's gap and feasibility tolerances.
     pub tol_gap_abs: f64,
     pub tol_gap_rel: f64,
     pub tol_feas: f64,
+    /// Interior-point iteration limit of either backend.
     pub max_iter: u32,
     pub iterative_refinement: bool,
     pub equilibrate: bool,
@@ -174,14 +183,30 @@ pub struct SolverConfig {
 
 impl Default for SolverConfig {
     fn default() -> Self {
-        Self { tol_gap_abs: 1e-8, tol_gap_rel: 1e-8, tol_feas: 1e-8, max_iter: 200, iterative_refinement: false, equilibrate: true }
+        Self {
+            backend: QpBackendKind::default(),
+            condensed: CondensedSettings::default(),
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            max_iter: 200,
+            iterative_refinement: false,
+            equilibrate: true,
+        }
     }
 }
 
 impl SolverConfig {
-    /// Tight tolerances for comparing optima in tests (`tol_gap_rel = 1e-12`).
+    /// clarabel with tight tolerances, for comparing optima in tests (`tol_gap_rel = 1e-12`).
     pub fn tight() -> Self {
-        Self { tol_gap_abs: 1e-12, tol_gap_rel: 1e-12, tol_feas: 1e-12, iterative_refinement: true, ..Self::default() }
+        Self {
+            backend: QpBackendKind::Clarabel,
+            tol_gap_abs: 1e-12,
+            tol_gap_rel: 1e-12,
+            tol_feas: 1e-12,
+            iterative_refinement: true,
+            ..Self::default()
+        }
     }
 }
 
@@ -269,8 +294,15 @@ impl MpcConfig {
         require_positive("solver.tol_gap_abs", s.tol_gap_abs)?;
         require_positive("solver.tol_gap_rel", s.tol_gap_rel)?;
         require_positive("solver.tol_feas", s.tol_feas)?;
-        if s.max_iter == 0 {
-            return Err(ConfigError::new("solver.max_iter", "must be at least 1"));
+        if s.max_iter == 0 || s.max_iter > 10_000 {
+            return Err(ConfigError::new("solver.max_iter", format!("must be in 1..=10000, got {}", s.max_iter)));
+        }
+        let c = &s.condensed;
+        if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-3) {
+            return Err(ConfigError::new("solver.condensed.tolerance", format!("must be in (0, 1e-3), got {}", c.tolerance)));
+        }
+        if c.max_active_set_solves > 100 {
+            return Err(ConfigError::new("solver.condensed.max_active_set_solves", "must be at most 100"));
         }
         Ok(())
     }

@@ -1,11 +1,40 @@
-//! Optimality of the MPC's QP checked outside clarabel: the KKT conditions computed from our own copy of
-//! the problem data, and a brute-force active-set enumeration of a small condensed instance.
+//! Optimality of the MPC's QP checked outside the backends: the KKT conditions of clarabel's solution
+//! computed from its problem data, and a brute-force active-set enumeration of small condensed instances
+//! (condensed here independently of the condensed backend) that both backends must match.
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{DiscreteLinearModel, Mpc, MpcConfig, MpcRequest, MpcStatus, SolverConfig, VehicleState};
+use crate::qp::{ClarabelQp, MpcProblem, QpBackend, WarmStart};
+use crate::{DiscreteLinearModel, Mpc, MpcConfig, MpcRequest, QpBackendKind, SolverConfig, VehicleState};
+
+/// Solves the paper MPC's QP (constant-speed linearisation points) with clarabel directly.
+fn clarabel_solve(config: &MpcConfig, state: VehicleState, y_ref: f64, v_ref: f64, tv: &[[f64; 2]]) -> ClarabelQp {
+    let xi0 = state.to_vector();
+    let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+    let planes: Vec<_> = (1..=config.horizon)
+        .map(|k| {
+            let d = k as f64 * config.dt * state.v;
+            let point = [state.x + d * state.psi.cos(), state.y + d * state.psi.sin()];
+            config.safety.ellipse.tangent_half_plane(point, tv[k - 1])
+        })
+        .collect();
+    let problem = MpcProblem {
+        config,
+        model: &model,
+        xi0,
+        y_ref,
+        v_ref,
+        previous_input: [0.0; 2],
+        steer_bound: config.bounds.steer_max,
+        safety: Some(&planes),
+    };
+    let mut qp = ClarabelQp::new(config, true);
+    let outcome = qp.solve(&problem, WarmStart::Cold).unwrap();
+    assert_eq!(outcome.status, "Solved");
+    qp
+}
 
 fn tight_config(horizon: usize) -> MpcConfig {
     MpcConfig { horizon, solver: SolverConfig::tight(), ..MpcConfig::default() }
@@ -22,8 +51,7 @@ fn dense(m: &clarabel::algebra::CscMatrix<f64>) -> DMatrix<f64> {
 }
 
 /// Max violation of primal feasibility, dual feasibility, stationarity and complementarity.
-fn kkt_violation(mpc: &Mpc, with_safety: bool) -> [f64; 4] {
-    let qp = mpc.last_qp(with_safety).expect("a QP was solved");
+fn kkt_violation(qp: &ClarabelQp) -> [f64; 4] {
     let (p_upper, q, a, b) = qp.data();
     let p_upper = dense(p_upper);
     let p = &p_upper + p_upper.transpose() - DMatrix::from_diagonal(&p_upper.diagonal());
@@ -45,20 +73,20 @@ fn kkt_violation(mpc: &Mpc, with_safety: bool) -> [f64; 4] {
 
 #[test]
 fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
-    let mut mpc = Mpc::new(tight_config(10)).unwrap();
+    let config = tight_config(10);
     let ev = VehicleState::new(28.0, 7.875, 0.0, 20.0);
     // TV merging right in front of the EV: the safety constraint is active.
     let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, 2.625 + 0.5 * k as f64]).collect();
-    let sol = mpc.solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
-    assert_eq!(sol.status, MpcStatus::Solved);
-    let [primal, dual, stationarity, complementarity] = kkt_violation(&mpc, true);
+    let qp = clarabel_solve(&config, ev, 7.875, 20.0, &tv);
+    let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    let [primal, dual, stationarity, complementarity] = kkt_violation(&qp);
     assert!(primal < 1e-7, "primal infeasibility {primal}");
     assert!(dual < 1e-9, "dual infeasibility {dual}");
     assert!(stationarity < 1e-5, "stationarity residual {stationarity}");
     assert!(complementarity < 1e-6, "complementarity {complementarity}");
     // The constraint is really active (otherwise this test would not exercise it): the EV brakes.
     // The safety constraint must really bind at some step, or this test would not exercise it.
-    let ellipse = mpc.config().safety.ellipse;
+    let ellipse = config.safety.ellipse;
     let tightest = (1..=10)
         .map(|k| ellipse.tangent_half_plane(sol.linearization_points[k - 1], tv[k - 1]).margin(sol.states[k].position()))
         .fold(f64::INFINITY, f64::min);
@@ -69,14 +97,12 @@ fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
 fn qp_optimum_satisfies_kkt_conditions_on_random_instances() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for _ in 0..20 {
-        let mut mpc = Mpc::new(tight_config(10)).unwrap();
         let ev = VehicleState::new(0.0, rng.random_range(2.0..13.0), rng.random_range(-0.3..0.3), rng.random_range(5.0..35.0));
         let tv: Vec<[f64; 2]> = (1..=10)
             .map(|k| [rng.random_range(-5.0..30.0) + k as f64, rng.random_range(1.0..14.0)])
             .collect();
-        mpc.solve(&MpcRequest::new(ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0)).with_tv_positions(&tv))
-            .unwrap();
-        let v = kkt_violation(&mpc, true);
+        let qp = clarabel_solve(&tight_config(10), ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0), &tv);
+        let v = kkt_violation(&qp);
         assert!(v[0] < 1e-6 && v[1] < 1e-9 && v[2] < 1e-4 && v[3] < 1e-5, "KKT violation {v:?} for {ev:?}");
     }
 }
@@ -178,7 +204,11 @@ fn qp_matches_brute_force_active_set_enumeration_on_small_instances() {
         let u_exact = brute_force_box_qp(&h, &f, &lo, &hi);
         let states = &rows * &u_exact + &offset;
         let inside = (0..3).all(|k| {
-            states[3 * k] > b.y_min && states[3 * k] < b.y_max && states[3 * k + 1].abs() < b.psi_max && states[3 * k + 2] > b.v_min
+            states[3 * k] > b.y_min
+                && states[3 * k] < b.y_max
+                && states[3 * k + 1].abs() < b.psi_max
+                && states[3 * k + 2] > b.v_min
+                && states[3 * k + 2] < b.v_max
         });
         if !inside {
             continue; // a soft bound would be active: the box QP is not the same problem
@@ -187,11 +217,15 @@ fn qp_matches_brute_force_active_set_enumeration_on_small_instances() {
         if u_exact.iter().zip(lo.iter().zip(&hi)).any(|(u, (l, h))| (u - l).abs() < 1e-9 || (u - h).abs() < 1e-9) {
             saturated_instances += 1;
         }
-        let mut mpc = Mpc::new(config).unwrap();
-        let sol = mpc.solve(&MpcRequest::new(state, y_ref, v_ref)).unwrap();
-        for k in 0..3 {
-            assert!((sol.inputs[k].accel - u_exact[2 * k]).abs() < 1e-6, "accel[{k}] {} vs {}", sol.inputs[k].accel, u_exact[2 * k]);
-            assert!((sol.inputs[k].steer - u_exact[2 * k + 1]).abs() < 1e-6, "steer[{k}] {} vs {}", sol.inputs[k].steer, u_exact[2 * k + 1]);
+        for backend in [QpBackendKind::Clarabel, QpBackendKind::Condensed] {
+            let mut config = config.clone();
+            config.solver.backend = backend;
+            let sol = Mpc::new(config).unwrap().solve(&MpcRequest::new(state, y_ref, v_ref)).unwrap();
+            for k in 0..3 {
+                let (a, d) = (sol.inputs[k].accel, sol.inputs[k].steer);
+                assert!((a - u_exact[2 * k]).abs() < 1e-6, "{backend:?} accel[{k}] {a} vs {}", u_exact[2 * k]);
+                assert!((d - u_exact[2 * k + 1]).abs() < 1e-6, "{backend:?} steer[{k}] {d} vs {}", u_exact[2 * k + 1]);
+            }
         }
     }
     assert!(saturated_instances >= 3, "too few instances with active input bounds: {saturated_instances}");

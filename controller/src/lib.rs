@@ -12,8 +12,10 @@
 //!        g_k . (x_k, y_k) + s_k >= g_k . p*_k,  s_k >= 0  (safety, eq. 3)   k = 1..N
 //! ```
 //!
-//! solved with clarabel on a fixed sparsity pattern, so each call only updates numbers. The crate knows
-//! nothing about roads, scenarios or environments.
+//! solved by one of two backends behind one trait (`qp/`): the condensed backend (states eliminated,
+//! warm-started active set verified by the KKT conditions, Mehrotra interior point; the default) or
+//! clarabel on a fixed sparsity pattern (the reference, and the stand-in when the condensed backend does
+//! not converge). The crate knows nothing about roads, scenarios or environments.
 
 mod config;
 mod error;
@@ -22,9 +24,9 @@ mod model;
 mod mpc;
 mod qp;
 mod safety;
-mod sparse;
 
 pub use config::{Bounds, CostWeights, LinearizationMode, MpcConfig, SafetyConfig, SlackPenalty, SolverConfig};
+pub use qp::{CondensedSettings, QpBackendKind};
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;
 pub use model::{BicycleModel, ControlInput, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};

@@ -1,17 +1,18 @@
 //! The MPC of the paper (eq. 2): one call linearises the model at the current state, convexifies the
-//! safety set around the TV's predicted positions, solves the QP and, if the solve fails, falls back to a
+//! safety set around the TV's predicted positions, solves the QP with the configured backend (clarabel
+//! standing in when the condensed backend does not converge) and, if no solve succeeds, falls back to a
 //! safe plan instead of failing.
 
 use std::time::Instant;
 
-use clarabel::solver::SolverStatus;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{LinearizationMode, MpcConfig};
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
 use crate::model::{ControlInput, VehicleState};
-use crate::qp::MpcQp;
+use crate::qp::{ClarabelQp, CondensedQp, MpcProblem, QpBackend, QpBackendKind, QpConvergence, QpOutcome, WarmStart};
+use crate::safety::HalfPlane;
 
 /// What one MPC call is asked to do.
 #[derive(Debug, Clone, Copy)]
@@ -56,13 +57,13 @@ impl<'a> MpcRequest<'a> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MpcStatus {
-    /// clarabel converged to the requested tolerances.
+    /// The QP was solved to the requested tolerances.
     Solved,
     /// clarabel converged to its reduced tolerances only; the plan is used as is.
     AlmostSolved,
-    /// The solve failed; the previous plan shifted by one step is returned.
+    /// No QP pass was solved; the last solved plan, shifted by one more step per failed call, is returned.
     FallbackShiftedPlan,
-    /// The solve failed and no previous plan was left; full braking with zero steering is returned.
+    /// No QP pass was solved and no solved plan has steps left; full braking with zero steering.
     FallbackBraking,
 }
 
@@ -86,13 +87,18 @@ pub struct MpcSolution {
     /// EV linearisation points `p_k` used for the safety constraint, metres (empty without safety).
     pub linearization_points: Vec<[f64; 2]>,
     pub status: MpcStatus,
-    /// clarabel's status of the last QP solved in this call, e.g. `"Solved"`.
+    /// Status word of the backend whose plan is returned (or of the last failed solve), e.g. `"Solved"`.
     pub solver_status: String,
-    /// Interior-point iterations summed over the SQP passes.
+    /// The QP backend whose plan is returned (the configured one, or clarabel standing in for it).
+    pub backend: QpBackendKind,
+    /// QP passes of this call that the configured backend did not solve and clarabel was asked to.
+    pub clarabel_fallbacks: u32,
+    /// Solver iterations summed over the SQP passes and backends.
     pub iterations: u32,
     /// Wall time of data update + solve, summed over the SQP passes, microseconds.
     pub solve_time_us: f64,
-    /// Value of the cost eq. 2a plus slack penalties (NaN for a fallback plan).
+    /// Value of the cost eq. 2a (the constant `k = 0` term included) plus the input-rate and slack
+    /// penalties of the returned plan (NaN for a fallback plan).
     pub objective: f64,
 }
 
@@ -103,11 +109,12 @@ impl MpcSolution {
     }
 }
 
-/// A persistent MPC: keeps one clarabel solver per QP shape and the previous plan.
+/// A persistent MPC: keeps one QP backend per problem shape (with and without safety constraint), its
+/// warm-start information and the previous plan.
 pub struct Mpc {
     config: MpcConfig,
-    qp_with_safety: Option<MpcQp>,
-    qp_without_safety: Option<MpcQp>,
+    /// Indexed by `with_safety as usize`.
+    solvers: [Option<QpSolvers>; 2],
     previous_plan: Option<PreviousPlan>,
 }
 
@@ -115,15 +122,85 @@ pub struct Mpc {
 struct PreviousPlan {
     inputs: Vec<ControlInput>,
     states: Vec<VehicleState>,
-    /// Whether `states` came from a solved QP (only then is it a valid linearisation source).
-    solved: bool,
+    /// Control steps since the plan was solved (0: this call's own solved plan; the fallback shifts it).
+    shifts: usize,
+    braking: bool,
+}
+
+/// The configured backend of one problem shape and clarabel, built the first time it must stand in.
+struct QpSolvers {
+    primary: Box<dyn QpBackend>,
+    primary_kind: QpBackendKind,
+    reference: Option<Box<dyn QpBackend>>,
+    /// Whether the primary backend's last solve succeeded, so its solution can warm-start the next one.
+    primary_warm: bool,
+}
+
+impl QpSolvers {
+    fn new(config: &MpcConfig, with_safety: bool) -> Self {
+        let kind = config.solver.backend;
+        Self { primary: build_backend(kind, config, with_safety), primary_kind: kind, reference: None, primary_warm: false }
+    }
+
+    /// Solves with the primary backend, then with clarabel if the primary did not converge. Returns the
+    /// outcome, the backend whose inputs are valid and whether clarabel was asked.
+    fn solve(&mut self, config: &MpcConfig, problem: &MpcProblem<'_>, same_step: bool) -> Result<(QpOutcome, QpBackendKind, bool), ControllerError> {
+        let warm = match (self.primary_warm, same_step) {
+            (false, _) => WarmStart::Cold,
+            (true, false) => WarmStart::ShiftedByOneStep,
+            (true, true) => WarmStart::SameStep,
+        };
+        let outcome = self.primary.solve(problem, warm)?;
+        self.primary_warm = outcome.convergence != QpConvergence::Failed;
+        if self.primary_warm || self.primary_kind == QpBackendKind::Clarabel {
+            return Ok((outcome, self.primary_kind, false));
+        }
+        let with_safety = problem.safety.is_some();
+        let reference = self.reference.get_or_insert_with(|| build_backend(QpBackendKind::Clarabel, config, with_safety));
+        let fallback = reference.solve(problem, WarmStart::Cold)?;
+        let iterations = outcome.iterations + fallback.iterations;
+        Ok((QpOutcome { iterations, ..fallback }, QpBackendKind::Clarabel, true))
+    }
+
+    fn inputs(&self, kind: QpBackendKind) -> &[[f64; 2]] {
+        match (&self.reference, kind == self.primary_kind) {
+            (Some(reference), false) => reference.inputs(),
+            _ => self.primary.inputs(),
+        }
+    }
+
+    /// A copy that continues like `self` where the backend allows it, else one that starts cold.
+    fn clone_for(&self, config: &MpcConfig, with_safety: bool) -> Self {
+        match self.primary.try_clone() {
+            Some(primary) => Self { primary, primary_kind: self.primary_kind, reference: None, primary_warm: self.primary_warm },
+            None => Self::new(config, with_safety),
+        }
+    }
+}
+
+fn build_backend(kind: QpBackendKind, config: &MpcConfig, with_safety: bool) -> Box<dyn QpBackend> {
+    match kind {
+        QpBackendKind::Condensed => Box::new(CondensedQp::new(config, with_safety)),
+        QpBackendKind::Clarabel => Box::new(ClarabelQp::new(config, with_safety)),
+    }
+}
+
+/// The plan of one converged QP pass.
+struct PassResult {
+    inputs: Vec<[f64; 2]>,
+    outcome: QpOutcome,
+    backend: QpBackendKind,
+    points: Vec<[f64; 2]>,
+    planes: Vec<HalfPlane>,
 }
 
 impl Clone for Mpc {
-    /// Same config and previous plan; the clarabel solvers are rebuilt on the next call (results agree
-    /// to solver tolerance, not bit for bit, because equilibration is recomputed).
+    /// Same config, previous plan and (for the condensed backend) solver state, so the copy continues
+    /// bit for bit like the original; clarabel solvers are rebuilt on the next call (results agree to
+    /// solver tolerance, not bit for bit, because equilibration is recomputed).
     fn clone(&self) -> Self {
-        Self { config: self.config.clone(), qp_with_safety: None, qp_without_safety: None, previous_plan: self.previous_plan.clone() }
+        let solvers = std::array::from_fn(|i| self.solvers[i].as_ref().map(|s| s.clone_for(&self.config, i == 1)));
+        Self { config: self.config.clone(), solvers, previous_plan: self.previous_plan.clone() }
     }
 }
 
@@ -131,7 +208,7 @@ impl Mpc {
     /// Validates `config` and prepares the controller. The QP is built on the first call.
     pub fn new(config: MpcConfig) -> Result<Self, ControllerError> {
         config.validate()?;
-        Ok(Self { config, qp_with_safety: None, qp_without_safety: None, previous_plan: None })
+        Ok(Self { config, solvers: [None, None], previous_plan: None })
     }
 
     pub fn config(&self) -> &MpcConfig {
@@ -145,27 +222,24 @@ impl Mpc {
             self.previous_plan = None;
         }
         self.config = config;
-        self.qp_with_safety = None;
-        self.qp_without_safety = None;
+        self.solvers = [None, None];
         Ok(())
     }
 
-    /// Starts afresh (new episode): forgets the previous plan and the solvers, whose equilibration is
-    /// computed from the first problem they see - so an episode's results never depend on the episodes
-    /// that ran before it.
+    /// Starts afresh (new episode): forgets the previous plan, the warm starts and the solvers (clarabel's
+    /// equilibration is computed from the first problem it sees) - so an episode's results never depend on
+    /// the episodes that ran before it.
     pub fn reset(&mut self) {
         self.previous_plan = None;
-        self.qp_with_safety = None;
-        self.qp_without_safety = None;
+        self.solvers = [None, None];
     }
 
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.
     pub fn solve(&mut self, request: &MpcRequest<'_>) -> Result<MpcSolution, ControllerError> {
         self.validate_request(request)?;
         let n = self.config.horizon;
-        let dt = self.config.dt;
         let xi0 = request.state.to_vector();
-        let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, dt);
+        let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, self.config.dt);
         let previous_input = request.previous_input.unwrap_or(ControlInput::ZERO);
         let steer_bound = self.steer_bound(request.state.v);
         let with_safety = request.tv_positions.is_some();
@@ -177,72 +251,97 @@ impl Mpc {
         };
 
         let config = &self.config;
-        let slot = if with_safety { &mut self.qp_with_safety } else { &mut self.qp_without_safety };
-        let qp = slot.get_or_insert_with(|| MpcQp::new(config, with_safety));
+        let solvers = self.solvers[with_safety as usize].get_or_insert_with(|| QpSolvers::new(config, with_safety));
         let started = Instant::now();
-        qp.set_dynamics(&linear, &xi0);
-        qp.set_input_bounds(config, steer_bound);
-        let x_ref = |k: usize| request.state.x + k as f64 * dt * request.v_ref;
-        qp.set_reference(config, x_ref, request.y_ref, request.v_ref, [previous_input.accel, previous_input.steer]);
-
         let passes = if with_safety { 1 + config.safety.sqp_iterations } else { 1 };
         let mut iterations = 0;
-        let mut outcome = None;
+        let mut clarabel_fallbacks = 0;
+        let mut best: Option<PassResult> = None;
+        let mut failure = None;
         for pass in 0..passes {
-            if let Some(tv) = request.tv_positions {
-                for k in 1..=n {
-                    let plane = config.safety.ellipse.tangent_half_plane(points[k - 1], tv[k - 1]);
-                    qp.set_safety(k, &plane);
-                }
-            }
-            let result = qp.solve()?;
-            iterations += result.iterations;
-            let converged = matches!(result.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
-            outcome = Some(result);
-            if !converged {
+            let planes: Vec<HalfPlane> = match request.tv_positions {
+                Some(tv) => (0..n).map(|k| config.safety.ellipse.tangent_half_plane(points[k], tv[k])).collect(),
+                None => Vec::new(),
+            };
+            let problem = MpcProblem {
+                config,
+                model: &linear,
+                xi0,
+                y_ref: request.y_ref,
+                v_ref: request.v_ref,
+                previous_input: [previous_input.accel, previous_input.steer],
+                steer_bound,
+                safety: with_safety.then_some(planes.as_slice()),
+            };
+            let (outcome, backend, asked_clarabel) = solvers.solve(config, &problem, pass > 0)?;
+            iterations += outcome.iterations;
+            clarabel_fallbacks += asked_clarabel as u32;
+            if outcome.convergence == QpConvergence::Failed {
+                // An earlier solved pass stays the answer; without one the call falls back.
+                failure = Some(outcome);
                 break;
             }
+            let inputs = solvers.inputs(backend).to_vec();
             if let (true, Some(tv)) = (pass + 1 < passes, request.tv_positions) {
-                let z = qp.primal();
-                let plan = (1..=n).map(|k| [z[qp.layout.xi(k, 0)], z[qp.layout.xi(k, 1)]]).collect();
-                points = car_following_points(config, &request.state, tv, plan);
+                let plan = problem.rollout(&inputs)[1..].iter().map(|xi| [xi[0], xi[1]]).collect();
+                let next_points = car_following_points(config, &request.state, tv, plan);
+                best = Some(PassResult { inputs, outcome, backend, points: std::mem::replace(&mut points, next_points), planes });
+            } else {
+                best = Some(PassResult { inputs, outcome, backend, points: std::mem::take(&mut points), planes });
+                break;
             }
         }
         let solve_time_us = started.elapsed().as_secs_f64() * 1e6;
-        let outcome = outcome.expect("at least one QP pass runs");
-        let solver_status = format!("{:?}", outcome.status);
+        let primary_kind = config.solver.backend;
 
-        let solution = match outcome.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                let (inputs, states) = qp.plan(&linear, &xi0);
-                let inputs = inputs.into_iter().map(ControlInput::from).collect();
-                let states = states.iter().map(VehicleState::from_vector).collect();
-                let z = qp.primal();
-                let layout = qp.layout;
-                let safety_slacks =
-                    if with_safety { (1..=n).map(|k| z[layout.safety_slack(k)].max(0.0)).collect() } else { Vec::new() };
-                let state_bound_slacks = (1..=n)
-                    .map(|k| std::array::from_fn(|q| z[layout.bound_slack(k, q)].max(0.0)))
-                    .collect();
+        let solution = match best {
+            Some(pass) => {
+                let problem = MpcProblem {
+                    config,
+                    model: &linear,
+                    xi0,
+                    y_ref: request.y_ref,
+                    v_ref: request.v_ref,
+                    previous_input: [previous_input.accel, previous_input.steer],
+                    steer_bound,
+                    safety: with_safety.then_some(pass.planes.as_slice()),
+                };
+                let states = problem.rollout(&pass.inputs);
+                let (state_bound_slacks, safety_slacks) = problem.slacks(&states);
+                let objective = problem.objective(&pass.inputs, &states);
                 MpcSolution {
-                    inputs,
-                    states,
+                    inputs: pass.inputs.iter().map(|&u| ControlInput::from(u)).collect(),
+                    states: states.iter().map(VehicleState::from_vector).collect(),
                     safety_slacks,
                     state_bound_slacks,
-                    linearization_points: points,
-                    status: if outcome.status == SolverStatus::Solved { MpcStatus::Solved } else { MpcStatus::AlmostSolved },
-                    solver_status,
+                    linearization_points: pass.points,
+                    status: if pass.outcome.convergence == QpConvergence::Solved { MpcStatus::Solved } else { MpcStatus::AlmostSolved },
+                    solver_status: pass.outcome.status.to_owned(),
+                    backend: pass.backend,
+                    clarabel_fallbacks,
                     iterations,
                     solve_time_us,
-                    objective: outcome.objective,
+                    objective,
                 }
             }
-            _ => self.fallback(&linear, request.state, points, solver_status, iterations, solve_time_us),
+            None => {
+                let status = failure.map_or("Unsolved", |f| f.status);
+                let mut fallback = self.fallback(&linear, request.state, points, status.to_owned(), iterations, solve_time_us);
+                fallback.backend = primary_kind;
+                fallback.clarabel_fallbacks = clarabel_fallbacks;
+                fallback
+            }
         };
-        self.previous_plan = Some(PreviousPlan {
-            inputs: solution.inputs.clone(),
-            states: solution.states.clone(),
-            solved: !solution.status.is_fallback(),
+        self.previous_plan = Some(match (&solution.status, self.previous_plan.take()) {
+            (MpcStatus::FallbackShiftedPlan, Some(plan)) => {
+                PreviousPlan { inputs: solution.inputs.clone(), states: solution.states.clone(), shifts: plan.shifts + 1, braking: false }
+            }
+            (status, _) => PreviousPlan {
+                inputs: solution.inputs.clone(),
+                states: solution.states.clone(),
+                shifts: 0,
+                braking: *status == MpcStatus::FallbackBraking,
+            },
         });
         Ok(solution)
     }
@@ -269,7 +368,7 @@ impl Mpc {
                 .collect()
         };
         match (&self.config.safety.linearization, &self.previous_plan) {
-            (LinearizationMode::PreviousPlan, Some(plan)) if plan.solved => {
+            (LinearizationMode::PreviousPlan, Some(plan)) if plan.shifts == 0 && !plan.braking => {
                 // Previous step k + 1 is this call's step k; extrapolate the last one linearly.
                 let s = &plan.states;
                 (1..=n)
@@ -287,7 +386,8 @@ impl Mpc {
         }
     }
 
-    /// Shifted previous plan if one is left, else full braking with zero steering; states are the
+    /// The previous plan shifted by one step if the last solved plan has steps left (a plan solved `j`
+    /// calls ago is used `N - 1` times at most), else full braking with zero steering; states are the
     /// linearised model's rollout of those inputs.
     fn fallback(
         &self,
@@ -300,7 +400,7 @@ impl Mpc {
     ) -> MpcSolution {
         let n = self.config.horizon;
         let (inputs, status): (Vec<ControlInput>, MpcStatus) = match &self.previous_plan {
-            Some(plan) if plan.inputs.len() == n && n > 1 && plan.solved => {
+            Some(plan) if plan.inputs.len() == n && !plan.braking && plan.shifts + 1 < n => {
                 let mut shifted = plan.inputs[1..].to_vec();
                 shifted.push(plan.inputs[n - 1]);
                 (shifted, MpcStatus::FallbackShiftedPlan)
@@ -321,6 +421,8 @@ impl Mpc {
             linearization_points,
             status,
             solver_status,
+            backend: self.config.solver.backend,
+            clarabel_fallbacks: 0,
             iterations,
             solve_time_us,
             objective: f64::NAN,
@@ -374,10 +476,4 @@ fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]
     points.into_iter().zip(tv).map(|(p, &c)| ellipse.car_following_point(p, c, behind)).collect()
 }
 
-#[cfg(test)]
-impl Mpc {
-    /// The QP solved by the last call with (or without) safety, for KKT checks.
-    pub(crate) fn last_qp(&self, with_safety: bool) -> Option<&MpcQp> {
-        if with_safety { self.qp_with_safety.as_ref() } else { self.qp_without_safety.as_ref() }
-    }
-}
+

@@ -1,7 +1,8 @@
 //! Behaviour of the MPC through its public API: validation, fallbacks, soft bounds, linearisation modes.
 
 use controller::{
-    ControllerError, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcStatus, SafetyEllipse, SolverConfig, VehicleState,
+    ControllerError, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcStatus, QpBackendKind, SafetyEllipse, SolverConfig,
+    VehicleState,
 };
 
 const EV: VehicleState = VehicleState::new(28.0, 7.875, 0.0, 20.0);
@@ -76,25 +77,77 @@ fn state_outside_the_bounds_still_solves_with_positive_slack() {
 }
 
 #[test]
-fn failed_solve_falls_back_to_shifted_plan_then_to_braking() {
-    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+fn failed_solves_shift_the_last_solved_plan_until_it_runs_out_then_brake() {
+    let clarabel = |max_iter| {
+        let mut c = MpcConfig::default();
+        c.solver.backend = QpBackendKind::Clarabel;
+        c.solver.max_iter = max_iter;
+        c
+    };
+    let mut mpc = Mpc::new(clarabel(200)).unwrap();
     let tv = merging_tv();
-    let first = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let first = mpc.solve(&request).unwrap();
     assert_eq!(first.status, MpcStatus::Solved);
-    let mut starved = MpcConfig::default();
-    starved.solver.max_iter = 1;
-    mpc.set_config(starved).unwrap();
-    let second = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
-    assert_eq!(second.status, MpcStatus::FallbackShiftedPlan);
-    assert_eq!(second.solver_status, "MaxIterations");
-    assert_eq!(second.inputs[..9], first.inputs[1..]);
-    assert_eq!(second.inputs[9], first.inputs[9]);
-    assert_eq!(second.states.len(), 11);
-    // A fallback plan is not a solved plan: the next failure brakes.
-    let third = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
-    assert_eq!(third.status, MpcStatus::FallbackBraking);
-    assert!(third.inputs.iter().all(|u| u.accel == -9.0 && u.steer == 0.0));
-    assert!(third.states[10].v < EV.v - 17.0);
+    mpc.set_config(clarabel(1)).unwrap();
+    // Each failed call shifts the solved plan by one more step (its last input repeated) ...
+    for shift in 1..10 {
+        let fallback = mpc.solve(&request).unwrap();
+        assert_eq!(fallback.status, MpcStatus::FallbackShiftedPlan, "shift {shift}");
+        assert_eq!(fallback.solver_status, "MaxIterations");
+        assert_eq!(fallback.inputs[..10 - shift], first.inputs[shift..], "shift {shift}");
+        assert!(fallback.inputs[10 - shift..].iter().all(|u| *u == first.inputs[9]));
+        assert_eq!(fallback.states.len(), 11);
+        assert!(fallback.objective.is_nan());
+    }
+    // ... until the plan solved N - 1 calls ago is used up: then the MPC brakes.
+    let braking = mpc.solve(&request).unwrap();
+    assert_eq!(braking.status, MpcStatus::FallbackBraking);
+    assert!(braking.inputs.iter().all(|u| u.accel == -9.0 && u.steer == 0.0));
+    assert!(braking.states[10].v < EV.v - 17.0);
+}
+
+#[test]
+fn clarabel_stands_in_when_the_condensed_backend_does_not_converge() {
+    let mut config = MpcConfig::default();
+    config.solver.condensed.max_active_set_solves = 0;
+    config.solver.max_iter = 2; // too few for the condensed interior point, enough for nothing
+    let mut mpc = Mpc::new(config).unwrap();
+    let solution = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&merging_tv())).unwrap();
+    // clarabel got the same two iterations and failed too: the call falls back, and says who tried.
+    assert_eq!(solution.clarabel_fallbacks, 1);
+    assert_eq!(solution.status, MpcStatus::FallbackBraking);
+    let mut generous = MpcConfig::default();
+    generous.solver.condensed.max_active_set_solves = 0;
+    generous.solver.max_iter = 12;
+    let solution = Mpc::new(generous).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&merging_tv())).unwrap();
+    assert_eq!(solution.status, MpcStatus::Solved);
+    if solution.clarabel_fallbacks == 1 {
+        assert_eq!(solution.backend, QpBackendKind::Clarabel);
+    } else {
+        assert_eq!(solution.backend, QpBackendKind::Condensed);
+    }
+}
+
+#[test]
+fn objective_is_the_full_cost_of_eq_2a_including_the_initial_state_term() {
+    // EV 2 m off its reference lane and 3 m/s slow: the k = 0 term is 0.1 * 4 + 1 * 9 = 9.4.
+    let state = VehicleState::new(0.0, 5.875, 0.0, 17.0);
+    for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
+        let mut config = MpcConfig::default();
+        config.solver = SolverConfig { backend, ..SolverConfig::tight() };
+        let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(state, 7.875, 20.0)).unwrap();
+        let w = &config.weights;
+        let mut cost = 0.0;
+        for (k, xi) in sol.states.iter().enumerate() {
+            let q = if k == 10 { &w.terminal } else { &w.state };
+            let x_ref = k as f64 * 0.2 * 20.0;
+            cost += q[0] * (xi.x - x_ref).powi(2) + q[1] * (xi.y - 7.875).powi(2) + q[2] * xi.psi.powi(2) + q[3] * (xi.v - 20.0).powi(2);
+        }
+        cost += sol.inputs.iter().map(|u| w.input[0] * u.accel.powi(2) + w.input[1] * u.steer.powi(2)).sum::<f64>();
+        assert!((sol.objective - cost).abs() < 1e-9 * cost, "{backend:?}: {} vs {cost}", sol.objective);
+        assert!(cost > 9.4);
+    }
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! The MPC's quadratic program in clarabel's form `min 1/2 z'Pz + q'z  s.t.  Az + s = b, s in K`.
+//! The reference backend: the MPC's QP in clarabel's sparse form `min 1/2 z'Pz + q'z  s.t.  Az + s = b,
+//! s in K`, solved by clarabel's interior point (Goulart and Chen 2024).
 //!
 //! Decision vector `z` (sparse, states kept as variables: the condensed form was measured slower):
 //! `u_0..u_{N-1}` (2 each), `xi_1..xi_N` (4 each), the safety slacks `s_1..s_N` (only with safety), then the
@@ -15,15 +16,13 @@ use clarabel::solver::{
 };
 use nalgebra::Vector4;
 
+use super::sparse::{FixedPatternMatrix, PatternBuilder};
+use super::{MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
 use crate::model::{INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
 use crate::safety::HalfPlane;
-use crate::sparse::{FixedPatternMatrix, PatternBuilder};
-
-/// State components with soft bounds, as indices into `(x, y, psi, v)`.
-pub(crate) const BOUNDED_STATES: [usize; 3] = [1, 2, 3];
 
 /// Index arithmetic of the decision vector and constraint rows.
 #[derive(Debug, Clone, Copy)]
@@ -97,15 +96,8 @@ impl QpLayout {
     }
 }
 
-/// The raw optimiser output, in `z` coordinates.
-pub(crate) struct QpOutcome {
-    pub status: SolverStatus,
-    pub iterations: u32,
-    pub objective: f64,
-}
-
 /// One persistent QP (and its clarabel solver) for a fixed config and safety on/off.
-pub(crate) struct MpcQp {
+pub(crate) struct ClarabelQp {
     pub layout: QpLayout,
     p: FixedPatternMatrix,
     q: Vec<f64>,
@@ -120,11 +112,11 @@ pub(crate) struct MpcQp {
     cones: Vec<SupportedConeT<f64>>,
     settings: DefaultSettings<f64>,
     solver: Option<DefaultSolver<f64>>,
-    /// Constant added to clarabel's objective so that `objective` equals the MPC cost of eq. 2a.
-    objective_offset: f64,
+    /// Inputs of the last solve.
+    inputs: Vec<[f64; 2]>,
 }
 
-impl MpcQp {
+impl ClarabelQp {
     pub fn new(config: &MpcConfig, with_safety: bool) -> Self {
         let layout = QpLayout::new(config, with_safety);
         let n = layout.horizon;
@@ -206,7 +198,7 @@ impl MpcQp {
             equilibrate_enable: s.equilibrate,
             ..DefaultSettings::default()
         };
-        let mut qp = Self {
+        Self {
             layout,
             p,
             q,
@@ -218,14 +210,12 @@ impl MpcQp {
             cones,
             settings,
             solver: None,
-            objective_offset: 0.0,
-        };
-        qp.set_input_bounds(config, config.bounds.steer_max);
-        qp
+            inputs: vec![[0.0; 2]; n],
+        }
     }
 
     /// Writes the dynamics of the model linearised at `xi0` into `A` and `b`.
-    pub fn set_dynamics(&mut self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) {
+    fn set_dynamics(&mut self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) {
         let first_rhs = model.a * xi0 + model.c;
         for k in 0..self.layout.horizon {
             let rhs = if k == 0 { &first_rhs } else { &model.c };
@@ -243,10 +233,8 @@ impl MpcQp {
         }
     }
 
-    /// Hard input bounds; `steer_bound` may be tighter than the config's (lateral-acceleration limit).
-    pub fn set_input_bounds(&mut self, config: &MpcConfig, steer_bound: f64) {
-        let upper = [config.bounds.accel_max, steer_bound];
-        let lower = [config.bounds.accel_min, -steer_bound];
+    /// Hard input bounds; the steering bound may be tighter than the config's (lateral-acceleration limit).
+    fn set_input_bounds(&mut self, (lower, upper): ([f64; 2], [f64; 2])) {
         for k in 0..self.layout.horizon {
             for i in 0..2 {
                 self.b[self.layout.input_upper_row(k, i)] = upper[i];
@@ -256,26 +244,22 @@ impl MpcQp {
     }
 
     /// Linear cost terms for the reference `(x_ref(k), y_ref, 0, v_ref)` and the previous applied input.
-    pub fn set_reference(&mut self, config: &MpcConfig, x_ref: impl Fn(usize) -> f64, y_ref: f64, v_ref: f64, previous_input: [f64; 2]) {
-        let w = &config.weights;
-        let mut offset = 0.0;
+    fn set_reference(&mut self, problem: &MpcProblem<'_>) {
         for k in 1..=self.layout.horizon {
-            let weights = if k == self.layout.horizon { &w.terminal } else { &w.state };
-            let reference = [x_ref(k), y_ref, 0.0, v_ref];
+            let weights = problem.state_weights(k);
+            let reference = problem.reference(k);
             for j in self.layout.first_state()..4 {
                 self.q[self.layout.xi(k, j)] = -2.0 * weights[j] * reference[j];
-                offset += weights[j] * reference[j] * reference[j];
             }
         }
+        let rate = &problem.config.weights.input_rate;
         for i in 0..2 {
-            self.q[self.layout.u(0, i)] = -2.0 * w.input_rate[i] * previous_input[i];
-            offset += w.input_rate[i] * previous_input[i] * previous_input[i];
+            self.q[self.layout.u(0, i)] = -2.0 * rate[i] * problem.previous_input[i];
         }
-        self.objective_offset = offset;
     }
 
     /// Replaces the safety constraint of step `k` (`k = 1..N`) by `plane` (soft, with the step's slack).
-    pub fn set_safety(&mut self, k: usize, plane: &HalfPlane) {
+    fn set_safety(&mut self, k: usize, plane: &HalfPlane) {
         let [sx, sy] = self.safety_slots[k - 1];
         // g . p + s >= offset  <=>  -g . p - s <= -offset
         self.a.set(sx, -plane.normal[0]);
@@ -283,7 +267,7 @@ impl MpcQp {
         self.b[self.layout.safety_rows(k)] = -plane.offset;
     }
 
-    pub fn solve(&mut self) -> Result<QpOutcome, ControllerError> {
+    fn run_solver(&mut self) -> Result<(), ControllerError> {
         let solver_error = |e: &dyn std::fmt::Display| ControllerError::Solver(e.to_string());
         match self.solver.as_mut() {
             Some(solver) => {
@@ -297,35 +281,12 @@ impl MpcQp {
                 self.solver = Some(solver);
             }
         }
-        let solver = self.solver.as_mut().expect("solver was just created");
-        solver.solve();
-        let sol = &solver.solution;
-        Ok(QpOutcome { status: sol.status, iterations: sol.iterations, objective: sol.obj_val + self.objective_offset })
-    }
-
-    /// Planned inputs and states `xi_0..xi_N` of the last solve; a left-out `x` is recovered from the
-    /// dynamics, which is exactly what the QP would have computed.
-    pub fn plan(&self, model: &DiscreteLinearModel, xi0: &Vector4<f64>) -> (Vec<[f64; 2]>, Vec<Vector4<f64>>) {
-        let z = self.primal();
-        let l = &self.layout;
-        let inputs: Vec<[f64; 2]> = (0..l.horizon).map(|k| [z[l.u(k, 0)], z[l.u(k, 1)]]).collect();
-        let mut states = vec![*xi0];
-        for k in 1..=l.horizon {
-            let prev = states[k - 1];
-            let mut xi = Vector4::zeros();
-            for j in l.first_state()..4 {
-                xi[j] = z[l.xi(k, j)];
-            }
-            if !l.with_x {
-                let u = nalgebra::Vector2::new(inputs[k - 1][0], inputs[k - 1][1]);
-                xi[0] = (model.a.row(0) * prev)[0] + (model.b.row(0) * u)[0] + model.c[0];
-            }
-            states.push(xi);
-        }
-        (inputs, states)
+        self.solver.as_mut().expect("solver was just created").solve();
+        Ok(())
     }
 
     /// Primal solution of the last solve.
+    #[cfg(test)]
     pub fn primal(&self) -> &[f64] {
         self.solver.as_ref().map(|s| s.solution.x.as_slice()).unwrap_or(&[])
     }
@@ -388,4 +349,59 @@ fn build_cost(config: &MpcConfig, layout: &QpLayout) -> (FixedPatternMatrix, Vec
         p.add_to(slot, v);
     }
     (p, q)
+}
+
+impl QpBackend for ClarabelQp {
+    fn solve(&mut self, problem: &MpcProblem<'_>, _warm_start: WarmStart) -> Result<QpOutcome, ControllerError> {
+        self.set_dynamics(problem.model, &problem.xi0);
+        self.set_input_bounds(problem.input_bounds());
+        self.set_reference(problem);
+        if let Some(planes) = problem.safety {
+            for (k, plane) in (1..).zip(planes) {
+                self.set_safety(k, plane);
+            }
+        }
+        self.run_solver()?;
+        let solution = &self.solver.as_ref().expect("run_solver keeps a solver").solution;
+        let (status, iterations) = (solution.status, solution.iterations);
+        let convergence = match status {
+            SolverStatus::Solved => QpConvergence::Solved,
+            SolverStatus::AlmostSolved => QpConvergence::AlmostSolved,
+            _ => QpConvergence::Failed,
+        };
+        if convergence != QpConvergence::Failed {
+            let (z, layout) = (&solution.x, &self.layout);
+            for (k, u) in self.inputs.iter_mut().enumerate() {
+                *u = [z[layout.u(k, 0)], z[layout.u(k, 1)]];
+            }
+        }
+        Ok(QpOutcome { convergence, status: status_name(status), iterations })
+    }
+
+    fn inputs(&self) -> &[[f64; 2]] {
+        &self.inputs
+    }
+
+    /// clarabel's solver cannot be cloned; a fresh one would be equilibrated differently.
+    fn try_clone(&self) -> Option<Box<dyn QpBackend>> {
+        None
+    }
+}
+
+/// clarabel's status as a static word (the `Debug` spelling of [`SolverStatus`]).
+fn status_name(status: SolverStatus) -> &'static str {
+    match status {
+        SolverStatus::Unsolved => "Unsolved",
+        SolverStatus::Solved => "Solved",
+        SolverStatus::PrimalInfeasible => "PrimalInfeasible",
+        SolverStatus::DualInfeasible => "DualInfeasible",
+        SolverStatus::AlmostSolved => "AlmostSolved",
+        SolverStatus::AlmostPrimalInfeasible => "AlmostPrimalInfeasible",
+        SolverStatus::AlmostDualInfeasible => "AlmostDualInfeasible",
+        SolverStatus::MaxIterations => "MaxIterations",
+        SolverStatus::MaxTime => "MaxTime",
+        SolverStatus::NumericalError => "NumericalError",
+        SolverStatus::InsufficientProgress => "InsufficientProgress",
+        SolverStatus::CallbackTerminated => "CallbackTerminated",
+    }
 }

@@ -1,0 +1,347 @@
+//! Primal-dual active-set solves of the condensed problem (Hintermueller, Ito and Kunisch 2002): for a
+//! guessed active set, the equality-constrained QP is solved exactly (range-space method on the
+//! Cholesky factor of the Hessian), then the KKT conditions are checked; violated ones update the guess
+//! and the solve repeats. A guess is only ever accepted after the check, which makes the warm start safe.
+
+use super::CondensedData;
+use crate::qp::dense::{add_rank_one_lower, backward_substitute, cholesky_in_place, cholesky_solve, dot, forward_substitute};
+
+/// An equality whose Schur-complement pivot falls below this fraction of its own norm is linearly
+/// dependent on the ones before it (e.g. the step-1 `y` and `psi` rows and the first steering bound all
+/// depend on `delta_0` only) and is dropped from the solve; its residual is checked instead.
+const DEPENDENT_PIVOT: f64 = 1e-10;
+
+/// Where a soft row `g'u + c` sits relative to its bounds `[lo, hi]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum RowState {
+    /// Strictly inside: no slack, no multiplier.
+    Free,
+    /// On the bound, slack zero; multiplier in `[0, l]` (the slack's linear penalty).
+    AtUpper,
+    AtLower,
+    /// Beyond the bound: the slack is positive and its penalty is part of the objective.
+    AboveUpper,
+    BelowLower,
+}
+
+/// Where an input sits relative to its hard bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum BoundState {
+    Free,
+    AtUpper,
+    AtLower,
+}
+
+/// A guess of the optimal active set: one state per soft row and per input.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(super) struct ActiveSet {
+    pub rows: Vec<RowState>,
+    pub inputs: Vec<BoundState>,
+}
+
+impl ActiveSet {
+    pub fn new(n: usize, m: usize) -> Self {
+        Self { rows: vec![RowState::Free; m], inputs: vec![BoundState::Free; n] }
+    }
+
+    pub fn clear(&mut self) {
+        self.rows.fill(RowState::Free);
+        self.inputs.fill(BoundState::Free);
+    }
+
+    /// `last` moved one control step on: its step `k + 1` becomes step `k`, the last step is repeated.
+    /// Rows are laid out as in [`CondensedData`]: `3` state rows per step, then one safety row per step.
+    pub fn shift_from(&mut self, last: &Self, horizon: usize) {
+        shift(&mut self.inputs, &last.inputs, 2);
+        let state_rows = 3 * horizon;
+        shift(&mut self.rows[..state_rows], &last.rows[..state_rows], 3);
+        if self.rows.len() > state_rows {
+            shift(&mut self.rows[state_rows..], &last.rows[state_rows..], 1);
+        }
+    }
+}
+
+/// `out` = `from` advanced by one step of `per_step` entries, the last step repeated.
+fn shift<T: Copy>(out: &mut [T], from: &[T], per_step: usize) {
+    let len = from.len();
+    out[..len - per_step].copy_from_slice(&from[per_step..]);
+    out[len - per_step..].copy_from_slice(&from[len - per_step..]);
+}
+
+/// One equality of the equality-constrained subproblem: an input at a bound or a row at a bound.
+#[derive(Debug, Clone, Copy)]
+enum Equality {
+    Input { index: usize, value: f64 },
+    Row { index: usize, value: f64 },
+}
+
+/// Workspace of the active-set solves, sized once.
+#[derive(Clone)]
+pub(super) struct ActiveSetSolver {
+    n: usize,
+    factor: Vec<f64>,
+    gradient: Vec<f64>,
+    unconstrained: Vec<f64>,
+    equalities: Vec<Equality>,
+    /// Columns `L^{-1} c_e`, one per equality (`n` entries each).
+    projected: Vec<f64>,
+    /// Equalities kept in the solve (linearly independent), and the Cholesky factor of their Schur
+    /// complement `S = Y'Y` (leading dimension `n`).
+    independent: Vec<usize>,
+    dependent: Vec<bool>,
+    schur: Vec<f64>,
+    /// Multipliers of the kept equalities, then scattered to `multipliers` (0 for dropped ones).
+    reduced_multipliers: Vec<f64>,
+    multipliers: Vec<f64>,
+    correction: Vec<f64>,
+    solution: Vec<f64>,
+}
+
+impl ActiveSetSolver {
+    pub fn new(n: usize, m: usize) -> Self {
+        Self {
+            n,
+            factor: vec![0.0; n * n],
+            gradient: vec![0.0; n],
+            unconstrained: vec![0.0; n],
+            equalities: Vec::with_capacity(n + m),
+            projected: vec![0.0; n * (n + m)],
+            independent: Vec::with_capacity(n),
+            dependent: Vec::with_capacity(n + m),
+            schur: vec![0.0; n * n],
+            reduced_multipliers: vec![0.0; n],
+            multipliers: vec![0.0; n + m],
+            correction: vec![0.0; n],
+            solution: vec![0.0; n],
+        }
+    }
+
+    /// The inputs of the last verified solve.
+    pub fn solution(&self) -> &[f64] {
+        &self.solution
+    }
+
+    /// Up to `limit` solve-check-update rounds from `guess`. Returns whether a solve verified (then
+    /// [`solution`](Self::solution) is the exact optimum and `guess` its active set) and the solves done.
+    pub fn iterate(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
+        for solves in 1..=limit {
+            if !self.solve_equality_constrained(data, guess) {
+                return (false, solves);
+            }
+            match self.check_and_update(data, guess, tolerance) {
+                Check::Optimal => return (true, solves),
+                Check::Updated => {}
+                Check::Stuck => return (false, solves),
+            }
+        }
+        (false, limit)
+    }
+
+    /// Solves `min 1/2 u'Mu + f~'u s.t. C u = d`, where `M`, `f~` include the penalties of the rows beyond
+    /// their bounds and `C u = d` the inputs and rows at a bound. `false` if the system is singular.
+    fn solve_equality_constrained(&mut self, data: &CondensedData, guess: &ActiveSet) -> bool {
+        let n = self.n;
+        self.factor.copy_from_slice(&data.hessian);
+        self.gradient.copy_from_slice(&data.gradient);
+        self.equalities.clear();
+        for (i, state) in guess.inputs.iter().enumerate() {
+            match state {
+                BoundState::Free => {}
+                BoundState::AtUpper => self.equalities.push(Equality::Input { index: i, value: data.upper[i] }),
+                BoundState::AtLower => self.equalities.push(Equality::Input { index: i, value: data.lower[i] }),
+            }
+        }
+        for (r, state) in guess.rows.iter().enumerate() {
+            let (g, len, c) = (data.row(r), data.row_len[r], data.row_offset[r]);
+            let (l, q) = (data.penalty_linear[r], data.penalty_quadratic[r]);
+            let linear = match state {
+                RowState::Free => continue,
+                RowState::AtUpper => {
+                    self.equalities.push(Equality::Row { index: r, value: data.row_upper[r] - c });
+                    continue;
+                }
+                RowState::AtLower => {
+                    self.equalities.push(Equality::Row { index: r, value: data.row_lower[r] - c });
+                    continue;
+                }
+                RowState::AboveUpper => l + 2.0 * q * (c - data.row_upper[r]),
+                RowState::BelowLower => 2.0 * q * (c - data.row_lower[r]) - l,
+            };
+            if !linear.is_finite() {
+                return false;
+            }
+            add_rank_one_lower(&mut self.factor, n, 2.0 * q, g, len);
+            for col in 0..len {
+                self.gradient[col] += linear * g[col];
+            }
+        }
+        let m = self.equalities.len();
+        if !cholesky_in_place(&mut self.factor, n) {
+            return false;
+        }
+        for (u, f) in self.unconstrained.iter_mut().zip(&self.gradient) {
+            *u = -f;
+        }
+        cholesky_solve(&self.factor, n, &mut self.unconstrained);
+        // Range space: S = C M^-1 C' = Y'Y with Y = L^-1 C'; S y = C u_bar - d; u = u_bar - M^-1 C'y.
+        // S is factored one equality at a time, dropping those that depend on the ones already kept.
+        self.independent.clear();
+        self.dependent.clear();
+        for (e, eq) in self.equalities.iter().enumerate() {
+            let column = &mut self.projected[e * n..(e + 1) * n];
+            column.fill(0.0);
+            match *eq {
+                Equality::Input { index, .. } => column[index] = 1.0,
+                Equality::Row { index, .. } => column[..data.row_len[index]].copy_from_slice(&data.row(index)[..data.row_len[index]]),
+            }
+            forward_substitute(&self.factor, n, n, column);
+            let kept = self.independent.len();
+            let norm = dot(&self.projected[e * n..], &self.projected[e * n..], n);
+            if kept == n {
+                self.dependent.push(true);
+                continue;
+            }
+            // Next row of the factor of S: l = L_S^-1 s_e, pivot = Y_e'Y_e - l'l (stored as column
+            // `kept` of the transposed factor, i.e. entries (j, kept) at schur[j * n + kept]).
+            for (slot, &i) in self.independent.iter().enumerate() {
+                self.schur[slot * n + kept] = dot(&self.projected[i * n..], &self.projected[e * n..], n);
+            }
+            let mut pivot = norm;
+            for j in 0..kept {
+                let mut value = self.schur[j * n + kept];
+                for k in 0..j {
+                    value -= self.schur[k * n + j] * self.schur[k * n + kept];
+                }
+                value /= self.schur[j * n + j];
+                self.schur[j * n + kept] = value;
+                pivot -= value * value;
+            }
+            if !(pivot > DEPENDENT_PIVOT * norm) {
+                self.dependent.push(true);
+                continue;
+            }
+            self.schur[kept * n + kept] = pivot.sqrt();
+            self.independent.push(e);
+            self.dependent.push(false);
+        }
+        let kept = self.independent.len();
+        for (slot, &e) in self.independent.iter().enumerate() {
+            self.reduced_multipliers[slot] = match self.equalities[e] {
+                Equality::Input { index, value } => self.unconstrained[index] - value,
+                Equality::Row { index, value } => dot(data.row(index), &self.unconstrained, data.row_len[index]) - value,
+            };
+        }
+        // schur[j * n + i] (j < i) holds L_S[i, j]: the same layout as the factors of cholesky_in_place.
+        forward_substitute(&self.schur, n, kept, &mut self.reduced_multipliers);
+        backward_substitute(&self.schur, n, kept, &mut self.reduced_multipliers);
+        self.multipliers[..m].fill(0.0);
+        for (slot, &e) in self.independent.iter().enumerate() {
+            self.multipliers[e] = self.reduced_multipliers[slot];
+        }
+        self.correction.fill(0.0);
+        for (e, eq) in self.equalities.iter().enumerate() {
+            let y = self.multipliers[e];
+            match *eq {
+                Equality::Input { index, .. } => self.correction[index] += y,
+                Equality::Row { index, .. } => {
+                    for (c, g) in self.correction.iter_mut().zip(&data.row(index)[..data.row_len[index]]) {
+                        *c += y * g;
+                    }
+                }
+            }
+        }
+        cholesky_solve(&self.factor, n, &mut self.correction);
+        for ((u, bar), c) in self.solution.iter_mut().zip(&self.unconstrained).zip(&self.correction) {
+            *u = bar - c;
+        }
+        self.solution.iter().all(|u| u.is_finite())
+    }
+
+    /// Checks the KKT conditions of the last solve against `guess`; if one fails, moves every offending
+    /// element of `guess` to the state its violation points to (the primal-dual active-set update).
+    fn check_and_update(&mut self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> Check {
+        let mut optimal = true;
+        let mut changed = false;
+        let primal_tol = |bound: f64| tolerance * (1.0 + bound.abs());
+        // Multipliers of the equalities (Lagrangian M u + f~ + C'y): y >= 0 at an upper bound, <= 0 at a lower.
+        for (e, eq) in self.equalities.iter().enumerate() {
+            let y = self.multipliers[e];
+            if self.dependent[e] {
+                // Dropped from the solve: it must hold by itself, else the guess is inconsistent there.
+                let (residual, bound) = match *eq {
+                    Equality::Input { index, value } => (self.solution[index] - value, value),
+                    Equality::Row { index, value } => (dot(data.row(index), &self.solution, data.row_len[index]) - value, value),
+                };
+                if residual.abs() > primal_tol(bound) {
+                    match *eq {
+                        Equality::Input { index, .. } => guess.inputs[index] = BoundState::Free,
+                        Equality::Row { index, .. } => guess.rows[index] = RowState::Free,
+                    }
+                    (optimal, changed) = (false, true);
+                }
+                continue;
+            }
+            match *eq {
+                Equality::Input { index, .. } => {
+                    let sign = if guess.inputs[index] == BoundState::AtUpper { 1.0 } else { -1.0 };
+                    if sign * y < -tolerance {
+                        guess.inputs[index] = BoundState::Free;
+                        (optimal, changed) = (false, true);
+                    }
+                }
+                Equality::Row { index, .. } => {
+                    let upper = guess.rows[index] == RowState::AtUpper;
+                    let multiplier = if upper { y } else { -y };
+                    let cap = data.penalty_linear[index];
+                    let slack_tol = tolerance * (1.0 + cap);
+                    if multiplier < -slack_tol {
+                        guess.rows[index] = RowState::Free;
+                        (optimal, changed) = (false, true);
+                    } else if multiplier > cap + slack_tol {
+                        guess.rows[index] = if upper { RowState::AboveUpper } else { RowState::BelowLower };
+                        (optimal, changed) = (false, true);
+                    }
+                }
+            }
+        }
+        for (i, state) in guess.inputs.iter_mut().enumerate() {
+            if *state != BoundState::Free {
+                continue;
+            }
+            let u = self.solution[i];
+            if u > data.upper[i] + primal_tol(data.upper[i]) {
+                *state = BoundState::AtUpper;
+                (optimal, changed) = (false, true);
+            } else if u < data.lower[i] - primal_tol(data.lower[i]) {
+                *state = BoundState::AtLower;
+                (optimal, changed) = (false, true);
+            }
+        }
+        for (r, state) in guess.rows.iter_mut().enumerate() {
+            let value = dot(data.row(r), &self.solution, data.row_len[r]) + data.row_offset[r];
+            let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
+            let next = match *state {
+                RowState::Free if value > hi + primal_tol(hi) => RowState::AtUpper,
+                RowState::Free if value < lo - primal_tol(lo) => RowState::AtLower,
+                RowState::AboveUpper if value < hi - primal_tol(hi) => RowState::AtUpper,
+                RowState::BelowLower if value > lo + primal_tol(lo) => RowState::AtLower,
+                unchanged => unchanged,
+            };
+            if next != *state {
+                *state = next;
+                (optimal, changed) = (false, true);
+            }
+        }
+        match (optimal, changed) {
+            (true, _) => Check::Optimal,
+            (false, true) => Check::Updated,
+            (false, false) => Check::Stuck,
+        }
+    }
+}
+
+enum Check {
+    Optimal,
+    Updated,
+    Stuck,
+}

@@ -1,0 +1,388 @@
+//! The structure-exploiting backend. The states are eliminated ("condensing": `xi_k` is affine in
+//! `u_0..u_{k-1}` because the model is linearised once per call), leaving a dense QP in the `2N` inputs
+//!
+//! ```text
+//! min 1/2 u'Hu + f'u + sum_r phi_r(g_r'u + c_r)     s.t.  lb <= u <= ub   (hard input bounds)
+//! phi_r(v) = l_r d + q_r d^2,  d = max(0, v - hi_r, lo_r - v)   (soft y/psi/v bounds, safety half-planes)
+//! ```
+//!
+//! which is the QP of [`ClarabelQp`](super::ClarabelQp) with its slacks minimised out (a slack shared by
+//! an upper and a lower bound is never positive for both, so one per side gives the same optimum).
+//! Each solve first tries a primal-dual active-set iteration (Hintermueller, Ito and Kunisch 2002, "The
+//! primal-dual active set strategy as a semismooth Newton method") from the previous solution's active
+//! set shifted by one step ([`WarmStart`]); a guess is accepted only when the KKT conditions hold on the
+//! result ([`active_set`]), so a changed active set (a safety constraint switching on, a cut-in) costs
+//! iterations, never correctness. If no guess verifies, a Mehrotra (1992) predictor-corrector interior
+//! point on the dense problem solves it ([`interior_point`]) and its active set is polished into the exact
+//! optimum. All buffers are sized at construction; a solve allocates nothing.
+
+mod active_set;
+mod interior_point;
+
+use nalgebra::Vector4;
+use serde::{Deserialize, Serialize};
+
+use super::dense::add_rank_one_lower;
+use super::{MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
+use crate::config::MpcConfig;
+use crate::error::ControllerError;
+use active_set::{ActiveSet, ActiveSetSolver};
+use interior_point::{InteriorPoint, IpmStatus};
+
+/// Settings of the condensed backend (`MpcConfig.solver.condensed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CondensedSettings {
+    /// Relative tolerance of the KKT conditions: primal feasibility per unit of the bound, multiplier
+    /// signs per unit of the slack penalty, interior-point residuals. Default 1e-9.
+    pub tolerance: f64,
+    /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
+    pub warm_start: bool,
+    /// Active-set solves tried before the interior point takes over. Default 6.
+    pub max_active_set_solves: u32,
+}
+
+impl Default for CondensedSettings {
+    fn default() -> Self {
+        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 6 }
+    }
+}
+
+/// The condensed problem's data, rebuilt in place at every call.
+#[derive(Clone)]
+pub(super) struct CondensedData {
+    /// Number of inputs `n = 2N`.
+    pub n: usize,
+    /// Hessian `H` (column-major `n x n`, both triangles).
+    pub hessian: Vec<f64>,
+    /// Linear term `f`.
+    pub gradient: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Soft rows `g_r` (row-major, `n` entries each; zero beyond `row_len[r]`).
+    pub rows: Vec<f64>,
+    pub row_len: Vec<usize>,
+    pub row_offset: Vec<f64>,
+    /// Soft bounds of `g_r'u + c_r` (infinite where a side is absent).
+    pub row_lower: Vec<f64>,
+    pub row_upper: Vec<f64>,
+    pub penalty_linear: Vec<f64>,
+    pub penalty_quadratic: Vec<f64>,
+    /// State sensitivities: row `4(k-1) + j` holds `d xi_k[j] / du` (row-major, `n` entries each).
+    gamma: Vec<f64>,
+    /// Free response `xi_k` for `u = 0`, `k = 1..N`.
+    free_response: Vec<Vector4<f64>>,
+}
+
+impl CondensedData {
+    fn new(horizon: usize, with_safety: bool) -> Self {
+        let n = 2 * horizon;
+        let m = 3 * horizon + if with_safety { horizon } else { 0 };
+        Self {
+            n,
+            hessian: vec![0.0; n * n],
+            gradient: vec![0.0; n],
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            rows: vec![0.0; m * n],
+            row_len: vec![0; m],
+            row_offset: vec![0.0; m],
+            row_lower: vec![0.0; m],
+            row_upper: vec![0.0; m],
+            penalty_linear: vec![0.0; m],
+            penalty_quadratic: vec![0.0; m],
+            gamma: vec![0.0; 4 * horizon * n],
+            free_response: vec![Vector4::zeros(); horizon],
+        }
+    }
+
+    pub fn n_rows(&self) -> usize {
+        self.row_len.len()
+    }
+
+    pub fn row(&self, r: usize) -> &[f64] {
+        &self.rows[r * self.n..(r + 1) * self.n]
+    }
+
+    /// Condenses `problem` into this buffer.
+    fn assemble(&mut self, problem: &MpcProblem<'_>) {
+        let horizon = problem.horizon();
+        let n = self.n;
+        let (a, b, c) = (&problem.model.a, &problem.model.b, &problem.model.c);
+        // xi_k = free_response_k + Gamma_k u: Gamma_k = A Gamma_{k-1} with B appended for u_{k-1}.
+        let mut previous = problem.xi0;
+        for k in 1..=horizon {
+            let (done, rest) = self.gamma.split_at_mut(4 * (k - 1) * n);
+            let current = &mut rest[..4 * n];
+            current.fill(0.0);
+            if k >= 2 {
+                let before = &done[4 * (k - 2) * n..];
+                for col in 0..2 * (k - 1) {
+                    for i in 0..4 {
+                        current[i * n + col] = (0..4).map(|j| a[(i, j)] * before[j * n + col]).sum();
+                    }
+                }
+            }
+            for i in 0..4 {
+                current[i * n + 2 * (k - 1)] = b[(i, 0)];
+                current[i * n + 2 * (k - 1) + 1] = b[(i, 1)];
+            }
+            previous = a * previous + c;
+            self.free_response[k - 1] = previous;
+        }
+
+        let w = &problem.config.weights;
+        self.hessian.fill(0.0);
+        self.gradient.fill(0.0);
+        for k in 0..horizon {
+            for i in 0..2 {
+                let var = 2 * k + i;
+                let rate_terms = if k + 1 < horizon { 2.0 } else { 1.0 };
+                self.hessian[var * n + var] += 2.0 * (w.input[i] + rate_terms * w.input_rate[i]);
+                if k >= 1 {
+                    self.hessian[(var - 2) * n + var] -= 2.0 * w.input_rate[i]; // lower triangle
+                }
+            }
+        }
+        for i in 0..2 {
+            self.gradient[i] -= 2.0 * w.input_rate[i] * problem.previous_input[i];
+        }
+        for k in 1..=horizon {
+            let weights = problem.state_weights(k);
+            let reference = problem.reference(k);
+            let len = 2 * k;
+            for j in 0..4 {
+                if weights[j] == 0.0 {
+                    continue;
+                }
+                let g = &self.gamma[(4 * (k - 1) + j) * n..(4 * (k - 1) + j + 1) * n];
+                add_rank_one_lower(&mut self.hessian, n, 2.0 * weights[j], g, len);
+                let residual = self.free_response[k - 1][j] - reference[j];
+                for col in 0..len {
+                    self.gradient[col] += 2.0 * weights[j] * residual * g[col];
+                }
+            }
+        }
+        mirror_lower_to_upper(&mut self.hessian, n);
+
+        let (lower, upper) = problem.input_bounds();
+        for k in 0..horizon {
+            self.lower[2 * k..2 * k + 2].copy_from_slice(&lower);
+            self.upper[2 * k..2 * k + 2].copy_from_slice(&upper);
+        }
+
+        let limits = problem.state_limits();
+        for k in 1..=horizon {
+            for (q, &j) in BOUNDED_STATES.iter().enumerate() {
+                let r = 3 * (k - 1) + q;
+                let source = (4 * (k - 1) + j) * n;
+                self.rows[r * n..(r + 1) * n].copy_from_slice(&self.gamma[source..source + n]);
+                self.set_row_data(r, 2 * k, self.free_response[k - 1][j], limits[q], problem.state_penalty());
+            }
+        }
+        if let Some(planes) = problem.safety {
+            for k in 1..=horizon {
+                let r = 3 * horizon + (k - 1);
+                let plane = &planes[k - 1];
+                let (gx, gy) = ((4 * (k - 1)) * n, (4 * (k - 1) + 1) * n);
+                for col in 0..n {
+                    self.rows[r * n + col] = plane.normal[0] * self.gamma[gx + col] + plane.normal[1] * self.gamma[gy + col];
+                }
+                let free = &self.free_response[k - 1];
+                let offset = plane.normal[0] * free[0] + plane.normal[1] * free[1];
+                self.set_row_data(r, 2 * k, offset, (plane.offset, f64::INFINITY), problem.safety_penalty());
+            }
+        }
+    }
+
+    fn set_row_data(&mut self, r: usize, len: usize, offset: f64, (lo, hi): (f64, f64), penalty: &crate::config::SlackPenalty) {
+        self.row_len[r] = len;
+        self.row_offset[r] = offset;
+        self.row_lower[r] = lo;
+        self.row_upper[r] = hi;
+        self.penalty_linear[r] = penalty.linear;
+        self.penalty_quadratic[r] = penalty.quadratic;
+    }
+}
+
+fn mirror_lower_to_upper(a: &mut [f64], n: usize) {
+    for j in 0..n {
+        for i in j + 1..n {
+            a[i * n + j] = a[j * n + i];
+        }
+    }
+}
+
+/// The condensed backend for one problem shape: data, the two solvers' workspaces and the active set of
+/// the last solution (the warm start).
+#[derive(Clone)]
+pub(crate) struct CondensedQp {
+    settings: CondensedSettings,
+    max_ipm_iterations: u32,
+    data: CondensedData,
+    active_set_solver: ActiveSetSolver,
+    interior_point: InteriorPoint,
+    /// Active set of the last solution (valid only if `has_last_active_set`: not after a failure).
+    last_active_set: ActiveSet,
+    has_last_active_set: bool,
+    guess: ActiveSet,
+    inputs: Vec<[f64; 2]>,
+}
+
+impl CondensedQp {
+    pub fn new(config: &MpcConfig, with_safety: bool) -> Self {
+        let data = CondensedData::new(config.horizon, with_safety);
+        let (n, m) = (data.n, data.n_rows());
+        Self {
+            settings: config.solver.condensed.clone(),
+            max_ipm_iterations: config.solver.max_iter,
+            active_set_solver: ActiveSetSolver::new(n, m),
+            interior_point: InteriorPoint::new(n, m),
+            last_active_set: ActiveSet::new(n, m),
+            has_last_active_set: false,
+            guess: ActiveSet::new(n, m),
+            inputs: vec![[0.0; 2]; config.horizon],
+            data,
+        }
+    }
+}
+
+
+/// The interior point's complementarity below which its active set is tried as an exact solve.
+const POLISH_BELOW_MU: f64 = 1.0;
+
+impl CondensedQp {
+    /// Takes the verified active-set solution (its active set is stored for the next warm start).
+    fn accept(&mut self, iterations: u32) -> QpOutcome {
+        store_inputs(&mut self.inputs, self.active_set_solver.solution());
+        self.last_active_set.clone_from(&self.guess);
+        self.has_last_active_set = true;
+        QpOutcome { convergence: QpConvergence::Solved, status: "Solved", iterations }
+    }
+
+    fn reject(&mut self, status: &'static str, iterations: u32) -> QpOutcome {
+        self.has_last_active_set = false;
+        QpOutcome { convergence: QpConvergence::Failed, status, iterations }
+    }
+}
+
+/// Copies the stacked inputs `u` into per-step pairs.
+fn store_inputs(inputs: &mut [[f64; 2]], u: &[f64]) {
+    for (k, input) in inputs.iter_mut().enumerate() {
+        *input = [u[2 * k], u[2 * k + 1]];
+    }
+}
+
+impl QpBackend for CondensedQp {
+    fn solve(&mut self, problem: &MpcProblem<'_>, warm_start: WarmStart) -> Result<QpOutcome, ControllerError> {
+        self.data.assemble(problem);
+        let tolerance = self.settings.tolerance;
+        let horizon = problem.horizon();
+        match (self.has_last_active_set && self.settings.warm_start, warm_start) {
+            (true, WarmStart::ShiftedByOneStep) => self.guess.shift_from(&self.last_active_set, horizon),
+            (true, WarmStart::SameStep) => self.guess.clone_from(&self.last_active_set),
+            _ => self.guess.clear(),
+        }
+        let mut iterations = 0;
+        let limit = self.settings.max_active_set_solves;
+        if limit > 0 {
+            let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, limit, tolerance);
+            iterations += solves;
+            if verified {
+                return Ok(self.accept(iterations));
+            }
+        }
+        // Interior point; once the iterate is near the central path's end its active set is tried as
+        // an exact solve, which usually ends the iteration early.
+        self.interior_point.start(&self.data);
+        for _ in 0..self.max_ipm_iterations {
+            let status = self.interior_point.iterate(&self.data, tolerance);
+            iterations += 1;
+            match status {
+                IpmStatus::Running => {}
+                IpmStatus::Solved => {
+                    self.interior_point.active_set(&self.data, &mut self.guess);
+                    let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, limit.max(1), tolerance);
+                    iterations += solves;
+                    // An optimum whose active set does not verify is degenerate; the interior point's
+                    // iterate may then be off by more than the tolerance promises, so it is not used.
+                    return Ok(if verified { self.accept(iterations) } else { self.reject("Unverified", iterations) });
+                }
+                IpmStatus::NumericalError => return Ok(self.reject("NumericalError", iterations)),
+            }
+            if self.interior_point.mu() < POLISH_BELOW_MU {
+                self.interior_point.active_set(&self.data, &mut self.guess);
+                let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
+                iterations += solves;
+                if verified {
+                    return Ok(self.accept(iterations));
+                }
+            }
+        }
+        Ok(self.reject("MaxIterations", iterations))
+    }
+
+    fn inputs(&self) -> &[[f64; 2]] {
+        &self.inputs
+    }
+
+    fn try_clone(&self) -> Option<Box<dyn QpBackend>> {
+        Some(Box::new(self.clone()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::safety::SafetyEllipse;
+    use crate::{DiscreteLinearModel, VehicleState};
+
+    /// `1/2 u'Hu + f'u + sum phi_r` of the condensed data (without the constant).
+    fn condensed_cost(data: &CondensedData, u: &[f64]) -> f64 {
+        let n = data.n;
+        let mut cost = 0.0;
+        for i in 0..n {
+            cost += data.gradient[i] * u[i];
+            for j in 0..n {
+                cost += 0.5 * u[i] * data.hessian[j * n + i] * u[j];
+            }
+        }
+        for r in 0..data.n_rows() {
+            let v: f64 = (0..n).map(|i| data.row(r)[i] * u[i]).sum::<f64>() + data.row_offset[r];
+            let d = crate::qp::soft_violation(v, data.row_lower[r], data.row_upper[r]);
+            cost += data.penalty_linear[r] * d + data.penalty_quadratic[r] * d * d;
+        }
+        cost
+    }
+
+    #[test]
+    fn condensed_cost_equals_the_mpc_objective_up_to_a_constant() {
+        let config = MpcConfig::comfort();
+        let state = VehicleState::new(3.0, 6.0, 0.1, 22.0);
+        let xi0 = state.to_vector();
+        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+        let ellipse = SafetyEllipse::default();
+        let planes: Vec<_> = (1..=10).map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0])).collect();
+        let problem = MpcProblem {
+            config: &config,
+            model: &model,
+            xi0,
+            y_ref: 7.875,
+            v_ref: 20.0,
+            previous_input: [0.5, -0.02],
+            steer_bound: 0.3,
+            safety: Some(&planes),
+        };
+        let mut data = CondensedData::new(10, true);
+        data.assemble(&problem);
+        let mut offset = None;
+        for trial in 0..5 {
+            let u: Vec<f64> = (0..20).map(|i| ((i * 7 + trial * 13) % 11) as f64 / 5.0 - 1.0).collect();
+            let pairs: Vec<[f64; 2]> = u.chunks(2).map(|c| [c[0], c[1]]).collect();
+            let full = problem.objective(&pairs, &problem.rollout(&pairs));
+            let difference = full - condensed_cost(&data, &u);
+            let first = *offset.get_or_insert(difference);
+            assert!((difference - first).abs() < 1e-8 * full.abs().max(1.0), "trial {trial}: {difference} vs {first}");
+        }
+    }
+}

@@ -1,0 +1,199 @@
+//! The MPC's quadratic program (paper eq. 2 with soft bounds and the convexified safety constraint of
+//! eq. 3), stated once in [`MpcProblem`], and the backends that solve it behind [`QpBackend`]:
+//!
+//! - [`ClarabelQp`]: clarabel's interior point on the sparse form (states kept as variables), the
+//!   reference solver;
+//! - [`CondensedQp`]: the structure-exploiting backend: states eliminated (20 inputs for `N = 10`), a
+//!   warm-started primal-dual active-set solve checked against the KKT conditions, and a Mehrotra
+//!   interior point on the dense condensed problem when the warm start does not verify.
+//!
+//! Both read the same [`MpcProblem`] and report only the inputs; the states, slacks and objective of a
+//! plan are derived from the inputs in one place ([`MpcProblem::rollout`], [`MpcProblem::objective`]), so
+//! the backends cannot disagree on what a plan means.
+
+mod clarabel_backend;
+mod condensed;
+mod dense;
+mod sparse;
+
+use nalgebra::{Vector2, Vector4};
+use serde::{Deserialize, Serialize};
+
+pub(crate) use clarabel_backend::ClarabelQp;
+pub(crate) use condensed::CondensedQp;
+pub use condensed::CondensedSettings;
+
+use crate::config::{MpcConfig, SlackPenalty};
+use crate::error::ControllerError;
+use crate::linear_model::DiscreteLinearModel;
+use crate::safety::HalfPlane;
+
+/// State components with soft bounds, as indices into `(x, y, psi, v)`.
+pub(crate) const BOUNDED_STATES: [usize; 3] = [1, 2, 3];
+
+/// Which QP backend an MPC uses (`MpcConfig.solver.backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpBackendKind {
+    /// The condensed dense backend ([`CondensedSettings`](crate::CondensedSettings)); falls back to
+    /// clarabel for a problem it does not solve.
+    #[default]
+    Condensed,
+    /// clarabel's sparse interior point (the first wave's solver).
+    Clarabel,
+}
+
+impl QpBackendKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Condensed => "condensed",
+            Self::Clarabel => "clarabel",
+        }
+    }
+}
+
+/// One MPC call's QP: the config's weights and bounds plus what changes from call to call.
+pub(crate) struct MpcProblem<'a> {
+    pub config: &'a MpcConfig,
+    /// The prediction model linearised at `xi0` (eq. 1).
+    pub model: &'a DiscreteLinearModel,
+    pub xi0: Vector4<f64>,
+    /// Reference lateral position (m) and speed (m/s); the reference `x` advances at `v_ref` from `xi0`.
+    pub y_ref: f64,
+    pub v_ref: f64,
+    /// Input `u_{-1}` applied during the previous control period (rate penalties).
+    pub previous_input: [f64; 2],
+    /// Steering bound of this call, rad (the config's, maybe tightened by the lateral-acceleration limit).
+    pub steer_bound: f64,
+    /// Safety half-planes for steps `k = 1..N` (`None` = no safety constraint).
+    pub safety: Option<&'a [HalfPlane]>,
+}
+
+impl MpcProblem<'_> {
+    pub fn horizon(&self) -> usize {
+        self.config.horizon
+    }
+
+    /// `xi_ref` of step `k`: `(x_0 + k T v_ref, y_ref, 0, v_ref)`.
+    pub fn reference(&self, k: usize) -> [f64; 4] {
+        [self.xi0[0] + k as f64 * self.config.dt * self.v_ref, self.y_ref, 0.0, self.v_ref]
+    }
+
+    /// Diagonal state weights of step `k`: `Q` for `k < N`, the terminal `S` at `k = N`.
+    pub fn state_weights(&self, k: usize) -> &[f64; 4] {
+        if k == self.horizon() { &self.config.weights.terminal } else { &self.config.weights.state }
+    }
+
+    /// Hard input bounds `(lower, upper)` over `(a, delta)`.
+    pub fn input_bounds(&self) -> ([f64; 2], [f64; 2]) {
+        let b = &self.config.bounds;
+        ([b.accel_min, -self.steer_bound], [b.accel_max, self.steer_bound])
+    }
+
+    /// Soft bounds `(lower, upper)` of the [`BOUNDED_STATES`] `y`, `psi`, `v`.
+    pub fn state_limits(&self) -> [(f64, f64); 3] {
+        let b = &self.config.bounds;
+        [(b.y_min, b.y_max), (-b.psi_max, b.psi_max), (b.v_min, b.v_max)]
+    }
+
+    pub fn state_penalty(&self) -> &SlackPenalty {
+        &self.config.state_slack_penalty
+    }
+
+    pub fn safety_penalty(&self) -> &SlackPenalty {
+        &self.config.safety.slack_penalty
+    }
+
+    /// States `xi_0..xi_N` of the linearised model driven by `inputs` (what both backends' plans mean).
+    pub fn rollout(&self, inputs: &[[f64; 2]]) -> Vec<Vector4<f64>> {
+        let mut states = Vec::with_capacity(inputs.len() + 1);
+        states.push(self.xi0);
+        for u in inputs {
+            let next = self.model.step(states.last().expect("starts with xi0"), &Vector2::new(u[0], u[1]));
+            states.push(next);
+        }
+        states
+    }
+
+    /// Slacks of a plan: the soft-bound violations `(y, psi, v)` for `k = 1..N`, and the safety violations
+    /// (ellipse-value units) if the problem has a safety constraint.
+    pub fn slacks(&self, states: &[Vector4<f64>]) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let limits = self.state_limits();
+        let bounds = (1..=self.horizon())
+            .map(|k| std::array::from_fn(|q| soft_violation(states[k][BOUNDED_STATES[q]], limits[q].0, limits[q].1)))
+            .collect();
+        let safety = self.safety.map_or_else(Vec::new, |planes| {
+            (1..=self.horizon()).map(|k| (-planes[k - 1].margin([states[k][0], states[k][1]])).max(0.0)).collect()
+        });
+        (bounds, safety)
+    }
+
+    /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.
+    pub fn objective(&self, inputs: &[[f64; 2]], states: &[Vector4<f64>]) -> f64 {
+        let w = &self.config.weights;
+        let mut cost = 0.0;
+        for (k, xi) in states.iter().enumerate() {
+            let reference = self.reference(k);
+            let weights = self.state_weights(k);
+            cost += (0..4).map(|j| weights[j] * (xi[j] - reference[j]).powi(2)).sum::<f64>();
+        }
+        let mut previous = self.previous_input;
+        for u in inputs {
+            cost += (0..2).map(|i| w.input[i] * u[i] * u[i] + w.input_rate[i] * (u[i] - previous[i]).powi(2)).sum::<f64>();
+            previous = *u;
+        }
+        let (bound_slacks, safety_slacks) = self.slacks(states);
+        let penalty = |p: &SlackPenalty, s: f64| p.linear * s + p.quadratic * s * s;
+        cost += bound_slacks.iter().flatten().map(|&s| penalty(self.state_penalty(), s)).sum::<f64>();
+        cost += safety_slacks.iter().map(|&s| penalty(self.safety_penalty(), s)).sum::<f64>();
+        cost
+    }
+}
+
+/// How far `value` lies outside `[lower, upper]` (0 inside).
+pub(crate) fn soft_violation(value: f64, lower: f64, upper: f64) -> f64 {
+    (value - upper).max(lower - value).max(0.0)
+}
+
+/// How a backend's solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum QpConvergence {
+    /// Converged to the requested tolerances (or verified optimal).
+    Solved,
+    /// Converged to reduced tolerances only; the plan is usable.
+    AlmostSolved,
+    /// Not converged: the inputs must not be used.
+    Failed,
+}
+
+/// The outcome of one backend solve; the inputs are read with [`QpBackend::inputs`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct QpOutcome {
+    pub convergence: QpConvergence,
+    /// The backend's own status word, e.g. clarabel's `"Solved"` or `"MaxIterations"`.
+    pub status: &'static str,
+    /// Iterations of the backend (interior-point iterations; active-set solves for the condensed backend).
+    pub iterations: u32,
+}
+
+/// How the problem handed to [`QpBackend::solve`] relates to the one solved before by the same backend,
+/// so a backend that warm-starts knows how to reuse what it found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum WarmStart {
+    /// Nothing to reuse (first call, after a reset or a failed solve).
+    Cold,
+    /// The next control step: the previous solution's step `k + 1` is this problem's step `k`.
+    ShiftedByOneStep,
+    /// The same control step (an SQP pass with new safety half-planes).
+    SameStep,
+}
+
+/// A QP solver for [`MpcProblem`]s of one fixed shape (horizon, safety on or off). Implementations keep
+/// their workspace between calls and allocate nothing per call once built.
+pub(crate) trait QpBackend: Send {
+    fn solve(&mut self, problem: &MpcProblem<'_>, warm_start: WarmStart) -> Result<QpOutcome, ControllerError>;
+    /// Inputs `u_0..u_{N-1}` of the last solve.
+    fn inputs(&self) -> &[[f64; 2]];
+    /// A copy that continues exactly like `self` (same warm-start information), if the backend allows it.
+    fn try_clone(&self) -> Option<Box<dyn QpBackend>>;
+}
