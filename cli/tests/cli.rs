@@ -115,9 +115,21 @@ fn bench_json_reports_the_documented_keys() {
     let out = lanechange().args(["bench", "--json", "--repetitions", "20"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["mpc_ev_us", "mpc_tv_us", "sim_step_us", "sim_steps_per_s", "gru_us", "gru_batch64_us_per_sample"] {
-        assert!(json[key].as_f64().unwrap() > 0.0, "{key}");
+    let keys = [
+        "mpc_ev_us", "mpc_tv_us", "mpc_ev_us_clarabel", "mpc_tv_us_clarabel", "mpc_ev_p99_us", "mpc_tv_p99_us",
+        "mpc_ev_p99_us_clarabel", "mpc_tv_p99_us_clarabel", "sim_step_us", "sim_steps_per_s", "sim_step_us_clarabel", "gru_us",
+        "gru_batch64_us_per_sample",
+    ];
+    for key in keys {
+        let value = json[key].as_f64().unwrap_or_else(|| panic!("{key} missing"));
+        // Microseconds of real work: a call cannot take less than 0.1 us or more than a second.
+        assert!(key == "sim_steps_per_s" || (0.1..1e6).contains(&value), "{key} = {value}");
     }
+    for backend in ["", "_clarabel"] {
+        let (median, p99) = (json[format!("mpc_ev_us{backend}")].as_f64().unwrap(), json[format!("mpc_ev_p99_us{backend}")].as_f64().unwrap());
+        assert!(p99 >= median, "p99 {p99} below median {median}");
+    }
+    assert!((json["sim_steps_per_s"].as_f64().unwrap() * json["sim_step_us"].as_f64().unwrap() - 1e6).abs() < 1.0);
 }
 
 #[test]

@@ -1,7 +1,10 @@
+//! `lanechange bench`: medians (and p99s) of the hot paths on this machine, both QP backends side by side
+//! in the same run so that their ratio is honest.
+
 use std::time::Instant;
 
 use clap::Args;
-use controller::{ControlInput, Mpc, MpcRequest};
+use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, QpBackendKind, VehicleState};
 use env::{DriverKind, SimConfig, Simulation};
 use predictor::GruPredictor;
 use serde::Serialize;
@@ -19,13 +22,21 @@ pub struct BenchArgs {
     json: bool,
 }
 
-/// Medians on this machine, microseconds.
+/// Medians (and 99th percentiles) on this machine, microseconds; `mpc_*` without suffix use the default
+/// (condensed) backend, `*_clarabel` the clarabel backend on the same requests.
 #[derive(Serialize)]
 struct BenchResult {
     mpc_ev_us: f64,
+    mpc_ev_p99_us: f64,
     mpc_tv_us: f64,
+    mpc_tv_p99_us: f64,
+    mpc_ev_us_clarabel: f64,
+    mpc_ev_p99_us_clarabel: f64,
+    mpc_tv_us_clarabel: f64,
+    mpc_tv_p99_us_clarabel: f64,
     sim_step_us: f64,
     sim_steps_per_s: f64,
+    sim_step_us_clarabel: f64,
     /// One GRU prediction (pure Rust, shipped model).
     gru_us: f64,
     /// 64 GRU predictions at once, per prediction.
@@ -33,40 +44,39 @@ struct BenchResult {
     repetitions: usize,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+fn median(v: &[f64]) -> f64 {
+    percentile(v, 0.5)
 }
 
-pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    let reps = args.repetitions.max(10);
-    let bar = progress::bar(4 * reps as u64 + (reps / 16) as u64, "benchmark");
-    // Realistic problem data: the states and predictions of the paper scenario, cycled.
-    let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
-    let config = SimConfig::default();
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut sorted = v.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
 
-    let mut ev_mpc = Mpc::new(config.ev_mpc.clone())?;
-    let mut ev_times = Vec::with_capacity(reps);
+/// Times `reps` MPC calls cycling through `requests` (a closed-loop sequence, so warm starts see what
+/// they see in a simulation, including the jump back to the first step).
+fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleState, Option<&[[f64; 2]]>)], reps: usize) -> anyhow::Result<Vec<f64>> {
+    let mut config = config.clone();
+    config.solver.backend = backend;
+    let mut mpc = Mpc::new(config)?;
+    let mut times = Vec::with_capacity(reps);
     for i in 0..reps {
-        let k = i % paper.len();
-        let request = MpcRequest::new(paper.ev_states[k], 7.875, 20.0).with_tv_positions(&paper.tv_predictions[k]);
+        let (state, tv) = requests[i % requests.len()];
+        let request = MpcRequest::new(state, 7.875, 20.0);
+        let request = match tv {
+            Some(tv) => request.with_tv_positions(tv),
+            None => request,
+        };
         let t = Instant::now();
-        ev_mpc.solve(&request)?;
-        ev_times.push(t.elapsed().as_secs_f64() * 1e6);
-        bar.inc(1);
+        mpc.solve(&request)?;
+        times.push(t.elapsed().as_secs_f64() * 1e6);
     }
+    Ok(times)
+}
 
-    let mut tv_mpc = Mpc::new(config.tv_mpc.clone())?;
-    let mut tv_times = Vec::with_capacity(reps);
-    for i in 0..reps {
-        let request = MpcRequest::new(paper.tv_states[i % paper.len()], 7.875, 20.0);
-        let t = Instant::now();
-        tv_mpc.solve(&request)?;
-        tv_times.push(t.elapsed().as_secs_f64() * 1e6);
-        bar.inc(1);
-    }
-
-    // One 0.2 s step with the TV driven by its MPC and a fixed EV action.
+/// Times `reps` simulation steps (TV driven by its MPC, a fixed EV action), resetting every 50 steps.
+fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     let mut sim = Simulation::with_drivers(config, DriverKind::External, DriverKind::Mpc)?;
     let mut episode = 0;
     sim.reset(Some(episode))?;
@@ -80,7 +90,31 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let t = Instant::now();
         sim.step(ev_action, None)?;
         step_times.push(t.elapsed().as_secs_f64() * 1e6);
-        bar.inc(1);
+    }
+    Ok(step_times)
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let reps = args.repetitions.max(10);
+    let bar = progress::bar(8 * reps as u64 + (reps / 16) as u64, "benchmark");
+    // Realistic problem data: the states and predictions of the paper scenario, cycled.
+    let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
+    let config = SimConfig::default();
+
+    let ev_requests: Vec<_> = (0..paper.len()).map(|k| (paper.ev_states[k], Some(paper.tv_predictions[k].as_slice()))).collect();
+    let tv_requests: Vec<_> = (0..paper.len()).map(|k| (paper.tv_states[k], None)).collect();
+    let mut timings = Vec::new();
+    for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
+        let ev = time_mpc(&config.ev_mpc, backend, &ev_requests, reps)?;
+        bar.inc(reps as u64);
+        let tv = time_mpc(&config.tv_mpc, backend, &tv_requests, reps)?;
+        bar.inc(reps as u64);
+        let mut sim_config = config.clone();
+        sim_config.ev_mpc.solver.backend = backend;
+        sim_config.tv_mpc.solver.backend = backend;
+        let sim = time_simulation(sim_config, reps)?;
+        bar.inc(reps as u64);
+        timings.push((ev, tv, sim));
     }
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
     let gru = GruPredictor::shipped();
@@ -102,23 +136,33 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
 
-    let sim_step_us = median(step_times);
+    let [(ev, tv, sim), (ev_clarabel, tv_clarabel, sim_clarabel)] = <[_; 2]>::try_from(timings).expect("two backends");
+    let sim_step_us = median(&sim);
     let result = BenchResult {
-        mpc_ev_us: median(ev_times),
-        mpc_tv_us: median(tv_times),
+        mpc_ev_us: median(&ev),
+        mpc_ev_p99_us: percentile(&ev, 0.99),
+        mpc_tv_us: median(&tv),
+        mpc_tv_p99_us: percentile(&tv, 0.99),
+        mpc_ev_us_clarabel: median(&ev_clarabel),
+        mpc_ev_p99_us_clarabel: percentile(&ev_clarabel, 0.99),
+        mpc_tv_us_clarabel: median(&tv_clarabel),
+        mpc_tv_p99_us_clarabel: percentile(&tv_clarabel, 0.99),
         sim_step_us,
         sim_steps_per_s: 1e6 / sim_step_us,
-        gru_us: median(gru_times),
-        gru_batch64_us_per_sample: median(batch_times),
+        sim_step_us_clarabel: median(&sim_clarabel),
+        gru_us: median(&gru_times),
+        gru_batch64_us_per_sample: median(&batch_times),
         repetitions: reps,
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
         println!("medians over {reps} repetitions:");
-        println!("  EV MPC call (with safety)   {:8.1} us", result.mpc_ev_us);
-        println!("  TV MPC call                 {:8.1} us", result.mpc_tv_us);
-        println!("  simulation step (TV-MPC)    {:8.1} us  ({:.0} steps/s)", result.sim_step_us, result.sim_steps_per_s);
+        let r = &result;
+        println!("                               condensed (p99)        clarabel (p99)      ratio");
+        println!("  EV MPC call (with safety)   {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
+        println!("  TV MPC call                 {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
+        println!("  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us", r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel);
         println!("  GRU prediction              {:8.1} us", result.gru_us);
         println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);
     }

@@ -38,13 +38,13 @@ pub struct CondensedSettings {
     pub tolerance: f64,
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
-    /// Active-set solves tried before the interior point takes over. Default 6.
+    /// Active-set solves tried before the interior point takes over. Default 4.
     pub max_active_set_solves: u32,
 }
 
 impl Default for CondensedSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 6 }
+        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 4 }
     }
 }
 
@@ -249,7 +249,7 @@ impl CondensedQp {
 
 
 /// The interior point's complementarity below which its active set is tried as an exact solve.
-const POLISH_BELOW_MU: f64 = 1.0;
+const POLISH_BELOW_MU: f64 = 1e-2;
 
 impl CondensedQp {
     /// Takes the verified active-set solution (its active set is stored for the next warm start).
