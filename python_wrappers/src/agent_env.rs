@@ -51,6 +51,8 @@ fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bo
             Some(s) => {
                 let m = PyDict::new(py);
                 m.set_item("status", format!("{:?}", s.status).to_lowercase())?;
+                m.set_item("backend", s.backend.name())?;
+                m.set_item("clarabel_fallbacks", s.clarabel_fallbacks)?;
                 m.set_item("iterations", s.iterations)?;
                 if timing {
                     m.set_item("solve_time_us", s.solve_time_us)?;

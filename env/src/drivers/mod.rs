@@ -11,7 +11,7 @@ pub use kind::DriverKind;
 pub use mpc_driver::MpcDriver;
 pub use scripted_lane_change::ScriptedLaneChangeDriver;
 
-use controller::{ControlInput, MpcSolution, MpcStatus, VehicleState};
+use controller::{ControlInput, MpcSolution, MpcStatus, QpBackendKind, VehicleState};
 use serde::{Deserialize, Serialize};
 
 use crate::error::EnvError;
@@ -44,6 +44,10 @@ pub struct DriverContext<'a> {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MpcStats {
     pub status: MpcStatus,
+    /// The QP backend whose plan was applied (clarabel when it stood in for the condensed backend).
+    pub backend: QpBackendKind,
+    /// QP passes the configured backend did not solve and clarabel was asked to.
+    pub clarabel_fallbacks: u32,
     pub iterations: u32,
     /// Data update + solve, microseconds. Wall-clock, so it is not serialised: trajectories stay
     /// byte-for-byte reproducible.
@@ -57,6 +61,8 @@ impl MpcStats {
     pub fn from_solution(s: &MpcSolution) -> Self {
         Self {
             status: s.status,
+            backend: s.backend,
+            clarabel_fallbacks: s.clarabel_fallbacks,
             iterations: s.iterations,
             solve_time_us: s.solve_time_us,
             max_safety_slack: s.safety_slacks.iter().copied().fold(0.0, f64::max),

@@ -76,7 +76,8 @@ class LaneChangeEnv(gym.Env):
     keywords other than ``agent``, ``render_*`` and ``timing_info`` are those of
     :class:`lanechange_mpc.EnvOptions`, shared with the vector, SB3 and PettingZoo forms.
     ``info`` holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
-    states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``iterations``/``max_safety_slack``
+    states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_fallbacks``/
+    ``iterations``/``max_safety_slack``
     (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
     that the same seed and actions give identical infos).
     Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``scripted``, ``constant_speed``.
