@@ -5,22 +5,29 @@
 /// Overwrites the lower triangle of the `n x n` column-major matrix `a` (leading dimension `n`) with its
 /// Cholesky factor `L` (`a = L L'`). Returns `false` if `a` is not numerically positive definite.
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    // Left-looking, column by column: column j -= L[j, k] * column k for k < j (contiguous axpys, which
+    // vectorise), then scale by the pivot.
     for j in 0..n {
-        let mut d = a[j * n + j];
+        let (done, rest) = a.split_at_mut(j * n);
+        let column = &mut rest[..n];
         for k in 0..j {
-            d -= a[k * n + j] * a[k * n + j];
+            let previous = &done[k * n..(k + 1) * n];
+            let factor = previous[j];
+            if factor != 0.0 {
+                for (c, p) in column[j..].iter_mut().zip(&previous[j..]) {
+                    *c -= factor * p;
+                }
+            }
         }
+        let d = column[j];
         if !(d > 0.0) || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[j * n + i];
-            for k in 0..j {
-                s -= a[k * n + i] * a[k * n + j];
-            }
-            a[j * n + i] = s / d;
+        column[j] = d;
+        let inverse = 1.0 / d;
+        for c in &mut column[j + 1..] {
+            *c *= inverse;
         }
     }
     true

@@ -36,6 +36,14 @@ struct Sides {
     dlambda: Vec<f64>,
     ds: Vec<f64>,
     dnu: Vec<f64>,
+    /// Per-iteration constants (computed once in `factorise`, so the directions need no division):
+    /// `1 / lambda`, `1 / s`, `w = lambda / t`; for soft sides `omega = w D / (D + w)` and
+    /// `ratio = w / (D + w)` with `D = 2q + nu / s` (hard sides: `omega = w`).
+    inv_lambda: Vec<f64>,
+    inv_s: Vec<f64>,
+    w: Vec<f64>,
+    omega: Vec<f64>,
+    ratio: Vec<f64>,
     /// Affine-scaling direction (kept for the corrector's second-order term).
     dt_aff: Vec<f64>,
     dlambda_aff: Vec<f64>,
@@ -58,6 +66,11 @@ impl Sides {
             dlambda: z(),
             ds: z(),
             dnu: z(),
+            inv_lambda: z(),
+            inv_s: z(),
+            w: z(),
+            omega: z(),
+            ratio: z(),
             dt_aff: z(),
             dlambda_aff: z(),
             ds_aff: z(),
@@ -172,17 +185,13 @@ impl InteriorPoint {
         self.mu
     }
 
+    /// Cold start: `u` at the centre of (or 0 inside) its box; every soft side with `s = 1` and
+    /// `lambda = nu = (l + 2q) / 2`, so the slack's stationarity holds and its two complementarity pairs
+    /// start balanced (a start with `lambda = 1`, `nu ~ l + 2q` took ~30 % more iterations here).
     fn initialise(&mut self, data: &CondensedData) {
         for i in 0..self.n {
             let (lo, hi) = (data.lower[i], data.upper[i]);
             self.u[i] = if lo < 0.0 && hi > 0.0 { 0.0 } else { 0.5 * (lo + hi) };
-        }
-        for (i, side) in (0..2 * self.n).map(|side| (side / 2, side)) {
-            let (sign, b) = side_bound(side, 0.0, data.lower[i], data.upper[i]);
-            let p = &mut self.inputs;
-            p.present[side] = b.is_finite();
-            p.t[side] = (b - sign * self.u[i]).max(1.0);
-            p.lambda[side] = 1.0;
         }
         for r in 0..data.n_rows() {
             self.row_value[r] = dot(data.row(r), &self.u, data.row_len[r]);
@@ -191,10 +200,18 @@ impl InteriorPoint {
                 let p = &mut self.rows;
                 p.present[side] = b.is_finite();
                 p.s[side] = 1.0;
-                p.lambda[side] = 1.0;
-                p.nu[side] = (data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r] - 1.0).max(1.0);
+                let total = data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r];
+                p.lambda[side] = 0.5 * total;
+                p.nu[side] = 0.5 * total;
                 p.t[side] = if b.is_finite() { (b - sign * self.row_value[r] + p.s[side]).max(1.0) } else { 1.0 };
             }
+        }
+        for (i, side) in (0..2 * self.n).map(|side| (side / 2, side)) {
+            let (sign, b) = side_bound(side, 0.0, data.lower[i], data.upper[i]);
+            let p = &mut self.inputs;
+            p.present[side] = b.is_finite();
+            p.t[side] = (b - sign * self.u[i]).max(1.0);
+            p.lambda[side] = 1.0;
         }
     }
 
@@ -247,19 +264,36 @@ impl InteriorPoint {
         (primal, dual, if pairs > 0 { complementarity / pairs as f64 } else { 0.0 })
     }
 
-    /// Factors `H + sum omega a a'` at the current iterate.
+    /// Computes the per-side weights and factors `H + sum omega a a'` at the current iterate.
     fn factorise(&mut self, data: &CondensedData) -> bool {
         let n = self.n;
         self.factor.copy_from_slice(&data.hessian);
+        let p = &mut self.inputs;
         for side in 0..2 * n {
-            let p = &self.inputs;
             if p.present[side] {
-                let i = side / 2;
-                self.factor[i * n + i] += p.lambda[side] / p.t[side];
+                p.inv_lambda[side] = 1.0 / p.lambda[side];
+                p.w[side] = p.lambda[side] / p.t[side];
+                p.omega[side] = p.w[side];
+                self.factor[(side / 2) * (n + 1)] += p.w[side];
             }
         }
         for r in 0..data.n_rows() {
-            let weight: f64 = [2 * r, 2 * r + 1].into_iter().filter(|&s| self.rows.present[s]).map(|s| self.soft_weights(data, r, s).0).sum();
+            let mut weight = 0.0;
+            let p = &mut self.rows;
+            for side in [2 * r, 2 * r + 1] {
+                if !p.present[side] {
+                    continue;
+                }
+                p.inv_lambda[side] = 1.0 / p.lambda[side];
+                p.inv_s[side] = 1.0 / p.s[side];
+                let w = p.lambda[side] / p.t[side];
+                let d = 2.0 * data.penalty_quadratic[r] + p.nu[side] * p.inv_s[side];
+                let inv_sum = 1.0 / (d + w);
+                p.w[side] = w;
+                p.omega[side] = w * d * inv_sum;
+                p.ratio[side] = w * inv_sum;
+                weight += p.omega[side];
+            }
             if weight > 0.0 {
                 add_rank_one_lower(&mut self.factor, n, weight, data.row(r), data.row_len[r]);
             }
@@ -267,43 +301,48 @@ impl InteriorPoint {
         cholesky_in_place(&mut self.factor, n)
     }
 
-    /// `(omega, w / (D + w), D + w, w)` of a soft side: `w = lambda / t`, `D = 2q + nu / s`.
-    fn soft_weights(&self, data: &CondensedData, r: usize, side: usize) -> (f64, f64, f64, f64) {
-        let p = &self.rows;
-        let w = p.lambda[side] / p.t[side];
-        let d = 2.0 * data.penalty_quadratic[r] + p.nu[side] / p.s[side];
-        (w * d / (d + w), w / (d + w), d + w, w)
-    }
-
     /// Newton direction with complementarity target `target` (0 = affine); the corrector adds the affine
-    /// direction's second-order term.
+    /// direction's second-order term. Per side: `rho = r_p - r_ct / lambda`, `kappa = r_s + r_cs / s`;
+    /// `dlambda = omega (a'du + rho) + ratio kappa`, `ds = (w (a'du + rho) - kappa) / (D + w)`.
     fn direction(&mut self, data: &CondensedData, target: f64, corrector: bool) {
         let n = self.n;
         for (r, d) in self.rhs.iter_mut().zip(&self.dual_residual) {
             *r = -d;
         }
-        // rho = r_p - r_c / lambda per side; the reduced right-hand side collects a * (omega rho + ...).
-        for side in 0..2 * n {
-            let p = &self.inputs;
-            if !p.present[side] {
-                continue;
-            }
-            let i = side / 2;
-            let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-            let rc = p.t[side] * p.lambda[side] - target + if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
-            let rho = p.primal_residual[side] - rc / p.lambda[side];
-            self.rhs[i] -= sign * (p.lambda[side] / p.t[side]) * rho;
-        }
-        for r in 0..data.n_rows() {
-            let mut coefficient = 0.0;
-            for side in [2 * r, 2 * r + 1] {
-                if !self.rows.present[side] {
+        // Complementarity residuals and rho / kappa, kept in dt / ds until the recovery below.
+        for (p, soft) in [(&mut self.inputs, false), (&mut self.rows, true)] {
+            for side in 0..p.present.len() {
+                if !p.present[side] {
                     continue;
                 }
+                let second_order = if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
+                let rc_t = p.t[side] * p.lambda[side] - target + second_order;
+                p.dt[side] = p.primal_residual[side] - rc_t * p.inv_lambda[side]; // rho
+                if soft {
+                    let second_order = if corrector { p.ds_aff[side] * p.dnu_aff[side] } else { 0.0 };
+                    let rc_s = p.s[side] * p.nu[side] - target + second_order;
+                    p.dnu[side] = rc_s; // kept for the recovery of dnu
+                    p.ds[side] = p.slack_residual[side] + rc_s * p.inv_s[side]; // kappa
+                    p.dlambda[side] = rc_t; // kept for the recovery of dt
+                } else {
+                    p.dlambda[side] = rc_t;
+                }
+            }
+        }
+        for side in 0..2 * n {
+            let p = &self.inputs;
+            if p.present[side] {
                 let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-                let (omega, ratio, _, _) = self.soft_weights(data, r, side);
-                let (rho, kappa) = self.soft_rho_kappa(side, target, corrector);
-                coefficient += sign * (omega * rho + ratio * kappa);
+                self.rhs[side / 2] -= sign * p.omega[side] * p.dt[side];
+            }
+        }
+        for r in 0..data.n_rows() {
+            let p = &self.rows;
+            let mut coefficient = 0.0;
+            for (side, sign) in [(2 * r, 1.0), (2 * r + 1, -1.0)] {
+                if p.present[side] {
+                    coefficient += sign * (p.omega[side] * p.dt[side] + p.ratio[side] * p.ds[side]);
+                }
             }
             if coefficient != 0.0 {
                 for (h, g) in self.rhs.iter_mut().zip(&data.row(r)[..data.row_len[r]]) {
@@ -314,45 +353,33 @@ impl InteriorPoint {
         self.du.copy_from_slice(&self.rhs);
         cholesky_solve(&self.factor, n, &mut self.du);
 
+        let p = &mut self.inputs;
         for side in 0..2 * n {
-            let p = &mut self.inputs;
             if !p.present[side] {
                 continue;
             }
             let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-            let rc = p.t[side] * p.lambda[side] - target + if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
-            let rho = p.primal_residual[side] - rc / p.lambda[side];
+            let (rho, rc_t) = (p.dt[side], p.dlambda[side]);
             let a_du = sign * self.du[side / 2];
-            p.dlambda[side] = p.lambda[side] / p.t[side] * (a_du + rho);
-            p.dt[side] = (-rc - p.t[side] * p.dlambda[side]) / p.lambda[side];
+            p.dlambda[side] = p.w[side] * (a_du + rho);
+            p.dt[side] = (-rc_t - p.t[side] * p.dlambda[side]) * p.inv_lambda[side];
         }
         for r in 0..data.n_rows() {
             self.row_step[r] = dot(data.row(r), &self.du, data.row_len[r]);
-            for side in [2 * r, 2 * r + 1] {
-                if !self.rows.present[side] {
+            let p = &mut self.rows;
+            for (side, sign) in [(2 * r, 1.0), (2 * r + 1, -1.0)] {
+                if !p.present[side] {
                     continue;
                 }
-                let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-                let (omega, ratio, d_plus_w, w) = self.soft_weights(data, r, side);
-                let (rho, kappa) = self.soft_rho_kappa(side, target, corrector);
-                let a_du = sign * self.row_step[r];
-                let p = &mut self.rows;
-                let rc_t = p.t[side] * p.lambda[side] - target + if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
-                let rc_s = p.s[side] * p.nu[side] - target + if corrector { p.ds_aff[side] * p.dnu_aff[side] } else { 0.0 };
-                p.dlambda[side] = omega * (a_du + rho) + ratio * kappa;
-                p.ds[side] = (w * (a_du + rho) - kappa) / d_plus_w;
-                p.dt[side] = (-rc_t - p.t[side] * p.dlambda[side]) / p.lambda[side];
-                p.dnu[side] = (-rc_s - p.nu[side] * p.ds[side]) / p.s[side];
+                let (rho, kappa, rc_t, rc_s) = (p.dt[side], p.ds[side], p.dlambda[side], p.dnu[side]);
+                let a_du = sign * self.row_step[r] + rho;
+                p.dlambda[side] = p.omega[side] * a_du + p.ratio[side] * kappa;
+                // (D + w)^-1 = ratio / w.
+                p.ds[side] = (p.w[side] * a_du - kappa) * p.ratio[side] / p.w[side];
+                p.dt[side] = (-rc_t - p.t[side] * p.dlambda[side]) * p.inv_lambda[side];
+                p.dnu[side] = (-rc_s - p.nu[side] * p.ds[side]) * p.inv_s[side];
             }
         }
-    }
-
-    /// `(rho, kappa)` of a soft side: `rho = r_p - r_ct / lambda`, `kappa = r_s + r_cs / s`.
-    fn soft_rho_kappa(&self, side: usize, target: f64, corrector: bool) -> (f64, f64) {
-        let p = &self.rows;
-        let rc_t = p.t[side] * p.lambda[side] - target + if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
-        let rc_s = p.s[side] * p.nu[side] - target + if corrector { p.ds_aff[side] * p.dnu_aff[side] } else { 0.0 };
-        (p.primal_residual[side] - rc_t / p.lambda[side], p.slack_residual[side] + rc_s / p.s[side])
     }
 
     fn keep_affine_direction(&mut self) {
