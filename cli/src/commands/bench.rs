@@ -23,9 +23,17 @@ pub struct BenchArgs {
 }
 
 /// Medians (and 99th percentiles) on this machine, microseconds; `mpc_*` without suffix use the default
-/// (condensed) backend, `*_clarabel` the clarabel backend on the same requests.
+/// (condensed) backend, `*_clarabel` the clarabel backend on the same episodes. `mpc_ev_us` / `mpc_tv_us`
+/// are the calls of closed-loop episodes (GRU-MPC EV against the TV-MPC, seeds 0.., 50 steps each, the
+/// solve time `MpcSolution::solve_time_us`); `mpc_*_paper_*` cycle through the paper scenario's 11
+/// requests, the hardest sequence for a warm start (the GRU's predictions jump at every step).
 #[derive(Serialize)]
 struct BenchResult {
+    closed_loop_episodes: usize,
+    mpc_ev_paper_us: f64,
+    mpc_ev_paper_us_clarabel: f64,
+    mpc_tv_paper_us: f64,
+    mpc_tv_paper_us_clarabel: f64,
     mpc_ev_us: f64,
     mpc_ev_p99_us: f64,
     mpc_tv_us: f64,
@@ -75,6 +83,21 @@ fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleStat
     Ok(times)
 }
 
+/// EV- and TV-MPC solve times over closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `0..episodes`.
+fn closed_loop_solve_times(config: SimConfig, episodes: usize) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+    let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc)?;
+    let (mut ev, mut tv) = (Vec::new(), Vec::new());
+    for seed in 0..episodes as u64 {
+        sim.reset(Some(seed))?;
+        while !sim.is_terminated() && sim.steps_taken() < 50 {
+            let record = sim.step(None, None)?;
+            ev.extend(record.ev_mpc.map(|m| m.solve_time_us));
+            tv.extend(record.tv_mpc.map(|m| m.solve_time_us));
+        }
+    }
+    Ok((ev, tv))
+}
+
 /// Times `reps` simulation steps (TV driven by its MPC, a fixed EV action), resetting every 50 steps.
 fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     let mut sim = Simulation::with_drivers(config, DriverKind::External, DriverKind::Mpc)?;
@@ -96,25 +119,28 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let reps = args.repetitions.max(10);
-    let bar = progress::bar(8 * reps as u64 + (reps / 16) as u64, "benchmark");
+    let bar = progress::bar(10 * reps as u64 + (reps / 16) as u64, "benchmark");
     // Realistic problem data: the states and predictions of the paper scenario, cycled.
     let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
     let config = SimConfig::default();
 
     let ev_requests: Vec<_> = (0..paper.len()).map(|k| (paper.ev_states[k], Some(paper.tv_predictions[k].as_slice()))).collect();
     let tv_requests: Vec<_> = (0..paper.len()).map(|k| (paper.tv_states[k], None)).collect();
+    let episodes = (reps / 50).max(2);
     let mut timings = Vec::new();
     for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
-        let ev = time_mpc(&config.ev_mpc, backend, &ev_requests, reps)?;
+        let ev_paper = time_mpc(&config.ev_mpc, backend, &ev_requests, reps)?;
         bar.inc(reps as u64);
-        let tv = time_mpc(&config.tv_mpc, backend, &tv_requests, reps)?;
+        let tv_paper = time_mpc(&config.tv_mpc, backend, &tv_requests, reps)?;
         bar.inc(reps as u64);
         let mut sim_config = config.clone();
         sim_config.ev_mpc.solver.backend = backend;
         sim_config.tv_mpc.solver.backend = backend;
+        let (ev, tv) = closed_loop_solve_times(sim_config.clone(), episodes)?;
+        bar.inc(reps as u64);
         let sim = time_simulation(sim_config, reps)?;
         bar.inc(reps as u64);
-        timings.push((ev, tv, sim));
+        timings.push((ev, tv, ev_paper, tv_paper, sim));
     }
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
     let gru = GruPredictor::shipped();
@@ -136,9 +162,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
 
-    let [(ev, tv, sim), (ev_clarabel, tv_clarabel, sim_clarabel)] = <[_; 2]>::try_from(timings).expect("two backends");
+    let [(ev, tv, ev_paper, tv_paper, sim), (ev_clarabel, tv_clarabel, ev_paper_clarabel, tv_paper_clarabel, sim_clarabel)] =
+        <[_; 2]>::try_from(timings).expect("two backends");
     let sim_step_us = median(&sim);
     let result = BenchResult {
+        closed_loop_episodes: episodes,
+        mpc_ev_paper_us: median(&ev_paper),
+        mpc_ev_paper_us_clarabel: median(&ev_paper_clarabel),
+        mpc_tv_paper_us: median(&tv_paper),
+        mpc_tv_paper_us_clarabel: median(&tv_paper_clarabel),
         mpc_ev_us: median(&ev),
         mpc_ev_p99_us: percentile(&ev, 0.99),
         mpc_tv_us: median(&tv),
@@ -162,6 +194,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!("                               condensed (p99)        clarabel (p99)      ratio");
         println!("  EV MPC call (with safety)   {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
         println!("  TV MPC call                 {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
+        println!("  (closed loop: {} episodes of the GRU-MPC EV against the TV-MPC; paper-scenario cycle:)", r.closed_loop_episodes);
+        println!("  EV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_ev_paper_us, r.mpc_ev_paper_us_clarabel, r.mpc_ev_paper_us_clarabel / r.mpc_ev_paper_us);
+        println!("  TV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_tv_paper_us, r.mpc_tv_paper_us_clarabel, r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us);
         println!("  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us", r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel);
         println!("  GRU prediction              {:8.1} us", result.gru_us);
         println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);

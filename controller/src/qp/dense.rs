@@ -65,14 +65,14 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 /// `a += weight * g g'` on the lower triangle of the leading `len x len` block of the `n x n` matrix `a`
 /// (`g` is zero beyond `len`).
 pub(crate) fn add_rank_one_lower(a: &mut [f64], n: usize, weight: f64, g: &[f64], len: usize) {
-    for j in 0..len {
-        let wj = weight * g[j];
+    let g = &g[..len];
+    for (j, &gj) in g.iter().enumerate() {
+        let wj = weight * gj;
         if wj == 0.0 {
             continue;
         }
-        let column = &mut a[j * n..(j + 1) * n];
-        for i in j..len {
-            column[i] += wj * g[i];
+        for (c, gi) in a[j * n + j..j * n + len].iter_mut().zip(&g[j..]) {
+            *c += wj * gi;
         }
     }
 }

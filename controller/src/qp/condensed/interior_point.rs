@@ -20,63 +20,36 @@ pub(super) enum IpmStatus {
 /// Fraction of the step to the boundary that is taken.
 const STEP_TO_BOUNDARY: f64 = 0.99;
 
-/// Primal-dual variables of the one-sided constraints of one kind (hard input bounds or soft rows).
-#[derive(Debug, Clone)]
-struct Sides {
-    present: Vec<bool>,
-    t: Vec<f64>,
-    lambda: Vec<f64>,
+/// Primal-dual variables of one one-sided constraint (a side of a hard input bound or of a soft row),
+/// stored together so an iteration touches one cache line per side.
+#[derive(Debug, Clone, Copy, Default)]
+struct Side {
+    present: bool,
+    t: f64,
+    lambda: f64,
     /// Soft sides only: the slack `s` and its multiplier `nu` (unused for hard sides).
-    s: Vec<f64>,
-    nu: Vec<f64>,
+    s: f64,
+    nu: f64,
     /// Primal residual `a'u (- s) + t - b` and, for soft sides, the slack's stationarity `l + 2qs - lambda - nu`.
-    primal_residual: Vec<f64>,
-    slack_residual: Vec<f64>,
-    dt: Vec<f64>,
-    dlambda: Vec<f64>,
-    ds: Vec<f64>,
-    dnu: Vec<f64>,
+    primal_residual: f64,
+    slack_residual: f64,
+    dt: f64,
+    dlambda: f64,
+    ds: f64,
+    dnu: f64,
     /// Per-iteration constants (computed once in `factorise`, so the directions need no division):
     /// `1 / lambda`, `1 / s`, `w = lambda / t`; for soft sides `omega = w D / (D + w)` and
     /// `ratio = w / (D + w)` with `D = 2q + nu / s` (hard sides: `omega = w`).
-    inv_lambda: Vec<f64>,
-    inv_s: Vec<f64>,
-    w: Vec<f64>,
-    omega: Vec<f64>,
-    ratio: Vec<f64>,
+    inv_lambda: f64,
+    inv_s: f64,
+    w: f64,
+    omega: f64,
+    ratio: f64,
     /// Affine-scaling direction (kept for the corrector's second-order term).
-    dt_aff: Vec<f64>,
-    dlambda_aff: Vec<f64>,
-    ds_aff: Vec<f64>,
-    dnu_aff: Vec<f64>,
-}
-
-impl Sides {
-    fn new(count: usize) -> Self {
-        let z = || vec![0.0; count];
-        Self {
-            present: vec![false; count],
-            t: z(),
-            lambda: z(),
-            s: z(),
-            nu: z(),
-            primal_residual: z(),
-            slack_residual: z(),
-            dt: z(),
-            dlambda: z(),
-            ds: z(),
-            dnu: z(),
-            inv_lambda: z(),
-            inv_s: z(),
-            w: z(),
-            omega: z(),
-            ratio: z(),
-            dt_aff: z(),
-            dlambda_aff: z(),
-            ds_aff: z(),
-            dnu_aff: z(),
-        }
-    }
+    dt_aff: f64,
+    dlambda_aff: f64,
+    ds_aff: f64,
+    dnu_aff: f64,
 }
 
 /// Workspace of the interior point, sized once.
@@ -92,8 +65,8 @@ pub(super) struct InteriorPoint {
     row_value: Vec<f64>,
     row_step: Vec<f64>,
     mu: f64,
-    inputs: Sides,
-    rows: Sides,
+    inputs: Vec<Side>,
+    rows: Vec<Side>,
 }
 
 /// `(sign, b)` of side `side` of an element with value `v = g'u + offset` and bounds `[lo, hi]`:
@@ -114,8 +87,8 @@ impl InteriorPoint {
             row_value: vec![0.0; m],
             row_step: vec![0.0; m],
             mu: f64::INFINITY,
-            inputs: Sides::new(2 * n),
-            rows: Sides::new(2 * m),
+            inputs: vec![Side::default(); 2 * n],
+            rows: vec![Side::default(); 2 * m],
         }
     }
 
@@ -123,7 +96,7 @@ impl InteriorPoint {
     /// multiplier, and a soft side beyond its bound where its slack `s` exceeds the slack's multiplier.
     pub fn active_set(&self, data: &CondensedData, out: &mut ActiveSet) {
         for i in 0..data.n {
-            let active = |side: usize| self.inputs.present[side] && self.inputs.t[side] < self.inputs.lambda[side];
+            let active = |side: usize| self.inputs[side].present && self.inputs[side].t < self.inputs[side].lambda;
             out.inputs[i] = if active(2 * i) {
                 BoundState::AtUpper
             } else if active(2 * i + 1) {
@@ -134,8 +107,8 @@ impl InteriorPoint {
         }
         let rows = &self.rows;
         for r in 0..data.n_rows() {
-            let active = |side: usize| rows.present[side] && rows.t[side] < rows.lambda[side];
-            let beyond = |side: usize| rows.s[side] > rows.nu[side];
+            let active = |side: usize| rows[side].present && rows[side].t < rows[side].lambda;
+            let beyond = |side: usize| rows[side].s > rows[side].nu;
             out.rows[r] = match (active(2 * r), active(2 * r + 1)) {
                 (true, _) if beyond(2 * r) => RowState::AboveUpper,
                 (true, _) => RowState::AtUpper,
@@ -198,20 +171,20 @@ impl InteriorPoint {
             for side in [2 * r, 2 * r + 1] {
                 let (sign, b) = side_bound(side, data.row_offset[r], data.row_lower[r], data.row_upper[r]);
                 let p = &mut self.rows;
-                p.present[side] = b.is_finite();
-                p.s[side] = 1.0;
+                p[side].present = b.is_finite();
+                p[side].s = 1.0;
                 let total = data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r];
-                p.lambda[side] = 0.5 * total;
-                p.nu[side] = 0.5 * total;
-                p.t[side] = if b.is_finite() { (b - sign * self.row_value[r] + p.s[side]).max(1.0) } else { 1.0 };
+                p[side].lambda = 0.5 * total;
+                p[side].nu = 0.5 * total;
+                p[side].t = if b.is_finite() { (b - sign * self.row_value[r] + p[side].s).max(1.0) } else { 1.0 };
             }
         }
         for (i, side) in (0..2 * self.n).map(|side| (side / 2, side)) {
             let (sign, b) = side_bound(side, 0.0, data.lower[i], data.upper[i]);
             let p = &mut self.inputs;
-            p.present[side] = b.is_finite();
-            p.t[side] = (b - sign * self.u[i]).max(1.0);
-            p.lambda[side] = 1.0;
+            p[side].present = b.is_finite();
+            p[side].t = (b - sign * self.u[i]).max(1.0);
+            p[side].lambda = 1.0;
         }
     }
 
@@ -226,15 +199,15 @@ impl InteriorPoint {
         }
         for side in 0..2 * n {
             let p = &mut self.inputs;
-            if !p.present[side] {
+            if !p[side].present {
                 continue;
             }
             let i = side / 2;
             let (sign, b) = side_bound(side, 0.0, data.lower[i], data.upper[i]);
-            p.primal_residual[side] = sign * self.u[i] + p.t[side] - b;
-            primal = primal.max(p.primal_residual[side].abs());
-            self.dual_residual[i] += sign * p.lambda[side];
-            complementarity += p.t[side] * p.lambda[side];
+            p[side].primal_residual = sign * self.u[i] + p[side].t - b;
+            primal = primal.max(p[side].primal_residual.abs());
+            self.dual_residual[i] += sign * p[side].lambda;
+            complementarity += p[side].t * p[side].lambda;
             pairs += 1;
         }
         for r in 0..data.n_rows() {
@@ -242,15 +215,15 @@ impl InteriorPoint {
             let mut multiplier = 0.0;
             for side in [2 * r, 2 * r + 1] {
                 let p = &mut self.rows;
-                if !p.present[side] {
+                if !p[side].present {
                     continue;
                 }
                 let (sign, b) = side_bound(side, data.row_offset[r], data.row_lower[r], data.row_upper[r]);
-                p.primal_residual[side] = sign * self.row_value[r] - p.s[side] + p.t[side] - b;
-                p.slack_residual[side] = data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r] * p.s[side] - p.lambda[side] - p.nu[side];
-                primal = primal.max(p.primal_residual[side].abs());
-                multiplier += sign * p.lambda[side];
-                complementarity += p.t[side] * p.lambda[side] + p.s[side] * p.nu[side];
+                p[side].primal_residual = sign * self.row_value[r] - p[side].s + p[side].t - b;
+                p[side].slack_residual = data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r] * p[side].s - p[side].lambda - p[side].nu;
+                primal = primal.max(p[side].primal_residual.abs());
+                multiplier += sign * p[side].lambda;
+                complementarity += p[side].t * p[side].lambda + p[side].s * p[side].nu;
                 pairs += 2;
             }
             if multiplier != 0.0 {
@@ -259,7 +232,7 @@ impl InteriorPoint {
                 }
             }
         }
-        let slack_dual = self.rows.slack_residual.iter().zip(&self.rows.present).filter(|(_, &p)| p).fold(0.0f64, |m, (r, _)| m.max(r.abs()));
+        let slack_dual = self.rows.iter().filter(|side| side.present).fold(0.0f64, |m, side| m.max(side.slack_residual.abs()));
         let dual = self.dual_residual.iter().fold(slack_dual, |m, d| m.max(d.abs()));
         (primal, dual, if pairs > 0 { complementarity / pairs as f64 } else { 0.0 })
     }
@@ -270,29 +243,29 @@ impl InteriorPoint {
         self.factor.copy_from_slice(&data.hessian);
         let p = &mut self.inputs;
         for side in 0..2 * n {
-            if p.present[side] {
-                p.inv_lambda[side] = 1.0 / p.lambda[side];
-                p.w[side] = p.lambda[side] / p.t[side];
-                p.omega[side] = p.w[side];
-                self.factor[(side / 2) * (n + 1)] += p.w[side];
+            if p[side].present {
+                p[side].inv_lambda = 1.0 / p[side].lambda;
+                p[side].w = p[side].lambda / p[side].t;
+                p[side].omega = p[side].w;
+                self.factor[(side / 2) * (n + 1)] += p[side].w;
             }
         }
         for r in 0..data.n_rows() {
             let mut weight = 0.0;
             let p = &mut self.rows;
             for side in [2 * r, 2 * r + 1] {
-                if !p.present[side] {
+                if !p[side].present {
                     continue;
                 }
-                p.inv_lambda[side] = 1.0 / p.lambda[side];
-                p.inv_s[side] = 1.0 / p.s[side];
-                let w = p.lambda[side] / p.t[side];
-                let d = 2.0 * data.penalty_quadratic[r] + p.nu[side] * p.inv_s[side];
+                p[side].inv_lambda = 1.0 / p[side].lambda;
+                p[side].inv_s = 1.0 / p[side].s;
+                let w = p[side].lambda / p[side].t;
+                let d = 2.0 * data.penalty_quadratic[r] + p[side].nu * p[side].inv_s;
                 let inv_sum = 1.0 / (d + w);
-                p.w[side] = w;
-                p.omega[side] = w * d * inv_sum;
-                p.ratio[side] = w * inv_sum;
-                weight += p.omega[side];
+                p[side].w = w;
+                p[side].omega = w * d * inv_sum;
+                p[side].ratio = w * inv_sum;
+                weight += p[side].omega;
             }
             if weight > 0.0 {
                 add_rank_one_lower(&mut self.factor, n, weight, data.row(r), data.row_len[r]);
@@ -311,37 +284,37 @@ impl InteriorPoint {
         }
         // Complementarity residuals and rho / kappa, kept in dt / ds until the recovery below.
         for (p, soft) in [(&mut self.inputs, false), (&mut self.rows, true)] {
-            for side in 0..p.present.len() {
-                if !p.present[side] {
+            for side in 0..p.len() {
+                if !p[side].present {
                     continue;
                 }
-                let second_order = if corrector { p.dt_aff[side] * p.dlambda_aff[side] } else { 0.0 };
-                let rc_t = p.t[side] * p.lambda[side] - target + second_order;
-                p.dt[side] = p.primal_residual[side] - rc_t * p.inv_lambda[side]; // rho
+                let second_order = if corrector { p[side].dt_aff * p[side].dlambda_aff } else { 0.0 };
+                let rc_t = p[side].t * p[side].lambda - target + second_order;
+                p[side].dt = p[side].primal_residual - rc_t * p[side].inv_lambda; // rho
                 if soft {
-                    let second_order = if corrector { p.ds_aff[side] * p.dnu_aff[side] } else { 0.0 };
-                    let rc_s = p.s[side] * p.nu[side] - target + second_order;
-                    p.dnu[side] = rc_s; // kept for the recovery of dnu
-                    p.ds[side] = p.slack_residual[side] + rc_s * p.inv_s[side]; // kappa
-                    p.dlambda[side] = rc_t; // kept for the recovery of dt
+                    let second_order = if corrector { p[side].ds_aff * p[side].dnu_aff } else { 0.0 };
+                    let rc_s = p[side].s * p[side].nu - target + second_order;
+                    p[side].dnu = rc_s; // kept for the recovery of dnu
+                    p[side].ds = p[side].slack_residual + rc_s * p[side].inv_s; // kappa
+                    p[side].dlambda = rc_t; // kept for the recovery of dt
                 } else {
-                    p.dlambda[side] = rc_t;
+                    p[side].dlambda = rc_t;
                 }
             }
         }
         for side in 0..2 * n {
             let p = &self.inputs;
-            if p.present[side] {
+            if p[side].present {
                 let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-                self.rhs[side / 2] -= sign * p.omega[side] * p.dt[side];
+                self.rhs[side / 2] -= sign * p[side].omega * p[side].dt;
             }
         }
         for r in 0..data.n_rows() {
             let p = &self.rows;
             let mut coefficient = 0.0;
             for (side, sign) in [(2 * r, 1.0), (2 * r + 1, -1.0)] {
-                if p.present[side] {
-                    coefficient += sign * (p.omega[side] * p.dt[side] + p.ratio[side] * p.ds[side]);
+                if p[side].present {
+                    coefficient += sign * (p[side].omega * p[side].dt + p[side].ratio * p[side].ds);
                 }
             }
             if coefficient != 0.0 {
@@ -355,39 +328,36 @@ impl InteriorPoint {
 
         let p = &mut self.inputs;
         for side in 0..2 * n {
-            if !p.present[side] {
+            if !p[side].present {
                 continue;
             }
             let sign = if side % 2 == 0 { 1.0 } else { -1.0 };
-            let (rho, rc_t) = (p.dt[side], p.dlambda[side]);
+            let (rho, rc_t) = (p[side].dt, p[side].dlambda);
             let a_du = sign * self.du[side / 2];
-            p.dlambda[side] = p.w[side] * (a_du + rho);
-            p.dt[side] = (-rc_t - p.t[side] * p.dlambda[side]) * p.inv_lambda[side];
+            p[side].dlambda = p[side].w * (a_du + rho);
+            p[side].dt = (-rc_t - p[side].t * p[side].dlambda) * p[side].inv_lambda;
         }
         for r in 0..data.n_rows() {
             self.row_step[r] = dot(data.row(r), &self.du, data.row_len[r]);
             let p = &mut self.rows;
             for (side, sign) in [(2 * r, 1.0), (2 * r + 1, -1.0)] {
-                if !p.present[side] {
+                if !p[side].present {
                     continue;
                 }
-                let (rho, kappa, rc_t, rc_s) = (p.dt[side], p.ds[side], p.dlambda[side], p.dnu[side]);
+                let (rho, kappa, rc_t, rc_s) = (p[side].dt, p[side].ds, p[side].dlambda, p[side].dnu);
                 let a_du = sign * self.row_step[r] + rho;
-                p.dlambda[side] = p.omega[side] * a_du + p.ratio[side] * kappa;
+                p[side].dlambda = p[side].omega * a_du + p[side].ratio * kappa;
                 // (D + w)^-1 = ratio / w.
-                p.ds[side] = (p.w[side] * a_du - kappa) * p.ratio[side] / p.w[side];
-                p.dt[side] = (-rc_t - p.t[side] * p.dlambda[side]) * p.inv_lambda[side];
-                p.dnu[side] = (-rc_s - p.nu[side] * p.ds[side]) * p.inv_s[side];
+                p[side].ds = (p[side].w * a_du - kappa) * p[side].ratio / p[side].w;
+                p[side].dt = (-rc_t - p[side].t * p[side].dlambda) * p[side].inv_lambda;
+                p[side].dnu = (-rc_s - p[side].nu * p[side].ds) * p[side].inv_s;
             }
         }
     }
 
     fn keep_affine_direction(&mut self) {
-        for p in [&mut self.inputs, &mut self.rows] {
-            p.dt_aff.copy_from_slice(&p.dt);
-            p.dlambda_aff.copy_from_slice(&p.dlambda);
-            p.ds_aff.copy_from_slice(&p.ds);
-            p.dnu_aff.copy_from_slice(&p.dnu);
+        for side in self.inputs.iter_mut().chain(self.rows.iter_mut()) {
+            (side.dt_aff, side.dlambda_aff, side.ds_aff, side.dnu_aff) = (side.dt, side.dlambda, side.ds, side.dnu);
         }
     }
 
@@ -400,15 +370,15 @@ impl InteriorPoint {
             }
         };
         for (p, soft) in [(&self.inputs, false), (&self.rows, true)] {
-            for side in 0..p.present.len() {
-                if !p.present[side] {
+            for side in 0..p.len() {
+                if !p[side].present {
                     continue;
                 }
-                limit(p.t[side], p.dt[side]);
-                limit(p.lambda[side], p.dlambda[side]);
+                limit(p[side].t, p[side].dt);
+                limit(p[side].lambda, p[side].dlambda);
                 if soft {
-                    limit(p.s[side], p.ds[side]);
-                    limit(p.nu[side], p.dnu[side]);
+                    limit(p[side].s, p[side].ds);
+                    limit(p[side].nu, p[side].dnu);
                 }
             }
         }
@@ -420,14 +390,14 @@ impl InteriorPoint {
         let mut total = 0.0;
         let mut pairs = 0usize;
         for (p, soft) in [(&self.inputs, false), (&self.rows, true)] {
-            for side in 0..p.present.len() {
-                if !p.present[side] {
+            for side in 0..p.len() {
+                if !p[side].present {
                     continue;
                 }
-                total += (p.t[side] + alpha * p.dt[side]) * (p.lambda[side] + alpha * p.dlambda[side]);
+                total += (p[side].t + alpha * p[side].dt) * (p[side].lambda + alpha * p[side].dlambda);
                 pairs += 1;
                 if soft {
-                    total += (p.s[side] + alpha * p.ds[side]) * (p.nu[side] + alpha * p.dnu[side]);
+                    total += (p[side].s + alpha * p[side].ds) * (p[side].nu + alpha * p[side].dnu);
                     pairs += 1;
                 }
             }
@@ -440,15 +410,15 @@ impl InteriorPoint {
             *u += alpha * du;
         }
         for (p, soft) in [(&mut self.inputs, false), (&mut self.rows, true)] {
-            for side in 0..p.present.len() {
-                if !p.present[side] {
+            for side in 0..p.len() {
+                if !p[side].present {
                     continue;
                 }
-                p.t[side] += alpha * p.dt[side];
-                p.lambda[side] += alpha * p.dlambda[side];
+                p[side].t += alpha * p[side].dt;
+                p[side].lambda += alpha * p[side].dlambda;
                 if soft {
-                    p.s[side] += alpha * p.ds[side];
-                    p.nu[side] += alpha * p.dnu[side];
+                    p[side].s += alpha * p[side].ds;
+                    p[side].nu += alpha * p[side].dnu;
                 }
             }
         }

@@ -226,6 +226,9 @@ pub(crate) struct CondensedQp {
     last_active_set: ActiveSet,
     has_last_active_set: bool,
     guess: ActiveSet,
+    /// The interior point's active set at the previous iteration and the last one tried as an exact solve.
+    identified: ActiveSet,
+    tried: ActiveSet,
     inputs: Vec<[f64; 2]>,
 }
 
@@ -241,6 +244,8 @@ impl CondensedQp {
             last_active_set: ActiveSet::new(n, m),
             has_last_active_set: false,
             guess: ActiveSet::new(n, m),
+            identified: ActiveSet::new(n, m),
+            tried: ActiveSet::new(n, m),
             inputs: vec![[0.0; 2]; config.horizon],
             data,
         }
@@ -249,7 +254,7 @@ impl CondensedQp {
 
 
 /// The interior point's complementarity below which its active set is tried as an exact solve.
-const POLISH_BELOW_MU: f64 = 1e-2;
+const POLISH_BELOW_MU: f64 = 1.0;
 
 impl CondensedQp {
     /// Takes the verified active-set solution (its active set is stored for the next warm start).
@@ -295,6 +300,8 @@ impl QpBackend for CondensedQp {
         // Interior point; once the iterate is near the central path's end its active set is tried as
         // an exact solve, which usually ends the iteration early.
         self.interior_point.start(&self.data);
+        self.identified.clear();
+        self.tried.clear();
         for _ in 0..self.max_ipm_iterations {
             let status = self.interior_point.iterate(&self.data, tolerance);
             iterations += 1;
@@ -310,12 +317,19 @@ impl QpBackend for CondensedQp {
                 }
                 IpmStatus::NumericalError => return Ok(self.reject("NumericalError", iterations)),
             }
+            // Try an exact solve once the identified active set has stayed the same for an iteration
+            // (and was not tried before).
             if self.interior_point.mu() < POLISH_BELOW_MU {
                 self.interior_point.active_set(&self.data, &mut self.guess);
-                let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
-                iterations += solves;
-                if verified {
-                    return Ok(self.accept(iterations));
+                let stable = self.guess == self.identified;
+                self.identified.clone_from(&self.guess);
+                if stable && self.guess != self.tried {
+                    self.tried.clone_from(&self.guess);
+                    let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
+                    iterations += solves;
+                    if verified {
+                        return Ok(self.accept(iterations));
+                    }
                 }
             }
         }
