@@ -83,6 +83,10 @@ fn whole_ratio(value: f64, unit: f64) -> Option<usize> {
     ((r - r.round()).abs() < 1e-9 && r.round() >= 1.0).then(|| r.round() as usize)
 }
 
+/// Most RK4 substeps per control period (`control_period_s / integration_step_s`): bounds the work of one
+/// `step` (10,000 substeps take ~2 ms).
+pub const MAX_SUBSTEPS_PER_PERIOD: f64 = 10_000.0;
+
 impl SimConfig {
     pub fn validate(&self) -> Result<(), EnvError> {
         for (field, v) in [
@@ -93,6 +97,15 @@ impl SimConfig {
             if !(v.is_finite() && v > 0.0) {
                 return Err(EnvError::config(field, format!("must be a finite number > 0, got {v}")));
             }
+        }
+        if self.control_period_s / self.integration_step_s > MAX_SUBSTEPS_PER_PERIOD {
+            return Err(EnvError::config(
+                "integration_step_s",
+                format!(
+                    "gives {:.3e} RK4 steps per control period, more than the limit of {MAX_SUBSTEPS_PER_PERIOD}",
+                    self.control_period_s / self.integration_step_s
+                ),
+            ));
         }
         if whole_ratio(self.history_dt_s, self.integration_step_s).is_none() {
             return Err(EnvError::config("history_dt_s", "must be a whole multiple of integration_step_s"));

@@ -24,7 +24,7 @@ mod simulation;
 mod trajectory;
 
 pub use batch::{BatchAction, BatchSimulation};
-pub use config::SimConfig;
+pub use config::{SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
     ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverKind, MpcDriver, MpcStats, ScriptedLaneChangeDriver,
 };

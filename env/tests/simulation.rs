@@ -249,6 +249,9 @@ fn invalid_configs_name_the_field() {
     let cases: Vec<(&str, Box<dyn Fn(&mut SimConfig)>)> = vec![
         ("control_period_s", Box::new(|c| c.control_period_s = 0.25)),
         ("integration_step_s", Box::new(|c| c.integration_step_s = f64::NAN)),
+        // ~1e299 RK4 substeps per step would never return: the work of a step is bounded.
+        ("integration_step_s", Box::new(|c| c.integration_step_s = 1e-300)),
+        ("integration_step_s", Box::new(|c| c.integration_step_s = 0.2 / 20_000.0)),
         ("history_dt_s", Box::new(|c| c.history_dt_s = 0.07)),
         ("history_len", Box::new(|c| c.history_len = 1)),
         ("road.lane_count", Box::new(|c| c.road.lane_count = 0)),

@@ -75,6 +75,25 @@ pub struct AgentEnv {
     timing: bool,
 }
 
+/// Largest frame side `render_rgb` accepts, pixels (a 8192 x 8192 frame is 200 MB).
+pub(crate) const MAX_RENDER_SIDE: u32 = 8192;
+
+/// Runs Rust work so that a panic (a bug) arrives as `InternalError` instead of pyo3's `PanicException`
+/// (a `BaseException` that `except Exception` misses). The environment's lock is held outside, so it is
+/// not poisoned; the episode should be reset.
+fn guarded<T>(work: impl FnOnce() -> Result<T, env::EnvError>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)) {
+        Ok(result) => result.map_err(to_py),
+        Err(panic) => {
+            let reason = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+            Err(crate::errors::InternalError::new_err(format!(
+                "internal error (please report it): {}; reset the environment before using it again",
+                reason.unwrap_or_else(|| "a Rust panic".into())
+            )))
+        }
+    }
+}
+
 fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
     m.lock().map_err(|_| crate::errors::EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
 }
@@ -109,7 +128,7 @@ impl AgentEnv {
         let scenario = self::scenario(scenario)?;
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
-        let obs = py.detach(|| env.reset(seed, scenario)).map_err(to_py)?;
+        let obs = py.detach(|| guarded(|| env.reset(seed, scenario)))?;
         Ok(obs.into_iter().map(|o| array(py, o)).collect())
     }
 
@@ -121,7 +140,7 @@ impl AgentEnv {
     ) -> PyResult<(Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, Bound<'py, PyDict>)> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
-        let step = py.detach(|| env.step(&actions)).map_err(to_py)?;
+        let step = py.detach(|| guarded(|| env.step(&actions)))?;
         let obs = step.observations.into_iter().map(|o| array(py, o)).collect();
         Ok((obs, step.rewards, step.terminated, info_dict(py, &step.info, self.timing)?))
     }
@@ -131,7 +150,7 @@ impl AgentEnv {
         let (vehicle, driver) = (role(vehicle)?, driver.parse::<DriverKind>().map_err(to_py)?);
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
-        py.detach(|| env.baseline_action(vehicle, driver)).map_err(to_py)
+        py.detach(|| guarded(|| env.baseline_action(vehicle, driver)))
     }
 
     /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``.
@@ -141,8 +160,13 @@ impl AgentEnv {
         if inner.simulation().scenario().is_none() {
             return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
         }
+        if width > MAX_RENDER_SIDE || height > MAX_RENDER_SIDE {
+            return Err(crate::errors::ConfigError::new_err(format!(
+                "invalid config field `render_width`/`render_height`: must be at most {MAX_RENDER_SIDE}, got {width} x {height}"
+            )));
+        }
         let (w, h) = (width.max(16), height.max(16));
-        let frame = render_rgb(inner.simulation(), inner.last_tv_prediction(), w, h);
+        let frame = guarded(|| Ok(render_rgb(inner.simulation(), inner.last_tv_prediction(), w, h)))?;
         Ok(PyArray1::from_vec(py, frame).reshape([h as usize, w as usize, 3])?.into_any())
     }
 
@@ -199,7 +223,7 @@ impl BatchEnv {
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
-        let obs = py.detach(|| env.reset(seed)).map_err(to_py)?;
+        let obs = py.detach(|| guarded(|| env.reset(seed)))?;
         Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
     }
 
@@ -221,7 +245,7 @@ impl BatchEnv {
         }
         let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         let env = &mut *inner;
-        let step = py.detach(|| env.step(&actions)).map_err(to_py)?;
+        let step = py.detach(|| guarded(|| env.step(&actions)))?;
         let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
         let finals = step.final_observations.into_iter().map(|o| o.map(|o| array(py, o))).collect();
         let infos = PyDict::new(py);

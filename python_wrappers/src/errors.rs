@@ -9,6 +9,7 @@ create_exception!(_core, ConfigError, PyValueError, "An invalid configuration va
 create_exception!(_core, InvalidActionError, PyValueError, "An action that cannot be applied (NaN, wrong shape).");
 create_exception!(_core, EpisodeStateError, PyRuntimeError, "`step` before `reset` or after the episode ended.");
 create_exception!(_core, DriverError, PyRuntimeError, "A vehicle's driver failed (e.g. an oracle without a future).");
+create_exception!(_core, InternalError, PyRuntimeError, "A bug in the Rust core (a caught panic); reset the environment.");
 
 pub fn to_py(e: EnvError) -> PyErr {
     let message = e.to_string();

@@ -80,6 +80,8 @@ fn mpc_presets() -> Vec<&'static str> {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("MAX_RENDER_SIDE", agent_env::MAX_RENDER_SIDE)?;
+    m.add("MAX_NUM_ENVS", env::agent::MAX_NUM_ENVS)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
@@ -92,5 +94,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InvalidActionError", py.get_type::<errors::InvalidActionError>())?;
     m.add("EpisodeStateError", py.get_type::<errors::EpisodeStateError>())?;
     m.add("DriverError", py.get_type::<errors::DriverError>())?;
+    m.add("InternalError", py.get_type::<errors::InternalError>())?;
     Ok(())
 }

@@ -5,6 +5,10 @@ use super::config::AgentEnvConfig;
 use super::environment::{AgentEnv, StepInfo};
 use crate::error::EnvError;
 
+/// Most sub-environments of one batch (each holds two drivers and their QP workspaces, ~10 KB, plus its
+/// observation buffers): bounds the memory a single constructor call can take.
+pub const MAX_NUM_ENVS: usize = 16_384;
+
 /// When a finished sub-environment is reset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -46,8 +50,8 @@ pub struct BatchAgentEnv {
 
 impl BatchAgentEnv {
     pub fn new(config: &AgentEnvConfig, num_envs: usize, mode: AutoresetMode) -> Result<Self, EnvError> {
-        if num_envs == 0 {
-            return Err(EnvError::config("num_envs", "must be at least 1"));
+        if num_envs == 0 || num_envs > MAX_NUM_ENVS {
+            return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {num_envs}")));
         }
         if config.agents.len() != 1 {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));

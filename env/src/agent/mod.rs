@@ -8,7 +8,7 @@ mod environment;
 mod observation;
 mod render;
 
-pub use batch::{AutoresetMode, BatchAgentEnv, BatchStep};
+pub use batch::{AutoresetMode, BatchAgentEnv, BatchStep, MAX_NUM_ENVS};
 pub use config::{AgentEnvConfig, ObservationConfig, RewardConfig};
 pub use environment::{AgentEnv, AgentStep, StepInfo};
 pub use observation::ObservationLayout;

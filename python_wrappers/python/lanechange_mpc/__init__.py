@@ -10,6 +10,7 @@ from typing import Any
 from lanechange_mpc._core import (
     ConfigError,
     DriverError,
+    InternalError,
     EpisodeStateError,
     InvalidActionError,
     __version__,
@@ -21,6 +22,7 @@ from lanechange_mpc._config import EnvOptions
 __all__ = [
     "ConfigError",
     "DriverError",
+    "InternalError",
     "EnvOptions",
     "EpisodeStateError",
     "InvalidActionError",

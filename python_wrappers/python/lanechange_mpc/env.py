@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
+from lanechange_mpc._core import MAX_RENDER_SIDE, ConfigError
 from lanechange_mpc._config import EnvOptions
 
 
@@ -108,6 +109,10 @@ class LaneChangeEnv(gym.Env):
         self.agent = agent
         self.render_mode = render_mode
         self.render_size = (int(render_width), int(render_height))
+        if not all(1 <= side <= MAX_RENDER_SIDE for side in self.render_size):
+            raise ConfigError(
+                f"invalid config field `render_width`/`render_height`: each must be in 1..={MAX_RENDER_SIDE}, got {self.render_size}"
+            )
         self._core = _core.AgentEnv(config, timing_info)
         low, high, self.observation_names = self._core.obs_spec()
         self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
