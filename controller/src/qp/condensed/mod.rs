@@ -226,8 +226,7 @@ pub(crate) struct CondensedQp {
     last_active_set: ActiveSet,
     has_last_active_set: bool,
     guess: ActiveSet,
-    /// The interior point's active set at the previous iteration and the last one tried as an exact solve.
-    identified: ActiveSet,
+    /// The last active set of the interior point tried as an exact solve.
     tried: ActiveSet,
     inputs: Vec<[f64; 2]>,
 }
@@ -244,7 +243,6 @@ impl CondensedQp {
             last_active_set: ActiveSet::new(n, m),
             has_last_active_set: false,
             guess: ActiveSet::new(n, m),
-            identified: ActiveSet::new(n, m),
             tried: ActiveSet::new(n, m),
             inputs: vec![[0.0; 2]; config.horizon],
             data,
@@ -300,7 +298,6 @@ impl QpBackend for CondensedQp {
         // Interior point; once the iterate is near the central path's end its active set is tried as
         // an exact solve, which usually ends the iteration early.
         self.interior_point.start(&self.data);
-        self.identified.clear();
         self.tried.clear();
         for _ in 0..self.max_ipm_iterations {
             let status = self.interior_point.iterate(&self.data, tolerance);
@@ -317,13 +314,10 @@ impl QpBackend for CondensedQp {
                 }
                 IpmStatus::NumericalError => return Ok(self.reject("NumericalError", iterations)),
             }
-            // Try an exact solve once the identified active set has stayed the same for an iteration
-            // (and was not tried before).
+            // Try an exact solve of each new active set the interior point identifies.
             if self.interior_point.mu() < POLISH_BELOW_MU {
                 self.interior_point.active_set(&self.data, &mut self.guess);
-                let stable = self.guess == self.identified;
-                self.identified.clone_from(&self.guess);
-                if stable && self.guess != self.tried {
+                if self.guess != self.tried {
                     self.tried.clone_from(&self.guess);
                     let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
                     iterations += solves;
