@@ -48,6 +48,12 @@ pub struct EpisodeMetrics {
     pub mean_abs_steering_rate: f64,
     /// EV MPC solve times of every step, microseconds (empty for non-MPC drivers).
     pub solve_times_us: Vec<f64>,
+    /// EV MPC calls in which clarabel stood in for the configured QP backend, and calls that fell back
+    /// to a shifted plan or braking.
+    #[serde(default)]
+    pub clarabel_stand_ins: u32,
+    #[serde(default)]
+    pub mpc_fallbacks: u32,
     /// Element-wise RMSE of the EV driver's TV prediction at 1 s and 2 s ahead, metres (NaN without one).
     #[serde(with = "nan_as_null")]
     pub prediction_rmse_1s_m: f64,
@@ -93,6 +99,8 @@ impl EpisodeMetrics {
             mean_abs_jerk: rate(|u| u.accel),
             mean_abs_steering_rate: rate(|u| u.steer),
             solve_times_us: t.ev_mpc.iter().flatten().map(|m| m.solve_time_us).collect(),
+            clarabel_stand_ins: t.ev_mpc.iter().flatten().filter(|m| m.clarabel_fallbacks > 0).count() as u32,
+            mpc_fallbacks: t.ev_mpc.iter().flatten().filter(|m| m.status.is_fallback()).count() as u32,
             prediction_rmse_1s_m: horizon_rmse(1.0),
             prediction_rmse_2s_m: horizon_rmse(2.0),
         }
@@ -132,6 +140,12 @@ pub struct DriverSummary {
     pub mean_solve_time_us: f64,
     #[serde(with = "nan_as_null")]
     pub p99_solve_time_us: f64,
+    /// Fraction of the EV MPC calls in which clarabel stood in for the condensed backend, and fraction
+    /// that fell back to a shifted plan or braking.
+    #[serde(with = "nan_as_null")]
+    pub clarabel_stand_in_rate: f64,
+    #[serde(with = "nan_as_null")]
+    pub mpc_fallback_rate: f64,
     #[serde(with = "nan_as_null")]
     pub prediction_rmse_1s_m: f64,
     #[serde(with = "nan_as_null")]
@@ -139,7 +153,7 @@ pub struct DriverSummary {
 }
 
 /// Column names of [`DriverSummary`] in table order.
-pub const SUMMARY_COLUMNS: [&str; 17] = [
+pub const SUMMARY_COLUMNS: [&str; 19] = [
     "driver",
     "episodes",
     "collision_rate",
@@ -155,6 +169,8 @@ pub const SUMMARY_COLUMNS: [&str; 17] = [
     "mean_abs_steering_rate",
     "mean_solve_time_us",
     "p99_solve_time_us",
+    "clarabel_stand_in_rate",
+    "mpc_fallback_rate",
     "prediction_rmse_1s_m",
     "prediction_rmse_2s_m",
 ];
@@ -168,6 +184,7 @@ impl DriverSummary {
         times.sort_by(f64::total_cmp);
         let p99 = if times.is_empty() { f64::NAN } else { times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1] };
         let finite_mean = |f: fn(&EpisodeMetrics) -> f64| mean(episodes.iter().map(f).filter(|v| v.is_finite()));
+        let per_call = |count: u32| if times.is_empty() { f64::NAN } else { count as f64 / times.len() as f64 };
         Self {
             driver: driver.to_string(),
             episodes: episodes.len(),
@@ -184,12 +201,14 @@ impl DriverSummary {
             mean_abs_steering_rate: finite_mean(|e| e.mean_abs_steering_rate),
             mean_solve_time_us: mean(times.iter().copied()),
             p99_solve_time_us: p99,
+            clarabel_stand_in_rate: per_call(episodes.iter().map(|e| e.clarabel_stand_ins).sum()),
+            mpc_fallback_rate: per_call(episodes.iter().map(|e| e.mpc_fallbacks).sum()),
             prediction_rmse_1s_m: finite_mean(|e| e.prediction_rmse_1s_m),
             prediction_rmse_2s_m: finite_mean(|e| e.prediction_rmse_2s_m),
         }
     }
 
-    fn values(&self) -> [String; 17] {
+    fn values(&self) -> [String; 19] {
         let f = |v: f64| if v.is_finite() { format!("{v:.4}") } else { String::new() };
         [
             self.driver.clone(),
@@ -207,6 +226,8 @@ impl DriverSummary {
             f(self.mean_abs_steering_rate),
             f(self.mean_solve_time_us),
             f(self.p99_solve_time_us),
+            f(self.clarabel_stand_in_rate),
+            f(self.mpc_fallback_rate),
             f(self.prediction_rmse_1s_m),
             f(self.prediction_rmse_2s_m),
         ]

@@ -59,10 +59,14 @@ fn summaries_aggregate_and_format_every_column() {
     b.min_distance_m = 0.0;
     b.time_to_recover_s = f64::NAN;
     b.solve_times_us = vec![100.0, 300.0];
+    b.clarabel_stand_ins = 1;
+    b.mpc_fallbacks = 2;
     let s = DriverSummary::from_episodes("hand", &[a, b]);
     assert_eq!((s.collision_rate, s.worst_min_distance_m, s.mean_min_distance_m), (0.5, 0.0, 1.5));
     assert_eq!((s.not_recovered_rate, s.mean_time_to_recover_s), (0.5, 0.4));
     assert_eq!((s.mean_solve_time_us, s.p99_solve_time_us), (200.0, 300.0));
+    // Per EV MPC call: 1 stand-in and 2 fallbacks over the 2 timed calls.
+    assert_eq!((s.clarabel_stand_in_rate, s.mpc_fallback_rate), (0.5, 1.0));
     let csv = summaries_csv(&[s.clone()]);
     let mut lines = csv.lines();
     assert_eq!(lines.next().unwrap().split(',').collect::<Vec<_>>(), SUMMARY_COLUMNS.to_vec());

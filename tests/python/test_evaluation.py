@@ -17,8 +17,8 @@ CLI = REPO / "target" / "release" / "lanechange"
 COLUMNS = [
     "driver", "episodes", "collision_rate", "off_road_rate", "mean_min_ellipse_value", "worst_min_ellipse_value",
     "mean_min_distance_m", "worst_min_distance_m", "mean_speed_m_s", "mean_time_to_recover_s", "not_recovered_rate",
-    "mean_abs_jerk", "mean_abs_steering_rate", "mean_solve_time_us", "p99_solve_time_us", "prediction_rmse_1s_m",
-    "prediction_rmse_2s_m",
+    "mean_abs_jerk", "mean_abs_steering_rate", "mean_solve_time_us", "p99_solve_time_us", "clarabel_stand_in_rate",
+    "mpc_fallback_rate", "prediction_rmse_1s_m", "prediction_rmse_2s_m",
 ]
 
 
