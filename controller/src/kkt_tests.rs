@@ -1,6 +1,8 @@
-//! Optimality of the MPC's QP checked outside the backends: the KKT conditions of clarabel's solution
-//! computed from its problem data, and a brute-force active-set enumeration of small condensed instances
-//! (condensed here independently of the condensed backend) that both backends must match.
+//! Optimality of the MPC's QP checked outside the backends: a dense reference assembly of `P, q, A, b`
+//! written here from the equations (compared entry by entry with clarabel's sparse data), the KKT
+//! conditions of clarabel's solution against that reference, and a brute-force active-set enumeration of
+//! small condensed instances (condensed here independently of the condensed backend) that both backends
+//! must match.
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -9,31 +11,140 @@ use rand_chacha::ChaCha8Rng;
 use crate::qp::{ClarabelQp, MpcProblem, QpBackend, WarmStart};
 use crate::{DiscreteLinearModel, Mpc, MpcConfig, MpcRequest, QpBackendKind, SolverConfig, VehicleState};
 
-/// Solves the paper MPC's QP (constant-speed linearisation points) with clarabel directly.
-fn clarabel_solve(config: &MpcConfig, state: VehicleState, y_ref: f64, v_ref: f64, tv: &[[f64; 2]]) -> ClarabelQp {
-    let xi0 = state.to_vector();
-    let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
-    let planes: Vec<_> = (1..=config.horizon)
-        .map(|k| {
-            let d = k as f64 * config.dt * state.v;
-            let point = [state.x + d * state.psi.cos(), state.y + d * state.psi.sin()];
-            config.safety.ellipse.tangent_half_plane(point, tv[k - 1])
-        })
-        .collect();
-    let problem = MpcProblem {
-        config,
-        model: &model,
-        xi0,
-        y_ref,
-        v_ref,
-        previous_input: [0.0; 2],
-        steer_bound: config.bounds.steer_max,
-        safety: Some(&planes),
-    };
-    let mut qp = ClarabelQp::new(config, true);
-    let outcome = qp.solve(&problem, WarmStart::Cold).unwrap();
-    assert_eq!(outcome.status, "Solved");
-    qp
+/// One MPC call's data: the paper MPC's QP with constant-speed linearisation points.
+struct Fixture {
+    config: MpcConfig,
+    model: DiscreteLinearModel,
+    xi0: nalgebra::Vector4<f64>,
+    y_ref: f64,
+    v_ref: f64,
+    previous_input: [f64; 2],
+    planes: Vec<crate::HalfPlane>,
+}
+
+impl Fixture {
+    fn new(config: &MpcConfig, state: VehicleState, y_ref: f64, v_ref: f64, tv: &[[f64; 2]]) -> Self {
+        let xi0 = state.to_vector();
+        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+        let planes = (1..=config.horizon)
+            .map(|k| {
+                let d = k as f64 * config.dt * state.v;
+                let point = [state.x + d * state.psi.cos(), state.y + d * state.psi.sin()];
+                config.safety.ellipse.tangent_half_plane(point, tv[k - 1])
+            })
+            .collect();
+        Self { config: config.clone(), model, xi0, y_ref, v_ref, previous_input: [0.4, -0.05], planes }
+    }
+
+    fn problem(&self) -> MpcProblem<'_> {
+        MpcProblem {
+            config: &self.config,
+            model: &self.model,
+            xi0: self.xi0,
+            y_ref: self.y_ref,
+            v_ref: self.v_ref,
+            previous_input: self.previous_input,
+            steer_bound: self.config.bounds.steer_max,
+            safety: Some(&self.planes),
+        }
+    }
+
+    fn solve_with_clarabel(&self) -> ClarabelQp {
+        let mut qp = ClarabelQp::new(&self.config, true);
+        let outcome = qp.solve(&self.problem(), WarmStart::Cold).unwrap();
+        assert_eq!(outcome.status, "Solved");
+        qp
+    }
+
+    /// `(P (full), q, A, b)` of `min 1/2 z'Pz + q'z s.t. Az + s = b`, written densely from the MPC's
+    /// equations in the variable and row order of [`QpLayout`](crate::qp::QpLayout).
+    fn reference(&self, qp: &ClarabelQp) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>) {
+        let l = &qp.layout;
+        let (n, c) = (l.horizon, &self.config);
+        let w = &c.weights;
+        let (mut p, mut q) = (DMatrix::zeros(l.n_vars(), l.n_vars()), DVector::zeros(l.n_vars()));
+        let (mut a, mut b) = (DMatrix::zeros(l.n_rows(), l.n_vars()), DVector::zeros(l.n_rows()));
+        // Cost: sum_k ||u_k||_R^2 + ||u_k - u_{k-1}||_W^2 (u_{-1} = previous input).
+        for k in 0..n {
+            for i in 0..2 {
+                let u = l.u(k, i);
+                p[(u, u)] += 2.0 * w.input[i] + 2.0 * w.input_rate[i];
+                if k == 0 {
+                    q[u] -= 2.0 * w.input_rate[i] * self.previous_input[i];
+                } else {
+                    let before = l.u(k - 1, i);
+                    p[(before, before)] += 2.0 * w.input_rate[i];
+                    p[(u, before)] -= 2.0 * w.input_rate[i];
+                    p[(before, u)] -= 2.0 * w.input_rate[i];
+                }
+            }
+        }
+        // States: ||xi_k - ref_k||^2 with Q (k < N) or S (k = N); ref_k = (x0 + k T v_ref, y_ref, 0, v_ref).
+        for k in 1..=n {
+            let weights = if k == n { w.terminal } else { w.state };
+            let reference = [self.xi0[0] + k as f64 * c.dt * self.v_ref, self.y_ref, 0.0, self.v_ref];
+            for j in l.first_state()..4 {
+                p[(l.xi(k, j), l.xi(k, j))] += 2.0 * weights[j];
+                q[l.xi(k, j)] -= 2.0 * weights[j] * reference[j];
+            }
+        }
+        // Dynamics xi_{k+1} - A xi_k - B u_k = c (k = 0: A xi_0 moves to the right-hand side).
+        for k in 0..n {
+            for j in l.first_state()..4 {
+                let row = l.dynamics_row(k, j);
+                a[(row, l.xi(k + 1, j))] = 1.0;
+                for col in 0..2 {
+                    a[(row, l.u(k, col))] = -self.model.b[(j, col)];
+                }
+                b[row] = self.model.c[j];
+                for col in 0..4 {
+                    if k == 0 {
+                        b[row] += self.model.a[(j, col)] * self.xi0[col];
+                    } else if col >= l.first_state() {
+                        a[(row, l.xi(k, col))] = -self.model.a[(j, col)];
+                    }
+                }
+            }
+        }
+        // Hard input bounds.
+        let bounds = [(c.bounds.accel_min, c.bounds.accel_max), (-c.bounds.steer_max, c.bounds.steer_max)];
+        for k in 0..n {
+            for (i, (lo, hi)) in bounds.into_iter().enumerate() {
+                a[(l.input_upper_row(k, i), l.u(k, i))] = 1.0;
+                b[l.input_upper_row(k, i)] = hi;
+                a[(l.input_lower_row(k, i), l.u(k, i))] = -1.0;
+                b[l.input_lower_row(k, i)] = -lo;
+            }
+        }
+        // Soft y, psi, v bounds: xi - s <= hi, -xi - s <= -lo, -s <= 0; penalty l s + q s^2.
+        let limits = [(c.bounds.y_min, c.bounds.y_max), (-c.bounds.psi_max, c.bounds.psi_max), (c.bounds.v_min, c.bounds.v_max)];
+        for k in 1..=n {
+            for (quantity, (lo, hi)) in limits.into_iter().enumerate() {
+                let (row, slack, state) = (l.bound_rows(k, quantity), l.bound_slack(k, quantity), l.xi(k, quantity + 1));
+                a[(row, state)] = 1.0;
+                a[(row, slack)] = -1.0;
+                b[row] = hi;
+                a[(row + 1, state)] = -1.0;
+                a[(row + 1, slack)] = -1.0;
+                b[row + 1] = -lo;
+                a[(row + 2, slack)] = -1.0;
+                p[(slack, slack)] += 2.0 * c.state_slack_penalty.quadratic;
+                q[slack] += c.state_slack_penalty.linear;
+            }
+        }
+        // Safety: g . (x, y) + s >= offset, s >= 0.
+        for k in 1..=n {
+            let (row, slack, plane) = (l.safety_rows(k), l.safety_slack(k), &self.planes[k - 1]);
+            a[(row, l.xi(k, 0))] = -plane.normal[0];
+            a[(row, l.xi(k, 1))] = -plane.normal[1];
+            a[(row, slack)] = -1.0;
+            b[row] = -plane.offset;
+            a[(row + 1, slack)] = -1.0;
+            p[(slack, slack)] += 2.0 * c.safety.slack_penalty.quadratic;
+            q[slack] += c.safety.slack_penalty.linear;
+        }
+        (p, q, a, b)
+    }
 }
 
 fn tight_config(horizon: usize) -> MpcConfig {
@@ -51,16 +162,13 @@ fn dense(m: &clarabel::algebra::CscMatrix<f64>) -> DMatrix<f64> {
 }
 
 /// Max violation of primal feasibility, dual feasibility, stationarity and complementarity.
-fn kkt_violation(qp: &ClarabelQp) -> [f64; 4] {
-    let (p_upper, q, a, b) = qp.data();
-    let p_upper = dense(p_upper);
-    let p = &p_upper + p_upper.transpose() - DMatrix::from_diagonal(&p_upper.diagonal());
-    let a = dense(a);
+/// Max violation of primal feasibility, dual feasibility, stationarity and complementarity of clarabel's
+/// primal-dual solution, measured on the reference problem of `fixture` (not on clarabel's own data).
+fn kkt_violation(fixture: &Fixture, qp: &ClarabelQp) -> [f64; 4] {
+    let (p, q, a, b) = fixture.reference(qp);
     let x = DVector::from_column_slice(qp.primal());
     let (z, _) = qp.dual();
     let z = DVector::from_column_slice(z);
-    let q = DVector::from_column_slice(q);
-    let b = DVector::from_column_slice(b);
     let n_eq = qp.layout.n_equalities();
 
     let slack = &b - &a * &x; // must be 0 on equality rows, >= 0 on inequality rows
@@ -72,14 +180,41 @@ fn kkt_violation(qp: &ClarabelQp) -> [f64; 4] {
 }
 
 #[test]
+fn clarabel_data_equals_the_dense_reference_assembly_entry_by_entry() {
+    let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, 2.625 + 0.5 * k as f64]).collect();
+    for config in [tight_config(10), MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::comfort() }] {
+        let fixture = Fixture::new(&config, VehicleState::new(28.0, 6.0, 0.08, 21.0), 7.875, 20.0, &tv);
+        let qp = fixture.solve_with_clarabel();
+        let (p, q, a, b) = fixture.reference(&qp);
+        let (p_upper, q_qp, a_qp, b_qp) = qp.data();
+        let p_upper = dense(p_upper);
+        let p_qp = &p_upper + p_upper.transpose() - DMatrix::from_diagonal(&p_upper.diagonal());
+        assert!(p_upper.lower_triangle() == DMatrix::from_diagonal(&p_upper.diagonal()), "clarabel gets the upper triangle");
+        for (name, ours, theirs) in [("P", &p, &p_qp), ("A", &a, &dense(a_qp))] {
+            assert_eq!(ours.shape(), theirs.shape(), "{name}");
+            for (index, (x, y)) in ours.iter().zip(theirs.iter()).enumerate() {
+                assert!((x - y).abs() <= 1e-12 * (1.0 + x.abs()), "{name} entry {index}: reference {x} vs {y}");
+            }
+        }
+        for (name, ours, theirs) in [("q", &q, q_qp), ("b", &b, b_qp)] {
+            for (i, (x, y)) in ours.iter().zip(theirs.iter()).enumerate() {
+                assert!((x - y).abs() <= 1e-12 * (1.0 + x.abs()), "{name}[{i}]: reference {x} vs {y}");
+            }
+        }
+    }
+}
+
+#[test]
 fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
     let config = tight_config(10);
     let ev = VehicleState::new(28.0, 7.875, 0.0, 20.0);
     // TV merging right in front of the EV: the safety constraint is active.
     let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, 2.625 + 0.5 * k as f64]).collect();
-    let qp = clarabel_solve(&config, ev, 7.875, 20.0, &tv);
+    let mut fixture = Fixture::new(&config, ev, 7.875, 20.0, &tv);
+    fixture.previous_input = [0.0; 2];
+    let qp = fixture.solve_with_clarabel();
     let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
-    let [primal, dual, stationarity, complementarity] = kkt_violation(&qp);
+    let [primal, dual, stationarity, complementarity] = kkt_violation(&fixture, &qp);
     assert!(primal < 1e-7, "primal infeasibility {primal}");
     assert!(dual < 1e-9, "dual infeasibility {dual}");
     assert!(stationarity < 1e-5, "stationarity residual {stationarity}");
@@ -101,8 +236,8 @@ fn qp_optimum_satisfies_kkt_conditions_on_random_instances() {
         let tv: Vec<[f64; 2]> = (1..=10)
             .map(|k| [rng.random_range(-5.0..30.0) + k as f64, rng.random_range(1.0..14.0)])
             .collect();
-        let qp = clarabel_solve(&tight_config(10), ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0), &tv);
-        let v = kkt_violation(&qp);
+        let fixture = Fixture::new(&tight_config(10), ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0), &tv);
+        let v = kkt_violation(&fixture, &fixture.solve_with_clarabel());
         assert!(v[0] < 1e-6 && v[1] < 1e-9 && v[2] < 1e-4 && v[3] < 1e-5, "KKT violation {v:?} for {ev:?}");
     }
 }

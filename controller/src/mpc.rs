@@ -226,12 +226,21 @@ impl Mpc {
         Ok(())
     }
 
-    /// Starts afresh (new episode): forgets the previous plan, the warm starts and the solvers (clarabel's
-    /// equilibration is computed from the first problem it sees) - so an episode's results never depend on
-    /// the episodes that ran before it.
+    /// Starts afresh (new episode): forgets the previous plan and the warm starts, and drops clarabel
+    /// solvers (their equilibration is computed from the first problem they see) - so an episode's results
+    /// never depend on the episodes that ran before it. The condensed backend's buffers are kept: a cold
+    /// solve overwrites all of them.
     pub fn reset(&mut self) {
         self.previous_plan = None;
-        self.solvers = [None, None];
+        for slot in &mut self.solvers {
+            match slot {
+                Some(solvers) if solvers.primary_kind == QpBackendKind::Condensed => {
+                    solvers.primary_warm = false;
+                    solvers.reference = None;
+                }
+                _ => *slot = None,
+            }
+        }
     }
 
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.

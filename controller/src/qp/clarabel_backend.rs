@@ -43,7 +43,7 @@ impl QpLayout {
     pub fn first_state(&self) -> usize {
         if self.with_x { 0 } else { 1 }
     }
-    fn state_dim(&self) -> usize {
+    pub fn state_dim(&self) -> usize {
         4 - self.first_state()
     }
     fn n_safety(&self) -> usize {
@@ -75,23 +75,23 @@ impl QpLayout {
         (2 + self.state_dim()) * self.horizon + self.n_safety() + 3 * (k - 1) + q
     }
     /// Dynamics row producing component `j` of `xi_{k+1}`.
-    fn dynamics_row(&self, k: usize, j: usize) -> usize {
+    pub fn dynamics_row(&self, k: usize, j: usize) -> usize {
         self.state_dim() * k + (j - self.first_state())
     }
     /// Row of `u_{k,i} <= max`.
-    fn input_upper_row(&self, k: usize, i: usize) -> usize {
+    pub fn input_upper_row(&self, k: usize, i: usize) -> usize {
         self.n_equalities() + 4 * k + i
     }
     /// Row of `-u_{k,i} <= -min`.
-    fn input_lower_row(&self, k: usize, i: usize) -> usize {
+    pub fn input_lower_row(&self, k: usize, i: usize) -> usize {
         self.input_upper_row(k, i) + 2
     }
     /// First of the three rows (upper, lower, slack >= 0) of bounded quantity `q` at step `k`.
-    fn bound_rows(&self, k: usize, q: usize) -> usize {
+    pub fn bound_rows(&self, k: usize, q: usize) -> usize {
         self.n_equalities() + 4 * self.horizon + 9 * (k - 1) + 3 * q
     }
     /// First of the two rows (half-plane, slack >= 0) of the safety constraint at step `k`.
-    fn safety_rows(&self, k: usize) -> usize {
+    pub fn safety_rows(&self, k: usize) -> usize {
         self.n_equalities() + 13 * self.horizon + 2 * (k - 1)
     }
 }

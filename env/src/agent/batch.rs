@@ -9,6 +9,10 @@ use crate::error::EnvError;
 /// observation buffers): bounds the memory a single constructor call can take.
 pub const MAX_NUM_ENVS: usize = 16_384;
 
+/// Sub-environments stepped by one rayon task: a step costs ~5 us, less than waking a thread, so small
+/// batches run on the calling thread (2 envs were 3x slower than 1 when each had its own task).
+const ENVS_PER_TASK: usize = 8;
+
 /// When a finished sub-environment is reset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -79,6 +83,7 @@ impl BatchAgentEnv {
         let obs: Vec<Vec<f32>> = self
             .slots
             .par_iter_mut()
+            .with_min_len(ENVS_PER_TASK)
             .enumerate()
             .map(|(i, s)| {
                 s.steps = 0;
@@ -102,6 +107,7 @@ impl BatchAgentEnv {
         let results: Vec<One> = self
             .slots
             .par_iter_mut()
+            .with_min_len(ENVS_PER_TASK)
             .zip(actions)
             .map(|(s, a)| -> Result<One, EnvError> {
                 if s.needs_reset {

@@ -20,25 +20,31 @@ import numpy as np
 import lanechange_mpc  # noqa: F401  (registers the environment)
 
 
-def single_env_steps_per_s(steps: int) -> float:
-    env = gym.make("LaneChangeMPC-v0")
+def timed_random_steps(env: gym.Env, steps: int) -> float:
+    """Steps/s of ``env`` driven by uniformly random actions (drawn before timing), resets inside the loop."""
     env.reset(seed=0)
-    action = np.zeros(2, dtype=np.float32)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps)]
     start = time.perf_counter()
-    for _ in range(steps):
+    for action in actions:
         _, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
 
 
+def single_env_steps_per_s(steps: int) -> float:
+    return timed_random_steps(gym.make("LaneChangeMPC-v0"), steps)
+
+
 def vector_env_steps_per_s(num_envs: int, steps: int) -> float:
     venv = gym.make_vec("LaneChangeMPC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
-    actions = np.zeros((num_envs, 2))
     iterations = max(1, steps // num_envs)
+    rng = np.random.default_rng(0)
+    batches = [rng.uniform(-1.0, 1.0, size=(num_envs, 2)).astype(np.float32) for _ in range(iterations)]
     start = time.perf_counter()
-    for _ in range(iterations):
+    for actions in batches:
         venv.step(actions)
     return iterations * num_envs / (time.perf_counter() - start)
 
@@ -55,14 +61,7 @@ def highway_env_steps_per_s(steps: int) -> float | None:
         "policy_frequency": 5,
         "simulation_frequency": 15,
     }
-    env = gym.make("highway-v0", config=config)
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(np.zeros(2, dtype=np.float32))
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    return timed_random_steps(gym.make("highway-v0", config=config), steps)
 
 
 def max_rss_mb() -> float:
