@@ -258,25 +258,34 @@ impl MpcConfig {
             return Err(ConfigError::new("horizon", format!("must be in 1..=200, got {}", self.horizon)));
         }
         require_positive("dt", self.dt)?;
+        require_at_most("dt", self.dt, MAX_DT_S)?;
         self.vehicle.validate()?;
         let w = &self.weights;
         for (i, &q) in w.state.iter().enumerate() {
             require_non_negative(&format!("weights.state[{i}]"), q)?;
+            require_at_most(&format!("weights.state[{i}]"), q, MAX_WEIGHT)?;
         }
         for (i, &q) in w.terminal.iter().enumerate() {
             require_non_negative(&format!("weights.terminal[{i}]"), q)?;
+            require_at_most(&format!("weights.terminal[{i}]"), q, MAX_WEIGHT)?;
         }
         for (i, &r) in w.input.iter().enumerate() {
             require_positive(&format!("weights.input[{i}]"), r)?;
+            require_at_most(&format!("weights.input[{i}]"), r, MAX_WEIGHT)?;
         }
         for (i, &r) in w.input_rate.iter().enumerate() {
             require_non_negative(&format!("weights.input_rate[{i}]"), r)?;
+            require_at_most(&format!("weights.input_rate[{i}]"), r, MAX_WEIGHT)?;
         }
         let b = &self.bounds;
         require_ordered("bounds.y_min", b.y_min, "bounds.y_max", b.y_max)?;
         require_positive("bounds.psi_max", b.psi_max)?;
         require_ordered("bounds.v_min", b.v_min, "bounds.v_max", b.v_max)?;
+        require_at_most("bounds.v_min", b.v_min, MAX_SPEED_M_S)?;
+        require_at_most("bounds.v_max", b.v_max, MAX_SPEED_M_S)?;
         require_ordered("bounds.accel_min", b.accel_min, "bounds.accel_max", b.accel_max)?;
+        require_at_most("bounds.accel_min", b.accel_min, MAX_ACCEL_M_S2)?;
+        require_at_most("bounds.accel_max", b.accel_max, MAX_ACCEL_M_S2)?;
         require_positive("bounds.steer_max", b.steer_max)?;
         if b.steer_max >= std::f64::consts::FRAC_PI_2 {
             return Err(ConfigError::new("bounds.steer_max", "must be below pi/2"));
@@ -305,6 +314,25 @@ impl MpcConfig {
             return Err(ConfigError::new("solver.condensed.max_active_set_solves", "must be at most 100"));
         }
         Ok(())
+    }
+}
+
+/// Largest accepted cost weight: larger ones only make the QP ill-conditioned (the paper's are <= 3).
+pub const MAX_WEIGHT: f64 = 1e6;
+/// Largest accepted slack penalty coefficient (the default is 1e4).
+pub const MAX_SLACK_PENALTY: f64 = 1e8;
+/// Largest accepted speed bound, metres per second (the paper's is 70).
+pub const MAX_SPEED_M_S: f64 = 150.0;
+/// Largest accepted acceleration bound magnitude, metres per second squared (the paper's are -9 / 6).
+pub const MAX_ACCEL_M_S2: f64 = 50.0;
+/// Largest accepted sampling time, seconds (the paper's is 0.2).
+pub const MAX_DT_S: f64 = 5.0;
+
+pub(crate) fn require_at_most(field: &str, value: f64, max: f64) -> Result<(), ConfigError> {
+    if value.abs() <= max {
+        Ok(())
+    } else {
+        Err(ConfigError::new(field, format!("must be at most {max:e} in magnitude, got {value}")))
     }
 }
 
@@ -339,5 +367,7 @@ pub(crate) fn require_ordered(lo_field: &str, lo: f64, hi_field: &str, hi: f64) 
 
 fn require_slack_penalty(field: &str, p: &SlackPenalty) -> Result<(), ConfigError> {
     require_non_negative(&format!("{field}.linear"), p.linear)?;
-    require_positive(&format!("{field}.quadratic"), p.quadratic)
+    require_positive(&format!("{field}.quadratic"), p.quadratic)?;
+    require_at_most(&format!("{field}.linear"), p.linear, MAX_SLACK_PENALTY)?;
+    require_at_most(&format!("{field}.quadratic"), p.quadratic, MAX_SLACK_PENALTY)
 }

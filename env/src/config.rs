@@ -121,6 +121,14 @@ impl SimConfig {
         self.vehicle.validate().map_err(|e| EnvError::config(e.field, e.reason))?;
         for (prefix, mpc) in [("ev_mpc", &self.ev_mpc), ("tv_mpc", &self.tv_mpc)] {
             mpc.validate().map_err(|e| EnvError::from_controller_config(prefix, e))?;
+            // The plan shift between calls, the warm start and the oracle's look-ahead all advance by one
+            // control period per MPC step: the MPC's sampling time is the control period.
+            if (mpc.dt - self.control_period_s).abs() > 1e-12 {
+                return Err(EnvError::config(
+                    format!("{prefix}.dt"),
+                    format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt),
+                ));
+            }
             if mpc.bounds.y_min < 0.0 || mpc.bounds.y_max > self.road.width() {
                 return Err(EnvError::config(
                     format!("{prefix}.bounds.y_max"),

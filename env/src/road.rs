@@ -1,6 +1,11 @@
+//! The road: a straight highway of parallel lanes, and which lane a lateral position is in.
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::EnvError;
+
+/// Widest accepted lane, metres (the paper's is 5.25; real lanes are 2.5-5.5).
+pub const MAX_LANE_WIDTH_M: f64 = 20.0;
 
 /// A straight highway with parallel lanes; lane 0 is the rightmost (lowest `y`), `y = 0` its outer edge.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -23,8 +28,11 @@ impl Road {
         if self.lane_count == 0 || self.lane_count > 10 {
             return Err(EnvError::config("road.lane_count", format!("must be in 1..=10, got {}", self.lane_count)));
         }
-        if !(self.lane_width.is_finite() && self.lane_width > 0.0) {
-            return Err(EnvError::config("road.lane_width", format!("must be a finite number > 0, got {}", self.lane_width)));
+        if !(self.lane_width.is_finite() && self.lane_width > 0.0 && self.lane_width <= MAX_LANE_WIDTH_M) {
+            return Err(EnvError::config(
+                "road.lane_width",
+                format!("must be a number in (0, {MAX_LANE_WIDTH_M}] metres, got {}", self.lane_width),
+            ));
         }
         Ok(())
     }

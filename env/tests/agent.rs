@@ -118,3 +118,37 @@ fn the_ev_drivers_latest_prediction_of_the_tv_is_kept_for_rendering() {
     env.step(&[[0.0, 0.0]]).unwrap();
     assert_eq!(env.last_tv_prediction(), None);
 }
+
+#[test]
+fn observation_bounds_follow_the_road_and_the_speed_bounds() {
+    // Ten lanes: an EV in the top lane (y = 49.875) is observed as it is, not clipped to the 3-lane road.
+    let mut config = AgentEnvConfig::default();
+    config.sim.road.lane_count = 10;
+    let env = AgentEnv::new(config).unwrap();
+    let (lo, hi) = env.layout().bounds();
+    let width = 10.0 * 5.25;
+    assert_eq!((lo[0], hi[0]), (-width as f32, 2.0 * width as f32), "ego_y");
+    assert_eq!((lo[3], hi[3]), (0.0, width as f32), "ego_y_ref");
+    assert_eq!((lo[5], hi[5]), (-2.0 * width as f32, 2.0 * width as f32), "other_dy");
+    assert_eq!(hi[2], 80.0, "ego_v: the MPCs' v_max 70 + 10");
+    let layout = env.layout();
+    let top_lane = controller::VehicleState::new(0.0, 49.875, 0.0, 20.0);
+    let other = controller::VehicleState::new(10.0, 2.625, 0.0, 20.0);
+    let obs = layout.build(&top_lane, 49.875, &other, &[[10.0, 2.625]; 30], None);
+    assert_eq!((obs[0], obs[3], obs[5]), (49.875, 49.875, 2.625 - 49.875));
+}
+
+#[test]
+fn a_missing_or_short_prediction_is_padded_with_its_last_point_not_zeros() {
+    let config = AgentEnvConfig { observation: ObservationConfig { history: false, prediction: true }, ..AgentEnvConfig::default() };
+    let layout = AgentEnv::new(config).unwrap().layout();
+    let ego = controller::VehicleState::new(0.0, 7.875, 0.0, 20.0);
+    let other = controller::VehicleState::new(12.0, 2.625, 0.0, 18.0);
+    let none = layout.build(&ego, 7.875, &other, &[], None);
+    for k in 0..10 {
+        assert_eq!(&none[8 + 2 * k..10 + 2 * k], &[12.0, -5.25], "no prediction: the other's current position");
+    }
+    let short = layout.build(&ego, 7.875, &other, &[], Some(&[[15.0, 3.0], [18.0, 4.0]]));
+    assert_eq!(&short[8..12], &[15.0, -4.875, 18.0, -3.875]);
+    assert_eq!(&short[26..28], &[18.0, -3.875], "padded with the last predicted point");
+}

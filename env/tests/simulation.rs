@@ -256,11 +256,21 @@ fn invalid_configs_name_the_field() {
         ("history_len", Box::new(|c| c.history_len = 1)),
         ("road.lane_count", Box::new(|c| c.road.lane_count = 0)),
         ("road.lane_width", Box::new(|c| c.road.lane_width = -5.0)),
+        // Absurd but finite values would saturate every observation: rejected with the field named.
+        ("road.lane_width", Box::new(|c| c.road.lane_width = 1e12)),
+        ("ev_mpc.bounds.v_max", Box::new(|c| c.ev_mpc.bounds.v_max = 1e6)),
+        ("tv_mpc.weights.state[3]", Box::new(|c| c.tv_mpc.weights.state[3] = 1e300)),
+        ("ev_mpc.safety.slack_penalty.quadratic", Box::new(|c| c.ev_mpc.safety.slack_penalty.quadratic = 1e20)),
         ("footprint.length", Box::new(|c| c.footprint.length = 0.0)),
         ("vehicle.l_rear", Box::new(|c| c.vehicle.l_rear = 0.0)),
         ("ev_mpc.horizon", Box::new(|c| c.ev_mpc.horizon = 0)),
         ("tv_mpc.weights.input[1]", Box::new(|c| c.tv_mpc.weights.input[1] = -1.0)),
         ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = 30.0)),
+        ("tv_mpc.dt", Box::new(|c| c.tv_mpc.dt = 0.1)),
+        ("ev_mpc.dt", Box::new(|c| {
+            c.control_period_s = 0.4;
+            c.tv_mpc.dt = 0.4;
+        })),
         ("scenario.gap", Box::new(|c| c.scenario.gap = [10.0, 5.0])),
         ("scenario.merge_probability", Box::new(|c| c.scenario.merge_probability = 1.5)),
         ("scenario.gap_acceptance.min_gap_m", Box::new(|c| c.scenario.gap_acceptance = Some(env::GapAcceptance { min_gap_m: -1.0, ..Default::default() }))),

@@ -50,7 +50,9 @@ fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bo
         match stats {
             Some(s) => {
                 let m = PyDict::new(py);
-                m.set_item("status", format!("{:?}", s.status).to_lowercase())?;
+                // The serde spelling, as in the CLI's JSON (`fallback_braking`).
+                let status = serde_json::to_value(s.status).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default();
+                m.set_item("status", status)?;
                 m.set_item("backend", s.backend.name())?;
                 m.set_item("clarabel_fallbacks", s.clarabel_fallbacks)?;
                 m.set_item("iterations", s.iterations)?;

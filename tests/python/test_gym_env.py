@@ -127,11 +127,11 @@ def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None
 
 
 @pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0], [[0.0, 0.0]], "left"])
-def test_bad_actions_raise_value_error_and_change_nothing(bad) -> None:
+def test_bad_actions_raise_invalid_action_error_and_change_nothing(bad) -> None:
     env = gym.make("LaneChangeMPC-v0")
     env.reset(seed=1)
     before = env.unwrapped._core.state()
-    with pytest.raises(ValueError):
+    with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step(bad)
     assert env.unwrapped._core.state() == before
     env.step(np.zeros(2, np.float32))
@@ -161,6 +161,20 @@ def test_invalid_config_names_the_field() -> None:
     with pytest.raises(ValueError, match="scenario"):
         gym.make("LaneChangeMPC-v0").reset(options={"scenario": "moon"})
     assert issubclass(lanechange_mpc.ConfigError, ValueError)
+    # NaN or infinity anywhere in sim_config: the error names the field, not the JSON encoder.
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"sim_config\.ev_mpc\.weights\.state\[1\]"):
+        gym.make("LaneChangeMPC-v0", sim_config={"ev_mpc": {"weights": {"state": [0.0, float("nan"), 0.0, 1.0]}}})
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"sim_config\.control_period_s"):
+        gym.make("LaneChangeMPC-v0", sim_config={"control_period_s": float("inf")})
+
+
+def test_mpc_status_is_spelled_as_in_the_cli() -> None:
+    env = gym.make("LaneChangeMPC-v0")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(2, np.float32))
+    assert info["tv_mpc"]["status"] == "solved"
+    assert info["tv_mpc"]["backend"] == "condensed"
+    assert info["tv_mpc"]["clarabel_fallbacks"] == 0
 
 
 def test_step_before_reset_raises() -> None:

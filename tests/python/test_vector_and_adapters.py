@@ -66,9 +66,9 @@ def test_vector_env_next_step_autoreset_and_truncation() -> None:
         dones.append((terminated | truncated).copy())
     assert dones[2].all(), "truncated after 3 steps"
     assert not dones[3].any() and not infos["_distance_m"].any(), "the next step resets"
-    with pytest.raises(ValueError):
+    with pytest.raises(lanechange_mpc.InvalidActionError):
         venv.step(np.zeros((3, 2)))
-    with pytest.raises(ValueError):
+    with pytest.raises(lanechange_mpc.InvalidActionError):
         venv.step(np.full((2, 2), np.nan))
 
 
@@ -121,5 +121,19 @@ def test_pettingzoo_parallel_api() -> None:
     assert set(obs) == {"ev", "tv"} and env.observation_space("ev") is env.observation_space("ev")
     obs, rewards, terms, truncs, infos = env.step({"ev": np.zeros(2), "tv": np.zeros(2)})
     assert set(rewards) == {"ev", "tv"}
-    with pytest.raises(ValueError):
+    with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step({"ev": np.zeros(2)})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"scenery": "paper"})
+    with pytest.raises(lanechange_mpc.ConfigError, match="scenario_seed"):
+        env.reset(options={"scenario_seed": 2**70})
+    env.reset(seed=2**70)  # any int seeds numpy's generator, as in Gymnasium
+
+
+def test_pettingzoo_and_single_env_give_the_same_scenario_for_the_same_seed() -> None:
+    single = gym.make("LaneChangeMPC-v0")
+    two_agents = lanechange_mpc.parallel_env()
+    for seed in [0, 7, 12345]:
+        single.reset(seed=seed)
+        two_agents.reset(seed=seed)
+        assert single.unwrapped._core.state() == two_agents._core.state(), f"seed {seed}"

@@ -49,7 +49,11 @@ impl AgentEnv {
         let ev = if config.agents.contains(&Role::Ev) { None } else { config.ev_driver.build(&s.ev_mpc, &s.vehicle)? };
         let tv = if config.agents.contains(&Role::Tv) { None } else { config.tv_driver.build(&s.tv_mpc, &s.vehicle)? };
         let sim = Simulation::new(s.clone(), ev, tv)?;
-        let layout = ObservationLayout { config: config.observation };
+        let layout = ObservationLayout {
+            config: config.observation,
+            road_width_m: s.road.width(),
+            max_speed_m_s: s.ev_mpc.bounds.v_max.max(s.tv_mpc.bounds.v_max) + 10.0,
+        };
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
         Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None })
     }

@@ -1,5 +1,6 @@
 //! Ego-centric observations: the agent's vehicle, the other vehicle relative to it, and optionally the
-//! other's recent positions and predicted positions, all clipped to documented finite bounds.
+//! other's recent positions and predicted positions, all clipped to documented finite bounds that follow
+//! the road (lateral entries) and the MPCs' speed bounds.
 
 use controller::VehicleState;
 
@@ -11,21 +12,29 @@ const HISTORY_POINTS: usize = 30;
 const PREDICTION_POINTS: usize = 10;
 
 /// Index layout and bounds of an observation vector (float32).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObservationLayout {
     pub config: ObservationConfig,
+    /// Road width `W`, metres: lateral positions are observed in `[-W, 2W]`, lateral offsets in
+    /// `[-2W, 2W]`, the reference lane centre in `[0, W]` (a vehicle that leaves the road ends the episode).
+    pub road_width_m: f64,
+    /// Highest observed speed, metres per second: the MPCs' largest `v_max` plus 10.
+    pub max_speed_m_s: f64,
 }
 
-/// `(name, low, high, unit)` of the kinematic entries.
-pub const KINEMATIC_ENTRIES: [(&str, f32, f32, &str); KINEMATICS] = [
-    ("ego_y", -10.0, 30.0, "m"),
-    ("ego_psi", -3.1416, 3.1416, "rad"),
-    ("ego_v", 0.0, 80.0, "m/s"),
-    ("ego_y_ref", 0.0, 30.0, "m"),
-    ("other_dx", -200.0, 200.0, "m"),
-    ("other_dy", -40.0, 40.0, "m"),
-    ("other_psi", -3.1416, 3.1416, "rad"),
-    ("other_v", 0.0, 80.0, "m/s"),
+/// Longitudinal offsets are observed in `[-MAX_DX_M, MAX_DX_M]`, metres.
+const MAX_DX_M: f32 = 200.0;
+
+/// `(name, unit)` of the kinematic entries, in order.
+pub const KINEMATIC_ENTRIES: [(&str, &str); KINEMATICS] = [
+    ("ego_y", "m"),
+    ("ego_psi", "rad"),
+    ("ego_v", "m/s"),
+    ("ego_y_ref", "m"),
+    ("other_dx", "m"),
+    ("other_dy", "m"),
+    ("other_psi", "rad"),
+    ("other_v", "m/s"),
 ];
 
 impl ObservationLayout {
@@ -39,11 +48,13 @@ impl ObservationLayout {
 
     /// Per-entry lower and upper bounds.
     pub fn bounds(&self) -> (Vec<f32>, Vec<f32>) {
-        let mut lo: Vec<f32> = KINEMATIC_ENTRIES.iter().map(|e| e.1).collect();
-        let mut hi: Vec<f32> = KINEMATIC_ENTRIES.iter().map(|e| e.2).collect();
+        let (w, v) = (self.road_width_m as f32, self.max_speed_m_s as f32);
+        let pi = std::f32::consts::PI;
+        let kinematic = [(-w, 2.0 * w), (-pi, pi), (0.0, v), (0.0, w), (-MAX_DX_M, MAX_DX_M), (-2.0 * w, 2.0 * w), (-pi, pi), (0.0, v)];
+        let (mut lo, mut hi): (Vec<f32>, Vec<f32>) = kinematic.into_iter().unzip();
         let relative = self.len() - KINEMATICS;
         for i in 0..relative {
-            let (l, h) = if i % 2 == 0 { (-200.0, 200.0) } else { (-40.0, 40.0) };
+            let (l, h) = if i % 2 == 0 { (-MAX_DX_M, MAX_DX_M) } else { (-2.0 * w, 2.0 * w) };
             lo.push(l);
             hi.push(h);
         }
@@ -52,7 +63,7 @@ impl ObservationLayout {
 
     /// Entry names (for documentation and `info`).
     pub fn names(&self) -> Vec<String> {
-        let mut names: Vec<String> = KINEMATIC_ENTRIES.iter().map(|e| e.0.to_string()).collect();
+        let mut names: Vec<String> = KINEMATIC_ENTRIES.iter().map(|(name, _)| name.to_string()).collect();
         if self.config.history {
             for i in 0..HISTORY_POINTS {
                 names.extend([format!("history_{i}_dx"), format!("history_{i}_dy")]);
@@ -87,7 +98,15 @@ impl ObservationLayout {
             relative(&mut obs, &other_history[start..]);
         }
         if self.config.prediction {
-            relative(&mut obs, &prediction.unwrap_or(&[])[..PREDICTION_POINTS.min(prediction.map_or(0, |p| p.len()))]);
+            // A short or missing prediction is padded with its last point (else the other's current
+            // position): "stays where it was last seen", never "on top of the ego vehicle".
+            let points = prediction.unwrap_or(&[]);
+            let points = &points[..PREDICTION_POINTS.min(points.len())];
+            relative(&mut obs, points);
+            let pad = points.last().copied().unwrap_or([other.x, other.y]);
+            for _ in points.len()..PREDICTION_POINTS {
+                relative(&mut obs, &[pad]);
+            }
         }
         obs.resize(self.len(), 0.0);
         let (lo, hi) = self.bounds();

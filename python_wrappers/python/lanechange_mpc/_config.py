@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+
+from lanechange_mpc._core import ConfigError
 
 OBSERVATIONS = ("kinematics", "history", "prediction", "history+prediction")
 AGENTS = ("ev", "tv")
@@ -53,7 +58,48 @@ class EnvOptions:
             "max_episode_steps": self.max_episode_steps,
             "sim": self.sim_config or {},
         }
+        bad = _first_non_finite(config["sim"], "sim_config")
+        if bad is not None:
+            raise ConfigError(f"invalid config field `{bad[0]}`: must be a finite number, got {bad[1]}")
         try:
             return json.dumps(config, allow_nan=False)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"invalid environment argument: {e}") from e
+            raise ConfigError(f"invalid environment argument: {e}") from e
+
+
+def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
+    """``(dotted path, value)`` of the first NaN or infinite number in a nested config, else ``None``."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return path, value
+    if isinstance(value, dict):
+        items = ((f"{path}.{key}", v) for key, v in value.items())
+    elif isinstance(value, (list, tuple)):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
+    else:
+        return None
+    for child_path, child in items:
+        found = _first_non_finite(child, child_path)
+        if found is not None:
+            return found
+    return None
+
+
+RESET_OPTIONS = ("scenario", "scenario_seed")
+
+
+def episode_from_reset(np_random: Any, options: dict[str, Any] | None) -> tuple[int, str | None]:
+    """The Rust core's episode seed and named scenario for a ``reset(options=...)``: the seed is drawn
+    from ``np_random`` (so Gymnasium's seeding contract holds: seeded once, a reproducible sequence of
+    episodes) unless ``scenario_seed`` picks the scenario of ``lanechange evaluate``'s seed directly.
+    Unknown options raise ``ValueError``; a bad ``scenario_seed`` raises ``ConfigError``."""
+    options = options or {}
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown reset options {sorted(unknown)}; supported: {list(RESET_OPTIONS)}")
+    seed = int(np_random.integers(0, 2**63 - 1))
+    if "scenario_seed" in options:
+        seed = options["scenario_seed"]
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**64:
+            raise ConfigError(f"invalid config field `scenario_seed`: must be an integer in [0, 2**64), got {seed!r}")
+        seed = int(seed)
+    return seed, options.get("scenario")

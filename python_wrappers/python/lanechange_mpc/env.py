@@ -10,7 +10,8 @@ from gymnasium import spaces
 
 from lanechange_mpc import _core
 from lanechange_mpc._core import MAX_RENDER_SIDE, ConfigError
-from lanechange_mpc._config import EnvOptions
+from lanechange_mpc._actions import action_array
+from lanechange_mpc._config import EnvOptions, episode_from_reset
 
 
 class LaneChangeEnv(gym.Env):
@@ -123,17 +124,8 @@ class LaneChangeEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"scenario", "scenario_seed"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; supported: 'scenario', 'scenario_seed'")
-        # Every episode's scenario is drawn by the Rust core from a seed taken from `np_random`, so the
-        # Gymnasium seeding contract holds (seeded once -> reproducible sequence of episodes).
-        # `scenario_seed` picks the scenario of `lanechange evaluate`'s seed directly.
-        episode_seed = int(self.np_random.integers(0, 2**63 - 1))
-        if "scenario_seed" in options:
-            episode_seed = int(options["scenario_seed"])
-        (obs,) = self._core.reset(episode_seed, options.get("scenario"))
+        episode_seed, scenario = episode_from_reset(self.np_random, options)
+        (obs,) = self._core.reset(episode_seed, scenario)
         self._needs_reset = False
         self._last_info = {"state": self._core.state()}
         if self.render_mode == "human":
@@ -143,11 +135,7 @@ class LaneChangeEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = action_array(action, (2,))
         (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
         self._needs_reset = bool(terminated)
         self._last_info = info

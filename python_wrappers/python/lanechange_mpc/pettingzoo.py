@@ -7,9 +7,11 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import EnvOptions
+from lanechange_mpc._actions import action_array
+from lanechange_mpc._config import EnvOptions, episode_from_reset
 
 try:
     from pettingzoo import ParallelEnv
@@ -34,6 +36,7 @@ class LaneChangeParallelEnv(ParallelEnv):
         self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
         self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._steps = 0
+        self._np_random: np.random.Generator | None = None
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
@@ -44,8 +47,11 @@ class LaneChangeParallelEnv(ParallelEnv):
         return self._action_space
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        scenario = (options or {}).get("scenario")
-        obs = self._core.reset(seed, scenario)
+        # Seeded like the single environment: the same seed gives the same scenario.
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        episode_seed, scenario = episode_from_reset(self._np_random, options)
+        obs = self._core.reset(episode_seed, scenario)
         self.agents = list(self.possible_agents)
         self._steps = 0
         return dict(zip(self.agents, obs)), {a: {} for a in self.agents}
@@ -55,12 +61,10 @@ class LaneChangeParallelEnv(ParallelEnv):
             raise _core.EpisodeStateError("call reset() before step() (the episode has ended)")
         missing = set(self.agents) - set(actions)
         if missing:
-            raise ValueError(f"missing actions for {sorted(missing)}")
+            raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
         pairs = []
         for agent in self.possible_agents:
-            a = np.asarray(actions[agent], dtype=np.float64)
-            if a.shape != (2,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"action of {agent!r} must be finite with shape (2,), got {a.tolist()}")
+            a = action_array(actions[agent], (2,), f"action of {agent!r}")
             pairs.append((float(a[0]), float(a[1])))
         obs, rewards, terminated, info = self._core.step(pairs)
         self._steps += 1

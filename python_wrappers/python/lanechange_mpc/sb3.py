@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
+from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions
 
 try:
@@ -43,10 +44,9 @@ class LaneChangeVecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if a.shape != (self.num_envs, 2) or not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite with shape ({self.num_envs}, 2), got {np.asarray(actions).shape}")
-        self._actions = np.ascontiguousarray(a)
+        # SB3 may pass (num_envs,) for one-dimensional action spaces and (num_envs, 2) here.
+        shaped = np.reshape(actions, (self.num_envs, -1)) if np.size(actions) == 2 * self.num_envs else actions
+        self._actions = np.ascontiguousarray(action_array(shaped, (self.num_envs, 2), "actions"))
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:

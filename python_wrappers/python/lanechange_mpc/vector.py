@@ -15,6 +15,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
+from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions
 
 class LaneChangeVectorEnv(VectorEnv):
@@ -43,11 +44,7 @@ class LaneChangeVectorEnv(VectorEnv):
         return self._core.reset(base), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 2):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions must be finite")
+        a = action_array(actions, (self.num_envs, 2), "actions")
         obs, rewards, terminated, truncated, _, infos = self._core.step(np.ascontiguousarray(a))
         return obs, np.asarray(rewards, dtype=np.float64), np.asarray(terminated), np.asarray(truncated), _vector_infos(infos)
 
