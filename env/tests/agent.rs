@@ -52,7 +52,8 @@ fn batch_autoreset_modes() {
     let config = AgentEnvConfig { max_episode_steps: 2, ..AgentEnvConfig::default() };
     for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
         let mut batch = BatchAgentEnv::new(&config, 3, mode).unwrap();
-        batch.reset(Some(0)).unwrap();
+        batch.reset(Some(&[0, 1, 2])).unwrap();
+        assert!(batch.reset(Some(&[0, 1])).is_err(), "one seed per environment");
         let actions = vec![[0.0, 0.0]; 3];
         batch.step(&actions).unwrap();
         let second = batch.step(&actions).unwrap();

@@ -50,9 +50,7 @@ fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bo
         match stats {
             Some(s) => {
                 let m = PyDict::new(py);
-                // The serde spelling, as in the CLI's JSON (`fallback_braking`).
-                let status = serde_json::to_value(s.status).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default();
-                m.set_item("status", status)?;
+                m.set_item("status", status_name(s.status))?;
                 m.set_item("backend", s.backend.name())?;
                 m.set_item("clarabel_fallbacks", s.clarabel_fallbacks)?;
                 m.set_item("iterations", s.iterations)?;
@@ -77,6 +75,11 @@ pub struct AgentEnv {
     timing: bool,
 }
 
+/// The serde spelling of an MPC status, as in the CLI's JSON (`fallback_braking`).
+fn status_name(status: controller::MpcStatus) -> String {
+    serde_json::to_value(status).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default()
+}
+
 /// Largest frame side `render_rgb` accepts, pixels (a 8192 x 8192 frame is 200 MB).
 pub(crate) const MAX_RENDER_SIDE: u32 = 8192;
 
@@ -94,6 +97,21 @@ fn guarded<T>(work: impl FnOnce() -> Result<T, env::EnvError>) -> PyResult<T> {
             )))
         }
     }
+}
+
+/// The frame of `env` as `uint8 (height, width, 3)`; sides beyond [`MAX_RENDER_SIDE`] are refused.
+fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
+    if env.simulation().scenario().is_none() {
+        return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
+    }
+    if width > MAX_RENDER_SIDE || height > MAX_RENDER_SIDE {
+        return Err(crate::errors::ConfigError::new_err(format!(
+            "invalid config field `render_width`/`render_height`: must be at most {MAX_RENDER_SIDE}, got {width} x {height}"
+        )));
+    }
+    let (w, h) = (width.max(16), height.max(16));
+    let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), w, h)))?;
+    Ok(PyArray1::from_vec(py, pixels).reshape([h as usize, w as usize, 3])?.into_any())
 }
 
 fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
@@ -158,18 +176,7 @@ impl AgentEnv {
     /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``.
     #[pyo3(signature = (width = 640, height = 200))]
     fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
-        let inner = lock(&self.inner)?;
-        if inner.simulation().scenario().is_none() {
-            return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
-        }
-        if width > MAX_RENDER_SIDE || height > MAX_RENDER_SIDE {
-            return Err(crate::errors::ConfigError::new_err(format!(
-                "invalid config field `render_width`/`render_height`: must be at most {MAX_RENDER_SIDE}, got {width} x {height}"
-            )));
-        }
-        let (w, h) = (width.max(16), height.max(16));
-        let frame = guarded(|| Ok(render_rgb(inner.simulation(), inner.last_tv_prediction(), w, h)))?;
-        Ok(PyArray1::from_vec(py, frame).reshape([h as usize, w as usize, 3])?.into_any())
+        frame(py, &*lock(&self.inner)?, width, height)
     }
 
     /// Evaluation metrics of the current episode so far (JSON), as the baseline evaluation computes them.
@@ -179,13 +186,14 @@ impl AgentEnv {
         serde_json::to_string(&env::evaluation::EpisodeMetrics::from_trajectory(t)).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// Current states ``{"ev": [x, y, psi, v], "tv": [...]}`` and time.
+    /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "ev_driver", "tv_driver"}``
+    /// (the keys of the step infos for the same quantities).
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let inner = lock(&self.inner)?;
         let sim = inner.simulation();
         let d = PyDict::new(py);
-        d.set_item("ev", <[f64; 4]>::from(sim.state(Role::Ev)))?;
-        d.set_item("tv", <[f64; 4]>::from(sim.state(Role::Tv)))?;
+        d.set_item("ev_state", <[f64; 4]>::from(sim.state(Role::Ev)))?;
+        d.set_item("tv_state", <[f64; 4]>::from(sim.state(Role::Tv)))?;
         d.set_item("time_s", sim.time_s())?;
         d.set_item("ev_driver", sim.driver_name(Role::Ev))?;
         d.set_item("tv_driver", sim.driver_name(Role::Tv))?;
@@ -220,19 +228,31 @@ impl BatchEnv {
         Ok(lock(&self.inner)?.num_envs())
     }
 
-    /// Observations ``(num_envs, obs_len)``; environment ``i`` is seeded with ``seed + i``.
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyAny>> {
+    /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``.
+    #[pyo3(signature = (index, width = 640, height = 200))]
+    fn render_rgb<'py>(&self, py: Python<'py>, index: usize, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
+        let inner = lock(&self.inner)?;
+        let n = inner.num_envs();
+        let env = inner.envs().nth(index).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
+        frame(py, env, width, height)
+    }
+
+    /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one
+    /// seed per environment), or continues its own random stream without seeds.
+    #[pyo3(signature = (seeds = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
-        let obs = py.detach(|| guarded(|| env.reset(seed)))?;
+        let obs = py.detach(|| guarded(|| env.reset(seeds.as_deref())))?;
         Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
     }
 
-    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``; ``infos`` maps
-    /// each of ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``,
-    /// ``time_s`` to an array over environments, plus ``_info`` (False where an environment was reset
-    /// instead of stepped). Per-environment dicts would cost more than the step itself at 64 envs.
+    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``; ``infos`` holds the
+    /// single environment's keys as arrays over environments (``time_s``, ``step``, ``distance_m``,
+    /// ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, ``ev_state``/``tv_state``
+    /// ``(n, 4)``, ``ev_input``/``tv_input`` ``(n, 2)``, ``stage_costs`` ``(n,)``, and ``ev_mpc``/``tv_mpc``
+    /// as dicts of arrays), plus ``_info`` (False where an environment was reset instead of stepped).
+    /// Per-environment dicts would cost more than the step itself at 64 envs.
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
@@ -253,6 +273,30 @@ impl BatchEnv {
         let infos = PyDict::new(py);
         let column = |f: fn(&StepInfo) -> f64| step.infos.iter().map(|i| i.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
         let flag = |f: fn(&StepInfo) -> bool| step.infos.iter().map(|i| i.as_ref().is_some_and(f)).collect::<Vec<bool>>();
+        infos.set_item("step", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(0, |i| i.record.step as u64)).collect::<Vec<u64>>()))?;
+        let rows = |f: &dyn Fn(&StepInfo) -> Vec<f64>, width: usize| -> PyResult<Bound<'py, PyAny>> {
+            let flat: Vec<f64> = step.infos.iter().flat_map(|i| i.as_ref().map_or_else(|| vec![f64::NAN; width], f)).collect();
+            Ok(PyArray1::from_vec(py, flat).reshape([n, width])?.into_any())
+        };
+        infos.set_item("ev_state", rows(&|i| <[f64; 4]>::from(i.record.ev_state).to_vec(), 4)?)?;
+        infos.set_item("tv_state", rows(&|i| <[f64; 4]>::from(i.record.tv_state).to_vec(), 4)?)?;
+        infos.set_item("ev_input", rows(&|i| <[f64; 2]>::from(i.record.ev_input).to_vec(), 2)?)?;
+        infos.set_item("tv_input", rows(&|i| <[f64; 2]>::from(i.record.tv_input).to_vec(), 2)?)?;
+        infos.set_item("stage_costs", PyArray1::from_vec(py, column(|i| i.stage_costs.first().copied().unwrap_or(f64::NAN))))?;
+        for (key, pick) in [("ev_mpc", (|i: &StepInfo| i.record.ev_mpc) as fn(&StepInfo) -> Option<env::MpcStats>), ("tv_mpc", |i: &StepInfo| i.record.tv_mpc)] {
+            let stats: Vec<Option<env::MpcStats>> = step.infos.iter().map(|i| i.as_ref().and_then(pick)).collect();
+            if stats.iter().all(Option::is_none) {
+                continue;
+            }
+            let m = PyDict::new(py);
+            let status = |s: &Option<env::MpcStats>| s.map_or(String::new(), |s| status_name(s.status));
+            m.set_item("status", stats.iter().map(status).collect::<Vec<String>>())?;
+            m.set_item("backend", stats.iter().map(|s| s.map_or("", |s| s.backend.name())).collect::<Vec<&str>>())?;
+            m.set_item("clarabel_fallbacks", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.clarabel_fallbacks)).collect::<Vec<u32>>()))?;
+            m.set_item("iterations", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.iterations)).collect::<Vec<u32>>()))?;
+            m.set_item("max_safety_slack", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(f64::NAN, |s| s.max_safety_slack)).collect::<Vec<f64>>()))?;
+            infos.set_item(key, m)?;
+        }
         infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.record.rectangle_distance)))?;
         infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.record.ellipse_value)))?;
         infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.record.time_s)))?;

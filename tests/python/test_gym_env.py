@@ -86,7 +86,7 @@ def test_paper_scenario_through_python_matches_the_cli_json(tmp_path: Path) -> N
     env = gym.make("LaneChangeMPC-v0")
     policy = MpcPolicy(env, "gru_mpc")
     obs, info = env.reset(options={"scenario": "paper"})
-    assert info["state"]["ev"] == expected["ev_states"][0]
+    assert info["ev_state"] == expected["ev_states"][0]
     for k in range(11):
         action, _ = policy.predict(obs)
         obs, reward, terminated, truncated, info = env.step(action)
@@ -186,7 +186,8 @@ def test_step_before_reset_raises() -> None:
 def test_agent_tv_drives_against_the_gru_mpc_ev() -> None:
     env = gym.make("LaneChangeMPC-v0", agent="tv")
     obs, info = env.reset(seed=2)
-    assert info["state"]["ev_driver"] == "gru_mpc" and info["state"]["tv_driver"] == "external"
+    assert info["ev_driver"] == "gru_mpc" and info["tv_driver"] == "external"
+    assert {"ev_state", "tv_state", "time_s"} <= set(info), "reset infos use the step infos' keys"
     obs, reward, *_ , info = env.step(np.zeros(2, np.float32))
     assert info["ev_mpc"]["status"] == "solved" and info["tv_mpc"] is None
     assert obs[0] == pytest.approx(info["tv_state"][1], abs=1e-5), "ego-centric: ego = the TV"

@@ -11,25 +11,24 @@ from lanechange_mpc.sb3 import make_vec_env
 
 
 def single_trajectory(seed: int, actions: np.ndarray) -> list[np.ndarray]:
-    """Observations of one env driven by `actions`, resetting the Rust core with `seed` directly."""
-    env = gym.make("LaneChangeMPC-v0").unwrapped
-    (obs,) = env._core.reset(seed, None)
+    """Observations of a single ``LaneChangeMPC-v0`` reset with ``seed`` and driven by ``actions``."""
+    env = gym.make("LaneChangeMPC-v0")
+    obs, _ = env.reset(seed=seed)
     out = [obs]
     for a in actions:
-        (obs,), _, terminated, _ = env._core.step([tuple(map(float, a))])
+        obs, _, terminated, truncated, _ = env.step(a.astype(np.float32))
         out.append(obs)
-        if terminated:
+        if terminated or truncated:
             break
     return out
 
 
-def test_make_vec_steps_like_independent_single_envs() -> None:
+def test_make_vec_sub_env_i_plays_the_episode_of_a_single_env_seeded_seed_plus_i() -> None:
     n = 4
     venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     obs, _ = venv.reset(seed=5)
     assert obs.shape == (n, 8) and obs.dtype == np.float32
-    base = venv._core  # the Rust batch: environment i was reset with base seed + i
     rng = np.random.default_rng(1)
     actions = rng.uniform(-0.3, 0.3, (12, n, 2))
     history = [obs]
@@ -37,24 +36,63 @@ def test_make_vec_steps_like_independent_single_envs() -> None:
         obs, rewards, terminated, truncated, infos = venv.step(a)
         assert rewards.shape == (n,) and infos["_distance_m"].shape == (n,)
         history.append(obs)
-    # Rebuild the same episodes one environment at a time.
-    seed = int(np.random.default_rng(5).integers(0, 2**62))
-    gym_seeded = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
-    obs2, _ = gym_seeded.reset(seed=5)
-    np.testing.assert_array_equal(obs2, history[0])
-    del base, seed
     for i in range(n):
-        single = single_trajectory(_base_seed(5) + i, actions[:, i, :])
+        single = single_trajectory(5 + i, actions[:, i, :])
         for k, o in enumerate(single):
             np.testing.assert_allclose(o, history[k][i], atol=1e-6)
+    # A seed list gives one seed per sub-environment (Gymnasium's convention), not just the first.
+    obs_list, _ = venv.reset(seed=[9, 3, 5, 7])
+    for i, seed in enumerate([9, 3, 5, 7]):
+        np.testing.assert_allclose(obs_list[i], single_trajectory(seed, actions[:0, i, :])[0], atol=1e-6)
+    with pytest.raises(ValueError, match="4 seeds"):
+        venv.reset(seed=[1, 2])
 
 
-def _base_seed(seed: int) -> int:
-    """The per-batch base seed the vector env derives from a Gymnasium seed."""
-    from gymnasium.utils import seeding
+def test_vector_infos_carry_the_single_env_keys() -> None:
+    single = gym.make("LaneChangeMPC-v0")
+    single.reset(seed=0)
+    _, _, _, _, info = single.step(np.zeros(2, np.float32))
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    _, _, _, _, infos = venv.step(np.zeros((3, 2)))
+    missing = {key for key, value in info.items() if value is not None} - set(infos)
+    assert not missing, f"vector infos lack {missing}"
+    assert infos["ev_state"].shape == (3, 4) and infos["tv_input"].shape == (3, 2)
+    assert list(infos["tv_mpc"]["status"]) == ["solved"] * 3 and infos["tv_mpc"]["iterations"].shape == (3,)
+    np.testing.assert_allclose(infos["ev_state"][0], info["ev_state"])
 
-    rng, _ = seeding.np_random(seed)
-    return int(rng.integers(0, 2**62))
+
+def test_vector_and_sb3_forms_render_validate_render_mode_and_refuse_use_after_close() -> None:
+    with pytest.raises(ValueError, match="render_mode"):
+        gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="bogus")
+    with pytest.raises(ValueError, match="render_mode"):
+        make_vec_env(2, render_mode="bogus")
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_width=64, render_height=32)
+    venv.reset(seed=0)
+    grid = venv.render()
+    assert grid.shape == (2 * 32, 2 * 64, 3) and grid.dtype == np.uint8, "3 frames tiled 2 x 2"
+    frames = venv.render_frames()
+    np.testing.assert_array_equal(grid[:32, 64:], frames[1])
+    assert not grid[32:, 64:].any(), "the empty cell is black"
+    venv.close()
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
+        venv.step(np.zeros((3, 2)))
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
+        venv.reset(seed=0)
+
+    sb3 = make_vec_env(2, render_mode="rgb_array", render_width=64, render_height=32)
+    sb3.reset()
+    images = sb3.get_images()
+    assert len(images) == 2 and images[0].shape == (32, 64, 3)
+    tiled = sb3.render()
+    assert tiled.shape[2] == 3 and tiled.shape[0] * tiled.shape[1] == 2 * 32 * 64, "SB3 tiles get_images()"
+    np.testing.assert_array_equal(sb3.env_method("render", indices=[1])[0], images[1])
+    assert sb3.get_attr("agent") == ["ev", "ev"] and sb3.get_attr("render_mode") == ["rgb_array"] * 2
+    with pytest.raises(AttributeError):
+        sb3.env_method("teleport")
+    sb3.close()
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
+        sb3.reset()
 
 
 def test_vector_env_next_step_autoreset_and_truncation() -> None:
@@ -78,7 +116,7 @@ def test_sb3_adapter_matches_the_single_env_and_resets_in_the_same_step() -> Non
     obs = venv.reset()
     assert obs.shape == (3, 8)
     for i in range(3):
-        single = single_trajectory(21 + i, np.zeros((1, 2)))
+        single = single_trajectory(21 + i, np.zeros((0, 2)))
         np.testing.assert_allclose(single[0], obs[i])
     for step in range(4):
         venv.step_async(np.zeros((3, 2), np.float32))
@@ -123,7 +161,7 @@ def test_pettingzoo_parallel_api() -> None:
     assert set(rewards) == {"ev", "tv"}
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step({"ev": np.zeros(2)})
-    with pytest.raises(ValueError, match="unknown reset options"):
+    with pytest.warns(UserWarning, match="unknown reset options"):
         env.reset(options={"scenery": "paper"})
     with pytest.raises(lanechange_mpc.ConfigError, match="scenario_seed"):
         env.reset(options={"scenario_seed": 2**70})
@@ -136,4 +174,5 @@ def test_pettingzoo_and_single_env_give_the_same_scenario_for_the_same_seed() ->
     for seed in [0, 7, 12345]:
         single.reset(seed=seed)
         two_agents.reset(seed=seed)
-        assert single.unwrapped._core.state() == two_agents._core.state(), f"seed {seed}"
+        a, b = single.unwrapped._core.state(), two_agents._core.state()
+        assert (a["ev_state"], a["tv_state"]) == (b["ev_state"], b["tv_state"]), f"seed {seed}"

@@ -78,8 +78,14 @@ impl BatchAgentEnv {
         self.slots.iter().map(|s| &s.env)
     }
 
-    /// Resets every environment; environment `i` gets seed `seed + i` when a seed is given.
-    pub fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f32>, EnvError> {
+    /// Resets every environment; environment `i` draws its scenario from `seeds[i]` when seeds are
+    /// given (one per environment), else continues its own random stream.
+    pub fn reset(&mut self, seeds: Option<&[u64]>) -> Result<Vec<f32>, EnvError> {
+        if let Some(seeds) = seeds {
+            if seeds.len() != self.slots.len() {
+                return Err(EnvError::config("seed", format!("expected {} seeds (one per environment), got {}", self.slots.len(), seeds.len())));
+            }
+        }
         let obs: Vec<Vec<f32>> = self
             .slots
             .par_iter_mut()
@@ -88,7 +94,7 @@ impl BatchAgentEnv {
             .map(|(i, s)| {
                 s.steps = 0;
                 s.needs_reset = false;
-                s.env.reset(seed.map(|v| v + i as u64), None).map(|mut o| o.remove(0))
+                s.env.reset(seeds.map(|v| v[i]), None).map(|mut o| o.remove(0))
             })
             .collect::<Result<_, _>>()?;
         Ok(obs.concat())

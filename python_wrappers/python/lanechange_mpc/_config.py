@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -87,15 +88,19 @@ def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
 RESET_OPTIONS = ("scenario", "scenario_seed")
 
 
-def episode_from_reset(np_random: Any, options: dict[str, Any] | None) -> tuple[int, str | None]:
+def episode_from_reset(np_random: Any, options: dict[str, Any] | None, strict: bool = True) -> tuple[int, str | None]:
     """The Rust core's episode seed and named scenario for a ``reset(options=...)``: the seed is drawn
     from ``np_random`` (so Gymnasium's seeding contract holds: seeded once, a reproducible sequence of
     episodes) unless ``scenario_seed`` picks the scenario of ``lanechange evaluate``'s seed directly.
-    Unknown options raise ``ValueError``; a bad ``scenario_seed`` raises ``ConfigError``."""
+    Unknown options raise ``ValueError`` (only a warning with ``strict=False``: PettingZoo's API test passes
+    arbitrary options); a bad ``scenario_seed`` raises ``ConfigError``."""
     options = options or {}
     unknown = set(options) - set(RESET_OPTIONS)
     if unknown:
-        raise ValueError(f"unknown reset options {sorted(unknown)}; supported: {list(RESET_OPTIONS)}")
+        message = f"unknown reset options {sorted(unknown)}; supported: {list(RESET_OPTIONS)}"
+        if strict:
+            raise ValueError(message)
+        warnings.warn(message + " (ignored)", stacklevel=3)
     seed = int(np_random.integers(0, 2**63 - 1))
     if "scenario_seed" in options:
         seed = options["scenario_seed"]
@@ -103,3 +108,31 @@ def episode_from_reset(np_random: Any, options: dict[str, Any] | None) -> tuple[
             raise ConfigError(f"invalid config field `scenario_seed`: must be an integer in [0, 2**64), got {seed!r}")
         seed = int(seed)
     return seed, options.get("scenario")
+
+
+def first_episode_seed(seed: int) -> int:
+    """The Rust core's episode seed of the first episode after ``reset(seed=seed)`` of a single
+    environment (drawn from Gymnasium's ``np_random(seed)``): the vector and SB3 forms give sub-environment
+    ``i`` the episode of a single environment reset with ``seed + i``."""
+    from gymnasium.utils import seeding
+
+    generator, _ = seeding.np_random(seed)
+    return int(generator.integers(0, 2**63 - 1))
+
+
+def check_render_mode(render_mode: str | None, modes: list[str]) -> None:
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {modes} or None")
+
+
+def tile_frames(frames: list[np.ndarray]) -> np.ndarray:
+    """Frames of equal size in a near-square grid (row-major; empty cells black)."""
+    count = len(frames)
+    columns = int(math.ceil(math.sqrt(count)))
+    rows = int(math.ceil(count / columns))
+    height, width, channels = frames[0].shape
+    grid = np.zeros((rows * height, columns * width, channels), dtype=frames[0].dtype)
+    for i, frame in enumerate(frames):
+        r, c = divmod(i, columns)
+        grid[r * height : (r + 1) * height, c * width : (c + 1) * width] = frame
+    return grid

@@ -81,7 +81,10 @@ class LaneChangeEnv(gym.Env):
     states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_fallbacks``/
     ``iterations``/``max_safety_slack``
     (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
-    that the same seed and actions give identical infos).
+    that the same seed and actions give identical infos). The reset ``info`` has ``ev_state``, ``tv_state``,
+    ``time_s``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) and the
+    SB3 ``VecEnv`` carry the same keys as arrays, take ``render_mode="rgb_array"`` and the same seeds
+    (sub-environment ``i`` of ``reset(seed=s)`` plays the first episode of ``reset(seed=s + i)`` here).
     Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``scripted``, ``constant_speed``.
     ``sim_config`` overrides any ``SimConfig`` field (e.g. ``{"ev_mpc": {"horizon": 12}}``); bad values
     raise ``ValueError`` naming the field.
@@ -127,7 +130,8 @@ class LaneChangeEnv(gym.Env):
         episode_seed, scenario = episode_from_reset(self.np_random, options)
         (obs,) = self._core.reset(episode_seed, scenario)
         self._needs_reset = False
-        self._last_info = {"state": self._core.state()}
+        # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).
+        self._last_info = self._core.state()
         if self.render_mode == "human":
             self.render()
         return obs, dict(self._last_info)
@@ -159,7 +163,7 @@ class LaneChangeEnv(gym.Env):
             return None
         if self.render_mode == "ansi":
             s = self._core.state()
-            ev, tv = s["ev"], s["tv"]
+            ev, tv = s["ev_state"], s["tv_state"]
             return (
                 f"t={s['time_s']:5.1f} s  EV x={ev[0]:7.2f} y={ev[1]:6.3f} psi={ev[2]:+.3f} v={ev[3]:5.2f}  "
                 f"TV x={tv[0]:7.2f} y={tv[1]:6.3f} psi={tv[2]:+.3f} v={tv[3]:5.2f}\n"

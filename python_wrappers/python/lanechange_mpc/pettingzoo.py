@@ -50,7 +50,7 @@ class LaneChangeParallelEnv(ParallelEnv):
         # Seeded like the single environment: the same seed gives the same scenario.
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
-        episode_seed, scenario = episode_from_reset(self._np_random, options)
+        episode_seed, scenario = episode_from_reset(self._np_random, options, strict=False)
         obs = self._core.reset(episode_seed, scenario)
         self.agents = list(self.possible_agents)
         self._steps = 0

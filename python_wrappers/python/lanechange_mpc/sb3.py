@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array
-from lanechange_mpc._config import EnvOptions
+from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
@@ -23,22 +23,48 @@ class LaneChangeVecEnv(VecEnv):
 
     Done environments are reset in the same step; their last observation is in
     ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]`` tells a time limit from a
-    termination.
+    termination. ``seed(s)`` then ``reset()`` gives environment ``i`` the first episode of a single
+    ``LaneChangeMPC-v0`` reset with ``seed=s + i`` (SB3's convention). With ``render_mode="rgb_array"``,
+    ``get_images()`` returns every environment's frame (so ``VecVideoRecorder`` works).
     """
 
-    def __init__(self, num_envs: int = 1, *, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        agent: str = "ev",
+        render_mode: str | None = None,
+        render_width: int = 640,
+        render_height: int = 200,
+        timing_info: bool = False,
+        **options: Any,
+    ) -> None:
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_mode = render_mode  # read back by VecEnv.__init__ through get_attr
+        self.agent = agent
+        self.render_size = (int(render_width), int(render_height))
         config = EnvOptions(**options).to_json([agent])
         self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
-        low, high, _ = _core.AgentEnv(config).obs_spec()
+        low, high, self.observation_names = _core.AgentEnv(config).obs_spec()
         observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
         action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         super().__init__(int(num_envs), observation_space, action_space)
         self._actions: np.ndarray | None = None
-        self._seed_rng = np.random.default_rng()
+
+    def _open_core(self) -> Any:
+        if self._core is None:
+            raise _core.EpisodeStateError("the VecEnv is closed")
+        return self._core
 
     def reset(self) -> np.ndarray:
-        seed = self._seeds[0] if self._seeds and self._seeds[0] is not None else int(self._seed_rng.integers(0, 2**62))
-        obs = self._core.reset(seed)
+        core = self._open_core()
+        if any(s is not None for s in self._seeds):
+            fresh = np.random.default_rng()
+            obs = core.reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in self._seeds])
+        else:
+            obs = core.reset(None)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -49,14 +75,15 @@ class LaneChangeVecEnv(VecEnv):
         self._actions = np.ascontiguousarray(action_array(shaped, (self.num_envs, 2), "actions"))
 
     def step_wait(self) -> VecEnvStepReturn:
+        core = self._open_core()
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        obs, rewards, terminated, truncated, finals, infos = self._core.step(self._actions)
+        obs, rewards, terminated, truncated, finals, infos = core.step(self._actions)
         self._actions = None
         stepped = infos.pop("_info")
         out_infos = []
         for i in range(self.num_envs):
-            info = {key: values[i].item() for key, values in infos.items()} if stepped[i] else {}
+            info = {key: _entry(values, i) for key, values in infos.items()} if stepped[i] else {}
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if finals[i] is not None:
                 info["terminal_observation"] = finals[i]
@@ -67,16 +94,29 @@ class LaneChangeVecEnv(VecEnv):
     def close(self) -> None:
         self._core = None
 
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        core = self._open_core()
+        return [core.render_rgb(i, *self.render_size) for i in range(self.num_envs)]
+
+    #: Attributes every sub-environment shares, readable with ``get_attr``.
+    SHARED_ATTRIBUTES = ("render_mode", "agent", "observation_names", "render_size")
+
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        if attr_name == "render_mode":
-            return [None for _ in self._get_indices(indices)]
-        raise AttributeError(f"LaneChangeVecEnv sub-environments have no attribute {attr_name!r}")
+        if attr_name not in self.SHARED_ATTRIBUTES:
+            raise AttributeError(f"LaneChangeVecEnv sub-environments have no attribute {attr_name!r}; readable: {self.SHARED_ATTRIBUTES}")
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         raise AttributeError("the Rust sub-environments have no settable attributes")
 
     def env_method(self, method_name: str, *args: Any, indices: VecEnvIndices = None, **kwargs: Any) -> list[Any]:
-        raise AttributeError(f"the Rust sub-environments have no method {method_name!r}")
+        """Only ``render`` (each selected environment's frame) is a sub-environment method here."""
+        if method_name != "render":
+            raise AttributeError(f"the Rust sub-environments have no method {method_name!r}; supported: 'render'")
+        core = self._open_core()
+        return [core.render_rgb(i, *self.render_size) for i in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
@@ -87,6 +127,14 @@ class LaneChangeVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
+
+
+def _entry(values: Any, i: int) -> Any:
+    """Environment ``i``'s value of a vector info entry (an array, a list, or a dict of them)."""
+    if isinstance(values, dict):
+        return {key: _entry(v, i) for key, v in values.items()}
+    value = values[i]
+    return value.tolist() if isinstance(value, np.ndarray) else (value.item() if hasattr(value, "item") else value)
 
 
 def make_vec_env(n_envs: int = 1, **kwargs: Any) -> LaneChangeVecEnv:

@@ -2,7 +2,9 @@
 
 ``gymnasium.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)``.
 Autoreset follows Gymnasium 1.x's next-step mode: the step after an episode ends resets that
-sub-environment (its action is ignored, reward 0).
+sub-environment (its action is ignored, reward 0). ``reset(seed=s)`` gives sub-environment ``i`` the
+first episode of a single environment reset with ``seed=s + i`` (a list gives one seed per
+sub-environment); later episodes come from each sub-environment's own random stream.
 """
 
 from __future__ import annotations
@@ -16,15 +18,32 @@ from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array
-from lanechange_mpc._config import EnvOptions
+from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed, tile_frames
+
 
 class LaneChangeVectorEnv(VectorEnv):
-    """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments)."""
+    """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments).
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    ``render()`` (``render_mode="rgb_array"``) returns all sub-environments' frames tiled in a near-square
+    grid; ``render_frames()`` returns them one by one.
+    """
 
-    def __init__(self, num_envs: int = 1, *, agent: str = "ev", timing_info: bool = False, **options: Any) -> None:
-        options.pop("render_mode", None)
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        agent: str = "ev",
+        render_mode: str | None = None,
+        render_width: int = 640,
+        render_height: int = 200,
+        timing_info: bool = False,
+        **options: Any,
+    ) -> None:
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.render_mode = render_mode
+        self.render_size = (int(render_width), int(render_height))
         self.num_envs = int(num_envs)
         config = EnvOptions(**options).to_json([agent])
         self._core = _core.BatchEnv(config, self.num_envs, "next_step", timing_info)
@@ -34,30 +53,56 @@ class LaneChangeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def _open_core(self) -> Any:
+        if self._core is None:
+            raise _core.EpisodeStateError("the vector environment is closed")
+        return self._core
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        core = self._open_core()
         if options:
             raise ValueError("the vector env takes no reset options (the paper scenario is a single-env option)")
-        if isinstance(seed, list):
-            seed = seed[0] if seed else None
-        super().reset(seed=seed)
-        base = int(self.np_random.integers(0, 2**62))
-        return self._core.reset(base), {}
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds (one per sub-environment), got {len(seed)}")
+            seeds = list(seed)
+        else:
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        super().reset(seed=seeds[0])
+        if all(s is None for s in seeds):
+            return core.reset(None), {}
+        episode_seeds = [first_episode_seed(s) if s is not None else int(self.np_random.integers(0, 2**63 - 1)) for s in seeds]
+        return core.reset(episode_seeds), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        core = self._open_core()
         a = action_array(actions, (self.num_envs, 2), "actions")
-        obs, rewards, terminated, truncated, _, infos = self._core.step(np.ascontiguousarray(a))
+        obs, rewards, terminated, truncated, _, infos = core.step(np.ascontiguousarray(a))
         return obs, np.asarray(rewards, dtype=np.float64), np.asarray(terminated), np.asarray(truncated), _vector_infos(infos)
+
+    def render_frames(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode is None:
+            return None
+        core = self._open_core()
+        return tuple(core.render_rgb(i, *self.render_size) for i in range(self.num_envs))
+
+    def render(self) -> np.ndarray | None:
+        frames = self.render_frames()
+        return None if frames is None else tile_frames(list(frames))
 
     def close_extras(self, **kwargs: Any) -> None:
         self._core = None
 
 
-def _vector_infos(infos: dict[str, np.ndarray]) -> dict[str, Any]:
+def _vector_infos(infos: dict[str, Any]) -> dict[str, Any]:
     """Gymnasium's vector ``info`` layout: an array per key plus a boolean ``_key`` mask (False where the
-    sub-environment was reset instead of stepped)."""
+    sub-environment was reset instead of stepped); nested dicts (``ev_mpc``) get masks inside too."""
     mask = infos.pop("_info")
     out: dict[str, Any] = {}
     for key, values in infos.items():
+        if isinstance(values, dict):
+            values = {k: np.asarray(v) for k, v in values.items()}
+            values.update({"_" + k: mask for k in list(values)})
         out[key] = values
         out["_" + key] = mask
     return out
@@ -66,4 +111,3 @@ def _vector_infos(infos: dict[str, np.ndarray]) -> dict[str, Any]:
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> LaneChangeVectorEnv:
     """Vector entry point registered with ``LaneChangeMPC-v0``."""
     return LaneChangeVectorEnv(num_envs=num_envs, **kwargs)
-
