@@ -33,7 +33,7 @@ pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};
 pub use recording::record_tv_trajectories;
 pub use road::Road;
 pub use scenario::{first_control_step_at_or_after, DrivingTask, GapAcceptance, Scenario, ScenarioDistribution};
-pub use simulation::{Role, Simulation, StepRecord};
+pub use simulation::{RngState, Role, Simulation, StepRecord};
 pub use trajectory::{rollout, rollout_with, Trajectory};
 
 /// Re-exported so users of the env need not depend on the other crates for the basic types.

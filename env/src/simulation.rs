@@ -107,7 +107,31 @@ pub struct Simulation {
     rng: ChaCha8Rng,
 }
 
+/// The position of a simulation's random generator (ChaCha8: seed, stream, word position), so that a copy
+/// draws the same scenarios at its next resets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RngState {
+    seed: [u8; 32],
+    stream: u64,
+    /// The 128-bit word position as `[high, low]` (JSON numbers stop at 64 bits).
+    word_pos: [u64; 2],
+}
+
 impl Simulation {
+    /// The random generator's current position (only resets draw from it).
+    pub fn rng_state(&self) -> RngState {
+        let word_pos = self.rng.get_word_pos();
+        RngState { seed: self.rng.get_seed(), stream: self.rng.get_stream(), word_pos: [(word_pos >> 64) as u64, word_pos as u64] }
+    }
+
+    /// Puts the random generator at `state` (see [`rng_state`](Self::rng_state)).
+    pub fn set_rng_state(&mut self, state: &RngState) {
+        let mut rng = ChaCha8Rng::from_seed(state.seed);
+        rng.set_stream(state.stream);
+        rng.set_word_pos(((state.word_pos[0] as u128) << 64) | state.word_pos[1] as u128);
+        self.rng = rng;
+    }
+
     /// `None` for a vehicle means its actions come from the caller at every `step`.
     pub fn new(config: SimConfig, ev_driver: Option<Box<dyn Driver>>, tv_driver: Option<Box<dyn Driver>>) -> Result<Self, EnvError> {
         config.validate()?;

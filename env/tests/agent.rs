@@ -153,3 +153,57 @@ fn a_missing_or_short_prediction_is_padded_with_its_last_point_not_zeros() {
     assert_eq!(&short[8..12], &[15.0, -4.875, 18.0, -3.875]);
     assert_eq!(&short[26..28], &[18.0, -3.875], "padded with the last predicted point");
 }
+
+#[test]
+fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets() {
+    let config = AgentEnvConfig { observation: ObservationConfig { history: true, prediction: true }, ..AgentEnvConfig::default() };
+    let mut original = AgentEnv::new(config).unwrap();
+    original.reset(Some(11), None).unwrap();
+    for k in 0..7 {
+        let a = original.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap();
+        original.step(&[[a[0], (k as f64 * 0.37).sin() * 0.2]]).unwrap();
+    }
+    let snapshot = original.snapshot();
+    let json = serde_json::to_string(&snapshot).unwrap();
+    let mut copy = AgentEnv::restore(&serde_json::from_str(&json).unwrap()).unwrap();
+    for k in 0..40 {
+        if k == 20 {
+            // A reset without seed continues the random stream: the copy draws the same scenario.
+            assert_eq!(original.reset(None, None).unwrap(), copy.reset(None, None).unwrap());
+            continue;
+        }
+        let (a, b) = (original.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap(), copy.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap());
+        assert_eq!(a, b, "baseline action at step {k}");
+        let (x, y) = (original.step(&[a]).unwrap(), copy.step(&[b]).unwrap());
+        assert_eq!(without_wall_clock_agent(&x), without_wall_clock_agent(&y), "step {k}");
+        if x.terminated {
+            break;
+        }
+    }
+    assert_eq!(original.snapshot(), copy.snapshot());
+}
+
+#[test]
+fn a_restored_batch_continues_bit_for_bit() {
+    let config = AgentEnvConfig { max_episode_steps: 6, ..AgentEnvConfig::default() };
+    let mut batch = BatchAgentEnv::new(&config, 3, AutoresetMode::NextStep).unwrap();
+    batch.reset(Some(&[4, 5, 6])).unwrap();
+    let actions = [[0.2, 0.05], [-0.3, 0.0], [0.0, -0.1]];
+    for _ in 0..4 {
+        batch.step(&actions).unwrap();
+    }
+    let mut copy = BatchAgentEnv::restore(&batch.snapshot()).unwrap();
+    for k in 0..12 {
+        let (x, y) = (batch.step(&actions).unwrap(), copy.step(&actions).unwrap());
+        assert_eq!(without_wall_clock_batch(&x), without_wall_clock_batch(&y), "step {k} (autoresets included)");
+    }
+}
+
+/// A step's content without the wall-clock solve times (serialisation skips them).
+fn without_wall_clock_agent(step: &env::agent::AgentStep) -> (Vec<Vec<f32>>, Vec<f64>, bool, serde_json::Value) {
+    (step.observations.clone(), step.rewards.clone(), step.terminated, serde_json::to_value(&step.info).unwrap())
+}
+
+fn without_wall_clock_batch(step: &env::agent::BatchStep) -> (Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>, serde_json::Value) {
+    (step.observations.clone(), step.rewards.clone(), step.terminated.clone(), step.truncated.clone(), serde_json::to_value(&step.infos).unwrap())
+}

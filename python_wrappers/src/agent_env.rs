@@ -1,6 +1,6 @@
 //! `AgentEnv` and `BatchEnv`: the Rust environments behind the Gymnasium, PettingZoo and SB3 adapters.
 
-use env::agent::{render_rgb, AgentEnv as RustAgentEnv, AgentEnvConfig, AutoresetMode, BatchAgentEnv, StepInfo};
+use env::agent::{render_rgb, AgentEnv as RustAgentEnv, AgentEnvConfig, AgentEnvSnapshot, AutoresetMode, BatchAgentEnv, BatchSnapshot, StepInfo};
 use env::{DriverKind, Role, Scenario};
 use std::sync::{Mutex, MutexGuard};
 
@@ -129,6 +129,21 @@ impl AgentEnv {
         Ok(Self { inner: Mutex::new(RustAgentEnv::new(config).map_err(to_py)?), timing })
     }
 
+    /// The environment's state as JSON: its config, the episode's scenario, the random generator's
+    /// position and the calls since the reset (replayed by :meth:`from_state`).
+    fn get_state(&self) -> PyResult<String> {
+        serde_json::to_string(&lock(&self.inner)?.snapshot()).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// An environment in exactly the state that :meth:`get_state` returned.
+    #[staticmethod]
+    #[pyo3(signature = (state, timing = false))]
+    fn from_state(py: Python<'_>, state: &str, timing: bool) -> PyResult<Self> {
+        let snapshot: AgentEnvSnapshot = parse_config("environment state", state)?;
+        let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot)))?;
+        Ok(Self { inner: Mutex::new(env), timing })
+    }
+
     /// Length of one agent's observation vector.
     #[getter]
     fn obs_len(&self) -> PyResult<usize> {
@@ -226,6 +241,20 @@ impl BatchEnv {
     #[getter]
     fn num_envs(&self) -> PyResult<usize> {
         Ok(lock(&self.inner)?.num_envs())
+    }
+
+    /// Every sub-environment's state as JSON (see ``AgentEnv.get_state``).
+    fn get_state(&self) -> PyResult<String> {
+        serde_json::to_string(&lock(&self.inner)?.snapshot()).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// A batch in exactly the state that :meth:`get_state` returned.
+    #[staticmethod]
+    #[pyo3(signature = (state, timing = false))]
+    fn from_state(py: Python<'_>, state: &str, timing: bool) -> PyResult<Self> {
+        let snapshot: BatchSnapshot = parse_config("vector environment state", state)?;
+        let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot)))?;
+        Ok(Self { inner: Mutex::new(batch), timing })
     }
 
     /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``.

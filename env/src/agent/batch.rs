@@ -2,7 +2,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
-use super::environment::{AgentEnv, StepInfo};
+use super::environment::{AgentEnv, AgentEnvSnapshot, StepInfo};
 use crate::error::EnvError;
 
 /// Most sub-environments of one batch (each holds two drivers and their QP workspaces, ~10 KB, plus its
@@ -44,6 +44,21 @@ struct Slot {
     needs_reset: bool,
 }
 
+/// A sub-environment's snapshot and its autoreset bookkeeping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SlotSnapshot {
+    pub env: AgentEnvSnapshot,
+    pub steps: usize,
+    pub needs_reset: bool,
+}
+
+/// Everything needed to rebuild a [`BatchAgentEnv`] exactly ([`BatchAgentEnv::snapshot`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BatchSnapshot {
+    pub mode: AutoresetMode,
+    pub slots: Vec<SlotSnapshot>,
+}
+
 /// Many single-agent environments stepped together in Rust threads.
 pub struct BatchAgentEnv {
     slots: Vec<Slot>,
@@ -68,6 +83,27 @@ impl BatchAgentEnv {
 
     pub fn num_envs(&self) -> usize {
         self.slots.len()
+    }
+
+    /// The state of every sub-environment as a replayable record.
+    pub fn snapshot(&self) -> BatchSnapshot {
+        let slots = self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), steps: s.steps, needs_reset: s.needs_reset }).collect();
+        BatchSnapshot { mode: self.mode, slots }
+    }
+
+    /// A batch in exactly the state of `snapshot`'s (sub-environments restored in parallel).
+    pub fn restore(snapshot: &BatchSnapshot) -> Result<Self, EnvError> {
+        let first = snapshot.slots.first().ok_or_else(|| EnvError::config("num_envs", "a snapshot needs at least one environment"))?;
+        if snapshot.slots.len() > MAX_NUM_ENVS {
+            return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len())));
+        }
+        let config = first.env.config.clone();
+        let slots = snapshot
+            .slots
+            .par_iter()
+            .map(|s| AgentEnv::restore(&s.env).map(|env| Slot { env, steps: s.steps, needs_reset: s.needs_reset }))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { obs_len: slots[0].env.layout().len(), max_steps: config.max_episode_steps, slots, mode: snapshot.mode })
     }
 
     pub fn obs_len(&self) -> usize {

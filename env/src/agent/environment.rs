@@ -7,7 +7,7 @@ use super::observation::ObservationLayout;
 use crate::drivers::{Driver, DriverKind};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
-use crate::simulation::{Role, Simulation, StepRecord};
+use crate::simulation::{RngState, Role, Simulation, StepRecord};
 use crate::trajectory::Trajectory;
 
 /// What one step reports besides observations and rewards: the simulation's record of the step and each
@@ -40,6 +40,30 @@ pub struct AgentEnv {
     /// The current episode, for evaluation metrics and rendering (bounded by the episode length; replaced
     /// at reset).
     trajectory: Option<Trajectory>,
+    /// What changed the environment since the last reset, in order: replaying it on a fresh environment
+    /// reproduces this one bit for bit (drivers, warm starts and baselines included).
+    events: Vec<AgentEvent>,
+}
+
+/// A state-changing call since the last reset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentEvent {
+    /// `step` with these normalised actions.
+    Step(Vec<[f64; 2]>),
+    /// `baseline_action` of this driver for this vehicle (its driver keeps state between calls).
+    Baseline(Role, DriverKind),
+}
+
+/// Everything needed to rebuild an [`AgentEnv`] exactly: its config, the current episode's scenario, the
+/// random generator's position and the calls since the reset ([`AgentEnv::snapshot`]). Serialisable, so
+/// environments can be pickled and copied.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentEnvSnapshot {
+    pub config: AgentEnvConfig,
+    pub scenario: Option<Scenario>,
+    pub rng: RngState,
+    pub events: Vec<AgentEvent>,
 }
 
 impl AgentEnv {
@@ -55,7 +79,33 @@ impl AgentEnv {
             max_speed_m_s: s.ev_mpc.bounds.v_max.max(s.tv_mpc.bounds.v_max) + 10.0,
         };
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
-        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None })
+        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None, events: Vec::new() })
+    }
+
+    /// The state of this environment as a replayable record.
+    pub fn snapshot(&self) -> AgentEnvSnapshot {
+        AgentEnvSnapshot { config: self.config.clone(), scenario: self.sim.scenario().cloned(), rng: self.sim.rng_state(), events: self.events.clone() }
+    }
+
+    /// An environment in exactly the state of `snapshot`'s: a fresh one, reset to the snapshot's scenario,
+    /// with its calls replayed (a few microseconds per step) and its random generator repositioned.
+    pub fn restore(snapshot: &AgentEnvSnapshot) -> Result<Self, EnvError> {
+        let mut env = Self::new(snapshot.config.clone())?;
+        if let Some(scenario) = &snapshot.scenario {
+            env.reset(None, Some(scenario.clone()))?;
+            for event in &snapshot.events {
+                match event {
+                    AgentEvent::Step(actions) => {
+                        env.step(actions)?;
+                    }
+                    AgentEvent::Baseline(role, kind) => {
+                        env.baseline_action(*role, *kind)?;
+                    }
+                }
+            }
+        }
+        env.sim.set_rng_state(&snapshot.rng);
+        Ok(env)
     }
 
     pub fn config(&self) -> &AgentEnvConfig {
@@ -81,6 +131,7 @@ impl AgentEnv {
             driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
         self.trajectory = Some(Trajectory::start(&self.sim)?);
+        self.events.clear();
         Ok(self.observations())
     }
 
@@ -109,6 +160,7 @@ impl AgentEnv {
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
+        self.events.push(AgentEvent::Step(actions.to_vec()));
         Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
     }
 
@@ -132,6 +184,7 @@ impl AgentEnv {
         };
         let driver = self.baselines[index].2.as_mut();
         let decision = self.sim.consult(role, driver)?;
+        self.events.push(AgentEvent::Baseline(role, kind));
         Ok(self.normalise(role, decision.input))
     }
 

@@ -8,8 +8,8 @@ mod environment;
 mod observation;
 mod render;
 
-pub use batch::{AutoresetMode, BatchAgentEnv, BatchStep, MAX_NUM_ENVS};
+pub use batch::{AutoresetMode, BatchAgentEnv, BatchSnapshot, BatchStep, SlotSnapshot, MAX_NUM_ENVS};
 pub use config::{AgentEnvConfig, ObservationConfig, RewardConfig};
-pub use environment::{AgentEnv, AgentStep, StepInfo};
+pub use environment::{AgentEnv, AgentEnvSnapshot, AgentEvent, AgentStep, StepInfo};
 pub use observation::ObservationLayout;
 pub use render::render_rgb;

@@ -12,9 +12,10 @@ from lanechange_mpc import _core
 from lanechange_mpc._core import MAX_RENDER_SIDE, ConfigError
 from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions, episode_from_reset
+from lanechange_mpc._state import RustStateMixin
 
 
-class LaneChangeEnv(gym.Env):
+class LaneChangeEnv(RustStateMixin, gym.Env):
     """Two vehicles on a straight 3-lane highway (Dang et al. 2023); the agent drives one of them.
 
     ## Description
@@ -94,6 +95,8 @@ class LaneChangeEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
+    _CORE_TYPE = _core.AgentEnv
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_info")
 
     def __init__(
         self,
@@ -117,6 +120,7 @@ class LaneChangeEnv(gym.Env):
             raise ConfigError(
                 f"invalid config field `render_width`/`render_height`: each must be in 1..={MAX_RENDER_SIDE}, got {self.render_size}"
             )
+        self._timing_info = timing_info
         self._core = _core.AgentEnv(config, timing_info)
         low, high, self.observation_names = self._core.obs_spec()
         self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

@@ -12,6 +12,7 @@ from gymnasium.utils import seeding
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions, episode_from_reset
+from lanechange_mpc._state import RustStateMixin
 
 try:
     from pettingzoo import ParallelEnv
@@ -19,11 +20,14 @@ except ImportError as e:  # pragma: no cover - depends on the installation
     raise ImportError('lanechange_mpc.pettingzoo needs pettingzoo: pip install "lanechange-mpc[pettingzoo]"') from e
 
 
-class LaneChangeParallelEnv(ParallelEnv):
+class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
     """Both vehicles controlled by agents; observations, actions and rewards as in ``LaneChangeMPC-v0``
     (each ego-centric for its own vehicle, each rewarded with its own vehicle's stage cost)."""
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
+
+    _CORE_TYPE = _core.AgentEnv
+    _EPISODE_ATTRIBUTES = ("agents", "_steps", "_np_random")
 
     def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]
@@ -31,6 +35,7 @@ class LaneChangeParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         env_options = EnvOptions(**options)
         self.max_episode_steps = env_options.max_episode_steps
+        self._timing_info = False
         self._core = _core.AgentEnv(env_options.to_json(self.possible_agents))
         low, high, _ = self._core.obs_spec()
         self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

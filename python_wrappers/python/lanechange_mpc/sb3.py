@@ -11,6 +11,7 @@ from gymnasium import spaces
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed
+from lanechange_mpc._state import RustStateMixin
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
@@ -18,7 +19,7 @@ except ImportError as e:  # pragma: no cover - depends on the installation
     raise ImportError('lanechange_mpc.sb3 needs stable-baselines3: pip install "lanechange-mpc[sb3]"') from e
 
 
-class LaneChangeVecEnv(VecEnv):
+class LaneChangeVecEnv(RustStateMixin, VecEnv):
     """``num_envs`` ``LaneChangeMPC-v0`` environments stepped in Rust threads.
 
     Done environments are reset in the same step; their last observation is in
@@ -29,6 +30,8 @@ class LaneChangeVecEnv(VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+    _CORE_TYPE = _core.BatchEnv
+    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos")
 
     def __init__(
         self,
@@ -46,6 +49,7 @@ class LaneChangeVecEnv(VecEnv):
         self.agent = agent
         self.render_size = (int(render_width), int(render_height))
         config = EnvOptions(**options).to_json([agent])
+        self._timing_info = timing_info
         self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
         low, high, self.observation_names = _core.AgentEnv(config).obs_spec()
         observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

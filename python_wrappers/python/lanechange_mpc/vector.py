@@ -19,9 +19,10 @@ from gymnasium.vector.utils import batch_space
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array
 from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed, tile_frames
+from lanechange_mpc._state import RustStateMixin
 
 
-class LaneChangeVectorEnv(VectorEnv):
+class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
     """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments).
 
     ``render()`` (``render_mode="rgb_array"``) returns all sub-environments' frames tiled in a near-square
@@ -29,6 +30,8 @@ class LaneChangeVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
+    _CORE_TYPE = _core.BatchEnv
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed")
 
     def __init__(
         self,
@@ -46,6 +49,7 @@ class LaneChangeVectorEnv(VectorEnv):
         self.render_size = (int(render_width), int(render_height))
         self.num_envs = int(num_envs)
         config = EnvOptions(**options).to_json([agent])
+        self._timing_info = timing_info
         self._core = _core.BatchEnv(config, self.num_envs, "next_step", timing_info)
         low, high, _ = _core.AgentEnv(config).obs_spec()
         self.single_observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)

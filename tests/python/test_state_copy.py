@@ -1,0 +1,120 @@
+"""State copies: ``get_state``/``set_state``, ``pickle`` and ``copy.deepcopy`` of every environment form
+continue bit for bit like the original (planners and Ray/multiprocessing users rely on them)."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lanechange_mpc
+from lanechange_mpc.policies import MpcPolicy
+from lanechange_mpc.sb3 import make_vec_env
+
+
+def copies(env: Any, make: Callable[[], Any]) -> dict[str, Any]:
+    """The three ways of copying ``env``: its state snapshot set on a fresh env, pickle, deepcopy.
+    ``set_state`` restores the environment itself (``env.unwrapped``), not Gymnasium's wrappers around it,
+    so that copy is the unwrapped one."""
+    fresh = getattr(make(), "unwrapped", None) or make()
+    fresh.set_state(getattr(env, "unwrapped", env).get_state())
+    return {"set_state": fresh, "pickle": pickle.loads(pickle.dumps(env)), "deepcopy": copy.deepcopy(env)}
+
+
+def assert_same(a: Any, b: Any, where: str) -> None:
+    """Equal observations, rewards, flags and infos (nested dicts and arrays compared exactly)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), where
+        for key in a:
+            assert_same(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, (list, tuple)) and not isinstance(a, str):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    else:
+        assert a == b or (a != a and b != b), f"{where}: {a!r} vs {b!r}"
+
+
+def run_single(env: Any, steps: int) -> list[Any]:
+    """``steps`` steps of ``env`` driven by a CV-MPC baseline (a driver with state), resetting at the end
+    of an episode (the next episode comes from the copied random stream)."""
+    policy = MpcPolicy(env, "cv_mpc")
+    out = []
+    for _ in range(steps):
+        action, _ = policy.predict(None)
+        result = env.step(action)
+        out.append(result)
+        if result[2] or result[3]:
+            out.append(env.reset())
+    return out
+
+
+@pytest.mark.parametrize("time_limit", [12, 1000])
+def test_single_env_copies_continue_bit_for_bit_across_baselines_time_limit_and_resets(time_limit: int) -> None:
+    make = lambda: gym.make("LaneChangeMPC-v0", observation="history+prediction", max_episode_steps=time_limit)  # noqa: E731
+    env = make()
+    env.reset(seed=3)
+    run_single(env, 6)
+    twins = copies(env, make)
+    if time_limit < 1000:
+        del twins["set_state"]  # the unwrapped copy has no TimeLimit: compared with the long limit only
+    expected = run_single(env, 20)
+    for how, twin in twins.items():
+        assert_same(run_single(twin, 20), expected, how)
+
+
+def test_vector_sb3_and_pettingzoo_copies_continue_bit_for_bit() -> None:
+    actions = np.random.default_rng(0).uniform(-0.5, 0.5, (25, 3, 2)).astype(np.float32)
+
+    make_vector = lambda: gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", max_episode_steps=8)  # noqa: E731
+    venv = make_vector()
+    venv.reset(seed=1)
+    for a in actions[:5]:
+        venv.step(a)
+    twins = copies(venv, make_vector)
+    expected = [venv.step(a) for a in actions[5:]]
+    for how, twin in twins.items():
+        assert_same([twin.step(a) for a in actions[5:]], expected, f"vector {how}")
+
+    make_sb3 = lambda: make_vec_env(3, max_episode_steps=8)  # noqa: E731
+    sb3 = make_sb3()
+    sb3.seed(4)
+    sb3.reset()
+    for a in actions[:5]:
+        sb3.step(a)
+    twins = copies(sb3, make_sb3)
+    expected = [sb3.step(a) for a in actions[5:]]
+    for how, twin in twins.items():
+        assert_same([twin.step(a) for a in actions[5:]], expected, f"sb3 {how}")
+
+    par = lanechange_mpc.parallel_env()
+    par.reset(seed=6)
+    for a in actions[:3]:
+        par.step({"ev": a[0], "tv": a[1]})
+    twins = copies(par, lanechange_mpc.parallel_env)
+
+    def run(p: Any) -> list[Any]:
+        return [p.step({"ev": a[0], "tv": a[1]}) for a in actions[3:9]]
+
+    expected = run(par)
+    for how, twin in twins.items():
+        assert_same(run(twin), expected, f"pettingzoo {how}")
+
+
+def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.close()
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
+        venv.get_state()
+    env = gym.make("LaneChangeMPC-v0").unwrapped
+    state = env.get_state()
+    state["core"] = '{"config": 3}'
+    with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
+        env.set_state(state)
