@@ -134,15 +134,28 @@ fn bench_json_reports_the_documented_keys() {
 
 #[test]
 fn evaluate_reports_rates_over_seeded_episodes() {
-    let out = lanechange().args(["evaluate", "--episodes", "4", "--steps", "10", "--drivers", "cv_mpc,mpc", "--json"]).output().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("evaluation");
+    let out = lanechange()
+        .args(["evaluate", "--episodes", "4", "--steps", "10", "--drivers", "cv_mpc,mpc", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
     let rows = json.as_array().unwrap();
     assert_eq!(rows.len(), 2);
     assert_eq!((rows[0]["driver"].as_str(), rows[1]["driver"].as_str()), (Some("cv_mpc"), Some("mpc")));
     assert_eq!(rows[0]["episodes"], 5, "4 seeded + the paper scenario");
-    let rate = rows[0]["collision_rate"].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&rate));
+    // Each rate is the share of the episodes (written next to the table) that have the event.
+    let episodes: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("episodes.json")).unwrap()).unwrap();
+    for (row, (driver, metrics)) in rows.iter().zip(episodes.as_array().unwrap().iter().map(|d| (&d[0], d[1].as_array().unwrap()))) {
+        assert_eq!(&row["driver"], driver);
+        for (rate, flag) in [("collision_rate", "collision"), ("off_road_rate", "off_road")] {
+            let count = metrics.iter().filter(|m| m[flag].as_bool().unwrap()).count();
+            assert_eq!(row[rate].as_f64().unwrap(), count as f64 / metrics.len() as f64, "{driver} {rate}");
+        }
+    }
     assert!(rows[1]["prediction_rmse_1s_m"].is_null(), "no predictor, no prediction error");
     let bad = lanechange().args(["evaluate", "--drivers", "nonsense"]).output().unwrap();
     assert!(!bad.status.success());

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
-use crate::model::BicycleModel;
+use crate::model::{BicycleModel, ControlInput, VehicleState};
 use crate::qp::{CondensedSettings, QpBackendKind};
 use crate::safety::SafetyEllipse;
 
@@ -53,6 +53,25 @@ pub struct CostWeights {
     /// Weights on `(u_k - u_{k-1})^2` (jerk and steering rate per step; `u_{-1}` is the previous applied
     /// input). Paper: `(0, 0)`: the paper has no rate cost.
     pub input_rate: [f64; 2],
+}
+
+impl CostWeights {
+    /// `||xi - xi_ref||_Q^2 + ||u||_R^2` with `Q = diag(state)`, `R = diag(input)`: one stage of eq. 2a,
+    /// also the agents' reward.
+    pub fn stage_cost(&self, state: &VehicleState, reference: [f64; 4], input: &ControlInput) -> f64 {
+        tracking_cost(&self.state, state, reference) + self.input[0] * input.accel * input.accel + self.input[1] * input.steer * input.steer
+    }
+
+    /// The terminal term `||xi_N - xi_ref||_S^2`.
+    pub fn terminal_cost(&self, state: &VehicleState, reference: [f64; 4]) -> f64 {
+        tracking_cost(&self.terminal, state, reference)
+    }
+}
+
+/// `sum_j weights[j] (xi[j] - reference[j])^2`.
+fn tracking_cost(weights: &[f64; 4], state: &VehicleState, reference: [f64; 4]) -> f64 {
+    let xi: [f64; 4] = (*state).into();
+    (0..4).map(|j| weights[j] * (xi[j] - reference[j]).powi(2)).sum()
 }
 
 impl Default for CostWeights {

@@ -42,6 +42,14 @@ impl VehicleState {
         [self.x, self.y]
     }
 
+    /// Position after `t_s` seconds (negative: before) at the current speed and heading, metres: the
+    /// constant-speed assumption of the linearisation points and of the pre-episode histories.
+    pub fn constant_speed_position(&self, t_s: f64) -> [f64; 2] {
+        let (sin, cos) = self.psi.sin_cos();
+        let d = t_s * self.v;
+        [self.x + d * cos, self.y + d * sin]
+    }
+
     pub fn is_finite(&self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.psi.is_finite() && self.v.is_finite()
     }

@@ -367,15 +367,7 @@ impl Mpc {
 
     fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {
         let n = self.config.horizon;
-        let constant_speed = || {
-            let (sin, cos) = state.psi.sin_cos();
-            (1..=n)
-                .map(|k| {
-                    let d = k as f64 * self.config.dt * state.v;
-                    [state.x + d * cos, state.y + d * sin]
-                })
-                .collect()
-        };
+        let constant_speed = || (1..=n).map(|k| state.constant_speed_position(k as f64 * self.config.dt)).collect();
         match (&self.config.safety.linearization, &self.previous_plan) {
             (LinearizationMode::PreviousPlan, Some(plan)) if plan.shifts == 0 && !plan.braking => {
                 // Previous step k + 1 is this call's step k; extrapolate the last one linearly.

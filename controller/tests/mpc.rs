@@ -335,3 +335,65 @@ fn presets_by_name() {
     assert!(err.reason.contains("defensive"), "{}", err.reason);
 }
 
+
+/// Cost of eq. 2a plus input-rate terms of a plan, without any slack penalty (the paper's weights).
+fn cost_without_slack_penalties(config: &MpcConfig, sol: &controller::MpcSolution, x0: f64, y_ref: f64, v_ref: f64) -> f64 {
+    let w = &config.weights;
+    let mut cost = 0.0;
+    for (k, xi) in sol.states.iter().enumerate() {
+        let q = if k == config.horizon { &w.terminal } else { &w.state };
+        let x_ref = x0 + k as f64 * config.dt * v_ref;
+        cost += q[0] * (xi.x - x_ref).powi(2) + q[1] * (xi.y - y_ref).powi(2) + q[2] * xi.psi.powi(2) + q[3] * (xi.v - v_ref).powi(2);
+    }
+    cost + sol.inputs.iter().map(|u| w.input[0] * u.accel.powi(2) + w.input[1] * u.steer.powi(2)).sum::<f64>()
+}
+
+#[test]
+fn an_unavoidable_intrusion_has_a_positive_safety_slack_priced_in_the_objective() {
+    // TV centre 3 m ahead of the EV in its lane for the whole horizon, moving with it: no plan stays
+    // outside the ellipse, so the soft constraint's slack must be positive and paid for.
+    let tv: Vec<[f64; 2]> = (1..=10).map(|k| [31.0 + 4.0 * k as f64, 7.875]).collect();
+    for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
+        let mut config = MpcConfig::default();
+        config.solver = SolverConfig { backend, ..SolverConfig::tight() };
+        let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+        assert_eq!(sol.status, MpcStatus::Solved, "{backend:?}");
+        let largest = sol.safety_slacks.iter().copied().fold(0.0, f64::max);
+        assert!(largest > 0.05, "{backend:?}: slacks {:?}", sol.safety_slacks);
+        // Each slack is the plan's violation of its half-plane (ellipse-value units) ...
+        let ellipse = config.safety.ellipse;
+        for k in 1..=10 {
+            let plane = ellipse.tangent_half_plane(sol.linearization_points[k - 1], tv[k - 1]);
+            let violation = (-plane.margin(sol.states[k].position())).max(0.0);
+            assert!((sol.safety_slacks[k - 1] - violation).abs() < 1e-9, "{backend:?} step {k}");
+        }
+        // ... and the objective is the plan's cost plus 1e4 s + 1e4 s^2 per slack.
+        let p = config.safety.slack_penalty;
+        let penalties: f64 = sol.safety_slacks.iter().map(|s| p.linear * s + p.quadratic * s * s).sum();
+        let expected = cost_without_slack_penalties(&config, &sol, EV.x, 7.875, 20.0) + penalties;
+        assert!((sol.objective - expected).abs() < 1e-9 * expected, "{backend:?}: {} vs {expected}", sol.objective);
+    }
+}
+
+#[test]
+fn a_reduced_accuracy_clarabel_solve_is_reported_as_almost_solved_and_used() {
+    let tv = merging_tv();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let mut config = MpcConfig::default();
+    config.solver = SolverConfig {
+        backend: QpBackendKind::Clarabel,
+        // Unreachable full tolerances: at the iteration limit only clarabel's reduced ones hold.
+        tol_gap_abs: 1e-30,
+        tol_gap_rel: 1e-30,
+        tol_feas: 1e-30,
+        max_iter: 20,
+        ..SolverConfig::default()
+    };
+    let sol = Mpc::new(config).unwrap().solve(&request).unwrap();
+    assert_eq!(sol.status, MpcStatus::AlmostSolved, "{}", sol.solver_status);
+    assert_eq!(sol.solver_status, "AlmostSolved");
+    let reference = Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
+    for (a, b) in sol.inputs.iter().zip(&reference.inputs) {
+        assert!((a.accel - b.accel).abs() < 1e-3 && (a.steer - b.steer).abs() < 1e-3, "{a:?} vs {b:?}");
+    }
+}

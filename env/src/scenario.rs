@@ -213,8 +213,10 @@ impl ScenarioDistribution {
                 return Err(EnvError::config(field, format!("must be a finite range [lo, hi] with lo <= hi, got [{lo}, {hi}]")));
             }
         }
-        if self.ev_speed[0] < 0.0 || self.tv_speed[0] < 0.0 {
-            return Err(EnvError::config("scenario.ev_speed", "speeds must be >= 0"));
+        for (field, [lo, _]) in [("scenario.ev_speed", self.ev_speed), ("scenario.tv_speed", self.tv_speed), ("scenario.tv_reference_speed", self.tv_reference_speed)] {
+            if lo < 0.0 {
+                return Err(EnvError::config(field, format!("speeds must be >= 0, got {lo}")));
+            }
         }
         if self.lane_change_duration[0] <= 0.0 {
             return Err(EnvError::config("scenario.lane_change_duration", "must be > 0"));

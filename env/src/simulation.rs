@@ -180,13 +180,7 @@ impl Simulation {
             vehicle.state = start;
             vehicle.last_input = ControlInput::ZERO;
             // Before the episode the vehicle drove straight at constant speed.
-            let (sin, cos) = start.psi.sin_cos();
-            vehicle.history = (0..len)
-                .map(|i| {
-                    let back = (len - 1 - i) as f64 * dt * start.v;
-                    [start.x - back * cos, start.y - back * sin]
-                })
-                .collect();
+            vehicle.history = (0..len).map(|i| start.constant_speed_position(-((len - 1 - i) as f64) * dt)).collect();
             if let Some(d) = vehicle.driver.as_mut() {
                 d.reset(task, &road);
             }

@@ -65,6 +65,19 @@ fn summarise(results_json: &str) -> PyResult<(String, String, String)> {
     Ok((env::evaluation::summaries_csv(&rows), env::evaluation::summaries_markdown(&rows), json))
 }
 
+/// Every `SimConfig` field with its default (the paper's values), as JSON.
+#[pyfunction]
+fn default_sim_config_json() -> PyResult<String> {
+    serde_json::to_string(&SimConfig::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The environment config's defaults (drivers, reward, episode length; `sim` = `SimConfig`'s), as JSON:
+/// the one place the Python keywords' defaults come from.
+#[pyfunction]
+fn default_agent_config_json() -> PyResult<String> {
+    serde_json::to_string(&env::agent::AgentEnvConfig::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
 /// Names of the built-in drivers.
 #[pyfunction]
 fn driver_names() -> Vec<&'static str> {
@@ -84,6 +97,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_NUM_ENVS", env::agent::MAX_NUM_ENVS)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
+    m.add_function(wrap_pyfunction!(default_sim_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(default_agent_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;

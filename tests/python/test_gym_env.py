@@ -198,9 +198,12 @@ def test_ansi_and_human_render_modes() -> None:
     env.reset(seed=0)
     text = env.render()
     assert text.startswith("t=") and "EV x=" in text
-    env = gym.make("LaneChangeMPC-v0", render_mode="human")
+    env = gym.make("LaneChangeMPC-v0", render_mode="human", render_width=160, render_height=64)
     env.reset(seed=0)
     env.step(np.zeros(2, np.float32))
+    # The window (matplotlib, headless Agg here) shows exactly the rgb_array frame of the same state.
+    shown = env.unwrapped._image.get_array()
+    np.testing.assert_array_equal(np.asarray(shown), env.unwrapped._core.render_rgb(160, 64))
     env.close()
 
 
@@ -226,3 +229,16 @@ def test_baseline_policies_run_in_evaluate_policy() -> None:
     for driver in ["gru_mpc", "cv_mpc", "oracle_mpc"]:
         mean, std = evaluate_policy(MpcPolicy(env, driver), env, n_eval_episodes=2)
         assert np.isfinite(mean) and np.isfinite(std)
+
+
+def test_default_config_round_trips_through_sim_config() -> None:
+    config = lanechange_mpc.default_config()
+    assert config["control_period_s"] == 0.2 and config["ev_mpc"]["horizon"] == 10
+    assert config["ev_mpc"]["solver"]["backend"] == "condensed" and config["road"]["lane_count"] == 3
+    default, explicit = gym.make("LaneChangeMPC-v0"), gym.make("LaneChangeMPC-v0", sim_config=config)
+    a, b = default.reset(seed=4), explicit.reset(seed=4)
+    np.testing.assert_array_equal(a[0], b[0])
+    for _ in range(5):
+        x, y = default.step(np.zeros(2, np.float32)), explicit.step(np.zeros(2, np.float32))
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1] == y[1]

@@ -60,3 +60,44 @@ def test_the_limits_are_exported_once_from_the_rust_core() -> None:
 
     assert _core.MAX_RENDER_SIDE == 8192
     assert _core.MAX_NUM_ENVS == 16_384
+
+
+def test_a_short_fuzz_run_finds_no_hang_crash_panic_or_non_finite_value() -> None:
+    """The documented long run is ``python -m lanechange_mpc.fuzz --cases 32000 --steps 100 --seed 100``."""
+    from lanechange_mpc import fuzz
+
+    summary = fuzz.fuzz(cases=120, seed=7, steps=40, timeout_s=60.0)
+    assert summary["failed"] == 0, summary["failures"]
+    assert summary["outcomes"].get("ok", 0) >= 20, "too few cases got past construction to exercise stepping"
+    assert summary["outcomes"].get("rejected", 0) >= 20, "too few bad configs to exercise validation"
+    assert summary["steps"] > 1000
+
+
+def test_the_fuzzer_detects_what_it_is_meant_to_catch(monkeypatch) -> None:
+    """A harness that cannot fail is a defect: a hang, a dying worker and a PanicException-like error
+    are each reported as failures."""
+    from lanechange_mpc import fuzz
+
+    case = fuzz.make_case(0, 0, 5)
+
+    def fake_worker(program: str) -> fuzz._Worker:
+        worker = fuzz._Worker.__new__(fuzz._Worker)
+        worker.process = subprocess.Popen([sys.executable, "-c", program], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        return worker
+
+    dying = fake_worker("import sys; sys.stdin.readline(); sys.exit(3)")
+    assert dying.run(case, timeout_s=30)["outcome"] == "crash"
+    silent = fake_worker("import time; time.sleep(60)")
+    try:
+        assert silent.run(case, timeout_s=0.5)["outcome"] == "hang"
+    finally:
+        silent.close()
+
+    class Panic(BaseException):
+        pass
+
+    def panicking_build(case):
+        raise Panic("pyo3_runtime.PanicException")
+
+    monkeypatch.setattr(fuzz, "_build", panicking_build)
+    assert fuzz.run_case(case)["outcome"] == "base_exception"

@@ -131,11 +131,18 @@ def test_sb3_adapter_matches_the_single_env_and_resets_in_the_same_step() -> Non
 def test_ppo_learns_for_a_few_steps_on_the_native_vec_env() -> None:
     from stable_baselines3 import PPO
 
+    import torch
+
     venv = make_vec_env(4)
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=256)
+    after = list(model.policy.parameters())
+    assert model.num_timesteps == 256, "PPO collected its budget from the native VecEnv"
+    assert any(not torch.equal(b, a) for b, a in zip(before, after)), "the gradient steps changed the policy"
+    assert all(torch.isfinite(a).all() for a in after)
     action, _ = model.predict(venv.reset(), deterministic=True)
-    assert action.shape == (4, 2)
+    assert action.shape == (4, 2) and np.all(np.abs(action) <= 1.0)
 
 
 def test_subproc_vec_env_over_the_single_env() -> None:

@@ -26,6 +26,7 @@ pub use condensed::CondensedSettings;
 use crate::config::{MpcConfig, SlackPenalty};
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
+use crate::model::{ControlInput, VehicleState};
 use crate::safety::HalfPlane;
 
 /// State components with soft bounds, as indices into `(x, y, psi, v)`.
@@ -131,15 +132,13 @@ impl MpcProblem<'_> {
     /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.
     pub fn objective(&self, inputs: &[[f64; 2]], states: &[Vector4<f64>]) -> f64 {
         let w = &self.config.weights;
-        let mut cost = 0.0;
-        for (k, xi) in states.iter().enumerate() {
-            let reference = self.reference(k);
-            let weights = self.state_weights(k);
-            cost += (0..4).map(|j| weights[j] * (xi[j] - reference[j]).powi(2)).sum::<f64>();
-        }
+        let horizon = self.horizon();
+        let state = |k: usize| VehicleState::from_vector(&states[k]);
+        let mut cost = w.terminal_cost(&state(horizon), self.reference(horizon));
         let mut previous = self.previous_input;
-        for u in inputs {
-            cost += (0..2).map(|i| w.input[i] * u[i] * u[i] + w.input_rate[i] * (u[i] - previous[i]).powi(2)).sum::<f64>();
+        for (k, u) in inputs.iter().enumerate() {
+            cost += w.stage_cost(&state(k), self.reference(k), &ControlInput::from(*u));
+            cost += (0..2).map(|i| w.input_rate[i] * (u[i] - previous[i]).powi(2)).sum::<f64>();
             previous = *u;
         }
         let (bound_slacks, safety_slacks) = self.slacks(states);

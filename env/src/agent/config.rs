@@ -77,6 +77,10 @@ impl AgentEnvConfig {
             if kind == DriverKind::External && !self.agents.contains(&role) {
                 return Err(EnvError::config(field, "`external` needs the vehicle to be an agent"));
             }
+            // The oracle simulates the other vehicle's driver ahead; an agent has none.
+            if kind == DriverKind::OracleMpc && !self.agents.contains(&role) && self.agents.contains(&role.other()) {
+                return Err(EnvError::config(field, "`oracle_mpc` needs the other vehicle to have a driver, but it is the agent's"));
+            }
         }
         let r = &self.reward;
         for (field, v) in [("reward.scale", r.scale), ("reward.collision_penalty", r.collision_penalty), ("reward.off_road_penalty", r.off_road_penalty)] {

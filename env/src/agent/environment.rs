@@ -216,11 +216,8 @@ impl AgentEnv {
         let (state, input) = if role == Role::Ev { (record.ev_state, record.ev_input) } else { (record.tv_state, record.tv_input) };
         let scenario = self.sim.scenario().expect("stepping implies a scenario");
         let v_ref = if role == Role::Ev { scenario.ev_task.reference_speed } else { scenario.tv_task.reference_speed };
-        let w = &self.mpc(role).weights;
-        let dy = state.y - self.reference_y(role);
-        w.state[1] * dy * dy + w.state[2] * state.psi * state.psi + w.state[3] * (state.v - v_ref).powi(2)
-            + w.input[0] * input.accel * input.accel
-            + w.input[1] * input.steer * input.steer
+        // x has no reference: its own value, so the x term vanishes.
+        self.mpc(role).weights.stage_cost(&state, [state.x, self.reference_y(role), 0.0, v_ref], &input)
     }
 
     fn observations(&self) -> Vec<Vec<f32>> {

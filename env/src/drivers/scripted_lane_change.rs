@@ -23,10 +23,9 @@ impl ScriptedLaneChangeDriver {
         Self { model, steer_max, task: None, lane_ys: (0.0, 0.0), manoeuvre: None }
     }
 
-    /// Lateral position of the path at longitudinal position `x`, metres.
+    /// Lateral position of the path at longitudinal position `x`, metres (the data set's definition).
     pub fn path_y(y0: f64, y_target: f64, x0: f64, x_target: f64, x: f64) -> f64 {
-        let s = ((x - x0) / (x_target - x0)).clamp(0.0, 1.0);
-        y0 + 3.0 * (y_target - y0) * s * s - 2.0 * (y_target - y0) * s * s * s
+        predictor::dataset::lane_change_lateral(y0, y_target, x0, x_target, x)
     }
 }
 

@@ -6,7 +6,7 @@ mod paths;
 mod windows;
 
 pub use augmented::{augmented_trajectories, AugmentationConfig};
-pub use paths::LaneChangePath;
+pub use paths::{lane_change_lateral, LaneChangePath};
 pub use windows::{Calibration, Dataset, Split, WindowSpec};
 
 /// Spacing of every trajectory in the data sets, seconds (paper: 0.1).

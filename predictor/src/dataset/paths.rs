@@ -2,6 +2,15 @@ use serde::{Deserialize, Serialize};
 
 use super::SAMPLE_DT_S;
 
+/// Stage II of the paper's lane change (Sec. III-A), the one definition used by the data set and the
+/// scripted driver: `y(x) = y0 + 3 (yT - y0) s^2 - 2 (yT - y0) s^3`, `s = (x - x0) / (xT - x0)` clamped
+/// to `[0, 1]` (so `y0` before `x0` and `yT` after `xT`; a degenerate `xT <= x0` is already at `yT`).
+pub fn lane_change_lateral(y0: f64, y_target: f64, x0: f64, x_target: f64, x: f64) -> f64 {
+    let s = if x_target > x0 { ((x - x0) / (x_target - x0)).clamp(0.0, 1.0) } else { 1.0 };
+    let dy = y_target - y0;
+    y0 + 3.0 * dy * s * s - 2.0 * dy * s * s * s
+}
+
 /// A three-stage lane-change path at constant speed (paper Sec. III-A): stage I straight in the original
 /// lane, stage II the cubic `y(x) = y0 + 3 (yT - y0) s^2 - 2 (yT - y0) s^3`, `s = (x - x0) / (xT - x0)`,
 /// stage III straight in the target lane.
@@ -38,9 +47,7 @@ impl LaneChangePath {
     }
 
     fn lateral_at(&self, x: f64, x0: f64, x_target: f64) -> f64 {
-        let s = if x_target > x0 { ((x - x0) / (x_target - x0)).clamp(0.0, 1.0) } else { 1.0 };
-        let dy = self.y_target - self.y_start;
-        self.y_start + 3.0 * dy * s * s - 2.0 * dy * s * s * s
+        lane_change_lateral(self.y_start, self.y_target, x0, x_target, x)
     }
 
     /// Points every 0.1 s from t = 0 to the end inclusive (81 for the paper's 8 s).

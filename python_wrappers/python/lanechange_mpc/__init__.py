@@ -17,6 +17,7 @@ from lanechange_mpc._core import (
     driver_names,
     paper_scenario_json,
 )
+from lanechange_mpc import _core
 from lanechange_mpc._config import EnvOptions
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "EpisodeStateError",
     "InvalidActionError",
     "__version__",
+    "default_config",
     "driver_names",
     "paper_scenario",
     "paper_scenario_json",
@@ -35,6 +37,16 @@ __all__ = [
 ]
 
 ENV_ID = "LaneChangeMPC-v0"
+
+
+def default_config() -> dict[str, Any]:
+    """Every ``SimConfig`` field with its default (the paper's numbers), as the dict ``sim_config`` takes:
+    road, footprint, vehicle, both MPCs (horizon, weights, bounds, safety, solver backend), scenario
+    distribution, timing. ``gymnasium.make("LaneChangeMPC-v0", sim_config=default_config())`` is the
+    default environment. Limits (rejected with the field named): at most 10,000 RK4 substeps per
+    control period, MPC ``dt`` equal to ``control_period_s``, horizon 1..200, lanes 1..10 of at most 20 m,
+    speed bounds at most 150 m/s, weights at most 1e6, slack penalties at most 1e8."""
+    return json.loads(_core.default_sim_config_json())
 
 
 def register_envs() -> None:
@@ -47,7 +59,7 @@ def register_envs() -> None:
         id=ENV_ID,
         entry_point="lanechange_mpc.env:LaneChangeEnv",
         vector_entry_point="lanechange_mpc.vector:make_vector_env",
-        max_episode_steps=50,
+        max_episode_steps=EnvOptions().max_episode_steps,
     )
 
 

@@ -10,26 +10,30 @@ from typing import Any
 
 import numpy as np
 
+from lanechange_mpc import _core
 from lanechange_mpc._core import ConfigError
 
 OBSERVATIONS = ("kinematics", "history", "prediction", "history+prediction")
 AGENTS = ("ev", "tv")
+# The Rust core's defaults (`AgentEnvConfig::default()`): written once, there.
+_DEFAULTS = json.loads(_core.default_agent_config_json())
 
 
 @dataclass(frozen=True)
 class EnvOptions:
     """Keyword arguments common to ``LaneChangeMPC-v0``, its vector and SB3 forms and the PettingZoo env,
-    with their defaults (the one place they are written down). An unknown keyword raises ``TypeError``
+    with their defaults (read from the Rust core's ``AgentEnvConfig::default()``, where they are written
+    down once). An unknown keyword raises ``TypeError``
     naming it; a bad value raises ``ValueError``/``TypeError`` here or, for ``sim_config`` fields, a
     ``ConfigError`` naming the field from Rust."""
 
-    ev_driver: str = "gru_mpc"
-    tv_driver: str = "mpc"
+    ev_driver: str = _DEFAULTS["ev_driver"]
+    tv_driver: str = _DEFAULTS["tv_driver"]
     observation: str = "kinematics"
-    reward_scale: float = 0.01
-    collision_penalty: float = 100.0
-    off_road_penalty: float = 100.0
-    max_episode_steps: int = 50
+    reward_scale: float = _DEFAULTS["reward"]["scale"]
+    collision_penalty: float = _DEFAULTS["reward"]["collision_penalty"]
+    off_road_penalty: float = _DEFAULTS["reward"]["off_road_penalty"]
+    max_episode_steps: int = _DEFAULTS["max_episode_steps"]
     sim_config: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
@@ -59,6 +63,10 @@ class EnvOptions:
             "max_episode_steps": self.max_episode_steps,
             "sim": self.sim_config or {},
         }
+        for name in ("reward_scale", "collision_penalty", "off_road_penalty"):
+            value = getattr(self, name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"invalid config field `{name}`: must be a finite number, got {value}")
         bad = _first_non_finite(config["sim"], "sim_config")
         if bad is not None:
             raise ConfigError(f"invalid config field `{bad[0]}`: must be a finite number, got {bad[1]}")
