@@ -207,3 +207,58 @@ fn without_wall_clock_agent(step: &env::agent::AgentStep) -> (Vec<Vec<f32>>, Vec
 fn without_wall_clock_batch(step: &env::agent::BatchStep) -> (Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>, serde_json::Value) {
     (step.observations.clone(), step.rewards.clone(), step.terminated.clone(), step.truncated.clone(), serde_json::to_value(&step.infos).unwrap())
 }
+
+#[test]
+fn meta_actions_change_the_reference_as_documented_and_the_mpc_executes_it() {
+    use env::agent::{ActionKind, META_ACTIONS, META_SPEED_STEP_M_S};
+    assert_eq!(META_ACTIONS[0], "keep");
+    let config = AgentEnvConfig { action: ActionKind::Meta, ..AgentEnvConfig::default() };
+    let mut env = AgentEnv::new(config).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    assert_eq!(env.meta_references(), vec![(1, 20.0)], "the paper EV keeps the middle lane at 20 m/s");
+    let expected = [(0, (1, 20.0)), (1, (2, 20.0)), (1, (2, 20.0)), (2, (1, 20.0)), (2, (0, 20.0)), (3, (0, 22.0)), (4, (0, 20.0))];
+    for (action, reference) in expected {
+        env.step_meta(&[action]).unwrap();
+        let r = env.meta_references()[0];
+        assert_eq!((r.0, r.1), (reference.0, reference.1), "after action {} ({})", action, META_ACTIONS[action]);
+    }
+    assert_eq!(META_SPEED_STEP_M_S, 2.0);
+    // Invalid indices and continuous actions are refused without changing anything.
+    let before = env.snapshot();
+    assert!(matches!(env.step_meta(&[5]), Err(EnvError::InvalidAction { .. })));
+    assert!(matches!(env.step(&[[0.0, 0.0]]), Err(EnvError::InvalidAction { .. })));
+    assert_eq!(env.snapshot(), before);
+}
+
+#[test]
+fn meta_lane_left_moves_the_ev_into_the_upper_lane_and_keep_holds_it() {
+    use env::agent::ActionKind;
+    let config = AgentEnvConfig { action: ActionKind::Meta, ..AgentEnvConfig::default() };
+    let mut env = AgentEnv::new(config).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let (lane, road) = (env.meta_references()[0].0, env.simulation().config().road);
+    env.step_meta(&[1]).unwrap();
+    for _ in 0..20 {
+        let step = env.step_meta(&[0]).unwrap();
+        assert!(!step.terminated);
+    }
+    let y = env.simulation().state(Role::Ev).y;
+    assert!((y - road.lane_center(lane + 1)).abs() < 0.3, "EV at y = {y}, target lane centre {}", road.lane_center(lane + 1));
+}
+
+#[test]
+fn a_snapshot_taken_between_meta_actions_continues_bit_for_bit() {
+    use env::agent::ActionKind;
+    let config = AgentEnvConfig { action: ActionKind::Meta, ..AgentEnvConfig::default() };
+    let mut env = AgentEnv::new(config).unwrap();
+    env.reset(Some(9), None).unwrap();
+    for a in [1, 0, 3, 0] {
+        env.step_meta(&[a]).unwrap();
+    }
+    let mut copy = AgentEnv::restore(&env.snapshot()).unwrap();
+    assert_eq!(env.meta_references(), copy.meta_references());
+    for a in [2, 0, 4, 0, 0] {
+        let (x, y) = (env.step_meta(&[a]).unwrap(), copy.step_meta(&[a]).unwrap());
+        assert_eq!(without_wall_clock_agent(&x), without_wall_clock_agent(&y));
+    }
+}

@@ -180,6 +180,19 @@ impl AgentEnv {
         Ok((obs, step.rewards, step.terminated, info_dict(py, &step.info, self.timing)?))
     }
 
+    /// Applies one meta-action index per agent (``action="meta"``); returns what :meth:`step` returns.
+    fn step_meta<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<usize>,
+    ) -> PyResult<(Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, Bound<'py, PyDict>)> {
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
+        let obs = step.observations.into_iter().map(|o| array(py, o)).collect();
+        Ok((obs, step.rewards, step.terminated, info_dict(py, &step.info, self.timing)?))
+    }
+
     /// The normalised action a built-in driver would take for a vehicle now.
     fn baseline_action(&mut self, py: Python<'_>, vehicle: &str, driver: &str) -> PyResult<[f64; 2]> {
         let (vehicle, driver) = (role(vehicle)?, driver.parse::<DriverKind>().map_err(to_py)?);
@@ -287,7 +300,7 @@ impl BatchEnv {
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<Option<Bound<'py, PyArray1<f32>>>>, Bound<'py, PyDict>)> {
+    ) -> PyResult<BatchStepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
         let a = actions.as_array();
@@ -297,46 +310,65 @@ impl BatchEnv {
         let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
-        let finals = step.final_observations.into_iter().map(|o| o.map(|o| array(py, o))).collect();
-        let infos = PyDict::new(py);
-        let column = |f: fn(&StepInfo) -> f64| step.infos.iter().map(|i| i.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
-        let flag = |f: fn(&StepInfo) -> bool| step.infos.iter().map(|i| i.as_ref().is_some_and(f)).collect::<Vec<bool>>();
-        infos.set_item("step", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(0, |i| i.record.step as u64)).collect::<Vec<u64>>()))?;
-        let rows = |f: &dyn Fn(&StepInfo) -> Vec<f64>, width: usize| -> PyResult<Bound<'py, PyAny>> {
-            let flat: Vec<f64> = step.infos.iter().flat_map(|i| i.as_ref().map_or_else(|| vec![f64::NAN; width], f)).collect();
-            Ok(PyArray1::from_vec(py, flat).reshape([n, width])?.into_any())
-        };
-        infos.set_item("ev_state", rows(&|i| <[f64; 4]>::from(i.record.ev_state).to_vec(), 4)?)?;
-        infos.set_item("tv_state", rows(&|i| <[f64; 4]>::from(i.record.tv_state).to_vec(), 4)?)?;
-        infos.set_item("ev_input", rows(&|i| <[f64; 2]>::from(i.record.ev_input).to_vec(), 2)?)?;
-        infos.set_item("tv_input", rows(&|i| <[f64; 2]>::from(i.record.tv_input).to_vec(), 2)?)?;
-        infos.set_item("stage_costs", PyArray1::from_vec(py, column(|i| i.stage_costs.first().copied().unwrap_or(f64::NAN))))?;
-        for (key, pick) in [("ev_mpc", (|i: &StepInfo| i.record.ev_mpc) as fn(&StepInfo) -> Option<env::MpcStats>), ("tv_mpc", |i: &StepInfo| i.record.tv_mpc)] {
-            let stats: Vec<Option<env::MpcStats>> = step.infos.iter().map(|i| i.as_ref().and_then(pick)).collect();
-            if stats.iter().all(Option::is_none) {
-                continue;
-            }
-            let m = PyDict::new(py);
-            let status = |s: &Option<env::MpcStats>| s.map_or(String::new(), |s| status_name(s.status));
-            m.set_item("status", stats.iter().map(status).collect::<Vec<String>>())?;
-            m.set_item("backend", stats.iter().map(|s| s.map_or("", |s| s.backend.name())).collect::<Vec<&str>>())?;
-            m.set_item("clarabel_fallbacks", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.clarabel_fallbacks)).collect::<Vec<u32>>()))?;
-            m.set_item("iterations", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.iterations)).collect::<Vec<u32>>()))?;
-            m.set_item("max_safety_slack", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(f64::NAN, |s| s.max_safety_slack)).collect::<Vec<f64>>()))?;
-            infos.set_item(key, m)?;
-        }
-        infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.record.rectangle_distance)))?;
-        infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.record.ellipse_value)))?;
-        infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.record.time_s)))?;
-        infos.set_item("collision", PyArray1::from_vec(py, flag(|i| i.record.collision)))?;
-        infos.set_item("ev_off_road", PyArray1::from_vec(py, flag(|i| i.record.ev_off_road)))?;
-        infos.set_item("tv_off_road", PyArray1::from_vec(py, flag(|i| i.record.tv_off_road)))?;
-        if self.timing {
-            let solve = |i: &StepInfo| i.record.ev_mpc.or(i.record.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
-            infos.set_item("solve_time_us", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(f64::NAN, solve)).collect::<Vec<f64>>()))?;
-        }
-        infos.set_item("_info", PyArray1::from_vec(py, step.infos.iter().map(|i| i.is_some()).collect::<Vec<bool>>()))?;
-        Ok((obs, step.rewards, step.terminated, step.truncated, finals, infos))
+        batch_step_result(py, step, n, obs_len, self.timing)
     }
+
+    /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
+    /// returns.
+    #[allow(clippy::type_complexity)]
+    fn step_meta<'py>(&mut self, py: Python<'py>, actions: Vec<usize>) -> PyResult<BatchStepResult<'py>> {
+        let mut inner = lock(&self.inner)?;
+        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
+        batch_step_result(py, step, n, obs_len, self.timing)
+    }
+}
+
+/// `(observations, rewards, terminated, truncated, final_observations, infos)` of a batch step.
+type BatchStepResult<'py> = (Bound<'py, PyAny>, Vec<f64>, Vec<bool>, Vec<bool>, Vec<Option<Bound<'py, PyArray1<f32>>>>, Bound<'py, PyDict>);
+
+/// A batch step as Python values (see ``BatchEnv.step``).
+fn batch_step_result<'py>(py: Python<'py>, step: env::agent::BatchStep, n: usize, obs_len: usize, timing: bool) -> PyResult<BatchStepResult<'py>> {
+    let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
+    let finals = step.final_observations.into_iter().map(|o| o.map(|o| array(py, o))).collect();
+    let infos = PyDict::new(py);
+    let column = |f: fn(&StepInfo) -> f64| step.infos.iter().map(|i| i.as_ref().map_or(0.0, f)).collect::<Vec<f64>>();
+    let flag = |f: fn(&StepInfo) -> bool| step.infos.iter().map(|i| i.as_ref().is_some_and(f)).collect::<Vec<bool>>();
+    infos.set_item("step", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(0, |i| i.record.step as u64)).collect::<Vec<u64>>()))?;
+    let rows = |f: &dyn Fn(&StepInfo) -> Vec<f64>, width: usize| -> PyResult<Bound<'py, PyAny>> {
+        let flat: Vec<f64> = step.infos.iter().flat_map(|i| i.as_ref().map_or_else(|| vec![f64::NAN; width], f)).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([n, width])?.into_any())
+    };
+    infos.set_item("ev_state", rows(&|i| <[f64; 4]>::from(i.record.ev_state).to_vec(), 4)?)?;
+    infos.set_item("tv_state", rows(&|i| <[f64; 4]>::from(i.record.tv_state).to_vec(), 4)?)?;
+    infos.set_item("ev_input", rows(&|i| <[f64; 2]>::from(i.record.ev_input).to_vec(), 2)?)?;
+    infos.set_item("tv_input", rows(&|i| <[f64; 2]>::from(i.record.tv_input).to_vec(), 2)?)?;
+    infos.set_item("stage_costs", PyArray1::from_vec(py, column(|i| i.stage_costs.first().copied().unwrap_or(f64::NAN))))?;
+    for (key, pick) in [("ev_mpc", (|i: &StepInfo| i.record.ev_mpc) as fn(&StepInfo) -> Option<env::MpcStats>), ("tv_mpc", |i: &StepInfo| i.record.tv_mpc)] {
+        let stats: Vec<Option<env::MpcStats>> = step.infos.iter().map(|i| i.as_ref().and_then(pick)).collect();
+        if stats.iter().all(Option::is_none) {
+            continue;
+        }
+        let m = PyDict::new(py);
+        let status = |s: &Option<env::MpcStats>| s.map_or(String::new(), |s| status_name(s.status));
+        m.set_item("status", stats.iter().map(status).collect::<Vec<String>>())?;
+        m.set_item("backend", stats.iter().map(|s| s.map_or("", |s| s.backend.name())).collect::<Vec<&str>>())?;
+        m.set_item("clarabel_fallbacks", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.clarabel_fallbacks)).collect::<Vec<u32>>()))?;
+        m.set_item("iterations", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(0, |s| s.iterations)).collect::<Vec<u32>>()))?;
+        m.set_item("max_safety_slack", PyArray1::from_vec(py, stats.iter().map(|s| s.map_or(f64::NAN, |s| s.max_safety_slack)).collect::<Vec<f64>>()))?;
+        infos.set_item(key, m)?;
+    }
+    infos.set_item("distance_m", PyArray1::from_vec(py, column(|i| i.record.rectangle_distance)))?;
+    infos.set_item("ellipse_value", PyArray1::from_vec(py, column(|i| i.record.ellipse_value)))?;
+    infos.set_item("time_s", PyArray1::from_vec(py, column(|i| i.record.time_s)))?;
+    infos.set_item("collision", PyArray1::from_vec(py, flag(|i| i.record.collision)))?;
+    infos.set_item("ev_off_road", PyArray1::from_vec(py, flag(|i| i.record.ev_off_road)))?;
+    infos.set_item("tv_off_road", PyArray1::from_vec(py, flag(|i| i.record.tv_off_road)))?;
+    if timing {
+        let solve = |i: &StepInfo| i.record.ev_mpc.or(i.record.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
+        infos.set_item("solve_time_us", PyArray1::from_vec(py, step.infos.iter().map(|i| i.as_ref().map_or(f64::NAN, solve)).collect::<Vec<f64>>()))?;
+    }
+    infos.set_item("_info", PyArray1::from_vec(py, step.infos.iter().map(|i| i.is_some()).collect::<Vec<bool>>()))?;
+    Ok((obs, step.rewards, step.terminated, step.truncated, finals, infos))
 }

@@ -78,6 +78,12 @@ fn default_agent_config_json() -> PyResult<String> {
     serde_json::to_string(&env::agent::AgentEnvConfig::default()).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
+/// Names of the meta-actions (``action="meta"``), in action-index order.
+#[pyfunction]
+fn meta_action_names() -> Vec<&'static str> {
+    env::agent::META_ACTIONS.to_vec()
+}
+
 /// Names of the built-in drivers.
 #[pyfunction]
 fn driver_names() -> Vec<&'static str> {
@@ -99,6 +105,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_sim_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(default_agent_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(meta_action_names, m)?)?;
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;

@@ -77,3 +77,5 @@ def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
     assert run["summaries"][0]["driver"] == "ppo_ev"
     tv = sb3_compare.main(["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")])
     assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc"]
+    dqn = sb3_compare.main(["--algo", "dqn", "--timesteps", "200", "--n-envs", "2", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "dqn")])
+    assert dqn["summaries"][0]["driver"] == "dqn_ev" and json.loads((tmp_path / "dqn" / "run.json").read_text())["action"] == "meta"

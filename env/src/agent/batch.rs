@@ -144,6 +144,25 @@ impl BatchAgentEnv {
         if let Some((i, a)) = actions.iter().enumerate().find(|(_, a)| !(a[0].is_finite() && a[1].is_finite())) {
             return Err(EnvError::InvalidAction { vehicle: format!("environment {i}"), reason: format!("action must be finite, got {a:?}") });
         }
+        self.step_with(actions, |env, a| env.step(&[*a]))
+    }
+
+    /// Steps every environment with its meta-action index (`actions.len() == num_envs`).
+    pub fn step_meta(&mut self, actions: &[usize]) -> Result<BatchStep, EnvError> {
+        if actions.len() != self.slots.len() {
+            return Err(EnvError::InvalidAction { vehicle: "batch".into(), reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()) });
+        }
+        if let Some((i, a)) = actions.iter().enumerate().find(|(_, &a)| a >= super::META_ACTIONS.len()) {
+            return Err(EnvError::InvalidAction {
+                vehicle: format!("environment {i}"),
+                reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()),
+            });
+        }
+        self.step_with(actions, |env, &a| env.step_meta(&[a]))
+    }
+
+    /// Steps (or autoresets) every environment, `act` applying its action.
+    fn step_with<A: Sync>(&mut self, actions: &[A], act: impl Fn(&mut AgentEnv, &A) -> Result<super::AgentStep, EnvError> + Sync) -> Result<BatchStep, EnvError> {
         let (max_steps, mode) = (self.max_steps, self.mode);
         type One = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Option<StepInfo>);
         let results: Vec<One> = self
@@ -158,7 +177,7 @@ impl BatchAgentEnv {
                     let obs = s.env.reset(None, None)?.remove(0);
                     return Ok((obs, 0.0, false, false, None, None));
                 }
-                let mut step = s.env.step(&[*a])?;
+                let mut step = act(&mut s.env, a)?;
                 s.steps += 1;
                 let truncated = !step.terminated && s.steps >= max_steps;
                 let mut obs = step.observations.remove(0);

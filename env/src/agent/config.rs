@@ -1,5 +1,6 @@
 use serde::{Deserialize, Serialize};
 
+use super::meta::ActionKind;
 use crate::config::SimConfig;
 use crate::drivers::DriverKind;
 use crate::error::EnvError;
@@ -47,6 +48,8 @@ pub struct AgentEnvConfig {
     /// Driver of the TV when the agents do not include it. Default: the paper's lane-changing MPC.
     pub tv_driver: DriverKind,
     pub observation: ObservationConfig,
+    /// `continuous` (normalised inputs, default) or `meta` (references executed by the vehicle's MPC).
+    pub action: ActionKind,
     pub reward: RewardConfig,
     /// Control periods after which an episode is truncated (batches only; single environments get it
     /// from Gymnasium's `TimeLimit`). Default 50 = 10 s.
@@ -61,6 +64,7 @@ impl Default for AgentEnvConfig {
             ev_driver: DriverKind::GruMpc,
             tv_driver: DriverKind::Mpc,
             observation: ObservationConfig::default(),
+            action: ActionKind::default(),
             reward: RewardConfig::default(),
             max_episode_steps: 50,
             sim: SimConfig::default(),

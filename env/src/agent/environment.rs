@@ -3,8 +3,9 @@ use predictor::{resample, GruPredictor};
 use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
+use super::meta::{ActionKind, MetaController};
 use super::observation::ObservationLayout;
-use crate::drivers::{Driver, DriverKind};
+use crate::drivers::{Driver, DriverKind, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
 use crate::simulation::{RngState, Role, Simulation, StepRecord};
@@ -43,6 +44,8 @@ pub struct AgentEnv {
     /// What changed the environment since the last reset, in order: replaying it on a fresh environment
     /// reproduces this one bit for bit (drivers, warm starts and baselines included).
     events: Vec<AgentEvent>,
+    /// Per agent (config order), the MPC that executes its meta-actions (`action = meta` only).
+    meta: Vec<MetaController>,
 }
 
 /// A state-changing call since the last reset.
@@ -51,6 +54,8 @@ pub struct AgentEnv {
 pub enum AgentEvent {
     /// `step` with these normalised actions.
     Step(Vec<[f64; 2]>),
+    /// `step_meta` with these meta-action indices.
+    Meta(Vec<usize>),
     /// `baseline_action` of this driver for this vehicle (its driver keeps state between calls).
     Baseline(Role, DriverKind),
 }
@@ -79,7 +84,15 @@ impl AgentEnv {
             max_speed_m_s: s.ev_mpc.bounds.v_max.max(s.tv_mpc.bounds.v_max) + 10.0,
         };
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
-        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None, events: Vec::new() })
+        let meta = match config.action {
+            ActionKind::Continuous => Vec::new(),
+            ActionKind::Meta => config
+                .agents
+                .iter()
+                .map(|&role| MetaController::new(if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc }))
+                .collect::<Result<_, _>>()?,
+        };
+        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None, events: Vec::new(), meta })
     }
 
     /// The state of this environment as a replayable record.
@@ -97,6 +110,9 @@ impl AgentEnv {
                 match event {
                     AgentEvent::Step(actions) => {
                         env.step(actions)?;
+                    }
+                    AgentEvent::Meta(actions) => {
+                        env.step_meta(actions)?;
                     }
                     AgentEvent::Baseline(role, kind) => {
                         env.baseline_action(*role, *kind)?;
@@ -130,6 +146,9 @@ impl AgentEnv {
         for (role, _, driver) in &mut self.baselines {
             driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
+        for (role, meta) in self.config.agents.iter().zip(&mut self.meta) {
+            meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
+        }
         self.trajectory = Some(Trajectory::start(&self.sim)?);
         self.events.clear();
         Ok(self.observations())
@@ -140,6 +159,9 @@ impl AgentEnv {
     /// non-finite values rejected without changing anything).
     pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<AgentStep, EnvError> {
         let agents = &self.config.agents;
+        if self.config.action != ActionKind::Continuous {
+            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes meta-actions (step_meta)".into() });
+        }
         if actions.len() != agents.len() {
             return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
         }
@@ -150,7 +172,51 @@ impl AgentEnv {
             }
             inputs[*role as usize] = Some(self.denormalise(*role, *a));
         }
-        let record = self.sim.step(inputs[0], inputs[1])?;
+        let step = self.advance(inputs, [None, None])?;
+        self.events.push(AgentEvent::Step(actions.to_vec()));
+        Ok(step)
+    }
+
+    /// Applies one meta-action per agent ([`META_ACTIONS`](super::META_ACTIONS) indices): each agent's
+    /// reference changes, then its vehicle's own GRU-MPC (safety constraint on) computes the input.
+    pub fn step_meta(&mut self, actions: &[usize]) -> Result<AgentStep, EnvError> {
+        if self.config.action != ActionKind::Meta {
+            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes continuous actions (step)".into() });
+        }
+        let agents = self.config.agents.clone();
+        if actions.len() != agents.len() {
+            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
+        }
+        if let Some((role, a)) = agents.iter().zip(actions).find(|(_, &a)| a >= super::META_ACTIONS.len()) {
+            return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()) });
+        }
+        if self.sim.scenario().is_none() {
+            return Err(EnvError::State("call reset before step".into()));
+        }
+        let (mut inputs, mut stats) = ([None, None], [None, None]);
+        for ((role, &a), meta) in agents.iter().zip(actions).zip(&mut self.meta) {
+            meta.apply(a)?;
+            let decision = self.sim.consult(*role, meta.driver_mut())?;
+            inputs[*role as usize] = Some(decision.input);
+            stats[*role as usize] = decision.mpc;
+        }
+        let step = self.advance(inputs, stats)?;
+        self.events.push(AgentEvent::Meta(actions.to_vec()));
+        Ok(step)
+    }
+
+    /// The agents' current meta-action references `(lane, speed m/s)` (empty for continuous actions).
+    pub fn meta_references(&self) -> Vec<(usize, f64)> {
+        self.meta.iter().map(MetaController::reference).collect()
+    }
+
+    /// One simulation step with the agents' inputs, then rewards and observations. `agent_mpc` holds the
+    /// solver statistics of the MPCs that computed agents' inputs (meta-actions), reported like drivers'.
+    fn advance(&mut self, inputs: [Option<ControlInput>; 2], agent_mpc: [Option<MpcStats>; 2]) -> Result<AgentStep, EnvError> {
+        let agents = &self.config.agents;
+        let mut record = self.sim.step(inputs[0], inputs[1])?;
+        record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
+        record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
         let stage_costs: Vec<f64> = agents.iter().map(|&r| self.stage_cost(r, &record)).collect();
         let r = &self.config.reward;
         let penalty = if record.collision { r.collision_penalty } else { 0.0 }
@@ -160,7 +226,6 @@ impl AgentEnv {
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
-        self.events.push(AgentEvent::Step(actions.to_vec()));
         Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
     }
 

@@ -5,11 +5,13 @@
 mod batch;
 mod config;
 mod environment;
+mod meta;
 mod observation;
 mod render;
 
 pub use batch::{AutoresetMode, BatchAgentEnv, BatchSnapshot, BatchStep, SlotSnapshot, MAX_NUM_ENVS};
 pub use config::{AgentEnvConfig, ObservationConfig, RewardConfig};
 pub use environment::{AgentEnv, AgentEnvSnapshot, AgentEvent, AgentStep, StepInfo};
+pub use meta::{ActionKind, MetaController, META_ACTIONS, META_SPEED_STEP_M_S};
 pub use observation::ObservationLayout;
 pub use render::render_rgb;

@@ -35,6 +35,12 @@ impl MpcDriver {
     pub fn mpc(&self) -> &Mpc {
         &self.mpc
     }
+
+    /// Replaces the task (a new reference lane or speed) without resetting the MPC: its previous plan and
+    /// warm start stay, as for a driver changing its mind on the road.
+    pub fn set_task(&mut self, task: DrivingTask) {
+        self.task = Some(task);
+    }
 }
 
 impl Driver for MpcDriver {

@@ -1,5 +1,6 @@
-"""Conversion of user actions to float arrays, shared by every environment form: anything that is not a
-finite number array of the right shape raises ``InvalidActionError`` (a ``ValueError``)."""
+"""Action spaces and the conversion of user actions, shared by every environment form: continuous actions
+are ``Box(-1, 1, (2,))``, meta-actions ``Discrete(5)`` (names in ``META_ACTIONS``); anything else raises
+``InvalidActionError`` (a ``ValueError``)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,30 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._core import InvalidActionError
+from gymnasium import spaces
+
+from lanechange_mpc._core import InvalidActionError, meta_action_names
+
+#: The meta-actions (``action="meta"``) in index order; action 0 keeps lane and speed.
+META_ACTIONS: tuple[str, ...] = tuple(meta_action_names())
+
+
+def single_action_space(action: str) -> spaces.Space:
+    """One vehicle's action space for ``action="continuous"`` or ``"meta"``."""
+    if action == "meta":
+        return spaces.Discrete(len(META_ACTIONS))
+    return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
+def meta_indices(value: Any, count: int, what: str = "meta-action") -> list[int]:
+    """``count`` meta-action indices from ``value`` (an int, or an array of ``count`` ints)."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a))):
+        raise InvalidActionError(f"{what} must be integers in 0..{len(META_ACTIONS)}, got {value!r}")
+    flat = a.reshape(-1).astype(np.int64)
+    if flat.size != count or np.any(flat < 0) or np.any(flat >= len(META_ACTIONS)):
+        raise InvalidActionError(f"{what} must be {count} integer(s) in 0..{len(META_ACTIONS)} {META_ACTIONS}, got {value!r}")
+    return [int(x) for x in flat]
 
 
 def action_array(value: Any, shape: tuple[int, ...], what: str = "action") -> np.ndarray:

@@ -14,6 +14,7 @@ from lanechange_mpc import _core
 from lanechange_mpc._core import ConfigError
 
 OBSERVATIONS = ("kinematics", "history", "prediction", "history+prediction")
+ACTIONS = ("continuous", "meta")
 AGENTS = ("ev", "tv")
 # The Rust core's defaults (`AgentEnvConfig::default()`): written once, there.
 _DEFAULTS = json.loads(_core.default_agent_config_json())
@@ -30,6 +31,7 @@ class EnvOptions:
     ev_driver: str = _DEFAULTS["ev_driver"]
     tv_driver: str = _DEFAULTS["tv_driver"]
     observation: str = "kinematics"
+    action: str = _DEFAULTS["action"]
     reward_scale: float = _DEFAULTS["reward"]["scale"]
     collision_penalty: float = _DEFAULTS["reward"]["collision_penalty"]
     off_road_penalty: float = _DEFAULTS["reward"]["off_road_penalty"]
@@ -37,6 +39,8 @@ class EnvOptions:
     sim_config: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
+        if self.action not in ACTIONS:
+            raise ValueError(f"invalid argument `action`: {self.action!r}; expected one of {ACTIONS}")
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"invalid argument `observation`: {self.observation!r}; expected one of {OBSERVATIONS}")
         for name in ("ev_driver", "tv_driver"):
@@ -59,6 +63,7 @@ class EnvOptions:
             "ev_driver": self.ev_driver,
             "tv_driver": self.tv_driver,
             "observation": {"history": "history" in self.observation, "prediction": "prediction" in self.observation},
+            "action": self.action,
             "reward": {"scale": self.reward_scale, "collision_penalty": self.collision_penalty, "off_road_penalty": self.off_road_penalty},
             "max_episode_steps": self.max_episode_steps,
             "sim": self.sim_config or {},

@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from lanechange_mpc import _core
 from lanechange_mpc._core import MAX_RENDER_SIDE, ConfigError
-from lanechange_mpc._actions import action_array
+from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
 from lanechange_mpc._config import EnvOptions, episode_from_reset
 from lanechange_mpc._state import RustStateMixin
 
@@ -32,7 +32,9 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     | 0 | acceleration `a` | -9 | 6 | m/s^2 |
     | 1 | steering angle `delta` | -0.52 | 0.52 | rad |
 
-    Values outside ``[-1, 1]`` are clipped; NaN/inf or a wrong shape raise ``ValueError``.
+    Values outside ``[-1, 1]`` are clipped; NaN/inf or a wrong shape raise ``InvalidActionError``
+    (a ``ValueError``). With ``action="meta"``: ``Discrete(5)``, ``self.action_names`` = keep (0), lane_left,
+    lane_right, faster, slower (+-2 m/s), executed by the vehicle's own GRU-MPC with its safety constraint.
 
     ## Observation Space
     ``Box(float32)``, ego-centric (ego = the agent's vehicle, other = the other vehicle), clipped to:
@@ -74,7 +76,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
 
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
-    observation="kinematics", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
+    observation="kinematics", action="continuous", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
     sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``; the
     keywords other than ``agent``, ``render_*`` and ``timing_info`` are those of
     :class:`lanechange_mpc.EnvOptions`, shared with the vector, SB3 and PettingZoo forms.
@@ -112,8 +114,12 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
             raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {self.metadata['render_modes']}")
         if "max_episode_steps" in options:
             raise TypeError("LaneChangeEnv takes no `max_episode_steps`: pass it to gymnasium.make, whose TimeLimit truncates")
-        config = EnvOptions(**options).to_json([agent])
+        env_options = EnvOptions(**options)
+        config = env_options.to_json([agent])
         self.agent = agent
+        self.action_kind = env_options.action
+        #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
+        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
         self.render_mode = render_mode
         self.render_size = (int(render_width), int(render_height))
         if not all(1 <= side <= MAX_RENDER_SIDE for side in self.render_size):
@@ -124,7 +130,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         self._core = _core.AgentEnv(config, timing_info)
         low, high, self.observation_names = self._core.obs_spec()
         self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = single_action_space(self.action_kind)
         self._needs_reset = True
         self._last_info: dict[str, Any] = {}
         self._figure = None
@@ -143,8 +149,11 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
-        a = action_array(action, (2,))
-        (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
+        if self.action_kind == "meta":
+            (obs,), (reward,), terminated, info = self._core.step_meta(meta_indices(action, 1))
+        else:
+            a = action_array(action, (2,))
+            (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
         self._needs_reset = bool(terminated)
         self._last_info = info
         if self.render_mode == "human":

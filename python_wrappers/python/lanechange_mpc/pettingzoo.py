@@ -10,7 +10,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array
+from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
 from lanechange_mpc._config import EnvOptions, episode_from_reset
 from lanechange_mpc._state import RustStateMixin
 
@@ -39,7 +39,9 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         self._core = _core.AgentEnv(env_options.to_json(self.possible_agents))
         low, high, _ = self._core.obs_spec()
         self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_kind = env_options.action
+        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
+        self._action_space = single_action_space(self.action_kind)
         self._steps = 0
         self._np_random: np.random.Generator | None = None
 
@@ -48,7 +50,7 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         return self._observation_space
 
     @functools.lru_cache(maxsize=None)
-    def action_space(self, agent: str) -> spaces.Box:
+    def action_space(self, agent: str) -> spaces.Space:
         return self._action_space
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
@@ -67,11 +69,15 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         missing = set(self.agents) - set(actions)
         if missing:
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
-        pairs = []
-        for agent in self.possible_agents:
-            a = action_array(actions[agent], (2,), f"action of {agent!r}")
-            pairs.append((float(a[0]), float(a[1])))
-        obs, rewards, terminated, info = self._core.step(pairs)
+        if self.action_kind == "meta":
+            indices = [meta_indices(actions[agent], 1, f"action of {agent!r}")[0] for agent in self.possible_agents]
+            obs, rewards, terminated, info = self._core.step_meta(indices)
+        else:
+            pairs = []
+            for agent in self.possible_agents:
+                a = action_array(actions[agent], (2,), f"action of {agent!r}")
+                pairs.append((float(a[0]), float(a[1])))
+            obs, rewards, terminated, info = self._core.step(pairs)
         self._steps += 1
         truncated = not terminated and self._steps >= self.max_episode_steps
         agents = list(self.agents)

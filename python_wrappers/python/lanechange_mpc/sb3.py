@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array
+from lanechange_mpc._actions import action_array, meta_indices, single_action_space
 from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed
 from lanechange_mpc._state import RustStateMixin
 
@@ -48,14 +48,15 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         self.render_mode = render_mode  # read back by VecEnv.__init__ through get_attr
         self.agent = agent
         self.render_size = (int(render_width), int(render_height))
-        config = EnvOptions(**options).to_json([agent])
+        env_options = EnvOptions(**options)
+        config = env_options.to_json([agent])
+        self.action_kind = env_options.action
         self._timing_info = timing_info
         self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
         low, high, self.observation_names = _core.AgentEnv(config).obs_spec()
         observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        super().__init__(int(num_envs), observation_space, action_space)
-        self._actions: np.ndarray | None = None
+        super().__init__(int(num_envs), observation_space, single_action_space(self.action_kind))
+        self._actions: np.ndarray | list[int] | None = None
 
     def _open_core(self) -> Any:
         if self._core is None:
@@ -74,6 +75,9 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        if self.action_kind == "meta":
+            self._actions = meta_indices(actions, self.num_envs, "actions")
+            return
         # SB3 may pass (num_envs,) for one-dimensional action spaces and (num_envs, 2) here.
         shaped = np.reshape(actions, (self.num_envs, -1)) if np.size(actions) == 2 * self.num_envs else actions
         self._actions = np.ascontiguousarray(action_array(shaped, (self.num_envs, 2), "actions"))
@@ -82,7 +86,8 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         core = self._open_core()
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        obs, rewards, terminated, truncated, finals, infos = core.step(self._actions)
+        step = core.step_meta if self.action_kind == "meta" else core.step
+        obs, rewards, terminated, truncated, finals, infos = step(self._actions)
         self._actions = None
         stepped = infos.pop("_info")
         out_infos = []
@@ -105,7 +110,7 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         return [core.render_rgb(i, *self.render_size) for i in range(self.num_envs)]
 
     #: Attributes every sub-environment shares, readable with ``get_attr``.
-    SHARED_ATTRIBUTES = ("render_mode", "agent", "observation_names", "render_size")
+    SHARED_ATTRIBUTES = ("render_mode", "agent", "observation_names", "render_size", "action_kind")
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         if attr_name not in self.SHARED_ATTRIBUTES:

@@ -1,5 +1,5 @@
 """stable-baselines3 against the MPC baselines:
-``python -m lanechange_mpc.sb3_compare --algo ppo|sac --timesteps T --seed S --out DIR [--agent ev|tv]``.
+``python -m lanechange_mpc.sb3_compare --algo ppo|sac|dqn --timesteps T --seed S --out DIR [--agent ev|tv]``.
 
 Trains PPO (on the native Rust ``VecEnv``) or SAC on ``LaneChangeMPC-v0``, logs the learning curve
 (``progress.csv``; TensorBoard too when installed), saves ``model.zip``, evaluates the agent on exactly the
@@ -23,8 +23,12 @@ import lanechange_mpc
 from lanechange_mpc.evaluate import evaluate_drivers, write_results
 
 
+#: The action interface each algorithm learns on.
+ACTION_OF = {"ppo": "continuous", "sac": "continuous", "dqn": "meta"}
+
+
 def train(algo: str, timesteps: int, seed: int, out: Path, agent: str, n_envs: int) -> tuple[Any, float]:
-    from stable_baselines3 import PPO, SAC
+    from stable_baselines3 import DQN, PPO, SAC
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
@@ -47,8 +51,13 @@ def train(algo: str, timesteps: int, seed: int, out: Path, agent: str, n_envs: i
     elif algo == "sac":
         env = VecMonitor(make_vec_env(1, agent=agent))
         model = SAC("MlpPolicy", env, learning_starts=1000, seed=seed, device="cpu", verbose=0)
+    elif algo == "dqn":
+        # A discrete learner on the MPC-backed meta-actions (its choices are executed by the vehicle's
+        # own GRU-MPC, safety constraint on).
+        env = VecMonitor(make_vec_env(n_envs, agent=agent, action=ACTION_OF["dqn"]))
+        model = DQN("MlpPolicy", env, learning_starts=1000, train_freq=4, exploration_fraction=0.3, seed=seed, device="cpu", verbose=0)
     else:
-        raise ValueError(f"invalid --algo {algo!r}: expected 'ppo' or 'sac'")
+        raise ValueError(f"invalid --algo {algo!r}: expected one of {sorted(ACTION_OF)}")
     env.seed(seed)
     model.set_logger(configure(str(out), formats))
     started = time.perf_counter()
@@ -67,9 +76,9 @@ def _has_progress_bar() -> bool:
     return True
 
 
-def evaluate_agent(model: Any, agent: str, seeds: list[int], include_paper: bool = True) -> list[dict[str, Any]]:
+def evaluate_agent(model: Any, agent: str, seeds: list[int], include_paper: bool = True, action: str = "continuous") -> list[dict[str, Any]]:
     """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions)."""
-    env = gym.make("LaneChangeMPC-v0", agent=agent)
+    env = gym.make("LaneChangeMPC-v0", agent=agent, action=action)
     scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
     metrics = []
     for options in scenarios:
@@ -112,12 +121,12 @@ def plot_learning_curve(out: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--algo", choices=["ppo", "sac"], required=True)
+    parser.add_argument("--algo", choices=sorted(ACTION_OF), required=True)
     parser.add_argument("--timesteps", type=int, default=200_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
-    parser.add_argument("--n-envs", type=int, default=8, help="PPO's native vectorised environments")
+    parser.add_argument("--n-envs", type=int, default=8, help="native vectorised environments of PPO and DQN")
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--eval-seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -127,7 +136,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     plot_learning_curve(args.out, f"{args.algo.upper()} on LaneChangeMPC-v0 (agent {args.agent}, seed {args.seed})")
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     started = time.perf_counter()
-    rl = evaluate_agent(model, args.agent, seeds)
+    rl = evaluate_agent(model, args.agent, seeds, action=ACTION_OF[args.algo])
     eval_wall = time.perf_counter() - started
     name = f"{args.algo}_{args.agent}"
     if args.agent == "ev":
@@ -146,7 +155,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "agent": args.agent,
         "timesteps": args.timesteps,
         "seed": args.seed,
-        "n_envs": args.n_envs if args.algo == "ppo" else 1,
+        "n_envs": 1 if args.algo == "sac" else args.n_envs,
+        "action": ACTION_OF[args.algo],
         "eval_episodes": args.eval_episodes + 1,
         "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
         "train_wall_time_s": train_wall,

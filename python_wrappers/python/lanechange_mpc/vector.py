@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array
+from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
 from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed, tile_frames
 from lanechange_mpc._state import RustStateMixin
 
@@ -48,12 +48,15 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
         self.render_mode = render_mode
         self.render_size = (int(render_width), int(render_height))
         self.num_envs = int(num_envs)
-        config = EnvOptions(**options).to_json([agent])
+        env_options = EnvOptions(**options)
+        config = env_options.to_json([agent])
+        self.action_kind = env_options.action
+        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
         self._timing_info = timing_info
         self._core = _core.BatchEnv(config, self.num_envs, "next_step", timing_info)
         low, high, _ = _core.AgentEnv(config).obs_spec()
         self.single_observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.single_action_space = single_action_space(self.action_kind)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -80,8 +83,11 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         core = self._open_core()
-        a = action_array(actions, (self.num_envs, 2), "actions")
-        obs, rewards, terminated, truncated, _, infos = core.step(np.ascontiguousarray(a))
+        if self.action_kind == "meta":
+            step = core.step_meta(meta_indices(actions, self.num_envs, "actions"))
+        else:
+            step = core.step(np.ascontiguousarray(action_array(actions, (self.num_envs, 2), "actions")))
+        obs, rewards, terminated, truncated, _, infos = step
         return obs, np.asarray(rewards, dtype=np.float64), np.asarray(terminated), np.asarray(truncated), _vector_infos(infos)
 
     def render_frames(self) -> tuple[np.ndarray, ...] | None:
