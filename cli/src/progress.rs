@@ -1,3 +1,5 @@
+//! Progress bars for long CLI work (hidden when stderr is not a terminal).
+
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// A progress bar on stderr (hidden when stderr is not a terminal, so logs stay clean).

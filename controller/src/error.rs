@@ -1,3 +1,5 @@
+//! The controller crate's errors: bad config fields and unusable MPC requests (solver failures are statuses, not errors).
+
 use thiserror::Error;
 
 /// A configuration value outside its valid range.

@@ -1,3 +1,5 @@
+//! The environment crate's errors: config fields, invalid actions, episode state and driver failures.
+
 use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -1,3 +1,5 @@
+//! The conventional constant-velocity prediction the paper argues against.
+
 use crate::error::PredictorError;
 use crate::traits::{PredictionRequest, TrajectoryPredictor};
 

@@ -1,3 +1,5 @@
+//! The predictor crate's errors: bad requests, weights and model files.
+
 use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -1,3 +1,5 @@
+//! The oracle predictor: the TV's true future, the upper bound for evaluation.
+
 use crate::error::PredictorError;
 use crate::traits::{PredictionRequest, TrajectoryPredictor};
 

@@ -1,3 +1,5 @@
+//! The one interface every predictor implements, and what a prediction request carries.
+
 use crate::error::PredictorError;
 
 /// What the ego vehicle knows about the TV when it asks for a prediction.

@@ -1,3 +1,5 @@
+//! `lanechange dataset`: writes the paper's or the augmented trajectory data set (paths, windows, split) as JSON.
+
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};

@@ -1,3 +1,5 @@
+//! `lanechange evaluate`: every EV driver over the same seeded episodes in parallel, the metrics table and its files.
+
 use std::path::PathBuf;
 
 use anyhow::Context;

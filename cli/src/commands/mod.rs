@@ -1,3 +1,5 @@
+//! The subcommands of `lanechange`, one module each, and the JSON reading they share.
+
 pub mod bench;
 pub mod dataset;
 pub mod evaluate;

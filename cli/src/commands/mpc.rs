@@ -1,3 +1,5 @@
+//! `lanechange mpc`: one MPC solve from a JSON problem file, printed as JSON (errors name the bad field).
+
 use std::path::PathBuf;
 
 use anyhow::bail;

@@ -1,3 +1,5 @@
+//! `lanechange paper`: the paper scenario (Sec. IV-B) with a chosen EV predictor; its JSON and its Fig. 3-style plot.
+
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;

@@ -1,3 +1,5 @@
+//! `lanechange predict`: a predictor's output for a history given as JSON.
+
 use std::path::PathBuf;
 
 use anyhow::bail;

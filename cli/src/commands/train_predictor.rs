@@ -1,3 +1,5 @@
+//! `lanechange train-predictor`: runs the tch trainer binary `lanechange-train` (kept separate so `lanechange` never links libtorch).
+
 use std::process::Command;
 
 use anyhow::{bail, Context};

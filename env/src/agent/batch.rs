@@ -1,3 +1,5 @@
+//! Many single-agent environments stepped together in Rust threads, with Gymnasium's or SB3's autoreset, and their snapshots.
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

@@ -1,3 +1,5 @@
+//! The agent environment's config: which vehicles the agents drive, the other drivers, observations, actions, reward, episode length.
+
 use serde::{Deserialize, Serialize};
 
 use super::meta::ActionKind;

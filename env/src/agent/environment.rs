@@ -1,3 +1,5 @@
+//! One simulation driven by one or two agents: normalised or meta-actions, observations, rewards, baselines, and snapshots that replay exactly.
+
 use controller::{ControlInput, MpcConfig};
 use predictor::{resample, GruPredictor};
 use serde::{Deserialize, Serialize};

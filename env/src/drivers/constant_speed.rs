@@ -1,3 +1,5 @@
+//! A driver that keeps its speed (zero acceleration) and steers back to its lane centre: the simplest opponent.
+
 use controller::ControlInput;
 
 use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision};

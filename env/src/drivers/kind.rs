@@ -1,3 +1,5 @@
+//! The built-in drivers by name (CLI, configs, Python) and how each is built from the MPC config.
+
 use std::fmt;
 use std::str::FromStr;
 

@@ -1,3 +1,5 @@
+//! The paper's MPC as a driver: without a predictor the TV's lane-changing MPC, with one the EV's safety-constrained MPC.
+
 use controller::{Mpc, MpcConfig, MpcRequest};
 use predictor::{PredictionRequest, TrajectoryPredictor};
 

@@ -1,3 +1,5 @@
+//! A driver that follows the paper's three-stage lane-change path with pure pursuit.
+
 use controller::{BicycleModel, ControlInput};
 
 use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision};

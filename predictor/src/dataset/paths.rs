@@ -1,3 +1,5 @@
+//! The paper's three-stage lane-change paths (Sec. III-A) and the stage-II cubic every user of the path shares.
+
 use serde::{Deserialize, Serialize};
 
 use super::SAMPLE_DT_S;

@@ -1,3 +1,5 @@
+//! Training windows cut from trajectories, their calibration and the seeded train/test split.
+
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

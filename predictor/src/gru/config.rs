@@ -1,3 +1,5 @@
+//! The GRU model's config (architecture, sizes, normalisation, calibration), stored in the weights' metadata.
+
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Calibration;

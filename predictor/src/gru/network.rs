@@ -1,3 +1,5 @@
+//! The GRU networks (the paper's stack and the encoder-decoder) assembled from named tensors, and their forward pass.
+
 use std::collections::HashMap;
 
 use nalgebra::{DMatrix, DVector};

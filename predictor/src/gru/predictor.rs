@@ -1,3 +1,5 @@
+//! The GRU as a `TrajectoryPredictor`: calibration, batched pure-Rust inference and the shipped model.
+
 use std::path::Path;
 use std::sync::Arc;
 
