@@ -267,21 +267,23 @@ impl Mpc {
         let mut clarabel_fallbacks = 0;
         let mut best: Option<PassResult> = None;
         let mut failure = None;
+        // The call's QP without safety half-planes; each pass adds its own.
+        let base = MpcProblem {
+            config,
+            model: &linear,
+            xi0,
+            y_ref: request.y_ref,
+            v_ref: request.v_ref,
+            previous_input: [previous_input.accel, previous_input.steer],
+            steer_bound,
+            safety: None,
+        };
         for pass in 0..passes {
             let planes: Vec<HalfPlane> = match request.tv_positions {
                 Some(tv) => (0..n).map(|k| config.safety.ellipse.tangent_half_plane(points[k], tv[k])).collect(),
                 None => Vec::new(),
             };
-            let problem = MpcProblem {
-                config,
-                model: &linear,
-                xi0,
-                y_ref: request.y_ref,
-                v_ref: request.v_ref,
-                previous_input: [previous_input.accel, previous_input.steer],
-                steer_bound,
-                safety: with_safety.then_some(planes.as_slice()),
-            };
+            let problem = MpcProblem { safety: with_safety.then_some(planes.as_slice()), ..base };
             let (outcome, backend, asked_clarabel) = solvers.solve(config, &problem, pass > 0)?;
             iterations += outcome.iterations;
             clarabel_fallbacks += asked_clarabel as u32;
@@ -305,16 +307,7 @@ impl Mpc {
 
         let solution = match best {
             Some(pass) => {
-                let problem = MpcProblem {
-                    config,
-                    model: &linear,
-                    xi0,
-                    y_ref: request.y_ref,
-                    v_ref: request.v_ref,
-                    previous_input: [previous_input.accel, previous_input.steer],
-                    steer_bound,
-                    safety: with_safety.then_some(pass.planes.as_slice()),
-                };
+                let problem = MpcProblem { safety: with_safety.then_some(pass.planes.as_slice()), ..base };
                 let states = problem.rollout(&pass.inputs);
                 let (state_bound_slacks, safety_slacks) = problem.slacks(&states);
                 let objective = problem.objective(&pass.inputs, &states);

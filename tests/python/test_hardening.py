@@ -87,6 +87,7 @@ def test_the_fuzzer_detects_what_it_is_meant_to_catch(monkeypatch) -> None:
 
     dying = fake_worker("import sys; sys.stdin.readline(); sys.exit(3)")
     assert dying.run(case, timeout_s=30)["outcome"] == "crash"
+    dying.close()
     silent = fake_worker("import time; time.sleep(60)")
     try:
         assert silent.run(case, timeout_s=0.5)["outcome"] == "hang"

@@ -54,6 +54,7 @@ impl QpBackendKind {
 }
 
 /// One MPC call's QP: the config's weights and bounds plus what changes from call to call.
+#[derive(Clone, Copy)]
 pub(crate) struct MpcProblem<'a> {
     pub config: &'a MpcConfig,
     /// The prediction model linearised at `xi0` (eq. 1).

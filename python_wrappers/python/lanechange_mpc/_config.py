@@ -133,9 +133,15 @@ def first_episode_seed(seed: int) -> int:
     return int(generator.integers(0, 2**63 - 1))
 
 
-def check_render_mode(render_mode: str | None, modes: list[str]) -> None:
+def render_settings(render_mode: str | None, width: Any, height: Any, modes: list[str]) -> tuple[str | None, tuple[int, int]]:
+    """``(render_mode, (width, height))`` checked for every form: the mode must be one of ``modes`` (or
+    ``None``), each side in ``1..=MAX_RENDER_SIDE`` pixels."""
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {modes} or None")
+    size = (int(width), int(height))
+    if not all(1 <= side <= _core.MAX_RENDER_SIDE for side in size):
+        raise ConfigError(f"invalid config field `render_width`/`render_height`: each must be in 1..={_core.MAX_RENDER_SIDE}, got {size}")
+    return render_mode, size
 
 
 def tile_frames(frames: list[np.ndarray]) -> np.ndarray:

@@ -9,9 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._core import MAX_RENDER_SIDE, ConfigError
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, episode_from_reset
+from lanechange_mpc._config import EnvOptions, episode_from_reset, render_settings
 from lanechange_mpc._state import RustStateMixin
 
 
@@ -110,8 +109,6 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         timing_info: bool = False,
         **options: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {self.metadata['render_modes']}")
         if "max_episode_steps" in options:
             raise TypeError("LaneChangeEnv takes no `max_episode_steps`: pass it to gymnasium.make, whose TimeLimit truncates")
         env_options = EnvOptions(**options)
@@ -120,12 +117,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         self.action_kind = env_options.action
         #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
         self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
-        self.render_mode = render_mode
-        self.render_size = (int(render_width), int(render_height))
-        if not all(1 <= side <= MAX_RENDER_SIDE for side in self.render_size):
-            raise ConfigError(
-                f"invalid config field `render_width`/`render_height`: each must be in 1..={MAX_RENDER_SIDE}, got {self.render_size}"
-            )
+        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self._timing_info = timing_info
         self._core = _core.AgentEnv(config, timing_info)
         low, high, self.observation_names = self._core.obs_spec()

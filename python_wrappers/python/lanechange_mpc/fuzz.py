@@ -229,6 +229,10 @@ class _Worker:
     def close(self) -> None:
         if self.alive():
             self.process.kill()
+        self.process.wait()
+        for pipe in (self.process.stdin, self.process.stdout):
+            if pipe:
+                pipe.close()
 
 
 def fuzz(cases: int, seed: int = 0, steps: int = 30, timeout_s: float = 60.0) -> dict[str, Any]:
@@ -252,6 +256,7 @@ def fuzz(cases: int, seed: int = 0, steps: int = 30, timeout_s: float = 60.0) ->
                 # The case is reproducible from (index, seed, steps); its changes say what was fuzzed.
                 failures.append({"index": index, "form": case["form"], "changes": case["changes"], **result})
             if not current.alive():
+                current.close()
                 current = _Worker()
     finally:
         current.close()

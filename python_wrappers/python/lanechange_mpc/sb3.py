@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed
+from lanechange_mpc._config import EnvOptions, first_episode_seed, render_settings
 from lanechange_mpc._state import RustStateMixin
 
 try:
@@ -44,10 +44,9 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         timing_info: bool = False,
         **options: Any,
     ) -> None:
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self.render_mode = render_mode  # read back by VecEnv.__init__ through get_attr
+        # render_mode is read back by VecEnv.__init__ through get_attr.
+        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.agent = agent
-        self.render_size = (int(render_width), int(render_height))
         env_options = EnvOptions(**options)
         config = env_options.to_json([agent])
         self.action_kind = env_options.action

@@ -18,7 +18,7 @@ from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, check_render_mode, first_episode_seed, tile_frames
+from lanechange_mpc._config import EnvOptions, first_episode_seed, render_settings, tile_frames
 from lanechange_mpc._state import RustStateMixin
 
 
@@ -44,9 +44,7 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
         timing_info: bool = False,
         **options: Any,
     ) -> None:
-        check_render_mode(render_mode, self.metadata["render_modes"])
-        self.render_mode = render_mode
-        self.render_size = (int(render_width), int(render_height))
+        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.num_envs = int(num_envs)
         env_options = EnvOptions(**options)
         config = env_options.to_json([agent])
