@@ -84,10 +84,13 @@ impl Default for CostWeights {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Bounds {
-    /// Lowest lateral position, metres. Paper: `l_veh = 1.0` (half the vehicle width).
-    pub y_min: f64,
-    /// Highest lateral position, metres. Paper: `3 w_lane - l_veh = 14.75`.
-    pub y_max: f64,
+    /// Lowest lateral position, metres. `None` (default): derived from the road by the environment
+    /// (half the vehicle width inside the right edge); a standalone MPC uses the paper's `l_veh = 1.0`.
+    pub y_min: Option<f64>,
+    /// Highest lateral position, metres. `None` (default): derived from the road by the environment
+    /// (half the vehicle width inside the left edge); a standalone MPC uses the paper's
+    /// `3 w_lane - l_veh = 14.75`.
+    pub y_max: Option<f64>,
     /// `|psi| <= psi_max`, radians. Paper: 1.2.
     pub psi_max: f64,
     /// Lowest speed, metres per second. Paper: 0.
@@ -105,11 +108,21 @@ pub struct Bounds {
     pub max_lateral_accel: Option<f64>,
 }
 
+/// The paper's lateral bounds (Sec. IV-B road: three 5.25 m lanes, `l_veh = 1.0`), metres.
+pub const PAPER_LATERAL_BOUNDS_M: (f64, f64) = (1.0, 14.75);
+
+impl Bounds {
+    /// `(y_min, y_max)` in metres, the paper's where unset.
+    pub fn lateral(&self) -> (f64, f64) {
+        (self.y_min.unwrap_or(PAPER_LATERAL_BOUNDS_M.0), self.y_max.unwrap_or(PAPER_LATERAL_BOUNDS_M.1))
+    }
+}
+
 impl Default for Bounds {
     fn default() -> Self {
         Self {
-            y_min: 1.0,
-            y_max: 14.75,
+            y_min: None,
+            y_max: None,
             psi_max: 1.2,
             v_min: 0.0,
             v_max: 70.0,
@@ -297,7 +310,8 @@ impl MpcConfig {
             require_at_most(&format!("weights.input_rate[{i}]"), r, MAX_WEIGHT)?;
         }
         let b = &self.bounds;
-        require_ordered("bounds.y_min", b.y_min, "bounds.y_max", b.y_max)?;
+        let (y_min, y_max) = b.lateral();
+        require_ordered("bounds.y_min", y_min, "bounds.y_max", y_max)?;
         require_positive("bounds.psi_max", b.psi_max)?;
         require_ordered("bounds.v_min", b.v_min, "bounds.v_max", b.v_max)?;
         require_at_most("bounds.v_min", b.v_min, MAX_SPEED_M_S)?;

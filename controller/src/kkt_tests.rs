@@ -117,7 +117,7 @@ impl Fixture {
             }
         }
         // Soft y, psi, v bounds: xi - s <= hi, -xi - s <= -lo, -s <= 0; penalty l s + q s^2.
-        let limits = [(c.bounds.y_min, c.bounds.y_max), (-c.bounds.psi_max, c.bounds.psi_max), (c.bounds.v_min, c.bounds.v_max)];
+        let limits = [c.bounds.lateral(), (-c.bounds.psi_max, c.bounds.psi_max), (c.bounds.v_min, c.bounds.v_max)];
         for k in 1..=n {
             for (quantity, (lo, hi)) in limits.into_iter().enumerate() {
                 let (row, slack, state) = (l.bound_rows(k, quantity), l.bound_slack(k, quantity), l.xi(k, quantity + 1));
@@ -339,8 +339,8 @@ fn qp_matches_brute_force_active_set_enumeration_on_small_instances() {
         let u_exact = brute_force_box_qp(&h, &f, &lo, &hi);
         let states = &rows * &u_exact + &offset;
         let inside = (0..3).all(|k| {
-            states[3 * k] > b.y_min
-                && states[3 * k] < b.y_max
+            states[3 * k] > b.lateral().0
+                && states[3 * k] < b.lateral().1
                 && states[3 * k + 1].abs() < b.psi_max
                 && states[3 * k + 2] > b.v_min
                 && states[3 * k + 2] < b.v_max

@@ -25,7 +25,7 @@ mod mpc;
 mod qp;
 mod safety;
 
-pub use config::{Bounds, CostWeights, LinearizationMode, MpcConfig, SafetyConfig, SlackPenalty, SolverConfig};
+pub use config::{Bounds, CostWeights, LinearizationMode, MpcConfig, SafetyConfig, SlackPenalty, SolverConfig, PAPER_LATERAL_BOUNDS_M};
 pub use qp::{CondensedSettings, QpBackendKind};
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;

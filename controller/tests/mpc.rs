@@ -224,7 +224,7 @@ fn every_config_field_is_validated_by_name() {
         ("weights.terminal[3]", Box::new(|c| c.weights.terminal[3] = f64::INFINITY)),
         ("weights.input[0]", Box::new(|c| c.weights.input[0] = 0.0)),
         ("weights.input_rate[1]", Box::new(|c| c.weights.input_rate[1] = -2.0)),
-        ("bounds.y_min", Box::new(|c| c.bounds.y_min = 20.0)),
+        ("bounds.y_min", Box::new(|c| c.bounds.y_min = Some(20.0))),
         ("bounds.psi_max", Box::new(|c| c.bounds.psi_max = 0.0)),
         ("bounds.v_min", Box::new(|c| c.bounds.v_min = 80.0)),
         ("bounds.accel_min", Box::new(|c| c.bounds.accel_min = 7.0)),

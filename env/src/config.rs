@@ -7,6 +7,7 @@ use crate::error::EnvError;
 use crate::geometry::Footprint;
 use crate::road::Road;
 use crate::scenario::ScenarioDistribution;
+use crate::simulation::Role;
 
 /// Everything about the world and the vehicles' MPCs; drivers are chosen separately.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -129,14 +130,30 @@ impl SimConfig {
                     format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt),
                 ));
             }
-            if mpc.bounds.y_min < 0.0 || mpc.bounds.y_max > self.road.width() {
+            let (y_min, y_max) = self.lateral_bounds(mpc);
+            if y_min < 0.0 || y_max > self.road.width() {
                 return Err(EnvError::config(
                     format!("{prefix}.bounds.y_max"),
-                    format!("lateral bounds must lie on the road [0, {}]", self.road.width()),
+                    format!("lateral bounds must lie on the road [0, {}], got [{y_min}, {y_max}]", self.road.width()),
                 ));
             }
         }
         self.scenario.validate()
+    }
+
+    /// The MPC config of `role`'s vehicle with its lateral bounds resolved: unset ones follow the road,
+    /// half the vehicle width inside each edge (the paper's 1.0 / 14.75 on its road). Drivers are built
+    /// from this, so a wider road is usable by the MPCs without touching their configs.
+    pub fn mpc(&self, role: Role) -> MpcConfig {
+        let mut mpc = if role == Role::Ev { self.ev_mpc.clone() } else { self.tv_mpc.clone() };
+        let (y_min, y_max) = self.lateral_bounds(&mpc);
+        (mpc.bounds.y_min, mpc.bounds.y_max) = (Some(y_min), Some(y_max));
+        mpc
+    }
+
+    fn lateral_bounds(&self, mpc: &MpcConfig) -> (f64, f64) {
+        let margin = 0.5 * self.footprint.width;
+        (mpc.bounds.y_min.unwrap_or(margin), mpc.bounds.y_max.unwrap_or(self.road.width() - margin))
     }
 
     /// RK4 steps per control period.

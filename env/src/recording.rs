@@ -19,7 +19,7 @@ use crate::simulation::{Role, Simulation};
 /// Every planned lane change is recorded (the scenarios' gap acceptance is switched off): the data are
 /// about how the TV-MPC drives, and they stay those the shipped model was trained on.
 pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: usize, steps: usize, seed: u64) -> Result<Vec<Vec<[f64; 2]>>, EnvError> {
-    let ev = DriverKind::CvMpc.build(&config.ev_mpc, &config.vehicle)?;
+    let ev = DriverKind::CvMpc.build(&config.mpc(crate::Role::Ev), &config.vehicle)?;
     let tv: Box<dyn crate::drivers::Driver> = Box::new(MpcDriver::new(tv_mpc.clone())?);
     let mut config = config.clone();
     config.scenario.gap_acceptance = None;

@@ -150,8 +150,8 @@ impl Simulation {
     /// Builds both drivers from their names with the config's MPC settings.
     pub fn with_drivers(config: SimConfig, ev: DriverKind, tv: DriverKind) -> Result<Self, EnvError> {
         config.validate()?;
-        let ev_driver = ev.build(&config.ev_mpc, &config.vehicle)?;
-        let tv_driver = tv.build(&config.tv_mpc, &config.vehicle)?;
+        let ev_driver = ev.build(&config.mpc(Role::Ev), &config.vehicle)?;
+        let tv_driver = tv.build(&config.mpc(Role::Tv), &config.vehicle)?;
         Self::new(config, ev_driver, tv_driver)
     }
 

@@ -265,7 +265,7 @@ fn invalid_configs_name_the_field() {
         ("vehicle.l_rear", Box::new(|c| c.vehicle.l_rear = 0.0)),
         ("ev_mpc.horizon", Box::new(|c| c.ev_mpc.horizon = 0)),
         ("tv_mpc.weights.input[1]", Box::new(|c| c.tv_mpc.weights.input[1] = -1.0)),
-        ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = 30.0)),
+        ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = Some(30.0))),
         ("tv_mpc.dt", Box::new(|c| c.tv_mpc.dt = 0.1)),
         ("ev_mpc.dt", Box::new(|c| {
             c.control_period_s = 0.4;
@@ -332,4 +332,27 @@ fn recorded_tv_trajectories_start_with_the_pre_episode_history_or_just_before_th
             assert!((points[29][1] - y0).abs() > 1e-2, "episode {e}: first window sees no turn");
         }
     }
+}
+
+#[test]
+fn unset_mpc_lateral_bounds_follow_the_road_and_set_ones_are_kept() {
+    let mut config = SimConfig::default();
+    assert_eq!(config.mpc(env::Role::Ev).bounds.lateral(), (1.0, 14.75), "the paper's on the paper's road");
+    config.road.lane_count = 10;
+    assert_eq!(config.mpc(env::Role::Ev).bounds.lateral(), (1.0, 51.5), "half the vehicle width inside each edge");
+    config.tv_mpc.bounds.y_max = Some(20.0);
+    assert_eq!(config.mpc(env::Role::Tv).bounds.lateral(), (1.0, 20.0));
+    // An MPC driven in the top lane of the ten: its reference is there, and no bound pushes it back.
+    let mut sim = Simulation::with_drivers(config.clone(), DriverKind::Mpc, DriverKind::ConstantSpeed).unwrap();
+    let mut scenario = Scenario::paper();
+    scenario.ev_start = VehicleState::new(0.0, config.road.lane_center(8), 0.0, 20.0);
+    scenario.ev_task = env::DrivingTask::keep_lane(9, 20.0);
+    scenario.tv_start = VehicleState::new(60.0, config.road.lane_center(0), 0.0, 20.0);
+    scenario.tv_task = env::DrivingTask::keep_lane(0, 20.0);
+    sim.reset_to(scenario).unwrap();
+    for _ in 0..30 {
+        sim.step(None, None).unwrap();
+    }
+    let y = sim.state(env::Role::Ev).y;
+    assert!((y - config.road.lane_center(9)).abs() < 0.2, "EV at y = {y}");
 }

@@ -51,7 +51,7 @@ fn run_paper_with_model(config: SimConfig, predictor: PredictorChoice, steps: us
     let mut sim = Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)?;
     if let (PredictorChoice::Gru, Some(path)) = (predictor, model) {
         let gru = GruPredictor::load(path)?;
-        sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.ev_mpc.clone(), Box::new(gru))?)));
+        sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(gru))?)));
     }
     sim.reset_to(Scenario::paper())?;
     Ok(rollout(&mut sim, steps)?)

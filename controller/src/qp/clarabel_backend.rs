@@ -151,7 +151,7 @@ impl ClarabelQp {
             }
         }
         let bounds = &config.bounds;
-        let limits = [(bounds.y_min, bounds.y_max), (-bounds.psi_max, bounds.psi_max), (bounds.v_min, bounds.v_max)];
+        let limits = [bounds.lateral(), (-bounds.psi_max, bounds.psi_max), (bounds.v_min, bounds.v_max)];
         let mut constant_slots = Vec::with_capacity(7 * n);
         for k in 1..=n {
             for (qi, &j) in BOUNDED_STATES.iter().enumerate() {

@@ -95,7 +95,7 @@ impl MpcProblem<'_> {
     /// Soft bounds `(lower, upper)` of the [`BOUNDED_STATES`] `y`, `psi`, `v`.
     pub fn state_limits(&self) -> [(f64, f64); 3] {
         let b = &self.config.bounds;
-        [(b.y_min, b.y_max), (-b.psi_max, b.psi_max), (b.v_min, b.v_max)]
+        [b.lateral(), (-b.psi_max, b.psi_max), (b.v_min, b.v_max)]
     }
 
     pub fn state_penalty(&self) -> &SlackPenalty {

@@ -77,8 +77,8 @@ impl AgentEnv {
     pub fn new(config: AgentEnvConfig) -> Result<Self, EnvError> {
         config.validate()?;
         let s = &config.sim;
-        let ev = if config.agents.contains(&Role::Ev) { None } else { config.ev_driver.build(&s.ev_mpc, &s.vehicle)? };
-        let tv = if config.agents.contains(&Role::Tv) { None } else { config.tv_driver.build(&s.tv_mpc, &s.vehicle)? };
+        let ev = if config.agents.contains(&Role::Ev) { None } else { config.ev_driver.build(&s.mpc(Role::Ev), &s.vehicle)? };
+        let tv = if config.agents.contains(&Role::Tv) { None } else { config.tv_driver.build(&s.mpc(Role::Tv), &s.vehicle)? };
         let sim = Simulation::new(s.clone(), ev, tv)?;
         let layout = ObservationLayout {
             config: config.observation,
@@ -91,7 +91,7 @@ impl AgentEnv {
             ActionKind::Meta => config
                 .agents
                 .iter()
-                .map(|&role| MetaController::new(if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc }))
+                .map(|&role| MetaController::new(&s.mpc(role)))
                 .collect::<Result<_, _>>()?,
         };
         Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None, events: Vec::new(), meta })
@@ -240,8 +240,7 @@ impl AgentEnv {
             Some(i) => i,
             None => {
                 let s = self.sim.config();
-                let mpc = if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc };
-                let mut driver = kind.build(mpc, &s.vehicle)?.expect("only `external` has no driver");
+                let mut driver = kind.build(&s.mpc(role), &s.vehicle)?.expect("only `external` has no driver");
                 if let Some(scenario) = self.sim.scenario() {
                     driver.reset(if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &s.road);
                 }
