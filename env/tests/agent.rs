@@ -262,3 +262,15 @@ fn a_snapshot_taken_between_meta_actions_continues_bit_for_bit() {
         assert_eq!(without_wall_clock_agent(&x), without_wall_clock_agent(&y));
     }
 }
+
+#[test]
+fn a_history_spacing_the_gru_cannot_read_is_rejected_at_construction() {
+    let mut config = AgentEnvConfig::default(); // the EV is the agent; the TV-MPC needs no GRU
+    config.sim.history_dt_s = 0.2;
+    assert!(AgentEnv::new(config.clone()).is_ok());
+    config.observation.prediction = true;
+    match AgentEnv::new(config) {
+        Err(EnvError::Config { field, .. }) => assert_eq!(field, "history_dt_s"),
+        other => panic!("accepted or wrong error: {:?}", other.err()),
+    }
+}

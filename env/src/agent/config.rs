@@ -97,6 +97,21 @@ impl AgentEnvConfig {
         if self.max_episode_steps == 0 {
             return Err(EnvError::config("max_episode_steps", "must be at least 1"));
         }
-        self.sim.validate()
+        self.sim.validate()?;
+        // The shipped GRU reads histories at the spacing it was trained on: check it here, not at the first
+        // prediction.
+        let driven_by_gru = |kind: DriverKind, role: Role| kind == DriverKind::GruMpc && !self.agents.contains(&role);
+        let uses_gru = driven_by_gru(self.ev_driver, Role::Ev)
+            || driven_by_gru(self.tv_driver, Role::Tv)
+            || self.observation.prediction
+            || self.action == ActionKind::Meta;
+        let gru_dt_s = predictor::GruPredictor::shipped().config().dt_s;
+        if uses_gru && (self.sim.history_dt_s - gru_dt_s).abs() > 1e-9 {
+            return Err(EnvError::config(
+                "history_dt_s",
+                format!("the shipped GRU reads histories {gru_dt_s} s apart (GRU-MPC, predictions, meta-actions), got {}", self.sim.history_dt_s),
+            ));
+        }
+        Ok(())
     }
 }
