@@ -65,8 +65,14 @@ fn max_input_difference(a: &MpcSolution, b: &MpcSolution) -> f64 {
 
 #[test]
 fn condensed_backend_matches_tight_clarabel_on_random_requests() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2024);
-    let cases = 10_000;
+    // Seed 2024 is the set the backend was debugged on; 31337 was never looked at before this test ran.
+    for (seed, cases) in [(2024, 10_000), (31337, 4_000)] {
+        compare_on_random_requests(seed, cases);
+    }
+}
+
+fn compare_on_random_requests(seed: u64, cases: usize) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut worst_u, mut worst_objective, mut stand_ins) = (0.0f64, 0.0f64, 0);
     for case in 0..cases {
         let config = random_config(&mut rng);
@@ -91,7 +97,7 @@ fn condensed_backend_matches_tight_clarabel_on_random_requests() {
         assert!(du < 1e-4, "case {case}: inputs differ by {du} ({:?} vs {:?})", fast.inputs[0], reference.inputs[0]);
         assert!(dobj < 1e-6, "case {case}: objectives {} vs {}", fast.objective, reference.objective);
     }
-    eprintln!("{cases} cases: worst input difference {worst_u:.2e}, worst relative objective difference {worst_objective:.2e}, clarabel stand-ins {stand_ins}");
+    eprintln!("seed {seed}, {cases} cases: worst input difference {worst_u:.2e}, worst relative objective difference {worst_objective:.2e}, clarabel stand-ins {stand_ins}");
     assert!(stand_ins < cases / 100, "{stand_ins} stand-ins");
 }
 

@@ -111,22 +111,14 @@ fn failed_solves_shift_the_last_solved_plan_until_it_runs_out_then_brake() {
 fn clarabel_stands_in_when_the_condensed_backend_does_not_converge() {
     let mut config = MpcConfig::default();
     config.solver.condensed.max_active_set_solves = 0;
-    config.solver.max_iter = 2; // too few for the condensed interior point, enough for nothing
+    config.solver.max_iter = 2; // too few for either backend
     let mut mpc = Mpc::new(config).unwrap();
     let solution = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&merging_tv())).unwrap();
     // clarabel got the same two iterations and failed too: the call falls back, and says who tried.
     assert_eq!(solution.clarabel_fallbacks, 1);
     assert_eq!(solution.status, MpcStatus::FallbackBraking);
-    let mut generous = MpcConfig::default();
-    generous.solver.condensed.max_active_set_solves = 0;
-    generous.solver.max_iter = 12;
-    let solution = Mpc::new(generous).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&merging_tv())).unwrap();
-    assert_eq!(solution.status, MpcStatus::Solved);
-    if solution.clarabel_fallbacks == 1 {
-        assert_eq!(solution.backend, QpBackendKind::Clarabel);
-    } else {
-        assert_eq!(solution.backend, QpBackendKind::Condensed);
-    }
+    // A successful stand-in (degenerate optima the condensed backend cannot verify) is checked on the
+    // random requests of `tests/backends.rs`.
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The simulation's contract: step API, errors that change nothing, determinism, drivers, batching.
 
 use env::{
-    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, ScriptedLaneChangeDriver,
+    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario,
     SimConfig, Simulation, Trajectory, VehicleState,
 };
 
@@ -180,7 +180,7 @@ fn scripted_driver_follows_the_papers_lane_change_path() {
     }
     let mut worst: f64 = 0.0;
     for st in &t.tv_states[5..] {
-        let expected = ScriptedLaneChangeDriver::path_y(2.625, 7.875, 20.0, 100.0, st.x);
+        let expected = predictor::dataset::lane_change_lateral(2.625, 7.875, 20.0, 100.0, st.x);
         worst = worst.max((st.y - expected).abs());
     }
     assert!(worst < 0.35, "tracking error {worst} m");

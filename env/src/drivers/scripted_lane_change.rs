@@ -25,10 +25,6 @@ impl ScriptedLaneChangeDriver {
         Self { model, steer_max, task: None, lane_ys: (0.0, 0.0), manoeuvre: None }
     }
 
-    /// Lateral position of the path at longitudinal position `x`, metres (the data set's definition).
-    pub fn path_y(y0: f64, y_target: f64, x0: f64, x_target: f64, x: f64) -> f64 {
-        predictor::dataset::lane_change_lateral(y0, y_target, x0, x_target, x)
-    }
 }
 
 impl Driver for ScriptedLaneChangeDriver {
@@ -53,7 +49,7 @@ impl Driver for ScriptedLaneChangeDriver {
             Some((x0, x_target)) if own.x < x_target => {
                 let lookahead = (own.v * 0.5).max(4.0);
                 let xl = own.x + lookahead;
-                let yl = Self::path_y(y0, y_target, x0, x_target, xl);
+                let yl = predictor::dataset::lane_change_lateral(y0, y_target, x0, x_target, xl);
                 let alpha = (yl - own.y).atan2(lookahead) - own.psi;
                 (2.0 * self.model.wheelbase() * alpha.sin() / lookahead).atan().clamp(-self.steer_max, self.steer_max)
             }

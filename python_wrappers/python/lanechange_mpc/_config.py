@@ -155,3 +155,32 @@ def tile_frames(frames: list[np.ndarray]) -> np.ndarray:
         r, c = divmod(i, columns)
         grid[r * height : (r + 1) * height, c * width : (c + 1) * width] = frame
     return grid
+
+
+@dataclass(frozen=True)
+class FormSetup:
+    """What every environment form (single, vector, SB3, PettingZoo) derives from its keywords."""
+
+    options: EnvOptions
+    #: The Rust ``AgentEnvConfig`` as JSON.
+    config_json: str
+    #: One vehicle's action space and, for meta-actions, the action names (else empty).
+    action_space: Any
+    action_names: list[str]
+
+
+def form_setup(agents: list[str], options: dict[str, Any]) -> FormSetup:
+    """Validates the keywords and derives the config and action space for a form whose agents drive ``agents``."""
+    from lanechange_mpc._actions import META_ACTIONS, single_action_space
+
+    env_options = EnvOptions(**options)
+    names = list(META_ACTIONS) if env_options.action == "meta" else []
+    return FormSetup(env_options, env_options.to_json(agents), single_action_space(env_options.action), names)
+
+
+def observation_spec(core: Any) -> tuple[Any, list[str]]:
+    """One agent's observation ``Box`` and entry names, from a Rust ``AgentEnv``."""
+    from gymnasium import spaces
+
+    low, high, names = core.obs_spec()
+    return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32), names

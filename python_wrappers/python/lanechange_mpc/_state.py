@@ -21,13 +21,17 @@ class RustStateMixin:
     #: Attributes never copied (display handles); a copy recreates them on demand.
     _TRANSIENT_ATTRIBUTES: tuple[str, ...] = ("_figure", "_image")
 
-    def get_state(self) -> dict[str, Any]:
-        """A picklable snapshot; :meth:`set_state` on an environment of the same kind restores it."""
+    def _open_core(self) -> Any:
+        """The Rust core; after ``close()`` an ``EpisodeStateError``."""
         if self._core is None:
             from lanechange_mpc._core import EpisodeStateError
 
             raise EpisodeStateError("the environment is closed")
-        state = {"core": self._core.get_state()}
+        return self._core
+
+    def get_state(self) -> dict[str, Any]:
+        """A picklable snapshot; :meth:`set_state` on an environment of the same kind restores it."""
+        state = {"core": self._open_core().get_state()}
         for name in self._EPISODE_ATTRIBUTES:
             state[name] = copy.deepcopy(getattr(self, name, None))
         return state

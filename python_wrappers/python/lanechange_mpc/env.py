@@ -6,11 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, episode_from_reset, render_settings
+from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._config import episode_from_reset, form_setup, observation_spec, render_settings
 from lanechange_mpc._state import RustStateMixin
 
 
@@ -111,18 +110,16 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     ) -> None:
         if "max_episode_steps" in options:
             raise TypeError("LaneChangeEnv takes no `max_episode_steps`: pass it to gymnasium.make, whose TimeLimit truncates")
-        env_options = EnvOptions(**options)
-        config = env_options.to_json([agent])
+        setup = form_setup([agent], options)
         self.agent = agent
-        self.action_kind = env_options.action
+        self.action_kind = setup.options.action
         #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
-        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
+        self.action_names = setup.action_names
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self._timing_info = timing_info
-        self._core = _core.AgentEnv(config, timing_info)
-        low, high, self.observation_names = self._core.obs_spec()
-        self.observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self.action_space = single_action_space(self.action_kind)
+        self._core = _core.AgentEnv(setup.config_json, timing_info)
+        self.observation_space, self.observation_names = observation_spec(self._core)
+        self.action_space = setup.action_space
         self._needs_reset = True
         self._last_info: dict[str, Any] = {}
         self._figure = None

@@ -10,8 +10,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, episode_from_reset
+from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._config import episode_from_reset, form_setup, observation_spec
 from lanechange_mpc._state import RustStateMixin
 
 try:
@@ -33,15 +33,13 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
         self.render_mode = render_mode
-        env_options = EnvOptions(**options)
-        self.max_episode_steps = env_options.max_episode_steps
+        setup = form_setup(self.possible_agents, options)
+        self.max_episode_steps = setup.options.max_episode_steps
         self._timing_info = False
-        self._core = _core.AgentEnv(env_options.to_json(self.possible_agents))
-        low, high, _ = self._core.obs_spec()
-        self._observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self.action_kind = env_options.action
-        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
-        self._action_space = single_action_space(self.action_kind)
+        self._core = _core.AgentEnv(setup.config_json)
+        self._observation_space, _ = observation_spec(self._core)
+        self.action_kind, self.action_names = setup.options.action, setup.action_names
+        self._action_space = setup.action_space
         self._steps = 0
         self._np_random: np.random.Generator | None = None
 

@@ -6,11 +6,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, first_episode_seed, render_settings
+from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._config import first_episode_seed, form_setup, observation_spec, render_settings
 from lanechange_mpc._state import RustStateMixin
 
 try:
@@ -47,20 +46,13 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         # render_mode is read back by VecEnv.__init__ through get_attr.
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.agent = agent
-        env_options = EnvOptions(**options)
-        config = env_options.to_json([agent])
-        self.action_kind = env_options.action
+        setup = form_setup([agent], options)
+        self.action_kind = setup.options.action
         self._timing_info = timing_info
-        self._core = _core.BatchEnv(config, int(num_envs), "same_step", timing_info)
-        low, high, self.observation_names = _core.AgentEnv(config).obs_spec()
-        observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        super().__init__(int(num_envs), observation_space, single_action_space(self.action_kind))
+        self._core = _core.BatchEnv(setup.config_json, int(num_envs), "same_step", timing_info)
+        observation_space, self.observation_names = observation_spec(_core.AgentEnv(setup.config_json))
+        super().__init__(int(num_envs), observation_space, setup.action_space)
         self._actions: np.ndarray | list[int] | None = None
-
-    def _open_core(self) -> Any:
-        if self._core is None:
-            raise _core.EpisodeStateError("the VecEnv is closed")
-        return self._core
 
     def reset(self) -> np.ndarray:
         core = self._open_core()

@@ -12,13 +12,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices, single_action_space
-from lanechange_mpc._config import EnvOptions, first_episode_seed, render_settings, tile_frames
+from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._config import first_episode_seed, form_setup, observation_spec, render_settings, tile_frames
 from lanechange_mpc._state import RustStateMixin
 
 
@@ -46,22 +45,14 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
     ) -> None:
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.num_envs = int(num_envs)
-        env_options = EnvOptions(**options)
-        config = env_options.to_json([agent])
-        self.action_kind = env_options.action
-        self.action_names = list(META_ACTIONS) if self.action_kind == "meta" else []
+        setup = form_setup([agent], options)
+        self.action_kind, self.action_names = setup.options.action, setup.action_names
         self._timing_info = timing_info
-        self._core = _core.BatchEnv(config, self.num_envs, "next_step", timing_info)
-        low, high, _ = _core.AgentEnv(config).obs_spec()
-        self.single_observation_space = spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
-        self.single_action_space = single_action_space(self.action_kind)
+        self._core = _core.BatchEnv(setup.config_json, self.num_envs, "next_step", timing_info)
+        self.single_observation_space, _ = observation_spec(_core.AgentEnv(setup.config_json))
+        self.single_action_space = setup.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-
-    def _open_core(self) -> Any:
-        if self._core is None:
-            raise _core.EpisodeStateError("the vector environment is closed")
-        return self._core
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         core = self._open_core()
