@@ -303,19 +303,16 @@ impl Mpc {
             }
         }
         let solve_time_us = started.elapsed().as_secs_f64() * 1e6;
-        let primary_kind = config.solver.backend;
 
         let solution = match best {
             Some(pass) => {
                 let problem = MpcProblem { safety: with_safety.then_some(pass.planes.as_slice()), ..base };
-                let states = problem.rollout(&pass.inputs);
-                let (state_bound_slacks, safety_slacks) = problem.slacks(&states);
-                let objective = problem.objective(&pass.inputs, &states);
+                let plan = problem.evaluate(&pass.inputs);
                 MpcSolution {
                     inputs: pass.inputs.iter().map(|&u| ControlInput::from(u)).collect(),
-                    states: states.iter().map(VehicleState::from_vector).collect(),
-                    safety_slacks,
-                    state_bound_slacks,
+                    states: plan.states.iter().map(VehicleState::from_vector).collect(),
+                    safety_slacks: plan.safety_slacks,
+                    state_bound_slacks: plan.bound_slacks,
                     linearization_points: pass.points,
                     status: if pass.outcome.convergence == QpConvergence::Solved { MpcStatus::Solved } else { MpcStatus::AlmostSolved },
                     solver_status: pass.outcome.status.to_owned(),
@@ -323,13 +320,12 @@ impl Mpc {
                     clarabel_fallbacks,
                     iterations,
                     solve_time_us,
-                    objective,
+                    objective: plan.objective,
                 }
             }
             None => {
                 let status = failure.map_or("Unsolved", |f| f.status);
                 let mut fallback = self.fallback(&linear, request.state, points, status.to_owned(), iterations, solve_time_us);
-                fallback.backend = primary_kind;
                 fallback.clarabel_fallbacks = clarabel_fallbacks;
                 fallback
             }

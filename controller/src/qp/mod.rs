@@ -119,7 +119,7 @@ impl MpcProblem<'_> {
 
     /// Slacks of a plan: the soft-bound violations `(y, psi, v)` for `k = 1..N`, and the safety violations
     /// (ellipse-value units) if the problem has a safety constraint.
-    pub fn slacks(&self, states: &[Vector4<f64>]) -> (Vec<[f64; 3]>, Vec<f64>) {
+    fn slacks(&self, states: &[Vector4<f64>]) -> (Vec<[f64; 3]>, Vec<f64>) {
         let limits = self.state_limits();
         let bounds = (1..=self.horizon())
             .map(|k| std::array::from_fn(|q| soft_violation(states[k][BOUNDED_STATES[q]], limits[q].0, limits[q].1)))
@@ -130,8 +130,16 @@ impl MpcProblem<'_> {
         (bounds, safety)
     }
 
+    /// A plan's states, slacks and cost: what the inputs of any backend mean.
+    pub fn evaluate(&self, inputs: &[[f64; 2]]) -> PlanEvaluation {
+        let states = self.rollout(inputs);
+        let (bound_slacks, safety_slacks) = self.slacks(&states);
+        let objective = self.objective(inputs, &states, &bound_slacks, &safety_slacks);
+        PlanEvaluation { states, bound_slacks, safety_slacks, objective }
+    }
+
     /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.
-    pub fn objective(&self, inputs: &[[f64; 2]], states: &[Vector4<f64>]) -> f64 {
+    fn objective(&self, inputs: &[[f64; 2]], states: &[Vector4<f64>], bound_slacks: &[[f64; 3]], safety_slacks: &[f64]) -> f64 {
         let w = &self.config.weights;
         let horizon = self.horizon();
         let state = |k: usize| VehicleState::from_vector(&states[k]);
@@ -142,12 +150,21 @@ impl MpcProblem<'_> {
             cost += (0..2).map(|i| w.input_rate[i] * (u[i] - previous[i]).powi(2)).sum::<f64>();
             previous = *u;
         }
-        let (bound_slacks, safety_slacks) = self.slacks(states);
         let penalty = |p: &SlackPenalty, s: f64| p.linear * s + p.quadratic * s * s;
         cost += bound_slacks.iter().flatten().map(|&s| penalty(self.state_penalty(), s)).sum::<f64>();
         cost += safety_slacks.iter().map(|&s| penalty(self.safety_penalty(), s)).sum::<f64>();
         cost
     }
+}
+
+/// What a plan (a backend's inputs) means, derived in one place for every backend.
+pub(crate) struct PlanEvaluation {
+    /// `xi_0..xi_N` of the linearised model.
+    pub states: Vec<Vector4<f64>>,
+    /// Soft-bound violations `(y, psi, v)` for `k = 1..N`; safety violations (empty without safety).
+    pub bound_slacks: Vec<[f64; 3]>,
+    pub safety_slacks: Vec<f64>,
+    pub objective: f64,
 }
 
 /// How far `value` lies outside `[lower, upper]` (0 inside).

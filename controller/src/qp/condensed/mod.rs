@@ -387,7 +387,7 @@ mod tests {
         for trial in 0..5 {
             let u: Vec<f64> = (0..20).map(|i| ((i * 7 + trial * 13) % 11) as f64 / 5.0 - 1.0).collect();
             let pairs: Vec<[f64; 2]> = u.chunks(2).map(|c| [c[0], c[1]]).collect();
-            let full = problem.objective(&pairs, &problem.rollout(&pairs));
+            let full = problem.evaluate(&pairs).objective;
             let difference = full - condensed_cost(&data, &u);
             let first = *offset.get_or_insert(difference);
             assert!((difference - first).abs() < 1e-8 * full.abs().max(1.0), "trial {trial}: {difference} vs {first}");
