@@ -92,6 +92,25 @@ def evaluate_agent(model: Any, agent: str, seeds: list[int], include_paper: bool
     return metrics
 
 
+def baseline_results(agent: str, episodes: int, seed: int) -> list[tuple[str, list[dict[str, Any]]]]:
+    """The MPC baselines on the scenarios :func:`evaluate_agent` uses (seeds ``seed ..`` + the paper
+    scenario): for a learned EV the four baseline EV drivers (paper preset) and the defensive GRU-MPC;
+    for a learned TV the TV-MPC against the same GRU-MPC EV."""
+    if agent == "ev":
+        baselines = evaluate_drivers(episodes=episodes, seed=seed, progress=False)
+        defensive = evaluate_drivers(["gru_mpc"], episodes, seed, sim_config={"ev_mpc": "defensive"}, progress=False)
+        return baselines + [("gru_mpc_defensive", m) for _, m in defensive]
+    # A learned TV against the GRU-MPC EV, next to the TV-MPC against the same EV.
+    return [("tv_mpc", m) for _, m in evaluate_drivers(["gru_mpc"], episodes, seed, tv_driver="mpc", progress=False)]
+
+
+def compare_with_baselines(name: str, metrics: list[dict[str, Any]], agent: str, episodes: int, seed: int, out: Path) -> list[dict[str, Any]]:
+    """One table of the learned agent ``name`` (its per-episode ``metrics`` from :func:`evaluate_agent`)
+    next to :func:`baseline_results`: writes ``results.csv``, ``results.md``, ``episodes.json`` and the
+    distribution plots into ``out`` and returns the summaries (the learned agent first)."""
+    return write_results([(name, metrics)] + baseline_results(agent, episodes, seed), out)
+
+
 def plot_learning_curve(out: Path, title: str) -> None:
     import csv
 
@@ -139,14 +158,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rl = evaluate_agent(model, args.agent, seeds, action=ACTION_OF[args.algo])
     eval_wall = time.perf_counter() - started
     name = f"{args.algo}_{args.agent}"
-    if args.agent == "ev":
-        baselines = evaluate_drivers(episodes=args.eval_episodes, seed=args.eval_seed, progress=False)
-        defensive = evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, sim_config={"ev_mpc": "defensive"}, progress=False)
-        baselines += [("gru_mpc_defensive", m) for _, m in defensive]
-    else:
-        # A learned TV against the GRU-MPC EV, next to the TV-MPC against the same EV.
-        baselines = [("tv_mpc", m) for _, m in evaluate_drivers(["gru_mpc"], args.eval_episodes, args.eval_seed, tv_driver="mpc", progress=False)]
-    summaries = write_results([(name, rl)] + baselines, args.out)
+    summaries = compare_with_baselines(name, rl, args.agent, args.eval_episodes, args.eval_seed, args.out)
     import stable_baselines3
     import torch
 

@@ -1,0 +1,387 @@
+"""RLlib training on one machine or a Ray cluster:
+``python -m lanechange_mpc.rllib_train --algo ppo|sac --timesteps T --env-runners K --envs-per-runner M
+--eval-episodes E --seed S [--address ADDR] --out DIR``. Trains PPO or SAC with RLlib's new API stack on ``LaneChangeMPC-v0``. The environment is registered with
+``ray.tune.registry.register_env`` through :func:`make_rllib_env`, a module-level creator that builds the
+Rust environment inside each env runner from a plain config dict (nothing Rust is pickled into Ray's
+registry), and every one of the K env runners steps its M sub-environments through the package's native
+Rust vector env (:class:`lanechange_mpc.vector.LaneChangeVectorEnv`, RLlib's
+``gym_env_vectorize_mode="vector_entry_point"``): one call into Rust per step of all M, no Python copies.
+``--address`` joins an existing cluster (``ray.init(address=...)``); otherwise a local Ray uses this
+machine's CPUs (or ``--num-cpus``). Writes ``DIR/result.json`` (env steps sampled, env steps/s, the
+per-iteration returns, budget, seed, versions, wall times, the command), the RLlib checkpoint
+``DIR/checkpoint/``, ``DIR/learning_curve.png``, and - through :mod:`lanechange_mpc.sb3_compare`'s
+evaluation, reused - ``DIR/results.csv``/``results.md``/``episodes.json``: the policy restored from the
+checkpoint, evaluated deterministically on the baseline evaluation's scenarios next to the MPC baselines.
+See ``docs/scale-out.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import lanechange_mpc
+from lanechange_mpc import _core
+from lanechange_mpc.sb3_compare import compare_with_baselines, evaluate_agent
+from lanechange_mpc.vector import LaneChangeVectorEnv
+
+#: The name of the environment in Ray's registry (see :func:`make_rllib_env`).
+RLLIB_ENV = "LaneChangeMPC-rllib-v0"
+ALGOS = ("ppo", "sac")
+#: Each env runner reserves this many CPUs (its M sub-environments step on its own thread).
+CPUS_PER_ENV_RUNNER = 1
+#: Where an algorithm checkpoint keeps the trained RLModule (RLlib's component layout).
+MODULE_IN_CHECKPOINT = ("learner_group", "learner", "rl_module", "default_policy")
+
+
+class RunnerSeeding(gym.vector.VectorWrapper):
+    """Distinct first episodes for every sub-environment of every env runner.
+
+    RLlib seeds env runner ``k`` with ``seed + k`` (one integer per runner). The native vector env
+    would give its sub-environment ``i`` the seed ``(seed + k) + i``, so runners ``k`` and ``k + 1`` would
+    share ``M - 1`` sub-environment seeds, and with them the random stream of every later episode. This
+    wrapper resets sub-environment ``i`` of the runner seeded ``s`` with ``s * M + i`` instead (runner
+    ``k`` of a run seeded 0: ``k*M .. k*M + M - 1``). Nothing else is wrapped: ``step`` goes straight to
+    the Rust batch.
+    """
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        if isinstance(seed, (int, np.integer)):
+            seed = [int(seed) * self.num_envs + i for i in range(self.num_envs)]
+        return self.env.reset(seed=seed, options=options)
+
+
+def make_rllib_env(env_config: dict[str, Any]) -> gym.Env | gym.vector.VectorEnv:
+    """The creator registered with Ray: ``env_config`` holds the ``gymnasium.make`` keyword arguments of
+    ``LaneChangeMPC-v0`` (``agent``, ``action``, ``observation``, ...). RLlib calls it inside each env
+    runner; with ``num_envs`` (its vector entry point) it returns the native Rust vector env of that
+    many sub-environments, otherwise one ``gymnasium.make`` environment."""
+    kwargs = {key: value for key, value in dict(env_config).items() if key != "num_envs"}
+    if "num_envs" in env_config:
+        return RunnerSeeding(LaneChangeVectorEnv(num_envs=int(env_config["num_envs"]), **kwargs))
+    return gym.make(lanechange_mpc.ENV_ID, **kwargs)
+
+
+def register() -> None:
+    """Register :func:`make_rllib_env` as :data:`RLLIB_ENV` (idempotent); needs ``ray.init`` first for a
+    cluster, where Ray copies the registry to every node."""
+    from ray.tune.registry import register_env
+
+    register_env(RLLIB_ENV, make_rllib_env)
+
+
+def build_config(algo: str, timesteps: int, env_runners: int, envs_per_runner: int, seed: int, env_config: dict[str, Any]) -> Any:
+    """The RLlib ``AlgorithmConfig`` (new API stack). PPO mirrors ``sb3_compare``'s PPO (SB3's defaults:
+    separate 64x64 tanh policy and value networks, a state-independent log std, lr 3e-4, GAE lambda
+    0.95, clip 0.2, 10 epochs, no KL term, no value-loss clip, gradient norm 0.5; 2048-step batches of
+    256-sample minibatches); SAC uses RLlib's defaults with SB3's learning rates (3e-4) and
+    ``sb3_compare``'s 1000 steps before learning starts."""
+    from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
+    if algo == "ppo":
+        from ray.rllib.algorithms.ppo import PPOConfig
+
+        batch = max(envs_per_runner * max(env_runners, 1), min(2048, timesteps))
+        config = PPOConfig().training(
+            lr=3e-4, gamma=0.99, lambda_=0.95, clip_param=0.2, num_epochs=10, minibatch_size=min(256, batch),
+            train_batch_size_per_learner=batch, use_kl_loss=False, entropy_coeff=0.0, vf_loss_coeff=0.5,
+            vf_clip_param=1e9, grad_clip=0.5,
+        ).rl_module(model_config=DefaultModelConfig(fcnet_hiddens=[64, 64], fcnet_activation="tanh", vf_share_layers=False, free_log_std=True))
+    elif algo == "sac":
+        from ray.rllib.algorithms.sac import SACConfig
+
+        config = SACConfig().training(
+            actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, num_steps_sampled_before_learning_starts=min(1000, timesteps // 2),
+        )
+    else:
+        raise ValueError(f"invalid algo {algo!r}: expected one of {ALGOS}")
+    return (
+        config.api_stack(enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True)
+        .framework("torch")
+        .environment(RLLIB_ENV, env_config=env_config)
+        .env_runners(
+            num_env_runners=env_runners,
+            num_envs_per_env_runner=envs_per_runner,
+            gym_env_vectorize_mode="vector_entry_point",
+            num_cpus_per_env_runner=CPUS_PER_ENV_RUNNER,
+        )
+        .debugging(seed=seed)
+    )
+
+
+def _iteration_record(result: dict[str, Any], started: float) -> dict[str, Any]:
+    runners = result.get("env_runners", {})
+
+    def number(value: Any) -> float | None:
+        return float(value) if value is not None and math.isfinite(float(value)) else None
+
+    return {
+        "iteration": int(result["training_iteration"]),
+        "env_steps_sampled_lifetime": int(runners.get("num_env_steps_sampled_lifetime", 0)),
+        "env_steps_sampled": int(runners.get("num_env_steps_sampled", 0)),
+        "episode_return_mean": number(runners.get("episode_return_mean")),
+        "episode_len_mean": number(runners.get("episode_len_mean")),
+        "episodes_completed": int(runners.get("num_episodes", 0)),
+        "wall_time_s": time.perf_counter() - started,
+    }
+
+
+def train(algo: Any, timesteps: int, log: bool = True) -> tuple[list[dict[str, Any]], float]:
+    """Calls ``algo.train()`` until ``timesteps`` env steps are sampled (the last iteration may overshoot
+    by up to one batch); returns the per-iteration records and the wall time (sampling + learning)."""
+    history: list[dict[str, Any]] = []
+    started = time.perf_counter()
+    while not history or history[-1]["env_steps_sampled_lifetime"] < timesteps:
+        history.append(_iteration_record(algo.train(), started))
+        if log:
+            h = history[-1]
+            ret = "-" if h["episode_return_mean"] is None else f"{h['episode_return_mean']:.2f}"
+            print(f"iteration {h['iteration']}: {h['env_steps_sampled_lifetime']} env steps, mean return {ret}, {h['wall_time_s']:.1f} s", flush=True)
+    return history, time.perf_counter() - started
+
+
+def runner_envs(algo: Any) -> list[str]:
+    """What every sampling env runner steps: the class of its unwrapped env and its number of sub-envs
+    (``lanechange_mpc.vector.LaneChangeVectorEnv x M`` when the native Rust vector env is in use)."""
+    remote = algo.env_runner_group.num_remote_env_runners() > 0
+    return algo.env_runner_group.foreach_env_runner(_describe_env, local_env_runner=not remote)
+
+
+def _describe_env(runner: Any) -> str:
+    env = runner.env.unwrapped
+    return f"{type(env).__module__}.{type(env).__qualname__} x {runner.env.num_envs}"
+
+
+def sampling_throughput(algo: Any, steps_per_runner: int, repeats: int = 3) -> dict[str, Any]:
+    """Sampling alone, measured from the driver: every env runner samples ``steps_per_runner`` env steps
+    with the current policy (exploring), all at once, as in a training iteration but without the learner
+    (RLlib's own sampling timer is an exponential average, not a per-iteration time); ``repeats`` times,
+    the median reported (other jobs on the machine make single measurements noisy)."""
+
+    def sample(runner: Any) -> int:
+        return sum(len(episode) for episode in runner.sample(num_timesteps=steps_per_runner, explore=True))
+
+    remote = algo.env_runner_group.num_remote_env_runners() > 0
+    runs = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        counts = algo.env_runner_group.foreach_env_runner(sample, local_env_runner=not remote)
+        wall = time.perf_counter() - started
+        runs.append({"env_steps": int(sum(counts)), "wall_time_s": wall, "env_steps_per_s": sum(counts) / wall})
+    return {"steps_per_runner": steps_per_runner, "repeats": runs, "env_steps_per_s": float(np.median([r["env_steps_per_s"] for r in runs]))}
+
+
+class RLModulePolicy:
+    """A trained RLModule behind SB3's ``predict(obs, deterministic)`` interface, so that
+    :func:`lanechange_mpc.sb3_compare.evaluate_agent` evaluates it. The deterministic action is the mode
+    of the module's inference distribution, mapped onto the action space as RLlib's module-to-env
+    connector does (``unsquash_action``: ``[-1, 1]`` onto the bounds, then clipped)."""
+
+    def __init__(self, module: Any, action_space: gym.spaces.Box) -> None:
+        import torch
+
+        self.module, self.action_space, self._torch = module, action_space, torch
+        self._dist = module.get_inference_action_dist_cls()
+        module.eval()
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        from ray.rllib.core.columns import Columns
+        from ray.rllib.utils.spaces.space_utils import unsquash_action
+
+        torch = self._torch
+        with torch.no_grad():
+            out = self.module.forward_inference({Columns.OBS: torch.as_tensor(np.asarray(obs, dtype=np.float32)[None])})
+            dist = self._dist.from_logits(out[Columns.ACTION_DIST_INPUTS])
+            action = (dist.to_deterministic() if deterministic else dist).sample()[0].numpy()
+        return np.asarray(unsquash_action(action, self.action_space), dtype=np.float32), None
+
+
+def policy_from_checkpoint(checkpoint: Path) -> RLModulePolicy:
+    """The trained policy of an algorithm checkpoint (its RLModule alone: no Ray, no env runners)."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    module = RLModule.from_checkpoint(str(Path(checkpoint).resolve().joinpath(*MODULE_IN_CHECKPOINT)))
+    return RLModulePolicy(module, module.action_space)
+
+
+def restore_algorithm(checkpoint: Path) -> Any:
+    """``Algorithm.from_checkpoint`` of a run's checkpoint in the current Ray session (the env is
+    registered first: a new session's registry does not have it); the algorithm continues training
+    where the run stopped."""
+    from ray.rllib.algorithms.algorithm import Algorithm
+
+    register()
+    return Algorithm.from_checkpoint(str(Path(checkpoint).resolve()))
+
+
+def plot_learning_curve(history: list[dict[str, Any]], out: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [h for h in history if h["episode_return_mean"] is not None]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if rows:
+        steps = [h["env_steps_sampled_lifetime"] for h in rows]
+        ax.plot(steps, [h["episode_return_mean"] for h in rows], marker="o", label="mean episode return")
+        ax2 = ax.twinx()
+        ax2.plot(steps, [h["episode_len_mean"] for h in rows], color="grey", linestyle="--", label="mean episode length")
+        ax2.set_ylabel("length [steps]")
+        lines = ax.get_lines() + ax2.get_lines()
+        ax.legend(lines, [line.get_label() for line in lines], loc="best", fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no episode finished within the budget", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("return")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=110)
+    plt.close(fig)
+
+
+def _positive(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.ArgumentParser]:
+    """The command line, checked (bad values stop with an argparse error before Ray starts)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", choices=ALGOS, required=True)
+    parser.add_argument("--timesteps", type=_positive(1), default=100_000, help="env steps to sample (whole iterations)")
+    parser.add_argument("--env-runners", type=_positive(0), default=1, help="RLlib env runners (0: sample in the driver)")
+    parser.add_argument("--envs-per-runner", type=_positive(1), default=8, help="native Rust sub-environments per env runner")
+    parser.add_argument("--eval-episodes", type=_positive(0), default=100, help="seeded evaluation episodes (+ the paper scenario)")
+    parser.add_argument("--eval-seed", type=_positive(0), default=0)
+    parser.add_argument("--seed", type=_positive(0), default=0)
+    parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
+    parser.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto or HEAD:6379) instead of starting a local Ray")
+    parser.add_argument("--sampling-steps", type=_positive(0), default=2048, help="env steps per env runner of the sampling-only throughput measurement after training, 3 times (0: skip)")
+    parser.add_argument("--num-cpus", type=_positive(1), default=None, help="CPUs of the local Ray (default: this machine's); not with --address")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    if args.envs_per_runner > _core.MAX_NUM_ENVS:
+        parser.error(f"argument --envs-per-runner: at most {_core.MAX_NUM_ENVS}, got {args.envs_per_runner}")
+    # RLlib seeds numpy's global generator with seed + runner index (< 2**32); see RunnerSeeding.
+    if args.seed + args.env_runners >= 2**31:
+        parser.error(f"argument --seed: at most {2**31 - 1 - args.env_runners} with {args.env_runners} env runners, got {args.seed}")
+    if args.address is not None and args.num_cpus is not None:
+        parser.error("argument --num-cpus: only for a local Ray; a cluster (--address) has its own CPUs")
+    if args.address is None:
+        cpus = args.num_cpus or os.cpu_count() or 1
+        if args.env_runners * CPUS_PER_ENV_RUNNER > cpus:
+            parser.error(f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the local Ray has {cpus}")
+    return args, parser
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args, parser = parse_args(argv)
+    import ray
+    import torch
+
+    load_before = os.getloadavg()[0]
+    started_ray = not ray.is_initialized()
+    if started_ray:
+        if args.address is not None:
+            ray.init(address=args.address, log_to_driver=False)
+        else:
+            # address="local": a new Ray of our own, even where `ray start` left a cluster running.
+            ray.init(address="local", num_cpus=args.num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
+    try:
+        cluster_cpus = ray.cluster_resources().get("CPU", 0)
+        if args.env_runners * CPUS_PER_ENV_RUNNER > cluster_cpus:
+            parser.error(f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the Ray cluster has {cluster_cpus:g}")
+        args.out.mkdir(parents=True, exist_ok=True)
+        # Small networks: more learner threads only contend with the env runners (as in sb3_compare).
+        torch.set_num_threads(1)
+        register()
+        env_config = {"agent": args.agent, "action": "continuous"}
+        config = build_config(args.algo, args.timesteps, args.env_runners, args.envs_per_runner, args.seed, env_config)
+        setup_started = time.perf_counter()
+        algo = config.build_algo()
+        setup_wall = time.perf_counter() - setup_started
+        envs = runner_envs(algo)
+        history, train_wall = train(algo, args.timesteps)
+        load_after = os.getloadavg()[0]
+        checkpoint = args.out / "checkpoint"
+        algo.save_to_path(str(checkpoint.resolve()))
+        sampling = sampling_throughput(algo, args.sampling_steps) if args.sampling_steps else None
+        algo.stop()
+    finally:
+        if started_ray:
+            ray.shutdown()
+
+    plot_learning_curve(history, args.out, f"RLlib {args.algo.upper()} on LaneChangeMPC-v0 ({args.env_runners} x {args.envs_per_runner} envs, seed {args.seed})")
+    policy = policy_from_checkpoint(checkpoint)
+    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    eval_started = time.perf_counter()
+    rl = evaluate_agent(policy, args.agent, seeds)
+    eval_wall = time.perf_counter() - eval_started
+    name = f"rllib_{args.algo}_{args.agent}"
+    summaries = compare_with_baselines(name, rl, args.agent, args.eval_episodes, args.eval_seed, args.out)
+
+    steps = history[-1]["env_steps_sampled_lifetime"]
+    returns = [h["episode_return_mean"] for h in history if h["episode_return_mean"] is not None]
+    result = {
+        "command": ["python", "-m", "lanechange_mpc.rllib_train", *(sys.argv[1:] if argv is None else argv)],
+        "algo": args.algo,
+        "agent": args.agent,
+        "budget_timesteps": args.timesteps,
+        "seed": args.seed,
+        "env_runners": args.env_runners,
+        "envs_per_runner": args.envs_per_runner,
+        "vectorization": "native Rust vector env per env runner (gym_env_vectorize_mode=vector_entry_point)",
+        "runner_envs": envs,
+        "address": args.address,
+        "cluster_cpus": cluster_cpus,
+        "env_steps_sampled": steps,
+        # Training throughput: env steps sampled / wall time of all train() calls (sampling + learning).
+        "env_steps_per_s": steps / train_wall,
+        # Sampling alone, after training (sampling_throughput); null with --sampling-steps 0.
+        "sampling": sampling,
+        "iterations": history,
+        "episode_return_first": returns[0] if returns else None,
+        "episode_return_last": returns[-1] if returns else None,
+        "setup_wall_time_s": setup_wall,
+        "train_wall_time_s": train_wall,
+        "eval_wall_time_s": eval_wall,
+        "eval_episodes": args.eval_episodes + 1,
+        "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1] if args.eval_episodes else [],
+        "checkpoint": "checkpoint",
+        # This machine's 1-minute load average before and after training (other jobs share its CPUs).
+        "load_average_1m": [load_before, load_after],
+        "versions": {
+            "ray": ray.__version__,
+            "gymnasium": gym.__version__,
+            "torch": torch.__version__,
+            "numpy": np.__version__,
+            "lanechange_mpc": lanechange_mpc.__version__,
+        },
+        "summaries": summaries,
+    }
+    (args.out / "result.json").write_text(json.dumps(result, indent=2))
+    print((args.out / "results.md").read_text())
+    print(f"{name}: {steps} env steps in {train_wall:.1f} s ({steps / train_wall:.0f} steps/s); wrote {args.out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
