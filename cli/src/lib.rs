@@ -4,5 +4,6 @@
 pub mod commands;
 pub mod plot;
 pub mod progress;
+pub mod training_data;
 #[cfg(feature = "train")]
 pub mod training;

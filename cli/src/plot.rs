@@ -33,18 +33,27 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
     let xs = t.ev_states.iter().chain(&t.tv_states).map(|s| s.x);
     let (x_lo, x_hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
     let (x_lo, x_hi) = (x_lo - 6.0, x_hi + 6.0);
-    let width = 1400u32;
-    let height = ((width as f64) * road.width() / (x_hi - x_lo) * 2.0).clamp(260.0, 700.0) as u32 + 90;
+    // Equal scales on both axes (a rotated 5 m x 2 m footprint stays a rectangle): size the image so
+    // that the plotting area's aspect ratio is the scene's, the area at least 1326 x 150 pixels.
+    let plot_pixels = |size: (u32, u32)| -> anyhow::Result<(f64, f64)> {
+        let mut buffer = vec![0u8; (size.0 * size.1 * 3) as usize];
+        let root = BitMapBackend::with_buffer(&mut buffer, size).into_drawing_area();
+        let (w, h) = scene_chart(&root, 0.0..1.0, road.width())?.plotting_area().dim_in_pixel();
+        Ok((w as f64, h as f64))
+    };
+    let probe = (1400u32, 400u32);
+    let (probe_w, probe_h) = plot_pixels(probe)?;
+    let scene_aspect = (x_hi - x_lo) / road.width();
+    let plot_h = (probe_w / scene_aspect).max(150.0);
+    let plot_w = plot_h * scene_aspect;
+    let size = ((plot_w + probe.0 as f64 - probe_w).round() as u32, (plot_h + probe.1 as f64 - probe_h).round() as u32);
+    // Whole pixels: widen the x range to the area's exact aspect ratio.
+    let (w, h) = plot_pixels(size)?;
+    let x_hi = x_lo + road.width() * w / h;
 
-    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("Paper scenario: EV (blue) and TV (red); dotted grey = EV's predictions of the TV", ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(x_lo..x_hi, 0.0..road.width())
-        .map_err(|e| anyhow!("{e}"))?;
+    let mut chart = scene_chart(&root, x_lo..x_hi, road.width())?;
     chart
         .configure_mesh()
         .disable_mesh()
@@ -103,6 +112,21 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
         .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
+}
+
+/// The scene's axes (`x_range` by `0..y_max`, metres) with the figure's caption and label areas.
+fn scene_chart<'a, DB: DrawingBackend + 'a>(
+    root: &'a DrawingArea<DB, plotters::coord::Shift>,
+    x_range: std::ops::Range<f64>,
+    y_max: f64,
+) -> anyhow::Result<ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>> {
+    ChartBuilder::on(root)
+        .caption("EV (blue) and TV (red); dotted grey = EV's predictions of the TV; equal axis scales", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x_range, 0.0..y_max)
+        .map_err(|e| anyhow!("{e}"))
 }
 
 /// Training RMSE per iteration (paper Fig. 1), log-scaled.

@@ -5,25 +5,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Parser, ValueEnum};
-use controller::MpcConfig;
-use env::{record_tv_trajectories, SimConfig};
-use predictor::dataset::{augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Dataset, Split, WindowSpec};
 use predictor::evaluation::{constant_velocity_predictions, gru_predictions, AccuracyReport};
 use predictor::train::{train, TrainConfig};
-use predictor::{GruConfig, GruPredictor};
+use predictor::{GruConfig, GruPredictor, TrainingDataRecord};
 use serde::Serialize;
 
+use crate::training_data::{training_split, DataChoice};
 use crate::{plot, progress};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DataChoice {
-    /// The paper's 301 lane-change paths (3973 train / 2649 test).
-    Paper,
-    /// Synthetic lane changes between any adjacent lanes, lane keeping and speed changes, the paper's
-    /// paths, and TV trajectories recorded from the TV-MPC in randomised scenarios.
-    Augmented,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -57,6 +45,14 @@ pub struct TrainArgs {
     pub batch_size: usize,
     #[arg(long, default_value_t = 0.01)]
     pub learning_rate: f64,
+    /// The seq2seq model also reads each history point's offset from the lane centre of the last
+    /// observed point (road-aware; needs the road at run time). The shipped model does.
+    #[arg(long)]
+    pub lane_offset_input: bool,
+    /// Average each seq2seq prediction with the mirror image of its mirrored history's (reflection about
+    /// the lane centre; exact lateral symmetry whatever the network's bias). The shipped model does.
+    #[arg(long)]
+    pub lateral_mirror_averaging: bool,
     /// Learning-rate factor applied after every epoch. Default: 1 (constant, as in the paper) for the
     /// paper model, 0.88 for seq2seq (0.01 -> 2e-4 over 30 epochs).
     #[arg(long)]
@@ -98,38 +94,19 @@ impl From<[f64; 3]> for At {
     }
 }
 
-/// The augmented data set, windows 0.2 s apart, calibrated for `config`.
-pub fn augmented_split(config: &GruConfig, seed: u64) -> anyhow::Result<Split> {
-    let spec = WindowSpec { stride: 2, ..WindowSpec::paper() };
-    let mut trajectories = augmented_trajectories(&AugmentationConfig { seed, ..AugmentationConfig::default() });
-    trajectories.extend(paper_paths().iter().map(|p| p.points()));
-    // Every trajectory of the TV-MPC, with the paper's (aggressive) and the comfort preset.
-    let sim = SimConfig::default();
-    for (tv_mpc, episodes) in [(MpcConfig::paper(), 300), (MpcConfig::comfort(), 100)] {
-        trajectories.extend(record_tv_trajectories(&sim, &tv_mpc, episodes, 50, 10_000 + seed)?);
-    }
-    Ok(Dataset::from_trajectories(&trajectories, spec, config.calibration).split(0.6, seed))
-}
-
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let config = match args.model {
+        ModelChoice::Paper if args.lane_offset_input || args.lateral_mirror_averaging => {
+            anyhow::bail!("--lane-offset-input and --lateral-mirror-averaging are seq2seq options (the paper stack stays the paper's)")
+        }
         ModelChoice::Paper => GruConfig::paper(),
-        ModelChoice::Seq2seq => GruConfig::seq2seq(args.hidden),
+        ModelChoice::Seq2seq => {
+            let config = GruConfig { lateral_mirror_averaging: args.lateral_mirror_averaging, ..GruConfig::seq2seq(args.hidden) };
+            if args.lane_offset_input { config.with_lane_offset_input() } else { config }
+        }
     };
     config.validate()?;
-    let split = match args.data {
-        DataChoice::Paper => {
-            let s = paper_dataset(args.seed);
-            if config.calibration == s.train.calibration {
-                s
-            } else {
-                // Same paths, windows and shuffle; only the calibration differs.
-                let paths: Vec<Vec<[f64; 2]>> = paper_paths().iter().map(|p| p.points()).collect();
-                Dataset::from_trajectories(&paths, WindowSpec::paper(), config.calibration).split(0.6, args.seed)
-            }
-        }
-        DataChoice::Augmented => augmented_split(&config, args.seed)?,
-    };
+    let split = training_split(args.data, config.calibration, args.seed)?;
     eprintln!("training on {} samples, testing on {}", split.train.len(), split.test.len());
     let tc = TrainConfig {
         epochs: args.epochs,
@@ -150,14 +127,21 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
 
-    let predictor = GruPredictor::from_weights(&outcome.weights)?;
+    let mut weights = outcome.weights;
+    weights.training_data = Some(TrainingDataRecord {
+        data: args.data.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string()),
+        seed: args.seed,
+        train_samples: split.train.len(),
+        train_digest: split.train.digest(),
+    });
+    let predictor = GruPredictor::from_weights(&weights)?;
     let future_len = predictor.config().future_len;
     let dt = predictor.config().dt_s;
     let gru = AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test), &split.test.futures, future_len, dt);
     let cv = AccuracyReport::from_errors(&constant_velocity_predictions(&split.test), &split.test.futures, future_len, dt);
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    outcome.weights.save(&args.out.join("model.safetensors"))?;
+    weights.save(&args.out.join("model.safetensors"))?;
     let metrics = Metrics {
         data: args.data,
         model: args.model,

@@ -188,13 +188,28 @@ fn dataset_summary_has_the_papers_counts() {
     let out = lanechange().args(["dataset", "--paper", "--summary"]).output().unwrap();
     assert!(out.status.success());
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(json, serde_json::json!({"paths": 301, "points_per_path": 81, "samples": 6622, "train": 3973, "test": 2649}));
+    assert_eq!((&json["samples"], &json["train"], &json["test"]), (&Value::from(6622), &Value::from(3973), &Value::from(2649)));
+    assert_eq!(json["train_digest"].as_str().unwrap().len(), 64, "a SHA-256 in hex");
+    assert_eq!(json["matches_shipped_model"], Value::Bool(false), "the shipped model was trained on the closed-loop set");
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("paper.json");
     assert!(lanechange().args(["dataset", "--paper", "--out"]).arg(&path).output().unwrap().status.success());
     let written: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     assert_eq!(written["train"]["histories"].as_array().unwrap().len(), 3973 * 60);
-    assert!(!lanechange().arg("dataset").output().unwrap().status.success(), "augmented sets are built by the trainer");
+}
+
+/// The shipped model's training data regenerate to the bytes it was trained on (the digest in its
+/// metadata), so `lanechange train-predictor --data closed-loop --lane-offset-input ...` (README)
+/// reproduces its inputs at this commit.
+#[test]
+fn the_shipped_models_training_data_regenerate_to_the_same_digest() {
+    let out = lanechange().args(["dataset", "--data", "closed-loop", "--summary"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["matches_shipped_model"], Value::Bool(true), "{json}");
+    let shipped = predictor::GruPredictor::shipped_weights().training_data.expect("the shipped model records its data");
+    assert_eq!(json["train_digest"].as_str(), Some(shipped.train_digest.as_str()));
+    assert_eq!(json["train"].as_u64(), Some(shipped.train_samples as u64));
 }
 
 #[test]

@@ -179,6 +179,44 @@ pub struct SafetyConfig {
     pub linearization: LinearizationMode,
     /// Extra sequential-QP passes: re-linearise at the new plan and solve again. Default 0.
     pub sqp_iterations: usize,
+    /// A hedge against what no prediction can know yet (a manoeuvre that has not begun): the ellipse's
+    /// semi-axes grow along the horizon. Default none (the paper's fixed ellipse).
+    pub prediction_margin: PredictionMargin,
+    /// A hedge for the first instants of a manoeuvre, read by the EV's predictive drivers. Default: the
+    /// more binding of prediction and constant velocity for 1 s after an onset; `"none"` is the paper's.
+    pub onset_hedge: OnsetHedge,
+}
+
+/// What the EV's predictive MPC drivers do in the first instants of the TV's manoeuvre, where a
+/// prediction has seen only a few tenths of a second of it (and a wrong first guess of a learned model
+/// would make the EV swerve). In JSON `"none"` or `{"constant_velocity_within": {"window_s": 1.0}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum OnsetHedge {
+    /// The prediction alone (the paper's constraint).
+    None,
+    /// For `window_s` seconds after the TV's history first shows a lateral manoeuvre, the constraint uses
+    /// per step the more binding of the prediction and the constant-velocity one
+    /// ([`crate::MpcRequest::alternative_tv_positions`]): the EV is at least as cautious as the
+    /// conventional MPC while the manoeuvre begins. A predictor that sees the true future (the oracle)
+    /// is not hedged.
+    ConstantVelocityWithin { window_s: f64 },
+}
+
+impl Default for OnsetHedge {
+    fn default() -> Self {
+        Self::ConstantVelocityWithin { window_s: 1.0 }
+    }
+}
+
+impl OnsetHedge {
+    /// The hedge's window, seconds (0 = none).
+    pub fn window_s(&self) -> f64 {
+        match self {
+            Self::None => 0.0,
+            Self::ConstantVelocityWithin { window_s } => *window_s,
+        }
+    }
 }
 
 impl Default for SafetyConfig {
@@ -188,6 +226,39 @@ impl Default for SafetyConfig {
             slack_penalty: SlackPenalty::default(),
             linearization: LinearizationMode::default(),
             sqp_iterations: 0,
+            prediction_margin: PredictionMargin::default(),
+            onset_hedge: OnsetHedge::default(),
+        }
+    }
+}
+
+/// Growth of the safety ellipse's semi-axes with the prediction time `t_k = k T`: at step `k` the
+/// constraint uses `a + longitudinal_m_per_s t_k` and `b + lateral_m_per_s t_k`, an uncertainty margin
+/// for a TV that may start a manoeuvre within the horizon (a cut-in from the next lane shows only after
+/// it begins, a control period or two too late for an EV close behind). Zero (the default) is the
+/// paper's constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredictionMargin {
+    /// Metres per second of prediction time, added to `a`.
+    pub longitudinal_m_per_s: f64,
+    /// Metres per second of prediction time, added to `b`.
+    pub lateral_m_per_s: f64,
+}
+
+/// Longest accepted onset hedge window, seconds (a lane change takes a few seconds).
+pub const MAX_HEDGE_WINDOW_S: f64 = 10.0;
+
+/// Largest accepted margin growth, metres per second (a TV moves laterally at a few m/s at most).
+pub const MAX_PREDICTION_MARGIN_M_PER_S: f64 = 50.0;
+
+impl SafetyConfig {
+    /// The ellipse of prediction step `k` (1-based; `dt` seconds apart), margin included.
+    pub fn ellipse_at_step(&self, k: usize, dt: f64) -> SafetyEllipse {
+        let t = k as f64 * dt;
+        SafetyEllipse {
+            semi_axis_x: self.ellipse.semi_axis_x + self.prediction_margin.longitudinal_m_per_s * t,
+            semi_axis_y: self.ellipse.semi_axis_y + self.prediction_margin.lateral_m_per_s * t,
         }
     }
 }
@@ -329,6 +400,21 @@ impl MpcConfig {
         self.safety.ellipse.validate()?;
         require_slack_penalty("safety.slack_penalty", &self.safety.slack_penalty)?;
         require_slack_penalty("state_slack_penalty", &self.state_slack_penalty)?;
+        for (field, v) in [
+            ("safety.prediction_margin.longitudinal_m_per_s", self.safety.prediction_margin.longitudinal_m_per_s),
+            ("safety.prediction_margin.lateral_m_per_s", self.safety.prediction_margin.lateral_m_per_s),
+        ] {
+            if !(v.is_finite() && (0.0..=MAX_PREDICTION_MARGIN_M_PER_S).contains(&v)) {
+                return Err(ConfigError::new(field, format!("must be in [0, {MAX_PREDICTION_MARGIN_M_PER_S}] m/s, got {v}")));
+            }
+        }
+        let hedge = self.safety.onset_hedge.window_s();
+        if !(hedge.is_finite() && hedge > 0.0 || self.safety.onset_hedge == OnsetHedge::None) || hedge > MAX_HEDGE_WINDOW_S {
+            return Err(ConfigError::new(
+                "safety.onset_hedge.window_s",
+                format!("must be in (0, {MAX_HEDGE_WINDOW_S}] s (or the hedge \"none\"), got {hedge}"),
+            ));
+        }
         if self.safety.sqp_iterations > 20 {
             return Err(ConfigError::new("safety.sqp_iterations", "must be at most 20"));
         }

@@ -25,7 +25,10 @@ mod mpc;
 mod qp;
 mod safety;
 
-pub use config::{Bounds, CostWeights, LinearizationMode, MpcConfig, SafetyConfig, SlackPenalty, SolverConfig, PAPER_LATERAL_BOUNDS_M};
+pub use config::{
+    Bounds, CostWeights, LinearizationMode, MpcConfig, OnsetHedge, PredictionMargin, SafetyConfig, SlackPenalty, SolverConfig, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S,
+    PAPER_LATERAL_BOUNDS_M,
+};
 pub use qp::{CondensedSettings, QpBackendKind};
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;

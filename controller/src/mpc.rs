@@ -25,6 +25,10 @@ pub struct MpcRequest<'a> {
     pub v_ref: f64,
     /// TV centre `[x, y]` (metres) for steps `k = 1..N`; `None` = no safety constraint.
     pub tv_positions: Option<&'a [[f64; 2]]>,
+    /// A second prediction of the TV centre for steps `k = 1..N` (the hedge of
+    /// [`OnsetHedge`](crate::OnsetHedge)): the safety constraint uses whichever of the two comes nearer
+    /// to the EV's constant-speed positions (the smaller least ellipse value), i.e. the more binding one.
+    pub alternative_tv_positions: Option<&'a [[f64; 2]]>,
     /// Explicit EV linearisation points for steps `k = 1..N`, overriding the config's mode.
     pub linearization_points: Option<&'a [[f64; 2]]>,
     /// Input applied during the previous control period (used by the rate penalties). Default zero.
@@ -34,11 +38,16 @@ pub struct MpcRequest<'a> {
 impl<'a> MpcRequest<'a> {
     /// A lane-keeping request without safety constraint.
     pub fn new(state: VehicleState, y_ref: f64, v_ref: f64) -> Self {
-        Self { state, y_ref, v_ref, tv_positions: None, linearization_points: None, previous_input: None }
+        Self { state, y_ref, v_ref, tv_positions: None, alternative_tv_positions: None, linearization_points: None, previous_input: None }
     }
 
     pub fn with_tv_positions(mut self, tv_positions: &'a [[f64; 2]]) -> Self {
         self.tv_positions = Some(tv_positions);
+        self
+    }
+
+    pub fn with_alternative_tv_positions(mut self, tv_positions: &'a [[f64; 2]]) -> Self {
+        self.alternative_tv_positions = Some(tv_positions);
         self
     }
 
@@ -246,6 +255,17 @@ impl Mpc {
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.
     pub fn solve(&mut self, request: &MpcRequest<'_>) -> Result<MpcSolution, ControllerError> {
         self.validate_request(request)?;
+        // With two predictions, the more binding one per step stands for the TV from here on.
+        let most_binding;
+        let hedged;
+        let request = match (request.tv_positions, request.alternative_tv_positions) {
+            (Some(tv), Some(alternative)) => {
+                most_binding = self.most_binding(&request.state, tv, alternative);
+                hedged = MpcRequest { tv_positions: Some(&most_binding), alternative_tv_positions: None, ..*request };
+                &hedged
+            }
+            _ => request,
+        };
         let n = self.config.horizon;
         let xi0 = request.state.to_vector();
         let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, self.config.dt);
@@ -280,7 +300,7 @@ impl Mpc {
         };
         for pass in 0..passes {
             let planes: Vec<HalfPlane> = match request.tv_positions {
-                Some(tv) => (0..n).map(|k| config.safety.ellipse.tangent_half_plane(points[k], tv[k])).collect(),
+                Some(tv) => (0..n).map(|k| config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(points[k], tv[k])).collect(),
                 None => Vec::new(),
             };
             let problem = MpcProblem { safety: with_safety.then_some(planes.as_slice()), ..base };
@@ -352,6 +372,19 @@ impl Mpc {
             Some(a_lat) if v.abs() > 1e-3 => b.steer_max.min((a_lat * self.config.vehicle.wheelbase() / (v * v)).atan()),
             _ => b.steer_max,
         }
+    }
+
+    /// Of the two predictions, the one that comes nearer to the EV: the smaller least ellipse value (each
+    /// step's ellipse, margin included) at the EV's constant-speed positions. A whole trajectory, not a
+    /// per-step mix: half-planes from two different futures would tilt in different directions.
+    fn most_binding(&self, state: &VehicleState, tv: &[[f64; 2]], alternative: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let (safety, dt) = (&self.config.safety, self.config.dt);
+        let closest = |centres: &[[f64; 2]]| {
+            centres.iter().enumerate().fold(f64::INFINITY, |m, (i, &c)| {
+                m.min(safety.ellipse_at_step(i + 1, dt).value(state.constant_speed_position((i + 1) as f64 * dt), c))
+            })
+        };
+        if closest(alternative) < closest(tv) { alternative.to_vec() } else { tv.to_vec() }
     }
 
     fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {
@@ -430,7 +463,11 @@ impl Mpc {
         if !r.v_ref.is_finite() {
             return Err(ControllerError::invalid_request("v_ref", "must be finite"));
         }
-        for (name, points) in [("tv_positions", r.tv_positions), ("linearization_points", r.linearization_points)] {
+        for (name, points) in [
+            ("tv_positions", r.tv_positions),
+            ("alternative_tv_positions", r.alternative_tv_positions),
+            ("linearization_points", r.linearization_points),
+        ] {
             if let Some(p) = points {
                 if p.len() != n {
                     return Err(ControllerError::invalid_request(name, format!("needs {n} points (k = 1..N), got {}", p.len())));
@@ -442,6 +479,9 @@ impl Mpc {
         }
         if r.linearization_points.is_some() && r.tv_positions.is_none() {
             return Err(ControllerError::invalid_request("linearization_points", "only used with tv_positions"));
+        }
+        if r.alternative_tv_positions.is_some() && r.tv_positions.is_none() {
+            return Err(ControllerError::invalid_request("alternative_tv_positions", "only used with tv_positions"));
         }
         if let Some(u) = r.previous_input {
             if !u.is_finite() {
@@ -461,9 +501,13 @@ fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]
     if config.safety.linearization != LinearizationMode::CarFollowing {
         return points;
     }
-    let ellipse = &config.safety.ellipse;
     let behind = tv.first().map_or(true, |c| state.x <= c[0]);
-    points.into_iter().zip(tv).map(|(p, &c)| ellipse.car_following_point(p, c, behind)).collect()
+    points
+        .into_iter()
+        .zip(tv)
+        .enumerate()
+        .map(|(k, (p, &c))| config.safety.ellipse_at_step(k + 1, config.dt).car_following_point(p, c, behind))
+        .collect()
 }
 
 

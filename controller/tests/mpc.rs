@@ -227,6 +227,10 @@ fn every_config_field_is_validated_by_name() {
         ("safety.slack_penalty.linear", Box::new(|c| c.safety.slack_penalty.linear = -1.0)),
         ("state_slack_penalty.quadratic", Box::new(|c| c.state_slack_penalty.quadratic = 0.0)),
         ("safety.sqp_iterations", Box::new(|c| c.safety.sqp_iterations = 100)),
+        ("safety.onset_hedge.window_s", Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: -1.0 })),
+        ("safety.onset_hedge.window_s", Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: 1e9 })),
+        ("safety.prediction_margin.lateral_m_per_s", Box::new(|c| c.safety.prediction_margin.lateral_m_per_s = -0.5)),
+        ("safety.prediction_margin.longitudinal_m_per_s", Box::new(|c| c.safety.prediction_margin.longitudinal_m_per_s = f64::NAN)),
         ("solver.tol_gap_rel", Box::new(|c| c.solver.tol_gap_rel = 0.0)),
         ("solver.max_iter", Box::new(|c| c.solver.max_iter = 0)),
     ];
@@ -388,4 +392,66 @@ fn a_reduced_accuracy_clarabel_solve_is_reported_as_almost_solved_and_used() {
     for (a, b) in sol.inputs.iter().zip(&reference.inputs) {
         assert!((a.accel - b.accel).abs() < 1e-3 && (a.steer - b.steer).abs() < 1e-3, "{a:?} vs {b:?}");
     }
+}
+
+/// The hedge of `safety.prediction_margin`: the ellipse grows along the horizon, so a TV driving straight
+/// in the next lane 12 m ahead, which the paper's ellipse leaves alone, becomes a TV the EV slows for
+/// once `b + growth * t_k` reaches its lane; the paper's behaviour is the zero margin.
+#[test]
+fn a_growing_prediction_margin_makes_the_ev_slow_for_a_tv_in_the_next_lane() {
+    let tv: Vec<[f64; 2]> = (1..=10).map(|k| [40.0 + 3.6 * k as f64, 2.625]).collect();
+    let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
+    let plain = Mpc::new(MpcConfig::defensive()).unwrap().solve(&request).unwrap();
+    assert!(plain.first_input().accel.abs() < 1e-3, "{:?}", plain.first_input());
+    assert_eq!(plain.linearization_points[9], [EV.x + 2.0 * 20.0, EV.y], "beside the TV: its own constant-speed point");
+
+    let mut hedged = MpcConfig::defensive();
+    hedged.safety.prediction_margin.lateral_m_per_s = 2.0;
+    hedged.safety.prediction_margin.longitudinal_m_per_s = 1.0;
+    let sol = Mpc::new(hedged.clone()).unwrap().solve(&request).unwrap();
+    assert!(sol.first_input().accel < -0.5, "{:?}", sol.first_input());
+    // b(t_k) = 2.2 + 2 t_k reaches the 5.25 m to the TV's lane after 1.525 s: steps 8..10 (t = 1.6..2 s)
+    // are in the EV's path and linearised directly behind the TV, at a(t_k) = 7 + t_k.
+    for (k, (p, c)) in sol.linearization_points.iter().zip(&tv).enumerate() {
+        let t = 0.2 * (k + 1) as f64;
+        if 2.2 + 2.0 * t >= 5.25 {
+            assert_eq!(*p, [c[0] - (7.0 + t), c[1]], "step {}", k + 1);
+        } else {
+            assert_ne!(p[1], c[1], "step {} is beside the TV", k + 1);
+        }
+    }
+    assert_eq!(hedged.safety.ellipse_at_step(10, 0.2), SafetyEllipse { semi_axis_x: 9.0, semi_axis_y: 6.2 });
+}
+
+/// With a second prediction the constraint uses the whole trajectory that comes nearer to the EV, either
+/// way round, and a malformed one is refused by name.
+#[test]
+fn an_alternative_prediction_is_used_when_it_is_the_more_binding() {
+    let far: Vec<[f64; 2]> = (1..=10).map(|k| [60.0 + 3.6 * k as f64, 2.625]).collect();
+    let near = merging_tv();
+    let solve = |request: MpcRequest<'_>| Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
+    let base = MpcRequest::new(EV, 7.875, 20.0);
+    let with_near = solve(base.with_tv_positions(&near));
+    for request in [base.with_tv_positions(&far).with_alternative_tv_positions(&near), base.with_tv_positions(&near).with_alternative_tv_positions(&far)] {
+        let hedged = solve(request);
+        assert_eq!(hedged.inputs, with_near.inputs);
+        assert_eq!(hedged.linearization_points, with_near.linearization_points);
+    }
+    assert!(solve(base.with_tv_positions(&far)).first_input().accel > with_near.first_input().accel + 1.0);
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    let err = mpc.solve(&base.with_tv_positions(&near).with_alternative_tv_positions(&near[..3])).unwrap_err();
+    assert!(err.to_string().contains("alternative_tv_positions"), "{err}");
+    let err = mpc.solve(&base.with_alternative_tv_positions(&near)).unwrap_err();
+    assert!(err.to_string().contains("only used with tv_positions"), "{err}");
+}
+
+#[test]
+fn the_onset_hedge_is_on_by_default_and_the_papers_constraint_is_named_none() {
+    use controller::OnsetHedge;
+    assert_eq!(MpcConfig::default().safety.onset_hedge, OnsetHedge::ConstantVelocityWithin { window_s: 1.0 });
+    let none: MpcConfig = serde_json::from_str(r#"{"safety": {"onset_hedge": "none"}}"#).unwrap();
+    assert_eq!((none.safety.onset_hedge, none.safety.onset_hedge.window_s()), (OnsetHedge::None, 0.0));
+    let longer: MpcConfig = serde_json::from_str(r#"{"safety": {"onset_hedge": {"constant_velocity_within": {"window_s": 2.5}}}}"#).unwrap();
+    assert_eq!(longer.safety.onset_hedge.window_s(), 2.5);
+    assert!(serde_json::from_str::<MpcConfig>(r#"{"safety": {"onset_hedge": "sometimes"}}"#).is_err());
 }

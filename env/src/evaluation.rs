@@ -22,6 +22,112 @@ mod nan_as_null {
 /// Within this of the reference speed the EV counts as recovered, metres per second.
 pub const RECOVERY_TOLERANCE_M_S: f64 = 0.5;
 
+/// Horizons at which the EV driver's TV predictions are scored, seconds ahead.
+pub const PREDICTION_HORIZONS_S: [f64; 3] = [0.5, 1.0, 2.0];
+
+/// When a prediction is made, relative to the TV's manoeuvre: where a predictor wins or loses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(usize)]
+pub enum PredictionPhase {
+    /// A lane change is planned but the TV has not moved yet: no history shows it (at or before the
+    /// control step at which the TV's reference switches).
+    BeforeOnset,
+    /// Within the first second after that step: the manoeuvre's first instants.
+    FirstSecondAfterOnset,
+    /// Everything else: lane keeping, settling, the rest of the episode.
+    Steady,
+}
+
+impl PredictionPhase {
+    pub const ALL: [PredictionPhase; 3] = [Self::BeforeOnset, Self::FirstSecondAfterOnset, Self::Steady];
+
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::BeforeOnset => "before_onset",
+            Self::FirstSecondAfterOnset => "after_onset",
+            Self::Steady => "steady",
+        }
+    }
+
+    /// The phase of a prediction made at `t_s` when the TV's manoeuvre begins (its reference switches)
+    /// at `onset_s` (`None`: the TV keeps its lane), seconds.
+    pub fn at(t_s: f64, onset_s: Option<f64>) -> Self {
+        const EPS: f64 = 1e-9;
+        match onset_s {
+            Some(onset) if t_s <= onset + EPS => Self::BeforeOnset,
+            Some(onset) if t_s <= onset + 1.0 + EPS => Self::FirstSecondAfterOnset,
+            _ => Self::Steady,
+        }
+    }
+}
+
+/// The position `ahead` control periods on (fractional: linear between the periods' points `point(j)`).
+fn interpolate(point: impl Fn(usize) -> Option<[f64; 2]>, ahead: f64) -> Option<[f64; 2]> {
+    let i = (ahead + 1e-9).floor() as usize;
+    let frac = ahead - i as f64;
+    let a = point(i)?;
+    if frac <= 1e-9 {
+        return Some(a);
+    }
+    let b = point(i + 1)?;
+    Some([a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1])])
+}
+
+/// Squared prediction errors (both coordinates, metres squared) and their count, per
+/// [`PredictionPhase`] (rows, in `ALL` order) and horizon ([`PREDICTION_HORIZONS_S`], columns): summed
+/// so that RMSEs pool over episodes exactly.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PredictionErrorSums {
+    pub squared_error_m2: [[f64; 3]; 3],
+    pub count: [[usize; 3]; 3],
+}
+
+impl PredictionErrorSums {
+    /// Element-wise RMSE of `phase` at horizon index `h`, metres (NaN without predictions).
+    pub fn rmse(&self, phase: usize, h: usize) -> f64 {
+        let n = self.count[phase][h];
+        if n == 0 { f64::NAN } else { (self.squared_error_m2[phase][h] / n as f64).sqrt() }
+    }
+
+    /// Element-wise RMSE over every phase at horizon index `h`, metres.
+    pub fn pooled_rmse(&self, h: usize) -> f64 {
+        let n: usize = (0..3).map(|p| self.count[p][h]).sum();
+        if n == 0 { f64::NAN } else { ((0..3).map(|p| self.squared_error_m2[p][h]).sum::<f64>() / n as f64).sqrt() }
+    }
+
+    fn add(&mut self, other: &Self) {
+        for p in 0..3 {
+            for h in 0..3 {
+                self.squared_error_m2[p][h] += other.squared_error_m2[p][h];
+                self.count[p][h] += other.count[p][h];
+            }
+        }
+    }
+
+    /// Of a trajectory's EV predictions against the TV's true states.
+    fn of(t: &Trajectory) -> Self {
+        let task = &t.scenario.tv_task;
+        let onset_s = (task.target_lane != task.lane)
+            .then(|| crate::scenario::first_control_step_at_or_after(task.lane_change_start_s, t.dt));
+        let mut sums = Self::default();
+        for (k, prediction) in t.tv_predictions.iter().enumerate() {
+            let phase = PredictionPhase::at(k as f64 * t.dt, onset_s) as usize;
+            let predicted = |j: usize| match j {
+                0 => t.tv_states.get(k).map(|s| [s.x, s.y]),
+                _ => prediction.get(j - 1).copied(),
+            };
+            let truth = |j: usize| t.tv_states.get(k + j).map(|s| [s.x, s.y]);
+            for (h, seconds) in PREDICTION_HORIZONS_S.iter().enumerate() {
+                let ahead = seconds / t.dt;
+                let (Some(p), Some(q)) = (interpolate(predicted, ahead), interpolate(truth, ahead)) else { continue };
+                sums.squared_error_m2[phase][h] += (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+                sums.count[phase][h] += 2;
+            }
+        }
+        sums
+    }
+}
+
 /// Metrics of one episode (EV = the evaluated vehicle).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeMetrics {
@@ -59,6 +165,9 @@ pub struct EpisodeMetrics {
     pub prediction_rmse_1s_m: f64,
     #[serde(with = "nan_as_null")]
     pub prediction_rmse_2s_m: f64,
+    /// The same errors per phase of the TV's manoeuvre and horizon, for pooling over episodes.
+    #[serde(default)]
+    pub prediction_errors: PredictionErrorSums,
 }
 
 fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
@@ -78,16 +187,7 @@ impl EpisodeMetrics {
             speeds[i_min..].iter().position(|&v| v >= v_ref - RECOVERY_TOLERANCE_M_S).map_or(f64::NAN, |k| k as f64 * dt)
         };
         let rate = |f: fn(&controller::ControlInput) -> f64| mean(t.ev_inputs.windows(2).map(|w| (f(&w[1]) - f(&w[0])).abs() / dt));
-        let horizon_rmse = |seconds: f64| {
-            let k_ahead = (seconds / dt).round() as usize;
-            let mut sq = Vec::new();
-            for (k, prediction) in t.tv_predictions.iter().enumerate() {
-                let (Some(p), Some(truth)) = (prediction.get(k_ahead - 1), t.tv_states.get(k + k_ahead)) else { continue };
-                sq.push((p[0] - truth.x).powi(2));
-                sq.push((p[1] - truth.y).powi(2));
-            }
-            mean(sq).sqrt()
-        };
+        let prediction_errors = PredictionErrorSums::of(t);
         Self {
             steps: t.len(),
             collision: t.collision,
@@ -101,8 +201,9 @@ impl EpisodeMetrics {
             solve_times_us: t.ev_mpc.iter().flatten().map(|m| m.solve_time_us).collect(),
             clarabel_stand_ins: t.ev_mpc.iter().flatten().filter(|m| m.clarabel_fallbacks > 0).count() as u32,
             mpc_fallbacks: t.ev_mpc.iter().flatten().filter(|m| m.status.is_fallback()).count() as u32,
-            prediction_rmse_1s_m: horizon_rmse(1.0),
-            prediction_rmse_2s_m: horizon_rmse(2.0),
+            prediction_rmse_1s_m: prediction_errors.pooled_rmse(1),
+            prediction_rmse_2s_m: prediction_errors.pooled_rmse(2),
+            prediction_errors,
         }
     }
 }
@@ -150,10 +251,13 @@ pub struct DriverSummary {
     pub prediction_rmse_1s_m: f64,
     #[serde(with = "nan_as_null")]
     pub prediction_rmse_2s_m: f64,
+    /// Pooled over the episodes; the tables show the RMSE per phase and horizon from it.
+    pub prediction_errors: PredictionErrorSums,
 }
 
-/// Column names of [`DriverSummary`] in table order.
-pub const SUMMARY_COLUMNS: [&str; 19] = [
+/// Column names of [`DriverSummary`] in table order: the prediction RMSEs per [`PredictionPhase`] and
+/// horizon last (`prediction_rmse_<phase>_<horizon>_m`).
+pub const SUMMARY_COLUMNS: [&str; 28] = [
     "driver",
     "episodes",
     "collision_rate",
@@ -173,6 +277,15 @@ pub const SUMMARY_COLUMNS: [&str; 19] = [
     "mpc_fallback_rate",
     "prediction_rmse_1s_m",
     "prediction_rmse_2s_m",
+    "prediction_rmse_before_onset_0.5s_m",
+    "prediction_rmse_before_onset_1s_m",
+    "prediction_rmse_before_onset_2s_m",
+    "prediction_rmse_after_onset_0.5s_m",
+    "prediction_rmse_after_onset_1s_m",
+    "prediction_rmse_after_onset_2s_m",
+    "prediction_rmse_steady_0.5s_m",
+    "prediction_rmse_steady_1s_m",
+    "prediction_rmse_steady_2s_m",
 ];
 
 impl DriverSummary {
@@ -185,6 +298,10 @@ impl DriverSummary {
         let p99 = if times.is_empty() { f64::NAN } else { times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1] };
         let finite_mean = |f: fn(&EpisodeMetrics) -> f64| mean(episodes.iter().map(f).filter(|v| v.is_finite()));
         let per_call = |count: u32| if times.is_empty() { f64::NAN } else { count as f64 / times.len() as f64 };
+        let mut prediction_errors = PredictionErrorSums::default();
+        for e in episodes {
+            prediction_errors.add(&e.prediction_errors);
+        }
         Self {
             driver: driver.to_string(),
             episodes: episodes.len(),
@@ -203,13 +320,15 @@ impl DriverSummary {
             p99_solve_time_us: p99,
             clarabel_stand_in_rate: per_call(episodes.iter().map(|e| e.clarabel_stand_ins).sum()),
             mpc_fallback_rate: per_call(episodes.iter().map(|e| e.mpc_fallbacks).sum()),
-            prediction_rmse_1s_m: finite_mean(|e| e.prediction_rmse_1s_m),
-            prediction_rmse_2s_m: finite_mean(|e| e.prediction_rmse_2s_m),
+            prediction_rmse_1s_m: prediction_errors.pooled_rmse(1),
+            prediction_rmse_2s_m: prediction_errors.pooled_rmse(2),
+            prediction_errors,
         }
     }
 
-    fn values(&self) -> [String; 19] {
+    fn values(&self) -> [String; 28] {
         let f = |v: f64| if v.is_finite() { format!("{v:.4}") } else { String::new() };
+        let e = &self.prediction_errors;
         [
             self.driver.clone(),
             self.episodes.to_string(),
@@ -230,6 +349,15 @@ impl DriverSummary {
             f(self.mpc_fallback_rate),
             f(self.prediction_rmse_1s_m),
             f(self.prediction_rmse_2s_m),
+            f(e.rmse(0, 0)),
+            f(e.rmse(0, 1)),
+            f(e.rmse(0, 2)),
+            f(e.rmse(1, 0)),
+            f(e.rmse(1, 1)),
+            f(e.rmse(1, 2)),
+            f(e.rmse(2, 0)),
+            f(e.rmse(2, 1)),
+            f(e.rmse(2, 2)),
         ]
     }
 }

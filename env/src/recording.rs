@@ -1,6 +1,7 @@
 //! Trajectories recorded from the simulation, as training data for the predictor.
 
 use controller::MpcConfig;
+use predictor::dataset::ManoeuvreTrajectory;
 
 use crate::config::SimConfig;
 use crate::drivers::{DriverKind, MpcDriver};
@@ -11,14 +12,22 @@ use crate::simulation::{Role, Simulation};
 /// episodes (seeds `seed..seed + episodes`), the TV driven by an MPC with `tv_mpc` and the EV by its
 /// constant-velocity MPC. Episodes that end early (collision, off-road) are kept up to their end.
 ///
-/// Each trajectory starts with the straight pre-episode history, so that windows whose history has seen
-/// only the first instants of a lane change exist. For a TV that changes lanes it is trimmed to start one
-/// history length before the first position that shows the manoeuvre: a window whose history is all
-/// straight while its future turns holds an onset that no predictor can see.
+/// Each trajectory starts with the straight pre-episode history (the first point `history_len - 1`
+/// samples before the start), so that windows whose history has seen only the first instants of a lane
+/// change exist, and so do lane-keeping windows before it. A TV that changes lanes has its
+/// [`onset_index`](ManoeuvreTrajectory::onset_index): the first position off the straight line (the
+/// reference switches at the first control step at or after the planned start; the position one sample
+/// later shows it).
 ///
 /// Every planned lane change is recorded (the scenarios' gap acceptance is switched off): the data are
-/// about how the TV-MPC drives, and they stay those the shipped model was trained on.
-pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: usize, steps: usize, seed: u64) -> Result<Vec<Vec<[f64; 2]>>, EnvError> {
+/// about how the TV-MPC drives.
+pub fn record_tv_trajectories(
+    config: &SimConfig,
+    tv_mpc: &MpcConfig,
+    episodes: usize,
+    steps: usize,
+    seed: u64,
+) -> Result<Vec<ManoeuvreTrajectory>, EnvError> {
     let ev = DriverKind::CvMpc.build(&config.mpc(crate::Role::Ev), &config.vehicle)?;
     let tv: Box<dyn crate::drivers::Driver> = Box::new(MpcDriver::new(tv_mpc.clone())?);
     let mut config = config.clone();
@@ -29,7 +38,7 @@ pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: 
     for e in 0..episodes {
         let task = sim.reset(Some(seed + e as u64))?.tv_task;
         let mut points = sim.history(Role::Tv).to_vec();
-        let pre_history = points.len();
+        let now_index = points.len() - 1;
         for _ in 0..steps {
             let record = sim.step(None, None)?;
             let h = sim.history(Role::Tv);
@@ -38,16 +47,13 @@ pub fn record_tv_trajectories(config: &SimConfig, tv_mpc: &MpcConfig, episodes: 
                 break;
             }
         }
-        let start = if task.target_lane == task.lane {
-            0
-        } else {
-            // The reference switches at the first control step at or after the start time; the first
-            // position off the straight line is one sample later.
+        let onset_index = (task.target_lane != task.lane).then(|| {
             let onset_s = crate::scenario::first_control_step_at_or_after(task.lane_change_start_s, config.control_period_s);
-            let first_turning = pre_history + (onset_s / config.history_dt_s).round() as usize;
-            (first_turning + 1).saturating_sub(pre_history).min(points.len())
-        };
-        out.push(points.split_off(start));
+            now_index + (onset_s / config.history_dt_s).round() as usize + 1
+        });
+        // A manoeuvre planned after the episode's end never shows.
+        let onset_index = onset_index.filter(|&i| i < points.len());
+        out.push(ManoeuvreTrajectory { points, onset_index });
     }
     Ok(out)
 }

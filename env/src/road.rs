@@ -1,5 +1,6 @@
 //! The road: a straight highway of parallel lanes, and which lane a lateral position is in.
 
+use predictor::LaneLayout;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EnvError;
@@ -19,7 +20,8 @@ pub struct Road {
 
 impl Default for Road {
     fn default() -> Self {
-        Self { lane_count: 3, lane_width: 5.25 }
+        let paper = LaneLayout::default();
+        Self { lane_count: paper.lane_count, lane_width: paper.lane_width }
     }
 }
 
@@ -37,19 +39,24 @@ impl Road {
         Ok(())
     }
 
+    /// The lane geometry, as predictors read it (the one definition of lane centres and edges).
+    pub fn lanes(&self) -> LaneLayout {
+        LaneLayout { lane_count: self.lane_count, lane_width: self.lane_width }
+    }
+
     /// Total width, metres.
     pub fn width(&self) -> f64 {
-        self.lane_count as f64 * self.lane_width
+        self.lanes().width()
     }
 
     /// Lateral position of the centre of `lane`, metres (lane 0: 2.625 with the paper's road).
     pub fn lane_center(&self, lane: usize) -> f64 {
-        (lane as f64 + 0.5) * self.lane_width
+        self.lanes().lane_center(lane)
     }
 
     /// Lane containing lateral position `y` (clamped to the road).
     pub fn lane_of(&self, y: f64) -> usize {
-        ((y / self.lane_width).floor().max(0.0) as usize).min(self.lane_count - 1)
+        self.lanes().lane_of(y)
     }
 
     /// Whether every corner of a footprint is on the road.

@@ -1,6 +1,6 @@
 //! Evaluation metrics on a hand-made trajectory, against values computed by hand.
 
-use env::evaluation::{summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, SUMMARY_COLUMNS};
+use env::evaluation::{summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, PredictionPhase, SUMMARY_COLUMNS};
 use env::{ControlInput, Scenario, Trajectory, VehicleState};
 
 fn hand_made() -> Trajectory {
@@ -79,4 +79,60 @@ fn summaries_aggregate_and_format_every_column() {
     assert!(json.contains("\"prediction_rmse_2s_m\":null"));
     let back: EpisodeMetrics = serde_json::from_str(&json).unwrap();
     assert!(back.prediction_rmse_2s_m.is_nan());
+}
+
+/// A TV on a curved path (x = k^2 + 10 k) changing lanes at 0.3 s (the first control step at or after it:
+/// 0.4 s), 14 control periods of 0.2 s; the EV predicts it off by a constant offset that depends on the
+/// phase of the prediction: (0, 1) m before the onset, (2, 0) m in its first second, (0, 3) m after.
+fn phased() -> Trajectory {
+    let mut t = hand_made();
+    let n = 15;
+    let position = |k: usize| [(k * k + 10 * k) as f64, 2.625];
+    t.tv_states = (0..n).map(|k| VehicleState::new(position(k)[0], position(k)[1], 0.0, 20.0)).collect();
+    t.ev_states = vec![t.ev_states[0]; n];
+    t.scenario.tv_task.lane_change_start_s = 0.3;
+    t.tv_predictions = (0..n - 1)
+        .map(|k| {
+            let offset = match k {
+                0..=2 => [0.0, 1.0],
+                3..=7 => [2.0, 0.0],
+                _ => [0.0, 3.0],
+            };
+            (1..=10).map(|j| { let p = position(k + j); [p[0] + offset[0], p[1] + offset[1]] }).collect()
+        })
+        .collect();
+    t.ev_inputs = vec![ControlInput::ZERO; n - 1];
+    t.ev_mpc = vec![None; n - 1];
+    t
+}
+
+#[test]
+fn prediction_errors_are_split_by_the_phase_of_the_manoeuvre() {
+    assert_eq!(PredictionPhase::at(0.4, Some(0.4)), PredictionPhase::BeforeOnset, "at the switch nothing has moved yet");
+    assert_eq!(PredictionPhase::at(0.6, Some(0.4)), PredictionPhase::FirstSecondAfterOnset);
+    assert_eq!(PredictionPhase::at(1.4, Some(0.4)), PredictionPhase::FirstSecondAfterOnset);
+    assert_eq!(PredictionPhase::at(1.6, Some(0.4)), PredictionPhase::Steady);
+    assert_eq!(PredictionPhase::at(0.0, None), PredictionPhase::Steady, "a lane-keeping TV has no onset");
+
+    let m = EpisodeMetrics::from_trajectory(&phased());
+    let e = &m.prediction_errors;
+    // Element-wise RMSE of a constant offset (a, b): sqrt((a^2 + b^2) / 2), at every horizon, the 0.5 s
+    // one (2.5 periods) interpolated between periods for prediction and truth alike.
+    let expected = [0.5f64.sqrt(), 2.0f64.sqrt(), 4.5f64.sqrt()];
+    for phase in 0..3 {
+        for h in (0..3).filter(|&h| (phase, h) != (2, 2)) {
+            assert!((e.rmse(phase, h) - expected[phase]).abs() < 1e-12, "phase {phase} horizon {h}: {}", e.rmse(phase, h));
+        }
+    }
+    // Predictions made at k = 0..=2, 3..=7, 8..=13 with truth 1 s (5 periods) ahead: k + 5 <= 14.
+    assert_eq!([e.count[0][1], e.count[1][1], e.count[2][1]], [6, 10, 4]);
+    // 0.5 s ahead needs the truth 3 periods on (k + 3 <= 14); 2 s ahead (10 periods) only k <= 4.
+    assert_eq!([e.count[0][0], e.count[1][0], e.count[2][0]], [6, 10, 8]);
+    assert_eq!([e.count[0][2], e.count[1][2], e.count[2][2]], [6, 4, 0]);
+    assert!(e.rmse(2, 2).is_nan());
+    // The episode's overall 1 s RMSE pools the phases: (3 * 1 + 5 * 4 + 2 * 9) / 20 squared metres.
+    assert!((m.prediction_rmse_1s_m - (41.0f64 / 20.0).sqrt()).abs() < 1e-12);
+    // Summaries pool sums, not per-episode RMSEs.
+    let s = DriverSummary::from_episodes("phased", &[m.clone(), EpisodeMetrics::from_trajectory(&hand_made())]);
+    assert_eq!(s.prediction_errors.count[1][0], m.prediction_errors.count[1][0] + EpisodeMetrics::from_trajectory(&hand_made()).prediction_errors.count[1][0]);
 }

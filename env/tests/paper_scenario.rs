@@ -1,11 +1,43 @@
-//! The paper's scenario (Sec. IV-B) with the constant-velocity-MPC EV and the lane-changing TV-MPC.
+//! The paper's scenario (Sec. IV-B) with the lane-changing TV-MPC: the constant-velocity MPC, the
+//! oracle, and the paper's method (the shipped GRU) held to the properties of the paper's Fig. 3.
 
+use env::evaluation::EpisodeMetrics;
 use env::{rollout, DriverKind, Scenario, SimConfig, Simulation, Trajectory};
 
 fn paper_trajectory(ev: DriverKind) -> Trajectory {
+    paper_trajectory_of(ev, 11)
+}
+
+fn paper_trajectory_of(ev: DriverKind, steps: usize) -> Trajectory {
     let mut sim = Simulation::with_drivers(SimConfig::default(), ev, DriverKind::Mpc).unwrap();
     sim.reset_to(Scenario::paper()).unwrap();
-    rollout(&mut sim, 11).unwrap()
+    rollout(&mut sim, steps).unwrap()
+}
+
+/// The paper's claim, with its defaults (shipped GRU, paper preset), over 10 s: the EV stays safe and in
+/// its lane, brakes, but no harder than the constant-velocity MPC, and recovers; the GRU's predictions
+/// stay on the road, and once the TV has started they end in the lane it is heading for.
+#[test]
+fn gru_mpc_handles_the_papers_cut_in_as_in_fig_3() {
+    let t = paper_trajectory_of(DriverKind::GruMpc, 50);
+    let cv = paper_trajectory_of(DriverKind::CvMpc, 50);
+    assert!(!t.collision && !t.off_road);
+    assert!(t.min_ellipse_value >= 0.99, "min ellipse value {}", t.min_ellipse_value);
+    let min_y = t.ev_states.iter().map(|s| s.y).fold(f64::INFINITY, f64::min);
+    assert!(min_y >= 7.0, "the EV dodges into the TV's lane: min y {min_y}");
+    let min_speed = |t: &Trajectory| t.ev_states.iter().map(|s| s.v).fold(f64::INFINITY, f64::min);
+    assert!(min_speed(&t) <= 19.5, "the EV must brake: min speed {}", min_speed(&t));
+    assert!(min_speed(&t) >= min_speed(&cv), "no harder than the CV-MPC: {} vs {}", min_speed(&t), min_speed(&cv));
+    assert!(EpisodeMetrics::from_trajectory(&t).time_to_recover_s.is_finite(), "the EV gets back to its reference speed");
+    let road = SimConfig::default().road;
+    for (k, prediction) in t.tv_predictions.iter().enumerate() {
+        assert!(prediction.iter().all(|p| (0.0..=road.width()).contains(&p[1])), "step {k}: a predicted point off the road");
+        // From the first step after the onset (t = 0.2 s), the point 2 s ahead is in the middle lane.
+        if k >= 1 {
+            let end = prediction[9];
+            assert!((end[1] - road.lane_center(1)).abs() <= 1.0, "step {k}: 2 s ahead at y = {}", end[1]);
+        }
+    }
 }
 
 #[test]

@@ -305,7 +305,7 @@ fn invalid_scenarios_are_rejected() {
 }
 
 #[test]
-fn recorded_tv_trajectories_start_with_the_pre_episode_history_or_just_before_the_turn() {
+fn recorded_tv_trajectories_start_with_the_pre_episode_history_and_mark_the_first_turning_point() {
     let config = SimConfig::default();
     let recorded = env::record_tv_trajectories(&config, &config.tv_mpc, 20, 30, 500).unwrap();
     assert_eq!(recorded.len(), 20);
@@ -317,21 +317,28 @@ fn recorded_tv_trajectories_start_with_the_pre_episode_history_or_just_before_th
     let mut sim = Simulation::with_drivers(planned, DriverKind::CvMpc, DriverKind::Mpc).unwrap();
     let mut accepted = Simulation::with_drivers(config.clone(), DriverKind::CvMpc, DriverKind::Mpc).unwrap();
     assert!((500..520).any(|seed| sim.reset(Some(seed)).unwrap().clone() != *accepted.reset(Some(seed)).unwrap()));
-    for (e, points) in recorded.iter().enumerate() {
+    let mut changes = 0;
+    for (e, recorded) in recorded.iter().enumerate() {
+        let points = &recorded.points;
         let scenario = sim.reset(Some(500 + e as u64)).unwrap().clone();
         let tv = scenario.tv_task;
-        // 0.1 s spacing at about the TV's speed.
+        // 0.1 s spacing at about the TV's speed; the pre-history is kept.
         let step = points[1][0] - points[0][0];
         assert!((step - 0.1 * scenario.tv_start.v).abs() < 0.5, "{step}");
-        if tv.target_lane == tv.lane {
-            assert_eq!(points[0][0], scenario.tv_start.x - 2.9 * scenario.tv_start.v, "pre-history kept");
-        } else {
-            // The 30th point (end of the first window's history) is the first one off the straight line.
-            let y0 = scenario.tv_start.y;
-            assert!(points[..29].iter().all(|p| (p[1] - y0).abs() < 1e-4), "episode {e}: turns too early");
-            assert!((points[29][1] - y0).abs() > 1e-2, "episode {e}: first window sees no turn");
+        assert!((points[0][0] - (scenario.tv_start.x - 2.9 * scenario.tv_start.v)).abs() < 1e-9, "pre-history kept");
+        let y0 = scenario.tv_start.y;
+        match recorded.onset_index {
+            None => assert_eq!(tv.target_lane, tv.lane, "episode {e}: a lane change without onset"),
+            Some(onset) => {
+                changes += 1;
+                assert_ne!(tv.target_lane, tv.lane);
+                // Straight up to the onset, off the line at it.
+                assert!(points[..onset].iter().all(|p| (p[1] - y0).abs() < 1e-4), "episode {e}: turns before its onset");
+                assert!((points[onset][1] - y0).abs() > 1e-2, "episode {e}: no turn at the onset");
+            }
         }
     }
+    assert!(changes >= 10, "{changes} lane changes in 20 episodes");
 }
 
 #[test]

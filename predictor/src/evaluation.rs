@@ -39,9 +39,9 @@ pub fn gru_predictions(predictor: &GruPredictor, data: &Dataset) -> Vec<f32> {
     let histories: Vec<Vec<[f32; 2]>> =
         (0..data.len()).map(|i| data.history(i).chunks_exact(2).map(|c| [c[0], c[1]]).collect()).collect();
     let mut out = Vec::with_capacity(data.futures.len());
-    for chunk in histories.chunks(256) {
+    for (chunk, lane_centers) in histories.chunks(256).zip(data.lane_centers.chunks(256)) {
         let refs: Vec<&[[f32; 2]]> = chunk.iter().map(|h| &h[h.len() - m..]).collect();
-        for future in predictor.forward_calibrated(&refs) {
+        for future in predictor.forward_calibrated(&refs, lane_centers) {
             out.extend(future.iter().flatten());
         }
     }

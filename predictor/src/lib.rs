@@ -16,6 +16,7 @@ pub mod dataset;
 mod error;
 pub mod evaluation;
 mod gru;
+mod lanes;
 mod oracle;
 #[cfg(feature = "train")]
 pub mod train;
@@ -23,6 +24,7 @@ mod traits;
 
 pub use constant_velocity::ConstantVelocity;
 pub use error::PredictorError;
-pub use gru::{resample, Architecture, GruConfig, GruPredictor, GruWeights, CONFIG_KEY};
+pub use gru::{resample, Architecture, GruConfig, GruPredictor, GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};
+pub use lanes::LaneLayout;
 pub use oracle::Oracle;
 pub use traits::{PredictionRequest, TrajectoryPredictor};

@@ -65,7 +65,7 @@ impl TchNetwork {
         let rnn = nn::RNNConfig::default();
         let layers = match config.architecture {
             Architecture::Paper => Layers::Paper {
-                gru1: nn::gru(&root / "gru1", 2, 64, rnn),
+                gru1: nn::gru(&root / "gru1", config.feature_count() as i64, 64, rnn),
                 norm1: nn::layer_norm(&root / "norm1", vec![64], Default::default()),
                 fc1: nn::linear(&root / "fc1", 64, 64, Default::default()),
                 gru2: nn::gru(&root / "gru2", 64, 128, rnn),
@@ -74,7 +74,7 @@ impl TchNetwork {
             Architecture::Seq2seq => {
                 let h = config.hidden as i64;
                 Layers::Seq2seq {
-                    encoder: nn::gru(&root / "encoder", 2, h, rnn),
+                    encoder: nn::gru(&root / "encoder", config.feature_count() as i64, h, rnn),
                     decoder: nn::gru(&root / "decoder", h, h, rnn),
                     head: nn::linear(&root / "head", h, 2, Default::default()),
                 }
@@ -115,24 +115,24 @@ impl TchNetwork {
                 (name, (shape, data))
             })
             .collect();
-        GruWeights { config: self.config.clone(), tensors }
+        GruWeights { config: self.config.clone(), tensors, training_data: None }
     }
 }
 
-/// Per-coordinate mean and standard deviation of interleaved `x, y` values.
-fn coordinate_stats(values: &[f32]) -> ([f32; 2], [f32; 2]) {
-    let mut mean = [0.0f64; 2];
-    let mut sq = [0.0f64; 2];
-    let n = (values.len() / 2).max(1) as f64;
-    for c in values.chunks_exact(2) {
-        for d in 0..2 {
+/// Per-feature mean and standard deviation of interleaved values (`dims` per step).
+fn feature_stats(values: &[f32], dims: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut mean = vec![0.0f64; dims];
+    let mut sq = vec![0.0f64; dims];
+    let n = (values.len() / dims).max(1) as f64;
+    for c in values.chunks_exact(dims) {
+        for d in 0..dims {
             mean[d] += c[d] as f64;
             sq[d] += (c[d] as f64).powi(2);
         }
     }
-    let mean = mean.map(|m| m / n);
-    let std = [0, 1].map(|d| ((sq[d] / n - mean[d] * mean[d]).max(0.0).sqrt()).max(1e-3) as f32);
-    (mean.map(|m| m as f32), std)
+    let mean: Vec<f64> = mean.iter().map(|m| m / n).collect();
+    let std = (0..dims).map(|d| ((sq[d] / n - mean[d] * mean[d]).max(0.0).sqrt()).max(1e-3) as f32).collect();
+    (mean.iter().map(|&m| m as f32).collect(), std)
 }
 
 /// The network's regression targets for every sample of `data`, flat like `data.futures`.
@@ -140,15 +140,17 @@ fn training_targets(config: &GruConfig, data: &Dataset) -> Vec<f32> {
     (0..data.len()).flat_map(|i| config.targets(data.history(i), data.future(i))).collect()
 }
 
-fn normalised(values: &[f32], mean: [f32; 2], std: [f32; 2], len: usize, indices: &[usize]) -> Tensor {
-    let per = 2 * len;
+/// Samples `indices` of `values` (`len` steps of `mean.len()` features each), z-scored, as `[B, len, features]`.
+fn normalised(values: &[f32], mean: &[f32], std: &[f32], len: usize, indices: &[usize]) -> Tensor {
+    let dims = mean.len();
+    let per = dims * len;
     let mut buf = Vec::with_capacity(indices.len() * per);
     for &i in indices {
         for (j, v) in values[i * per..(i + 1) * per].iter().enumerate() {
-            buf.push((v - mean[j % 2]) / std[j % 2]);
+            buf.push((v - mean[j % dims]) / std[j % dims]);
         }
     }
-    Tensor::from_slice(&buf).view([indices.len() as i64, len as i64, 2])
+    Tensor::from_slice(&buf).view([indices.len() as i64, len as i64, dims as i64])
 }
 
 /// Trains `config`'s network on `data` (normalisation fitted first); `on_iteration(i, total, rmse)`
@@ -157,9 +159,10 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
     let started = Instant::now();
     tch::set_num_threads(1);
     let targets = training_targets(&config, data);
-    let inputs: Vec<f32> = (0..data.len()).flat_map(|i| config.input_features(data.history(i))).collect();
-    (config.input_mean, config.input_std) = coordinate_stats(&inputs);
-    (config.target_mean, config.target_std) = coordinate_stats(&targets);
+    let inputs: Vec<f32> = (0..data.len()).flat_map(|i| config.input_features(data.history(i), data.lane_centers[i])).collect();
+    (config.input_mean, config.input_std) = feature_stats(&inputs, config.feature_count());
+    let (target_mean, target_std) = feature_stats(&targets, 2);
+    (config.target_mean, config.target_std) = ([target_mean[0], target_mean[1]], [target_std[0], target_std[1]]);
     let net = TchNetwork::new(config.clone(), tc.seed);
     let mut opt = nn::Adam::default().build(&net.vs, tc.learning_rate).expect("Adam over a CPU var store");
     let mut rng = ChaCha8Rng::seed_from_u64(tc.seed);
@@ -172,8 +175,8 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
     for _ in 0..tc.epochs {
         order.shuffle(&mut rng);
         for batch in order.chunks(tc.batch_size.max(1)) {
-            let x = normalised(&inputs, config.input_mean, config.input_std, config.history_len, batch);
-            let y = normalised(&targets, config.target_mean, config.target_std, config.future_len, batch);
+            let x = normalised(&inputs, &config.input_mean, &config.input_std, config.history_len, batch);
+            let y = normalised(&targets, &config.target_mean, &config.target_std, config.future_len, batch);
             let error = net.forward(&x) - &y;
             let loss = error.square().mean(Kind::Float);
             if tc.grad_clip > 0.0 {
@@ -208,8 +211,8 @@ mod tests {
             GruConfig { residual_over_constant_velocity: false, input_displacements: false, ..GruConfig::seq2seq(32) },
         ] {
             let mut config = config;
-            config.input_mean = [0.3, -0.2];
-            config.input_std = [2.0, 0.5];
+            config.input_mean = vec![0.3, -0.2];
+            config.input_std = vec![2.0, 0.5];
             config.target_mean = [1.0, 0.1];
             config.target_std = [3.0, 0.7];
             let net = TchNetwork::new(config.clone(), 3);
@@ -220,11 +223,11 @@ mod tests {
                 (0..batch).map(|_| (0..30).map(|_| [rng.random_range(-20.0..5.0), rng.random_range(-3.0..3.0)]).collect()).collect();
             let flat: Vec<f32> = raw.iter().flatten().flatten().copied().collect();
             let idx: Vec<usize> = (0..batch).collect();
-            let x = normalised(&flat, config.input_mean, config.input_std, 30, &idx);
+            let x = normalised(&flat, &config.input_mean, &config.input_std, 30, &idx);
             let y = net.forward(&x);
             let y: Vec<f32> = Vec::try_from(y.flatten(0, -1)).unwrap();
             let refs: Vec<&[[f32; 2]]> = raw.iter().map(|v| v.as_slice()).collect();
-            let ours = rust.forward_calibrated(&refs);
+            let ours = rust.forward_calibrated(&refs, &[]);
             let mut worst = 0.0f32;
             for b in 0..batch {
                 for k in 0..30 {

@@ -1,6 +1,7 @@
 //! The one interface every predictor implements, and what a prediction request carries.
 
 use crate::error::PredictorError;
+use crate::lanes::LaneLayout;
 
 /// What the ego vehicle knows about the TV when it asks for a prediction.
 #[derive(Debug, Clone, Copy)]
@@ -20,6 +21,9 @@ pub struct PredictionRequest<'a> {
     pub step_dt_s: f64,
     /// The TV's true positions at those steps, when the simulation can provide them (for [`crate::Oracle`]).
     pub true_future: Option<&'a [[f64; 2]]>,
+    /// The road the TV drives on, when known: a road-aware predictor reads where the lanes are (a lane
+    /// change ends at a lane centre) and keeps its prediction on the road.
+    pub lanes: Option<LaneLayout>,
 }
 
 impl PredictionRequest<'_> {
@@ -35,6 +39,9 @@ impl PredictionRequest<'_> {
         }
         if !self.heading.is_finite() || !self.speed.is_finite() {
             return Err(PredictorError::invalid("heading/speed", "must be finite"));
+        }
+        if let Some(lanes) = self.lanes {
+            lanes.validate()?;
         }
         if !(self.step_dt_s > 0.0) || !(self.history_dt_s > 0.0) {
             return Err(PredictorError::invalid("step_dt_s", "time steps must be > 0"));

@@ -1,6 +1,10 @@
 //! Pure-Rust GRU inference: weight files, rejection of bad files, resampling, the shipped model.
 
-use predictor::{resample, GruConfig, GruPredictor, GruWeights, PredictionRequest, PredictorError, TrajectoryPredictor, CONFIG_KEY};
+use predictor::{resample, GruConfig, GruPredictor, GruWeights, LaneLayout, PredictionRequest, PredictorError, TrajectoryPredictor, CONFIG_KEY};
+use rand::{Rng, SeedableRng};
+
+/// The paper's road, which the shipped (road-aware) model reads.
+const PAPER_ROAD: LaneLayout = LaneLayout { lane_count: 3, lane_width: 5.25 };
 
 fn shipped_bytes() -> Vec<u8> {
     std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/models/gru_default.safetensors")).unwrap()
@@ -20,15 +24,18 @@ fn weights_round_trip_through_safetensors() {
     let back = GruWeights::load(&path).unwrap();
     assert_eq!(back, weights);
     let h = straight_history(20.0, 7.875);
-    let a = GruPredictor::from_weights(&weights).unwrap().predict_batch(&[&h]).unwrap();
-    let b = GruPredictor::load(&path).unwrap().predict_batch(&[&h]).unwrap();
+    let a = GruPredictor::from_weights(&weights).unwrap().predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap();
+    let b = GruPredictor::load(&path).unwrap().predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap();
     assert_eq!(a, b);
     // PyTorch's names and gate layout are in the file.
     for name in ["encoder.weight_ih_l0", "encoder.weight_hh_l0", "encoder.bias_ih_l0", "decoder.bias_hh_l0", "head.weight"] {
         assert!(weights.tensors.contains_key(name), "{name}");
     }
     let h = weights.config.hidden;
-    assert_eq!(weights.tensors["encoder.weight_ih_l0"].0, vec![3 * h, 2]);
+    // Inputs: x, y displacements and the lane offset.
+    assert_eq!(weights.tensors["encoder.weight_ih_l0"].0, vec![3 * h, 3]);
+    assert_eq!(back.training_data, weights.training_data, "the training data's record survives a save");
+    assert!(weights.training_data.is_some());
 }
 
 #[test]
@@ -92,7 +99,7 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
     let mut gru = GruPredictor::shipped();
     for (v, y) in [(12.0, 2.625), (20.0, 7.875), (35.0, 13.125)] {
         let h = straight_history(v, y);
-        let future = gru.predict_batch(&[&h]).unwrap().remove(0);
+        let future = gru.predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap().remove(0);
         assert_eq!(future.len(), 30);
         let end = future[29];
         assert!((end[0] - (h[29][0] + 3.0 * v)).abs() < 1.0, "v = {v}: x after 3 s {} vs {}", end[0], h[29][0] + 3.0 * v);
@@ -101,7 +108,7 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
     // Halfway through the paper's lane change the model finishes it in the target lane.
     let path = predictor::dataset::LaneChangePath::paper(20.0).points();
     let history = &path[11..41]; // ends at t = 4 s, the manoeuvre's midpoint
-    let request = PredictionRequest { history, history_dt_s: 0.1, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None };
+    let request = PredictionRequest { history, history_dt_s: 0.1, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None, lanes: Some(PAPER_ROAD) };
     let predicted = gru.predict(&request).unwrap();
     // MPC step k (0.2 k s ahead) is path point 40 + 2 k.
     for k in 1..=10 {
@@ -115,7 +122,7 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
 fn gru_requests_are_validated() {
     let mut gru = GruPredictor::shipped();
     let h = straight_history(20.0, 7.875);
-    let mut request = PredictionRequest { history: &h, history_dt_s: 0.2, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None };
+    let mut request = PredictionRequest { history: &h, history_dt_s: 0.2, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None, lanes: Some(PAPER_ROAD) };
     assert!(gru.predict(&request).unwrap_err().to_string().contains("history_dt_s"));
     request.history_dt_s = 0.1;
     request.history = &h[..10];
@@ -124,6 +131,14 @@ fn gru_requests_are_validated() {
     bad[3][0] = f64::NAN;
     request.history = &bad;
     assert!(gru.predict(&request).is_err());
+    // The shipped model reads the road: a request without it is refused, one with a bad road too.
+    request.history = &h;
+    request.lanes = None;
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("lanes"));
+    request.lanes = Some(LaneLayout { lane_count: 0, lane_width: 5.25 });
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("lanes.lane_count"));
+    request.lanes = Some(LaneLayout { lane_count: 3, lane_width: f64::NAN });
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("lanes.lane_width"));
     assert_eq!(GruConfig::seq2seq(32).validate(), Ok(()));
     assert!(GruConfig { hidden: 0, ..GruConfig::seq2seq(32) }.validate().is_err());
 }
@@ -133,11 +148,69 @@ fn batched_inference_equals_one_at_a_time() {
     let gru = GruPredictor::shipped();
     let histories: Vec<Vec<[f64; 2]>> = (0..7).map(|i| straight_history(10.0 + 3.0 * i as f64, 2.625 + 0.5 * i as f64)).collect();
     let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
-    let batched = gru.predict_batch(&refs).unwrap();
+    let batched = gru.predict_batch(&refs, Some(&PAPER_ROAD)).unwrap();
     for (h, b) in histories.iter().zip(&batched) {
-        let single = gru.predict_batch(&[h.as_slice()]).unwrap().remove(0);
+        let single = gru.predict_batch(&[h.as_slice()], Some(&PAPER_ROAD)).unwrap().remove(0);
         for (p, q) in single.iter().zip(b) {
             assert!((p[0] - q[0]).abs() < 1e-4 && (p[1] - q[1]).abs() < 1e-4);
         }
+    }
+}
+
+/// Random histories (straight, swerving, leaving the road, on roads of 1 to 5 lanes of 3 to 6 m): every
+/// predicted point is on the road.
+#[test]
+fn predictions_stay_on_the_road_for_random_histories() {
+    let gru = GruPredictor::shipped();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut clamped = 0;
+    for _ in 0..300 {
+        let lanes = LaneLayout { lane_count: rng.random_range(1..=5), lane_width: rng.random_range(3.0..6.0) };
+        let (mut x, mut y) = (rng.random_range(-50.0..50.0), rng.random_range(0.0..lanes.width()));
+        let (v, mut vy) = (rng.random_range(0.0..40.0), rng.random_range(-3.0..3.0));
+        let history: Vec<[f64; 2]> = (0..30)
+            .map(|_| {
+                vy += rng.random_range(-2.0..2.0);
+                x += 0.1 * v;
+                y += 0.1 * vy;
+                [x, y]
+            })
+            .collect();
+        let future = gru.predict_batch(&[&history], Some(&lanes)).unwrap().remove(0);
+        for p in &future {
+            assert!(p[0].is_finite() && (0.0..=lanes.width()).contains(&p[1]), "{p:?} off a road {} m wide", lanes.width());
+        }
+        clamped += future.iter().any(|p| p[1] == 0.0 || p[1] == lanes.width()) as usize;
+    }
+    assert!(clamped > 0, "some of these histories head off the road, so some predictions are held at its edge");
+}
+
+/// Mirror averaging makes the model exactly equivariant under reflection about a lane centre: a mirrored
+/// history gets the mirrored prediction, and a TV driving straight along a lane stays on its line;
+/// without the averaging the same network is off by centimetres.
+#[test]
+fn lateral_mirror_averaging_is_exactly_equivariant() {
+    let mut weights = GruWeights::from_bytes(&shipped_bytes()).unwrap();
+    weights.config.lateral_mirror_averaging = true;
+    let averaged = GruPredictor::from_weights(&weights).unwrap();
+    weights.config.lateral_mirror_averaging = false;
+    let plain = GruPredictor::from_weights(&weights).unwrap();
+    let centre = PAPER_ROAD.lane_center(1);
+    let mut worst_plain = 0.0f64;
+    for v in [10.0, 13.0, 15.0, 17.0, 25.0, 35.0] {
+        let h = straight_history(v, centre);
+        let future = averaged.predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap().remove(0);
+        assert!(future.iter().all(|p| (p[1] - centre).abs() < 1e-5), "v = {v}: {future:?}");
+        let future = plain.predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap().remove(0);
+        worst_plain = future.iter().fold(worst_plain, |w, p| w.max((p[1] - centre).abs()));
+    }
+    assert!(worst_plain > 1e-3, "the network alone is not exactly symmetric ({worst_plain} m)");
+    // A lane change up from the middle lane in progress and its mirror image (down) about its centre.
+    let path = predictor::dataset::LaneChangePath { y_start: centre, y_target: centre + 5.25, ..predictor::dataset::LaneChangePath::paper(20.0) };
+    let up: Vec<[f64; 2]> = path.points()[5..35].to_vec();
+    let down: Vec<[f64; 2]> = up.iter().map(|p| [p[0], 2.0 * centre - p[1]]).collect();
+    let (f_up, f_down) = (averaged.predict_batch(&[&up], Some(&PAPER_ROAD)).unwrap(), averaged.predict_batch(&[&down], Some(&PAPER_ROAD)).unwrap());
+    for (p, q) in f_up[0].iter().zip(&f_down[0]) {
+        assert!((p[0] - q[0]).abs() < 1e-4 && (p[1] - (2.0 * centre - q[1])).abs() < 1e-4, "{p:?} vs mirrored {q:?}");
     }
 }

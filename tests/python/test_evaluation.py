@@ -19,6 +19,7 @@ COLUMNS = [
     "mean_min_distance_m", "worst_min_distance_m", "mean_speed_m_s", "mean_time_to_recover_s", "not_recovered_rate",
     "mean_abs_jerk", "mean_abs_steering_rate", "mean_solve_time_us", "p99_solve_time_us", "clarabel_stand_in_rate",
     "mpc_fallback_rate", "prediction_rmse_1s_m", "prediction_rmse_2s_m",
+    *(f"prediction_rmse_{phase}_{h}_m" for phase in ("before_onset", "after_onset", "steady") for h in ("0.5s", "1s", "2s")),
 ]
 
 
@@ -54,13 +55,13 @@ def test_rust_cli_evaluation_matches_the_python_one(tmp_path: Path) -> None:
 
 
 def test_ev_mpc_preset_reaches_the_drivers(tmp_path: Path) -> None:
-    # Seed 33: a cut-in that the paper preset answers by steering, the defensive one by braking only.
+    # Seed 30: a cut-in that the paper preset answers by steering, the defensive one by braking only.
     steering = {}
     for preset in ["paper", "defensive"]:
-        results = evaluate.evaluate_drivers(["gru_mpc"], episodes=1, seed=33, include_paper=False, sim_config={"ev_mpc": preset}, progress=False)
+        results = evaluate.evaluate_drivers(["gru_mpc"], episodes=1, seed=30, include_paper=False, sim_config={"ev_mpc": preset}, progress=False)
         steering[preset] = results[0][1][0]["mean_abs_steering_rate"]
     assert steering["defensive"] < 1e-3 < steering["paper"], steering
-    cli = subprocess.run([str(CLI), "evaluate", "--episodes", "1", "--seed", "33", "--no-paper", "--drivers", "gru_mpc", "--ev-mpc", "defensive", "--json"], check=True, capture_output=True, text=True)
+    cli = subprocess.run([str(CLI), "evaluate", "--episodes", "1", "--seed", "30", "--no-paper", "--drivers", "gru_mpc", "--ev-mpc", "defensive", "--json"], check=True, capture_output=True, text=True)
     assert json.loads(cli.stdout)[0]["mean_abs_steering_rate"] == steering["defensive"]
     with pytest.raises(ValueError, match="defensive"):
         evaluate.evaluate_drivers(["gru_mpc"], episodes=1, sim_config={"ev_mpc": "reckless"}, progress=False)

@@ -56,7 +56,8 @@ def test_each_meta_action_moves_the_reference_as_documented() -> None:
         env.step(3)  # faster: +2 m/s each
     for _ in range(25):
         _, _, _, _, info = env.step(0)
-    assert abs(info["ev_state"][3] - 26.0) < 0.5, info["ev_state"]
+    # Approaching the new 26 m/s reference from 20 (the MPC's speed weight closes the gap within ~5 s).
+    assert 25.0 < info["ev_state"][3] < 26.0 + 1e-6, info["ev_state"]
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step(5)
     with pytest.raises(lanechange_mpc.InvalidActionError):

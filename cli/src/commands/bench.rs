@@ -6,7 +6,7 @@ use std::time::Instant;
 use clap::Args;
 use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, QpBackendKind, VehicleState};
 use env::{DriverKind, SimConfig, Simulation};
-use predictor::GruPredictor;
+use predictor::{GruPredictor, LaneLayout};
 use serde::Serialize;
 
 use crate::commands::paper::{run_paper, PredictorChoice};
@@ -148,7 +148,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut gru_times = Vec::with_capacity(reps);
     for _ in 0..reps {
         let t = Instant::now();
-        gru.predict_batch(&[&history])?;
+        gru.predict_batch(&[&history], Some(&LaneLayout::default()))?;
         gru_times.push(t.elapsed().as_secs_f64() * 1e6);
         bar.inc(1);
     }
@@ -156,7 +156,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut batch_times = Vec::with_capacity(reps / 16);
     for _ in 0..(reps / 16).max(5) {
         let t = Instant::now();
-        gru.predict_batch(&batch)?;
+        gru.predict_batch(&batch, Some(&LaneLayout::default()))?;
         batch_times.push(t.elapsed().as_secs_f64() * 1e6 / 64.0);
         bar.inc(1);
     }

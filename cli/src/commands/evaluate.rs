@@ -40,7 +40,10 @@ pub struct EvaluateArgs {
     ev_mpc: Option<String>,
     /// Print the summaries as JSON instead of a table.
     #[arg(long)]
-    json: bool,
+    json: bool,    /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
+    /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
+    #[arg(long)]
+    no_onset_hedge: bool,
 }
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
@@ -50,6 +53,9 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     };
     if let Some(preset) = &args.ev_mpc {
         config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+    }
+    if args.no_onset_hedge {
+        config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
     }
     config.validate()?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();

@@ -36,13 +36,24 @@ pub struct PaperArgs {
     /// GRU weight file for `--predictor gru` (default: the shipped model).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Replay the randomised scenario of this seed (as `lanechange evaluate` draws it) instead of the
+    /// paper's, e.g. to look at an evaluation episode.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// MPC preset of the EV (paper, comfort, defensive), replacing the config's `ev_mpc`.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
+    ev_mpc: Option<String>,    /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
+    /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
+    #[arg(long)]
+    no_onset_hedge: bool,
 }
 
 pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) -> anyhow::Result<Trajectory> {
-    run_paper_with_model(config, predictor, steps, None)
+    run_episode(config, predictor, steps, None, None)
 }
 
-fn run_paper_with_model(config: SimConfig, predictor: PredictorChoice, steps: usize, model: Option<&Path>) -> anyhow::Result<Trajectory> {
+/// The paper scenario, or the randomised scenario of `seed`, with the EV's `predictor`.
+fn run_episode(config: SimConfig, predictor: PredictorChoice, steps: usize, model: Option<&Path>, seed: Option<u64>) -> anyhow::Result<Trajectory> {
     let ev = match predictor {
         PredictorChoice::Gru => DriverKind::GruMpc,
         PredictorChoice::Cv => DriverKind::CvMpc,
@@ -53,19 +64,28 @@ fn run_paper_with_model(config: SimConfig, predictor: PredictorChoice, steps: us
         let gru = GruPredictor::load(path)?;
         sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(gru))?)));
     }
-    sim.reset_to(Scenario::paper())?;
+    match seed {
+        Some(seed) => sim.reset(Some(seed))?,
+        None => sim.reset_to(Scenario::paper())?,
+    };
     Ok(rollout(&mut sim, steps)?)
 }
 
 pub fn run(args: PaperArgs) -> anyhow::Result<()> {
-    let config = match &args.config {
+    let mut config: SimConfig = match &args.config {
         Some(path) => super::read_json(path)?,
         None => SimConfig::default(),
     };
+    if let Some(preset) = &args.ev_mpc {
+        config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+    }
+    if args.no_onset_hedge {
+        config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
+    }
     if args.model.is_some() && !matches!(args.predictor, PredictorChoice::Gru) {
         anyhow::bail!("--model needs --predictor gru");
     }
-    let trajectory = run_paper_with_model(config, args.predictor, args.steps, args.model.as_deref())?;
+    let trajectory = run_episode(config, args.predictor, args.steps, args.model.as_deref(), args.seed)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let json_path = args.out.join("paper_scenario.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&trajectory)?)?;
@@ -75,12 +95,13 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
     let speeds: Vec<f64> = trajectory.ev_states.iter().map(|s| s.v).collect();
     let min_speed = speeds.iter().copied().fold(f64::INFINITY, f64::min);
     let tv_final = trajectory.tv_states.last().expect("start state is always present");
-    println!("Paper scenario ({} steps of {} s, EV driver {}, TV driver {})", trajectory.len(), trajectory.dt, trajectory.ev_driver, trajectory.tv_driver);
+    let name = args.seed.map_or_else(|| "Paper scenario".to_string(), |s| format!("Scenario of seed {s}"));
+    println!("{name} ({} steps of {} s, EV driver {}, TV driver {})", trajectory.len(), trajectory.dt, trajectory.ev_driver, trajectory.tv_driver);
     println!("  collision:              {}", trajectory.collision);
     println!("  min ellipse value:      {:.3}", trajectory.min_ellipse_value);
     println!("  min rectangle distance: {:.3} m", trajectory.min_rectangle_distance);
     println!("  EV speed: start {:.2}, min {:.2}, end {:.2} m/s", speeds[0], min_speed, speeds[speeds.len() - 1]);
-    println!("  TV final lateral position: {:.3} m (middle lane centre 7.875)", tv_final.y);
+    println!("  TV final lateral position: {:.3} m", tv_final.y);
     println!("  wrote {} and {}", json_path.display(), png_path.display());
     Ok(())
 }

@@ -4,12 +4,13 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::Args;
-use predictor::GruPredictor;
+use predictor::{GruPredictor, LaneLayout};
 use serde::{Deserialize, Serialize};
 
 #[derive(Args)]
 pub struct PredictArgs {
-    /// JSON {"history": [[x, y] x 30]}: positions 0.1 s apart, oldest first, absolute coordinates (m).
+    /// JSON {"history": [[x, y] x 30], "lanes": {"lane_count": 3, "lane_width": 5.25}}: positions 0.1 s
+    /// apart, oldest first, absolute coordinates (m); `lanes` (the road) is optional, default the paper's.
     #[arg(long)]
     history: PathBuf,
     /// safetensors weight file (default: the shipped model).
@@ -21,6 +22,8 @@ pub struct PredictArgs {
 #[serde(deny_unknown_fields)]
 struct Input {
     history: Vec<[f64; 2]>,
+    #[serde(default)]
+    lanes: LaneLayout,
 }
 
 #[derive(Serialize)]
@@ -39,7 +42,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     if input.history.len() != m {
         bail!("`history` must hold {m} points, got {}", input.history.len());
     }
-    let future = predictor.predict_batch(&[&input.history])?.remove(0);
+    let future = predictor.predict_batch(&[&input.history], Some(&input.lanes))?.remove(0);
     println!("{}", serde_json::to_string_pretty(&Output { future })?);
     Ok(())
 }

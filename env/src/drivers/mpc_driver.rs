@@ -1,7 +1,7 @@
 //! The paper's MPC as a driver: without a predictor the TV's lane-changing MPC, with one the EV's safety-constrained MPC.
 
 use controller::{Mpc, MpcConfig, MpcRequest};
-use predictor::{PredictionRequest, TrajectoryPredictor};
+use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 
 use super::{Driver, DriverContext, DriverDecision, MpcStats};
 use crate::error::EnvError;
@@ -60,6 +60,8 @@ impl Driver for MpcDriver {
         let task = self.task.ok_or_else(|| EnvError::State(format!("{} driver used before reset", self.name)))?;
         let config = self.mpc.config();
         let y_ref = self.road.lane_center(task.reference_lane_at(ctx.time_s));
+        let driver_error = |e: predictor::PredictorError| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() };
+        let mut hedge = None;
         let predicted = match self.predictor.as_mut() {
             Some(p) => {
                 let request = PredictionRequest {
@@ -70,14 +72,22 @@ impl Driver for MpcDriver {
                     steps: config.horizon,
                     step_dt_s: config.dt,
                     true_future: ctx.other_future,
+                    lanes: Some(ctx.road.lanes()),
                 };
-                Some(p.predict(&request).map_err(|e| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() })?)
+                let window_s = config.safety.onset_hedge.window_s();
+                if window_s > 0.0 && !p.needs_true_future() && manoeuvre_began_within(ctx.other_history, ctx.history_dt_s, window_s) {
+                    hedge = Some(ConstantVelocity.predict(&request).map_err(driver_error)?);
+                }
+                Some(p.predict(&request).map_err(driver_error)?)
             }
             None => None,
         };
         let mut request = MpcRequest::new(ctx.own, y_ref, task.reference_speed).with_previous_input(ctx.previous_input);
         if let Some(p) = predicted.as_deref() {
             request = request.with_tv_positions(p);
+        }
+        if let Some(cv) = hedge.as_deref() {
+            request = request.with_alternative_tv_positions(cv);
         }
         let solution = self.mpc.solve(&request).map_err(|e| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() })?;
         Ok(DriverDecision { input: solution.first_input(), mpc: Some(MpcStats::from_solution(&solution)), predicted_other: predicted })
@@ -98,5 +108,48 @@ impl Driver for MpcDriver {
             task: self.task,
             road: self.road,
         })
+    }
+}
+
+/// Lateral speeds below this count as driving straight, metres per second.
+const STILL_LATERAL_SPEED_M_S: f64 = 0.05;
+/// A lateral displacement above this is a manoeuvre, metres.
+const MANOEUVRE_DISPLACEMENT_M: f64 = 0.1;
+
+/// Whether `history` (points `dt_s` apart, oldest first) shows a lateral manoeuvre that began within the
+/// last `window_s` seconds: the vehicle was still `window_s` ago and has moved sideways since. Stateless,
+/// so a snapshot of the driver needs nothing extra; with a history shorter than the window, false.
+fn manoeuvre_began_within(history: &[[f64; 2]], dt_s: f64, window_s: f64) -> bool {
+    let back = (window_s / dt_s).round() as usize;
+    let n = history.len();
+    if n < back + 2 {
+        return false;
+    }
+    let (then, before_then, now) = (history[n - 1 - back][1], history[n - 2 - back][1], history[n - 1][1]);
+    (then - before_then).abs() / dt_s < STILL_LATERAL_SPEED_M_S && (now - then).abs() > MANOEUVRE_DISPLACEMENT_M
+}
+
+#[cfg(test)]
+mod tests {
+    use super::manoeuvre_began_within;
+
+    /// A TV straight for 3 s that starts moving sideways at sample `start` at 1 m/s.
+    fn history(len: usize, start: usize) -> Vec<[f64; 2]> {
+        (0..len).map(|i| [i as f64, 2.625 + 0.1 * i.saturating_sub(start) as f64]).collect()
+    }
+
+    #[test]
+    fn a_manoeuvre_counts_as_beginning_only_within_the_window() {
+        // Straight throughout: no manoeuvre.
+        assert!(!manoeuvre_began_within(&history(30, 30), 0.1, 1.0));
+        // Moving for the last 0.2 s and 0.9 s: began within 1 s.
+        assert!(manoeuvre_began_within(&history(30, 27), 0.1, 1.0));
+        assert!(manoeuvre_began_within(&history(30, 20), 0.1, 1.0));
+        // Moving for 1.5 s: began before the window.
+        assert!(!manoeuvre_began_within(&history(30, 14), 0.1, 1.0));
+        // A 0.05 m drift is not a manoeuvre; a history shorter than the window says nothing.
+        let drift: Vec<[f64; 2]> = (0..30).map(|i| [i as f64, 2.625 + if i == 29 { 0.05 } else { 0.0 }]).collect();
+        assert!(!manoeuvre_began_within(&drift, 0.1, 1.0));
+        assert!(!manoeuvre_began_within(&history(5, 3), 0.1, 1.0));
     }
 }

@@ -5,6 +5,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::lanes::LaneLayout;
+
 /// How a window's coordinates are shifted before training and prediction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -66,8 +68,21 @@ impl WindowSpec {
 pub struct Dataset {
     pub spec: WindowSpec,
     pub calibration: Calibration,
+    /// The road every trajectory was driven on.
+    pub lanes: LaneLayout,
     pub histories: Vec<f32>,
     pub futures: Vec<f32>,
+    /// Per sample: the centre of the lane the last history point is in, in the calibrated frame (metres),
+    /// for road-aware models.
+    pub lane_centers: Vec<f32>,
+}
+
+/// A trajectory (points 0.1 s apart) and the index of its first point off the straight line of a
+/// manoeuvre, if it has one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ManoeuvreTrajectory {
+    pub points: Vec<[f64; 2]>,
+    pub onset_index: Option<usize>,
 }
 
 /// A seeded train/test split.
@@ -78,26 +93,34 @@ pub struct Split {
 }
 
 impl Dataset {
-    pub fn empty(spec: WindowSpec, calibration: Calibration) -> Self {
-        Self { spec, calibration, histories: Vec::new(), futures: Vec::new() }
+    pub fn empty(spec: WindowSpec, calibration: Calibration, lanes: LaneLayout) -> Self {
+        Self { spec, calibration, lanes, histories: Vec::new(), futures: Vec::new(), lane_centers: Vec::new() }
     }
 
-    /// Every window of every trajectory (points 0.1 s apart); a trajectory of `n` points gives
-    /// `(n - window) / stride + 1` windows (22 for the paper's 81-point paths).
-    pub fn from_trajectories(trajectories: &[Vec<[f64; 2]>], spec: WindowSpec, calibration: Calibration) -> Self {
-        let mut data = Self::empty(spec, calibration);
+    /// Every window of every trajectory (points 0.1 s apart, driven on `lanes`); a trajectory of `n`
+    /// points gives `(n - window) / stride + 1` windows (22 for the paper's 81-point paths).
+    pub fn from_trajectories(trajectories: &[Vec<[f64; 2]>], spec: WindowSpec, calibration: Calibration, lanes: LaneLayout) -> Self {
+        let mut data = Self::empty(spec, calibration, lanes);
         for t in trajectories {
-            data.add_trajectory(t);
+            data.add_trajectory(t, None);
         }
         data
     }
 
-    pub fn add_trajectory(&mut self, points: &[[f64; 2]]) {
+    /// Adds the windows of `points` (0.1 s apart). With `onset_index` (the first point off the straight
+    /// line of a manoeuvre) the windows whose future contains the onset but whose history does not are
+    /// left out: no model can predict a manoeuvre nothing has shown yet, and training on them would teach
+    /// it to see lane changes in every straight history.
+    pub fn add_trajectory(&mut self, points: &[[f64; 2]], onset_index: Option<usize>) {
         let w = self.spec.len();
         if points.len() < w {
             return;
         }
         for start in (0..=points.len() - w).step_by(self.spec.stride.max(1)) {
+            let last_history = start + self.spec.history - 1;
+            if onset_index.is_some_and(|onset| last_history < onset && onset < start + w) {
+                continue;
+            }
             let window = &points[start..start + w];
             let (history, future) = window.split_at(self.spec.history);
             let origin = self.calibration.origin(history, Some(future[0]));
@@ -107,7 +130,25 @@ impl Dataset {
             for p in future {
                 self.futures.extend([(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]);
             }
+            let last_y = history[self.spec.history - 1][1];
+            self.lane_centers.push((self.lanes.center_of_lane_at(last_y) - origin[1]) as f32);
         }
+    }
+
+    /// SHA-256 of the samples (spec, calibration, road and every value's bytes), hex: a training set's
+    /// fingerprint, stored in a trained model's metadata so a later regeneration can be checked.
+    pub fn digest(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut hash = Sha256::new();
+        let header = serde_json::to_string(&(self.spec, self.calibration, self.lanes)).expect("plain data serialises");
+        hash.update(header.as_bytes());
+        for values in [&self.histories, &self.futures, &self.lane_centers] {
+            hash.update((values.len() as u64).to_le_bytes());
+            for v in values.iter() {
+                hash.update(v.to_le_bytes());
+            }
+        }
+        hash.finalize().iter().map(|b| format!("{b:02x}")).collect()
     }
 
     /// Number of samples.
@@ -131,19 +172,21 @@ impl Dataset {
 
     /// The samples at `indices`, in that order.
     pub fn select(&self, indices: &[usize]) -> Self {
-        let mut out = Self::empty(self.spec, self.calibration);
+        let mut out = Self::empty(self.spec, self.calibration, self.lanes);
         for &i in indices {
             out.histories.extend_from_slice(self.history(i));
             out.futures.extend_from_slice(self.future(i));
+            out.lane_centers.push(self.lane_centers[i]);
         }
         out
     }
 
     /// Appends another data set with the same layout.
     pub fn extend(&mut self, other: &Dataset) {
-        assert_eq!((self.spec, self.calibration), (other.spec, other.calibration), "data sets with different layouts");
+        assert_eq!((self.spec, self.calibration, self.lanes), (other.spec, other.calibration, other.lanes), "data sets with different layouts");
         self.histories.extend_from_slice(&other.histories);
         self.futures.extend_from_slice(&other.futures);
+        self.lane_centers.extend_from_slice(&other.lane_centers);
     }
 
     /// Shuffles with a seeded RNG and puts the first `floor(train_fraction * len)` samples in `train`

@@ -40,9 +40,25 @@ pub struct GruConfig {
     /// manoeuvre stands out (ours; the paper reads positions).
     #[serde(default)]
     pub input_displacements: bool,
-    /// z-score statistics of the calibrated inputs and targets, per coordinate (x, y), metres.
-    pub input_mean: [f32; 2],
-    pub input_std: [f32; 2],
+    /// The network also reads, at every history step, the lateral offset from the centre of the lane the
+    /// last observed point is in (metres): calibrated on the last point, the history alone does not say
+    /// where the lanes are, so it cannot know that a lane change ends at the next lane centre (ours; the
+    /// paper keeps `y` absolute, which only works on the road it was trained on). Needs the road at run
+    /// time ([`crate::PredictionRequest::lanes`]).
+    #[serde(default)]
+    pub lane_offset_input: bool,
+    /// Each prediction is averaged with the mirror image of the prediction for the mirrored history
+    /// (reflected about the lane centre, which maps the road's lanes onto themselves). Group averaging
+    /// makes the model exactly equivariant under that reflection, whatever bias the network has: a TV
+    /// driving straight along a lane is predicted to stay exactly on its line, and a lane change up is
+    /// the mirror of one down. Costs one inference of twice the batch. Needs the last-point calibration
+    /// (ours).
+    #[serde(default)]
+    pub lateral_mirror_averaging: bool,
+    /// z-score statistics of the network's input features (x, y, then the lane offset when read) and of
+    /// its targets (x, y), metres.
+    pub input_mean: Vec<f32>,
+    pub input_std: Vec<f32>,
     pub target_mean: [f32; 2],
     pub target_std: [f32; 2],
 }
@@ -59,8 +75,10 @@ impl GruConfig {
             calibration: Calibration::SplittingPointX,
             residual_over_constant_velocity: false,
             input_displacements: false,
-            input_mean: [0.0; 2],
-            input_std: [1.0; 2],
+            lane_offset_input: false,
+            lateral_mirror_averaging: false,
+            input_mean: vec![0.0; 2],
+            input_std: vec![1.0; 2],
             target_mean: [0.0; 2],
             target_std: [1.0; 2],
         }
@@ -78,6 +96,15 @@ impl GruConfig {
         }
     }
 
+    /// This config, also reading the lane offset ([`lane_offset_input`](Self::lane_offset_input)), with
+    /// identity normalisation for the extra feature.
+    pub fn with_lane_offset_input(mut self) -> Self {
+        self.lane_offset_input = true;
+        self.input_mean.resize(self.feature_count(), 0.0);
+        self.input_std.resize(self.feature_count(), 1.0);
+        self
+    }
+
     pub fn validate(&self) -> Result<(), PredictorError> {
         let bad = |field: &str, reason: &str| Err(PredictorError::invalid(format!("config.{field}"), reason));
         if self.hidden == 0 || self.hidden > 1024 {
@@ -92,8 +119,14 @@ impl GruConfig {
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
             return bad("dt_s", "must be > 0");
         }
-        let stats = [self.input_mean, self.input_std, self.target_mean, self.target_std];
-        if stats.iter().flatten().any(|v| !v.is_finite()) || self.input_std.iter().chain(&self.target_std).any(|&s| s <= 0.0) {
+        if self.lateral_mirror_averaging && self.calibration != Calibration::LastObservedXy {
+            return bad("lateral_mirror_averaging", "needs the last_observed_xy calibration");
+        }
+        if self.input_mean.len() != self.feature_count() || self.input_std.len() != self.feature_count() {
+            return bad("input_mean", &format!("needs one statistic per input feature ({})", self.feature_count()));
+        }
+        let stats = self.input_mean.iter().chain(&self.input_std).chain(&self.target_mean).chain(&self.target_std);
+        if stats.into_iter().any(|v| !v.is_finite()) || self.input_std.iter().chain(&self.target_std).any(|&s| s <= 0.0) {
             return bad("input_std", "normalisation statistics must be finite with positive deviations");
         }
         Ok(())
@@ -113,9 +146,10 @@ impl GruConfig {
         let linear = |name: &str, input: usize, output: usize| {
             vec![(format!("{name}.weight"), vec![output, input]), (format!("{name}.bias"), vec![output])]
         };
+        let features = self.feature_count();
         match self.architecture {
             Architecture::Paper => [
-                gru("gru1", 2, 64),
+                gru("gru1", features, 64),
                 vec![("norm1.weight".into(), vec![64]), ("norm1.bias".into(), vec![64])],
                 linear("fc1", 64, 64),
                 gru("gru2", 64, 128),
@@ -124,7 +158,7 @@ impl GruConfig {
             .concat(),
             Architecture::Seq2seq => {
                 let h = self.hidden;
-                [gru("encoder", 2, h), gru("decoder", h, h), linear("head", h, 2)].concat()
+                [gru("encoder", features, h), gru("decoder", h, h), linear("head", h, 2)].concat()
             }
         }
     }
@@ -140,15 +174,30 @@ pub fn constant_velocity_extension(history: &[f32], future_len: usize) -> Vec<f3
 }
 
 impl GruConfig {
-    /// The network's input sequence (flat `x, y` per step, before normalisation) for a calibrated history.
-    pub fn input_features(&self, history: &[f32]) -> Vec<f32> {
-        if !self.input_displacements || history.len() < 4 {
-            return history.to_vec();
-        }
-        let mut out = Vec::with_capacity(history.len());
-        out.extend([history[2] - history[0], history[3] - history[1]]);
-        for w in history.windows(4).step_by(2) {
-            out.extend([w[2] - w[0], w[3] - w[1]]);
+    /// Input features per history step: `x`, `y` (or their displacements), and the lane offset when read.
+    pub fn feature_count(&self) -> usize {
+        if self.lane_offset_input { 3 } else { 2 }
+    }
+
+    /// The network's input sequence (flat, [`feature_count`](Self::feature_count) values per step, before
+    /// normalisation) for a calibrated history (flat `x, y`) whose last point's lane centre lies at
+    /// `lane_center_y` in the same calibrated frame (metres; read only with `lane_offset_input`).
+    pub fn input_features(&self, history: &[f32], lane_center_y: f32) -> Vec<f32> {
+        let steps = history.len() / 2;
+        let mut out = Vec::with_capacity(steps * self.feature_count());
+        for t in 0..steps {
+            let (x, y) = (history[2 * t], history[2 * t + 1]);
+            if self.input_displacements && steps >= 2 {
+                // The first step repeats the second's displacement (no point before it).
+                let prev = t.max(1) - 1;
+                let next = prev + 1;
+                out.extend([history[2 * next] - history[2 * prev], history[2 * next + 1] - history[2 * prev + 1]]);
+            } else {
+                out.extend([x, y]);
+            }
+            if self.lane_offset_input {
+                out.push(y - lane_center_y);
+            }
         }
         out
     }
@@ -172,8 +221,15 @@ mod tests {
     fn displacement_features_and_residual_targets() {
         let config = GruConfig::seq2seq(8);
         let history = [-3.0, 0.0, -2.0, 0.5, -1.0, 0.5, 0.0, 0.0];
-        assert_eq!(config.input_features(&history), vec![1.0, 0.5, 1.0, 0.5, 1.0, 0.0, 1.0, -0.5]);
-        assert_eq!(GruConfig::paper().input_features(&history), history.to_vec());
+        assert_eq!(config.input_features(&history, 0.0), vec![1.0, 0.5, 1.0, 0.5, 1.0, 0.0, 1.0, -0.5]);
+        assert_eq!(GruConfig::paper().input_features(&history, 0.0), history.to_vec());
+        // The lane offset follows each step's (calibrated) y: here the lane centre is 0.25 m above the last point.
+        let lanes = config.clone().with_lane_offset_input();
+        assert!(lanes.validate().is_ok());
+        assert_eq!(
+            lanes.input_features(&history, 0.25),
+            vec![1.0, 0.5, -0.25, 1.0, 0.5, 0.25, 1.0, 0.0, 0.25, 1.0, -0.5, -0.25]
+        );
         // Constant velocity of the last step (1, -0.5) continued; the targets are the deviations from it.
         assert_eq!(constant_velocity_extension(&history, 2), vec![1.0, -0.5, 2.0, -1.0]);
         assert_eq!(config.targets(&history, &[1.0, -0.5, 2.5, -1.0]), vec![0.0, 0.0, 0.5, 0.0]);

@@ -8,4 +8,4 @@ mod weights;
 
 pub use config::{constant_velocity_extension, Architecture, GruConfig};
 pub use predictor::{resample, GruPredictor};
-pub use weights::{GruWeights, CONFIG_KEY};
+pub use weights::{GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};

@@ -10,6 +10,7 @@ use super::network::{Network, TensorMap};
 use super::weights::GruWeights;
 use crate::dataset::Calibration;
 use crate::error::PredictorError;
+use crate::lanes::LaneLayout;
 use crate::traits::{PredictionRequest, TrajectoryPredictor};
 
 /// The GRU predictor, pure Rust (no libtorch) from a weight file.
@@ -29,8 +30,13 @@ impl GruPredictor {
     pub fn shipped() -> Self {
         static SHIPPED: std::sync::OnceLock<GruPredictor> = std::sync::OnceLock::new();
         SHIPPED
-            .get_or_init(|| Self::from_bytes(SHIPPED_MODEL).expect("the shipped model file is valid (checked by the predictor tests)"))
+            .get_or_init(|| Self::from_weights(&Self::shipped_weights()).expect("the shipped model's tensors match its config"))
             .clone()
+    }
+
+    /// The shipped model's weights and metadata (its training data's record among them).
+    pub fn shipped_weights() -> GruWeights {
+        GruWeights::from_bytes(SHIPPED_MODEL).expect("the shipped model file is valid (checked by the predictor tests)")
     }
 
     pub fn from_weights(weights: &GruWeights) -> Result<Self, PredictorError> {
@@ -50,19 +56,49 @@ impl GruPredictor {
         &self.config
     }
 
-    /// Network output for calibrated histories (each `history_len` points, metres) as calibrated futures.
-    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]]) -> Vec<Vec<[f32; 2]>> {
+    /// Network output for calibrated histories (each `history_len` points, metres) as calibrated futures;
+    /// `lane_centers_y[b]` is the centre of the lane history `b`'s last point is in, in its calibrated
+    /// frame (read by road-aware models only; may be empty otherwise). With
+    /// [`GruConfig::lateral_mirror_averaging`] each prediction is averaged with the mirror image of its
+    /// mirrored history's (one batch of twice the size).
+    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
+        if !self.config.lateral_mirror_averaging {
+            return self.network_futures(histories, lane_centers_y);
+        }
+        // Reflection about the lane centre is, in the frame calibrated on the last point, `y -> -y`
+        // for the points and the lane centre alike.
+        let mirror = |p: &[f32; 2]| [p[0], -p[1]];
+        let mirrored: Vec<Vec<[f32; 2]>> = histories.iter().map(|h| h.iter().map(mirror).collect()).collect();
+        let mut both: Vec<&[[f32; 2]]> = histories.to_vec();
+        both.extend(mirrored.iter().map(|h| h.as_slice()));
+        let mut centers = lane_centers_y.to_vec();
+        centers.extend(lane_centers_y.iter().map(|c| -c));
+        let futures = self.network_futures(&both, &centers);
+        let (direct, reflected) = futures.split_at(histories.len());
+        direct
+            .iter()
+            .zip(reflected)
+            .map(|(d, r)| d.iter().zip(r).map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] - q[1])]).collect())
+            .collect()
+    }
+
+    fn network_futures(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
         let c = &self.config;
         let batch = histories.len();
         if batch == 0 {
             return Vec::new();
         }
+        let nf = c.feature_count();
         let features: Vec<Vec<f32>> = histories
             .iter()
-            .map(|h| c.input_features(&h[..c.history_len].iter().flatten().copied().collect::<Vec<f32>>()))
+            .enumerate()
+            .map(|(b, h)| {
+                let flat: Vec<f32> = h[..c.history_len].iter().flatten().copied().collect();
+                c.input_features(&flat, lane_centers_y.get(b).copied().unwrap_or(0.0))
+            })
             .collect();
         let inputs: Vec<DMatrix<f32>> = (0..c.history_len)
-            .map(|t| DMatrix::from_fn(2, batch, |d, b| (features[b][2 * t + d] - c.input_mean[d]) / c.input_std[d]))
+            .map(|t| DMatrix::from_fn(nf, batch, |d, b| (features[b][nf * t + d] - c.input_mean[d]) / c.input_std[d]))
             .collect();
         let outputs = self.network.forward(&inputs, c.future_len);
         (0..batch)
@@ -89,11 +125,20 @@ impl GruPredictor {
 
     /// Absolute future positions (`future_len` points, `dt_s` apart, the first `dt_s` after the last
     /// history point) for absolute histories of at least `history_len` points; uses their last points.
-    /// Calibration and the paper's offset alignment are applied here.
-    pub fn predict_batch(&self, histories: &[&[[f64; 2]]]) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+    /// Calibration and the paper's offset alignment are applied here. With the road (`lanes`) every
+    /// predicted point is kept on it; a road-aware model needs it.
+    pub fn predict_batch(&self, histories: &[&[[f64; 2]]], lanes: Option<&LaneLayout>) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
         let m = self.config.history_len;
+        match lanes {
+            Some(lanes) => lanes.validate()?,
+            None if self.config.lane_offset_input => {
+                return Err(PredictorError::invalid("lanes", "this model reads the lane layout; the request has none"))
+            }
+            None => {}
+        }
         let mut origins = Vec::with_capacity(histories.len());
         let mut calibrated: Vec<Vec<[f32; 2]>> = Vec::with_capacity(histories.len());
+        let mut lane_centers_y = Vec::with_capacity(histories.len());
         for (i, h) in histories.iter().enumerate() {
             if h.len() < m {
                 return Err(PredictorError::invalid("history", format!("sample {i}: needs {m} points, got {}", h.len())));
@@ -104,10 +149,13 @@ impl GruPredictor {
             let h = &h[h.len() - m..];
             let origin = self.config.calibration.origin(h, None);
             calibrated.push(h.iter().map(|p| [(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]).collect());
+            if let Some(lanes) = lanes {
+                lane_centers_y.push((lanes.center_of_lane_at(h[m - 1][1]) - origin[1]) as f32);
+            }
             origins.push((origin, h[m - 1]));
         }
         let refs: Vec<&[[f32; 2]]> = calibrated.iter().map(|v| v.as_slice()).collect();
-        let futures = self.forward_calibrated(&refs);
+        let futures = self.forward_calibrated(&refs, &lane_centers_y);
         Ok(futures
             .into_iter()
             .zip(origins)
@@ -121,6 +169,11 @@ impl GruPredictor {
                     for p in &mut abs {
                         p[0] += offset[0];
                         p[1] += offset[1];
+                    }
+                }
+                if let Some(lanes) = lanes {
+                    for p in &mut abs {
+                        p[1] = lanes.clamp_to_road(p[1]);
                     }
                 }
                 abs
@@ -158,7 +211,7 @@ impl TrajectoryPredictor for GruPredictor {
                 format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
             ));
         }
-        let future = self.predict_batch(&[request.history])?.remove(0);
+        let future = self.predict_batch(&[request.history], request.lanes.as_ref())?.remove(0);
         Ok(resample(request.current_position()?, &future, self.config.dt_s, request.steps, request.step_dt_s))
     }
 

@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use safetensors::{tensor::TensorView, Dtype, SafeTensors};
+use serde::{Deserialize, Serialize};
 
 use super::config::GruConfig;
 use crate::error::PredictorError;
@@ -12,11 +13,28 @@ use crate::error::PredictorError;
 /// Metadata key holding the model config (JSON).
 pub const CONFIG_KEY: &str = "lanechange_mpc.gru_config";
 
-/// A model in memory: config and named f32 tensors (row-major, PyTorch shapes).
+/// Metadata key holding the [`TrainingDataRecord`] (JSON), when the file was written by our trainer.
+pub const TRAINING_DATA_KEY: &str = "lanechange_mpc.training_data";
+
+/// Which data a model was trained on: enough to regenerate them and check that the bytes are the same.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingDataRecord {
+    /// The data set's name (`lanechange train-predictor --data`).
+    pub data: String,
+    /// Seed of its generation and split.
+    pub seed: u64,
+    pub train_samples: usize,
+    /// [`crate::dataset::Dataset::digest`] of the training split.
+    pub train_digest: String,
+}
+
+/// A model in memory: config, named f32 tensors (row-major, PyTorch shapes) and its training data's record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GruWeights {
     pub config: GruConfig,
     pub tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+    pub training_data: Option<TrainingDataRecord>,
 }
 
 impl GruWeights {
@@ -32,6 +50,12 @@ impl GruWeights {
         let config: GruConfig =
             serde_json::from_str(config_json).map_err(|e| PredictorError::weights(format!("invalid model config in metadata: {e}")))?;
         config.validate()?;
+        let training_data = match header.metadata().as_ref().and_then(|m| m.get(TRAINING_DATA_KEY)) {
+            Some(json) => Some(
+                serde_json::from_str(json).map_err(|e| PredictorError::weights(format!("invalid `{TRAINING_DATA_KEY}` in metadata: {e}")))?,
+            ),
+            None => None,
+        };
         let file = SafeTensors::deserialize(bytes).map_err(|e| PredictorError::weights(format!("corrupt safetensors file: {e}")))?;
         let mut tensors = HashMap::new();
         for (name, view) in file.tensors() {
@@ -44,7 +68,7 @@ impl GruWeights {
             }
             tensors.insert(name, (view.shape().to_vec(), data));
         }
-        let weights = Self { config, tensors };
+        let weights = Self { config, tensors, training_data };
         super::network::TensorMap::new(&weights.config, weights.tensors.clone())?;
         Ok(weights)
     }
@@ -66,7 +90,10 @@ impl GruWeights {
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| PredictorError::weights(e.to_string()))?;
         let config = serde_json::to_string(&self.config).map_err(|e| PredictorError::weights(e.to_string()))?;
-        let metadata = HashMap::from([(CONFIG_KEY.to_string(), config)]);
+        let mut metadata = HashMap::from([(CONFIG_KEY.to_string(), config)]);
+        if let Some(record) = &self.training_data {
+            metadata.insert(TRAINING_DATA_KEY.to_string(), serde_json::to_string(record).map_err(|e| PredictorError::weights(e.to_string()))?);
+        }
         safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))
     }
 
