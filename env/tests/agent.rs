@@ -95,11 +95,36 @@ fn invalid_agent_configs_name_the_field() {
 fn frames_have_the_requested_size_and_show_both_vehicles() {
     let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
     env.reset(None, Some(Scenario::paper())).unwrap();
-    let frame = render_rgb(env.simulation(), None, 320, 100);
+    let frame = render_rgb(env.simulation(), None, 320, 100, &[]);
     assert_eq!(frame.len(), 320 * 100 * 3);
     let blue = frame.chunks_exact(3).filter(|p| p[2] > 200 && p[0] < 80).count();
     let red = frame.chunks_exact(3).filter(|p| p[0] > 200 && p[1] < 80).count();
     assert!(blue > 20 && red > 20, "blue {blue} red {red}");
+}
+
+/// The HUD draws its lines as near-white text on a dark box in the top-left corner, and nothing else
+/// changes: the rest of the frame is the frame without it.
+#[test]
+fn the_hud_writes_its_lines_in_the_top_left_corner_only() {
+    let mut env = AgentEnv::new(AgentEnvConfig::default()).unwrap();
+    env.reset(None, Some(Scenario::paper())).unwrap();
+    let (w, h) = (640usize, 200usize);
+    let plain = render_rgb(env.simulation(), None, w as u32, h as u32, &[]);
+    let hud = render_rgb(env.simulation(), None, w as u32, h as u32, &["t = 0.0 s".into(), "EV 20.0 m/s  agent".into()]);
+    let pixel = |f: &[u8], x: usize, y: usize| [f[3 * (y * w + x)], f[3 * (y * w + x) + 1], f[3 * (y * w + x) + 2]];
+    let (mut changed_outside, mut white_inside) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (pixel(&plain, x, y), pixel(&hud, x, y));
+            if x < 200 && y < 50 {
+                white_inside += (b.iter().all(|&c| c > 200)) as usize;
+            } else if a != b {
+                changed_outside += 1;
+            }
+        }
+    }
+    assert_eq!(changed_outside, 0, "the HUD stays in its corner");
+    assert!(white_inside > 50, "{white_inside} text pixels");
 }
 
 #[test]

@@ -36,6 +36,8 @@ fn weights_round_trip_through_safetensors() {
     assert_eq!(weights.tensors["encoder.weight_ih_l0"].0, vec![3 * h, 3]);
     assert_eq!(back.training_data, weights.training_data, "the training data's record survives a save");
     assert!(weights.training_data.is_some());
+    // Saving is deterministic (sorted header), and the shipped file is exactly what a save writes.
+    assert_eq!(weights.to_bytes().unwrap(), shipped_bytes());
 }
 
 #[test]

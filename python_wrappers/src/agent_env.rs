@@ -99,8 +99,13 @@ fn guarded<T>(work: impl FnOnce() -> Result<T, env::EnvError>) -> PyResult<T> {
     }
 }
 
-/// The frame of `env` as `uint8 (height, width, 3)`; sides beyond [`MAX_RENDER_SIDE`] are refused.
-fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
+/// Most HUD lines, and characters per line, a frame accepts (bounded drawing work).
+pub const MAX_HUD_LINES: usize = 16;
+pub const MAX_HUD_LINE_CHARS: usize = 200;
+
+/// The frame of `env` as `uint8 (height, width, 3)` with `hud` text lines; sides beyond
+/// [`MAX_RENDER_SIDE`] and HUDs beyond [`MAX_HUD_LINES`] x [`MAX_HUD_LINE_CHARS`] are refused.
+fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32, hud: &[String]) -> PyResult<Bound<'py, PyAny>> {
     if env.simulation().scenario().is_none() {
         return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
     }
@@ -109,8 +114,13 @@ fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32) -> P
             "invalid config field `render_width`/`render_height`: must be at most {MAX_RENDER_SIDE}, got {width} x {height}"
         )));
     }
+    if hud.len() > MAX_HUD_LINES || hud.iter().any(|l| l.chars().count() > MAX_HUD_LINE_CHARS) {
+        return Err(crate::errors::ConfigError::new_err(format!(
+            "invalid config field `hud`: at most {MAX_HUD_LINES} lines of at most {MAX_HUD_LINE_CHARS} characters"
+        )));
+    }
     let (w, h) = (width.max(16), height.max(16));
-    let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), w, h)))?;
+    let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), w, h, hud)))?;
     Ok(PyArray1::from_vec(py, pixels).reshape([h as usize, w as usize, 3])?.into_any())
 }
 
@@ -201,10 +211,11 @@ impl AgentEnv {
         py.detach(|| guarded(|| env.baseline_action(vehicle, driver)))
     }
 
-    /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``.
-    #[pyo3(signature = (width = 640, height = 200))]
-    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
-        frame(py, &*lock(&self.inner)?, width, height)
+    /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``, with ``hud`` text lines in its top-left
+    /// corner.
+    #[pyo3(signature = (width = 640, height = 200, hud = Vec::new()))]
+    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32, hud: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
+        frame(py, &*lock(&self.inner)?, width, height, &hud)
     }
 
     /// Evaluation metrics of the current episode so far (JSON), as the baseline evaluation computes them.
@@ -270,13 +281,14 @@ impl BatchEnv {
         Ok(Self { inner: Mutex::new(batch), timing })
     }
 
-    /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``.
-    #[pyo3(signature = (index, width = 640, height = 200))]
-    fn render_rgb<'py>(&self, py: Python<'py>, index: usize, width: u32, height: u32) -> PyResult<Bound<'py, PyAny>> {
+    /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``, with ``hud``
+    /// text lines.
+    #[pyo3(signature = (index, width = 640, height = 200, hud = Vec::new()))]
+    fn render_rgb<'py>(&self, py: Python<'py>, index: usize, width: u32, height: u32, hud: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
         let inner = lock(&self.inner)?;
         let n = inner.num_envs();
         let env = inner.envs().nth(index).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
-        frame(py, env, width, height)
+        frame(py, env, width, height, &hud)
     }
 
     /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one

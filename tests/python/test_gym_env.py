@@ -242,3 +242,23 @@ def test_default_config_round_trips_through_sim_config() -> None:
         x, y = default.step(np.zeros(2, np.float32)), explicit.step(np.zeros(2, np.float32))
         np.testing.assert_array_equal(x[0], y[0])
         assert x[1] == y[1]
+
+
+def test_the_hud_shows_time_speeds_drivers_and_reward() -> None:
+    from lanechange_mpc._config import hud_lines
+
+    env = gym.make("LaneChangeMPC-v0", render_mode="rgb_array", render_hud=True, render_width=320, render_height=120)
+    env.reset(seed=3)
+    plain = gym.make("LaneChangeMPC-v0", render_mode="rgb_array", render_width=320, render_height=120)
+    plain.reset(seed=3)
+    env.step(np.zeros(2, dtype=np.float32))
+    _, reward, *_ = plain.step(np.zeros(2, dtype=np.float32))
+    framed, bare = env.render(), plain.render()
+    assert framed.shape == bare.shape == (120, 320, 3)
+    corner = (slice(0, 40), slice(0, 120))
+    assert (framed[corner] != bare[corner]).any() and (framed[60:, 200:] == bare[60:, 200:]).all()
+    lines = hud_lines(env.unwrapped._core.state(), ["ev"], [reward])
+    assert lines[0] == "t = 0.2 s" and lines[1].startswith("EV ") and lines[1].endswith("agent")
+    assert lines[2].endswith("mpc") and lines[3] == f"reward (EV) {reward:+.3f}"
+    with pytest.raises(lanechange_mpc.ConfigError, match="hud"):
+        env.unwrapped._core.render_rgb(64, 32, ["x"] * 17)

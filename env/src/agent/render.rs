@@ -1,6 +1,8 @@
 //! `rgb_array` frames drawn with tiny-skia: the road and its lanes, both vehicles, the paper's safety
-//! ellipse around the TV and the EV's latest prediction of the TV. The camera follows the EV.
+//! ellipse around the TV, the EV's latest prediction of the TV, and an optional head-up display of text
+//! lines (rasterised with ab_glyph from the embedded DejaVu Sans). The camera follows the EV.
 
+use ab_glyph::{Font, FontRef, PxScale, ScaleFont};
 use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, StrokeDash, Transform};
 
 use crate::simulation::{Role, Simulation};
@@ -16,8 +18,9 @@ fn paint(r: u8, g: u8, b: u8, a: u8) -> Paint<'static> {
     p
 }
 
-/// An RGB frame (`height x width x 3`, row-major) of the simulation's current state.
-pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u32, height: u32) -> Vec<u8> {
+/// An RGB frame (`height x width x 3`, row-major) of the simulation's current state, with `hud` drawn as
+/// text lines in the top-left corner (none: no display).
+pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u32, height: u32, hud: &[String]) -> Vec<u8> {
     let (width, height) = (width.max(16), height.max(16));
     let mut pixmap = Pixmap::new(width, height).expect("non-zero size");
     pixmap.fill(Color::from_rgba8(70, 140, 70, 255));
@@ -75,6 +78,51 @@ pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u
             pixmap.fill_path(&body, &colour, FillRule::Winding, Transform::identity(), None);
         }
     }
+    draw_hud(&mut pixmap, hud);
     // Opaque background, so the premultiplied RGBA bytes are plain RGB plus alpha.
     pixmap.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()
+}
+
+/// HUD text height, as a fraction of the frame's height (at least 9 pixels).
+const HUD_LINE_FRACTION: f32 = 0.07;
+
+/// White text lines on a translucent dark box in the top-left corner.
+fn draw_hud(pixmap: &mut Pixmap, lines: &[String]) {
+    if lines.is_empty() {
+        return;
+    }
+    let font = FontRef::try_from_slice(dejavu::sans::regular()).expect("the embedded DejaVu Sans is a valid font");
+    let size = (pixmap.height() as f32 * HUD_LINE_FRACTION).max(9.0);
+    let scaled = font.as_scaled(PxScale::from(size));
+    let line_height = scaled.height() + scaled.line_gap();
+    let pad = (0.3 * size).round();
+    let text_width = |line: &str| line.chars().map(|c| scaled.h_advance(font.glyph_id(c))).sum::<f32>();
+    let box_width = lines.iter().map(|l| text_width(l)).fold(0.0, f32::max) + 2.0 * pad;
+    let box_height = line_height * lines.len() as f32 + 2.0 * pad;
+    if let Some(r) = Rect::from_xywh(0.0, 0.0, box_width.min(pixmap.width() as f32), box_height.min(pixmap.height() as f32)) {
+        pixmap.fill_rect(r, &paint(0, 0, 0, 150), Transform::identity(), None);
+    }
+    let (width, height) = (pixmap.width() as i32, pixmap.height() as i32);
+    let pixels = pixmap.pixels_mut();
+    for (i, line) in lines.iter().enumerate() {
+        let baseline = pad + scaled.ascent() + i as f32 * line_height;
+        let mut x = pad;
+        for c in line.chars() {
+            let id = font.glyph_id(c);
+            let glyph = id.with_scale_and_position(PxScale::from(size), ab_glyph::point(x, baseline));
+            x += scaled.h_advance(id);
+            let Some(outline) = font.outline_glyph(glyph) else { continue };
+            let bounds = outline.px_bounds();
+            outline.draw(|gx, gy, coverage| {
+                let (px, py) = (bounds.min.x as i32 + gx as i32, bounds.min.y as i32 + gy as i32);
+                if (0..width).contains(&px) && (0..height).contains(&py) {
+                    let pixel = &mut pixels[(py * width + px) as usize];
+                    // Blend towards white by the glyph's coverage (the frame is opaque).
+                    let mix = |v: u8| (v as f32 + (255.0 - v as f32) * coverage.clamp(0.0, 1.0)).round() as u8;
+                    *pixel = tiny_skia::PremultipliedColorU8::from_rgba(mix(pixel.red()), mix(pixel.green()), mix(pixel.blue()), 255)
+                        .expect("opaque colours are valid premultiplied colours");
+                }
+            });
+        }
+    }
 }

@@ -94,10 +94,33 @@ impl GruWeights {
         if let Some(record) = &self.training_data {
             metadata.insert(TRAINING_DATA_KEY.to_string(), serde_json::to_string(record).map_err(|e| PredictorError::weights(e.to_string()))?);
         }
-        safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))
+        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))?;
+        canonical_header(bytes)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), PredictorError> {
         std::fs::write(path, self.to_bytes()?).map_err(|e| PredictorError::weights(format!("cannot write {}: {e}", path.display())))
     }
+}
+
+/// The file with its JSON header's keys sorted: safetensors writes the metadata map in hash order, which
+/// differs between processes, and a trained model must be the same bytes every time (seeded training is
+/// reproducible bit for bit). The header stays padded with spaces to a multiple of 8 bytes, as
+/// safetensors writes it.
+fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, PredictorError> {
+    let corrupt = |e: String| PredictorError::weights(format!("serialised safetensors file: {e}"));
+    let len_bytes: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or_else(|| corrupt("no header".into()))?;
+    let header_len = u64::from_le_bytes(len_bytes) as usize;
+    let header = bytes.get(8..8 + header_len).ok_or_else(|| corrupt("short header".into()))?;
+    // serde_json's maps are ordered by key (no `preserve_order`), so this round trip sorts them.
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|e| corrupt(e.to_string()))?;
+    let mut json = serde_json::to_vec(&value).map_err(|e| corrupt(e.to_string()))?;
+    while json.len() % 8 != 0 {
+        json.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + json.len() + bytes.len() - 8 - header_len);
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&bytes[8 + header_len..]);
+    Ok(out)
 }

@@ -144,6 +144,19 @@ def render_settings(render_mode: str | None, width: Any, height: Any, modes: lis
     return render_mode, size
 
 
+def hud_lines(state: dict[str, Any], agents: list[str], rewards: list[float | None]) -> list[str]:
+    """The frames' head-up display: time, each vehicle's speed and who drives it (the agent or the named
+    built-in driver), and the agents' last rewards (none before the first step)."""
+    lines = [f"t = {state['time_s']:.1f} s"]
+    for vehicle in ("ev", "tv"):
+        driver = "agent" if vehicle in agents else state[f"{vehicle}_driver"]
+        lines.append(f"{vehicle.upper()} {state[f'{vehicle}_state'][3]:5.2f} m/s  {driver}")
+    for agent, reward in zip(agents, rewards):
+        if reward is not None:
+            lines.append(f"reward ({agent.upper()}) {reward:+.3f}")
+    return lines
+
+
 def tile_frames(frames: list[np.ndarray]) -> np.ndarray:
     """Frames of equal size in a near-square grid (row-major; empty cells black)."""
     count = len(frames)

@@ -9,7 +9,7 @@ import numpy as np
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import action_array, meta_indices
-from lanechange_mpc._config import episode_from_reset, form_setup, observation_spec, render_settings
+from lanechange_mpc._config import episode_from_reset, form_setup, hud_lines, observation_spec, render_settings
 from lanechange_mpc._state import RustStateMixin
 
 
@@ -96,7 +96,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
     _CORE_TYPE = _core.AgentEnv
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_info")
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_info", "_last_reward")
 
     def __init__(
         self,
@@ -105,6 +105,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 200,
+        render_hud: bool = False,
         timing_info: bool = False,
         **options: Any,
     ) -> None:
@@ -117,6 +118,9 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         self.action_names = setup.action_names
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self._timing_info = timing_info
+        #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward.
+        self.render_hud = bool(render_hud)
+        self._last_reward: float | None = None
         self._core = _core.AgentEnv(setup.config_json, timing_info)
         self.observation_space, self.observation_names = observation_spec(self._core)
         self.action_space = setup.action_space
@@ -129,6 +133,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         episode_seed, scenario = episode_from_reset(self.np_random, options)
         (obs,) = self._core.reset(episode_seed, scenario)
         self._needs_reset = False
+        self._last_reward = None
         # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).
         self._last_info = self._core.state()
         if self.render_mode == "human":
@@ -145,6 +150,7 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
             (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
         self._needs_reset = bool(terminated)
         self._last_info = info
+        self._last_reward = float(reward)
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), False, info
@@ -170,7 +176,8 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
                 f"t={s['time_s']:5.1f} s  EV x={ev[0]:7.2f} y={ev[1]:6.3f} psi={ev[2]:+.3f} v={ev[3]:5.2f}  "
                 f"TV x={tv[0]:7.2f} y={tv[1]:6.3f} psi={tv[2]:+.3f} v={tv[3]:5.2f}\n"
             )
-        frame = self._core.render_rgb(*self.render_size)
+        hud = hud_lines(self._core.state(), [self.agent], [self._last_reward]) if self.render_hud else []
+        frame = self._core.render_rgb(*self.render_size, hud)
         if self.render_mode == "rgb_array":
             return frame
         return self._show(frame)
