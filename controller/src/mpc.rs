@@ -255,7 +255,7 @@ impl Mpc {
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.
     pub fn solve(&mut self, request: &MpcRequest<'_>) -> Result<MpcSolution, ControllerError> {
         self.validate_request(request)?;
-        // With two predictions, the more binding one per step stands for the TV from here on.
+        // With two predictions, the more binding one stands for the TV from here on.
         let most_binding;
         let hedged;
         let request = match (request.tv_positions, request.alternative_tv_positions) {
