@@ -41,6 +41,7 @@ def test_keep_through_the_paper_scenario_is_the_gru_mpc_baseline_and_collision_f
         _, _, terminated, _, info = env.step(0)
         assert not info["collision"] and not terminated
         np.testing.assert_allclose(info["ev_state"], expected["ev_states"][k + 1], atol=1e-9)
+    assert expected["min_ellipse_value"] >= 1.0, "keep stays outside the safety ellipse"
 
 
 def test_each_meta_action_moves_the_reference_as_documented() -> None:
