@@ -137,7 +137,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let predictor = GruPredictor::from_weights(&weights)?;
     let future_len = predictor.config().future_len;
     let dt = predictor.config().dt_s;
-    let gru = AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test), &split.test.futures, future_len, dt);
+    let gru = AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test)?, &split.test.futures, future_len, dt);
     let cv = AccuracyReport::from_errors(&constant_velocity_predictions(&split.test), &split.test.futures, future_len, dt);
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;

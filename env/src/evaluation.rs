@@ -39,16 +39,6 @@ pub enum PredictionPhase {
 }
 
 impl PredictionPhase {
-    pub const ALL: [PredictionPhase; 3] = [Self::BeforeOnset, Self::FirstSecondAfterOnset, Self::Steady];
-
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Self::BeforeOnset => "before_onset",
-            Self::FirstSecondAfterOnset => "after_onset",
-            Self::Steady => "steady",
-        }
-    }
-
     /// The phase of a prediction made at `t_s` when the TV's manoeuvre begins (its reference switches)
     /// at `onset_s` (`None`: the TV keeps its lane), seconds.
     pub fn at(t_s: f64, onset_s: Option<f64>) -> Self {

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Dataset;
+use crate::error::PredictorError;
 use crate::gru::{constant_velocity_extension, GruPredictor};
 
 /// Element-wise RMSEs in metres.
@@ -34,18 +35,18 @@ impl AccuracyReport {
 }
 
 /// The GRU's calibrated predictions for every sample of `data`, flat like `data.futures`.
-pub fn gru_predictions(predictor: &GruPredictor, data: &Dataset) -> Vec<f32> {
+pub fn gru_predictions(predictor: &GruPredictor, data: &Dataset) -> Result<Vec<f32>, PredictorError> {
     let m = data.spec.history;
     let histories: Vec<Vec<[f32; 2]>> =
         (0..data.len()).map(|i| data.history(i).chunks_exact(2).map(|c| [c[0], c[1]]).collect()).collect();
     let mut out = Vec::with_capacity(data.futures.len());
     for (chunk, lane_centers) in histories.chunks(256).zip(data.lane_centers.chunks(256)) {
         let refs: Vec<&[[f32; 2]]> = chunk.iter().map(|h| &h[h.len() - m..]).collect();
-        for future in predictor.forward_calibrated(&refs, lane_centers) {
+        for future in predictor.forward_calibrated(&refs, lane_centers)? {
             out.extend(future.iter().flatten());
         }
     }
-    out
+    Ok(out)
 }
 
 /// Constant-velocity extrapolation of each history's last step, flat like `data.futures`.

@@ -227,7 +227,7 @@ mod tests {
             let y = net.forward(&x);
             let y: Vec<f32> = Vec::try_from(y.flatten(0, -1)).unwrap();
             let refs: Vec<&[[f32; 2]]> = raw.iter().map(|v| v.as_slice()).collect();
-            let ours = rust.forward_calibrated(&refs, &[]);
+            let ours = rust.forward_calibrated(&refs, &[]).unwrap();
             let mut worst = 0.0f32;
             for b in 0..batch {
                 for k in 0..30 {

@@ -216,3 +216,16 @@ fn lateral_mirror_averaging_is_exactly_equivariant() {
         assert!((p[0] - q[0]).abs() < 1e-4 && (p[1] - (2.0 * centre - q[1])).abs() < 1e-4, "{p:?} vs mirrored {q:?}");
     }
 }
+
+/// The calibrated entry point refuses what would otherwise index out of range or be read as a lane
+/// centre of zero: a short history, and a road-aware model without the lane centres.
+#[test]
+fn calibrated_inference_refuses_short_histories_and_missing_lane_centres() {
+    let gru = GruPredictor::shipped();
+    let history: Vec<[f32; 2]> = (0..30).map(|i| [i as f32 - 29.0, 0.0]).collect();
+    let err = gru.forward_calibrated(&[&history[..10]], &[0.0]).unwrap_err();
+    assert!(err.to_string().contains("needs 30 points"), "{err}");
+    let err = gru.forward_calibrated(&[&history], &[]).unwrap_err();
+    assert!(err.to_string().contains("lane_centers_y"), "{err}");
+    assert_eq!(gru.forward_calibrated(&[&history], &[0.0]).unwrap()[0].len(), 30);
+}

@@ -35,28 +35,18 @@ pub struct EvaluateArgs {
     /// Optional SimConfig JSON.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc`.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
-    ev_mpc: Option<String>,
+    #[command(flatten)]
+    ev: super::EvMpcArgs,
     /// Print the summaries as JSON instead of a table.
     #[arg(long)]
-    json: bool,    /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
-    /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
-    #[arg(long)]
-    no_onset_hedge: bool,
-}
+    json: bool,}
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut config: SimConfig = match &args.config {
         Some(path) => super::read_json(path)?,
         None => SimConfig::default(),
     };
-    if let Some(preset) = &args.ev_mpc {
-        config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
-    }
-    if args.no_onset_hedge {
-        config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
-    }
+    args.ev.apply(&mut config)?;
     config.validate()?;
     let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
     let per_driver = seeds.len() as u64 + u64::from(!args.no_paper);
@@ -79,7 +69,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
             args.seed + args.episodes,
             if args.no_paper { "" } else { " + the paper scenario" },
             args.steps,
-            args.ev_mpc.as_deref().unwrap_or(if args.config.is_some() { "from --config" } else { "paper" }),
+            args.ev.ev_mpc.as_deref().unwrap_or(if args.config.is_some() { "from --config" } else { "paper" }),
             args.tv
         );
         print!("{}", summaries_markdown(&summaries));

@@ -11,6 +11,7 @@ pub mod train_predictor;
 use std::path::Path;
 
 use anyhow::Context;
+use clap::Args;
 
 /// Reads and parses a JSON file, naming the file and the path of the offending field on failure.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
@@ -21,4 +22,29 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
         let where_ = if at == "." { String::new() } else { format!(" at `{at}`") };
         anyhow::anyhow!("invalid JSON in {}{where_}: {}", path.display(), e.inner())
     })
+}
+
+/// The EV MPC options shared by `paper` and `evaluate`.
+#[derive(Args)]
+pub struct EvMpcArgs {
+    /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc`.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
+    pub ev_mpc: Option<String>,
+    /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
+    /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
+    #[arg(long)]
+    pub no_onset_hedge: bool,
+}
+
+impl EvMpcArgs {
+    /// `config` with these options applied (the preset first, then the hedge).
+    pub fn apply(&self, config: &mut env::SimConfig) -> anyhow::Result<()> {
+        if let Some(preset) = &self.ev_mpc {
+            config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+        }
+        if self.no_onset_hedge {
+            config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
+        }
+        Ok(())
+    }
 }

@@ -40,12 +40,8 @@ pub struct PaperArgs {
     /// paper's, e.g. to look at an evaluation episode.
     #[arg(long)]
     seed: Option<u64>,
-    /// MPC preset of the EV (paper, comfort, defensive), replacing the config's `ev_mpc`.
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
-    ev_mpc: Option<String>,    /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
-    /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
-    #[arg(long)]
-    no_onset_hedge: bool,
+    #[command(flatten)]
+    ev: super::EvMpcArgs,
 }
 
 pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) -> anyhow::Result<Trajectory> {
@@ -76,12 +72,7 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         Some(path) => super::read_json(path)?,
         None => SimConfig::default(),
     };
-    if let Some(preset) = &args.ev_mpc {
-        config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
-    }
-    if args.no_onset_hedge {
-        config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
-    }
+    args.ev.apply(&mut config)?;
     if args.model.is_some() && !matches!(args.predictor, PredictorChoice::Gru) {
         anyhow::bail!("--model needs --predictor gru");
     }

@@ -60,10 +60,21 @@ impl GruPredictor {
     /// `lane_centers_y[b]` is the centre of the lane history `b`'s last point is in, in its calibrated
     /// frame (read by road-aware models only; may be empty otherwise). With
     /// [`GruConfig::lateral_mirror_averaging`] each prediction is averaged with the mirror image of its
-    /// mirrored history's (one batch of twice the size).
-    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
+    /// mirrored history's (one batch of twice the size). Errors name a short history or, for a road-aware
+    /// model, a missing lane centre.
+    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Result<Vec<Vec<[f32; 2]>>, PredictorError> {
+        let m = self.config.history_len;
+        if let Some(i) = histories.iter().position(|h| h.len() < m) {
+            return Err(PredictorError::invalid("history", format!("sample {i}: needs {m} points, got {}", histories[i].len())));
+        }
+        if self.config.lane_offset_input && lane_centers_y.len() != histories.len() {
+            return Err(PredictorError::invalid(
+                "lane_centers_y",
+                format!("this model reads the lane centre of every history: {} for {} histories", lane_centers_y.len(), histories.len()),
+            ));
+        }
         if !self.config.lateral_mirror_averaging {
-            return self.network_futures(histories, lane_centers_y);
+            return Ok(self.network_futures(histories, lane_centers_y));
         }
         // Reflection about the lane centre is, in the frame calibrated on the last point, `y -> -y`
         // for the points and the lane centre alike.
@@ -75,13 +86,14 @@ impl GruPredictor {
         centers.extend(lane_centers_y.iter().map(|c| -c));
         let futures = self.network_futures(&both, &centers);
         let (direct, reflected) = futures.split_at(histories.len());
-        direct
+        Ok(direct
             .iter()
             .zip(reflected)
             .map(|(d, r)| d.iter().zip(r).map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] - q[1])]).collect())
-            .collect()
+            .collect())
     }
 
+    /// The network's futures for histories already checked by [`forward_calibrated`](Self::forward_calibrated).
     fn network_futures(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
         let c = &self.config;
         let batch = histories.len();
@@ -94,6 +106,7 @@ impl GruPredictor {
             .enumerate()
             .map(|(b, h)| {
                 let flat: Vec<f32> = h[..c.history_len].iter().flatten().copied().collect();
+                // Models that do not read the lane offset ignore the centre.
                 c.input_features(&flat, lane_centers_y.get(b).copied().unwrap_or(0.0))
             })
             .collect();
@@ -155,7 +168,7 @@ impl GruPredictor {
             origins.push((origin, h[m - 1]));
         }
         let refs: Vec<&[[f32; 2]]> = calibrated.iter().map(|v| v.as_slice()).collect();
-        let futures = self.forward_calibrated(&refs, &lane_centers_y);
+        let futures = self.forward_calibrated(&refs, &lane_centers_y)?;
         Ok(futures
             .into_iter()
             .zip(origins)
