@@ -112,7 +112,7 @@ fn mpc_bad_input_fails_with_a_message_naming_the_problem() {
 
 #[test]
 fn bench_json_reports_the_documented_keys() {
-    let out = lanechange().args(["bench", "--json", "--repetitions", "20"]).output().unwrap();
+    let out = lanechange().args(["bench", "--json", "--repetitions", "20", "--seed", "10000"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
     let keys = [
@@ -130,6 +130,12 @@ fn bench_json_reports_the_documented_keys() {
         assert!(p99 >= median, "p99 {p99} below median {median}");
     }
     assert!((json["sim_steps_per_s"].as_f64().unwrap() * json["sim_step_us"].as_f64().unwrap() - 1e6).abs() < 1.0);
+    assert_eq!(json["closed_loop_first_seed"], 10000);
+    // Every MPC call runs at least one solve (an active-set solve or an interior-point iteration).
+    for key in ["mpc_ev_iterations_mean", "mpc_ev_iterations_mean_cold"] {
+        let mean = json[key].as_f64().unwrap_or_else(|| panic!("{key} missing"));
+        assert!((1.0..100.0).contains(&mean), "{key} = {mean}");
+    }
 }
 
 #[test]

@@ -20,16 +20,22 @@ pub struct BenchArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// First seed of the closed-loop episodes (seeds `SEED..SEED + repetitions / 50`); the default 0..59
+    /// is what the backend was tuned on, 10000 a held-out range.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 /// Medians (and 99th percentiles) on this machine, microseconds; `mpc_*` without suffix use the default
 /// (condensed) backend, `*_clarabel` the clarabel backend on the same episodes. `mpc_ev_us` / `mpc_tv_us`
-/// are the calls of closed-loop episodes (GRU-MPC EV against the TV-MPC, seeds 0.., 50 steps each, the
-/// solve time `MpcSolution::solve_time_us`); `mpc_*_paper_*` cycle through the paper scenario's 11
-/// requests, the hardest sequence for a warm start (the GRU's predictions jump at every step).
+/// are the calls of closed-loop episodes (GRU-MPC EV against the TV-MPC, seeds from
+/// `closed_loop_first_seed`, 50 steps each, the solve time `MpcSolution::solve_time_us`); `mpc_*_paper_*`
+/// cycle through the paper scenario's 11 requests, the hardest sequence for a warm start (the GRU's
+/// predictions jump at every step).
 #[derive(Serialize)]
 struct BenchResult {
     closed_loop_episodes: usize,
+    closed_loop_first_seed: u64,
     mpc_ev_paper_us: f64,
     mpc_ev_paper_us_clarabel: f64,
     mpc_tv_paper_us: f64,
@@ -42,6 +48,10 @@ struct BenchResult {
     mpc_ev_p99_us_clarabel: f64,
     mpc_tv_us_clarabel: f64,
     mpc_tv_p99_us_clarabel: f64,
+    /// Solver iterations (active-set solves + interior-point iterations) per closed-loop EV call with the
+    /// default backend, warm-started (default) and with `solver.condensed.warm_start = false`.
+    mpc_ev_iterations_mean: f64,
+    mpc_ev_iterations_mean_cold: f64,
     sim_step_us: f64,
     sim_steps_per_s: f64,
     sim_step_us_clarabel: f64,
@@ -83,19 +93,34 @@ fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleStat
     Ok(times)
 }
 
-/// EV- and TV-MPC solve times over closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `0..episodes`.
-fn closed_loop_solve_times(config: SimConfig, episodes: usize) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+/// Solve times (microseconds) of the EV- and TV-MPC calls and the EV calls' solver iterations over
+/// closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `first_seed..first_seed + episodes`.
+#[derive(Debug)]
+struct ClosedLoopCalls {
+    ev_us: Vec<f64>,
+    tv_us: Vec<f64>,
+    ev_iterations: Vec<f64>,
+}
+
+fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> anyhow::Result<ClosedLoopCalls> {
     let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc)?;
-    let (mut ev, mut tv) = (Vec::new(), Vec::new());
-    for seed in 0..episodes as u64 {
+    let mut calls = ClosedLoopCalls { ev_us: Vec::new(), tv_us: Vec::new(), ev_iterations: Vec::new() };
+    for seed in first_seed..first_seed + episodes as u64 {
         sim.reset(Some(seed))?;
         while !sim.is_terminated() && sim.steps_taken() < 50 {
             let record = sim.step(None, None)?;
-            ev.extend(record.ev_mpc.map(|m| m.solve_time_us));
-            tv.extend(record.tv_mpc.map(|m| m.solve_time_us));
+            if let Some(ev) = record.ev_mpc {
+                calls.ev_us.push(ev.solve_time_us);
+                calls.ev_iterations.push(ev.iterations as f64);
+            }
+            calls.tv_us.extend(record.tv_mpc.map(|m| m.solve_time_us));
         }
     }
-    Ok((ev, tv))
+    Ok(calls)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Times `reps` simulation steps (TV driven by its MPC, a fixed EV action), resetting every 50 steps.
@@ -119,7 +144,7 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let reps = args.repetitions.max(10);
-    let bar = progress::bar(10 * reps as u64 + (reps / 16) as u64, "benchmark");
+    let bar = progress::bar(11 * reps as u64 + (reps / 16) as u64, "benchmark");
     // Realistic problem data: the states and predictions of the paper scenario, cycled.
     let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
     let config = SimConfig::default();
@@ -136,12 +161,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let mut sim_config = config.clone();
         sim_config.ev_mpc.solver.backend = backend;
         sim_config.tv_mpc.solver.backend = backend;
-        let (ev, tv) = closed_loop_solve_times(sim_config.clone(), episodes)?;
+        let calls = closed_loop_calls(sim_config.clone(), args.seed, episodes)?;
         bar.inc(reps as u64);
         let sim = time_simulation(sim_config, reps)?;
         bar.inc(reps as u64);
-        timings.push((ev, tv, ev_paper, tv_paper, sim));
+        timings.push((calls, ev_paper, tv_paper, sim));
     }
+    let mut cold = config.clone();
+    cold.ev_mpc.solver.condensed.warm_start = false;
+    let cold_calls = closed_loop_calls(cold, args.seed, episodes)?;
+    bar.inc(reps as u64);
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
     let gru = GruPredictor::shipped();
     let history: Vec<[f64; 2]> = (0..30).map(|i| [36.0 - 1.8 * (29 - i) as f64, 2.625]).collect();
@@ -162,23 +191,27 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
 
-    let [(ev, tv, ev_paper, tv_paper, sim), (ev_clarabel, tv_clarabel, ev_paper_clarabel, tv_paper_clarabel, sim_clarabel)] =
+    let [(calls, ev_paper, tv_paper, sim), (clarabel_calls, ev_paper_clarabel, tv_paper_clarabel, sim_clarabel)] =
         <[_; 2]>::try_from(timings).expect("two backends");
+    let (ev, tv, ev_clarabel, tv_clarabel) = (&calls.ev_us, &calls.tv_us, &clarabel_calls.ev_us, &clarabel_calls.tv_us);
     let sim_step_us = median(&sim);
     let result = BenchResult {
         closed_loop_episodes: episodes,
+        closed_loop_first_seed: args.seed,
         mpc_ev_paper_us: median(&ev_paper),
         mpc_ev_paper_us_clarabel: median(&ev_paper_clarabel),
         mpc_tv_paper_us: median(&tv_paper),
         mpc_tv_paper_us_clarabel: median(&tv_paper_clarabel),
-        mpc_ev_us: median(&ev),
-        mpc_ev_p99_us: percentile(&ev, 0.99),
-        mpc_tv_us: median(&tv),
-        mpc_tv_p99_us: percentile(&tv, 0.99),
-        mpc_ev_us_clarabel: median(&ev_clarabel),
-        mpc_ev_p99_us_clarabel: percentile(&ev_clarabel, 0.99),
-        mpc_tv_us_clarabel: median(&tv_clarabel),
-        mpc_tv_p99_us_clarabel: percentile(&tv_clarabel, 0.99),
+        mpc_ev_us: median(ev),
+        mpc_ev_p99_us: percentile(ev, 0.99),
+        mpc_tv_us: median(tv),
+        mpc_tv_p99_us: percentile(tv, 0.99),
+        mpc_ev_us_clarabel: median(ev_clarabel),
+        mpc_ev_p99_us_clarabel: percentile(ev_clarabel, 0.99),
+        mpc_tv_us_clarabel: median(tv_clarabel),
+        mpc_tv_p99_us_clarabel: percentile(tv_clarabel, 0.99),
+        mpc_ev_iterations_mean: mean(&calls.ev_iterations),
+        mpc_ev_iterations_mean_cold: mean(&cold_calls.ev_iterations),
         sim_step_us,
         sim_steps_per_s: 1e6 / sim_step_us,
         sim_step_us_clarabel: median(&sim_clarabel),
@@ -194,7 +227,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!("                               condensed (p99)        clarabel (p99)      ratio");
         println!("  EV MPC call (with safety)   {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
         println!("  TV MPC call                 {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
-        println!("  (closed loop: {} episodes of the GRU-MPC EV against the TV-MPC; paper-scenario cycle:)", r.closed_loop_episodes);
+        println!("  (closed loop: {} episodes from seed {} of the GRU-MPC EV against the TV-MPC; paper-scenario cycle:)", r.closed_loop_episodes, r.closed_loop_first_seed);
+        println!("  EV iterations per call      {:7.2} warm-started, {:.2} cold", r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold);
         println!("  EV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_ev_paper_us, r.mpc_ev_paper_us_clarabel, r.mpc_ev_paper_us_clarabel / r.mpc_ev_paper_us);
         println!("  TV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_tv_paper_us, r.mpc_tv_paper_us_clarabel, r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us);
         println!("  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us", r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel);

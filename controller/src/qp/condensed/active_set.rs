@@ -1,9 +1,12 @@
-//! Primal-dual active-set solves of the condensed problem (Hintermueller, Ito and Kunisch 2002): for a
-//! guessed active set, the equality-constrained QP is solved exactly (range-space method on the
-//! Cholesky factor of the Hessian), then the KKT conditions are checked; violated ones update the guess
-//! and the solve repeats. A guess is only ever accepted after the check, which makes the warm start safe.
+//! Active-set solves of the condensed problem: for a guessed active set, the equality-constrained QP is
+//! solved exactly (range-space method on the Cholesky factor of the Hessian), then the KKT conditions are
+//! checked; a failed check changes one element of the guess ([`exchange`]) and the solve repeats. A guess
+//! is only ever accepted after the check, which makes the warm start safe.
+
+mod exchange;
 
 use super::CondensedData;
+use exchange::Check;
 use crate::qp::dense::{add_rank_one_lower, backward_substitute, cholesky_in_place, cholesky_solve, dot, forward_substitute};
 
 /// An equality whose Schur-complement pivot falls below this fraction of its own norm is linearly
@@ -121,17 +124,15 @@ impl ActiveSetSolver {
         &self.solution
     }
 
-    /// Up to `limit` solve-check-update rounds from `guess`. Returns whether a solve verified (then
+    /// Up to `limit` solve-check-exchange rounds from `guess`. Returns whether a solve verified (then
     /// [`solution`](Self::solution) is the exact optimum and `guess` its active set) and the solves done.
     pub fn iterate(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
         for solves in 1..=limit {
             if !self.solve_equality_constrained(data, guess) {
                 return (false, solves);
             }
-            match self.check_and_update(data, guess, tolerance) {
-                Check::Optimal => return (true, solves),
-                Check::Updated => {}
-                Check::Stuck => return (false, solves),
+            if let Check::Optimal = self.check_and_exchange(data, guess, tolerance) {
+                return (true, solves);
             }
         }
         (false, limit)
@@ -256,92 +257,4 @@ impl ActiveSetSolver {
         }
         self.solution.iter().all(|u| u.is_finite())
     }
-
-    /// Checks the KKT conditions of the last solve against `guess`; if one fails, moves every offending
-    /// element of `guess` to the state its violation points to (the primal-dual active-set update).
-    fn check_and_update(&mut self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> Check {
-        let mut optimal = true;
-        let mut changed = false;
-        let primal_tol = |bound: f64| tolerance * (1.0 + bound.abs());
-        // Multipliers of the equalities (Lagrangian M u + f~ + C'y): y >= 0 at an upper bound, <= 0 at a lower.
-        for (e, eq) in self.equalities.iter().enumerate() {
-            let y = self.multipliers[e];
-            if self.dependent[e] {
-                // Dropped from the solve: it must hold by itself, else the guess is inconsistent there.
-                let (residual, bound) = match *eq {
-                    Equality::Input { index, value } => (self.solution[index] - value, value),
-                    Equality::Row { index, value } => (dot(data.row(index), &self.solution, data.row_len[index]) - value, value),
-                };
-                if residual.abs() > primal_tol(bound) {
-                    match *eq {
-                        Equality::Input { index, .. } => guess.inputs[index] = BoundState::Free,
-                        Equality::Row { index, .. } => guess.rows[index] = RowState::Free,
-                    }
-                    (optimal, changed) = (false, true);
-                }
-                continue;
-            }
-            match *eq {
-                Equality::Input { index, .. } => {
-                    let sign = if guess.inputs[index] == BoundState::AtUpper { 1.0 } else { -1.0 };
-                    if sign * y < -tolerance {
-                        guess.inputs[index] = BoundState::Free;
-                        (optimal, changed) = (false, true);
-                    }
-                }
-                Equality::Row { index, .. } => {
-                    let upper = guess.rows[index] == RowState::AtUpper;
-                    let multiplier = if upper { y } else { -y };
-                    let cap = data.penalty_linear[index];
-                    let slack_tol = tolerance * (1.0 + cap);
-                    if multiplier < -slack_tol {
-                        guess.rows[index] = RowState::Free;
-                        (optimal, changed) = (false, true);
-                    } else if multiplier > cap + slack_tol {
-                        guess.rows[index] = if upper { RowState::AboveUpper } else { RowState::BelowLower };
-                        (optimal, changed) = (false, true);
-                    }
-                }
-            }
-        }
-        for (i, state) in guess.inputs.iter_mut().enumerate() {
-            if *state != BoundState::Free {
-                continue;
-            }
-            let u = self.solution[i];
-            if u > data.upper[i] + primal_tol(data.upper[i]) {
-                *state = BoundState::AtUpper;
-                (optimal, changed) = (false, true);
-            } else if u < data.lower[i] - primal_tol(data.lower[i]) {
-                *state = BoundState::AtLower;
-                (optimal, changed) = (false, true);
-            }
-        }
-        for (r, state) in guess.rows.iter_mut().enumerate() {
-            let value = dot(data.row(r), &self.solution, data.row_len[r]) + data.row_offset[r];
-            let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
-            let next = match *state {
-                RowState::Free if value > hi + primal_tol(hi) => RowState::AtUpper,
-                RowState::Free if value < lo - primal_tol(lo) => RowState::AtLower,
-                RowState::AboveUpper if value < hi - primal_tol(hi) => RowState::AtUpper,
-                RowState::BelowLower if value > lo + primal_tol(lo) => RowState::AtLower,
-                unchanged => unchanged,
-            };
-            if next != *state {
-                *state = next;
-                (optimal, changed) = (false, true);
-            }
-        }
-        match (optimal, changed) {
-            (true, _) => Check::Optimal,
-            (false, true) => Check::Updated,
-            (false, false) => Check::Stuck,
-        }
-    }
-}
-
-enum Check {
-    Optimal,
-    Updated,
-    Stuck,
 }
