@@ -144,8 +144,8 @@ fn warm_started_closed_loop_equals_cold_solves_and_clarabel() {
             assert!(d < 1e-4, "{name} step {step}: condensed and clarabel differ by {d}");
         }
         // One change per failed check makes cold starts cheap where few constraints are active (here
-        // both need two solves per step); the warm start must never cost more. Its closed-loop saving is
-        // measured by `lanechange bench` (`mpc_ev_iterations_mean` vs `_cold`).
+        // both need two solves per step); the warm start must never cost more. Where it saves solves
+        // (closed-loop episodes with many safety rows active): env/tests/simulation.rs.
         let warm_iterations: u32 = warm.iter().map(|s| s.iterations).sum();
         let cold_iterations: u32 = cold.iter().map(|s| s.iterations).sum();
         assert!(warm_iterations <= cold_iterations, "{name}: warm start costs more ({warm_iterations} vs {cold_iterations})");

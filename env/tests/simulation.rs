@@ -363,3 +363,33 @@ fn unset_mpc_lateral_bounds_follow_the_road_and_set_ones_are_kept() {
     let y = sim.state(env::Role::Ev).y;
     assert!((y - config.road.lane_center(9)).abs() < 0.2, "EV at y = {y}");
 }
+
+/// The condensed backend's warm start changes the work, not the result: closed-loop episodes of the
+/// GRU-MPC EV against the TV-MPC apply the same inputs with and without it, and the warm-started EV-MPC
+/// needs fewer solves (most calls have no active constraint and verify in one solve either way; the
+/// saving is in the calls where the safety rows bind at many steps, which a cold start adds one per solve).
+#[test]
+fn warm_started_closed_loops_equal_cold_ones_with_fewer_solves() {
+    let run = |warm_start: bool| {
+        let mut config = SimConfig::default();
+        config.ev_mpc.solver.condensed.warm_start = warm_start;
+        let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc).unwrap();
+        let (mut inputs, mut iterations) = (Vec::new(), 0);
+        for seed in 0..20 {
+            sim.reset(Some(seed)).unwrap();
+            while !sim.is_terminated() && sim.steps_taken() < 50 {
+                let record = sim.step(None, None).unwrap();
+                inputs.push(record.ev_input);
+                iterations += record.ev_mpc.expect("the EV is an MPC").iterations;
+            }
+        }
+        (inputs, iterations)
+    };
+    let ((warm_inputs, warm_iterations), (cold_inputs, cold_iterations)) = (run(true), run(false));
+    assert_eq!(warm_inputs.len(), cold_inputs.len());
+    for (k, (w, c)) in warm_inputs.iter().zip(&cold_inputs).enumerate() {
+        assert!((w.accel - c.accel).abs() < 1e-9 && (w.steer - c.steer).abs() < 1e-9, "step {k}: {w:?} vs {c:?}");
+    }
+    eprintln!("{} EV calls: {warm_iterations} solves warm-started, {cold_iterations} cold", warm_inputs.len());
+    assert!(warm_iterations < cold_iterations, "{warm_iterations} vs {cold_iterations}");
+}

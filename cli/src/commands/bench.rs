@@ -20,8 +20,8 @@ pub struct BenchArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// First seed of the closed-loop episodes (seeds `SEED..SEED + repetitions / 50`); the default 0..59
-    /// is what the backend was tuned on, 10000 a held-out range.
+    /// First seed of the closed-loop episodes (seeds `SEED..SEED + max(2, repetitions / 50)`); the
+    /// default 0..59 is what the backend was tuned on, 10000 a held-out range.
     #[arg(long, default_value_t = 0)]
     seed: u64,
 }
@@ -93,8 +93,7 @@ fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleStat
     Ok(times)
 }
 
-/// Solve times (microseconds) of the EV- and TV-MPC calls and the EV calls' solver iterations over
-/// closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `first_seed..first_seed + episodes`.
+/// Solve times (microseconds) of the EV- and TV-MPC calls and the EV calls' solver iterations.
 #[derive(Debug)]
 struct ClosedLoopCalls {
     ev_us: Vec<f64>,
@@ -102,6 +101,7 @@ struct ClosedLoopCalls {
     ev_iterations: Vec<f64>,
 }
 
+/// The MPC calls of closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `first_seed..first_seed + episodes`.
 fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> anyhow::Result<ClosedLoopCalls> {
     let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc)?;
     let mut calls = ClosedLoopCalls { ev_us: Vec::new(), tv_us: Vec::new(), ev_iterations: Vec::new() };
@@ -168,6 +168,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         timings.push((calls, ev_paper, tv_paper, sim));
     }
     let mut cold = config.clone();
+    cold.ev_mpc.solver.backend = QpBackendKind::Condensed;
     cold.ev_mpc.solver.condensed.warm_start = false;
     let cold_calls = closed_loop_calls(cold, args.seed, episodes)?;
     bar.inc(reps as u64);

@@ -1,7 +1,7 @@
 //! Active-set solves of the condensed problem: for a guessed active set, the equality-constrained QP is
 //! solved exactly (range-space method on the Cholesky factor of the Hessian), then the KKT conditions are
-//! checked; a failed check changes one element of the guess ([`exchange`]) and the solve repeats. A guess
-//! is only ever accepted after the check, which makes the warm start safe.
+//! checked; a failed check changes the guess, one element at a time ([`exchange`]), and the solve
+//! repeats. A guess is only ever accepted after the check, which makes the warm start safe.
 
 mod exchange;
 
@@ -98,6 +98,9 @@ pub(super) struct ActiveSetSolver {
     multipliers: Vec<f64>,
     correction: Vec<f64>,
     solution: Vec<f64>,
+    /// The guesses of this round and the one before, to detect a two-round cycle.
+    current_guess: ActiveSet,
+    previous_guess: ActiveSet,
 }
 
 impl ActiveSetSolver {
@@ -116,6 +119,8 @@ impl ActiveSetSolver {
             multipliers: vec![0.0; n + m],
             correction: vec![0.0; n],
             solution: vec![0.0; n],
+            current_guess: ActiveSet::new(n, m),
+            previous_guess: ActiveSet::new(n, m),
         }
     }
 
@@ -126,14 +131,20 @@ impl ActiveSetSolver {
 
     /// Up to `limit` solve-check-exchange rounds from `guess`. Returns whether a solve verified (then
     /// [`solution`](Self::solution) is the exact optimum and `guess` its active set) and the solves done.
+    /// Stops early when an exchange returns to the guess of the round before (the exchanges would cycle).
     pub fn iterate(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
         for solves in 1..=limit {
             if !self.solve_equality_constrained(data, guess) {
                 return (false, solves);
             }
+            self.current_guess.clone_from(guess);
             if let Check::Optimal = self.check_and_exchange(data, guess, tolerance) {
                 return (true, solves);
             }
+            if solves > 1 && *guess == self.previous_guess {
+                return (false, solves);
+            }
+            std::mem::swap(&mut self.previous_guess, &mut self.current_guess);
         }
         (false, limit)
     }

@@ -4,11 +4,14 @@
 //! The textbook primal-dual update (Hintermueller, Ito and Kunisch 2002) moves every violated element at
 //! once. It fails on this problem because the safety rows of consecutive steps are nearly dependent:
 //! forced onto their bounds together, their multipliers alternate in sign and grow (5e3, -1e3, 6e2, ...),
-//! so releasing every wrong-signed one overshoots and the guesses wander (measured: 3.4 % of closed-loop
-//! EV calls then needed the interior point). Changing one element per solve, as the classical active-set
-//! methods do (Nocedal and Wright, "Numerical Optimization", 2nd ed. 2006, section 16.5: release the most
-//! negative multiplier; Goldfarb and Idnani 1983: add the most violated constraint), leaves 0.4 %. There
-//! is no step-length test, so the iteration is not monotone; its result counts only once the check passes.
+//! so releasing every wrong-signed one overshoots and the guesses wander (measured on 60 closed-loop
+//! episodes: 3.4 % of the EV calls then needed the interior point with 4 solves allowed, 1.5 % with 20;
+//! one change per solve leaves 0.4 % with 20; on held-out seeds 1.2 % vs 0.2 %). The rule is inspired by the classical active-set methods -
+//! release the most negative multiplier (the primal method of Nocedal and Wright, "Numerical
+//! Optimization", 2nd ed. 2006, section 16.5), add the most violated constraint (the dual method of
+//! Goldfarb and Idnani 1983) - but takes full steps: without their step-length tests the iteration is
+//! neither monotone nor guaranteed to terminate, so its result counts only once the check passes, and a
+//! guess that comes back after two exchanges ends it ([`ActiveSetSolver::iterate`]).
 
 use super::{ActiveSet, ActiveSetSolver, BoundState, Equality, RowState};
 use crate::qp::condensed::CondensedData;
@@ -38,6 +41,11 @@ impl Change {
     }
 }
 
+/// Feasibility tolerance at a bound, relative to the bound's size.
+fn primal_tolerance(tolerance: f64, bound: f64) -> f64 {
+    tolerance * (1.0 + bound.abs())
+}
+
 /// The largest violation seen so far and the change it asks for.
 #[derive(Default)]
 struct Worst(Option<(f64, Change)>);
@@ -51,12 +59,13 @@ impl Worst {
 }
 
 impl ActiveSetSolver {
-    /// Checks the KKT conditions of the last solve against `guess`. If one fails, changes one element of
-    /// `guess`: the equality whose multiplier has the wrong sign (or, for a soft row, exceeds its slack's
-    /// linear penalty `l`) by the most is released; failing that, the element that violates its bound by
-    /// the most is moved onto it; failing that, dropped dependent equalities that do not hold are freed.
-    /// Violations are compared per unit of constraint normal (a row's multiplier times `|g|`, its
-    /// violation divided by `|g|`), so inputs and rows of any scale compete fairly.
+    /// Checks the KKT conditions of the last solve against `guess`. If one fails, changes `guess`: the
+    /// equality whose multiplier has the wrong sign by the most is released (a soft row whose multiplier
+    /// exceeds its slack's linear penalty `l` moves beyond its bound instead); failing that, the element
+    /// that violates its bound by the most is moved onto it; failing that, every dropped dependent
+    /// equality that does not hold is moved to the piece its value lies in. Violations are compared per
+    /// unit of constraint normal (a row's multiplier times `|g|`, its violation divided by `|g|`), so
+    /// inputs and rows of any scale compete fairly.
     pub(in crate::qp::condensed) fn check_and_exchange(&mut self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> Check {
         let worst_multiplier = self.worst_multiplier(data, guess, tolerance);
         if let Some((_, change)) = worst_multiplier.0 {
@@ -68,7 +77,7 @@ impl ActiveSetSolver {
             change.apply(guess);
             return Check::Exchanged;
         }
-        if self.free_failed_dependent_equalities(data, guess, tolerance) {
+        if self.move_failed_dependent_equalities(data, guess, tolerance) {
             return Check::Exchanged;
         }
         Check::Optimal
@@ -109,18 +118,19 @@ impl ActiveSetSolver {
     }
 
     /// Free inputs outside their box, free rows outside their bounds, and rows beyond a bound whose value
-    /// came back inside it (their penalty piece no longer applies).
+    /// came back inside it (their penalty piece no longer applies). A row with `g = 0` (no input moves
+    /// it, e.g. a step-1 safety row whose normal is perpendicular to the heading) is exempt: its penalty
+    /// is a constant, whatever its state.
     fn worst_bound(&self, data: &CondensedData, guess: &ActiveSet, tolerance: f64) -> Worst {
-        let primal_tol = |bound: f64| tolerance * (1.0 + bound.abs());
         let mut worst = Worst::default();
         for (i, state) in guess.inputs.iter().enumerate() {
-            let (u, lo, hi) = (self.solution[i], data.lower[i], data.upper[i]);
             if *state != BoundState::Free {
                 continue;
             }
-            if u > hi + primal_tol(hi) {
+            let (u, lo, hi) = (self.solution[i], data.lower[i], data.upper[i]);
+            if u > hi + primal_tolerance(tolerance, hi) {
                 worst.offer(u - hi, Change::Input { index: i, state: BoundState::AtUpper });
-            } else if u < lo - primal_tol(lo) {
+            } else if u < lo - primal_tolerance(tolerance, lo) {
                 worst.offer(lo - u, Change::Input { index: i, state: BoundState::AtLower });
             }
         }
@@ -132,10 +142,10 @@ impl ActiveSetSolver {
             let value = dot(g, &self.solution, len) + data.row_offset[r];
             let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
             let (violation, state) = match state {
-                RowState::Free if value > hi + primal_tol(hi) => (value - hi, RowState::AtUpper),
-                RowState::Free if value < lo - primal_tol(lo) => (lo - value, RowState::AtLower),
-                RowState::AboveUpper if value < hi - primal_tol(hi) => (hi - value, RowState::AtUpper),
-                RowState::BelowLower if value > lo + primal_tol(lo) => (value - lo, RowState::AtLower),
+                RowState::Free if value > hi + primal_tolerance(tolerance, hi) => (value - hi, RowState::AtUpper),
+                RowState::Free if value < lo - primal_tolerance(tolerance, lo) => (lo - value, RowState::AtLower),
+                RowState::AboveUpper if value < hi - primal_tolerance(tolerance, hi) => (hi - value, RowState::AtUpper),
+                RowState::BelowLower if value > lo + primal_tolerance(tolerance, lo) => (value - lo, RowState::AtLower),
                 _ => continue,
             };
             let norm = dot(g, g, len).sqrt();
@@ -147,9 +157,10 @@ impl ActiveSetSolver {
     }
 
     /// An equality dropped from the solve as dependent must hold by itself; where it does not, the guess is
-    /// inconsistent there and the element is freed. Returns whether one was.
-    fn free_failed_dependent_equalities(&self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> bool {
-        let mut freed = false;
+    /// inconsistent there: an input is freed, a soft row moved to the piece its value lies in (beyond its
+    /// bound, where the penalty then applies, or inside). Returns whether one was changed.
+    fn move_failed_dependent_equalities(&self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> bool {
+        let mut moved = false;
         for (e, eq) in self.equalities.iter().enumerate() {
             if !self.dependent[e] {
                 continue;
@@ -157,15 +168,22 @@ impl ActiveSetSolver {
             let (residual, bound, change) = match *eq {
                 Equality::Input { index, value } => (self.solution[index] - value, value, Change::Input { index, state: BoundState::Free }),
                 Equality::Row { index, value } => {
-                    let residual = dot(data.row(index), &self.solution, data.row_len[index]) - value;
-                    (residual, value, Change::Row { index, state: RowState::Free })
+                    let row_value = dot(data.row(index), &self.solution, data.row_len[index]) + data.row_offset[index];
+                    let state = if row_value > data.row_upper[index] {
+                        RowState::AboveUpper
+                    } else if row_value < data.row_lower[index] {
+                        RowState::BelowLower
+                    } else {
+                        RowState::Free
+                    };
+                    (row_value - data.row_offset[index] - value, value, Change::Row { index, state })
                 }
             };
-            if residual.abs() > tolerance * (1.0 + bound.abs()) {
+            if residual.abs() > primal_tolerance(tolerance, bound) {
                 change.apply(guess);
-                freed = true;
+                moved = true;
             }
         }
-        freed
+        moved
     }
 }
