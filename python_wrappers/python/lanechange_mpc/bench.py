@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     single = single_env_steps_per_s(args.steps)
     result: dict[str, Any] = {"single_env_steps_per_s": single, "vector_env_steps_per_s": {}}
     for n in (1, 2, 8, 64):
-        result["vector_env_steps_per_s"][str(n)] = vector_env_steps_per_s(n, max(args.steps, 4 * n))
+        # At least 500 batch steps: fewer (64 envs at --steps 6000 = 94) varied by 2x between runs.
+        result["vector_env_steps_per_s"][str(n)] = vector_env_steps_per_s(n, max(args.steps, 500 * n))
     result["vector64_over_single"] = result["vector_env_steps_per_s"]["64"] / single
     highway = highway_env_steps_per_s(max(100, args.steps // 10))
     result["highway_env_steps_per_s"] = highway
