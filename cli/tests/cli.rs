@@ -74,6 +74,15 @@ fn mpc_solves_a_problem_with_safety_constraint() {
     assert!(json["iterations"].as_u64().unwrap() > 0);
     assert!(json["solve_time_us"].as_f64().unwrap() > 0.0);
     assert!(json["inputs"][0][0].as_f64().unwrap() < -1.0, "EV brakes");
+    assert_eq!(json["backend"], "condensed");
+    assert_eq!(json["clarabel_fallbacks"], 0);
+    // The same problem with clarabel selected through the problem's config, to its tolerance.
+    let mut with_clarabel = problem.clone();
+    with_clarabel["config"] = serde_json::json!({"solver": {"backend": "clarabel"}});
+    let reference: Value = serde_json::from_slice(&solve(&with_clarabel.to_string()).stdout).unwrap();
+    assert_eq!(reference["backend"], "clarabel");
+    let first = |j: &Value| j["inputs"][0][0].as_f64().unwrap();
+    assert!((first(&json) - first(&reference)).abs() < 1e-4, "{} vs {}", first(&json), first(&reference));
 }
 
 #[test]

@@ -392,7 +392,7 @@ impl MpcConfig {
         require_at_most("bounds.accel_max", b.accel_max, MAX_ACCEL_M_S2)?;
         require_positive("bounds.steer_max", b.steer_max)?;
         if b.steer_max >= std::f64::consts::FRAC_PI_2 {
-            return Err(ConfigError::new("bounds.steer_max", "must be below pi/2"));
+            return Err(ConfigError::new("bounds.steer_max", format!("must be below pi/2 rad, got {}", b.steer_max)));
         }
         if let Some(a_lat) = b.max_lateral_accel {
             require_positive("bounds.max_lateral_accel", a_lat)?;
@@ -416,7 +416,7 @@ impl MpcConfig {
             ));
         }
         if self.safety.sqp_iterations > 20 {
-            return Err(ConfigError::new("safety.sqp_iterations", "must be at most 20"));
+            return Err(ConfigError::new("safety.sqp_iterations", format!("must be at most 20, got {}", self.safety.sqp_iterations)));
         }
         let s = &self.solver;
         require_positive("solver.tol_gap_abs", s.tol_gap_abs)?;
@@ -430,7 +430,7 @@ impl MpcConfig {
             return Err(ConfigError::new("solver.condensed.tolerance", format!("must be in (0, 1e-3), got {}", c.tolerance)));
         }
         if c.max_active_set_solves > 100 {
-            return Err(ConfigError::new("solver.condensed.max_active_set_solves", "must be at most 100"));
+            return Err(ConfigError::new("solver.condensed.max_active_set_solves", format!("must be at most 100, got {}", c.max_active_set_solves)));
         }
         Ok(())
     }

@@ -88,7 +88,7 @@ fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleStat
         };
         let t = Instant::now();
         mpc.solve(&request)?;
-        times.push(t.elapsed().as_secs_f64() * 1e6);
+        times.push(microseconds(t.elapsed()));
     }
     Ok(times)
 }
@@ -119,6 +119,11 @@ fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> any
     Ok(calls)
 }
 
+/// Whole nanoseconds as microseconds, so the JSON shows `21.557`, not `21.557000000000002`.
+fn microseconds(d: std::time::Duration) -> f64 {
+    d.as_nanos() as f64 / 1e3
+}
+
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
@@ -137,7 +142,7 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
         }
         let t = Instant::now();
         sim.step(ev_action, None)?;
-        step_times.push(t.elapsed().as_secs_f64() * 1e6);
+        step_times.push(microseconds(t.elapsed()));
     }
     Ok(step_times)
 }
@@ -179,7 +184,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for _ in 0..reps {
         let t = Instant::now();
         gru.predict_batch(&[&history], Some(&LaneLayout::default()))?;
-        gru_times.push(t.elapsed().as_secs_f64() * 1e6);
+        gru_times.push(microseconds(t.elapsed()));
         bar.inc(1);
     }
     let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
@@ -187,7 +192,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for _ in 0..(reps / 16).max(5) {
         let t = Instant::now();
         gru.predict_batch(&batch, Some(&LaneLayout::default()))?;
-        batch_times.push(t.elapsed().as_secs_f64() * 1e6 / 64.0);
+        batch_times.push(microseconds(t.elapsed()) / 64.0);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -223,15 +228,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
-        println!("medians over {reps} repetitions:");
         let r = &result;
+        println!("medians (99th percentiles) over {reps} repetitions; closed loop = the calls of {} episodes", r.closed_loop_episodes);
+        println!("(seeds {}.., repetitions / 50 of them) of the GRU-MPC EV against the TV-MPC:", r.closed_loop_first_seed);
         println!("                               condensed (p99)        clarabel (p99)      ratio");
-        println!("  EV MPC call (with safety)   {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
-        println!("  TV MPC call                 {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
-        println!("  (closed loop: {} episodes from seed {} of the GRU-MPC EV against the TV-MPC; paper-scenario cycle:)", r.closed_loop_episodes, r.closed_loop_first_seed);
-        println!("  EV iterations per call      {:7.2} warm-started, {:.2} cold", r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold);
+        println!("  EV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
+        println!("  TV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
         println!("  EV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_ev_paper_us, r.mpc_ev_paper_us_clarabel, r.mpc_ev_paper_us_clarabel / r.mpc_ev_paper_us);
         println!("  TV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_tv_paper_us, r.mpc_tv_paper_us_clarabel, r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us);
+        println!("  EV solver iterations per closed-loop call (active-set solves + interior-point iterations):");
+        println!("                              {:7.2} warm-started, {:.2} cold", r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold);
         println!("  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us", r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel);
         println!("  GRU prediction              {:8.1} us", result.gru_us);
         println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);

@@ -27,7 +27,8 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
 /// The EV MPC options shared by `paper` and `evaluate`.
 #[derive(Args)]
 pub struct EvMpcArgs {
-    /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc`.
+    /// MPC preset of the EV drivers (paper, comfort, defensive), replacing the config's `ev_mpc` except
+    /// its `solver` block (which QP backend and its settings: independent of the preset).
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(env::MpcConfig::preset_names()))]
     pub ev_mpc: Option<String>,
     /// The paper's safety constraint: the EV drivers use their prediction alone, without the default
@@ -40,11 +41,32 @@ impl EvMpcArgs {
     /// `config` with these options applied (the preset first, then the hedge).
     pub fn apply(&self, config: &mut env::SimConfig) -> anyhow::Result<()> {
         if let Some(preset) = &self.ev_mpc {
+            let solver = config.ev_mpc.solver.clone();
             config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+            config.ev_mpc.solver = solver;
         }
         if self.no_onset_hedge {
             config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EvMpcArgs;
+
+    #[test]
+    fn an_ev_mpc_preset_keeps_the_configs_solver_block() {
+        let mut config = env::SimConfig::default();
+        config.ev_mpc.solver.backend = controller::QpBackendKind::Clarabel;
+        config.ev_mpc.solver.condensed.max_active_set_solves = 3;
+        config.ev_mpc.horizon = 12;
+        EvMpcArgs { ev_mpc: Some("defensive".to_owned()), no_onset_hedge: true }.apply(&mut config).unwrap();
+        let mut expected = env::MpcConfig::defensive();
+        expected.solver.backend = controller::QpBackendKind::Clarabel;
+        expected.solver.condensed.max_active_set_solves = 3;
+        expected.safety.onset_hedge = controller::OnsetHedge::None;
+        assert_eq!(config.ev_mpc, expected);
     }
 }

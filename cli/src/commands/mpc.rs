@@ -43,6 +43,9 @@ struct Output {
     linearization_points: Vec<[f64; 2]>,
     status: controller::MpcStatus,
     solver_status: String,
+    /// The QP backend whose plan this is (clarabel when it stood in for the condensed backend).
+    backend: controller::QpBackendKind,
+    clarabel_fallbacks: u32,
     iterations: u32,
     solve_time_us: f64,
     objective: Option<f64>,
@@ -73,6 +76,8 @@ pub fn run(args: MpcArgs) -> anyhow::Result<()> {
         linearization_points: s.linearization_points,
         status: s.status,
         solver_status: s.solver_status,
+        backend: s.backend,
+        clarabel_fallbacks: s.clarabel_fallbacks,
         iterations: s.iterations,
         solve_time_us: s.solve_time_us,
         objective: s.objective.is_finite().then_some(s.objective),

@@ -37,7 +37,8 @@ pub struct CondensedSettings {
     pub tolerance: f64,
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
-    /// Active-set solves tried before the interior point takes over. Default 20: 99.6 % of closed-loop
+    /// Active-set solves tried before the interior point takes over (0: the interior point alone, its
+    /// result still polished by an active-set solve). Default 20: 99.6 % of closed-loop
     /// EV calls verify within it (one change per solve), and 20 solves (~3.5 us each here) cost about what
     /// 6-8 interior-point iterations (~8-10 us) do.
     pub max_active_set_solves: u32,
