@@ -4,8 +4,8 @@
 //! - [`ClarabelQp`]: clarabel's interior point on the sparse form (states kept as variables), the
 //!   reference solver;
 //! - [`CondensedQp`]: the structure-exploiting backend: states eliminated (20 inputs for `N = 10`), a
-//!   warm-started primal-dual active-set solve checked against the KKT conditions, and a Mehrotra
-//!   interior point on the dense condensed problem when the warm start does not verify.
+//!   warm-started active-set solves (one exchange per failed check) verified against the KKT conditions,
+//!   and a Mehrotra interior point on the dense condensed problem when they do not verify.
 //!
 //! Both read the same [`MpcProblem`] and report only the inputs; the states, slacks and objective of a
 //! plan are derived from the inputs in one place ([`MpcProblem::rollout`], [`MpcProblem::objective`]), so
@@ -36,7 +36,7 @@ pub(crate) const BOUNDED_STATES: [usize; 3] = [1, 2, 3];
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum QpBackendKind {
-    /// The condensed dense backend ([`CondensedSettings`](crate::CondensedSettings)); falls back to
+    /// The condensed dense backend ([`CondensedSettings`]); falls back to
     /// clarabel for a problem it does not solve.
     #[default]
     Condensed,

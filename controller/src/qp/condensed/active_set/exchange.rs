@@ -6,12 +6,14 @@
 //! forced onto their bounds together, their multipliers alternate in sign and grow (5e3, -1e3, 6e2, ...),
 //! so releasing every wrong-signed one overshoots and the guesses wander (measured on 60 closed-loop
 //! episodes: 3.4 % of the EV calls then needed the interior point with 4 solves allowed, 1.5 % with 20;
-//! one change per solve leaves 0.4 % with 20; on held-out seeds 1.2 % vs 0.2 %). The rule is inspired by the classical active-set methods -
-//! release the most negative multiplier (the primal method of Nocedal and Wright, "Numerical
-//! Optimization", 2nd ed. 2006, section 16.5), add the most violated constraint (the dual method of
-//! Goldfarb and Idnani 1983) - but takes full steps: without their step-length tests the iteration is
-//! neither monotone nor guaranteed to terminate, so its result counts only once the check passes, and a
-//! guess that comes back after two exchanges ends it ([`ActiveSetSolver::iterate`]).
+//! one change per solve leaves 0.4 % with 20; on held-out seeds 1.2 % vs 0.2 %).
+//!
+//! The rule is inspired by the classical active-set methods - release the most negative multiplier (the
+//! primal method of Nocedal and Wright, "Numerical Optimization", 2nd ed. 2006, section 16.5), add the
+//! most violated constraint (the dual method of Goldfarb and Idnani 1983) - but takes full steps: without
+//! their step-length tests the iteration is neither monotone nor guaranteed to terminate, so its result
+//! counts only once the check passes, and a guess that comes back after two exchanges ends it
+//! ([`ActiveSetSolver::iterate`]).
 
 use super::{ActiveSet, ActiveSetSolver, BoundState, Equality, RowState};
 use crate::qp::condensed::CondensedData;
