@@ -256,12 +256,11 @@ impl Mpc {
     pub fn solve(&mut self, request: &MpcRequest<'_>) -> Result<MpcSolution, ControllerError> {
         self.validate_request(request)?;
         // With two predictions, the more binding one stands for the TV from here on.
-        let most_binding;
         let hedged;
         let request = match (request.tv_positions, request.alternative_tv_positions) {
             (Some(tv), Some(alternative)) => {
-                most_binding = self.most_binding(&request.state, tv, alternative);
-                hedged = MpcRequest { tv_positions: Some(&most_binding), alternative_tv_positions: None, ..*request };
+                let most_binding = self.most_binding(&request.state, tv, alternative);
+                hedged = MpcRequest { tv_positions: Some(most_binding), alternative_tv_positions: None, ..*request };
                 &hedged
             }
             _ => request,
@@ -377,14 +376,14 @@ impl Mpc {
     /// Of the two predictions, the one that comes nearer to the EV: the smaller least ellipse value (each
     /// step's ellipse, margin included) at the EV's constant-speed positions. A whole trajectory, not a
     /// per-step mix: half-planes from two different futures would tilt in different directions.
-    fn most_binding(&self, state: &VehicleState, tv: &[[f64; 2]], alternative: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    fn most_binding<'p>(&self, state: &VehicleState, tv: &'p [[f64; 2]], alternative: &'p [[f64; 2]]) -> &'p [[f64; 2]] {
         let (safety, dt) = (&self.config.safety, self.config.dt);
         let closest = |centres: &[[f64; 2]]| {
             centres.iter().enumerate().fold(f64::INFINITY, |m, (i, &c)| {
                 m.min(safety.ellipse_at_step(i + 1, dt).value(state.constant_speed_position((i + 1) as f64 * dt), c))
             })
         };
-        if closest(alternative) < closest(tv) { alternative.to_vec() } else { tv.to_vec() }
+        if closest(alternative) < closest(tv) { alternative } else { tv }
     }
 
     fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {

@@ -64,7 +64,7 @@ fn interpolate(point: impl Fn(usize) -> Option<[f64; 2]>, ahead: f64) -> Option<
 }
 
 /// Squared prediction errors (both coordinates, metres squared) and their count, per
-/// [`PredictionPhase`] (rows, in `ALL` order) and horizon ([`PREDICTION_HORIZONS_S`], columns): summed
+/// [`PredictionPhase`] (rows, in declaration order) and horizon ([`PREDICTION_HORIZONS_S`], columns): summed
 /// so that RMSEs pool over episodes exactly.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PredictionErrorSums {
