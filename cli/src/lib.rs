@@ -2,6 +2,7 @@
 //! figures and progress bars.
 
 pub mod commands;
+pub mod npz;
 pub mod plot;
 pub mod progress;
 pub mod training_data;

@@ -120,32 +120,39 @@ impl SimConfig {
         self.road.validate()?;
         self.footprint.validate()?;
         self.vehicle.validate().map_err(|e| EnvError::config(e.field, e.reason))?;
-        for (prefix, mpc) in [("ev_mpc", &self.ev_mpc), ("tv_mpc", &self.tv_mpc)] {
-            mpc.validate().map_err(|e| EnvError::from_controller_config(prefix, e))?;
-            // The plan shift between calls, the warm start and the oracle's look-ahead all advance by one
-            // control period per MPC step: the MPC's sampling time is the control period.
-            if (mpc.dt - self.control_period_s).abs() > 1e-12 {
-                return Err(EnvError::config(
-                    format!("{prefix}.dt"),
-                    format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt),
-                ));
-            }
-            let (y_min, y_max) = self.lateral_bounds(mpc);
-            if y_min < 0.0 || y_max > self.road.width() {
-                return Err(EnvError::config(
-                    format!("{prefix}.bounds.y_max"),
-                    format!("lateral bounds must lie on the road [0, {}], got [{y_min}, {y_max}]", self.road.width()),
-                ));
-            }
-        }
+        self.validate_mpc("ev_mpc", &self.ev_mpc)?;
+        self.validate_mpc("tv_mpc", &self.tv_mpc)?;
         self.scenario.validate()
+    }
+
+    /// Checks an MPC config for use in this simulation (its own limits, its sampling time, its lateral
+    /// bounds on the road); `prefix` roots the field names (`ev_mpc`, or a registered driver's).
+    pub fn validate_mpc(&self, prefix: &str, mpc: &MpcConfig) -> Result<(), EnvError> {
+        mpc.validate().map_err(|e| EnvError::from_controller_config(prefix, e))?;
+        // The plan shift between calls, the warm start and the oracle's look-ahead all advance by one
+        // control period per MPC step: the MPC's sampling time is the control period.
+        if (mpc.dt - self.control_period_s).abs() > 1e-12 {
+            return Err(EnvError::config(format!("{prefix}.dt"), format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt)));
+        }
+        let (y_min, y_max) = self.lateral_bounds(mpc);
+        if y_min < 0.0 || y_max > self.road.width() {
+            return Err(EnvError::config(
+                format!("{prefix}.bounds.y_max"),
+                format!("lateral bounds must lie on the road [0, {}], got [{y_min}, {y_max}]", self.road.width()),
+            ));
+        }
+        Ok(())
     }
 
     /// The MPC config of `role`'s vehicle with its lateral bounds resolved: unset ones follow the road,
     /// half the vehicle width inside each edge (the paper's 1.0 / 14.75 on its road). Drivers are built
     /// from this, so a wider road is usable by the MPCs without touching their configs.
     pub fn mpc(&self, role: Role) -> MpcConfig {
-        let mut mpc = if role == Role::Ev { self.ev_mpc.clone() } else { self.tv_mpc.clone() };
+        self.resolve_mpc(if role == Role::Ev { self.ev_mpc.clone() } else { self.tv_mpc.clone() })
+    }
+
+    /// `mpc` with its unset lateral bounds following this simulation's road (see [`mpc`](Self::mpc)).
+    pub fn resolve_mpc(&self, mut mpc: MpcConfig) -> MpcConfig {
         let (y_min, y_max) = self.lateral_bounds(&mpc);
         (mpc.bounds.y_min, mpc.bounds.y_max) = (Some(y_min), Some(y_max));
         mpc

@@ -374,10 +374,12 @@ pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
 
 /// Rolls out `ev` against `tv` over the seeded randomised scenarios `seeds` (and the paper scenario first,
 /// when `include_paper`), `steps` control periods each, in parallel; `on_episode` is called after each.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_episodes(
     config: &crate::SimConfig,
-    ev: crate::DriverKind,
-    tv: crate::DriverKind,
+    ev: &crate::DriverName,
+    tv: &crate::DriverName,
+    registry: &crate::DriverRegistry,
     seeds: &[u64],
     steps: usize,
     include_paper: bool,
@@ -385,7 +387,7 @@ pub fn evaluate_episodes(
 ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
     use rayon::prelude::*;
     let run = |scenario: Option<u64>| -> Result<EpisodeMetrics, crate::EnvError> {
-        let mut sim = crate::Simulation::with_drivers(config.clone(), ev, tv)?;
+        let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
         match scenario {
             Some(seed) => sim.reset(Some(seed))?,
             None => sim.reset_to(crate::Scenario::paper())?,

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::SimConfig;
-use crate::drivers::{Driver, DriverContext, DriverDecision, DriverKind, MpcStats};
+use crate::drivers::{Driver, DriverContext, DriverDecision, DriverKind, DriverName, DriverRegistry, MpcStats};
 use crate::error::EnvError;
 use crate::geometry::{rectangle_distance, rectangles_overlap};
 use crate::scenario::Scenario;
@@ -147,11 +147,16 @@ impl Simulation {
         })
     }
 
-    /// Builds both drivers from their names with the config's MPC settings.
+    /// Builds both built-in drivers with the config's MPC settings.
     pub fn with_drivers(config: SimConfig, ev: DriverKind, tv: DriverKind) -> Result<Self, EnvError> {
+        Self::with_named_drivers(config, &ev.into(), &tv.into(), &DriverRegistry::new())
+    }
+
+    /// Builds both drivers by name, built in or from `registry`.
+    pub fn with_named_drivers(config: SimConfig, ev: &DriverName, tv: &DriverName, registry: &DriverRegistry) -> Result<Self, EnvError> {
         config.validate()?;
-        let ev_driver = ev.build(&config.mpc(Role::Ev), &config.vehicle)?;
-        let tv_driver = tv.build(&config.mpc(Role::Tv), &config.vehicle)?;
+        let ev_driver = registry.build("ev_driver", ev, &config, Role::Ev)?;
+        let tv_driver = registry.build("tv_driver", tv, &config, Role::Tv)?;
         Self::new(config, ev_driver, tv_driver)
     }
 
@@ -302,6 +307,7 @@ impl Simulation {
             own: own.state,
             other: other.state,
             other_history: other.history_slice(),
+            own_history: own.history_slice(),
             history_dt_s: self.config.history_dt_s,
             other_future: future.as_deref(),
             previous_input: own.last_input,
@@ -404,6 +410,9 @@ fn simulate_ahead(
             own: VehicleState::from_vector(&state),
             other: requester_state,
             other_history: requester_history,
+            // The simulated vehicle's history is not advanced ahead: the oracle's look-ahead drivers are
+            // the other vehicle's own, which read it only through their predictors.
+            own_history: &vehicle.history,
             history_dt_s: config.history_dt_s,
             other_future: None,
             previous_input: last_input,

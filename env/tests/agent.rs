@@ -1,7 +1,7 @@
 //! The agent-facing environment: action mapping, observations, batches and their autoreset modes.
 
 use env::agent::{render_rgb, AgentEnv, AgentEnvConfig, AutoresetMode, BatchAgentEnv, ObservationConfig};
-use env::{DriverKind, EnvError, Role, Scenario};
+use env::{DriverKind, DriverRegistry, EnvError, Role, Scenario};
 
 #[test]
 fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
@@ -16,7 +16,7 @@ fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
     assert!(env.step(&[[0.0, 0.0], [0.0, 0.0]]).is_err());
     // The GRU-MPC baseline's action, applied, reproduces the GRU-MPC driver's input.
     env.reset(None, Some(Scenario::paper())).unwrap();
-    let a = env.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap();
+    let a = env.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap();
     let step = env.step(&[a]).unwrap();
     let mut reference = env::Simulation::with_drivers(env::SimConfig::default(), DriverKind::GruMpc, DriverKind::Mpc).unwrap();
     reference.reset_to(Scenario::paper()).unwrap();
@@ -51,7 +51,7 @@ fn observations_are_ego_centric_and_inside_their_bounds() {
 fn batch_autoreset_modes() {
     let config = AgentEnvConfig { max_episode_steps: 2, ..AgentEnvConfig::default() };
     for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
-        let mut batch = BatchAgentEnv::new(&config, 3, mode).unwrap();
+        let mut batch = BatchAgentEnv::new(&config, 3, mode, &DriverRegistry::new()).unwrap();
         batch.reset(Some(&[0, 1, 2])).unwrap();
         assert!(batch.reset(Some(&[0, 1])).is_err(), "one seed per environment");
         let actions = vec![[0.0, 0.0]; 3];
@@ -72,7 +72,7 @@ fn batch_autoreset_modes() {
         }
         assert!(batch.step(&actions[..2]).is_err());
     }
-    assert!(BatchAgentEnv::new(&AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() }, 2, AutoresetMode::NextStep).is_err());
+    assert!(BatchAgentEnv::new(&AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() }, 2, AutoresetMode::NextStep, &DriverRegistry::new()).is_err());
 }
 
 #[test]
@@ -185,19 +185,19 @@ fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets()
     let mut original = AgentEnv::new(config).unwrap();
     original.reset(Some(11), None).unwrap();
     for k in 0..7 {
-        let a = original.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap();
+        let a = original.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap();
         original.step(&[[a[0], (k as f64 * 0.37).sin() * 0.2]]).unwrap();
     }
     let snapshot = original.snapshot();
     let json = serde_json::to_string(&snapshot).unwrap();
-    let mut copy = AgentEnv::restore(&serde_json::from_str(&json).unwrap()).unwrap();
+    let mut copy = AgentEnv::restore(&serde_json::from_str(&json).unwrap(), DriverRegistry::new()).unwrap();
     for k in 0..40 {
         if k == 20 {
             // A reset without seed continues the random stream: the copy draws the same scenario.
             assert_eq!(original.reset(None, None).unwrap(), copy.reset(None, None).unwrap());
             continue;
         }
-        let (a, b) = (original.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap(), copy.baseline_action(Role::Ev, DriverKind::GruMpc).unwrap());
+        let (a, b) = (original.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap(), copy.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap());
         assert_eq!(a, b, "baseline action at step {k}");
         let (x, y) = (original.step(&[a]).unwrap(), copy.step(&[b]).unwrap());
         assert_eq!(without_wall_clock_agent(&x), without_wall_clock_agent(&y), "step {k}");
@@ -211,13 +211,13 @@ fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets()
 #[test]
 fn a_restored_batch_continues_bit_for_bit() {
     let config = AgentEnvConfig { max_episode_steps: 6, ..AgentEnvConfig::default() };
-    let mut batch = BatchAgentEnv::new(&config, 3, AutoresetMode::NextStep).unwrap();
+    let mut batch = BatchAgentEnv::new(&config, 3, AutoresetMode::NextStep, &DriverRegistry::new()).unwrap();
     batch.reset(Some(&[4, 5, 6])).unwrap();
     let actions = [[0.2, 0.05], [-0.3, 0.0], [0.0, -0.1]];
     for _ in 0..4 {
         batch.step(&actions).unwrap();
     }
-    let mut copy = BatchAgentEnv::restore(&batch.snapshot()).unwrap();
+    let mut copy = BatchAgentEnv::restore(&batch.snapshot(), &DriverRegistry::new()).unwrap();
     for k in 0..12 {
         let (x, y) = (batch.step(&actions).unwrap(), copy.step(&actions).unwrap());
         assert_eq!(without_wall_clock_batch(&x), without_wall_clock_batch(&y), "step {k} (autoresets included)");
@@ -280,7 +280,7 @@ fn a_snapshot_taken_between_meta_actions_continues_bit_for_bit() {
     for a in [1, 0, 3, 0] {
         env.step_meta(&[a]).unwrap();
     }
-    let mut copy = AgentEnv::restore(&env.snapshot()).unwrap();
+    let mut copy = AgentEnv::restore(&env.snapshot(), DriverRegistry::new()).unwrap();
     assert_eq!(env.meta_references(), copy.meta_references());
     for a in [2, 0, 4, 0, 0] {
         let (x, y) = (env.step_meta(&[a]).unwrap(), copy.step_meta(&[a]).unwrap());
@@ -297,5 +297,69 @@ fn a_history_spacing_the_gru_cannot_read_is_rejected_at_construction() {
     match AgentEnv::new(config) {
         Err(EnvError::Config { field, .. }) => assert_eq!(field, "history_dt_s"),
         other => panic!("accepted or wrong error: {:?}", other.err()),
+    }
+}
+
+#[test]
+fn a_single_environment_truncates_at_its_step_limit_and_a_restored_copy_too() {
+    let config = AgentEnvConfig { max_episode_steps: 6, ..AgentEnvConfig::default() };
+    let mut env = AgentEnv::new(config).unwrap();
+    env.reset(Some(3), None).unwrap();
+    for _ in 0..4 {
+        assert!(!env.step(&[[0.0, 0.0]]).unwrap().truncated);
+    }
+    let mut copy = AgentEnv::restore(&env.snapshot(), DriverRegistry::new()).unwrap();
+    for e in [&mut env, &mut copy] {
+        assert!(!e.step(&[[0.0, 0.0]]).unwrap().truncated);
+        let last = e.step(&[[0.0, 0.0]]).unwrap();
+        assert!(last.truncated && !last.terminated && last.info.record.step == 6);
+        assert!(matches!(e.step(&[[0.0, 0.0]]), Err(EnvError::State(m)) if m.contains("max_episode_steps")));
+    }
+    assert!(matches!(
+        AgentEnv::new(AgentEnvConfig { max_episode_steps: 0, ..AgentEnvConfig::default() }),
+        Err(EnvError::Config { field, .. }) if field == "max_episode_steps"
+    ));
+}
+
+/// A registered driver: the built-in constant-speed driver under another name, counting its builds.
+fn counting_registry(builds: std::sync::Arc<std::sync::atomic::AtomicUsize>) -> DriverRegistry {
+    let mut registry = DriverRegistry::new();
+    let factory: env::DriverFactory = std::sync::Arc::new(move |sim: &env::SimConfig, role: Role| {
+        builds.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Ok(DriverKind::CvMpc.build(&sim.mpc(role), &sim.vehicle)?.unwrap())
+    });
+    registry.register("my_cv", factory).unwrap();
+    registry
+}
+
+#[test]
+fn a_registered_driver_drives_like_the_built_in_it_wraps_in_configs_baselines_and_snapshots() {
+    let builds = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let registry = counting_registry(builds.clone());
+    let config = |ev: &str| AgentEnvConfig { agents: vec![Role::Tv], ev_driver: ev.into(), ..AgentEnvConfig::default() };
+    let mut mine = AgentEnv::with_registry(config("my_cv"), registry.clone()).unwrap();
+    let mut builtin = AgentEnv::new(config("cv_mpc")).unwrap();
+    mine.reset(Some(9), None).unwrap();
+    builtin.reset(Some(9), None).unwrap();
+    for _ in 0..8 {
+        let (a, b) = (mine.step(&[[0.1, 0.0]]).unwrap(), builtin.step(&[[0.1, 0.0]]).unwrap());
+        assert_eq!(a.info.record.ev_input, b.info.record.ev_input);
+        assert_eq!(mine.baseline_action(Role::Tv, &"my_cv".into()).unwrap(), builtin.baseline_action(Role::Tv, &"cv_mpc".into()).unwrap());
+    }
+    assert_eq!(builds.load(std::sync::atomic::Ordering::SeqCst), 2, "one driver for the EV, one for the baseline");
+    // A snapshot names the registered driver; restoring it needs the registry.
+    let snapshot = mine.snapshot();
+    assert!(matches!(AgentEnv::restore(&snapshot, DriverRegistry::new()), Err(EnvError::Config { field, reason }) if field == "ev_driver" && reason.contains("my_cv")));
+    let mut copy = AgentEnv::restore(&snapshot, registry).unwrap();
+    assert_eq!(copy.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input, mine.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input);
+    // Names: taken, empty or odd ones are refused; an unknown name lists what exists.
+    let mut r = DriverRegistry::new();
+    let noop: env::DriverFactory = std::sync::Arc::new(|_: &env::SimConfig, _: Role| Err(EnvError::State("unused".into())));
+    assert!(r.register("gru_mpc", noop.clone()).is_err() && r.register("", noop.clone()).is_err() && r.register("a b", noop.clone()).is_err());
+    r.register("ok-1", noop.clone()).unwrap();
+    assert!(r.register("ok-1", noop).is_err());
+    match AgentEnv::with_registry(config("typo"), r) {
+        Err(EnvError::Config { field, reason }) => assert!(field == "ev_driver" && reason.contains("gru_mpc") && reason.contains("ok-1"), "{reason}"),
+        other => panic!("expected a config error, got {:?}", other.err()),
     }
 }

@@ -10,6 +10,9 @@ pub enum PredictorError {
     /// A weight file that cannot be used: corrupt, truncated, or not matching its config.
     #[error("invalid weight file: {0}")]
     Weights(String),
+    /// A predictor that failed or returned an unusable prediction (the caller's own, e.g. from Python).
+    #[error("predictor `{predictor}`: {reason}")]
+    Failed { predictor: String, reason: String },
 }
 
 impl PredictorError {
@@ -19,5 +22,9 @@ impl PredictorError {
 
     pub fn weights(reason: impl Into<String>) -> Self {
         Self::Weights(reason.into())
+    }
+
+    pub fn failed(predictor: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::Failed { predictor: predictor.into(), reason: reason.into() }
     }
 }

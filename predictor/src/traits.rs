@@ -24,6 +24,12 @@ pub struct PredictionRequest<'a> {
     /// The road the TV drives on, when known: a road-aware predictor reads where the lanes are (a lane
     /// change ends at a lane centre) and keeps its prediction on the road.
     pub lanes: Option<LaneLayout>,
+    /// The requesting (ego) vehicle's current state `[x, y, psi, v]` (metres, metres, radians, metres per
+    /// second), when known: an interaction-aware predictor reads the gap and relative speed from it. The
+    /// built-in predictors ignore it.
+    pub ego_state: Option<[f64; 4]>,
+    /// The ego vehicle's recent positions `[x, y]`, spaced and ordered like `history` (empty when unknown).
+    pub ego_history: &'a [[f64; 2]],
 }
 
 impl PredictionRequest<'_> {
@@ -39,6 +45,9 @@ impl PredictionRequest<'_> {
         }
         if !self.heading.is_finite() || !self.speed.is_finite() {
             return Err(PredictorError::invalid("heading/speed", "must be finite"));
+        }
+        if self.ego_state.iter().flatten().chain(self.ego_history.iter().flatten()).any(|v| !v.is_finite()) {
+            return Err(PredictorError::invalid("ego_state/ego_history", "must be finite"));
         }
         if let Some(lanes) = self.lanes {
             lanes.validate()?;

@@ -3,7 +3,10 @@
 use env::EnvError;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use std::sync::{Mutex, MutexGuard};
+
 use pyo3::PyErr;
+use pyo3::PyResult;
 
 create_exception!(_core, ConfigError, PyValueError, "An invalid configuration value; the message names the field.");
 create_exception!(_core, InvalidActionError, PyValueError, "An action that cannot be applied (NaN, wrong shape).");
@@ -26,3 +29,30 @@ pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> R
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), e.inner())))
 }
+
+/// Runs Rust work so that a panic (a bug) arrives as `InternalError` instead of pyo3's `PanicException`
+/// (a `BaseException` that `except Exception` misses). The environment's lock is held outside, so it is
+/// not poisoned; the episode should be reset.
+pub fn guarded<T>(work: impl FnOnce() -> Result<T, env::EnvError>) -> PyResult<T> {
+    catch_panics(|| work().map_err(to_py))
+}
+
+/// [`guarded`] for work that reports Python errors itself.
+pub fn catch_panics<T>(work: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)) {
+        Ok(result) => result,
+        Err(panic) => {
+            let reason = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+            Err(InternalError::new_err(format!(
+                "internal error (please report it): {}; reset the environment before using it again",
+                reason.unwrap_or_else(|| "a Rust panic".into())
+            )))
+        }
+    }
+}
+
+/// The value behind a pyclass's mutex; a poisoned one (an earlier panic) is an `EpisodeStateError`.
+pub fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
+    m.lock().map_err(|_| EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
+}
+

@@ -1,9 +1,17 @@
 //! `lanechange_mpc._core`: the Rust core seen from Python. Only this crate depends on pyo3.
 
 mod agent_env;
+mod arrays;
+mod batch_env;
+mod drivers;
 mod errors;
+mod frames;
+mod infos;
+mod mpc;
+mod predictors;
+mod py_predictor;
 
-use env::{rollout, DriverKind, Scenario, SimConfig, Simulation};
+use env::{rollout, DriverKind, DriverName, Scenario, SimConfig, Simulation};
 use errors::{parse_config, to_py as to_py_err};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
@@ -33,8 +41,11 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
 
 /// Metrics of ``ev_driver`` against ``tv_driver`` over seeded randomised episodes (and the paper scenario
 /// first when ``include_paper``), computed in parallel. Returns a JSON list of per-episode metrics.
+/// ``drivers``: ``(name, predictor, mpc_json)`` specs of MPC drivers with Python predictors that the two
+/// names may refer to (their predictors are called from the episodes' threads, one at a time).
 #[pyfunction]
-#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None))]
+#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new()))]
+#[allow(clippy::too_many_arguments)]
 fn evaluate_episodes(
     py: Python<'_>,
     ev_driver: &str,
@@ -43,15 +54,16 @@ fn evaluate_episodes(
     steps: usize,
     include_paper: bool,
     config_json: Option<&str>,
+    drivers: Vec<drivers::DriverSpec>,
 ) -> PyResult<String> {
     let config: SimConfig = match config_json {
         Some(text) => parse_config("config", text)?,
         None => SimConfig::default(),
     };
-    let (ev, tv): (DriverKind, DriverKind) = (ev_driver.parse().map_err(to_py_err)?, tv_driver.parse().map_err(to_py_err)?);
+    let registry = drivers::registry(py, &drivers)?;
+    let (ev, tv) = (DriverName::from(ev_driver), DriverName::from(tv_driver));
     let episodes = py
-        .detach(|| env::evaluation::evaluate_episodes(&config, ev, tv, &seeds, steps, include_paper, || {}))
-        .map_err(to_py_err)?;
+        .detach(|| errors::guarded(|| env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})))?;
     serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
@@ -96,10 +108,33 @@ fn mpc_presets() -> Vec<&'static str> {
     env::MpcConfig::preset_names().collect()
 }
 
+/// Mean wall time of one Rust `Mpc::solve` call on the same request, repeated `repeats` times on one
+/// warm-started MPC, microseconds: the reference that `python -m lanechange_mpc.bench` compares
+/// `Mpc.solve` from Python against.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn _bench_rust_mpc_solve_us(
+    py: Python<'_>,
+    config: &Bound<'_, PyAny>,
+    state: [f64; 4],
+    prediction: Vec<[f64; 2]>,
+    y_ref: f64,
+    v_ref: f64,
+    repeats: usize,
+) -> PyResult<f64> {
+    let mut mpc = controller::Mpc::new(mpc::config_from(py, Some(config))?).map_err(|e| errors::ConfigError::new_err(e.to_string()))?;
+    let request = controller::MpcRequest::new(state.into(), y_ref, v_ref).with_tv_positions(&prediction);
+    let started = std::time::Instant::now();
+    for _ in 0..repeats.max(1) {
+        mpc.solve(&request).map_err(|e| errors::ConfigError::new_err(e.to_string()))?;
+    }
+    Ok(started.elapsed().as_secs_f64() * 1e6 / repeats.max(1) as f64)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("MAX_RENDER_SIDE", agent_env::MAX_RENDER_SIDE)?;
+    m.add("MAX_RENDER_SIDE", frames::MAX_RENDER_SIDE)?;
     m.add("MAX_NUM_ENVS", env::agent::MAX_NUM_ENVS)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
@@ -109,8 +144,15 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;
+    m.add_function(wrap_pyfunction!(_bench_rust_mpc_solve_us, m)?)?;
     m.add_class::<agent_env::AgentEnv>()?;
-    m.add_class::<agent_env::BatchEnv>()?;
+    m.add_class::<batch_env::BatchEnv>()?;
+    m.add_class::<mpc::PyMpc>()?;
+    m.add_class::<mpc::PyMpcSolution>()?;
+    m.add_class::<mpc::PyMpcBatchSolution>()?;
+    m.add_class::<predictors::PyPredictionRequest>()?;
+    m.add_class::<predictors::PyGru>()?;
+    m.add_class::<predictors::PyConstantVelocity>()?;
     let py = m.py();
     m.add("ConfigError", py.get_type::<errors::ConfigError>())?;
     m.add("InvalidActionError", py.get_type::<errors::InvalidActionError>())?;

@@ -19,9 +19,29 @@ REPO = Path(__file__).resolve().parents[2]
 CLI = REPO / "target" / "release" / "lanechange"
 
 
+@pytest.mark.parametrize("limit", [7, 80])
+def test_episodes_truncate_at_max_episode_steps_and_a_restored_state_too(limit: int) -> None:
+    env = LaneChangeEnv(tv_driver="constant_speed", max_episode_steps=limit)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(2))[2:4] for _ in range(limit)]
+    assert flags == [(False, False)] * (limit - 1) + [(False, True)]
+    # A state restored into the unwrapped env truncates at the right step, TimeLimit or not.
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(2))
+    state = env.unwrapped.get_state()
+    for _ in range(limit - 5):
+        env.step(np.zeros(2))
+    env.unwrapped.set_state(state)
+    flags = [env.step(np.zeros(2))[3] for _ in range(limit - 3)]
+    assert flags == [False] * (limit - 4) + [True]
+
+
 def test_registration_works_with_and_without_import_and_is_idempotent() -> None:
     env = gym.make("lanechange_mpc:LaneChangeMPC-v0")
-    assert env.spec.max_episode_steps == 50
+    # The environment truncates itself (Rust), so no TimeLimit whose count a restored state would miss.
+    assert env.spec.max_episode_steps is None and env.unwrapped.max_episode_steps == 50
+    assert "TimeLimit<" not in str(env)
     lanechange_mpc.register_envs()
     lanechange_mpc.register_envs()
     assert gym.make("LaneChangeMPC-v0").action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
@@ -154,8 +174,10 @@ def test_invalid_config_names_the_field() -> None:
         gym.make("LaneChangeMPC-v0", reward_scale=-1.0)
     with pytest.raises(TypeError):
         gym.make("LaneChangeMPC-v0", max_speed=3)
-    with pytest.raises(TypeError, match="gymnasium.make"):
-        LaneChangeEnv(max_episode_steps=5)
+    with pytest.raises(TypeError, match="valid"):
+        LaneChangeEnv(max_episode_step=5)
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        LaneChangeEnv(max_episode_steps=0)
     with pytest.raises(TypeError):
         LaneChangeEnv("ev", "gru_mpc")  # keywords only after `agent`
     with pytest.raises(ValueError, match="scenario"):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import lanechange_mpc
+from lanechange_mpc.env import LaneChangeEnv
 from lanechange_mpc.policies import MpcPolicy
 from lanechange_mpc.sb3 import make_vec_env
 
@@ -58,13 +59,12 @@ def run_single(env: Any, steps: int) -> list[Any]:
 
 @pytest.mark.parametrize("time_limit", [12, 1000])
 def test_single_env_copies_continue_bit_for_bit_across_baselines_time_limit_and_resets(time_limit: int) -> None:
-    make = lambda: gym.make("LaneChangeMPC-v0", observation="history+prediction", max_episode_steps=time_limit)  # noqa: E731
+    # The step limit is the environment's own (Rust), so every copy, set_state's included, truncates at it.
+    make = lambda: LaneChangeEnv(observation="history+prediction", max_episode_steps=time_limit)  # noqa: E731
     env = make()
     env.reset(seed=3)
     run_single(env, 6)
     twins = copies(env, make)
-    if time_limit < 1000:
-        del twins["set_state"]  # the unwrapped copy has no TimeLimit: compared with the long limit only
     expected = run_single(env, 20)
     for how, twin in twins.items():
         assert_same(run_single(twin, 20), expected, how)

@@ -9,7 +9,9 @@ use predictor::dataset::Calibration;
 use predictor::GruPredictor;
 use serde::Serialize;
 
+use crate::npz::{write_npz, NpyArray};
 use crate::training_data::{training_split, DataChoice};
+use predictor::dataset::Split;
 
 #[derive(Args)]
 pub struct DatasetArgs {
@@ -26,8 +28,11 @@ pub struct DatasetArgs {
     /// Print a JSON summary (paths, points_per_path, samples, train, test).
     #[arg(long)]
     summary: bool,
-    /// Write the split as JSON: {"train": Dataset, "test": Dataset}, each with `spec`, `calibration`,
-    /// `histories` and `futures` (flat x, y pairs in metres, samples x points x 2).
+    /// Write the split: `.json` as {"train": Dataset, "test": Dataset} (each with `spec`, `calibration`,
+    /// `histories` and `futures` as flat x, y pairs in metres); `.npz` (numpy.load) as the arrays
+    /// `{train,test}_histories` (samples x M x 2), `{train,test}_futures` (samples x F x 2) and
+    /// `{train,test}_lane_centers` (samples), metres in the calibrated frame, plus `dt_s`, `lane_count`,
+    /// `lane_width_m` and `calibration`.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Seed of the 6:4 shuffle.
@@ -68,8 +73,33 @@ pub fn run(args: DatasetArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }
     if let Some(out) = args.out {
-        std::fs::write(&out, serde_json::to_string(&split)?).with_context(|| format!("cannot write {}", out.display()))?;
+        let write = || -> anyhow::Result<()> {
+            if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("npz")) {
+                write_split_npz(&split, std::fs::File::create(&out)?)
+            } else {
+                Ok(std::fs::write(&out, serde_json::to_string(&split)?)?)
+            }
+        };
+        write().with_context(|| format!("cannot write {}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// The split as `.npz` arrays (see `--out`).
+fn write_split_npz(split: &Split, file: std::fs::File) -> anyhow::Result<()> {
+    let spec = split.train.spec;
+    let mut arrays = Vec::new();
+    for (part, data) in [("train", &split.train), ("test", &split.test)] {
+        let n = data.len();
+        arrays.push((format!("{part}_histories"), NpyArray::F32 { shape: vec![n, spec.history, 2], values: &data.histories }));
+        arrays.push((format!("{part}_futures"), NpyArray::F32 { shape: vec![n, spec.future, 2], values: &data.futures }));
+        arrays.push((format!("{part}_lane_centers"), NpyArray::F32 { shape: vec![n], values: &data.lane_centers }));
+    }
+    let calibration = serde_json::to_value(split.train.calibration)?.as_str().unwrap_or_default().to_owned();
+    arrays.push(("dt_s".into(), NpyArray::F64Scalar(predictor::dataset::SAMPLE_DT_S)));
+    arrays.push(("lane_count".into(), NpyArray::F64Scalar(split.train.lanes.lane_count as f64)));
+    arrays.push(("lane_width_m".into(), NpyArray::F64Scalar(split.train.lanes.lane_width)));
+    arrays.push(("calibration".into(), NpyArray::Text(calibration)));
+    write_npz(std::io::BufWriter::new(file), &arrays)
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use env::evaluation::{evaluate_episodes, summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics};
-use env::{DriverKind, SimConfig};
+use env::{DriverKind, DriverRegistry, SimConfig};
 
 use crate::{plot, progress};
 
@@ -54,7 +54,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut results: Vec<(String, Vec<EpisodeMetrics>)> = Vec::new();
     for &driver in &args.drivers {
         bar.set_message(driver.to_string());
-        let episodes = evaluate_episodes(&config, driver, args.tv, &seeds, args.steps, !args.no_paper, || bar.inc(1))?;
+        let episodes = evaluate_episodes(&config, &driver.into(), &args.tv.into(), &DriverRegistry::new(), &seeds, args.steps, !args.no_paper, || bar.inc(1))?;
         results.push((driver.to_string(), episodes));
     }
     bar.finish_and_clear();

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
 use super::environment::{AgentEnv, AgentEnvSnapshot, StepInfo};
+use crate::drivers::DriverRegistry;
 use crate::error::EnvError;
 
 /// Most sub-environments of one batch (each holds two drivers and their QP workspaces, ~10 KB, plus its
@@ -42,15 +43,13 @@ pub struct BatchStep {
 
 struct Slot {
     env: AgentEnv,
-    steps: usize,
     needs_reset: bool,
 }
 
-/// A sub-environment's snapshot and its autoreset bookkeeping.
+/// A sub-environment's snapshot and its autoreset bookkeeping (the step count is the environment's own).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SlotSnapshot {
     pub env: AgentEnvSnapshot,
-    pub steps: usize,
     pub needs_reset: bool,
 }
 
@@ -65,12 +64,12 @@ pub struct BatchSnapshot {
 pub struct BatchAgentEnv {
     slots: Vec<Slot>,
     obs_len: usize,
-    max_steps: usize,
     mode: AutoresetMode,
 }
 
 impl BatchAgentEnv {
-    pub fn new(config: &AgentEnvConfig, num_envs: usize, mode: AutoresetMode) -> Result<Self, EnvError> {
+    /// `num_envs` environments of `config`, whose drivers may be `registry`'s.
+    pub fn new(config: &AgentEnvConfig, num_envs: usize, mode: AutoresetMode, registry: &DriverRegistry) -> Result<Self, EnvError> {
         if num_envs == 0 || num_envs > MAX_NUM_ENVS {
             return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {num_envs}")));
         }
@@ -78,9 +77,9 @@ impl BatchAgentEnv {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
         let slots = (0..num_envs)
-            .map(|_| AgentEnv::new(config.clone()).map(|env| Slot { env, steps: 0, needs_reset: true }))
+            .map(|_| AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot { env, needs_reset: true }))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { obs_len: slots[0].env.layout().len(), max_steps: config.max_episode_steps, slots, mode })
+        Ok(Self { obs_len: slots[0].env.layout().len(), slots, mode })
     }
 
     pub fn num_envs(&self) -> usize {
@@ -89,23 +88,25 @@ impl BatchAgentEnv {
 
     /// The state of every sub-environment as a replayable record.
     pub fn snapshot(&self) -> BatchSnapshot {
-        let slots = self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), steps: s.steps, needs_reset: s.needs_reset }).collect();
+        let slots = self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), needs_reset: s.needs_reset }).collect();
         BatchSnapshot { mode: self.mode, slots }
     }
 
-    /// A batch in exactly the state of `snapshot`'s (sub-environments restored in parallel).
-    pub fn restore(snapshot: &BatchSnapshot) -> Result<Self, EnvError> {
-        let first = snapshot.slots.first().ok_or_else(|| EnvError::config("num_envs", "a snapshot needs at least one environment"))?;
+    /// A batch in exactly the state of `snapshot`'s (sub-environments restored in parallel), its registered
+    /// drivers built from `registry`.
+    pub fn restore(snapshot: &BatchSnapshot, registry: &DriverRegistry) -> Result<Self, EnvError> {
+        if snapshot.slots.is_empty() {
+            return Err(EnvError::config("num_envs", "a snapshot needs at least one environment"));
+        }
         if snapshot.slots.len() > MAX_NUM_ENVS {
             return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len())));
         }
-        let config = first.env.config.clone();
         let slots = snapshot
             .slots
             .par_iter()
-            .map(|s| AgentEnv::restore(&s.env).map(|env| Slot { env, steps: s.steps, needs_reset: s.needs_reset }))
+            .map(|s| AgentEnv::restore(&s.env, registry.clone()).map(|env| Slot { env, needs_reset: s.needs_reset }))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { obs_len: slots[0].env.layout().len(), max_steps: config.max_episode_steps, slots, mode: snapshot.mode })
+        Ok(Self { obs_len: slots[0].env.layout().len(), slots, mode: snapshot.mode })
     }
 
     pub fn obs_len(&self) -> usize {
@@ -130,7 +131,6 @@ impl BatchAgentEnv {
             .with_min_len(ENVS_PER_TASK)
             .enumerate()
             .map(|(i, s)| {
-                s.steps = 0;
                 s.needs_reset = false;
                 s.env.reset(seeds.map(|v| v[i]), None).map(|mut o| o.remove(0))
             })
@@ -165,7 +165,7 @@ impl BatchAgentEnv {
 
     /// Steps (or autoresets) every environment, `act` applying its action.
     fn step_with<A: Sync>(&mut self, actions: &[A], act: impl Fn(&mut AgentEnv, &A) -> Result<super::AgentStep, EnvError> + Sync) -> Result<BatchStep, EnvError> {
-        let (max_steps, mode) = (self.max_steps, self.mode);
+        let mode = self.mode;
         type One = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Option<StepInfo>);
         let results: Vec<One> = self
             .slots
@@ -174,21 +174,18 @@ impl BatchAgentEnv {
             .zip(actions)
             .map(|(s, a)| -> Result<One, EnvError> {
                 if s.needs_reset {
-                    s.steps = 0;
                     s.needs_reset = false;
                     let obs = s.env.reset(None, None)?.remove(0);
                     return Ok((obs, 0.0, false, false, None, None));
                 }
                 let mut step = act(&mut s.env, a)?;
-                s.steps += 1;
-                let truncated = !step.terminated && s.steps >= max_steps;
+                let truncated = step.truncated;
                 let mut obs = step.observations.remove(0);
                 let mut final_obs = None;
                 if step.terminated || truncated {
                     match mode {
                         AutoresetMode::NextStep => s.needs_reset = true,
                         AutoresetMode::SameStep => {
-                            s.steps = 0;
                             final_obs = Some(std::mem::replace(&mut obs, s.env.reset(None, None)?.remove(0)));
                         }
                     }

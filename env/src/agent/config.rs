@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::meta::ActionKind;
 use crate::config::SimConfig;
-use crate::drivers::DriverKind;
+use crate::drivers::{DriverKind, DriverName};
 use crate::error::EnvError;
 use crate::simulation::Role;
 
@@ -39,22 +39,27 @@ impl Default for RewardConfig {
     }
 }
 
+/// Longest accepted episode, control periods: an episode's record grows with its steps, so this bounds
+/// its memory.
+pub const MAX_EPISODE_STEPS: usize = 100_000;
+
 /// Everything about an agent environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AgentEnvConfig {
     /// Vehicles controlled by the caller, in action order: `[ev]` (default), `[tv]`, or `[ev, tv]`.
     pub agents: Vec<Role>,
-    /// Driver of the EV when the agents do not include it. Default: the GRU-MPC baseline.
-    pub ev_driver: DriverKind,
+    /// Driver of the EV when the agents do not include it: a built-in name or a registered driver's.
+    /// Default: the GRU-MPC baseline.
+    pub ev_driver: DriverName,
     /// Driver of the TV when the agents do not include it. Default: the paper's lane-changing MPC.
-    pub tv_driver: DriverKind,
+    pub tv_driver: DriverName,
     pub observation: ObservationConfig,
     /// `continuous` (normalised inputs, default) or `meta` (references executed by the vehicle's MPC).
     pub action: ActionKind,
     pub reward: RewardConfig,
-    /// Control periods after which an episode is truncated (batches only; single environments get it
-    /// from Gymnasium's `TimeLimit`). Default 50 = 10 s.
+    /// Control periods after which an episode is truncated, in every form (the step count is part of the
+    /// environment's state, so a restored copy truncates at the same step). Default 50 = 10 s.
     pub max_episode_steps: usize,
     pub sim: SimConfig,
 }
@@ -63,8 +68,8 @@ impl Default for AgentEnvConfig {
     fn default() -> Self {
         Self {
             agents: vec![Role::Ev],
-            ev_driver: DriverKind::GruMpc,
-            tv_driver: DriverKind::Mpc,
+            ev_driver: DriverKind::GruMpc.into(),
+            tv_driver: DriverKind::Mpc.into(),
             observation: ObservationConfig::default(),
             action: ActionKind::default(),
             reward: RewardConfig::default(),
@@ -79,12 +84,12 @@ impl AgentEnvConfig {
         if self.agents.is_empty() || self.agents.len() > 2 || (self.agents.len() == 2 && self.agents[0] == self.agents[1]) {
             return Err(EnvError::config("agents", "must be [\"ev\"], [\"tv\"] or [\"ev\", \"tv\"]"));
         }
-        for (field, kind, role) in [("ev_driver", self.ev_driver, Role::Ev), ("tv_driver", self.tv_driver, Role::Tv)] {
-            if kind == DriverKind::External && !self.agents.contains(&role) {
+        for (field, name, role) in [("ev_driver", &self.ev_driver, Role::Ev), ("tv_driver", &self.tv_driver, Role::Tv)] {
+            if name.is(DriverKind::External) && !self.agents.contains(&role) {
                 return Err(EnvError::config(field, "`external` needs the vehicle to be an agent"));
             }
             // The oracle simulates the other vehicle's driver ahead; an agent has none.
-            if kind == DriverKind::OracleMpc && !self.agents.contains(&role) && self.agents.contains(&role.other()) {
+            if name.is(DriverKind::OracleMpc) && !self.agents.contains(&role) && self.agents.contains(&role.other()) {
                 return Err(EnvError::config(field, "`oracle_mpc` needs the other vehicle to have a driver, but it is the agent's"));
             }
         }
@@ -94,15 +99,15 @@ impl AgentEnvConfig {
                 return Err(EnvError::config(field, format!("must be a finite number >= 0, got {v}")));
             }
         }
-        if self.max_episode_steps == 0 {
-            return Err(EnvError::config("max_episode_steps", "must be at least 1"));
+        if self.max_episode_steps == 0 || self.max_episode_steps > MAX_EPISODE_STEPS {
+            return Err(EnvError::config("max_episode_steps", format!("must be in 1..={MAX_EPISODE_STEPS}, got {}", self.max_episode_steps)));
         }
         self.sim.validate()?;
         // The shipped GRU reads histories at the spacing it was trained on: check it here, not at the first
         // prediction.
-        let driven_by_gru = |kind: DriverKind, role: Role| kind == DriverKind::GruMpc && !self.agents.contains(&role);
-        let uses_gru = driven_by_gru(self.ev_driver, Role::Ev)
-            || driven_by_gru(self.tv_driver, Role::Tv)
+        let driven_by_gru = |name: &DriverName, role: Role| name.is(DriverKind::GruMpc) && !self.agents.contains(&role);
+        let uses_gru = driven_by_gru(&self.ev_driver, Role::Ev)
+            || driven_by_gru(&self.tv_driver, Role::Tv)
             || self.observation.prediction
             || self.action == ActionKind::Meta;
         let gru_dt_s = predictor::GruPredictor::shipped().config().dt_s;

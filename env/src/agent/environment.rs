@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::config::AgentEnvConfig;
 use super::meta::{ActionKind, MetaController};
 use super::observation::ObservationLayout;
-use crate::drivers::{Driver, DriverKind, MpcStats};
+use crate::drivers::{Driver, DriverKind, DriverName, DriverRegistry, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
 use crate::simulation::{RngState, Role, Simulation, StepRecord};
@@ -29,6 +29,8 @@ pub struct AgentStep {
     pub rewards: Vec<f64>,
     /// Collision or a vehicle off the road.
     pub terminated: bool,
+    /// The episode reached `max_episode_steps` without terminating.
+    pub truncated: bool,
     pub info: StepInfo,
 }
 
@@ -38,8 +40,10 @@ pub struct AgentEnv {
     sim: Simulation,
     layout: ObservationLayout,
     predictor: Option<GruPredictor>,
+    /// Where the config's and the baselines' driver names are built from.
+    registry: DriverRegistry,
     /// Drivers consulted for baseline actions of an agent's vehicle, created on first use.
-    baselines: Vec<(Role, DriverKind, Box<dyn Driver>)>,
+    baselines: Vec<(Role, DriverName, Box<dyn Driver>)>,
     /// The current episode, for evaluation metrics and rendering (bounded by the episode length; replaced
     /// at reset).
     trajectory: Option<Trajectory>,
@@ -59,7 +63,7 @@ pub enum AgentEvent {
     /// `step_meta` with these meta-action indices.
     Meta(Vec<usize>),
     /// `baseline_action` of this driver for this vehicle (its driver keeps state between calls).
-    Baseline(Role, DriverKind),
+    Baseline(Role, DriverName),
 }
 
 /// Everything needed to rebuild an [`AgentEnv`] exactly: its config, the current episode's scenario, the
@@ -74,11 +78,21 @@ pub struct AgentEnvSnapshot {
 }
 
 impl AgentEnv {
+    /// An environment whose drivers are all built in.
     pub fn new(config: AgentEnvConfig) -> Result<Self, EnvError> {
+        Self::with_registry(config, DriverRegistry::new())
+    }
+
+    /// An environment whose config and baselines may also name the drivers of `registry`.
+    pub fn with_registry(config: AgentEnvConfig, registry: DriverRegistry) -> Result<Self, EnvError> {
         config.validate()?;
         let s = &config.sim;
-        let ev = if config.agents.contains(&Role::Ev) { None } else { config.ev_driver.build(&s.mpc(Role::Ev), &s.vehicle)? };
-        let tv = if config.agents.contains(&Role::Tv) { None } else { config.tv_driver.build(&s.mpc(Role::Tv), &s.vehicle)? };
+        let driver = |field: &str, name: &DriverName, role: Role| -> Result<Option<Box<dyn Driver>>, EnvError> {
+            registry.check(field, name)?;
+            if config.agents.contains(&role) { Ok(None) } else { registry.build(field, name, s, role) }
+        };
+        let ev = driver("ev_driver", &config.ev_driver, Role::Ev)?;
+        let tv = driver("tv_driver", &config.tv_driver, Role::Tv)?;
         let sim = Simulation::new(s.clone(), ev, tv)?;
         let layout = ObservationLayout {
             config: config.observation,
@@ -94,7 +108,25 @@ impl AgentEnv {
                 .map(|&role| MetaController::new(&s.mpc(role)))
                 .collect::<Result<_, _>>()?,
         };
-        Ok(Self { config, sim, layout, predictor, baselines: Vec::new(), trajectory: None, events: Vec::new(), meta })
+        Ok(Self { config, sim, layout, predictor, registry, baselines: Vec::new(), trajectory: None, events: Vec::new(), meta })
+    }
+
+    /// The drivers this environment can build besides the built-in ones.
+    pub fn registry(&self) -> &DriverRegistry {
+        &self.registry
+    }
+
+    /// Changes the episode step limit (validated like the config's `max_episode_steps`).
+    pub fn set_max_episode_steps(&mut self, steps: usize) -> Result<(), EnvError> {
+        let config = AgentEnvConfig { max_episode_steps: steps, ..self.config.clone() };
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
+    /// Adds a driver that [`baseline_action`](Self::baseline_action) can then name.
+    pub fn register_driver(&mut self, name: &str, factory: crate::drivers::DriverFactory) -> Result<(), EnvError> {
+        self.registry.register(name, factory)
     }
 
     /// The state of this environment as a replayable record.
@@ -103,9 +135,10 @@ impl AgentEnv {
     }
 
     /// An environment in exactly the state of `snapshot`'s: a fresh one, reset to the snapshot's scenario,
-    /// with its calls replayed (a few microseconds per step) and its random generator repositioned.
-    pub fn restore(snapshot: &AgentEnvSnapshot) -> Result<Self, EnvError> {
-        let mut env = Self::new(snapshot.config.clone())?;
+    /// with its calls replayed and its random generator repositioned. `registry` must hold the registered
+    /// drivers the snapshot names (their names are checked; their behaviour is the caller's to keep).
+    pub fn restore(snapshot: &AgentEnvSnapshot, registry: DriverRegistry) -> Result<Self, EnvError> {
+        let mut env = Self::with_registry(snapshot.config.clone(), registry)?;
         if let Some(scenario) = &snapshot.scenario {
             env.reset(None, Some(scenario.clone()))?;
             for event in &snapshot.events {
@@ -116,8 +149,8 @@ impl AgentEnv {
                     AgentEvent::Meta(actions) => {
                         env.step_meta(actions)?;
                     }
-                    AgentEvent::Baseline(role, kind) => {
-                        env.baseline_action(*role, *kind)?;
+                    AgentEvent::Baseline(role, name) => {
+                        env.baseline_action(*role, name)?;
                     }
                 }
             }
@@ -164,6 +197,7 @@ impl AgentEnv {
         if self.config.action != ActionKind::Continuous {
             return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes meta-actions (step_meta)".into() });
         }
+        self.check_not_truncated()?;
         if actions.len() != agents.len() {
             return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
         }
@@ -185,6 +219,7 @@ impl AgentEnv {
         if self.config.action != ActionKind::Meta {
             return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes continuous actions (step)".into() });
         }
+        self.check_not_truncated()?;
         let agents = self.config.agents.clone();
         if actions.len() != agents.len() {
             return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
@@ -207,6 +242,13 @@ impl AgentEnv {
         Ok(step)
     }
 
+    fn check_not_truncated(&self) -> Result<(), EnvError> {
+        if self.sim.scenario().is_some() && self.sim.steps_taken() >= self.config.max_episode_steps {
+            return Err(EnvError::State(format!("the episode was truncated after max_episode_steps = {} steps; call reset", self.config.max_episode_steps)));
+        }
+        Ok(())
+    }
+
     /// The agents' current meta-action references `(lane, speed m/s)` (empty for continuous actions).
     pub fn meta_references(&self) -> Vec<(usize, f64)> {
         self.meta.iter().map(MetaController::reference).collect()
@@ -217,6 +259,7 @@ impl AgentEnv {
     fn advance(&mut self, inputs: [Option<ControlInput>; 2], agent_mpc: [Option<MpcStats>; 2]) -> Result<AgentStep, EnvError> {
         let agents = &self.config.agents;
         let mut record = self.sim.step(inputs[0], inputs[1])?;
+        let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
         record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
         record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
         let stage_costs: Vec<f64> = agents.iter().map(|&r| self.stage_cost(r, &record)).collect();
@@ -228,29 +271,30 @@ impl AgentEnv {
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
-        Ok(AgentStep { observations: self.observations(), rewards, terminated, info: StepInfo { record, stage_costs } })
+        Ok(AgentStep { observations: self.observations(), rewards, terminated, truncated, info: StepInfo { record, stage_costs } })
     }
 
-    /// The normalised action that `kind`'s driver would take for `role`'s vehicle now (baseline policies).
-    pub fn baseline_action(&mut self, role: Role, kind: DriverKind) -> Result<[f64; 2], EnvError> {
-        if kind == DriverKind::External {
+    /// The normalised action that driver `name` (built in or registered) would take for `role`'s vehicle
+    /// now (baseline policies).
+    pub fn baseline_action(&mut self, role: Role, name: &DriverName) -> Result<[f64; 2], EnvError> {
+        if name.is(DriverKind::External) {
             return Err(EnvError::config("driver", "`external` has no actions of its own"));
         }
-        let index = match self.baselines.iter().position(|(r, k, _)| *r == role && *k == kind) {
+        let index = match self.baselines.iter().position(|(r, n, _)| *r == role && n == name) {
             Some(i) => i,
             None => {
                 let s = self.sim.config();
-                let mut driver = kind.build(&s.mpc(role), &s.vehicle)?.expect("only `external` has no driver");
+                let mut driver = self.registry.build("driver", name, s, role)?.expect("only `external` has no driver");
                 if let Some(scenario) = self.sim.scenario() {
                     driver.reset(if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &s.road);
                 }
-                self.baselines.push((role, kind, driver));
+                self.baselines.push((role, name.clone(), driver));
                 self.baselines.len() - 1
             }
         };
         let driver = self.baselines[index].2.as_mut();
         let decision = self.sim.consult(role, driver)?;
-        self.events.push(AgentEvent::Baseline(role, kind));
+        self.events.push(AgentEvent::Baseline(role, name.clone()));
         Ok(self.normalise(role, decision.input))
     }
 

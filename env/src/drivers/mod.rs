@@ -4,11 +4,13 @@
 mod constant_speed;
 mod kind;
 mod mpc_driver;
+mod registry;
 mod scripted_lane_change;
 
 pub use constant_speed::ConstantSpeedDriver;
 pub use kind::DriverKind;
 pub use mpc_driver::MpcDriver;
+pub use registry::{DriverFactory, DriverName, DriverRegistry, MAX_DRIVER_NAME_CHARS};
 pub use scripted_lane_change::ScriptedLaneChangeDriver;
 
 use controller::{ControlInput, MpcSolution, MpcStatus, QpBackendKind, VehicleState};
@@ -31,6 +33,8 @@ pub struct DriverContext<'a> {
     /// last one current. Before the episode the vehicles are assumed to have driven straight at constant
     /// speed, so the history is full from the first step.
     pub other_history: &'a [[f64; 2]],
+    /// The driven vehicle's own recent positions, spaced and ordered like `other_history`.
+    pub own_history: &'a [[f64; 2]],
     pub history_dt_s: f64,
     /// The other vehicle's true positions at the next control periods, if this driver asked for them
     /// ([`Driver::other_future_steps`]) and the other vehicle has a driver.

@@ -26,10 +26,17 @@ impl MpcDriver {
         Ok(Self { name: "mpc".into(), mpc, predictor: None, task: None, road: Road::default() })
     }
 
-    /// MPC whose safety constraint avoids the other vehicle as predicted by `predictor`.
+    /// MPC whose safety constraint avoids the other vehicle as predicted by `predictor`, named after it
+    /// (`gru_mpc` for the `gru` predictor).
     pub fn with_predictor(config: MpcConfig, predictor: Box<dyn TrajectoryPredictor>) -> Result<Self, EnvError> {
+        let name = format!("{}_mpc", predictor.name());
+        Self::named(name, config, predictor)
+    }
+
+    /// [`with_predictor`](Self::with_predictor) under a name of the caller's (a registered driver's).
+    pub fn named(name: impl Into<String>, config: MpcConfig, predictor: Box<dyn TrajectoryPredictor>) -> Result<Self, EnvError> {
         let mut driver = Self::new(config)?;
-        driver.name = format!("{}_mpc", predictor.name());
+        driver.name = name.into();
         driver.predictor = Some(predictor);
         Ok(driver)
     }
@@ -73,6 +80,8 @@ impl Driver for MpcDriver {
                     step_dt_s: config.dt,
                     true_future: ctx.other_future,
                     lanes: Some(ctx.road.lanes()),
+                    ego_state: Some(ctx.own.into()),
+                    ego_history: ctx.own_history,
                 };
                 let window_s = config.safety.onset_hedge.window_s();
                 if window_s > 0.0 && !p.needs_true_future() && manoeuvre_began_within(ctx.other_history, ctx.history_dt_s, window_s) {

@@ -211,21 +211,46 @@ pub fn resample(current: [f64; 2], future: &[[f64; 2]], dt_s: f64, steps: usize,
         .collect()
 }
 
+impl GruPredictor {
+    /// [`TrajectoryPredictor::predict`] of each request, the network run once per group of requests on
+    /// the same road (mirror averaging and lane input included), each resampled to its own steps.
+    pub fn predict_requests(&self, requests: &[PredictionRequest<'_>]) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+        for request in requests {
+            request.validate()?;
+            if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
+                return Err(PredictorError::invalid(
+                    "history_dt_s",
+                    format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
+                ));
+            }
+        }
+        let mut out = vec![Vec::new(); requests.len()];
+        let mut done = vec![false; requests.len()];
+        for first in 0..requests.len() {
+            if done[first] {
+                continue;
+            }
+            let lanes = requests[first].lanes;
+            let group: Vec<usize> = (first..requests.len()).filter(|&i| !done[i] && requests[i].lanes == lanes).collect();
+            let histories: Vec<&[[f64; 2]]> = group.iter().map(|&i| requests[i].history).collect();
+            let futures = self.predict_batch(&histories, lanes.as_ref())?;
+            for (&i, future) in group.iter().zip(futures) {
+                let r = &requests[i];
+                out[i] = resample(r.current_position()?, &future, self.config.dt_s, r.steps, r.step_dt_s);
+                done[i] = true;
+            }
+        }
+        Ok(out)
+    }
+}
+
 impl TrajectoryPredictor for GruPredictor {
     fn name(&self) -> &str {
         "gru"
     }
 
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
-        request.validate()?;
-        if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
-            return Err(PredictorError::invalid(
-                "history_dt_s",
-                format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
-            ));
-        }
-        let future = self.predict_batch(&[request.history], request.lanes.as_ref())?.remove(0);
-        Ok(resample(request.current_position()?, &future, self.config.dt_s, request.steps, request.step_dt_s))
+        self.predict_requests(std::slice::from_ref(request)).map(|mut p| p.remove(0))
     }
 
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {

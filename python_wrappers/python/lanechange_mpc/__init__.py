@@ -19,6 +19,9 @@ from lanechange_mpc._core import (
 )
 from lanechange_mpc import _core
 from lanechange_mpc._config import EnvOptions
+from lanechange_mpc._core import Mpc, MpcBatchSolution, MpcSolution
+from lanechange_mpc import predictors
+from lanechange_mpc.drivers import MpcDriver
 
 __all__ = [
     "ConfigError",
@@ -27,12 +30,17 @@ __all__ = [
     "EnvOptions",
     "EpisodeStateError",
     "InvalidActionError",
+    "Mpc",
+    "MpcBatchSolution",
+    "MpcDriver",
+    "MpcSolution",
     "__version__",
     "default_config",
     "driver_names",
     "paper_scenario",
     "paper_scenario_json",
     "parallel_env",
+    "predictors",
     "register_envs",
 ]
 
@@ -50,7 +58,9 @@ def default_config() -> dict[str, Any]:
 
 
 def register_envs() -> None:
-    """Register ``LaneChangeMPC-v0`` with Gymnasium (idempotent, so subprocess vector envs can call it)."""
+    """Register ``LaneChangeMPC-v0`` with Gymnasium (idempotent, so subprocess vector envs can call it).
+    No ``max_episode_steps``: the environment truncates its episodes itself, so ``gymnasium.make`` wraps no
+    ``TimeLimit`` whose step count a restored state would miss."""
     import gymnasium
 
     if ENV_ID in gymnasium.registry:
@@ -59,7 +69,6 @@ def register_envs() -> None:
         id=ENV_ID,
         entry_point="lanechange_mpc.env:LaneChangeEnv",
         vector_entry_point="lanechange_mpc.vector:make_vector_env",
-        max_episode_steps=EnvOptions().max_episode_steps,
     )
 
 

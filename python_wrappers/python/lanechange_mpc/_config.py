@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -28,8 +28,9 @@ class EnvOptions:
     naming it; a bad value raises ``ValueError``/``TypeError`` here or, for ``sim_config`` fields, a
     ``ConfigError`` naming the field from Rust."""
 
-    ev_driver: str = _DEFAULTS["ev_driver"]
-    tv_driver: str = _DEFAULTS["tv_driver"]
+    #: A built-in driver name or a :class:`lanechange_mpc.MpcDriver` (an MPC on your own predictor).
+    ev_driver: Any = _DEFAULTS["ev_driver"]
+    tv_driver: Any = _DEFAULTS["tv_driver"]
     observation: str = "kinematics"
     action: str = _DEFAULTS["action"]
     reward_scale: float = _DEFAULTS["reward"]["scale"]
@@ -43,10 +44,10 @@ class EnvOptions:
             raise ValueError(f"invalid argument `action`: {self.action!r}; expected one of {ACTIONS}")
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"invalid argument `observation`: {self.observation!r}; expected one of {OBSERVATIONS}")
+        from lanechange_mpc.drivers import as_driver
+
         for name in ("ev_driver", "tv_driver"):
-            value = getattr(self, name)
-            if not isinstance(value, str):
-                raise TypeError(f"argument `{name}` must be a driver name (str), got {type(value).__name__}")
+            as_driver(getattr(self, name), name)
         if not isinstance(self.max_episode_steps, int) or isinstance(self.max_episode_steps, bool):
             raise TypeError(f"argument `max_episode_steps` must be an int, got {type(self.max_episode_steps).__name__}")
         if self.sim_config is not None and not isinstance(self.sim_config, dict):
@@ -60,8 +61,8 @@ class EnvOptions:
                 raise ValueError(f"invalid argument `agent`: {agent!r}; expected one of {AGENTS}")
         config = {
             "agents": agents,
-            "ev_driver": self.ev_driver,
-            "tv_driver": self.tv_driver,
+            "ev_driver": _driver_name(self.ev_driver),
+            "tv_driver": _driver_name(self.tv_driver),
             "observation": {"history": "history" in self.observation, "prediction": "prediction" in self.observation},
             "action": self.action,
             "reward": {"scale": self.reward_scale, "collision_penalty": self.collision_penalty, "off_road_penalty": self.off_road_penalty},
@@ -79,6 +80,15 @@ class EnvOptions:
             return json.dumps(config, allow_nan=False)
         except (TypeError, ValueError) as e:
             raise ConfigError(f"invalid environment argument: {e}") from e
+
+
+    def drivers(self) -> list[Any]:
+        """The :class:`lanechange_mpc.MpcDriver` values among the driver keywords."""
+        return [d for d in (self.ev_driver, self.tv_driver) if not isinstance(d, str)]
+
+
+def _driver_name(driver: Any) -> str:
+    return driver if isinstance(driver, str) else driver.name
 
 
 def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
@@ -180,15 +190,27 @@ class FormSetup:
     #: One vehicle's action space and, for meta-actions, the action names (else empty).
     action_space: Any
     action_names: list[str]
+    #: The :class:`lanechange_mpc.MpcDriver` values the config names.
+    drivers: list[Any]
 
 
 def form_setup(agents: list[str], options: dict[str, Any]) -> FormSetup:
-    """Validates the keywords and derives the config and action space for a form whose agents drive ``agents``."""
+    """Validates the keywords and derives the config and action space for a form whose agents drive
+    ``agents``. Unknown keywords raise ``TypeError`` listing the valid ones; a driver keyword for a
+    vehicle an agent drives raises ``ConfigError`` (it would be ignored)."""
     from lanechange_mpc._actions import META_ACTIONS, single_action_space
 
+    valid = [f.name for f in fields(EnvOptions)]
+    unknown = sorted(set(options) - set(valid))
+    if unknown:
+        raise TypeError(f"unknown keyword argument(s) {unknown}; valid: {valid} (and the form's own: agent, render_mode, ...)")
+    for vehicle in agents:
+        key = f"{vehicle}_driver"
+        if key in options:
+            raise ConfigError(f"invalid argument `{key}`: the agent drives the {vehicle.upper()}, so it has no driver; drop `{key}`")
     env_options = EnvOptions(**options)
     names = list(META_ACTIONS) if env_options.action == "meta" else []
-    return FormSetup(env_options, env_options.to_json(agents), single_action_space(env_options.action), names)
+    return FormSetup(env_options, env_options.to_json(agents), single_action_space(env_options.action), names, env_options.drivers())
 
 
 def observation_spec(core: Any) -> tuple[Any, list[str]]:

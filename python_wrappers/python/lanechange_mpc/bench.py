@@ -1,17 +1,24 @@
-"""Environment throughput on this machine: ``python -m lanechange_mpc.bench [--steps N] [--memory-steps N]``.
+"""Environment throughput on this machine: ``python -m lanechange_mpc.bench [--steps N] [--memory-steps N]
+[--mpc] [--out FILE]``.
 
 Prints JSON: single-env ``env.step`` steps/s through ``gymnasium.make`` (default config: the agent drives
 the EV, the TV runs its MPC), native vector-env steps/s for 1, 2, 8 and 64 environments, and - when
 ``highway-env`` is installed - HighwayEnv's steps/s in its closest configuration (3 lanes, 1 other
 vehicle, continuous actions, 5 Hz policy, 15 Hz simulation) measured in the same run, with the ratios.
+``--mpc`` adds the cost of the Python face of the MPC and of your own predictor (``mpc`` key): ``Mpc.solve``
+against the same Rust call, ``solve_batch`` of 1024 problems on 1 and 2 threads, the Python-predictor
+path per EV call beyond the predictor's own time, and a 501-episode evaluation with a numpy
+constant-velocity predictor against the built-in ``cv_mpc``. ``--out`` also writes the JSON to a file.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import time
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -81,10 +88,108 @@ def memory_growth_mb(steps: int, num_envs: int = 64) -> dict[str, float]:
     return {"steps": float(steps), "max_rss_before_mb": before, "max_rss_after_mb": max_rss_mb()}
 
 
+class NumpyConstantVelocity:
+    """A trivial user predictor: the constant-velocity formula in numpy."""
+
+    name = "numpy_cv"
+
+    def predict(self, request: Any) -> np.ndarray:
+        x, y = request.position
+        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
+        return np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+
+
+def best_of(repeats: int, measure: Any) -> float:
+    """The smallest of ``repeats`` measurements (the least disturbed by the rest of the machine)."""
+    return min(measure() for _ in range(repeats))
+
+
+def mpc_measurements(repeats: int = 5) -> dict[str, Any]:
+    """The Python face of the MPC and of user predictors (see the module docstring)."""
+    from lanechange_mpc import Mpc, MpcDriver, _core
+    from lanechange_mpc.evaluate import evaluate_drivers
+    from lanechange_mpc.predictors import PredictionRequest
+
+    out: dict[str, Any] = {}
+    state = [28.0, 7.875, 0.0, 20.0]
+    tv = np.array([[36.0 + 3.6 * k, 2.625] for k in range(1, 11)])
+    calls = 20000
+
+    def python_solve_us() -> float:
+        mpc = Mpc("paper")
+        start = time.perf_counter()
+        for _ in range(calls):
+            mpc.solve(state, tv, y_ref=7.875, v_ref=20.0)
+        return (time.perf_counter() - start) / calls * 1e6
+
+    rust = best_of(repeats, lambda: _core._bench_rust_mpc_solve_us("paper", state, tv.tolist(), 7.875, 20.0, calls))
+    python = best_of(repeats, python_solve_us)
+    out["solve_rust_us"], out["solve_python_us"], out["solve_python_overhead_us"] = rust, python, python - rust
+
+    rng = np.random.default_rng(0)
+    b = 1024
+    states = np.column_stack([rng.uniform(0, 20, b), rng.uniform(3, 12, b), rng.uniform(-0.05, 0.05, b), rng.uniform(15, 25, b)])
+    predictions = np.stack([np.column_stack([s[0] + 8 + 3.6 * np.arange(1, 11), np.full(10, s[1] + rng.uniform(-4, 4))]) for s in states])
+
+    def batch_ms(threads: int) -> float:
+        mpc = Mpc("paper")
+        mpc.solve_batch(states, predictions, threads=threads)  # warm: the rows' MPCs exist
+        start = time.perf_counter()
+        for _ in range(10):
+            mpc.solve_batch(states, predictions, threads=threads)
+        return (time.perf_counter() - start) / 10 * 1e3
+
+    one, two = best_of(repeats, lambda: batch_ms(1)), best_of(repeats, lambda: batch_ms(2))
+    out["solve_batch_1024_ms"] = {"1": one, "2": two}
+    out["solve_batch_speedup_2_over_1"] = one / two
+
+    history = np.column_stack([np.arange(30) * 1.8, np.full(30, 2.625)])
+    request = PredictionRequest(history, heading=0.0, speed=18.0, ego_state=state, ego_history=history)
+    predictor = NumpyConstantVelocity()
+    predictor_us = best_of(repeats, lambda: _timed_calls(lambda: predictor.predict(request), 20000))
+
+    def step_us(ev_driver: Any) -> float:
+        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=ev_driver)
+        env.reset(seed=0)
+        zero = np.zeros(2)
+        steps = 0
+        start = time.perf_counter()
+        while steps < 5000:
+            _, _, terminated, truncated, _ = env.step(zero)
+            steps += 1
+            if terminated or truncated:
+                env.reset()
+        return (time.perf_counter() - start) / steps * 1e6
+
+    builtin_step, user_step = best_of(repeats, lambda: step_us("cv_mpc")), best_of(repeats, lambda: step_us(MpcDriver(predictor)))
+    out["env_step_cv_mpc_us"], out["env_step_numpy_cv_us"], out["numpy_cv_predict_us"] = builtin_step, user_step, predictor_us
+    out["python_predictor_overhead_per_call_us"] = user_step - builtin_step - predictor_us
+
+    def evaluation_s(**kwargs: Any) -> float:
+        start = time.perf_counter()
+        evaluate_drivers(episodes=500, progress=False, **kwargs)
+        return time.perf_counter() - start
+
+    builtin_eval = best_of(max(1, repeats // 2), lambda: evaluation_s(drivers=["cv_mpc"]))
+    user_eval = best_of(max(1, repeats // 2), lambda: evaluation_s(drivers=[], predictors={"numpy_cv": predictor}))
+    out["evaluation_501_cv_mpc_s"], out["evaluation_501_numpy_cv_s"] = builtin_eval, user_eval
+    out["evaluation_numpy_cv_over_cv_mpc"] = user_eval / builtin_eval
+    return out
+
+
+def _timed_calls(call: Any, n: int) -> float:
+    start = time.perf_counter()
+    for _ in range(n):
+        call()
+    return (time.perf_counter() - start) / n * 1e6
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="steps per measurement")
     parser.add_argument("--memory-steps", type=int, default=0, help="also measure peak RSS over this many steps (e.g. 1000000)")
+    parser.add_argument("--mpc", action="store_true", help="also measure Mpc.solve, solve_batch and the Python-predictor path")
+    parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     single = single_env_steps_per_s(args.steps)
     result: dict[str, Any] = {"single_env_steps_per_s": single, "vector_env_steps_per_s": {}}
@@ -97,7 +202,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     result["single_over_highway_env"] = None if highway is None else single / highway
     if args.memory_steps:
         result["memory"] = memory_growth_mb(args.memory_steps)
-    print(json.dumps(result, indent=2))
+    if args.mpc:
+        result["mpc"] = mpc_measurements()
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text + "\n")
     return result
 
 

@@ -8,12 +8,11 @@ import gymnasium as gym
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices
-from lanechange_mpc._config import episode_from_reset, form_setup, hud_lines, observation_spec, render_settings
-from lanechange_mpc._state import RustStateMixin
+from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec, render_settings
+from lanechange_mpc._form import RustForm
 
 
-class LaneChangeEnv(RustStateMixin, gym.Env):
+class LaneChangeEnv(RustForm, gym.Env):
     """Two vehicles on a straight 3-lane highway (Dang et al. 2023); the agent drives one of them.
 
     ## Description
@@ -70,7 +69,11 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
 
     ## Episode End
     Termination: the vehicles' rectangles overlap (collision) or a vehicle leaves the road. Truncation:
-    ``max_episode_steps`` (default 50 = 10 s, from the registration's ``TimeLimit``).
+    after ``max_episode_steps`` steps (default 50 = 10 s; the constructor's keyword), decided by the Rust
+    core, so a restored state (``set_state``, pickle, deepcopy) truncates at the right step;
+    ``gymnasium.make`` adds no ``TimeLimit``. Gymnasium reserves ``gymnasium.make(...,
+    max_episode_steps=k)`` for its own ``TimeLimit(k)``, which then also truncates (at ``min(k, 50)``) but
+    is not part of the state: ``env.unwrapped.set_state`` does not restore its count.
 
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
@@ -86,7 +89,9 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     ``time_s``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) and the
     SB3 ``VecEnv`` carry the same keys as arrays, take ``render_mode="rgb_array"`` and the same seeds
     (sub-environment ``i`` of ``reset(seed=s)`` plays the first episode of ``reset(seed=s + i)`` here).
-    Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``scripted``, ``constant_speed``.
+    Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``scripted``, ``constant_speed``, or a
+    :class:`lanechange_mpc.MpcDriver` (the MPC on your own predictor) for the vehicle the agent does not
+    drive; a driver keyword for the agent's own vehicle is an error.
     ``sim_config`` overrides any ``SimConfig`` field (e.g. ``{"ev_mpc": {"horizon": 12}}``); bad values
     raise ``ValueError`` naming the field.
 
@@ -95,7 +100,6 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
-    _CORE_TYPE = _core.AgentEnv
     _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_info", "_last_reward")
 
     def __init__(
@@ -109,19 +113,14 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
         timing_info: bool = False,
         **options: Any,
     ) -> None:
-        if "max_episode_steps" in options:
-            raise TypeError("LaneChangeEnv takes no `max_episode_steps`: pass it to gymnasium.make, whose TimeLimit truncates")
-        setup = form_setup([agent], options)
-        self.agent = agent
-        self.action_kind = setup.options.action
-        #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
-        self.action_names = setup.action_names
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
-        self._timing_info = timing_info
+        setup = self._build([agent], options, timing=timing_info)
+        self.agent = agent
+        #: Control periods after which the core truncates an episode.
+        self.max_episode_steps = setup.options.max_episode_steps
         #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward.
         self.render_hud = bool(render_hud)
         self._last_reward: float | None = None
-        self._core = _core.AgentEnv(setup.config_json, timing_info)
         self.observation_space, self.observation_names = observation_spec(self._core)
         self.action_space = setup.action_space
         self._needs_reset = True
@@ -131,11 +130,11 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         episode_seed, scenario = episode_from_reset(self.np_random, options)
-        (obs,) = self._core.reset(episode_seed, scenario)
+        (obs,) = self._open_core().reset(episode_seed, scenario)
         self._needs_reset = False
         self._last_reward = None
         # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).
-        self._last_info = self._core.state()
+        self._last_info = self._open_core().state()
         if self.render_mode == "human":
             self.render()
         return obs, dict(self._last_info)
@@ -143,41 +142,53 @@ class LaneChangeEnv(RustStateMixin, gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
-        if self.action_kind == "meta":
-            (obs,), (reward,), terminated, info = self._core.step_meta(meta_indices(action, 1))
-        else:
-            a = action_array(action, (2,))
-            (obs,), (reward,), terminated, info = self._core.step([(float(a[0]), float(a[1]))])
-        self._needs_reset = bool(terminated)
+        (obs,), (reward,), terminated, truncated, info = self._step_agents([action], ["meta-action" if self.action_kind == "meta" else "action"])
+        self._needs_reset = bool(terminated or truncated)
         self._last_info = info
         self._last_reward = float(reward)
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), False, info
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def set_max_episode_steps(self, steps: int) -> None:
+        """Changes the step limit at which the core truncates episodes."""
+        self._open_core().set_max_episode_steps(int(steps))
+        self.max_episode_steps = int(steps)
+
+    @property
+    def elapsed_steps(self) -> int:
+        """Control periods since the episode's reset (restored with the state)."""
+        return int(self._open_core().state()["step"])
 
     def episode_metrics(self) -> dict[str, Any]:
         """Evaluation metrics of the current episode, computed as by the baseline evaluation."""
         import json
 
-        return json.loads(self._core.episode_metrics())
+        return json.loads(self._open_core().episode_metrics())
 
     def baseline_action(self, driver: str = "gru_mpc") -> np.ndarray:
-        """The normalised action the built-in ``driver`` would take for the agent's vehicle now."""
-        return np.asarray(self._core.baseline_action(self.agent, driver), dtype=np.float32)
+        """The normalised action ``driver`` (a built-in name or a registered :class:`lanechange_mpc.MpcDriver`'s
+        name) would take for the agent's vehicle now."""
+        return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float32)
+
+    def add_driver(self, driver: Any) -> str:
+        """Registers an :class:`lanechange_mpc.MpcDriver` for :meth:`baseline_action`; returns its name."""
+        self._register_driver(driver)
+        return driver.name
 
     def render(self) -> np.ndarray | str | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array', 'human' or 'ansi'")
             return None
         if self.render_mode == "ansi":
-            s = self._core.state()
+            s = self._open_core().state()
             ev, tv = s["ev_state"], s["tv_state"]
             return (
                 f"t={s['time_s']:5.1f} s  EV x={ev[0]:7.2f} y={ev[1]:6.3f} psi={ev[2]:+.3f} v={ev[3]:5.2f}  "
                 f"TV x={tv[0]:7.2f} y={tv[1]:6.3f} psi={tv[2]:+.3f} v={tv[3]:5.2f}\n"
             )
-        hud = hud_lines(self._core.state(), [self.agent], [self._last_reward]) if self.render_hud else []
-        frame = self._core.render_rgb(*self.render_size, hud)
+        hud = hud_lines(self._open_core().state(), [self.agent], [self._last_reward]) if self.render_hud else []
+        frame = self._open_core().render_rgb(*self.render_size, hud)
         if self.render_mode == "rgb_array":
             return frame
         return self._show(frame)

@@ -3,12 +3,16 @@
 Runs GRU-MPC, constant-velocity MPC, oracle MPC and the MPC without safety constraint as the EV over the
 same N seeded randomised scenarios plus the paper scenario (in Rust, in parallel) and writes
 ``DIR/results.csv``, ``DIR/results.md``, ``DIR/episodes.json`` and per-driver distribution plots. The
-metrics are those of ``env::evaluation`` (see the README's results section).
+metrics are those of ``env::evaluation`` (see the README's results section). ``--predictor
+module:Name`` adds the MPC on your own predictor (a class, called without arguments, or an instance;
+see :mod:`lanechange_mpc.predictors`) as one more row, ``<name>_mpc``; :func:`evaluate` does the same
+from Python with ``predictors={"mine": obj}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 from pathlib import Path
 from typing import Any
@@ -16,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc import _core
+from lanechange_mpc.drivers import MpcDriver
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
 CHUNK = 50
@@ -30,24 +35,66 @@ def evaluate_drivers(
     include_paper: bool = True,
     sim_config: dict[str, Any] | None = None,
     progress: bool = True,
+    predictors: dict[str, Any] | None = None,
 ) -> list[tuple[str, list[dict[str, Any]]]]:
-    """Per-episode metrics of each driver over seeds ``seed .. seed + episodes - 1`` (+ the paper scenario)."""
+    """Per-episode metrics of each driver over seeds ``seed .. seed + episodes - 1`` (+ the paper scenario).
+
+    :param drivers: built-in EV driver names (and :class:`lanechange_mpc.MpcDriver` values).
+    :param predictors: ``{name: predictor}``: each adds the EV MPC on that predictor as the row
+        ``<name>_mpc`` (an :class:`lanechange_mpc.MpcDriver` value keeps its own name and MPC). Episodes
+        run in parallel threads that take turns calling the predictor, so it must not rely on the order of
+        its calls.
+    """
     from tqdm import tqdm
 
     config = None if sim_config is None else json.dumps(sim_config)
     seeds = list(range(seed, seed + episodes))
+    rows: list[str | MpcDriver] = list(drivers)
+    for name, predictor in (predictors or {}).items():
+        rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     results = []
-    with tqdm(total=len(drivers) * (episodes + int(include_paper)), disable=not progress, unit="episode") as bar:
-        for driver in drivers:
-            bar.set_description(driver)
+    with tqdm(total=len(rows) * (episodes + int(include_paper)), disable=not progress, unit="episode") as bar:
+        for driver in rows:
+            name, specs = (driver, []) if isinstance(driver, str) else (driver.name, [driver.spec()])
+            bar.set_description(name)
             metrics: list[dict[str, Any]] = []
             chunks = [seeds[i : i + CHUNK] for i in range(0, len(seeds), CHUNK)] or [[]]
             for k, chunk in enumerate(chunks):
                 paper = include_paper and k == 0
-                metrics += json.loads(_core.evaluate_episodes(driver, tv_driver, chunk, steps, paper, config))
+                metrics += json.loads(_core.evaluate_episodes(name, tv_driver, chunk, steps, paper, config, specs))
                 bar.update(len(chunk) + int(paper))
-            results.append((driver, metrics))
+            results.append((name, metrics))
     return results
+
+
+def evaluate(
+    drivers: tuple[str, ...] | list[str] = BASELINES,
+    *,
+    predictors: dict[str, Any] | None = None,
+    out: Path | str | None = None,
+    **kwargs: Any,
+) -> list[dict[str, Any]]:
+    """:func:`evaluate_drivers` (keyword arguments as there), then the summaries; with ``out`` also the
+    files of :func:`write_results` (tables, CSV, ``episodes.json``, plots)."""
+    results = evaluate_drivers(drivers, predictors=predictors, **kwargs)
+    if out is not None:
+        return write_results(results, Path(out))
+    _, _, summaries = _core.summarise(json.dumps(results))
+    return json.loads(summaries)
+
+
+def load_predictor(reference: str) -> tuple[str, Any]:
+    """``(name, predictor)`` from ``module:Name`` (a class is called without arguments)."""
+    from lanechange_mpc.predictors import predictor_name
+
+    module_name, sep, attribute = reference.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ValueError(f"--predictor needs the form module:Name, got {reference!r}")
+    target: Any = importlib.import_module(module_name)
+    for part in attribute.split("."):
+        target = getattr(target, part)
+    predictor = target() if isinstance(target, type) else target
+    return predictor_name(predictor), predictor
 
 
 def write_results(results: list[tuple[str, list[dict[str, Any]]]], out: Path) -> list[dict[str, Any]]:
@@ -88,10 +135,15 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--drivers", default=",".join(BASELINES), help="comma-separated EV drivers")
     parser.add_argument("--tv-driver", default="mpc")
     parser.add_argument("--ev-mpc", choices=_core.mpc_presets(), default="paper", help="MPC preset of the EV drivers")
+    parser.add_argument(
+        "--predictor", action="append", default=[], metavar="MODULE:NAME", help="add the EV MPC on this predictor (repeatable; a class or an instance)"
+    )
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"))
     args = parser.parse_args(argv)
     sim_config = {"ev_mpc": args.ev_mpc}
-    results = evaluate_drivers(args.drivers.split(","), args.episodes, args.seed, args.steps, args.tv_driver, sim_config=sim_config)
+    predictors = dict(load_predictor(p) for p in args.predictor)
+    drivers = [d for d in args.drivers.split(",") if d]
+    results = evaluate_drivers(drivers, args.episodes, args.seed, args.steps, args.tv_driver, sim_config=sim_config, predictors=predictors)
     summaries = write_results(results, args.out)
     print((args.out / "results.md").read_text())
     print(f"wrote {args.out}/results.csv, results.md, episodes.json, distributions.png")

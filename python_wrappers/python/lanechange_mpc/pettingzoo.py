@@ -10,9 +10,8 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices
-from lanechange_mpc._config import episode_from_reset, form_setup, observation_spec
-from lanechange_mpc._state import RustStateMixin
+from lanechange_mpc._config import episode_from_reset, observation_spec
+from lanechange_mpc._form import RustForm
 
 try:
     from pettingzoo import ParallelEnv
@@ -20,27 +19,22 @@ except ImportError as e:  # pragma: no cover - depends on the installation
     raise ImportError('lanechange_mpc.pettingzoo needs pettingzoo: pip install "lanechange-mpc[pettingzoo]"') from e
 
 
-class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
+class LaneChangeParallelEnv(RustForm, ParallelEnv):
     """Both vehicles controlled by agents; observations, actions and rewards as in ``LaneChangeMPC-v0``
     (each ego-centric for its own vehicle, each rewarded with its own vehicle's stage cost)."""
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
-    _CORE_TYPE = _core.AgentEnv
-    _EPISODE_ATTRIBUTES = ("agents", "_steps", "_np_random")
+    _EPISODE_ATTRIBUTES = ("agents", "_np_random")
 
     def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
         self.render_mode = render_mode
-        setup = form_setup(self.possible_agents, options)
+        setup = self._build(self.possible_agents, options)
         self.max_episode_steps = setup.options.max_episode_steps
-        self._timing_info = False
-        self._core = _core.AgentEnv(setup.config_json)
         self._observation_space, _ = observation_spec(self._core)
-        self.action_kind, self.action_names = setup.options.action, setup.action_names
         self._action_space = setup.action_space
-        self._steps = 0
         self._np_random: np.random.Generator | None = None
 
     @functools.lru_cache(maxsize=None)
@@ -56,9 +50,8 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
         episode_seed, scenario = episode_from_reset(self._np_random, options, strict=False)
-        obs = self._core.reset(episode_seed, scenario)
+        obs = self._open_core().reset(episode_seed, scenario)
         self.agents = list(self.possible_agents)
-        self._steps = 0
         return dict(zip(self.agents, obs)), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
@@ -67,17 +60,8 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
         missing = set(self.agents) - set(actions)
         if missing:
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
-        if self.action_kind == "meta":
-            indices = [meta_indices(actions[agent], 1, f"action of {agent!r}")[0] for agent in self.possible_agents]
-            obs, rewards, terminated, info = self._core.step_meta(indices)
-        else:
-            pairs = []
-            for agent in self.possible_agents:
-                a = action_array(actions[agent], (2,), f"action of {agent!r}")
-                pairs.append((float(a[0]), float(a[1])))
-            obs, rewards, terminated, info = self._core.step(pairs)
-        self._steps += 1
-        truncated = not terminated and self._steps >= self.max_episode_steps
+        ordered = [actions[agent] for agent in self.possible_agents]
+        obs, rewards, terminated, truncated, info = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
         agents = list(self.agents)
         if terminated or truncated:
             self.agents = []
@@ -89,8 +73,20 @@ class LaneChangeParallelEnv(RustStateMixin, ParallelEnv):
             {a: dict(info) for a in agents},
         )
 
+    def baseline_action(self, agent: str, driver: str) -> np.ndarray:
+        """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
+        would take for ``agent``'s vehicle now: an MPC baseline for either player."""
+        if agent not in self.possible_agents:
+            raise ValueError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
+        return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float32)
+
+    def add_driver(self, driver: Any) -> str:
+        """Registers an :class:`lanechange_mpc.MpcDriver` for :meth:`baseline_action`; returns its name."""
+        self._register_driver(driver)
+        return driver.name
+
     def render(self) -> np.ndarray | None:
-        return self._core.render_rgb() if self.render_mode == "rgb_array" else None
+        return self._open_core().render_rgb() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
         pass

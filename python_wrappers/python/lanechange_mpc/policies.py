@@ -6,27 +6,46 @@ from typing import Any
 
 import numpy as np
 
+from lanechange_mpc._core import ConfigError, driver_names
+from lanechange_mpc.drivers import MpcDriver
+
 
 class MpcPolicy:
-    """Drives the agent's vehicle with a built-in driver (``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``mpc``, ...).
+    """Drives the agent's vehicle with an MPC driver: a built-in one (``gru_mpc``, ``cv_mpc``,
+    ``oracle_mpc``, ``mpc``, ``scripted``, ``constant_speed``) or the MPC on your own predictor.
 
     The MPC needs more than the observation (the other vehicle's history, its true future for the oracle),
     so the policy is bound to the environment it acts in::
 
         env = gymnasium.make("LaneChangeMPC-v0")
-        policy = MpcPolicy(env, "gru_mpc")
+        policy = MpcPolicy(env, "gru_mpc")                # or MpcPolicy(env, predictor=mine)
         evaluate_policy(policy, env, n_eval_episodes=10)
 
-    :param env: a ``LaneChangeMPC-v0`` environment (wrappers allowed).
-    :param driver: name of the built-in driver.
+    :param env: a continuous-action ``LaneChangeMPC-v0`` environment (wrappers allowed).
+    :param driver: name of the built-in driver, or an :class:`lanechange_mpc.MpcDriver`.
+    :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
+        protocol): the policy is then ``MpcDriver(predictor, preset=preset)``.
+    :param preset: the MPC preset of ``predictor``'s driver (default: the environment's MPC config).
+    :raises ConfigError: for an unknown driver name, or a meta-action environment (whose actions are
+        references for the vehicle's own GRU-MPC: action 0, ``keep``, is that baseline).
     """
 
-    def __init__(self, env: Any, driver: str = "gru_mpc") -> None:
+    def __init__(self, env: Any, driver: str | MpcDriver = "gru_mpc", *, predictor: Any = None, preset: str | None = None) -> None:
         self.env = env
-        self.driver = driver
         self._base = env.unwrapped
         if not hasattr(self._base, "baseline_action"):
             raise TypeError("MpcPolicy needs a LaneChangeMPC-v0 environment")
+        if getattr(self._base, "action_kind", "continuous") == "meta":
+            raise ConfigError("MpcPolicy computes continuous inputs; a meta-action env takes references (action 0 = keep lane and speed with the vehicle's own GRU-MPC)")
+        if predictor is not None:
+            driver = MpcDriver(predictor, preset=preset)
+        if isinstance(driver, MpcDriver):
+            self.driver = self._base.add_driver(driver)
+        else:
+            valid = [d for d in driver_names() if d != "external"]
+            if driver not in valid:
+                raise ConfigError(f"invalid argument `driver`: {driver!r}; expected one of {valid}, a lanechange_mpc.MpcDriver, or predictor=...")
+            self.driver = driver
 
     def predict(
         self,

@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices
-from lanechange_mpc._config import first_episode_seed, form_setup, observation_spec, render_settings
-from lanechange_mpc._state import RustStateMixin
+from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings
+from lanechange_mpc._form import RustForm
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
@@ -18,7 +17,7 @@ except ImportError as e:  # pragma: no cover - depends on the installation
     raise ImportError('lanechange_mpc.sb3 needs stable-baselines3: pip install "lanechange-mpc[sb3]"') from e
 
 
-class LaneChangeVecEnv(RustStateMixin, VecEnv):
+class LaneChangeVecEnv(RustForm, VecEnv):
     """``num_envs`` ``LaneChangeMPC-v0`` environments stepped in Rust threads.
 
     Done environments are reset in the same step; their last observation is in
@@ -29,7 +28,6 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
-    _CORE_TYPE = _core.BatchEnv
     _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos")
 
     def __init__(
@@ -46,11 +44,8 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         # render_mode is read back by VecEnv.__init__ through get_attr.
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.agent = agent
-        setup = form_setup([agent], options)
-        self.action_kind = setup.options.action
-        self._timing_info = timing_info
-        self._core = _core.BatchEnv(setup.config_json, int(num_envs), "same_step", timing_info)
-        observation_space, self.observation_names = observation_spec(_core.AgentEnv(setup.config_json))
+        setup = self._build([agent], options, num_envs=int(num_envs), autoreset="same_step", timing=timing_info)
+        observation_space, self.observation_names = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
         super().__init__(int(num_envs), observation_space, setup.action_space)
         self._actions: np.ndarray | list[int] | None = None
 
@@ -66,19 +61,16 @@ class LaneChangeVecEnv(RustStateMixin, VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        if self.action_kind == "meta":
-            self._actions = meta_indices(actions, self.num_envs, "actions")
-            return
-        # SB3 may pass (num_envs,) for one-dimensional action spaces and (num_envs, 2) here.
-        shaped = np.reshape(actions, (self.num_envs, -1)) if np.size(actions) == 2 * self.num_envs else actions
-        self._actions = np.ascontiguousarray(action_array(shaped, (self.num_envs, 2), "actions"))
+        if self.action_kind == "meta" or np.size(actions) != 2 * self.num_envs:
+            self._actions = actions
+        else:
+            # SB3 may pass (num_envs,) for one-dimensional action spaces and (num_envs, 2) here.
+            self._actions = np.reshape(actions, (self.num_envs, 2))
 
     def step_wait(self) -> VecEnvStepReturn:
-        core = self._open_core()
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        step = core.step_meta if self.action_kind == "meta" else core.step
-        obs, rewards, terminated, truncated, finals, infos = step(self._actions)
+        obs, rewards, terminated, truncated, finals, infos = self._step_batch(self._actions)
         self._actions = None
         stepped = infos.pop("_info")
         out_infos = []

@@ -16,12 +16,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices
-from lanechange_mpc._config import first_episode_seed, form_setup, observation_spec, render_settings, tile_frames
-from lanechange_mpc._state import RustStateMixin
+from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings, tile_frames
+from lanechange_mpc._form import RustForm
 
 
-class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
+class LaneChangeVectorEnv(RustForm, VectorEnv):
     """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments).
 
     ``render()`` (``render_mode="rgb_array"``) returns all sub-environments' frames tiled in a near-square
@@ -29,7 +28,6 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
-    _CORE_TYPE = _core.BatchEnv
     _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed")
 
     def __init__(
@@ -45,11 +43,8 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
     ) -> None:
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         self.num_envs = int(num_envs)
-        setup = form_setup([agent], options)
-        self.action_kind, self.action_names = setup.options.action, setup.action_names
-        self._timing_info = timing_info
-        self._core = _core.BatchEnv(setup.config_json, self.num_envs, "next_step", timing_info)
-        self.single_observation_space, _ = observation_spec(_core.AgentEnv(setup.config_json))
+        setup = self._build([agent], options, num_envs=self.num_envs, autoreset="next_step", timing=timing_info)
+        self.single_observation_space, _ = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
         self.single_action_space = setup.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -71,12 +66,7 @@ class LaneChangeVectorEnv(RustStateMixin, VectorEnv):
         return core.reset(episode_seeds), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        core = self._open_core()
-        if self.action_kind == "meta":
-            step = core.step_meta(meta_indices(actions, self.num_envs, "actions"))
-        else:
-            step = core.step(np.ascontiguousarray(action_array(actions, (self.num_envs, 2), "actions")))
-        obs, rewards, terminated, truncated, _, infos = step
+        obs, rewards, terminated, truncated, _, infos = self._step_batch(actions)
         return obs, np.asarray(rewards, dtype=np.float64), np.asarray(terminated), np.asarray(truncated), _vector_infos(infos)
 
     def render_frames(self) -> tuple[np.ndarray, ...] | None:

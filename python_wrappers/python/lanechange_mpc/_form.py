@@ -1,0 +1,109 @@
+"""The core every environment form (single, vector, SB3 ``VecEnv``, PettingZoo) builds on: set-up from
+keywords, the Rust core and the drivers it was built with, action dispatch, and state copies
+(``get_state()`` / ``set_state()``, pickling, ``copy.deepcopy``). Truncation is the Rust core's."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from lanechange_mpc import _core
+from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._config import FormSetup, form_setup
+
+#: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
+STATE_VERSION = 2
+
+
+class RustForm:
+    """Subclasses call :meth:`_build` in ``__init__`` and list in ``_EPISODE_ATTRIBUTES`` the Python
+    attributes that change while the environment runs (e.g. its ``np_random``)."""
+
+    _EPISODE_ATTRIBUTES: tuple[str, ...] = ()
+    #: Attributes never copied (display handles); a copy recreates them on demand.
+    _TRANSIENT_ATTRIBUTES: tuple[str, ...] = ("_figure", "_image")
+
+    def _build(self, agents: list[str], options: dict[str, Any], *, num_envs: int | None = None, autoreset: str = "next_step", timing: bool = False) -> FormSetup:
+        """Validates the keywords and creates the Rust core: one ``AgentEnv`` for ``agents``, or a
+        ``BatchEnv`` of ``num_envs`` single-agent environments with ``autoreset``."""
+        setup = form_setup(agents, options)
+        self.action_kind = setup.options.action
+        #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
+        self.action_names = setup.action_names
+        self._timing_info = timing
+        #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines).
+        self._drivers = list(setup.drivers)
+        self._batch = num_envs is not None
+        specs = [d.spec() for d in self._drivers]
+        if self._batch:
+            self._core = _core.BatchEnv(setup.config_json, int(num_envs), autoreset, timing, specs)
+        else:
+            self._core = _core.AgentEnv(setup.config_json, timing, specs)
+        return setup
+
+    def _open_core(self) -> Any:
+        """The Rust core; after ``close()`` an ``EpisodeStateError``."""
+        if self._core is None:
+            raise _core.EpisodeStateError("the environment is closed")
+        return self._core
+
+    def _step_agents(self, actions: list[Any], what: list[str]) -> tuple:
+        """One step of an ``AgentEnv`` core with one action per agent (``what`` names each in errors)."""
+        core = self._open_core()
+        if self.action_kind == "meta":
+            return core.step_meta([meta_indices(a, 1, w)[0] for a, w in zip(actions, what)])
+        pairs = [action_array(a, (2,), w) for a, w in zip(actions, what)]
+        return core.step([(float(a[0]), float(a[1])) for a in pairs])
+
+    def _step_batch(self, actions: Any) -> tuple:
+        """One step of a ``BatchEnv`` core with an action per sub-environment."""
+        core = self._open_core()
+        n = core.num_envs
+        if self.action_kind == "meta":
+            return core.step_meta(meta_indices(actions, n, "actions"))
+        return core.step(np.ascontiguousarray(action_array(actions, (n, 2), "actions")))
+
+    def _register_driver(self, driver: Any) -> None:
+        """Adds an :class:`lanechange_mpc.MpcDriver` for baseline actions (kept for state copies)."""
+        if any(d.name == driver.name for d in self._drivers):
+            return
+        self._open_core().register_driver(driver.spec())
+        self._drivers.append(driver)
+
+    def _restore_core(self, core_state: str, drivers: list[Any]) -> Any:
+        core_type = _core.BatchEnv if self._batch else _core.AgentEnv
+        return core_type.from_state(core_state, self._timing_info, [d.spec() for d in drivers])
+
+    def get_state(self) -> dict[str, Any]:
+        """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
+        the same kind restores it, including the step count that truncates the episode."""
+        state = {"version": STATE_VERSION, "core": self._open_core().get_state(), "drivers": copy.deepcopy(self._drivers)}
+        for name in self._EPISODE_ATTRIBUTES:
+            state[name] = copy.deepcopy(getattr(self, name, None))
+        return state
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Puts this environment in the state of :meth:`get_state`'s snapshot (its config included)."""
+        if not isinstance(state, dict) or state.get("version") != STATE_VERSION or "core" not in state:
+            found = state.get("version") if isinstance(state, dict) else type(state).__name__
+            raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
+        drivers = copy.deepcopy(state.get("drivers", []))
+        self._core = self._restore_core(state["core"], drivers)
+        self._drivers = drivers
+        for name in self._EPISODE_ATTRIBUTES:
+            setattr(self, name, copy.deepcopy(state[name]))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_core"] = None if self._core is None else self._core.get_state()
+        for name in self._TRANSIENT_ATTRIBUTES:
+            if name in state:
+                state[name] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        core = state.pop("_core")
+        self.__dict__.update(state)
+        self._core = None if core is None else self._restore_core(core, self._drivers)

@@ -1,0 +1,82 @@
+"""MPC drivers on your own predictor: :class:`MpcDriver` goes wherever a built-in driver name goes.
+
+``gymnasium.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(mine, preset="defensive"))``
+drives the EV with the paper's MPC whose safety constraint avoids the TV as ``mine`` predicts it;
+:class:`lanechange_mpc.policies.MpcPolicy` and :func:`lanechange_mpc.evaluate.evaluate_drivers` take one
+too. Inside Rust the predictor is one more ``TrajectoryPredictor``: the MPC, the onset hedge, the
+warm starts and the metrics are those of the built-in ``gru_mpc`` and ``cv_mpc``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import pickle
+from typing import Any
+
+from lanechange_mpc._core import ConfigError, driver_names, mpc_presets
+from lanechange_mpc.predictors import predictor_name
+
+
+class MpcDriver:
+    """The paper's MPC with the safety constraint on ``predictor``'s prediction of the other vehicle.
+
+    :param predictor: any object with ``predict(request) -> array (steps, 2)`` (the
+        :class:`lanechange_mpc.predictors.Predictor` protocol).
+    :param preset: an MPC preset (``"paper"``, ``"comfort"``, ``"defensive"``); default: the MPC config
+        of the vehicle it drives (``sim_config["ev_mpc"]`` or ``["tv_mpc"]``).
+    :param mpc: MPC config fields instead of a preset (as ``sim_config["ev_mpc"]``); errors name the field.
+    :param name: the driver's name in infos and results (default ``"<predictor name>_mpc"``).
+    """
+
+    def __init__(self, predictor: Any, *, preset: str | None = None, mpc: dict[str, Any] | None = None, name: str | None = None) -> None:
+        if not callable(getattr(predictor, "predict", None)):
+            raise TypeError(f"`predictor` needs a method predict(request) -> array (steps, 2); {type(predictor).__name__} has none")
+        if preset is not None and mpc is not None:
+            raise TypeError("give `preset` or `mpc`, not both")
+        if preset is not None and preset not in mpc_presets():
+            raise ConfigError(f"invalid argument `preset`: {preset!r}; expected one of {mpc_presets()}")
+        if mpc is not None and not isinstance(mpc, dict):
+            raise TypeError(f"`mpc` must be a dict of MPC config fields, got {type(mpc).__name__}")
+        self.predictor = predictor
+        self.mpc: str | dict[str, Any] | None = preset if preset is not None else mpc
+        if name is None:
+            base = predictor_name(predictor)
+            name = f"{base}_mpc" if f"{base}_mpc" not in driver_names() else f"user_{base}_mpc"
+        if not isinstance(name, str):
+            raise TypeError(f"`name` must be a str, got {type(name).__name__}")
+        self.name = name
+
+    def spec(self) -> tuple[str, Any, str | None]:
+        """``(name, predictor, mpc config JSON or None)``, as the Rust core takes it."""
+        return self.name, self.predictor, None if self.mpc is None else json.dumps(self.mpc)
+
+    def __repr__(self) -> str:
+        return f"MpcDriver({self.predictor!r}, mpc={self.mpc!r}, name={self.name!r})"
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> MpcDriver:
+        # A copied environment continues with a copy of the predictor, so a stateful predictor's copy
+        # continues bit for bit too.
+        twin = MpcDriver.__new__(MpcDriver)
+        twin.__dict__.update({key: copy.deepcopy(value, memo) for key, value in self.__dict__.items()})
+        return twin
+
+    def __getstate__(self) -> dict[str, Any]:
+        try:
+            pickle.dumps(self.predictor)
+        except Exception as e:  # noqa: BLE001 - any pickling failure is reported the same way
+            raise TypeError(
+                f"cannot pickle driver {self.name!r}: its predictor {self.predictor!r} cannot be pickled ({e}). "
+                "Define the predictor's class at module level with picklable state, or copy the environment "
+                "with copy.deepcopy instead."
+            ) from e
+        return dict(self.__dict__)
+
+
+def as_driver(value: Any, what: str) -> str | MpcDriver:
+    """A driver keyword's value: a built-in driver name or an :class:`MpcDriver`."""
+    if isinstance(value, (str, MpcDriver)):
+        return value
+    if callable(getattr(value, "predict", None)):
+        raise TypeError(f"argument `{what}` got a predictor; wrap it as lanechange_mpc.MpcDriver(predictor)")
+    raise TypeError(f"argument `{what}` must be a driver name (one of {driver_names()}) or a lanechange_mpc.MpcDriver, got {type(value).__name__}")

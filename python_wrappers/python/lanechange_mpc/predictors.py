@@ -1,0 +1,37 @@
+"""Trajectory predictors for the MPC's safety constraint: the built-in ones and the protocol yours follows.
+
+A predictor is any object with ``predict(request) -> array (steps, 2)``: the TV's predicted ``[x, y]``
+(metres) at ``request.step_dt_s, 2 * request.step_dt_s, ...`` ahead, one row per step. The request
+(:class:`PredictionRequest`) carries the TV's observed history (``(M, 2)``, ``history_dt_s`` apart,
+oldest first, the last row current), its heading and speed, how many steps are wanted and how far apart,
+the road's lanes, and the requesting vehicle's own state and history (for interaction-aware
+predictors). Optional attributes: ``name`` (a str for results; default the class name),
+``needs_true_future = True`` (oracle-style: ``request.true_future`` is then filled in), and
+``predict_batch(requests) -> array (B, steps, 2)``.
+
+Built in: :class:`Gru` (the paper's network, pure-Rust inference; ``Gru.shipped()`` is ``gru_mpc``'s) and
+:class:`ConstantVelocity` (``cv_mpc``'s).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from lanechange_mpc._core import ConstantVelocity, Gru, PredictionRequest
+
+__all__ = ["ConstantVelocity", "Gru", "PredictionRequest", "Predictor", "predictor_name"]
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """What the MPC drivers call: the TV's positions at the requested steps, shape ``(request.steps, 2)``."""
+
+    def predict(self, request: PredictionRequest) -> np.ndarray: ...
+
+
+def predictor_name(predictor: Any) -> str:
+    """What results call ``predictor``: its ``name`` attribute if it is a str, else its class name."""
+    name = getattr(predictor, "name", None)
+    return name if isinstance(name, str) else type(predictor).__name__

@@ -1,0 +1,98 @@
+//! NumPy arrays in and out: shapes checked with errors that say what was expected and what came.
+
+use numpy::ndarray::{Array2, Array3};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2, PyArrayLike3, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+use crate::errors::ConfigError;
+
+/// `points` (`[x, y]` rows) as a float64 array of shape `(len, 2)`.
+pub fn points<'py>(py: Python<'py>, points: &[[f64; 2]]) -> Bound<'py, PyArray2<f64>> {
+    rows(py, points)
+}
+
+/// Fixed-width rows as a float64 array of shape `(len, W)`.
+pub fn rows<'py, const W: usize>(py: Python<'py>, rows: &[[f64; W]]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+    Array2::from_shape_vec((rows.len(), W), flat).expect("len * W values").into_pyarray(py)
+}
+
+/// `B` blocks of `R` rows of width `W` as a float64 array of shape `(B, R, W)`.
+pub fn blocks<'py, const W: usize>(py: Python<'py>, blocks: &[Vec<[f64; W]>], r: usize) -> Bound<'py, PyArray3<f64>> {
+    let flat: Vec<f64> = blocks.iter().flat_map(|b| b.iter().flatten().copied()).collect();
+    Array3::from_shape_vec((blocks.len(), r, W), flat).expect("every block has r rows").into_pyarray(py)
+}
+
+/// An observation vector (float32).
+pub fn observation<'py>(py: Python<'py>, values: Vec<f32>) -> Bound<'py, PyArray1<f32>> {
+    PyArray1::from_vec(py, values)
+}
+
+pub fn vector<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, values)
+}
+
+/// A 1-D float array of exactly `N` finite values, named `what` in errors.
+pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
+    let a: PyArrayLike1<'_, f64, AllowTypeChange> =
+        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be {N} numbers, got {}", describe(value))))?;
+    let view = a.as_array();
+    if view.len() != N {
+        return Err(ConfigError::new_err(format!("`{what}` must have shape ({N},), got ({},)", view.len())));
+    }
+    let mut out = [0.0; N];
+    for (o, v) in out.iter_mut().zip(view.iter()) {
+        *o = *v;
+    }
+    finite(&out, what)?;
+    Ok(out)
+}
+
+/// A float array of shape `(rows, W)` (any row count when `rows` is `None`) of finite values.
+pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, what: &str) -> PyResult<Vec<[f64; W]>> {
+    let a: PyArrayLike2<'_, f64, AllowTypeChange> =
+        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be a 2-D array of numbers, got {}", describe(value))))?;
+    let view = a.as_array();
+    let (n, w) = view.dim();
+    if w != W || rows.is_some_and(|r| r != n) {
+        let expected = rows.map_or("n".to_owned(), |r| r.to_string());
+        return Err(ConfigError::new_err(format!("`{what}` must have shape ({expected}, {W}), got ({n}, {w})")));
+    }
+    let out: Vec<[f64; W]> = view.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect();
+    finite(out.as_flattened(), what)?;
+    Ok(out)
+}
+
+/// A float array of shape `(blocks, rows, W)` of finite values, as one `Vec` per block.
+pub fn stack<const W: usize>(value: &Bound<'_, PyAny>, blocks: usize, rows: Option<usize>, what: &str) -> PyResult<Vec<Vec<[f64; W]>>> {
+    let a: PyArrayLike3<'_, f64, AllowTypeChange> =
+        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be a 3-D array of numbers, got {}", describe(value))))?;
+    let view = a.as_array();
+    let (b, n, w) = view.dim();
+    if b != blocks || w != W || rows.is_some_and(|r| r != n) {
+        let expected = rows.map_or("n".to_owned(), |r| r.to_string());
+        return Err(ConfigError::new_err(format!("`{what}` must have shape ({blocks}, {expected}, {W}), got ({b}, {n}, {w})")));
+    }
+    let out: Vec<Vec<[f64; W]>> =
+        view.outer_iter().map(|block| block.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect()).collect();
+    for block in &out {
+        finite(block.as_flattened(), what)?;
+    }
+    Ok(out)
+}
+
+fn finite(values: &[f64], what: &str) -> PyResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(ConfigError::new_err(format!("`{what}` must be finite (no NaN or infinity)")))
+    }
+}
+
+/// A short description of a Python value for error messages: its shape for arrays, else its type.
+pub fn describe(value: &Bound<'_, PyAny>) -> String {
+    match value.cast::<numpy::PyUntypedArray>() {
+        Ok(a) => format!("an array of shape {:?} and dtype {}", a.shape(), a.dtype()),
+        Err(_) => format!("a {}", value.get_type().name().map_or_else(|_| "value".to_owned(), |n| n.to_string())),
+    }
+}

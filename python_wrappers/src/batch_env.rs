@@ -1,0 +1,113 @@
+//! `BatchEnv`: many single-agent environments stepped in Rust threads, behind the vector and SB3 forms.
+
+use std::sync::Mutex;
+
+use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use crate::drivers::{registry, DriverSpec};
+use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
+use crate::frames::frame;
+use crate::infos::{batch_step_result, BatchStepResult};
+
+/// Many single-agent environments stepped in Rust threads, with autoreset.
+#[pyclass(module = "lanechange_mpc._core")]
+pub struct BatchEnv {
+    inner: Mutex<BatchAgentEnv>,
+    timing: bool,
+}
+
+#[pymethods]
+impl BatchEnv {
+    /// :param autoreset: ``"next_step"`` (Gymnasium) or ``"same_step"`` (stable-baselines3).
+    /// :param drivers: as for ``AgentEnv``.
+    #[new]
+    #[pyo3(signature = (config_json, num_envs, autoreset, timing = false, drivers = Vec::new()))]
+    fn new(py: Python<'_>, config_json: &str, num_envs: usize, autoreset: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+        let config: AgentEnvConfig = parse_config("environment config", config_json)?;
+        let mode = match autoreset {
+            "next_step" => AutoresetMode::NextStep,
+            "same_step" => AutoresetMode::SameStep,
+            other => return Err(ConfigError::new_err(format!("invalid autoreset `{other}`"))),
+        };
+        let registry = registry(py, &drivers)?;
+        Ok(Self { inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?), timing })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> PyResult<usize> {
+        Ok(lock(&self.inner)?.num_envs())
+    }
+
+    /// Every sub-environment's state as JSON (see ``AgentEnv.get_state``).
+    fn get_state(&self) -> PyResult<String> {
+        serde_json::to_string(&lock(&self.inner)?.snapshot()).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// A batch in exactly the state that :meth:`get_state` returned.
+    #[staticmethod]
+    #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
+    fn from_state(py: Python<'_>, state: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+        let snapshot: BatchSnapshot = parse_config("vector environment state", state)?;
+        let registry = registry(py, &drivers)?;
+        let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registry)))?;
+        Ok(Self { inner: Mutex::new(batch), timing })
+    }
+
+    /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``, with ``hud``
+    /// text lines.
+    #[pyo3(signature = (index, width = 640, height = 200, hud = Vec::new()))]
+    fn render_rgb<'py>(&self, py: Python<'py>, index: usize, width: u32, height: u32, hud: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
+        let inner = lock(&self.inner)?;
+        let n = inner.num_envs();
+        let env = inner.envs().nth(index).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
+        frame(py, env, width, height, &hud)
+    }
+
+    /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one
+    /// seed per environment), or continues its own random stream without seeds.
+    #[pyo3(signature = (seeds = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let obs = py.detach(|| guarded(|| env.reset(seeds.as_deref())))?;
+        Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
+    }
+
+    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``; ``infos`` holds the
+    /// single environment's keys as arrays over environments (``time_s``, ``step``, ``distance_m``,
+    /// ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, ``ev_state``/``tv_state``
+    /// ``(n, 4)``, ``ev_input``/``tv_input`` ``(n, 2)``, ``stage_costs`` ``(n,)``, and ``ev_mpc``/``tv_mpc``
+    /// as dicts of arrays), plus ``_info`` (False where an environment was reset instead of stepped).
+    /// Per-environment dicts would cost more than the step itself at 64 envs.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<BatchStepResult<'py>> {
+        let mut inner = lock(&self.inner)?;
+        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
+        let a = actions.as_array();
+        if a.ncols() != 2 || a.nrows() != n {
+            return Err(InvalidActionError::new_err(format!("actions must have shape ({n}, 2), got {:?}", a.shape())));
+        }
+        let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step(&actions)))?;
+        batch_step_result(py, step, n, obs_len, self.timing)
+    }
+
+    /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
+    /// returns.
+    #[allow(clippy::type_complexity)]
+    fn step_meta<'py>(&mut self, py: Python<'py>, actions: Vec<usize>) -> PyResult<BatchStepResult<'py>> {
+        let mut inner = lock(&self.inner)?;
+        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
+        batch_step_result(py, step, n, obs_len, self.timing)
+    }
+}
+

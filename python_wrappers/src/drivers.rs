@@ -1,0 +1,58 @@
+//! MPC drivers whose predictor is a Python object, registered by name for the environments, batches and
+//! evaluations built from Python (`lanechange_mpc.MpcDriver` hands them over as specs).
+
+use std::sync::Arc;
+
+use controller::MpcConfig;
+use env::{DriverFactory, DriverRegistry, EnvError, MpcDriver};
+use predictor::TrajectoryPredictor;
+use pyo3::prelude::*;
+
+use crate::errors::{parse_config, to_py, ConfigError};
+use crate::py_predictor::PyPredictor;
+
+/// `(name, predictor, mpc)`: a registered MPC driver, its predictor object, and its MPC config as JSON
+/// (fields or a preset name; `None`: the config of the vehicle it drives).
+pub type DriverSpec = (String, Py<PyAny>, Option<String>);
+
+/// An MPC config from JSON holding either its fields or a preset name (errors name the field).
+pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
+    let value: serde_json::Value = parse_config(what, text)?;
+    let config = match value.as_str() {
+        Some(preset) => MpcConfig::preset(preset).map_err(|e| ConfigError::new_err(format!("invalid {what}: {}", e.reason)))?,
+        None => parse_config(what, text)?,
+    };
+    config.validate().map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.field, e.reason)))?;
+    Ok(config)
+}
+
+/// The registry of `specs`: each builds an [`MpcDriver`] named as registered, on its own MPC config
+/// (lateral bounds resolved on the simulation's road, checked like the simulation's own MPCs) or the
+/// driven vehicle's.
+pub fn registry(py: Python<'_>, specs: &[DriverSpec]) -> PyResult<DriverRegistry> {
+    let mut registry = DriverRegistry::new();
+    for spec in specs {
+        let (name, factory) = factory(py, spec)?;
+        registry.register(&name, factory).map_err(to_py)?;
+    }
+    Ok(registry)
+}
+
+/// The name and factory of one spec (see [`registry`]).
+pub fn factory(py: Python<'_>, (name, object, mpc): &DriverSpec) -> PyResult<(String, DriverFactory)> {
+    let predictor = PyPredictor::new(object.bind(py))?;
+    let mpc = mpc.as_deref().map(|text| mpc_config_from_json(&format!("driver `{name}` MPC config"), text)).transpose()?;
+    let driver_name = name.clone();
+    let factory: DriverFactory = Arc::new(move |sim, role| -> Result<Box<dyn env::Driver>, EnvError> {
+        let config = match &mpc {
+            Some(own) => {
+                let resolved = sim.resolve_mpc(own.clone());
+                sim.validate_mpc(&driver_name, &resolved)?;
+                resolved
+            }
+            None => sim.mpc(role),
+        };
+        Ok(Box::new(MpcDriver::named(driver_name.clone(), config, predictor.clone_box())?))
+    });
+    Ok((name.clone(), factory))
+}

@@ -1,0 +1,77 @@
+//! A Python object with `predict(request)` as one more `TrajectoryPredictor`: the MPC drivers, the
+//! simulation and the evaluation use it exactly like the built-in predictors.
+
+use numpy::{AllowTypeChange, PyArrayLike2};
+use predictor::{PredictionRequest, PredictorError, TrajectoryPredictor};
+use pyo3::prelude::*;
+
+use crate::arrays::describe;
+use crate::predictors::PyPredictionRequest;
+
+/// A user predictor: any Python object with `predict(request) -> array (steps, 2)`. Copies of it (a
+/// cloned driver, every sub-environment of a batch) share the one Python object.
+pub struct PyPredictor {
+    object: Py<PyAny>,
+    /// The object's `name` attribute, else its class name: what errors and results call it.
+    name: String,
+    /// The object's `needs_true_future` attribute (default false): oracles get the TV's true future.
+    needs_true_future: bool,
+}
+
+impl PyPredictor {
+    /// Wraps `object`, which must have a callable `predict`.
+    pub fn new(object: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let class = object.get_type().name().map_or_else(|_| "predictor".to_owned(), |n| n.to_string());
+        let callable = object.getattr("predict").map(|p| p.is_callable()).unwrap_or(false);
+        if !callable {
+            return Err(crate::errors::ConfigError::new_err(format!(
+                "a predictor needs a method `predict(request) -> array (steps, 2)`; {class} has none"
+            )));
+        }
+        let name = object.getattr("name").ok().and_then(|n| n.extract::<String>().ok()).unwrap_or(class);
+        let needs_true_future = object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
+        Ok(Self { object: object.clone().unbind(), name, needs_true_future })
+    }
+
+    fn fail(&self, reason: impl Into<String>) -> PredictorError {
+        PredictorError::failed(&self.name, reason)
+    }
+
+    /// The object's answer to `request`, checked: shape `(steps, 2)`, finite.
+    fn answer(&self, py: Python<'_>, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
+        let steps = request.steps;
+        let expected = || format!("expected an array of shape ({steps}, 2): [x, y] in metres at {} s, {} s, ... ahead", request.step_dt_s, 2.0 * request.step_dt_s);
+        let argument = Py::new(py, PyPredictionRequest::from_request(request)).map_err(|e| self.fail(e.to_string()))?;
+        let value = self.object.bind(py).call_method1("predict", (argument,)).map_err(|e| self.fail(format!("predict raised {e}")))?;
+        let array: PyArrayLike2<'_, f64, AllowTypeChange> =
+            value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
+        let view = array.as_array();
+        if view.dim() != (steps, 2) {
+            return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
+        }
+        let rows: Vec<[f64; 2]> = view.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        if let Some(k) = rows.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+            return Err(self.fail(format!("returned a non-finite position {:?} at row {k}; every value must be finite", rows[k])));
+        }
+        Ok(rows)
+    }
+}
+
+impl TrajectoryPredictor for PyPredictor {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
+        request.validate()?;
+        Python::attach(|py| self.answer(py, request))
+    }
+
+    fn needs_true_future(&self) -> bool {
+        self.needs_true_future
+    }
+
+    fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
+        Box::new(Python::attach(|py| Self { object: self.object.clone_ref(py), name: self.name.clone(), needs_true_future: self.needs_true_future }))
+    }
+}

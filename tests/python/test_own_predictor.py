@@ -1,0 +1,353 @@
+"""Your own predictor in the loop: ``Mpc`` from Python, the built-in predictors, the ``Predictor``
+protocol in every form, the evaluation, state copies and bad predictors."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import pickle
+import subprocess
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lanechange_mpc
+from lanechange_mpc import DriverError, Mpc, MpcDriver, predictors
+from lanechange_mpc.evaluate import evaluate, evaluate_drivers
+from lanechange_mpc.policies import MpcPolicy
+
+from conftest import REPO, cli
+
+
+class NumpyConstantVelocity:
+    """The constant-velocity prediction written in numpy (the built-in one's formula, term for term)."""
+
+    name = "numpy_cv"
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
+        self.calls += 1
+        x, y = request.position
+        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
+        return np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+
+
+class Broken:
+    """A predictor that fails the way ``mode`` says, from its ``after``-th call on."""
+
+    def __init__(self, mode: str, after: int = 0) -> None:
+        self.mode, self.after, self.calls = mode, after, 0
+        self.name = f"broken_{mode}"
+
+    def predict(self, request):
+        self.calls += 1
+        good = NumpyConstantVelocity().predict(request)
+        if self.calls <= self.after:
+            return good
+        if self.mode == "raises":
+            raise RuntimeError("model exploded")
+        if self.mode == "shape":
+            return good[:, :1]
+        if self.mode == "steps":
+            return good[:-1]
+        if self.mode == "nan":
+            good[3, 1] = np.nan
+            return good
+        if self.mode == "inf":
+            good[0, 0] = np.inf
+            return good
+        return "not an array"
+
+
+def assert_close(a, b, what: str) -> None:
+    """``a == b`` to 1e-9 in every number of nested lists and dicts (NaN equal to NaN)."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), what
+        for key in a:
+            assert_close(a[key], b[key], f"{what}.{key}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), what
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_close(x, y, f"{what}[{i}]")
+    else:
+        assert a == pytest.approx(b, abs=1e-9, nan_ok=True), what
+
+
+def paper_problem(with_tv: bool = True) -> dict:
+    tv = [[36.0 + 3.6 * k, min(2.625 + 0.8 * k, 7.875)] for k in range(1, 11)]
+    problem = {"state": [28.0, 7.875, 0.0, 20.0], "y_ref": 7.875, "v_ref": 20.0, "previous_input": [0.5, -0.01]}
+    if with_tv:
+        problem["tv_positions"] = tv
+    return problem
+
+
+@pytest.mark.parametrize("preset", ["paper", "defensive"])
+def test_a_python_solve_equals_the_rust_mpc_bit_for_bit(tmp_path, preset):
+    problem = {**paper_problem(), "config": Mpc(preset).config}
+    path = tmp_path / "problem.json"
+    path.write_text(json.dumps(problem))
+    rust = json.loads(subprocess.run([cli(), "mpc", "--problem", str(path)], check=True, capture_output=True, text=True).stdout)
+    mpc = Mpc(preset)
+    s = mpc.solve(problem["state"], np.array(problem["tv_positions"]), y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"])
+    assert s.inputs.tolist() == rust["inputs"]
+    assert s.states.tolist() == rust["states"]
+    assert s.safety_slacks.tolist() == rust["slacks"] and s.status == rust["status"] and s.iterations == rust["iterations"]
+    assert s.first_input.tolist() == s.inputs[0].tolist() and s.states.shape == (11, 4) and s.inputs.shape == (10, 2)
+    assert s.max_safety_slack == max(rust["slacks"]) and s.backend == rust["backend"] and s.solve_time_us > 0
+
+
+def test_mpc_accepts_the_prediction_with_or_without_the_current_position_and_names_bad_input():
+    tv = np.array(paper_problem()["tv_positions"])
+    with_now = np.vstack([[36.0, 2.625], tv])
+    a, b = Mpc().solve([28, 7.875, 0, 20], tv), Mpc().solve([28, 7.875, 0, 20], with_now)
+    assert a.inputs.tolist() == b.inputs.tolist()
+    assert Mpc().solve([28, 7.875, 0, 20]).safety_slacks.size == 0
+    with pytest.raises(lanechange_mpc.ConfigError, match="horizon"):
+        Mpc({"horizon": 0})
+    with pytest.raises(lanechange_mpc.ConfigError, match="preset"):
+        Mpc("sporty")
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`prediction` must have shape \(10, 2\)"):
+        Mpc().solve([28, 7.875, 0, 20], tv[:7])
+    with pytest.raises(lanechange_mpc.ConfigError, match="state"):
+        Mpc().solve([28, 7.875, np.nan, 20])
+    assert Mpc({"horizon": 12}).horizon == 12 and Mpc("defensive").config != Mpc("paper").config
+
+
+def test_warm_start_false_forgets_the_previous_call():
+    tv = np.array(paper_problem()["tv_positions"])
+    state = [28.0, 7.875, 0.0, 20.0]
+    warm = Mpc()
+    warm.solve(state, tv)
+    cold_again = warm.solve(state, tv + 1.0, warm_start=False)
+    fresh = Mpc().solve(state, tv + 1.0)
+    assert cold_again.inputs.tolist() == fresh.inputs.tolist() and cold_again.iterations == fresh.iterations
+
+
+def test_solve_batch_equals_one_solve_per_row_and_keeps_a_warm_start_per_row():
+    rng = np.random.default_rng(3)
+    b = 40
+    states = np.column_stack([rng.uniform(0, 20, b), rng.uniform(3, 12, b), rng.uniform(-0.05, 0.05, b), rng.uniform(15, 25, b)])
+    tvs = np.stack([np.column_stack([s[0] + 8 + 3.6 * np.arange(1, 11), np.full(10, s[1] + rng.uniform(-4, 4))]) for s in states])
+    mpc = Mpc("defensive")
+    first = mpc.solve_batch(states, tvs, y_ref=7.875, v_ref=20.0, threads=2)
+    second = mpc.solve_batch(states + [0.5, 0, 0, 0], tvs + [4.0, 0.0], y_ref=7.875, v_ref=20.0)
+    assert first.inputs.shape == (b, 10, 2) and first.states.shape == (b, 11, 4) and len(first.status) == b
+    for i in range(b):
+        row = Mpc("defensive")
+        one = row.solve(states[i], tvs[i])
+        two = row.solve(states[i] + [0.5, 0, 0, 0], tvs[i] + [4.0, 0.0])
+        assert first.inputs[i].tolist() == one.inputs.tolist()
+        assert second.inputs[i].tolist() == two.inputs.tolist() and second.iterations[i] == two.iterations
+    assert first[0].inputs.tolist() == first.inputs[0].tolist()
+    with pytest.raises(lanechange_mpc.ConfigError, match="predictions"):
+        mpc.solve_batch(states, tvs[:, :5])
+
+
+def test_the_built_in_predictors_answer_a_request():
+    history = np.column_stack([np.arange(30) * 1.8, np.full(30, 2.625)])
+    request = predictors.PredictionRequest(history, heading=0.02, speed=18.0)
+    assert request.steps == 10 and request.step_dt_s == 0.2 and request.lanes == (3, 5.25) and request.ego_state is None
+    cv = predictors.ConstantVelocity().predict(request)
+    expected = [[history[-1, 0] + 0.2 * k * 18 * math.cos(0.02), 2.625 + 0.2 * k * 18 * math.sin(0.02)] for k in range(1, 11)]
+    np.testing.assert_allclose(cv, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(NumpyConstantVelocity().predict(request), cv)
+    gru = predictors.Gru.shipped()
+    one = gru.predict(request)
+    batch = gru.predict_batch([request, request])
+    assert one.shape == (10, 2) and batch.shape == (2, 10, 2)
+    np.testing.assert_allclose(batch[0], one, atol=1e-9)
+    assert isinstance(gru, predictors.Predictor) and isinstance(NumpyConstantVelocity(), predictors.Predictor)
+    assert pickle.loads(pickle.dumps(gru)).predict(request).tolist() == one.tolist()
+    with pytest.raises(lanechange_mpc.ConfigError, match="history_dt_s"):
+        gru.predict(predictors.PredictionRequest(history, heading=0.0, speed=18.0, history_dt_s=0.2))
+
+
+def test_the_shipped_gru_predicts_what_gru_mpc_used():
+    # The paper scenario's first EV call: the TV's history is a straight constant-speed drive.
+    trajectory = lanechange_mpc.paper_scenario()
+    x, y, psi, v = trajectory["tv_states"][0]
+    history = np.column_stack([x - v * 0.1 * np.arange(29, -1, -1), np.full(30, y)])
+    request = predictors.PredictionRequest(history, heading=psi, speed=v, ego_state=trajectory["ev_states"][0])
+    np.testing.assert_allclose(predictors.Gru.shipped().predict(request), trajectory["tv_predictions"][0], rtol=0, atol=1e-12)
+
+
+def requests_seen(env_kwargs: dict, steps: int = 3) -> list:
+    seen = []
+
+    class Recorder(NumpyConstantVelocity):
+        def predict(self, request):
+            seen.append(request)
+            return super().predict(request)
+
+    env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Recorder()), **env_kwargs)
+    env.reset(seed=1)
+    for _ in range(steps):
+        env.step(np.zeros(2))
+    return seen
+
+
+def test_the_request_carries_the_ego_vehicle_state_and_history():
+    seen = requests_seen({})
+    assert len(seen) == 3
+    r = seen[-1]
+    assert r.ego_state.shape == (4,) and r.ego_history.shape == (30, 2) and r.history.shape == (30, 2)
+    np.testing.assert_array_equal(r.ego_history[-1], r.ego_state[:2])
+    assert r.lane_centers.tolist() == [2.625, 7.875, 13.125] and r.true_future is None
+
+
+def test_a_user_predictor_drives_the_non_agent_vehicle_like_the_built_in_one():
+    def run(ev_driver):
+        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=ev_driver)
+        out = []
+        for episode in range(3):
+            env.reset(seed=episode)
+            for _ in range(50):
+                _, _, terminated, truncated, info = env.step(np.array([0.1, 0.0]))
+                out.append((info["ev_state"], info["ev_input"], info["distance_m"]))
+                if terminated or truncated:
+                    break
+        return out
+
+    mine = NumpyConstantVelocity()
+    assert run(MpcDriver(mine, name="mine")) == run("cv_mpc")
+    assert mine.calls > 100
+
+
+def test_a_user_predictor_in_the_vector_and_sb3_forms():
+    from lanechange_mpc.sb3 import make_vec_env
+
+    actions = np.tile([0.1, 0.0], (3, 1))
+    for make in (
+        lambda driver: gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", agent="tv", ev_driver=driver),
+        lambda driver: make_vec_env(3, agent="tv", ev_driver=driver),
+    ):
+        mine, builtin = make(MpcDriver(NumpyConstantVelocity())), make("cv_mpc")
+        for venv in (mine, builtin):
+            if hasattr(venv, "seed"):
+                venv.seed(5)
+                venv.reset()
+            else:
+                venv.reset(seed=5)
+        for _ in range(12):
+            if hasattr(mine, "step_async"):
+                a, b = mine.step(actions), builtin.step(actions)
+                assert [i.get("ev_input") for i in a[3]] == [i.get("ev_input") for i in b[3]]
+            else:
+                a, b = mine.step(actions), builtin.step(actions)
+                np.testing.assert_array_equal(a[4]["ev_input"], b[4]["ev_input"])
+            np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_mpc_policy_with_a_user_predictor_acts_like_the_built_in_driver():
+    env = gym.make("LaneChangeMPC-v0")
+    mine, builtin = MpcPolicy(env, predictor=NumpyConstantVelocity()), MpcPolicy(env, "cv_mpc")
+    obs, _ = env.reset(seed=4)
+    for _ in range(20):
+        a, _ = mine.predict(obs)
+        b, _ = builtin.predict(obs)
+        assert a.tolist() == b.tolist()
+        obs, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            break
+    with pytest.raises(lanechange_mpc.ConfigError, match="gru_mpc"):
+        MpcPolicy(env, "gru")
+    with pytest.raises(lanechange_mpc.ConfigError, match="meta"):
+        MpcPolicy(gym.make("LaneChangeMPC-v0", action="meta"))
+
+
+def test_a_user_predictor_in_the_pettingzoo_form():
+    env = lanechange_mpc.parallel_env()
+    name = env.add_driver(MpcDriver(NumpyConstantVelocity()))
+    obs, _ = env.reset(seed=2)
+    for _ in range(10):
+        mine = env.baseline_action("ev", name)
+        assert mine.tolist() == env.baseline_action("ev", "cv_mpc").tolist()
+        obs, *_ = env.step({"ev": mine, "tv": np.zeros(2)})
+
+
+@pytest.mark.parametrize("preset", ["paper", "defensive"])
+def test_the_evaluation_of_a_numpy_cv_predictor_equals_cv_mpc(preset):
+    kwargs = dict(episodes=30, seed=0, sim_config={"ev_mpc": preset}, progress=False)
+    (builtin,) = evaluate_drivers(["cv_mpc"], **kwargs)
+    (mine,) = evaluate_drivers([], predictors={"numpy_cv": NumpyConstantVelocity()}, **kwargs)
+    assert mine[0] == "numpy_cv_mpc"
+    assert len(builtin[1]) == len(mine[1]) == 31
+    for a, b in zip(builtin[1], mine[1]):
+        for key, value in a.items():
+            if key != "solve_times_us":
+                assert_close(b[key], value, key)
+
+
+def test_the_shipped_gru_as_a_user_predictor_equals_gru_mpc():
+    kwargs = dict(episodes=10, seed=100, progress=False)
+    (builtin,) = evaluate_drivers(["gru_mpc"], **kwargs)
+    (mine,) = evaluate_drivers([], predictors={"shipped": predictors.Gru.shipped()}, **kwargs)
+    for a, b in zip(builtin[1], mine[1]):
+        assert (a["collision"], a["min_ellipse_value"], a["mean_speed_m_s"]) == (b["collision"], b["min_ellipse_value"], b["mean_speed_m_s"])
+
+
+def test_the_evaluation_cli_takes_a_predictor_and_writes_every_output(tmp_path):
+    out = tmp_path / "eval"
+    result = subprocess.run(
+        [str(REPO / ".venv/bin/python"), "-m", "lanechange_mpc.evaluate", "--episodes", "4", "--drivers", "cv_mpc",
+         "--predictor", "test_own_predictor:NumpyConstantVelocity", "--out", str(out)],
+        cwd=REPO / "tests/python", capture_output=True, text=True, check=True,
+    )
+    assert "numpy_cv_mpc" in result.stdout
+    assert "numpy_cv_mpc" in (out / "results.csv").read_text()
+    episodes = json.loads((out / "episodes.json").read_text())
+    assert [name for name, _ in episodes] == ["cv_mpc", "numpy_cv_mpc"] and (out / "distributions.png").exists()
+    summaries = evaluate(["cv_mpc"], predictors={"mine": NumpyConstantVelocity()}, episodes=3, progress=False)
+    assert [s["driver"] for s in summaries] == ["cv_mpc", "mine_mpc"]
+
+
+@pytest.mark.parametrize("mode", ["raises", "shape", "steps", "nan", "inf", "type"])
+def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
+    env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Broken(mode, after=2)))
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    env.step(np.zeros(2))
+    with pytest.raises(DriverError, match=rf"broken_{mode}") as error:
+        env.step(np.zeros(2))
+    message = str(error.value)
+    expected = {"raises": "model exploded", "shape": r"got shape [\[(]10, 1", "steps": r"\(10, 2\).*got shape [\[(]9, 2", "nan": "non-finite", "inf": "non-finite", "type": "got a str"}[mode]
+    assert __import__("re").search(expected, message), message
+    env.reset(seed=1)  # usable again: the predictor fails from its third call, every later call too
+    with pytest.raises(DriverError):
+        env.step(np.zeros(2))
+    with pytest.raises(TypeError, match="predict"):
+        MpcDriver(object())
+    with pytest.raises(TypeError, match="MpcDriver"):
+        gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=NumpyConstantVelocity())
+
+
+def test_state_copies_keep_the_user_predictor_and_say_why_not_when_it_cannot_be_pickled():
+    env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(NumpyConstantVelocity()))
+    env.reset(seed=7)
+    for _ in range(10):
+        env.step(np.array([0.3, 0.0]))
+    for make_twin in (copy.deepcopy, lambda e: pickle.loads(pickle.dumps(e))):
+        twin = make_twin(env)
+        for _ in range(5):
+            a, b = env.step(np.zeros(2)), twin.step(np.zeros(2))
+            assert a[0].tolist() == b[0].tolist() and a[4]["ev_input"] == b[4]["ev_input"]
+
+    class Local(NumpyConstantVelocity):  # a class defined in a function cannot be pickled
+        pass
+
+    local = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Local()))
+    local.reset(seed=0)
+    with pytest.raises(TypeError, match="cannot pickle driver .*deepcopy"):
+        pickle.dumps(local)
+    copy.deepcopy(local).step(np.zeros(2))
+
+
+def test_a_driver_keyword_for_the_agents_own_vehicle_is_an_error():
+    with pytest.raises(lanechange_mpc.ConfigError, match="ev_driver"):
+        gym.make("LaneChangeMPC-v0", agent="ev", ev_driver="cv_mpc")
+    with pytest.raises(TypeError, match="valid"):
+        gym.make("LaneChangeMPC-v0", ev_drivr="cv_mpc")
