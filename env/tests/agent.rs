@@ -80,7 +80,7 @@ fn invalid_agent_configs_name_the_field() {
     let bad = [
         (AgentEnvConfig { agents: vec![], ..AgentEnvConfig::default() }, "agents"),
         (AgentEnvConfig { agents: vec![Role::Ev, Role::Ev], ..AgentEnvConfig::default() }, "agents"),
-        (AgentEnvConfig { tv_driver: DriverKind::External, ..AgentEnvConfig::default() }, "tv_driver"),
+        (AgentEnvConfig { tv_driver: DriverKind::External.into(), ..AgentEnvConfig::default() }, "tv_driver"),
         (AgentEnvConfig { max_episode_steps: 0, ..AgentEnvConfig::default() }, "max_episode_steps"),
     ];
     for (config, field) in bad {

@@ -6,8 +6,10 @@ native vector, SB3 ``VecEnv`` or PettingZoo), resets it and steps it with random
 NaN or wrongly shaped ones). Cases run in a worker process with a per-case time limit; the parent
 replaces a worker that hangs or dies. A case fails if it hangs, kills the interpreter, raises something
 that is not an ``Exception`` (pyo3's ``PanicException``), returns a non-finite observation or reward, or
-rejects a config with a message that names no field. The summary is printed as JSON; the exit code is 1
-if any case failed.
+rejects a config with a message that names no field. Some cases drive the EV with an MPC on a user
+predictor (:class:`FuzzPredictor`) that answers well or badly (raises, wrong shape or step count, NaN,
+infinity, not an array, huge values): a bad answer must end in a ``DriverError`` after which a reset
+makes the environment usable again. The summary is printed as JSON; the exit code is 1 if any case failed.
 """
 
 from __future__ import annotations
@@ -25,6 +27,39 @@ from typing import Any
 import numpy as np
 
 FORMS = ("single", "vector", "sb3", "pettingzoo")
+#: How a fuzzed user predictor answers (``good`` is the constant-velocity prediction).
+PREDICTOR_MODES = ("good", "raises", "shape", "steps", "nan", "inf", "not_array", "huge")
+
+
+class FuzzPredictor:
+    """A user predictor answering in ``mode`` (see :data:`PREDICTOR_MODES`) from its ``after``-th call on."""
+
+    def __init__(self, mode: str, after: int) -> None:
+        self.mode, self.after, self.calls = mode, after, 0
+        self.name = f"fuzz_{mode}"
+
+    def predict(self, request: Any) -> Any:
+        self.calls += 1
+        x, y = request.position
+        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
+        good = np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+        if self.calls <= self.after or self.mode == "good":
+            return good
+        if self.mode == "raises":
+            raise RuntimeError("fuzzed predictor failure")
+        if self.mode == "shape":
+            return good.T
+        if self.mode == "steps":
+            return good[: max(0, request.steps - 1 - self.calls % 3)]
+        if self.mode == "nan":
+            good[-1, 0] = math.nan
+        elif self.mode == "inf":
+            good[0, 1] = -math.inf
+        elif self.mode == "huge":
+            good *= 1e300
+        else:
+            return {"x": good[:, 0]}
+        return good
 # Failure kinds; everything else is an accepted outcome.
 FAILURES = ("hang", "crash", "base_exception", "non_finite", "unnamed_rejection")
 
@@ -95,7 +130,11 @@ def make_case(index: int, seed: int, steps: int) -> dict[str, Any]:
         kwargs["max_episode_steps"] = int(rng.choice([0, 1, 5, 10**9]))
     changes.update({key: value for key, value in kwargs.items() if key != "sim_config"})
     form = FORMS[index % len(FORMS)]
-    return {"index": index, "form": form, "changes": changes, "kwargs": kwargs, "steps": steps, "seed": int(rng.integers(0, 2**31))}
+    case = {"index": index, "form": form, "changes": changes, "kwargs": kwargs, "steps": steps, "seed": int(rng.integers(0, 2**31))}
+    if form != "pettingzoo" and rng.random() < 0.2:
+        case["predictor"] = {"mode": str(rng.choice(PREDICTOR_MODES)), "after": int(rng.integers(0, 20))}
+        changes["predictor"] = case["predictor"]
+    return case
 
 
 def _finite(value: Any) -> bool:
@@ -111,6 +150,9 @@ def _build(case: dict[str, Any]) -> Any:
 
     kwargs = dict(case["kwargs"])
     form = case["form"]
+    if "predictor" in case:  # the agent drives the TV; the EV's MPC runs on the fuzzed predictor
+        kwargs.pop("tv_driver", None)
+        kwargs.update(agent="tv", ev_driver=lanechange_mpc.MpcDriver(FuzzPredictor(**case["predictor"])))
     if form == "single":
         return gym.make("LaneChangeMPC-v0", **kwargs)
     if form == "vector":
@@ -176,6 +218,12 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
                     if form == "single" and (terminated or truncated):
                         obs, _ = env.reset()
             except lanechange_mpc.InvalidActionError:
+                continue
+            except lanechange_mpc.DriverError:
+                if "predictor" not in case:
+                    raise
+                # A bad prediction ends the step with a named error; a reset makes the env usable again.
+                obs = env.reset() if form == "sb3" else env.reset(seed=case["seed"])[0]
                 continue
             steps += 1
             if not (_finite(obs) and _finite(reward)):
