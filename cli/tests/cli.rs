@@ -253,3 +253,23 @@ fn predict_continues_a_history_in_the_absolute_frame() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("corrupt"));
 }
+
+#[test]
+fn dataset_out_npz_writes_numpy_arrays_by_extension() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("paper.npz");
+    Command::cargo_bin("lanechange").unwrap().args(["dataset", "--paper", "--out"]).arg(&path).assert().success();
+    let file = std::fs::File::open(&path).unwrap();
+    let mut archive = zip::ZipArchive::new(file).unwrap();
+    let mut names: Vec<String> = archive.file_names().map(str::to_owned).collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["calibration.npy", "dt_s.npy", "lane_count.npy", "lane_width_m.npy", "test_futures.npy", "test_histories.npy", "test_lane_centers.npy", "train_futures.npy", "train_histories.npy", "train_lane_centers.npy"]
+    );
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut archive.by_name("train_histories.npy").unwrap(), &mut bytes).unwrap();
+    let header = String::from_utf8_lossy(&bytes[10..138]);
+    assert!(header.contains("'shape': (3973, 30, 2)"), "{header}");
+    assert_eq!(bytes.len(), 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize + 3973 * 30 * 2 * 4);
+}

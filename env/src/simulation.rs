@@ -69,6 +69,7 @@ pub struct StepRecord {
     pub terminated: bool,
 }
 
+#[derive(Clone)]
 struct Vehicle {
     role: Role,
     state: VehicleState,
@@ -95,7 +96,9 @@ impl Vehicle {
     }
 }
 
-/// Two vehicles on a straight highway (SPEC sections 1-3, 7).
+/// Two vehicles on a straight highway (SPEC sections 1-3, 7). A clone continues like the original: its
+/// drivers are copies in the same state ([`Driver::clone_box`]).
+#[derive(Clone)]
 pub struct Simulation {
     config: SimConfig,
     ev: Vehicle,

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays;
-use crate::drivers::{factory, registry, DriverSpec};
+use crate::drivers::{clone_specs, factory, registry, DriverSpec};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError};
 use crate::frames::frame;
 use crate::infos::info_dict;
@@ -45,6 +45,8 @@ fn step_result<'py>(py: Python<'py>, step: env::agent::AgentStep, timing: bool) 
 pub struct AgentEnv {
     inner: Mutex<RustAgentEnv>,
     timing: bool,
+    /// The specs the registry was built from, so that a pickled copy can rebuild it.
+    drivers: Vec<DriverSpec>,
 }
 
 #[pymethods]
@@ -58,14 +60,28 @@ impl AgentEnv {
     fn new(py: Python<'_>, config_json: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
         let config: AgentEnvConfig = parse_config("environment config", config_json)?;
         let registry = registry(py, &drivers)?;
-        Ok(Self { inner: Mutex::new(guarded(|| RustAgentEnv::with_registry(config, registry))?), timing })
+        Ok(Self { inner: Mutex::new(guarded(|| RustAgentEnv::with_registry(config, registry))?), timing, drivers })
+    }
+
+    /// A copy in the same state (drivers, warm starts, random generator, step count), at the cost of the
+    /// state's size: no replay. Its drivers share the Python predictor objects.
+    fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+        let env = lock(&self.inner)?.clone();
+        Ok(Self { inner: Mutex::new(env), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
+    }
+
+    /// Pickled as its replayable snapshot (see :meth:`get_state`).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>))> {
+        Ok((py.get_type::<Self>().getattr("from_state")?, (self.get_state()?, self.timing, clone_specs(py, &self.drivers))))
     }
 
     /// Adds an MPC driver with a Python predictor (a ``(name, predictor, mpc_json)`` spec) for
     /// :meth:`baseline_action`.
-    fn register_driver(&self, py: Python<'_>, spec: DriverSpec) -> PyResult<()> {
+    fn register_driver(&mut self, py: Python<'_>, spec: DriverSpec) -> PyResult<()> {
         let (name, factory) = factory(py, &spec)?;
-        lock(&self.inner)?.register_driver(&name, factory).map_err(to_py)
+        lock(&self.inner)?.register_driver(&name, factory).map_err(to_py)?;
+        self.drivers.push(spec);
+        Ok(())
     }
 
     /// The environment's state as JSON: its config, the episode's scenario, the random generator's
@@ -82,7 +98,7 @@ impl AgentEnv {
         let snapshot: AgentEnvSnapshot = parse_config("environment state", state)?;
         let registry = registry(py, &drivers)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
-        Ok(Self { inner: Mutex::new(env), timing })
+        Ok(Self { inner: Mutex::new(env), timing, drivers })
     }
 
     /// Changes the episode step limit (``max_episode_steps``).

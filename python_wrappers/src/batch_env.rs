@@ -6,7 +6,7 @@ use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::drivers::{registry, DriverSpec};
+use crate::drivers::{clone_specs, registry, DriverSpec};
 use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult};
@@ -16,6 +16,8 @@ use crate::infos::{batch_step_result, BatchStepResult};
 pub struct BatchEnv {
     inner: Mutex<BatchAgentEnv>,
     timing: bool,
+    /// The specs the registry was built from, so that a pickled copy can rebuild it.
+    drivers: Vec<DriverSpec>,
 }
 
 #[pymethods]
@@ -32,7 +34,18 @@ impl BatchEnv {
             other => return Err(ConfigError::new_err(format!("invalid autoreset `{other}`"))),
         };
         let registry = registry(py, &drivers)?;
-        Ok(Self { inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?), timing })
+        Ok(Self { inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?), timing, drivers })
+    }
+
+    /// A copy of every sub-environment in the same state, without replay (see ``AgentEnv.copy``).
+    fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+        let batch = lock(&self.inner)?.clone();
+        Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
+    }
+
+    /// Pickled as its replayable snapshot (see :meth:`get_state`).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>))> {
+        Ok((py.get_type::<Self>().getattr("from_state")?, (self.get_state()?, self.timing, clone_specs(py, &self.drivers))))
     }
 
     #[getter]
@@ -52,7 +65,7 @@ impl BatchEnv {
         let snapshot: BatchSnapshot = parse_config("vector environment state", state)?;
         let registry = registry(py, &drivers)?;
         let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registry)))?;
-        Ok(Self { inner: Mutex::new(batch), timing })
+        Ok(Self { inner: Mutex::new(batch), timing, drivers })
     }
 
     /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``, with ``hud``

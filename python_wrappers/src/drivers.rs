@@ -56,3 +56,8 @@ pub fn factory(py: Python<'_>, (name, object, mpc): &DriverSpec) -> PyResult<(St
     });
     Ok((name.clone(), factory))
 }
+
+/// Copies of `specs` (new references to the same predictor objects).
+pub fn clone_specs(py: Python<'_>, specs: &[DriverSpec]) -> Vec<DriverSpec> {
+    specs.iter().map(|(name, object, mpc)| (name.clone(), object.clone_ref(py), mpc.clone())).collect()
+}

@@ -42,7 +42,7 @@ impl PyPredictor {
         let steps = request.steps;
         let expected = || format!("expected an array of shape ({steps}, 2): [x, y] in metres at {} s, {} s, ... ahead", request.step_dt_s, 2.0 * request.step_dt_s);
         let argument = Py::new(py, PyPredictionRequest::from_request(request)).map_err(|e| self.fail(e.to_string()))?;
-        let value = self.object.bind(py).call_method1("predict", (argument,)).map_err(|e| self.fail(format!("predict raised {e}")))?;
+        let value = self.object.bind(py).call_method1(pyo3::intern!(py, "predict"), (argument,)).map_err(|e| self.fail(format!("predict raised {e}")))?;
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
         let view = array.as_array();
@@ -57,6 +57,29 @@ impl PyPredictor {
     }
 }
 
+std::thread_local! {
+    static PYTHON_THREAD_STATE_KEPT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Gives a Rust thread (a rayon worker of the evaluation or a batch) a Python thread state that lives as
+/// long as the thread. Without one, each `Python::attach` from a thread Python did not start creates a
+/// thread state and destroys it again on release, which costs more than a small predictor's whole call.
+/// Only on a thread that does not hold the GIL (the state is then left detached: the GIL stays free).
+fn keep_python_thread_state() {
+    PYTHON_THREAD_STATE_KEPT.with(|kept| {
+        // SAFETY: `PyGILState_Check` only reads this thread's state; `PyGILState_Ensure` then takes the
+        // GIL on a thread that does not hold it, and `PyEval_SaveThread` releases it again, keeping the
+        // thread state (its gilstate count stays at one, so later attaches never destroy it).
+        if !kept.get() && unsafe { pyo3::ffi::PyGILState_Check() } == 0 {
+            unsafe {
+                pyo3::ffi::PyGILState_Ensure();
+                pyo3::ffi::PyEval_SaveThread();
+            }
+            kept.set(true);
+        }
+    });
+}
+
 impl TrajectoryPredictor for PyPredictor {
     fn name(&self) -> &str {
         &self.name
@@ -64,6 +87,7 @@ impl TrajectoryPredictor for PyPredictor {
 
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
         request.validate()?;
+        keep_python_thread_state();
         Python::attach(|py| self.answer(py, request))
     }
 

@@ -255,8 +255,12 @@ def test_mpc_policy_with_a_user_predictor_acts_like_the_built_in_driver():
             break
     with pytest.raises(lanechange_mpc.ConfigError, match="gru_mpc"):
         MpcPolicy(env, "gru")
+    meta = gym.make("LaneChangeMPC-v0", action="meta")
+    obs, _ = meta.reset(seed=0)
+    action, _ = MpcPolicy(meta).predict(obs)
+    assert meta.action_space.contains(action) and action == 0
     with pytest.raises(lanechange_mpc.ConfigError, match="meta"):
-        MpcPolicy(gym.make("LaneChangeMPC-v0", action="meta"))
+        MpcPolicy(meta, "cv_mpc")
 
 
 def test_a_user_predictor_in_the_pettingzoo_form():

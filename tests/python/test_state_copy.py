@@ -118,3 +118,24 @@ def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:
     state["core"] = '{"config": 3}'
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
         env.set_state(state)
+
+
+def test_in_process_copies_copy_the_rust_state_instead_of_replaying_it() -> None:
+    """``get_state`` and ``copy.deepcopy`` copy the Rust environment (the size of the state); only pickling
+    (bytes) and drivers with Python predictors go through the replayable record."""
+    env = gym.make("LaneChangeMPC-v0", action="meta")
+    env.reset(seed=0)
+    for _ in range(12):
+        env.step(1)
+    state = env.unwrapped.get_state()
+    assert isinstance(state["core"], lanechange_mpc._core.AgentEnv)
+    twin = copy.deepcopy(env)
+    restored = pickle.loads(pickle.dumps(state))  # a state holding a Rust core pickles as its record
+    fresh = gym.make("LaneChangeMPC-v0", action="meta").unwrapped
+    fresh.set_state(restored)
+    for action in [0, 3, 2, 0, 0]:
+        expected = env.step(action)
+        assert_same(twin.step(action), expected, "deepcopy")
+        assert_same(fresh.step(action), expected, "pickled state")
+    with pytest.raises(lanechange_mpc.ConfigError, match="needs a BatchEnv"):
+        gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point").set_state(state)

@@ -41,6 +41,7 @@ pub struct BatchStep {
     pub infos: Vec<Option<StepInfo>>,
 }
 
+#[derive(Clone)]
 struct Slot {
     env: AgentEnv,
     needs_reset: bool,
@@ -60,7 +61,8 @@ pub struct BatchSnapshot {
     pub slots: Vec<SlotSnapshot>,
 }
 
-/// Many single-agent environments stepped together in Rust threads.
+/// Many single-agent environments stepped together in Rust threads (a clone copies every one's state).
+#[derive(Clone)]
 pub struct BatchAgentEnv {
     slots: Vec<Slot>,
     obs_len: usize,

@@ -34,7 +34,10 @@ pub struct AgentStep {
     pub info: StepInfo,
 }
 
-/// A [`Simulation`] driven through normalised actions by one or two agents.
+/// A [`Simulation`] driven through normalised actions by one or two agents. A clone is a copy in the
+/// same state that continues like the original, at the cost of the state's size (no replay); with the
+/// condensed QP backend bit for bit (clarabel solvers are rebuilt on the copy's next call).
+#[derive(Clone)]
 pub struct AgentEnv {
     config: AgentEnvConfig,
     sim: Simulation,

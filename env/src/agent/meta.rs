@@ -29,6 +29,7 @@ pub enum ActionKind {
 }
 
 /// An agent vehicle's reference (lane, speed) and the MPC that tracks it.
+#[derive(Clone)]
 pub struct MetaController {
     driver: MpcDriver,
     lane: usize,

@@ -10,7 +10,8 @@ use crate::scenario::DrivingTask;
 
 /// The paper's MPC as a driver. Without a predictor it is the TV's driver (tracks its task's lane, no
 /// safety constraint); with one it is the ego vehicle's, whose safety constraint uses the other vehicle's
-/// predicted positions.
+/// predicted positions. A clone continues like the original (same plan and warm start).
+#[derive(Clone)]
 pub struct MpcDriver {
     name: String,
     mpc: Mpc,
@@ -110,13 +111,7 @@ impl Driver for MpcDriver {
     }
 
     fn clone_box(&self) -> Box<dyn Driver> {
-        Box::new(Self {
-            name: self.name.clone(),
-            mpc: self.mpc.clone(),
-            predictor: self.predictor.clone(),
-            task: self.task,
-            road: self.road,
-        })
+        Box::new(self.clone())
     }
 }
 

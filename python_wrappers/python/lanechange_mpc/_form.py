@@ -76,10 +76,21 @@ class RustForm:
         core_type = _core.BatchEnv if self._batch else _core.AgentEnv
         return core_type.from_state(core_state, self._timing_info, [d.spec() for d in drivers])
 
+    def _copy_core(self) -> Any:
+        """The core's state for a copy: the Rust core itself copied (the size of the state, no replay), or,
+        when drivers with Python predictors are registered, its replayable record (restored on a copy of
+        those predictors, so a copy never shares a predictor object with the original)."""
+        core = self._open_core()
+        return core.get_state() if self._drivers else core.copy()
+
+    def _core_from(self, core: Any, drivers: list[Any]) -> Any:
+        return self._restore_core(core, drivers) if isinstance(core, str) else core.copy()
+
     def get_state(self) -> dict[str, Any]:
         """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
         the same kind restores it, including the step count that truncates the episode."""
-        state = {"version": STATE_VERSION, "core": self._open_core().get_state(), "drivers": copy.deepcopy(self._drivers)}
+        # The drivers first: pickling them explains an unpicklable predictor before the core is reached.
+        state = {"version": STATE_VERSION, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
         for name in self._EPISODE_ATTRIBUTES:
             state[name] = copy.deepcopy(getattr(self, name, None))
         return state
@@ -89,11 +100,24 @@ class RustForm:
         if not isinstance(state, dict) or state.get("version") != STATE_VERSION or "core" not in state:
             found = state.get("version") if isinstance(state, dict) else type(state).__name__
             raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
+        expected = _core.BatchEnv if self._batch else _core.AgentEnv
+        if not isinstance(state["core"], (str, expected)):
+            raise _core.ConfigError(f"invalid environment state: its core is a {type(state['core']).__name__}, this environment needs a {expected.__name__}")
         drivers = copy.deepcopy(state.get("drivers", []))
-        self._core = self._restore_core(state["core"], drivers)
+        self._core = self._core_from(state["core"], drivers)
         self._drivers = drivers
         for name in self._EPISODE_ATTRIBUTES:
             setattr(self, name, copy.deepcopy(state[name]))
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        twin = type(self).__new__(type(self))
+        memo[id(self)] = twin
+        for key, value in self.__dict__.items():
+            if key == "_core":
+                continue
+            twin.__dict__[key] = None if key in self._TRANSIENT_ATTRIBUTES else copy.deepcopy(value, memo)
+        twin._core = None if self._core is None else twin._core_from(self._copy_core(), twin._drivers)
+        return twin
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)

@@ -5,7 +5,8 @@ Prints JSON: single-env ``env.step`` steps/s through ``gymnasium.make`` (default
 the EV, the TV runs its MPC), native vector-env steps/s for 1, 2, 8 and 64 environments, and - when
 ``highway-env`` is installed - HighwayEnv's steps/s in its closest configuration (3 lanes, 1 other
 vehicle, continuous actions, 5 Hz policy, 15 Hz simulation) measured in the same run, with the ratios.
-``--mpc`` adds the cost of the Python face of the MPC and of your own predictor (``mpc`` key): ``Mpc.solve``
+``--copies`` adds state copies (``copy.deepcopy``, ``get_state`` + ``set_state``, pickle) at steps 0, 10
+and 49 and a rollout planner's time per decision (``state_copies`` key). ``--mpc`` adds the cost of the Python face of the MPC and of your own predictor (``mpc`` key): ``Mpc.solve``
 against the same Rust call, ``solve_batch`` of 1024 problems on 1 and 2 threads, the Python-predictor
 path per EV call beyond the predictor's own time, and a 501-episode evaluation with a numpy
 constant-velocity predictor against the built-in ``cv_mpc``. ``--out`` also writes the JSON to a file.
@@ -89,14 +90,20 @@ def memory_growth_mb(steps: int, num_envs: int = 64) -> dict[str, float]:
 
 
 class NumpyConstantVelocity:
-    """A trivial user predictor: the constant-velocity formula in numpy."""
+    """A user predictor in numpy: the constant-velocity formula, term for term as the built-in one."""
 
     name = "numpy_cv"
 
+    def __init__(self) -> None:
+        self._k = np.arange(1.0, 1001.0)
+
     def predict(self, request: Any) -> np.ndarray:
         x, y = request.position
-        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
-        return np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+        d = self._k[: request.steps] * request.step_dt_s * request.speed
+        out = np.empty((request.steps, 2))
+        out[:, 0] = x + d * math.cos(request.heading)
+        out[:, 1] = y + d * math.sin(request.heading)
+        return out
 
 
 def best_of(repeats: int, measure: Any) -> float:
@@ -122,8 +129,8 @@ def mpc_measurements(repeats: int = 5) -> dict[str, Any]:
             mpc.solve(state, tv, y_ref=7.875, v_ref=20.0)
         return (time.perf_counter() - start) / calls * 1e6
 
-    rust = best_of(repeats, lambda: _core._bench_rust_mpc_solve_us("paper", state, tv.tolist(), 7.875, 20.0, calls))
-    python = best_of(repeats, python_solve_us)
+    solves = [(_core._bench_rust_mpc_solve_us("paper", state, tv.tolist(), 7.875, 20.0, calls), python_solve_us()) for _ in range(repeats)]
+    rust, python = min(r for r, _ in solves), min(p for _, p in solves)
     out["solve_rust_us"], out["solve_python_us"], out["solve_python_overhead_us"] = rust, python, python - rust
 
     rng = np.random.default_rng(0)
@@ -139,42 +146,102 @@ def mpc_measurements(repeats: int = 5) -> dict[str, Any]:
             mpc.solve_batch(states, predictions, threads=threads)
         return (time.perf_counter() - start) / 10 * 1e3
 
-    one, two = best_of(repeats, lambda: batch_ms(1)), best_of(repeats, lambda: batch_ms(2))
+    batches = [(batch_ms(1), batch_ms(2)) for _ in range(repeats)]
+    one, two = min(a for a, _ in batches), min(b for _, b in batches)
     out["solve_batch_1024_ms"] = {"1": one, "2": two}
     out["solve_batch_speedup_2_over_1"] = one / two
 
+    # The Python-predictor path: the built-in constant-velocity predictor called through the protocol
+    # (the same predictions as cv_mpc, so the same QPs) against cv_mpc, interleaved round by round so that
+    # both see the same machine; its own Python call is timed on the requests the environment makes.
+    from lanechange_mpc.predictors import ConstantVelocity
+
+    trivial = ConstantVelocity()
+    envs = {"builtin": _tv_agent_env("cv_mpc"), "protocol": _tv_agent_env(MpcDriver(trivial, name="protocol_cv_mpc"))}
+    rounds: dict[str, list[float]] = {key: [] for key in envs}
+    for _ in range(4 * repeats):
+        for key, env in envs.items():
+            rounds[key].append(_tv_agent_steps_us(env, 500))
     history = np.column_stack([np.arange(30) * 1.8, np.full(30, 2.625)])
     request = PredictionRequest(history, heading=0.0, speed=18.0, ego_state=state, ego_history=history)
+    predictor_us = best_of(repeats, lambda: _timed_calls(lambda: trivial.predict(request), 20000))
+    builtin_step, protocol_step = min(rounds["builtin"]), min(rounds["protocol"])
+    out["env_step_cv_mpc_us"], out["env_step_protocol_cv_us"], out["protocol_cv_predict_us"] = builtin_step, protocol_step, predictor_us
+    out["python_predictor_overhead_per_call_us"] = protocol_step - builtin_step - predictor_us
     predictor = NumpyConstantVelocity()
-    predictor_us = best_of(repeats, lambda: _timed_calls(lambda: predictor.predict(request), 20000))
-
-    def step_us(ev_driver: Any) -> float:
-        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=ev_driver)
-        env.reset(seed=0)
-        zero = np.zeros(2)
-        steps = 0
-        start = time.perf_counter()
-        while steps < 5000:
-            _, _, terminated, truncated, _ = env.step(zero)
-            steps += 1
-            if terminated or truncated:
-                env.reset()
-        return (time.perf_counter() - start) / steps * 1e6
-
-    builtin_step, user_step = best_of(repeats, lambda: step_us("cv_mpc")), best_of(repeats, lambda: step_us(MpcDriver(predictor)))
-    out["env_step_cv_mpc_us"], out["env_step_numpy_cv_us"], out["numpy_cv_predict_us"] = builtin_step, user_step, predictor_us
-    out["python_predictor_overhead_per_call_us"] = user_step - builtin_step - predictor_us
 
     def evaluation_s(**kwargs: Any) -> float:
         start = time.perf_counter()
         evaluate_drivers(episodes=500, progress=False, **kwargs)
         return time.perf_counter() - start
 
-    builtin_eval = best_of(max(1, repeats // 2), lambda: evaluation_s(drivers=["cv_mpc"]))
-    user_eval = best_of(max(1, repeats // 2), lambda: evaluation_s(drivers=[], predictors={"numpy_cv": predictor}))
+    evaluations = [(evaluation_s(drivers=["cv_mpc"]), evaluation_s(drivers=[], predictors={"numpy_cv": predictor})) for _ in range(max(1, repeats // 2))]
+    builtin_eval, user_eval = min(b for b, _ in evaluations), min(u for _, u in evaluations)
     out["evaluation_501_cv_mpc_s"], out["evaluation_501_numpy_cv_s"] = builtin_eval, user_eval
     out["evaluation_numpy_cv_over_cv_mpc"] = user_eval / builtin_eval
     return out
+
+
+def state_copy_measurements(repeats: int = 5) -> dict[str, Any]:
+    """Microseconds per ``copy.deepcopy``, ``get_state`` + ``set_state`` and pickle round trip of a single
+    env after 0, 10 and 49 steps (continuous and meta-actions), and per decision of a 5-action, 5-step
+    rollout planner (meta-actions: copy, roll each action out for 5 steps, pick the best return)."""
+    import copy
+    import pickle
+
+    out: dict[str, Any] = {}
+    for action in ("continuous", "meta"):
+        rows: dict[str, dict[str, float]] = {}
+        for steps in (0, 10, 49):
+            env = gym.make("LaneChangeMPC-v0", action=action)
+            env.reset(seed=1)
+            for _ in range(steps):
+                env.step(0 if action == "meta" else np.zeros(2, dtype=np.float32))
+            base = env.unwrapped
+            state = base.get_state()
+            rows[str(steps)] = {
+                "deepcopy_us": best_of(repeats, lambda: _timed_calls(lambda: copy.deepcopy(env), 50)),
+                "get_set_state_us": best_of(repeats, lambda: _timed_calls(lambda: base.set_state(base.get_state()), 50)),
+                "pickle_round_trip_us": best_of(repeats, lambda: _timed_calls(lambda: pickle.loads(pickle.dumps(env)), 20)),
+            }
+            base.set_state(state)
+        out[action] = rows
+
+    env = gym.make("LaneChangeMPC-v0", action="meta")
+    env.reset(seed=1)
+
+    def decide() -> int:
+        returns = []
+        for first in range(5):
+            twin = copy.deepcopy(env)
+            total = 0.0
+            for k in range(5):
+                _, reward, terminated, truncated, _ = twin.step(first if k == 0 else 0)
+                total += reward
+                if terminated or truncated:
+                    break
+            returns.append(total)
+        return int(np.argmax(returns))
+
+    out["rollout_planner_ms_per_decision"] = best_of(repeats, lambda: _timed_calls(decide, 5)) / 1000.0
+    return out
+
+
+def _tv_agent_env(ev_driver: Any) -> Any:
+    env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=ev_driver).unwrapped
+    env.reset(seed=0)
+    return env
+
+
+def _tv_agent_steps_us(env: Any, steps: int) -> float:
+    """Microseconds per step of an env whose agent drives the TV (a mild constant action)."""
+    action = np.array([0.4, 0.0])
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return (time.perf_counter() - start) / steps * 1e6
 
 
 def _timed_calls(call: Any, n: int) -> float:
@@ -189,6 +256,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--steps", type=int, default=3000, help="steps per measurement")
     parser.add_argument("--memory-steps", type=int, default=0, help="also measure peak RSS over this many steps (e.g. 1000000)")
     parser.add_argument("--mpc", action="store_true", help="also measure Mpc.solve, solve_batch and the Python-predictor path")
+    parser.add_argument("--copies", action="store_true", help="also measure state copies (deepcopy, get/set_state, pickle) and a rollout planner")
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     single = single_env_steps_per_s(args.steps)
@@ -204,6 +272,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         result["memory"] = memory_growth_mb(args.memory_steps)
     if args.mpc:
         result["mpc"] = mpc_measurements()
+    if args.copies:
+        result["state_copies"] = state_copy_measurements()
     text = json.dumps(result, indent=2)
     print(text)
     if args.out is not None:

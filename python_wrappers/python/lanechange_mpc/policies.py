@@ -26,8 +26,12 @@ class MpcPolicy:
     :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
         protocol): the policy is then ``MpcDriver(predictor, preset=preset)``.
     :param preset: the MPC preset of ``predictor``'s driver (default: the environment's MPC config).
-    :raises ConfigError: for an unknown driver name, or a meta-action environment (whose actions are
-        references for the vehicle's own GRU-MPC: action 0, ``keep``, is that baseline).
+    On a meta-action environment (``action="meta"``) the actions are references for the vehicle's own
+    GRU-MPC, so the ``gru_mpc`` baseline is action 0 (``keep``: its task's lane and speed), returned as a
+    meta-action; other drivers have no meta-action form.
+
+    :raises ConfigError: for an unknown driver name, or a driver other than ``gru_mpc`` on a meta-action
+        environment.
     """
 
     def __init__(self, env: Any, driver: str | MpcDriver = "gru_mpc", *, predictor: Any = None, preset: str | None = None) -> None:
@@ -35,8 +39,11 @@ class MpcPolicy:
         self._base = env.unwrapped
         if not hasattr(self._base, "baseline_action"):
             raise TypeError("MpcPolicy needs a LaneChangeMPC-v0 environment")
-        if getattr(self._base, "action_kind", "continuous") == "meta":
-            raise ConfigError("MpcPolicy computes continuous inputs; a meta-action env takes references (action 0 = keep lane and speed with the vehicle's own GRU-MPC)")
+        self._meta = getattr(self._base, "action_kind", "continuous") == "meta"
+        if self._meta and (driver != "gru_mpc" or predictor is not None):
+            raise ConfigError(
+                f"a meta-action env's actions are references for the vehicle's own GRU-MPC: only `gru_mpc` (action 0, keep) has a meta-action form, got {driver!r}"
+            )
         if predictor is not None:
             driver = MpcDriver(predictor, preset=preset)
         if isinstance(driver, MpcDriver):
@@ -54,8 +61,9 @@ class MpcPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
-        """:return: the driver's normalised action, batched like ``observation``, and no recurrent state."""
-        action = self._base.baseline_action(self.driver)
+        """:return: the driver's normalised action (a meta-action index on meta-action envs), batched like
+        ``observation``, and no recurrent state."""
+        action = np.int64(0) if self._meta else self._base.baseline_action(self.driver)
         if np.asarray(observation).ndim == 2:
-            return action[None, :], None
+            return np.asarray(action)[None, ...], None
         return action, None
