@@ -92,7 +92,7 @@ class RustForm:
         # The drivers first: pickling them explains an unpicklable predictor before the core is reached.
         state = {"version": STATE_VERSION, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
         for name in self._EPISODE_ATTRIBUTES:
-            state[name] = copy.deepcopy(getattr(self, name, None))
+            state[name] = _copy_value(getattr(self, name, None), {})
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -107,17 +107,34 @@ class RustForm:
         self._core = self._core_from(state["core"], drivers)
         self._drivers = drivers
         for name in self._EPISODE_ATTRIBUTES:
-            setattr(self, name, copy.deepcopy(state[name]))
+            setattr(self, name, _copy_value(state[name], {}))
 
     def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+        """A copy at the cost of the state's size: the Rust core copied, the attributes that change while
+        the environment runs (``_EPISODE_ATTRIBUTES``, the drivers) deep-copied, and those fixed at
+        construction (spaces, spec, names, render settings) shared."""
         twin = type(self).__new__(type(self))
         memo[id(self)] = twin
-        for key, value in self.__dict__.items():
-            if key == "_core":
-                continue
-            twin.__dict__[key] = None if key in self._TRANSIENT_ATTRIBUTES else copy.deepcopy(value, memo)
-        twin._core = None if self._core is None else twin._core_from(self._copy_core(), twin._drivers)
+        twin.__dict__.update(self.__dict__)
+        for key in self._TRANSIENT_ATTRIBUTES:
+            if key in twin.__dict__:
+                twin.__dict__[key] = None
+        for key in (*self._EPISODE_ATTRIBUTES, "_drivers"):
+            if key in self.__dict__:
+                twin.__dict__[key] = _copy_value(self.__dict__[key], memo)
+        if self._core is not None:
+            core = self._copy_core()
+            twin._core = twin._restore_core(core, twin._drivers) if isinstance(core, str) else core
         return twin
+
+
+def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
+    """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
+    if isinstance(value, np.random.Generator):
+        bit_generator = type(value.bit_generator)(0)
+        bit_generator.state = value.bit_generator.state
+        return np.random.Generator(bit_generator)
+    return copy.deepcopy(value, memo)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)

@@ -100,7 +100,7 @@ class LaneChangeEnv(RustForm, gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_info", "_last_reward")
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_reward")
 
     def __init__(
         self,
@@ -124,7 +124,6 @@ class LaneChangeEnv(RustForm, gym.Env):
         self.observation_space, self.observation_names = observation_spec(self._core)
         self.action_space = setup.action_space
         self._needs_reset = True
-        self._last_info: dict[str, Any] = {}
         self._figure = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -134,17 +133,16 @@ class LaneChangeEnv(RustForm, gym.Env):
         self._needs_reset = False
         self._last_reward = None
         # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).
-        self._last_info = self._open_core().state()
+        info = self._open_core().state()
         if self.render_mode == "human":
             self.render()
-        return obs, dict(self._last_info)
+        return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
         (obs,), (reward,), terminated, truncated, info = self._step_agents([action], ["meta-action" if self.action_kind == "meta" else "action"])
         self._needs_reset = bool(terminated or truncated)
-        self._last_info = info
         self._last_reward = float(reward)
         if self.render_mode == "human":
             self.render()
