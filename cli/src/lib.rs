@@ -5,6 +5,6 @@ pub mod commands;
 pub mod npz;
 pub mod plot;
 pub mod progress;
-pub mod training_data;
 #[cfg(feature = "train")]
 pub mod training;
+pub mod training_data;

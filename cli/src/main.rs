@@ -6,7 +6,11 @@ use clap::{Parser, Subcommand};
 use lanechange_cli::commands;
 
 #[derive(Parser)]
-#[command(name = "lanechange", version, about = "LaneChangeMPC: GRU/MPC highway lane-change simulation (Dang et al. 2023)")]
+#[command(
+    name = "lanechange",
+    version,
+    about = "LaneChangeMPC: GRU/MPC highway lane-change simulation (Dang et al. 2023)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

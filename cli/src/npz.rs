@@ -16,11 +16,19 @@ impl NpyArray<'_> {
     fn to_npy(&self) -> anyhow::Result<Vec<u8>> {
         let (descr, shape, data): (String, Vec<usize>, Vec<u8>) = match self {
             Self::F32 { shape, values } => {
-                anyhow::ensure!(shape.iter().product::<usize>() == values.len(), "array of shape {shape:?} needs {} values", values.len());
+                anyhow::ensure!(
+                    shape.iter().product::<usize>() == values.len(),
+                    "array of shape {shape:?} needs {} values",
+                    values.len()
+                );
                 ("<f4".into(), shape.clone(), values.iter().flat_map(|v| v.to_le_bytes()).collect())
             }
             Self::F64Scalar(v) => ("<f8".into(), Vec::new(), v.to_le_bytes().to_vec()),
-            Self::Text(s) => (format!("<U{}", s.chars().count()), Vec::new(), s.chars().flat_map(|c| (c as u32).to_le_bytes()).collect()),
+            Self::Text(s) => (
+                format!("<U{}", s.chars().count()),
+                Vec::new(),
+                s.chars().flat_map(|c| (c as u32).to_le_bytes()).collect(),
+            ),
         };
         let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
         let shape = match dims.len() {

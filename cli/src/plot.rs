@@ -54,13 +54,7 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let mut chart = scene_chart(&root, x_lo..x_hi, road.width())?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().disable_mesh().x_desc("x [m]").y_desc("y [m]").draw().map_err(|e| anyhow!("{e}"))?;
 
     // Lane markings: solid road edges, dashed lane separators.
     for lane in 0..=road.lane_count {
@@ -69,7 +63,9 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
         if lane == 0 || lane == road.lane_count {
             chart.draw_series(LineSeries::new([(x_lo, y), (x_hi, y)], style)).map_err(|e| anyhow!("{e}"))?;
         } else {
-            chart.draw_series(DashedLineSeries::new([(x_lo, y), (x_hi, y)], 10, 8, style)).map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(DashedLineSeries::new([(x_lo, y), (x_hi, y)], 10, 8, style))
+                .map_err(|e| anyhow!("{e}"))?;
         }
     }
 
@@ -92,7 +88,9 @@ pub fn paper_figure(t: &Trajectory, path: &Path) -> anyhow::Result<()> {
         for (i, &k) in steps.iter().enumerate() {
             let strength = 0.25 + 0.75 * (i + 1) as f64 / steps.len() as f64;
             let corners: Vec<(f64, f64)> = footprint.corners(&states[k]).iter().map(|c| (c[0], c[1])).collect();
-            chart.draw_series(std::iter::once(Polygon::new(corners.clone(), shade(color, strength).filled()))).map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Polygon::new(corners.clone(), shade(color, strength).filled())))
+                .map_err(|e| anyhow!("{e}"))?;
             let mut outline = corners.clone();
             outline.push(corners[0]);
             chart.draw_series(LineSeries::new(outline, color.stroke_width(1))).map_err(|e| anyhow!("{e}"))?;
@@ -119,9 +117,14 @@ fn scene_chart<'a, DB: DrawingBackend + 'a>(
     root: &'a DrawingArea<DB, plotters::coord::Shift>,
     x_range: std::ops::Range<f64>,
     y_max: f64,
-) -> anyhow::Result<ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>> {
+) -> anyhow::Result<
+    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+> {
     ChartBuilder::on(root)
-        .caption("EV (blue) and TV (red); dotted grey = EV's predictions of the TV; equal axis scales", ("sans-serif", 20))
+        .caption(
+            "EV (blue) and TV (red); dotted grey = EV's predictions of the TV; equal axis scales",
+            ("sans-serif", 20),
+        )
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -180,7 +183,9 @@ pub fn rmse_histogram(gru: &[f64], cv: &[f64], title: &str, path: &Path) -> anyh
         .build_cartesian_2d(0.0..hi, 0usize..top + top / 10 + 1)
         .map_err(|e| anyhow!("{e}"))?;
     chart.configure_mesh().x_desc("per-sample test RMSE [m]").y_desc("samples").draw().map_err(|e| anyhow!("{e}"))?;
-    for (counts, color, label) in [(&cc, RGBColor(180, 180, 180), "constant velocity"), (&gc, RGBColor(30, 80, 220), "GRU")] {
+    for (counts, color, label) in
+        [(&cc, RGBColor(180, 180, 180), "constant velocity"), (&gc, RGBColor(30, 80, 220), "GRU")]
+    {
         chart
             .draw_series(counts.iter().enumerate().map(|(i, &n)| {
                 Rectangle::new([(i as f64 * width, 0), ((i as f64 + 0.9) * width, n)], color.mix(0.75).filled())
@@ -189,7 +194,12 @@ pub fn rmse_histogram(gru: &[f64], cv: &[f64], title: &str, path: &Path) -> anyh
             .label(label)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled()));
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
     Ok(())
 }
@@ -210,14 +220,24 @@ pub fn empirical_cdf(series: &[(String, Vec<f64>)], x_label: &str, path: &Path) 
         .build_cartesian_2d(lo..hi, 0.0..1.0)
         .map_err(|e| anyhow!("{e}"))?;
     chart.configure_mesh().x_desc(x_label).y_desc("fraction of episodes <= x").draw().map_err(|e| anyhow!("{e}"))?;
-    let colours = [RGBColor(30, 80, 220), RGBColor(220, 40, 40), RGBColor(40, 160, 60), RGBColor(120, 120, 120), RGBColor(200, 120, 0), RGBColor(140, 60, 180)];
+    let colours = [
+        RGBColor(30, 80, 220),
+        RGBColor(220, 40, 40),
+        RGBColor(40, 160, 60),
+        RGBColor(120, 120, 120),
+        RGBColor(200, 120, 0),
+        RGBColor(140, 60, 180),
+    ];
     for (i, (name, v)) in series.iter().enumerate() {
         let mut sorted: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
         sorted.sort_by(f64::total_cmp);
         let n = sorted.len().max(1) as f64;
         let colour = colours[i % colours.len()];
         chart
-            .draw_series(LineSeries::new(sorted.iter().enumerate().map(|(k, &x)| (x, (k + 1) as f64 / n)), colour.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                sorted.iter().enumerate().map(|(k, &x)| (x, (k + 1) as f64 / n)),
+                colour.stroke_width(2),
+            ))
             .map_err(|e| anyhow!("{e}"))?
             .label(name.as_str())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));

@@ -101,8 +101,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
         ModelChoice::Paper => GruConfig::paper(),
         ModelChoice::Seq2seq => {
-            let config = GruConfig { lateral_mirror_averaging: args.lateral_mirror_averaging, ..GruConfig::seq2seq(args.hidden) };
-            if args.lane_offset_input { config.with_lane_offset_input() } else { config }
+            let config = GruConfig {
+                lateral_mirror_averaging: args.lateral_mirror_averaging,
+                ..GruConfig::seq2seq(args.hidden)
+            };
+            if args.lane_offset_input {
+                config.with_lane_offset_input()
+            } else {
+                config
+            }
         }
     };
     config.validate()?;
@@ -137,8 +144,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let predictor = GruPredictor::from_weights(&weights)?;
     let future_len = predictor.config().future_len;
     let dt = predictor.config().dt_s;
-    let gru = AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test)?, &split.test.futures, future_len, dt);
-    let cv = AccuracyReport::from_errors(&constant_velocity_predictions(&split.test), &split.test.futures, future_len, dt);
+    let gru =
+        AccuracyReport::from_errors(&gru_predictions(&predictor, &split.test)?, &split.test.futures, future_len, dt);
+    let cv =
+        AccuracyReport::from_errors(&constant_velocity_predictions(&split.test), &split.test.futures, future_len, dt);
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     weights.save(&args.out.join("model.safetensors"))?;
@@ -161,8 +170,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     };
     write_json(&args.out.join("metrics.json"), &metrics)?;
     let name = format!("{:?} model, {:?} data", args.model, args.data).to_lowercase();
-    plot::training_curve(&outcome.train_rmse, &format!("Training RMSE per iteration ({name})"), &args.out.join("training_curve.png"))?;
-    plot::rmse_histogram(&gru.rmse_per_sample, &cv.rmse_per_sample, &format!("Per-sample test RMSE ({name})"), &args.out.join("test_rmse_hist.png"))?;
+    plot::training_curve(
+        &outcome.train_rmse,
+        &format!("Training RMSE per iteration ({name})"),
+        &args.out.join("training_curve.png"),
+    )?;
+    plot::rmse_histogram(
+        &gru.rmse_per_sample,
+        &cv.rmse_per_sample,
+        &format!("Per-sample test RMSE ({name})"),
+        &args.out.join("test_rmse_hist.png"),
+    )?;
     println!(
         "{name}: {} iterations in {:.1} s; test RMSE {:.4} m (at 1/2/3 s: {:.4} / {:.4} / {:.4}); constant velocity {:.4} m (3 s: {:.4})",
         outcome.train_rmse.len(),
@@ -179,5 +197,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
 }
 
 fn write_json(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
-    std::fs::write(path, serde_json::to_string_pretty(value)?).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(path, serde_json::to_string_pretty(value)?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -6,8 +6,8 @@ use clap::ValueEnum;
 use controller::MpcConfig;
 use env::{record_tv_trajectories, SimConfig};
 use predictor::dataset::{
-    augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Calibration, Dataset, ManoeuvreTrajectory, Split,
-    WindowSpec,
+    augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Calibration, Dataset, ManoeuvreTrajectory,
+    Split, WindowSpec,
 };
 use predictor::LaneLayout;
 use rand::seq::SliceRandom;
@@ -83,7 +83,9 @@ fn augmented_split(calibration: Calibration, seed: u64) -> anyhow::Result<Split>
 fn tv_mpc_episodes(episodes_per_preset: [usize; 2], seed_base: u64) -> anyhow::Result<Vec<ManoeuvreTrajectory>> {
     let sim = SimConfig::default();
     let mut out = Vec::new();
-    for (tv_mpc, episodes, offset) in [(MpcConfig::paper(), episodes_per_preset[0], 0), (MpcConfig::comfort(), episodes_per_preset[1], 500_000)] {
+    for (tv_mpc, episodes, offset) in
+        [(MpcConfig::paper(), episodes_per_preset[0], 0), (MpcConfig::comfort(), episodes_per_preset[1], 500_000)]
+    {
         out.extend(record_tv_trajectories(&sim, &tv_mpc, episodes, RECORDED_STEPS, seed_base + offset)?);
     }
     Ok(out)

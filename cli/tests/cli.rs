@@ -46,9 +46,14 @@ fn paper_writes_json_and_png_deterministically() {
 #[test]
 fn paper_steps_option_changes_the_length() {
     let dir = tempfile::tempdir().unwrap();
-    let out = lanechange().args(["paper", "--steps", "3", "--predictor", "oracle", "--out"]).arg(dir.path()).output().unwrap();
+    let out = lanechange()
+        .args(["paper", "--steps", "3", "--predictor", "oracle", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
     assert!(out.status.success());
-    let json: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("paper_scenario.json")).unwrap()).unwrap();
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("paper_scenario.json")).unwrap()).unwrap();
     assert_eq!(json["ev_states"].as_array().unwrap().len(), 4);
     assert_eq!(json["ev_driver"], "oracle_mpc");
 }
@@ -63,7 +68,8 @@ fn solve(problem: &str) -> std::process::Output {
 #[test]
 fn mpc_solves_a_problem_with_safety_constraint() {
     let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, (2.625 + 0.8 * k as f64).min(7.875)]).collect();
-    let problem = serde_json::json!({"state": [28.0, 7.875, 0.0, 20.0], "y_ref": 7.875, "v_ref": 20.0, "tv_positions": tv});
+    let problem =
+        serde_json::json!({"state": [28.0, 7.875, 0.0, 20.0], "y_ref": 7.875, "v_ref": 20.0, "tv_positions": tv});
     let out = solve(&problem.to_string());
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -125,8 +131,18 @@ fn bench_json_reports_the_documented_keys() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
     let keys = [
-        "mpc_ev_us", "mpc_tv_us", "mpc_ev_us_clarabel", "mpc_tv_us_clarabel", "mpc_ev_p99_us", "mpc_tv_p99_us",
-        "mpc_ev_p99_us_clarabel", "mpc_tv_p99_us_clarabel", "sim_step_us", "sim_steps_per_s", "sim_step_us_clarabel", "gru_us",
+        "mpc_ev_us",
+        "mpc_tv_us",
+        "mpc_ev_us_clarabel",
+        "mpc_tv_us_clarabel",
+        "mpc_ev_p99_us",
+        "mpc_tv_p99_us",
+        "mpc_ev_p99_us_clarabel",
+        "mpc_tv_p99_us_clarabel",
+        "sim_step_us",
+        "sim_steps_per_s",
+        "sim_step_us_clarabel",
+        "gru_us",
         "gru_batch64_us_per_sample",
     ];
     for key in keys {
@@ -135,7 +151,10 @@ fn bench_json_reports_the_documented_keys() {
         assert!(key == "sim_steps_per_s" || (0.1..1e6).contains(&value), "{key} = {value}");
     }
     for backend in ["", "_clarabel"] {
-        let (median, p99) = (json[format!("mpc_ev_us{backend}")].as_f64().unwrap(), json[format!("mpc_ev_p99_us{backend}")].as_f64().unwrap());
+        let (median, p99) = (
+            json[format!("mpc_ev_us{backend}")].as_f64().unwrap(),
+            json[format!("mpc_ev_p99_us{backend}")].as_f64().unwrap(),
+        );
         assert!(p99 >= median, "p99 {p99} below median {median}");
     }
     assert!((json["sim_steps_per_s"].as_f64().unwrap() * json["sim_step_us"].as_f64().unwrap() - 1e6).abs() < 1.0);
@@ -164,7 +183,9 @@ fn evaluate_reports_rates_over_seeded_episodes() {
     assert_eq!(rows[0]["episodes"], 5, "4 seeded + the paper scenario");
     // Each rate is the share of the episodes (written next to the table) that have the event.
     let episodes: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("episodes.json")).unwrap()).unwrap();
-    for (row, (driver, metrics)) in rows.iter().zip(episodes.as_array().unwrap().iter().map(|d| (&d[0], d[1].as_array().unwrap()))) {
+    for (row, (driver, metrics)) in
+        rows.iter().zip(episodes.as_array().unwrap().iter().map(|d| (&d[0], d[1].as_array().unwrap())))
+    {
         assert_eq!(&row["driver"], driver);
         for (rate, flag) in [("collision_rate", "collision"), ("off_road_rate", "off_road")] {
             let count = metrics.iter().filter(|m| m[flag].as_bool().unwrap()).count();
@@ -183,7 +204,11 @@ fn configs_name_mpc_presets_and_bad_fields_inside_them_by_path() {
     let run = |config: &str| {
         let path = dir.path().join("sim.json");
         std::fs::write(&path, config).unwrap();
-        lanechange().args(["evaluate", "--episodes", "1", "--steps", "2", "--drivers", "cv_mpc", "--config"]).arg(&path).output().unwrap()
+        lanechange()
+            .args(["evaluate", "--episodes", "1", "--steps", "2", "--drivers", "cv_mpc", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap()
     };
     assert!(run(r#"{"ev_mpc": "defensive", "tv_mpc": "comfort"}"#).status.success());
     for (config, named) in [
@@ -203,9 +228,16 @@ fn dataset_summary_has_the_papers_counts() {
     let out = lanechange().args(["dataset", "--paper", "--summary"]).output().unwrap();
     assert!(out.status.success());
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!((&json["samples"], &json["train"], &json["test"]), (&Value::from(6622), &Value::from(3973), &Value::from(2649)));
+    assert_eq!(
+        (&json["samples"], &json["train"], &json["test"]),
+        (&Value::from(6622), &Value::from(3973), &Value::from(2649))
+    );
     assert_eq!(json["train_digest"].as_str().unwrap().len(), 64, "a SHA-256 in hex");
-    assert_eq!(json["matches_shipped_model"], Value::Bool(false), "the shipped model was trained on the closed-loop set");
+    assert_eq!(
+        json["matches_shipped_model"],
+        Value::Bool(false),
+        "the shipped model was trained on the closed-loop set"
+    );
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("paper.json");
     assert!(lanechange().args(["dataset", "--paper", "--out"]).arg(&path).output().unwrap().status.success());
@@ -265,7 +297,18 @@ fn dataset_out_npz_writes_numpy_arrays_by_extension() {
     names.sort();
     assert_eq!(
         names,
-        ["calibration.npy", "dt_s.npy", "lane_count.npy", "lane_width_m.npy", "test_futures.npy", "test_histories.npy", "test_lane_centers.npy", "train_futures.npy", "train_histories.npy", "train_lane_centers.npy"]
+        [
+            "calibration.npy",
+            "dt_s.npy",
+            "lane_count.npy",
+            "lane_width_m.npy",
+            "test_futures.npy",
+            "test_histories.npy",
+            "test_lane_centers.npy",
+            "train_futures.npy",
+            "train_histories.npy",
+            "train_lane_centers.npy"
+        ]
     );
     let mut bytes = Vec::new();
     std::io::Read::read_to_end(&mut archive.by_name("train_histories.npy").unwrap(), &mut bytes).unwrap();

@@ -59,7 +59,9 @@ impl CostWeights {
     /// `||xi - xi_ref||_Q^2 + ||u||_R^2` with `Q = diag(state)`, `R = diag(input)`: one stage of eq. 2a,
     /// also the agents' reward.
     pub fn stage_cost(&self, state: &VehicleState, reference: [f64; 4], input: &ControlInput) -> f64 {
-        tracking_cost(&self.state, state, reference) + self.input[0] * input.accel * input.accel + self.input[1] * input.steer * input.steer
+        tracking_cost(&self.state, state, reference)
+            + self.input[0] * input.accel * input.accel
+            + self.input[1] * input.steer * input.steer
     }
 
     /// The terminal term `||xi_N - xi_ref||_S^2`.
@@ -76,7 +78,12 @@ fn tracking_cost(weights: &[f64; 4], state: &VehicleState, reference: [f64; 4]) 
 
 impl Default for CostWeights {
     fn default() -> Self {
-        Self { state: [0.0, 0.1, 0.001, 1.0], terminal: [0.0, 0.1, 0.001, 1.0], input: [3.0, 0.5], input_rate: [0.0, 0.0] }
+        Self {
+            state: [0.0, 0.1, 0.001, 1.0],
+            terminal: [0.0, 0.1, 0.001, 1.0],
+            input: [3.0, 0.5],
+            input_rate: [0.0, 0.0],
+        }
     }
 }
 
@@ -172,6 +179,7 @@ pub enum LinearizationMode {
 /// Treatment of the TV safety constraint (eq. 3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
+#[derive(Default)]
 pub struct SafetyConfig {
     pub ellipse: SafetyEllipse,
     /// Penalty on the safety slacks (ellipse-value units). Paper choice here: `1e4 s + 1e4 s^2`.
@@ -219,19 +227,6 @@ impl OnsetHedge {
     }
 }
 
-impl Default for SafetyConfig {
-    fn default() -> Self {
-        Self {
-            ellipse: SafetyEllipse::default(),
-            slack_penalty: SlackPenalty::default(),
-            linearization: LinearizationMode::default(),
-            sqp_iterations: 0,
-            prediction_margin: PredictionMargin::default(),
-            onset_hedge: OnsetHedge::default(),
-        }
-    }
-}
-
 /// Growth of the safety ellipse's semi-axes with the prediction time `t_k = k T`: at step `k` the
 /// constraint uses `a + longitudinal_m_per_s t_k` and `b + lateral_m_per_s t_k`, an uncertainty margin
 /// for a TV that may start a manoeuvre within the horizon (a cut-in from the next lane shows only after
@@ -265,8 +260,8 @@ impl SafetyConfig {
 
 /// QP solver settings: which backend solves the MPC's QP, the condensed backend's settings, and
 /// clarabel's (used when `backend = "clarabel"` and whenever clarabel stands in for the condensed backend).
-/// clarabel's defaults are its own, except iterative refinement, which is off: on this QP it costs ~40%
-/// of the solve time and changes `u` by < 1e-6.
+/// clarabel's defaults are its own, except iterative refinement, which is off: on this QP it costs a large
+/// share of the solve time and changes `u` by less than clarabel's own tolerance (docs/architecture.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverConfig {
@@ -313,8 +308,11 @@ impl SolverConfig {
     }
 }
 
+/// Builds one preset's config.
+type PresetConstructor = fn() -> MpcConfig;
+
 /// The named presets, in the order they are listed to users.
-const PRESET_TABLE: [(&str, fn() -> MpcConfig); 3] =
+const PRESET_TABLE: [(&str, PresetConstructor); 3] =
     [("paper", MpcConfig::paper), ("comfort", MpcConfig::comfort), ("defensive", MpcConfig::defensive)];
 
 impl MpcConfig {
@@ -405,18 +403,26 @@ impl MpcConfig {
             ("safety.prediction_margin.lateral_m_per_s", self.safety.prediction_margin.lateral_m_per_s),
         ] {
             if !(v.is_finite() && (0.0..=MAX_PREDICTION_MARGIN_M_PER_S).contains(&v)) {
-                return Err(ConfigError::new(field, format!("must be in [0, {MAX_PREDICTION_MARGIN_M_PER_S}] m/s, got {v}")));
+                return Err(ConfigError::new(
+                    field,
+                    format!("must be in [0, {MAX_PREDICTION_MARGIN_M_PER_S}] m/s, got {v}"),
+                ));
             }
         }
         let hedge = self.safety.onset_hedge.window_s();
-        if !(hedge.is_finite() && hedge > 0.0 || self.safety.onset_hedge == OnsetHedge::None) || hedge > MAX_HEDGE_WINDOW_S {
+        if !(hedge.is_finite() && hedge > 0.0 || self.safety.onset_hedge == OnsetHedge::None)
+            || hedge > MAX_HEDGE_WINDOW_S
+        {
             return Err(ConfigError::new(
                 "safety.onset_hedge.window_s",
                 format!("must be in (0, {MAX_HEDGE_WINDOW_S}] s (or the hedge \"none\"), got {hedge}"),
             ));
         }
         if self.safety.sqp_iterations > 20 {
-            return Err(ConfigError::new("safety.sqp_iterations", format!("must be at most 20, got {}", self.safety.sqp_iterations)));
+            return Err(ConfigError::new(
+                "safety.sqp_iterations",
+                format!("must be at most 20, got {}", self.safety.sqp_iterations),
+            ));
         }
         let s = &self.solver;
         require_positive("solver.tol_gap_abs", s.tol_gap_abs)?;
@@ -427,10 +433,16 @@ impl MpcConfig {
         }
         let c = &s.condensed;
         if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1e-3) {
-            return Err(ConfigError::new("solver.condensed.tolerance", format!("must be in (0, 1e-3), got {}", c.tolerance)));
+            return Err(ConfigError::new(
+                "solver.condensed.tolerance",
+                format!("must be in (0, 1e-3), got {}", c.tolerance),
+            ));
         }
         if c.max_active_set_solves > 100 {
-            return Err(ConfigError::new("solver.condensed.max_active_set_solves", format!("must be at most 100, got {}", c.max_active_set_solves)));
+            return Err(ConfigError::new(
+                "solver.condensed.max_active_set_solves",
+                format!("must be at most 100, got {}", c.max_active_set_solves),
+            ));
         }
         Ok(())
     }

@@ -120,7 +120,8 @@ impl Fixture {
         let limits = [c.bounds.lateral(), (-c.bounds.psi_max, c.bounds.psi_max), (c.bounds.v_min, c.bounds.v_max)];
         for k in 1..=n {
             for (quantity, (lo, hi)) in limits.into_iter().enumerate() {
-                let (row, slack, state) = (l.bound_rows(k, quantity), l.bound_slack(k, quantity), l.xi(k, quantity + 1));
+                let (row, slack, state) =
+                    (l.bound_rows(k, quantity), l.bound_slack(k, quantity), l.xi(k, quantity + 1));
                 a[(row, state)] = 1.0;
                 a[(row, slack)] = -1.0;
                 b[row] = hi;
@@ -172,7 +173,8 @@ fn kkt_violation(fixture: &Fixture, qp: &ClarabelQp) -> [f64; 4] {
     let n_eq = qp.layout.n_equalities();
 
     let slack = &b - &a * &x; // must be 0 on equality rows, >= 0 on inequality rows
-    let primal = slack.iter().enumerate().map(|(i, &s)| if i < n_eq { s.abs() } else { (-s).max(0.0) }).fold(0.0, f64::max);
+    let primal =
+        slack.iter().enumerate().map(|(i, &s)| if i < n_eq { s.abs() } else { (-s).max(0.0) }).fold(0.0, f64::max);
     let dual = z.iter().skip(n_eq).map(|&zi| (-zi).max(0.0)).fold(0.0, f64::max);
     let stationarity = (&p * &x + &q + a.transpose() * &z).amax();
     let complementarity = slack.iter().zip(z.iter()).skip(n_eq).map(|(s, zi)| (s * zi).abs()).fold(0.0, f64::max);
@@ -189,7 +191,10 @@ fn clarabel_data_equals_the_dense_reference_assembly_entry_by_entry() {
         let (p_upper, q_qp, a_qp, b_qp) = qp.data();
         let p_upper = dense(p_upper);
         let p_qp = &p_upper + p_upper.transpose() - DMatrix::from_diagonal(&p_upper.diagonal());
-        assert!(p_upper.lower_triangle() == DMatrix::from_diagonal(&p_upper.diagonal()), "clarabel gets the upper triangle");
+        assert!(
+            p_upper.lower_triangle() == DMatrix::from_diagonal(&p_upper.diagonal()),
+            "clarabel gets the upper triangle"
+        );
         for (name, ours, theirs) in [("P", &p, &p_qp), ("A", &a, &dense(a_qp))] {
             assert_eq!(ours.shape(), theirs.shape(), "{name}");
             for (index, (x, y)) in ours.iter().zip(theirs.iter()).enumerate() {
@@ -213,7 +218,8 @@ fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
     let mut fixture = Fixture::new(&config, ev, 7.875, 20.0, &tv);
     fixture.previous_input = [0.0; 2];
     let qp = fixture.solve_with_clarabel();
-    let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+    let sol =
+        Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
     let [primal, dual, stationarity, complementarity] = kkt_violation(&fixture, &qp);
     assert!(primal < 1e-7, "primal infeasibility {primal}");
     assert!(dual < 1e-9, "dual infeasibility {dual}");
@@ -223,7 +229,9 @@ fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
     // The safety constraint must really bind at some step, or this test would not exercise it.
     let ellipse = config.safety.ellipse;
     let tightest = (1..=10)
-        .map(|k| ellipse.tangent_half_plane(sol.linearization_points[k - 1], tv[k - 1]).margin(sol.states[k].position()))
+        .map(|k| {
+            ellipse.tangent_half_plane(sol.linearization_points[k - 1], tv[k - 1]).margin(sol.states[k].position())
+        })
         .fold(f64::INFINITY, f64::min);
     assert!(tightest.abs() < 1e-6, "no active safety constraint (smallest margin {tightest})");
 }
@@ -232,18 +240,28 @@ fn qp_optimum_satisfies_kkt_conditions_with_active_safety_constraint() {
 fn qp_optimum_satisfies_kkt_conditions_on_random_instances() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     for _ in 0..20 {
-        let ev = VehicleState::new(0.0, rng.random_range(2.0..13.0), rng.random_range(-0.3..0.3), rng.random_range(5.0..35.0));
-        let tv: Vec<[f64; 2]> = (1..=10)
-            .map(|k| [rng.random_range(-5.0..30.0) + k as f64, rng.random_range(1.0..14.0)])
-            .collect();
-        let fixture = Fixture::new(&tight_config(10), ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0), &tv);
+        let ev = VehicleState::new(
+            0.0,
+            rng.random_range(2.0..13.0),
+            rng.random_range(-0.3..0.3),
+            rng.random_range(5.0..35.0),
+        );
+        let tv: Vec<[f64; 2]> =
+            (1..=10).map(|k| [rng.random_range(-5.0..30.0) + k as f64, rng.random_range(1.0..14.0)]).collect();
+        let fixture =
+            Fixture::new(&tight_config(10), ev, rng.random_range(2.0..13.0), rng.random_range(10.0..30.0), &tv);
         let v = kkt_violation(&fixture, &fixture.solve_with_clarabel());
         assert!(v[0] < 1e-6 && v[1] < 1e-9 && v[2] < 1e-4 && v[3] < 1e-5, "KKT violation {v:?} for {ev:?}");
     }
 }
 
 /// Condensed cost `1/2 u'Hu + f'u` over the inputs of the no-safety MPC (states eliminated).
-fn condensed_problem(config: &MpcConfig, state: VehicleState, y_ref: f64, v_ref: f64) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>) {
+fn condensed_problem(
+    config: &MpcConfig,
+    state: VehicleState,
+    y_ref: f64,
+    v_ref: f64,
+) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>) {
     let n = config.horizon;
     let lin = DiscreteLinearModel::around(&config.vehicle, &state.to_vector(), config.dt);
     // xi_k = G_k u + h_k
@@ -305,7 +323,9 @@ fn brute_force_box_qp(h: &DMatrix<f64>, f: &DVector<f64>, lo: &[f64], hi: &[f64]
         let mut u = DVector::from_iterator(n, fixed.iter().map(|v| v.unwrap_or(0.0)));
         if !free.is_empty() {
             let hff = DMatrix::from_fn(free.len(), free.len(), |r, c| h[(free[r], free[c])]);
-            let rhs = DVector::from_fn(free.len(), |r, _| -(f[free[r]] + (0..n).filter(|j| fixed[*j].is_some()).map(|j| h[(free[r], j)] * u[j]).sum::<f64>()));
+            let rhs = DVector::from_fn(free.len(), |r, _| {
+                -(f[free[r]] + (0..n).filter(|j| fixed[*j].is_some()).map(|j| h[(free[r], j)] * u[j]).sum::<f64>())
+            });
             let Some(sol) = hff.cholesky().map(|ch| ch.solve(&rhs)) else { continue };
             for (r, &i) in free.iter().enumerate() {
                 u[i] = sol[r];
@@ -315,7 +335,7 @@ fn brute_force_box_qp(h: &DMatrix<f64>, f: &DVector<f64>, lo: &[f64], hi: &[f64]
             continue;
         }
         let cost = 0.5 * u.dot(&(h * &u)) + f.dot(&u);
-        if best.as_ref().map_or(true, |(b, _)| cost < *b) {
+        if best.as_ref().is_none_or(|(b, _)| cost < *b) {
             best = Some((cost, u));
         }
     }
@@ -329,7 +349,12 @@ fn qp_matches_brute_force_active_set_enumeration_on_small_instances() {
     let mut checked = 0;
     while checked < 12 {
         let config = tight_config(3);
-        let state = VehicleState::new(0.0, rng.random_range(4.0..11.0), rng.random_range(-0.2..0.2), rng.random_range(8.0..30.0));
+        let state = VehicleState::new(
+            0.0,
+            rng.random_range(4.0..11.0),
+            rng.random_range(-0.2..0.2),
+            rng.random_range(8.0..30.0),
+        );
         let y_ref = rng.random_range(2.0..13.5);
         let v_ref = rng.random_range(5.0..35.0);
         let (h, f, rows, offset) = condensed_problem(&config, state, y_ref, v_ref);

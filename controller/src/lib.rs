@@ -26,14 +26,14 @@ mod qp;
 mod safety;
 
 pub use config::{
-    Bounds, CostWeights, LinearizationMode, MpcConfig, OnsetHedge, PredictionMargin, SafetyConfig, SlackPenalty, SolverConfig, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S,
-    PAPER_LATERAL_BOUNDS_M,
+    Bounds, CostWeights, LinearizationMode, MpcConfig, OnsetHedge, PredictionMargin, SafetyConfig, SlackPenalty,
+    SolverConfig, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S, PAPER_LATERAL_BOUNDS_M,
 };
-pub use qp::{CondensedSettings, QpBackendKind};
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;
 pub use model::{BicycleModel, ControlInput, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
 pub use mpc::{Mpc, MpcRequest, MpcSolution, MpcStatus};
+pub use qp::{CondensedSettings, QpBackendKind};
 pub use safety::{HalfPlane, SafetyEllipse};
 
 #[cfg(test)]

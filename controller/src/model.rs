@@ -145,12 +145,7 @@ impl BicycleModel {
     pub fn derivative(&self, s: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
         let (psi, v) = (s[2], s[3]);
         let beta = self.slip_angle(u[1]);
-        Vector4::new(
-            v * (psi + beta).cos(),
-            v * (psi + beta).sin(),
-            v / self.l_rear * beta.sin(),
-            u[0],
-        )
+        Vector4::new(v * (psi + beta).cos(), v * (psi + beta).sin(), v / self.l_rear * beta.sin(), u[0])
     }
 
     /// Analytic Jacobians `(df_c/dxi, df_c/du)` at `(xi, u)`.

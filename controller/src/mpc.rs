@@ -38,7 +38,15 @@ pub struct MpcRequest<'a> {
 impl<'a> MpcRequest<'a> {
     /// A lane-keeping request without safety constraint.
     pub fn new(state: VehicleState, y_ref: f64, v_ref: f64) -> Self {
-        Self { state, y_ref, v_ref, tv_positions: None, alternative_tv_positions: None, linearization_points: None, previous_input: None }
+        Self {
+            state,
+            y_ref,
+            v_ref,
+            tv_positions: None,
+            alternative_tv_positions: None,
+            linearization_points: None,
+            previous_input: None,
+        }
     }
 
     pub fn with_tv_positions(mut self, tv_positions: &'a [[f64; 2]]) -> Self {
@@ -148,12 +156,22 @@ struct QpSolvers {
 impl QpSolvers {
     fn new(config: &MpcConfig, with_safety: bool) -> Self {
         let kind = config.solver.backend;
-        Self { primary: build_backend(kind, config, with_safety), primary_kind: kind, reference: None, primary_warm: false }
+        Self {
+            primary: build_backend(kind, config, with_safety),
+            primary_kind: kind,
+            reference: None,
+            primary_warm: false,
+        }
     }
 
     /// Solves with the primary backend, then with clarabel if the primary did not converge. Returns the
     /// outcome, the backend whose inputs are valid and whether clarabel was asked.
-    fn solve(&mut self, config: &MpcConfig, problem: &MpcProblem<'_>, same_step: bool) -> Result<(QpOutcome, QpBackendKind, bool), ControllerError> {
+    fn solve(
+        &mut self,
+        config: &MpcConfig,
+        problem: &MpcProblem<'_>,
+        same_step: bool,
+    ) -> Result<(QpOutcome, QpBackendKind, bool), ControllerError> {
         let warm = match (self.primary_warm, same_step) {
             (false, _) => WarmStart::Cold,
             (true, false) => WarmStart::ShiftedByOneStep,
@@ -165,7 +183,8 @@ impl QpSolvers {
             return Ok((outcome, self.primary_kind, false));
         }
         let with_safety = problem.safety.is_some();
-        let reference = self.reference.get_or_insert_with(|| build_backend(QpBackendKind::Clarabel, config, with_safety));
+        let reference =
+            self.reference.get_or_insert_with(|| build_backend(QpBackendKind::Clarabel, config, with_safety));
         let fallback = reference.solve(problem, WarmStart::Cold)?;
         let iterations = outcome.iterations + fallback.iterations;
         Ok((QpOutcome { iterations, ..fallback }, QpBackendKind::Clarabel, true))
@@ -181,7 +200,9 @@ impl QpSolvers {
     /// A copy that continues like `self` where the backend allows it, else one that starts cold.
     fn clone_for(&self, config: &MpcConfig, with_safety: bool) -> Self {
         match self.primary.try_clone() {
-            Some(primary) => Self { primary, primary_kind: self.primary_kind, reference: None, primary_warm: self.primary_warm },
+            Some(primary) => {
+                Self { primary, primary_kind: self.primary_kind, reference: None, primary_warm: self.primary_warm }
+            }
             None => Self::new(config, with_safety),
         }
     }
@@ -299,7 +320,9 @@ impl Mpc {
         };
         for pass in 0..passes {
             let planes: Vec<HalfPlane> = match request.tv_positions {
-                Some(tv) => (0..n).map(|k| config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(points[k], tv[k])).collect(),
+                Some(tv) => (0..n)
+                    .map(|k| config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(points[k], tv[k]))
+                    .collect(),
                 None => Vec::new(),
             };
             let problem = MpcProblem { safety: with_safety.then_some(planes.as_slice()), ..base };
@@ -315,7 +338,13 @@ impl Mpc {
             if let (true, Some(tv)) = (pass + 1 < passes, request.tv_positions) {
                 let plan = problem.rollout(&inputs)[1..].iter().map(|xi| [xi[0], xi[1]]).collect();
                 let next_points = car_following_points(config, &request.state, tv, plan);
-                best = Some(PassResult { inputs, outcome, backend, points: std::mem::replace(&mut points, next_points), planes });
+                best = Some(PassResult {
+                    inputs,
+                    outcome,
+                    backend,
+                    points: std::mem::replace(&mut points, next_points),
+                    planes,
+                });
             } else {
                 best = Some(PassResult { inputs, outcome, backend, points: std::mem::take(&mut points), planes });
                 break;
@@ -333,7 +362,11 @@ impl Mpc {
                     safety_slacks: plan.safety_slacks,
                     state_bound_slacks: plan.bound_slacks,
                     linearization_points: pass.points,
-                    status: if pass.outcome.convergence == QpConvergence::Solved { MpcStatus::Solved } else { MpcStatus::AlmostSolved },
+                    status: if pass.outcome.convergence == QpConvergence::Solved {
+                        MpcStatus::Solved
+                    } else {
+                        MpcStatus::AlmostSolved
+                    },
                     solver_status: pass.outcome.status.to_owned(),
                     backend: pass.backend,
                     clarabel_fallbacks,
@@ -344,15 +377,19 @@ impl Mpc {
             }
             None => {
                 let status = failure.map_or("Unsolved", |f| f.status);
-                let mut fallback = self.fallback(&linear, request.state, points, status.to_owned(), iterations, solve_time_us);
+                let mut fallback =
+                    self.fallback(&linear, request.state, points, status.to_owned(), iterations, solve_time_us);
                 fallback.clarabel_fallbacks = clarabel_fallbacks;
                 fallback
             }
         };
         self.previous_plan = Some(match (&solution.status, self.previous_plan.take()) {
-            (MpcStatus::FallbackShiftedPlan, Some(plan)) => {
-                PreviousPlan { inputs: solution.inputs.clone(), states: solution.states.clone(), shifts: plan.shifts + 1, braking: false }
-            }
+            (MpcStatus::FallbackShiftedPlan, Some(plan)) => PreviousPlan {
+                inputs: solution.inputs.clone(),
+                states: solution.states.clone(),
+                shifts: plan.shifts + 1,
+                braking: false,
+            },
             (status, _) => PreviousPlan {
                 inputs: solution.inputs.clone(),
                 states: solution.states.clone(),
@@ -368,7 +405,9 @@ impl Mpc {
     fn steer_bound(&self, v: f64) -> f64 {
         let b = &self.config.bounds;
         match b.max_lateral_accel {
-            Some(a_lat) if v.abs() > 1e-3 => b.steer_max.min((a_lat * self.config.vehicle.wheelbase() / (v * v)).atan()),
+            Some(a_lat) if v.abs() > 1e-3 => {
+                b.steer_max.min((a_lat * self.config.vehicle.wheelbase() / (v * v)).atan())
+            }
             _ => b.steer_max,
         }
     }
@@ -376,14 +415,23 @@ impl Mpc {
     /// Of the two predictions, the one that comes nearer to the EV: the smaller least ellipse value (each
     /// step's ellipse, margin included) at the EV's constant-speed positions. A whole trajectory, not a
     /// per-step mix: half-planes from two different futures would tilt in different directions.
-    fn most_binding<'p>(&self, state: &VehicleState, tv: &'p [[f64; 2]], alternative: &'p [[f64; 2]]) -> &'p [[f64; 2]] {
+    fn most_binding<'p>(
+        &self,
+        state: &VehicleState,
+        tv: &'p [[f64; 2]],
+        alternative: &'p [[f64; 2]],
+    ) -> &'p [[f64; 2]] {
         let (safety, dt) = (&self.config.safety, self.config.dt);
         let closest = |centres: &[[f64; 2]]| {
             centres.iter().enumerate().fold(f64::INFINITY, |m, (i, &c)| {
                 m.min(safety.ellipse_at_step(i + 1, dt).value(state.constant_speed_position((i + 1) as f64 * dt), c))
             })
         };
-        if closest(alternative) < closest(tv) { alternative } else { tv }
+        if closest(alternative) < closest(tv) {
+            alternative
+        } else {
+            tv
+        }
     }
 
     fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {
@@ -395,7 +443,7 @@ impl Mpc {
                 let s = &plan.states;
                 (1..=n)
                     .map(|k| {
-                        if k + 1 <= n {
+                        if k < n {
                             s[k + 1].position()
                         } else {
                             [2.0 * s[n].x - s[n - 1].x, 2.0 * s[n].y - s[n - 1].y]
@@ -454,7 +502,10 @@ impl Mpc {
     fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
         let n = self.config.horizon;
         if !r.state.is_finite() {
-            return Err(ControllerError::invalid_request("state", format!("must be finite, got {:?}", <[f64; 4]>::from(r.state))));
+            return Err(ControllerError::invalid_request(
+                "state",
+                format!("must be finite, got {:?}", <[f64; 4]>::from(r.state)),
+            ));
         }
         if !r.y_ref.is_finite() {
             return Err(ControllerError::invalid_request("y_ref", "must be finite"));
@@ -469,7 +520,10 @@ impl Mpc {
         ] {
             if let Some(p) = points {
                 if p.len() != n {
-                    return Err(ControllerError::invalid_request(name, format!("needs {n} points (k = 1..N), got {}", p.len())));
+                    return Err(ControllerError::invalid_request(
+                        name,
+                        format!("needs {n} points (k = 1..N), got {}", p.len()),
+                    ));
                 }
                 if p.iter().flatten().any(|c| !c.is_finite()) {
                     return Err(ControllerError::invalid_request(name, "must be finite"));
@@ -496,11 +550,16 @@ impl Mpc {
 /// modes keep `points`. The side (behind or ahead) is the one at the first prediction step for the
 /// whole horizon: a faster EV's constant-speed points pass the TV, and projecting those would ask it to
 /// overtake.
-fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]], points: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+fn car_following_points(
+    config: &MpcConfig,
+    state: &VehicleState,
+    tv: &[[f64; 2]],
+    points: Vec<[f64; 2]>,
+) -> Vec<[f64; 2]> {
     if config.safety.linearization != LinearizationMode::CarFollowing {
         return points;
     }
-    let behind = tv.first().map_or(true, |c| state.x <= c[0]);
+    let behind = tv.first().is_none_or(|c| state.x <= c[0]);
     points
         .into_iter()
         .zip(tv)
@@ -508,8 +567,6 @@ fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]
         .map(|(k, (p, &c))| config.safety.ellipse_at_step(k + 1, config.dt).car_following_point(p, c, behind))
         .collect()
 }
-
-
 
 #[cfg(test)]
 mod tests {
@@ -526,7 +583,11 @@ mod tests {
         fn solve(&mut self, problem: &MpcProblem<'_>, warm_start: WarmStart) -> Result<QpOutcome, ControllerError> {
             self.calls += 1;
             let outcome = self.inner.solve(problem, warm_start)?;
-            Ok(if self.calls > self.fail_from { QpOutcome { convergence: QpConvergence::Failed, status: "Injected", ..outcome } } else { outcome })
+            Ok(if self.calls > self.fail_from {
+                QpOutcome { convergence: QpConvergence::Failed, status: "Injected", ..outcome }
+            } else {
+                outcome
+            })
         }
         fn inputs(&self) -> &[[f64; 2]] {
             self.inner.inputs()
@@ -542,7 +603,8 @@ mod tests {
         config.solver.backend = QpBackendKind::Clarabel;
         config.safety.sqp_iterations = 2;
         let ev = VehicleState::new(28.0, 7.875, 0.0, 20.0);
-        let tv: Vec<[f64; 2]> = (1..=10).map(|k| [36.0 + 3.6 * k as f64, (2.625 + 0.8 * k as f64).min(7.875)]).collect();
+        let tv: Vec<[f64; 2]> =
+            (1..=10).map(|k| [36.0 + 3.6 * k as f64, (2.625 + 0.8 * k as f64).min(7.875)]).collect();
         let request = MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv);
         // Reference: the same MPC stopped after two passes.
         let mut two_passes = config.clone();
@@ -551,7 +613,12 @@ mod tests {
 
         let mut mpc = Mpc::new(config.clone()).unwrap();
         let failing = FailingAfter { inner: ClarabelQp::new(&config, true), calls: 0, fail_from: 2 };
-        mpc.solvers[1] = Some(QpSolvers { primary: Box::new(failing), primary_kind: QpBackendKind::Clarabel, reference: None, primary_warm: false });
+        mpc.solvers[1] = Some(QpSolvers {
+            primary: Box::new(failing),
+            primary_kind: QpBackendKind::Clarabel,
+            reference: None,
+            primary_warm: false,
+        });
         let solution = mpc.solve(&request).unwrap();
         assert_eq!(solution.status, MpcStatus::Solved, "the third pass failed, the second stands");
         assert_eq!(solution.inputs, expected.inputs);

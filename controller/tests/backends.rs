@@ -4,7 +4,8 @@
 //! warm start is exercised.
 
 use controller::{
-    ControlInput, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcSolution, MpcStatus, QpBackendKind, SolverConfig, VehicleState,
+    ControlInput, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcSolution, MpcStatus, QpBackendKind, SolverConfig,
+    VehicleState,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -14,7 +15,8 @@ fn random_config(rng: &mut ChaCha8Rng) -> MpcConfig {
     let name = ["paper", "comfort", "defensive"][rng.random_range(0..3)];
     let mut config = MpcConfig::preset(name).unwrap();
     config.safety.linearization =
-        [LinearizationMode::ConstantSpeed, LinearizationMode::PreviousPlan, LinearizationMode::CarFollowing][rng.random_range(0..3)];
+        [LinearizationMode::ConstantSpeed, LinearizationMode::PreviousPlan, LinearizationMode::CarFollowing]
+            [rng.random_range(0..3)];
     config.safety.sqp_iterations = if rng.random_bool(0.2) { rng.random_range(1..3) } else { 0 };
     config
 }
@@ -30,12 +32,14 @@ struct RandomRequest {
 
 fn random_request(rng: &mut ChaCha8Rng) -> RandomRequest {
     let v = if rng.random_bool(0.05) { rng.random_range(60.0..80.0) } else { rng.random_range(0.0..40.0) };
-    let state = VehicleState::new(0.0, rng.random_range(-1.0..16.5), rng.random_range(-0.6..0.6) * rng.random::<f64>(), v);
+    let state =
+        VehicleState::new(0.0, rng.random_range(-1.0..16.5), rng.random_range(-0.6..0.6) * rng.random::<f64>(), v);
     let y_ref = [2.625, 7.875, 13.125][rng.random_range(0..3)];
     let v_ref = rng.random_range(10.0..30.0);
     let tv = rng.random_bool(0.75).then(|| {
         let (x0, y0) = (rng.random_range(-25.0..40.0), rng.random_range(1.0..14.5));
-        let (vx, vy) = (rng.random_range(5.0..35.0), if rng.random_bool(0.4) { rng.random_range(-4.0..4.0) } else { 0.0 });
+        let (vx, vy) =
+            (rng.random_range(5.0..35.0), if rng.random_bool(0.4) { rng.random_range(-4.0..4.0) } else { 0.0 });
         (1..=10).map(|k| [x0 + 0.2 * k as f64 * vx, (y0 + 0.2 * k as f64 * vy).clamp(1.0, 14.75)]).collect()
     });
     let previous_input =
@@ -60,7 +64,11 @@ fn with_backend(mut config: MpcConfig, backend: QpBackendKind) -> MpcConfig {
 }
 
 fn max_input_difference(a: &MpcSolution, b: &MpcSolution) -> f64 {
-    a.inputs.iter().zip(&b.inputs).map(|(x, y)| (x.accel - y.accel).abs().max((x.steer - y.steer).abs())).fold(0.0, f64::max)
+    a.inputs
+        .iter()
+        .zip(&b.inputs)
+        .map(|(x, y)| (x.accel - y.accel).abs().max((x.steer - y.steer).abs()))
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -148,7 +156,10 @@ fn warm_started_closed_loop_equals_cold_solves_and_clarabel() {
         // (closed-loop episodes with many safety rows active): env/tests/simulation.rs.
         let warm_iterations: u32 = warm.iter().map(|s| s.iterations).sum();
         let cold_iterations: u32 = cold.iter().map(|s| s.iterations).sum();
-        assert!(warm_iterations <= cold_iterations, "{name}: warm start costs more ({warm_iterations} vs {cold_iterations})");
+        assert!(
+            warm_iterations <= cold_iterations,
+            "{name}: warm start costs more ({warm_iterations} vs {cold_iterations})"
+        );
         eprintln!("{name}: {warm_iterations} iterations warm, {cold_iterations} cold over 30 steps");
     }
 }

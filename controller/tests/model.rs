@@ -6,7 +6,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn random_point(rng: &mut ChaCha8Rng) -> (Vector4<f64>, Vector2<f64>) {
-    let s = Vector4::new(rng.random_range(-50.0..50.0), rng.random_range(0.0..15.0), rng.random_range(-1.0..1.0), rng.random_range(0.0..40.0));
+    let s = Vector4::new(
+        rng.random_range(-50.0..50.0),
+        rng.random_range(0.0..15.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(0.0..40.0),
+    );
     let u = Vector2::new(rng.random_range(-9.0..6.0), rng.random_range(-0.5..0.5));
     (s, u)
 }
@@ -24,7 +29,12 @@ fn jacobians_match_central_finite_differences() {
             e[c] = h;
             let fd = (model.derivative(&(s + e), &u) - model.derivative(&(s - e), &u)) / (2.0 * h);
             for r in 0..4 {
-                assert!((fd[r] - ja[(r, c)]).abs() < 1e-6 * (1.0 + fd[r].abs()), "dA[{r},{c}] fd {} vs {}", fd[r], ja[(r, c)]);
+                assert!(
+                    (fd[r] - ja[(r, c)]).abs() < 1e-6 * (1.0 + fd[r].abs()),
+                    "dA[{r},{c}] fd {} vs {}",
+                    fd[r],
+                    ja[(r, c)]
+                );
             }
         }
         for c in 0..2 {
@@ -32,7 +42,12 @@ fn jacobians_match_central_finite_differences() {
             e[c] = h;
             let fd = (model.derivative(&s, &(u + e)) - model.derivative(&s, &(u - e))) / (2.0 * h);
             for r in 0..4 {
-                assert!((fd[r] - jb[(r, c)]).abs() < 1e-6 * (1.0 + fd[r].abs()), "dB[{r},{c}] fd {} vs {}", fd[r], jb[(r, c)]);
+                assert!(
+                    (fd[r] - jb[(r, c)]).abs() < 1e-6 * (1.0 + fd[r].abs()),
+                    "dB[{r},{c}] fd {} vs {}",
+                    fd[r],
+                    jb[(r, c)]
+                );
             }
         }
     }

@@ -1,8 +1,8 @@
 //! Behaviour of the MPC through its public API: validation, fallbacks, soft bounds, linearisation modes.
 
 use controller::{
-    ControllerError, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcStatus, QpBackendKind, SafetyEllipse, SolverConfig,
-    VehicleState,
+    ControllerError, LinearizationMode, Mpc, MpcConfig, MpcRequest, MpcStatus, QpBackendKind, SafetyEllipse,
+    SolverConfig, VehicleState,
 };
 
 const EV: VehicleState = VehicleState::new(28.0, 7.875, 0.0, 20.0);
@@ -40,7 +40,8 @@ fn default_tolerance_result_matches_tight_solve() {
     let tv = merging_tv();
     let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
     let loose = Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
-    let tight = Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
+    let tight =
+        Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
     for (a, b) in loose.inputs.iter().zip(&tight.inputs) {
         assert!((a.accel - b.accel).abs() < 1e-5 && (a.steer - b.steer).abs() < 1e-5, "{a:?} vs {b:?}");
     }
@@ -126,15 +127,17 @@ fn objective_is_the_full_cost_of_eq_2a_including_the_initial_state_term() {
     // EV 2 m off its reference lane and 3 m/s slow: the k = 0 term is 0.1 * 4 + 1 * 9 = 9.4.
     let state = VehicleState::new(0.0, 5.875, 0.0, 17.0);
     for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
-        let mut config = MpcConfig::default();
-        config.solver = SolverConfig { backend, ..SolverConfig::tight() };
+        let config = MpcConfig { solver: SolverConfig { backend, ..SolverConfig::tight() }, ..MpcConfig::default() };
         let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(state, 7.875, 20.0)).unwrap();
         let w = &config.weights;
         let mut cost = 0.0;
         for (k, xi) in sol.states.iter().enumerate() {
             let q = if k == 10 { &w.terminal } else { &w.state };
             let x_ref = k as f64 * 0.2 * 20.0;
-            cost += q[0] * (xi.x - x_ref).powi(2) + q[1] * (xi.y - 7.875).powi(2) + q[2] * xi.psi.powi(2) + q[3] * (xi.v - 20.0).powi(2);
+            cost += q[0] * (xi.x - x_ref).powi(2)
+                + q[1] * (xi.y - 7.875).powi(2)
+                + q[2] * xi.psi.powi(2)
+                + q[3] * (xi.v - 20.0).powi(2);
         }
         cost += sol.inputs.iter().map(|u| w.input[0] * u.accel.powi(2) + w.input[1] * u.steer.powi(2)).sum::<f64>();
         assert!((sol.objective - cost).abs() < 1e-9 * cost, "{backend:?}: {} vs {cost}", sol.objective);
@@ -205,9 +208,12 @@ fn comfort_preset_steers_gently() {
     assert!(steer_comfort > 0.0);
 }
 
+/// A named change that makes a config invalid.
+type BadField = (&'static str, Box<dyn Fn(&mut MpcConfig)>);
+
 #[test]
 fn every_config_field_is_validated_by_name() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut MpcConfig)>)> = vec![
+    let cases: Vec<BadField> = vec![
         ("horizon", Box::new(|c| c.horizon = 0)),
         ("dt", Box::new(|c| c.dt = -0.1)),
         ("vehicle.l_front", Box::new(|c| c.vehicle.l_front = 0.0)),
@@ -227,10 +233,19 @@ fn every_config_field_is_validated_by_name() {
         ("safety.slack_penalty.linear", Box::new(|c| c.safety.slack_penalty.linear = -1.0)),
         ("state_slack_penalty.quadratic", Box::new(|c| c.state_slack_penalty.quadratic = 0.0)),
         ("safety.sqp_iterations", Box::new(|c| c.safety.sqp_iterations = 100)),
-        ("safety.onset_hedge.window_s", Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: -1.0 })),
-        ("safety.onset_hedge.window_s", Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: 1e9 })),
+        (
+            "safety.onset_hedge.window_s",
+            Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: -1.0 }),
+        ),
+        (
+            "safety.onset_hedge.window_s",
+            Box::new(|c| c.safety.onset_hedge = controller::OnsetHedge::ConstantVelocityWithin { window_s: 1e9 }),
+        ),
         ("safety.prediction_margin.lateral_m_per_s", Box::new(|c| c.safety.prediction_margin.lateral_m_per_s = -0.5)),
-        ("safety.prediction_margin.longitudinal_m_per_s", Box::new(|c| c.safety.prediction_margin.longitudinal_m_per_s = f64::NAN)),
+        (
+            "safety.prediction_margin.longitudinal_m_per_s",
+            Box::new(|c| c.safety.prediction_margin.longitudinal_m_per_s = f64::NAN),
+        ),
         ("solver.tol_gap_rel", Box::new(|c| c.solver.tol_gap_rel = 0.0)),
         ("solver.max_iter", Box::new(|c| c.solver.max_iter = 0)),
     ];
@@ -331,15 +346,23 @@ fn presets_by_name() {
     assert!(err.reason.contains("defensive"), "{}", err.reason);
 }
 
-
 /// Cost of eq. 2a plus input-rate terms of a plan, without any slack penalty (the paper's weights).
-fn cost_without_slack_penalties(config: &MpcConfig, sol: &controller::MpcSolution, x0: f64, y_ref: f64, v_ref: f64) -> f64 {
+fn cost_without_slack_penalties(
+    config: &MpcConfig,
+    sol: &controller::MpcSolution,
+    x0: f64,
+    y_ref: f64,
+    v_ref: f64,
+) -> f64 {
     let w = &config.weights;
     let mut cost = 0.0;
     for (k, xi) in sol.states.iter().enumerate() {
         let q = if k == config.horizon { &w.terminal } else { &w.state };
         let x_ref = x0 + k as f64 * config.dt * v_ref;
-        cost += q[0] * (xi.x - x_ref).powi(2) + q[1] * (xi.y - y_ref).powi(2) + q[2] * xi.psi.powi(2) + q[3] * (xi.v - v_ref).powi(2);
+        cost += q[0] * (xi.x - x_ref).powi(2)
+            + q[1] * (xi.y - y_ref).powi(2)
+            + q[2] * xi.psi.powi(2)
+            + q[3] * (xi.v - v_ref).powi(2);
     }
     cost + sol.inputs.iter().map(|u| w.input[0] * u.accel.powi(2) + w.input[1] * u.steer.powi(2)).sum::<f64>()
 }
@@ -350,9 +373,9 @@ fn an_unavoidable_intrusion_has_a_positive_safety_slack_priced_in_the_objective(
     // outside the ellipse, so the soft constraint's slack must be positive and paid for.
     let tv: Vec<[f64; 2]> = (1..=10).map(|k| [31.0 + 4.0 * k as f64, 7.875]).collect();
     for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
-        let mut config = MpcConfig::default();
-        config.solver = SolverConfig { backend, ..SolverConfig::tight() };
-        let sol = Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+        let config = MpcConfig { solver: SolverConfig { backend, ..SolverConfig::tight() }, ..MpcConfig::default() };
+        let sol =
+            Mpc::new(config.clone()).unwrap().solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
         assert_eq!(sol.status, MpcStatus::Solved, "{backend:?}");
         let largest = sol.safety_slacks.iter().copied().fold(0.0, f64::max);
         assert!(largest > 0.05, "{backend:?}: slacks {:?}", sol.safety_slacks);
@@ -375,20 +398,23 @@ fn an_unavoidable_intrusion_has_a_positive_safety_slack_priced_in_the_objective(
 fn a_reduced_accuracy_clarabel_solve_is_reported_as_almost_solved_and_used() {
     let tv = merging_tv();
     let request = MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv);
-    let mut config = MpcConfig::default();
-    config.solver = SolverConfig {
-        backend: QpBackendKind::Clarabel,
-        // Unreachable full tolerances: at the iteration limit only clarabel's reduced ones hold.
-        tol_gap_abs: 1e-30,
-        tol_gap_rel: 1e-30,
-        tol_feas: 1e-30,
-        max_iter: 20,
-        ..SolverConfig::default()
+    let config = MpcConfig {
+        solver: SolverConfig {
+            backend: QpBackendKind::Clarabel,
+            // Unreachable full tolerances: at the iteration limit only clarabel's reduced ones hold.
+            tol_gap_abs: 1e-30,
+            tol_gap_rel: 1e-30,
+            tol_feas: 1e-30,
+            max_iter: 20,
+            ..SolverConfig::default()
+        },
+        ..MpcConfig::default()
     };
     let sol = Mpc::new(config).unwrap().solve(&request).unwrap();
     assert_eq!(sol.status, MpcStatus::AlmostSolved, "{}", sol.solver_status);
     assert_eq!(sol.solver_status, "AlmostSolved");
-    let reference = Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
+    let reference =
+        Mpc::new(MpcConfig { solver: SolverConfig::tight(), ..MpcConfig::default() }).unwrap().solve(&request).unwrap();
     for (a, b) in sol.inputs.iter().zip(&reference.inputs) {
         assert!((a.accel - b.accel).abs() < 1e-3 && (a.steer - b.steer).abs() < 1e-3, "{a:?} vs {b:?}");
     }
@@ -432,7 +458,10 @@ fn an_alternative_prediction_is_used_when_it_is_the_more_binding() {
     let solve = |request: MpcRequest<'_>| Mpc::new(MpcConfig::default()).unwrap().solve(&request).unwrap();
     let base = MpcRequest::new(EV, 7.875, 20.0);
     let with_near = solve(base.with_tv_positions(&near));
-    for request in [base.with_tv_positions(&far).with_alternative_tv_positions(&near), base.with_tv_positions(&near).with_alternative_tv_positions(&far)] {
+    for request in [
+        base.with_tv_positions(&far).with_alternative_tv_positions(&near),
+        base.with_tv_positions(&near).with_alternative_tv_positions(&far),
+    ] {
         let hedged = solve(request);
         assert_eq!(hedged.inputs, with_near.inputs);
         assert_eq!(hedged.linearization_points, with_near.linearization_points);
@@ -451,7 +480,9 @@ fn the_onset_hedge_is_on_by_default_and_the_papers_constraint_is_named_none() {
     assert_eq!(MpcConfig::default().safety.onset_hedge, OnsetHedge::ConstantVelocityWithin { window_s: 1.0 });
     let none: MpcConfig = serde_json::from_str(r#"{"safety": {"onset_hedge": "none"}}"#).unwrap();
     assert_eq!((none.safety.onset_hedge, none.safety.onset_hedge.window_s()), (OnsetHedge::None, 0.0));
-    let longer: MpcConfig = serde_json::from_str(r#"{"safety": {"onset_hedge": {"constant_velocity_within": {"window_s": 2.5}}}}"#).unwrap();
+    let longer: MpcConfig =
+        serde_json::from_str(r#"{"safety": {"onset_hedge": {"constant_velocity_within": {"window_s": 2.5}}}}"#)
+            .unwrap();
     assert_eq!(longer.safety.onset_hedge.window_s(), 2.5);
     assert!(serde_json::from_str::<MpcConfig>(r#"{"safety": {"onset_hedge": "sometimes"}}"#).is_err());
 }

@@ -72,6 +72,9 @@ fn check_len(what: &str, got: usize, expected: usize) -> Result<(), EnvError> {
     if got == expected {
         Ok(())
     } else {
-        Err(EnvError::InvalidAction { vehicle: "batch".into(), reason: format!("{what}: expected {expected} entries, got {got}") })
+        Err(EnvError::InvalidAction {
+            vehicle: "batch".into(),
+            reason: format!("{what}: expected {expected} entries, got {got}"),
+        })
     }
 }

@@ -63,7 +63,11 @@ fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Re
         type Value = MpcConfig;
 
         fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-            write!(f, "MPC config fields or a preset name ({})", MpcConfig::preset_names().collect::<Vec<_>>().join(", "))
+            write!(
+                f,
+                "MPC config fields or a preset name ({})",
+                MpcConfig::preset_names().collect::<Vec<_>>().join(", ")
+            )
         }
 
         fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<MpcConfig, E> {
@@ -85,7 +89,7 @@ fn whole_ratio(value: f64, unit: f64) -> Option<usize> {
 }
 
 /// Most RK4 substeps per control period (`control_period_s / integration_step_s`): bounds the work of one
-/// `step` (10,000 substeps take ~2 ms).
+/// `step`.
 pub const MAX_SUBSTEPS_PER_PERIOD: f64 = 10_000.0;
 
 impl SimConfig {
@@ -132,7 +136,10 @@ impl SimConfig {
         // The plan shift between calls, the warm start and the oracle's look-ahead all advance by one
         // control period per MPC step: the MPC's sampling time is the control period.
         if (mpc.dt - self.control_period_s).abs() > 1e-12 {
-            return Err(EnvError::config(format!("{prefix}.dt"), format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt)));
+            return Err(EnvError::config(
+                format!("{prefix}.dt"),
+                format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt),
+            ));
         }
         let (y_min, y_max) = self.lateral_bounds(mpc);
         if y_min < 0.0 || y_max > self.road.width() {

@@ -11,7 +11,11 @@ mod nan_as_null {
     use serde::{Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() { s.serialize_f64(*v) } else { s.serialize_none() }
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
@@ -76,13 +80,21 @@ impl PredictionErrorSums {
     /// Element-wise RMSE of `phase` at horizon index `h`, metres (NaN without predictions).
     pub fn rmse(&self, phase: usize, h: usize) -> f64 {
         let n = self.count[phase][h];
-        if n == 0 { f64::NAN } else { (self.squared_error_m2[phase][h] / n as f64).sqrt() }
+        if n == 0 {
+            f64::NAN
+        } else {
+            (self.squared_error_m2[phase][h] / n as f64).sqrt()
+        }
     }
 
     /// Element-wise RMSE over every phase at horizon index `h`, metres.
     pub fn pooled_rmse(&self, h: usize) -> f64 {
         let n: usize = (0..3).map(|p| self.count[p][h]).sum();
-        if n == 0 { f64::NAN } else { ((0..3).map(|p| self.squared_error_m2[p][h]).sum::<f64>() / n as f64).sqrt() }
+        if n == 0 {
+            f64::NAN
+        } else {
+            ((0..3).map(|p| self.squared_error_m2[p][h]).sum::<f64>() / n as f64).sqrt()
+        }
     }
 
     fn add(&mut self, other: &Self) {
@@ -162,7 +174,11 @@ pub struct EpisodeMetrics {
 
 fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
     let (s, n) = v.into_iter().fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 { f64::NAN } else { s / n as f64 }
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
 }
 
 impl EpisodeMetrics {
@@ -170,13 +186,19 @@ impl EpisodeMetrics {
         let dt = t.dt;
         let speeds: Vec<f64> = t.ev_states.iter().map(|s| s.v).collect();
         let v_ref = t.scenario.ev_task.reference_speed;
-        let (i_min, v_min) = speeds.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
+        let (i_min, v_min) =
+            speeds.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
         let time_to_recover_s = if v_min >= v_ref - RECOVERY_TOLERANCE_M_S {
             0.0
         } else {
-            speeds[i_min..].iter().position(|&v| v >= v_ref - RECOVERY_TOLERANCE_M_S).map_or(f64::NAN, |k| k as f64 * dt)
+            speeds[i_min..]
+                .iter()
+                .position(|&v| v >= v_ref - RECOVERY_TOLERANCE_M_S)
+                .map_or(f64::NAN, |k| k as f64 * dt)
         };
-        let rate = |f: fn(&controller::ControlInput) -> f64| mean(t.ev_inputs.windows(2).map(|w| (f(&w[1]) - f(&w[0])).abs() / dt));
+        let rate = |f: fn(&controller::ControlInput) -> f64| {
+            mean(t.ev_inputs.windows(2).map(|w| (f(&w[1]) - f(&w[0])).abs() / dt))
+        };
         let prediction_errors = PredictionErrorSums::of(t);
         Self {
             steps: t.len(),
@@ -285,7 +307,11 @@ impl DriverSummary {
         let worst = |f: fn(&EpisodeMetrics) -> f64| episodes.iter().map(f).fold(f64::INFINITY, f64::min);
         let mut times: Vec<f64> = episodes.iter().flat_map(|e| e.solve_times_us.iter().copied()).collect();
         times.sort_by(f64::total_cmp);
-        let p99 = if times.is_empty() { f64::NAN } else { times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1] };
+        let p99 = if times.is_empty() {
+            f64::NAN
+        } else {
+            times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1]
+        };
         let finite_mean = |f: fn(&EpisodeMetrics) -> f64| mean(episodes.iter().map(f).filter(|v| v.is_finite()));
         let per_call = |count: u32| if times.is_empty() { f64::NAN } else { count as f64 / times.len() as f64 };
         let mut prediction_errors = PredictionErrorSums::default();
@@ -396,6 +422,7 @@ pub fn evaluate_episodes(
         on_episode();
         Ok(metrics)
     };
-    let jobs: Vec<Option<u64>> = include_paper.then_some(None).into_iter().chain(seeds.iter().map(|&s| Some(s))).collect();
+    let jobs: Vec<Option<u64>> =
+        include_paper.then_some(None).into_iter().chain(seeds.iter().map(|&s| Some(s))).collect();
     jobs.into_par_iter().map(run).collect()
 }

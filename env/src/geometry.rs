@@ -48,7 +48,9 @@ pub fn rectangles_overlap(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
             let q = poly[(i + 1) % 4];
             let axis = [q[1] - p[1], p[0] - q[0]];
             let project = |r: &[[f64; 2]; 4]| {
-                r.iter().map(|c| c[0] * axis[0] + c[1] * axis[1]).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+                r.iter()
+                    .map(|c| c[0] * axis[0] + c[1] * axis[1])
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
             };
             let (a_lo, a_hi) = project(a);
             let (b_lo, b_hi) = project(b);
@@ -105,11 +107,11 @@ mod tests {
 
     /// Independent overlap test: an edge pair crosses, or one polygon contains a vertex of the other.
     fn overlap_by_edges(a: &[[f64; 2]; 4], b: &[[f64; 2]; 4]) -> bool {
-        let cross = |o: [f64; 2], p: [f64; 2], q: [f64; 2]| (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0]);
+        let cross =
+            |o: [f64; 2], p: [f64; 2], q: [f64; 2]| (p[0] - o[0]) * (q[1] - o[1]) - (p[1] - o[1]) * (q[0] - o[0]);
         let inside = |poly: &[[f64; 2]; 4], p: [f64; 2]| (0..4).all(|i| cross(poly[i], poly[(i + 1) % 4], p) >= 0.0);
-        let segments_cross = |p1, p2, q1, q2| {
-            cross(p1, p2, q1) * cross(p1, p2, q2) < 0.0 && cross(q1, q2, p1) * cross(q1, q2, p2) < 0.0
-        };
+        let segments_cross =
+            |p1, p2, q1, q2| cross(p1, p2, q1) * cross(p1, p2, q2) < 0.0 && cross(q1, q2, p1) * cross(q1, q2, p2) < 0.0;
         (0..4).any(|i| (0..4).any(|j| segments_cross(a[i], a[(i + 1) % 4], b[j], b[(j + 1) % 4])))
             || a.iter().any(|&p| inside(b, p))
             || b.iter().any(|&p| inside(a, p))
@@ -125,7 +127,11 @@ mod tests {
             let b = rect(rng.random_range(-7.0..7.0), rng.random_range(-4.0..4.0), rng.random_range(-1.5..1.5));
             let expected = overlap_by_edges(&a, &b);
             assert_eq!(rectangles_overlap(&a, &b), expected, "{a:?} {b:?}");
-            if expected { hits += 1 } else { misses += 1 }
+            if expected {
+                hits += 1
+            } else {
+                misses += 1
+            }
             if !expected {
                 // Distance is positive and no larger than the centre distance.
                 let d = rectangle_distance(&a, &b);

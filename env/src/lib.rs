@@ -26,8 +26,8 @@ mod trajectory;
 pub use batch::{BatchAction, BatchSimulation};
 pub use config::{SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
-    ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry, MpcDriver, MpcStats,
-    ScriptedLaneChangeDriver, MAX_DRIVER_NAME_CHARS,
+    ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry,
+    MpcDriver, MpcStats, ScriptedLaneChangeDriver, MAX_DRIVER_NAME_CHARS,
 };
 pub use error::EnvError;
 pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};

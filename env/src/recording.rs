@@ -48,7 +48,8 @@ pub fn record_tv_trajectories(
             }
         }
         let onset_index = (task.target_lane != task.lane).then(|| {
-            let onset_s = crate::scenario::first_control_step_at_or_after(task.lane_change_start_s, config.control_period_s);
+            let onset_s =
+                crate::scenario::first_control_step_at_or_after(task.lane_change_start_s, config.control_period_s);
             now_index + (onset_s / config.history_dt_s).round() as usize + 1
         });
         // A manoeuvre planned after the episode's end never shows.

@@ -31,7 +31,11 @@ impl DrivingTask {
 
     /// Lane whose centre is the reference at time `t_s`.
     pub fn reference_lane_at(&self, t_s: f64) -> usize {
-        if t_s + 1e-9 >= self.lane_change_start_s { self.target_lane } else { self.lane }
+        if t_s + 1e-9 >= self.lane_change_start_s {
+            self.target_lane
+        } else {
+            self.lane
+        }
     }
 }
 
@@ -52,7 +56,13 @@ impl Scenario {
             ev_start: VehicleState::new(28.0, 7.875, 0.0, 20.0),
             tv_start: VehicleState::new(36.0, 2.625, 0.0, 18.0),
             ev_task: DrivingTask::keep_lane(1, 20.0),
-            tv_task: DrivingTask { lane: 0, target_lane: 1, lane_change_start_s: 0.0, lane_change_duration_s: 4.0, reference_speed: 20.0 },
+            tv_task: DrivingTask {
+                lane: 0,
+                target_lane: 1,
+                lane_change_start_s: 0.0,
+                lane_change_duration_s: 4.0,
+                reference_speed: 20.0,
+            },
         }
     }
 
@@ -64,13 +74,22 @@ impl Scenario {
         }
         for (name, t) in [("ev_task", &self.ev_task), ("tv_task", &self.tv_task)] {
             if t.lane >= road.lane_count || t.target_lane >= road.lane_count {
-                return Err(EnvError::config(format!("scenario.{name}.target_lane"), format!("road has {} lanes", road.lane_count)));
+                return Err(EnvError::config(
+                    format!("scenario.{name}.target_lane"),
+                    format!("road has {} lanes", road.lane_count),
+                ));
             }
             if !(t.reference_speed.is_finite() && t.reference_speed >= 0.0) {
                 return Err(EnvError::config(format!("scenario.{name}.reference_speed"), "must be finite and >= 0"));
             }
-            if !(t.lane_change_duration_s.is_finite() && t.lane_change_duration_s > 0.0) || !t.lane_change_start_s.is_finite() {
-                return Err(EnvError::config(format!("scenario.{name}.lane_change_duration_s"), "must be finite and > 0"));
+            let timing_valid = t.lane_change_duration_s.is_finite()
+                && t.lane_change_duration_s > 0.0
+                && t.lane_change_start_s.is_finite();
+            if !timing_valid {
+                return Err(EnvError::config(
+                    format!("scenario.{name}.lane_change_duration_s"),
+                    "must be finite and > 0",
+                ));
             }
         }
         Ok(())
@@ -210,10 +229,17 @@ impl ScenarioDistribution {
         ];
         for (field, [lo, hi]) in ranges {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(EnvError::config(field, format!("must be a finite range [lo, hi] with lo <= hi, got [{lo}, {hi}]")));
+                return Err(EnvError::config(
+                    field,
+                    format!("must be a finite range [lo, hi] with lo <= hi, got [{lo}, {hi}]"),
+                ));
             }
         }
-        for (field, [lo, _]) in [("scenario.ev_speed", self.ev_speed), ("scenario.tv_speed", self.tv_speed), ("scenario.tv_reference_speed", self.tv_reference_speed)] {
+        for (field, [lo, _]) in [
+            ("scenario.ev_speed", self.ev_speed),
+            ("scenario.tv_speed", self.tv_speed),
+            ("scenario.tv_reference_speed", self.tv_reference_speed),
+        ] {
             if lo < 0.0 {
                 return Err(EnvError::config(field, format!("speeds must be >= 0, got {lo}")));
             }
@@ -237,8 +263,10 @@ impl ScenarioDistribution {
     /// `vehicle_length_m` (metres) and `control_period_s` (seconds) are the simulation's.
     pub fn sample(&self, road: &Road, vehicle_length_m: f64, control_period_s: f64, rng: &mut impl Rng) -> Scenario {
         let ev_lane = rng.random_range(0..road.lane_count);
-        let neighbours: Vec<usize> =
-            [ev_lane.checked_sub(1), Some(ev_lane + 1).filter(|&l| l < road.lane_count)].into_iter().flatten().collect();
+        let neighbours: Vec<usize> = [ev_lane.checked_sub(1), Some(ev_lane + 1).filter(|&l| l < road.lane_count)]
+            .into_iter()
+            .flatten()
+            .collect();
         let tv_lane = if neighbours.is_empty() { ev_lane } else { neighbours[rng.random_range(0..neighbours.len())] };
         let merges = rng.random_bool(self.merge_probability);
         let ev_speed = uniform(rng, self.ev_speed);
@@ -248,9 +276,15 @@ impl ScenarioDistribution {
         let lane_change_duration_s = uniform(rng, self.lane_change_duration);
         let tv_reference_speed = uniform(rng, self.tv_reference_speed);
         let cut_in_start_s = match (&self.gap_acceptance, merges) {
-            (Some(acceptance), true) => {
-                acceptance.start_time(planned_start_s, self.lane_change_start, control_period_s, gap, ev_speed, tv_speed, vehicle_length_m)
-            }
+            (Some(acceptance), true) => acceptance.start_time(
+                planned_start_s,
+                self.lane_change_start,
+                control_period_s,
+                gap,
+                ev_speed,
+                tv_speed,
+                vehicle_length_m,
+            ),
             _ => Some(planned_start_s),
         };
         let ev_x = 0.0;
@@ -270,5 +304,9 @@ impl ScenarioDistribution {
 }
 
 fn uniform<R: Rng + ?Sized>(rng: &mut R, [lo, hi]: [f64; 2]) -> f64 {
-    if hi > lo { rng.random_range(lo..=hi) } else { lo }
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
 }

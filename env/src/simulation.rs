@@ -124,7 +124,11 @@ impl Simulation {
     /// The random generator's current position (only resets draw from it).
     pub fn rng_state(&self) -> RngState {
         let word_pos = self.rng.get_word_pos();
-        RngState { seed: self.rng.get_seed(), stream: self.rng.get_stream(), word_pos: [(word_pos >> 64) as u64, word_pos as u64] }
+        RngState {
+            seed: self.rng.get_seed(),
+            stream: self.rng.get_stream(),
+            word_pos: [(word_pos >> 64) as u64, word_pos as u64],
+        }
     }
 
     /// Puts the random generator at `state` (see [`rng_state`](Self::rng_state)).
@@ -136,7 +140,11 @@ impl Simulation {
     }
 
     /// `None` for a vehicle means its actions come from the caller at every `step`.
-    pub fn new(config: SimConfig, ev_driver: Option<Box<dyn Driver>>, tv_driver: Option<Box<dyn Driver>>) -> Result<Self, EnvError> {
+    pub fn new(
+        config: SimConfig,
+        ev_driver: Option<Box<dyn Driver>>,
+        tv_driver: Option<Box<dyn Driver>>,
+    ) -> Result<Self, EnvError> {
         config.validate()?;
         Ok(Self {
             config,
@@ -156,7 +164,12 @@ impl Simulation {
     }
 
     /// Builds both drivers by name, built in or from `registry`.
-    pub fn with_named_drivers(config: SimConfig, ev: &DriverName, tv: &DriverName, registry: &DriverRegistry) -> Result<Self, EnvError> {
+    pub fn with_named_drivers(
+        config: SimConfig,
+        ev: &DriverName,
+        tv: &DriverName,
+        registry: &DriverRegistry,
+    ) -> Result<Self, EnvError> {
         config.validate()?;
         let ev_driver = registry.build("ev_driver", ev, &config, Role::Ev)?;
         let tv_driver = registry.build("tv_driver", tv, &config, Role::Tv)?;
@@ -173,7 +186,12 @@ impl Simulation {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
-        let scenario = self.config.scenario.sample(&self.config.road, self.config.footprint.length, self.config.control_period_s, &mut self.rng);
+        let scenario = self.config.scenario.sample(
+            &self.config.road,
+            self.config.footprint.length,
+            self.config.control_period_s,
+            &mut self.rng,
+        );
         self.reset_to(scenario)
     }
 
@@ -202,7 +220,11 @@ impl Simulation {
     /// Advances one control period. `None` lets the vehicle's driver act; an externally driven vehicle
     /// needs an input. Inputs are clipped to the vehicle's MPC input bounds; non-finite inputs are
     /// rejected without changing the simulation.
-    pub fn step(&mut self, ev_input: Option<ControlInput>, tv_input: Option<ControlInput>) -> Result<StepRecord, EnvError> {
+    pub fn step(
+        &mut self,
+        ev_input: Option<ControlInput>,
+        tv_input: Option<ControlInput>,
+    ) -> Result<StepRecord, EnvError> {
         if self.scenario.is_none() {
             return Err(EnvError::State("call reset before step".into()));
         }
@@ -214,7 +236,10 @@ impl Simulation {
         {
             match input {
                 Some(u) if !u.is_finite() => {
-                    return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("input must be finite, got {u:?}") })
+                    return Err(EnvError::InvalidAction {
+                        vehicle: role.as_str().into(),
+                        reason: format!("input must be finite, got {u:?}"),
+                    })
                 }
                 None if !has_driver => {
                     return Err(EnvError::InvalidAction {
@@ -286,7 +311,8 @@ impl Simulation {
         if let Some(u) = external {
             return Ok(DriverDecision::input(u));
         }
-        let mut driver = self.vehicle_mut(role).driver.take().expect("checked in step: a vehicle without input has a driver");
+        let mut driver =
+            self.vehicle_mut(role).driver.take().expect("checked in step: a vehicle without input has a driver");
         let decision = self.consult(role, driver.as_mut());
         self.vehicle_mut(role).driver = Some(driver);
         decision

@@ -80,7 +80,8 @@ impl Trajectory {
         self.collision |= r.collision;
         self.off_road |= r.ev_off_road || r.tv_off_road;
         self.min_ellipse_value = self.min_ellipse_value.min(r.ellipse_value);
-        self.min_rectangle_distance = self.min_rectangle_distance.min(if r.collision { 0.0 } else { r.rectangle_distance });
+        self.min_rectangle_distance =
+            self.min_rectangle_distance.min(if r.collision { 0.0 } else { r.rectangle_distance });
     }
 
     /// Number of control periods simulated.

@@ -18,10 +18,14 @@ fn normalised_actions_map_onto_the_input_bounds_and_baselines_map_back() {
     env.reset(None, Some(Scenario::paper())).unwrap();
     let a = env.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap();
     let step = env.step(&[a]).unwrap();
-    let mut reference = env::Simulation::with_drivers(env::SimConfig::default(), DriverKind::GruMpc, DriverKind::Mpc).unwrap();
+    let mut reference =
+        env::Simulation::with_drivers(env::SimConfig::default(), DriverKind::GruMpc, DriverKind::Mpc).unwrap();
     reference.reset_to(Scenario::paper()).unwrap();
     let r = reference.step(None, None).unwrap();
-    assert!((step.info.record.ev_input.accel - r.ev_input.accel).abs() < 1e-12 && (step.info.record.ev_input.steer - r.ev_input.steer).abs() < 1e-12);
+    assert!(
+        (step.info.record.ev_input.accel - r.ev_input.accel).abs() < 1e-12
+            && (step.info.record.ev_input.steer - r.ev_input.steer).abs() < 1e-12
+    );
 }
 
 #[test]
@@ -72,7 +76,13 @@ fn batch_autoreset_modes() {
         }
         assert!(batch.step(&actions[..2]).is_err());
     }
-    assert!(BatchAgentEnv::new(&AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() }, 2, AutoresetMode::NextStep, &DriverRegistry::new()).is_err());
+    assert!(BatchAgentEnv::new(
+        &AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() },
+        2,
+        AutoresetMode::NextStep,
+        &DriverRegistry::new()
+    )
+    .is_err());
 }
 
 #[test]
@@ -110,7 +120,8 @@ fn the_hud_writes_its_lines_in_the_top_left_corner_only() {
     env.reset(None, Some(Scenario::paper())).unwrap();
     let (w, h) = (640usize, 200usize);
     let plain = render_rgb(env.simulation(), None, w as u32, h as u32, &[]);
-    let hud = render_rgb(env.simulation(), None, w as u32, h as u32, &["t = 0.0 s".into(), "EV 20.0 m/s  agent".into()]);
+    let hud =
+        render_rgb(env.simulation(), None, w as u32, h as u32, &["t = 0.0 s".into(), "EV 20.0 m/s  agent".into()]);
     let pixel = |f: &[u8], x: usize, y: usize| [f[3 * (y * w + x)], f[3 * (y * w + x) + 1], f[3 * (y * w + x) + 2]];
     let (mut changed_outside, mut white_inside) = (0, 0);
     for y in 0..h {
@@ -166,7 +177,10 @@ fn observation_bounds_follow_the_road_and_the_speed_bounds() {
 
 #[test]
 fn a_missing_or_short_prediction_is_padded_with_its_last_point_not_zeros() {
-    let config = AgentEnvConfig { observation: ObservationConfig { history: false, prediction: true }, ..AgentEnvConfig::default() };
+    let config = AgentEnvConfig {
+        observation: ObservationConfig { history: false, prediction: true },
+        ..AgentEnvConfig::default()
+    };
     let layout = AgentEnv::new(config).unwrap().layout();
     let ego = controller::VehicleState::new(0.0, 7.875, 0.0, 20.0);
     let other = controller::VehicleState::new(12.0, 2.625, 0.0, 18.0);
@@ -181,7 +195,10 @@ fn a_missing_or_short_prediction_is_padded_with_its_last_point_not_zeros() {
 
 #[test]
 fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets() {
-    let config = AgentEnvConfig { observation: ObservationConfig { history: true, prediction: true }, ..AgentEnvConfig::default() };
+    let config = AgentEnvConfig {
+        observation: ObservationConfig { history: true, prediction: true },
+        ..AgentEnvConfig::default()
+    };
     let mut original = AgentEnv::new(config).unwrap();
     original.reset(Some(11), None).unwrap();
     for k in 0..7 {
@@ -197,7 +214,10 @@ fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets()
             assert_eq!(original.reset(None, None).unwrap(), copy.reset(None, None).unwrap());
             continue;
         }
-        let (a, b) = (original.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap(), copy.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap());
+        let (a, b) = (
+            original.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap(),
+            copy.baseline_action(Role::Ev, &DriverKind::GruMpc.into()).unwrap(),
+        );
         assert_eq!(a, b, "baseline action at step {k}");
         let (x, y) = (original.step(&[a]).unwrap(), copy.step(&[b]).unwrap());
         assert_eq!(without_wall_clock_agent(&x), without_wall_clock_agent(&y), "step {k}");
@@ -229,8 +249,16 @@ fn without_wall_clock_agent(step: &env::agent::AgentStep) -> (Vec<Vec<f32>>, Vec
     (step.observations.clone(), step.rewards.clone(), step.terminated, serde_json::to_value(&step.info).unwrap())
 }
 
-fn without_wall_clock_batch(step: &env::agent::BatchStep) -> (Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>, serde_json::Value) {
-    (step.observations.clone(), step.rewards.clone(), step.terminated.clone(), step.truncated.clone(), serde_json::to_value(&step.infos).unwrap())
+fn without_wall_clock_batch(
+    step: &env::agent::BatchStep,
+) -> (Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>, serde_json::Value) {
+    (
+        step.observations.clone(),
+        step.rewards.clone(),
+        step.terminated.clone(),
+        step.truncated.clone(),
+        serde_json::to_value(&step.infos).unwrap(),
+    )
 }
 
 #[test]
@@ -241,7 +269,15 @@ fn meta_actions_change_the_reference_as_documented_and_the_mpc_executes_it() {
     let mut env = AgentEnv::new(config).unwrap();
     env.reset(None, Some(Scenario::paper())).unwrap();
     assert_eq!(env.meta_references(), vec![(1, 20.0)], "the paper EV keeps the middle lane at 20 m/s");
-    let expected = [(0, (1, 20.0)), (1, (2, 20.0)), (1, (2, 20.0)), (2, (1, 20.0)), (2, (0, 20.0)), (3, (0, 22.0)), (4, (0, 20.0))];
+    let expected = [
+        (0, (1, 20.0)),
+        (1, (2, 20.0)),
+        (1, (2, 20.0)),
+        (2, (1, 20.0)),
+        (2, (0, 20.0)),
+        (3, (0, 22.0)),
+        (4, (0, 20.0)),
+    ];
     for (action, reference) in expected {
         env.step_meta(&[action]).unwrap();
         let r = env.meta_references()[0];
@@ -268,7 +304,11 @@ fn meta_lane_left_moves_the_ev_into_the_upper_lane_and_keep_holds_it() {
         assert!(!step.terminated);
     }
     let y = env.simulation().state(Role::Ev).y;
-    assert!((y - road.lane_center(lane + 1)).abs() < 0.3, "EV at y = {y}, target lane centre {}", road.lane_center(lane + 1));
+    assert!(
+        (y - road.lane_center(lane + 1)).abs() < 0.3,
+        "EV at y = {y}, target lane centre {}",
+        road.lane_center(lane + 1)
+    );
 }
 
 #[test]
@@ -336,7 +376,8 @@ fn counting_registry(builds: std::sync::Arc<std::sync::atomic::AtomicUsize>) -> 
 fn a_registered_driver_drives_like_the_built_in_it_wraps_in_configs_baselines_and_snapshots() {
     let builds = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let registry = counting_registry(builds.clone());
-    let config = |ev: &str| AgentEnvConfig { agents: vec![Role::Tv], ev_driver: ev.into(), ..AgentEnvConfig::default() };
+    let config =
+        |ev: &str| AgentEnvConfig { agents: vec![Role::Tv], ev_driver: ev.into(), ..AgentEnvConfig::default() };
     let mut mine = AgentEnv::with_registry(config("my_cv"), registry.clone()).unwrap();
     let mut builtin = AgentEnv::new(config("cv_mpc")).unwrap();
     mine.reset(Some(9), None).unwrap();
@@ -344,22 +385,37 @@ fn a_registered_driver_drives_like_the_built_in_it_wraps_in_configs_baselines_an
     for _ in 0..8 {
         let (a, b) = (mine.step(&[[0.1, 0.0]]).unwrap(), builtin.step(&[[0.1, 0.0]]).unwrap());
         assert_eq!(a.info.record.ev_input, b.info.record.ev_input);
-        assert_eq!(mine.baseline_action(Role::Tv, &"my_cv".into()).unwrap(), builtin.baseline_action(Role::Tv, &"cv_mpc".into()).unwrap());
+        assert_eq!(
+            mine.baseline_action(Role::Tv, &"my_cv".into()).unwrap(),
+            builtin.baseline_action(Role::Tv, &"cv_mpc".into()).unwrap()
+        );
     }
     assert_eq!(builds.load(std::sync::atomic::Ordering::SeqCst), 2, "one driver for the EV, one for the baseline");
     // A snapshot names the registered driver; restoring it needs the registry.
     let snapshot = mine.snapshot();
-    assert!(matches!(AgentEnv::restore(&snapshot, DriverRegistry::new()), Err(EnvError::Config { field, reason }) if field == "ev_driver" && reason.contains("my_cv")));
+    assert!(
+        matches!(AgentEnv::restore(&snapshot, DriverRegistry::new()), Err(EnvError::Config { field, reason }) if field == "ev_driver" && reason.contains("my_cv"))
+    );
     let mut copy = AgentEnv::restore(&snapshot, registry).unwrap();
-    assert_eq!(copy.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input, mine.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input);
+    assert_eq!(
+        copy.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input,
+        mine.step(&[[0.0, 0.0]]).unwrap().info.record.ev_input
+    );
     // Names: taken, empty or odd ones are refused; an unknown name lists what exists.
     let mut r = DriverRegistry::new();
-    let noop: env::DriverFactory = std::sync::Arc::new(|_: &env::SimConfig, _: Role| Err(EnvError::State("unused".into())));
-    assert!(r.register("gru_mpc", noop.clone()).is_err() && r.register("", noop.clone()).is_err() && r.register("a b", noop.clone()).is_err());
+    let noop: env::DriverFactory =
+        std::sync::Arc::new(|_: &env::SimConfig, _: Role| Err(EnvError::State("unused".into())));
+    assert!(
+        r.register("gru_mpc", noop.clone()).is_err()
+            && r.register("", noop.clone()).is_err()
+            && r.register("a b", noop.clone()).is_err()
+    );
     r.register("ok-1", noop.clone()).unwrap();
     assert!(r.register("ok-1", noop).is_err());
     match AgentEnv::with_registry(config("typo"), r) {
-        Err(EnvError::Config { field, reason }) => assert!(field == "ev_driver" && reason.contains("gru_mpc") && reason.contains("ok-1"), "{reason}"),
+        Err(EnvError::Config { field, reason }) => {
+            assert!(field == "ev_driver" && reason.contains("gru_mpc") && reason.contains("ok-1"), "{reason}")
+        }
         other => panic!("expected a config error, got {:?}", other.err()),
     }
 }

@@ -10,7 +10,17 @@ const STEPS: usize = 50;
 fn summary(preset: &str, ev: DriverKind) -> DriverSummary {
     let config = SimConfig { ev_mpc: MpcConfig::preset(preset).unwrap(), ..SimConfig::default() };
     let seeds: Vec<u64> = SEEDS.collect();
-    let episodes = evaluate_episodes(&config, &ev.into(), &DriverKind::Mpc.into(), &env::DriverRegistry::new(), &seeds, STEPS, false, || {}).unwrap();
+    let episodes = evaluate_episodes(
+        &config,
+        &ev.into(),
+        &DriverKind::Mpc.into(),
+        &env::DriverRegistry::new(),
+        &seeds,
+        STEPS,
+        false,
+        || {},
+    )
+    .unwrap();
     DriverSummary::from_episodes(ev.as_str(), &episodes)
 }
 

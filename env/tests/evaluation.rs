@@ -1,12 +1,16 @@
 //! Evaluation metrics on a hand-made trajectory, against values computed by hand.
 
-use env::evaluation::{summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, PredictionPhase, SUMMARY_COLUMNS};
+use env::evaluation::{
+    summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, PredictionPhase, SUMMARY_COLUMNS,
+};
 use env::{ControlInput, Scenario, Trajectory, VehicleState};
 
 fn hand_made() -> Trajectory {
     let speeds = [20.0, 19.0, 18.0, 19.0, 20.0, 20.0];
-    let ev_states: Vec<VehicleState> = speeds.iter().enumerate().map(|(k, &v)| VehicleState::new(4.0 * k as f64, 7.875, 0.0, v)).collect();
-    let tv_states: Vec<VehicleState> = (0..6).map(|k| VehicleState::new(10.0 + 4.0 * k as f64, 7.875, 0.0, 20.0)).collect();
+    let ev_states: Vec<VehicleState> =
+        speeds.iter().enumerate().map(|(k, &v)| VehicleState::new(4.0 * k as f64, 7.875, 0.0, v)).collect();
+    let tv_states: Vec<VehicleState> =
+        (0..6).map(|k| VehicleState::new(10.0 + 4.0 * k as f64, 7.875, 0.0, 20.0)).collect();
     let accel = [-5.0, -5.0, 5.0, 5.0, 0.0];
     let steer = [0.0, 0.1, 0.1, 0.0, 0.0];
     let ev_inputs: Vec<ControlInput> = accel.iter().zip(steer).map(|(&a, d)| ControlInput::new(a, d)).collect();
@@ -67,7 +71,7 @@ fn summaries_aggregate_and_format_every_column() {
     assert_eq!((s.mean_solve_time_us, s.p99_solve_time_us), (200.0, 300.0));
     // Per EV MPC call: 1 stand-in and 2 fallbacks over the 2 timed calls.
     assert_eq!((s.clarabel_stand_in_rate, s.mpc_fallback_rate), (0.5, 1.0));
-    let csv = summaries_csv(&[s.clone()]);
+    let csv = summaries_csv(std::slice::from_ref(&s));
     let mut lines = csv.lines();
     assert_eq!(lines.next().unwrap().split(',').collect::<Vec<_>>(), SUMMARY_COLUMNS.to_vec());
     assert_eq!(lines.next().unwrap().split(',').count(), SUMMARY_COLUMNS.len());
@@ -98,7 +102,12 @@ fn phased() -> Trajectory {
                 3..=7 => [2.0, 0.0],
                 _ => [0.0, 3.0],
             };
-            (1..=10).map(|j| { let p = position(k + j); [p[0] + offset[0], p[1] + offset[1]] }).collect()
+            (1..=10)
+                .map(|j| {
+                    let p = position(k + j);
+                    [p[0] + offset[0], p[1] + offset[1]]
+                })
+                .collect()
         })
         .collect();
     t.ev_inputs = vec![ControlInput::ZERO; n - 1];
@@ -108,7 +117,11 @@ fn phased() -> Trajectory {
 
 #[test]
 fn prediction_errors_are_split_by_the_phase_of_the_manoeuvre() {
-    assert_eq!(PredictionPhase::at(0.4, Some(0.4)), PredictionPhase::BeforeOnset, "at the switch nothing has moved yet");
+    assert_eq!(
+        PredictionPhase::at(0.4, Some(0.4)),
+        PredictionPhase::BeforeOnset,
+        "at the switch nothing has moved yet"
+    );
     assert_eq!(PredictionPhase::at(0.6, Some(0.4)), PredictionPhase::FirstSecondAfterOnset);
     assert_eq!(PredictionPhase::at(1.4, Some(0.4)), PredictionPhase::FirstSecondAfterOnset);
     assert_eq!(PredictionPhase::at(1.6, Some(0.4)), PredictionPhase::Steady);
@@ -121,7 +134,11 @@ fn prediction_errors_are_split_by_the_phase_of_the_manoeuvre() {
     let expected = [0.5f64.sqrt(), 2.0f64.sqrt(), 4.5f64.sqrt()];
     for phase in 0..3 {
         for h in (0..3).filter(|&h| (phase, h) != (2, 2)) {
-            assert!((e.rmse(phase, h) - expected[phase]).abs() < 1e-12, "phase {phase} horizon {h}: {}", e.rmse(phase, h));
+            assert!(
+                (e.rmse(phase, h) - expected[phase]).abs() < 1e-12,
+                "phase {phase} horizon {h}: {}",
+                e.rmse(phase, h)
+            );
         }
     }
     // Predictions made at k = 0..=2, 3..=7, 8..=13 with truth 1 s (5 periods) ahead: k + 5 <= 14.
@@ -134,5 +151,8 @@ fn prediction_errors_are_split_by_the_phase_of_the_manoeuvre() {
     assert!((m.prediction_rmse_1s_m - (41.0f64 / 20.0).sqrt()).abs() < 1e-12);
     // Summaries pool sums, not per-episode RMSEs.
     let s = DriverSummary::from_episodes("phased", &[m.clone(), EpisodeMetrics::from_trajectory(&hand_made())]);
-    assert_eq!(s.prediction_errors.count[1][0], m.prediction_errors.count[1][0] + EpisodeMetrics::from_trajectory(&hand_made()).prediction_errors.count[1][0]);
+    assert_eq!(
+        s.prediction_errors.count[1][0],
+        m.prediction_errors.count[1][0] + EpisodeMetrics::from_trajectory(&hand_made()).prediction_errors.count[1][0]
+    );
 }

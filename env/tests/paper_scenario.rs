@@ -28,10 +28,16 @@ fn gru_mpc_handles_the_papers_cut_in_as_in_fig_3() {
     let min_speed = |t: &Trajectory| t.ev_states.iter().map(|s| s.v).fold(f64::INFINITY, f64::min);
     assert!(min_speed(&t) <= 19.5, "the EV must brake: min speed {}", min_speed(&t));
     assert!(min_speed(&t) >= min_speed(&cv), "no harder than the CV-MPC: {} vs {}", min_speed(&t), min_speed(&cv));
-    assert!(EpisodeMetrics::from_trajectory(&t).time_to_recover_s.is_finite(), "the EV gets back to its reference speed");
+    assert!(
+        EpisodeMetrics::from_trajectory(&t).time_to_recover_s.is_finite(),
+        "the EV gets back to its reference speed"
+    );
     let road = SimConfig::default().road;
     for (k, prediction) in t.tv_predictions.iter().enumerate() {
-        assert!(prediction.iter().all(|p| (0.0..=road.width()).contains(&p[1])), "step {k}: a predicted point off the road");
+        assert!(
+            prediction.iter().all(|p| (0.0..=road.width()).contains(&p[1])),
+            "step {k}: a predicted point off the road"
+        );
         // From the first step after the onset (t = 0.2 s), the point 2 s ahead is in the middle lane.
         if k >= 1 {
             let end = prediction[9];
@@ -47,7 +53,8 @@ fn paper_scenario_has_no_collision_and_the_ev_brakes_then_recovers() {
     assert!(!t.collision);
     assert!(t.min_rectangle_distance > 0.0);
     let speeds: Vec<f64> = t.ev_states.iter().map(|s| s.v).collect();
-    let (argmin, vmin) = speeds.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
+    let (argmin, vmin) =
+        speeds.iter().copied().enumerate().fold((0, f64::INFINITY), |a, (i, v)| if v < a.1 { (i, v) } else { a });
     assert!(vmin < 19.5, "EV must decelerate below 19.5 m/s, min speed {vmin}");
     assert!(argmin < 11 && speeds[11] > vmin + 0.2, "EV must accelerate again after braking: {speeds:?}");
     let tv_final = t.tv_states.last().unwrap();
@@ -69,6 +76,9 @@ fn oracle_mpc_sees_the_tv_true_future() {
     for k in 0..10 {
         let predicted = t.tv_predictions[0][k];
         let actual = t.tv_states[k + 1].position();
-        assert!((predicted[0] - actual[0]).abs() < 1e-5 && (predicted[1] - actual[1]).abs() < 1e-5, "k={k} {predicted:?} vs {actual:?}");
+        assert!(
+            (predicted[0] - actual[0]).abs() < 1e-5 && (predicted[1] - actual[1]).abs() < 1e-5,
+            "k={k} {predicted:?} vs {actual:?}"
+        );
     }
 }

@@ -44,10 +44,14 @@ fn every_sampled_cut_in_is_acceptable_when_it_begins_and_rejected_ones_move_to_t
         let planned = sampled(None, seed);
         let actual = sampled(Some(g), seed);
         // Same draws: everything but the TV's lane-change plan is identical.
-        assert_eq!((actual.ev_start, actual.tv_start, actual.ev_task), (planned.ev_start, planned.tv_start, planned.ev_task));
+        assert_eq!(
+            (actual.ev_start, actual.tv_start, actual.ev_task),
+            (planned.ev_start, planned.tv_start, planned.ev_task)
+        );
         assert_eq!(actual.tv_task.reference_speed, planned.tv_task.reference_speed);
         let (ev_v, tv_v) = (planned.ev_start.v, planned.tv_start.v);
-        let acceptable = |t: f64| g.accepts(planned.tv_start.x - planned.ev_start.x + (tv_v - ev_v) * t, ev_v, tv_v, LENGTH_M);
+        let acceptable =
+            |t: f64| g.accepts(planned.tv_start.x - planned.ev_start.x + (tv_v - ev_v) * t, ev_v, tv_v, LENGTH_M);
         let cuts_in = |s: &Scenario| s.tv_task.target_lane == s.ev_task.lane;
         if !cuts_in(&planned) {
             assert_eq!(actual, planned, "seed {seed}");
@@ -64,8 +68,12 @@ fn every_sampled_cut_in_is_acceptable_when_it_begins_and_rejected_ones_move_to_t
             } else {
                 moved += 1;
                 assert!(!acceptable(first_control_step_at_or_after(planned_start, period)), "seed {seed}");
-                let nearer = steps_in_range.iter().filter(|&&s| (s - planned_start).abs() < (t - planned_start).abs() - 1e-12);
-                assert!(nearer.clone().all(|&s| !acceptable(s)), "seed {seed}: {t} s is not the nearest acceptable step");
+                let nearer =
+                    steps_in_range.iter().filter(|&&s| (s - planned_start).abs() < (t - planned_start).abs() - 1e-12);
+                assert!(
+                    nearer.clone().all(|&s| !acceptable(s)),
+                    "seed {seed}: {t} s is not the nearest acceptable step"
+                );
             }
         } else {
             assert!(steps_in_range.iter().all(|&s| !acceptable(s)), "seed {seed} dropped with an acceptable step");

@@ -1,8 +1,8 @@
 //! The simulation's contract: step API, errors that change nothing, determinism, drivers, batching.
 
 use env::{
-    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario,
-    SimConfig, Simulation, Trajectory, VehicleState,
+    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, SimConfig,
+    Simulation, Trajectory, VehicleState,
 };
 
 fn sim(ev: DriverKind, tv: DriverKind) -> Simulation {
@@ -109,7 +109,8 @@ fn randomised_scenarios_put_the_tv_in_an_adjacent_lane_within_the_ranges() {
 #[test]
 fn histories_hold_positions_a_tenth_of_a_second_apart() {
     let mut s = sim(DriverKind::ConstantSpeed, DriverKind::ConstantSpeed);
-    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(50.0, 7.875, 0.0, 10.0))).unwrap();
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(50.0, 7.875, 0.0, 10.0)))
+        .unwrap();
     assert_eq!(s.history(Role::Tv).len(), 30);
     assert_eq!(*s.history(Role::Tv).last().unwrap(), [50.0, 7.875]);
     assert!((s.history(Role::Tv)[0][0] - (50.0 - 29.0 * 0.1 * 10.0)).abs() < 1e-9);
@@ -122,7 +123,8 @@ fn histories_hold_positions_a_tenth_of_a_second_apart() {
 #[test]
 fn rear_end_collision_terminates_the_episode() {
     let mut s = sim(DriverKind::External, DriverKind::ConstantSpeed);
-    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(12.0, 7.875, 0.0, 0.0))).unwrap();
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 7.875, 0.0, 20.0), VehicleState::new(12.0, 7.875, 0.0, 0.0)))
+        .unwrap();
     let mut last = None;
     for _ in 0..10 {
         let r = s.step(Some(ControlInput::ZERO), None).unwrap();
@@ -142,7 +144,8 @@ fn rear_end_collision_terminates_the_episode() {
 #[test]
 fn steering_off_the_road_terminates_the_episode() {
     let mut s = sim(DriverKind::External, DriverKind::ConstantSpeed);
-    s.reset_to(straight_scenario(VehicleState::new(0.0, 2.625, 0.0, 20.0), VehicleState::new(100.0, 7.875, 0.0, 20.0))).unwrap();
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 2.625, 0.0, 20.0), VehicleState::new(100.0, 7.875, 0.0, 20.0)))
+        .unwrap();
     let mut off = false;
     for _ in 0..20 {
         let r = s.step(Some(ControlInput::new(0.0, -0.52)), None).unwrap();
@@ -157,7 +160,8 @@ fn steering_off_the_road_terminates_the_episode() {
 #[test]
 fn constant_speed_driver_keeps_speed_and_lane() {
     let mut s = sim(DriverKind::ConstantSpeed, DriverKind::ConstantSpeed);
-    s.reset_to(straight_scenario(VehicleState::new(0.0, 8.5, 0.05, 20.0), VehicleState::new(100.0, 7.875, 0.0, 15.0))).unwrap();
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 8.5, 0.05, 20.0), VehicleState::new(100.0, 7.875, 0.0, 15.0)))
+        .unwrap();
     let t = rollout(&mut s, 50).unwrap();
     let ev = t.ev_states.last().unwrap();
     assert!((ev.v - 20.0).abs() < 1e-9);
@@ -168,7 +172,13 @@ fn constant_speed_driver_keeps_speed_and_lane() {
 fn scripted_driver_follows_the_papers_lane_change_path() {
     let mut s = sim(DriverKind::ConstantSpeed, DriverKind::Scripted);
     let scenario = Scenario {
-        tv_task: DrivingTask { lane: 0, target_lane: 1, lane_change_start_s: 1.0, lane_change_duration_s: 4.0, reference_speed: 20.0 },
+        tv_task: DrivingTask {
+            lane: 0,
+            target_lane: 1,
+            lane_change_start_s: 1.0,
+            lane_change_duration_s: 4.0,
+            reference_speed: 20.0,
+        },
         ..straight_scenario(VehicleState::new(0.0, 13.125, 0.0, 20.0), VehicleState::new(0.0, 2.625, 0.0, 20.0))
     };
     s.reset_to(scenario).unwrap();
@@ -214,7 +224,10 @@ fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
 #[test]
 fn batch_rollout_equals_sequential_rollouts() {
     let seeds: Vec<u64> = (10..16).collect();
-    let mut batch = BatchSimulation::from_fn(seeds.len(), |_| Simulation::with_drivers(SimConfig::default(), DriverKind::CvMpc, DriverKind::Mpc)).unwrap();
+    let mut batch = BatchSimulation::from_fn(seeds.len(), |_| {
+        Simulation::with_drivers(SimConfig::default(), DriverKind::CvMpc, DriverKind::Mpc)
+    })
+    .unwrap();
     let parallel: Vec<Trajectory> = batch.rollout(&seeds, 30).unwrap().into_iter().map(Result::unwrap).collect();
     for (seed, p) in seeds.iter().zip(&parallel) {
         let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
@@ -244,9 +257,12 @@ fn trajectory_json_round_trips() {
     assert_eq!(back.tv_predictions, t.tv_predictions);
 }
 
+/// A named change that makes a config invalid.
+type BadField = (&'static str, Box<dyn Fn(&mut SimConfig)>);
+
 #[test]
 fn invalid_configs_name_the_field() {
-    let cases: Vec<(&str, Box<dyn Fn(&mut SimConfig)>)> = vec![
+    let cases: Vec<BadField> = vec![
         ("control_period_s", Box::new(|c| c.control_period_s = 0.25)),
         ("integration_step_s", Box::new(|c| c.integration_step_s = f64::NAN)),
         // ~1e299 RK4 substeps per step would never return: the work of a step is bounded.
@@ -267,16 +283,27 @@ fn invalid_configs_name_the_field() {
         ("tv_mpc.weights.input[1]", Box::new(|c| c.tv_mpc.weights.input[1] = -1.0)),
         ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = Some(30.0))),
         ("tv_mpc.dt", Box::new(|c| c.tv_mpc.dt = 0.1)),
-        ("ev_mpc.dt", Box::new(|c| {
-            c.control_period_s = 0.4;
-            c.tv_mpc.dt = 0.4;
-        })),
+        (
+            "ev_mpc.dt",
+            Box::new(|c| {
+                c.control_period_s = 0.4;
+                c.tv_mpc.dt = 0.4;
+            }),
+        ),
         ("scenario.gap", Box::new(|c| c.scenario.gap = [10.0, 5.0])),
         ("scenario.merge_probability", Box::new(|c| c.scenario.merge_probability = 1.5)),
-        ("scenario.gap_acceptance.min_gap_m", Box::new(|c| c.scenario.gap_acceptance = Some(env::GapAcceptance { min_gap_m: -1.0, ..Default::default() }))),
+        (
+            "scenario.gap_acceptance.min_gap_m",
+            Box::new(|c| {
+                c.scenario.gap_acceptance = Some(env::GapAcceptance { min_gap_m: -1.0, ..Default::default() })
+            }),
+        ),
         (
             "scenario.gap_acceptance.max_imposed_braking_m_s2",
-            Box::new(|c| c.scenario.gap_acceptance = Some(env::GapAcceptance { max_imposed_braking_m_s2: 0.0, ..Default::default() })),
+            Box::new(|c| {
+                c.scenario.gap_acceptance =
+                    Some(env::GapAcceptance { max_imposed_braking_m_s2: 0.0, ..Default::default() })
+            }),
         ),
     ];
     for (field, mutate) in cases {
@@ -333,7 +360,10 @@ fn recorded_tv_trajectories_start_with_the_pre_episode_history_and_mark_the_firs
                 changes += 1;
                 assert_ne!(tv.target_lane, tv.lane);
                 // Straight up to the onset, off the line at it.
-                assert!(points[..onset].iter().all(|p| (p[1] - y0).abs() < 1e-4), "episode {e}: turns before its onset");
+                assert!(
+                    points[..onset].iter().all(|p| (p[1] - y0).abs() < 1e-4),
+                    "episode {e}: turns before its onset"
+                );
                 assert!((points[onset][1] - y0).abs() > 1e-2, "episode {e}: no turn at the onset");
             }
         }

@@ -24,7 +24,8 @@ impl AccuracyReport {
         let per = 2 * future_len;
         let n = targets.len() / per;
         let sq = |i: usize| ((predictions[i] - targets[i]) as f64).powi(2);
-        let rmse_per_sample: Vec<f64> = (0..n).map(|s| ((s * per..(s + 1) * per).map(sq).sum::<f64>() / per as f64).sqrt()).collect();
+        let rmse_per_sample: Vec<f64> =
+            (0..n).map(|s| ((s * per..(s + 1) * per).map(sq).sum::<f64>() / per as f64).sqrt()).collect();
         let rmse = ((0..n * per).map(sq).sum::<f64>() / (n * per).max(1) as f64).sqrt();
         let at = |seconds: f64| {
             let k = ((seconds / dt_s).round() as usize).clamp(1, future_len) - 1;

@@ -25,10 +25,16 @@ impl Default for LaneLayout {
 impl LaneLayout {
     pub fn validate(&self) -> Result<(), PredictorError> {
         if self.lane_count == 0 || self.lane_count > 1000 {
-            return Err(PredictorError::invalid("lanes.lane_count", format!("must be in 1..=1000, got {}", self.lane_count)));
+            return Err(PredictorError::invalid(
+                "lanes.lane_count",
+                format!("must be in 1..=1000, got {}", self.lane_count),
+            ));
         }
         if !(self.lane_width.is_finite() && self.lane_width > 0.0) {
-            return Err(PredictorError::invalid("lanes.lane_width", format!("must be finite and > 0 metres, got {}", self.lane_width)));
+            return Err(PredictorError::invalid(
+                "lanes.lane_width",
+                format!("must be finite and > 0 metres, got {}", self.lane_width),
+            ));
         }
         Ok(())
     }

@@ -24,7 +24,9 @@ mod traits;
 
 pub use constant_velocity::ConstantVelocity;
 pub use error::PredictorError;
-pub use gru::{resample, Architecture, GruConfig, GruPredictor, GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};
+pub use gru::{
+    resample, Architecture, GruConfig, GruPredictor, GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY,
+};
 pub use lanes::LaneLayout;
 pub use oracle::Oracle;
 pub use traits::{PredictionRequest, TrajectoryPredictor};

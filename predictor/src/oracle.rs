@@ -15,10 +15,16 @@ impl TrajectoryPredictor for Oracle {
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
         request.validate()?;
         let future = request.true_future.ok_or_else(|| {
-            PredictorError::invalid("true_future", "the oracle needs the TV's true future (a TV driven by a driver, not by external actions)")
+            PredictorError::invalid(
+                "true_future",
+                "the oracle needs the TV's true future (a TV driven by a driver, not by external actions)",
+            )
         })?;
         if future.len() < request.steps {
-            return Err(PredictorError::invalid("true_future", format!("needs {} positions, got {}", request.steps, future.len())));
+            return Err(PredictorError::invalid(
+                "true_future",
+                format!("needs {} positions, got {}", request.steps, future.len()),
+            ));
         }
         Ok(future[..request.steps].to_vec())
     }
@@ -38,7 +44,18 @@ mod tests {
     use crate::ConstantVelocity;
 
     fn request<'a>(history: &'a [[f64; 2]], future: Option<&'a [[f64; 2]]>) -> PredictionRequest<'a> {
-        PredictionRequest { history, history_dt_s: 0.1, heading: 0.0, speed: 10.0, steps: 2, step_dt_s: 0.2, true_future: future, lanes: None, ego_state: None, ego_history: &[] }
+        PredictionRequest {
+            history,
+            history_dt_s: 0.1,
+            heading: 0.0,
+            speed: 10.0,
+            steps: 2,
+            step_dt_s: 0.2,
+            true_future: future,
+            lanes: None,
+            ego_state: None,
+            ego_history: &[],
+        }
     }
 
     #[test]

@@ -96,7 +96,10 @@ impl TchNetwork {
                 let (_, state) = encoder.seq(x);
                 let h = state.value(); // [1, B, H]
                 let batch = x.size()[0];
-                let context = h.squeeze_dim(0).unsqueeze(1).expand([batch, self.config.future_len as i64, self.config.hidden as i64], false);
+                let context = h
+                    .squeeze_dim(0)
+                    .unsqueeze(1)
+                    .expand([batch, self.config.future_len as i64, self.config.hidden as i64], false);
                 let (out, _) = decoder.seq_init(&context.contiguous(), &state);
                 head.forward(&out)
             }
@@ -155,11 +158,17 @@ fn normalised(values: &[f32], mean: &[f32], std: &[f32], len: usize, indices: &[
 
 /// Trains `config`'s network on `data` (normalisation fitted first); `on_iteration(i, total, rmse)`
 /// reports progress.
-pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_iteration: impl FnMut(usize, usize, f64)) -> TrainOutcome {
+pub fn train(
+    mut config: GruConfig,
+    data: &Dataset,
+    tc: &TrainConfig,
+    mut on_iteration: impl FnMut(usize, usize, f64),
+) -> TrainOutcome {
     let started = Instant::now();
     tch::set_num_threads(1);
     let targets = training_targets(&config, data);
-    let inputs: Vec<f32> = (0..data.len()).flat_map(|i| config.input_features(data.history(i), data.lane_centers[i])).collect();
+    let inputs: Vec<f32> =
+        (0..data.len()).flat_map(|i| config.input_features(data.history(i), data.lane_centers[i])).collect();
     (config.input_mean, config.input_std) = feature_stats(&inputs, config.feature_count());
     let (target_mean, target_std) = feature_stats(&targets, 2);
     (config.target_mean, config.target_std) = ([target_mean[0], target_mean[1]], [target_std[0], target_std[1]]);
@@ -184,7 +193,8 @@ pub fn train(mut config: GruConfig, data: &Dataset, tc: &TrainConfig, mut on_ite
             } else {
                 opt.backward_step(&loss);
             }
-            let rmse_m = f64::try_from((error.detach() * &target_std).square().mean(Kind::Float).sqrt()).unwrap_or(f64::NAN);
+            let rmse_m =
+                f64::try_from((error.detach() * &target_std).square().mean(Kind::Float).sqrt()).unwrap_or(f64::NAN);
             train_rmse.push(rmse_m);
             on_iteration(train_rmse.len(), total, rmse_m);
         }
@@ -219,8 +229,9 @@ mod tests {
             let rust = GruPredictor::from_weights(&net.export()).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(4);
             let batch = 5;
-            let raw: Vec<Vec<[f32; 2]>> =
-                (0..batch).map(|_| (0..30).map(|_| [rng.random_range(-20.0..5.0), rng.random_range(-3.0..3.0)]).collect()).collect();
+            let raw: Vec<Vec<[f32; 2]>> = (0..batch)
+                .map(|_| (0..30).map(|_| [rng.random_range(-20.0..5.0), rng.random_range(-3.0..3.0)]).collect())
+                .collect();
             let flat: Vec<f32> = raw.iter().flatten().flatten().copied().collect();
             let idx: Vec<usize> = (0..batch).collect();
             let x = normalised(&flat, &config.input_mean, &config.input_std, 30, &idx);

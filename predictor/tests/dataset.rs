@@ -1,7 +1,8 @@
 //! The paper's data set (Sec. III-A) counted and checked exactly, and the augmented set's properties.
 
 use predictor::dataset::{
-    augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Calibration, Dataset, LaneChangePath, WindowSpec,
+    augmented_trajectories, paper_dataset, paper_paths, AugmentationConfig, Calibration, Dataset, LaneChangePath,
+    WindowSpec,
 };
 use predictor::LaneLayout;
 
@@ -16,7 +17,12 @@ fn paper_dataset_has_the_papers_sample_counts() {
     assert_eq!(split.train.len(), 3973);
     assert_eq!(split.test.len(), 2649);
     // 22 windows per path: every start 0..=21 of an 81-point path.
-    let one = Dataset::from_trajectories(&[paths[0].points()], WindowSpec::paper(), Calibration::SplittingPointX, LaneLayout::default());
+    let one = Dataset::from_trajectories(
+        &[paths[0].points()],
+        WindowSpec::paper(),
+        Calibration::SplittingPointX,
+        LaneLayout::default(),
+    );
     assert_eq!(one.len(), 22);
 }
 
@@ -36,7 +42,12 @@ fn paper_calibration_puts_every_splitting_point_at_x_zero() {
 
 #[test]
 fn last_observed_calibration_puts_the_last_history_point_at_the_origin() {
-    let data = Dataset::from_trajectories(&[LaneChangePath::paper(20.0).points()], WindowSpec::paper(), Calibration::LastObservedXy, LaneLayout::default());
+    let data = Dataset::from_trajectories(
+        &[LaneChangePath::paper(20.0).points()],
+        WindowSpec::paper(),
+        Calibration::LastObservedXy,
+        LaneLayout::default(),
+    );
     for i in 0..data.len() {
         let h = data.history(i);
         assert_eq!((h[58], h[59]), (0.0, 0.0));

@@ -1,6 +1,9 @@
 //! Pure-Rust GRU inference: weight files, rejection of bad files, resampling, the shipped model.
 
-use predictor::{resample, GruConfig, GruPredictor, GruWeights, LaneLayout, PredictionRequest, PredictorError, TrajectoryPredictor, CONFIG_KEY};
+use predictor::{
+    resample, GruConfig, GruPredictor, GruWeights, LaneLayout, PredictionRequest, PredictorError, TrajectoryPredictor,
+    CONFIG_KEY,
+};
 use rand::{Rng, SeedableRng};
 
 /// The paper's road, which the shipped (road-aware) model reads.
@@ -28,7 +31,9 @@ fn weights_round_trip_through_safetensors() {
     let b = GruPredictor::load(&path).unwrap().predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap();
     assert_eq!(a, b);
     // PyTorch's names and gate layout are in the file.
-    for name in ["encoder.weight_ih_l0", "encoder.weight_hh_l0", "encoder.bias_ih_l0", "decoder.bias_hh_l0", "head.weight"] {
+    for name in
+        ["encoder.weight_ih_l0", "encoder.weight_hh_l0", "encoder.bias_ih_l0", "decoder.bias_hh_l0", "head.weight"]
+    {
         assert!(weights.tensors.contains_key(name), "{name}");
     }
     let h = weights.config.hidden;
@@ -104,13 +109,29 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
         let future = gru.predict_batch(&[&h], Some(&PAPER_ROAD)).unwrap().remove(0);
         assert_eq!(future.len(), 30);
         let end = future[29];
-        assert!((end[0] - (h[29][0] + 3.0 * v)).abs() < 1.0, "v = {v}: x after 3 s {} vs {}", end[0], h[29][0] + 3.0 * v);
+        assert!(
+            (end[0] - (h[29][0] + 3.0 * v)).abs() < 1.0,
+            "v = {v}: x after 3 s {} vs {}",
+            end[0],
+            h[29][0] + 3.0 * v
+        );
         assert!((end[1] - y).abs() < 0.3, "v = {v}: y after 3 s {}", end[1]);
     }
     // Halfway through the paper's lane change the model finishes it in the target lane.
     let path = predictor::dataset::LaneChangePath::paper(20.0).points();
     let history = &path[11..41]; // ends at t = 4 s, the manoeuvre's midpoint
-    let request = PredictionRequest { history, history_dt_s: 0.1, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None, lanes: Some(PAPER_ROAD), ego_state: None, ego_history: &[] };
+    let request = PredictionRequest {
+        history,
+        history_dt_s: 0.1,
+        heading: 0.0,
+        speed: 20.0,
+        steps: 10,
+        step_dt_s: 0.2,
+        true_future: None,
+        lanes: Some(PAPER_ROAD),
+        ego_state: None,
+        ego_history: &[],
+    };
     let predicted = gru.predict(&request).unwrap();
     // MPC step k (0.2 k s ahead) is path point 40 + 2 k.
     for k in 1..=10 {
@@ -124,7 +145,18 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
 fn gru_requests_are_validated() {
     let mut gru = GruPredictor::shipped();
     let h = straight_history(20.0, 7.875);
-    let mut request = PredictionRequest { history: &h, history_dt_s: 0.2, heading: 0.0, speed: 20.0, steps: 10, step_dt_s: 0.2, true_future: None, lanes: Some(PAPER_ROAD), ego_state: None, ego_history: &[] };
+    let mut request = PredictionRequest {
+        history: &h,
+        history_dt_s: 0.2,
+        heading: 0.0,
+        speed: 20.0,
+        steps: 10,
+        step_dt_s: 0.2,
+        true_future: None,
+        lanes: Some(PAPER_ROAD),
+        ego_state: None,
+        ego_history: &[],
+    };
     assert!(gru.predict(&request).unwrap_err().to_string().contains("history_dt_s"));
     request.history_dt_s = 0.1;
     request.history = &h[..10];
@@ -148,7 +180,8 @@ fn gru_requests_are_validated() {
 #[test]
 fn batched_inference_equals_one_at_a_time() {
     let gru = GruPredictor::shipped();
-    let histories: Vec<Vec<[f64; 2]>> = (0..7).map(|i| straight_history(10.0 + 3.0 * i as f64, 2.625 + 0.5 * i as f64)).collect();
+    let histories: Vec<Vec<[f64; 2]>> =
+        (0..7).map(|i| straight_history(10.0 + 3.0 * i as f64, 2.625 + 0.5 * i as f64)).collect();
     let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
     let batched = gru.predict_batch(&refs, Some(&PAPER_ROAD)).unwrap();
     for (h, b) in histories.iter().zip(&batched) {
@@ -180,7 +213,11 @@ fn predictions_stay_on_the_road_for_random_histories() {
             .collect();
         let future = gru.predict_batch(&[&history], Some(&lanes)).unwrap().remove(0);
         for p in &future {
-            assert!(p[0].is_finite() && (0.0..=lanes.width()).contains(&p[1]), "{p:?} off a road {} m wide", lanes.width());
+            assert!(
+                p[0].is_finite() && (0.0..=lanes.width()).contains(&p[1]),
+                "{p:?} off a road {} m wide",
+                lanes.width()
+            );
         }
         clamped += future.iter().any(|p| p[1] == 0.0 || p[1] == lanes.width()) as usize;
     }
@@ -208,10 +245,17 @@ fn lateral_mirror_averaging_is_exactly_equivariant() {
     }
     assert!(worst_plain > 1e-3, "the network alone is not exactly symmetric ({worst_plain} m)");
     // A lane change up from the middle lane in progress and its mirror image (down) about its centre.
-    let path = predictor::dataset::LaneChangePath { y_start: centre, y_target: centre + 5.25, ..predictor::dataset::LaneChangePath::paper(20.0) };
+    let path = predictor::dataset::LaneChangePath {
+        y_start: centre,
+        y_target: centre + 5.25,
+        ..predictor::dataset::LaneChangePath::paper(20.0)
+    };
     let up: Vec<[f64; 2]> = path.points()[5..35].to_vec();
     let down: Vec<[f64; 2]> = up.iter().map(|p| [p[0], 2.0 * centre - p[1]]).collect();
-    let (f_up, f_down) = (averaged.predict_batch(&[&up], Some(&PAPER_ROAD)).unwrap(), averaged.predict_batch(&[&down], Some(&PAPER_ROAD)).unwrap());
+    let (f_up, f_down) = (
+        averaged.predict_batch(&[&up], Some(&PAPER_ROAD)).unwrap(),
+        averaged.predict_batch(&[&down], Some(&PAPER_ROAD)).unwrap(),
+    );
     for (p, q) in f_up[0].iter().zip(&f_down[0]) {
         assert!((p[0] - q[0]).abs() < 1e-4 && (p[1] - (2.0 * centre - q[1])).abs() < 1e-4, "{p:?} vs mirrored {q:?}");
     }

@@ -48,7 +48,9 @@ def main() -> None:
     for name, policy in policies.items():
         results = [run_episode(env, policy, seed, frames if name == "gru_mpc" and seed == 0 else None) for seed in range(args.episodes)]
         returns = [r[0] for r in results]
-        print(f"  {name:8s} mean return {np.mean(returns):8.2f}  collisions {sum(r[1] for r in results)}/{len(results)}  mean length {np.mean([r[2] for r in results]):.1f} steps")
+        print(
+            f"  {name:8s} mean return {np.mean(returns):8.2f}  collisions {sum(r[1] for r in results)}/{len(results)}  mean length {np.mean([r[2] for r in results]):.1f} steps"
+        )
     args.out.mkdir(parents=True, exist_ok=True)
     import matplotlib
 

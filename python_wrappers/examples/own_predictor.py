@@ -97,7 +97,9 @@ def plot(summaries: list[dict], path: Path) -> None:
     panels = [("collision_rate", "collision rate"), ("worst_min_ellipse_value", "worst ellipse value"), ("mean_speed_m_s", "mean EV speed [m/s]")]
     fig, axes = plt.subplots(1, len(panels), figsize=(12, 3.4))
     for ax, (key, label) in zip(axes, panels):
-        ax.bar(names, [s[key] if s[key] is not None else np.nan for s in summaries], color=["tab:red" if n == "mlp_mpc" else "tab:gray" for n in names])
+        ax.bar(
+            names, [s[key] if s[key] is not None else np.nan for s in summaries], color=["tab:red" if n == "mlp_mpc" else "tab:gray" for n in names]
+        )
         ax.set_title(label, fontsize=10)
         ax.tick_params(axis="x", labelrotation=30)
     fig.tight_layout()
@@ -132,7 +134,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
     )
     plot(summaries, args.out / "comparison.png")
     for s in summaries:
-        print(f"{s['driver']:>12}: collisions {s['collision_rate']:.3f}, worst ellipse {s['worst_min_ellipse_value']:.3f}, mean speed {s['mean_speed_m_s']:.2f} m/s")
+        print(
+            f"{s['driver']:>12}: collisions {s['collision_rate']:.3f}, worst ellipse {s['worst_min_ellipse_value']:.3f}, mean speed {s['mean_speed_m_s']:.2f} m/s"
+        )
     print(f"wrote {args.out}/results.md, comparison.png")
     return summaries
 

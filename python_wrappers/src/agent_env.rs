@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays;
-use crate::drivers::{clone_specs, factory, registry, DriverSpec};
+use crate::drivers::{clone_specs, factory, registry, DriverSpec, Reduced};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError};
 use crate::frames::frame;
 use crate::infos::info_dict;
@@ -29,7 +29,9 @@ fn scenario(name: Option<&str>) -> PyResult<Option<Scenario>> {
     match name {
         None | Some("random") => Ok(None),
         Some("paper") => Ok(Some(Scenario::paper())),
-        Some(other) => Err(ConfigError::new_err(format!("invalid option `scenario`: `{other}` (expected \"paper\" or \"random\")"))),
+        Some(other) => Err(ConfigError::new_err(format!(
+            "invalid option `scenario`: `{other}` (expected \"paper\" or \"random\")"
+        ))),
     }
 }
 
@@ -71,8 +73,11 @@ impl AgentEnv {
     }
 
     /// Pickled as its replayable snapshot (see :meth:`get_state`).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>))> {
-        Ok((py.get_type::<Self>().getattr("from_state")?, (self.get_state()?, self.timing, clone_specs(py, &self.drivers))))
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        Ok((
+            py.get_type::<Self>().getattr("from_state")?,
+            (self.get_state()?, self.timing, clone_specs(py, &self.drivers)),
+        ))
     }
 
     /// Adds an MPC driver with a Python predictor (a ``(name, predictor, mpc_json)`` spec) for
@@ -87,7 +92,8 @@ impl AgentEnv {
     /// The environment's state as JSON: its config, the episode's scenario, the random generator's
     /// position and the calls since the reset (replayed by :meth:`from_state`).
     fn get_state(&self) -> PyResult<String> {
-        serde_json::to_string(&lock(&self.inner)?.snapshot()).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+        serde_json::to_string(&lock(&self.inner)?.snapshot())
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
     /// An environment in exactly the state that :meth:`get_state` returned; ``drivers`` as for the
@@ -121,7 +127,12 @@ impl AgentEnv {
 
     /// Starts an episode; returns one observation per agent.
     #[pyo3(signature = (seed = None, scenario = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>, scenario: Option<&str>) -> PyResult<Vec<Bound<'py, PyArray1<f32>>>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        scenario: Option<&str>,
+    ) -> PyResult<Vec<Bound<'py, PyArray1<f32>>>> {
         let scenario = self::scenario(scenario)?;
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
@@ -157,7 +168,13 @@ impl AgentEnv {
     /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``, with ``hud`` text lines in its top-left
     /// corner.
     #[pyo3(signature = (width = 640, height = 200, hud = Vec::new()))]
-    fn render_rgb<'py>(&self, py: Python<'py>, width: u32, height: u32, hud: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+        hud: Vec<String>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         frame(py, &*lock(&self.inner)?, width, height, &hud)
     }
 
@@ -165,7 +182,8 @@ impl AgentEnv {
     fn episode_metrics(&self) -> PyResult<String> {
         let inner = lock(&self.inner)?;
         let t = inner.trajectory().ok_or_else(|| EpisodeStateError::new_err("call reset first"))?;
-        serde_json::to_string(&env::evaluation::EpisodeMetrics::from_trajectory(t)).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+        serde_json::to_string(&env::evaluation::EpisodeMetrics::from_trajectory(t))
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
     /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "ev_driver", "tv_driver"}``
@@ -183,4 +201,3 @@ impl AgentEnv {
         Ok(d)
     }
 }
-

@@ -1,7 +1,10 @@
 //! NumPy arrays in and out: shapes checked with errors that say what was expected and what came.
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2, PyArrayLike3, PyUntypedArrayMethods};
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2, PyArrayLike3,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 
 use crate::errors::ConfigError;
@@ -34,8 +37,9 @@ pub fn vector<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>>
 
 /// A 1-D float array of exactly `N` finite values, named `what` in errors.
 pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
-    let a: PyArrayLike1<'_, f64, AllowTypeChange> =
-        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be {N} numbers, got {}", describe(value))))?;
+    let a: PyArrayLike1<'_, f64, AllowTypeChange> = value
+        .extract()
+        .map_err(|_| ConfigError::new_err(format!("`{what}` must be {N} numbers, got {}", describe(value))))?;
     let view = a.as_array();
     if view.len() != N {
         return Err(ConfigError::new_err(format!("`{what}` must have shape ({N},), got ({},)", view.len())));
@@ -50,8 +54,9 @@ pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[
 
 /// A float array of shape `(rows, W)` (any row count when `rows` is `None`) of finite values.
 pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, what: &str) -> PyResult<Vec<[f64; W]>> {
-    let a: PyArrayLike2<'_, f64, AllowTypeChange> =
-        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be a 2-D array of numbers, got {}", describe(value))))?;
+    let a: PyArrayLike2<'_, f64, AllowTypeChange> = value.extract().map_err(|_| {
+        ConfigError::new_err(format!("`{what}` must be a 2-D array of numbers, got {}", describe(value)))
+    })?;
     let view = a.as_array();
     let (n, w) = view.dim();
     if w != W || rows.is_some_and(|r| r != n) {
@@ -64,17 +69,27 @@ pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, wha
 }
 
 /// A float array of shape `(blocks, rows, W)` of finite values, as one `Vec` per block.
-pub fn stack<const W: usize>(value: &Bound<'_, PyAny>, blocks: usize, rows: Option<usize>, what: &str) -> PyResult<Vec<Vec<[f64; W]>>> {
-    let a: PyArrayLike3<'_, f64, AllowTypeChange> =
-        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be a 3-D array of numbers, got {}", describe(value))))?;
+pub fn stack<const W: usize>(
+    value: &Bound<'_, PyAny>,
+    blocks: usize,
+    rows: Option<usize>,
+    what: &str,
+) -> PyResult<Vec<Vec<[f64; W]>>> {
+    let a: PyArrayLike3<'_, f64, AllowTypeChange> = value.extract().map_err(|_| {
+        ConfigError::new_err(format!("`{what}` must be a 3-D array of numbers, got {}", describe(value)))
+    })?;
     let view = a.as_array();
     let (b, n, w) = view.dim();
     if b != blocks || w != W || rows.is_some_and(|r| r != n) {
         let expected = rows.map_or("n".to_owned(), |r| r.to_string());
-        return Err(ConfigError::new_err(format!("`{what}` must have shape ({blocks}, {expected}, {W}), got ({b}, {n}, {w})")));
+        return Err(ConfigError::new_err(format!(
+            "`{what}` must have shape ({blocks}, {expected}, {W}), got ({b}, {n}, {w})"
+        )));
     }
-    let out: Vec<Vec<[f64; W]>> =
-        view.outer_iter().map(|block| block.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect()).collect();
+    let out: Vec<Vec<[f64; W]>> = view
+        .outer_iter()
+        .map(|block| block.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect())
+        .collect();
     for block in &out {
         finite(block.as_flattened(), what)?;
     }

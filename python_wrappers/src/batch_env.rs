@@ -6,7 +6,7 @@ use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::drivers::{clone_specs, registry, DriverSpec};
+use crate::drivers::{clone_specs, registry, DriverSpec, Reduced};
 use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult};
@@ -26,7 +26,14 @@ impl BatchEnv {
     /// :param drivers: as for ``AgentEnv``.
     #[new]
     #[pyo3(signature = (config_json, num_envs, autoreset, timing = false, drivers = Vec::new()))]
-    fn new(py: Python<'_>, config_json: &str, num_envs: usize, autoreset: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        config_json: &str,
+        num_envs: usize,
+        autoreset: &str,
+        timing: bool,
+        drivers: Vec<DriverSpec>,
+    ) -> PyResult<Self> {
         let config: AgentEnvConfig = parse_config("environment config", config_json)?;
         let mode = match autoreset {
             "next_step" => AutoresetMode::NextStep,
@@ -34,7 +41,11 @@ impl BatchEnv {
             other => return Err(ConfigError::new_err(format!("invalid autoreset `{other}`"))),
         };
         let registry = registry(py, &drivers)?;
-        Ok(Self { inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?), timing, drivers })
+        Ok(Self {
+            inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?),
+            timing,
+            drivers,
+        })
     }
 
     /// A copy of every sub-environment in the same state, without replay (see ``AgentEnv.copy``).
@@ -44,8 +55,11 @@ impl BatchEnv {
     }
 
     /// Pickled as its replayable snapshot (see :meth:`get_state`).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>))> {
-        Ok((py.get_type::<Self>().getattr("from_state")?, (self.get_state()?, self.timing, clone_specs(py, &self.drivers))))
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        Ok((
+            py.get_type::<Self>().getattr("from_state")?,
+            (self.get_state()?, self.timing, clone_specs(py, &self.drivers)),
+        ))
     }
 
     #[getter]
@@ -55,7 +69,8 @@ impl BatchEnv {
 
     /// Every sub-environment's state as JSON (see ``AgentEnv.get_state``).
     fn get_state(&self) -> PyResult<String> {
-        serde_json::to_string(&lock(&self.inner)?.snapshot()).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+        serde_json::to_string(&lock(&self.inner)?.snapshot())
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
     /// A batch in exactly the state that :meth:`get_state` returned.
@@ -71,10 +86,20 @@ impl BatchEnv {
     /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``, with ``hud``
     /// text lines.
     #[pyo3(signature = (index, width = 640, height = 200, hud = Vec::new()))]
-    fn render_rgb<'py>(&self, py: Python<'py>, index: usize, width: u32, height: u32, hud: Vec<String>) -> PyResult<Bound<'py, PyAny>> {
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        index: usize,
+        width: u32,
+        height: u32,
+        hud: Vec<String>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let inner = lock(&self.inner)?;
         let n = inner.num_envs();
-        let env = inner.envs().nth(index).ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
+        let env = inner
+            .envs()
+            .nth(index)
+            .ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
         frame(py, env, width, height, &hud)
     }
 
@@ -95,11 +120,7 @@ impl BatchEnv {
     /// as dicts of arrays), plus ``_info`` (False where an environment was reset instead of stepped).
     /// Per-environment dicts would cost more than the step itself at 64 envs.
     #[allow(clippy::type_complexity)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        actions: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<BatchStepResult<'py>> {
+    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f64>) -> PyResult<BatchStepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
         let a = actions.as_array();
@@ -123,4 +144,3 @@ impl BatchEnv {
         batch_step_result(py, step, n, obs_len, self.timing)
     }
 }
-

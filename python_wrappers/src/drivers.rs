@@ -15,11 +15,17 @@ use crate::py_predictor::PyPredictor;
 /// (fields or a preset name; `None`: the config of the vehicle it drives).
 pub type DriverSpec = (String, Py<PyAny>, Option<String>);
 
+/// What `__reduce__` of an environment class returns: `from_state` and its arguments (the replayable
+/// record, the timing flag, the driver specs).
+pub type Reduced<'py> = (Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>));
+
 /// An MPC config from JSON holding either its fields or a preset name (errors name the field).
 pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
     let value: serde_json::Value = parse_config(what, text)?;
     let config = match value.as_str() {
-        Some(preset) => MpcConfig::preset(preset).map_err(|e| ConfigError::new_err(format!("invalid {what}: {}", e.reason)))?,
+        Some(preset) => {
+            MpcConfig::preset(preset).map_err(|e| ConfigError::new_err(format!("invalid {what}: {}", e.reason)))?
+        }
         None => parse_config(what, text)?,
     };
     config.validate().map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.field, e.reason)))?;
@@ -41,7 +47,8 @@ pub fn registry(py: Python<'_>, specs: &[DriverSpec]) -> PyResult<DriverRegistry
 /// The name and factory of one spec (see [`registry`]).
 pub fn factory(py: Python<'_>, (name, object, mpc): &DriverSpec) -> PyResult<(String, DriverFactory)> {
     let predictor = PyPredictor::new(object.bind(py))?;
-    let mpc = mpc.as_deref().map(|text| mpc_config_from_json(&format!("driver `{name}` MPC config"), text)).transpose()?;
+    let mpc =
+        mpc.as_deref().map(|text| mpc_config_from_json(&format!("driver `{name}` MPC config"), text)).transpose()?;
     let driver_name = name.clone();
     let factory: DriverFactory = Arc::new(move |sim, role| -> Result<Box<dyn env::Driver>, EnvError> {
         let config = match &mpc {

@@ -12,7 +12,12 @@ create_exception!(_core, ConfigError, PyValueError, "An invalid configuration va
 create_exception!(_core, InvalidActionError, PyValueError, "An action that cannot be applied (NaN, wrong shape).");
 create_exception!(_core, EpisodeStateError, PyRuntimeError, "`step` before `reset` or after the episode ended.");
 create_exception!(_core, DriverError, PyRuntimeError, "A vehicle's driver failed (e.g. an oracle without a future).");
-create_exception!(_core, InternalError, PyRuntimeError, "A bug in the Rust core (a caught panic); reset the environment.");
+create_exception!(
+    _core,
+    InternalError,
+    PyRuntimeError,
+    "A bug in the Rust core (a caught panic); reset the environment."
+);
 
 pub fn to_py(e: EnvError) -> PyErr {
     let message = e.to_string();
@@ -27,7 +32,8 @@ pub fn to_py(e: EnvError) -> PyErr {
 /// Parses JSON config text, naming the path of a bad field.
 pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> Result<T, PyErr> {
     let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), e.inner())))
+    serde_path_to_error::deserialize(de)
+        .map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), e.inner())))
 }
 
 /// Runs Rust work so that a panic (a bug) arrives as `InternalError` instead of pyo3's `PanicException`
@@ -42,7 +48,8 @@ pub fn catch_panics<T>(work: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(work)) {
         Ok(result) => result,
         Err(panic) => {
-            let reason = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+            let reason =
+                panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
             Err(InternalError::new_err(format!(
                 "internal error (please report it): {}; reset the environment before using it again",
                 reason.unwrap_or_else(|| "a Rust panic".into())
@@ -53,6 +60,6 @@ pub fn catch_panics<T>(work: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
 
 /// The value behind a pyclass's mutex; a poisoned one (an earlier panic) is an `EpisodeStateError`.
 pub fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
-    m.lock().map_err(|_| EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
+    m.lock()
+        .map_err(|_| EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
 }
-

@@ -15,7 +15,13 @@ pub const MAX_HUD_LINE_CHARS: usize = 200;
 
 /// The frame of `env` as `uint8 (height, width, 3)` with `hud` text lines; sides beyond
 /// [`MAX_RENDER_SIDE`] and HUDs beyond [`MAX_HUD_LINES`] x [`MAX_HUD_LINE_CHARS`] are refused.
-pub fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32, hud: &[String]) -> PyResult<Bound<'py, PyAny>> {
+pub fn frame<'py>(
+    py: Python<'py>,
+    env: &RustAgentEnv,
+    width: u32,
+    height: u32,
+    hud: &[String],
+) -> PyResult<Bound<'py, PyAny>> {
     if env.simulation().scenario().is_none() {
         return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
     }
@@ -33,4 +39,3 @@ pub fn frame<'py>(py: Python<'py>, env: &RustAgentEnv, width: u32, height: u32, 
     let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), w, h, hud)))?;
     Ok(PyArray1::from_vec(py, pixels).reshape([h as usize, w as usize, 3])?.into_any())
 }
-

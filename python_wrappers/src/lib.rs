@@ -62,8 +62,11 @@ fn evaluate_episodes(
     };
     let registry = drivers::registry(py, &drivers)?;
     let (ev, tv) = (DriverName::from(ev_driver), DriverName::from(tv_driver));
-    let episodes = py
-        .detach(|| errors::guarded(|| env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})))?;
+    let episodes = py.detach(|| {
+        errors::guarded(|| {
+            env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})
+        })
+    })?;
     serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
@@ -122,7 +125,8 @@ fn _bench_rust_mpc_solve_us(
     v_ref: f64,
     repeats: usize,
 ) -> PyResult<f64> {
-    let mut mpc = controller::Mpc::new(mpc::config_from(py, Some(config))?).map_err(|e| errors::ConfigError::new_err(e.to_string()))?;
+    let mut mpc = controller::Mpc::new(mpc::config_from(py, Some(config))?)
+        .map_err(|e| errors::ConfigError::new_err(e.to_string()))?;
     let request = controller::MpcRequest::new(state.into(), y_ref, v_ref).with_tv_positions(&prediction);
     let started = std::time::Instant::now();
     for _ in 0..repeats.max(1) {

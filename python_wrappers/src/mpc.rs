@@ -44,7 +44,11 @@ fn prediction(value: &Bound<'_, PyAny>, n: usize, what: &str) -> PyResult<Vec<[f
         rows.remove(0);
     }
     if rows.len() != n {
-        return Err(ConfigError::new_err(format!("`{what}` must have shape ({n}, 2) (steps k = 1..N) or ({}, 2) (k = 0..N), got ({}, 2)", n + 1, rows.len())));
+        return Err(ConfigError::new_err(format!(
+            "`{what}` must have shape ({n}, 2) (steps k = 1..N) or ({}, 2) (k = 0..N), got ({}, 2)",
+            n + 1,
+            rows.len()
+        )));
     }
     Ok(rows)
 }
@@ -109,7 +113,8 @@ impl PyMpc {
     /// The full config as a dict (every field, defaults filled in).
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let text = serde_json::to_string(&self.config).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+        let text = serde_json::to_string(&self.config)
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
         py.import("json")?.call_method1("loads", (text,))
     }
 
@@ -157,9 +162,15 @@ impl PyMpc {
             y_ref: y_ref.unwrap_or(default_y),
             v_ref: v_ref.unwrap_or(default_v),
             tv: prediction.map(|p| self::prediction(p, n, "prediction")).transpose()?,
-            alternative: alternative_prediction.map(|p| self::prediction(p, n, "alternative_prediction")).transpose()?,
-            points: linearization_points.map(|p| arrays::matrix::<2>(p, Some(n), "linearization_points")).transpose()?,
-            previous_input: previous_input.map(|u| arrays::fixed::<2>(u, "previous_input").map(ControlInput::from)).transpose()?,
+            alternative: alternative_prediction
+                .map(|p| self::prediction(p, n, "alternative_prediction"))
+                .transpose()?,
+            points: linearization_points
+                .map(|p| arrays::matrix::<2>(p, Some(n), "linearization_points"))
+                .transpose()?,
+            previous_input: previous_input
+                .map(|u| arrays::fixed::<2>(u, "previous_input").map(ControlInput::from))
+                .transpose()?,
         };
         let mut mpc = lock(&self.single)?;
         if !warm_start {
@@ -202,9 +213,17 @@ impl PyMpc {
                 let stacked = arrays::stack::<2>(p, b, None, "predictions")?;
                 let rows = stacked.first().map_or(0, Vec::len);
                 if rows != n && rows != n + 1 {
-                    return Err(ConfigError::new_err(format!("`predictions` must have shape ({b}, {n}, 2) or ({b}, {}, 2), got ({b}, {rows}, 2)", n + 1)));
+                    return Err(ConfigError::new_err(format!(
+                        "`predictions` must have shape ({b}, {n}, 2) or ({b}, {}, 2), got ({b}, {rows}, 2)",
+                        n + 1
+                    )));
                 }
-                Some(stacked.into_iter().map(|mut p| if p.len() == n + 1 { p.split_off(1) } else { p }).collect::<Vec<_>>())
+                Some(
+                    stacked
+                        .into_iter()
+                        .map(|mut p| if p.len() == n + 1 { p.split_off(1) } else { p })
+                        .collect::<Vec<_>>(),
+                )
             }
         };
         let (default_y, default_v) = paper_ev_reference();
@@ -226,7 +245,8 @@ impl PyMpc {
         let pool = self.pool_for(threads)?;
         let mut rows = lock(&self.rows)?;
         if rows.len() != b {
-            *rows = (0..b).map(|_| Mpc::new(self.config.clone())).collect::<Result<_, _>>().map_err(controller_error)?;
+            *rows =
+                (0..b).map(|_| Mpc::new(self.config.clone())).collect::<Result<_, _>>().map_err(controller_error)?;
         } else if !warm_start {
             rows.iter_mut().for_each(Mpc::reset);
         }
@@ -242,7 +262,12 @@ impl PyMpc {
     }
 
     fn __repr__(&self) -> String {
-        format!("Mpc(horizon={}, dt={}, backend={})", self.config.horizon, self.config.dt, self.config.solver.backend.name())
+        format!(
+            "Mpc(horizon={}, dt={}, backend={})",
+            self.config.horizon,
+            self.config.dt,
+            self.config.solver.backend.name()
+        )
     }
 }
 
@@ -259,7 +284,10 @@ impl PyMpc {
             }
         }
         let pool = Arc::new(
-            rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?,
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?,
         );
         *cached = Some((threads, pool.clone()));
         Ok(Some(pool))
@@ -275,11 +303,15 @@ fn per_row(value: Option<&Bound<'_, PyAny>>, b: usize, default: f64, what: &str)
         }
         return Ok(vec![v; b]);
     }
-    let a: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> =
-        value.extract().map_err(|_| ConfigError::new_err(format!("`{what}` must be a number or {b} numbers, got {}", arrays::describe(value))))?;
+    let a: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = value.extract().map_err(|_| {
+        ConfigError::new_err(format!("`{what}` must be a number or {b} numbers, got {}", arrays::describe(value)))
+    })?;
     let v: Vec<f64> = a.as_array().to_vec();
     if v.len() != b || v.iter().any(|x| !x.is_finite()) {
-        return Err(ConfigError::new_err(format!("`{what}` must be a number or {b} finite numbers, got {} values", v.len())));
+        return Err(ConfigError::new_err(format!(
+            "`{what}` must be a number or {b} finite numbers, got {} values",
+            v.len()
+        )));
     }
     Ok(v)
 }
@@ -367,7 +399,12 @@ impl PyMpcSolution {
 
     fn __repr__(&self) -> String {
         let [a, delta] = <[f64; 2]>::from(self.0.first_input());
-        format!("MpcSolution(status={}, first_input=({a:.4}, {delta:.4}), iterations={}, solve_time_us={:.1})", status_name(self.0.status), self.0.iterations, self.0.solve_time_us)
+        format!(
+            "MpcSolution(status={}, first_input=({a:.4}, {delta:.4}), iterations={}, solve_time_us={:.1})",
+            status_name(self.0.status),
+            self.0.iterations,
+            self.0.solve_time_us
+        )
     }
 }
 
@@ -423,7 +460,10 @@ impl PyMpcBatchSolution {
 
     #[getter]
     fn max_safety_slack<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        arrays::vector(py, &self.0.iter().map(|s| s.safety_slacks.iter().copied().fold(0.0, f64::max)).collect::<Vec<_>>())
+        arrays::vector(
+            py,
+            &self.0.iter().map(|s| s.safety_slacks.iter().copied().fold(0.0, f64::max)).collect::<Vec<_>>(),
+        )
     }
 
     /// Row ``i`` as a single :class:`MpcSolution`.

@@ -106,7 +106,8 @@ impl PyPredictionRequest {
             return Err(ConfigError::new_err(format!("`steps` must be in 1..={MAX_REQUEST_POINTS}, got {steps}")));
         }
         let history = arrays::matrix::<2>(history, None, "history")?;
-        let ego_history = ego_history.map(|h| arrays::matrix::<2>(h, None, "ego_history")).transpose()?.unwrap_or_default();
+        let ego_history =
+            ego_history.map(|h| arrays::matrix::<2>(h, None, "ego_history")).transpose()?.unwrap_or_default();
         if history.len() > MAX_REQUEST_POINTS || ego_history.len() > MAX_REQUEST_POINTS {
             return Err(ConfigError::new_err(format!("histories hold at most {MAX_REQUEST_POINTS} positions")));
         }
@@ -177,7 +178,8 @@ impl PyPredictionRequest {
     /// Lateral positions of the lane centres ``(lane_count,)``, metres (empty when the road is unknown).
     #[getter]
     fn lane_centers<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let centres: Vec<f64> = self.lanes.map_or_else(Vec::new, |l| (0..l.lane_count).map(|i| l.lane_center(i)).collect());
+        let centres: Vec<f64> =
+            self.lanes.map_or_else(Vec::new, |l| (0..l.lane_count).map(|i| l.lane_center(i)).collect());
         arrays::vector(py, &centres)
     }
 
@@ -221,7 +223,11 @@ fn predictor_error(e: PredictorError) -> PyErr {
 
 /// One built-in predictor's answers to `requests` as `(B, steps, 2)`; every request must want the same
 /// number of steps.
-fn batch_answer<'py>(py: Python<'py>, requests: &[PyRef<'py, PyPredictionRequest>], answers: Vec<Vec<[f64; 2]>>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+fn batch_answer<'py>(
+    py: Python<'py>,
+    requests: &[PyRef<'py, PyPredictionRequest>],
+    answers: Vec<Vec<[f64; 2]>>,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let steps = requests.first().map_or(0, |r| r.steps);
     Ok(arrays::blocks(py, &answers, steps))
 }
@@ -277,17 +283,27 @@ impl PyGru {
     }
 
     /// The TV's positions ``(steps, 2)`` at ``step_dt_s, 2 step_dt_s, ...`` ahead, metres.
-    fn predict<'py>(&self, py: Python<'py>, request: PyRef<'py, PyPredictionRequest>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        request: PyRef<'py, PyPredictionRequest>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let answer = self.inner.predict_requests(&[request.as_request()]).map_err(predictor_error)?;
         Ok(arrays::points(py, &answer[0]))
     }
 
     /// :meth:`predict` of every request ``(B, steps, 2)``, the network run once for requests on the same
     /// road (with the GIL released).
-    fn predict_batch<'py>(&self, py: Python<'py>, requests: Vec<PyRef<'py, PyPredictionRequest>>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn predict_batch<'py>(
+        &self,
+        py: Python<'py>,
+        requests: Vec<PyRef<'py, PyPredictionRequest>>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         same_steps(&requests)?;
         let owned: Vec<PyPredictionRequest> = requests.iter().map(|r| (**r).clone()).collect();
-        let answers = py.detach(|| self.inner.predict_requests(&owned.iter().map(PyPredictionRequest::as_request).collect::<Vec<_>>()));
+        let answers = py.detach(|| {
+            self.inner.predict_requests(&owned.iter().map(PyPredictionRequest::as_request).collect::<Vec<_>>())
+        });
         batch_answer(py, &requests, answers.map_err(predictor_error)?)
     }
 
@@ -324,12 +340,20 @@ impl PyConstantVelocity {
         "cv"
     }
 
-    fn predict<'py>(&self, py: Python<'py>, request: PyRef<'py, PyPredictionRequest>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        request: PyRef<'py, PyPredictionRequest>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let answer = ConstantVelocity.predict(&request.as_request()).map_err(predictor_error)?;
         Ok(arrays::points(py, &answer))
     }
 
-    fn predict_batch<'py>(&self, py: Python<'py>, requests: Vec<PyRef<'py, PyPredictionRequest>>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    fn predict_batch<'py>(
+        &self,
+        py: Python<'py>,
+        requests: Vec<PyRef<'py, PyPredictionRequest>>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         same_steps(&requests)?;
         let answers = requests.iter().map(|r| ConstantVelocity.predict(&r.as_request())).collect::<Result<Vec<_>, _>>();
         batch_answer(py, &requests, answers.map_err(predictor_error)?)

@@ -29,7 +29,8 @@ impl PyPredictor {
             )));
         }
         let name = object.getattr("name").ok().and_then(|n| n.extract::<String>().ok()).unwrap_or(class);
-        let needs_true_future = object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
+        let needs_true_future =
+            object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
         Ok(Self { object: object.clone().unbind(), name, needs_true_future })
     }
 
@@ -40,9 +41,19 @@ impl PyPredictor {
     /// The object's answer to `request`, checked: shape `(steps, 2)`, finite.
     fn answer(&self, py: Python<'_>, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
         let steps = request.steps;
-        let expected = || format!("expected an array of shape ({steps}, 2): [x, y] in metres at {} s, {} s, ... ahead", request.step_dt_s, 2.0 * request.step_dt_s);
+        let expected = || {
+            format!(
+                "expected an array of shape ({steps}, 2): [x, y] in metres at {} s, {} s, ... ahead",
+                request.step_dt_s,
+                2.0 * request.step_dt_s
+            )
+        };
         let argument = Py::new(py, PyPredictionRequest::from_request(request)).map_err(|e| self.fail(e.to_string()))?;
-        let value = self.object.bind(py).call_method1(pyo3::intern!(py, "predict"), (argument,)).map_err(|e| self.fail(format!("predict raised {e}")))?;
+        let value = self
+            .object
+            .bind(py)
+            .call_method1(pyo3::intern!(py, "predict"), (argument,))
+            .map_err(|e| self.fail(format!("predict raised {e}")))?;
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
         let view = array.as_array();
@@ -51,7 +62,8 @@ impl PyPredictor {
         }
         let rows: Vec<[f64; 2]> = view.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         if let Some(k) = rows.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-            return Err(self.fail(format!("returned a non-finite position {:?} at row {k}; every value must be finite", rows[k])));
+            return Err(self
+                .fail(format!("returned a non-finite position {:?} at row {k}; every value must be finite", rows[k])));
         }
         Ok(rows)
     }
@@ -96,6 +108,10 @@ impl TrajectoryPredictor for PyPredictor {
     }
 
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
-        Box::new(Python::attach(|py| Self { object: self.object.clone_ref(py), name: self.name.clone(), needs_true_future: self.needs_true_future }))
+        Box::new(Python::attach(|py| Self {
+            object: self.object.clone_ref(py),
+            name: self.name.clone(),
+            needs_true_future: self.needs_true_future,
+        }))
     }
 }

@@ -31,7 +31,10 @@ def quoted_commands(page: Path) -> list[list[str]]:
     commands = []
     for line in candidates:
         line = line.split("#")[0].strip()
-        match = re.search(r"(?:target/release/)?(lanechange\s+(?:paper|mpc|evaluate|bench|dataset|predict|train-predictor)\b.*|python -m lanechange_mpc\.\S+.*)", line)
+        match = re.search(
+            r"(?:target/release/)?(lanechange\s+(?:paper|mpc|evaluate|bench|dataset|predict|train-predictor)\b.*|python -m lanechange_mpc\.\S+.*)",
+            line,
+        )
         if not match:
             continue
         try:

@@ -15,10 +15,25 @@ from lanechange_mpc import evaluate, sb3_compare
 REPO = Path(__file__).resolve().parents[2]
 CLI = REPO / "target" / "release" / "lanechange"
 COLUMNS = [
-    "driver", "episodes", "collision_rate", "off_road_rate", "mean_min_ellipse_value", "worst_min_ellipse_value",
-    "mean_min_distance_m", "worst_min_distance_m", "mean_speed_m_s", "mean_time_to_recover_s", "not_recovered_rate",
-    "mean_abs_jerk", "mean_abs_steering_rate", "mean_solve_time_us", "p99_solve_time_us", "clarabel_stand_in_rate",
-    "mpc_fallback_rate", "prediction_rmse_1s_m", "prediction_rmse_2s_m",
+    "driver",
+    "episodes",
+    "collision_rate",
+    "off_road_rate",
+    "mean_min_ellipse_value",
+    "worst_min_ellipse_value",
+    "mean_min_distance_m",
+    "worst_min_distance_m",
+    "mean_speed_m_s",
+    "mean_time_to_recover_s",
+    "not_recovered_rate",
+    "mean_abs_jerk",
+    "mean_abs_steering_rate",
+    "mean_solve_time_us",
+    "p99_solve_time_us",
+    "clarabel_stand_in_rate",
+    "mpc_fallback_rate",
+    "prediction_rmse_1s_m",
+    "prediction_rmse_2s_m",
     *(f"prediction_rmse_{phase}_{h}_m" for phase in ("before_onset", "after_onset", "steady") for h in ("0.5s", "1s", "2s")),
 ]
 
@@ -61,7 +76,12 @@ def test_ev_mpc_preset_reaches_the_drivers(tmp_path: Path) -> None:
         results = evaluate.evaluate_drivers(["gru_mpc"], episodes=1, seed=30, include_paper=False, sim_config={"ev_mpc": preset}, progress=False)
         steering[preset] = results[0][1][0]["mean_abs_steering_rate"]
     assert steering["defensive"] < 1e-3 < steering["paper"], steering
-    cli = subprocess.run([str(CLI), "evaluate", "--episodes", "1", "--seed", "30", "--no-paper", "--drivers", "gru_mpc", "--ev-mpc", "defensive", "--json"], check=True, capture_output=True, text=True)
+    cli = subprocess.run(
+        [str(CLI), "evaluate", "--episodes", "1", "--seed", "30", "--no-paper", "--drivers", "gru_mpc", "--ev-mpc", "defensive", "--json"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     assert json.loads(cli.stdout)[0]["mean_abs_steering_rate"] == steering["defensive"]
     with pytest.raises(ValueError, match="defensive"):
         evaluate.evaluate_drivers(["gru_mpc"], episodes=1, sim_config={"ev_mpc": "reckless"}, progress=False)
@@ -76,7 +96,11 @@ def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
     recorded = json.loads((tmp_path / "run.json").read_text())
     assert recorded["timesteps"] == 256 and recorded["seed"] == 1 and recorded["train_wall_time_s"] > 0
     assert run["summaries"][0]["driver"] == "ppo_ev"
-    tv = sb3_compare.main(["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")])
+    tv = sb3_compare.main(
+        ["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")]
+    )
     assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc"]
-    dqn = sb3_compare.main(["--algo", "dqn", "--timesteps", "200", "--n-envs", "2", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "dqn")])
+    dqn = sb3_compare.main(
+        ["--algo", "dqn", "--timesteps", "200", "--n-envs", "2", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "dqn")]
+    )
     assert dqn["summaries"][0]["driver"] == "dqn_ev" and json.loads((tmp_path / "dqn" / "run.json").read_text())["action"] == "meta"

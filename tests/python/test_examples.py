@@ -26,7 +26,13 @@ def test_the_main_job_runs_after_set_up(tmp_path: Path) -> None:
     env = {**os.environ, "LANECHANGE_SKIP_SETUP": "1", "OUT": str(tmp_path), "MPLBACKEND": "Agg"}
     result = subprocess.run(["bash", str(REPO / "scripts" / "run.sh")], cwd=REPO, env=env, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
-    for name in ["paper_scenario.json", "paper_scenario.png", "evaluation_paper/results.md", "evaluation_defensive/results.md", "gym_rollout_frames.png"]:
+    for name in [
+        "paper_scenario.json",
+        "paper_scenario.png",
+        "evaluation_paper/results.md",
+        "evaluation_defensive/results.md",
+        "gym_rollout_frames.png",
+    ]:
         assert (tmp_path / name).stat().st_size > 0, name
 
 

@@ -119,8 +119,12 @@ def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None
     # A slow TV 14 m ahead moves into the EV's lane on the paper's path while the agent floors it (a cut-in
     # the gap acceptance would forbid, so it is switched off).
     cut_in = {
-        "gap": [14.0, 14.0], "tv_speed": [5.0, 5.0], "merge_probability": 1.0, "lane_change_start": [0.0, 0.0],
-        "lane_change_duration": [2.0, 2.0], "gap_acceptance": None,
+        "gap": [14.0, 14.0],
+        "tv_speed": [5.0, 5.0],
+        "merge_probability": 1.0,
+        "lane_change_start": [0.0, 0.0],
+        "lane_change_duration": [2.0, 2.0],
+        "gap_acceptance": None,
     }
     env = gym.make("LaneChangeMPC-v0", tv_driver="scripted", sim_config={"scenario": cut_in})
     env.reset(seed=0)
@@ -210,7 +214,7 @@ def test_agent_tv_drives_against_the_gru_mpc_ev() -> None:
     obs, info = env.reset(seed=2)
     assert info["ev_driver"] == "gru_mpc" and info["tv_driver"] == "external"
     assert {"ev_state", "tv_state", "time_s"} <= set(info), "reset infos use the step infos' keys"
-    obs, reward, *_ , info = env.step(np.zeros(2, np.float32))
+    obs, reward, *_, info = env.step(np.zeros(2, np.float32))
     assert info["ev_mpc"]["status"] == "solved" and info["tv_mpc"] is None
     assert obs[0] == pytest.approx(info["tv_state"][1], abs=1e-5), "ego-centric: ego = the TV"
 

@@ -12,13 +12,12 @@ import subprocess
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import REPO, cli
 
 import lanechange_mpc
 from lanechange_mpc import DriverError, Mpc, MpcDriver, predictors
 from lanechange_mpc.evaluate import evaluate, evaluate_drivers
 from lanechange_mpc.policies import MpcPolicy
-
-from conftest import REPO, cli
 
 
 class NumpyConstantVelocity:
@@ -297,9 +296,23 @@ def test_the_shipped_gru_as_a_user_predictor_equals_gru_mpc():
 def test_the_evaluation_cli_takes_a_predictor_and_writes_every_output(tmp_path):
     out = tmp_path / "eval"
     result = subprocess.run(
-        [str(REPO / ".venv/bin/python"), "-m", "lanechange_mpc.evaluate", "--episodes", "4", "--drivers", "cv_mpc",
-         "--predictor", "test_own_predictor:NumpyConstantVelocity", "--out", str(out)],
-        cwd=REPO / "tests/python", capture_output=True, text=True, check=True,
+        [
+            str(REPO / ".venv/bin/python"),
+            "-m",
+            "lanechange_mpc.evaluate",
+            "--episodes",
+            "4",
+            "--drivers",
+            "cv_mpc",
+            "--predictor",
+            "test_own_predictor:NumpyConstantVelocity",
+            "--out",
+            str(out),
+        ],
+        cwd=REPO / "tests/python",
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert "numpy_cv_mpc" in result.stdout
     assert "numpy_cv_mpc" in (out / "results.csv").read_text()
@@ -318,7 +331,14 @@ def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
     with pytest.raises(DriverError, match=rf"broken_{mode}") as error:
         env.step(np.zeros(2))
     message = str(error.value)
-    expected = {"raises": "model exploded", "shape": r"got shape [\[(]10, 1", "steps": r"\(10, 2\).*got shape [\[(]9, 2", "nan": "non-finite", "inf": "non-finite", "type": "got a str"}[mode]
+    expected = {
+        "raises": "model exploded",
+        "shape": r"got shape [\[(]10, 1",
+        "steps": r"\(10, 2\).*got shape [\[(]9, 2",
+        "nan": "non-finite",
+        "inf": "non-finite",
+        "type": "got a str",
+    }[mode]
     assert __import__("re").search(expected, message), message
     env.reset(seed=1)  # usable again: the predictor fails from its third call, every later call too
     with pytest.raises(DriverError):

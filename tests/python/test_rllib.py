@@ -22,14 +22,61 @@ from lanechange_mpc.sb3_compare import evaluate_agent
 from lanechange_mpc.vector import LaneChangeVectorEnv
 
 RESULT_KEYS = {
-    "command", "algo", "agent", "budget_timesteps", "seed", "env_runners", "envs_per_runner", "vectorization",
-    "runner_envs", "address", "cluster_cpus", "env_steps_sampled", "env_steps_per_s", "sampling", "iterations",
-    "episode_return_first", "episode_return_last", "setup_wall_time_s", "train_wall_time_s", "eval_wall_time_s",
-    "eval_episodes", "eval_seeds", "checkpoint", "load_average_1m", "versions", "summaries",
+    "command",
+    "algo",
+    "agent",
+    "budget_timesteps",
+    "seed",
+    "env_runners",
+    "envs_per_runner",
+    "vectorization",
+    "runner_envs",
+    "address",
+    "cluster_cpus",
+    "env_steps_sampled",
+    "env_steps_per_s",
+    "sampling",
+    "iterations",
+    "episode_return_first",
+    "episode_return_last",
+    "setup_wall_time_s",
+    "train_wall_time_s",
+    "eval_wall_time_s",
+    "eval_episodes",
+    "eval_seeds",
+    "checkpoint",
+    "load_average_1m",
+    "versions",
+    "summaries",
 }
-ITERATION_KEYS = {"iteration", "env_steps_sampled_lifetime", "env_steps_sampled", "episode_return_mean", "episode_len_mean", "episodes_completed", "wall_time_s"}
+ITERATION_KEYS = {
+    "iteration",
+    "env_steps_sampled_lifetime",
+    "env_steps_sampled",
+    "episode_return_mean",
+    "episode_len_mean",
+    "episodes_completed",
+    "wall_time_s",
+}
 BASELINES = ["gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "gru_mpc_defensive"]
-PPO_ARGS = ["--algo", "ppo", "--timesteps", "256", "--env-runners", "1", "--envs-per-runner", "2", "--eval-episodes", "1", "--seed", "3", "--num-cpus", "2", "--sampling-steps", "64"]
+PPO_ARGS = [
+    "--algo",
+    "ppo",
+    "--timesteps",
+    "256",
+    "--env-runners",
+    "1",
+    "--envs-per-runner",
+    "2",
+    "--eval-episodes",
+    "1",
+    "--seed",
+    "3",
+    "--num-cpus",
+    "2",
+    "--sampling-steps",
+    "64",
+]
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +161,26 @@ def test_checkpoint_restores_the_policy_and_keeps_training(ppo_run: tuple[dict, 
 
 def test_sac_runs_in_a_running_ray_with_a_relative_out(ray_session: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
-    result = rllib_train.main(["--algo", "sac", "--timesteps", "64", "--env-runners", "1", "--envs-per-runner", "2", "--eval-episodes", "0", "--seed", "1", "--sampling-steps", "0", "--out", "sac"])
+    result = rllib_train.main(
+        [
+            "--algo",
+            "sac",
+            "--timesteps",
+            "64",
+            "--env-runners",
+            "1",
+            "--envs-per-runner",
+            "2",
+            "--eval-episodes",
+            "0",
+            "--seed",
+            "1",
+            "--sampling-steps",
+            "0",
+            "--out",
+            "sac",
+        ]
+    )
     assert ray.is_initialized(), "a Ray the run did not start stays up"
     assert result["env_steps_sampled"] >= 64 and result["sampling"] is None and result["eval_seeds"] == []
     assert [s["driver"] for s in result["summaries"]] == ["rllib_sac_ev", *BASELINES]

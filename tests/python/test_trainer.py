@@ -30,7 +30,9 @@ def test_train_predictor_writes_weights_metrics_and_figures(tmp_path: Path) -> N
     # The trained file is usable by the pure-Rust predictor.
     history = tmp_path / "history.json"
     history.write_text(json.dumps({"history": [[2.0 * i, 7.875] for i in range(30)]}))
-    predicted = subprocess.run([str(CLI), "predict", "--history", str(history), "--model", str(out / "model.safetensors")], capture_output=True, text=True, check=True)
+    predicted = subprocess.run(
+        [str(CLI), "predict", "--history", str(history), "--model", str(out / "model.safetensors")], capture_output=True, text=True, check=True
+    )
     assert len(json.loads(predicted.stdout)["future"]) == 30
 
 
@@ -44,7 +46,22 @@ def test_training_is_deterministic_for_a_seed(tmp_path: Path) -> None:
     runs = []
     for name in ["a", "b"]:
         out = tmp_path / name
-        args = [str(CLI), "train-predictor", "--data", "paper", "--model", "seq2seq", "--epochs", "2", "--hidden", "8", "--seed", "5", "--out", str(out)]
+        args = [
+            str(CLI),
+            "train-predictor",
+            "--data",
+            "paper",
+            "--model",
+            "seq2seq",
+            "--epochs",
+            "2",
+            "--hidden",
+            "8",
+            "--seed",
+            "5",
+            "--out",
+            str(out),
+        ]
         subprocess.run(args, capture_output=True, check=True)
         runs.append((out / "model.safetensors").read_bytes())
     assert runs[0] == runs[1]

@@ -67,7 +67,9 @@ def test_vector_and_sb3_forms_render_validate_render_mode_and_refuse_use_after_c
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="bogus")
     with pytest.raises(ValueError, match="render_mode"):
         make_vec_env(2, render_mode="bogus")
-    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_width=64, render_height=32)
+    venv = gym.make_vec(
+        "LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_width=64, render_height=32
+    )
     venv.reset(seed=0)
     grid = venv.render()
     assert grid.shape == (2 * 32, 2 * 64, 3) and grid.dtype == np.uint8, "3 frames tiled 2 x 2"
@@ -118,7 +120,7 @@ def test_sb3_adapter_matches_the_single_env_and_resets_in_the_same_step() -> Non
     for i in range(3):
         single = single_trajectory(21 + i, np.zeros((0, 2)))
         np.testing.assert_allclose(single[0], obs[i])
-    for step in range(4):
+    for _ in range(4):
         venv.step_async(np.zeros((3, 2), np.float32))
         obs, rewards, dones, infos = venv.step_wait()
         assert rewards.dtype == np.float32
@@ -129,9 +131,8 @@ def test_sb3_adapter_matches_the_single_env_and_resets_in_the_same_step() -> Non
 
 
 def test_ppo_learns_for_a_few_steps_on_the_native_vec_env() -> None:
-    from stable_baselines3 import PPO
-
     import torch
+    from stable_baselines3 import PPO
 
     venv = make_vec_env(4)
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")

@@ -29,7 +29,8 @@ fn linearised_model_matches_the_plant_for_gentle_inputs_only() {
 fn tv_driver_applies_the_first_input_of_the_mpc_plan() {
     let mut sim = Simulation::with_drivers(SimConfig::default(), DriverKind::External, DriverKind::Mpc).unwrap();
     sim.reset_to(Scenario::paper()).unwrap();
-    let plan = Mpc::new(MpcConfig::default()).unwrap().solve(&MpcRequest::new(sim.state(Role::Tv), 7.875, 20.0)).unwrap();
+    let plan =
+        Mpc::new(MpcConfig::default()).unwrap().solve(&MpcRequest::new(sim.state(Role::Tv), 7.875, 20.0)).unwrap();
     let record = sim.step(Some(ControlInput::ZERO), None).unwrap();
     assert!((record.tv_input.steer - plan.first_input().steer).abs() < 1e-6);
     assert!((record.tv_input.accel - plan.first_input().accel).abs() < 1e-6);

@@ -6,11 +6,15 @@ use env::{rollout, BatchSimulation, DriverKind, MpcConfig, Scenario, SimConfig, 
 /// Collisions and off-road episodes of `ev` over seeds `0..episodes` (50 steps each).
 fn failures(config: &SimConfig, ev: DriverKind, episodes: u64) -> (usize, usize) {
     let seeds: Vec<u64> = (0..episodes).collect();
-    let mut batch = BatchSimulation::from_fn(16, |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
+    let mut batch =
+        BatchSimulation::from_fn(16, |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
     let (mut collisions, mut off_road) = (0, 0);
     for chunk in seeds.chunks(16) {
         if chunk.len() < batch.len() {
-            batch = BatchSimulation::from_fn(chunk.len(), |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
+            batch = BatchSimulation::from_fn(chunk.len(), |_| {
+                Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)
+            })
+            .unwrap();
         }
         for t in batch.rollout(chunk, 50).unwrap() {
             let t = t.unwrap();
@@ -51,5 +55,8 @@ fn with_the_paper_preset_the_safety_constraint_removes_most_collisions() {
     let config = SimConfig::default();
     let (with_gru, _) = failures(&config, DriverKind::GruMpc, 100);
     let (without_constraint, _) = failures(&config, DriverKind::Mpc, 100);
-    assert!(without_constraint >= 10 && 4 * with_gru <= without_constraint, "GRU-MPC {with_gru}, no constraint {without_constraint} collisions");
+    assert!(
+        without_constraint >= 10 && 4 * with_gru <= without_constraint,
+        "GRU-MPC {with_gru}, no constraint {without_constraint} collisions"
+    );
 }

@@ -74,7 +74,12 @@ fn percentile(v: &[f64], q: f64) -> f64 {
 
 /// Times `reps` MPC calls cycling through `requests` (a closed-loop sequence, so warm starts see what
 /// they see in a simulation, including the jump back to the first step).
-fn time_mpc(config: &MpcConfig, backend: QpBackendKind, requests: &[(VehicleState, Option<&[[f64; 2]]>)], reps: usize) -> anyhow::Result<Vec<f64>> {
+fn time_mpc(
+    config: &MpcConfig,
+    backend: QpBackendKind,
+    requests: &[(VehicleState, Option<&[[f64; 2]]>)],
+    reps: usize,
+) -> anyhow::Result<Vec<f64>> {
     let mut config = config.clone();
     config.solver.backend = backend;
     let mut mpc = Mpc::new(config)?;
@@ -154,7 +159,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
     let config = SimConfig::default();
 
-    let ev_requests: Vec<_> = (0..paper.len()).map(|k| (paper.ev_states[k], Some(paper.tv_predictions[k].as_slice()))).collect();
+    let ev_requests: Vec<_> =
+        (0..paper.len()).map(|k| (paper.ev_states[k], Some(paper.tv_predictions[k].as_slice()))).collect();
     let tv_requests: Vec<_> = (0..paper.len()).map(|k| (paper.tv_states[k], None)).collect();
     let episodes = (reps / 50).max(2);
     let mut timings = Vec::new();
@@ -229,16 +235,52 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
         let r = &result;
-        println!("medians (99th percentiles) over {reps} repetitions; closed loop = the calls of {} episodes", r.closed_loop_episodes);
-        println!("(seeds {}.., repetitions / 50 of them) of the GRU-MPC EV against the TV-MPC:", r.closed_loop_first_seed);
+        println!(
+            "medians (99th percentiles) over {reps} repetitions; closed loop = the calls of {} episodes",
+            r.closed_loop_episodes
+        );
+        println!(
+            "(seeds {}.., repetitions / 50 of them) of the GRU-MPC EV against the TV-MPC:",
+            r.closed_loop_first_seed
+        );
         println!("                               condensed (p99)        clarabel (p99)      ratio");
-        println!("  EV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_ev_us, r.mpc_ev_p99_us, r.mpc_ev_us_clarabel, r.mpc_ev_p99_us_clarabel, r.mpc_ev_us_clarabel / r.mpc_ev_us);
-        println!("  TV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x", r.mpc_tv_us, r.mpc_tv_p99_us, r.mpc_tv_us_clarabel, r.mpc_tv_p99_us_clarabel, r.mpc_tv_us_clarabel / r.mpc_tv_us);
-        println!("  EV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_ev_paper_us, r.mpc_ev_paper_us_clarabel, r.mpc_ev_paper_us_clarabel / r.mpc_ev_paper_us);
-        println!("  TV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x", r.mpc_tv_paper_us, r.mpc_tv_paper_us_clarabel, r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us);
+        println!(
+            "  EV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x",
+            r.mpc_ev_us,
+            r.mpc_ev_p99_us,
+            r.mpc_ev_us_clarabel,
+            r.mpc_ev_p99_us_clarabel,
+            r.mpc_ev_us_clarabel / r.mpc_ev_us
+        );
+        println!(
+            "  TV MPC call, closed loop    {:7.1} ({:6.1}) us   {:7.1} ({:6.1}) us   {:5.1}x",
+            r.mpc_tv_us,
+            r.mpc_tv_p99_us,
+            r.mpc_tv_us_clarabel,
+            r.mpc_tv_p99_us_clarabel,
+            r.mpc_tv_us_clarabel / r.mpc_tv_us
+        );
+        println!(
+            "  EV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x",
+            r.mpc_ev_paper_us,
+            r.mpc_ev_paper_us_clarabel,
+            r.mpc_ev_paper_us_clarabel / r.mpc_ev_paper_us
+        );
+        println!(
+            "  TV MPC call, paper cycle    {:7.1} us            {:7.1} us            {:5.1}x",
+            r.mpc_tv_paper_us,
+            r.mpc_tv_paper_us_clarabel,
+            r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us
+        );
         println!("  EV solver iterations per closed-loop call (active-set solves + interior-point iterations):");
-        println!("                              {:7.2} warm-started, {:.2} cold", r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold);
-        println!("  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us", r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel);
+        println!(
+            "                              {:7.2} warm-started, {:.2} cold",
+            r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold
+        );
+        println!(
+            "  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us",
+            r.sim_step_us, r.sim_steps_per_s, r.sim_step_us_clarabel
+        );
         println!("  GRU prediction              {:8.1} us", result.gru_us);
         println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);
     }

@@ -92,8 +92,12 @@ fn write_split_npz(split: &Split, file: std::fs::File) -> anyhow::Result<()> {
     let mut arrays = Vec::new();
     for (part, data) in [("train", &split.train), ("test", &split.test)] {
         let n = data.len();
-        arrays.push((format!("{part}_histories"), NpyArray::F32 { shape: vec![n, spec.history, 2], values: &data.histories }));
-        arrays.push((format!("{part}_futures"), NpyArray::F32 { shape: vec![n, spec.future, 2], values: &data.futures }));
+        arrays.push((
+            format!("{part}_histories"),
+            NpyArray::F32 { shape: vec![n, spec.history, 2], values: &data.histories },
+        ));
+        arrays
+            .push((format!("{part}_futures"), NpyArray::F32 { shape: vec![n, spec.future, 2], values: &data.futures }));
         arrays.push((format!("{part}_lane_centers"), NpyArray::F32 { shape: vec![n], values: &data.lane_centers }));
     }
     let calibration = serde_json::to_value(split.train.calibration)?.as_str().unwrap_or_default().to_owned();

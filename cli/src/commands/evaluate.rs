@@ -39,7 +39,8 @@ pub struct EvaluateArgs {
     ev: super::EvMpcArgs,
     /// Print the summaries as JSON instead of a table.
     #[arg(long)]
-    json: bool,}
+    json: bool,
+}
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut config: SimConfig = match &args.config {
@@ -54,7 +55,16 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut results: Vec<(String, Vec<EpisodeMetrics>)> = Vec::new();
     for &driver in &args.drivers {
         bar.set_message(driver.to_string());
-        let episodes = evaluate_episodes(&config, &driver.into(), &args.tv.into(), &DriverRegistry::new(), &seeds, args.steps, !args.no_paper, || bar.inc(1))?;
+        let episodes = evaluate_episodes(
+            &config,
+            &driver.into(),
+            &args.tv.into(),
+            &DriverRegistry::new(),
+            &seeds,
+            args.steps,
+            !args.no_paper,
+            || bar.inc(1),
+        )?;
         results.push((driver.to_string(), episodes));
     }
     bar.finish_and_clear();
@@ -82,9 +92,20 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         let series = |f: fn(&EpisodeMetrics) -> f64| -> Vec<(String, Vec<f64>)> {
             results.iter().map(|(d, e)| (d.clone(), e.iter().map(f).collect())).collect()
         };
-        plot::empirical_cdf(&series(|e| e.min_distance_m), "minimum footprint distance per episode [m]", &out.join("min_distance_cdf.png"))?;
-        plot::empirical_cdf(&series(|e| e.min_ellipse_value), "minimum ellipse value per episode", &out.join("min_ellipse_cdf.png"))?;
-        eprintln!("wrote {}/results.csv, results.md, episodes.json, min_distance_cdf.png, min_ellipse_cdf.png", out.display());
+        plot::empirical_cdf(
+            &series(|e| e.min_distance_m),
+            "minimum footprint distance per episode [m]",
+            &out.join("min_distance_cdf.png"),
+        )?;
+        plot::empirical_cdf(
+            &series(|e| e.min_ellipse_value),
+            "minimum ellipse value per episode",
+            &out.join("min_ellipse_cdf.png"),
+        )?;
+        eprintln!(
+            "wrote {}/results.csv, results.md, episodes.json, min_distance_cdf.png, min_ellipse_cdf.png",
+            out.display()
+        );
     }
     Ok(())
 }

@@ -49,7 +49,13 @@ pub fn run_paper(config: SimConfig, predictor: PredictorChoice, steps: usize) ->
 }
 
 /// The paper scenario, or the randomised scenario of `seed`, with the EV's `predictor`.
-fn run_episode(config: SimConfig, predictor: PredictorChoice, steps: usize, model: Option<&Path>, seed: Option<u64>) -> anyhow::Result<Trajectory> {
+fn run_episode(
+    config: SimConfig,
+    predictor: PredictorChoice,
+    steps: usize,
+    model: Option<&Path>,
+    seed: Option<u64>,
+) -> anyhow::Result<Trajectory> {
     let ev = match predictor {
         PredictorChoice::Gru => DriverKind::GruMpc,
         PredictorChoice::Cv => DriverKind::CvMpc,
@@ -87,7 +93,13 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
     let min_speed = speeds.iter().copied().fold(f64::INFINITY, f64::min);
     let tv_final = trajectory.tv_states.last().expect("start state is always present");
     let name = args.seed.map_or_else(|| "Paper scenario".to_string(), |s| format!("Scenario of seed {s}"));
-    println!("{name} ({} steps of {} s, EV driver {}, TV driver {})", trajectory.len(), trajectory.dt, trajectory.ev_driver, trajectory.tv_driver);
+    println!(
+        "{name} ({} steps of {} s, EV driver {}, TV driver {})",
+        trajectory.len(),
+        trajectory.dt,
+        trajectory.ev_driver,
+        trajectory.tv_driver
+    );
     println!("  collision:              {}", trajectory.collision);
     println!("  min ellipse value:      {:.3}", trajectory.min_ellipse_value);
     println!("  min rectangle distance: {:.3} m", trajectory.min_rectangle_distance);

@@ -23,7 +23,10 @@ pub fn run(args: TrainPredictorArgs) -> anyhow::Result<()> {
             trainer.display()
         );
     }
-    let status = Command::new(&trainer).args(&args.args).status().with_context(|| format!("cannot run {}", trainer.display()))?;
+    let status = Command::new(&trainer)
+        .args(&args.args)
+        .status()
+        .with_context(|| format!("cannot run {}", trainer.display()))?;
     if !status.success() {
         bail!("lanechange-train failed ({status})");
     }

@@ -1,7 +1,7 @@
 //! The reference backend: the MPC's QP in clarabel's sparse form `min 1/2 z'Pz + q'z  s.t.  Az + s = b,
 //! s in K`, solved by clarabel's interior point (Goulart and Chen 2024).
 //!
-//! Decision vector `z` (sparse, states kept as variables: the condensed form was measured slower):
+//! Decision vector `z` (sparse, states kept as variables: condensing makes clarabel's KKT system dense):
 //! `u_0..u_{N-1}` (2 each), `xi_1..xi_N` (4 each), the safety slacks `s_1..s_N` (only with safety), then the
 //! soft-bound slacks `(y, psi, v)` for `k = 1..N`. Rows: `4N` dynamics equalities, then `4N` hard input
 //! bounds, `9N` soft state-bound rows and `2N` safety rows (only with safety), all non-negative-cone rows.
@@ -30,7 +30,7 @@ pub(crate) struct QpLayout {
     pub horizon: usize,
     pub with_safety: bool,
     /// Whether `x` is a decision variable. Without safety constraint and with zero `x` weights nothing
-    /// depends on `x`, so it is left out (~10% faster) and recovered from the dynamics afterwards.
+    /// depends on `x`, so it is left out (a smaller problem) and recovered from the dynamics afterwards.
     pub with_x: bool,
 }
 
@@ -41,13 +41,21 @@ impl QpLayout {
     }
     /// First state component that is a decision variable.
     pub fn first_state(&self) -> usize {
-        if self.with_x { 0 } else { 1 }
+        if self.with_x {
+            0
+        } else {
+            1
+        }
     }
     pub fn state_dim(&self) -> usize {
         4 - self.first_state()
     }
     fn n_safety(&self) -> usize {
-        if self.with_safety { self.horizon } else { 0 }
+        if self.with_safety {
+            self.horizon
+        } else {
+            0
+        }
     }
     pub fn n_vars(&self) -> usize {
         (2 + self.state_dim() + 3) * self.horizon + self.n_safety()
@@ -131,13 +139,15 @@ impl ClarabelQp {
         let diagonal = (first..4).map(|j| (j, j));
         let state_pattern: Vec<(usize, usize)> =
             diagonal.chain(STATE_JACOBIAN_PATTERN).filter(|&(r, c)| r >= first && c >= first).collect();
-        let input_pattern: Vec<(usize, usize)> = INPUT_JACOBIAN_PATTERN.into_iter().filter(|&(r, _)| r >= first).collect();
+        let input_pattern: Vec<(usize, usize)> =
+            INPUT_JACOBIAN_PATTERN.into_iter().filter(|&(r, _)| r >= first).collect();
         for k in 0..n {
             for j in first..4 {
                 identity_slots.push(ab.add(layout.dynamics_row(k, j), layout.xi(k + 1, j)));
             }
             if k >= 1 {
-                let slots = state_pattern.iter().map(|&(r, c)| (ab.add(layout.dynamics_row(k, r), layout.xi(k, c)), r, c));
+                let slots =
+                    state_pattern.iter().map(|&(r, c)| (ab.add(layout.dynamics_row(k, r), layout.xi(k, c)), r, c));
                 state_coupling_slots.push(slots.collect());
             }
             let slots = input_pattern.iter().map(|&(r, c)| (ab.add(layout.dynamics_row(k, r), layout.u(k, c)), r, c));
@@ -276,8 +286,9 @@ impl ClarabelQp {
                 solver.update_b(&self.b).map_err(|e| solver_error(&e))?;
             }
             None => {
-                let solver = DefaultSolver::new(&self.p.csc, &self.q, &self.a.csc, &self.b, &self.cones, self.settings.clone())
-                    .map_err(|e| solver_error(&e))?;
+                let solver =
+                    DefaultSolver::new(&self.p.csc, &self.q, &self.a.csc, &self.b, &self.cones, self.settings.clone())
+                        .map_err(|e| solver_error(&e))?;
                 self.solver = Some(solver);
             }
         }

@@ -83,7 +83,11 @@ impl MpcProblem<'_> {
 
     /// Diagonal state weights of step `k`: `Q` for `k < N`, the terminal `S` at `k = N`.
     pub fn state_weights(&self, k: usize) -> &[f64; 4] {
-        if k == self.horizon() { &self.config.weights.terminal } else { &self.config.weights.state }
+        if k == self.horizon() {
+            &self.config.weights.terminal
+        } else {
+            &self.config.weights.state
+        }
     }
 
     /// Hard input bounds `(lower, upper)` over `(a, delta)`.
@@ -139,7 +143,13 @@ impl MpcProblem<'_> {
     }
 
     /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.
-    fn objective(&self, inputs: &[[f64; 2]], states: &[Vector4<f64>], bound_slacks: &[[f64; 3]], safety_slacks: &[f64]) -> f64 {
+    fn objective(
+        &self,
+        inputs: &[[f64; 2]],
+        states: &[Vector4<f64>],
+        bound_slacks: &[[f64; 3]],
+        safety_slacks: &[f64],
+    ) -> f64 {
         let w = &self.config.weights;
         let horizon = self.horizon();
         let state = |k: usize| VehicleState::from_vector(&states[k]);

@@ -12,8 +12,8 @@ use crate::error::EnvError;
 /// observation buffers): bounds the memory a single constructor call can take.
 pub const MAX_NUM_ENVS: usize = 16_384;
 
-/// Sub-environments stepped by one rayon task: a step costs ~5 us, less than waking a thread, so small
-/// batches run on the calling thread (2 envs were 3x slower than 1 when each had its own task).
+/// Sub-environments stepped by one rayon task: a step costs about what waking a thread does, so small
+/// batches run on the calling thread (docs/benchmarks.md).
 const ENVS_PER_TASK: usize = 8;
 
 /// When a finished sub-environment is reset.
@@ -71,7 +71,12 @@ pub struct BatchAgentEnv {
 
 impl BatchAgentEnv {
     /// `num_envs` environments of `config`, whose drivers may be `registry`'s.
-    pub fn new(config: &AgentEnvConfig, num_envs: usize, mode: AutoresetMode, registry: &DriverRegistry) -> Result<Self, EnvError> {
+    pub fn new(
+        config: &AgentEnvConfig,
+        num_envs: usize,
+        mode: AutoresetMode,
+        registry: &DriverRegistry,
+    ) -> Result<Self, EnvError> {
         if num_envs == 0 || num_envs > MAX_NUM_ENVS {
             return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {num_envs}")));
         }
@@ -79,7 +84,9 @@ impl BatchAgentEnv {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
         let slots = (0..num_envs)
-            .map(|_| AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot { env, needs_reset: true }))
+            .map(|_| {
+                AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot { env, needs_reset: true })
+            })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self { obs_len: slots[0].env.layout().len(), slots, mode })
     }
@@ -90,7 +97,8 @@ impl BatchAgentEnv {
 
     /// The state of every sub-environment as a replayable record.
     pub fn snapshot(&self) -> BatchSnapshot {
-        let slots = self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), needs_reset: s.needs_reset }).collect();
+        let slots =
+            self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), needs_reset: s.needs_reset }).collect();
         BatchSnapshot { mode: self.mode, slots }
     }
 
@@ -101,7 +109,10 @@ impl BatchAgentEnv {
             return Err(EnvError::config("num_envs", "a snapshot needs at least one environment"));
         }
         if snapshot.slots.len() > MAX_NUM_ENVS {
-            return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len())));
+            return Err(EnvError::config(
+                "num_envs",
+                format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len()),
+            ));
         }
         let slots = snapshot
             .slots
@@ -124,7 +135,10 @@ impl BatchAgentEnv {
     pub fn reset(&mut self, seeds: Option<&[u64]>) -> Result<Vec<f32>, EnvError> {
         if let Some(seeds) = seeds {
             if seeds.len() != self.slots.len() {
-                return Err(EnvError::config("seed", format!("expected {} seeds (one per environment), got {}", self.slots.len(), seeds.len())));
+                return Err(EnvError::config(
+                    "seed",
+                    format!("expected {} seeds (one per environment), got {}", self.slots.len(), seeds.len()),
+                ));
             }
         }
         let obs: Vec<Vec<f32>> = self
@@ -143,10 +157,16 @@ impl BatchAgentEnv {
     /// Steps every environment with its normalised action (`actions.len() == num_envs`).
     pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<BatchStep, EnvError> {
         if actions.len() != self.slots.len() {
-            return Err(EnvError::InvalidAction { vehicle: "batch".into(), reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()) });
+            return Err(EnvError::InvalidAction {
+                vehicle: "batch".into(),
+                reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()),
+            });
         }
         if let Some((i, a)) = actions.iter().enumerate().find(|(_, a)| !(a[0].is_finite() && a[1].is_finite())) {
-            return Err(EnvError::InvalidAction { vehicle: format!("environment {i}"), reason: format!("action must be finite, got {a:?}") });
+            return Err(EnvError::InvalidAction {
+                vehicle: format!("environment {i}"),
+                reason: format!("action must be finite, got {a:?}"),
+            });
         }
         self.step_with(actions, |env, a| env.step(&[*a]))
     }
@@ -154,7 +174,10 @@ impl BatchAgentEnv {
     /// Steps every environment with its meta-action index (`actions.len() == num_envs`).
     pub fn step_meta(&mut self, actions: &[usize]) -> Result<BatchStep, EnvError> {
         if actions.len() != self.slots.len() {
-            return Err(EnvError::InvalidAction { vehicle: "batch".into(), reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()) });
+            return Err(EnvError::InvalidAction {
+                vehicle: "batch".into(),
+                reason: format!("expected {} actions, got {}", self.slots.len(), actions.len()),
+            });
         }
         if let Some((i, a)) = actions.iter().enumerate().find(|(_, &a)| a >= super::META_ACTIONS.len()) {
             return Err(EnvError::InvalidAction {
@@ -166,7 +189,11 @@ impl BatchAgentEnv {
     }
 
     /// Steps (or autoresets) every environment, `act` applying its action.
-    fn step_with<A: Sync>(&mut self, actions: &[A], act: impl Fn(&mut AgentEnv, &A) -> Result<super::AgentStep, EnvError> + Sync) -> Result<BatchStep, EnvError> {
+    fn step_with<A: Sync>(
+        &mut self,
+        actions: &[A],
+        act: impl Fn(&mut AgentEnv, &A) -> Result<super::AgentStep, EnvError> + Sync,
+    ) -> Result<BatchStep, EnvError> {
         let mode = self.mode;
         type One = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Option<StepInfo>);
         let results: Vec<One> = self

@@ -81,26 +81,40 @@ impl Default for AgentEnvConfig {
 
 impl AgentEnvConfig {
     pub fn validate(&self) -> Result<(), EnvError> {
-        if self.agents.is_empty() || self.agents.len() > 2 || (self.agents.len() == 2 && self.agents[0] == self.agents[1]) {
+        if self.agents.is_empty()
+            || self.agents.len() > 2
+            || (self.agents.len() == 2 && self.agents[0] == self.agents[1])
+        {
             return Err(EnvError::config("agents", "must be [\"ev\"], [\"tv\"] or [\"ev\", \"tv\"]"));
         }
-        for (field, name, role) in [("ev_driver", &self.ev_driver, Role::Ev), ("tv_driver", &self.tv_driver, Role::Tv)] {
+        for (field, name, role) in [("ev_driver", &self.ev_driver, Role::Ev), ("tv_driver", &self.tv_driver, Role::Tv)]
+        {
             if name.is(DriverKind::External) && !self.agents.contains(&role) {
                 return Err(EnvError::config(field, "`external` needs the vehicle to be an agent"));
             }
             // The oracle simulates the other vehicle's driver ahead; an agent has none.
             if name.is(DriverKind::OracleMpc) && !self.agents.contains(&role) && self.agents.contains(&role.other()) {
-                return Err(EnvError::config(field, "`oracle_mpc` needs the other vehicle to have a driver, but it is the agent's"));
+                return Err(EnvError::config(
+                    field,
+                    "`oracle_mpc` needs the other vehicle to have a driver, but it is the agent's",
+                ));
             }
         }
         let r = &self.reward;
-        for (field, v) in [("reward.scale", r.scale), ("reward.collision_penalty", r.collision_penalty), ("reward.off_road_penalty", r.off_road_penalty)] {
+        for (field, v) in [
+            ("reward.scale", r.scale),
+            ("reward.collision_penalty", r.collision_penalty),
+            ("reward.off_road_penalty", r.off_road_penalty),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(EnvError::config(field, format!("must be a finite number >= 0, got {v}")));
             }
         }
         if self.max_episode_steps == 0 || self.max_episode_steps > MAX_EPISODE_STEPS {
-            return Err(EnvError::config("max_episode_steps", format!("must be in 1..={MAX_EPISODE_STEPS}, got {}", self.max_episode_steps)));
+            return Err(EnvError::config(
+                "max_episode_steps",
+                format!("must be in 1..={MAX_EPISODE_STEPS}, got {}", self.max_episode_steps),
+            ));
         }
         self.sim.validate()?;
         // The shipped GRU reads histories at the spacing it was trained on: check it here, not at the first
@@ -114,7 +128,10 @@ impl AgentEnvConfig {
         if uses_gru && (self.sim.history_dt_s - gru_dt_s).abs() > 1e-9 {
             return Err(EnvError::config(
                 "history_dt_s",
-                format!("the shipped GRU reads histories {gru_dt_s} s apart (GRU-MPC, predictions, meta-actions), got {}", self.sim.history_dt_s),
+                format!(
+                    "the shipped GRU reads histories {gru_dt_s} s apart (GRU-MPC, predictions, meta-actions), got {}",
+                    self.sim.history_dt_s
+                ),
             ));
         }
         Ok(())

@@ -92,7 +92,11 @@ impl AgentEnv {
         let s = &config.sim;
         let driver = |field: &str, name: &DriverName, role: Role| -> Result<Option<Box<dyn Driver>>, EnvError> {
             registry.check(field, name)?;
-            if config.agents.contains(&role) { Ok(None) } else { registry.build(field, name, s, role) }
+            if config.agents.contains(&role) {
+                Ok(None)
+            } else {
+                registry.build(field, name, s, role)
+            }
         };
         let ev = driver("ev_driver", &config.ev_driver, Role::Ev)?;
         let tv = driver("tv_driver", &config.tv_driver, Role::Tv)?;
@@ -105,18 +109,21 @@ impl AgentEnv {
         let predictor = config.observation.prediction.then(GruPredictor::shipped);
         let meta = match config.action {
             ActionKind::Continuous => Vec::new(),
-            ActionKind::Meta => config
-                .agents
-                .iter()
-                .map(|&role| MetaController::new(&s.mpc(role)))
-                .collect::<Result<_, _>>()?,
+            ActionKind::Meta => {
+                config.agents.iter().map(|&role| MetaController::new(&s.mpc(role))).collect::<Result<_, _>>()?
+            }
         };
-        Ok(Self { config, sim, layout, predictor, registry, baselines: Vec::new(), trajectory: None, events: Vec::new(), meta })
-    }
-
-    /// The drivers this environment can build besides the built-in ones.
-    pub fn registry(&self) -> &DriverRegistry {
-        &self.registry
+        Ok(Self {
+            config,
+            sim,
+            layout,
+            predictor,
+            registry,
+            baselines: Vec::new(),
+            trajectory: None,
+            events: Vec::new(),
+            meta,
+        })
     }
 
     /// Changes the episode step limit (validated like the config's `max_episode_steps`).
@@ -134,7 +141,12 @@ impl AgentEnv {
 
     /// The state of this environment as a replayable record.
     pub fn snapshot(&self) -> AgentEnvSnapshot {
-        AgentEnvSnapshot { config: self.config.clone(), scenario: self.sim.scenario().cloned(), rng: self.sim.rng_state(), events: self.events.clone() }
+        AgentEnvSnapshot {
+            config: self.config.clone(),
+            scenario: self.sim.scenario().cloned(),
+            rng: self.sim.rng_state(),
+            events: self.events.clone(),
+        }
     }
 
     /// An environment in exactly the state of `snapshot`'s: a fresh one, reset to the snapshot's scenario,
@@ -198,16 +210,25 @@ impl AgentEnv {
     pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<AgentStep, EnvError> {
         let agents = &self.config.agents;
         if self.config.action != ActionKind::Continuous {
-            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes meta-actions (step_meta)".into() });
+            return Err(EnvError::InvalidAction {
+                vehicle: "agents".into(),
+                reason: "this environment takes meta-actions (step_meta)".into(),
+            });
         }
         self.check_not_truncated()?;
         if actions.len() != agents.len() {
-            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
+            return Err(EnvError::InvalidAction {
+                vehicle: "agents".into(),
+                reason: format!("expected {} actions, got {}", agents.len(), actions.len()),
+            });
         }
         let mut inputs = [None, None];
         for (role, a) in agents.iter().zip(actions) {
             if !(a[0].is_finite() && a[1].is_finite()) {
-                return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("action must be finite, got {a:?}") });
+                return Err(EnvError::InvalidAction {
+                    vehicle: role.as_str().into(),
+                    reason: format!("action must be finite, got {a:?}"),
+                });
             }
             inputs[*role as usize] = Some(self.denormalise(*role, *a));
         }
@@ -220,15 +241,24 @@ impl AgentEnv {
     /// reference changes, then its vehicle's own GRU-MPC (safety constraint on) computes the input.
     pub fn step_meta(&mut self, actions: &[usize]) -> Result<AgentStep, EnvError> {
         if self.config.action != ActionKind::Meta {
-            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: "this environment takes continuous actions (step)".into() });
+            return Err(EnvError::InvalidAction {
+                vehicle: "agents".into(),
+                reason: "this environment takes continuous actions (step)".into(),
+            });
         }
         self.check_not_truncated()?;
         let agents = self.config.agents.clone();
         if actions.len() != agents.len() {
-            return Err(EnvError::InvalidAction { vehicle: "agents".into(), reason: format!("expected {} actions, got {}", agents.len(), actions.len()) });
+            return Err(EnvError::InvalidAction {
+                vehicle: "agents".into(),
+                reason: format!("expected {} actions, got {}", agents.len(), actions.len()),
+            });
         }
         if let Some((role, a)) = agents.iter().zip(actions).find(|(_, &a)| a >= super::META_ACTIONS.len()) {
-            return Err(EnvError::InvalidAction { vehicle: role.as_str().into(), reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()) });
+            return Err(EnvError::InvalidAction {
+                vehicle: role.as_str().into(),
+                reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()),
+            });
         }
         if self.sim.scenario().is_none() {
             return Err(EnvError::State("call reset before step".into()));
@@ -247,7 +277,10 @@ impl AgentEnv {
 
     fn check_not_truncated(&self) -> Result<(), EnvError> {
         if self.sim.scenario().is_some() && self.sim.steps_taken() >= self.config.max_episode_steps {
-            return Err(EnvError::State(format!("the episode was truncated after max_episode_steps = {} steps; call reset", self.config.max_episode_steps)));
+            return Err(EnvError::State(format!(
+                "the episode was truncated after max_episode_steps = {} steps; call reset",
+                self.config.max_episode_steps
+            )));
         }
         Ok(())
     }
@@ -259,7 +292,11 @@ impl AgentEnv {
 
     /// One simulation step with the agents' inputs, then rewards and observations. `agent_mpc` holds the
     /// solver statistics of the MPCs that computed agents' inputs (meta-actions), reported like drivers'.
-    fn advance(&mut self, inputs: [Option<ControlInput>; 2], agent_mpc: [Option<MpcStats>; 2]) -> Result<AgentStep, EnvError> {
+    fn advance(
+        &mut self,
+        inputs: [Option<ControlInput>; 2],
+        agent_mpc: [Option<MpcStats>; 2],
+    ) -> Result<AgentStep, EnvError> {
         let agents = &self.config.agents;
         let mut record = self.sim.step(inputs[0], inputs[1])?;
         let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
@@ -274,7 +311,13 @@ impl AgentEnv {
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
-        Ok(AgentStep { observations: self.observations(), rewards, terminated, truncated, info: StepInfo { record, stage_costs } })
+        Ok(AgentStep {
+            observations: self.observations(),
+            rewards,
+            terminated,
+            truncated,
+            info: StepInfo { record, stage_costs },
+        })
     }
 
     /// The normalised action that driver `name` (built in or registered) would take for `role`'s vehicle
@@ -303,7 +346,11 @@ impl AgentEnv {
 
     fn mpc(&self, role: Role) -> &MpcConfig {
         let s = self.sim.config();
-        if role == Role::Ev { &s.ev_mpc } else { &s.tv_mpc }
+        if role == Role::Ev {
+            &s.ev_mpc
+        } else {
+            &s.tv_mpc
+        }
     }
 
     fn denormalise(&self, role: Role, a: [f64; 2]) -> ControlInput {
@@ -314,7 +361,10 @@ impl AgentEnv {
 
     fn normalise(&self, role: Role, u: ControlInput) -> [f64; 2] {
         let b = &self.mpc(role).bounds;
-        [(2.0 * (u.accel - b.accel_min) / (b.accel_max - b.accel_min) - 1.0).clamp(-1.0, 1.0), (u.steer / b.steer_max).clamp(-1.0, 1.0)]
+        [
+            (2.0 * (u.accel - b.accel_min) / (b.accel_max - b.accel_min) - 1.0).clamp(-1.0, 1.0),
+            (u.steer / b.steer_max).clamp(-1.0, 1.0),
+        ]
     }
 
     /// Reference lane centre of `role`'s vehicle now, metres.
@@ -326,7 +376,8 @@ impl AgentEnv {
 
     /// `||xi - xi_ref||_Q^2 + ||u||_R^2` of `role`'s vehicle after the step (x has no reference).
     fn stage_cost(&self, role: Role, record: &StepRecord) -> f64 {
-        let (state, input) = if role == Role::Ev { (record.ev_state, record.ev_input) } else { (record.tv_state, record.tv_input) };
+        let (state, input) =
+            if role == Role::Ev { (record.ev_state, record.ev_input) } else { (record.tv_state, record.tv_input) };
         let scenario = self.sim.scenario().expect("stepping implies a scenario");
         let v_ref = if role == Role::Ev { scenario.ev_task.reference_speed } else { scenario.tv_task.reference_speed };
         // x has no reference: its own value, so the x term vanishes.
@@ -343,9 +394,21 @@ impl AgentEnv {
                 let prediction = self.predictor.as_ref().and_then(|p| {
                     let future = p.predict_batch(&[history], Some(&self.sim.config().road.lanes())).ok()?.remove(0);
                     let dt = self.sim.config().control_period_s;
-                    Some(resample(self.sim.state(other).position(), &future, p.config().dt_s, ObservationLayout::PREDICTION_POINTS, dt))
+                    Some(resample(
+                        self.sim.state(other).position(),
+                        &future,
+                        p.config().dt_s,
+                        ObservationLayout::PREDICTION_POINTS,
+                        dt,
+                    ))
                 });
-                self.layout.build(&self.sim.state(role), self.reference_y(role), &self.sim.state(other), history, prediction.as_deref())
+                self.layout.build(
+                    &self.sim.state(role),
+                    self.reference_y(role),
+                    &self.sim.state(other),
+                    history,
+                    prediction.as_deref(),
+                )
             })
             .collect()
     }

@@ -39,7 +39,9 @@ pub const KINEMATIC_ENTRIES: [(&str, &str); KINEMATICS] = [
 
 impl ObservationLayout {
     pub fn len(&self) -> usize {
-        KINEMATICS + if self.config.history { 2 * HISTORY_POINTS } else { 0 } + if self.config.prediction { 2 * PREDICTION_POINTS } else { 0 }
+        KINEMATICS
+            + if self.config.history { 2 * HISTORY_POINTS } else { 0 }
+            + if self.config.prediction { 2 * PREDICTION_POINTS } else { 0 }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -50,7 +52,16 @@ impl ObservationLayout {
     pub fn bounds(&self) -> (Vec<f32>, Vec<f32>) {
         let (w, v) = (self.road_width_m as f32, self.max_speed_m_s as f32);
         let pi = std::f32::consts::PI;
-        let kinematic = [(-w, 2.0 * w), (-pi, pi), (0.0, v), (0.0, w), (-MAX_DX_M, MAX_DX_M), (-2.0 * w, 2.0 * w), (-pi, pi), (0.0, v)];
+        let kinematic = [
+            (-w, 2.0 * w),
+            (-pi, pi),
+            (0.0, v),
+            (0.0, w),
+            (-MAX_DX_M, MAX_DX_M),
+            (-2.0 * w, 2.0 * w),
+            (-pi, pi),
+            (0.0, v),
+        ];
         let (mut lo, mut hi): (Vec<f32>, Vec<f32>) = kinematic.into_iter().unzip();
         let relative = self.len() - KINEMATICS;
         for i in 0..relative {
@@ -87,7 +98,9 @@ impl ObservationLayout {
         prediction: Option<&[[f64; 2]]>,
     ) -> Vec<f32> {
         let mut obs = Vec::with_capacity(self.len());
-        obs.extend([ego.y, ego.psi, ego.v, ego_y_ref, other.x - ego.x, other.y - ego.y, other.psi, other.v].map(|v| v as f32));
+        obs.extend(
+            [ego.y, ego.psi, ego.v, ego_y_ref, other.x - ego.x, other.y - ego.y, other.psi, other.v].map(|v| v as f32),
+        );
         let relative = |obs: &mut Vec<f32>, points: &[[f64; 2]]| {
             for p in points {
                 obs.extend([(p[0] - ego.x) as f32, (p[1] - ego.y) as f32]);

@@ -20,7 +20,13 @@ fn paint(r: u8, g: u8, b: u8, a: u8) -> Paint<'static> {
 
 /// An RGB frame (`height x width x 3`, row-major) of the simulation's current state, with `hud` drawn as
 /// text lines in the top-left corner (none: no display).
-pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u32, height: u32, hud: &[String]) -> Vec<u8> {
+pub fn render_rgb(
+    sim: &Simulation,
+    tv_prediction: Option<&[[f64; 2]]>,
+    width: u32,
+    height: u32,
+    hud: &[String],
+) -> Vec<u8> {
     let (width, height) = (width.max(16), height.max(16));
     let mut pixmap = Pixmap::new(width, height).expect("non-zero size");
     pixmap.fill(Color::from_rgba8(70, 140, 70, 255));
@@ -44,7 +50,11 @@ pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u
         pb.line_to(width as f32, y);
         let Some(line) = pb.finish() else { continue };
         let edge = lane == 0 || lane == road.lane_count;
-        let dash = if edge { None } else { StrokeDash::new(vec![3.0 * scale as f32, 3.0 * scale as f32], (-x0 * scale) as f32 % (6.0 * scale as f32)) };
+        let dash = if edge {
+            None
+        } else {
+            StrokeDash::new(vec![3.0 * scale as f32, 3.0 * scale as f32], (-x0 * scale) as f32 % (6.0 * scale as f32))
+        };
         let stroke = Stroke { width: if edge { 2.0 } else { 1.5 }, dash, ..Stroke::default() };
         pixmap.stroke_path(&line, &paint(240, 240, 240, 255), &stroke, Transform::identity(), None);
     }
@@ -54,7 +64,13 @@ pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u
     let (cx, cy) = to_px(tv.x, tv.y);
     let (ax, ay) = ((ellipse.semi_axis_x * scale) as f32, (ellipse.semi_axis_y * scale) as f32);
     if let Some(oval) = Rect::from_ltrb(cx - ax, cy - ay, cx + ax, cy + ay).and_then(PathBuilder::from_oval) {
-        pixmap.stroke_path(&oval, &paint(255, 200, 0, 220), &Stroke { width: 1.5, ..Stroke::default() }, Transform::identity(), None);
+        pixmap.stroke_path(
+            &oval,
+            &paint(255, 200, 0, 220),
+            &Stroke { width: 1.5, ..Stroke::default() },
+            Transform::identity(),
+            None,
+        );
     }
     if let Some(points) = tv_prediction {
         let mut pb = PathBuilder::new();
@@ -71,7 +87,11 @@ pub fn render_rgb(sim: &Simulation, tv_prediction: Option<&[[f64; 2]]>, width: u
         let mut pb = PathBuilder::new();
         for (i, c) in footprint.corners(&state).iter().enumerate() {
             let (px, py) = to_px(c[0], c[1]);
-            if i == 0 { pb.move_to(px, py) } else { pb.line_to(px, py) }
+            if i == 0 {
+                pb.move_to(px, py)
+            } else {
+                pb.line_to(px, py)
+            }
         }
         pb.close();
         if let Some(body) = pb.finish() {
@@ -99,7 +119,9 @@ fn draw_hud(pixmap: &mut Pixmap, lines: &[String]) {
     let text_width = |line: &str| line.chars().map(|c| scaled.h_advance(font.glyph_id(c))).sum::<f32>();
     let box_width = lines.iter().map(|l| text_width(l)).fold(0.0, f32::max) + 2.0 * pad;
     let box_height = line_height * lines.len() as f32 + 2.0 * pad;
-    if let Some(r) = Rect::from_xywh(0.0, 0.0, box_width.min(pixmap.width() as f32), box_height.min(pixmap.height() as f32)) {
+    if let Some(r) =
+        Rect::from_xywh(0.0, 0.0, box_width.min(pixmap.width() as f32), box_height.min(pixmap.height() as f32))
+    {
         pixmap.fill_rect(r, &paint(0, 0, 0, 150), Transform::identity(), None);
     }
     let (width, height) = (pixmap.width() as i32, pixmap.height() as i32);
@@ -119,8 +141,13 @@ fn draw_hud(pixmap: &mut Pixmap, lines: &[String]) {
                     let pixel = &mut pixels[(py * width + px) as usize];
                     // Blend towards white by the glyph's coverage (the frame is opaque).
                     let mix = |v: u8| (v as f32 + (255.0 - v as f32) * coverage.clamp(0.0, 1.0)).round() as u8;
-                    *pixel = tiny_skia::PremultipliedColorU8::from_rgba(mix(pixel.red()), mix(pixel.green()), mix(pixel.blue()), 255)
-                        .expect("opaque colours are valid premultiplied colours");
+                    *pixel = tiny_skia::PremultipliedColorU8::from_rgba(
+                        mix(pixel.red()),
+                        mix(pixel.green()),
+                        mix(pixel.blue()),
+                        255,
+                    )
+                    .expect("opaque colours are valid premultiplied colours");
                 }
             });
         }

@@ -35,7 +35,11 @@ impl MpcDriver {
     }
 
     /// [`with_predictor`](Self::with_predictor) under a name of the caller's (a registered driver's).
-    pub fn named(name: impl Into<String>, config: MpcConfig, predictor: Box<dyn TrajectoryPredictor>) -> Result<Self, EnvError> {
+    pub fn named(
+        name: impl Into<String>,
+        config: MpcConfig,
+        predictor: Box<dyn TrajectoryPredictor>,
+    ) -> Result<Self, EnvError> {
         let mut driver = Self::new(config)?;
         driver.name = name.into();
         driver.predictor = Some(predictor);
@@ -68,7 +72,8 @@ impl Driver for MpcDriver {
         let task = self.task.ok_or_else(|| EnvError::State(format!("{} driver used before reset", self.name)))?;
         let config = self.mpc.config();
         let y_ref = self.road.lane_center(task.reference_lane_at(ctx.time_s));
-        let driver_error = |e: predictor::PredictorError| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() };
+        let driver_error =
+            |e: predictor::PredictorError| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() };
         let mut hedge = None;
         let predicted = match self.predictor.as_mut() {
             Some(p) => {
@@ -85,7 +90,10 @@ impl Driver for MpcDriver {
                     ego_history: ctx.own_history,
                 };
                 let window_s = config.safety.onset_hedge.window_s();
-                if window_s > 0.0 && !p.needs_true_future() && manoeuvre_began_within(ctx.other_history, ctx.history_dt_s, window_s) {
+                if window_s > 0.0
+                    && !p.needs_true_future()
+                    && manoeuvre_began_within(ctx.other_history, ctx.history_dt_s, window_s)
+                {
                     hedge = Some(ConstantVelocity.predict(&request).map_err(driver_error)?);
                 }
                 Some(p.predict(&request).map_err(driver_error)?)
@@ -99,8 +107,15 @@ impl Driver for MpcDriver {
         if let Some(cv) = hedge.as_deref() {
             request = request.with_alternative_tv_positions(cv);
         }
-        let solution = self.mpc.solve(&request).map_err(|e| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() })?;
-        Ok(DriverDecision { input: solution.first_input(), mpc: Some(MpcStats::from_solution(&solution)), predicted_other: predicted })
+        let solution = self
+            .mpc
+            .solve(&request)
+            .map_err(|e| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() })?;
+        Ok(DriverDecision {
+            input: solution.first_input(),
+            mpc: Some(MpcStats::from_solution(&solution)),
+            predicted_other: predicted,
+        })
     }
 
     fn other_future_steps(&self) -> usize {

@@ -144,7 +144,13 @@ impl DriverRegistry {
 
     /// The driver `name` for `role`'s vehicle (`None` for [`DriverKind::External`]); built-in drivers use
     /// the role's MPC config with its bounds resolved ([`SimConfig::mpc`]).
-    pub fn build(&self, field: &str, name: &DriverName, sim: &SimConfig, role: Role) -> Result<Option<Box<dyn Driver>>, EnvError> {
+    pub fn build(
+        &self,
+        field: &str,
+        name: &DriverName,
+        sim: &SimConfig,
+        role: Role,
+    ) -> Result<Option<Box<dyn Driver>>, EnvError> {
         self.check(field, name)?;
         match name {
             DriverName::Builtin(kind) => kind.build(&sim.mpc(role), &sim.vehicle),

@@ -24,7 +24,6 @@ impl ScriptedLaneChangeDriver {
     pub fn new(model: BicycleModel, steer_max: f64) -> Self {
         Self { model, steer_max, task: None, lane_ys: (0.0, 0.0), manoeuvre: None }
     }
-
 }
 
 impl Driver for ScriptedLaneChangeDriver {

@@ -51,7 +51,11 @@ impl Default for AugmentationConfig {
 }
 
 fn uniform(rng: &mut ChaCha8Rng, [lo, hi]: [f64; 2]) -> f64 {
-    if hi > lo { rng.random_range(lo..=hi) } else { lo }
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
 }
 
 /// Trajectories sampled every 0.1 s. A lane change follows the paper's cubic in time,
@@ -72,7 +76,8 @@ pub fn augmented_trajectories(config: &AugmentationConfig) -> Vec<Vec<[f64; 2]>>
             } else {
                 from + 1
             };
-            let (t1, t2, t3) = (uniform(&mut rng, config.stage1), uniform(&mut rng, config.stage2), uniform(&mut rng, config.stage3));
+            let (t1, t2, t3) =
+                (uniform(&mut rng, config.stage1), uniform(&mut rng, config.stage2), uniform(&mut rng, config.stage3));
             let v0 = uniform(&mut rng, config.speed);
             let accel = uniform(&mut rng, config.accel);
             let n = ((t1 + t2 + t3) / SAMPLE_DT_S).round() as usize + 1;

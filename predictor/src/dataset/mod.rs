@@ -19,7 +19,8 @@ pub const SAMPLE_DT_S: f64 = 0.1;
 /// (3973 train / 2649 test).
 pub fn paper_dataset(seed: u64) -> Split {
     let paths: Vec<Vec<[f64; 2]>> = paper_paths().iter().map(LaneChangePath::points).collect();
-    Dataset::from_trajectories(&paths, WindowSpec::paper(), Calibration::SplittingPointX, LaneLayout::default()).split(0.6, seed)
+    Dataset::from_trajectories(&paths, WindowSpec::paper(), Calibration::SplittingPointX, LaneLayout::default())
+        .split(0.6, seed)
 }
 
 /// The paper's 301 paths: bottom lane (y = 2.625 m) to middle lane (y = 7.875 m), 2 s + 4 s + 2 s.

@@ -99,7 +99,12 @@ impl Dataset {
 
     /// Every window of every trajectory (points 0.1 s apart, driven on `lanes`); a trajectory of `n`
     /// points gives `(n - window) / stride + 1` windows (22 for the paper's 81-point paths).
-    pub fn from_trajectories(trajectories: &[Vec<[f64; 2]>], spec: WindowSpec, calibration: Calibration, lanes: LaneLayout) -> Self {
+    pub fn from_trajectories(
+        trajectories: &[Vec<[f64; 2]>],
+        spec: WindowSpec,
+        calibration: Calibration,
+        lanes: LaneLayout,
+    ) -> Self {
         let mut data = Self::empty(spec, calibration, lanes);
         for t in trajectories {
             data.add_trajectory(t, None);
@@ -183,7 +188,11 @@ impl Dataset {
 
     /// Appends another data set with the same layout.
     pub fn extend(&mut self, other: &Dataset) {
-        assert_eq!((self.spec, self.calibration, self.lanes), (other.spec, other.calibration, other.lanes), "data sets with different layouts");
+        assert_eq!(
+            (self.spec, self.calibration, self.lanes),
+            (other.spec, other.calibration, other.lanes),
+            "data sets with different layouts"
+        );
         self.histories.extend_from_slice(&other.histories);
         self.futures.extend_from_slice(&other.futures);
         self.lane_centers.extend_from_slice(&other.lane_centers);

@@ -126,7 +126,8 @@ impl GruConfig {
             return bad("input_mean", &format!("needs one statistic per input feature ({})", self.feature_count()));
         }
         let stats = self.input_mean.iter().chain(&self.input_std).chain(&self.target_mean).chain(&self.target_std);
-        if stats.into_iter().any(|v| !v.is_finite()) || self.input_std.iter().chain(&self.target_std).any(|&s| s <= 0.0) {
+        if stats.into_iter().any(|v| !v.is_finite()) || self.input_std.iter().chain(&self.target_std).any(|&s| s <= 0.0)
+        {
             return bad("input_std", "normalisation statistics must be finite with positive deviations");
         }
         Ok(())
@@ -176,7 +177,11 @@ pub fn constant_velocity_extension(history: &[f32], future_len: usize) -> Vec<f3
 impl GruConfig {
     /// Input features per history step: `x`, `y` (or their displacements), and the lane offset when read.
     pub fn feature_count(&self) -> usize {
-        if self.lane_offset_input { 3 } else { 2 }
+        if self.lane_offset_input {
+            3
+        } else {
+            2
+        }
     }
 
     /// The network's input sequence (flat, [`feature_count`](Self::feature_count) values per step, before

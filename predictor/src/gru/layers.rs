@@ -4,8 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 
 /// `tanh` as a 13/6 rational function on [-7.9, 7.9] (Eigen's `generic_fast_tanh_float`; within 5e-7 of
-/// `f32::tanh`, tested). Unlike libm's `tanhf` it has no branches or calls, so the gate loops vectorise,
-/// which makes batched inference ~3x faster.
+/// `f32::tanh`, tested). Unlike libm's `tanhf` it has no branches or calls, so the gate loops vectorise.
 #[inline(always)]
 pub(crate) fn fast_tanh(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
@@ -13,7 +12,7 @@ pub(crate) fn fast_tanh(x: f32) -> f32 {
     const A3: f32 = 6.372_619_3e-4;
     const A5: f32 = 1.485_722_4e-5;
     const A7: f32 = 5.122_297e-8;
-    const A9: f32 = -8.604_671_5e-11;
+    const A9: f32 = -8.604_672e-11;
     const A11: f32 = 2.000_188e-13;
     const A13: f32 = -2.760_768_5e-16;
     const B0: f32 = 4.893_525e-3;
@@ -105,7 +104,12 @@ impl Gru {
         let (b_hr, rest) = self.bias_hh.as_slice().split_at(hs);
         let (b_hz, b_hn) = rest.split_at(hs);
         // Columns are contiguous (column-major): one sample's gates are three consecutive runs of `hs`.
-        for ((gi, gh), h) in gi.as_slice().chunks_exact(3 * hs).zip(gh.as_slice().chunks_exact(3 * hs)).zip(h.as_mut_slice().chunks_exact_mut(hs)) {
+        for ((gi, gh), h) in gi
+            .as_slice()
+            .chunks_exact(3 * hs)
+            .zip(gh.as_slice().chunks_exact(3 * hs))
+            .zip(h.as_mut_slice().chunks_exact_mut(hs))
+        {
             let (gi_r, gi) = gi.split_at(hs);
             let (gi_z, gi_n) = gi.split_at(hs);
             let (gh_r, gh) = gh.split_at(hs);
@@ -139,7 +143,8 @@ mod tests {
 
     #[test]
     fn fast_tanh_is_within_5e_7_of_tanh() {
-        let worst = (-200_000..=200_000).map(|i| i as f32 * 1e-4).map(|x| (fast_tanh(x) - x.tanh()).abs()).fold(0.0, f32::max);
+        let worst =
+            (-200_000..=200_000).map(|i| i as f32 * 1e-4).map(|x| (fast_tanh(x) - x.tanh()).abs()).fold(0.0, f32::max);
         assert!(worst < 5e-7, "{worst}");
         assert_eq!(fast_tanh(100.0), fast_tanh(7.905_311));
         assert!((fast_tanh(100.0) - 1.0).abs() < 1e-6);

@@ -26,7 +26,9 @@ impl TensorMap {
             match tensors.get(&name) {
                 None => return Err(PredictorError::weights(format!("missing tensor `{name}`"))),
                 Some((s, _)) if *s != shape => {
-                    return Err(PredictorError::weights(format!("tensor `{name}` has shape {s:?}, the config needs {shape:?}")))
+                    return Err(PredictorError::weights(format!(
+                        "tensor `{name}` has shape {s:?}, the config needs {shape:?}"
+                    )))
                 }
                 Some(_) => {}
             }
@@ -68,7 +70,9 @@ impl Network {
                 gru2: t.gru("gru2"),
                 fc2: t.linear("fc2"),
             },
-            Architecture::Seq2seq => Network::Seq2seq { encoder: t.gru("encoder"), decoder: t.gru("decoder"), head: t.linear("head") },
+            Architecture::Seq2seq => {
+                Network::Seq2seq { encoder: t.gru("encoder"), decoder: t.gru("decoder"), head: t.linear("head") }
+            }
         }
     }
 

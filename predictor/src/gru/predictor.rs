@@ -30,7 +30,9 @@ impl GruPredictor {
     pub fn shipped() -> Self {
         static SHIPPED: std::sync::OnceLock<GruPredictor> = std::sync::OnceLock::new();
         SHIPPED
-            .get_or_init(|| Self::from_weights(&Self::shipped_weights()).expect("the shipped model's tensors match its config"))
+            .get_or_init(|| {
+                Self::from_weights(&Self::shipped_weights()).expect("the shipped model's tensors match its config")
+            })
             .clone()
     }
 
@@ -62,15 +64,26 @@ impl GruPredictor {
     /// [`GruConfig::lateral_mirror_averaging`] each prediction is averaged with the mirror image of its
     /// mirrored history's (one batch of twice the size). Errors name a short history or, for a road-aware
     /// model, a missing lane centre.
-    pub fn forward_calibrated(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Result<Vec<Vec<[f32; 2]>>, PredictorError> {
+    pub fn forward_calibrated(
+        &self,
+        histories: &[&[[f32; 2]]],
+        lane_centers_y: &[f32],
+    ) -> Result<Vec<Vec<[f32; 2]>>, PredictorError> {
         let m = self.config.history_len;
         if let Some(i) = histories.iter().position(|h| h.len() < m) {
-            return Err(PredictorError::invalid("history", format!("sample {i}: needs {m} points, got {}", histories[i].len())));
+            return Err(PredictorError::invalid(
+                "history",
+                format!("sample {i}: needs {m} points, got {}", histories[i].len()),
+            ));
         }
         if self.config.lane_offset_input && lane_centers_y.len() != histories.len() {
             return Err(PredictorError::invalid(
                 "lane_centers_y",
-                format!("this model reads the lane centre of every history: {} for {} histories", lane_centers_y.len(), histories.len()),
+                format!(
+                    "this model reads the lane centre of every history: {} for {} histories",
+                    lane_centers_y.len(),
+                    histories.len()
+                ),
             ));
         }
         if !self.config.lateral_mirror_averaging {
@@ -140,7 +153,11 @@ impl GruPredictor {
     /// history point) for absolute histories of at least `history_len` points; uses their last points.
     /// Calibration and the paper's offset alignment are applied here. With the road (`lanes`) every
     /// predicted point is kept on it; a road-aware model needs it.
-    pub fn predict_batch(&self, histories: &[&[[f64; 2]]], lanes: Option<&LaneLayout>) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+    pub fn predict_batch(
+        &self,
+        histories: &[&[[f64; 2]]],
+        lanes: Option<&LaneLayout>,
+    ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
         let m = self.config.history_len;
         match lanes {
             Some(lanes) => lanes.validate()?,
@@ -154,7 +171,10 @@ impl GruPredictor {
         let mut lane_centers_y = Vec::with_capacity(histories.len());
         for (i, h) in histories.iter().enumerate() {
             if h.len() < m {
-                return Err(PredictorError::invalid("history", format!("sample {i}: needs {m} points, got {}", h.len())));
+                return Err(PredictorError::invalid(
+                    "history",
+                    format!("sample {i}: needs {m} points, got {}", h.len()),
+                ));
             }
             if h.iter().flatten().any(|v| !v.is_finite()) {
                 return Err(PredictorError::invalid("history", format!("sample {i}: must be finite")));
@@ -173,7 +193,8 @@ impl GruPredictor {
             .into_iter()
             .zip(origins)
             .map(|(f, (origin, current))| {
-                let mut abs: Vec<[f64; 2]> = f.iter().map(|p| [p[0] as f64 + origin[0], p[1] as f64 + origin[1]]).collect();
+                let mut abs: Vec<[f64; 2]> =
+                    f.iter().map(|p| [p[0] as f64 + origin[0], p[1] as f64 + origin[1]]).collect();
                 if self.config.calibration == Calibration::SplittingPointX && abs.len() >= 2 {
                     // Paper Sec. IV-B: shift the prediction so that its start lines up with the TV's
                     // current position (the point one step before the first predicted one).
@@ -220,7 +241,10 @@ impl GruPredictor {
             if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
                 return Err(PredictorError::invalid(
                     "history_dt_s",
-                    format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
+                    format!(
+                        "the model was trained on points {} s apart, got {}",
+                        self.config.dt_s, request.history_dt_s
+                    ),
                 ));
             }
         }
@@ -231,7 +255,8 @@ impl GruPredictor {
                 continue;
             }
             let lanes = requests[first].lanes;
-            let group: Vec<usize> = (first..requests.len()).filter(|&i| !done[i] && requests[i].lanes == lanes).collect();
+            let group: Vec<usize> =
+                (first..requests.len()).filter(|&i| !done[i] && requests[i].lanes == lanes).collect();
             let histories: Vec<&[[f64; 2]]> = group.iter().map(|&i| requests[i].history).collect();
             let futures = self.predict_batch(&histories, lanes.as_ref())?;
             for (&i, future) in group.iter().zip(futures) {

@@ -41,28 +41,30 @@ impl GruWeights {
     /// Parses a safetensors file's bytes, rejecting corrupt files, non-f32 tensors and tensors that do not
     /// match the config.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, PredictorError> {
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| PredictorError::weights(format!("corrupt or truncated safetensors file: {e}")))?;
-        let config_json = header
-            .metadata()
-            .as_ref()
-            .and_then(|m| m.get(CONFIG_KEY))
-            .ok_or_else(|| PredictorError::weights(format!("metadata key `{CONFIG_KEY}` (the model config) is missing")))?;
-        let config: GruConfig =
-            serde_json::from_str(config_json).map_err(|e| PredictorError::weights(format!("invalid model config in metadata: {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| PredictorError::weights(format!("corrupt or truncated safetensors file: {e}")))?;
+        let config_json = header.metadata().as_ref().and_then(|m| m.get(CONFIG_KEY)).ok_or_else(|| {
+            PredictorError::weights(format!("metadata key `{CONFIG_KEY}` (the model config) is missing"))
+        })?;
+        let config: GruConfig = serde_json::from_str(config_json)
+            .map_err(|e| PredictorError::weights(format!("invalid model config in metadata: {e}")))?;
         config.validate()?;
         let training_data = match header.metadata().as_ref().and_then(|m| m.get(TRAINING_DATA_KEY)) {
             Some(json) => Some(
-                serde_json::from_str(json).map_err(|e| PredictorError::weights(format!("invalid `{TRAINING_DATA_KEY}` in metadata: {e}")))?,
+                serde_json::from_str(json)
+                    .map_err(|e| PredictorError::weights(format!("invalid `{TRAINING_DATA_KEY}` in metadata: {e}")))?,
             ),
             None => None,
         };
-        let file = SafeTensors::deserialize(bytes).map_err(|e| PredictorError::weights(format!("corrupt safetensors file: {e}")))?;
+        let file = SafeTensors::deserialize(bytes)
+            .map_err(|e| PredictorError::weights(format!("corrupt safetensors file: {e}")))?;
         let mut tensors = HashMap::new();
         for (name, view) in file.tensors() {
             if view.dtype() != Dtype::F32 {
                 return Err(PredictorError::weights(format!("tensor `{name}` is {:?}, expected F32", view.dtype())));
             }
-            let data: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            let data: Vec<f32> =
+                view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
             if data.iter().any(|v| !v.is_finite()) {
                 return Err(PredictorError::weights(format!("tensor `{name}` holds non-finite values")));
             }
@@ -74,7 +76,8 @@ impl GruWeights {
     }
 
     pub fn load(path: &Path) -> Result<Self, PredictorError> {
-        let bytes = std::fs::read(path).map_err(|e| PredictorError::weights(format!("cannot read {}: {e}", path.display())))?;
+        let bytes =
+            std::fs::read(path).map_err(|e| PredictorError::weights(format!("cannot read {}: {e}", path.display())))?;
         Self::from_bytes(&bytes)
     }
 
@@ -82,7 +85,9 @@ impl GruWeights {
         let raw: Vec<(String, Vec<usize>, Vec<u8>)> = self
             .tensors
             .iter()
-            .map(|(name, (shape, data))| (name.clone(), shape.clone(), data.iter().flat_map(|v| v.to_le_bytes()).collect()))
+            .map(|(name, (shape, data))| {
+                (name.clone(), shape.clone(), data.iter().flat_map(|v| v.to_le_bytes()).collect())
+            })
             .collect();
         let views = raw
             .iter()
@@ -92,14 +97,19 @@ impl GruWeights {
         let config = serde_json::to_string(&self.config).map_err(|e| PredictorError::weights(e.to_string()))?;
         let mut metadata = HashMap::from([(CONFIG_KEY.to_string(), config)]);
         if let Some(record) = &self.training_data {
-            metadata.insert(TRAINING_DATA_KEY.to_string(), serde_json::to_string(record).map_err(|e| PredictorError::weights(e.to_string()))?);
+            metadata.insert(
+                TRAINING_DATA_KEY.to_string(),
+                serde_json::to_string(record).map_err(|e| PredictorError::weights(e.to_string()))?,
+            );
         }
-        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))?;
+        let bytes =
+            safetensors::serialize(views, Some(metadata)).map_err(|e| PredictorError::weights(e.to_string()))?;
         canonical_header(bytes)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), PredictorError> {
-        std::fs::write(path, self.to_bytes()?).map_err(|e| PredictorError::weights(format!("cannot write {}: {e}", path.display())))
+        std::fs::write(path, self.to_bytes()?)
+            .map_err(|e| PredictorError::weights(format!("cannot write {}: {e}", path.display())))
     }
 }
 
@@ -109,7 +119,8 @@ impl GruWeights {
 /// safetensors writes it.
 fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, PredictorError> {
     let corrupt = |e: String| PredictorError::weights(format!("serialised safetensors file: {e}"));
-    let len_bytes: [u8; 8] = bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or_else(|| corrupt("no header".into()))?;
+    let len_bytes: [u8; 8] =
+        bytes.get(..8).and_then(|b| b.try_into().ok()).ok_or_else(|| corrupt("no header".into()))?;
     let header_len = u64::from_le_bytes(len_bytes) as usize;
     let header = bytes.get(8..8 + header_len).ok_or_else(|| corrupt("short header".into()))?;
     // serde_json's maps are ordered by key (no `preserve_order`), so this round trip sorts them.

@@ -7,20 +7,21 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from lanechange_mpc import _core, predictors
+from lanechange_mpc._config import EnvOptions
 from lanechange_mpc._core import (
     ConfigError,
     DriverError,
-    InternalError,
     EpisodeStateError,
+    InternalError,
     InvalidActionError,
+    Mpc,
+    MpcBatchSolution,
+    MpcSolution,
     __version__,
     driver_names,
     paper_scenario_json,
 )
-from lanechange_mpc import _core
-from lanechange_mpc._config import EnvOptions
-from lanechange_mpc._core import Mpc, MpcBatchSolution, MpcSolution
-from lanechange_mpc import predictors
 from lanechange_mpc.drivers import MpcDriver
 
 __all__ = [

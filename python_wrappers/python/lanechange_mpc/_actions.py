@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
 from gymnasium import spaces
 
 from lanechange_mpc._core import InvalidActionError, meta_action_names

@@ -81,7 +81,6 @@ class EnvOptions:
         except (TypeError, ValueError) as e:
             raise ConfigError(f"invalid environment argument: {e}") from e
 
-
     def drivers(self) -> list[Any]:
         """The :class:`lanechange_mpc.MpcDriver` values among the driver keywords."""
         return [d for d in (self.ev_driver, self.tv_driver) if not isinstance(d, str)]

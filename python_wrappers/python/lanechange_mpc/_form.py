@@ -25,7 +25,9 @@ class RustForm:
     #: Attributes never copied (display handles); a copy recreates them on demand.
     _TRANSIENT_ATTRIBUTES: tuple[str, ...] = ("_figure", "_image")
 
-    def _build(self, agents: list[str], options: dict[str, Any], *, num_envs: int | None = None, autoreset: str = "next_step", timing: bool = False) -> FormSetup:
+    def _build(
+        self, agents: list[str], options: dict[str, Any], *, num_envs: int | None = None, autoreset: str = "next_step", timing: bool = False
+    ) -> FormSetup:
         """Validates the keywords and creates the Rust core: one ``AgentEnv`` for ``agents``, or a
         ``BatchEnv`` of ``num_envs`` single-agent environments with ``autoreset``."""
         setup = form_setup(agents, options)
@@ -102,7 +104,9 @@ class RustForm:
             raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
         if not isinstance(state["core"], (str, expected)):
-            raise _core.ConfigError(f"invalid environment state: its core is a {type(state['core']).__name__}, this environment needs a {expected.__name__}")
+            raise _core.ConfigError(
+                f"invalid environment state: its core is a {type(state['core']).__name__}, this environment needs a {expected.__name__}"
+            )
         drivers = copy.deepcopy(state.get("drivers", []))
         self._core = self._core_from(state["core"], drivers)
         self._drivers = drivers

@@ -175,7 +175,9 @@ def mpc_measurements(repeats: int = 5) -> dict[str, Any]:
         evaluate_drivers(episodes=500, progress=False, **kwargs)
         return time.perf_counter() - start
 
-    evaluations = [(evaluation_s(drivers=["cv_mpc"]), evaluation_s(drivers=[], predictors={"numpy_cv": predictor})) for _ in range(max(1, repeats // 2))]
+    evaluations = [
+        (evaluation_s(drivers=["cv_mpc"]), evaluation_s(drivers=[], predictors={"numpy_cv": predictor})) for _ in range(max(1, repeats // 2))
+    ]
     builtin_eval, user_eval = min(b for b, _ in evaluations), min(u for _, u in evaluations)
     out["evaluation_501_cv_mpc_s"], out["evaluation_501_numpy_cv_s"] = builtin_eval, user_eval
     out["evaluation_numpy_cv_over_cv_mpc"] = user_eval / builtin_eval
@@ -187,7 +189,6 @@ def state_copy_measurements(repeats: int = 5) -> dict[str, Any]:
     env after 0, 10 and 49 steps (continuous and meta-actions), and per decision of a 5-action, 5-step
     rollout planner (meta-actions: copy, roll each action out for 5 steps, pick the best return)."""
     import copy
-    import pickle
 
     out: dict[str, Any] = {}
     for action in ("continuous", "meta"):
@@ -197,14 +198,7 @@ def state_copy_measurements(repeats: int = 5) -> dict[str, Any]:
             env.reset(seed=1)
             for _ in range(steps):
                 env.step(0 if action == "meta" else np.zeros(2, dtype=np.float32))
-            base = env.unwrapped
-            state = base.get_state()
-            rows[str(steps)] = {
-                "deepcopy_us": best_of(repeats, lambda: _timed_calls(lambda: copy.deepcopy(env), 50)),
-                "get_set_state_us": best_of(repeats, lambda: _timed_calls(lambda: base.set_state(base.get_state()), 50)),
-                "pickle_round_trip_us": best_of(repeats, lambda: _timed_calls(lambda: pickle.loads(pickle.dumps(env)), 20)),
-            }
-            base.set_state(state)
+            rows[str(steps)] = _copy_timings(env, repeats)
         out[action] = rows
 
     env = gym.make("LaneChangeMPC-v0", action="meta")
@@ -225,6 +219,22 @@ def state_copy_measurements(repeats: int = 5) -> dict[str, Any]:
 
     out["rollout_planner_ms_per_decision"] = best_of(repeats, lambda: _timed_calls(decide, 5)) / 1000.0
     return out
+
+
+def _copy_timings(env: Any, repeats: int) -> dict[str, float]:
+    """Microseconds per deepcopy, get/set_state and pickle round trip of ``env``, which is left as it was."""
+    import copy
+    import pickle
+
+    base = env.unwrapped
+    state = base.get_state()
+    timings = {
+        "deepcopy_us": best_of(repeats, lambda: _timed_calls(lambda: copy.deepcopy(env), 50)),
+        "get_set_state_us": best_of(repeats, lambda: _timed_calls(lambda: base.set_state(base.get_state()), 50)),
+        "pickle_round_trip_us": best_of(repeats, lambda: _timed_calls(lambda: pickle.loads(pickle.dumps(env)), 20)),
+    }
+    base.set_state(state)
+    return timings
 
 
 def _tv_agent_env(ev_driver: Any) -> Any:

@@ -114,7 +114,12 @@ def plot_distributions(results: list[tuple[str, list[dict[str, Any]]]], out: Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = [("min_distance_m", "minimum footprint distance [m]"), ("min_ellipse_value", "minimum ellipse value"), ("mean_speed_m_s", "mean EV speed [m/s]"), ("mean_abs_jerk", "mean |jerk| [m/s^3]")]
+    keys = [
+        ("min_distance_m", "minimum footprint distance [m]"),
+        ("min_ellipse_value", "minimum ellipse value"),
+        ("mean_speed_m_s", "mean EV speed [m/s]"),
+        ("mean_abs_jerk", "mean |jerk| [m/s^3]"),
+    ]
     fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.8))
     names = [d for d, _ in results]
     for ax, (key, label) in zip(axes, keys):
@@ -136,7 +141,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--tv-driver", default="mpc")
     parser.add_argument("--ev-mpc", choices=_core.mpc_presets(), default="paper", help="MPC preset of the EV drivers")
     parser.add_argument(
-        "--predictor", action="append", default=[], metavar="MODULE:NAME", help="add the EV MPC on this predictor (repeatable; a class or an instance)"
+        "--predictor",
+        action="append",
+        default=[],
+        metavar="MODULE:NAME",
+        help="add the EV MPC on this predictor (repeatable; a class or an instance)",
     )
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"))
     args = parser.parse_args(argv)

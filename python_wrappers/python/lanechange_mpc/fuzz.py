@@ -60,6 +60,8 @@ class FuzzPredictor:
         else:
             return {"x": good[:, 0]}
         return good
+
+
 # Failure kinds; everything else is an accepted outcome.
 FAILURES = ("hang", "crash", "base_exception", "non_finite", "unnamed_rejection")
 

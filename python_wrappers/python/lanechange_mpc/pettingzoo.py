@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -37,11 +36,10 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         self._action_space = setup.action_space
         self._np_random: np.random.Generator | None = None
 
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
+        # The same object on every call (PettingZoo's API test checks it).
         return self._observation_space
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Space:
         return self._action_space
 

@@ -91,16 +91,32 @@ def build_config(algo: str, timesteps: int, env_runners: int, envs_per_runner: i
         from ray.rllib.algorithms.ppo import PPOConfig
 
         batch = max(envs_per_runner * max(env_runners, 1), min(2048, timesteps))
-        config = PPOConfig().training(
-            lr=3e-4, gamma=0.99, lambda_=0.95, clip_param=0.2, num_epochs=10, minibatch_size=min(256, batch),
-            train_batch_size_per_learner=batch, use_kl_loss=False, entropy_coeff=0.0, vf_loss_coeff=0.5,
-            vf_clip_param=1e9, grad_clip=0.5,
-        ).rl_module(model_config=DefaultModelConfig(fcnet_hiddens=[64, 64], fcnet_activation="tanh", vf_share_layers=False, free_log_std=True))
+        config = (
+            PPOConfig()
+            .training(
+                lr=3e-4,
+                gamma=0.99,
+                lambda_=0.95,
+                clip_param=0.2,
+                num_epochs=10,
+                minibatch_size=min(256, batch),
+                train_batch_size_per_learner=batch,
+                use_kl_loss=False,
+                entropy_coeff=0.0,
+                vf_loss_coeff=0.5,
+                vf_clip_param=1e9,
+                grad_clip=0.5,
+            )
+            .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=[64, 64], fcnet_activation="tanh", vf_share_layers=False, free_log_std=True))
+        )
     elif algo == "sac":
         from ray.rllib.algorithms.sac import SACConfig
 
         config = SACConfig().training(
-            actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, num_steps_sampled_before_learning_starts=min(1000, timesteps // 2),
+            actor_lr=3e-4,
+            critic_lr=3e-4,
+            alpha_lr=3e-4,
+            num_steps_sampled_before_learning_starts=min(1000, timesteps // 2),
         )
     else:
         raise ValueError(f"invalid algo {algo!r}: expected one of {ALGOS}")
@@ -274,7 +290,12 @@ def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.Arg
     parser.add_argument("--seed", type=_positive(0), default=0)
     parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
     parser.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto or HEAD:6379) instead of starting a local Ray")
-    parser.add_argument("--sampling-steps", type=_positive(0), default=2048, help="env steps per env runner of the sampling-only throughput measurement after training, 3 times (0: skip)")
+    parser.add_argument(
+        "--sampling-steps",
+        type=_positive(0),
+        default=2048,
+        help="env steps per env runner of the sampling-only throughput measurement after training, 3 times (0: skip)",
+    )
     parser.add_argument("--num-cpus", type=_positive(1), default=None, help="CPUs of the local Ray (default: this machine's); not with --address")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -288,7 +309,9 @@ def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.Arg
     if args.address is None:
         cpus = args.num_cpus or os.cpu_count() or 1
         if args.env_runners * CPUS_PER_ENV_RUNNER > cpus:
-            parser.error(f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the local Ray has {cpus}")
+            parser.error(
+                f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the local Ray has {cpus}"
+            )
     return args, parser
 
 
@@ -308,7 +331,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     try:
         cluster_cpus = ray.cluster_resources().get("CPU", 0)
         if args.env_runners * CPUS_PER_ENV_RUNNER > cluster_cpus:
-            parser.error(f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the Ray cluster has {cluster_cpus:g}")
+            parser.error(
+                f"argument --env-runners: {args.env_runners} env runners need {args.env_runners * CPUS_PER_ENV_RUNNER} CPUs, the Ray cluster has {cluster_cpus:g}"
+            )
         args.out.mkdir(parents=True, exist_ok=True)
         # Small networks: more learner threads only contend with the env runners (as in sb3_compare).
         torch.set_num_threads(1)
@@ -329,7 +354,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if started_ray:
             ray.shutdown()
 
-    plot_learning_curve(history, args.out, f"RLlib {args.algo.upper()} on LaneChangeMPC-v0 ({args.env_runners} x {args.envs_per_runner} envs, seed {args.seed})")
+    plot_learning_curve(
+        history, args.out, f"RLlib {args.algo.upper()} on LaneChangeMPC-v0 ({args.env_runners} x {args.envs_per_runner} envs, seed {args.seed})"
+    )
     policy = policy_from_checkpoint(checkpoint)
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     eval_started = time.perf_counter()

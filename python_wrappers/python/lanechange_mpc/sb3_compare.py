@@ -22,17 +22,15 @@ import numpy as np
 import lanechange_mpc
 from lanechange_mpc.evaluate import evaluate_drivers, write_results
 
-
 #: The action interface each algorithm learns on.
 ACTION_OF = {"ppo": "continuous", "sac": "continuous", "dqn": "meta"}
 
 
 def train(algo: str, timesteps: int, seed: int, out: Path, agent: str, n_envs: int) -> tuple[Any, float]:
+    import torch
     from stable_baselines3 import DQN, PPO, SAC
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
-
-    import torch
 
     from lanechange_mpc.sb3 import make_vec_env
 
@@ -173,7 +171,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
         "train_wall_time_s": train_wall,
         "eval_wall_time_s": eval_wall,
-        "versions": {"lanechange_mpc": lanechange_mpc.__version__, "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__, "numpy": np.__version__},
+        "versions": {
+            "lanechange_mpc": lanechange_mpc.__version__,
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+            "numpy": np.__version__,
+        },
         "summaries": summaries,
     }
     (args.out / "run.json").write_text(json.dumps(run, indent=2))

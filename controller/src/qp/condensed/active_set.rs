@@ -6,8 +6,10 @@
 mod exchange;
 
 use super::CondensedData;
+use crate::qp::dense::{
+    add_rank_one_lower, backward_substitute, cholesky_in_place, cholesky_solve, dot, forward_substitute,
+};
 use exchange::Check;
-use crate::qp::dense::{add_rank_one_lower, backward_substitute, cholesky_in_place, cholesky_solve, dot, forward_substitute};
 
 /// An equality whose Schur-complement pivot falls below this fraction of its own norm is linearly
 /// dependent on the ones before it (e.g. the step-1 `y` and `psi` rows and the first steering bound all
@@ -204,7 +206,9 @@ impl ActiveSetSolver {
             column.fill(0.0);
             match *eq {
                 Equality::Input { index, .. } => column[index] = 1.0,
-                Equality::Row { index, .. } => column[..data.row_len[index]].copy_from_slice(&data.row(index)[..data.row_len[index]]),
+                Equality::Row { index, .. } => {
+                    column[..data.row_len[index]].copy_from_slice(&data.row(index)[..data.row_len[index]])
+                }
             }
             forward_substitute(&self.factor, n, n, column);
             let kept = self.independent.len();
@@ -240,7 +244,9 @@ impl ActiveSetSolver {
         for (slot, &e) in self.independent.iter().enumerate() {
             self.reduced_multipliers[slot] = match self.equalities[e] {
                 Equality::Input { index, value } => self.unconstrained[index] - value,
-                Equality::Row { index, value } => dot(data.row(index), &self.unconstrained, data.row_len[index]) - value,
+                Equality::Row { index, value } => {
+                    dot(data.row(index), &self.unconstrained, data.row_len[index]) - value
+                }
             };
         }
         // schur[j * n + i] (j < i) holds L_S[i, j]: the same layout as the factors of cholesky_in_place.

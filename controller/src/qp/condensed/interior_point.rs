@@ -72,7 +72,11 @@ pub(super) struct InteriorPoint {
 /// `(sign, b)` of side `side` of an element with value `v = g'u + offset` and bounds `[lo, hi]`:
 /// the side reads `sign * g'u (+ ...) <= b`.
 fn side_bound(side: usize, offset: f64, lo: f64, hi: f64) -> (f64, f64) {
-    if side % 2 == 0 { (1.0, hi - offset) } else { (-1.0, offset - lo) }
+    if side.is_multiple_of(2) {
+        (1.0, hi - offset)
+    } else {
+        (-1.0, offset - lo)
+    }
 }
 
 impl InteriorPoint {
@@ -133,7 +137,8 @@ impl InteriorPoint {
         }
         let largest = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         let scale_primal = 1.0 + largest(&data.upper).max(largest(&data.lower)).max(largest(&data.row_offset));
-        let scale_dual = 1.0 + largest(&data.gradient).max(largest(&data.penalty_linear)).max(largest(&data.penalty_quadratic));
+        let scale_dual =
+            1.0 + largest(&data.gradient).max(largest(&data.penalty_linear)).max(largest(&data.penalty_quadratic));
         self.mu = mu;
         if primal <= tolerance * scale_primal && dual <= tolerance * scale_dual && mu <= tolerance * scale_dual {
             return IpmStatus::Solved;
@@ -160,7 +165,7 @@ impl InteriorPoint {
 
     /// Cold start: `u` at the centre of (or 0 inside) its box; every soft side with `s = 1` and
     /// `lambda = nu = (l + 2q) / 2`, so the slack's stationarity holds and its two complementarity pairs
-    /// start balanced (a start with `lambda = 1`, `nu ~ l + 2q` took ~30 % more iterations here).
+    /// start balanced (an unbalanced start, `lambda = 1`, `nu ~ l + 2q`, needs more iterations).
     fn initialise(&mut self, data: &CondensedData) {
         for i in 0..self.n {
             let (lo, hi) = (data.lower[i], data.upper[i]);
@@ -220,7 +225,8 @@ impl InteriorPoint {
                 }
                 let (sign, b) = side_bound(side, data.row_offset[r], data.row_lower[r], data.row_upper[r]);
                 p[side].primal_residual = sign * self.row_value[r] - p[side].s + p[side].t - b;
-                p[side].slack_residual = data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r] * p[side].s - p[side].lambda - p[side].nu;
+                p[side].slack_residual =
+                    data.penalty_linear[r] + 2.0 * data.penalty_quadratic[r] * p[side].s - p[side].lambda - p[side].nu;
                 primal = primal.max(p[side].primal_residual.abs());
                 multiplier += sign * p[side].lambda;
                 complementarity += p[side].t * p[side].lambda + p[side].s * p[side].nu;
@@ -232,7 +238,8 @@ impl InteriorPoint {
                 }
             }
         }
-        let slack_dual = self.rows.iter().filter(|side| side.present).fold(0.0f64, |m, side| m.max(side.slack_residual.abs()));
+        let slack_dual =
+            self.rows.iter().filter(|side| side.present).fold(0.0f64, |m, side| m.max(side.slack_residual.abs()));
         let dual = self.dual_residual.iter().fold(slack_dual, |m, d| m.max(d.abs()));
         (primal, dual, if pairs > 0 { complementarity / pairs as f64 } else { 0.0 })
     }
@@ -402,7 +409,11 @@ impl InteriorPoint {
                 }
             }
         }
-        if pairs > 0 { total / pairs as f64 } else { 0.0 }
+        if pairs > 0 {
+            total / pairs as f64
+        } else {
+            0.0
+        }
     }
 
     fn take_step(&mut self, alpha: f64) {

@@ -38,9 +38,9 @@ pub struct CondensedSettings {
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
     /// Active-set solves tried before the interior point takes over (0: the interior point alone, its
-    /// result still polished by an active-set solve). Default 20: 99.6 % of closed-loop
-    /// EV calls verify within it (one change per solve), and 20 solves (~3.5 us each here) cost about what
-    /// 6-8 interior-point iterations (~8-10 us) do.
+    /// result still polished by an active-set solve). Default 20: nearly every closed-loop EV call verifies
+    /// within it (one change per solve), and 20 solves cost about what an interior-point solve does
+    /// (docs/benchmarks.md).
     pub max_active_set_solves: u32,
 }
 
@@ -188,7 +188,8 @@ impl CondensedData {
                 let plane = &planes[k - 1];
                 let (gx, gy) = ((4 * (k - 1)) * n, (4 * (k - 1) + 1) * n);
                 for col in 0..n {
-                    self.rows[r * n + col] = plane.normal[0] * self.gamma[gx + col] + plane.normal[1] * self.gamma[gy + col];
+                    self.rows[r * n + col] =
+                        plane.normal[0] * self.gamma[gx + col] + plane.normal[1] * self.gamma[gy + col];
                 }
                 let free = &self.free_response[k - 1];
                 let offset = plane.normal[0] * free[0] + plane.normal[1] * free[1];
@@ -197,7 +198,14 @@ impl CondensedData {
         }
     }
 
-    fn set_row_data(&mut self, r: usize, len: usize, offset: f64, (lo, hi): (f64, f64), penalty: &crate::config::SlackPenalty) {
+    fn set_row_data(
+        &mut self,
+        r: usize,
+        len: usize,
+        offset: f64,
+        (lo, hi): (f64, f64),
+        penalty: &crate::config::SlackPenalty,
+    ) {
         self.row_len[r] = len;
         self.row_offset[r] = offset;
         self.row_lower[r] = lo;
@@ -251,7 +259,6 @@ impl CondensedQp {
         }
     }
 }
-
 
 /// The interior point's complementarity below which its active set is tried as an exact solve.
 const POLISH_BELOW_MU: f64 = 1.0;
@@ -308,7 +315,8 @@ impl QpBackend for CondensedQp {
                 IpmStatus::Running => {}
                 IpmStatus::Solved => {
                     self.interior_point.active_set(&self.data, &mut self.guess);
-                    let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, limit.max(1), tolerance);
+                    let (verified, solves) =
+                        self.active_set_solver.iterate(&self.data, &mut self.guess, limit.max(1), tolerance);
                     iterations += solves;
                     // An optimum whose active set does not verify is degenerate; the interior point's
                     // iterate may then be off by more than the tolerance promises, so it is not used.
@@ -372,7 +380,9 @@ mod tests {
         let xi0 = state.to_vector();
         let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
         let ellipse = SafetyEllipse::default();
-        let planes: Vec<_> = (1..=10).map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0])).collect();
+        let planes: Vec<_> = (1..=10)
+            .map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0]))
+            .collect();
         let problem = MpcProblem {
             config: &config,
             model: &model,

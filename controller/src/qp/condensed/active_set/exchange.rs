@@ -4,9 +4,8 @@
 //! The textbook primal-dual update (Hintermueller, Ito and Kunisch 2002) moves every violated element at
 //! once. It fails on this problem because the safety rows of consecutive steps are nearly dependent:
 //! forced onto their bounds together, their multipliers alternate in sign and grow (5e3, -1e3, 6e2, ...),
-//! so releasing every wrong-signed one overshoots and the guesses wander (measured on 60 closed-loop
-//! episodes: 3.4 % of the EV calls then needed the interior point with 4 solves allowed, 1.5 % with 20;
-//! one change per solve leaves 0.4 % with 20; on held-out seeds 1.2 % vs 0.2 %).
+//! so releasing every wrong-signed one overshoots and the guesses wander; one change per solve settles
+//! (the comparison is in the CHANGELOG and docs/architecture.md).
 //!
 //! The rule is inspired by the classical active-set methods - release the most negative multiplier (the
 //! primal method of Nocedal and Wright, "Numerical Optimization", 2nd ed. 2006, section 16.5), add the
@@ -54,7 +53,7 @@ struct Worst(Option<(f64, Change)>);
 
 impl Worst {
     fn offer(&mut self, violation: f64, change: Change) {
-        if self.0.map_or(true, |(worst, _)| violation > worst) {
+        if self.0.is_none_or(|(worst, _)| violation > worst) {
             self.0 = Some((violation, change));
         }
     }
@@ -68,7 +67,12 @@ impl ActiveSetSolver {
     /// equality that does not hold is moved to the piece its value lies in. Violations are compared per
     /// unit of constraint normal (a row's multiplier times `|g|`, its violation divided by `|g|`), so
     /// inputs and rows of any scale compete fairly.
-    pub(in crate::qp::condensed) fn check_and_exchange(&mut self, data: &CondensedData, guess: &mut ActiveSet, tolerance: f64) -> Check {
+    pub(in crate::qp::condensed) fn check_and_exchange(
+        &mut self,
+        data: &CondensedData,
+        guess: &mut ActiveSet,
+        tolerance: f64,
+    ) -> Check {
         let worst_multiplier = self.worst_multiplier(data, guess, tolerance);
         if let Some((_, change)) = worst_multiplier.0 {
             change.apply(guess);
@@ -168,7 +172,9 @@ impl ActiveSetSolver {
                 continue;
             }
             let (residual, bound, change) = match *eq {
-                Equality::Input { index, value } => (self.solution[index] - value, value, Change::Input { index, state: BoundState::Free }),
+                Equality::Input { index, value } => {
+                    (self.solution[index] - value, value, Change::Input { index, state: BoundState::Free })
+                }
                 Equality::Row { index, value } => {
                     let row_value = dot(data.row(index), &self.solution, data.row_len[index]) + data.row_offset[index];
                     let state = if row_value > data.row_upper[index] {
