@@ -24,7 +24,7 @@ fn bench_mpc(c: &mut Criterion) {
         config.solver.backend = backend;
         let mut ev_mpc = Mpc::new(config.clone()).unwrap();
         let mut i = 0;
-        c.bench_function(&format!("mpc_ev_with_safety_{}", backend.name()), |b| {
+        c.bench_function(&format!("mpc_ev_with_safety_{}", backend.as_str()), |b| {
             b.iter(|| {
                 let (state, tv) = &sequence[i % sequence.len()];
                 i += 1;
@@ -33,7 +33,7 @@ fn bench_mpc(c: &mut Criterion) {
         });
         let mut tv_mpc = Mpc::new(config).unwrap();
         let tv_state = VehicleState::new(36.0, 2.625, 0.0, 18.0);
-        c.bench_function(&format!("mpc_tv_lane_change_{}", backend.name()), |b| {
+        c.bench_function(&format!("mpc_tv_lane_change_{}", backend.as_str()), |b| {
             b.iter(|| {
                 tv_mpc
                     .solve(black_box(&MpcRequest::new(tv_state, 7.875, 20.0).with_previous_input(ControlInput::ZERO)))

@@ -85,6 +85,16 @@ pub enum MpcStatus {
 }
 
 impl MpcStatus {
+    /// The serde spelling (`"solved"`, `"fallback_braking"`, ...), for infos and tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Solved => "solved",
+            Self::AlmostSolved => "almost_solved",
+            Self::FallbackShiftedPlan => "fallback_shifted_plan",
+            Self::FallbackBraking => "fallback_braking",
+        }
+    }
+
     pub fn is_fallback(&self) -> bool {
         matches!(self, Self::FallbackShiftedPlan | Self::FallbackBraking)
     }

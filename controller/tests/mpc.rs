@@ -486,3 +486,15 @@ fn the_onset_hedge_is_on_by_default_and_the_papers_constraint_is_named_none() {
     assert_eq!(longer.safety.onset_hedge.window_s(), 2.5);
     assert!(serde_json::from_str::<MpcConfig>(r#"{"safety": {"onset_hedge": "sometimes"}}"#).is_err());
 }
+
+#[test]
+fn enum_names_are_their_serde_spelling() {
+    for status in
+        [MpcStatus::Solved, MpcStatus::AlmostSolved, MpcStatus::FallbackShiftedPlan, MpcStatus::FallbackBraking]
+    {
+        assert_eq!(serde_json::to_value(status).unwrap(), status.as_str());
+    }
+    for backend in [QpBackendKind::Condensed, QpBackendKind::Clarabel] {
+        assert_eq!(serde_json::to_value(backend).unwrap(), backend.as_str());
+    }
+}

@@ -14,6 +14,18 @@ use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStat
 use crate::frames::frame;
 use crate::infos::info_dict;
 
+/// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.state``).
+pub(crate) fn state_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("ev_state", <[f64; 4]>::from(sim.state(Role::Ev)))?;
+    d.set_item("tv_state", <[f64; 4]>::from(sim.state(Role::Tv)))?;
+    d.set_item("time_s", sim.time_s())?;
+    d.set_item("step", sim.steps_taken())?;
+    d.set_item("ev_driver", sim.driver_name(Role::Ev))?;
+    d.set_item("tv_driver", sim.driver_name(Role::Tv))?;
+    Ok(d)
+}
+
 /// `(observations, rewards, terminated, truncated, info)` of one step.
 type StepResult<'py> = (Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, bool, Bound<'py, PyDict>);
 
@@ -189,15 +201,6 @@ impl AgentEnv {
     /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "ev_driver", "tv_driver"}``
     /// (the keys of the step infos for the same quantities).
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let inner = lock(&self.inner)?;
-        let sim = inner.simulation();
-        let d = PyDict::new(py);
-        d.set_item("ev_state", <[f64; 4]>::from(sim.state(Role::Ev)))?;
-        d.set_item("tv_state", <[f64; 4]>::from(sim.state(Role::Tv)))?;
-        d.set_item("time_s", sim.time_s())?;
-        d.set_item("step", sim.steps_taken())?;
-        d.set_item("ev_driver", sim.driver_name(Role::Ev))?;
-        d.set_item("tv_driver", sim.driver_name(Role::Tv))?;
-        Ok(d)
+        state_dict(py, lock(&self.inner)?.simulation())
     }
 }

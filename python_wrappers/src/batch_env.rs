@@ -103,6 +103,17 @@ impl BatchEnv {
         frame(py, env, width, height, &hud)
     }
 
+    /// Sub-environment ``index``'s states, time, step count and drivers (see ``AgentEnv.state``).
+    fn state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let inner = lock(&self.inner)?;
+        let n = inner.num_envs();
+        let env = inner
+            .envs()
+            .nth(index)
+            .ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))?;
+        crate::agent_env::state_dict(py, env.simulation())
+    }
+
     /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one
     /// seed per environment), or continues its own random stream without seeds.
     #[pyo3(signature = (seeds = None))]

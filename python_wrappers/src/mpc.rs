@@ -266,7 +266,7 @@ impl PyMpc {
             "Mpc(horizon={}, dt={}, backend={})",
             self.config.horizon,
             self.config.dt,
-            self.config.solver.backend.name()
+            self.config.solver.backend.as_str()
         )
     }
 }
@@ -316,10 +316,6 @@ fn per_row(value: Option<&Bound<'_, PyAny>>, b: usize, default: f64, what: &str)
     Ok(v)
 }
 
-fn status_name(status: controller::MpcStatus) -> String {
-    crate::infos::status_name(status)
-}
-
 /// The result of :meth:`Mpc.solve`.
 #[pyclass(module = "lanechange_mpc._core", name = "MpcSolution", frozen)]
 pub struct PyMpcSolution(MpcSolution);
@@ -364,14 +360,14 @@ impl PyMpcSolution {
 
     /// ``"solved"``, ``"almost_solved"``, ``"fallback_shifted_plan"`` or ``"fallback_braking"``.
     #[getter]
-    fn status(&self) -> String {
-        status_name(self.0.status)
+    fn status(&self) -> &'static str {
+        self.0.status.as_str()
     }
 
     /// The QP backend whose plan this is (``"condensed"``, or ``"clarabel"`` when it stood in).
     #[getter]
     fn backend(&self) -> &'static str {
-        self.0.backend.name()
+        self.0.backend.as_str()
     }
 
     /// QP passes of this call that clarabel solved in place of the configured backend.
@@ -401,7 +397,7 @@ impl PyMpcSolution {
         let [a, delta] = <[f64; 2]>::from(self.0.first_input());
         format!(
             "MpcSolution(status={}, first_input=({a:.4}, {delta:.4}), iterations={}, solve_time_us={:.1})",
-            status_name(self.0.status),
+            self.0.status.as_str(),
             self.0.iterations,
             self.0.solve_time_us
         )
@@ -439,13 +435,13 @@ impl PyMpcBatchSolution {
     }
 
     #[getter]
-    fn status(&self) -> Vec<String> {
-        self.0.iter().map(|s| status_name(s.status)).collect()
+    fn status(&self) -> Vec<&'static str> {
+        self.0.iter().map(|s| s.status.as_str()).collect()
     }
 
     #[getter]
     fn backend(&self) -> Vec<&'static str> {
-        self.0.iter().map(|s| s.backend.name()).collect()
+        self.0.iter().map(|s| s.backend.as_str()).collect()
     }
 
     #[getter]

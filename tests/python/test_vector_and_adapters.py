@@ -184,3 +184,28 @@ def test_pettingzoo_and_single_env_give_the_same_scenario_for_the_same_seed() ->
         two_agents.reset(seed=seed)
         a, b = single.unwrapped._core.state(), two_agents._core.state()
         assert (a["ev_state"], a["tv_state"]) == (b["ev_state"], b["tv_state"]), f"seed {seed}"
+
+
+def test_every_form_draws_the_hud_and_keeps_the_frame_rate(tmp_path) -> None:
+    from stable_baselines3.common.vec_env import VecVideoRecorder
+
+    frames = {}
+    for hud in (False, True):
+        venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_hud=hud)
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, 2), np.float32))
+        sb3 = make_vec_env(2, render_mode="rgb_array", render_hud=hud)
+        sb3.seed(0)
+        sb3.reset()
+        sb3.step(np.zeros((2, 2), np.float32))
+        zoo = lanechange_mpc.parallel_env(render_mode="rgb_array", render_hud=hud)
+        zoo.reset(seed=0)
+        zoo.step({"ev": np.zeros(2), "tv": np.zeros(2)})
+        frames[hud] = (venv.render_frames()[1], sb3.get_images()[1], zoo.render())
+    for plain, with_hud in zip(frames[False], frames[True]):
+        # The HUD's text sits in the top-left corner; the rest of the frame is the same drawing.
+        assert not np.array_equal(plain[:60, :200], with_hud[:60, :200])
+        np.testing.assert_array_equal(plain[100:], with_hud[100:])
+    recorder = VecVideoRecorder(make_vec_env(1, render_mode="rgb_array"), str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=2)
+    assert recorder.frames_per_sec == 5
+    recorder.close()

@@ -45,7 +45,8 @@ pub enum QpBackendKind {
 }
 
 impl QpBackendKind {
-    pub fn name(self) -> &'static str {
+    /// The serde spelling (`"condensed"`, `"clarabel"`), for infos and tables.
+    pub fn as_str(self) -> &'static str {
         match self {
             Self::Condensed => "condensed",
             Self::Clarabel => "clarabel",

@@ -56,8 +56,7 @@ class RustForm:
         core = self._open_core()
         if self.action_kind == "meta":
             return core.step_meta([meta_indices(a, 1, w)[0] for a, w in zip(actions, what)])
-        pairs = [action_array(a, (2,), w) for a, w in zip(actions, what)]
-        return core.step([(float(a[0]), float(a[1])) for a in pairs])
+        return core.step([_pair(a, w) for a, w in zip(actions, what)])
 
     def _step_batch(self, actions: Any) -> tuple:
         """One step of a ``BatchEnv`` core with an action per sub-environment."""
@@ -66,6 +65,18 @@ class RustForm:
         if self.action_kind == "meta":
             return core.step_meta(meta_indices(actions, n, "actions"))
         return core.step(np.ascontiguousarray(action_array(actions, (n, 2), "actions")))
+
+    def _batch_frames(self, indices: Any) -> list[np.ndarray]:
+        """Frames of the batch's sub-environments ``indices`` (with the HUD when ``render_hud``)."""
+        from lanechange_mpc._config import hud_lines
+
+        core = self._open_core()
+        rewards = getattr(self, "_last_rewards", None)
+        frames = []
+        for i in indices:
+            hud = hud_lines(core.state(i), [self.agent], [None if rewards is None else float(rewards[i])]) if self.render_hud else []
+            frames.append(core.render_rgb(i, *self.render_size, hud))
+        return frames
 
     def _register_driver(self, driver: Any) -> None:
         """Adds an :class:`lanechange_mpc.MpcDriver` for baseline actions (kept for state copies)."""
@@ -130,6 +141,17 @@ class RustForm:
             core = self._copy_core()
             twin._core = twin._restore_core(core, twin._drivers) if isinstance(core, str) else core
         return twin
+
+
+def _pair(action: Any, what: str) -> tuple[float, float]:
+    """One continuous action as ``(a, delta)``. The common case, a float array of shape ``(2,)``, is
+    passed on as is (the Rust core rejects NaN and infinity, naming the vehicle); anything else is checked
+    and converted by :func:`action_array`."""
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":
+        a, delta = action.tolist()
+        return a, delta
+    checked = action_array(action, (2,), what)
+    return float(checked[0]), float(checked[1])
 
 
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:

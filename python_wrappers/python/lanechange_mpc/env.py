@@ -116,6 +116,7 @@ class LaneChangeEnv(RustForm, gym.Env):
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         setup = self._build([agent], options, timing=timing_info)
         self.agent = agent
+        self._action_label = ["meta-action" if self.action_kind == "meta" else "action"]
         #: Control periods after which the core truncates an episode.
         self.max_episode_steps = setup.options.max_episode_steps
         #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward.
@@ -141,12 +142,13 @@ class LaneChangeEnv(RustForm, gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
-        (obs,), (reward,), terminated, truncated, info = self._step_agents([action], ["meta-action" if self.action_kind == "meta" else "action"])
-        self._needs_reset = bool(terminated or truncated)
-        self._last_reward = float(reward)
+        (obs,), (reward,), terminated, truncated, info = self._step_agents([action], self._action_label)
+        # The core returns Python floats and bools (what SB3's checker asks for).
+        self._needs_reset = terminated or truncated
+        self._last_reward = reward
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), bool(terminated), bool(truncated), info
+        return obs, reward, terminated, truncated, info
 
     def set_max_episode_steps(self, steps: int) -> None:
         """Changes the step limit at which the core truncates episodes."""

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import episode_from_reset, observation_spec
+from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec, render_settings
 from lanechange_mpc._form import RustForm
 
 try:
@@ -24,12 +24,17 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
-    _EPISODE_ATTRIBUTES = ("agents", "_np_random")
+    _EPISODE_ATTRIBUTES = ("agents", "_np_random", "_last_rewards")
 
-    def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
+    def __init__(
+        self, *, render_mode: str | None = None, render_width: int = 640, render_height: int = 200, render_hud: bool = False, **options: Any
+    ) -> None:
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
-        self.render_mode = render_mode
+        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
+        #: Frames carry the head-up display (time, speeds, drivers, both agents' last rewards).
+        self.render_hud = bool(render_hud)
+        self._last_rewards: list[float | None] = [None, None]
         setup = self._build(self.possible_agents, options)
         self.max_episode_steps = setup.options.max_episode_steps
         self._observation_space, _ = observation_spec(self._core)
@@ -60,6 +65,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
         ordered = [actions[agent] for agent in self.possible_agents]
         obs, rewards, terminated, truncated, info = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
+        self._last_rewards = list(rewards)
         agents = list(self.agents)
         if terminated or truncated:
             self.agents = []
@@ -84,7 +90,11 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         return driver.name
 
     def render(self) -> np.ndarray | None:
-        return self._open_core().render_rgb() if self.render_mode == "rgb_array" else None
+        if self.render_mode != "rgb_array":
+            return None
+        core = self._open_core()
+        hud = hud_lines(core.state(), self.possible_agents, self._last_rewards) if self.render_hud else []
+        return core.render_rgb(*self.render_size, hud)
 
     def close(self) -> None:
         pass

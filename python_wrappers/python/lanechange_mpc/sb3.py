@@ -28,7 +28,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos")
+    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards")
 
     def __init__(
         self,
@@ -38,15 +38,20 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 200,
+        render_hud: bool = False,
         timing_info: bool = False,
         **options: Any,
     ) -> None:
         # render_mode is read back by VecEnv.__init__ through get_attr.
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
+        #: Frames carry the single env's head-up display (time, speeds, drivers, last reward).
+        self.render_hud, self._last_rewards = bool(render_hud), None
         self.agent = agent
         setup = self._build([agent], options, num_envs=int(num_envs), autoreset="same_step", timing=timing_info)
         observation_space, self.observation_names = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
         super().__init__(int(num_envs), observation_space, setup.action_space)
+        # VecEnv.__init__ keeps only the render modes; VecVideoRecorder reads the frame rate from here.
+        self.metadata = {**type(self).metadata, **self.metadata}
         self._actions: np.ndarray | list[int] | None = None
 
     def reset(self) -> np.ndarray:
@@ -71,6 +76,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         obs, rewards, terminated, truncated, finals, infos = self._step_batch(self._actions)
+        self._last_rewards = rewards
         self._actions = None
         stepped = infos.pop("_info")
         out_infos = []
@@ -89,11 +95,10 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
             return [None for _ in range(self.num_envs)]
-        core = self._open_core()
-        return [core.render_rgb(i, *self.render_size) for i in range(self.num_envs)]
+        return self._batch_frames(range(self.num_envs))
 
     #: Attributes every sub-environment shares, readable with ``get_attr``.
-    SHARED_ATTRIBUTES = ("render_mode", "agent", "observation_names", "render_size", "action_kind")
+    SHARED_ATTRIBUTES = ("render_mode", "agent", "observation_names", "render_size", "action_kind", "render_hud")
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         if attr_name not in self.SHARED_ATTRIBUTES:
@@ -107,8 +112,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         """Only ``render`` (each selected environment's frame) is a sub-environment method here."""
         if method_name != "render":
             raise AttributeError(f"the Rust sub-environments have no method {method_name!r}; supported: 'render'")
-        core = self._open_core()
-        return [core.render_rgb(i, *self.render_size) for i in self._get_indices(indices)]
+        return self._batch_frames(self._get_indices(indices))
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

@@ -28,7 +28,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed")
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_last_rewards")
 
     def __init__(
         self,
@@ -38,10 +38,14 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 200,
+        render_hud: bool = False,
         timing_info: bool = False,
         **options: Any,
     ) -> None:
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
+        #: Frames carry the single env's head-up display (time, speeds, drivers, last reward).
+        self.render_hud, self.agent = bool(render_hud), agent
+        self._last_rewards: np.ndarray | None = None
         self.num_envs = int(num_envs)
         setup = self._build([agent], options, num_envs=self.num_envs, autoreset="next_step", timing=timing_info)
         self.single_observation_space, _ = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
@@ -67,13 +71,13 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         obs, rewards, terminated, truncated, _, infos = self._step_batch(actions)
-        return obs, np.asarray(rewards, dtype=np.float64), np.asarray(terminated), np.asarray(truncated), _vector_infos(infos)
+        self._last_rewards = rewards
+        return obs, rewards, terminated, truncated, _vector_infos(infos)
 
     def render_frames(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
             return None
-        core = self._open_core()
-        return tuple(core.render_rgb(i, *self.render_size) for i in range(self.num_envs))
+        return tuple(self._batch_frames(range(self.num_envs)))
 
     def render(self) -> np.ndarray | None:
         frames = self.render_frames()
