@@ -156,3 +156,19 @@ fn prediction_errors_are_split_by_the_phase_of_the_manoeuvre() {
         m.prediction_errors.count[1][0] + EpisodeMetrics::from_trajectory(&hand_made()).prediction_errors.count[1][0]
     );
 }
+
+#[test]
+fn the_terminal_table_keeps_to_120_characters_and_aligns_its_columns() {
+    let episodes = [EpisodeMetrics::from_trajectory(&phased())];
+    let rows: Vec<DriverSummary> = ["gru_mpc", "oracle_mpc", "sixteen_chars_mp"]
+        .iter()
+        .map(|d| DriverSummary::from_episodes(d, &episodes))
+        .collect();
+    let table = env::evaluation::summaries_terminal(&rows);
+    let lines: Vec<&str> = table.lines().collect();
+    assert_eq!(lines.len(), 4);
+    assert!(lines.iter().all(|l| l.chars().count() <= 120), "{table}");
+    assert!(lines[0].starts_with("driver") && lines[3].starts_with("sixteen_chars_mp"));
+    // Right-aligned numbers: every row ends where the header does.
+    assert!(lines.iter().all(|l| l.len() == lines[0].len()), "{table}");
+}

@@ -80,6 +80,13 @@ fn summarise(results_json: &str) -> PyResult<(String, String, String)> {
     Ok((env::evaluation::summaries_csv(&rows), env::evaluation::summaries_markdown(&rows), json))
 }
 
+/// The key columns of summaries (``summarise``'s JSON) as a plain-text table of at most ~120 characters.
+#[pyfunction]
+fn summaries_terminal(summaries_json: &str) -> PyResult<String> {
+    let rows: Vec<env::evaluation::DriverSummary> = parse_config("summaries", summaries_json)?;
+    Ok(env::evaluation::summaries_terminal(&rows))
+}
+
 /// Every `SimConfig` field with its default (the paper's values), as JSON.
 #[pyfunction]
 fn default_sim_config_json() -> PyResult<String> {
@@ -148,6 +155,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;
+    m.add_function(wrap_pyfunction!(summaries_terminal, m)?)?;
     m.add_function(wrap_pyfunction!(_bench_rust_mpc_solve_us, m)?)?;
     m.add_class::<agent_env::AgentEnv>()?;
     m.add_class::<batch_env::BatchEnv>()?;

@@ -209,3 +209,13 @@ def test_bad_command_lines_stop_with_a_clear_error(args: list[str], message: str
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "never").exists() and ray.is_initialized() == ray_was_up, "nothing written, no Ray started"
+
+
+def test_an_unreachable_cluster_address_fails_fast_with_a_clear_message() -> None:
+    from lanechange_mpc.rllib_train import check_reachable
+
+    with pytest.raises(SystemExit, match="no Ray head node reachable within 1 s"):
+        check_reachable("127.0.0.1:9", timeout_s=1.0)  # port 9 (discard): nothing listens here
+    with pytest.raises(SystemExit, match="HOST:PORT"):
+        check_reachable("nowhere")
+    check_reachable("auto")  # left to Ray

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use env::evaluation::{evaluate_episodes, summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics};
+use env::evaluation::{
+    evaluate_episodes, summaries_csv, summaries_markdown, summaries_terminal, DriverSummary, EpisodeMetrics,
+};
 use env::{DriverKind, DriverRegistry, SimConfig};
 
 use crate::{plot, progress};
@@ -82,7 +84,8 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
             args.ev.ev_mpc.as_deref().unwrap_or(if args.config.is_some() { "from --config" } else { "paper" }),
             args.tv
         );
-        print!("{}", summaries_markdown(&summaries));
+        print!("{}", summaries_terminal(&summaries));
+        println!("(key columns; every column in --out DIR/results.md and results.csv, or with --json)");
     }
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

@@ -14,6 +14,7 @@ __all__ = [
     "mpc_presets",
     "evaluate_episodes",
     "summarise",
+    "summaries_terminal",
     "_bench_rust_mpc_solve_us",
     "AgentEnv",
     "BatchEnv",
@@ -60,6 +61,7 @@ def evaluate_episodes(
     drivers: list[_DriverSpec] = ...,
 ) -> str: ...
 def summarise(results_json: str) -> tuple[str, str, str]: ...
+def summaries_terminal(summaries_json: str) -> str: ...
 def _bench_rust_mpc_solve_us(config: Any, state: list[float], prediction: list[list[float]], y_ref: float, v_ref: float, repeats: int) -> float: ...
 
 @final

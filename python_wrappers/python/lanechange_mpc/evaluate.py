@@ -83,6 +83,12 @@ def evaluate(
     return json.loads(summaries)
 
 
+def terminal_table(summaries: list[dict[str, Any]]) -> str:
+    """The key columns of ``summaries`` as a plain-text table of at most ~120 characters (every column is
+    in ``results.md`` / ``results.csv``)."""
+    return _core.summaries_terminal(json.dumps(summaries))
+
+
 def load_predictor(reference: str) -> tuple[str, Any]:
     """``(name, predictor)`` from ``module:Name`` (a class is called without arguments)."""
     from lanechange_mpc.predictors import predictor_name
@@ -133,7 +139,10 @@ def plot_distributions(results: list[tuple[str, list[dict[str, Any]]]], out: Pat
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description="Baseline evaluation: EV drivers (and your own predictors) over the same seeded episodes.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=int, default=50)
@@ -154,8 +163,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     drivers = [d for d in args.drivers.split(",") if d]
     results = evaluate_drivers(drivers, args.episodes, args.seed, args.steps, args.tv_driver, sim_config=sim_config, predictors=predictors)
     summaries = write_results(results, args.out)
-    print((args.out / "results.md").read_text())
-    print(f"wrote {args.out}/results.csv, results.md, episodes.json, distributions.png")
+    print(terminal_table(summaries))
+    print(f"wrote {args.out}/results.csv, results.md (every column), episodes.json, distributions.png")
     return summaries
 
 

@@ -31,6 +31,7 @@ import numpy as np
 
 import lanechange_mpc
 from lanechange_mpc import _core
+from lanechange_mpc.evaluate import terminal_table
 from lanechange_mpc.sb3_compare import compare_with_baselines, evaluate_agent
 from lanechange_mpc.vector import LaneChangeVectorEnv
 
@@ -278,9 +279,36 @@ def _positive(minimum: int):
     return parse
 
 
+#: Seconds to wait for a cluster's head node before giving up (Ray itself retries forever).
+CONNECT_TIMEOUT_S = 10.0
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Fails with a clear ``SystemExit`` unless ``HOST:PORT`` accepts a TCP connection within
+    ``timeout_s``; ``auto`` and ``ray://`` addresses are left to Ray."""
+    import socket
+
+    if address == "auto" or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise SystemExit(f"--address {address!r}: expected HOST:PORT (e.g. 10.0.0.2:6379), 'auto' or a ray:// URL")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise SystemExit(
+            f"--address {address}: no Ray head node reachable within {timeout_s:.0f} s ({e}); start one with `ray start --head --port={port}`"
+        ) from e
+
+
 def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.ArgumentParser]:
     """The command line, checked (bad values stop with an argparse error before Ray starts)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description="RLlib training (PPO or SAC, new API stack) on LaneChangeMPC-v0, on one machine or a Ray cluster, "
+        "evaluated next to the MPC baselines. See docs/scale-out.md.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     parser.add_argument("--algo", choices=ALGOS, required=True)
     parser.add_argument("--timesteps", type=_positive(1), default=100_000, help="env steps to sample (whole iterations)")
     parser.add_argument("--env-runners", type=_positive(0), default=1, help="RLlib env runners (0: sample in the driver)")
@@ -324,6 +352,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     started_ray = not ray.is_initialized()
     if started_ray:
         if args.address is not None:
+            check_reachable(args.address)
             ray.init(address=args.address, log_to_driver=False)
         else:
             # address="local": a new Ray of our own, even where `ray start` left a cluster running.
@@ -405,7 +434,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "summaries": summaries,
     }
     (args.out / "result.json").write_text(json.dumps(result, indent=2))
-    print((args.out / "results.md").read_text())
+    print(terminal_table(summaries))
     print(f"{name}: {steps} env steps in {train_wall:.1f} s ({steps / train_wall:.0f} steps/s); wrote {args.out}")
     return result
 

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import lanechange_mpc
-from lanechange_mpc.evaluate import evaluate_drivers, write_results
+from lanechange_mpc.evaluate import evaluate_drivers, terminal_table, write_results
 
 #: The action interface each algorithm learns on.
 ACTION_OF = {"ppo": "continuous", "sac": "continuous", "dqn": "meta"}
@@ -137,7 +137,10 @@ def plot_learning_curve(out: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description="stable-baselines3 (PPO, SAC or DQN) trained on LaneChangeMPC-v0 and evaluated next to the MPC baselines.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     parser.add_argument("--algo", choices=sorted(ACTION_OF), required=True)
     parser.add_argument("--timesteps", type=int, default=200_000)
     parser.add_argument("--seed", type=int, default=0)
@@ -180,7 +183,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "summaries": summaries,
     }
     (args.out / "run.json").write_text(json.dumps(run, indent=2))
-    print((args.out / "results.md").read_text())
+    print(terminal_table(summaries))
     print(f"{name}: trained {args.timesteps} steps in {train_wall:.0f} s; wrote {args.out}")
     return run
 
