@@ -35,8 +35,15 @@ pub fn vector<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>>
     PyArray1::from_slice(py, values)
 }
 
-/// A 1-D float array of exactly `N` finite values, named `what` in errors.
+/// A 1-D float array of exactly `N` finite values, named `what` in errors. A list or tuple of `N` floats
+/// (the common case for a state) is read directly, without building an array first.
 pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
+    if value.is_instance_of::<pyo3::types::PyList>() || value.is_instance_of::<pyo3::types::PyTuple>() {
+        if let Ok(values) = value.extract::<[f64; N]>() {
+            finite(&values, what)?;
+            return Ok(values);
+        }
+    }
     let a: PyArrayLike1<'_, f64, AllowTypeChange> = value
         .extract()
         .map_err(|_| ConfigError::new_err(format!("`{what}` must be {N} numbers, got {}", describe(value))))?;
