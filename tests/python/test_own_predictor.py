@@ -375,3 +375,7 @@ def test_a_driver_keyword_for_the_agents_own_vehicle_is_an_error():
         gym.make("LaneChangeMPC-v0", agent="ev", ev_driver="cv_mpc")
     with pytest.raises(TypeError, match="valid"):
         gym.make("LaneChangeMPC-v0", ev_drivr="cv_mpc")
+    # A typo in a driver name is reported in the user's terms, not as a JSON position.
+    with pytest.raises(lanechange_mpc.ConfigError, match="`ev_driver`: unknown driver `gru_mcp`; built-in: .*gru_mpc") as error:
+        gym.make("LaneChangeMPC-v0", agent="tv", ev_driver="gru_mcp")
+    assert "line" not in str(error.value) and "column" not in str(error.value)
