@@ -5,9 +5,10 @@ A predictor is any object with ``predict(request) -> array (steps, 2)``: the TV'
 (:class:`PredictionRequest`) carries the TV's observed history (``(M, 2)``, ``history_dt_s`` apart,
 oldest first, the last row current), its heading and speed, how many steps are wanted and how far apart,
 the road's lanes, and the requesting vehicle's own state and history (for interaction-aware
-predictors). Optional attributes: ``name`` (a str for results; default the class name),
-``needs_true_future = True`` (oracle-style: ``request.true_future`` is then filled in), and
-``predict_batch(requests) -> array (B, steps, 2)``.
+predictors). Optional attributes: ``name`` (a str for results; default the class name) and
+``needs_true_future = True`` (oracle-style: ``request.true_future`` is then filled in). The MPC drivers
+call ``predict`` once per vehicle and control step; the built-in predictors also have
+``predict_batch(requests) -> array (B, steps, 2)`` for offline use.
 
 Built in: :class:`Gru` (the paper's network, pure-Rust inference; ``Gru.shipped()`` is ``gru_mpc``'s) and
 :class:`ConstantVelocity` (``cv_mpc``'s).
