@@ -44,18 +44,7 @@ mod tests {
     use crate::ConstantVelocity;
 
     fn request<'a>(history: &'a [[f64; 2]], future: Option<&'a [[f64; 2]]>) -> PredictionRequest<'a> {
-        PredictionRequest {
-            history,
-            history_dt_s: 0.1,
-            heading: 0.0,
-            speed: 10.0,
-            steps: 2,
-            step_dt_s: 0.2,
-            true_future: future,
-            lanes: None,
-            ego_state: None,
-            ego_history: &[],
-        }
+        PredictionRequest { true_future: future, ..PredictionRequest::new(history, 0.1, 0.0, 10.0, 2, 0.2) }
     }
 
     #[test]

@@ -32,7 +32,31 @@ pub struct PredictionRequest<'a> {
     pub ego_history: &'a [[f64; 2]],
 }
 
-impl PredictionRequest<'_> {
+impl<'a> PredictionRequest<'a> {
+    /// A request from the TV's history and motion only: no true future, road or ego vehicle (set those
+    /// fields when they are known).
+    pub fn new(
+        history: &'a [[f64; 2]],
+        history_dt_s: f64,
+        heading: f64,
+        speed: f64,
+        steps: usize,
+        step_dt_s: f64,
+    ) -> Self {
+        Self {
+            history,
+            history_dt_s,
+            heading,
+            speed,
+            steps,
+            step_dt_s,
+            true_future: None,
+            lanes: None,
+            ego_state: None,
+            ego_history: &[],
+        }
+    }
+
     /// The current TV position (last history point).
     pub fn current_position(&self) -> Result<[f64; 2], PredictorError> {
         self.history.last().copied().ok_or_else(|| PredictorError::invalid("history", "needs at least one position"))

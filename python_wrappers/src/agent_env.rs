@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays;
-use crate::drivers::{clone_specs, factory, registry, DriverSpec, Reduced};
+use crate::drivers::{clone_specs, factory, reduced, registry, DriverSpec, Reduced};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError};
 use crate::frames::frame;
 use crate::infos::info_dict;
@@ -86,10 +86,7 @@ impl AgentEnv {
 
     /// Pickled as its replayable snapshot (see :meth:`get_state`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        Ok((
-            py.get_type::<Self>().getattr("from_state")?,
-            (self.get_state()?, self.timing, clone_specs(py, &self.drivers)),
-        ))
+        reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
     }
 
     /// Adds an MPC driver with a Python predictor (a ``(name, predictor, mpc_json)`` spec) for
@@ -117,11 +114,6 @@ impl AgentEnv {
         let registry = registry(py, &drivers)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
         Ok(Self { inner: Mutex::new(env), timing, drivers })
-    }
-
-    /// Changes the episode step limit (``max_episode_steps``).
-    fn set_max_episode_steps(&self, steps: usize) -> PyResult<()> {
-        lock(&self.inner)?.set_max_episode_steps(steps).map_err(to_py)
     }
 
     /// Length of one agent's observation vector.

@@ -6,7 +6,7 @@ use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use crate::drivers::{clone_specs, registry, DriverSpec, Reduced};
+use crate::drivers::{clone_specs, reduced, registry, DriverSpec, Reduced};
 use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult};
@@ -56,10 +56,19 @@ impl BatchEnv {
 
     /// Pickled as its replayable snapshot (see :meth:`get_state`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        Ok((
-            py.get_type::<Self>().getattr("from_state")?,
-            (self.get_state()?, self.timing, clone_specs(py, &self.drivers)),
-        ))
+        reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
+    }
+
+    /// ``(low, high, names)`` of one sub-environment's observation entries (see ``AgentEnv.obs_spec``).
+    fn obs_spec(&self) -> PyResult<(Vec<f32>, Vec<f32>, Vec<String>)> {
+        let inner = lock(&self.inner)?;
+        let layout = inner
+            .envs()
+            .next()
+            .map(|e| e.layout())
+            .ok_or_else(|| ConfigError::new_err("a batch has at least one environment"))?;
+        let (lo, hi) = layout.bounds();
+        Ok((lo, hi, layout.names()))
     }
 
     #[getter]

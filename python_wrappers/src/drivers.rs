@@ -64,6 +64,17 @@ pub fn factory(py: Python<'_>, (name, object, mpc): &DriverSpec) -> PyResult<(St
     Ok((name.clone(), factory))
 }
 
+/// `__reduce__` of an environment class `class` (``AgentEnv`` or ``BatchEnv``): its `from_state` with the
+/// replayable record `state`, the timing flag and copies of the driver specs.
+pub fn reduced<'py>(
+    class: &Bound<'py, pyo3::types::PyType>,
+    state: String,
+    timing: bool,
+    specs: &[DriverSpec],
+) -> PyResult<Reduced<'py>> {
+    Ok((class.getattr("from_state")?, (state, timing, clone_specs(class.py(), specs))))
+}
+
 /// Copies of `specs` (new references to the same predictor objects).
 pub fn clone_specs(py: Python<'_>, specs: &[DriverSpec]) -> Vec<DriverSpec> {
     specs.iter().map(|(name, object, mpc)| (name.clone(), object.clone_ref(py), mpc.clone())).collect()

@@ -90,10 +90,10 @@ impl AgentEnv {
     pub fn with_registry(config: AgentEnvConfig, registry: DriverRegistry) -> Result<Self, EnvError> {
         config.validate()?;
         let s = &config.sim;
+        // An agent's vehicle has no driver, but its name must still be one that exists.
         let driver = |field: &str, name: &DriverName, role: Role| -> Result<Option<Box<dyn Driver>>, EnvError> {
-            registry.check(field, name)?;
             if config.agents.contains(&role) {
-                Ok(None)
+                registry.check(field, name).map(|()| None)
             } else {
                 registry.build(field, name, s, role)
             }
@@ -124,14 +124,6 @@ impl AgentEnv {
             events: Vec::new(),
             meta,
         })
-    }
-
-    /// Changes the episode step limit (validated like the config's `max_episode_steps`).
-    pub fn set_max_episode_steps(&mut self, steps: usize) -> Result<(), EnvError> {
-        let config = AgentEnvConfig { max_episode_steps: steps, ..self.config.clone() };
-        config.validate()?;
-        self.config = config;
-        Ok(())
     }
 
     /// Adds a driver that [`baseline_action`](Self::baseline_action) can then name.

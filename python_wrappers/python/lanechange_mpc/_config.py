@@ -213,7 +213,7 @@ def form_setup(agents: list[str], options: dict[str, Any]) -> FormSetup:
 
 
 def observation_spec(core: Any) -> tuple[Any, list[str]]:
-    """One agent's observation ``Box`` and entry names, from a Rust ``AgentEnv``."""
+    """One agent's observation ``Box`` and entry names, from a Rust ``AgentEnv`` or ``BatchEnv``."""
     from gymnasium import spaces
 
     low, high, names = core.obs_spec()

@@ -150,16 +150,6 @@ class LaneChangeEnv(RustForm, gym.Env):
             self.render()
         return obs, reward, terminated, truncated, info
 
-    def set_max_episode_steps(self, steps: int) -> None:
-        """Changes the step limit at which the core truncates episodes."""
-        self._open_core().set_max_episode_steps(int(steps))
-        self.max_episode_steps = int(steps)
-
-    @property
-    def elapsed_steps(self) -> int:
-        """Control periods since the episode's reset (restored with the state)."""
-        return int(self._open_core().state()["step"])
-
     def episode_metrics(self) -> dict[str, Any]:
         """Evaluation metrics of the current episode, computed as by the baseline evaluation."""
         import json

@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc import _core
 from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings
 from lanechange_mpc._form import RustForm
 
@@ -48,7 +47,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self.render_hud, self._last_rewards = bool(render_hud), None
         self.agent = agent
         setup = self._build([agent], options, num_envs=int(num_envs), autoreset="same_step", timing=timing_info)
-        observation_space, self.observation_names = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
+        observation_space, self.observation_names = observation_spec(self._core)
         super().__init__(int(num_envs), observation_space, setup.action_space)
         # VecEnv.__init__ keeps only the render modes; VecVideoRecorder reads the frame rate from here.
         self.metadata = {**type(self).metadata, **self.metadata}

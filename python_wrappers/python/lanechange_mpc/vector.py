@@ -15,7 +15,6 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from lanechange_mpc import _core
 from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings, tile_frames
 from lanechange_mpc._form import RustForm
 
@@ -48,7 +47,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         self._last_rewards: np.ndarray | None = None
         self.num_envs = int(num_envs)
         setup = self._build([agent], options, num_envs=self.num_envs, autoreset="next_step", timing=timing_info)
-        self.single_observation_space, _ = observation_spec(_core.AgentEnv(setup.config_json, False, [d.spec() for d in self._drivers]))
+        self.single_observation_space, _ = observation_spec(self._core)
         self.single_action_space = setup.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
