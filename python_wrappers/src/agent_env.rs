@@ -4,15 +4,15 @@ use std::sync::Mutex;
 
 use env::agent::{AgentEnv as RustAgentEnv, AgentEnvConfig, AgentEnvSnapshot};
 use env::{DriverName, Role, Scenario};
-use numpy::PyArray1;
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::arrays;
 use crate::drivers::{clone_specs, factory, reduced, registry, DriverSpec, Reduced};
-use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError};
+use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
-use crate::infos::info_dict;
+use crate::infos::{info_dict, InfoOptions};
 
 /// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.state``).
 pub(crate) fn state_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
@@ -25,6 +25,9 @@ pub(crate) fn state_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResul
     d.set_item("tv_driver", sim.driver_name(Role::Tv))?;
     Ok(d)
 }
+
+/// `(observation, reward, terminated, truncated, info)` of a single agent's step.
+type OneStepResult<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>);
 
 /// `(observations, rewards, terminated, truncated, info)` of one step.
 type StepResult<'py> = (Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, bool, Bound<'py, PyDict>);
@@ -47,10 +50,44 @@ fn scenario(name: Option<&str>) -> PyResult<Option<Scenario>> {
     }
 }
 
-fn step_result<'py>(py: Python<'py>, step: env::agent::AgentStep, timing: bool) -> PyResult<StepResult<'py>> {
-    let info = info_dict(py, &step.info, timing)?;
+fn step_result<'py>(py: Python<'py>, step: env::agent::AgentStep, options: InfoOptions) -> PyResult<StepResult<'py>> {
+    let info = info_dict(py, &step.info, options)?;
     let obs = step.observations.into_iter().map(|o| arrays::observation(py, o)).collect();
     Ok((obs, step.rewards, step.terminated, step.truncated, info))
+}
+
+fn one_step_result<'py>(
+    py: Python<'py>,
+    mut step: env::agent::AgentStep,
+    options: InfoOptions,
+) -> PyResult<OneStepResult<'py>> {
+    let info = info_dict(py, &step.info, options)?;
+    if step.observations.len() != 1 {
+        return Err(EpisodeStateError::new_err("step_one needs an environment with one agent"));
+    }
+    let obs = arrays::observation(py, step.observations.swap_remove(0));
+    Ok((obs, step.rewards[0], step.terminated, step.truncated, info))
+}
+
+/// `(a, delta)` from a float32 or float64 array of shape `(2,)`; anything else is an `InvalidActionError`
+/// (the Python forms convert other action types first). Finiteness is the Rust environment's to check.
+fn action_pair(action: &Bound<'_, PyAny>) -> PyResult<[f64; 2]> {
+    let pair = if let Ok(a) = action.cast::<PyArray1<f32>>() {
+        let a = a.readonly();
+        match a.as_slice() {
+            Ok(&[x, y]) => Some([f64::from(x), f64::from(y)]),
+            _ => None,
+        }
+    } else if let Ok(a) = action.cast::<PyArray1<f64>>() {
+        let a = a.readonly();
+        match a.as_slice() {
+            Ok(&[x, y]) => Some([x, y]),
+            _ => None,
+        }
+    } else {
+        None
+    };
+    pair.ok_or_else(|| InvalidActionError::new_err("action must be a contiguous float array of shape (2,)"))
 }
 
 /// One simulation controlled by one or two agents through normalised actions. The Rust value sits in a
@@ -150,7 +187,25 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        step_result(py, step, self.timing)
+        step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+    }
+
+    /// The single agent's step with a float array ``(a, delta)`` (float32 or float64, shape ``(2,)``):
+    /// what :meth:`step` returns, unwrapped from the per-agent lists. The Gymnasium form's hot path.
+    fn step_one<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<OneStepResult<'py>> {
+        let pair = action_pair(action)?;
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step(&[pair])))?;
+        one_step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+    }
+
+    /// The single agent's step with a meta-action index: what :meth:`step_one` returns.
+    fn step_meta_one<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<OneStepResult<'py>> {
+        let mut inner = lock(&self.inner)?;
+        let env = &mut *inner;
+        let step = py.detach(|| guarded(|| env.step_meta(&[action])))?;
+        one_step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
     }
 
     /// Applies one meta-action index per agent (``action="meta"``); returns what :meth:`step` returns.
@@ -158,7 +213,7 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
-        step_result(py, step, self.timing)
+        step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
     }
 
     /// The normalised action a driver (built in or registered) would take for a vehicle now.

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use crate::drivers::{clone_specs, reduced, registry, DriverSpec, Reduced};
 use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
 use crate::frames::frame;
-use crate::infos::{batch_step_result, BatchStepResult};
+use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
 #[pyclass(module = "lanechange_mpc._core")]
@@ -123,12 +123,12 @@ impl BatchEnv {
         Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
     }
 
-    /// ``(observations, rewards, terminated, truncated, final_observations, infos)``; ``infos`` holds the
-    /// single environment's keys as arrays over environments (``time_s``, ``step``, ``distance_m``,
-    /// ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, ``ev_state``/``tv_state``
-    /// ``(n, 4)``, ``ev_input``/``tv_input`` ``(n, 2)``, ``stage_costs`` ``(n,)``, and ``ev_mpc``/``tv_mpc``
-    /// as dicts of arrays), plus ``_info`` (False where an environment was reset instead of stepped).
-    /// Per-environment dicts would cost more than the step itself at 64 envs.
+    /// ``(observations, rewards, terminated, truncated, infos)``, the infos in the layout of the autoreset
+    /// mode's ecosystem: Gymnasium's dict of arrays over the environments (the single environment's keys;
+    /// ``ev_state``/``tv_state`` ``(n, 4)``, ``ev_input``/``tv_input`` ``(n, 2)``, ``ev_mpc``/``tv_mpc`` dicts
+    /// of arrays, names as object arrays) with a ``_key`` mask beside each (False where an environment was
+    /// reset instead of stepped), or SB3's list of dicts with ``TimeLimit.truncated`` and
+    /// ``terminal_observation``. The config's ``info = "minimal"`` keeps only the outcome flags.
     #[allow(clippy::type_complexity)]
     fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f64>) -> PyResult<BatchStepResult<'py>> {
         let mut inner = lock(&self.inner)?;
@@ -140,7 +140,7 @@ impl BatchEnv {
         let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        batch_step_result(py, step, n, obs_len, self.timing)
+        batch_step_result(py, step, (n, obs_len), inner.mode(), self.info_options(&inner))
     }
 
     /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
@@ -151,7 +151,13 @@ impl BatchEnv {
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
-        batch_step_result(py, step, n, obs_len, self.timing)
+        batch_step_result(py, step, (n, obs_len), inner.mode(), self.info_options(&inner))
+    }
+}
+
+impl BatchEnv {
+    fn info_options(&self, batch: &BatchAgentEnv) -> InfoOptions {
+        InfoOptions { level: batch.config().info, timing: self.timing }
     }
 }
 

@@ -1,49 +1,44 @@
-//! Step infos as Python values: one environment's as a dict, a batch's as a dict of arrays.
+//! Step infos as Python values: one environment's as a dict; a batch's in its ecosystem's layout
+//! (Gymnasium's dict of arrays with `_key` masks, or stable-baselines3's list of dicts), built here once
+//! per step so that the Python forms pass them on untouched.
 
-use env::agent::{BatchStep, StepInfo};
+use env::agent::{AutoresetMode, BatchStep, InfoLevel, StepInfo};
+use env::{GameStats, MpcStats};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyString};
 
-/// `info` as a Python dict (states as `[x, y, psi, v]` lists, inputs as `[a, delta]`). Wall-clock solve
-/// times only with `timing`, so that by default the same seed and actions give identical infos. Keys and
-/// enum names are interned Python strings: a step allocates only its values.
-pub fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResult<Bound<'py, PyDict>> {
+/// What a step's info holds: the config's level, plus the wall-clock solve times with `timing` (off by
+/// default so that the same seed and actions give identical infos).
+#[derive(Debug, Clone, Copy)]
+pub struct InfoOptions {
+    pub level: InfoLevel,
+    pub timing: bool,
+}
+
+/// `info` as a Python dict (states as `[x, y, psi, v]` lists, inputs as `[a, delta]`). Keys and enum
+/// names are interned Python strings: a step allocates only its values.
+pub fn info_dict<'py>(py: Python<'py>, info: &StepInfo, options: InfoOptions) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let r = &info.record;
+    d.set_item(intern!(py, "collision"), r.collision)?;
+    d.set_item(intern!(py, "ev_off_road"), r.ev_off_road)?;
+    d.set_item(intern!(py, "tv_off_road"), r.tv_off_road)?;
+    if options.level == InfoLevel::Minimal {
+        return Ok(d);
+    }
     d.set_item(intern!(py, "time_s"), r.time_s)?;
     d.set_item(intern!(py, "step"), r.step)?;
     d.set_item(intern!(py, "distance_m"), r.distance_m)?;
     d.set_item(intern!(py, "ellipse_value"), r.ellipse_value)?;
-    d.set_item(intern!(py, "collision"), r.collision)?;
-    d.set_item(intern!(py, "ev_off_road"), r.ev_off_road)?;
-    d.set_item(intern!(py, "tv_off_road"), r.tv_off_road)?;
     d.set_item(intern!(py, "ev_state"), <[f64; 4]>::from(r.ev_state))?;
     d.set_item(intern!(py, "tv_state"), <[f64; 4]>::from(r.tv_state))?;
     d.set_item(intern!(py, "ev_input"), <[f64; 2]>::from(r.ev_input))?;
     d.set_item(intern!(py, "tv_input"), <[f64; 2]>::from(r.tv_input))?;
     for (key, stats) in [(intern!(py, "ev_mpc"), &r.ev_mpc), (intern!(py, "tv_mpc"), &r.tv_mpc)] {
         match stats {
-            Some(s) => {
-                let m = PyDict::new(py);
-                m.set_item(intern!(py, "status"), PyString::intern(py, s.status.as_str()))?;
-                m.set_item(intern!(py, "backend"), PyString::intern(py, s.backend.as_str()))?;
-                m.set_item(intern!(py, "clarabel_stand_ins"), s.clarabel_stand_ins)?;
-                m.set_item(intern!(py, "iterations"), s.iterations)?;
-                if timing {
-                    m.set_item(intern!(py, "solve_time_us"), s.solve_time_us)?;
-                }
-                m.set_item(intern!(py, "max_safety_slack"), s.max_safety_slack)?;
-                if let Some(g) = &s.game {
-                    let game = PyDict::new(py);
-                    game.set_item(intern!(py, "rounds"), g.rounds)?;
-                    game.set_item(intern!(py, "converged"), g.converged)?;
-                    game.set_item(intern!(py, "residual_m"), g.residual_m)?;
-                    m.set_item(intern!(py, "game"), game)?;
-                }
-                d.set_item(key, m)?;
-            }
+            Some(s) => d.set_item(key, mpc_dict(py, s, options.timing)?)?,
             None => d.set_item(key, py.None())?,
         }
     }
@@ -51,15 +46,87 @@ pub fn info_dict<'py>(py: Python<'py>, info: &StepInfo, timing: bool) -> PyResul
     Ok(d)
 }
 
-/// `(observations, rewards, terminated, truncated, final_observations, infos)` of a batch step.
+fn mpc_dict<'py>(py: Python<'py>, s: &MpcStats, timing: bool) -> PyResult<Bound<'py, PyDict>> {
+    let m = PyDict::new(py);
+    m.set_item(intern!(py, "status"), PyString::intern(py, s.status.as_str()))?;
+    m.set_item(intern!(py, "backend"), PyString::intern(py, s.backend.as_str()))?;
+    m.set_item(intern!(py, "clarabel_stand_ins"), s.clarabel_stand_ins)?;
+    m.set_item(intern!(py, "iterations"), s.iterations)?;
+    if timing {
+        m.set_item(intern!(py, "solve_time_us"), s.solve_time_us)?;
+    }
+    m.set_item(intern!(py, "max_safety_slack"), s.max_safety_slack)?;
+    if let Some(g) = &s.game {
+        let game = PyDict::new(py);
+        game.set_item(intern!(py, "rounds"), g.rounds)?;
+        game.set_item(intern!(py, "converged"), g.converged)?;
+        game.set_item(intern!(py, "residual_m"), g.residual_m)?;
+        m.set_item(intern!(py, "game"), game)?;
+    }
+    Ok(m)
+}
+
+/// `(observations, rewards, terminated, truncated, infos)` of a batch step; `infos` in the layout of the
+/// batch's autoreset mode (see [`batch_step_result`]).
 pub type BatchStepResult<'py> = (
     Bound<'py, PyAny>,
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
-    Vec<Option<Bound<'py, PyArray1<f32>>>>,
-    Bound<'py, PyDict>,
+    Bound<'py, PyAny>,
 );
+
+/// A batch step as Python values. With [`AutoresetMode::NextStep`] (Gymnasium) `infos` is Gymnasium's
+/// vector layout: one array per key over the environments (NaN, 0, false or `""` where an environment was
+/// reset instead of stepped) and a boolean `_key` mask beside every key, at every level of nesting. With
+/// [`AutoresetMode::SameStep`] (stable-baselines3) it is SB3's list of per-environment dicts (the single
+/// environment's keys, `{}` for a reset), each with `TimeLimit.truncated` and, where an episode ended,
+/// `terminal_observation`.
+pub fn batch_step_result<'py>(
+    py: Python<'py>,
+    step: BatchStep,
+    shape: (usize, usize),
+    mode: AutoresetMode,
+    options: InfoOptions,
+) -> PyResult<BatchStepResult<'py>> {
+    let obs = PyArray1::from_slice(py, &step.observations).reshape([shape.0, shape.1])?.into_any();
+    let infos = match mode {
+        AutoresetMode::NextStep => vector_infos(py, &step.infos, options)?.into_any(),
+        AutoresetMode::SameStep => sb3_infos(py, &step, options)?.into_any(),
+    };
+    Ok((
+        obs,
+        PyArray1::from_slice(py, &step.rewards),
+        PyArray1::from_slice(py, &step.terminated),
+        PyArray1::from_slice(py, &step.truncated),
+        infos,
+    ))
+}
+
+fn sb3_infos<'py>(py: Python<'py>, step: &BatchStep, options: InfoOptions) -> PyResult<Bound<'py, PyList>> {
+    let list = PyList::empty(py);
+    for (i, info) in step.infos.iter().enumerate() {
+        let d = match info {
+            Some(info) => info_dict(py, info, options)?,
+            None => PyDict::new(py),
+        };
+        d.set_item(intern!(py, "TimeLimit.truncated"), step.truncated[i] && !step.terminated[i])?;
+        if let Some(last) = &step.final_observations[i] {
+            d.set_item(intern!(py, "terminal_observation"), PyArray1::from_slice(py, last))?;
+        }
+        list.append(d)?;
+    }
+    Ok(list)
+}
+
+/// Sets `key` and its mask `_key` (the same mask object for every key).
+macro_rules! masked {
+    ($dict:expr, $mask:expr, $key:literal, $value:expr) => {{
+        let py = $dict.py();
+        $dict.set_item(intern!(py, $key), $value)?;
+        $dict.set_item(intern!(py, concat!("_", $key)), $mask)?;
+    }};
+}
 
 /// One array over the environments: `f` of each present item, `missing` where there is none.
 fn filled<'py, T, E: numpy::Element + Copy>(
@@ -71,84 +138,87 @@ fn filled<'py, T, E: numpy::Element + Copy>(
     PyArray1::from_iter(py, items.iter().map(|item| item.as_ref().map_or(missing, &f)))
 }
 
-/// An input `(a, delta)` in the first two of four columns.
-fn pair(u: controller::ControlInput) -> [f64; 4] {
-    [u.accel, u.steer, 0.0, 0.0]
+/// Fixed-width rows over the environments as a `(n, W)` array, NaN rows where there is no item.
+fn rows<'py, T, const W: usize>(
+    py: Python<'py>,
+    items: &[Option<T>],
+    f: impl Fn(&T) -> [f64; W],
+) -> PyResult<Bound<'py, PyAny>> {
+    let flat: Vec<f64> = items.iter().flat_map(|item| item.as_ref().map_or([f64::NAN; W], &f)).collect();
+    Ok(PyArray1::from_vec(py, flat).reshape([items.len(), W])?.into_any())
 }
 
-/// A batch step as Python values (see ``BatchEnv.step``): one array per info key over the environments
-/// (NaN, 0 or false where an environment was reset instead of stepped).
-pub fn batch_step_result<'py>(
+/// Interned names as a NumPy object array (what Gymnasium's vector infos hold for strings).
+fn names<'py, T>(
     py: Python<'py>,
-    step: BatchStep,
-    n: usize,
-    obs_len: usize,
-    timing: bool,
-) -> PyResult<BatchStepResult<'py>> {
-    let obs = PyArray1::from_vec(py, step.observations).reshape([n, obs_len])?.into_any();
-    let finals = step.final_observations.into_iter().map(|o| o.map(|o| crate::arrays::observation(py, o))).collect();
-    let stepped: Vec<Option<&StepInfo>> = step.infos.iter().map(Option::as_ref).collect();
-    let infos = PyDict::new(py);
-    let column = |f: fn(&StepInfo) -> f64| PyArray1::from_iter(py, stepped.iter().map(|i| i.map_or(f64::NAN, f)));
-    let flag = |f: fn(&StepInfo) -> bool| PyArray1::from_iter(py, stepped.iter().map(|i| i.is_some_and(f)));
-    let rows = |f: fn(&StepInfo) -> [f64; 4], width: usize| -> PyResult<Bound<'py, PyAny>> {
-        let mut flat = Vec::with_capacity(n * width);
-        for i in &stepped {
-            flat.extend_from_slice(&i.map_or([f64::NAN; 4], f)[..width]);
-        }
-        Ok(PyArray1::from_vec(py, flat).reshape([n, width])?.into_any())
-    };
-    infos.set_item(
-        intern!(py, "step"),
-        PyArray1::from_iter(py, stepped.iter().map(|i| i.map_or(0, |i| i.record.step as u64))),
-    )?;
-    infos.set_item(intern!(py, "ev_state"), rows(|i| i.record.ev_state.into(), 4)?)?;
-    infos.set_item(intern!(py, "tv_state"), rows(|i| i.record.tv_state.into(), 4)?)?;
-    infos.set_item(intern!(py, "ev_input"), rows(|i| pair(i.record.ev_input), 2)?)?;
-    infos.set_item(intern!(py, "tv_input"), rows(|i| pair(i.record.tv_input), 2)?)?;
-    infos.set_item(intern!(py, "stage_costs"), column(|i| i.stage_costs.first().copied().unwrap_or(f64::NAN)))?;
-    for (key, pick) in [
-        (intern!(py, "ev_mpc"), (|i: &StepInfo| i.record.ev_mpc) as fn(&StepInfo) -> Option<env::MpcStats>),
-        (intern!(py, "tv_mpc"), |i: &StepInfo| i.record.tv_mpc),
-    ] {
-        let stats: Vec<Option<env::MpcStats>> = stepped.iter().map(|i| i.and_then(pick)).collect();
-        if stats.iter().all(Option::is_none) {
-            continue;
-        }
-        let name = |s: &Option<env::MpcStats>, f: fn(&env::MpcStats) -> &'static str| {
-            PyString::intern(py, s.as_ref().map_or("", f))
-        };
-        let m = PyDict::new(py);
-        m.set_item(intern!(py, "status"), PyList::new(py, stats.iter().map(|s| name(s, |s| s.status.as_str())))?)?;
-        m.set_item(intern!(py, "backend"), PyList::new(py, stats.iter().map(|s| name(s, |s| s.backend.as_str())))?)?;
-        m.set_item(intern!(py, "clarabel_stand_ins"), filled(py, &stats, 0, |s| s.clarabel_stand_ins))?;
-        m.set_item(intern!(py, "iterations"), filled(py, &stats, 0, |s| s.iterations))?;
-        m.set_item(intern!(py, "max_safety_slack"), filled(py, &stats, f64::NAN, |s| s.max_safety_slack))?;
-        let games: Vec<Option<env::GameStats>> = stats.iter().map(|s| s.and_then(|s| s.game)).collect();
-        if games.iter().any(Option::is_some) {
-            let game = PyDict::new(py);
-            game.set_item(intern!(py, "rounds"), filled(py, &games, 0, |g| g.rounds))?;
-            game.set_item(intern!(py, "converged"), filled(py, &games, false, |g| g.converged))?;
-            game.set_item(intern!(py, "residual_m"), filled(py, &games, f64::NAN, |g| g.residual_m))?;
-            m.set_item(intern!(py, "game"), game)?;
-        }
-        infos.set_item(key, m)?;
+    items: &[Option<T>],
+    f: impl Fn(&T) -> &'static str,
+) -> Bound<'py, PyArray1<Py<PyAny>>> {
+    let values: Vec<Py<PyAny>> =
+        items.iter().map(|item| PyString::intern(py, item.as_ref().map_or("", &f)).into_any().unbind()).collect();
+    PyArray1::from_vec(py, values)
+}
+
+fn vector_infos<'py>(
+    py: Python<'py>,
+    infos: &[Option<StepInfo>],
+    options: InfoOptions,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mask = PyArray1::from_iter(py, infos.iter().map(Option::is_some));
+    masked!(d, &mask, "collision", filled(py, infos, false, |i| i.record.collision));
+    masked!(d, &mask, "ev_off_road", filled(py, infos, false, |i| i.record.ev_off_road));
+    masked!(d, &mask, "tv_off_road", filled(py, infos, false, |i| i.record.tv_off_road));
+    if options.level == InfoLevel::Minimal {
+        return Ok(d);
     }
-    infos.set_item(intern!(py, "distance_m"), column(|i| i.record.distance_m))?;
-    infos.set_item(intern!(py, "ellipse_value"), column(|i| i.record.ellipse_value))?;
-    infos.set_item(intern!(py, "time_s"), column(|i| i.record.time_s))?;
-    infos.set_item(intern!(py, "collision"), flag(|i| i.record.collision))?;
-    infos.set_item(intern!(py, "ev_off_road"), flag(|i| i.record.ev_off_road))?;
-    infos.set_item(intern!(py, "tv_off_road"), flag(|i| i.record.tv_off_road))?;
-    if timing {
-        let solve = |i: &StepInfo| i.record.ev_mpc.or(i.record.tv_mpc).map_or(f64::NAN, |m| m.solve_time_us);
-        infos.set_item(intern!(py, "solve_time_us"), column(solve))?;
-    }
-    infos.set_item(intern!(py, "_info"), PyArray1::from_iter(py, stepped.iter().map(Option::is_some)))?;
-    let (rewards, terminated, truncated) = (
-        PyArray1::from_vec(py, step.rewards),
-        PyArray1::from_vec(py, step.terminated),
-        PyArray1::from_vec(py, step.truncated),
+    masked!(d, &mask, "time_s", filled(py, infos, f64::NAN, |i| i.record.time_s));
+    masked!(d, &mask, "step", filled(py, infos, 0u64, |i| i.record.step as u64));
+    masked!(d, &mask, "distance_m", filled(py, infos, f64::NAN, |i| i.record.distance_m));
+    masked!(d, &mask, "ellipse_value", filled(py, infos, f64::NAN, |i| i.record.ellipse_value));
+    masked!(d, &mask, "ev_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.ev_state))?);
+    masked!(d, &mask, "tv_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.tv_state))?);
+    masked!(d, &mask, "ev_input", rows(py, infos, |i| <[f64; 2]>::from(i.record.ev_input))?);
+    masked!(d, &mask, "tv_input", rows(py, infos, |i| <[f64; 2]>::from(i.record.tv_input))?);
+    masked!(
+        d,
+        &mask,
+        "stage_costs",
+        filled(py, infos, f64::NAN, |i| i.stage_costs.first().copied().unwrap_or(f64::NAN))
     );
-    Ok((obs, rewards, terminated, truncated, finals, infos))
+    let ev: Vec<Option<MpcStats>> = infos.iter().map(|i| i.as_ref().and_then(|i| i.record.ev_mpc)).collect();
+    let tv: Vec<Option<MpcStats>> = infos.iter().map(|i| i.as_ref().and_then(|i| i.record.tv_mpc)).collect();
+    if ev.iter().any(Option::is_some) {
+        masked!(d, &mask, "ev_mpc", vector_mpc(py, &ev, &mask, options.timing)?);
+    }
+    if tv.iter().any(Option::is_some) {
+        masked!(d, &mask, "tv_mpc", vector_mpc(py, &tv, &mask, options.timing)?);
+    }
+    Ok(d)
+}
+
+fn vector_mpc<'py>(
+    py: Python<'py>,
+    stats: &[Option<MpcStats>],
+    mask: &Bound<'py, PyArray1<bool>>,
+    timing: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let m = PyDict::new(py);
+    masked!(m, mask, "status", names(py, stats, |s| s.status.as_str()));
+    masked!(m, mask, "backend", names(py, stats, |s| s.backend.as_str()));
+    masked!(m, mask, "clarabel_stand_ins", filled(py, stats, 0, |s| s.clarabel_stand_ins));
+    masked!(m, mask, "iterations", filled(py, stats, 0, |s| s.iterations));
+    masked!(m, mask, "max_safety_slack", filled(py, stats, f64::NAN, |s| s.max_safety_slack));
+    if timing {
+        masked!(m, mask, "solve_time_us", filled(py, stats, f64::NAN, |s| s.solve_time_us));
+    }
+    let games: Vec<Option<GameStats>> = stats.iter().map(|s| s.and_then(|s| s.game)).collect();
+    if games.iter().any(Option::is_some) {
+        let game = PyDict::new(py);
+        masked!(game, mask, "rounds", filled(py, &games, 0, |g| g.rounds));
+        masked!(game, mask, "converged", filled(py, &games, false, |g| g.converged));
+        masked!(game, mask, "residual_m", filled(py, &games, f64::NAN, |g| g.residual_m));
+        masked!(m, mask, "game", game);
+    }
+    Ok(m)
 }

@@ -153,7 +153,21 @@ def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None
         env.step(full_throttle_straight)
 
 
-@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0], [[0.0, 0.0]], "left"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        [np.nan, 0.0],
+        [0.0, np.inf],
+        [0.0],
+        [[0.0, 0.0]],
+        "left",
+        np.array([np.nan, 0.0], np.float32),
+        np.array([0.0, -np.inf]),
+        np.zeros(3, np.float32),
+        np.array([np.nan, 0.0, 0.0, 0.0])[::2],
+        np.array([np.nan, 0.0], np.float16),
+    ],
+)
 def test_bad_actions_raise_invalid_action_error_and_change_nothing(bad) -> None:
     env = gym.make("LaneChangeMPC-v0")
     env.reset(seed=1)
@@ -162,6 +176,20 @@ def test_bad_actions_raise_invalid_action_error_and_change_nothing(bad) -> None:
         env.step(bad)
     assert env.unwrapped._core.state() == before
     env.step(np.zeros(2, np.float32))
+
+
+def test_every_action_form_steps_alike() -> None:
+    """float32, float64, a list, a non-contiguous view and float16 of the same action: the same step."""
+    a = np.array([0.3, -0.2, 9.0, 9.0])
+    results = []
+    for action in (a[:2].astype(np.float32), a[:2], [0.3, -0.2], np.array([0.3, 9.0, -0.2, 9.0])[::2], a[:2].astype(np.float16)):
+        env = gym.make("LaneChangeMPC-v0")
+        env.reset(seed=4)
+        results.append(env.step(action)[0])
+    for obs in results[2:4]:
+        np.testing.assert_array_equal(obs, results[1])
+    np.testing.assert_allclose(results[0], results[1], atol=1e-6)
+    np.testing.assert_allclose(results[4], results[1], atol=1e-3)
 
 
 def test_invalid_config_names_the_field() -> None:

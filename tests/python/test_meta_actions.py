@@ -59,8 +59,9 @@ def test_each_meta_action_moves_the_reference_as_documented() -> None:
         _, _, _, _, info = env.step(0)
     # Approaching the new 26 m/s reference from 20 (the MPC's speed weight closes the gap within ~5 s).
     assert 25.0 < info["ev_state"][3] < 26.0 + 1e-6, info["ev_state"]
-    with pytest.raises(lanechange_mpc.InvalidActionError):
-        env.step(5)
+    for bad in (5, -1, np.int64(7), True, 1.5):
+        with pytest.raises(lanechange_mpc.InvalidActionError):
+            env.step(bad)
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step(np.array([0.3, 0.1]))
 

@@ -62,6 +62,52 @@ def test_vector_infos_carry_the_single_env_keys() -> None:
     np.testing.assert_allclose(infos["ev_state"][0], info["ev_state"])
 
 
+def _masks_everywhere(infos: dict, mask: np.ndarray) -> None:
+    """Every key of a Gymnasium vector info, at every level of nesting, has its ``_key`` mask."""
+    for key, value in infos.items():
+        if key.startswith("_"):
+            continue
+        np.testing.assert_array_equal(infos["_" + key], mask, err_msg=key)
+        if isinstance(value, dict):
+            _masks_everywhere(value, mask)
+        else:
+            assert len(value) == len(mask), key
+
+
+def test_every_form_gives_the_single_env_info_in_its_layout_at_both_info_levels() -> None:
+    actions = np.zeros((4, 2), np.float32)
+    for level in ("full", "minimal"):
+        single = gym.make("LaneChangeMPC-v0", info=level, max_episode_steps=2)
+        single.reset(seed=3)
+        expected = [single.step(actions[0])[4], single.step(actions[0])[4]]
+        venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", info=level, max_episode_steps=2)
+        venv.reset(seed=[3, 3])
+        for k in range(3):
+            _, _, _, _, infos = venv.step(actions[:2])
+            stepped = np.array([k < 2, k < 2])
+            _masks_everywhere(infos, stepped)
+            if k < 2:
+                assert {key for key in infos if not key.startswith("_")} == {key for key, v in expected[k].items() if v is not None}
+                assert infos["collision"][1] == expected[k]["collision"]
+        sb3 = make_vec_env(2, info=level, max_episode_steps=2)
+        sb3.seed(3)
+        sb3.reset()
+        for k in range(2):
+            sb3.step_async(actions[:2])
+            _, _, dones, infos = sb3.step_wait()
+            # SB3 seeds sub-environment i with seed + i: sub-environment 0 plays the single env's episode.
+            info = {key: value for key, value in infos[0].items() if key not in ("TimeLimit.truncated", "terminal_observation")}
+            assert info.keys() == expected[k].keys()
+            assert info["collision"] == expected[k]["collision"] and infos[0]["TimeLimit.truncated"] == (k == 1)
+            if level == "full":
+                np.testing.assert_allclose(info["ev_state"], expected[k]["ev_state"])
+                assert info["tv_mpc"] == expected[k]["tv_mpc"]
+        assert dones.all() and "terminal_observation" in infos[0]
+    assert set(expected[0]) == {"collision", "ev_off_road", "tv_off_road"}, "minimal: the outcome flags only"
+    with pytest.raises(ValueError, match=r"`info`.*'full', 'minimal'"):
+        gym.make("LaneChangeMPC-v0", info="some")
+
+
 def test_vector_and_sb3_forms_render_validate_render_mode_and_refuse_use_after_close() -> None:
     with pytest.raises(ValueError, match="render_mode"):
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="bogus")

@@ -5,7 +5,8 @@ use std::time::Instant;
 
 use clap::Args;
 use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, QpBackendKind, VehicleState};
-use env::{DriverKind, SimConfig, Simulation};
+use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv};
+use env::{DriverKind, DriverRegistry, SimConfig, Simulation};
 use predictor::{GruPredictor, LaneLayout};
 use serde::Serialize;
 
@@ -60,6 +61,11 @@ struct BenchResult {
     /// closed-loop episodes' steps.
     game_step_us: f64,
     game_step_p99_us: f64,
+    /// One step of a 64-environment `BatchAgentEnv` (default config: agent EV, TV-MPC; zero actions,
+    /// autoreset) per environment, on a rayon pool of 1 and of 2 threads, and their ratio.
+    batch64_step_us_per_env_1_thread: f64,
+    batch64_step_us_per_env_2_threads: f64,
+    batch64_speedup_2_over_1: f64,
     /// One GRU prediction (pure Rust, shipped model).
     gru_us: f64,
     /// 64 GRU predictions at once, per prediction.
@@ -173,9 +179,32 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     Ok(step_times)
 }
 
+/// Medians over `rounds` of the per-environment time of `steps` batch steps of 64 environments on a pool
+/// of `threads` threads; the thread counts interleave round by round so that both see the same host.
+fn time_batch(thread_counts: &[usize], rounds: usize, steps: usize) -> anyhow::Result<Vec<f64>> {
+    const ENVS: usize = 64;
+    let config = AgentEnvConfig::default();
+    let pools = thread_counts
+        .iter()
+        .map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut batch = BatchAgentEnv::new(&config, ENVS, AutoresetMode::NextStep, &DriverRegistry::new())?;
+    batch.reset(Some(&(0..ENVS as u64).collect::<Vec<_>>()))?;
+    let actions = vec![[0.0, 0.0]; ENVS];
+    let mut per_env = vec![Vec::with_capacity(rounds); pools.len()];
+    for _ in 0..rounds {
+        for (pool, times) in pools.iter().zip(&mut per_env) {
+            let t = Instant::now();
+            pool.install(|| (0..steps).try_for_each(|_| batch.step(&actions).map(|_| ())))?;
+            times.push(microseconds(t.elapsed()) / (steps * ENVS) as f64);
+        }
+    }
+    Ok(per_env.iter().map(|t| median(t)).collect())
+}
+
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let reps = args.repetitions.max(10);
-    let bar = progress::bar(12 * reps as u64 + (reps / 16) as u64, "benchmark");
+    let bar = progress::bar(13 * reps as u64 + (reps / 16) as u64, "benchmark");
     // Realistic problem data: the states and predictions of the paper scenario, cycled.
     let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
     let config = SimConfig::default();
@@ -205,6 +234,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let cold_calls = closed_loop_calls(cold, args.seed, episodes)?;
     bar.inc(reps as u64);
     let game_steps = time_game_steps(config.clone(), args.seed, episodes)?;
+    bar.inc(reps as u64);
+    let batch_us = time_batch(&[1, 2], 7, (reps / 30).max(20))?;
     bar.inc(reps as u64);
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
     let gru = GruPredictor::shipped();
@@ -252,6 +283,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         sim_step_us_clarabel: median(&sim_clarabel),
         game_step_us: median(&game_steps),
         game_step_p99_us: percentile(&game_steps, 0.99),
+        batch64_step_us_per_env_1_thread: batch_us[0],
+        batch64_step_us_per_env_2_threads: batch_us[1],
+        batch64_speedup_2_over_1: batch_us[0] / batch_us[1],
         gru_us: median(&gru_times),
         gru_batch64_us_per_sample: median(&batch_times),
         repetitions: reps,
@@ -309,6 +343,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!(
             "  game step (both game_mpc)   {:7.1} us (p99 {:.1}), the closed-loop episodes",
             r.game_step_us, r.game_step_p99_us
+        );
+        println!(
+            "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x)",
+            r.batch64_step_us_per_env_1_thread, r.batch64_step_us_per_env_2_threads, r.batch64_speedup_2_over_1
         );
         println!("  GRU prediction              {:8.1} us", result.gru_us);
         println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);

@@ -95,6 +95,15 @@ impl BatchAgentEnv {
         self.slots.len()
     }
 
+    pub fn mode(&self) -> AutoresetMode {
+        self.mode
+    }
+
+    /// The config every sub-environment was built from.
+    pub fn config(&self) -> &AgentEnvConfig {
+        self.slots[0].env.config()
+    }
+
     /// The state of every sub-environment as a replayable record.
     pub fn snapshot(&self) -> BatchSnapshot {
         let slots =

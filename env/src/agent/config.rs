@@ -40,6 +40,18 @@ impl Default for RewardConfig {
     }
 }
 
+/// How much a step reports in its `info`: training loops rarely read more than the episode's outcome, and
+/// the full record costs more to hand to Python than the step itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InfoLevel {
+    /// Every field of the step's record: states, inputs, distances, stage costs, MPC statistics.
+    #[default]
+    Full,
+    /// The outcome flags only (`collision`, `ev_off_road`, `tv_off_road`).
+    Minimal,
+}
+
 /// Longest accepted episode, control periods: an episode's record grows with its steps, so this bounds
 /// its memory.
 pub const MAX_EPISODE_STEPS: usize = 100_000;
@@ -62,6 +74,8 @@ pub struct AgentEnvConfig {
     /// Control periods after which an episode is truncated, in every form (the step count is part of the
     /// environment's state, so a restored copy truncates at the same step). Default 50 = 10 s.
     pub max_episode_steps: usize,
+    /// What a step's `info` holds (`full` by default).
+    pub info: InfoLevel,
     pub sim: SimConfig,
 }
 
@@ -75,6 +89,7 @@ impl Default for AgentEnvConfig {
             action: ActionKind::default(),
             reward: RewardConfig::default(),
             max_episode_steps: 50,
+            info: InfoLevel::Full,
             sim: SimConfig::default(),
         }
     }

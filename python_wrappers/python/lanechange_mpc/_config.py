@@ -16,6 +16,7 @@ from lanechange_mpc._core import ConfigError
 OBSERVATIONS = ("kinematics", "history", "prediction", "history+prediction")
 ACTIONS = ("continuous", "meta")
 AGENTS = ("ev", "tv")
+INFO_LEVELS = ("full", "minimal")
 # The Rust core's defaults (`AgentEnvConfig::default()`): written once, there.
 _DEFAULTS = json.loads(_core.default_agent_config_json())
 
@@ -37,11 +38,16 @@ class EnvOptions:
     collision_penalty: float = _DEFAULTS["reward"]["collision_penalty"]
     off_road_penalty: float = _DEFAULTS["reward"]["off_road_penalty"]
     max_episode_steps: int = _DEFAULTS["max_episode_steps"]
+    #: ``"full"`` (every field of the step's record) or ``"minimal"`` (the outcome flags ``collision``,
+    #: ``ev_off_road``, ``tv_off_road``: what a training loop needs, at a fraction of the cost).
+    info: str = _DEFAULTS["info"]
     sim_config: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
             raise ValueError(f"invalid argument `action`: {self.action!r}; expected one of {ACTIONS}")
+        if self.info not in INFO_LEVELS:
+            raise ValueError(f"invalid argument `info`: {self.info!r}; expected one of {INFO_LEVELS}")
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"invalid argument `observation`: {self.observation!r}; expected one of {OBSERVATIONS}")
         from lanechange_mpc.drivers import as_driver
@@ -67,6 +73,7 @@ class EnvOptions:
             "action": self.action,
             "reward": {"scale": self.reward_scale, "collision_penalty": self.collision_penalty, "off_road_penalty": self.off_road_penalty},
             "max_episode_steps": self.max_episode_steps,
+            "info": self.info,
             "sim": self.sim_config or {},
         }
         for name in ("reward_scale", "collision_penalty", "off_road_penalty"):

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._actions import action_array, meta_indices
+from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, form_setup
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
@@ -58,13 +58,29 @@ class RustForm:
             return core.step_meta([meta_indices(a, 1, w)[0] for a, w in zip(actions, what)])
         return core.step([_pair(a, w) for a, w in zip(actions, what)])
 
+    def _step_one(self, action: Any) -> tuple:
+        """One step of a single-agent ``AgentEnv`` core: ``(obs, reward, terminated, truncated, info)``. The
+        common actions (a float32/float64 array of shape ``(2,)``, an int meta-action) go straight to Rust,
+        which rejects NaN, infinity and out-of-range indices; anything else is converted or refused here."""
+        core = self._open_core()
+        if self.action_kind == "meta":
+            if isinstance(action, (int, np.integer)) and not isinstance(action, bool) and 0 <= action < len(META_ACTIONS):
+                return core.step_meta_one(int(action))
+            return core.step_meta_one(meta_indices(action, 1, "meta-action")[0])
+        if type(action) is not np.ndarray or action.shape != (2,) or action.dtype.char not in "fd" or not action.flags.c_contiguous:
+            action = np.ascontiguousarray(action_array(action, (2,), "action"))
+        return core.step_one(action)
+
     def _step_batch(self, actions: Any) -> tuple:
         """One step of a ``BatchEnv`` core with an action per sub-environment."""
         core = self._open_core()
         n = core.num_envs
         if self.action_kind == "meta":
             return core.step_meta(meta_indices(actions, n, "actions"))
-        return core.step(np.ascontiguousarray(action_array(actions, (n, 2), "actions")))
+        if type(actions) is np.ndarray and actions.shape == (n, 2) and actions.dtype.kind == "f":
+            # The common case goes straight to Rust, which rejects NaN and infinity naming the environment.
+            return core.step(actions if actions.dtype == np.float64 else actions.astype(np.float64))
+        return core.step(action_array(actions, (n, 2), "actions"))
 
     def _batch_frames(self, indices: Any) -> list[np.ndarray]:
         """Frames of the batch's sub-environments ``indices`` (with the HUD when ``render_hud``)."""

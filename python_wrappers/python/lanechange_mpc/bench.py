@@ -41,20 +41,84 @@ def timed_random_steps(env: gym.Env, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def single_env_steps_per_s(steps: int) -> float:
-    return timed_random_steps(gym.make("LaneChangeMPC-v0"), steps)
-
-
-def vector_env_steps_per_s(num_envs: int, steps: int) -> float:
-    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
-    venv.reset(seed=0)
-    iterations = max(1, steps // num_envs)
+def timed_vector_steps(venv: Any, steps: int) -> float:
+    """Steps/s of a vector env (Gymnasium's or SB3's) driven by uniformly random float32 actions."""
+    num_envs = venv.num_envs
+    venv.reset(seed=0) if isinstance(venv, gym.vector.VectorEnv) else venv.reset()
     rng = np.random.default_rng(0)
-    batches = [rng.uniform(-1.0, 1.0, size=(num_envs, 2)).astype(np.float32) for _ in range(iterations)]
+    batches = [rng.uniform(-1.0, 1.0, size=(num_envs, 2)).astype(np.float32) for _ in range(max(1, steps // num_envs))]
     start = time.perf_counter()
     for actions in batches:
         venv.step(actions)
-    return iterations * num_envs / (time.perf_counter() - start)
+    return len(batches) * num_envs / (time.perf_counter() - start)
+
+
+def _core_steps_us(env: Any, steps: int) -> float:
+    """Microseconds per call of the Rust core's ``step`` under ``env`` (no Python form around it)."""
+    core = env.unwrapped._core
+    core.reset(0, None)
+    action = np.array([0.1, 0.0], dtype=np.float32)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = core.step_one(action)
+        if terminated or truncated:
+            core.reset(None, None)
+    return (time.perf_counter() - start) / steps * 1e6
+
+
+def throughput(steps: int, rounds: int) -> dict[str, Any]:
+    """Steps/s of the single env (``gymnasium.make``), the native vector env (1, 2, 8, 64 envs) and the SB3
+    ``VecEnv`` (64 envs), with ``info="full"`` (default) and ``"minimal"``; and ``step_profile``: the
+    microseconds of one step at each layer (``gymnasium.make``, the env without Gymnasium's wrappers, the
+    Rust core's ``step`` call), default TV and ``tv_driver="constant_speed"``. Every measurement runs once
+    per round, the rounds interleaved, and the best round counts, so that the ratios compare the same
+    host."""
+    from lanechange_mpc.sb3 import make_vec_env
+
+    makers: dict[str, Any] = {}
+    for info in ("full", "minimal"):
+        makers[f"single_{info}"] = ("single", lambda info=info: gym.make("LaneChangeMPC-v0", info=info))
+        for n in (1, 2, 8, 64):
+            makers[f"vector{n}_{info}"] = (
+                "vector",
+                lambda n=n, info=info: gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point", info=info),
+            )
+        makers[f"sb3_vec64_{info}"] = ("vector", lambda info=info: make_vec_env(64, info=info))
+    profile_envs = {
+        tv: {info: gym.make("LaneChangeMPC-v0", tv_driver=tv, info=info) for info in ("full", "minimal")} for tv in ("mpc", "constant_speed")
+    }
+    best: dict[str, float] = {}
+    profile: dict[str, float] = {}
+    for _ in range(rounds):
+        for key, (kind, make) in makers.items():
+            env = make()
+            # Vector envs: at least 500 batch steps (fewer varied by 2x between runs).
+            rate = timed_random_steps(env, steps) if kind == "single" else timed_vector_steps(env, max(steps, 500 * env.num_envs))
+            best[key] = max(best.get(key, 0.0), rate)
+        for tv, by_info in profile_envs.items():
+            for info, env in by_info.items():
+                for layer, us in (
+                    ("gymnasium_make", 1e6 / timed_random_steps(env, steps)),
+                    ("unwrapped", 1e6 / timed_random_steps(env.unwrapped, steps)),
+                    ("core_step", _core_steps_us(env, steps)),
+                ):
+                    key = f"{tv}_tv_{info}_{layer}_us"
+                    profile[key] = min(profile.get(key, math.inf), us)
+    for tv in ("mpc", "constant_speed"):
+        for info in ("full", "minimal"):
+            profile[f"{tv}_tv_{info}_python_side_us"] = profile[f"{tv}_tv_{info}_gymnasium_make_us"] - profile[f"{tv}_tv_{info}_core_step_us"]
+    single = best["single_full"]
+    return {
+        "single_env_steps_per_s": single,
+        "single_env_minimal_info_steps_per_s": best["single_minimal"],
+        "vector_env_steps_per_s": {str(n): best[f"vector{n}_full"] for n in (1, 2, 8, 64)},
+        "vector_env_minimal_info_steps_per_s": {str(n): best[f"vector{n}_minimal"] for n in (1, 2, 8, 64)},
+        "sb3_vec_env64_steps_per_s": best["sb3_vec64_full"],
+        "sb3_vec_env64_minimal_info_steps_per_s": best["sb3_vec64_minimal"],
+        "vector64_over_single": best["vector64_full"] / single,
+        "vector64_minimal_over_single": best["vector64_minimal"] / single,
+        "step_profile": profile,
+    }
 
 
 def highway_env_steps_per_s(steps: int) -> float | None:
@@ -264,17 +328,14 @@ def _timed_calls(call: Any, n: int) -> float:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="steps per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the throughput measurements (the best counts)")
     parser.add_argument("--memory-steps", type=int, default=0, help="also measure peak RSS over this many steps (e.g. 1000000)")
     parser.add_argument("--mpc", action="store_true", help="also measure Mpc.solve, solve_batch and the Python-predictor path")
     parser.add_argument("--copies", action="store_true", help="also measure state copies (deepcopy, get/set_state, pickle) and a rollout planner")
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
-    single = single_env_steps_per_s(args.steps)
-    result: dict[str, Any] = {"single_env_steps_per_s": single, "vector_env_steps_per_s": {}}
-    for n in (1, 2, 8, 64):
-        # At least 500 batch steps: fewer (64 envs at --steps 6000 = 94) varied by 2x between runs.
-        result["vector_env_steps_per_s"][str(n)] = vector_env_steps_per_s(n, max(args.steps, 500 * n))
-    result["vector64_over_single"] = result["vector_env_steps_per_s"]["64"] / single
+    result = throughput(args.steps, max(1, args.rounds))
+    single = result["single_env_steps_per_s"]
     highway = highway_env_steps_per_s(max(100, args.steps // 10))
     result["highway_env_steps_per_s"] = highway
     result["single_over_highway_env"] = None if highway is None else single / highway

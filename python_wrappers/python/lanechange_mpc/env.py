@@ -78,16 +78,18 @@ class LaneChangeEnv(RustForm, gym.Env):
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
     observation="kinematics", action="continuous", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
-    sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``; the
+    max_episode_steps=50, info="full", sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``; the
     keywords other than ``agent``, ``render_*`` and ``timing_info`` are those of
     :class:`lanechange_mpc.EnvOptions`, shared with the vector, SB3 and PettingZoo forms.
-    ``info`` holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
+    ``info`` (``info="full"``, the default) holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
     states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_stand_ins``/
     ``iterations``/``max_safety_slack``
     (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
-    that the same seed and actions give identical infos). The reset ``info`` has ``ev_state``, ``tv_state``,
-    ``time_s``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) and the
-    SB3 ``VecEnv`` carry the same keys as arrays, take ``render_mode="rgb_array"`` and the same seeds
+    that the same seed and actions give identical infos); ``info="minimal"`` keeps only ``collision``,
+    ``ev_off_road`` and ``tv_off_road`` (a cheaper step for training loops). The reset ``info`` has ``ev_state``, ``tv_state``,
+    ``time_s``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) carries
+    the same keys as arrays with Gymnasium's ``_key`` masks, the SB3 ``VecEnv`` as SB3's list of dicts;
+    both take ``render_mode="rgb_array"`` and the same seeds
     (sub-environment ``i`` of ``reset(seed=s)`` plays the first episode of ``reset(seed=s + i)`` here).
     Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``reactive_mpc`` (looks at the other
     vehicle: re-decides its lane change every step, MOBIL-style), ``game_mpc`` (iterated best response of
@@ -119,7 +121,6 @@ class LaneChangeEnv(RustForm, gym.Env):
         self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
         setup = self._build([agent], options, timing=timing_info)
         self.agent = agent
-        self._action_label = ["meta-action" if self.action_kind == "meta" else "action"]
         #: Control periods after which the core truncates an episode.
         self.max_episode_steps = setup.options.max_episode_steps
         #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward.
@@ -145,7 +146,7 @@ class LaneChangeEnv(RustForm, gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
-        (obs,), (reward,), terminated, truncated, info = self._step_agents([action], self._action_label)
+        obs, reward, terminated, truncated, info = self._step_one(action)
         # The core returns Python floats and bools (what SB3's checker asks for).
         self._needs_reset = terminated or truncated
         self._last_reward = reward

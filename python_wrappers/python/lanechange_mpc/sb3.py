@@ -74,19 +74,11 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        obs, rewards, terminated, truncated, finals, infos = self._step_batch(self._actions)
+        # The infos come from Rust as SB3's list of dicts (`TimeLimit.truncated`, `terminal_observation`).
+        obs, rewards, terminated, truncated, infos = self._step_batch(self._actions)
         self._last_rewards = rewards
         self._actions = None
-        stepped = infos.pop("_info")
-        out_infos = []
-        for i in range(self.num_envs):
-            info = {key: _entry(values, i) for key, values in infos.items()} if stepped[i] else {}
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            if finals[i] is not None:
-                info["terminal_observation"] = finals[i]
-            out_infos.append(info)
-        dones = np.logical_or(terminated, truncated)
-        return obs, np.asarray(rewards, dtype=np.float32), dones, out_infos
+        return obs, rewards.astype(np.float32), terminated | truncated, infos
 
     def close(self) -> None:
         self._core = None
@@ -122,14 +114,6 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
-
-
-def _entry(values: Any, i: int) -> Any:
-    """Environment ``i``'s value of a vector info entry (an array, a list, or a dict of them)."""
-    if isinstance(values, dict):
-        return {key: _entry(v, i) for key, v in values.items()}
-    value = values[i]
-    return value.tolist() if isinstance(value, np.ndarray) else (value.item() if hasattr(value, "item") else value)
 
 
 def make_vec_env(n_envs: int = 1, **kwargs: Any) -> LaneChangeVecEnv:

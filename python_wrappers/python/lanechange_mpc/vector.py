@@ -69,9 +69,10 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         return core.reset(episode_seeds), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        obs, rewards, terminated, truncated, _, infos = self._step_batch(actions)
+        # The infos come from Rust in Gymnasium's vector layout, `_key` masks included.
+        obs, rewards, terminated, truncated, infos = self._step_batch(actions)
         self._last_rewards = rewards
-        return obs, rewards, terminated, truncated, _vector_infos(infos)
+        return obs, rewards, terminated, truncated, infos
 
     def render_frames(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
@@ -84,21 +85,6 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._core = None
-
-
-def _vector_infos(infos: dict[str, Any]) -> dict[str, Any]:
-    """Gymnasium's vector ``info`` layout: an array per key plus a boolean ``_key`` mask (False where the
-    sub-environment was reset instead of stepped); nested dicts (``ev_mpc``) get masks inside too."""
-    return _masked(infos, infos.pop("_info"))
-
-
-def _masked(infos: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
-    """``infos`` with a ``_key`` mask next to every key, at every level of nesting (``ev_mpc.game``)."""
-    out: dict[str, Any] = {}
-    for key, values in infos.items():
-        out[key] = _masked(values, mask) if isinstance(values, dict) else np.asarray(values)
-        out["_" + key] = mask
-    return out
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> LaneChangeVectorEnv:
