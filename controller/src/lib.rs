@@ -33,7 +33,7 @@ pub use config::{
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;
 pub use model::{BicycleModel, ControlInput, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
-pub use mpc::{Mpc, MpcRequest, MpcSolution, MpcStatus};
+pub use mpc::{Mpc, MpcRequest, MpcSolution, MpcState, MpcStatus};
 pub use qp::{CondensedSettings, QpBackendKind};
 pub use safety::{HalfPlane, SafetyEllipse};
 

@@ -498,3 +498,39 @@ fn enum_names_are_their_serde_spelling() {
         assert_eq!(serde_json::to_value(backend).unwrap(), backend.as_str());
     }
 }
+
+/// A closed-loop sequence of EV requests against the merging TV, the TV moving on by one step per call.
+fn closed_loop_inputs(mpc: &mut Mpc, start: VehicleState, first_call: usize, calls: usize) -> Vec<[f64; 2]> {
+    let mut state = start;
+    let mut applied = Vec::new();
+    for call in first_call..first_call + calls {
+        let tv: Vec<[f64; 2]> = merging_tv().iter().map(|p| [p[0] + 3.6 * call as f64, p[1]]).collect();
+        let sol = mpc.solve(&MpcRequest::new(state, 7.875, 20.0).with_tv_positions(&tv)).unwrap();
+        applied.push([sol.first_input().accel, sol.first_input().steer]);
+        state = sol.states[1];
+    }
+    applied
+}
+
+#[test]
+fn a_state_read_as_json_continues_bit_for_bit_on_a_fresh_mpc_and_a_foreign_state_is_refused() {
+    let mut original = Mpc::new(MpcConfig::default()).unwrap();
+    let fresh_state = serde_json::to_string(&original.state()).unwrap();
+    closed_loop_inputs(&mut original, EV, 0, 4);
+    let state: controller::MpcState = serde_json::from_str(&serde_json::to_string(&original.state()).unwrap()).unwrap();
+    let start = VehicleState::new(28.0 + 4.0 * 4.0, 7.6, 0.01, 19.0);
+    let mut restored = Mpc::new(MpcConfig::default()).unwrap();
+    restored.set_state(&state).unwrap();
+    let expected = closed_loop_inputs(&mut original, start, 4, 6);
+    assert_eq!(closed_loop_inputs(&mut restored, start, 4, 6), expected, "bit for bit");
+    // Without the warm start (a fresh MPC's state) the same calls take other solver paths.
+    let mut cold = Mpc::new(MpcConfig::default()).unwrap();
+    cold.set_state(&serde_json::from_str(&fresh_state).unwrap()).unwrap();
+    assert!(cold.state() != state);
+
+    let mut other_horizon = Mpc::new(MpcConfig { horizon: 12, ..MpcConfig::default() }).unwrap();
+    let before = other_horizon.state();
+    let err = other_horizon.set_state(&state).unwrap_err();
+    assert!(err.to_string().contains("previous_plan"), "{err}");
+    assert_eq!(other_horizon.state(), before, "a refused state changes nothing");
+}

@@ -27,7 +27,7 @@ pub use batch::{BatchAction, BatchSimulation};
 pub use config::{SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
     ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry,
-    GameConfig, GameMpcDriver, GameStats, MpcDriver, MpcStats, ReactiveConfig, ReactiveMpcDriver,
+    DriverState, GameConfig, GameMpcDriver, GameStats, MpcDriver, MpcStats, ReactiveConfig, ReactiveMpcDriver,
     ScriptedLaneChangeDriver, MAX_DRIVER_NAME_CHARS, MAX_GAME_ROUNDS,
 };
 pub use error::EnvError;
@@ -35,7 +35,7 @@ pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};
 pub use recording::record_tv_trajectories;
 pub use road::Road;
 pub use scenario::{first_control_step_at_or_after, DrivingTask, GapAcceptance, Scenario, ScenarioDistribution};
-pub use simulation::{RngState, Role, Simulation, StepRecord};
+pub use simulation::{RngState, Role, Simulation, SimulationSnapshot, StepRecord, VehicleSnapshot};
 pub use trajectory::{rollout, rollout_with, Trajectory};
 
 /// Re-exported so users of the env need not depend on the other crates for the basic types.

@@ -7,7 +7,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::config::SimConfig;
-use crate::drivers::{Driver, DriverContext, DriverDecision, DriverKind, DriverName, DriverRegistry, MpcStats};
+use crate::drivers::{
+    Driver, DriverContext, DriverDecision, DriverKind, DriverName, DriverRegistry, DriverState, MpcStats,
+};
 use crate::error::EnvError;
 use crate::geometry::{rectangle_distance, rectangles_overlap};
 use crate::scenario::Scenario;
@@ -111,6 +113,32 @@ pub struct Simulation {
     rng: ChaCha8Rng,
 }
 
+/// A vehicle's part of a [`SimulationSnapshot`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleSnapshot {
+    pub state: VehicleState,
+    /// Positions `history_dt_s` apart, oldest first, last = current.
+    pub history: Vec<[f64; 2]>,
+    pub last_input: ControlInput,
+    /// The driver's state ([`Driver::state`]); `None` for an externally driven vehicle.
+    pub driver: Option<DriverState>,
+}
+
+/// Everything a [`Simulation`] carries between steps besides its config and drivers' identities:
+/// [`Simulation::restore`] on a simulation of the same config and drivers continues exactly like the
+/// one [`Simulation::snapshot`] was read from, at the cost of the state's size (nothing is replayed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimulationSnapshot {
+    /// `None` before the first reset (then only the random generator matters).
+    pub scenario: Option<Scenario>,
+    pub time_s: f64,
+    pub steps_taken: usize,
+    pub terminated: bool,
+    pub rng: RngState,
+    pub ev: VehicleSnapshot,
+    pub tv: VehicleSnapshot,
+}
+
 /// The position of a simulation's random generator (ChaCha8: seed, stream, word position), so that a copy
 /// draws the same scenarios at its next resets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -130,6 +158,67 @@ impl Simulation {
             stream: self.rng.get_stream(),
             word_pos: [(word_pos >> 64) as u64, word_pos as u64],
         }
+    }
+
+    /// See [`SimulationSnapshot`].
+    pub fn snapshot(&self) -> SimulationSnapshot {
+        let vehicle = |v: &Vehicle| VehicleSnapshot {
+            state: v.state,
+            history: v.history.clone(),
+            last_input: v.last_input,
+            driver: v.driver.as_ref().map(|d| d.state()),
+        };
+        SimulationSnapshot {
+            scenario: self.scenario.clone(),
+            time_s: self.time_s,
+            steps_taken: self.steps_taken,
+            terminated: self.terminated,
+            rng: self.rng_state(),
+            ev: vehicle(&self.ev),
+            tv: vehicle(&self.tv),
+        }
+    }
+
+    /// Puts this simulation in `state` (see [`SimulationSnapshot`]): its scenario's reset gives the drivers
+    /// their tasks, then the vehicles, drivers, clock and random generator take the state's values. A state
+    /// that does not fit this simulation (a history of another length, a driver where there is none, a
+    /// driver's state of another kind, a non-finite value) is an error naming the field; the simulation may
+    /// then be anywhere and must be reset.
+    pub fn restore(&mut self, state: &SimulationSnapshot) -> Result<(), EnvError> {
+        let Some(scenario) = &state.scenario else {
+            // Never reset: only the random generator has a position.
+            self.scenario = None;
+            self.set_rng_state(&state.rng);
+            return Ok(());
+        };
+        self.reset_to(scenario.clone())?;
+        let len = self.config.history_len;
+        if !state.time_s.is_finite() {
+            return Err(EnvError::config("state.time_s", "must be finite"));
+        }
+        for (vehicle, snapshot, role) in [(&mut self.ev, &state.ev, Role::Ev), (&mut self.tv, &state.tv, Role::Tv)] {
+            let field = |name: &str| format!("state.{}.{name}", role.as_str());
+            if !snapshot.state.is_finite() || !snapshot.last_input.is_finite() {
+                return Err(EnvError::config(field("state"), "must be finite"));
+            }
+            if snapshot.history.len() != len || snapshot.history.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(EnvError::config(field("history"), format!("needs {len} finite positions")));
+            }
+            match (vehicle.driver.as_mut(), &snapshot.driver) {
+                (Some(driver), Some(driver_state)) => driver.set_state(driver_state)?,
+                (None, None) => {}
+                (Some(_), None) => return Err(EnvError::config(field("driver"), "the vehicle has a driver")),
+                (None, Some(_)) => return Err(EnvError::config(field("driver"), "the vehicle has no driver")),
+            }
+            vehicle.state = snapshot.state;
+            vehicle.history.clone_from(&snapshot.history);
+            vehicle.last_input = snapshot.last_input;
+        }
+        self.time_s = state.time_s;
+        self.steps_taken = state.steps_taken;
+        self.terminated = state.terminated;
+        self.set_rng_state(&state.rng);
+        Ok(())
     }
 
     /// Puts the random generator at `state` (see [`rng_state`](Self::rng_state)).

@@ -225,7 +225,8 @@ fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets()
             break;
         }
     }
-    assert_eq!(original.snapshot(), copy.snapshot());
+    // Compared as JSON: the records' wall-clock solve times are not part of the state.
+    assert_eq!(serde_json::to_string(&original.snapshot()).unwrap(), serde_json::to_string(&copy.snapshot()).unwrap());
 }
 
 #[test]
@@ -418,4 +419,118 @@ fn a_registered_driver_drives_like_the_built_in_it_wraps_in_configs_baselines_an
         }
         other => panic!("expected a config error, got {:?}", other.err()),
     }
+}
+
+/// An environment whose agent drives `agent` and whose other vehicle has `driver`, with `action`.
+fn every_driver_env(agent: Role, driver: DriverKind, action: env::agent::ActionKind) -> AgentEnv {
+    let other: env::DriverName = driver.into();
+    let config = AgentEnvConfig {
+        agents: vec![agent],
+        ev_driver: if agent == Role::Ev { DriverKind::External.into() } else { other.clone() },
+        tv_driver: if agent == Role::Tv { DriverKind::External.into() } else { other },
+        action,
+        ..AgentEnvConfig::default()
+    };
+    AgentEnv::new(config).unwrap()
+}
+
+/// The agent's action at step `k`: a fixed, varied sequence (meta-actions cycle through all five).
+fn step_with(env: &mut AgentEnv, k: usize) -> Result<env::agent::AgentStep, EnvError> {
+    if env.config().action == env::agent::ActionKind::Meta {
+        env.step_meta(&[[0, 3, 1, 0, 4, 2][k % 6]])
+    } else {
+        env.step(&[[(k as f64 * 0.7).sin() * 0.3, (k as f64 * 0.37).cos() * 0.05]])
+    }
+}
+
+#[test]
+fn every_driver_and_action_kind_continues_bit_for_bit_from_a_json_snapshot_at_steps_0_10_and_49() {
+    use env::agent::ActionKind;
+    let drivers = [
+        DriverKind::Mpc,
+        DriverKind::GruMpc,
+        // (`oracle_mpc` needs the other vehicle to have a driver: tests/simulation.rs covers it.)
+        DriverKind::CvMpc,
+        DriverKind::ReactiveMpc,
+        DriverKind::GameMpc,
+        DriverKind::Scripted,
+        DriverKind::ConstantSpeed,
+    ];
+    for agent in [Role::Ev, Role::Tv] {
+        for driver in drivers {
+            for action in [ActionKind::Continuous, ActionKind::Meta] {
+                for at in [0, 10, 49] {
+                    let mut original = every_driver_env(agent, driver, action);
+                    original.reset(Some(3), None).unwrap();
+                    let mut ended = false;
+                    for k in 0..at {
+                        let step = step_with(&mut original, k).unwrap();
+                        if step.terminated {
+                            ended = true;
+                            break;
+                        }
+                    }
+                    let json = serde_json::to_string(&original.snapshot()).unwrap();
+                    let mut copy =
+                        AgentEnv::restore(&serde_json::from_str(&json).unwrap(), DriverRegistry::new()).unwrap();
+                    let what = format!("{agent:?} agent, {driver:?}, {action:?}, snapshot at step {at}");
+                    assert_eq!(json, serde_json::to_string(&copy.snapshot()).unwrap(), "{what}: the same state");
+                    for k in at..at + 12 {
+                        let (x, y) = (step_with(&mut original, k), step_with(&mut copy, k));
+                        match (x, y) {
+                            (Ok(x), Ok(y)) => {
+                                assert_eq!(
+                                    without_wall_clock_agent(&x),
+                                    without_wall_clock_agent(&y),
+                                    "{what}, step {k}"
+                                );
+                                assert_eq!(x.truncated, y.truncated, "{what}, step {k}: truncated alike");
+                                if x.terminated || x.truncated {
+                                    break;
+                                }
+                            }
+                            // Both refuse a step after the episode ended or was truncated.
+                            (Err(a), Err(b)) => {
+                                assert!(ended || k >= 50, "{what}: {a}");
+                                assert_eq!(a.to_string(), b.to_string());
+                                break;
+                            }
+                            (x, y) => panic!("{what}, step {k}: {:?} vs {:?}", x.is_ok(), y.is_ok()),
+                        }
+                    }
+                    // The next episodes come from the same random stream.
+                    assert_eq!(original.reset(None, None).unwrap(), copy.reset(None, None).unwrap(), "{what}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
+    let mut env = every_driver_env(Role::Ev, DriverKind::GameMpc, env::agent::ActionKind::Continuous);
+    env.reset(Some(1), None).unwrap();
+    for k in 0..5 {
+        step_with(&mut env, k).unwrap();
+    }
+    let good = serde_json::to_value(env.snapshot()).unwrap();
+    let refused = |edit: &dyn Fn(&mut serde_json::Value)| -> String {
+        let mut v = good.clone();
+        edit(&mut v);
+        match serde_json::from_value::<env::agent::AgentEnvSnapshot>(v) {
+            Err(e) => e.to_string(),
+            Ok(s) => AgentEnv::restore(&s, DriverRegistry::new()).err().map(|e| e.to_string()).unwrap_or_default(),
+        }
+    };
+    assert!(refused(&|v| v["version"] = 2.into()).contains("state.version"));
+    assert!(refused(&|v| v["sim"]["tv"]["history"].as_array_mut().unwrap().truncate(3)).contains("state.tv.history"));
+    assert!(refused(&|v| v["sim"]["tv"]["driver"] = serde_json::json!("stateless")).contains("game state"));
+    assert!(refused(&|v| v["sim"]["ev"]["driver"] = serde_json::json!("stateless")).contains("state.ev.driver"));
+    assert!(refused(&|v| v["sim"]["tv"]["driver"]["game"]["other_plan"] = serde_json::json!([[0.0, 0.0]]))
+        .contains("other_plan"));
+    assert!(refused(&|v| v["trajectory"]["ev_states"].as_array_mut().unwrap().truncate(2)).contains("state.trajectory"));
+    assert!(refused(&|v| v["surprise"] = 1.into()).contains("unknown field"));
+    let truncated = serde_json::to_string(&good).unwrap();
+    assert!(serde_json::from_str::<env::agent::AgentEnvSnapshot>(&truncated[..truncated.len() / 2]).is_err());
+    assert!(refused(&|_| {}).is_empty(), "the untouched snapshot restores");
 }

@@ -423,3 +423,42 @@ fn warm_started_closed_loops_equal_cold_ones_with_fewer_solves() {
     eprintln!("{} EV calls: {warm_iterations} solves warm-started, {cold_iterations} cold", warm_inputs.len());
     assert!(warm_iterations < cold_iterations, "{warm_iterations} vs {cold_iterations}");
 }
+
+#[test]
+fn a_simulation_restored_from_its_json_snapshot_continues_bit_for_bit_for_every_driver_pair() {
+    use env::SimulationSnapshot;
+    let drivers = [
+        DriverKind::Mpc,
+        DriverKind::GruMpc,
+        DriverKind::OracleMpc,
+        DriverKind::ReactiveMpc,
+        DriverKind::GameMpc,
+        DriverKind::Scripted,
+    ];
+    for ev in drivers {
+        for tv in [DriverKind::Mpc, DriverKind::OracleMpc, DriverKind::GameMpc, DriverKind::ConstantSpeed] {
+            if ev == DriverKind::OracleMpc && tv == DriverKind::OracleMpc {
+                continue; // each would need the other's future first
+            }
+            let mut original = Simulation::with_drivers(SimConfig::default(), ev, tv).unwrap();
+            original.reset(Some(8)).unwrap();
+            for _ in 0..10 {
+                original.step(None, None).unwrap();
+            }
+            let json = serde_json::to_string(&original.snapshot()).unwrap();
+            let mut copy = Simulation::with_drivers(SimConfig::default(), ev, tv).unwrap();
+            copy.restore(&serde_json::from_str::<SimulationSnapshot>(&json).unwrap()).unwrap();
+            for k in 0..15 {
+                let (a, b) = (original.step(None, None).unwrap(), copy.step(None, None).unwrap());
+                assert_eq!(
+                    serde_json::to_value(&a).unwrap(),
+                    serde_json::to_value(&b).unwrap(),
+                    "{ev:?} vs {tv:?}, step {k}"
+                );
+                if a.terminated {
+                    break;
+                }
+            }
+        }
+    }
+}

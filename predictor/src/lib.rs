@@ -25,7 +25,8 @@ mod traits;
 pub use constant_velocity::ConstantVelocity;
 pub use error::PredictorError;
 pub use gru::{
-    resample, Architecture, GruConfig, GruPredictor, GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY,
+    resample, Architecture, GruConfig, GruPredictor, GruWeights, KernelPath, TrainingDataRecord, CONFIG_KEY,
+    TRAINING_DATA_KEY,
 };
 pub use lanes::LaneLayout;
 pub use oracle::Oracle;

@@ -121,7 +121,7 @@ impl AgentEnv {
         Ok(Self { inner: Mutex::new(env), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
     }
 
-    /// Pickled as its replayable snapshot (see :meth:`get_state`).
+    /// Pickled as its full-state snapshot (see :meth:`get_state`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
         reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
     }
@@ -135,8 +135,9 @@ impl AgentEnv {
         Ok(())
     }
 
-    /// The environment's state as JSON: its config, the episode's scenario, the random generator's
-    /// position and the calls since the reset (replayed by :meth:`from_state`).
+    /// The environment's full state as versioned JSON (config, vehicles, histories, drivers' plans and warm
+    /// starts, clock, step count, random generator, the episode's record, meta-action and baseline
+    /// drivers), restored by :meth:`from_state` without replaying anything.
     fn get_state(&self) -> PyResult<String> {
         serde_json::to_string(&lock(&self.inner)?.snapshot())
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))

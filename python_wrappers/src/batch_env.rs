@@ -54,7 +54,7 @@ impl BatchEnv {
         Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
     }
 
-    /// Pickled as its replayable snapshot (see :meth:`get_state`).
+    /// Pickled as its full-state snapshot (see :meth:`get_state`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
         reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
     }

@@ -16,7 +16,7 @@ use crate::py_predictor::PyPredictor;
 /// reactive driver), and whether it is a reactive driver (`reactive_mpc` on this predictor).
 pub type DriverSpec = (String, Py<PyAny>, Option<String>, bool);
 
-/// What `__reduce__` of an environment class returns: `from_state` and its arguments (the replayable
+/// What `__reduce__` of an environment class returns: `from_state` and its arguments (the full-state
 /// record, the timing flag, the driver specs).
 pub type Reduced<'py> = (Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>));
 
@@ -72,7 +72,7 @@ pub fn factory(py: Python<'_>, (name, object, mpc, reactive): &DriverSpec) -> Py
 }
 
 /// `__reduce__` of an environment class `class` (``AgentEnv`` or ``BatchEnv``): its `from_state` with the
-/// replayable record `state`, the timing flag and copies of the driver specs.
+/// full-state snapshot `state`, the timing flag and copies of the driver specs.
 pub fn reduced<'py>(
     class: &Bound<'py, pyo3::types::PyType>,
     state: String,

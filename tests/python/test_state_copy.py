@@ -120,9 +120,9 @@ def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:
         env.set_state(state)
 
 
-def test_in_process_copies_copy_the_rust_state_instead_of_replaying_it() -> None:
-    """``get_state`` and ``copy.deepcopy`` copy the Rust environment (the size of the state); only pickling
-    (bytes) and drivers with Python predictors go through the replayable record."""
+def test_in_process_copies_copy_the_rust_state() -> None:
+    """``get_state`` and ``copy.deepcopy`` copy the Rust environment; pickling (bytes) and drivers with
+    Python predictors go through the full-state snapshot."""
     env = gym.make("LaneChangeMPC-v0", action="meta")
     env.reset(seed=0)
     for _ in range(12):
@@ -139,3 +139,88 @@ def test_in_process_copies_copy_the_rust_state_instead_of_replaying_it() -> None
         assert_same(fresh.step(action), expected, "pickled state")
     with pytest.raises(lanechange_mpc.ConfigError, match="needs a BatchEnv"):
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point").set_state(state)
+
+
+class CountingConstantVelocity:
+    """The constant-velocity prediction in numpy, counting its calls: a restore that replayed the episode
+    would call it again."""
+
+    name = "counting_cv"
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def predict(self, request: Any) -> np.ndarray:
+        self.calls += 1
+        x, y = request.position
+        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
+        return np.stack([x + d * np.cos(request.heading), y + d * np.sin(request.heading)], axis=1)
+
+
+def _tv_driver(name: str) -> Any:
+    if name == "own":
+        return lanechange_mpc.MpcDriver(CountingConstantVelocity())
+    if name == "own_reactive":
+        return lanechange_mpc.MpcDriver(CountingConstantVelocity(), reactive=True)
+    return name
+
+
+@pytest.mark.parametrize("action", ["continuous", "meta"])
+@pytest.mark.parametrize("driver", ["mpc", "gru_mpc", "reactive_mpc", "game_mpc", "scripted", "own", "own_reactive"])
+def test_every_copy_of_every_driver_continues_bit_for_bit_from_steps_0_10_and_49_without_replaying(driver: str, action: str) -> None:
+    def make() -> Any:
+        return gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver(driver), action=action, max_episode_steps=56)
+
+    def act(k: int) -> Any:
+        return [0, 3, 1, 0, 4, 2][k % 6] if action == "meta" else np.array([0.3 * np.sin(0.7 * k), 0.05 * np.cos(0.37 * k)], np.float32)
+
+    def run(env: Any, steps: range) -> list[Any]:
+        """The steps, resetting when an episode ends (the next one comes from the copied random stream)."""
+        out = []
+        for k in steps:
+            out.append(env.step(act(k)))
+            if out[-1][2] or out[-1][3]:
+                out.append(env.reset())
+        return out
+
+    for at in (0, 10, 49):
+        env = make()
+        env.reset(seed=5)
+        run(env, range(at))
+        own = env.unwrapped._drivers[0].predictor if env.unwrapped._drivers else None
+        calls = own.calls if own is not None else 0
+        twins = copies(env, make)
+        if own is not None:
+            assert own.calls == calls, f"{driver} at {at}: a copy called the predictor (replayed the episode)"
+            for twin in twins.values():
+                twin_own = getattr(twin, "unwrapped", twin)._drivers[0].predictor
+                assert twin_own is not own and twin_own.calls == calls, "each copy has its own predictor"
+        expected = run(env, range(at, at + 9))
+        for how, twin in twins.items():
+            assert_same(run(twin, range(at, at + 9)), expected, f"{driver} {action} {how} at step {at}")
+
+
+def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() -> None:
+    env = gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver("own")).unwrapped
+    env.reset(seed=2)
+    for _ in range(4):
+        env.step(np.zeros(2, np.float32))
+    state = env.get_state()
+    assert isinstance(state["core"], str), "with a Python predictor the snapshot is the core's JSON"
+    import json
+
+    core = json.loads(state["core"])
+    for edit, message in [
+        (lambda c: c.update(version=2), "state.version"),
+        (lambda c: c["sim"]["tv"]["history"].pop(), "state.tv.history"),
+        (lambda c: c["sim"]["tv"].update(driver="stateless"), "mpc state"),
+    ]:
+        tampered = json.loads(json.dumps(core))
+        edit(tampered)
+        with pytest.raises(lanechange_mpc.ConfigError, match=message):
+            env.set_state(dict(state, core=json.dumps(tampered)))
+    with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
+        env.set_state(dict(state, core=state["core"][: len(state["core"]) // 2]))
+    with pytest.raises(lanechange_mpc.ConfigError, match="version 3"):
+        env.set_state(dict(state, version=2))
+    env.step(np.zeros(2, np.float32))  # a refused snapshot left the environment as it was

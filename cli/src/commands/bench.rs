@@ -66,10 +66,16 @@ struct BenchResult {
     batch64_step_us_per_env_1_thread: f64,
     batch64_step_us_per_env_2_threads: f64,
     batch64_speedup_2_over_1: f64,
-    /// One GRU prediction (pure Rust, shipped model).
+    /// The kernels the GRU chose at run time on this CPU (`Avx2Fma` or `Portable`).
+    gru_kernels: String,
+    /// One GRU prediction (pure Rust, shipped model, mirror-averaged: two network passes), on the
+    /// run-time kernels.
     gru_us: f64,
     /// 64 GRU predictions at once, per prediction.
     gru_batch64_us_per_sample: f64,
+    /// The same two on the portable kernels, interleaved with the run-time ones.
+    gru_portable_us: f64,
+    gru_portable_batch64_us_per_sample: f64,
     repetitions: usize,
 }
 
@@ -237,22 +243,28 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     bar.inc(reps as u64);
     let batch_us = time_batch(&[1, 2], 7, (reps / 30).max(20))?;
     bar.inc(reps as u64);
-    // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time.
+    // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time, on the
+    // run-time kernels and the portable ones, interleaved.
     let gru = GruPredictor::shipped();
+    let portable = gru.clone().with_portable_kernels();
     let history: Vec<[f64; 2]> = (0..30).map(|i| [36.0 - 1.8 * (29 - i) as f64, 2.625]).collect();
-    let mut gru_times = Vec::with_capacity(reps);
-    for _ in 0..reps {
-        let t = Instant::now();
-        gru.predict_batch(&[&history], Some(&LaneLayout::default()))?;
-        gru_times.push(microseconds(t.elapsed()));
-        bar.inc(1);
-    }
     let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
-    let mut batch_times = Vec::with_capacity(reps / 16);
-    for _ in 0..(reps / 16).max(5) {
-        let t = Instant::now();
-        gru.predict_batch(&batch, Some(&LaneLayout::default()))?;
-        batch_times.push(microseconds(t.elapsed()) / 64.0);
+    let lanes = LaneLayout::default();
+    let mut gru_times = [Vec::with_capacity(reps), Vec::with_capacity(reps)];
+    let mut batch_times = [Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16)];
+    for i in 0..reps {
+        for (model, times) in [&gru, &portable].into_iter().zip(&mut gru_times) {
+            let t = Instant::now();
+            model.predict_batch(&[&history], Some(&lanes))?;
+            times.push(microseconds(t.elapsed()));
+        }
+        if i % 16 == 0 {
+            for (model, times) in [&gru, &portable].into_iter().zip(&mut batch_times) {
+                let t = Instant::now();
+                model.predict_batch(&batch, Some(&lanes))?;
+                times.push(microseconds(t.elapsed()) / 64.0);
+            }
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -286,8 +298,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         batch64_step_us_per_env_1_thread: batch_us[0],
         batch64_step_us_per_env_2_threads: batch_us[1],
         batch64_speedup_2_over_1: batch_us[0] / batch_us[1],
-        gru_us: median(&gru_times),
-        gru_batch64_us_per_sample: median(&batch_times),
+        gru_kernels: format!("{:?}", gru.kernel_path()),
+        gru_us: median(&gru_times[0]),
+        gru_batch64_us_per_sample: median(&batch_times[0]),
+        gru_portable_us: median(&gru_times[1]),
+        gru_portable_batch64_us_per_sample: median(&batch_times[1]),
         repetitions: reps,
     };
     if args.json {
@@ -348,8 +363,14 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x)",
             r.batch64_step_us_per_env_1_thread, r.batch64_step_us_per_env_2_threads, r.batch64_speedup_2_over_1
         );
-        println!("  GRU prediction              {:8.1} us", result.gru_us);
-        println!("  GRU prediction, batch of 64 {:8.1} us per prediction", result.gru_batch64_us_per_sample);
+        println!(
+            "  GRU prediction              {:7.1} us ({} kernels), portable {:.1} us",
+            r.gru_us, r.gru_kernels, r.gru_portable_us
+        );
+        println!(
+            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us",
+            r.gru_batch64_us_per_sample, r.gru_portable_batch64_us_per_sample
+        );
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ mod solvers;
 
 pub use request::{MpcRequest, MpcSolution, MpcStatus};
 use solvers::QpSolvers;
+pub use solvers::SolverState;
 
 use std::time::Instant;
 
@@ -27,13 +28,24 @@ pub struct Mpc {
     previous_plan: Option<PreviousPlan>,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 struct PreviousPlan {
     inputs: Vec<ControlInput>,
     states: Vec<VehicleState>,
     /// Control steps since the plan was solved (0: this call's own solved plan; the fallback shifts it).
     shifts: usize,
     braking: bool,
+}
+
+/// What an [`Mpc`] carries from one call to the next (its previous plan and each problem shape's warm
+/// start), serialisable: [`Mpc::set_state`] on an MPC of the same config continues like the one that
+/// [`Mpc::state`] was read from - bit for bit with the condensed backend (clarabel, which keeps nothing
+/// but its equilibration, is built afresh).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MpcState {
+    previous_plan: Option<PreviousPlan>,
+    /// Indexed like [`Mpc::solvers`]; `None` for a shape not solved yet.
+    solvers: [Option<SolverState>; 2],
 }
 
 /// The plan of one converged QP pass.
@@ -74,6 +86,37 @@ impl Mpc {
         }
         self.config = config;
         self.solvers = [None, None];
+        Ok(())
+    }
+
+    /// See [`MpcState`].
+    pub fn state(&self) -> MpcState {
+        MpcState {
+            previous_plan: self.previous_plan.clone(),
+            solvers: std::array::from_fn(|i| self.solvers[i].as_ref().map(QpSolvers::state)),
+        }
+    }
+
+    /// Puts this MPC in `state` (see [`MpcState`]); an error, leaving the MPC as it was, for a state that
+    /// does not fit its config (a plan of another horizon, an active set of another problem shape).
+    pub fn set_state(&mut self, state: &MpcState) -> Result<(), ControllerError> {
+        if let Some(plan) = &state.previous_plan {
+            let n = self.config.horizon;
+            if plan.inputs.len() != n || plan.states.len() != n + 1 {
+                return Err(ControllerError::invalid_request(
+                    "state.previous_plan",
+                    format!("{} inputs and {} states for a horizon of {n}", plan.inputs.len(), plan.states.len()),
+                ));
+            }
+        }
+        let mut solvers = [None, None];
+        for (i, slot) in state.solvers.iter().enumerate() {
+            if let Some(s) = slot {
+                solvers[i] = Some(QpSolvers::from_state(&self.config, i == 1, s)?);
+            }
+        }
+        self.solvers = solvers;
+        self.previous_plan = state.previous_plan.clone();
         Ok(())
     }
 

@@ -2,7 +2,18 @@
 
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
-use crate::qp::{ClarabelQp, CondensedQp, MpcProblem, QpBackend, QpBackendKind, QpConvergence, QpOutcome, WarmStart};
+use crate::qp::{
+    BackendWarmState, ClarabelQp, CondensedQp, MpcProblem, QpBackend, QpBackendKind, QpConvergence, QpOutcome,
+    WarmStart,
+};
+
+/// What [`QpSolvers`] carries from one call to the next: whether the primary backend's last solve
+/// succeeded, and its warm start.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SolverState {
+    primary_warm: bool,
+    warm: Option<BackendWarmState>,
+}
 
 /// The configured backend of one problem shape and clarabel, built the first time it must stand in.
 pub(super) struct QpSolvers {
@@ -66,6 +77,22 @@ impl QpSolvers {
         self.primary_warm = false;
         self.reference = None;
         true
+    }
+
+    pub(super) fn state(&self) -> SolverState {
+        SolverState { primary_warm: self.primary_warm, warm: self.primary.warm_state() }
+    }
+
+    /// Solvers of `config`'s shape in `state` (clarabel, should it have to stand in, is built afresh).
+    pub(super) fn from_state(
+        config: &MpcConfig,
+        with_safety: bool,
+        state: &SolverState,
+    ) -> Result<Self, ControllerError> {
+        let mut solvers = Self::new(config, with_safety);
+        solvers.primary.set_warm_state(state.warm.as_ref())?;
+        solvers.primary_warm = state.primary_warm;
+        Ok(solvers)
     }
 
     /// A copy that continues like `self` where the backend allows it, else one that starts cold.

@@ -224,4 +224,17 @@ pub(crate) trait QpBackend: Send {
     fn inputs(&self) -> &[[f64; 2]];
     /// A copy that continues exactly like `self` (same warm-start information), if the backend allows it.
     fn try_clone(&self) -> Option<Box<dyn QpBackend>>;
+    /// What the next solve reuses from the last one, for snapshots (`None`: nothing).
+    fn warm_state(&self) -> Option<BackendWarmState> {
+        None
+    }
+    /// Puts back what [`warm_state`](Self::warm_state) returned; an error for a state of another
+    /// problem shape (a tampered snapshot).
+    fn set_warm_state(&mut self, _state: Option<&BackendWarmState>) -> Result<(), ControllerError> {
+        Ok(())
+    }
 }
+
+/// A backend's warm start between calls: the condensed backend's last verified active set.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct BackendWarmState(pub(crate) condensed::WarmActiveSet);

@@ -104,7 +104,7 @@ impl BatchAgentEnv {
         self.slots[0].env.config()
     }
 
-    /// The state of every sub-environment as a replayable record.
+    /// The full state of every sub-environment.
     pub fn snapshot(&self) -> BatchSnapshot {
         let slots =
             self.slots.iter().map(|s| SlotSnapshot { env: s.env.snapshot(), needs_reset: s.needs_reset }).collect();

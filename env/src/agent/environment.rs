@@ -1,4 +1,5 @@
-//! One simulation driven by one or two agents: normalised or meta-actions, observations, rewards, baselines, and snapshots that replay exactly.
+//! One simulation driven by one or two agents: normalised or meta-actions, observations, rewards, baselines,
+//! and snapshots of the full state.
 
 use controller::{ControlInput, MpcConfig};
 use predictor::{resample, GruPredictor};
@@ -7,10 +8,10 @@ use serde::{Deserialize, Serialize};
 use super::config::AgentEnvConfig;
 use super::meta::{ActionKind, MetaController};
 use super::observation::ObservationLayout;
-use crate::drivers::{Driver, DriverKind, DriverName, DriverRegistry, MpcStats};
+use crate::drivers::{Driver, DriverKind, DriverName, DriverRegistry, DriverState, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
-use crate::simulation::{RngState, Role, Simulation, StepRecord};
+use crate::simulation::{Role, Simulation, SimulationSnapshot, StepRecord};
 use crate::trajectory::Trajectory;
 
 /// What one step reports besides observations and rewards: the simulation's record of the step and each
@@ -50,34 +51,35 @@ pub struct AgentEnv {
     /// The current episode, for evaluation metrics and rendering (bounded by the episode length; replaced
     /// at reset).
     trajectory: Option<Trajectory>,
-    /// What changed the environment since the last reset, in order: replaying it on a fresh environment
-    /// reproduces this one bit for bit (drivers, warm starts and baselines included).
-    events: Vec<AgentEvent>,
     /// Per agent (config order), the MPC that executes its meta-actions (`action = meta` only).
     meta: Vec<MetaController>,
 }
 
-/// A state-changing call since the last reset.
+/// The version of [`AgentEnvSnapshot`]'s layout; [`AgentEnv::restore`] refuses others.
+pub const SNAPSHOT_VERSION: u32 = 3;
+
+/// A baseline driver's part of an [`AgentEnvSnapshot`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AgentEvent {
-    /// `step` with these normalised actions.
-    Step(Vec<[f64; 2]>),
-    /// `step_meta` with these meta-action indices.
-    Meta(Vec<usize>),
-    /// `baseline_action` of this driver for this vehicle (its driver keeps state between calls).
-    Baseline(Role, DriverName),
+pub struct BaselineSnapshot {
+    pub role: Role,
+    pub name: DriverName,
+    pub state: DriverState,
 }
 
-/// Everything needed to rebuild an [`AgentEnv`] exactly: its config, the current episode's scenario, the
-/// random generator's position and the calls since the reset ([`AgentEnv::snapshot`]). Serialisable, so
-/// environments can be pickled and copied.
+/// Everything needed to rebuild an [`AgentEnv`] exactly, at the cost of the state's size (nothing is
+/// replayed): its config, the simulation's full state (vehicles, histories, drivers' plans and warm
+/// starts, clock, step count, random generator), the episode's record, the meta-action controllers' and
+/// the baseline drivers' states ([`AgentEnv::snapshot`]). Serialisable, so environments can be pickled.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AgentEnvSnapshot {
+    pub version: u32,
     pub config: AgentEnvConfig,
-    pub scenario: Option<Scenario>,
-    pub rng: RngState,
-    pub events: Vec<AgentEvent>,
+    pub sim: SimulationSnapshot,
+    pub trajectory: Option<Trajectory>,
+    /// Per agent with `action = meta`: its reference `(lane, speed m/s)` and its MPC driver's state.
+    pub meta: Vec<(usize, f64, DriverState)>,
+    pub baselines: Vec<BaselineSnapshot>,
 }
 
 impl AgentEnv {
@@ -113,17 +115,7 @@ impl AgentEnv {
                 config.agents.iter().map(|&role| MetaController::new(&s.mpc(role))).collect::<Result<_, _>>()?
             }
         };
-        Ok(Self {
-            config,
-            sim,
-            layout,
-            predictor,
-            registry,
-            baselines: Vec::new(),
-            trajectory: None,
-            events: Vec::new(),
-            meta,
-        })
+        Ok(Self { config, sim, layout, predictor, registry, baselines: Vec::new(), trajectory: None, meta })
     }
 
     /// Adds a driver that [`baseline_action`](Self::baseline_action) can then name.
@@ -131,38 +123,70 @@ impl AgentEnv {
         self.registry.register(name, factory)
     }
 
-    /// The state of this environment as a replayable record.
+    /// The full state of this environment (see [`AgentEnvSnapshot`]).
     pub fn snapshot(&self) -> AgentEnvSnapshot {
         AgentEnvSnapshot {
+            version: SNAPSHOT_VERSION,
             config: self.config.clone(),
-            scenario: self.sim.scenario().cloned(),
-            rng: self.sim.rng_state(),
-            events: self.events.clone(),
+            sim: self.sim.snapshot(),
+            trajectory: self.trajectory.clone(),
+            meta: self.meta.iter().map(MetaController::snapshot).collect(),
+            baselines: self
+                .baselines
+                .iter()
+                .map(|(role, name, driver)| BaselineSnapshot { role: *role, name: name.clone(), state: driver.state() })
+                .collect(),
         }
     }
 
-    /// An environment in exactly the state of `snapshot`'s: a fresh one, reset to the snapshot's scenario,
-    /// with its calls replayed and its random generator repositioned. `registry` must hold the registered
-    /// drivers the snapshot names (their names are checked; their behaviour is the caller's to keep).
+    /// An environment in exactly the state of `snapshot`'s: built from its config, then every part put
+    /// back (no call is replayed). `registry` must hold the registered drivers the snapshot names (their
+    /// Rust state is restored; a Python predictor's own state is the caller's to copy). A snapshot of
+    /// another version, or one whose parts do not fit its config, is an error naming the field.
     pub fn restore(snapshot: &AgentEnvSnapshot, registry: DriverRegistry) -> Result<Self, EnvError> {
+        if snapshot.version != SNAPSHOT_VERSION {
+            return Err(EnvError::config(
+                "state.version",
+                format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {}", snapshot.version),
+            ));
+        }
         let mut env = Self::with_registry(snapshot.config.clone(), registry)?;
-        if let Some(scenario) = &snapshot.scenario {
-            env.reset(None, Some(scenario.clone()))?;
-            for event in &snapshot.events {
-                match event {
-                    AgentEvent::Step(actions) => {
-                        env.step(actions)?;
-                    }
-                    AgentEvent::Meta(actions) => {
-                        env.step_meta(actions)?;
-                    }
-                    AgentEvent::Baseline(role, name) => {
-                        env.baseline_action(*role, name)?;
-                    }
-                }
+        env.sim.restore(&snapshot.sim)?;
+        if snapshot.meta.len() != env.meta.len() {
+            return Err(EnvError::config(
+                "state.meta",
+                format!("{} meta-action controllers for {} agents", snapshot.meta.len(), env.meta.len()),
+            ));
+        }
+        let scenario = env.sim.scenario().cloned();
+        let road = env.sim.config().road;
+        let task = |role: Role| scenario.as_ref().map(|s| if role == Role::Ev { s.ev_task } else { s.tv_task });
+        for ((role, meta), state) in env.config.agents.iter().zip(&mut env.meta).zip(&snapshot.meta) {
+            if let Some(task) = task(*role) {
+                meta.reset(&task, &road);
+            }
+            meta.restore(state, &road)?;
+        }
+        for baseline in &snapshot.baselines {
+            let mut driver = env
+                .registry
+                .build("state.baselines", &baseline.name, env.sim.config(), baseline.role)?
+                .ok_or_else(|| EnvError::config("state.baselines", "`external` has no actions of its own"))?;
+            if let Some(task) = task(baseline.role) {
+                driver.reset(&task, &road);
+            }
+            driver.set_state(&baseline.state)?;
+            env.baselines.push((baseline.role, baseline.name.clone(), driver));
+        }
+        if let Some(t) = &snapshot.trajectory {
+            if t.ev_states.len() != env.sim.steps_taken() + 1 {
+                return Err(EnvError::config(
+                    "state.trajectory",
+                    format!("{} states for {} steps taken", t.ev_states.len(), env.sim.steps_taken()),
+                ));
             }
         }
-        env.sim.set_rng_state(&snapshot.rng);
+        env.trajectory = snapshot.trajectory.clone();
         Ok(env)
     }
 
@@ -192,7 +216,6 @@ impl AgentEnv {
             meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
         self.trajectory = Some(Trajectory::start(&self.sim)?);
-        self.events.clear();
         Ok(self.observations())
     }
 
@@ -224,9 +247,7 @@ impl AgentEnv {
             }
             inputs[*role as usize] = Some(self.denormalise(*role, *a));
         }
-        let step = self.advance(inputs, [None, None])?;
-        self.events.push(AgentEvent::Step(actions.to_vec()));
-        Ok(step)
+        self.advance(inputs, [None, None])
     }
 
     /// Applies one meta-action per agent ([`META_ACTIONS`](super::META_ACTIONS) indices): each agent's
@@ -262,9 +283,7 @@ impl AgentEnv {
             inputs[*role as usize] = Some(decision.input);
             stats[*role as usize] = decision.mpc;
         }
-        let step = self.advance(inputs, stats)?;
-        self.events.push(AgentEvent::Meta(actions.to_vec()));
-        Ok(step)
+        self.advance(inputs, stats)
     }
 
     fn check_not_truncated(&self) -> Result<(), EnvError> {
@@ -332,7 +351,6 @@ impl AgentEnv {
         };
         let driver = self.baselines[index].2.as_mut();
         let decision = self.sim.consult(role, driver)?;
-        self.events.push(AgentEvent::Baseline(role, name.clone()));
         Ok(self.normalise(role, decision.input))
     }
 

@@ -8,7 +8,7 @@ use controller::MpcConfig;
 use predictor::GruPredictor;
 use serde::{Deserialize, Serialize};
 
-use crate::drivers::{Driver, MpcDriver};
+use crate::drivers::{Driver, DriverState, MpcDriver};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -74,6 +74,25 @@ impl MetaController {
     /// The current reference: lane index and speed (m/s).
     pub fn reference(&self) -> (usize, f64) {
         (self.lane, self.speed_m_s)
+    }
+
+    /// The reference `(lane, speed m/s)` and the MPC driver's state, for snapshots.
+    pub fn snapshot(&self) -> (usize, f64, DriverState) {
+        (self.lane, self.speed_m_s, self.driver.state())
+    }
+
+    /// Puts back what [`snapshot`](Self::snapshot) returned, after a [`reset`](Self::reset) on `road`.
+    pub fn restore(&mut self, state: &(usize, f64, DriverState), road: &Road) -> Result<(), EnvError> {
+        let (lane, speed_m_s, driver) = state;
+        if *lane >= road.lane_count || !(0.0..=self.max_speed_m_s).contains(speed_m_s) {
+            return Err(EnvError::config(
+                "state.meta",
+                format!("reference (lane {lane}, {speed_m_s} m/s) outside the road's lanes or [0, v_max]"),
+            ));
+        }
+        self.driver.set_state(driver)?;
+        (self.lane, self.speed_m_s) = (*lane, *speed_m_s);
+        Ok(())
     }
 
     pub fn driver_mut(&mut self) -> &mut dyn Driver {

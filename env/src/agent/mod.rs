@@ -11,7 +11,7 @@ mod render;
 
 pub use batch::{AutoresetMode, BatchAgentEnv, BatchSnapshot, BatchStep, SlotSnapshot, MAX_NUM_ENVS};
 pub use config::{AgentEnvConfig, InfoLevel, ObservationConfig, RewardConfig, MAX_EPISODE_STEPS};
-pub use environment::{AgentEnv, AgentEnvSnapshot, AgentEvent, AgentStep, StepInfo};
+pub use environment::{AgentEnv, AgentEnvSnapshot, AgentStep, BaselineSnapshot, StepInfo, SNAPSHOT_VERSION};
 pub use meta::{ActionKind, MetaController, META_ACTIONS, META_SPEED_STEP_M_S};
 pub use observation::ObservationLayout;
 pub use render::render_rgb;

@@ -7,7 +7,7 @@ use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
 
 use super::mpc_driver::onset_hedge;
-use super::{Driver, DriverContext, DriverDecision, MpcStats};
+use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
 use crate::config::SimConfig;
 use crate::error::EnvError;
 use crate::road::Road;
@@ -207,6 +207,31 @@ impl Driver for GameMpcDriver {
 
     fn clone_box(&self) -> Box<dyn Driver> {
         Box::new(self.clone())
+    }
+
+    fn state(&self) -> DriverState {
+        DriverState::Game { own: self.own.state(), other: self.other.state(), other_plan: self.other_plan.clone() }
+    }
+
+    fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
+        match state {
+            DriverState::Game { own, other, other_plan } => {
+                let n = self.own.config().horizon;
+                if !(other_plan.is_empty() || other_plan.len() == n) {
+                    return Err(EnvError::config(
+                        "state.other_plan",
+                        format!("{} positions for a horizon of {n}", other_plan.len()),
+                    ));
+                }
+                // Both checked before either changes, so a refused state leaves the driver as it was.
+                let (mut own_mpc, mut other_mpc) = (self.own.clone(), self.other.clone());
+                own_mpc.set_state(own).map_err(mpc_state_error)?;
+                other_mpc.set_state(other).map_err(mpc_state_error)?;
+                (self.own, self.other, self.other_plan) = (own_mpc, other_mpc, other_plan.clone());
+                Ok(())
+            }
+            other => Err(state_mismatch("game_mpc", "game", other)),
+        }
     }
 }
 

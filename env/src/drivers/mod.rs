@@ -17,7 +17,7 @@ pub use reactive::{ReactiveConfig, ReactiveMpcDriver};
 pub use registry::{DriverFactory, DriverName, DriverRegistry, MAX_DRIVER_NAME_CHARS};
 pub use scripted_lane_change::ScriptedLaneChangeDriver;
 
-use controller::{ControlInput, MpcSolution, MpcStatus, QpBackendKind, VehicleState};
+use controller::{ControlInput, MpcSolution, MpcState, MpcStatus, QpBackendKind, VehicleState};
 use serde::{Deserialize, Serialize};
 
 use crate::error::EnvError;
@@ -117,6 +117,66 @@ pub trait Driver: Send {
 
     /// A copy in the same internal state, used to simulate a driver ahead (oracle predictions).
     fn clone_box(&self) -> Box<dyn Driver>;
+
+    /// What this driver carries from one control period to the next beyond the task of its last
+    /// [`reset`](Self::reset), for snapshots: a driver of the same config that is reset with the same task
+    /// and then given this state continues exactly like this one. The default, [`DriverState::Stateless`],
+    /// is right for a driver whose decisions depend only on its task and the context; a driver that
+    /// remembers anything else must override both methods, or its snapshots restore it as just reset.
+    fn state(&self) -> DriverState {
+        DriverState::Stateless
+    }
+
+    /// Puts back what [`state`](Self::state) returned, after a [`reset`](Self::reset) with the same task;
+    /// an error, naming what does not fit, for another driver's state.
+    fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
+        match state {
+            DriverState::Stateless => Ok(()),
+            other => Err(state_mismatch(self.name(), "stateless", other)),
+        }
+    }
+}
+
+/// A driver's state between control periods ([`Driver::state`]), serialisable for snapshots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriverState {
+    /// Nothing beyond the task given at reset.
+    Stateless,
+    /// An MPC driver: its current task (reactive and meta-action drivers change it) and the MPC's plan and
+    /// warm starts.
+    Mpc { task: Option<DrivingTask>, mpc: MpcState },
+    /// The scripted lane change: `(x0, xT)` of the manoeuvre once it has started, metres.
+    Scripted { manoeuvre: Option<(f64, f64)> },
+    /// The reactive driver: the lane it tracks and its MPC driver's state.
+    Reactive { reference_lane: usize, mpc: Box<DriverState> },
+    /// The game driver: both MPCs and the other vehicle's last plan.
+    Game { own: MpcState, other: MpcState, other_plan: Vec<[f64; 2]> },
+}
+
+impl DriverState {
+    fn kind(&self) -> &'static str {
+        match self {
+            Self::Stateless => "stateless",
+            Self::Mpc { .. } => "mpc",
+            Self::Scripted { .. } => "scripted",
+            Self::Reactive { .. } => "reactive",
+            Self::Game { .. } => "game",
+        }
+    }
+}
+
+/// The error of a snapshot whose state for `driver` (which keeps a `kind` state) is another driver's.
+pub(crate) fn state_mismatch(driver: &str, kind: &str, found: &DriverState) -> EnvError {
+    EnvError::config(
+        "state",
+        format!("the {driver} driver keeps a {kind} state, the snapshot holds a {} state", found.kind()),
+    )
+}
+
+/// A controller error of a restored MPC state as a snapshot error.
+pub(crate) fn mpc_state_error(e: controller::ControllerError) -> EnvError {
+    EnvError::config("state", e.to_string())
 }
 
 impl Clone for Box<dyn Driver> {

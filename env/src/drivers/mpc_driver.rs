@@ -3,7 +3,7 @@
 use controller::{Mpc, MpcConfig, MpcRequest};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 
-use super::{Driver, DriverContext, DriverDecision, MpcStats};
+use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -123,6 +123,21 @@ impl Driver for MpcDriver {
 
     fn clone_box(&self) -> Box<dyn Driver> {
         Box::new(self.clone())
+    }
+
+    fn state(&self) -> DriverState {
+        DriverState::Mpc { task: self.task, mpc: self.mpc.state() }
+    }
+
+    fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
+        match state {
+            DriverState::Mpc { task, mpc } => {
+                self.mpc.set_state(mpc).map_err(mpc_state_error)?;
+                self.task = *task;
+                Ok(())
+            }
+            other => Err(state_mismatch(&self.name, "mpc", other)),
+        }
     }
 }
 

@@ -7,7 +7,7 @@ use controller::{MpcConfig, VehicleState};
 use predictor::{ConstantVelocity, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
 
-use super::{Driver, DriverContext, DriverDecision, MpcDriver};
+use super::{state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcDriver};
 use crate::config::SimConfig;
 use crate::error::EnvError;
 use crate::road::Road;
@@ -179,6 +179,27 @@ impl Driver for ReactiveMpcDriver {
 
     fn clone_box(&self) -> Box<dyn Driver> {
         Box::new(self.clone())
+    }
+
+    fn state(&self) -> DriverState {
+        DriverState::Reactive { reference_lane: self.reference_lane, mpc: Box::new(self.mpc.state()) }
+    }
+
+    fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
+        match state {
+            DriverState::Reactive { reference_lane, mpc } => {
+                if *reference_lane >= self.road.lane_count {
+                    return Err(EnvError::config(
+                        "state.reference_lane",
+                        format!("lane {reference_lane} of a road of {} lanes", self.road.lane_count),
+                    ));
+                }
+                self.mpc.set_state(mpc)?;
+                self.reference_lane = *reference_lane;
+                Ok(())
+            }
+            other => Err(state_mismatch(self.name(), "reactive", other)),
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 
 use controller::{BicycleModel, ControlInput};
 
-use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision};
+use super::{lane_keeping_steer, state_mismatch, Driver, DriverContext, DriverDecision, DriverState};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -60,5 +60,19 @@ impl Driver for ScriptedLaneChangeDriver {
 
     fn clone_box(&self) -> Box<dyn Driver> {
         Box::new(self.clone())
+    }
+
+    fn state(&self) -> DriverState {
+        DriverState::Scripted { manoeuvre: self.manoeuvre }
+    }
+
+    fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
+        match state {
+            DriverState::Scripted { manoeuvre } => {
+                self.manoeuvre = *manoeuvre;
+                Ok(())
+            }
+            other => Err(state_mismatch("scripted", "scripted", other)),
+        }
     }
 }

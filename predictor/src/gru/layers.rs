@@ -1,5 +1,6 @@
-//! PyTorch-compatible layers in nalgebra (f32). Batches are matrix columns: an input of `I` features for
-//! `B` samples is an `I x B` matrix, so one GEMM serves the whole batch.
+//! PyTorch-compatible layers (f32 weights in nalgebra matrices, column-major). Inference runs in
+//! `kernels`; the batched matrix forms here (batches are matrix columns: an input of `I` features for `B`
+//! samples is an `I x B` matrix) are the tests' independent formulation of the same layers.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -27,7 +28,7 @@ pub(crate) fn fast_tanh(x: f32) -> f32 {
 }
 
 #[inline(always)]
-fn sigmoid(x: f32) -> f32 {
+pub(crate) fn sigmoid(x: f32) -> f32 {
     0.5 + 0.5 * fast_tanh(0.5 * x)
 }
 
@@ -39,6 +40,7 @@ pub struct Linear {
 }
 
 impl Linear {
+    #[cfg(test)]
     pub fn forward(&self, x: &DMatrix<f32>) -> DMatrix<f32> {
         let mut y = &self.weight * x;
         for mut col in y.column_iter_mut() {
@@ -56,8 +58,9 @@ pub struct LayerNorm {
 }
 
 impl LayerNorm {
-    const EPS: f32 = 1e-5;
+    pub(crate) const EPS: f32 = 1e-5;
 
+    #[cfg(test)]
     pub fn forward_in_place(&self, x: &mut DMatrix<f32>) {
         let n = x.nrows() as f32;
         for mut col in x.column_iter_mut() {
@@ -87,6 +90,7 @@ impl Gru {
         self.weight_hh.ncols()
     }
 
+    #[cfg(test)]
     /// Input projections `W_ih x + b_ih` (`3H x B`).
     pub fn project_input(&self, x: &DMatrix<f32>) -> DMatrix<f32> {
         let mut gi = &self.weight_ih * x;
@@ -96,6 +100,7 @@ impl Gru {
         gi
     }
 
+    #[cfg(test)]
     /// One step from the input projection `gi` (`3H x B`), updating `h` (`H x B`) in place. `gh` is a
     /// scratch buffer of `3H x B`.
     pub fn step(&self, gi: &DMatrix<f32>, h: &mut DMatrix<f32>, gh: &mut DMatrix<f32>) {
@@ -123,6 +128,7 @@ impl Gru {
         }
     }
 
+    #[cfg(test)]
     /// Runs the sequence `xs` (each `I x B`) from state `h0`, returning every hidden state.
     pub fn forward_sequence(&self, xs: &[DMatrix<f32>], h0: DMatrix<f32>) -> Vec<DMatrix<f32>> {
         let mut h = h0;

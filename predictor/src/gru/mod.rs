@@ -1,11 +1,13 @@
 //! The GRU trajectory predictor: network definitions, pure-Rust inference and weight files.
 
 mod config;
+mod kernels;
 mod layers;
 mod network;
 mod predictor;
 mod weights;
 
 pub use config::{constant_velocity_extension, Architecture, GruConfig};
+pub use kernels::KernelPath;
 pub use predictor::{resample, GruPredictor};
 pub use weights::{GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};

@@ -75,37 +75,47 @@ impl Network {
             }
         }
     }
+}
 
-    /// Normalised history (one `2 x B` matrix per step) to normalised future (one `2 x B` per step).
-    pub fn forward(&self, history: &[DMatrix<f32>], future_len: usize) -> Vec<DMatrix<f32>> {
-        let batch = history[0].ncols();
-        match self {
-            Network::Paper { gru1, norm1, fc1, gru2, fc2 } => {
-                let mut hidden1 = gru1.forward_sequence(history, DMatrix::zeros(gru1.hidden(), batch));
-                let features: Vec<DMatrix<f32>> = hidden1
-                    .iter_mut()
-                    .map(|h| {
-                        norm1.forward_in_place(h);
-                        fc1.forward(h).map(|v| v.max(0.0))
-                    })
-                    .collect();
-                let hidden2 = gru2.forward_sequence(&features, DMatrix::zeros(gru2.hidden(), batch));
-                hidden2.iter().map(|h| fc2.forward(h)).collect()
-            }
-            Network::Seq2seq { encoder, decoder, head } => {
-                let mut h = DMatrix::zeros(encoder.hidden(), batch);
-                let mut gh = DMatrix::zeros(3 * encoder.hidden(), batch);
-                for x in history {
-                    encoder.step(&encoder.project_input(x), &mut h, &mut gh);
+/// The batched matrix formulation of the forward pass: the oracle the kernels are tested against.
+#[cfg(test)]
+pub(crate) mod reference {
+    use nalgebra::DMatrix;
+
+    use super::Network;
+
+    impl Network {
+        /// Normalised history (one `2 x B` matrix per step) to normalised future (one `2 x B` per step).
+        pub fn forward(&self, history: &[DMatrix<f32>], future_len: usize) -> Vec<DMatrix<f32>> {
+            let batch = history[0].ncols();
+            match self {
+                Network::Paper { gru1, norm1, fc1, gru2, fc2 } => {
+                    let mut hidden1 = gru1.forward_sequence(history, DMatrix::zeros(gru1.hidden(), batch));
+                    let features: Vec<DMatrix<f32>> = hidden1
+                        .iter_mut()
+                        .map(|h| {
+                            norm1.forward_in_place(h);
+                            fc1.forward(h).map(|v| v.max(0.0))
+                        })
+                        .collect();
+                    let hidden2 = gru2.forward_sequence(&features, DMatrix::zeros(gru2.hidden(), batch));
+                    hidden2.iter().map(|h| fc2.forward(h)).collect()
                 }
-                // The decoder's input is the encoder's final state at every step: project it once.
-                let context = decoder.project_input(&h);
-                let mut out = Vec::with_capacity(future_len);
-                for _ in 0..future_len {
-                    decoder.step(&context, &mut h, &mut gh);
-                    out.push(head.forward(&h));
+                Network::Seq2seq { encoder, decoder, head } => {
+                    let mut h = DMatrix::zeros(encoder.hidden(), batch);
+                    let mut gh = DMatrix::zeros(3 * encoder.hidden(), batch);
+                    for x in history {
+                        encoder.step(&encoder.project_input(x), &mut h, &mut gh);
+                    }
+                    // The decoder's input is the encoder's final state at every step: project it once.
+                    let context = decoder.project_input(&h);
+                    let mut out = Vec::with_capacity(future_len);
+                    for _ in 0..future_len {
+                        decoder.step(&context, &mut h, &mut gh);
+                        out.push(head.forward(&h));
+                    }
+                    out
                 }
-                out
             }
         }
     }

@@ -3,9 +3,8 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use nalgebra::DMatrix;
-
 use super::config::{constant_velocity_extension, GruConfig};
+use super::kernels::KernelPath;
 use super::network::{Network, TensorMap};
 use super::weights::GruWeights;
 use crate::dataset::Calibration;
@@ -19,6 +18,7 @@ pub struct GruPredictor {
     config: GruConfig,
     /// Shared by clones (the weights are immutable), so cloning a driver is cheap.
     network: Arc<Network>,
+    kernels: KernelPath,
 }
 
 /// The shipped default model (seq2seq trained on the augmented data set; see the README for the command
@@ -43,7 +43,11 @@ impl GruPredictor {
 
     pub fn from_weights(weights: &GruWeights) -> Result<Self, PredictorError> {
         let tensors = TensorMap::new(&weights.config, weights.tensors.clone())?;
-        Ok(Self { config: weights.config.clone(), network: Arc::new(Network::from_tensors(&weights.config, &tensors)) })
+        Ok(Self {
+            config: weights.config.clone(),
+            network: Arc::new(Network::from_tensors(&weights.config, &tensors)),
+            kernels: KernelPath::detect(),
+        })
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, PredictorError> {
@@ -56,6 +60,11 @@ impl GruPredictor {
 
     pub fn config(&self) -> &GruConfig {
         &self.config
+    }
+
+    #[cfg(test)]
+    pub(crate) fn network(&self) -> &Network {
+        &self.network
     }
 
     /// Network output for calibrated histories (each `history_len` points, metres) as calibrated futures;
@@ -106,47 +115,53 @@ impl GruPredictor {
             .collect())
     }
 
-    /// The network's futures for histories already checked by [`forward_calibrated`](Self::forward_calibrated).
+    /// The network's futures for histories already checked by [`forward_calibrated`](Self::forward_calibrated),
+    /// one sample at a time through the fused kernels.
     fn network_futures(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
         let c = &self.config;
-        let batch = histories.len();
-        if batch == 0 {
-            return Vec::new();
-        }
-        let nf = c.feature_count();
-        let features: Vec<Vec<f32>> = histories
+        let (m, nf) = (c.history_len, c.feature_count());
+        let mut inputs = vec![0.0_f32; m * nf];
+        let mut outputs = vec![0.0_f32; 2 * self.network.output_steps(m, c.future_len)];
+        histories
             .iter()
             .enumerate()
             .map(|(b, h)| {
-                let flat: Vec<f32> = h[..c.history_len].iter().flatten().copied().collect();
+                let flat: Vec<f32> = h[..m].iter().flatten().copied().collect();
                 // Models that do not read the lane offset ignore the centre.
-                c.input_features(&flat, lane_centers_y.get(b).copied().unwrap_or(0.0))
-            })
-            .collect();
-        let inputs: Vec<DMatrix<f32>> = (0..c.history_len)
-            .map(|t| DMatrix::from_fn(nf, batch, |d, b| (features[b][nf * t + d] - c.input_mean[d]) / c.input_std[d]))
-            .collect();
-        let outputs = self.network.forward(&inputs, c.future_len);
-        (0..batch)
-            .map(|b| {
+                let features = c.input_features(&flat, lane_centers_y.get(b).copied().unwrap_or(0.0));
+                for (i, (v, f)) in inputs.iter_mut().zip(&features).enumerate() {
+                    *v = (f - c.input_mean[i % nf]) / c.input_std[i % nf];
+                }
+                self.network.forward_sample(self.kernels, &inputs, &mut outputs);
                 let base = if c.residual_over_constant_velocity {
-                    let flat: Vec<f32> = histories[b][..c.history_len].iter().flatten().copied().collect();
                     constant_velocity_extension(&flat, c.future_len)
                 } else {
                     vec![0.0; 2 * c.future_len]
                 };
                 outputs
-                    .iter()
-                    .enumerate()
-                    .map(|(k, o)| {
+                    .chunks_exact(2)
+                    .zip(base.chunks_exact(2))
+                    .map(|(o, base)| {
                         [
-                            o[(0, b)] * c.target_std[0] + c.target_mean[0] + base[2 * k],
-                            o[(1, b)] * c.target_std[1] + c.target_mean[1] + base[2 * k + 1],
+                            o[0] * c.target_std[0] + c.target_mean[0] + base[0],
+                            o[1] * c.target_std[1] + c.target_mean[1] + base[1],
                         ]
                     })
                     .collect()
             })
             .collect()
+    }
+
+    /// This predictor on the portable kernels whatever the CPU (the run-time choice is AVX2 + FMA where
+    /// present): for comparing the two paths.
+    pub fn with_portable_kernels(mut self) -> Self {
+        self.kernels = KernelPath::Portable;
+        self
+    }
+
+    /// The kernels this predictor's inference runs on.
+    pub fn kernel_path(&self) -> KernelPath {
+        self.kernels
     }
 
     /// Absolute future positions (`future_len` points, `dt_s` apart, the first `dt_s` after the last

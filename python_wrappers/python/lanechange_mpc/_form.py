@@ -14,7 +14,7 @@ from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, form_setup
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
-STATE_VERSION = 2
+STATE_VERSION = 3
 
 
 class RustForm:
@@ -106,8 +106,8 @@ class RustForm:
         return core_type.from_state(core_state, self._timing_info, [d.spec() for d in drivers])
 
     def _copy_core(self) -> Any:
-        """The core's state for a copy: the Rust core itself copied (the size of the state, no replay), or,
-        when drivers with Python predictors are registered, its replayable record (restored on a copy of
+        """The core's state for a copy, at the cost of the state's size: the Rust core itself copied, or,
+        when drivers with Python predictors are registered, its full-state snapshot (restored on a copy of
         those predictors, so a copy never shares a predictor object with the original)."""
         core = self._open_core()
         return core.get_state() if self._drivers else core.copy()

@@ -17,8 +17,9 @@ use exchange::Check;
 const DEPENDENT_PIVOT: f64 = 1e-10;
 
 /// Where a soft row `g'u + c` sits relative to its bounds `[lo, hi]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum RowState {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum RowState {
     /// Strictly inside: no slack, no multiplier.
     Free,
     /// On the bound, slack zero; multiplier in `[0, l]` (the slack's linear penalty).
@@ -30,16 +31,17 @@ pub(super) enum RowState {
 }
 
 /// Where an input sits relative to its hard bounds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum BoundState {
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub(crate) enum BoundState {
     Free,
     AtUpper,
     AtLower,
 }
 
 /// A guess of the optimal active set: one state per soft row and per input.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(super) struct ActiveSet {
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub(crate) struct ActiveSet {
     pub rows: Vec<RowState>,
     pub inputs: Vec<BoundState>,
 }

@@ -22,9 +22,10 @@ use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
 use super::dense::add_rank_one_lower;
-use super::{MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
+use super::{BackendWarmState, MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
+pub(crate) use active_set::ActiveSet as WarmActiveSet;
 use active_set::{ActiveSet, ActiveSetSolver};
 use interior_point::{InteriorPoint, IpmStatus};
 
@@ -346,6 +347,31 @@ impl QpBackend for CondensedQp {
 
     fn try_clone(&self) -> Option<Box<dyn QpBackend>> {
         Some(Box::new(self.clone()))
+    }
+
+    fn warm_state(&self) -> Option<BackendWarmState> {
+        self.has_last_active_set.then(|| BackendWarmState(self.last_active_set.clone()))
+    }
+
+    fn set_warm_state(&mut self, state: Option<&BackendWarmState>) -> Result<(), ControllerError> {
+        let Some(BackendWarmState(set)) = state else {
+            self.has_last_active_set = false;
+            return Ok(());
+        };
+        let (rows, inputs) = (self.last_active_set.rows.len(), self.last_active_set.inputs.len());
+        if set.rows.len() != rows || set.inputs.len() != inputs {
+            return Err(ControllerError::invalid_request(
+                "warm_state",
+                format!(
+                    "an active set of {} rows and {} inputs for a problem of {rows} and {inputs}",
+                    set.rows.len(),
+                    set.inputs.len()
+                ),
+            ));
+        }
+        self.last_active_set.clone_from(set);
+        self.has_last_active_set = true;
+        Ok(())
     }
 }
 

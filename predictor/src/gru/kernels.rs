@@ -1,0 +1,327 @@
+//! The networks' forward pass for one sample, in fused loops over flat slices, compiled twice: for AVX2 +
+//! FMA (chosen at run time where the CPU has them) and portably. The batched nalgebra formulation in
+//! `network::reference` is the test oracle of both.
+//!
+//! Why per sample: a prediction is a chain of small matrix-vector products (`3H x H` with `H` = 32 for the
+//! shipped model), whose weights stay in L1 between samples; a GEMM over a batch of two (a history and its
+//! mirror image) buys nothing but its set-up. Each product runs in axpy form over the weight matrix's
+//! columns (nalgebra stores them contiguously), so the output rows are the vector lanes and no horizontal
+//! sums are needed; the gate nonlinearities run in the same pass as the hidden-to-hidden product.
+
+use std::cell::RefCell;
+
+use super::layers::{fast_tanh, sigmoid, Gru, LayerNorm, Linear};
+use super::network::Network;
+
+/// Which compilation of the kernels a call uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelPath {
+    /// AVX2 and FMA (x86-64 CPUs that report both at run time).
+    Avx2Fma,
+    /// Whatever the build's target allows (SSE2 on a default x86-64 build).
+    Portable,
+}
+
+impl KernelPath {
+    /// The fastest path this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                return KernelPath::Avx2Fma;
+            }
+        }
+        KernelPath::Portable
+    }
+}
+
+/// Scratch memory of one thread's forward passes: sized on first use, reused by every later call.
+#[derive(Default)]
+struct Scratch {
+    values: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
+}
+
+impl Network {
+    /// The normalised outputs (`steps x 2`, flat into `out`) for one sample's normalised inputs (`steps x
+    /// features`, flat, time-major) on `path`; `out` has 2 entries per output step
+    /// ([`output_steps`](Self::output_steps)).
+    pub fn forward_sample(&self, path: KernelPath, inputs: &[f32], out: &mut [f32]) {
+        SCRATCH.with(|scratch| {
+            let scratch = &mut scratch.borrow_mut().values;
+            scratch.resize(self.scratch_len(), 0.0);
+            match path {
+                #[cfg(target_arch = "x86_64")]
+                KernelPath::Avx2Fma => {
+                    // SAFETY: `Avx2Fma` is only ever chosen where the CPU reports AVX2 and FMA
+                    // (`KernelPath::detect`, and the tests that ask for it check the same).
+                    unsafe { forward_avx2_fma(self, inputs, out, scratch) }
+                }
+                _ => forward::<false>(self, inputs, out, scratch),
+            }
+        });
+    }
+
+    /// Output steps of a forward pass over `input_steps` steps that must predict `future_len` points.
+    pub fn output_steps(&self, input_steps: usize, future_len: usize) -> usize {
+        match self {
+            Network::Paper { .. } => input_steps,
+            Network::Seq2seq { .. } => future_len,
+        }
+    }
+
+    fn scratch_len(&self) -> usize {
+        match self {
+            // Per GRU: its state, input projection and hidden projection (1 + 3 + 3 times hidden); fc1's output.
+            Network::Paper { gru1, fc1, gru2, .. } => 7 * gru1.hidden() + fc1.bias.len() + 7 * gru2.hidden(),
+            // The shared state, input and hidden projections, and the decoder's constant input projection.
+            Network::Seq2seq { encoder, decoder, .. } => 7 * encoder.hidden() + 3 * decoder.hidden(),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_avx2_fma(network: &Network, inputs: &[f32], out: &mut [f32], scratch: &mut [f32]) {
+    forward::<true>(network, inputs, out, scratch)
+}
+
+/// `a * b + c`, fused where the compilation has FMA.
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+/// `acc = bias + W x` for a column-major `W` of `acc.len()` rows (columns contiguous: the axpy form). Rows
+/// go in blocks whose accumulators stay in registers over all columns: 96 rows (12 AVX2 registers, enough
+/// independent chains to keep both FMA ports busy), then 32, then 8, then one at a time.
+#[inline(always)]
+fn affine<const FMA: bool>(weight: &[f32], bias: &[f32], x: &[f32], acc: &mut [f32]) {
+    let rows = acc.len();
+    let mut start = 0;
+    while rows - start >= 96 {
+        affine_block::<FMA, 96>(weight, bias, x, acc, start);
+        start += 96;
+    }
+    while rows - start >= 32 {
+        affine_block::<FMA, 32>(weight, bias, x, acc, start);
+        start += 32;
+    }
+    while rows - start >= 8 {
+        affine_block::<FMA, 8>(weight, bias, x, acc, start);
+        start += 8;
+    }
+    while rows - start >= 1 {
+        affine_block::<FMA, 1>(weight, bias, x, acc, start);
+        start += 1;
+    }
+}
+
+/// Rows `start..start + N` of [`affine`].
+#[inline(always)]
+fn affine_block<const FMA: bool, const N: usize>(
+    weight: &[f32],
+    bias: &[f32],
+    x: &[f32],
+    acc: &mut [f32],
+    start: usize,
+) {
+    let rows = acc.len();
+    let mut block = [0.0_f32; N];
+    block.copy_from_slice(&bias[start..start + N]);
+    for (column, &xk) in weight.chunks_exact(rows).zip(x) {
+        let column: &[f32; N] = column[start..start + N].try_into().expect("N rows from start");
+        for (a, &w) in block.iter_mut().zip(column) {
+            *a = madd::<FMA>(w, xk, *a);
+        }
+    }
+    acc[start..start + N].copy_from_slice(&block);
+}
+
+#[inline(always)]
+fn linear<const FMA: bool>(layer: &Linear, x: &[f32], out: &mut [f32]) {
+    affine::<FMA>(layer.weight.as_slice(), layer.bias.as_slice(), x, out);
+}
+
+/// One GRU step from the input projection `gi` (`W_ih x + b_ih`, `3H`), updating `h` (`H`) in place;
+/// `gh` (`3H`) is scratch. PyTorch's gate order and formula (see [`Gru`]).
+#[inline(always)]
+fn gru_step<const FMA: bool>(gru: &Gru, gi: &[f32], h: &mut [f32], gh: &mut [f32]) {
+    let hs = h.len();
+    affine::<FMA>(gru.weight_hh.as_slice(), gru.bias_hh.as_slice(), h, gh);
+    let (gi_r, gi) = gi.split_at(hs);
+    let (gi_z, gi_n) = gi.split_at(hs);
+    let (gh_r, gh) = gh.split_at(hs);
+    let (gh_z, gh_n) = gh.split_at(hs);
+    let inputs = gi_r.iter().zip(gi_z).zip(gi_n);
+    let hidden = gh_r.iter().zip(gh_z).zip(gh_n);
+    for (h, (((&ir, &iz), &in_), ((&hr, &hz), &hn))) in h.iter_mut().zip(inputs.zip(hidden)) {
+        let r = sigmoid(ir + hr);
+        let z = sigmoid(iz + hz);
+        let n = fast_tanh(madd::<FMA>(r, hn, in_));
+        *h = madd::<FMA>(z, *h - n, n);
+    }
+}
+
+#[inline(always)]
+fn layer_norm(norm: &LayerNorm, x: &mut [f32]) {
+    let n = x.len() as f32;
+    let mean = x.iter().sum::<f32>() / n;
+    let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n;
+    let inv = 1.0 / (var + LayerNorm::EPS).sqrt();
+    for ((v, w), b) in x.iter_mut().zip(norm.weight.iter()).zip(norm.bias.iter()) {
+        *v = (*v - mean) * inv * w + b;
+    }
+}
+
+#[inline(always)]
+fn forward<const FMA: bool>(network: &Network, inputs: &[f32], out: &mut [f32], scratch: &mut [f32]) {
+    match network {
+        Network::Paper { gru1, norm1, fc1, gru2, fc2 } => {
+            let (h1s, h2s, fs) = (gru1.hidden(), gru2.hidden(), fc1.bias.len());
+            let nf = gru1.weight_ih.ncols();
+            let (h1, rest) = scratch.split_at_mut(h1s);
+            let (gi1, rest) = rest.split_at_mut(3 * h1s);
+            let (gh1, rest) = rest.split_at_mut(3 * h1s);
+            let (features, rest) = rest.split_at_mut(fs);
+            let (h2, rest) = rest.split_at_mut(h2s);
+            let (gi2, rest) = rest.split_at_mut(3 * h2s);
+            let (gh2, _) = rest.split_at_mut(3 * h2s);
+            h1.fill(0.0);
+            h2.fill(0.0);
+            for (x, o) in inputs.chunks_exact(nf).zip(out.chunks_exact_mut(2)) {
+                affine::<FMA>(gru1.weight_ih.as_slice(), gru1.bias_ih.as_slice(), x, gi1);
+                gru_step::<FMA>(gru1, gi1, h1, gh1);
+                // The layer norm reads h1 but must not change the recurrent state: normalise a copy.
+                gh1[..h1s].copy_from_slice(h1);
+                layer_norm(norm1, &mut gh1[..h1s]);
+                linear::<FMA>(fc1, &gh1[..h1s], features);
+                for f in features.iter_mut() {
+                    *f = f.max(0.0);
+                }
+                affine::<FMA>(gru2.weight_ih.as_slice(), gru2.bias_ih.as_slice(), features, gi2);
+                gru_step::<FMA>(gru2, gi2, h2, gh2);
+                linear::<FMA>(fc2, h2, o);
+            }
+        }
+        Network::Seq2seq { encoder, decoder, head } => {
+            let hs = encoder.hidden();
+            let nf = encoder.weight_ih.ncols();
+            let (h, rest) = scratch.split_at_mut(hs);
+            let (gi, rest) = rest.split_at_mut(3 * hs);
+            let (gh, rest) = rest.split_at_mut(3 * hs);
+            let (context, _) = rest.split_at_mut(3 * decoder.hidden());
+            h.fill(0.0);
+            for x in inputs.chunks_exact(nf) {
+                affine::<FMA>(encoder.weight_ih.as_slice(), encoder.bias_ih.as_slice(), x, gi);
+                gru_step::<FMA>(encoder, gi, h, gh);
+            }
+            // The decoder's input is the encoder's final state at every step: project it once.
+            affine::<FMA>(decoder.weight_ih.as_slice(), decoder.bias_ih.as_slice(), h, context);
+            for o in out.chunks_exact_mut(2) {
+                gru_step::<FMA>(decoder, context, h, gh);
+                linear::<FMA>(head, h, o);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use nalgebra::DMatrix;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::KernelPath;
+    use crate::gru::config::GruConfig;
+    use crate::gru::network::{Network, TensorMap};
+    use crate::GruPredictor;
+
+    /// A network of `config`'s shapes with weights drawn uniformly from +-0.5 (large enough that the gates
+    /// leave their linear range).
+    fn random_network(config: &GruConfig, seed: u64) -> Network {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let tensors: HashMap<_, _> = config
+            .tensor_shapes()
+            .into_iter()
+            .map(|(name, shape)| {
+                let values = (0..shape.iter().product()).map(|_| rng.random_range(-0.5..0.5)).collect();
+                (name, (shape, values))
+            })
+            .collect();
+        Network::from_tensors(config, &TensorMap::new(config, tensors).expect("shapes from the config"))
+    }
+
+    /// Worst difference between the kernels on `path` and the batched matrix formulation, over `samples`
+    /// random input sequences run as one reference batch.
+    fn worst_difference(network: &Network, config: &GruConfig, path: KernelPath, samples: usize) -> f32 {
+        let (m, nf) = (config.history_len, config.feature_count());
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let inputs: Vec<Vec<f32>> =
+            (0..samples).map(|_| (0..m * nf).map(|_| rng.random_range(-3.0..3.0)).collect()).collect();
+        let steps: Vec<DMatrix<f32>> =
+            (0..m).map(|t| DMatrix::from_fn(nf, samples, |d, b| inputs[b][nf * t + d])).collect();
+        let expected = network.forward(&steps, config.future_len);
+        let mut out = vec![0.0; 2 * network.output_steps(m, config.future_len)];
+        let mut worst = 0.0_f32;
+        for (b, input) in inputs.iter().enumerate() {
+            network.forward_sample(path, input, &mut out);
+            for (k, o) in out.chunks_exact(2).enumerate() {
+                worst = worst.max((o[0] - expected[k][(0, b)]).abs()).max((o[1] - expected[k][(1, b)]).abs());
+            }
+        }
+        worst
+    }
+
+    fn paths() -> Vec<KernelPath> {
+        let mut paths = vec![KernelPath::Portable];
+        if KernelPath::detect() == KernelPath::Avx2Fma {
+            paths.push(KernelPath::Avx2Fma);
+        }
+        paths
+    }
+
+    #[test]
+    fn both_kernel_paths_match_the_batched_formulation_for_both_architectures() {
+        let configs = [GruConfig::paper(), GruConfig::seq2seq(32).with_lane_offset_input(), GruConfig::seq2seq(20)];
+        for (seed, config) in configs.iter().enumerate() {
+            let network = random_network(config, seed as u64);
+            for path in paths() {
+                let worst = worst_difference(&network, config, path, 9);
+                assert!(worst < 1e-5, "{:?} {path:?}: {worst}", config.architecture);
+            }
+        }
+        let shipped = GruPredictor::shipped();
+        for path in paths() {
+            let worst = worst_difference(shipped.network(), shipped.config(), path, 9);
+            assert!(worst < 1e-5, "shipped {path:?}: {worst}");
+        }
+    }
+
+    #[test]
+    fn the_run_time_choice_and_the_portable_path_predict_alike() {
+        let gru = GruPredictor::shipped();
+        let portable = gru.clone().with_portable_kernels();
+        assert_eq!(portable.kernel_path(), KernelPath::Portable);
+        let lanes = crate::LaneLayout::default();
+        let histories: Vec<Vec<[f64; 2]>> = (0..5)
+            .map(|s| (0..30).map(|i| [1.7 * i as f64 + s as f64, 2.625 + 0.02 * (i * s) as f64]).collect())
+            .collect();
+        let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
+        let a = gru.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+        let b = portable.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+        let worst =
+            a.iter().flatten().zip(b.iter().flatten()).map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()));
+        let worst = worst.fold(0.0, f64::max);
+        assert!(worst < 1e-5, "{worst} m");
+    }
+}
