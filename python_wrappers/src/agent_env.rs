@@ -10,7 +10,9 @@ use pyo3::types::PyDict;
 
 use crate::arrays;
 use crate::drivers::{clone_specs, factory, reduced, registry, DriverSpec, Reduced};
-use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
+use crate::errors::{
+    guarded, lock, parse_config, parse_large, to_py, ConfigError, EpisodeStateError, InvalidActionError,
+};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
 
@@ -148,7 +150,7 @@ impl AgentEnv {
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
     fn from_state(py: Python<'_>, state: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
-        let snapshot: AgentEnvSnapshot = parse_config("environment state", state)?;
+        let snapshot: AgentEnvSnapshot = parse_large("environment state", state)?;
         let registry = registry(py, &drivers)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
         Ok(Self { inner: Mutex::new(env), timing, drivers })

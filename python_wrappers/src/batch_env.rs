@@ -7,7 +7,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use crate::drivers::{clone_specs, reduced, registry, DriverSpec, Reduced};
-use crate::errors::{guarded, lock, parse_config, ConfigError, InvalidActionError};
+use crate::errors::{guarded, lock, parse_config, parse_large, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
 
@@ -86,7 +86,7 @@ impl BatchEnv {
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
     fn from_state(py: Python<'_>, state: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
-        let snapshot: BatchSnapshot = parse_config("vector environment state", state)?;
+        let snapshot: BatchSnapshot = parse_large("vector environment state", state)?;
         let registry = registry(py, &drivers)?;
         let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registry)))?;
         Ok(Self { inner: Mutex::new(batch), timing, drivers })

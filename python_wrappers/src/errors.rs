@@ -36,6 +36,12 @@ pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> R
         .map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), e.inner())))
 }
 
+/// [`parse_config`] for large documents (state snapshots): parsed without tracking the path, which costs
+/// several times the parse itself, and parsed again with it only to name the field of an error.
+pub fn parse_large<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> Result<T, PyErr> {
+    serde_json::from_str(text).or_else(|_| parse_config(what, text))
+}
+
 /// Runs Rust work so that a panic (a bug) arrives as `InternalError` instead of pyo3's `PanicException`
 /// (a `BaseException` that `except Exception` misses). The environment's lock is held outside, so it is
 /// not poisoned; the episode should be reset.

@@ -102,6 +102,9 @@ pub(super) struct ActiveSetSolver {
     multipliers: Vec<f64>,
     correction: Vec<f64>,
     solution: Vec<f64>,
+    /// Scratch of the KKT check (`n` entries each).
+    residual: Vec<f64>,
+    scratch: Vec<f64>,
     /// The guesses of this round and the one before, to detect a two-round cycle.
     current_guess: ActiveSet,
     previous_guess: ActiveSet,
@@ -123,6 +126,8 @@ impl ActiveSetSolver {
             multipliers: vec![0.0; n + m],
             correction: vec![0.0; n],
             solution: vec![0.0; n],
+            residual: vec![0.0; n],
+            scratch: vec![0.0; n],
             current_guess: ActiveSet::new(n, m),
             previous_guess: ActiveSet::new(n, m),
         }
@@ -142,8 +147,10 @@ impl ActiveSetSolver {
                 return (false, solves);
             }
             self.current_guess.clone_from(guess);
-            if let Check::Optimal = self.check_and_exchange(data, guess, tolerance) {
-                return (true, solves);
+            match self.check_and_exchange(data, guess, tolerance) {
+                Check::Optimal => return (true, solves),
+                Check::Unreliable => return (false, solves),
+                Check::Exchanged => {}
             }
             if solves > 1 && *guess == self.previous_guess {
                 return (false, solves);

@@ -380,6 +380,7 @@ mod tests {
     use super::*;
     use crate::safety::SafetyEllipse;
     use crate::{DiscreteLinearModel, VehicleState};
+    use active_set::RowState;
 
     /// `1/2 u'Hu + f'u + sum phi_r` of the condensed data (without the constant).
     fn condensed_cost(data: &CondensedData, u: &[f64]) -> f64 {
@@ -430,5 +431,47 @@ mod tests {
             let first = *offset.get_or_insert(difference);
             assert!((difference - first).abs() < 1e-8 * full.abs().max(1.0), "trial {trial}: {difference} vs {first}");
         }
+    }
+
+    /// The data of a comfort-preset problem with safety rows (those of steps 1..=10 tangent to a TV ahead).
+    fn safety_problem_data() -> CondensedData {
+        let config = MpcConfig::comfort();
+        let state = VehicleState::new(3.0, 6.0, 0.1, 22.0);
+        let xi0 = state.to_vector();
+        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+        let ellipse = SafetyEllipse::default();
+        let planes: Vec<_> = (1..=10)
+            .map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0]))
+            .collect();
+        let problem = MpcProblem {
+            config: &config,
+            model: &model,
+            xi0,
+            y_ref: 7.875,
+            v_ref: 20.0,
+            previous_input: [0.5, -0.02],
+            steer_bound: 0.3,
+            safety: Some(&planes),
+        };
+        let mut data = CondensedData::new(10, true);
+        data.assemble(&problem);
+        data
+    }
+
+    #[test]
+    fn the_kkt_check_verifies_a_true_optimum_and_refuses_a_non_finite_free_row() {
+        let data = safety_problem_data();
+        let (n, m) = (data.n, data.n_rows());
+        let mut solver = ActiveSetSolver::new(n, m);
+        let mut guess = ActiveSet::new(n, m);
+        let (verified, _) = solver.iterate(&data, &mut guess, 50, 1e-9);
+        assert!(verified, "the exchanges find the optimum of this problem");
+        // A NaN in a row the optimum leaves free fails no sign or bound comparison; the check refuses it.
+        let free = guess.rows.iter().position(|r| *r == RowState::Free).expect("a free row");
+        let mut poisoned = data.clone();
+        poisoned.row_offset[free] = f64::NAN;
+        let mut same_guess = guess.clone();
+        let (verified, solves) = solver.iterate(&poisoned, &mut same_guess, 50, 1e-9);
+        assert!(!verified && solves == 1, "refused at the first check, not exchanged");
     }
 }

@@ -24,6 +24,9 @@ pub(in crate::qp::condensed) enum Check {
     Optimal,
     /// One element of the guess (or the dropped dependent equalities that fail) changed.
     Exchanged,
+    /// The solve's own equations do not hold (a non-finite value, or stationarity or a kept equality off
+    /// by more than the tolerance): nothing can be concluded from its multipliers or bounds.
+    Unreliable,
 }
 
 /// A change of one element of the guess.
@@ -42,9 +45,11 @@ impl Change {
     }
 }
 
-/// Feasibility tolerance at a bound, relative to the bound's size.
-fn primal_tolerance(tolerance: f64, bound: f64) -> f64 {
-    tolerance * (1.0 + bound.abs())
+/// The one tolerance rule of the check: `tolerance` per unit of the magnitude a quantity is compared
+/// with (a bound for feasibility, a slack penalty or the gradient's scale for a multiplier, the largest
+/// term of the stationarity equation for its residual), plus one.
+fn tolerance_at(tolerance: f64, magnitude: f64) -> f64 {
+    tolerance * (1.0 + magnitude.abs())
 }
 
 /// The largest violation seen so far and the change it asks for.
@@ -73,7 +78,10 @@ impl ActiveSetSolver {
         guess: &mut ActiveSet,
         tolerance: f64,
     ) -> Check {
-        let worst_multiplier = self.worst_multiplier(data, guess, tolerance);
+        let Some(dual_scale) = self.kkt_equalities_hold(data, tolerance) else {
+            return Check::Unreliable;
+        };
+        let worst_multiplier = self.worst_multiplier(data, guess, tolerance, dual_scale);
         if let Some((_, change)) = worst_multiplier.0 {
             change.apply(guess);
             return Check::Exchanged;
@@ -89,9 +97,67 @@ impl ActiveSetSolver {
         Check::Optimal
     }
 
+    /// The equations the solve itself must satisfy, measured rather than assumed (a nearly dependent set
+    /// of equalities makes the range-space solve lose digits): stationarity `M u + f~ + C'y = 0` to the
+    /// tolerance per unit of its largest term, each kept equality `c_e'u = d_e` to the tolerance of its
+    /// bound, and every input, multiplier and row value finite (NaN would pass every later comparison).
+    /// Returns the stationarity equation's scale (the multipliers' tolerance is relative to it), or `None`.
+    fn kkt_equalities_hold(&mut self, data: &CondensedData, tolerance: f64) -> Option<f64> {
+        let n = self.n;
+        if !self.solution.iter().chain(&self.multipliers[..self.equalities.len()]).all(|v| v.is_finite()) {
+            return None;
+        }
+        // M u = L (L' u), with the factor of M = H + the penalties of the rows beyond their bounds.
+        for j in 0..n {
+            self.scratch[j] = dot(&self.factor[j * n + j..(j + 1) * n], &self.solution[j..], n - j);
+        }
+        self.residual.fill(0.0);
+        for j in 0..n {
+            let w = self.scratch[j];
+            for (r, l) in self.residual[j..].iter_mut().zip(&self.factor[j * n + j..(j + 1) * n]) {
+                *r += l * w;
+            }
+        }
+        let curvature = self.residual.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let linear = self.gradient.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        // + C'y, and each kept equality's residual.
+        self.scratch.fill(0.0);
+        for (e, eq) in self.equalities.iter().enumerate() {
+            let y = self.multipliers[e];
+            let (value, target) = match *eq {
+                Equality::Input { index, value } => {
+                    self.scratch[index] += y;
+                    (self.solution[index], value)
+                }
+                Equality::Row { index, value } => {
+                    let g = &data.row(index)[..data.row_len[index]];
+                    for (c, gi) in self.scratch.iter_mut().zip(g) {
+                        *c += y * gi;
+                    }
+                    (dot(g, &self.solution, g.len()), value)
+                }
+            };
+            if !self.dependent[e] && (value - target).abs() > tolerance_at(tolerance, target) {
+                return None;
+            }
+        }
+        let constraints = self.scratch.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let scale = curvature.max(linear).max(constraints);
+        let stationarity = self
+            .residual
+            .iter()
+            .zip(&self.gradient)
+            .zip(&self.scratch)
+            .fold(0.0_f64, |m, ((mu, f), cy)| m.max((mu + f + cy).abs()));
+        let rows_finite = (0..data.n_rows())
+            .all(|r| (dot(data.row(r), &self.solution, data.row_len[r]) + data.row_offset[r]).is_finite());
+        (stationarity <= tolerance_at(tolerance, scale) && rows_finite).then_some(scale)
+    }
+
     /// Multipliers of the kept equalities (Lagrangian `M u + f~ + C'y`): `y >= 0` at an upper bound,
-    /// `<= 0` at a lower one, and a soft row's `|y| <= l` (beyond it the slack pays off).
-    fn worst_multiplier(&self, data: &CondensedData, guess: &ActiveSet, tolerance: f64) -> Worst {
+    /// `<= 0` at a lower one, and a soft row's `|y| <= l` (beyond it the slack pays off); an input's
+    /// tolerance is relative to the stationarity equation's scale, a row's to its slack penalty.
+    fn worst_multiplier(&self, data: &CondensedData, guess: &ActiveSet, tolerance: f64, dual_scale: f64) -> Worst {
         let mut worst = Worst::default();
         for (e, eq) in self.equalities.iter().enumerate() {
             if self.dependent[e] {
@@ -101,7 +167,7 @@ impl ActiveSetSolver {
             match *eq {
                 Equality::Input { index, .. } => {
                     let sign = if guess.inputs[index] == BoundState::AtUpper { 1.0 } else { -1.0 };
-                    if sign * y < -tolerance {
+                    if sign * y < -tolerance_at(tolerance, dual_scale) {
                         worst.offer(-sign * y, Change::Input { index, state: BoundState::Free });
                     }
                 }
@@ -109,7 +175,7 @@ impl ActiveSetSolver {
                     let upper = guess.rows[index] == RowState::AtUpper;
                     let multiplier = if upper { y } else { -y };
                     let cap = data.penalty_linear[index];
-                    let slack_tol = tolerance * (1.0 + cap);
+                    let slack_tol = tolerance_at(tolerance, cap);
                     let norm = || dot(data.row(index), data.row(index), data.row_len[index]).sqrt();
                     if multiplier < -slack_tol {
                         worst.offer(-multiplier * norm(), Change::Row { index, state: RowState::Free });
@@ -134,9 +200,9 @@ impl ActiveSetSolver {
                 continue;
             }
             let (u, lo, hi) = (self.solution[i], data.lower[i], data.upper[i]);
-            if u > hi + primal_tolerance(tolerance, hi) {
+            if u > hi + tolerance_at(tolerance, hi) {
                 worst.offer(u - hi, Change::Input { index: i, state: BoundState::AtUpper });
-            } else if u < lo - primal_tolerance(tolerance, lo) {
+            } else if u < lo - tolerance_at(tolerance, lo) {
                 worst.offer(lo - u, Change::Input { index: i, state: BoundState::AtLower });
             }
         }
@@ -148,10 +214,10 @@ impl ActiveSetSolver {
             let value = dot(g, &self.solution, len) + data.row_offset[r];
             let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
             let (violation, state) = match state {
-                RowState::Free if value > hi + primal_tolerance(tolerance, hi) => (value - hi, RowState::AtUpper),
-                RowState::Free if value < lo - primal_tolerance(tolerance, lo) => (lo - value, RowState::AtLower),
-                RowState::AboveUpper if value < hi - primal_tolerance(tolerance, hi) => (hi - value, RowState::AtUpper),
-                RowState::BelowLower if value > lo + primal_tolerance(tolerance, lo) => (value - lo, RowState::AtLower),
+                RowState::Free if value > hi + tolerance_at(tolerance, hi) => (value - hi, RowState::AtUpper),
+                RowState::Free if value < lo - tolerance_at(tolerance, lo) => (lo - value, RowState::AtLower),
+                RowState::AboveUpper if value < hi - tolerance_at(tolerance, hi) => (hi - value, RowState::AtUpper),
+                RowState::BelowLower if value > lo + tolerance_at(tolerance, lo) => (value - lo, RowState::AtLower),
                 _ => continue,
             };
             let norm = dot(g, g, len).sqrt();
@@ -187,7 +253,7 @@ impl ActiveSetSolver {
                     (row_value - data.row_offset[index] - value, value, Change::Row { index, state })
                 }
             };
-            if residual.abs() > primal_tolerance(tolerance, bound) {
+            if residual.abs() > tolerance_at(tolerance, bound) {
                 change.apply(guess);
                 moved = true;
             }
