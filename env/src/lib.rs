@@ -8,10 +8,9 @@
 //! - [`Simulation`]: `reset(seed)` / `reset_to(scenario)` and `step(ev_input, tv_input)`, where `None`
 //!   lets the vehicle's driver act;
 //! - [`rollout`] collects a whole episode as a serde [`Trajectory`];
-//! - [`BatchSimulation`] steps many simulations in parallel.
+//! - [`agent::BatchAgentEnv`] steps many environments in parallel (rayon), with Gymnasium's or SB3's autoreset.
 
 pub mod agent;
-mod batch;
 mod config;
 mod drivers;
 mod error;
@@ -23,7 +22,6 @@ mod scenario;
 mod simulation;
 mod trajectory;
 
-pub use batch::{BatchAction, BatchSimulation};
 pub use config::{SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
     ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry,

@@ -1,8 +1,8 @@
 //! The simulation's contract: step API, errors that change nothing, determinism, drivers, batching.
 
 use env::{
-    rollout, BatchSimulation, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, SimConfig,
-    Simulation, Trajectory, VehicleState,
+    rollout, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, SimConfig, Simulation, Trajectory,
+    VehicleState,
 };
 
 fn sim(ev: DriverKind, tv: DriverKind) -> Simulation {
@@ -222,24 +222,32 @@ fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
 }
 
 #[test]
-fn batch_rollout_equals_sequential_rollouts() {
+fn parallel_evaluation_episodes_equal_sequential_rollouts() {
     let seeds: Vec<u64> = (10..16).collect();
-    let mut batch = BatchSimulation::from_fn(seeds.len(), |_| {
-        Simulation::with_drivers(SimConfig::default(), DriverKind::CvMpc, DriverKind::Mpc)
-    })
+    let (ev, tv) = (DriverKind::CvMpc.into(), DriverKind::Mpc.into());
+    let parallel = env::evaluation::evaluate_episodes(
+        &SimConfig::default(),
+        &ev,
+        &tv,
+        &env::DriverRegistry::new(),
+        &seeds,
+        30,
+        false,
+        || {},
+    )
     .unwrap();
-    let parallel: Vec<Trajectory> = batch.rollout(&seeds, 30).unwrap().into_iter().map(Result::unwrap).collect();
     for (seed, p) in seeds.iter().zip(&parallel) {
         let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
         s.reset(Some(*seed)).unwrap();
+        let sequential = env::evaluation::EpisodeMetrics::from_trajectory(&rollout(&mut s, 30).unwrap());
         // Wall-clock solve times differ; everything serialised must not.
-        assert_eq!(serde_json::to_string(&rollout(&mut s, 30).unwrap()).unwrap(), serde_json::to_string(p).unwrap());
+        let (a, b) = (serde_json::to_value(&sequential).unwrap(), serde_json::to_value(p).unwrap());
+        let without_times = |mut v: serde_json::Value| {
+            v.as_object_mut().unwrap().retain(|k, _| !k.contains("solve_time"));
+            v
+        };
+        assert_eq!(without_times(a), without_times(b), "seed {seed}");
     }
-    // Stepping: one result per simulation, wrong-length action lists are refused.
-    batch.reset(&seeds).unwrap();
-    let results = batch.step(&vec![(None, None); seeds.len()]).unwrap();
-    assert_eq!(results.len(), seeds.len());
-    assert!(batch.step(&[(None, None)]).is_err());
 }
 
 #[test]

@@ -16,8 +16,8 @@ use crate::errors::{
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
 
-/// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.state``).
-pub(crate) fn state_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
+/// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.vehicle_states``).
+pub(crate) fn vehicle_states_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("ev_state", <[f64; 4]>::from(sim.state(Role::Ev)))?;
     d.set_item("tv_state", <[f64; 4]>::from(sim.state(Role::Tv)))?;
@@ -250,7 +250,7 @@ impl AgentEnv {
 
     /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "ev_driver", "tv_driver"}``
     /// (the keys of the step infos for the same quantities).
-    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        state_dict(py, lock(&self.inner)?.simulation())
+    fn vehicle_states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        vehicle_states_dict(py, lock(&self.inner)?.simulation())
     }
 }

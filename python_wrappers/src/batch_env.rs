@@ -107,10 +107,10 @@ impl BatchEnv {
         frame(py, sub_env(&inner, index)?, width, height, &hud)
     }
 
-    /// Sub-environment ``index``'s states, time, step count and drivers (see ``AgentEnv.state``).
-    fn state<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    /// Sub-environment ``index``'s states, time, step count and drivers (see ``AgentEnv.vehicle_states``).
+    fn vehicle_states<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
         let inner = lock(&self.inner)?;
-        crate::agent_env::state_dict(py, sub_env(&inner, index)?.simulation())
+        crate::agent_env::vehicle_states_dict(py, sub_env(&inner, index)?.simulation())
     }
 
     /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one

@@ -171,10 +171,10 @@ def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None
 def test_bad_actions_raise_invalid_action_error_and_change_nothing(bad) -> None:
     env = gym.make("LaneChangeMPC-v0")
     env.reset(seed=1)
-    before = env.unwrapped._core.state()
+    before = env.unwrapped._core.vehicle_states()
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step(bad)
-    assert env.unwrapped._core.state() == before
+    assert env.unwrapped._core.vehicle_states() == before
     env.step(np.zeros(2, np.float32))
 
 
@@ -314,7 +314,7 @@ def test_the_hud_shows_time_speeds_drivers_and_reward() -> None:
     assert framed.shape == bare.shape == (120, 320, 3)
     corner = (slice(0, 40), slice(0, 120))
     assert (framed[corner] != bare[corner]).any() and (framed[60:, 200:] == bare[60:, 200:]).all()
-    lines = hud_lines(env.unwrapped._core.state(), ["ev"], [reward])
+    lines = hud_lines(env.unwrapped._core.vehicle_states(), ["ev"], [reward])
     assert lines[0] == "t = 0.2 s" and lines[1].startswith("EV ") and lines[1].endswith("agent")
     assert lines[2].endswith("mpc") and lines[3] == f"reward (EV) {reward:+.3f}"
     with pytest.raises(lanechange_mpc.ConfigError, match="hud"):

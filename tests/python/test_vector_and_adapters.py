@@ -228,7 +228,7 @@ def test_pettingzoo_and_single_env_give_the_same_scenario_for_the_same_seed() ->
     for seed in [0, 7, 12345]:
         single.reset(seed=seed)
         two_agents.reset(seed=seed)
-        a, b = single.unwrapped._core.state(), two_agents._core.state()
+        a, b = single.unwrapped._core.vehicle_states(), two_agents._core.vehicle_states()
         assert (a["ev_state"], a["tv_state"]) == (b["ev_state"], b["tv_state"]), f"seed {seed}"
 
 

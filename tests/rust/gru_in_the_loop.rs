@@ -1,28 +1,15 @@
 //! The shipped GRU inside the EV's MPC: the paper scenario, and 200 randomised scenarios with the
 //! defensive preset (issue 5's target: no collision).
 
-use env::{rollout, BatchSimulation, DriverKind, MpcConfig, Scenario, SimConfig, Simulation};
+use env::evaluation::evaluate_episodes;
+use env::{rollout, DriverKind, DriverRegistry, MpcConfig, Scenario, SimConfig, Simulation};
 
-/// Collisions and off-road episodes of `ev` over seeds `0..episodes` (50 steps each).
+/// Collisions and off-road episodes of `ev` over seeds `0..episodes` (50 steps each, in parallel).
 fn failures(config: &SimConfig, ev: DriverKind, episodes: u64) -> (usize, usize) {
     let seeds: Vec<u64> = (0..episodes).collect();
-    let mut batch =
-        BatchSimulation::from_fn(16, |_| Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)).unwrap();
-    let (mut collisions, mut off_road) = (0, 0);
-    for chunk in seeds.chunks(16) {
-        if chunk.len() < batch.len() {
-            batch = BatchSimulation::from_fn(chunk.len(), |_| {
-                Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)
-            })
-            .unwrap();
-        }
-        for t in batch.rollout(chunk, 50).unwrap() {
-            let t = t.unwrap();
-            collisions += usize::from(t.collision);
-            off_road += usize::from(t.off_road);
-        }
-    }
-    (collisions, off_road)
+    let (ev, tv) = (ev.into(), DriverKind::Mpc.into());
+    let metrics = evaluate_episodes(config, &ev, &tv, &DriverRegistry::new(), &seeds, 50, false, || {}).unwrap();
+    (metrics.iter().filter(|m| m.collision).count(), metrics.iter().filter(|m| m.off_road).count())
 }
 
 #[test]

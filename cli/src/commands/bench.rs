@@ -66,8 +66,8 @@ struct BenchResult {
     batch64_step_us_per_env_1_thread: f64,
     batch64_step_us_per_env_2_threads: f64,
     batch64_speedup_2_over_1: f64,
-    /// The kernels the GRU chose at run time on this CPU (`Avx2Fma` or `Portable`).
-    gru_kernels: String,
+    /// The kernels the GRU chose at run time on this CPU (`avx2_fma` or `portable`).
+    gru_kernels: &'static str,
     /// One GRU prediction (pure Rust, shipped model, mirror-averaged: two network passes), on the
     /// run-time kernels.
     gru_us: f64,
@@ -298,7 +298,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         batch64_step_us_per_env_1_thread: batch_us[0],
         batch64_step_us_per_env_2_threads: batch_us[1],
         batch64_speedup_2_over_1: batch_us[0] / batch_us[1],
-        gru_kernels: format!("{:?}", gru.kernel_path()),
+        gru_kernels: gru.kernel_path().as_str(),
         gru_us: median(&gru_times[0]),
         gru_batch64_us_per_sample: median(&batch_times[0]),
         gru_portable_us: median(&gru_times[1]),

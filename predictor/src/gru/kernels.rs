@@ -23,6 +23,14 @@ pub enum KernelPath {
 }
 
 impl KernelPath {
+    /// The path's name, as in benchmark files: `avx2_fma` or `portable`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            KernelPath::Avx2Fma => "avx2_fma",
+            KernelPath::Portable => "portable",
+        }
+    }
+
     /// The fastest path this CPU supports.
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]

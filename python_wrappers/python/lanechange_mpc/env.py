@@ -138,7 +138,7 @@ class LaneChangeEnv(RustForm, gym.Env):
         self._needs_reset = False
         self._last_reward = None
         # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).
-        info = self._open_core().state()
+        info = self._open_core().vehicle_states()
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -175,13 +175,13 @@ class LaneChangeEnv(RustForm, gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array', 'human' or 'ansi'")
             return None
         if self.render_mode == "ansi":
-            s = self._open_core().state()
+            s = self._open_core().vehicle_states()
             ev, tv = s["ev_state"], s["tv_state"]
             return (
                 f"t={s['time_s']:5.1f} s  EV x={ev[0]:7.2f} y={ev[1]:6.3f} psi={ev[2]:+.3f} v={ev[3]:5.2f}  "
                 f"TV x={tv[0]:7.2f} y={tv[1]:6.3f} psi={tv[2]:+.3f} v={tv[3]:5.2f}\n"
             )
-        hud = hud_lines(self._open_core().state(), [self.agent], [self._last_reward]) if self.render_hud else []
+        hud = hud_lines(self._open_core().vehicle_states(), [self.agent], [self._last_reward]) if self.render_hud else []
         frame = self._open_core().render_rgb(*self.render_size, hud)
         if self.render_mode == "rgb_array":
             return frame

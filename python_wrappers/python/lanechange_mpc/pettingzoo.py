@@ -93,7 +93,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         if self.render_mode != "rgb_array":
             return None
         core = self._open_core()
-        hud = hud_lines(core.state(), self.possible_agents, self._last_rewards) if self.render_hud else []
+        hud = hud_lines(core.vehicle_states(), self.possible_agents, self._last_rewards) if self.render_hud else []
         return core.render_rgb(*self.render_size, hud)
 
     def close(self) -> None:
