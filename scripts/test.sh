@@ -4,12 +4,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-echo "==> style: cargo fmt --check, cargo clippy -D warnings, ruff check, ruff format --check, stubtest"
+echo "==> style: cargo fmt --check, cargo clippy -D warnings, ruff check, ruff format --check, stubtest, benchmark tables"
 cargo fmt --all --check
 cargo clippy --release --locked --workspace --all-targets --quiet -- -D warnings
 .venv/bin/ruff check python_wrappers tests scripts
 .venv/bin/ruff format --check python_wrappers tests scripts
 .venv/bin/python -m mypy.stubtest --ignore-disjoint-bases --concise lanechange_mpc._core
+.venv/bin/python scripts/benchmark_tables.py --check
 echo "==> cargo test --release --workspace"
 cargo test --release --locked --workspace --exclude lanechange-python
 echo "==> cargo test --release -p lanechange-predictor --features train (tch against the pure-Rust GRU)"
