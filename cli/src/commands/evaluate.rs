@@ -1,13 +1,11 @@
 //! `lanechange evaluate`: every EV driver over the same seeded episodes in parallel, the metrics table and its files.
 
-use std::path::PathBuf;
-
 use anyhow::Context;
 use clap::Args;
 use env::evaluation::{
     evaluate_episodes, summaries_csv, summaries_markdown, summaries_terminal, DriverSummary, EpisodeMetrics,
 };
-use env::{DriverKind, DriverRegistry, SimConfig};
+use env::{DriverKind, DriverRegistry};
 
 use crate::{plot, progress};
 
@@ -20,23 +18,13 @@ pub struct EvaluateArgs {
     /// TV driver.
     #[arg(long, default_value = "mpc")]
     tv: DriverKind,
-    /// Number of seeded randomised episodes (seeds seed, seed + 1, ...), plus the paper scenario.
-    #[arg(long, default_value_t = 100)]
-    episodes: u64,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Control periods per episode (50 = 10 s).
-    #[arg(long, default_value_t = 50)]
-    steps: usize,
     /// Leave the paper scenario out.
     #[arg(long)]
     no_paper: bool,
-    /// Output folder: results.csv, results.md, min_distance_cdf.png, min_ellipse_cdf.png.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Optional SimConfig JSON.
-    #[arg(long)]
-    config: Option<PathBuf>,
+    /// Episodes, config and output folder (results.csv, results.md, min_distance_cdf.png,
+    /// min_ellipse_cdf.png).
+    #[command(flatten)]
+    run: super::EpisodeArgs,
     #[command(flatten)]
     ev: super::EvMpcArgs,
     /// Print the summaries as JSON instead of a table.
@@ -45,13 +33,10 @@ pub struct EvaluateArgs {
 }
 
 pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
-    let mut config: SimConfig = match &args.config {
-        Some(path) => super::read_json(path)?,
-        None => SimConfig::default(),
-    };
+    let mut config = args.run.sim_config()?;
     args.ev.apply(&mut config)?;
     config.validate()?;
-    let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
+    let seeds = args.run.seeds();
     let per_driver = seeds.len() as u64 + u64::from(!args.no_paper);
     let bar = progress::bar(per_driver * args.drivers.len() as u64, "episodes");
     let mut results: Vec<(String, Vec<EpisodeMetrics>)> = Vec::new();
@@ -63,7 +48,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
             &args.tv.into(),
             &DriverRegistry::new(),
             &seeds,
-            args.steps,
+            args.run.steps,
             !args.no_paper,
             || bar.inc(1),
         )?;
@@ -76,18 +61,18 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "{} seeded episodes (seeds {}..{}){} of {} steps, EV MPC preset {}, TV driver {}:\n",
-            args.episodes,
-            args.seed,
-            args.seed + args.episodes,
+            args.run.episodes,
+            args.run.seed,
+            args.run.seed + args.run.episodes,
             if args.no_paper { "" } else { " + the paper scenario" },
-            args.steps,
-            args.ev.ev_mpc.as_deref().unwrap_or(if args.config.is_some() { "from --config" } else { "paper" }),
+            args.run.steps,
+            args.ev.ev_mpc.as_deref().unwrap_or(if args.run.config.is_some() { "from --config" } else { "paper" }),
             args.tv
         );
         print!("{}", summaries_terminal(&summaries));
         println!("(key columns; every column in --out DIR/results.md and results.csv, or with --json)");
     }
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.run.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         std::fs::write(out.join("results.csv"), summaries_csv(&summaries))?;
         std::fs::write(out.join("results.md"), summaries_markdown(&summaries))?;

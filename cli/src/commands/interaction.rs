@@ -2,13 +2,12 @@
 //! driver on the same seeded episodes: safety next to efficiency (docs/interaction.md).
 
 use std::fmt::Write as _;
-use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use controller::{OnsetHedge, PredictionMargin};
 use env::evaluation::{aligned_table, evaluate_episodes, DriverSummary};
-use env::{DriverKind, DriverRegistry, MpcConfig, SimConfig};
+use env::{DriverKind, DriverRegistry, MpcConfig};
 use serde::Serialize;
 
 use crate::progress;
@@ -64,23 +63,13 @@ pub struct InteractionArgs {
     /// MPC preset of the EV drivers, the hedges applied on top.
     #[arg(long, default_value = "defensive", value_parser = clap::builder::PossibleValuesParser::new(MpcConfig::preset_names()))]
     ev_mpc: String,
-    /// Number of seeded randomised episodes (seeds seed, seed + 1, ...), plus the paper scenario.
-    #[arg(long, default_value_t = 500)]
-    episodes: u64,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Control periods per episode (50 = 10 s).
-    #[arg(long, default_value_t = 50)]
-    steps: usize,
     /// Every planned cut-in, however close (`scenario.gap_acceptance = null`).
     #[arg(long)]
     every_cut_in: bool,
-    /// Optional SimConfig JSON (the preset and hedges replace its `ev_mpc` except the solver block).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Output folder: results.md, results.csv, summaries.json.
-    #[arg(long)]
-    out: Option<PathBuf>,
+    /// Episodes, config and output folder (results.md, results.csv, summaries.json); the hedges apply on
+    /// top of the preset.
+    #[command(flatten)]
+    run: super::EpisodeArgs,
 }
 
 /// One cell block of the table: an EV driver with a hedge against a TV driver.
@@ -140,10 +129,7 @@ fn terminal(rows: &[Row]) -> String {
 }
 
 pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
-    let mut base: SimConfig = match &args.config {
-        Some(path) => super::read_json(path)?,
-        None => SimConfig::default(),
-    };
+    let mut base = args.run.sim_config()?;
     let solver = base.ev_mpc.solver.clone();
     base.ev_mpc = MpcConfig::preset(&args.ev_mpc).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
     base.ev_mpc.solver = solver;
@@ -162,7 +148,7 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let seeds: Vec<u64> = (0..args.episodes).map(|i| args.seed + i).collect();
+    let seeds = args.run.seeds();
     let bar = progress::bar((seeds.len() as u64 + 1) * jobs.len() as u64, "episodes");
     let mut rows = Vec::with_capacity(jobs.len());
     for (ev, hedge, tv) in jobs {
@@ -177,7 +163,7 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
             &tv.into(),
             &DriverRegistry::new(),
             &seeds,
-            args.steps,
+            args.run.steps,
             true,
             || bar.inc(1),
         )?;
@@ -191,16 +177,16 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     println!(
         "{} seeded episodes (seeds {}..{}) + the paper scenario, {} planned cut-ins, EV MPC preset {}:\n",
-        args.episodes,
-        args.seed,
-        args.seed + args.episodes,
+        args.run.episodes,
+        args.run.seed,
+        args.run.seed + args.run.episodes,
         if args.every_cut_in { "every" } else { "gap-accepted" },
         args.ev_mpc
     );
     print!("{}", terminal(&rows));
     println!("(min ellipse: the worst episode's; lost s: time lost against the reference speed; jerk: mean |da/dt|,");
     println!(" m/s^3; cut-ins %: acceptable TV cut-ins completed; game %: best-response steps converged)");
-    if let Some(out) = &args.out {
+    if let Some(out) = &args.run.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         std::fs::write(out.join("results.md"), markdown(&rows))?;
         std::fs::write(out.join("results.csv"), csv(&rows))?;

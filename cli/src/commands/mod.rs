@@ -9,7 +9,7 @@ pub mod paper;
 pub mod predict;
 pub mod train_predictor;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
@@ -36,6 +36,40 @@ pub struct EvMpcArgs {
     /// onset hedge (`ev_mpc.safety.onset_hedge = "none"`).
     #[arg(long)]
     pub no_onset_hedge: bool,
+}
+
+/// The episodes an evaluation runs and where it writes, shared by `lanechange evaluate` and `interaction`.
+#[derive(Args)]
+pub struct EpisodeArgs {
+    /// Number of seeded randomised episodes (seeds seed, seed + 1, ...), plus the paper scenario.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: u64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Control periods per episode (50 = 10 s).
+    #[arg(long, default_value_t = 50)]
+    pub steps: usize,
+    /// Optional SimConfig JSON (an `--ev-mpc` preset replaces its `ev_mpc` except the solver block).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Output folder for the tables (and plots, for `evaluate`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+impl EpisodeArgs {
+    /// The config of `--config`, or the default.
+    pub fn sim_config(&self) -> anyhow::Result<env::SimConfig> {
+        match &self.config {
+            Some(path) => read_json(path),
+            None => Ok(env::SimConfig::default()),
+        }
+    }
+
+    /// The seeds `seed..seed + episodes`.
+    pub fn seeds(&self) -> Vec<u64> {
+        (0..self.episodes).map(|i| self.seed + i).collect()
+    }
 }
 
 impl EvMpcArgs {
