@@ -534,3 +534,18 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(serde_json::from_str::<env::agent::AgentEnvSnapshot>(&truncated[..truncated.len() / 2]).is_err());
     assert!(refused(&|_| {}).is_empty(), "the untouched snapshot restores");
 }
+
+#[test]
+fn every_enum_that_crosses_into_python_is_named_as_serde_names_it() {
+    for kind in DriverKind::ALL {
+        assert_eq!(serde_json::to_value(kind).unwrap(), kind.as_str());
+        assert_eq!(kind.as_str().parse::<DriverKind>().unwrap(), kind);
+    }
+    for role in [Role::Ev, Role::Tv] {
+        assert_eq!(serde_json::to_value(role).unwrap(), role.as_str());
+    }
+    let info: env::agent::InfoLevel = serde_json::from_str("\"minimal\"").unwrap();
+    assert_eq!(info, env::agent::InfoLevel::Minimal);
+    let mode: AutoresetMode = serde_json::from_str("\"same_step\"").unwrap();
+    assert_eq!(mode, AutoresetMode::SameStep);
+}

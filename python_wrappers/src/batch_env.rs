@@ -35,11 +35,13 @@ impl BatchEnv {
         drivers: Vec<DriverSpec>,
     ) -> PyResult<Self> {
         let config: AgentEnvConfig = parse_config("environment config", config_json)?;
-        let mode = match autoreset {
-            "next_step" => AutoresetMode::NextStep,
-            "same_step" => AutoresetMode::SameStep,
-            other => return Err(ConfigError::new_err(format!("invalid autoreset `{other}`"))),
-        };
+        // Named as serde names it, like every enum that crosses into Python.
+        let mode: AutoresetMode =
+            serde_json::from_value(serde_json::Value::String(autoreset.to_owned())).map_err(|_| {
+                ConfigError::new_err(format!(
+                    "invalid autoreset `{autoreset}`: expected \"next_step\" or \"same_step\""
+                ))
+            })?;
         let registry = registry(py, &drivers)?;
         Ok(Self {
             inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?),

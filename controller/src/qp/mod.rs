@@ -40,7 +40,7 @@ pub enum QpBackendKind {
     /// clarabel for a problem it does not solve.
     #[default]
     Condensed,
-    /// clarabel's sparse interior point (the first wave's solver).
+    /// clarabel's sparse interior point (the reference backend).
     Clarabel,
 }
 
