@@ -400,8 +400,9 @@ mod tests {
         cost
     }
 
-    #[test]
-    fn condensed_cost_equals_the_mpc_objective_up_to_a_constant() {
+    /// `f` of a comfort-preset problem with safety rows (those of steps 1..=10 tangent to a TV ahead) and
+    /// its condensed data.
+    fn with_safety_problem<R>(f: impl FnOnce(&MpcProblem<'_>, CondensedData) -> R) -> R {
         let config = MpcConfig::comfort();
         let state = VehicleState::new(3.0, 6.0, 0.1, 22.0);
         let xi0 = state.to_vector();
@@ -422,45 +423,30 @@ mod tests {
         };
         let mut data = CondensedData::new(10, true);
         data.assemble(&problem);
-        let mut offset = None;
-        for trial in 0..5 {
-            let u: Vec<f64> = (0..20).map(|i| ((i * 7 + trial * 13) % 11) as f64 / 5.0 - 1.0).collect();
-            let pairs: Vec<[f64; 2]> = u.chunks(2).map(|c| [c[0], c[1]]).collect();
-            let full = problem.evaluate(&pairs).objective;
-            let difference = full - condensed_cost(&data, &u);
-            let first = *offset.get_or_insert(difference);
-            assert!((difference - first).abs() < 1e-8 * full.abs().max(1.0), "trial {trial}: {difference} vs {first}");
-        }
+        f(&problem, data)
     }
 
-    /// The data of a comfort-preset problem with safety rows (those of steps 1..=10 tangent to a TV ahead).
-    fn safety_problem_data() -> CondensedData {
-        let config = MpcConfig::comfort();
-        let state = VehicleState::new(3.0, 6.0, 0.1, 22.0);
-        let xi0 = state.to_vector();
-        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
-        let ellipse = SafetyEllipse::default();
-        let planes: Vec<_> = (1..=10)
-            .map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0]))
-            .collect();
-        let problem = MpcProblem {
-            config: &config,
-            model: &model,
-            xi0,
-            y_ref: 7.875,
-            v_ref: 20.0,
-            previous_input: [0.5, -0.02],
-            steer_bound: 0.3,
-            safety: Some(&planes),
-        };
-        let mut data = CondensedData::new(10, true);
-        data.assemble(&problem);
-        data
+    #[test]
+    fn condensed_cost_equals_the_mpc_objective_up_to_a_constant() {
+        with_safety_problem(|problem, data| {
+            let mut offset = None;
+            for trial in 0..5 {
+                let u: Vec<f64> = (0..20).map(|i| ((i * 7 + trial * 13) % 11) as f64 / 5.0 - 1.0).collect();
+                let pairs: Vec<[f64; 2]> = u.chunks(2).map(|c| [c[0], c[1]]).collect();
+                let full = problem.evaluate(&pairs).objective;
+                let difference = full - condensed_cost(&data, &u);
+                let first = *offset.get_or_insert(difference);
+                assert!(
+                    (difference - first).abs() < 1e-8 * full.abs().max(1.0),
+                    "trial {trial}: {difference} vs {first}"
+                );
+            }
+        });
     }
 
     #[test]
     fn the_kkt_check_verifies_a_true_optimum_and_refuses_a_non_finite_free_row() {
-        let data = safety_problem_data();
+        let data = with_safety_problem(|_, data| data);
         let (n, m) = (data.n, data.n_rows());
         let mut solver = ActiveSetSolver::new(n, m);
         let mut guess = ActiveSet::new(n, m);
