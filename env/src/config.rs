@@ -127,7 +127,7 @@ impl SimConfig {
         if self.history_len < 2 || self.history_len > 1000 {
             return Err(EnvError::config("history_len", format!("must be in 2..=1000, got {}", self.history_len)));
         }
-        self.road.validate()?;
+        crate::road::validate_road(&self.road)?;
         self.footprint.validate()?;
         self.vehicle.validate().map_err(|e| EnvError::config(e.field, e.reason))?;
         self.validate_mpc("ev_mpc", &self.ev_mpc)?;

@@ -28,6 +28,6 @@ pub use gru::{
     resample, Architecture, GruConfig, GruPredictor, GruWeights, KernelPath, TrainingDataRecord, CONFIG_KEY,
     TRAINING_DATA_KEY,
 };
-pub use lanes::LaneLayout;
+pub use lanes::{LaneLayout, MAX_LANES, MAX_LANE_WIDTH_M};
 pub use oracle::Oracle;
 pub use traits::{PredictionRequest, TrajectoryPredictor};

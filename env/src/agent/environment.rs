@@ -402,7 +402,7 @@ impl AgentEnv {
                 let other = role.other();
                 let history = self.sim.history(other);
                 let prediction = self.predictor.as_ref().and_then(|p| {
-                    let future = p.predict_batch(&[history], Some(&self.sim.config().road.lanes())).ok()?.remove(0);
+                    let future = p.predict_batch(&[history], Some(&self.sim.config().road)).ok()?.remove(0);
                     let dt = self.sim.config().control_period_s;
                     Some(resample(
                         self.sim.state(other).position(),

@@ -85,7 +85,7 @@ impl Driver for MpcDriver {
                     steps: config.horizon,
                     step_dt_s: config.dt,
                     true_future: ctx.other_future,
-                    lanes: Some(ctx.road.lanes()),
+                    lanes: Some(*ctx.road),
                     ego_state: Some(ctx.own.into()),
                     ego_history: ctx.own_history,
                 };

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::SAMPLE_DT_S;
+use crate::lanes::LaneLayout;
 
 /// Ranges of the synthetic trajectories (uniform draws).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,7 +40,7 @@ impl Default for AugmentationConfig {
         Self {
             count: 1200,
             lane_keeping_fraction: 0.2,
-            lane_centres: vec![2.625, 7.875, 13.125],
+            lane_centres: LaneLayout::default().centers(),
             speed: [10.0, 40.0],
             accel: [-2.5, 2.0],
             stage1: [0.5, 2.8],

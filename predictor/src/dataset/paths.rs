@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::SAMPLE_DT_S;
+use crate::lanes::LaneLayout;
 
 /// Stage II of the paper's lane change (Sec. III-A), the one definition used by the data set and the
 /// scripted driver: `y(x) = y0 + 3 (yT - y0) s^2 - 2 (yT - y0) s^3`, `s = (x - x0) / (xT - x0)` clamped
@@ -33,7 +34,14 @@ pub struct LaneChangePath {
 impl LaneChangePath {
     /// The paper's path at `speed`: bottom lane to middle lane, stages 2 s / 4 s / 2 s.
     pub fn paper(speed: f64) -> Self {
-        Self { speed, y_start: 2.625, y_target: 7.875, stage_durations_s: [2.0, 4.0, 2.0], x_start: 0.0 }
+        let lanes = LaneLayout::default();
+        Self {
+            speed,
+            y_start: lanes.lane_center(0),
+            y_target: lanes.lane_center(1),
+            stage_durations_s: [2.0, 4.0, 2.0],
+            x_start: 0.0,
+        }
     }
 
     pub fn duration_s(&self) -> f64 {
