@@ -63,10 +63,10 @@ fn one_step_result<'py>(
     mut step: env::agent::AgentStep,
     options: InfoOptions,
 ) -> PyResult<OneStepResult<'py>> {
-    let info = info_dict(py, &step.info, options)?;
     if step.observations.len() != 1 {
         return Err(EpisodeStateError::new_err("step_one needs an environment with one agent"));
     }
+    let info = info_dict(py, &step.info, options)?;
     let obs = arrays::observation(py, step.observations.swap_remove(0));
     Ok((obs, step.rewards[0], step.terminated, step.truncated, info))
 }
@@ -190,7 +190,7 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+        step_result(py, step, InfoOptions::of(env.config(), self.timing))
     }
 
     /// The single agent's step with a float array ``(a, delta)`` (float32 or float64, shape ``(2,)``):
@@ -200,7 +200,7 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&[pair])))?;
-        one_step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+        one_step_result(py, step, InfoOptions::of(env.config(), self.timing))
     }
 
     /// The single agent's step with a meta-action index: what :meth:`step_one` returns.
@@ -208,7 +208,7 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&[action])))?;
-        one_step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+        one_step_result(py, step, InfoOptions::of(env.config(), self.timing))
     }
 
     /// Applies one meta-action index per agent (``action="meta"``); returns what :meth:`step` returns.
@@ -216,7 +216,7 @@ impl AgentEnv {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
-        step_result(py, step, InfoOptions { level: env.config().info, timing: self.timing })
+        step_result(py, step, InfoOptions::of(env.config(), self.timing))
     }
 
     /// The normalised action a driver (built in or registered) would take for a vehicle now.

@@ -159,7 +159,7 @@ impl BatchEnv {
 
 impl BatchEnv {
     fn info_options(&self, batch: &BatchAgentEnv) -> InfoOptions {
-        InfoOptions { level: batch.config().info, timing: self.timing }
+        InfoOptions::of(batch.config(), self.timing)
     }
 }
 

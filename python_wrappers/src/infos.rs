@@ -17,6 +17,13 @@ pub struct InfoOptions {
     pub timing: bool,
 }
 
+impl InfoOptions {
+    /// The options of an environment of `config`, with or without the wall-clock times.
+    pub fn of(config: &env::agent::AgentEnvConfig, timing: bool) -> Self {
+        Self { level: config.info, timing }
+    }
+}
+
 /// `info` as a Python dict (states as `[x, y, psi, v]` lists, inputs as `[a, delta]`). Keys and enum
 /// names are interned Python strings: a step allocates only its values.
 pub fn info_dict<'py>(py: Python<'py>, info: &StepInfo, options: InfoOptions) -> PyResult<Bound<'py, PyDict>> {
