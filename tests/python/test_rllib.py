@@ -19,7 +19,7 @@ from conftest import kill_when_written
 import lanechange_mpc
 from lanechange_mpc import rllib_train
 from lanechange_mpc.env import LaneChangeEnv
-from lanechange_mpc.sb3_compare import evaluate_agent
+from lanechange_mpc.training import evaluate_agent
 from lanechange_mpc.vector import LaneChangeVectorEnv
 
 RESULT_KEYS = {

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -255,3 +257,25 @@ def test_every_form_draws_the_hud_and_keeps_the_frame_rate(tmp_path) -> None:
     recorder = VecVideoRecorder(make_vec_env(1, render_mode="rgb_array"), str(tmp_path), record_video_trigger=lambda step: step == 0, video_length=2)
     assert recorder.frames_per_sec == 5
     recorder.close()
+
+
+def test_every_form_takes_the_same_keywords_and_names_them_all_on_a_typo() -> None:
+    from lanechange_mpc._config import EnvOptions, FormOptions
+    from lanechange_mpc.vector import LaneChangeVectorEnv
+
+    forms = {
+        "single": lambda **kw: gym.make("LaneChangeMPC-v0", **kw),
+        "vector": lambda **kw: LaneChangeVectorEnv(2, **kw),
+        "sb3": lambda **kw: make_vec_env(2, **kw),
+        "pettingzoo": lambda **kw: lanechange_mpc.parallel_env(**kw),
+    }
+    every_name = [f.name for f in fields(FormOptions)] + [f.name for f in fields(EnvOptions) if not f.name.endswith("_driver")]
+    for form, make in forms.items():
+        with pytest.raises(TypeError, match="render_widht") as error:
+            make(render_widht=64)
+        for name in ["render_mode", *every_name]:
+            assert f"'{name}'" in str(error.value), (form, name)
+        env = make(render_mode="rgb_array", render_width=48, render_height=24, render_hud=True, timing_info=True, max_episode_steps=3)
+        assert env.unwrapped.render_size == (48, 24) and env.unwrapped.render_hud, form
+        with pytest.raises(lanechange_mpc.ConfigError, match="render_width"):
+            make(render_mode="rgb_array", render_width=0)

@@ -187,10 +187,28 @@ def tile_frames(frames: list[np.ndarray]) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class FormOptions:
+    """The keywords every form takes besides ``agent``, ``render_mode`` and :class:`EnvOptions`'s: how its
+    frames look and whether its infos carry wall-clock times."""
+
+    render_width: int = 640
+    render_height: int = 200
+    #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward(s).
+    render_hud: bool = False
+    #: Adds the MPC drivers' wall-clock ``solve_time_us`` to the infos (off by default, so that the same
+    #: seed and actions give identical infos).
+    timing_info: bool = False
+
+
+@dataclass(frozen=True)
 class FormSetup:
     """What every environment form (single, vector, SB3, PettingZoo) derives from its keywords."""
 
     options: EnvOptions
+    form: FormOptions
+    #: ``render_mode`` checked against the form's modes, and the frame size ``(width, height)`` in pixels.
+    render_mode: str | None
+    render_size: tuple[int, int]
     #: The Rust ``AgentEnvConfig`` as JSON.
     config_json: str
     #: One vehicle's action space and, for meta-actions, the action names (else empty).
@@ -200,23 +218,36 @@ class FormSetup:
     drivers: list[Any]
 
 
-def form_setup(agents: list[str], options: dict[str, Any]) -> FormSetup:
-    """Validates the keywords and derives the config and action space for a form whose agents drive
-    ``agents``. Unknown keywords raise ``TypeError`` listing the valid ones; a driver keyword for a
-    vehicle an agent drives raises ``ConfigError`` (it would be ignored)."""
+def form_setup(agents: list[str], options: dict[str, Any], render_mode: str | None, render_modes: list[str]) -> FormSetup:
+    """Validates the keywords and derives the config, action space and render settings for a form whose
+    agents drive ``agents``. Unknown keywords raise ``TypeError`` listing the valid ones; a driver keyword
+    for a vehicle an agent drives raises ``ConfigError`` (it would be ignored)."""
     from lanechange_mpc._actions import META_ACTIONS, single_action_space
 
-    valid = [f.name for f in fields(EnvOptions)]
-    unknown = sorted(set(options) - set(valid))
+    env_names = [f.name for f in fields(EnvOptions)]
+    form_names = [f.name for f in fields(FormOptions)]
+    unknown = sorted(set(options) - set(env_names) - set(form_names))
     if unknown:
-        raise TypeError(f"unknown keyword argument(s) {unknown}; valid: {valid} (and the form's own: agent, render_mode, ...)")
+        valid = (["agent"] if len(agents) == 1 else []) + ["render_mode", *form_names, *env_names]
+        raise TypeError(f"unknown keyword argument(s) {unknown}; valid: {valid}")
     for vehicle in agents:
         key = f"{vehicle}_driver"
         if key in options:
             raise ConfigError(f"invalid argument `{key}`: the agent drives the {vehicle.upper()}, so it has no driver; drop `{key}`")
-    env_options = EnvOptions(**options)
+    form = FormOptions(**{k: v for k, v in options.items() if k in form_names})
+    render_mode, render_size = render_settings(render_mode, form.render_width, form.render_height, render_modes)
+    env_options = EnvOptions(**{k: v for k, v in options.items() if k in env_names})
     names = list(META_ACTIONS) if env_options.action == "meta" else []
-    return FormSetup(env_options, env_options.to_json(agents), single_action_space(env_options.action), names, env_options.drivers())
+    return FormSetup(
+        env_options,
+        form,
+        render_mode,
+        render_size,
+        env_options.to_json(agents),
+        single_action_space(env_options.action),
+        names,
+        env_options.drivers(),
+    )
 
 
 def observation_spec(core: Any) -> tuple[Any, list[str]]:

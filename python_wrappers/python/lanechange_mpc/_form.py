@@ -11,7 +11,7 @@ import numpy as np
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
-from lanechange_mpc._config import FormSetup, form_setup
+from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
 STATE_VERSION = 3
@@ -26,23 +26,28 @@ class RustForm:
     _TRANSIENT_ATTRIBUTES: tuple[str, ...] = ("_figure", "_image")
 
     def _build(
-        self, agents: list[str], options: dict[str, Any], *, num_envs: int | None = None, autoreset: str = "next_step", timing: bool = False
+        self, agents: list[str], options: dict[str, Any], render_mode: str | None, *, num_envs: int | None = None, autoreset: str = "next_step"
     ) -> FormSetup:
-        """Validates the keywords and creates the Rust core: one ``AgentEnv`` for ``agents``, or a
-        ``BatchEnv`` of ``num_envs`` single-agent environments with ``autoreset``."""
-        setup = form_setup(agents, options)
+        """Validates the keywords (``options``: :class:`~lanechange_mpc.EnvOptions`' and
+        :class:`~lanechange_mpc._config.FormOptions`') and creates the Rust core: one ``AgentEnv`` for
+        ``agents``, or a ``BatchEnv`` of ``num_envs`` single-agent environments with ``autoreset``. Sets
+        the render settings every form shares (``render_mode``, ``render_size``, ``render_hud``)."""
+        setup = form_setup(agents, options, render_mode, type(self).metadata["render_modes"])
+        self.render_mode, self.render_size = setup.render_mode, setup.render_size
+        #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward(s).
+        self.render_hud = bool(setup.form.render_hud)
         self.action_kind = setup.options.action
         #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
         self.action_names = setup.action_names
-        self._timing_info = timing
+        self._timing_info = bool(setup.form.timing_info)
         #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines).
         self._drivers = list(setup.drivers)
         self._batch = num_envs is not None
         specs = [d.spec() for d in self._drivers]
         if self._batch:
-            self._core = _core.BatchEnv(setup.config_json, int(num_envs), autoreset, timing, specs)
+            self._core = _core.BatchEnv(setup.config_json, int(num_envs), autoreset, self._timing_info, specs)
         else:
-            self._core = _core.AgentEnv(setup.config_json, timing, specs)
+            self._core = _core.AgentEnv(setup.config_json, self._timing_info, specs)
         return setup
 
     def _open_core(self) -> Any:
@@ -50,6 +55,15 @@ class RustForm:
         if self._core is None:
             raise _core.EpisodeStateError("the environment is closed")
         return self._core
+
+    def _reset_batch(self, seeds: list[int | None], fresh: np.random.Generator) -> np.ndarray:
+        """Resets every sub-environment of a ``BatchEnv`` core: sub-environment ``i`` plays the first
+        episode of a single environment reset with ``seeds[i]``, a fresh episode drawn from ``fresh``
+        where that is ``None``; with no seed at all each continues its own random stream."""
+        core = self._open_core()
+        if all(s is None for s in seeds):
+            return core.reset(None)
+        return core.reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in seeds])
 
     def _step_agents(self, actions: list[Any], what: list[str]) -> tuple:
         """One step of an ``AgentEnv`` core with one action per agent (``what`` names each in errors)."""

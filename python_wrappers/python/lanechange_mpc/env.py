@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec, render_settings
+from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec
 from lanechange_mpc._form import RustForm
 
 
@@ -78,9 +78,10 @@ class LaneChangeEnv(RustForm, gym.Env):
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
     observation="kinematics", action="continuous", reward_scale=0.01, collision_penalty=100.0, off_road_penalty=100.0,
-    max_episode_steps=50, info="full", sim_config=None, render_mode=None, render_width=640, render_height=200, timing_info=False)``; the
-    keywords other than ``agent``, ``render_*`` and ``timing_info`` are those of
-    :class:`lanechange_mpc.EnvOptions`, shared with the vector, SB3 and PettingZoo forms.
+    max_episode_steps=50, info="full", sim_config=None, render_mode=None, render_width=640, render_height=200, render_hud=False,
+    timing_info=False)``; ``render_width``, ``render_height``, ``render_hud`` (frames with a head-up display) and
+    ``timing_info`` are the forms' own keywords (``lanechange_mpc._config.FormOptions``), the others after ``agent``
+    those of :class:`lanechange_mpc.EnvOptions`; every form (vector, SB3, PettingZoo) takes them all.
     ``info`` (``info="full"``, the default) holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
     states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_stand_ins``/
     ``iterations``/``max_safety_slack``
@@ -107,24 +108,11 @@ class LaneChangeEnv(RustForm, gym.Env):
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
     _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_reward")
 
-    def __init__(
-        self,
-        agent: str = "ev",
-        *,
-        render_mode: str | None = None,
-        render_width: int = 640,
-        render_height: int = 200,
-        render_hud: bool = False,
-        timing_info: bool = False,
-        **options: Any,
-    ) -> None:
-        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
-        setup = self._build([agent], options, timing=timing_info)
+    def __init__(self, agent: str = "ev", *, render_mode: str | None = None, **options: Any) -> None:
+        setup = self._build([agent], options, render_mode)
         self.agent = agent
         #: Control periods after which the core truncates an episode.
         self.max_episode_steps = setup.options.max_episode_steps
-        #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward.
-        self.render_hud = bool(render_hud)
         self._last_reward: float | None = None
         self.observation_space, self.observation_names = observation_spec(self._core)
         self.action_space = setup.action_space

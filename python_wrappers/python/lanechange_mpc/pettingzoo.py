@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec, render_settings
+from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec
 from lanechange_mpc._form import RustForm
 
 try:
@@ -26,16 +26,11 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     _EPISODE_ATTRIBUTES = ("agents", "_np_random", "_last_rewards")
 
-    def __init__(
-        self, *, render_mode: str | None = None, render_width: int = 640, render_height: int = 200, render_hud: bool = False, **options: Any
-    ) -> None:
+    def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]
         self.agents: list[str] = []
-        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
-        #: Frames carry the head-up display (time, speeds, drivers, both agents' last rewards).
-        self.render_hud = bool(render_hud)
         self._last_rewards: list[float | None] = [None, None]
-        setup = self._build(self.possible_agents, options)
+        setup = self._build(self.possible_agents, options, render_mode)
         self.max_episode_steps = setup.options.max_episode_steps
         self._observation_space, _ = observation_spec(self._core)
         self._action_space = setup.action_space

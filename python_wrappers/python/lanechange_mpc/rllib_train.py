@@ -9,8 +9,8 @@ Rust vector env (:class:`lanechange_mpc.vector.LaneChangeVectorEnv`, RLlib's
 ``--address`` joins an existing cluster (``ray.init(address=...)``); otherwise a local Ray uses this
 machine's CPUs (or ``--num-cpus``). Writes ``DIR/result.json`` (env steps sampled, env steps/s, the
 per-iteration returns, budget, seed, versions, wall times, the command), the RLlib checkpoint
-``DIR/checkpoint/``, ``DIR/learning_curve.png``, and - through :mod:`lanechange_mpc.sb3_compare`'s
-evaluation, reused - ``DIR/results.csv``/``results.md``/``episodes.json``: the policy restored from the
+``DIR/checkpoint/``, ``DIR/learning_curve.png``, and - through :mod:`lanechange_mpc.training`'s
+evaluation (shared with ``sb3_compare``) - ``DIR/results.csv``/``results.md``/``episodes.json``: the policy restored from the
 checkpoint, evaluated deterministically on the baseline evaluation's scenarios next to the MPC baselines.
 See ``docs/scale-out.md``.
 """
@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -32,8 +31,7 @@ import numpy as np
 import lanechange_mpc
 from lanechange_mpc import _core
 from lanechange_mpc._config import OBSERVATIONS
-from lanechange_mpc.evaluate import terminal_table
-from lanechange_mpc.sb3_compare import compare_with_baselines, evaluate_agent
+from lanechange_mpc.training import add_common_arguments, evaluate_and_record, opponent_kwargs, parse_with_resume, plot_learning_curve, positive
 from lanechange_mpc.vector import LaneChangeVectorEnv
 
 #: The name of the environment in Ray's registry (see :func:`make_rllib_env`).
@@ -243,7 +241,7 @@ def sampling_throughput(algo: Any, steps_per_runner: int, repeats: int = 3) -> d
 
 class RLModulePolicy:
     """A trained RLModule behind SB3's ``predict(obs, deterministic)`` interface, so that
-    :func:`lanechange_mpc.sb3_compare.evaluate_agent` evaluates it. The deterministic action is the mode
+    :func:`lanechange_mpc.training.evaluate_agent` evaluates it. The deterministic action is the mode
     of the module's inference distribution, mapped onto the action space as RLlib's module-to-env
     connector does (``unsquash_action``: ``[-1, 1]`` onto the bounds, then clipped); a meta-action (a
     ``Discrete`` space) is the most likely index."""
@@ -287,45 +285,6 @@ def restore_algorithm(checkpoint: Path) -> Any:
     return Algorithm.from_checkpoint(str(Path(checkpoint).resolve()))
 
 
-def plot_learning_curve(history: list[dict[str, Any]], out: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [h for h in history if h["episode_return_mean"] is not None]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    if rows:
-        steps = [h["env_steps_sampled_lifetime"] for h in rows]
-        ax.plot(steps, [h["episode_return_mean"] for h in rows], marker="o", label="mean episode return")
-        ax2 = ax.twinx()
-        ax2.plot(steps, [h["episode_len_mean"] for h in rows], color="grey", linestyle="--", label="mean episode length")
-        ax2.set_ylabel("length [steps]")
-        lines = ax.get_lines() + ax2.get_lines()
-        ax.legend(lines, [line.get_label() for line in lines], loc="best", fontsize=8)
-    else:
-        ax.text(0.5, 0.5, "no episode finished within the budget", ha="center", transform=ax.transAxes)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("return")
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=110)
-    plt.close(fig)
-
-
-def _positive(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
-        return value
-
-    return parse
-
-
 #: Seconds to wait for a cluster's head node before giving up (Ray itself retries forever).
 CONNECT_TIMEOUT_S = 10.0
 
@@ -352,14 +311,11 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
 def env_config_of(args: argparse.Namespace) -> dict[str, Any]:
     """The ``gymnasium.make`` keywords of the training environments: the agent's vehicle, action and
     observation, the other vehicle's driver and the EV MPC preset."""
-    config: dict[str, Any] = {"agent": args.agent, "action": args.action, "observation": args.observation}
-    if args.agent == "tv":
-        config["ev_driver"] = args.ev_driver
-    else:
-        config["tv_driver"] = args.tv_driver
-    if args.ev_mpc is not None:
-        config["sim_config"] = {"ev_mpc": args.ev_mpc}
-    return config
+    return {"agent": args.agent, "action": args.action, **_evaluation_kwargs(args)}
+
+
+def _evaluation_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    return {"observation": args.observation, **opponent_kwargs(args)}
 
 
 def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.ArgumentParser]:
@@ -370,43 +326,23 @@ def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, argparse.Arg
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--algo", choices=ALGOS, help="required unless --resume")
-    parser.add_argument("--timesteps", type=_positive(1), default=100_000, help="env steps to sample (whole iterations)")
-    parser.add_argument("--env-runners", type=_positive(0), default=1, help="RLlib env runners (0: sample in the driver)")
-    parser.add_argument("--envs-per-runner", type=_positive(1), default=8, help="native Rust sub-environments per env runner")
-    parser.add_argument("--eval-episodes", type=_positive(0), default=100, help="seeded evaluation episodes (+ the paper scenario)")
-    parser.add_argument("--eval-seed", type=_positive(0), default=0)
-    parser.add_argument("--seed", type=_positive(0), default=0)
-    parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
+    parser.add_argument("--timesteps", type=positive(1), default=100_000, help="env steps to sample (whole iterations)")
+    parser.add_argument("--env-runners", type=positive(0), default=1, help="RLlib env runners (0: sample in the driver)")
+    parser.add_argument("--envs-per-runner", type=positive(1), default=8, help="native Rust sub-environments per env runner")
     parser.add_argument("--action", choices=["continuous", "meta"], default="continuous", help="the agent's action interface (meta: PPO only)")
     parser.add_argument("--observation", choices=OBSERVATIONS, default="kinematics", help="the agent's observation")
-    parser.add_argument("--ev-driver", default="gru_mpc", help="the EV's driver when the agent drives the TV")
-    parser.add_argument("--tv-driver", default="mpc", help="the TV's driver when the agent drives the EV (reactive_mpc: a TV that reacts)")
-    parser.add_argument("--ev-mpc", default=None, help="MPC preset of the EV's MPC drivers (default: the paper's)")
     parser.add_argument("--address", default=None, help="join this Ray cluster (e.g. auto or HEAD:6379) instead of starting a local Ray")
     parser.add_argument(
         "--sampling-steps",
-        type=_positive(0),
+        type=positive(0),
         default=2048,
         help="env steps per env runner of the sampling-only throughput measurement after training, 3 times (0: skip)",
     )
-    parser.add_argument("--num-cpus", type=_positive(1), default=None, help="CPUs of the local Ray (default: this machine's); not with --address")
-    parser.add_argument("--out", type=Path, help="output folder (required unless --resume)")
-    parser.add_argument(
-        "--checkpoint-every", type=_positive(0), default=20_000, help="env steps between checkpoints in OUT/checkpoint (0: at the end only)"
-    )
-    parser.add_argument("--resume", type=Path, default=None, help="continue the killed run in this folder from its last checkpoint (its own options)")
-    given = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(given)
-    if args.resume is not None:
-        folder = args.resume
-        if not (folder / CHECKPOINT_STATE).exists() or not (folder / CHECKPOINT).exists():
-            parser.error(f"argument --resume: no checkpoint in {folder}")
-        given = json.loads((folder / CHECKPOINT_STATE).read_text())["argv"]
-        args = parser.parse_args(given)
-        args.out, args.resume = folder, folder
-    if args.out is None or args.algo is None:
-        parser.error("the arguments --algo and --out are required (or --resume DIR)")
-    args.argv = given
+    parser.add_argument("--num-cpus", type=positive(1), default=None, help="CPUs of the local Ray (default: this machine's); not with --address")
+    add_common_arguments(parser, checkpoint_every=20_000)
+    args = parse_with_resume(parser, argv, CHECKPOINT_STATE)
+    if args.resume is not None and not (args.out / CHECKPOINT).exists():
+        parser.error(f"argument --resume: no checkpoint in {args.out}")
     if args.envs_per_runner > _core.MAX_NUM_ENVS:
         parser.error(f"argument --envs-per-runner: at most {_core.MAX_NUM_ENVS}, got {args.envs_per_runner}")
     # RLlib seeds numpy's global generator with seed + runner index (< 2**32); see RunnerSeeding.
@@ -482,23 +418,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if started_ray:
             ray.shutdown()
 
+    finished = [h for h in history if h["episode_return_mean"] is not None]
     plot_learning_curve(
-        history, args.out, f"RLlib {args.algo.upper()} on LaneChangeMPC-v0 ({args.env_runners} x {args.envs_per_runner} envs, seed {args.seed})"
+        [h["env_steps_sampled_lifetime"] for h in finished],
+        [h["episode_return_mean"] for h in finished],
+        [h["episode_len_mean"] for h in finished],
+        args.out,
+        f"RLlib {args.algo.upper()} on LaneChangeMPC-v0 ({args.env_runners} x {args.envs_per_runner} envs, seed {args.seed})",
     )
-    policy = policy_from_checkpoint(checkpoint)
-    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-    eval_started = time.perf_counter()
-    env_kwargs = {k: v for k, v in env_config_of(args).items() if k not in ("agent", "action")}
-    rl = evaluate_agent(policy, args.agent, seeds, action=args.action, env_kwargs=env_kwargs)
-    eval_wall = time.perf_counter() - eval_started
-    name = f"rllib_{args.algo}_{args.agent}"
-    sim_config = env_kwargs.get("sim_config")
-    summaries = compare_with_baselines(
-        name, rl, args.agent, args.eval_episodes, args.eval_seed, args.out, ev_driver=args.ev_driver, tv_driver=args.tv_driver, sim_config=sim_config
-    )
-
     steps = history[-1]["env_steps_sampled_lifetime"]
-    returns = [h["episode_return_mean"] for h in history if h["episode_return_mean"] is not None]
+    returns = [h["episode_return_mean"] for h in finished]
     result = {
         "command": ["python", "-m", "lanechange_mpc.rllib_train", *args.argv],
         "algo": args.algo,
@@ -522,23 +451,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "episode_return_last": returns[-1] if returns else None,
         "setup_wall_time_s": setup_wall,
         "train_wall_time_s": train_wall,
-        "eval_wall_time_s": eval_wall,
-        "eval_episodes": args.eval_episodes + 1,
-        "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1] if args.eval_episodes else [],
-        "checkpoint": "checkpoint",
+        "checkpoint": CHECKPOINT,
         # This machine's 1-minute load average before and after training (other jobs share its CPUs).
         "load_average_1m": [load_before, load_after],
-        "versions": {
-            "ray": ray.__version__,
-            "gymnasium": gym.__version__,
-            "torch": torch.__version__,
-            "numpy": np.__version__,
-            "lanechange_mpc": lanechange_mpc.__version__,
-        },
-        "summaries": summaries,
+        "versions": {"ray": ray.__version__},
     }
-    (args.out / "result.json").write_text(json.dumps(result, indent=2))
-    print(terminal_table(summaries))
+    name = f"rllib_{args.algo}_{args.agent}"
+    result = evaluate_and_record(policy_from_checkpoint(checkpoint), name, args, _evaluation_kwargs(args), args.action, "result.json", result)
     print(f"{name}: {steps} env steps in {train_wall:.1f} s ({steps / train_wall:.0f} steps/s); wrote {args.out}")
     return result
 

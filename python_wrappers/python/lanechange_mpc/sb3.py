@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings
+from lanechange_mpc._config import observation_spec
 from lanechange_mpc._form import RustForm
 
 try:
@@ -29,24 +29,10 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
     _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards")
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        *,
-        agent: str = "ev",
-        render_mode: str | None = None,
-        render_width: int = 640,
-        render_height: int = 200,
-        render_hud: bool = False,
-        timing_info: bool = False,
-        **options: Any,
-    ) -> None:
-        # render_mode is read back by VecEnv.__init__ through get_attr.
-        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
-        #: Frames carry the single env's head-up display (time, speeds, drivers, last reward).
-        self.render_hud, self._last_rewards = bool(render_hud), None
-        self.agent = agent
-        setup = self._build([agent], options, num_envs=int(num_envs), autoreset="same_step", timing=timing_info)
+    def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
+        # render_mode (set by _build) is read back by VecEnv.__init__ through get_attr.
+        self.agent, self._last_rewards = agent, None
+        setup = self._build([agent], options, render_mode, num_envs=int(num_envs), autoreset="same_step")
         observation_space, self.observation_names = observation_spec(self._core)
         super().__init__(int(num_envs), observation_space, setup.action_space)
         # VecEnv.__init__ keeps only the render modes; VecVideoRecorder reads the frame rate from here.
@@ -54,12 +40,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._actions: np.ndarray | list[int] | None = None
 
     def reset(self) -> np.ndarray:
-        core = self._open_core()
-        if any(s is not None for s in self._seeds):
-            fresh = np.random.default_rng()
-            obs = core.reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in self._seeds])
-        else:
-            obs = core.reset(None)
+        obs = self._reset_batch(list(self._seeds), np.random.default_rng())
         self._reset_seeds()
         self._reset_options()
         return obs

@@ -19,16 +19,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
-
-import lanechange_mpc
-from lanechange_mpc.evaluate import evaluate_drivers, terminal_table, write_results
+from lanechange_mpc.training import add_common_arguments, evaluate_and_record, opponent_kwargs, parse_with_resume, plot_learning_curve, positive
 
 #: The action interface each algorithm learns on.
 ACTION_OF = {"ppo": "continuous", "sac": "continuous", "dqn": "meta"}
@@ -188,162 +183,53 @@ def _has_progress_bar() -> bool:
     return True
 
 
-def evaluate_agent(
-    model: Any, agent: str, seeds: list[int], include_paper: bool = True, action: str = "continuous", env_kwargs: dict[str, Any] | None = None
-) -> list[dict[str, Any]]:
-    """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions), with
-    the training's ``env_kwargs``."""
-    env = gym.make("LaneChangeMPC-v0", agent=agent, action=action, **(env_kwargs or {}))
-    scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
-    metrics = []
-    for options in scenarios:
-        obs, _ = env.reset(options=options)
-        done = False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
-        metrics.append(env.unwrapped.episode_metrics())
-    return metrics
-
-
-def baseline_results(
-    agent: str, episodes: int, seed: int, ev_driver: str = "gru_mpc", tv_driver: str = "mpc", sim_config: dict[str, Any] | None = None
-) -> list[tuple[str, list[dict[str, Any]]]]:
-    """The MPC baselines on the scenarios :func:`evaluate_agent` uses (seeds ``seed ..`` + the paper
-    scenario). For a learned EV: the four baseline EV drivers (paper preset) and the defensive GRU-MPC,
-    against ``tv_driver``, or against it with ``sim_config`` when one is given. For a learned TV: the
-    paper's TV-MPC and the reactive TV against the same ``ev_driver`` (rows ``tv_<driver>``; the metrics
-    are the EV's, as in the learned TV's row)."""
-    if agent == "ev":
-        if sim_config is not None:
-            return evaluate_drivers(episodes=episodes, seed=seed, tv_driver=tv_driver, sim_config=sim_config, progress=False)
-        baselines = evaluate_drivers(episodes=episodes, seed=seed, tv_driver=tv_driver, progress=False)
-        defensive = evaluate_drivers(["gru_mpc"], episodes, seed, tv_driver=tv_driver, sim_config={"ev_mpc": "defensive"}, progress=False)
-        return baselines + [("gru_mpc_defensive", m) for _, m in defensive]
-    return [
-        (f"tv_{tv}", m)
-        for tv in ("mpc", "reactive_mpc")
-        for _, m in evaluate_drivers([ev_driver], episodes, seed, tv_driver=tv, sim_config=sim_config, progress=False)
-    ]
-
-
-def compare_with_baselines(
-    name: str, metrics: list[dict[str, Any]], agent: str, episodes: int, seed: int, out: Path, **baselines: Any
-) -> list[dict[str, Any]]:
-    """One table of the learned agent ``name`` (its per-episode ``metrics`` from :func:`evaluate_agent`)
-    next to :func:`baseline_results` (``baselines``: its driver and config keywords): writes
-    ``results.csv``, ``results.md``, ``episodes.json`` and the distribution plots into ``out`` and returns
-    the summaries (the learned agent first)."""
-    return write_results([(name, metrics)] + baseline_results(agent, episodes, seed, **baselines), out)
-
-
-def plot_learning_curve(out: Path, title: str) -> None:
-    import csv
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    with open(out / "progress.csv") as f:
-        rows = [r for r in csv.DictReader(f) if r.get("rollout/ep_rew_mean")]
-    if not rows:
-        return
-    steps = [float(r["time/total_timesteps"]) for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, [float(r["rollout/ep_rew_mean"]) for r in rows], label="mean episode return")
-    ax2 = ax.twinx()
-    ax2.plot(steps, [float(r["rollout/ep_len_mean"]) for r in rows], color="grey", linestyle="--", label="mean episode length")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("return")
-    ax2.set_ylabel("length [steps]")
-    ax.set_title(title)
-    fig.legend(loc="lower right")
-    fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=110)
-    plt.close(fig)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(
         description="stable-baselines3 (PPO, SAC or DQN) trained on LaneChangeMPC-v0 and evaluated next to the MPC baselines.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--algo", choices=sorted(ACTION_OF), help="required unless --resume")
-    parser.add_argument("--timesteps", type=int, default=200_000)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, help="output folder (required unless --resume)")
-    parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
-    parser.add_argument("--n-envs", type=int, default=8, help="native vectorised environments of PPO and DQN")
-    parser.add_argument("--eval-episodes", type=int, default=100)
-    parser.add_argument("--eval-seed", type=int, default=0)
-    parser.add_argument("--ev-driver", default="gru_mpc", help="the EV's driver when the agent drives the TV")
-    parser.add_argument("--tv-driver", default="mpc", help="the TV's driver when the agent drives the EV (reactive_mpc: a TV that reacts)")
-    parser.add_argument("--ev-mpc", default=None, help="MPC preset of the EV's MPC drivers (default: the paper's)")
-    parser.add_argument("--checkpoint-every", type=int, default=20_000, help="env steps between checkpoints in OUT/checkpoint (0: none)")
-    parser.add_argument("--resume", type=Path, default=None, help="continue the killed run in this folder from its last checkpoint (its own options)")
-    given = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(given)
-    resume = args.resume is not None
-    if resume:
-        folder = args.resume
-        checkpoint = folder / CHECKPOINT_FOLDER / "checkpoint.json"
-        if not checkpoint.exists():
-            parser.error(f"argument --resume: no checkpoint in {folder} ({checkpoint} missing)")
-        given = json.loads(checkpoint.read_text())["argv"]
-        args = parser.parse_args(given)
-        args.out = folder
-    if args.algo is None or args.out is None:
-        parser.error("the arguments --algo and --out are required (or --resume DIR)")
+    parser.add_argument("--timesteps", type=positive(1), default=200_000)
+    parser.add_argument("--n-envs", type=positive(1), default=8, help="native vectorised environments of PPO and DQN")
+    add_common_arguments(parser, checkpoint_every=20_000)
+    args = parse_with_resume(parser, argv, f"{CHECKPOINT_FOLDER}/checkpoint.json")
     args.out.mkdir(parents=True, exist_ok=True)
-    sim_config = None if args.ev_mpc is None else {"ev_mpc": args.ev_mpc}
-    env_kwargs: dict[str, Any] = {"ev_driver": args.ev_driver} if args.agent == "tv" else {"tv_driver": args.tv_driver}
-    if sim_config is not None:
-        env_kwargs["sim_config"] = sim_config
+    env_kwargs = opponent_kwargs(args)
 
     model, train_wall, resumed_at = train(
-        args.algo, args.timesteps, args.seed, args.out, args.agent, args.n_envs, env_kwargs, args.checkpoint_every, resume, given
+        args.algo, args.timesteps, args.seed, args.out, args.agent, args.n_envs, env_kwargs, args.checkpoint_every, args.resume is not None, args.argv
     )
-    plot_learning_curve(args.out, f"{args.algo.upper()} on LaneChangeMPC-v0 (agent {args.agent}, seed {args.seed})")
-    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-    started = time.perf_counter()
-    rl = evaluate_agent(model, args.agent, seeds, action=ACTION_OF[args.algo], env_kwargs=env_kwargs)
-    eval_wall = time.perf_counter() - started
-    name = f"{args.algo}_{args.agent}"
-    summaries = compare_with_baselines(
-        name, rl, args.agent, args.eval_episodes, args.eval_seed, args.out, ev_driver=args.ev_driver, tv_driver=args.tv_driver, sim_config=sim_config
-    )
+    _plot_progress(args.out, f"{args.algo.upper()} on LaneChangeMPC-v0 (agent {args.agent}, seed {args.seed})")
     import stable_baselines3
-    import torch
 
+    name = f"{args.algo}_{args.agent}"
     run = {
         "algo": args.algo,
         "agent": args.agent,
-        "opponent": {"ev_driver": args.ev_driver} if args.agent == "tv" else {"tv_driver": args.tv_driver},
-        "sim_config": sim_config,
+        "opponent": {k: v for k, v in env_kwargs.items() if k.endswith("_driver")},
+        "sim_config": env_kwargs.get("sim_config"),
         "timesteps": args.timesteps,
         "trained_timesteps": int(model.num_timesteps),
         "resumed_at": resumed_at,
         "seed": args.seed,
         "n_envs": 1 if args.algo == "sac" else args.n_envs,
         "action": ACTION_OF[args.algo],
-        "eval_episodes": args.eval_episodes + 1,
-        "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
         "train_wall_time_s": train_wall,
-        "eval_wall_time_s": eval_wall,
-        "versions": {
-            "lanechange_mpc": lanechange_mpc.__version__,
-            "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__,
-            "numpy": np.__version__,
-        },
-        "summaries": summaries,
+        "versions": {"stable_baselines3": stable_baselines3.__version__},
     }
-    (args.out / "run.json").write_text(json.dumps(run, indent=2))
-    print(terminal_table(summaries))
+    run = evaluate_and_record(model, name, args, env_kwargs, ACTION_OF[args.algo], "run.json", run)
     print(f"{name}: trained {args.timesteps} steps in {train_wall:.0f} s; wrote {args.out}")
     return run
+
+
+def _plot_progress(out: Path, title: str) -> None:
+    """The learning curve of SB3's ``progress.csv`` (rows with a finished episode)."""
+    rows = [r for r in _read_rows(out / "progress.csv") if r.get("rollout/ep_rew_mean")]
+
+    def column(key: str) -> list[float]:
+        return [float(r[key]) for r in rows]
+
+    plot_learning_curve(column("time/total_timesteps"), column("rollout/ep_rew_mean"), column("rollout/ep_len_mean"), out, title)
 
 
 if __name__ == "__main__":

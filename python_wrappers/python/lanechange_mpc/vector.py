@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from lanechange_mpc._config import first_episode_seed, observation_spec, render_settings, tile_frames
+from lanechange_mpc._config import observation_spec, tile_frames
 from lanechange_mpc._form import RustForm
 
 
@@ -29,31 +29,16 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
     _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_last_rewards")
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        *,
-        agent: str = "ev",
-        render_mode: str | None = None,
-        render_width: int = 640,
-        render_height: int = 200,
-        render_hud: bool = False,
-        timing_info: bool = False,
-        **options: Any,
-    ) -> None:
-        self.render_mode, self.render_size = render_settings(render_mode, render_width, render_height, self.metadata["render_modes"])
-        #: Frames carry the single env's head-up display (time, speeds, drivers, last reward).
-        self.render_hud, self.agent = bool(render_hud), agent
+    def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
+        self.agent, self.num_envs = agent, int(num_envs)
         self._last_rewards: np.ndarray | None = None
-        self.num_envs = int(num_envs)
-        setup = self._build([agent], options, num_envs=self.num_envs, autoreset="next_step", timing=timing_info)
+        setup = self._build([agent], options, render_mode, num_envs=self.num_envs, autoreset="next_step")
         self.single_observation_space, _ = observation_spec(self._core)
         self.single_action_space = setup.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        core = self._open_core()
         if options:
             raise ValueError("the vector env takes no reset options (the paper scenario is a single-env option)")
         if isinstance(seed, (list, tuple)):
@@ -63,10 +48,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         else:
             seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
-        if all(s is None for s in seeds):
-            return core.reset(None), {}
-        episode_seeds = [first_episode_seed(s) if s is not None else int(self.np_random.integers(0, 2**63 - 1)) for s in seeds]
-        return core.reset(episode_seeds), {}
+        return self._reset_batch(seeds, self.np_random), {}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         # The infos come from Rust in Gymnasium's vector layout, `_key` masks included.
