@@ -116,7 +116,9 @@ pub struct Bounds {
     pub max_lateral_accel: Option<f64>,
 }
 
-/// The paper's lateral bounds (Sec. IV-B road: three 5.25 m lanes, `l_veh = 1.0`), metres.
+/// The paper's lateral bounds (Sec. IV-B road: three 5.25 m lanes, `l_veh = 1.0`), metres: the default of
+/// an MPC used without a road. The env derives its MPCs' bounds from its road and vehicle footprint
+/// instead (`SimConfig::mpc`); its tests hold the two equal on the paper's road.
 pub const PAPER_LATERAL_BOUNDS_M: (f64, f64) = (1.0, 14.75);
 
 impl Bounds {

@@ -382,7 +382,9 @@ fn recorded_tv_trajectories_start_with_the_pre_episode_history_and_mark_the_firs
 #[test]
 fn unset_mpc_lateral_bounds_follow_the_road_and_set_ones_are_kept() {
     let mut config = SimConfig::default();
-    assert_eq!(config.mpc(env::Role::Ev).bounds.lateral(), (1.0, 14.75), "the paper's on the paper's road");
+    // The controller's own default (for an MPC used without a road) is what the env derives on the paper's road.
+    assert_eq!(config.mpc(env::Role::Ev).bounds.lateral(), controller::PAPER_LATERAL_BOUNDS_M);
+    assert_eq!(controller::PAPER_LATERAL_BOUNDS_M, (1.0, 14.75), "paper Sec. IV-B: l_veh and 3 w_lane - l_veh");
     config.road.lane_count = 10;
     assert_eq!(config.mpc(env::Role::Ev).bounds.lateral(), (1.0, 51.5), "half the vehicle width inside each edge");
     config.tv_mpc.bounds.y_max = Some(20.0);

@@ -105,6 +105,8 @@ def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
         ["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")]
     )
     assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc", "tv_reactive_mpc"]
+    assert (tmp_path / "tv" / "results.md").read_text().startswith("Rows: the TV's driver"), "a learned TV's table says whose metrics it shows"
+    assert not (tmp_path / "results.md").read_text().startswith("Rows:")
     dqn = sb3_compare.main(
         ["--algo", "dqn", "--timesteps", "200", "--n-envs", "2", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "dqn")]
     )

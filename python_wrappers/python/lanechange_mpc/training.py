@@ -132,8 +132,19 @@ def compare_with_baselines(
     """One table of the learned agent ``name`` (its per-episode ``metrics`` from :func:`evaluate_agent`)
     next to :func:`baseline_results` (``baselines``: its driver and config keywords): writes
     ``results.csv``, ``results.md``, ``episodes.json`` and the distribution plots into ``out`` and returns
-    the summaries (the learned agent first)."""
-    return write_results([(name, metrics)] + baseline_results(agent, episodes, seed, **baselines), out)
+    the summaries (the learned agent first). A learned TV's table says that its metrics are the EV's."""
+    summaries = write_results([(name, metrics)] + baseline_results(agent, episodes, seed, **baselines), out)
+    if agent == "tv":
+        table = out / "results.md"
+        table.write_text(f"{TV_AGENT_CAPTION}\n\n{table.read_text()}")
+    return summaries
+
+
+#: The caption of a learned TV's tables: every row drives the TV, every metric is measured on the EV.
+TV_AGENT_CAPTION = (
+    "Rows: the TV's driver (the learned TV, then tv_<driver> baselines) against the same EV driver; "
+    "every metric is the EV's (its collisions, distances, speed, comfort)."
+)
 
 
 def evaluate_and_record(
@@ -175,6 +186,8 @@ def evaluate_and_record(
         "summaries": summaries,
     }
     (args.out / record_file).write_text(json.dumps(record, indent=2))
+    if args.agent == "tv":
+        print(TV_AGENT_CAPTION)
     print(terminal_table(summaries))
     return record
 
