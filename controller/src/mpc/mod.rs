@@ -16,7 +16,7 @@ use crate::config::{LinearizationMode, MpcConfig};
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
 use crate::model::{ControlInput, VehicleState};
-use crate::qp::{MpcProblem, QpBackendKind, QpConvergence, QpOutcome};
+use crate::qp::{MpcProblem, PlanEvaluation, QpBackendKind, QpConvergence, QpOutcome};
 use crate::safety::HalfPlane;
 
 /// A persistent MPC: keeps one QP backend per problem shape (with and without safety constraint), its
@@ -26,9 +26,10 @@ pub struct Mpc {
     /// Indexed by `with_safety as usize`.
     solvers: [Option<QpSolvers>; 2],
     previous_plan: Option<PreviousPlan>,
+    buffers: CallBuffers,
 }
 
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct PreviousPlan {
     inputs: Vec<ControlInput>,
     states: Vec<VehicleState>,
@@ -48,13 +49,19 @@ pub struct MpcState {
     solvers: [Option<SolverState>; 2],
 }
 
-/// The plan of one converged QP pass.
-struct PassResult {
-    inputs: Vec<[f64; 2]>,
-    outcome: QpOutcome,
-    backend: QpBackendKind,
+/// Scratch of one call's SQP passes, sized by the first call and reused by every later one, so that a call
+/// on the condensed backend allocates nothing (clarabel, standing in, allocates its own).
+#[derive(Default)]
+struct CallBuffers {
+    /// Linearisation points of the pass being solved, and of the pass after it.
     points: Vec<[f64; 2]>,
+    next_points: Vec<[f64; 2]>,
     planes: Vec<HalfPlane>,
+    /// The last converged pass: its inputs, linearisation points and half-planes.
+    best_inputs: Vec<[f64; 2]>,
+    best_points: Vec<[f64; 2]>,
+    best_planes: Vec<HalfPlane>,
+    plan: PlanEvaluation,
 }
 
 impl Clone for Mpc {
@@ -63,7 +70,12 @@ impl Clone for Mpc {
     /// solver tolerance, not bit for bit, because equilibration is recomputed).
     fn clone(&self) -> Self {
         let solvers = std::array::from_fn(|i| self.solvers[i].as_ref().map(|s| s.clone_for(&self.config, i == 1)));
-        Self { config: self.config.clone(), solvers, previous_plan: self.previous_plan.clone() }
+        Self {
+            config: self.config.clone(),
+            solvers,
+            previous_plan: self.previous_plan.clone(),
+            buffers: CallBuffers::default(),
+        }
     }
 }
 
@@ -71,7 +83,7 @@ impl Mpc {
     /// Validates `config` and prepares the controller. The QP is built on the first call.
     pub fn new(config: MpcConfig) -> Result<Self, ControllerError> {
         config.validate()?;
-        Ok(Self { config, solvers: [None, None], previous_plan: None })
+        Ok(Self { config, solvers: [None, None], previous_plan: None, buffers: CallBuffers::default() })
     }
 
     pub fn config(&self) -> &MpcConfig {
@@ -135,6 +147,14 @@ impl Mpc {
 
     /// Solves one MPC problem. Errors only on unusable requests; solver failures produce a fallback plan.
     pub fn solve(&mut self, request: &MpcRequest<'_>) -> Result<MpcSolution, ControllerError> {
+        let mut solution = MpcSolution::default();
+        self.solve_into(request, &mut solution)?;
+        Ok(solution)
+    }
+
+    /// [`solve`](Self::solve) into `solution`'s buffers: with the condensed backend a call then allocates
+    /// nothing (a closed loop reuses one solution). On an error `solution` is left unspecified.
+    pub fn solve_into(&mut self, request: &MpcRequest<'_>, solution: &mut MpcSolution) -> Result<(), ControllerError> {
         self.validate_request(request)?;
         // With two predictions, the more binding one stands for the TV from here on.
         let hedged;
@@ -146,18 +166,17 @@ impl Mpc {
             }
             _ => request,
         };
-        let n = self.config.horizon;
         let xi0 = request.state.to_vector();
         let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, self.config.dt);
         let previous_input = request.previous_input.unwrap_or(ControlInput::ZERO);
         let steer_bound = self.steer_bound(request.state.v);
         let with_safety = request.tv_positions.is_some();
-
-        let mut points: Vec<[f64; 2]> = match (request.tv_positions, request.linearization_points) {
-            (None, _) => Vec::new(),
-            (Some(_), Some(p)) => p.to_vec(),
-            (Some(tv), None) => self.default_linearization_points(&request.state, tv),
-        };
+        let mut buffers = std::mem::take(&mut self.buffers);
+        match (request.tv_positions, request.linearization_points) {
+            (None, _) => buffers.points.clear(),
+            (Some(_), Some(p)) => refill(&mut buffers.points, p),
+            (Some(tv), None) => self.default_linearization_points(&request.state, tv, &mut buffers.points),
+        }
 
         let config = &self.config;
         let solvers = self.solvers[with_safety as usize].get_or_insert_with(|| QpSolvers::new(config, with_safety));
@@ -165,7 +184,7 @@ impl Mpc {
         let passes = if with_safety { 1 + config.safety.sqp_iterations } else { 1 };
         let mut iterations = 0;
         let mut clarabel_stand_ins = 0;
-        let mut best: Option<PassResult> = None;
+        let mut best: Option<(QpOutcome, QpBackendKind)> = None;
         let mut failure = None;
         // The call's QP without safety half-planes; each pass adds its own.
         let base = MpcProblem {
@@ -178,15 +197,22 @@ impl Mpc {
             steer_bound,
             safety: None,
         };
+        let b = &mut buffers;
         for pass in 0..passes {
-            let planes: Vec<HalfPlane> = match request.tv_positions {
-                Some(tv) => (0..n)
-                    .map(|k| config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(points[k], tv[k]))
-                    .collect(),
-                None => Vec::new(),
+            b.planes.clear();
+            if let Some(tv) = request.tv_positions {
+                b.planes.extend(b.points.iter().zip(tv).enumerate().map(|(k, (&point, &centre))| {
+                    config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(point, centre)
+                }));
+            }
+            let problem = MpcProblem { safety: with_safety.then_some(b.planes.as_slice()), ..base };
+            let (outcome, backend, asked_clarabel) = match solvers.solve(config, &problem, pass > 0) {
+                Ok(solved) => solved,
+                Err(e) => {
+                    self.buffers = buffers;
+                    return Err(e);
+                }
             };
-            let problem = MpcProblem { safety: with_safety.then_some(planes.as_slice()), ..base };
-            let (outcome, backend, asked_clarabel) = solvers.solve(config, &problem, pass > 0)?;
             iterations += outcome.iterations;
             clarabel_stand_ins += asked_clarabel as u32;
             if outcome.convergence == QpConvergence::Failed {
@@ -194,70 +220,64 @@ impl Mpc {
                 failure = Some(outcome);
                 break;
             }
-            let inputs = solvers.inputs(backend).to_vec();
-            if let (true, Some(tv)) = (pass + 1 < passes, request.tv_positions) {
-                let plan = problem.rollout(&inputs)[1..].iter().map(|xi| [xi[0], xi[1]]).collect();
-                let next_points = car_following_points(config, &request.state, tv, plan);
-                best = Some(PassResult {
-                    inputs,
-                    outcome,
-                    backend,
-                    points: std::mem::replace(&mut points, next_points),
-                    planes,
-                });
-            } else {
-                best = Some(PassResult { inputs, outcome, backend, points: std::mem::take(&mut points), planes });
-                break;
+            refill(&mut b.best_inputs, solvers.inputs(backend));
+            best = Some((outcome, backend));
+            std::mem::swap(&mut b.best_planes, &mut b.planes);
+            match request.tv_positions {
+                Some(tv) if pass + 1 < passes => {
+                    base.rollout_into(&b.best_inputs, &mut b.plan.states);
+                    b.next_points.clear();
+                    b.next_points.extend(b.plan.states[1..].iter().map(|xi| [xi[0], xi[1]]));
+                    car_following_points(config, &request.state, tv, &mut b.next_points);
+                    std::mem::swap(&mut b.best_points, &mut b.points);
+                    std::mem::swap(&mut b.points, &mut b.next_points);
+                }
+                _ => {
+                    std::mem::swap(&mut b.best_points, &mut b.points);
+                    break;
+                }
             }
         }
-        let solve_time_us = started.elapsed().as_secs_f64() * 1e6;
+        solution.solve_time_us = started.elapsed().as_secs_f64() * 1e6;
+        solution.iterations = iterations;
+        solution.clarabel_stand_ins = clarabel_stand_ins;
 
-        let solution = match best {
-            Some(pass) => {
-                let problem = MpcProblem { safety: with_safety.then_some(pass.planes.as_slice()), ..base };
-                let plan = problem.evaluate(&pass.inputs);
-                MpcSolution {
-                    inputs: pass.inputs.iter().map(|&u| ControlInput::from(u)).collect(),
-                    states: plan.states.iter().map(VehicleState::from_vector).collect(),
-                    safety_slacks: plan.safety_slacks,
-                    state_bound_slacks: plan.bound_slacks,
-                    linearization_points: pass.points,
-                    status: if pass.outcome.convergence == QpConvergence::Solved {
-                        MpcStatus::Solved
-                    } else {
-                        MpcStatus::AlmostSolved
-                    },
-                    solver_status: pass.outcome.status.to_owned(),
-                    backend: pass.backend,
-                    clarabel_stand_ins,
-                    iterations,
-                    solve_time_us,
-                    objective: plan.objective,
-                }
+        match best {
+            Some((outcome, backend)) => {
+                let problem = MpcProblem { safety: with_safety.then_some(b.best_planes.as_slice()), ..base };
+                problem.evaluate_into(&b.best_inputs, &mut b.plan);
+                let plan = &b.plan;
+                solution.inputs.clear();
+                solution.inputs.extend(b.best_inputs.iter().map(|&u| ControlInput::from(u)));
+                solution.states.clear();
+                solution.states.extend(plan.states.iter().map(VehicleState::from_vector));
+                refill(&mut solution.safety_slacks, &plan.safety_slacks);
+                refill(&mut solution.state_bound_slacks, &plan.bound_slacks);
+                refill(&mut solution.linearization_points, &b.best_points);
+                solution.status = if outcome.convergence == QpConvergence::Solved {
+                    MpcStatus::Solved
+                } else {
+                    MpcStatus::AlmostSolved
+                };
+                set_text(&mut solution.solver_status, outcome.status);
+                solution.backend = backend;
+                solution.objective = plan.objective;
             }
             None => {
                 let status = failure.map_or("Unsolved", |f| f.status);
-                let mut fallback =
-                    self.fallback(&linear, request.state, points, status.to_owned(), iterations, solve_time_us);
-                fallback.clarabel_stand_ins = clarabel_stand_ins;
-                fallback
+                self.fallback_into(&linear, request.state, &b.points, status, solution);
             }
+        }
+        self.buffers = buffers;
+        let (shifts, braking) = match (solution.status, &self.previous_plan) {
+            (MpcStatus::FallbackShiftedPlan, Some(plan)) => (plan.shifts + 1, false),
+            (status, _) => (0, status == MpcStatus::FallbackBraking),
         };
-        self.previous_plan = Some(match (&solution.status, self.previous_plan.take()) {
-            (MpcStatus::FallbackShiftedPlan, Some(plan)) => PreviousPlan {
-                inputs: solution.inputs.clone(),
-                states: solution.states.clone(),
-                shifts: plan.shifts + 1,
-                braking: false,
-            },
-            (status, _) => PreviousPlan {
-                inputs: solution.inputs.clone(),
-                states: solution.states.clone(),
-                shifts: 0,
-                braking: *status == MpcStatus::FallbackBraking,
-            },
-        });
-        Ok(solution)
+        let plan = self.previous_plan.get_or_insert_with(PreviousPlan::default);
+        refill(&mut plan.inputs, &solution.inputs);
+        refill(&mut plan.states, &solution.states);
+        (plan.shifts, plan.braking) = (shifts, braking);
+        Ok(())
     }
 
     /// Steering bound at speed `v`: the config's, tightened by the optional lateral-acceleration limit
@@ -294,69 +314,61 @@ impl Mpc {
         }
     }
 
-    fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]]) -> Vec<[f64; 2]> {
-        let n = self.config.horizon;
-        let constant_speed = || (1..=n).map(|k| state.constant_speed_position(k as f64 * self.config.dt)).collect();
+    /// The linearisation points of `config`'s mode into `points` (steps `1..N`).
+    fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]], points: &mut Vec<[f64; 2]>) {
+        let (n, dt) = (self.config.horizon, self.config.dt);
+        points.clear();
         match (&self.config.safety.linearization, &self.previous_plan) {
             (LinearizationMode::PreviousPlan, Some(plan)) if plan.shifts == 0 && !plan.braking => {
                 // Previous step k + 1 is this call's step k; extrapolate the last one linearly.
                 let s = &plan.states;
-                (1..=n)
-                    .map(|k| {
-                        if k < n {
-                            s[k + 1].position()
-                        } else {
-                            [2.0 * s[n].x - s[n - 1].x, 2.0 * s[n].y - s[n - 1].y]
-                        }
-                    })
-                    .collect()
+                points.extend((1..n).map(|k| s[k + 1].position()));
+                points.push([2.0 * s[n].x - s[n - 1].x, 2.0 * s[n].y - s[n - 1].y]);
             }
-            (LinearizationMode::CarFollowing, _) => car_following_points(&self.config, state, tv, constant_speed()),
-            _ => constant_speed(),
+            _ => {
+                points.extend((1..=n).map(|k| state.constant_speed_position(k as f64 * dt)));
+                car_following_points(&self.config, state, tv, points);
+            }
         }
     }
 
     /// The previous plan shifted by one step if the last solved plan has steps left (a plan solved `j`
     /// calls ago is used `N - 1` times at most), else full braking with zero steering; states are the
-    /// linearised model's rollout of those inputs.
-    fn fallback(
+    /// linearised model's rollout of those inputs. Fills every plan field of `solution`.
+    fn fallback_into(
         &self,
         linear: &DiscreteLinearModel,
         state: VehicleState,
-        linearization_points: Vec<[f64; 2]>,
-        solver_status: String,
-        iterations: u32,
-        solve_time_us: f64,
-    ) -> MpcSolution {
+        linearization_points: &[[f64; 2]],
+        solver_status: &str,
+        solution: &mut MpcSolution,
+    ) {
         let n = self.config.horizon;
-        let (inputs, status): (Vec<ControlInput>, MpcStatus) = match &self.previous_plan {
+        solution.inputs.clear();
+        solution.status = match &self.previous_plan {
             Some(plan) if plan.inputs.len() == n && !plan.braking && plan.shifts + 1 < n => {
-                let mut shifted = plan.inputs[1..].to_vec();
-                shifted.push(plan.inputs[n - 1]);
-                (shifted, MpcStatus::FallbackShiftedPlan)
+                solution.inputs.extend_from_slice(&plan.inputs[1..]);
+                solution.inputs.push(plan.inputs[n - 1]);
+                MpcStatus::FallbackShiftedPlan
             }
-            _ => (vec![ControlInput::new(self.config.bounds.accel_min, 0.0); n], MpcStatus::FallbackBraking),
+            _ => {
+                solution.inputs.resize(n, ControlInput::new(self.config.bounds.accel_min, 0.0));
+                MpcStatus::FallbackBraking
+            }
         };
-        let mut states = vec![state];
+        solution.states.clear();
+        solution.states.push(state);
         let mut xi = state.to_vector();
-        for u in &inputs {
+        for u in &solution.inputs {
             xi = linear.step(&xi, &u.to_vector());
-            states.push(VehicleState::from_vector(&xi));
+            solution.states.push(VehicleState::from_vector(&xi));
         }
-        MpcSolution {
-            inputs,
-            states,
-            safety_slacks: Vec::new(),
-            state_bound_slacks: Vec::new(),
-            linearization_points,
-            status,
-            solver_status,
-            backend: self.config.solver.backend,
-            clarabel_stand_ins: 0,
-            iterations,
-            solve_time_us,
-            objective: f64::NAN,
-        }
+        solution.safety_slacks.clear();
+        solution.state_bound_slacks.clear();
+        refill(&mut solution.linearization_points, linearization_points);
+        set_text(&mut solution.solver_status, solver_status);
+        solution.backend = self.config.solver.backend;
+        solution.objective = f64::NAN;
     }
 
     fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
@@ -405,27 +417,31 @@ impl Mpc {
     }
 }
 
-/// With [`LinearizationMode::CarFollowing`], `points` (EV positions for steps 1..N) with each in-path one
+/// With [`LinearizationMode::CarFollowing`], each in-path point of `points` (EV positions for steps 1..N)
 /// replaced by [`SafetyEllipse::car_following_point`](crate::SafetyEllipse::car_following_point); other
 /// modes keep `points`. The side (behind or ahead) is the one at the first prediction step for the
 /// whole horizon: a faster EV's constant-speed points pass the TV, and projecting those would ask it to
 /// overtake.
-fn car_following_points(
-    config: &MpcConfig,
-    state: &VehicleState,
-    tv: &[[f64; 2]],
-    points: Vec<[f64; 2]>,
-) -> Vec<[f64; 2]> {
+fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]], points: &mut [[f64; 2]]) {
     if config.safety.linearization != LinearizationMode::CarFollowing {
-        return points;
+        return;
     }
     let behind = tv.first().is_none_or(|c| state.x <= c[0]);
-    points
-        .into_iter()
-        .zip(tv)
-        .enumerate()
-        .map(|(k, (p, &c))| config.safety.ellipse_at_step(k + 1, config.dt).car_following_point(p, c, behind))
-        .collect()
+    for (k, (p, &c)) in points.iter_mut().zip(tv).enumerate() {
+        *p = config.safety.ellipse_at_step(k + 1, config.dt).car_following_point(*p, c, behind);
+    }
+}
+
+/// `buffer` holding a copy of `values`, in its own memory where that is large enough.
+fn refill<T: Copy>(buffer: &mut Vec<T>, values: &[T]) {
+    buffer.clear();
+    buffer.extend_from_slice(values);
+}
+
+/// `text` holding `value`, in its own memory where that is large enough.
+fn set_text(text: &mut String, value: &str) {
+    text.clear();
+    text.push_str(value);
 }
 
 #[cfg(test)]

@@ -121,6 +121,27 @@ pub struct MpcSolution {
     pub objective: f64,
 }
 
+impl Default for MpcSolution {
+    /// No plan yet: the buffers [`Mpc::solve_into`](crate::Mpc::solve_into) fills (empty, status
+    /// `FallbackBraking`, objective NaN).
+    fn default() -> Self {
+        Self {
+            inputs: Vec::new(),
+            states: Vec::new(),
+            safety_slacks: Vec::new(),
+            state_bound_slacks: Vec::new(),
+            linearization_points: Vec::new(),
+            status: MpcStatus::FallbackBraking,
+            solver_status: String::new(),
+            backend: QpBackendKind::Condensed,
+            clarabel_stand_ins: 0,
+            iterations: 0,
+            solve_time_us: 0.0,
+            objective: f64::NAN,
+        }
+    }
+}
+
 impl MpcSolution {
     /// The input to apply now.
     pub fn first_input(&self) -> ControlInput {

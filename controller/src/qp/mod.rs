@@ -111,36 +111,44 @@ impl MpcProblem<'_> {
         &self.config.safety.slack_penalty
     }
 
-    /// States `xi_0..xi_N` of the linearised model driven by `inputs` (what both backends' plans mean).
-    pub fn rollout(&self, inputs: &[[f64; 2]]) -> Vec<Vector4<f64>> {
-        let mut states = Vec::with_capacity(inputs.len() + 1);
+    /// States `xi_0..xi_N` of the linearised model driven by `inputs` (what both backends' plans mean),
+    /// into `states`' buffer.
+    pub fn rollout_into(&self, inputs: &[[f64; 2]], states: &mut Vec<Vector4<f64>>) {
+        states.clear();
         states.push(self.xi0);
+        let mut xi = self.xi0;
         for u in inputs {
-            let next = self.model.step(states.last().expect("starts with xi0"), &Vector2::new(u[0], u[1]));
-            states.push(next);
+            xi = self.model.step(&xi, &Vector2::new(u[0], u[1]));
+            states.push(xi);
         }
-        states
-    }
-
-    /// Slacks of a plan: the soft-bound violations `(y, psi, v)` for `k = 1..N`, and the safety violations
-    /// (ellipse-value units) if the problem has a safety constraint.
-    fn slacks(&self, states: &[Vector4<f64>]) -> (Vec<[f64; 3]>, Vec<f64>) {
-        let limits = self.state_limits();
-        let bounds = (1..=self.horizon())
-            .map(|k| std::array::from_fn(|q| soft_violation(states[k][BOUNDED_STATES[q]], limits[q].0, limits[q].1)))
-            .collect();
-        let safety = self.safety.map_or_else(Vec::new, |planes| {
-            (1..=self.horizon()).map(|k| (-planes[k - 1].margin([states[k][0], states[k][1]])).max(0.0)).collect()
-        });
-        (bounds, safety)
     }
 
     /// A plan's states, slacks and cost: what the inputs of any backend mean.
+    #[cfg(test)]
     pub fn evaluate(&self, inputs: &[[f64; 2]]) -> PlanEvaluation {
-        let states = self.rollout(inputs);
-        let (bound_slacks, safety_slacks) = self.slacks(&states);
-        let objective = self.objective(inputs, &states, &bound_slacks, &safety_slacks);
-        PlanEvaluation { states, bound_slacks, safety_slacks, objective }
+        let mut plan = PlanEvaluation::default();
+        self.evaluate_into(inputs, &mut plan);
+        plan
+    }
+
+    /// A plan's states, slacks and cost (what the inputs of any backend mean), into `plan`'s buffers: an
+    /// MPC call allocates nothing once they exist.
+    pub fn evaluate_into(&self, inputs: &[[f64; 2]], plan: &mut PlanEvaluation) {
+        self.rollout_into(inputs, &mut plan.states);
+        let limits = self.state_limits();
+        let states = &plan.states;
+        plan.bound_slacks.clear();
+        plan.bound_slacks.extend(
+            (1..=self.horizon()).map(|k| {
+                std::array::from_fn(|q| soft_violation(states[k][BOUNDED_STATES[q]], limits[q].0, limits[q].1))
+            }),
+        );
+        plan.safety_slacks.clear();
+        if let Some(planes) = self.safety {
+            plan.safety_slacks
+                .extend((1..=self.horizon()).map(|k| (-planes[k - 1].margin([states[k][0], states[k][1]])).max(0.0)));
+        }
+        plan.objective = self.objective(inputs, &plan.states, &plan.bound_slacks, &plan.safety_slacks);
     }
 
     /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.
@@ -169,6 +177,7 @@ impl MpcProblem<'_> {
 }
 
 /// What a plan (a backend's inputs) means, derived in one place for every backend.
+#[derive(Debug, Clone, Default)]
 pub(crate) struct PlanEvaluation {
     /// `xi_0..xi_N` of the linearised model.
     pub states: Vec<Vector4<f64>>,

@@ -1,6 +1,6 @@
 //! The paper's MPC as a driver: without a predictor the TV's lane-changing MPC, with one the EV's safety-constrained MPC.
 
-use controller::{Mpc, MpcConfig, MpcRequest};
+use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 
 use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
@@ -18,13 +18,22 @@ pub struct MpcDriver {
     predictor: Option<Box<dyn TrajectoryPredictor>>,
     task: Option<DrivingTask>,
     road: Road,
+    /// The last call's plan, whose buffers the next call reuses (nothing carried: every call overwrites it).
+    solution: MpcSolution,
 }
 
 impl MpcDriver {
     /// MPC without safety constraint: follows its task (lane keeping or lane change).
     pub fn new(config: MpcConfig) -> Result<Self, EnvError> {
         let mpc = Mpc::new(config).map_err(|e| EnvError::config("mpc", e.to_string()))?;
-        Ok(Self { name: "mpc".into(), mpc, predictor: None, task: None, road: Road::default() })
+        Ok(Self {
+            name: "mpc".into(),
+            mpc,
+            predictor: None,
+            task: None,
+            road: Road::default(),
+            solution: MpcSolution::default(),
+        })
     }
 
     /// MPC whose safety constraint avoids the other vehicle as predicted by `predictor`, named after it
@@ -103,13 +112,12 @@ impl Driver for MpcDriver {
         if let Some(cv) = hedge.as_deref() {
             request = request.with_alternative_tv_positions(cv);
         }
-        let solution = self
-            .mpc
-            .solve(&request)
+        self.mpc
+            .solve_into(&request, &mut self.solution)
             .map_err(|e| EnvError::Driver { vehicle: self.name.clone(), reason: e.to_string() })?;
         Ok(DriverDecision {
-            input: solution.first_input(),
-            mpc: Some(MpcStats::from_solution(&solution)),
+            input: self.solution.first_input(),
+            mpc: Some(MpcStats::from_solution(&self.solution)),
             predicted_other: predicted,
         })
     }

@@ -40,10 +40,23 @@ pub(crate) enum BoundState {
 }
 
 /// A guess of the optimal active set: one state per soft row and per input.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct ActiveSet {
     pub rows: Vec<RowState>,
     pub inputs: Vec<BoundState>,
+}
+
+impl Clone for ActiveSet {
+    fn clone(&self) -> Self {
+        Self { rows: self.rows.clone(), inputs: self.inputs.clone() }
+    }
+
+    /// Into the existing buffers (the derived `clone_from` would allocate new ones): the solves copy
+    /// guesses on every round.
+    fn clone_from(&mut self, source: &Self) {
+        self.rows.clone_from(&source.rows);
+        self.inputs.clone_from(&source.inputs);
+    }
 }
 
 impl ActiveSet {

@@ -51,8 +51,9 @@ impl Default for CondensedSettings {
     }
 }
 
-/// The condensed problem's data, rebuilt in place at every call.
-#[derive(Clone)]
+/// The condensed problem's data, rebuilt in place at every call (its safety rows alone at a further SQP
+/// pass).
+#[derive(Clone, PartialEq)]
 pub(super) struct CondensedData {
     /// Number of inputs `n = 2N`.
     pub n: usize,
@@ -75,6 +76,32 @@ pub(super) struct CondensedData {
     gamma: Vec<f64>,
     /// Free response `xi_k` for `u = 0`, `k = 1..N`.
     free_response: Vec<Vector4<f64>>,
+    /// What the data other than the safety rows was condensed from (`None`: nothing yet).
+    base: Option<BaseKey>,
+}
+
+/// Everything the condensed data depends on besides the safety half-planes, for a backend of one config:
+/// the SQP passes of one call share it, so only their safety rows are condensed again.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BaseKey {
+    xi0: [f64; 4],
+    y_ref: f64,
+    v_ref: f64,
+    previous_input: [f64; 2],
+    steer_bound: f64,
+}
+
+impl BaseKey {
+    /// The key of `problem`. The linear model is a function of `xi0` and the config, so it needs no entry.
+    fn of(problem: &MpcProblem<'_>) -> Self {
+        Self {
+            xi0: problem.xi0.into(),
+            y_ref: problem.y_ref,
+            v_ref: problem.v_ref,
+            previous_input: problem.previous_input,
+            steer_bound: problem.steer_bound,
+        }
+    }
 }
 
 impl CondensedData {
@@ -96,6 +123,7 @@ impl CondensedData {
             penalty_quadratic: vec![0.0; m],
             gamma: vec![0.0; 4 * horizon * n],
             free_response: vec![Vector4::zeros(); horizon],
+            base: None,
         }
     }
 
@@ -107,8 +135,20 @@ impl CondensedData {
         &self.rows[r * self.n..(r + 1) * self.n]
     }
 
-    /// Condenses `problem` into this buffer.
+    /// Condenses `problem` into this buffer. The Hessian, gradient, bounds and state rows are kept when
+    /// `problem` differs from the one before only in its safety half-planes (an SQP pass of the same call);
+    /// the backend's config must be the one it was built for (a new config builds a new backend).
     fn assemble(&mut self, problem: &MpcProblem<'_>) {
+        let key = BaseKey::of(problem);
+        if self.base != Some(key) {
+            self.assemble_base(problem);
+            self.base = Some(key);
+        }
+        self.assemble_safety(problem);
+    }
+
+    /// Everything but the safety rows.
+    fn assemble_base(&mut self, problem: &MpcProblem<'_>) {
         let horizon = problem.horizon();
         let n = self.n;
         let (a, b, c) = (&problem.model.a, &problem.model.b, &problem.model.c);
@@ -183,6 +223,11 @@ impl CondensedData {
                 self.set_row_data(r, 2 * k, self.free_response[k - 1][j], limits[q], problem.state_penalty());
             }
         }
+    }
+
+    /// The safety rows: each step's half-plane in the inputs (`Gamma` and the free response are the base's).
+    fn assemble_safety(&mut self, problem: &MpcProblem<'_>) {
+        let (horizon, n) = (problem.horizon(), self.n);
         if let Some(planes) = problem.safety {
             for k in 1..=horizon {
                 let r = 3 * horizon + (k - 1);
@@ -440,6 +485,24 @@ mod tests {
                     (difference - first).abs() < 1e-8 * full.abs().max(1.0),
                     "trial {trial}: {difference} vs {first}"
                 );
+            }
+        });
+    }
+
+    #[test]
+    fn a_pass_with_new_half_planes_condenses_like_a_fresh_buffer() {
+        with_safety_problem(|problem, mut data| {
+            let ellipse = SafetyEllipse::default();
+            let planes: Vec<_> = (1..=10)
+                .map(|k| ellipse.tangent_half_plane([3.0 + 3.5 * k as f64, 5.0], [10.0 + 2.5 * k as f64, 3.0]))
+                .collect();
+            let next_pass = MpcProblem { safety: Some(&planes), ..*problem };
+            let next_call = MpcProblem { y_ref: 2.625, ..next_pass };
+            for changed in [next_pass, next_call] {
+                data.assemble(&changed);
+                let mut fresh = CondensedData::new(10, true);
+                fresh.assemble(&changed);
+                assert!(data == fresh, "reused data differs from a fresh assembly");
             }
         });
     }

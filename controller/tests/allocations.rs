@@ -1,0 +1,70 @@
+//! The MPC call allocates nothing once its buffers exist: a counting global allocator around warm
+//! closed-loop calls of both problem shapes (with and without the safety constraint).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
+
+struct Counting;
+
+thread_local! {
+    /// Per thread, so that the test harness's other threads do not count.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static COUNTING: Counting = Counting;
+
+fn allocations_of(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+/// A TV cutting in ahead of the EV from the right lane, `step` control periods into the manoeuvre.
+fn cut_in(step: usize) -> Vec<[f64; 2]> {
+    (1..=10)
+        .map(|k| [36.0 + 0.8 * step as f64 + 3.6 * k as f64, (2.625 + 0.8 * (k + step) as f64).min(7.875)])
+        .collect()
+}
+
+#[test]
+fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    // The same calls through `solve` (a fresh solution each time): the reused buffers hold no stale values.
+    let mut twin = mpc.clone();
+    let mut solution = MpcSolution::default();
+    let mut ev = VehicleState::new(28.0, 7.875, 0.0, 20.0);
+    let mut iterations = Vec::new();
+    for step in 0..40 {
+        // Lane keeping without a TV every fifth call: both problem shapes, warm and cold.
+        let tv = cut_in(step);
+        let request = MpcRequest::new(ev, 7.875, 20.0);
+        let request = if step % 5 == 4 { request } else { request.with_tv_positions(&tv) };
+        let allocations = allocations_of(|| mpc.solve_into(&request, &mut solution).unwrap());
+        if step >= 5 {
+            assert_eq!(allocations, 0, "call {step} ({} solver iterations)", solution.iterations);
+        }
+        let fresh = twin.solve(&request).unwrap();
+        assert_eq!(MpcSolution { solve_time_us: 0.0, ..fresh }, MpcSolution { solve_time_us: 0.0, ..solution.clone() });
+        iterations.push(solution.iterations);
+        ev = solution.states[1];
+    }
+    // The loop reaches beyond the first active-set solve (exchanges, the interior point).
+    assert!(iterations.iter().any(|&i| i >= 20), "{iterations:?}");
+}
