@@ -5,7 +5,7 @@ keywords, the Rust core and the drivers it was built with, action dispatch, and 
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -184,12 +184,23 @@ def _pair(action: Any, what: str) -> tuple[float, float]:
     return float(checked[0]), float(checked[1])
 
 
+class _GeneratorState(NamedTuple):
+    """A NumPy generator as its bit generator's class and state: what a copy or a pickle needs of it, at a
+    fraction of the cost of the generator's own pickling."""
+
+    bit_generator: type
+    state: dict[str, Any]
+
+    def generator(self) -> np.random.Generator:
+        bit_generator = self.bit_generator(0)
+        bit_generator.state = self.state
+        return np.random.Generator(bit_generator)
+
+
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
     """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
     if isinstance(value, np.random.Generator):
-        bit_generator = type(value.bit_generator)(0)
-        bit_generator.state = value.bit_generator.state
-        return np.random.Generator(bit_generator)
+        return _GeneratorState(type(value.bit_generator), value.bit_generator.state).generator()
     return copy.deepcopy(value, memo)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -198,9 +209,15 @@ def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
         for name in self._TRANSIENT_ATTRIBUTES:
             if name in state:
                 state[name] = None
+        for name, value in state.items():
+            if isinstance(value, np.random.Generator):
+                state[name] = _GeneratorState(type(value.bit_generator), value.bit_generator.state)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         core = state.pop("_core")
+        for name, value in state.items():
+            if isinstance(value, _GeneratorState):
+                state[name] = value.generator()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)

@@ -130,6 +130,15 @@ def make_case(index: int, seed: int, steps: int) -> dict[str, Any]:
         kwargs["reward_scale"] = perturbed(0.01, rng)
     if rng.random() < 0.1:
         kwargs["max_episode_steps"] = int(rng.choice([0, 1, 5, 10**9]))
+    # The info level and the forms' own keywords come from a second stream, so that the draws above (and
+    # the cases of earlier runs with the same seed) stay as they were.
+    extra = np.random.default_rng([seed, index, 1])
+    if extra.random() < 0.2:
+        kwargs["info"] = str(extra.choice(["full", "minimal", "verbose"]))
+    if extra.random() < 0.1:
+        kwargs["timing_info"] = bool(extra.random() < 0.5)
+    if extra.random() < 0.1:
+        kwargs["render_hud"] = bool(extra.random() < 0.5)
     changes.update({key: value for key, value in kwargs.items() if key != "sim_config"})
     form = FORMS[index % len(FORMS)]
     case = {"index": index, "form": form, "changes": changes, "kwargs": kwargs, "steps": steps, "seed": int(rng.integers(0, 2**31))}
