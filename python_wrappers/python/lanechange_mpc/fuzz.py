@@ -165,6 +165,11 @@ def _build(case: dict[str, Any]) -> Any:
         kwargs.pop("tv_driver", None)
         kwargs.update(agent="tv", ev_driver=lanechange_mpc.MpcDriver(FuzzPredictor(**case["predictor"])))
     if form == "single":
+        if "max_episode_steps" in kwargs:
+            # `gymnasium.make` keeps this keyword for its own TimeLimit; the environment's is the constructor's.
+            from lanechange_mpc.env import LaneChangeEnv
+
+            return LaneChangeEnv(**kwargs)
         return gym.make("LaneChangeMPC-v0", **kwargs)
     if form == "vector":
         return gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", **kwargs)
