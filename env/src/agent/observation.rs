@@ -50,26 +50,24 @@ impl ObservationLayout {
 
     /// Per-entry lower and upper bounds.
     pub fn bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        (0..self.len()).map(|i| self.bound(i)).unzip()
+    }
+
+    /// The lower and upper bound of entry `i` (computed, so that a step's clipping allocates nothing).
+    fn bound(&self, i: usize) -> (f32, f32) {
         let (w, v) = (self.road_width_m as f32, self.max_speed_m_s as f32);
         let pi = std::f32::consts::PI;
-        let kinematic = [
-            (-w, 2.0 * w),
-            (-pi, pi),
-            (0.0, v),
-            (0.0, w),
-            (-MAX_DX_M, MAX_DX_M),
-            (-2.0 * w, 2.0 * w),
-            (-pi, pi),
-            (0.0, v),
-        ];
-        let (mut lo, mut hi): (Vec<f32>, Vec<f32>) = kinematic.into_iter().unzip();
-        let relative = self.len() - KINEMATICS;
-        for i in 0..relative {
-            let (l, h) = if i % 2 == 0 { (-MAX_DX_M, MAX_DX_M) } else { (-2.0 * w, 2.0 * w) };
-            lo.push(l);
-            hi.push(h);
+        match i {
+            0 => (-w, 2.0 * w),
+            1 | 6 => (-pi, pi),
+            2 | 7 => (0.0, v),
+            3 => (0.0, w),
+            4 => (-MAX_DX_M, MAX_DX_M),
+            5 => (-2.0 * w, 2.0 * w),
+            // The relative points after the kinematic block: `(dx, dy)` pairs.
+            _ if (i - KINEMATICS).is_multiple_of(2) => (-MAX_DX_M, MAX_DX_M),
+            _ => (-2.0 * w, 2.0 * w),
         }
-        (lo, hi)
     }
 
     /// Entry names (for documentation and `info`).
@@ -122,9 +120,9 @@ impl ObservationLayout {
             }
         }
         obs.resize(self.len(), 0.0);
-        let (lo, hi) = self.bounds();
-        for ((v, l), h) in obs.iter_mut().zip(&lo).zip(&hi) {
-            *v = if v.is_finite() { v.clamp(*l, *h) } else { 0.0 };
+        for (i, v) in obs.iter_mut().enumerate() {
+            let (lo, hi) = self.bound(i);
+            *v = if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
         }
         obs
     }
