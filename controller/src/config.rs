@@ -379,20 +379,20 @@ impl MpcConfig {
         self.vehicle.validate()?;
         let w = &self.weights;
         for (i, &q) in w.state.iter().enumerate() {
-            require_non_negative(&format!("weights.state[{i}]"), q)?;
-            require_at_most(&format!("weights.state[{i}]"), q, MAX_WEIGHT)?;
+            require_non_negative(format_args!("weights.state[{i}]"), q)?;
+            require_at_most(format_args!("weights.state[{i}]"), q, MAX_WEIGHT)?;
         }
         for (i, &q) in w.terminal.iter().enumerate() {
-            require_non_negative(&format!("weights.terminal[{i}]"), q)?;
-            require_at_most(&format!("weights.terminal[{i}]"), q, MAX_WEIGHT)?;
+            require_non_negative(format_args!("weights.terminal[{i}]"), q)?;
+            require_at_most(format_args!("weights.terminal[{i}]"), q, MAX_WEIGHT)?;
         }
         for (i, &r) in w.input.iter().enumerate() {
-            require_positive(&format!("weights.input[{i}]"), r)?;
-            require_at_most(&format!("weights.input[{i}]"), r, MAX_WEIGHT)?;
+            require_positive(format_args!("weights.input[{i}]"), r)?;
+            require_at_most(format_args!("weights.input[{i}]"), r, MAX_WEIGHT)?;
         }
         for (i, &r) in w.input_rate.iter().enumerate() {
-            require_non_negative(&format!("weights.input_rate[{i}]"), r)?;
-            require_at_most(&format!("weights.input_rate[{i}]"), r, MAX_WEIGHT)?;
+            require_non_negative(format_args!("weights.input_rate[{i}]"), r)?;
+            require_at_most(format_args!("weights.input_rate[{i}]"), r, MAX_WEIGHT)?;
         }
         let b = &self.bounds;
         let (y_min, y_max) = b.lateral();
@@ -476,8 +476,8 @@ pub const MAX_ACCEL_M_S2: f64 = 50.0;
 pub const MAX_DT_S: f64 = 5.0;
 
 fn require_slack_penalty(field: &str, p: &SlackPenalty) -> Result<(), ConfigError> {
-    require_non_negative(&format!("{field}.linear"), p.linear)?;
-    require_positive(&format!("{field}.quadratic"), p.quadratic)?;
-    require_at_most(&format!("{field}.linear"), p.linear, MAX_SLACK_PENALTY)?;
-    require_at_most(&format!("{field}.quadratic"), p.quadratic, MAX_SLACK_PENALTY)
+    require_non_negative(format_args!("{field}.linear"), p.linear)?;
+    require_positive(format_args!("{field}.quadratic"), p.quadratic)?;
+    require_at_most(format_args!("{field}.linear"), p.linear, MAX_SLACK_PENALTY)?;
+    require_at_most(format_args!("{field}.quadratic"), p.quadratic, MAX_SLACK_PENALTY)
 }

@@ -80,7 +80,7 @@ impl Scenario {
                     format!("road has {} lanes", road.lane_count),
                 ));
             }
-            require_non_negative(&format!("scenario.{name}.reference_speed"), t.reference_speed)?;
+            require_non_negative(format_args!("scenario.{name}.reference_speed"), t.reference_speed)?;
             let timing_valid = t.lane_change_duration_s.is_finite()
                 && t.lane_change_duration_s > 0.0
                 && t.lane_change_start_s.is_finite();
@@ -149,8 +149,8 @@ impl GapAcceptance {
 
     /// [`validate`](Self::validate) for a criterion held at the config path `prefix`.
     pub fn validate_at(&self, prefix: &str) -> Result<(), EnvError> {
-        require_non_negative(&format!("{prefix}.min_gap_m"), self.min_gap_m)?;
-        Ok(require_positive(&format!("{prefix}.max_imposed_braking_m_s2"), self.max_imposed_braking_m_s2)?)
+        require_non_negative(format_args!("{prefix}.min_gap_m"), self.min_gap_m)?;
+        Ok(require_positive(format_args!("{prefix}.max_imposed_braking_m_s2"), self.max_imposed_braking_m_s2)?)
     }
 
     /// Centre-to-centre gap (metres) that a cut-in in front of an EV at `ev_speed` by a TV at `tv_speed`

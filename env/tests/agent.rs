@@ -238,7 +238,9 @@ fn a_restored_batch_continues_bit_for_bit() {
     for _ in 0..4 {
         batch.step(&actions).unwrap();
     }
-    let mut copy = BatchAgentEnv::restore(&batch.snapshot(), &DriverRegistry::new()).unwrap();
+    // Through the binary form, as pickling does.
+    let snapshot = env::agent::BatchSnapshot::from_bytes(&batch.snapshot().to_bytes().unwrap()).unwrap();
+    let mut copy = BatchAgentEnv::restore(&snapshot, &DriverRegistry::new()).unwrap();
     for k in 0..12 {
         let (x, y) = (batch.step(&actions).unwrap(), copy.step(&actions).unwrap());
         assert_eq!(without_wall_clock_batch(&x), without_wall_clock_batch(&y), "step {k} (autoresets included)");
@@ -444,8 +446,8 @@ fn step_with(env: &mut AgentEnv, k: usize) -> Result<env::agent::AgentStep, EnvE
 }
 
 #[test]
-fn every_driver_and_action_kind_continues_bit_for_bit_from_a_json_snapshot_at_steps_0_10_and_49() {
-    use env::agent::ActionKind;
+fn every_driver_and_action_kind_continues_bit_for_bit_from_a_json_or_binary_snapshot_at_steps_0_10_and_49() {
+    use env::agent::{ActionKind, AgentEnvSnapshot};
     let drivers = [
         DriverKind::Mpc,
         DriverKind::GruMpc,
@@ -470,36 +472,51 @@ fn every_driver_and_action_kind_continues_bit_for_bit_from_a_json_snapshot_at_st
                             break;
                         }
                     }
-                    let json = serde_json::to_string(&original.snapshot()).unwrap();
-                    let mut copy =
-                        AgentEnv::restore(&serde_json::from_str(&json).unwrap(), DriverRegistry::new()).unwrap();
                     let what = format!("{agent:?} agent, {driver:?}, {action:?}, snapshot at step {at}");
-                    assert_eq!(json, serde_json::to_string(&copy.snapshot()).unwrap(), "{what}: the same state");
+                    let snapshot = original.snapshot();
+                    let json = serde_json::to_string(&snapshot).unwrap();
+                    let bytes = snapshot.to_bytes().unwrap();
+                    let from_bytes = AgentEnvSnapshot::from_bytes(&bytes).unwrap();
+                    assert_eq!(from_bytes.to_bytes().unwrap(), bytes, "{what}: the binary form reads back exactly");
+                    let from_json: AgentEnvSnapshot = serde_json::from_str(&json).unwrap();
+                    let mut copies =
+                        [from_json, from_bytes].map(|s| AgentEnv::restore(&s, DriverRegistry::new()).unwrap());
+                    for copy in &copies {
+                        assert_eq!(json, serde_json::to_string(&copy.snapshot()).unwrap(), "{what}: the same state");
+                    }
                     for k in at..at + 12 {
-                        let (x, y) = (step_with(&mut original, k), step_with(&mut copy, k));
-                        match (x, y) {
-                            (Ok(x), Ok(y)) => {
-                                assert_eq!(
-                                    without_wall_clock_agent(&x),
-                                    without_wall_clock_agent(&y),
-                                    "{what}, step {k}"
-                                );
-                                assert_eq!(x.truncated, y.truncated, "{what}, step {k}: truncated alike");
-                                if x.terminated || x.truncated {
-                                    break;
+                        let x = step_with(&mut original, k);
+                        let ys = copies.each_mut().map(|copy| step_with(copy, k));
+                        let mut done = false;
+                        for y in ys {
+                            match (&x, y) {
+                                (Ok(x), Ok(y)) => {
+                                    assert_eq!(
+                                        without_wall_clock_agent(x),
+                                        without_wall_clock_agent(&y),
+                                        "{what}, step {k}"
+                                    );
+                                    assert_eq!(x.truncated, y.truncated, "{what}, step {k}: truncated alike");
+                                    done = x.terminated || x.truncated;
                                 }
+                                // Both refuse a step after the episode ended or was truncated.
+                                (Err(a), Err(b)) => {
+                                    assert!(ended || k >= 50, "{what}: {a}");
+                                    assert_eq!(a.to_string(), b.to_string());
+                                    done = true;
+                                }
+                                (x, y) => panic!("{what}, step {k}: {:?} vs {:?}", x.is_ok(), y.is_ok()),
                             }
-                            // Both refuse a step after the episode ended or was truncated.
-                            (Err(a), Err(b)) => {
-                                assert!(ended || k >= 50, "{what}: {a}");
-                                assert_eq!(a.to_string(), b.to_string());
-                                break;
-                            }
-                            (x, y) => panic!("{what}, step {k}: {:?} vs {:?}", x.is_ok(), y.is_ok()),
+                        }
+                        if done {
+                            break;
                         }
                     }
                     // The next episodes come from the same random stream.
-                    assert_eq!(original.reset(None, None).unwrap(), copy.reset(None, None).unwrap(), "{what}");
+                    let next = original.reset(None, None).unwrap();
+                    for copy in &mut copies {
+                        assert_eq!(next, copy.reset(None, None).unwrap(), "{what}");
+                    }
                 }
             }
         }
@@ -533,6 +550,20 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     let truncated = serde_json::to_string(&good).unwrap();
     assert!(serde_json::from_str::<env::agent::AgentEnvSnapshot>(&truncated[..truncated.len() / 2]).is_err());
     assert!(refused(&|_| {}).is_empty(), "the untouched snapshot restores");
+
+    // The binary form: a foreign, truncated, other-kind or other-version input is refused, saying which.
+    use env::agent::{AgentEnvSnapshot, BatchSnapshot};
+    let bytes = env.snapshot().to_bytes().unwrap();
+    let error = |b: &[u8]| AgentEnvSnapshot::from_bytes(b).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(error(&bytes).is_empty(), "the untouched binary snapshot reads");
+    assert!(error(b"not a snapshot at all").contains("header"));
+    assert!(error(&bytes[..bytes.len() / 2]).contains("truncated"));
+    assert!(error(&[&bytes[..], &[0]].concat()).contains("after its end"));
+    let mut other_version = bytes.clone();
+    other_version[7] = other_version[7].wrapping_add(1);
+    assert!(error(&other_version).contains("state.version"));
+    let batch = BatchSnapshot::from_bytes(&bytes).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(batch.contains("single environment's snapshot, a batch's is needed"), "{batch}");
 }
 
 #[test]

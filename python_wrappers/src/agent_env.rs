@@ -6,15 +6,14 @@ use env::agent::{AgentEnv as RustAgentEnv, AgentEnvConfig, AgentEnvSnapshot};
 use env::{DriverName, Role, Scenario};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 use crate::arrays;
-use crate::drivers::{clone_specs, factory, reduced, registry, DriverSpec, Reduced};
-use crate::errors::{
-    guarded, lock, parse_config, parse_large, to_py, ConfigError, EpisodeStateError, InvalidActionError,
-};
+use crate::drivers::{clone_specs, factory, registry, DriverSpec};
+use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
+use crate::snapshots::{read_snapshot, reduced, Reduced};
 
 /// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.vehicle_states``).
 pub(crate) fn vehicle_states_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
@@ -123,9 +122,9 @@ impl AgentEnv {
         Ok(Self { inner: Mutex::new(env), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
     }
 
-    /// Pickled as its full-state snapshot (see :meth:`get_state`).
+    /// Pickled as its full-state snapshot in binary form (see :meth:`get_state_bytes`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
+        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, &self.drivers)
     }
 
     /// Adds an MPC driver with a Python predictor (a ``(name, predictor, mpc_json)`` spec) for
@@ -145,12 +144,19 @@ impl AgentEnv {
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// An environment in exactly the state that :meth:`get_state` returned; ``drivers`` as for the
-    /// constructor (the registered drivers the state names).
+    /// The state of :meth:`get_state` in a compact binary form (versioned, validated when read; bit for
+    /// bit, so floats survive exactly): what pickling uses.
+    fn get_state_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = lock(&self.inner)?.snapshot().to_bytes().map_err(to_py)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// An environment in exactly the state that :meth:`get_state` (``str``) or :meth:`get_state_bytes`
+    /// (``bytes``) returned; ``drivers`` as for the constructor (the registered drivers the state names).
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
-    fn from_state(py: Python<'_>, state: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
-        let snapshot: AgentEnvSnapshot = parse_large("environment state", state)?;
+    fn from_state(py: Python<'_>, state: &Bound<'_, PyAny>, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+        let snapshot = read_snapshot("environment state", state, AgentEnvSnapshot::from_bytes)?;
         let registry = registry(py, &drivers)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
         Ok(Self { inner: Mutex::new(env), timing, drivers })

@@ -5,11 +5,13 @@ use std::sync::Mutex;
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
-use crate::drivers::{clone_specs, reduced, registry, DriverSpec, Reduced};
-use crate::errors::{guarded, lock, parse_config, parse_large, ConfigError, InvalidActionError};
+use crate::drivers::{clone_specs, registry, DriverSpec};
+use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
+use crate::snapshots::{read_snapshot, reduced, Reduced};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
 #[pyclass(module = "lanechange_mpc._core")]
@@ -56,9 +58,9 @@ impl BatchEnv {
         Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
     }
 
-    /// Pickled as its full-state snapshot (see :meth:`get_state`).
+    /// Pickled as its full-state snapshot in binary form (see :meth:`get_state_bytes`).
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        reduced(&py.get_type::<Self>(), self.get_state()?, self.timing, &self.drivers)
+        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, &self.drivers)
     }
 
     /// ``(low, high, names)`` of one sub-environment's observation entries (see ``AgentEnv.obs_spec``).
@@ -84,11 +86,17 @@ impl BatchEnv {
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// A batch in exactly the state that :meth:`get_state` returned.
+    /// Every sub-environment's state in binary form (see ``AgentEnv.get_state_bytes``).
+    fn get_state_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = lock(&self.inner)?.snapshot().to_bytes().map_err(to_py)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// A batch in exactly the state that :meth:`get_state` or :meth:`get_state_bytes` returned.
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
-    fn from_state(py: Python<'_>, state: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
-        let snapshot: BatchSnapshot = parse_large("vector environment state", state)?;
+    fn from_state(py: Python<'_>, state: &Bound<'_, PyAny>, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+        let snapshot = read_snapshot("vector environment state", state, BatchSnapshot::from_bytes)?;
         let registry = registry(py, &drivers)?;
         let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registry)))?;
         Ok(Self { inner: Mutex::new(batch), timing, drivers })

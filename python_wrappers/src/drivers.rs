@@ -16,10 +16,6 @@ use crate::py_predictor::PyPredictor;
 /// reactive driver), and whether it is a reactive driver (`reactive_mpc` on this predictor).
 pub type DriverSpec = (String, Py<PyAny>, Option<String>, bool);
 
-/// What `__reduce__` of an environment class returns: `from_state` and its arguments (the full-state
-/// record, the timing flag, the driver specs).
-pub type Reduced<'py> = (Bound<'py, PyAny>, (String, bool, Vec<DriverSpec>));
-
 /// An MPC config from JSON holding either its fields or a preset name (errors name the field).
 pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
     let value: serde_json::Value = parse_config(what, text)?;
@@ -69,17 +65,6 @@ pub fn factory(py: Python<'_>, (name, object, mpc, reactive): &DriverSpec) -> Py
         })
     });
     Ok((name.clone(), factory))
-}
-
-/// `__reduce__` of an environment class `class` (``AgentEnv`` or ``BatchEnv``): its `from_state` with the
-/// full-state snapshot `state`, the timing flag and copies of the driver specs.
-pub fn reduced<'py>(
-    class: &Bound<'py, pyo3::types::PyType>,
-    state: String,
-    timing: bool,
-    specs: &[DriverSpec],
-) -> PyResult<Reduced<'py>> {
-    Ok((class.getattr("from_state")?, (state, timing, clone_specs(class.py(), specs))))
 }
 
 /// Copies of `specs` (new references to the same predictor objects).

@@ -10,6 +10,7 @@ mod infos;
 mod mpc;
 mod predictors;
 mod py_predictor;
+mod snapshots;
 
 use env::{rollout, DriverKind, DriverName, Scenario, SimConfig, Simulation};
 use errors::{parse_config, to_py as to_py_err};

@@ -206,10 +206,11 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
     for _ in range(4):
         env.step(np.zeros(2, np.float32))
     state = env.get_state()
-    assert isinstance(state["core"], str), "with a Python predictor the snapshot is the core's JSON"
+    assert isinstance(state["core"], bytes), "with a Python predictor the snapshot is the core's binary state"
     import json
 
-    core = json.loads(state["core"])
+    # The readable JSON form of the same state, edited.
+    core = json.loads(env._core.get_state())
     for edit, message in [
         (lambda c: c.update(version=2), "state.version"),
         (lambda c: c["sim"]["tv"]["history"].pop(), "state.tv.history"),
@@ -219,8 +220,21 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
         edit(tampered)
         with pytest.raises(lanechange_mpc.ConfigError, match=message):
             env.set_state(dict(state, core=json.dumps(tampered)))
+    text = json.dumps(core)
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
-        env.set_state(dict(state, core=state["core"][: len(state["core"]) // 2]))
+        env.set_state(dict(state, core=text[: len(text) // 2]))
+    # The binary form: truncated, trailing bytes, foreign bytes, another kind of snapshot.
+    binary = state["core"]
+    for bad, message in [
+        (binary[: len(binary) // 2], "truncated"),
+        (binary + b"\0", "after its end"),
+        (b"pickle me", "header"),
+    ]:
+        with pytest.raises(lanechange_mpc.ConfigError, match=message):
+            env.set_state(dict(state, core=bad))
+    batch_bytes = lanechange_mpc._core.BatchEnv(lanechange_mpc._core.default_agent_config_json(), 2, "next_step").get_state_bytes()
+    with pytest.raises(lanechange_mpc.ConfigError, match="a batch's snapshot, a single environment's is needed"):
+        env.set_state(dict(state, core=batch_bytes))
     with pytest.raises(lanechange_mpc.ConfigError, match="version 3"):
         env.set_state(dict(state, version=2))
     env.step(np.zeros(2, np.float32))  # a refused snapshot left the environment as it was

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
 use super::environment::{AgentEnv, AgentEnvSnapshot, StepInfo};
+use super::snapshot_bytes::{decode, encode, SnapshotKind};
 use crate::drivers::DriverRegistry;
 use crate::error::EnvError;
 
@@ -59,6 +60,19 @@ pub struct SlotSnapshot {
 pub struct BatchSnapshot {
     pub mode: AutoresetMode,
     pub slots: Vec<SlotSnapshot>,
+}
+
+impl BatchSnapshot {
+    /// The compact binary form (see `snapshot_bytes`): what pickling uses.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, EnvError> {
+        encode(SnapshotKind::Batch, self)
+    }
+
+    /// A snapshot from [`to_bytes`](Self::to_bytes)'s output; foreign, truncated or tampered bytes are an
+    /// error.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, EnvError> {
+        decode(SnapshotKind::Batch, bytes)
+    }
 }
 
 /// Many single-agent environments stepped together in Rust threads (a clone copies every one's state).

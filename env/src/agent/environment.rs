@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::config::AgentEnvConfig;
 use super::meta::{ActionKind, MetaController};
 use super::observation::ObservationLayout;
+use super::snapshot_bytes::{decode, encode, SnapshotKind};
 use crate::drivers::{Driver, DriverKind, DriverName, DriverRegistry, DriverState, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
@@ -74,12 +75,26 @@ pub struct BaselineSnapshot {
 #[serde(deny_unknown_fields)]
 pub struct AgentEnvSnapshot {
     pub version: u32,
+    #[serde(with = "super::snapshot_bytes::config_as_text_in_binary")]
     pub config: AgentEnvConfig,
     pub sim: SimulationSnapshot,
     pub trajectory: Option<Trajectory>,
     /// Per agent with `action = meta`: its reference `(lane, speed m/s)` and its MPC driver's state.
     pub meta: Vec<(usize, f64, DriverState)>,
     pub baselines: Vec<BaselineSnapshot>,
+}
+
+impl AgentEnvSnapshot {
+    /// The compact binary form (see `snapshot_bytes`): what pickling uses.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, EnvError> {
+        encode(SnapshotKind::AgentEnv, self)
+    }
+
+    /// A snapshot from [`to_bytes`](Self::to_bytes)'s output; foreign, truncated or tampered bytes are an
+    /// error.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, EnvError> {
+        decode(SnapshotKind::AgentEnv, bytes)
+    }
 }
 
 impl AgentEnv {
@@ -150,7 +165,11 @@ impl AgentEnv {
                 format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {}", snapshot.version),
             ));
         }
-        let mut env = Self::with_registry(snapshot.config.clone(), registry)?;
+        let mut env = if registry.names().next().is_none() {
+            Self::built_in(&snapshot.config)?
+        } else {
+            Self::with_registry(snapshot.config.clone(), registry)?
+        };
         env.sim.restore(&snapshot.sim)?;
         if snapshot.meta.len() != env.meta.len() {
             return Err(EnvError::config(
@@ -187,6 +206,28 @@ impl AgentEnv {
             }
         }
         env.trajectory = snapshot.trajectory.clone();
+        Ok(env)
+    }
+
+    /// A new environment of `config` whose drivers are all built in, copied from one built earlier when
+    /// this process restored a snapshot of the same config recently: a copy costs the state's size, a
+    /// construction validates the config and builds every controller.
+    fn built_in(config: &AgentEnvConfig) -> Result<Self, EnvError> {
+        /// Configs remembered (the most recently used first): enough for a few kinds of environment
+        /// restored in turn, a bounded memory.
+        const REMEMBERED: usize = 4;
+        static BUILT: std::sync::Mutex<Vec<AgentEnv>> = std::sync::Mutex::new(Vec::new());
+        // A poisoned lock only means another thread panicked while holding it: the list is still valid.
+        let mut built = BUILT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(i) = built.iter().position(|env| env.config == *config) {
+            built[..=i].rotate_right(1);
+            return Ok(built[0].clone());
+        }
+        drop(built);
+        let env = Self::new(config.clone())?;
+        let mut built = BUILT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        built.insert(0, env.clone());
+        built.truncate(REMEMBERED);
         Ok(env)
     }
 

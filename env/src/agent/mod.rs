@@ -8,6 +8,7 @@ mod environment;
 mod meta;
 mod observation;
 mod render;
+mod snapshot_bytes;
 
 pub use batch::{AutoresetMode, BatchAgentEnv, BatchSnapshot, BatchStep, SlotSnapshot, MAX_NUM_ENVS};
 pub use config::{AgentEnvConfig, InfoLevel, ObservationConfig, RewardConfig, MAX_EPISODE_STEPS};

@@ -48,8 +48,10 @@ pub struct DriverContext<'a> {
     pub road: &'a Road,
 }
 
-/// Solver statistics of an MPC driver's call.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Solver statistics of an MPC driver's call. Serialised by hand: JSON leaves `game` out when it is
+/// `None` (records of the other drivers stay as they were), binary formats always write it (their structs
+/// have no optional fields).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct MpcStats {
     pub status: MpcStatus,
     /// The QP backend whose plan was applied (clarabel when it stood in for the condensed backend).
@@ -65,8 +67,27 @@ pub struct MpcStats {
     /// Largest safety slack of the plan (ellipse-value units; 0 without safety constraint).
     pub max_safety_slack: f64,
     /// The iterated best response of a game driver (`None` for the other drivers).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub game: Option<GameStats>,
+}
+
+impl Serialize for MpcStats {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let write_game = self.game.is_some() || !serializer.is_human_readable();
+        let mut s = serializer.serialize_struct("MpcStats", 5 + usize::from(write_game))?;
+        s.serialize_field("status", &self.status)?;
+        s.serialize_field("backend", &self.backend)?;
+        s.serialize_field("clarabel_stand_ins", &self.clarabel_stand_ins)?;
+        s.serialize_field("iterations", &self.iterations)?;
+        s.serialize_field("max_safety_slack", &self.max_safety_slack)?;
+        if write_game {
+            s.serialize_field("game", &self.game)?;
+        } else {
+            s.skip_field("game")?;
+        }
+        s.end()
+    }
 }
 
 impl MpcStats {

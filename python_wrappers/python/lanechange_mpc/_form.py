@@ -115,7 +115,7 @@ class RustForm:
         self._open_core().register_driver(driver.spec())
         self._drivers.append(driver)
 
-    def _restore_core(self, core_state: str, drivers: list[Any]) -> Any:
+    def _restore_core(self, core_state: str | bytes, drivers: list[Any]) -> Any:
         core_type = _core.BatchEnv if self._batch else _core.AgentEnv
         return core_type.from_state(core_state, self._timing_info, [d.spec() for d in drivers])
 
@@ -124,10 +124,10 @@ class RustForm:
         when drivers with Python predictors are registered, its full-state snapshot (restored on a copy of
         those predictors, so a copy never shares a predictor object with the original)."""
         core = self._open_core()
-        return core.get_state() if self._drivers else core.copy()
+        return core.get_state_bytes() if self._drivers else core.copy()
 
     def _core_from(self, core: Any, drivers: list[Any]) -> Any:
-        return self._restore_core(core, drivers) if isinstance(core, str) else core.copy()
+        return self._restore_core(core, drivers) if isinstance(core, (str, bytes)) else core.copy()
 
     def get_state(self) -> dict[str, Any]:
         """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
@@ -144,7 +144,7 @@ class RustForm:
             found = state.get("version") if isinstance(state, dict) else type(state).__name__
             raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
-        if not isinstance(state["core"], (str, expected)):
+        if not isinstance(state["core"], (str, bytes, expected)):
             raise _core.ConfigError(
                 f"invalid environment state: its core is a {type(state['core']).__name__}, this environment needs a {expected.__name__}"
             )
@@ -169,8 +169,29 @@ class RustForm:
                 twin.__dict__[key] = _copy_value(self.__dict__[key], memo)
         if self._core is not None:
             core = self._copy_core()
-            twin._core = twin._restore_core(core, twin._drivers) if isinstance(core, str) else core
+            twin._core = twin._restore_core(core, twin._drivers) if isinstance(core, bytes) else core
         return twin
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled as the Rust core's binary snapshot, display handles dropped and NumPy generators as their
+        bit generators' states."""
+        state = dict(self.__dict__)
+        state["_core"] = None if self._core is None else self._core.get_state_bytes()
+        for name in self._TRANSIENT_ATTRIBUTES:
+            if name in state:
+                state[name] = None
+        for name, value in state.items():
+            if isinstance(value, np.random.Generator):
+                state[name] = _GeneratorState(type(value.bit_generator), value.bit_generator.state)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        core = state.pop("_core")
+        for name, value in state.items():
+            if isinstance(value, _GeneratorState):
+                state[name] = value.generator()
+        self.__dict__.update(state)
+        self._core = None if core is None else self._restore_core(core, self._drivers)
 
 
 def _pair(action: Any, what: str) -> tuple[float, float]:
@@ -202,22 +223,3 @@ def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
     if isinstance(value, np.random.Generator):
         return _GeneratorState(type(value.bit_generator), value.bit_generator.state).generator()
     return copy.deepcopy(value, memo)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = dict(self.__dict__)
-        state["_core"] = None if self._core is None else self._core.get_state()
-        for name in self._TRANSIENT_ATTRIBUTES:
-            if name in state:
-                state[name] = None
-        for name, value in state.items():
-            if isinstance(value, np.random.Generator):
-                state[name] = _GeneratorState(type(value.bit_generator), value.bit_generator.state)
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        core = state.pop("_core")
-        for name, value in state.items():
-            if isinstance(value, _GeneratorState):
-                state[name] = value.generator()
-        self.__dict__.update(state)
-        self._core = None if core is None else self._restore_core(core, self._drivers)

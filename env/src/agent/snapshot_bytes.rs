@@ -1,0 +1,93 @@
+//! The compact binary form of environment snapshots (what pickling and copies with Python drivers use): a
+//! fixed header (magic, kind, layout version) followed by the snapshot in postcard's serde encoding. The
+//! JSON form stays the readable one; both hold the same fields.
+//!
+//! A snapshot's config is the one part whose deserialisation needs a self-describing format (an MPC config
+//! may be a preset name or its fields), so in the binary form it travels as its JSON text
+//! ([`config_as_text_in_binary`]); everything else, floats included, is encoded bit for bit.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use super::environment::SNAPSHOT_VERSION;
+use crate::error::EnvError;
+
+/// The first bytes of every binary snapshot.
+const MAGIC: &[u8; 6] = b"LCMPC\0";
+
+/// What a binary snapshot holds, so that one kind's bytes are not read as the other's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum SnapshotKind {
+    AgentEnv = 1,
+    Batch = 2,
+}
+
+/// Header length: magic, kind byte, little-endian `u32` version.
+const HEADER_LEN: usize = MAGIC.len() + 1 + 4;
+
+/// `value` after the header of `kind`.
+pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<u8>, EnvError> {
+    let mut bytes = Vec::with_capacity(4096);
+    bytes.extend_from_slice(MAGIC);
+    bytes.push(kind as u8);
+    bytes.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
+    postcard::to_io(value, &mut bytes).map_err(|e| EnvError::config("state", format!("cannot encode: {e}")))?;
+    Ok(bytes)
+}
+
+/// The snapshot of `kind` in `bytes`; a foreign, truncated, tampered or other-version input is an error
+/// that says which.
+pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> Result<T, EnvError> {
+    let invalid = |reason: String| EnvError::config("state", reason);
+    if bytes.len() < HEADER_LEN || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(invalid("not a LaneChangeMPC environment snapshot (its header is missing)".into()));
+    }
+    let found_kind = bytes[MAGIC.len()];
+    if found_kind != kind as u8 {
+        let name = |k: u8| match k {
+            1 => "a single environment's",
+            2 => "a batch's",
+            _ => "an unknown kind of",
+        };
+        return Err(invalid(format!("this is {} snapshot, {} is needed", name(found_kind), name(kind as u8))));
+    }
+    let version_bytes: [u8; 4] = bytes[MAGIC.len() + 1..HEADER_LEN].try_into().expect("four header bytes");
+    let version = u32::from_le_bytes(version_bytes);
+    if version != SNAPSHOT_VERSION {
+        return Err(EnvError::config(
+            "state.version",
+            format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {version}"),
+        ));
+    }
+    let (value, rest) = postcard::take_from_bytes(&bytes[HEADER_LEN..])
+        .map_err(|e| invalid(format!("truncated or corrupt snapshot: {e}")))?;
+    if !rest.is_empty() {
+        return Err(invalid(format!("corrupt snapshot: {} bytes after its end", rest.len())));
+    }
+    Ok(value)
+}
+
+/// Serde adapter for a snapshot's config: the usual form in human-readable formats (JSON), its JSON text
+/// in binary ones.
+pub(crate) mod config_as_text_in_binary {
+    use serde::de::{DeserializeOwned, Error as _};
+    use serde::ser::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Serialize, S: Serializer>(value: &T, serializer: S) -> Result<S::Ok, S::Error> {
+        if serializer.is_human_readable() {
+            value.serialize(serializer)
+        } else {
+            serde_json::to_string(value).map_err(S::Error::custom)?.serialize(serializer)
+        }
+    }
+
+    pub fn deserialize<'de, T: DeserializeOwned, D: Deserializer<'de>>(deserializer: D) -> Result<T, D::Error> {
+        if deserializer.is_human_readable() {
+            T::deserialize(deserializer)
+        } else {
+            let text = String::deserialize(deserializer)?;
+            serde_json::from_str(&text).map_err(|e| D::Error::custom(format!("config: {e}")))
+        }
+    }
+}

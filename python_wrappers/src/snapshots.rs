@@ -1,0 +1,46 @@
+//! Environment snapshots crossing into Python: `from_state` reads either form (the JSON of `get_state`, the
+//! binary of `get_state_bytes`), and pickling goes through the binary one.
+
+use env::EnvError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyType};
+use serde::de::DeserializeOwned;
+
+use crate::drivers::{clone_specs, DriverSpec};
+use crate::errors::{parse_large, to_py, ConfigError};
+
+/// What `__reduce__` of an environment class returns: `from_state` and its arguments (the binary
+/// full-state snapshot, the timing flag, the driver specs).
+pub type Reduced<'py> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>, bool, Vec<DriverSpec>));
+
+/// `__reduce__` of an environment class `class` (``AgentEnv`` or ``BatchEnv``): its `from_state` with the
+/// binary snapshot `state`, the timing flag and copies of the driver specs.
+pub fn reduced<'py>(
+    class: &Bound<'py, PyType>,
+    state: Result<Vec<u8>, EnvError>,
+    timing: bool,
+    specs: &[DriverSpec],
+) -> PyResult<Reduced<'py>> {
+    let py = class.py();
+    let bytes = PyBytes::new(py, &state.map_err(to_py)?);
+    Ok((class.getattr("from_state")?, (bytes, timing, clone_specs(py, specs))))
+}
+
+/// The snapshot in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON. Errors name
+/// `what` and never lose the caller's environment (nothing is built until the whole snapshot reads).
+pub fn read_snapshot<T: DeserializeOwned>(
+    what: &str,
+    state: &Bound<'_, PyAny>,
+    from_bytes: fn(&[u8]) -> Result<T, EnvError>,
+) -> PyResult<T> {
+    if let Ok(bytes) = state.cast::<PyBytes>() {
+        return from_bytes(bytes.as_bytes()).map_err(to_py);
+    }
+    match state.extract::<&str>() {
+        Ok(text) => parse_large(what, text),
+        Err(_) => Err(ConfigError::new_err(format!(
+            "invalid {what}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
+            state.get_type().name()?
+        ))),
+    }
+}
