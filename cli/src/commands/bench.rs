@@ -246,7 +246,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time, on the
     // run-time kernels and the portable ones, interleaved.
     let gru = GruPredictor::shipped();
-    let portable = gru.clone().with_portable_kernels();
+    let portable =
+        gru.clone().with_kernel_path(predictor::KernelPath::Portable).expect("the portable path runs anywhere");
     let history: Vec<[f64; 2]> = (0..30).map(|i| [36.0 - 1.8 * (29 - i) as f64, 2.625]).collect();
     let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
     let lanes = LaneLayout::default();

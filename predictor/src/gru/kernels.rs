@@ -1,12 +1,13 @@
-//! The networks' forward pass for one sample, in fused loops over flat slices, compiled twice: for AVX2 +
-//! FMA (chosen at run time where the CPU has them) and portably. The batched nalgebra formulation in
-//! `network::reference` is the test oracle of both.
+//! The networks' forward pass for one sample, in fused loops over flat slices, compiled three times: for
+//! AVX-512, for AVX2 + FMA (the widest the CPU reports is chosen at run time) and portably. The batched
+//! nalgebra formulation in `network::reference` is the test oracle of all three.
 //!
 //! Why per sample: a prediction is a chain of small matrix-vector products (`3H x H` with `H` = 32 for the
 //! shipped model), whose weights stay in L1 between samples; a GEMM over a batch of two (a history and its
 //! mirror image) buys nothing but its set-up. Each product runs in axpy form over the weight matrix's
 //! columns (nalgebra stores them contiguously), so the output rows are the vector lanes and no horizontal
-//! sums are needed; the gate nonlinearities run in the same pass as the hidden-to-hidden product.
+//! sums are needed; the gate nonlinearities run in the same pass as the hidden-to-hidden product. AVX-512
+//! halves the instructions of every product and gate loop (16 lanes).
 
 use std::cell::RefCell;
 
@@ -16,6 +17,8 @@ use super::network::Network;
 /// Which compilation of the kernels a call uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelPath {
+    /// AVX-512 (foundation) with AVX2 and FMA.
+    Avx512,
     /// AVX2 and FMA (x86-64 CPUs that report both at run time).
     Avx2Fma,
     /// Whatever the build's target allows (SSE2 on a default x86-64 build).
@@ -26,6 +29,7 @@ impl KernelPath {
     /// The path's name, as in benchmark files: `avx2_fma` or `portable`.
     pub fn as_str(self) -> &'static str {
         match self {
+            KernelPath::Avx512 => "avx512",
             KernelPath::Avx2Fma => "avx2_fma",
             KernelPath::Portable => "portable",
         }
@@ -35,11 +39,21 @@ impl KernelPath {
     pub fn detect() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-                return KernelPath::Avx2Fma;
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx2") && has!("fma") {
+                return if has!("avx512f") { KernelPath::Avx512 } else { KernelPath::Avx2Fma };
             }
         }
         KernelPath::Portable
+    }
+
+    /// Every path this CPU can run, the portable one first.
+    pub fn available() -> Vec<Self> {
+        let widest = Self::detect();
+        [KernelPath::Portable, KernelPath::Avx2Fma, KernelPath::Avx512]
+            .into_iter()
+            .filter(|&p| p == KernelPath::Portable || widest == KernelPath::Avx512 || p == widest)
+            .collect()
     }
 }
 
@@ -62,12 +76,12 @@ impl Network {
             let scratch = &mut scratch.borrow_mut().values;
             scratch.resize(self.scratch_len(), 0.0);
             match path {
+                // SAFETY: a path is only ever chosen where the CPU reports its features
+                // (`KernelPath::detect` and `available`, which the tests use too).
                 #[cfg(target_arch = "x86_64")]
-                KernelPath::Avx2Fma => {
-                    // SAFETY: `Avx2Fma` is only ever chosen where the CPU reports AVX2 and FMA
-                    // (`KernelPath::detect`, and the tests that ask for it check the same).
-                    unsafe { forward_avx2_fma(self, inputs, out, scratch) }
-                }
+                KernelPath::Avx512 => unsafe { forward_avx512(self, inputs, out, scratch) },
+                #[cfg(target_arch = "x86_64")]
+                KernelPath::Avx2Fma => unsafe { forward_avx2_fma(self, inputs, out, scratch) },
                 _ => forward::<false>(self, inputs, out, scratch),
             }
         });
@@ -94,6 +108,12 @@ impl Network {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn forward_avx2_fma(network: &Network, inputs: &[f32], out: &mut [f32], scratch: &mut [f32]) {
+    forward::<true>(network, inputs, out, scratch)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn forward_avx512(network: &Network, inputs: &[f32], out: &mut [f32], scratch: &mut [f32]) {
     forward::<true>(network, inputs, out, scratch)
 }
 
@@ -153,9 +173,32 @@ fn affine_block<const FMA: bool, const N: usize>(
     acc[start..start + N].copy_from_slice(&block);
 }
 
+/// A linear layer: column updates ([`affine`]) for wide outputs, dot products over its rows for narrow
+/// ones (the 2-output heads), whose column updates would be one long dependency chain per output.
 #[inline(always)]
 fn linear<const FMA: bool>(layer: &Linear, x: &[f32], out: &mut [f32]) {
-    affine::<FMA>(layer.weight.as_slice(), layer.bias.as_slice(), x, out);
+    if out.len() >= 8 {
+        affine::<FMA>(layer.weight.as_slice(), layer.bias.as_slice(), x, out);
+        return;
+    }
+    for ((o, row), &b) in out.iter_mut().zip(layer.weight_rows().chunks_exact(x.len())).zip(layer.bias.iter()) {
+        *o = b + dot::<FMA>(row, x);
+    }
+}
+
+/// `a . b` in 16 independent lanes (so that the sum is no single chain), reduced at the end.
+#[inline(always)]
+fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
+    const LANES: usize = 16;
+    let mut lanes = [0.0_f32; LANES];
+    let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = a_chunks.remainder().iter().zip(b_chunks.remainder()).map(|(x, y)| x * y).sum();
+    for (ac, bc) in a_chunks.zip(b_chunks) {
+        for ((l, &x), &y) in lanes.iter_mut().zip(ac).zip(bc) {
+            *l = madd::<FMA>(x, y, *l);
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
 }
 
 /// One GRU step from the input projection `gi` (`W_ih x + b_ih`, `3H`), updating `h` (`H`) in place;
@@ -290,46 +333,66 @@ mod tests {
         worst
     }
 
-    fn paths() -> Vec<KernelPath> {
-        let mut paths = vec![KernelPath::Portable];
-        if KernelPath::detect() == KernelPath::Avx2Fma {
-            paths.push(KernelPath::Avx2Fma);
-        }
-        paths
-    }
-
     #[test]
-    fn both_kernel_paths_match_the_batched_formulation_for_both_architectures() {
+    fn every_kernel_path_matches_the_batched_formulation_for_both_architectures() {
         let configs = [GruConfig::paper(), GruConfig::seq2seq(32).with_lane_offset_input(), GruConfig::seq2seq(20)];
         for (seed, config) in configs.iter().enumerate() {
             let network = random_network(config, seed as u64);
-            for path in paths() {
+            for path in KernelPath::available() {
                 let worst = worst_difference(&network, config, path, 9);
                 assert!(worst < 1e-5, "{:?} {path:?}: {worst}", config.architecture);
             }
         }
         let shipped = GruPredictor::shipped();
-        for path in paths() {
+        for path in KernelPath::available() {
             let worst = worst_difference(shipped.network(), shipped.config(), path, 9);
             assert!(worst < 1e-5, "shipped {path:?}: {worst}");
         }
     }
 
     #[test]
+    fn a_batch_predicts_what_each_history_predicts_alone() {
+        let gru = GruPredictor::shipped();
+        let lanes = crate::LaneLayout::default();
+        let histories: Vec<Vec<[f64; 2]>> = (0..21)
+            .map(|s| (0..30).map(|i| [1.5 * i as f64 + s as f64, 1.0 + 0.05 * (i * (s % 7)) as f64]).collect())
+            .collect();
+        let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
+        let batch = gru.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+        for (history, together) in refs.iter().zip(&batch) {
+            let alone = gru.predict_batch(&[history], Some(&lanes)).expect("a valid history");
+            let worst = together
+                .iter()
+                .zip(&alone[0])
+                .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+                .fold(0.0, f64::max);
+            assert!(worst == 0.0, "{worst} m");
+        }
+    }
+
+    #[test]
     fn the_run_time_choice_and_the_portable_path_predict_alike() {
         let gru = GruPredictor::shipped();
-        let portable = gru.clone().with_portable_kernels();
-        assert_eq!(portable.kernel_path(), KernelPath::Portable);
+        assert_eq!(gru.kernel_path(), KernelPath::detect());
+        let portable = gru.clone().with_kernel_path(KernelPath::Portable).expect("the portable path runs anywhere");
         let lanes = crate::LaneLayout::default();
         let histories: Vec<Vec<[f64; 2]>> = (0..5)
             .map(|s| (0..30).map(|i| [1.7 * i as f64 + s as f64, 2.625 + 0.02 * (i * s) as f64]).collect())
             .collect();
         let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
-        let a = gru.predict_batch(&refs, Some(&lanes)).expect("valid histories");
-        let b = portable.predict_batch(&refs, Some(&lanes)).expect("valid histories");
-        let worst =
-            a.iter().flatten().zip(b.iter().flatten()).map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()));
-        let worst = worst.fold(0.0, f64::max);
-        assert!(worst < 1e-5, "{worst} m");
+        let expected = portable.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+        for path in KernelPath::available() {
+            let model = gru.clone().with_kernel_path(path).expect("an available path");
+            let a = model.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+            let worst = a
+                .iter()
+                .flatten()
+                .zip(expected.iter().flatten())
+                .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+                .fold(0.0, f64::max);
+            // The predicted points lie up to ~60 m from the last observed one, a sum in f32 resolved to
+            // 4e-6 m; the networks' outputs themselves agree to 1e-5 (the test above).
+            assert!(worst < 2e-5, "{path:?}: {worst} m");
+        }
     }
 }

@@ -37,9 +37,22 @@ pub(crate) fn sigmoid(x: f32) -> f32 {
 pub struct Linear {
     pub weight: DMatrix<f32>,
     pub bias: DVector<f32>,
+    /// `W` row by row (each output's weights contiguous): layers with fewer outputs than a vector's lanes
+    /// run as dot products over it rather than as column updates.
+    weight_rows: Vec<f32>,
 }
 
 impl Linear {
+    pub fn new(weight: DMatrix<f32>, bias: DVector<f32>) -> Self {
+        let weight_rows = weight.transpose().as_slice().to_vec();
+        Self { weight, bias, weight_rows }
+    }
+
+    /// `W` in row-major order.
+    pub(crate) fn weight_rows(&self) -> &[f32] {
+        &self.weight_rows
+    }
+
     #[cfg(test)]
     pub fn forward(&self, x: &DMatrix<f32>) -> DMatrix<f32> {
         let mut y = &self.weight * x;

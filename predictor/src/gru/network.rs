@@ -56,7 +56,7 @@ impl TensorMap {
     }
 
     fn linear(&self, name: &str) -> Linear {
-        Linear { weight: self.matrix(&format!("{name}.weight")), bias: self.vector(&format!("{name}.bias")) }
+        Linear::new(self.matrix(&format!("{name}.weight")), self.vector(&format!("{name}.bias")))
     }
 }
 

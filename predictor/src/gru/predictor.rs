@@ -152,11 +152,13 @@ impl GruPredictor {
             .collect()
     }
 
-    /// This predictor on the portable kernels whatever the CPU (the run-time choice is AVX2 + FMA where
-    /// present): for comparing the two paths.
-    pub fn with_portable_kernels(mut self) -> Self {
-        self.kernels = KernelPath::Portable;
-        self
+    /// This predictor on the kernels of `path` (the run-time choice is the widest the CPU has), for
+    /// comparing the paths; `None` when this CPU cannot run them.
+    pub fn with_kernel_path(mut self, path: KernelPath) -> Option<Self> {
+        KernelPath::available().contains(&path).then(|| {
+            self.kernels = path;
+            self
+        })
     }
 
     /// The kernels this predictor's inference runs on.
