@@ -64,6 +64,11 @@ def rust_table(default: dict[str, Any], heldout: dict[str, Any]) -> list[str]:
         f"{us(default['batch64_step_us_per_env_2_threads'])} ({default['batch64_speedup_2_over_1']:.2f}x) | "
         f"{us(heldout['batch64_step_us_per_env_1_thread'])} / {us(heldout['batch64_step_us_per_env_2_threads'])} "
         f"({heldout['batch64_speedup_2_over_1']:.2f}x) | - | - |",
+        f"| the same 64 envs as two independent 32-env batches on two OS threads | "
+        f"{us(default['batch64_step_us_per_env_two_independent_halves'])} "
+        f"({default['batch64_speedup_two_independent_halves_over_1']:.2f}x) | "
+        f"{us(heldout['batch64_step_us_per_env_two_independent_halves'])} "
+        f"({heldout['batch64_speedup_two_independent_halves_over_1']:.2f}x) | - | - |",
         f"| GRU prediction (mirror-averaged), batch 1, `{default['gru_kernels']}` / portable kernels | "
         f"{us(default['gru_us'])} / {us(default['gru_portable_us'])} ({default['gru_portable_us'] / default['gru_us']:.1f}x) | "
         f"{us(heldout['gru_us'])} / {us(heldout['gru_portable_us'])} | - | - |",

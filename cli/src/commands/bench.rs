@@ -66,7 +66,11 @@ struct BenchResult {
     batch64_step_us_per_env_1_thread: f64,
     batch64_step_us_per_env_2_threads: f64,
     batch64_speedup_2_over_1: f64,
-    /// The kernels the GRU chose at run time on this CPU (`avx2_fma` or `portable`).
+    /// Two independent 32-environment batches on two OS threads at once, per environment, and the 1-thread
+    /// time over it: what two cores give work that shares nothing on this machine.
+    batch64_step_us_per_env_two_independent_halves: f64,
+    batch64_speedup_two_independent_halves_over_1: f64,
+    /// The kernels the GRU chose at run time on this CPU (`avx512`, `avx2_fma` or `portable`).
     gru_kernels: &'static str,
     /// One GRU prediction (pure Rust, shipped model, mirror-averaged: two network passes), on the
     /// run-time kernels.
@@ -185,27 +189,48 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     Ok(step_times)
 }
 
-/// Medians over `rounds` of the per-environment time of `steps` batch steps of 64 environments on a pool
-/// of `threads` threads; the thread counts interleave round by round so that both see the same host.
-fn time_batch(thread_counts: &[usize], rounds: usize, steps: usize) -> anyhow::Result<Vec<f64>> {
+/// Medians over `rounds` of the per-environment time of `steps` batch steps of 64 environments: on a pool
+/// of 1 and of 2 threads, and as two independent 32-environment batches stepped by two OS threads at once
+/// (each on a pool of its own thread). The last is what two cores give work that shares nothing: the
+/// 2-thread pool's distance from it is the batch's own overhead (hand-off, stealing), the rest is the
+/// machine's. The three interleave round by round so that all see the same host.
+fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<[f64; 3]> {
     const ENVS: usize = 64;
     let config = AgentEnvConfig::default();
-    let pools = thread_counts
-        .iter()
-        .map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build())
-        .collect::<Result<Vec<_>, _>>()?;
-    let mut batch = BatchAgentEnv::new(&config, ENVS, AutoresetMode::NextStep, &DriverRegistry::new())?;
-    batch.reset(Some(&(0..ENVS as u64).collect::<Vec<_>>()))?;
-    let actions = vec![[0.0, 0.0]; ENVS];
-    let mut per_env = vec![Vec::with_capacity(rounds); pools.len()];
+    let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build();
+    let pools = [pool(1)?, pool(2)?];
+    let batch_of = |n: usize| -> anyhow::Result<BatchAgentEnv> {
+        let mut batch = BatchAgentEnv::new(&config, n, AutoresetMode::NextStep, &DriverRegistry::new())?;
+        batch.reset(Some(&(0..n as u64).collect::<Vec<_>>()))?;
+        Ok(batch)
+    };
+    let run = |batch: &mut BatchAgentEnv| -> Result<(), env::EnvError> {
+        let actions = vec![[0.0, 0.0]; batch.num_envs()];
+        (0..steps).try_for_each(|_| batch.step(&actions).map(|_| ()))
+    };
+    let mut batch = batch_of(ENVS)?;
+    let mut halves = [batch_of(ENVS / 2)?, batch_of(ENVS / 2)?];
+    let half_pools = [pool(1)?, pool(1)?];
+    let mut per_env: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(rounds));
+    let per_env_us = |t: Instant| microseconds(t.elapsed()) / (steps * ENVS) as f64;
     for _ in 0..rounds {
         for (pool, times) in pools.iter().zip(&mut per_env) {
             let t = Instant::now();
-            pool.install(|| (0..steps).try_for_each(|_| batch.step(&actions).map(|_| ())))?;
-            times.push(microseconds(t.elapsed()) / (steps * ENVS) as f64);
+            pool.install(|| run(&mut batch))?;
+            times.push(per_env_us(t));
         }
+        let t = Instant::now();
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = halves
+                .iter_mut()
+                .zip(&half_pools)
+                .map(|(half, pool)| scope.spawn(|| pool.install(|| run(half))))
+                .collect();
+            workers.into_iter().try_for_each(|w| w.join().expect("a bench thread does not panic"))
+        })?;
+        per_env[2].push(per_env_us(t));
     }
-    Ok(per_env.iter().map(|t| median(t)).collect())
+    Ok(per_env.map(|t| median(&t)))
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -241,7 +266,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     bar.inc(reps as u64);
     let game_steps = time_game_steps(config.clone(), args.seed, episodes)?;
     bar.inc(reps as u64);
-    let batch_us = time_batch(&[1, 2], 7, (reps / 30).max(20))?;
+    let batch_us = time_batch(7, (reps / 30).max(20))?;
     bar.inc(reps as u64);
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time, on the
     // run-time kernels and the portable ones, interleaved.
@@ -299,6 +324,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         batch64_step_us_per_env_1_thread: batch_us[0],
         batch64_step_us_per_env_2_threads: batch_us[1],
         batch64_speedup_2_over_1: batch_us[0] / batch_us[1],
+        batch64_step_us_per_env_two_independent_halves: batch_us[2],
+        batch64_speedup_two_independent_halves_over_1: batch_us[0] / batch_us[2],
         gru_kernels: gru.kernel_path().as_str(),
         gru_us: median(&gru_times[0]),
         gru_batch64_us_per_sample: median(&batch_times[0]),
@@ -361,8 +388,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.game_step_us, r.game_step_p99_us
         );
         println!(
-            "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x)",
-            r.batch64_step_us_per_env_1_thread, r.batch64_step_us_per_env_2_threads, r.batch64_speedup_2_over_1
+            "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x); two independent halves {:.1} us ({:.2}x)",
+            r.batch64_step_us_per_env_1_thread,
+            r.batch64_step_us_per_env_2_threads,
+            r.batch64_speedup_2_over_1,
+            r.batch64_step_us_per_env_two_independent_halves,
+            r.batch64_speedup_two_independent_halves_over_1
         );
         println!(
             "  GRU prediction              {:7.1} us ({} kernels), portable {:.1} us",
