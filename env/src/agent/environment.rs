@@ -226,8 +226,11 @@ impl AgentEnv {
         drop(built);
         let env = Self::new(config.clone())?;
         let mut built = BUILT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        built.insert(0, env.clone());
-        built.truncate(REMEMBERED);
+        // Threads restoring a batch may have built the same config at once: remember it once.
+        if !built.iter().any(|known| known.config == *config) {
+            built.insert(0, env.clone());
+            built.truncate(REMEMBERED);
+        }
         Ok(env)
     }
 
