@@ -121,6 +121,13 @@ pub(super) struct ActiveSetSolver {
     /// The guesses of this round and the one before, to detect a two-round cycle.
     current_guess: ActiveSet,
     previous_guess: ActiveSet,
+    /// The rows beyond a bound that `factor`, `gradient` and `unconstrained` were built with, valid while
+    /// `factor_valid` (within one [`iterate`](Self::iterate) call, whose data is fixed). Those three depend
+    /// on the data and on that set only, so a round whose exchange moved an equality (the common case)
+    /// reuses them instead of factoring again. `beyond` is this round's set.
+    factored_rows: Vec<(usize, RowState)>,
+    factor_valid: bool,
+    beyond: Vec<(usize, RowState)>,
 }
 
 impl ActiveSetSolver {
@@ -143,6 +150,9 @@ impl ActiveSetSolver {
             scratch: vec![0.0; n],
             current_guess: ActiveSet::new(n, m),
             previous_guess: ActiveSet::new(n, m),
+            factored_rows: Vec::with_capacity(m),
+            factor_valid: false,
+            beyond: Vec::with_capacity(m),
         }
     }
 
@@ -155,6 +165,8 @@ impl ActiveSetSolver {
     /// [`solution`](Self::solution) is the exact optimum and `guess` its active set) and the solves done.
     /// Stops early when an exchange returns to the guess of the round before (the exchanges would cycle).
     pub fn iterate(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
+        // New data: nothing factored for it yet.
+        self.factor_valid = false;
         for solves in 1..=limit {
             if !self.solve_equality_constrained(data, guess) {
                 return (false, solves);
@@ -177,8 +189,21 @@ impl ActiveSetSolver {
     /// their bounds and `C u = d` the inputs and rows at a bound. `false` if the system is singular.
     fn solve_equality_constrained(&mut self, data: &CondensedData, guess: &ActiveSet) -> bool {
         let n = self.n;
-        self.factor.copy_from_slice(&data.hessian);
-        self.gradient.copy_from_slice(&data.gradient);
+        self.beyond.clear();
+        self.beyond.extend(
+            guess
+                .rows
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| matches!(s, RowState::AboveUpper | RowState::BelowLower))
+                .map(|(r, &s)| (r, s)),
+        );
+        let reuse = self.factor_valid && self.factored_rows == self.beyond;
+        if !reuse {
+            self.factor_valid = false;
+            self.factor.copy_from_slice(&data.hessian);
+            self.gradient.copy_from_slice(&data.gradient);
+        }
         self.equalities.clear();
         for (i, state) in guess.inputs.iter().enumerate() {
             match state {
@@ -203,6 +228,9 @@ impl ActiveSetSolver {
                 RowState::AboveUpper => l + 2.0 * q * (c - data.row_upper[r]),
                 RowState::BelowLower => 2.0 * q * (c - data.row_lower[r]) - l,
             };
+            if reuse {
+                continue;
+            }
             if !linear.is_finite() {
                 return false;
             }
@@ -212,13 +240,18 @@ impl ActiveSetSolver {
             }
         }
         let m = self.equalities.len();
-        if !cholesky_in_place(&mut self.factor, n) {
-            return false;
+        if !reuse {
+            if !cholesky_in_place(&mut self.factor, n) {
+                return false;
+            }
+            for (u, f) in self.unconstrained.iter_mut().zip(&self.gradient) {
+                *u = -f;
+            }
+            cholesky_solve(&self.factor, n, &mut self.unconstrained);
+            // The factor now belongs to this round's rows beyond a bound.
+            std::mem::swap(&mut self.factored_rows, &mut self.beyond);
+            self.factor_valid = true;
         }
-        for (u, f) in self.unconstrained.iter_mut().zip(&self.gradient) {
-            *u = -f;
-        }
-        cholesky_solve(&self.factor, n, &mut self.unconstrained);
         // Range space: S = C M^-1 C' = Y'Y with Y = L^-1 C'; S y = C u_bar - d; u = u_bar - M^-1 C'y.
         // S is factored one equality at a time, dropping those that depend on the ones already kept.
         self.independent.clear();

@@ -508,6 +508,36 @@ mod tests {
     }
 
     #[test]
+    fn rounds_that_reuse_the_factor_solve_exactly_what_a_fresh_solver_solves() {
+        let data = with_safety_problem(|_, data| data);
+        let (n, m) = (data.n, data.n_rows());
+        // From a guess with every acceleration at its lower bound the exchanges take several rounds, each
+        // releasing an input: the rows beyond a bound stay the same, so every round after the first reuses
+        // the factor.
+        let mut solver = ActiveSetSolver::new(n, m);
+        let mut guess = ActiveSet::new(n, m);
+        for i in (0..n).step_by(2) {
+            guess.inputs[i] = active_set::BoundState::AtLower;
+        }
+        let (verified, solves) = solver.iterate(&data, &mut guess, 100, 1e-9);
+        assert!(verified && solves > 2, "verified {verified}, {solves} solves");
+        let mut fresh = ActiveSetSolver::new(n, m);
+        let mut same_guess = guess.clone();
+        assert_eq!(fresh.iterate(&data, &mut same_guess, 1, 1e-9), (true, 1));
+        assert_eq!(solver.solution(), fresh.solution(), "bit for bit");
+        // A new problem in the same solver is factored anew, not solved on the old factor.
+        let mut other = data.clone();
+        other.gradient.iter_mut().for_each(|g| *g += 0.5);
+        let (mut reused, mut cold) = (ActiveSetSolver::new(n, m), ActiveSetSolver::new(n, m));
+        let (mut g1, mut g2) = (guess.clone(), guess.clone());
+        reused.iterate(&data, &mut g1, 50, 1e-9);
+        let first = reused.iterate(&other, &mut g1, 50, 1e-9);
+        let second = cold.iterate(&other, &mut g2, 50, 1e-9);
+        assert_eq!(first, second);
+        assert_eq!(reused.solution(), cold.solution());
+    }
+
+    #[test]
     fn the_kkt_check_verifies_a_true_optimum_and_refuses_a_non_finite_free_row() {
         let data = with_safety_problem(|_, data| data);
         let (n, m) = (data.n, data.n_rows());
