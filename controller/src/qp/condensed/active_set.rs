@@ -95,6 +95,16 @@ enum Equality {
     Row { index: usize, value: f64 },
 }
 
+impl Equality {
+    /// Where its projected column is kept: inputs first (`0..n`), then rows (`n..n + m`).
+    fn slot(&self, n: usize) -> usize {
+        match *self {
+            Equality::Input { index, .. } => index,
+            Equality::Row { index, .. } => n + index,
+        }
+    }
+}
+
 /// Workspace of the active-set solves, sized once.
 #[derive(Clone)]
 pub(super) struct ActiveSetSolver {
@@ -103,8 +113,12 @@ pub(super) struct ActiveSetSolver {
     gradient: Vec<f64>,
     unconstrained: Vec<f64>,
     equalities: Vec<Equality>,
-    /// Columns `L^{-1} c_e`, one per equality (`n` entries each).
+    /// Columns `L^{-1} c_e` by [`Equality::slot`] (`n` entries each), valid where `projected_stamp`
+    /// equals `factor_generation`: a column depends on the factor and its constraint only, so the rounds
+    /// that reuse the factor project only the equalities they add.
     projected: Vec<f64>,
+    projected_stamp: Vec<u64>,
+    factor_generation: u64,
     /// Equalities kept in the solve (linearly independent), and the Cholesky factor of their Schur
     /// complement `S = Y'Y` (leading dimension `n`).
     independent: Vec<usize>,
@@ -139,6 +153,8 @@ impl ActiveSetSolver {
             unconstrained: vec![0.0; n],
             equalities: Vec::with_capacity(n + m),
             projected: vec![0.0; n * (n + m)],
+            projected_stamp: vec![0; n + m],
+            factor_generation: 0,
             independent: Vec::with_capacity(n),
             dependent: Vec::with_capacity(n + m),
             schur: vec![0.0; n * n],
@@ -251,31 +267,37 @@ impl ActiveSetSolver {
             // The factor now belongs to this round's rows beyond a bound.
             std::mem::swap(&mut self.factored_rows, &mut self.beyond);
             self.factor_valid = true;
+            self.factor_generation += 1;
         }
         // Range space: S = C M^-1 C' = Y'Y with Y = L^-1 C'; S y = C u_bar - d; u = u_bar - M^-1 C'y.
         // S is factored one equality at a time, dropping those that depend on the ones already kept.
         self.independent.clear();
         self.dependent.clear();
         for (e, eq) in self.equalities.iter().enumerate() {
-            let column = &mut self.projected[e * n..(e + 1) * n];
-            column.fill(0.0);
-            match *eq {
-                Equality::Input { index, .. } => column[index] = 1.0,
-                Equality::Row { index, .. } => {
-                    column[..data.row_len[index]].copy_from_slice(&data.row(index)[..data.row_len[index]])
+            let slot = eq.slot(n);
+            if self.projected_stamp[slot] != self.factor_generation {
+                let column = &mut self.projected[slot * n..(slot + 1) * n];
+                column.fill(0.0);
+                match *eq {
+                    Equality::Input { index, .. } => column[index] = 1.0,
+                    Equality::Row { index, .. } => {
+                        column[..data.row_len[index]].copy_from_slice(&data.row(index)[..data.row_len[index]])
+                    }
                 }
+                forward_substitute(&self.factor, n, n, column);
+                self.projected_stamp[slot] = self.factor_generation;
             }
-            forward_substitute(&self.factor, n, n, column);
             let kept = self.independent.len();
-            let norm = dot(&self.projected[e * n..], &self.projected[e * n..], n);
+            let norm = dot(&self.projected[slot * n..], &self.projected[slot * n..], n);
             if kept == n {
                 self.dependent.push(true);
                 continue;
             }
             // Next row of the factor of S: l = L_S^-1 s_e, pivot = Y_e'Y_e - l'l (stored as column
             // `kept` of the transposed factor, i.e. entries (j, kept) at schur[j * n + kept]).
-            for (slot, &i) in self.independent.iter().enumerate() {
-                self.schur[slot * n + kept] = dot(&self.projected[i * n..], &self.projected[e * n..], n);
+            for (j, &i) in self.independent.iter().enumerate() {
+                let other = self.equalities[i].slot(n);
+                self.schur[j * n + kept] = dot(&self.projected[other * n..], &self.projected[slot * n..], n);
             }
             let mut pivot = norm;
             for j in 0..kept {
