@@ -55,6 +55,9 @@ def rust_table(default: dict[str, Any], heldout: dict[str, Any]) -> list[str]:
         f"| EV solver iterations per call, warm-started / cold | {default['mpc_ev_iterations_mean']:.2f} / "
         f"{default['mpc_ev_iterations_mean_cold']:.2f} | {heldout['mpc_ev_iterations_mean']:.2f} / "
         f"{heldout['mpc_ev_iterations_mean_cold']:.2f} | - | - |",
+        f"| closed-loop calls reaching the interior point, EV / TV | {default['mpc_ev_interior_point_percent']:.2f} % / "
+        f"{default['mpc_tv_interior_point_percent']:.2f} % | {heldout['mpc_ev_interior_point_percent']:.2f} % / "
+        f"{heldout['mpc_tv_interior_point_percent']:.2f} % | - | - |",
         f"| simulation step, TV-MPC + fixed EV input | {us(default['sim_step_us'])} = {rate(default['sim_steps_per_s'])} steps/s | "
         f"{us(heldout['sim_step_us'])} | {us(default['sim_step_us_clarabel'])} | "
         f"{default['sim_step_us_clarabel'] / default['sim_step_us']:.0f}x |",

@@ -53,6 +53,10 @@ struct BenchResult {
     /// default backend, warm-started (default) and with `solver.condensed.warm_start = false`.
     mpc_ev_iterations_mean: f64,
     mpc_ev_iterations_mean_cold: f64,
+    /// Share of the closed-loop calls (condensed backend, warm-started) in which a QP pass went past the
+    /// active-set solves to the interior point, percent.
+    mpc_ev_interior_point_percent: f64,
+    mpc_tv_interior_point_percent: f64,
     sim_step_us: f64,
     sim_steps_per_s: f64,
     sim_step_us_clarabel: f64,
@@ -119,18 +123,28 @@ fn time_mpc(
     Ok(times)
 }
 
-/// Solve times (microseconds) of the EV- and TV-MPC calls and the EV calls' solver iterations.
+/// Solve times (microseconds) of the EV- and TV-MPC calls, the EV calls' solver iterations, and per call
+/// whether a QP pass reached the condensed backend's interior point (1) or not (0).
 #[derive(Debug)]
 struct ClosedLoopCalls {
     ev_us: Vec<f64>,
     tv_us: Vec<f64>,
     ev_iterations: Vec<f64>,
+    ev_interior_point: Vec<f64>,
+    tv_interior_point: Vec<f64>,
 }
 
 /// The MPC calls of closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `first_seed..first_seed + episodes`.
 fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> anyhow::Result<ClosedLoopCalls> {
     let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc)?;
-    let mut calls = ClosedLoopCalls { ev_us: Vec::new(), tv_us: Vec::new(), ev_iterations: Vec::new() };
+    let mut calls = ClosedLoopCalls {
+        ev_us: Vec::new(),
+        tv_us: Vec::new(),
+        ev_iterations: Vec::new(),
+        ev_interior_point: Vec::new(),
+        tv_interior_point: Vec::new(),
+    };
+    let reached = |m: &env::MpcStats| f64::from(u8::from(m.interior_point_passes > 0));
     for seed in first_seed..first_seed + episodes as u64 {
         sim.reset(Some(seed))?;
         while !sim.is_terminated() && sim.steps_taken() < 50 {
@@ -138,8 +152,12 @@ fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> any
             if let Some(ev) = record.ev_mpc {
                 calls.ev_us.push(ev.solve_time_us);
                 calls.ev_iterations.push(ev.iterations as f64);
+                calls.ev_interior_point.push(reached(&ev));
             }
-            calls.tv_us.extend(record.tv_mpc.map(|m| m.solve_time_us));
+            if let Some(tv) = record.tv_mpc {
+                calls.tv_us.push(tv.solve_time_us);
+                calls.tv_interior_point.push(reached(&tv));
+            }
         }
     }
     Ok(calls)
@@ -316,6 +334,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         mpc_tv_p99_us_clarabel: percentile(tv_clarabel, 0.99),
         mpc_ev_iterations_mean: mean(&calls.ev_iterations),
         mpc_ev_iterations_mean_cold: mean(&cold_calls.ev_iterations),
+        mpc_ev_interior_point_percent: 100.0 * mean(&calls.ev_interior_point),
+        mpc_tv_interior_point_percent: 100.0 * mean(&calls.tv_interior_point),
         sim_step_us,
         sim_steps_per_s: 1e6 / sim_step_us,
         sim_step_us_clarabel: median(&sim_clarabel),
@@ -378,6 +398,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!(
             "                              {:7.2} warm-started, {:.2} cold",
             r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold
+        );
+        println!(
+            "  calls reaching the interior point: EV {:.2} %, TV {:.2} %",
+            r.mpc_ev_interior_point_percent, r.mpc_tv_interior_point_percent
         );
         println!(
             "  simulation step (TV-MPC)    {:7.1} us ({:.0} steps/s), clarabel {:.1} us",

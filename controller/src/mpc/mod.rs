@@ -184,6 +184,7 @@ impl Mpc {
         let passes = if with_safety { 1 + config.safety.sqp_iterations } else { 1 };
         let mut iterations = 0;
         let mut clarabel_stand_ins = 0;
+        let mut interior_point_passes = 0;
         let mut best: Option<(QpOutcome, QpBackendKind)> = None;
         let mut failure = None;
         // The call's QP without safety half-planes; each pass adds its own.
@@ -215,6 +216,7 @@ impl Mpc {
             };
             iterations += outcome.iterations;
             clarabel_stand_ins += asked_clarabel as u32;
+            interior_point_passes += outcome.interior_point as u32;
             if outcome.convergence == QpConvergence::Failed {
                 // An earlier solved pass stays the answer; without one the call falls back.
                 failure = Some(outcome);
@@ -241,6 +243,7 @@ impl Mpc {
         solution.solve_time_us = started.elapsed().as_secs_f64() * 1e6;
         solution.iterations = iterations;
         solution.clarabel_stand_ins = clarabel_stand_ins;
+        solution.interior_point_passes = interior_point_passes;
 
         match best {
             Some((outcome, backend)) => {

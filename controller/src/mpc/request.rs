@@ -112,6 +112,10 @@ pub struct MpcSolution {
     /// QP passes of this call that the configured backend did not solve and clarabel was asked to.
     #[serde(alias = "clarabel_fallbacks")]
     pub clarabel_stand_ins: u32,
+    /// QP passes of this call that went past the condensed backend's active-set solves to its interior
+    /// point (the slow path whose rate the benchmarks report).
+    #[serde(default)]
+    pub interior_point_passes: u32,
     /// Solver iterations summed over the SQP passes and backends.
     pub iterations: u32,
     /// Wall time of data update + solve, summed over the SQP passes, microseconds.
@@ -135,6 +139,7 @@ impl Default for MpcSolution {
             solver_status: String::new(),
             backend: QpBackendKind::Condensed,
             clarabel_stand_ins: 0,
+            interior_point_passes: 0,
             iterations: 0,
             solve_time_us: 0.0,
             objective: f64::NAN,

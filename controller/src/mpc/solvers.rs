@@ -58,7 +58,11 @@ impl QpSolvers {
             self.reference.get_or_insert_with(|| build_backend(QpBackendKind::Clarabel, config, with_safety));
         let fallback = reference.solve(problem, WarmStart::Cold)?;
         let iterations = outcome.iterations + fallback.iterations;
-        Ok((QpOutcome { iterations, ..fallback }, QpBackendKind::Clarabel, true))
+        Ok((
+            QpOutcome { iterations, interior_point: outcome.interior_point, ..fallback },
+            QpBackendKind::Clarabel,
+            true,
+        ))
     }
 
     pub(super) fn inputs(&self, kind: QpBackendKind) -> &[[f64; 2]] {

@@ -386,7 +386,7 @@ impl QpBackend for ClarabelQp {
                 *u = [z[layout.u(k, 0)], z[layout.u(k, 1)]];
             }
         }
-        Ok(QpOutcome { convergence, status: status_name(status), iterations })
+        Ok(QpOutcome { convergence, status: status_name(status), iterations, interior_point: false })
     }
 
     fn inputs(&self) -> &[[f64; 2]] {

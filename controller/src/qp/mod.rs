@@ -211,6 +211,9 @@ pub(crate) struct QpOutcome {
     pub status: &'static str,
     /// Iterations of the backend (interior-point iterations; active-set solves for the condensed backend).
     pub iterations: u32,
+    /// The condensed backend's active-set solves did not verify within their limit and its interior point
+    /// ran (always `false` for clarabel, which is an interior point throughout).
+    pub interior_point: bool,
 }
 
 /// How the problem handed to [`QpBackend::solve`] relates to the one solved before by the same backend,

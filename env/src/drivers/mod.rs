@@ -64,6 +64,11 @@ pub struct MpcStats {
     /// byte-for-byte reproducible.
     #[serde(skip)]
     pub solve_time_us: f64,
+    /// QP passes that reached the condensed backend's interior point (see
+    /// [`MpcSolution::interior_point_passes`]). A solver statistic like the time: not serialised, so
+    /// records stay as they were.
+    #[serde(skip)]
+    pub interior_point_passes: u32,
     /// Largest safety slack of the plan (ellipse-value units; 0 without safety constraint).
     pub max_safety_slack: f64,
     /// The iterated best response of a game driver (`None` for the other drivers).
@@ -98,6 +103,7 @@ impl MpcStats {
             clarabel_stand_ins: s.clarabel_stand_ins,
             iterations: s.iterations,
             solve_time_us: s.solve_time_us,
+            interior_point_passes: s.interior_point_passes,
             max_safety_slack: s.safety_slacks.iter().copied().fold(0.0, f64::max),
             game: None,
         }

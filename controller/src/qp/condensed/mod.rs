@@ -39,15 +39,16 @@ pub struct CondensedSettings {
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
     /// Active-set solves tried before the interior point takes over (0: the interior point alone, its
-    /// result still polished by an active-set solve). Default 20: nearly every closed-loop EV call verifies
-    /// within it (one change per solve), and 20 solves cost about what an interior-point solve does
-    /// (docs/benchmarks.md).
+    /// result still polished by an active-set solve). Default 40: nearly every closed-loop EV call verifies
+    /// within it (one change per solve), and a solve that keeps the factor of the solve before costs a
+    /// fraction of a full one (`lanechange bench` reports the share of calls that still reach the interior
+    /// point, docs/benchmarks.md).
     pub max_active_set_solves: u32,
 }
 
 impl Default for CondensedSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 20 }
+        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 40 }
     }
 }
 
@@ -311,16 +312,17 @@ const POLISH_BELOW_MU: f64 = 1.0;
 
 impl CondensedQp {
     /// Takes the verified active-set solution (its active set is stored for the next warm start).
-    fn accept(&mut self, iterations: u32) -> QpOutcome {
+    fn accept(&mut self, iterations: u32, interior_point: bool) -> QpOutcome {
         store_inputs(&mut self.inputs, self.active_set_solver.solution());
         self.last_active_set.clone_from(&self.guess);
         self.has_last_active_set = true;
-        QpOutcome { convergence: QpConvergence::Solved, status: "Solved", iterations }
+        QpOutcome { convergence: QpConvergence::Solved, status: "Solved", iterations, interior_point }
     }
 
+    /// A failed solve (only ever after the interior point ran).
     fn reject(&mut self, status: &'static str, iterations: u32) -> QpOutcome {
         self.has_last_active_set = false;
-        QpOutcome { convergence: QpConvergence::Failed, status, iterations }
+        QpOutcome { convergence: QpConvergence::Failed, status, iterations, interior_point: true }
     }
 }
 
@@ -347,7 +349,7 @@ impl QpBackend for CondensedQp {
             let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, limit, tolerance);
             iterations += solves;
             if verified {
-                return Ok(self.accept(iterations));
+                return Ok(self.accept(iterations, false));
             }
         }
         // Interior point; once the iterate is near the central path's end its active set is tried as
@@ -366,7 +368,11 @@ impl QpBackend for CondensedQp {
                     iterations += solves;
                     // An optimum whose active set does not verify is degenerate; the interior point's
                     // iterate may then be off by more than the tolerance promises, so it is not used.
-                    return Ok(if verified { self.accept(iterations) } else { self.reject("Unverified", iterations) });
+                    return Ok(if verified {
+                        self.accept(iterations, true)
+                    } else {
+                        self.reject("Unverified", iterations)
+                    });
                 }
                 IpmStatus::NumericalError => return Ok(self.reject("NumericalError", iterations)),
             }
@@ -378,7 +384,7 @@ impl QpBackend for CondensedQp {
                     let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
                     iterations += solves;
                     if verified {
-                        return Ok(self.accept(iterations));
+                        return Ok(self.accept(iterations, true));
                     }
                 }
             }
