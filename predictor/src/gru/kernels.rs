@@ -67,14 +67,23 @@ thread_local! {
     static SCRATCH: RefCell<Scratch> = RefCell::new(Scratch::default());
 }
 
+/// `work` on this thread's scratch, at least `len` values long.
+pub(super) fn with_scratch<R>(len: usize, work: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|scratch| {
+        let values = &mut scratch.borrow_mut().values;
+        if values.len() < len {
+            values.resize(len, 0.0);
+        }
+        work(&mut values[..len])
+    })
+}
+
 impl Network {
     /// The normalised outputs (`steps x 2`, flat into `out`) for one sample's normalised inputs (`steps x
     /// features`, flat, time-major) on `path`; `out` has 2 entries per output step
     /// ([`output_steps`](Self::output_steps)).
     pub fn forward_sample(&self, path: KernelPath, inputs: &[f32], out: &mut [f32]) {
-        SCRATCH.with(|scratch| {
-            let scratch = &mut scratch.borrow_mut().values;
-            scratch.resize(self.scratch_len(), 0.0);
+        with_scratch(self.scratch_len(), |scratch| {
             match path {
                 // SAFETY: a path is only ever chosen where the CPU reports its features
                 // (`KernelPath::detect` and `available`, which the tests use too).
@@ -95,7 +104,7 @@ impl Network {
         }
     }
 
-    fn scratch_len(&self) -> usize {
+    pub(super) fn scratch_len(&self) -> usize {
         match self {
             // Per GRU: its state, input projection and hidden projection (1 + 3 + 3 times hidden); fc1's output.
             Network::Paper { gru1, fc1, gru2, .. } => 7 * gru1.hidden() + fc1.bias.len() + 7 * gru2.hidden(),
@@ -119,7 +128,7 @@ unsafe fn forward_avx512(network: &Network, inputs: &[f32], out: &mut [f32], scr
 
 /// `a * b + c`, fused where the compilation has FMA.
 #[inline(always)]
-fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+pub(super) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     if FMA {
         a.mul_add(b, c)
     } else {
@@ -176,7 +185,7 @@ fn affine_block<const FMA: bool, const N: usize>(
 /// A linear layer: column updates ([`affine`]) for wide outputs, dot products over its rows for narrow
 /// ones (the 2-output heads), whose column updates would be one long dependency chain per output.
 #[inline(always)]
-fn linear<const FMA: bool>(layer: &Linear, x: &[f32], out: &mut [f32]) {
+pub(super) fn linear<const FMA: bool>(layer: &Linear, x: &[f32], out: &mut [f32]) {
     if out.len() >= 8 {
         affine::<FMA>(layer.weight.as_slice(), layer.bias.as_slice(), x, out);
         return;
@@ -205,8 +214,14 @@ fn dot<const FMA: bool>(a: &[f32], b: &[f32]) -> f32 {
 /// `gh` (`3H`) is scratch. PyTorch's gate order and formula (see [`Gru`]).
 #[inline(always)]
 fn gru_step<const FMA: bool>(gru: &Gru, gi: &[f32], h: &mut [f32], gh: &mut [f32]) {
-    let hs = h.len();
     affine::<FMA>(gru.weight_hh.as_slice(), gru.bias_hh.as_slice(), h, gh);
+    gates::<FMA>(gi, gh, h);
+}
+
+/// The gates of a GRU step from its input and hidden projections `gi`, `gh` (`3H` each), updating `h`.
+#[inline(always)]
+pub(super) fn gates<const FMA: bool>(gi: &[f32], gh: &[f32], h: &mut [f32]) {
+    let hs = h.len();
     let (gi_r, gi) = gi.split_at(hs);
     let (gi_z, gi_n) = gi.split_at(hs);
     let (gh_r, gh) = gh.split_at(hs);

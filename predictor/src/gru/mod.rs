@@ -4,6 +4,7 @@ mod config;
 mod kernels;
 mod layers;
 mod network;
+mod pair_kernels;
 mod predictor;
 mod weights;
 

@@ -120,26 +120,36 @@ impl GruPredictor {
     fn network_futures(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
         let c = &self.config;
         let (m, nf) = (c.history_len, c.feature_count());
-        let mut inputs = vec![0.0_f32; m * nf];
-        let mut outputs = vec![0.0_f32; 2 * self.network.output_steps(m, c.future_len)];
-        histories
+        let steps = self.network.output_steps(m, c.future_len);
+        let flat: Vec<Vec<f32>> = histories.iter().map(|h| h[..m].iter().flatten().copied().collect()).collect();
+        let inputs: Vec<Vec<f32>> = flat
             .iter()
             .enumerate()
             .map(|(b, h)| {
-                let flat: Vec<f32> = h[..m].iter().flatten().copied().collect();
-                // Models that do not read the lane offset ignore the centre.
-                let features = c.input_features(&flat, lane_centers_y.get(b).copied().unwrap_or(0.0));
-                for (i, (v, f)) in inputs.iter_mut().zip(&features).enumerate() {
-                    *v = (f - c.input_mean[i % nf]) / c.input_std[i % nf];
-                }
-                self.network.forward_sample(self.kernels, &inputs, &mut outputs);
+                let features = c.input_features(h, lane_centers_y.get(b).copied().unwrap_or(0.0));
+                features.iter().enumerate().map(|(i, f)| (f - c.input_mean[i % nf]) / c.input_std[i % nf]).collect()
+            })
+            .collect();
+        let mut outputs = vec![vec![0.0_f32; 2 * steps]; inputs.len()];
+        // Two samples at a time (with mirror averaging, a history and its mirror image), an odd last alone.
+        for (pair, out) in inputs.chunks_exact(2).zip(outputs.chunks_exact_mut(2)) {
+            let (first, second) = out.split_at_mut(1);
+            self.network.forward_pair(self.kernels, [&pair[0], &pair[1]], [&mut first[0], &mut second[0]]);
+        }
+        if let (Some(input), Some(out)) =
+            (inputs.chunks_exact(2).remainder().first(), outputs.chunks_exact_mut(2).into_remainder().first_mut())
+        {
+            self.network.forward_sample(self.kernels, input, out);
+        }
+        flat.iter()
+            .zip(&outputs)
+            .map(|(h, out)| {
                 let base = if c.residual_over_constant_velocity {
-                    constant_velocity_extension(&flat, c.future_len)
+                    constant_velocity_extension(h, c.future_len)
                 } else {
                     vec![0.0; 2 * c.future_len]
                 };
-                outputs
-                    .chunks_exact(2)
+                out.chunks_exact(2)
                     .zip(base.chunks_exact(2))
                     .map(|(o, base)| {
                         [
