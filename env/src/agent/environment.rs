@@ -165,7 +165,7 @@ impl AgentEnv {
                 format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {}", snapshot.version),
             ));
         }
-        let mut env = if registry.names().next().is_none() {
+        let mut env = if registry.is_empty() {
             Self::built_in(&snapshot.config)?
         } else {
             Self::with_registry(snapshot.config.clone(), registry)?

@@ -114,6 +114,11 @@ impl DriverRegistry {
         Ok(())
     }
 
+    /// No driver registered (only the built-in ones can be named).
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
     pub fn contains(&self, name: &str) -> bool {
         self.entries.iter().any(|(n, _)| n == name)
     }

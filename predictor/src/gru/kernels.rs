@@ -136,29 +136,39 @@ pub(super) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     }
 }
 
+/// Calls `block::<FMA, N>(args..)` over consecutive row blocks of `rows` rows from `start`, each of the
+/// largest `N` of 96, 32, 8 and 1 that fits: the blocks of every product (single samples and pairs). A
+/// macro, so that every block size stays a constant the compiler unrolls for.
+macro_rules! for_row_blocks {
+    ($rows:expr, $start:ident => $block:ident::<$fma:ident>($($arg:expr),*)) => {{
+        let rows = $rows;
+        let mut $start = 0;
+        while rows - $start >= 96 {
+            $block::<$fma, 96>($($arg),*);
+            $start += 96;
+        }
+        while rows - $start >= 32 {
+            $block::<$fma, 32>($($arg),*);
+            $start += 32;
+        }
+        while rows - $start >= 8 {
+            $block::<$fma, 8>($($arg),*);
+            $start += 8;
+        }
+        while rows - $start >= 1 {
+            $block::<$fma, 1>($($arg),*);
+            $start += 1;
+        }
+    }};
+}
+pub(super) use for_row_blocks;
+
 /// `acc = bias + W x` for a column-major `W` of `acc.len()` rows (columns contiguous: the axpy form). Rows
 /// go in blocks whose accumulators stay in registers over all columns: 96 rows (12 AVX2 registers, enough
 /// independent chains to keep both FMA ports busy), then 32, then 8, then one at a time.
 #[inline(always)]
 fn affine<const FMA: bool>(weight: &[f32], bias: &[f32], x: &[f32], acc: &mut [f32]) {
-    let rows = acc.len();
-    let mut start = 0;
-    while rows - start >= 96 {
-        affine_block::<FMA, 96>(weight, bias, x, acc, start);
-        start += 96;
-    }
-    while rows - start >= 32 {
-        affine_block::<FMA, 32>(weight, bias, x, acc, start);
-        start += 32;
-    }
-    while rows - start >= 8 {
-        affine_block::<FMA, 8>(weight, bias, x, acc, start);
-        start += 8;
-    }
-    while rows - start >= 1 {
-        affine_block::<FMA, 1>(weight, bias, x, acc, start);
-        start += 1;
-    }
+    for_row_blocks!(acc.len(), start => affine_block::<FMA>(weight, bias, x, acc, start));
 }
 
 /// Rows `start..start + N` of [`affine`].

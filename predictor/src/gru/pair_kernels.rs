@@ -5,7 +5,7 @@
 //! passes (`kernels`). Per sample the operations are those of the single pass, in the same order: the
 //! results are bit for bit the same.
 
-use super::kernels::{gates, linear, madd, with_scratch, KernelPath};
+use super::kernels::{for_row_blocks, gates, linear, madd, with_scratch, KernelPath};
 use super::layers::{Gru, Linear};
 use super::network::Network;
 
@@ -29,6 +29,8 @@ impl Network {
     }
 }
 
+/// The encoder-decoder of `kernels::forward` for both samples, step by step, compiled for AVX-512 (the
+/// only path that pairs).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn seq2seq_pair_avx512(
@@ -39,19 +41,7 @@ unsafe fn seq2seq_pair_avx512(
     out: [&mut [f32]; 2],
     scratch: [&mut [f32]; 2],
 ) {
-    seq2seq_pair::<true>(encoder, decoder, head, inputs, out, scratch)
-}
-
-/// The encoder-decoder of `kernels::forward` for both samples, step by step.
-#[inline(always)]
-fn seq2seq_pair<const FMA: bool>(
-    encoder: &Gru,
-    decoder: &Gru,
-    head: &Linear,
-    inputs: [&[f32]; 2],
-    out: [&mut [f32]; 2],
-    scratch: [&mut [f32]; 2],
-) {
+    const FMA: bool = true;
     let hs = encoder.hidden();
     let nf = encoder.weight_ih.ncols();
     // Per sample: the state, input and hidden projections, and the decoder's constant input projection.
@@ -87,25 +77,8 @@ fn seq2seq_pair<const FMA: bool>(
 /// `acc[i] = bias + W x[i]` for both samples, in the row blocks of `kernels::affine`.
 #[inline(always)]
 fn affine_pair<const FMA: bool>(weight: &[f32], bias: &[f32], x: [&[f32]; 2], acc: [&mut [f32]; 2]) {
-    let rows = acc[0].len();
     let [a, b] = acc;
-    let mut start = 0;
-    while rows - start >= 96 {
-        affine_block_pair::<FMA, 96>(weight, bias, x, [&mut *a, &mut *b], start);
-        start += 96;
-    }
-    while rows - start >= 32 {
-        affine_block_pair::<FMA, 32>(weight, bias, x, [&mut *a, &mut *b], start);
-        start += 32;
-    }
-    while rows - start >= 8 {
-        affine_block_pair::<FMA, 8>(weight, bias, x, [&mut *a, &mut *b], start);
-        start += 8;
-    }
-    while rows - start >= 1 {
-        affine_block_pair::<FMA, 1>(weight, bias, x, [&mut *a, &mut *b], start);
-        start += 1;
-    }
+    for_row_blocks!(a.len(), start => affine_block_pair::<FMA>(weight, bias, x, [&mut *a, &mut *b], start));
 }
 
 /// Rows `start..start + N` of [`affine_pair`]: each weight column loaded once for both accumulators.

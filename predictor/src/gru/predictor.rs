@@ -126,8 +126,11 @@ impl GruPredictor {
             .iter()
             .enumerate()
             .map(|(b, h)| {
-                let features = c.input_features(h, lane_centers_y.get(b).copied().unwrap_or(0.0));
-                features.iter().enumerate().map(|(i, f)| (f - c.input_mean[i % nf]) / c.input_std[i % nf]).collect()
+                let mut features = c.input_features(h, lane_centers_y.get(b).copied().unwrap_or(0.0));
+                for (i, f) in features.iter_mut().enumerate() {
+                    *f = (*f - c.input_mean[i % nf]) / c.input_std[i % nf];
+                }
+                features
             })
             .collect();
         let mut outputs = vec![vec![0.0_f32; 2 * steps]; inputs.len()];
