@@ -8,15 +8,17 @@
 //!
 //! which is the QP of [`ClarabelQp`](super::ClarabelQp) with its slacks minimised out (a slack shared by
 //! an upper and a lower bound is never positive for both, so one per side gives the same optimum).
-//! Each solve first tries active-set solves from the previous solution's active set shifted by one step
-//! ([`WarmStart`]), changing one element per failed KKT check ([`active_set`]); a guess is accepted only
-//! when the KKT conditions hold on the result, so a changed active set (a safety constraint switching on,
-//! a cut-in) costs solves, never correctness. If none verifies within the limit, a Mehrotra (1992)
-//! predictor-corrector interior point on the dense problem solves it ([`interior_point`]) and its active
-//! set is polished into the exact optimum. All buffers are sized at construction; a solve allocates nothing.
+//! Each solve runs the dual active-set method ([`dual_active_set`], Goldfarb and Idnani 1983 as in DAQP)
+//! from the previous solution's active set shifted by one step ([`WarmStart`]): finite by construction,
+//! its result accepted only once the KKT conditions hold on it ([`kkt_check`]). If it does not end in an
+//! accepted optimum within its iteration limit, a Mehrotra (1992) predictor-corrector interior point on
+//! the dense problem solves it ([`interior_point`]) and its active set is polished into the exact
+//! optimum by the dual method. All buffers are sized at construction; a solve allocates nothing.
 
 mod active_set;
+mod dual_active_set;
 mod interior_point;
+mod kkt_check;
 
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
@@ -26,7 +28,8 @@ use super::{BackendWarmState, MpcProblem, QpBackend, QpConvergence, QpOutcome, W
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
 pub(crate) use active_set::ActiveSet as WarmActiveSet;
-use active_set::{ActiveSet, ActiveSetSolver};
+use active_set::ActiveSet;
+use dual_active_set::DualActiveSet;
 use interior_point::{InteriorPoint, IpmStatus};
 
 /// Settings of the condensed backend (`MpcConfig.solver.condensed`).
@@ -38,17 +41,17 @@ pub struct CondensedSettings {
     pub tolerance: f64,
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
-    /// Active-set solves tried before the interior point takes over (0: the interior point alone, its
-    /// result still polished by an active-set solve). Default 40: nearly every closed-loop EV call verifies
-    /// within it (one change per solve), and a solve that keeps the factor of the solve before costs a
-    /// fraction of a full one (`lanechange bench` reports the share of calls that still reach the interior
-    /// point, docs/benchmarks.md).
+    /// Iterations of the dual active-set method (each adds, removes or re-modes one constraint) before
+    /// the interior point takes over (0: the interior point alone, its result still polished by the
+    /// dual method). The method is finite by construction; the limit bounds the work of a degenerate
+    /// problem whose steps stall. Default 100 (`lanechange bench` reports the share of calls that still
+    /// reach the interior point, docs/benchmarks.md).
     pub max_active_set_solves: u32,
 }
 
 impl Default for CondensedSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 40 }
+        Self { tolerance: 1e-9, warm_start: true, max_active_set_solves: 100 }
     }
 }
 
@@ -134,6 +137,11 @@ impl CondensedData {
 
     pub fn row(&self, r: usize) -> &[f64] {
         &self.rows[r * self.n..(r + 1) * self.n]
+    }
+
+    /// The first safety row (after the `3N` state rows); the only rows an SQP pass condenses again.
+    pub fn first_safety_row(&self) -> usize {
+        3 * self.n / 2
     }
 
     /// Condenses `problem` into this buffer. The Hessian, gradient, bounds and state rows are kept when
@@ -277,7 +285,7 @@ pub(crate) struct CondensedQp {
     settings: CondensedSettings,
     max_ipm_iterations: u32,
     data: CondensedData,
-    active_set_solver: ActiveSetSolver,
+    dual: DualActiveSet,
     interior_point: InteriorPoint,
     /// Active set of the last solution (valid only if `has_last_active_set`: not after a failure).
     last_active_set: ActiveSet,
@@ -295,7 +303,7 @@ impl CondensedQp {
         Self {
             settings: config.solver.condensed.clone(),
             max_ipm_iterations: config.solver.max_iter,
-            active_set_solver: ActiveSetSolver::new(n, m),
+            dual: DualActiveSet::new(n, m),
             interior_point: InteriorPoint::new(n, m),
             last_active_set: ActiveSet::new(n, m),
             has_last_active_set: false,
@@ -313,7 +321,7 @@ const POLISH_BELOW_MU: f64 = 1.0;
 impl CondensedQp {
     /// Takes the verified active-set solution (its active set is stored for the next warm start).
     fn accept(&mut self, iterations: u32, interior_point: bool) -> QpOutcome {
-        store_inputs(&mut self.inputs, self.active_set_solver.solution());
+        store_inputs(&mut self.inputs, self.dual.solution());
         self.last_active_set.clone_from(&self.guess);
         self.has_last_active_set = true;
         QpOutcome { convergence: QpConvergence::Solved, status: "Solved", iterations, interior_point }
@@ -346,7 +354,7 @@ impl QpBackend for CondensedQp {
         let mut iterations = 0;
         let limit = self.settings.max_active_set_solves;
         if limit > 0 {
-            let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, limit, tolerance);
+            let (verified, solves) = self.dual.solve(&self.data, &mut self.guess, limit, tolerance);
             iterations += solves;
             if verified {
                 return Ok(self.accept(iterations, false));
@@ -363,8 +371,7 @@ impl QpBackend for CondensedQp {
                 IpmStatus::Running => {}
                 IpmStatus::Solved => {
                     self.interior_point.active_set(&self.data, &mut self.guess);
-                    let (verified, solves) =
-                        self.active_set_solver.iterate(&self.data, &mut self.guess, limit.max(1), tolerance);
+                    let (verified, solves) = self.dual.solve(&self.data, &mut self.guess, limit.max(1), tolerance);
                     iterations += solves;
                     // An optimum whose active set does not verify is degenerate; the interior point's
                     // iterate may then be off by more than the tolerance promises, so it is not used.
@@ -381,7 +388,7 @@ impl QpBackend for CondensedQp {
                 self.interior_point.active_set(&self.data, &mut self.guess);
                 if self.guess != self.tried {
                     self.tried.clone_from(&self.guess);
-                    let (verified, solves) = self.active_set_solver.iterate(&self.data, &mut self.guess, 1, tolerance);
+                    let (verified, solves) = self.dual.solve(&self.data, &mut self.guess, 1, tolerance);
                     iterations += solves;
                     if verified {
                         return Ok(self.accept(iterations, true));

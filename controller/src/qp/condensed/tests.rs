@@ -1,10 +1,14 @@
-//! Tests of the condensed backend's internals: its condensing against the MPC objective and a fresh assembly,
-//! the active-set rounds against a fresh solver, and the KKT check.
+//! Tests of the condensed backend's internals: its condensing against the MPC objective and a fresh
+//! assembly, the dual active-set method from any warm start, through a dependent constraint, with a kept
+//! factor against a fresh solver, and the KKT check. (The optimum itself is compared with clarabel and a
+//! brute-force enumeration in `kkt_tests`.)
 
 use super::*;
+use crate::qp::dense::dot;
 use crate::safety::SafetyEllipse;
 use crate::{DiscreteLinearModel, VehicleState};
-use active_set::RowState;
+use active_set::{BoundState, RowState};
+use rand::{Rng, SeedableRng};
 
 /// `1/2 u'Hu + f'u + sum phi_r` of the condensed data (without the constant).
 fn condensed_cost(data: &CondensedData, u: &[f64]) -> f64 {
@@ -83,49 +87,132 @@ fn a_pass_with_new_half_planes_condenses_like_a_fresh_buffer() {
     });
 }
 
-#[test]
-fn rounds_that_reuse_the_factor_solve_exactly_what_a_fresh_solver_solves() {
-    let data = with_safety_problem(|_, data| data);
+/// A cold dual solve of `data`: its inputs and active set.
+fn cold_solve(data: &CondensedData) -> (Vec<f64>, ActiveSet) {
     let (n, m) = (data.n, data.n_rows());
-    // From a guess with every acceleration at its lower bound the exchanges take several rounds, each
-    // releasing an input: the rows beyond a bound stay the same, so every round after the first reuses
-    // the factor.
-    let mut solver = ActiveSetSolver::new(n, m);
+    let mut solver = DualActiveSet::new(n, m);
     let mut guess = ActiveSet::new(n, m);
-    for i in (0..n).step_by(2) {
-        guess.inputs[i] = active_set::BoundState::AtLower;
-    }
-    let (verified, solves) = solver.iterate(&data, &mut guess, 100, 1e-9);
-    assert!(verified && solves > 2, "verified {verified}, {solves} solves");
-    let mut fresh = ActiveSetSolver::new(n, m);
-    let mut same_guess = guess.clone();
-    assert_eq!(fresh.iterate(&data, &mut same_guess, 1, 1e-9), (true, 1));
-    assert_eq!(solver.solution(), fresh.solution(), "bit for bit");
-    // A new problem in the same solver is factored anew, not solved on the old factor.
-    let mut other = data.clone();
-    other.gradient.iter_mut().for_each(|g| *g += 0.5);
-    let (mut reused, mut cold) = (ActiveSetSolver::new(n, m), ActiveSetSolver::new(n, m));
-    let (mut g1, mut g2) = (guess.clone(), guess.clone());
-    reused.iterate(&data, &mut g1, 50, 1e-9);
-    let first = reused.iterate(&other, &mut g1, 50, 1e-9);
-    let second = cold.iterate(&other, &mut g2, 50, 1e-9);
-    assert_eq!(first, second);
-    assert_eq!(reused.solution(), cold.solution());
+    let (accepted, iterations) = solver.solve(data, &mut guess, 200, 1e-9);
+    assert!(accepted, "a cold solve ends in an accepted optimum ({iterations} iterations)");
+    (solver.solution().to_vec(), guess)
 }
 
 #[test]
-fn the_kkt_check_verifies_a_true_optimum_and_refuses_a_non_finite_free_row() {
+fn the_dual_method_reaches_the_same_optimum_from_any_warm_start() {
+    let mut data = with_safety_problem(|_, data| data);
+    let (n, m) = (data.n, data.n_rows());
+    // The half-planes moved 0.5 m into the free optimum's path and their penalties lowered, so safety
+    // rows bind, some beyond their bounds.
+    let (free_optimum, _) = cold_solve(&data);
+    for r in data.first_safety_row()..m {
+        data.row_lower[r] = dot(data.row(r), &free_optimum, data.row_len[r]) + data.row_offset[r] + 0.5;
+        data.penalty_linear[r] = 5.0;
+        data.penalty_quadratic[r] = 20.0;
+    }
+    let (optimum, active) = cold_solve(&data);
+    let binding = |state: RowState| active.rows.iter().filter(|&&r| r == state).count();
+    assert!(binding(RowState::AtLower) > 0 && binding(RowState::BelowLower) > 0, "{active:?}");
+    let row_states = [RowState::Free, RowState::AtUpper, RowState::AtLower, RowState::AboveUpper, RowState::BelowLower];
+    let bound_states = [BoundState::Free, BoundState::AtUpper, BoundState::AtLower];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for trial in 0..200 {
+        // Mostly wrong guesses: every element drawn at random, some near the optimum's.
+        let mut guess = ActiveSet::new(n, m);
+        for (state, &best) in guess.rows.iter_mut().zip(&active.rows) {
+            *state = if rng.random_bool(0.5) { best } else { row_states[rng.random_range(0..5)] };
+        }
+        for (state, &best) in guess.inputs.iter_mut().zip(&active.inputs) {
+            *state = if rng.random_bool(0.5) { best } else { bound_states[rng.random_range(0..3)] };
+        }
+        let mut solver = DualActiveSet::new(n, m);
+        let (accepted, iterations) = solver.solve(&data, &mut guess, 200, 1e-9);
+        assert!(accepted, "trial {trial}: not accepted after {iterations} iterations");
+        for (a, b) in solver.solution().iter().zip(&optimum) {
+            assert!((a - b).abs() < 1e-7 * (1.0 + b.abs()), "trial {trial}: {a} vs {b}");
+        }
+    }
+    // From its own active set the method needs a single iteration.
+    let mut guess = active.clone();
+    assert_eq!(DualActiveSet::new(n, m).solve(&data, &mut guess, 200, 1e-9), (true, 1));
+}
+
+#[test]
+fn a_constraint_dependent_on_the_working_set_joins_by_freeing_one() {
+    // min 1/2 |u|^2 - 10 (u0 + u1) s.t. u <= 1 and the soft row u0 + u1 <= 1.5 (penalties large enough to
+    // hold it): the optimum is u = (0.75, 0.75) with the row's multiplier 9.25 and both bounds free.
+    let mut data = CondensedData::new(1, false);
+    data.hessian.copy_from_slice(&[1.0, 0.0, 0.0, 1.0]);
+    data.gradient.copy_from_slice(&[-10.0, -10.0]);
+    data.lower.fill(-1.0);
+    data.upper.fill(1.0);
+    data.rows.fill(0.0);
+    data.rows[..2].copy_from_slice(&[1.0, 1.0]);
+    data.row_len.copy_from_slice(&[2, 0, 0]);
+    data.row_offset.fill(0.0);
+    data.row_lower.fill(f64::NEG_INFINITY);
+    data.row_upper.copy_from_slice(&[1.5, f64::INFINITY, f64::INFINITY]);
+    data.penalty_linear.fill(1e4);
+    data.penalty_quadratic.fill(1e4);
+    data.base = Some(BaseKey { xi0: [0.0; 4], y_ref: 0.0, v_ref: 0.0, previous_input: [0.0; 2], steer_bound: 1.0 });
+    // Started with both upper bounds in the working set, the row is their sum: it can join only once the
+    // dual has moved along the singular direction until a bound's multiplier reached zero.
+    let mut guess = ActiveSet::new(2, 3);
+    guess.inputs.fill(BoundState::AtUpper);
+    let mut solver = DualActiveSet::new(2, 3);
+    let (accepted, iterations) = solver.solve(&data, &mut guess, 20, 1e-9);
+    assert!(accepted && iterations > 1, "accepted {accepted} after {iterations}");
+    for u in solver.solution() {
+        assert!((u - 0.75).abs() < 1e-12, "{u}");
+    }
+    assert_eq!(guess.rows[0], RowState::AtUpper);
+    assert_eq!(guess.inputs, [BoundState::Free; 2]);
+    // With a linear penalty below the multiplier the row needs, it goes beyond its bound instead:
+    // stationarity u - 10 + (l + 2q s) = 0 with s = 2u - 1.5, so u = (10 - l + 3q) / (1 + 4q).
+    data.penalty_linear[0] = 2.0;
+    data.penalty_quadratic[0] = 10.0;
+    let (u, active) = cold_solve(&data);
+    let expected = (10.0 - 2.0 + 30.0) / 41.0;
+    assert!(expected < 1.0 && 2.0 * expected > 1.5);
+    for u in u {
+        assert!((u - expected).abs() < 1e-12, "{u} vs {expected}");
+    }
+    assert_eq!(active.rows[0], RowState::AboveUpper);
+}
+
+#[test]
+fn a_solver_that_kept_its_factor_solves_a_new_pass_like_a_fresh_one() {
+    with_safety_problem(|problem, mut data| {
+        let (n, m) = (data.n, data.n_rows());
+        let mut kept = DualActiveSet::new(n, m);
+        let mut guess = ActiveSet::new(n, m);
+        assert!(kept.solve(&data, &mut guess, 200, 1e-9).0);
+        // The next SQP pass: new half-planes, the same base (the factor and base projections are kept).
+        let ellipse = SafetyEllipse::default();
+        let planes: Vec<_> = (1..=10)
+            .map(|k| ellipse.tangent_half_plane([3.0 + 3.5 * k as f64, 5.0], [10.0 + 2.5 * k as f64, 3.0]))
+            .collect();
+        for changed in [MpcProblem { safety: Some(&planes), ..*problem }, MpcProblem { y_ref: 2.625, ..*problem }] {
+            data.assemble(&changed);
+            let mut same_guess = guess.clone();
+            let reused = kept.solve(&data, &mut guess, 200, 1e-9);
+            let mut fresh = DualActiveSet::new(n, m);
+            assert_eq!(reused, fresh.solve(&data, &mut same_guess, 200, 1e-9));
+            assert_eq!(kept.solution(), fresh.solution(), "bit for bit");
+            assert_eq!(guess, same_guess);
+        }
+    });
+}
+
+#[test]
+fn the_kkt_check_refuses_a_non_finite_free_row() {
     let data = with_safety_problem(|_, data| data);
     let (n, m) = (data.n, data.n_rows());
-    let mut solver = ActiveSetSolver::new(n, m);
-    let mut guess = ActiveSet::new(n, m);
-    let (verified, _) = solver.iterate(&data, &mut guess, 50, 1e-9);
-    assert!(verified, "the exchanges find the optimum of this problem");
+    let (_, active) = cold_solve(&data);
     // A NaN in a row the optimum leaves free fails no sign or bound comparison; the check refuses it.
-    let free = guess.rows.iter().position(|r| *r == RowState::Free).expect("a free row");
+    let free = active.rows.iter().position(|r| *r == RowState::Free).expect("a free row");
     let mut poisoned = data.clone();
     poisoned.row_offset[free] = f64::NAN;
-    let mut same_guess = guess.clone();
-    let (verified, solves) = solver.iterate(&poisoned, &mut same_guess, 50, 1e-9);
-    assert!(!verified && solves == 1, "refused at the first check, not exchanged");
+    let mut guess = active.clone();
+    let (accepted, _) = DualActiveSet::new(n, m).solve(&poisoned, &mut guess, 200, 1e-9);
+    assert!(!accepted);
 }
