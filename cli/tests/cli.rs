@@ -162,7 +162,7 @@ fn bench_json_reports_the_documented_keys() {
     }
     assert!((json["sim_steps_per_s"].as_f64().unwrap() * json["sim_step_us"].as_f64().unwrap() - 1e6).abs() < 1.0);
     assert_eq!(json["closed_loop_first_seed"], 10000);
-    // Every MPC call runs at least one solve (an active-set solve or an interior-point iteration).
+    // Every MPC call runs at least one iteration (of the dual active-set method or the interior point).
     for key in ["mpc_ev_iterations_mean", "mpc_ev_iterations_mean_cold"] {
         let mean = json[key].as_f64().unwrap_or_else(|| panic!("{key} missing"));
         assert!((1.0..100.0).contains(&mean), "{key} = {mean}");

@@ -454,10 +454,10 @@ impl MpcConfig {
                 format!("must be in (0, 1e-3), got {}", c.tolerance),
             ));
         }
-        if c.max_active_set_solves > 100 {
+        if c.max_active_set_solves > 1000 {
             return Err(ConfigError::new(
                 "solver.condensed.max_active_set_solves",
-                format!("must be at most 100, got {}", c.max_active_set_solves),
+                format!("must be at most 1000, got {}", c.max_active_set_solves),
             ));
         }
         Ok(())

@@ -65,6 +65,6 @@ fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
         iterations.push(solution.iterations);
         ev = solution.states[1];
     }
-    // The loop reaches beyond the first active-set solve (exchanges, the interior point).
+    // The loop reaches calls of many dual active-set iterations (factor updates, removals).
     assert!(iterations.iter().any(|&i| i >= 20), "{iterations:?}");
 }

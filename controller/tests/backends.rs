@@ -152,8 +152,8 @@ fn warm_started_closed_loop_equals_cold_solves_and_clarabel() {
             let d = max_input_difference(w, r);
             assert!(d < 1e-4, "{name} step {step}: condensed and clarabel differ by {d}");
         }
-        // One change per failed check makes cold starts cheap where few constraints are active (here
-        // both need two solves per step); the warm start must never cost more. Where it saves solves
+        // A cold start is cheap where few constraints are active (here both need about two iterations
+        // per step); the warm start must never cost more. Where it saves solves
         // (closed-loop episodes with many safety rows active): env/tests/simulation.rs.
         let warm_iterations: u32 = warm.iter().map(|s| s.iterations).sum();
         let cold_iterations: u32 = cold.iter().map(|s| s.iterations).sum();

@@ -404,33 +404,36 @@ fn unset_mpc_lateral_bounds_follow_the_road_and_set_ones_are_kept() {
     assert!((y - config.road.lane_center(9)).abs() < 0.2, "EV at y = {y}");
 }
 
-/// The condensed backend's warm start changes the work, not the result: closed-loop episodes of the
-/// GRU-MPC EV against the TV-MPC apply the same inputs with and without it, and the warm-started EV-MPC
-/// needs fewer solves (most calls have no active constraint and verify in one solve either way; the
-/// saving is in the calls where the safety rows bind at many steps, which a cold start adds one per solve).
+/// The condensed backend's warm start changes the work, not the result: along closed-loop episodes of
+/// the GRU-MPC EV against the TV-MPC, each step is taken twice from the same state, by the warm-started
+/// simulation and by a twin restored from its snapshot whose EV-MPC starts cold; they apply the same
+/// inputs, and the warm-started EV-MPC needs fewer iterations (most calls have no active constraint
+/// either way; the saving is in the calls where the safety rows bind at many steps, which a cold start
+/// adds one by one). Compared call by call, not as two separate loops: two optima equal to the last
+/// digits still part over a few seconds of closed loop (the GRU rounds its inputs to `f32`).
 #[test]
-fn warm_started_closed_loops_equal_cold_ones_with_fewer_solves() {
-    let run = |warm_start: bool| {
-        let mut config = SimConfig::default();
-        config.ev_mpc.solver.condensed.warm_start = warm_start;
-        let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc).unwrap();
-        let (mut inputs, mut iterations) = (Vec::new(), 0);
-        for seed in 0..20 {
-            sim.reset(Some(seed)).unwrap();
-            while !sim.is_terminated() && sim.steps_taken() < 50 {
-                let record = sim.step(None, None).unwrap();
-                inputs.push(record.ev_input);
-                iterations += record.ev_mpc.expect("the EV is an MPC").iterations;
-            }
+fn warm_started_calls_equal_cold_ones_with_fewer_iterations() {
+    let config = SimConfig::default();
+    let mut cold_config = config.clone();
+    cold_config.ev_mpc.solver.condensed.warm_start = false;
+    let mut warm = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc).unwrap();
+    let mut cold = Simulation::with_drivers(cold_config, DriverKind::GruMpc, DriverKind::Mpc).unwrap();
+    let (mut calls, mut warm_iterations, mut cold_iterations, mut worst) = (0, 0, 0, 0.0_f64);
+    for seed in 0..20 {
+        warm.reset(Some(seed)).unwrap();
+        while !warm.is_terminated() && warm.steps_taken() < 50 {
+            cold.restore(&warm.snapshot()).unwrap();
+            let (w, c) = (warm.step(None, None).unwrap(), cold.step(None, None).unwrap());
+            let difference =
+                (w.ev_input.accel - c.ev_input.accel).abs().max((w.ev_input.steer - c.ev_input.steer).abs());
+            assert!(difference < 1e-9, "seed {seed} step {}: {:?} vs {:?}", w.step, w.ev_input, c.ev_input);
+            worst = worst.max(difference);
+            warm_iterations += w.ev_mpc.expect("the EV is an MPC").iterations;
+            cold_iterations += c.ev_mpc.expect("the EV is an MPC").iterations;
+            calls += 1;
         }
-        (inputs, iterations)
-    };
-    let ((warm_inputs, warm_iterations), (cold_inputs, cold_iterations)) = (run(true), run(false));
-    assert_eq!(warm_inputs.len(), cold_inputs.len());
-    for (k, (w, c)) in warm_inputs.iter().zip(&cold_inputs).enumerate() {
-        assert!((w.accel - c.accel).abs() < 1e-9 && (w.steer - c.steer).abs() < 1e-9, "step {k}: {w:?} vs {c:?}");
     }
-    eprintln!("{} EV calls: {warm_iterations} solves warm-started, {cold_iterations} cold", warm_inputs.len());
+    eprintln!("{calls} EV calls: {warm_iterations} iterations warm-started, {cold_iterations} cold; inputs within {worst:.1e}");
     assert!(warm_iterations < cold_iterations, "{warm_iterations} vs {cold_iterations}");
 }
 

@@ -49,12 +49,12 @@ struct BenchResult {
     mpc_ev_p99_us_clarabel: f64,
     mpc_tv_us_clarabel: f64,
     mpc_tv_p99_us_clarabel: f64,
-    /// Solver iterations (active-set solves + interior-point iterations) per closed-loop EV call with the
+    /// Solver iterations (dual active-set + interior-point iterations) per closed-loop EV call with the
     /// default backend, warm-started (default) and with `solver.condensed.warm_start = false`.
     mpc_ev_iterations_mean: f64,
     mpc_ev_iterations_mean_cold: f64,
     /// Share of the closed-loop calls (condensed backend, warm-started) in which a QP pass went past the
-    /// active-set solves to the interior point, percent.
+    /// dual active-set method to the interior point, percent.
     mpc_ev_interior_point_percent: f64,
     mpc_tv_interior_point_percent: f64,
     sim_step_us: f64,
@@ -394,7 +394,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.mpc_tv_paper_us_clarabel,
             r.mpc_tv_paper_us_clarabel / r.mpc_tv_paper_us
         );
-        println!("  EV solver iterations per closed-loop call (active-set solves + interior-point iterations):");
+        println!("  EV solver iterations per closed-loop call (dual active-set + interior-point iterations):");
         println!(
             "                              {:7.2} warm-started, {:.2} cold",
             r.mpc_ev_iterations_mean, r.mpc_ev_iterations_mean_cold

@@ -112,8 +112,8 @@ pub struct MpcSolution {
     /// QP passes of this call that the configured backend did not solve and clarabel was asked to.
     #[serde(alias = "clarabel_fallbacks")]
     pub clarabel_stand_ins: u32,
-    /// QP passes of this call that went past the condensed backend's active-set solves to its interior
-    /// point (the slow path whose rate the benchmarks report).
+    /// QP passes of this call that went past the condensed backend's dual active-set method to its
+    /// interior point (the slow path whose rate the benchmarks report).
     #[serde(default)]
     pub interior_point_passes: u32,
     /// Solver iterations summed over the SQP passes and backends.

@@ -4,8 +4,9 @@
 //! - [`ClarabelQp`]: clarabel's interior point on the sparse form (states kept as variables), the
 //!   reference solver;
 //! - [`CondensedQp`]: the structure-exploiting backend: states eliminated (20 inputs for `N = 10`), a
-//!   warm-started active-set solves (one exchange per failed check) verified against the KKT conditions,
-//!   and a Mehrotra interior point on the dense condensed problem when they do not verify.
+//!   warm-started dual active-set method (Goldfarb-Idnani as in DAQP) whose result is accepted only
+//!   once the KKT conditions hold, and a Mehrotra interior point on the dense condensed problem when it
+//!   does not end in an accepted optimum.
 //!
 //! Both read the same [`MpcProblem`] and report only the inputs; the states, slacks and objective of a
 //! plan are derived from the inputs in one place ([`MpcProblem::rollout`], [`MpcProblem::objective`]), so
@@ -209,10 +210,11 @@ pub(crate) struct QpOutcome {
     pub convergence: QpConvergence,
     /// The backend's own status word, e.g. clarabel's `"Solved"` or `"MaxIterations"`.
     pub status: &'static str,
-    /// Iterations of the backend (interior-point iterations; active-set solves for the condensed backend).
+    /// Iterations of the backend (interior-point iterations; for the condensed backend also its dual
+    /// active-set iterations).
     pub iterations: u32,
-    /// The condensed backend's active-set solves did not verify within their limit and its interior point
-    /// ran (always `false` for clarabel, which is an interior point throughout).
+    /// The condensed backend's dual active-set method did not end in an accepted optimum within its limit
+    /// and its interior point ran (always `false` for clarabel, which is an interior point throughout).
     pub interior_point: bool,
 }
 

@@ -149,6 +149,8 @@ pub(super) struct DualActiveSet {
     epoch: u64,
     factor_epoch: u64,
     members: Vec<Member>,
+    /// Scratch of [`settle_in_canonical_order`](Self::settle_in_canonical_order).
+    canonical: Vec<Member>,
     in_working_set: Vec<bool>,
     factor: WorkingSetFactor,
     /// Per member: the minimiser of the dual over the working set, then the step towards it.
@@ -175,6 +177,7 @@ impl DualActiveSet {
             epoch: 0,
             factor_epoch: 0,
             members: Vec::with_capacity(slots),
+            canonical: Vec::with_capacity(slots),
             in_working_set: vec![false; slots],
             factor: WorkingSetFactor::new(slots),
             target: vec![0.0; slots],
@@ -213,6 +216,9 @@ impl DualActiveSet {
             match self.iterate(data, tolerance) {
                 Step::Continue => {}
                 Step::Optimal => {
+                    if !self.settle_in_canonical_order(data) {
+                        return (false, iteration);
+                    }
                     self.write_active_set(guess);
                     return (self.accepted(data, tolerance), iteration);
                 }
@@ -257,14 +263,7 @@ impl DualActiveSet {
 
     /// One step towards the minimiser of the dual over the working set, or, at it, one constraint added.
     fn iterate(&mut self, data: &CondensedData, tolerance: f64) -> Step {
-        let k = self.members.len();
-        for (j, member) in self.members.iter().enumerate() {
-            let c = member.constraint;
-            let (_, slack_rhs) = member.slack_terms(data);
-            self.target[j] = -(c.bound(data) + c.sign() * self.projected_gradient[c.slot]) + slack_rhs;
-        }
-        self.factor.solve(&mut self.target[..k]);
-        if !self.target[..k].iter().all(|t| t.is_finite()) {
+        if !self.minimise_over_working_set(data) {
             return Step::Failed;
         }
         // The longest step towards it that keeps every multiplier within its mode's range.
@@ -293,6 +292,20 @@ impl DualActiveSet {
             None => Step::Optimal,
             Some(constraint) => self.join(data, Member { constraint, mode: Mode::OnBound, lambda: 0.0 }),
         }
+    }
+
+    /// `target` = the multipliers minimising the dual over the working set in the members' modes:
+    /// `K lambda = -(b + A H^-1 f) + l / 2q` (the last term for members beyond a bound). `false` if not
+    /// finite.
+    fn minimise_over_working_set(&mut self, data: &CondensedData) -> bool {
+        let k = self.members.len();
+        for (j, member) in self.members.iter().enumerate() {
+            let c = member.constraint;
+            let (_, slack_rhs) = member.slack_terms(data);
+            self.target[j] = -(c.bound(data) + c.sign() * self.projected_gradient[c.slot]) + slack_rhs;
+        }
+        self.factor.solve(&mut self.target[..k]);
+        self.target[..k].iter().all(|t| t.is_finite())
     }
 
     /// Member `j`'s multiplier has reached `limit`.
@@ -513,6 +526,37 @@ impl DualActiveSet {
             }
         }
         worst.map(|(_, c)| c)
+    }
+
+    /// Solves the optimal working set once more with its members in slot order, unless they already are:
+    /// the factor's order depends on the path the iteration took, and with it the rounding, so without
+    /// this a warm and a cold start would reach the same optimum in different last digits (which a
+    /// closed loop amplifies). The same set is independent in any order; `false` if rounding says not.
+    fn settle_in_canonical_order(&mut self, data: &CondensedData) -> bool {
+        let key = |m: &Member| (m.constraint.slot, m.constraint.upper);
+        if self.members.is_sorted_by_key(key) {
+            return true;
+        }
+        self.canonical.clone_from(&self.members);
+        self.canonical.sort_unstable_by_key(key);
+        for member in &self.members {
+            self.in_working_set[member.constraint.slot] = false;
+        }
+        self.members.clear();
+        self.factor.clear();
+        for j in 0..self.canonical.len() {
+            if !self.try_join(data, self.canonical[j]) {
+                return false;
+            }
+        }
+        if !self.minimise_over_working_set(data) {
+            return false;
+        }
+        for (member, &lambda) in self.members.iter_mut().zip(&self.target) {
+            member.lambda = lambda;
+        }
+        self.primal_point(None);
+        true
     }
 
     /// The working set as an active set (the next call's warm start).
