@@ -108,6 +108,25 @@ def test_vector_sb3_and_pettingzoo_copies_continue_bit_for_bit() -> None:
         assert_same(run(twin), expected, f"pettingzoo {how}")
 
 
+@pytest.mark.parametrize("action", ["continuous", "meta"])
+def test_pickled_spaces_are_equal_their_own_and_sample_on_from_the_same_generator_state(action: str) -> None:
+    env = gym.make("LaneChangeMPC-v0", action=action)
+    env.reset(seed=2)
+    env.action_space.seed(9)
+    env.action_space.sample()  # a used generator travels with the space
+    for _ in range(2):  # the second unpickling copies the space the first one built
+        twin = pickle.loads(pickle.dumps(env)).unwrapped
+        original = env.unwrapped
+        for name in ("action_space", "observation_space"):
+            space, copied = getattr(original, name), getattr(twin, name)
+            assert copied == space and copied is not space, name
+        assert twin.observation_space._np_random is None  # never used, so none was made
+        draws = [twin.action_space.sample() for _ in range(5)]
+        state = original.action_space.np_random.bit_generator.state
+        assert_same(draws, [original.action_space.sample() for _ in range(5)], f"{action} samples")
+        original.action_space.np_random.bit_generator.state = state  # the next round pickles this state
+
+
 def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:
     venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
     venv.close()

@@ -8,6 +8,7 @@ import copy
 from typing import Any, NamedTuple
 
 import numpy as np
+from gymnasium.spaces import Box, Discrete
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
@@ -173,8 +174,8 @@ class RustForm:
         return twin
 
     def __getstate__(self) -> dict[str, Any]:
-        """Pickled as the Rust core's binary snapshot, display handles dropped and NumPy generators as their
-        bit generators' states."""
+        """Pickled as the Rust core's binary snapshot, display handles dropped, NumPy generators as their
+        bit generators' states and ``Box`` / ``Discrete`` spaces as their definitions."""
         state = dict(self.__dict__)
         state["_core"] = None if self._core is None else self._core.get_state_bytes()
         for name in self._TRANSIENT_ATTRIBUTES:
@@ -183,13 +184,15 @@ class RustForm:
         for name, value in state.items():
             if isinstance(value, np.random.Generator):
                 state[name] = _GeneratorState(type(value.bit_generator), value.bit_generator.state)
+            elif type(value) in (Box, Discrete):
+                state[name] = _SpaceState.of(value)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         core = state.pop("_core")
         for name, value in state.items():
-            if isinstance(value, _GeneratorState):
-                state[name] = value.generator()
+            if isinstance(value, (_GeneratorState, _SpaceState)):
+                state[name] = value.restored()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
 
@@ -212,14 +215,59 @@ class _GeneratorState(NamedTuple):
     bit_generator: type
     state: dict[str, Any]
 
-    def generator(self) -> np.random.Generator:
+    def restored(self) -> np.random.Generator:
         bit_generator = self.bit_generator(0)
         bit_generator.state = self.state
         return np.random.Generator(bit_generator)
 
 
+#: Spaces rebuilt by unpickling, by their definition: a later unpickling copies one instead of running
+#: Gymnasium's checks again (a space's own pickling costs more than the Rust core's snapshot).
+_SPACES: dict[tuple[Any, ...], Box | Discrete] = {}
+_SPACES_KEPT = 16
+
+
+class _SpaceState(NamedTuple):
+    """A ``Box`` or ``Discrete`` space as its definition (bounds as bytes) and its random generator."""
+
+    definition: tuple[Any, ...]
+    generator: _GeneratorState | None
+
+    @staticmethod
+    def of(space: Box | Discrete) -> _SpaceState:
+        if isinstance(space, Box):
+            definition: tuple[Any, ...] = ("box", space.shape, space.dtype.str, space.low.tobytes(), space.high.tobytes())
+        else:
+            definition = ("discrete", int(space.n), int(space.start), space.dtype.str)
+        rng = space._np_random
+        return _SpaceState(definition, None if rng is None else _GeneratorState(type(rng.bit_generator), rng.bit_generator.state))
+
+    def restored(self) -> Box | Discrete:
+        template = _SPACES.get(self.definition)
+        if template is None:
+            template = _space_from(self.definition)
+            if len(_SPACES) >= _SPACES_KEPT:
+                _SPACES.pop(next(iter(_SPACES)))
+            _SPACES[self.definition] = template
+        # A shallow copy (without copy.copy's reduce protocol): the bounds are shared (never written),
+        # the generator is the pickled one's.
+        space = object.__new__(type(template))
+        space.__dict__.update(template.__dict__)
+        space._np_random = None if self.generator is None else self.generator.restored()
+        return space
+
+
+def _space_from(definition: tuple[Any, ...]) -> Box | Discrete:
+    if definition[0] == "box":
+        _, shape, dtype, low, high = definition
+        bounds = [np.frombuffer(b, dtype=dtype).reshape(shape) for b in (low, high)]
+        return Box(low=bounds[0], high=bounds[1], shape=shape, dtype=np.dtype(dtype))
+    _, n, start, dtype = definition
+    return Discrete(n, start=start, dtype=np.dtype(dtype))
+
+
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
     """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
     if isinstance(value, np.random.Generator):
-        return _GeneratorState(type(value.bit_generator), value.bit_generator.state).generator()
+        return _GeneratorState(type(value.bit_generator), value.bit_generator.state).restored()
     return copy.deepcopy(value, memo)
