@@ -208,6 +208,9 @@ def _pair(action: Any, what: str) -> tuple[float, float]:
     return float(checked[0]), float(checked[1])
 
 
+_PLACEHOLDER_SEED = np.random.SeedSequence(0)
+
+
 class _GeneratorState(NamedTuple):
     """A NumPy generator as its bit generator's class and state: what a copy or a pickle needs of it, at a
     fraction of the cost of the generator's own pickling."""
@@ -216,7 +219,8 @@ class _GeneratorState(NamedTuple):
     state: dict[str, Any]
 
     def restored(self) -> np.random.Generator:
-        bit_generator = self.bit_generator(0)
+        # Seeded from a ready seed sequence (hashing a fresh seed costs more), then overwritten.
+        bit_generator = self.bit_generator(_PLACEHOLDER_SEED)
         bit_generator.state = self.state
         return np.random.Generator(bit_generator)
 
