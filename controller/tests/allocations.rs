@@ -1,5 +1,6 @@
 //! The MPC call allocates nothing once its buffers exist: a counting global allocator around warm
-//! closed-loop calls of both problem shapes (with and without the safety constraint).
+//! closed-loop calls of both problem shapes (with and without the safety constraint), and around the
+//! calls of a copy made mid-way.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -59,6 +60,21 @@ fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
         let allocations = allocations_of(|| mpc.solve_into(&request, &mut solution).unwrap());
         if step >= 5 {
             assert_eq!(allocations, 0, "call {step} ({} solver iterations)", solution.iterations);
+        }
+        if step % 4 == 2 {
+            // A copy (an environment snapshot's controllers) sizes its call scratch in its first calls,
+            // like a new controller; its solvers' buffers keep their capacity, so from its fifth call on
+            // it allocates nothing either, however far its working sets grow.
+            let mut copy = mpc.clone();
+            let mut copy_solution = solution.clone();
+            for later in step + 1..step + 20 {
+                let tv = cut_in(later);
+                let request = MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv);
+                let allocations = allocations_of(|| copy.solve_into(&request, &mut copy_solution).unwrap());
+                if later >= step + 5 {
+                    assert_eq!(allocations, 0, "the copy's call {later}");
+                }
+            }
         }
         let fresh = twin.solve(&request).unwrap();
         assert_eq!(MpcSolution { solve_time_us: 0.0, ..fresh }, MpcSolution { solve_time_us: 0.0, ..solution.clone() });

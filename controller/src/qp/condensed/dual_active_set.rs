@@ -8,7 +8,8 @@
 //! a working set `W` holds the constraints whose multipliers may be positive, and an iteration either
 //! steps to the minimiser of the dual over `W` (stopping where a multiplier reaches a limit: at zero
 //! the constraint leaves `W`) or, once there, adds the most violated constraint. The dual objective
-//! never increases and strictly decreases on every step that is not degenerate, so the iteration ends;
+//! never increases and strictly decreases on every step that is not degenerate, so without degenerate
+//! cycles the iteration ends (the caller's iteration limit bounds it in any case);
 //! the working set's dual Hessian `K = A_W H^-1 A_W'` is kept as an updated `L D L'` factor
 //! ([`working_set_factor`]) rather than factored again.
 //!
@@ -100,6 +101,37 @@ impl Member {
     }
 }
 
+/// The working set's members, in a list whose copies keep its capacity (a derived clone of a `Vec` has
+/// only its length), so the solves of a copied solver never allocate either.
+#[derive(Debug)]
+struct MemberList(Vec<Member>);
+
+impl Clone for MemberList {
+    fn clone(&self) -> Self {
+        let mut members = Vec::with_capacity(self.0.capacity());
+        members.extend_from_slice(&self.0);
+        Self(members)
+    }
+
+    fn clone_from(&mut self, source: &Self) {
+        self.0.clear();
+        self.0.extend_from_slice(&source.0);
+    }
+}
+
+impl std::ops::Deref for MemberList {
+    type Target = Vec<Member>;
+    fn deref(&self) -> &Vec<Member> {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for MemberList {
+    fn deref_mut(&mut self) -> &mut Vec<Member> {
+        &mut self.0
+    }
+}
+
 /// What a multiplier reaching a limit does to its member.
 #[derive(Debug, Clone, Copy)]
 enum Limit {
@@ -148,9 +180,9 @@ pub(super) struct DualActiveSet {
     projected_stamp: Vec<u64>,
     epoch: u64,
     factor_epoch: u64,
-    members: Vec<Member>,
+    members: MemberList,
     /// Scratch of [`settle_in_canonical_order`](Self::settle_in_canonical_order).
-    canonical: Vec<Member>,
+    canonical: MemberList,
     in_working_set: Vec<bool>,
     factor: WorkingSetFactor,
     /// Per member: the minimiser of the dual over the working set, then the step towards it.
@@ -176,8 +208,8 @@ impl DualActiveSet {
             projected_stamp: vec![0; slots],
             epoch: 0,
             factor_epoch: 0,
-            members: Vec::with_capacity(slots),
-            canonical: Vec::with_capacity(slots),
+            members: MemberList(Vec::with_capacity(slots)),
+            canonical: MemberList(Vec::with_capacity(slots)),
             in_working_set: vec![false; slots],
             factor: WorkingSetFactor::new(slots),
             target: vec![0.0; slots],
@@ -189,15 +221,15 @@ impl DualActiveSet {
         }
     }
 
-    /// The inputs of the last accepted solve.
+    /// The inputs of the last solve: the optimum when [`solve`](Self::solve) returned it accepted.
     pub fn solution(&self) -> &[f64] {
         &self.solution
     }
 
     /// Up to `limit` iterations from the working set `guess` (an earlier solution's active set: each of
     /// its members joins that is independent of those before it). Returns whether the result passed the
-    /// KKT check (then [`solution`](Self::solution) is the optimum and `guess` its active set) and the
-    /// iterations done.
+    /// KKT check (then [`solution`](Self::solution) is the optimum and `guess` its active set; `guess`
+    /// holds the final working set whenever the iteration ended at a minimiser) and the iterations done.
     pub fn solve(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
         self.epoch += 1;
         if data.base.is_none() || self.factored_for != data.base {
@@ -230,7 +262,7 @@ impl DualActiveSet {
 
     /// The working set of `guess`, each member at the multiplier where its mode begins.
     fn start_from(&mut self, data: &CondensedData, guess: &ActiveSet) {
-        for member in &self.members {
+        for member in self.members.iter() {
             self.in_working_set[member.constraint.slot] = false;
         }
         self.members.clear();
@@ -352,7 +384,8 @@ impl DualActiveSet {
                     slope += p * self.residual(data, member.constraint);
                 }
             }
-            let direction = if slope < 0.0 { 1.0 } else { -1.0 };
+            // Along a flat direction a constraint at zero moves up: moving down would end it at once.
+            let direction = if slope < 0.0 || (slope == 0.0 && joining.lambda == 0.0) { 1.0 } else { -1.0 };
             let mut reach = f64::INFINITY;
             let mut blocking = None;
             let own = Limit::ahead(joining.mode, direction, joining.constraint.penalty(data));
@@ -415,14 +448,17 @@ impl DualActiveSet {
         self.project(data, c.slot);
         let n = self.n;
         let own = &self.projected[c.slot * n..(c.slot + 1) * n];
-        for (entry, other) in self.column.iter_mut().zip(&self.members) {
+        for (entry, other) in self.column.iter_mut().zip(self.members.iter()) {
             let o = other.constraint;
             *entry = c.sign() * o.sign() * dot(&self.projected[o.slot * n..], own, n);
         }
         let (slack_diagonal, _) = member.slack_terms(data);
         let diagonal = dot(own, own, n) + slack_diagonal;
+        // A member beyond its bound adds its slack term to its pivot, so it is never dependent; any
+        // positive pivot will do (a relative test could refuse it where 1/2q is small next to a'H^-1a).
+        let relative_pivot = if slack_diagonal > 0.0 { 0.0 } else { DEPENDENT_PIVOT };
         let k = self.members.len();
-        if !self.factor.append(&self.column[..k], diagonal, DEPENDENT_PIVOT) {
+        if !self.factor.append(&self.column[..k], diagonal, relative_pivot) {
             return false;
         }
         self.members.push(member);
@@ -539,7 +575,7 @@ impl DualActiveSet {
         }
         self.canonical.clone_from(&self.members);
         self.canonical.sort_unstable_by_key(key);
-        for member in &self.members {
+        for member in self.members.iter() {
             self.in_working_set[member.constraint.slot] = false;
         }
         self.members.clear();
@@ -563,7 +599,7 @@ impl DualActiveSet {
     fn write_active_set(&self, guess: &mut ActiveSet) {
         guess.clear();
         let n = self.n;
-        for member in &self.members {
+        for member in self.members.iter() {
             let Constraint { slot, upper } = member.constraint;
             match slot.checked_sub(n) {
                 None => guess.inputs[slot] = if upper { BoundState::AtUpper } else { BoundState::AtLower },
@@ -584,7 +620,7 @@ impl DualActiveSet {
         let n = self.n;
         self.input_multipliers.fill(0.0);
         self.row_multipliers.fill(0.0);
-        for member in &self.members {
+        for member in self.members.iter() {
             let y = member.constraint.sign() * member.lambda;
             match member.constraint.slot.checked_sub(n) {
                 None => self.input_multipliers[member.constraint.slot] += y,

@@ -5,7 +5,8 @@
 //! One tolerance rule throughout ([`tolerance_at`]): `tolerance` per unit of the magnitude a quantity is
 //! compared with, plus one. Primal values are compared with their bounds, stationarity with its largest
 //! term, a multiplier with the multiplier its side's penalty asks for at a value within the primal
-//! tolerance. Every value must be finite (a NaN would pass each comparison).
+//! tolerance. Every value must be finite and every bound a valid one (each comparison is written so that a
+//! NaN fails it).
 
 use super::CondensedData;
 use crate::qp::dense::dot;
@@ -48,27 +49,36 @@ pub(super) fn optimality_holds(
             }
         }
     }
-    let largest = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+    // f64::max would drop a NaN: every comparison below is written so that a NaN fails it.
+    let largest = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| if x.abs() > m { x.abs() } else { m });
     let scale = largest(curvature).max(largest(&data.gradient)).max(largest(constraints));
-    let stationarity = (0..n).fold(0.0_f64, |m, i| m.max((curvature[i] + data.gradient[i] + constraints[i]).abs()));
-    if stationarity > tolerance_at(tolerance, scale) {
+    let stationary_within = tolerance_at(tolerance, scale);
+    if !(0..n).all(|i| (curvature[i] + data.gradient[i] + constraints[i]).abs() <= stationary_within) {
         return false;
     }
-    let input_dual_tolerance = tolerance_at(tolerance, scale);
+    // A bound that is NaN or infinite the wrong way round describes no feasible set the solvers know.
+    let bounds_valid =
+        |lo: f64, hi: f64| !(lo.is_nan() || hi.is_nan() || lo == f64::INFINITY || hi == f64::NEG_INFINITY);
+    let input_dual_tolerance = stationary_within;
     let inputs_hold = (0..n).all(|i| {
         let y = input_multipliers[i];
         let (upper, lower) = (y.max(0.0), (-y).max(0.0));
         let hard = |excess: f64, bound: f64, multiplier: f64| {
+            if bound.is_infinite() {
+                return multiplier <= input_dual_tolerance;
+            }
             let primal = tolerance_at(tolerance, bound);
             excess <= primal && (multiplier <= input_dual_tolerance || excess >= -primal)
         };
-        hard(u[i] - data.upper[i], data.upper[i], upper) && hard(data.lower[i] - u[i], data.lower[i], lower)
+        bounds_valid(data.lower[i], data.upper[i])
+            && hard(u[i] - data.upper[i], data.upper[i], upper)
+            && hard(data.lower[i] - u[i], data.lower[i], lower)
     });
     inputs_hold
         && (0..data.n_rows()).all(|r| {
             let (g, len) = (data.row(r), data.row_len[r]);
             let value = dot(g, u, len) + data.row_offset[r];
-            if !value.is_finite() {
+            if !value.is_finite() || !bounds_valid(data.row_lower[r], data.row_upper[r]) {
                 return false;
             }
             // A row no input moves has a constant penalty: its multiplier is immaterial.

@@ -204,15 +204,26 @@ fn a_solver_that_kept_its_factor_solves_a_new_pass_like_a_fresh_one() {
 }
 
 #[test]
-fn the_kkt_check_refuses_a_non_finite_free_row() {
+fn the_kkt_check_refuses_a_non_finite_free_row_and_invalid_bounds() {
     let data = with_safety_problem(|_, data| data);
     let (n, m) = (data.n, data.n_rows());
     let (_, active) = cold_solve(&data);
-    // A NaN in a row the optimum leaves free fails no sign or bound comparison; the check refuses it.
+    // A NaN in a row the optimum leaves free, or a bound that is NaN or infinite the wrong way round,
+    // fails no sign or bound comparison of the iteration (the row is simply never violated); the check
+    // refuses each.
     let free = active.rows.iter().position(|r| *r == RowState::Free).expect("a free row");
-    let mut poisoned = data.clone();
-    poisoned.row_offset[free] = f64::NAN;
-    let mut guess = active.clone();
-    let (accepted, _) = DualActiveSet::new(n, m).solve(&poisoned, &mut guess, 200, 1e-9);
-    assert!(!accepted);
+    let poisonings: [fn(&mut CondensedData, usize); 5] = [
+        |d, r| d.row_offset[r] = f64::NAN,
+        |d, r| d.row_lower[r] = f64::NAN,
+        |d, r| d.row_upper[r] = f64::NEG_INFINITY,
+        |d, r| d.row_lower[r] = f64::INFINITY,
+        |d, _| d.upper[3] = f64::NAN,
+    ];
+    for (case, poison) in poisonings.iter().enumerate() {
+        let mut poisoned = data.clone();
+        poison(&mut poisoned, free);
+        let mut guess = active.clone();
+        let (accepted, _) = DualActiveSet::new(n, m).solve(&poisoned, &mut guess, 200, 1e-9);
+        assert!(!accepted, "case {case}");
+    }
 }
