@@ -262,11 +262,7 @@ impl DualActiveSet {
 
     /// The working set of `guess`, each member at the multiplier where its mode begins.
     fn start_from(&mut self, data: &CondensedData, guess: &ActiveSet) {
-        for member in self.members.iter() {
-            self.in_working_set[member.constraint.slot] = false;
-        }
-        self.members.clear();
-        self.factor.clear();
+        self.empty_working_set();
         let n = self.n;
         let inputs = guess.inputs.iter().enumerate().filter_map(|(i, state)| match state {
             BoundState::Free => None,
@@ -466,6 +462,15 @@ impl DualActiveSet {
         true
     }
 
+    /// No members, no factor.
+    fn empty_working_set(&mut self) {
+        for member in self.members.iter() {
+            self.in_working_set[member.constraint.slot] = false;
+        }
+        self.members.clear();
+        self.factor.clear();
+    }
+
     /// Removes member `j` and returns it.
     fn leave(&mut self, j: usize) -> Member {
         self.factor.remove(j);
@@ -575,11 +580,7 @@ impl DualActiveSet {
         }
         self.canonical.clone_from(&self.members);
         self.canonical.sort_unstable_by_key(key);
-        for member in self.members.iter() {
-            self.in_working_set[member.constraint.slot] = false;
-        }
-        self.members.clear();
-        self.factor.clear();
+        self.empty_working_set();
         for j in 0..self.canonical.len() {
             if !self.try_join(data, self.canonical[j]) {
                 return false;
