@@ -183,7 +183,7 @@ class RustForm:
                 state[name] = None
         for name, value in state.items():
             if isinstance(value, np.random.Generator):
-                state[name] = _GeneratorState(type(value.bit_generator), value.bit_generator.state)
+                state[name] = _GeneratorState.of(value)
             elif type(value) in (Box, Discrete):
                 state[name] = _SpaceState.of(value)
         return state
@@ -218,6 +218,10 @@ class _GeneratorState(NamedTuple):
     bit_generator: type
     state: dict[str, Any]
 
+    @staticmethod
+    def of(generator: np.random.Generator) -> _GeneratorState:
+        return _GeneratorState(type(generator.bit_generator), generator.bit_generator.state)
+
     def restored(self) -> np.random.Generator:
         # Seeded from a ready seed sequence (hashing a fresh seed costs more), then overwritten.
         bit_generator = self.bit_generator(_PLACEHOLDER_SEED)
@@ -244,7 +248,7 @@ class _SpaceState(NamedTuple):
         else:
             definition = ("discrete", int(space.n), int(space.start), space.dtype.str)
         rng = space._np_random
-        return _SpaceState(definition, None if rng is None else _GeneratorState(type(rng.bit_generator), rng.bit_generator.state))
+        return _SpaceState(definition, None if rng is None else _GeneratorState.of(rng))
 
     def restored(self) -> Box | Discrete:
         template = _SPACES.get(self.definition)
@@ -273,5 +277,5 @@ def _space_from(definition: tuple[Any, ...]) -> Box | Discrete:
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
     """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
     if isinstance(value, np.random.Generator):
-        return _GeneratorState(type(value.bit_generator), value.bit_generator.state).restored()
+        return _GeneratorState.of(value).restored()
     return copy.deepcopy(value, memo)
