@@ -78,6 +78,29 @@ impl Trajectory {
         })
     }
 
+    /// [`start`](Self::start) in the buffers of `old`, a finished episode's record, so that a later
+    /// episode no longer than the longest before grows none of them.
+    pub(crate) fn restart(old: Option<Trajectory>, sim: &Simulation) -> Result<Self, EnvError> {
+        fn reuse<T>(fresh: &mut Vec<T>, mut old: Vec<T>) {
+            old.clear();
+            old.append(fresh);
+            *fresh = old;
+        }
+        let mut next = Self::start(sim)?;
+        if let Some(old) = old {
+            reuse(&mut next.ev_states, old.ev_states);
+            reuse(&mut next.tv_states, old.tv_states);
+            reuse(&mut next.ev_inputs, old.ev_inputs);
+            reuse(&mut next.tv_inputs, old.tv_inputs);
+            reuse(&mut next.tv_predictions, old.tv_predictions);
+            reuse(&mut next.ev_mpc, old.ev_mpc);
+            reuse(&mut next.tv_mpc, old.tv_mpc);
+            reuse(&mut next.ellipse_values, old.ellipse_values);
+            reuse(&mut next.distances_m, old.distances_m);
+        }
+        Ok(next)
+    }
+
     pub(crate) fn push(&mut self, r: StepRecord) {
         self.ev_states.push(r.ev_state);
         self.tv_states.push(r.tv_state);

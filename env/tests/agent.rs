@@ -60,17 +60,22 @@ fn batch_autoreset_modes() {
         assert!(batch.reset(Some(&[0, 1])).is_err(), "one seed per environment");
         let actions = vec![[0.0, 0.0]; 3];
         batch.step(&actions).unwrap();
-        let second = batch.step(&actions).unwrap();
+        let second = batch.step(&actions).unwrap().clone();
         assert_eq!(second.truncated, vec![true; 3]);
         let third = batch.step(&actions).unwrap();
         match mode {
             AutoresetMode::NextStep => {
-                assert!(second.final_observations.iter().all(Option::is_none));
+                assert!((0..3).all(|i| second.final_observation(i).is_none()));
                 assert!(third.infos.iter().all(Option::is_none), "the step after the end resets");
                 assert_eq!(third.rewards, vec![0.0; 3]);
             }
             AutoresetMode::SameStep => {
-                assert!(second.final_observations.iter().all(Option::is_some));
+                // The row is the new episode's first observation, the final one the old episode's last.
+                for i in 0..3 {
+                    let last = second.final_observation(i).expect("the episode ended");
+                    assert_eq!(last.len(), second.observations.len() / 3);
+                    assert_ne!(last, &second.observations[i * last.len()..(i + 1) * last.len()]);
+                }
                 assert!(third.infos.iter().all(Option::is_some), "already reset: this is a real step");
             }
         }
@@ -243,7 +248,7 @@ fn a_restored_batch_continues_bit_for_bit() {
     let mut copy = BatchAgentEnv::restore(&snapshot, &DriverRegistry::new()).unwrap();
     for k in 0..12 {
         let (x, y) = (batch.step(&actions).unwrap(), copy.step(&actions).unwrap());
-        assert_eq!(without_wall_clock_batch(&x), without_wall_clock_batch(&y), "step {k} (autoresets included)");
+        assert_eq!(without_wall_clock_batch(x), without_wall_clock_batch(y), "step {k} (autoresets included)");
     }
 }
 

@@ -90,6 +90,13 @@ pub trait TrajectoryPredictor: Send {
 
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError>;
 
+    /// [`predict`](Self::predict) into `out` (its contents replaced), for callers that keep one buffer
+    /// across calls; a predictor whose own work allocates nothing (the GRU) then allocates nothing at all.
+    fn predict_into(&mut self, request: &PredictionRequest<'_>, out: &mut Vec<[f64; 2]>) -> Result<(), PredictorError> {
+        *out = self.predict(request)?;
+        Ok(())
+    }
+
     /// Whether [`PredictionRequest::true_future`] must be filled in (costly for the simulation).
     fn needs_true_future(&self) -> bool {
         false

@@ -148,9 +148,10 @@ impl BatchEnv {
             return Err(InvalidActionError::new_err(format!("actions must have shape ({n}, 2), got {:?}", a.shape())));
         }
         let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        let (mode, options) = (inner.mode(), self.info_options(&inner));
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        batch_step_result(py, step, (n, obs_len), inner.mode(), self.info_options(&inner))
+        batch_step_result(py, step, (n, obs_len), mode, options)
     }
 
     /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
@@ -159,9 +160,10 @@ impl BatchEnv {
     fn step_meta<'py>(&mut self, py: Python<'py>, actions: Vec<usize>) -> PyResult<BatchStepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
+        let (mode, options) = (inner.mode(), self.info_options(&inner));
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
-        batch_step_result(py, step, (n, obs_len), inner.mode(), self.info_options(&inner))
+        batch_step_result(py, step, (n, obs_len), mode, options)
     }
 }
 

@@ -91,7 +91,7 @@ pub type BatchStepResult<'py> = (
 /// `terminal_observation`.
 pub fn batch_step_result<'py>(
     py: Python<'py>,
-    step: BatchStep,
+    step: &BatchStep,
     shape: (usize, usize),
     mode: AutoresetMode,
     options: InfoOptions,
@@ -99,7 +99,7 @@ pub fn batch_step_result<'py>(
     let obs = PyArray1::from_slice(py, &step.observations).reshape([shape.0, shape.1])?.into_any();
     let infos = match mode {
         AutoresetMode::NextStep => vector_infos(py, &step.infos, options)?.into_any(),
-        AutoresetMode::SameStep => sb3_infos(py, &step, options)?.into_any(),
+        AutoresetMode::SameStep => sb3_infos(py, step, options)?.into_any(),
     };
     Ok((
         obs,
@@ -118,7 +118,7 @@ fn sb3_infos<'py>(py: Python<'py>, step: &BatchStep, options: InfoOptions) -> Py
             None => PyDict::new(py),
         };
         d.set_item(intern!(py, "TimeLimit.truncated"), step.truncated[i] && !step.terminated[i])?;
-        if let Some(last) = &step.final_observations[i] {
+        if let Some(last) = step.final_observation(i) {
             d.set_item(intern!(py, "terminal_observation"), PyArray1::from_slice(py, last))?;
         }
         list.append(d)?;

@@ -4,7 +4,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::AgentEnvConfig;
-use super::environment::{AgentEnv, AgentEnvSnapshot, StepInfo};
+use super::environment::{AgentEnv, AgentEnvSnapshot, OneStep, StepInfo};
 use super::snapshot_bytes::{decode, encode, SnapshotKind};
 use crate::drivers::DriverRegistry;
 use crate::error::EnvError;
@@ -28,24 +28,51 @@ pub enum AutoresetMode {
     SameStep,
 }
 
-/// One step of every sub-environment (single-agent), flat arrays of `num_envs` entries.
-#[derive(Debug, Clone, PartialEq)]
+/// One step of every sub-environment (single-agent), flat arrays of `num_envs` entries. The batch keeps
+/// it and overwrites it on every step, so that a step allocates nothing once its buffers exist.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct BatchStep {
     /// `num_envs * obs_len`, row per environment.
     pub observations: Vec<f32>,
     pub rewards: Vec<f64>,
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
-    /// The last observation of an episode that ended in this step ([`AutoresetMode::SameStep`] only).
-    pub final_observations: Vec<Option<Vec<f32>>>,
+    /// `num_envs * obs_len`: row `i` is environment `i`'s last observation if its episode ended in this
+    /// step ([`AutoresetMode::SameStep`] only; see [`final_observation`](Self::final_observation)).
+    final_observations: Vec<f32>,
+    has_final_observation: Vec<bool>,
     /// `None` for a sub-environment that was reset in this step ([`AutoresetMode::NextStep`]).
     pub infos: Vec<Option<StepInfo>>,
+}
+
+impl BatchStep {
+    /// Environment `i`'s last observation of the episode that ended in this step
+    /// ([`AutoresetMode::SameStep`], whose `observations` row is then the new episode's first).
+    pub fn final_observation(&self, i: usize) -> Option<&[f32]> {
+        let len = self.observations.len() / self.rewards.len().max(1);
+        self.has_final_observation.get(i)?.then(|| &self.final_observations[i * len..(i + 1) * len])
+    }
+
+    /// Buffers for `num_envs` environments of `obs_len` observations (their infos empty).
+    fn sized(num_envs: usize, obs_len: usize) -> Self {
+        Self {
+            observations: vec![0.0; num_envs * obs_len],
+            rewards: vec![0.0; num_envs],
+            terminated: vec![false; num_envs],
+            truncated: vec![false; num_envs],
+            final_observations: vec![0.0; num_envs * obs_len],
+            has_final_observation: vec![false; num_envs],
+            infos: vec![None; num_envs],
+        }
+    }
 }
 
 #[derive(Clone)]
 struct Slot {
     env: AgentEnv,
     needs_reset: bool,
+    /// The info buffers of the step before a reset step (whose info is `None`), for the step after it.
+    spare_info: Option<StepInfo>,
 }
 
 /// A sub-environment's snapshot and its autoreset bookkeeping (the step count is the environment's own).
@@ -81,6 +108,8 @@ pub struct BatchAgentEnv {
     slots: Vec<Slot>,
     obs_len: usize,
     mode: AutoresetMode,
+    /// The latest step, overwritten by the next.
+    out: BatchStep,
 }
 
 impl BatchAgentEnv {
@@ -99,10 +128,19 @@ impl BatchAgentEnv {
         }
         let slots = (0..num_envs)
             .map(|_| {
-                AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot { env, needs_reset: true })
+                AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot {
+                    env,
+                    needs_reset: true,
+                    spare_info: None,
+                })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { obs_len: slots[0].env.layout().len(), slots, mode })
+        Ok(Self::of_slots(slots, mode))
+    }
+
+    fn of_slots(slots: Vec<Slot>, mode: AutoresetMode) -> Self {
+        let obs_len = slots[0].env.layout().len();
+        Self { out: BatchStep::sized(slots.len(), obs_len), obs_len, slots, mode }
     }
 
     pub fn num_envs(&self) -> usize {
@@ -140,9 +178,15 @@ impl BatchAgentEnv {
         let slots = snapshot
             .slots
             .par_iter()
-            .map(|s| AgentEnv::restore(&s.env, registry.clone()).map(|env| Slot { env, needs_reset: s.needs_reset }))
+            .map(|s| {
+                AgentEnv::restore(&s.env, registry.clone()).map(|env| Slot {
+                    env,
+                    needs_reset: s.needs_reset,
+                    spare_info: None,
+                })
+            })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Self { obs_len: slots[0].env.layout().len(), slots, mode: snapshot.mode })
+        Ok(Self::of_slots(slots, snapshot.mode))
     }
 
     pub fn obs_len(&self) -> usize {
@@ -178,7 +222,7 @@ impl BatchAgentEnv {
     }
 
     /// Steps every environment with its normalised action (`actions.len() == num_envs`).
-    pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<BatchStep, EnvError> {
+    pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<&BatchStep, EnvError> {
         if actions.len() != self.slots.len() {
             return Err(EnvError::InvalidAction {
                 vehicle: "batch".into(),
@@ -191,11 +235,11 @@ impl BatchAgentEnv {
                 reason: format!("action must be finite, got {a:?}"),
             });
         }
-        self.step_with(actions, |env, a| env.step(&[*a]))
+        self.step_with(actions, AgentEnv::step_one_into)
     }
 
     /// Steps every environment with its meta-action index (`actions.len() == num_envs`).
-    pub fn step_meta(&mut self, actions: &[usize]) -> Result<BatchStep, EnvError> {
+    pub fn step_meta(&mut self, actions: &[usize]) -> Result<&BatchStep, EnvError> {
         if actions.len() != self.slots.len() {
             return Err(EnvError::InvalidAction {
                 vehicle: "batch".into(),
@@ -208,59 +252,53 @@ impl BatchAgentEnv {
                 reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()),
             });
         }
-        self.step_with(actions, |env, &a| env.step_meta(&[a]))
+        self.step_with(actions, |env, &a, obs, info| env.step_meta_one_into(a, obs, info))
     }
 
-    /// Steps (or autoresets) every environment, `act` applying its action.
+    /// Steps (or autoresets) every environment into the kept [`BatchStep`], `act` applying its action and
+    /// writing its observation and info.
     fn step_with<A: Sync>(
         &mut self,
         actions: &[A],
-        act: impl Fn(&mut AgentEnv, &A) -> Result<super::AgentStep, EnvError> + Sync,
-    ) -> Result<BatchStep, EnvError> {
-        let mode = self.mode;
-        type One = (Vec<f32>, f64, bool, bool, Option<Vec<f32>>, Option<StepInfo>);
-        let results: Vec<One> = self
-            .slots
+        act: impl Fn(&mut AgentEnv, &A, &mut [f32], &mut StepInfo) -> Result<OneStep, EnvError> + Sync,
+    ) -> Result<&BatchStep, EnvError> {
+        let (mode, obs_len) = (self.mode, self.obs_len);
+        let out = &mut self.out;
+        self.slots
             .par_iter_mut()
-            .with_min_len(ENVS_PER_TASK)
             .zip(actions)
-            .map(|(s, a)| -> Result<One, EnvError> {
+            .zip(out.observations.par_chunks_mut(obs_len))
+            .zip(out.final_observations.par_chunks_mut(obs_len))
+            .zip(out.infos.par_iter_mut())
+            .zip(out.rewards.par_iter_mut())
+            .zip(out.terminated.par_iter_mut())
+            .zip(out.truncated.par_iter_mut())
+            .zip(out.has_final_observation.par_iter_mut())
+            .with_min_len(ENVS_PER_TASK)
+            .try_for_each(|((((((((s, a), obs), final_obs), info), reward), terminated), truncated), has_final)| {
+                *has_final = false;
                 if s.needs_reset {
                     s.needs_reset = false;
-                    let obs = s.env.reset(None, None)?.remove(0);
-                    return Ok((obs, 0.0, false, false, None, None));
+                    obs.copy_from_slice(&s.env.reset(None, None)?[0]);
+                    s.spare_info = info.take();
+                    (*reward, *terminated, *truncated) = (0.0, false, false);
+                    return Ok(());
                 }
-                let mut step = act(&mut s.env, a)?;
-                let truncated = step.truncated;
-                let mut obs = step.observations.remove(0);
-                let mut final_obs = None;
-                if step.terminated || truncated {
+                let info = info.get_or_insert_with(|| s.spare_info.take().unwrap_or_default());
+                let step = act(&mut s.env, a, obs, info)?;
+                (*reward, *terminated, *truncated) = (step.reward, step.terminated, step.truncated);
+                if step.terminated || step.truncated {
                     match mode {
                         AutoresetMode::NextStep => s.needs_reset = true,
                         AutoresetMode::SameStep => {
-                            final_obs = Some(std::mem::replace(&mut obs, s.env.reset(None, None)?.remove(0)));
+                            final_obs.copy_from_slice(obs);
+                            *has_final = true;
+                            obs.copy_from_slice(&s.env.reset(None, None)?[0]);
                         }
                     }
                 }
-                Ok((obs, step.rewards[0], step.terminated, truncated, final_obs, Some(step.info)))
-            })
-            .collect::<Result<_, _>>()?;
-        let mut out = BatchStep {
-            observations: Vec::with_capacity(self.slots.len() * self.obs_len),
-            rewards: Vec::with_capacity(results.len()),
-            terminated: Vec::with_capacity(results.len()),
-            truncated: Vec::with_capacity(results.len()),
-            final_observations: Vec::with_capacity(results.len()),
-            infos: Vec::with_capacity(results.len()),
-        };
-        for (obs, r, term, trunc, fin, info) in results {
-            out.observations.extend(obs);
-            out.rewards.push(r);
-            out.terminated.push(term);
-            out.truncated.push(trunc);
-            out.final_observations.push(fin);
-            out.infos.push(info);
-        }
-        Ok(out)
+                Ok::<(), EnvError>(())
+            })?;
+        Ok(&self.out)
     }
 }

@@ -17,11 +17,27 @@ use crate::trajectory::Trajectory;
 
 /// What one step reports besides observations and rewards: the simulation's record of the step and each
 /// agent's stage cost.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
     pub record: StepRecord,
     /// Stage cost of each agent's vehicle (before scaling), in agent order.
     pub stage_costs: Vec<f64>,
+}
+
+/// A single-agent step's reward and outcome flags (its observation and info went into the caller's
+/// buffers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct OneStep {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// A step's rewards (in agent order; unused entries 0) and outcome flags.
+struct Outcome {
+    rewards: [f64; 2],
+    terminated: bool,
+    truncated: bool,
 }
 
 /// One step's result, per agent in the config's agent order.
@@ -259,7 +275,7 @@ impl AgentEnv {
         for (role, meta) in self.config.agents.iter().zip(&mut self.meta) {
             meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
-        self.trajectory = Some(Trajectory::start(&self.sim)?);
+        self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
         Ok(self.observations())
     }
 
@@ -267,6 +283,36 @@ impl AgentEnv {
     /// `a in [accel_min, accel_max]`, `delta in [-steer_max, steer_max]`; values outside are clipped,
     /// non-finite values rejected without changing anything).
     pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<AgentStep, EnvError> {
+        let inputs = self.continuous_inputs(actions)?;
+        self.advance(inputs, [None, None])
+    }
+
+    /// [`step`](Self::step) of a single-agent environment, its observation written into `obs` and its
+    /// info into `info` (the batch path: nothing is allocated once the episode's buffers exist).
+    pub(crate) fn step_one_into(
+        &mut self,
+        action: &[f64; 2],
+        obs: &mut [f32],
+        info: &mut StepInfo,
+    ) -> Result<OneStep, EnvError> {
+        let inputs = self.continuous_inputs(std::slice::from_ref(action))?;
+        self.advance_one_into(inputs, [None, None], obs, info)
+    }
+
+    /// [`step_meta`](Self::step_meta) of a single-agent environment into `obs` and `info` (as
+    /// [`step_one_into`](Self::step_one_into)).
+    pub(crate) fn step_meta_one_into(
+        &mut self,
+        action: usize,
+        obs: &mut [f32],
+        info: &mut StepInfo,
+    ) -> Result<OneStep, EnvError> {
+        let (inputs, stats) = self.meta_inputs(&[action])?;
+        self.advance_one_into(inputs, stats, obs, info)
+    }
+
+    /// The agents' inputs for normalised actions, checked.
+    fn continuous_inputs(&self, actions: &[[f64; 2]]) -> Result<[Option<ControlInput>; 2], EnvError> {
         let agents = &self.config.agents;
         if self.config.action != ActionKind::Continuous {
             return Err(EnvError::InvalidAction {
@@ -291,12 +337,22 @@ impl AgentEnv {
             }
             inputs[*role as usize] = Some(self.denormalise(*role, *a));
         }
-        self.advance(inputs, [None, None])
+        Ok(inputs)
     }
 
     /// Applies one meta-action per agent ([`META_ACTIONS`](super::META_ACTIONS) indices): each agent's
     /// reference changes, then its vehicle's own GRU-MPC (safety constraint on) computes the input.
     pub fn step_meta(&mut self, actions: &[usize]) -> Result<AgentStep, EnvError> {
+        let (inputs, stats) = self.meta_inputs(actions)?;
+        self.advance(inputs, stats)
+    }
+
+    /// The agents' inputs for meta-actions (each agent's MPC consulted), checked, and those MPCs' statistics.
+    #[allow(clippy::type_complexity)]
+    fn meta_inputs(
+        &mut self,
+        actions: &[usize],
+    ) -> Result<([Option<ControlInput>; 2], [Option<MpcStats>; 2]), EnvError> {
         if self.config.action != ActionKind::Meta {
             return Err(EnvError::InvalidAction {
                 vehicle: "agents".into(),
@@ -304,7 +360,7 @@ impl AgentEnv {
             });
         }
         self.check_not_truncated()?;
-        let agents = self.config.agents.clone();
+        let agents = &self.config.agents;
         if actions.len() != agents.len() {
             return Err(EnvError::InvalidAction {
                 vehicle: "agents".into(),
@@ -321,13 +377,13 @@ impl AgentEnv {
             return Err(EnvError::State("call reset before step".into()));
         }
         let (mut inputs, mut stats) = ([None, None], [None, None]);
-        for ((role, &a), meta) in agents.iter().zip(actions).zip(&mut self.meta) {
+        for ((role, &a), meta) in self.config.agents.iter().zip(actions).zip(&mut self.meta) {
             meta.apply(a)?;
             let decision = self.sim.consult(*role, meta.driver_mut())?;
             inputs[*role as usize] = Some(decision.input);
             stats[*role as usize] = decision.mpc;
         }
-        self.advance(inputs, stats)
+        Ok((inputs, stats))
     }
 
     fn check_not_truncated(&self) -> Result<(), EnvError> {
@@ -352,27 +408,59 @@ impl AgentEnv {
         inputs: [Option<ControlInput>; 2],
         agent_mpc: [Option<MpcStats>; 2],
     ) -> Result<AgentStep, EnvError> {
-        let agents = &self.config.agents;
+        let mut info = StepInfo::default();
+        let outcome = self.advance_into(inputs, agent_mpc, &mut info)?;
+        Ok(AgentStep {
+            observations: self.observations(),
+            rewards: outcome.rewards[..self.config.agents.len()].to_vec(),
+            terminated: outcome.terminated,
+            truncated: outcome.truncated,
+            info,
+        })
+    }
+
+    /// [`advance`](Self::advance) of a single-agent environment into `obs` and `info`.
+    fn advance_one_into(
+        &mut self,
+        inputs: [Option<ControlInput>; 2],
+        agent_mpc: [Option<MpcStats>; 2],
+        obs: &mut [f32],
+        info: &mut StepInfo,
+    ) -> Result<OneStep, EnvError> {
+        let outcome = self.advance_into(inputs, agent_mpc, info)?;
+        self.write_observation(self.config.agents[0], obs);
+        Ok(OneStep { reward: outcome.rewards[0], terminated: outcome.terminated, truncated: outcome.truncated })
+    }
+
+    /// The simulation step and its rewards (per agent, in agent order; unused entries 0), its info
+    /// written into `info` (whose buffers are reused).
+    fn advance_into(
+        &mut self,
+        inputs: [Option<ControlInput>; 2],
+        agent_mpc: [Option<MpcStats>; 2],
+        info: &mut StepInfo,
+    ) -> Result<Outcome, EnvError> {
         let mut record = self.sim.step(inputs[0], inputs[1])?;
         let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
         record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
         record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
-        let stage_costs: Vec<f64> = agents.iter().map(|&r| self.stage_cost(r, &record)).collect();
+        info.stage_costs.clear();
+        for &role in &self.config.agents {
+            info.stage_costs.push(self.stage_cost(role, &record));
+        }
         let r = &self.config.reward;
         let penalty = if record.collision { r.collision_penalty } else { 0.0 }
             + if record.ev_off_road || record.tv_off_road { r.off_road_penalty } else { 0.0 };
-        let rewards = stage_costs.iter().map(|c| -r.scale * c - penalty).collect();
+        let mut rewards = [0.0; 2];
+        for (reward, c) in rewards.iter_mut().zip(&info.stage_costs) {
+            *reward = -r.scale * c - penalty;
+        }
         let terminated = record.terminated;
         if let Some(t) = self.trajectory.as_mut() {
             t.push(record.clone());
         }
-        Ok(AgentStep {
-            observations: self.observations(),
-            rewards,
-            terminated,
-            truncated,
-            info: StepInfo { record, stage_costs },
-        })
+        info.record = record;
+        Ok(Outcome { rewards, terminated, truncated })
     }
 
     /// The normalised action that driver `name` (built in or registered) would take for `role`'s vehicle
@@ -443,28 +531,37 @@ impl AgentEnv {
             .agents
             .iter()
             .map(|&role| {
-                let other = role.other();
-                let history = self.sim.history(other);
-                let prediction = self.predictor.as_ref().and_then(|p| {
-                    let future = p.predict_batch(&[history], Some(&self.sim.config().road)).ok()?.remove(0);
-                    let dt = self.sim.config().control_period_s;
-                    Some(resample(
-                        self.sim.state(other).position(),
-                        &future,
-                        p.config().dt_s,
-                        ObservationLayout::PREDICTION_POINTS,
-                        dt,
-                    ))
-                });
-                self.layout.build(
-                    &self.sim.state(role),
-                    self.reference_y(role),
-                    &self.sim.state(other),
-                    history,
-                    prediction.as_deref(),
-                )
+                let mut obs = vec![0.0; self.layout.len()];
+                self.write_observation(role, &mut obs);
+                obs
             })
             .collect()
+    }
+
+    /// `role`'s observation into `obs` ([`ObservationLayout::len`] values); allocates only for an
+    /// observed GRU prediction.
+    fn write_observation(&self, role: Role, obs: &mut [f32]) {
+        let other = role.other();
+        let history = self.sim.history(other);
+        let prediction = self.predictor.as_ref().and_then(|p| {
+            let future = p.predict_batch(&[history], Some(&self.sim.config().road)).ok()?.remove(0);
+            let dt = self.sim.config().control_period_s;
+            Some(resample(
+                self.sim.state(other).position(),
+                &future,
+                p.config().dt_s,
+                ObservationLayout::PREDICTION_POINTS,
+                dt,
+            ))
+        });
+        self.layout.write(
+            &self.sim.state(role),
+            self.reference_y(role),
+            &self.sim.state(other),
+            history,
+            prediction.as_deref(),
+            obs,
+        );
     }
 
     /// The episode so far (start state included).

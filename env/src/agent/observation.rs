@@ -95,36 +95,56 @@ impl ObservationLayout {
         other_history: &[[f64; 2]],
         prediction: Option<&[[f64; 2]]>,
     ) -> Vec<f32> {
-        let mut obs = Vec::with_capacity(self.len());
-        obs.extend(
-            [ego.y, ego.psi, ego.v, ego_y_ref, other.x - ego.x, other.y - ego.y, other.psi, other.v].map(|v| v as f32),
-        );
-        let relative = |obs: &mut Vec<f32>, points: &[[f64; 2]]| {
+        let mut obs = vec![0.0; self.len()];
+        self.write(ego, ego_y_ref, other, other_history, prediction, &mut obs);
+        obs
+    }
+
+    /// [`build`](Self::build) into `obs` ([`len`](Self::len) values), allocating nothing.
+    pub fn write(
+        &self,
+        ego: &VehicleState,
+        ego_y_ref: f64,
+        other: &VehicleState,
+        other_history: &[[f64; 2]],
+        prediction: Option<&[[f64; 2]]>,
+        obs: &mut [f32],
+    ) {
+        obs.fill(0.0);
+        let mut values = obs.iter_mut();
+        let mut put = |v: f32| {
+            if let Some(slot) = values.next() {
+                *slot = v;
+            }
+        };
+        for v in [ego.y, ego.psi, ego.v, ego_y_ref, other.x - ego.x, other.y - ego.y, other.psi, other.v] {
+            put(v as f32);
+        }
+        let mut relative = |points: &[[f64; 2]]| {
             for p in points {
-                obs.extend([(p[0] - ego.x) as f32, (p[1] - ego.y) as f32]);
+                put((p[0] - ego.x) as f32);
+                put((p[1] - ego.y) as f32);
             }
         };
         if self.config.history {
             let start = other_history.len().saturating_sub(HISTORY_POINTS);
-            relative(&mut obs, &other_history[start..]);
+            relative(&other_history[start..]);
         }
         if self.config.prediction {
             // A short or missing prediction is padded with its last point (else the other's current
             // position): "stays where it was last seen", never "on top of the ego vehicle".
             let points = prediction.unwrap_or(&[]);
             let points = &points[..PREDICTION_POINTS.min(points.len())];
-            relative(&mut obs, points);
+            relative(points);
             let pad = points.last().copied().unwrap_or([other.x, other.y]);
             for _ in points.len()..PREDICTION_POINTS {
-                relative(&mut obs, &[pad]);
+                relative(&[pad]);
             }
         }
-        obs.resize(self.len(), 0.0);
         for (i, v) in obs.iter_mut().enumerate() {
             let (lo, hi) = self.bound(i);
             *v = if v.is_finite() { v.clamp(lo, hi) } else { 0.0 };
         }
-        obs
     }
 
     pub const PREDICTION_POINTS: usize = PREDICTION_POINTS;

@@ -43,7 +43,7 @@ impl Role {
 }
 
 /// Everything that happened in one control period.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord {
     /// Control periods completed since reset.
     pub step: usize,

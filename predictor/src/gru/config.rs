@@ -167,11 +167,29 @@ impl GruConfig {
 
 /// Constant-velocity extrapolation of a flat `x, y` history's last step over `future_len` points.
 pub fn constant_velocity_extension(history: &[f32], future_len: usize) -> Vec<f32> {
-    let m = history.len() / 2;
-    let last = [history[2 * m - 2], history[2 * m - 1]];
-    let prev = if m >= 2 { [history[2 * m - 4], history[2 * m - 3]] } else { last };
-    let step = [last[0] - prev[0], last[1] - prev[1]];
-    (1..=future_len).flat_map(|k| [last[0] + k as f32 * step[0], last[1] + k as f32 * step[1]]).collect()
+    let extension = ConstantVelocity::of(history);
+    (1..=future_len).flat_map(|k| extension.point(k)).collect()
+}
+
+/// A flat `x, y` history's last point and last step, which constant velocity repeats.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ConstantVelocity {
+    last: [f32; 2],
+    step: [f32; 2],
+}
+
+impl ConstantVelocity {
+    pub(crate) fn of(history: &[f32]) -> Self {
+        let m = history.len() / 2;
+        let last = [history[2 * m - 2], history[2 * m - 1]];
+        let prev = if m >= 2 { [history[2 * m - 4], history[2 * m - 3]] } else { last };
+        Self { last, step: [last[0] - prev[0], last[1] - prev[1]] }
+    }
+
+    /// The `k`-th point after the last one (`k >= 1`).
+    pub(crate) fn point(&self, k: usize) -> [f32; 2] {
+        [self.last[0] + k as f32 * self.step[0], self.last[1] + k as f32 * self.step[1]]
+    }
 }
 
 impl GruConfig {
@@ -188,8 +206,14 @@ impl GruConfig {
     /// normalisation) for a calibrated history (flat `x, y`) whose last point's lane centre lies at
     /// `lane_center_y` in the same calibrated frame (metres; read only with `lane_offset_input`).
     pub fn input_features(&self, history: &[f32], lane_center_y: f32) -> Vec<f32> {
+        let mut out = Vec::with_capacity(history.len() / 2 * self.feature_count());
+        self.extend_input_features(history, lane_center_y, &mut out);
+        out
+    }
+
+    /// [`input_features`](Self::input_features) appended to `out`.
+    pub(crate) fn extend_input_features(&self, history: &[f32], lane_center_y: f32, out: &mut Vec<f32>) {
         let steps = history.len() / 2;
-        let mut out = Vec::with_capacity(steps * self.feature_count());
         for t in 0..steps {
             let (x, y) = (history[2 * t], history[2 * t + 1]);
             if self.input_displacements && steps >= 2 {
@@ -204,7 +228,6 @@ impl GruConfig {
                 out.push(y - lane_center_y);
             }
         }
-        out
     }
 
     /// Training targets for one sample: the future itself, or its deviation from constant velocity.

@@ -161,7 +161,6 @@ macro_rules! for_row_blocks {
         }
     }};
 }
-pub(super) use for_row_blocks;
 
 /// `acc = bias + W x` for a column-major `W` of `acc.len()` rows (columns contiguous: the axpy form). Rows
 /// go in blocks whose accumulators stay in registers over all columns: 96 rows (12 AVX2 registers, enough

@@ -1,11 +1,12 @@
 //! The encoder-decoder's forward pass for two samples at once (a prediction's history and its mirror
-//! image), on AVX-512: its 32 registers hold both samples' accumulators of a 96-row product, so each
-//! weight column is loaded once for both and one sample's gates overlap the other's products. With
-//! AVX2's 16 registers the pair spills, so there, and for the paper stack, the pair runs as two single
-//! passes (`kernels`). Per sample the operations are those of the single pass, in the same order: the
-//! results are bit for bit the same.
+//! image), so that each weight column is loaded once for both and one sample's gates overlap the other's
+//! products. Row blocks hold both samples' accumulators in registers: 96 rows on AVX-512 (12 of its 32
+//! registers per sample), 48 on AVX2 (6 of its 16 per sample, leaving room for the column and the two
+//! broadcasts). The paper stack, and the portable path, run the pair as two single passes (`kernels`).
+//! Per sample the operations are those of the single pass, in the same order: the results are bit for
+//! bit the same.
 
-use super::kernels::{for_row_blocks, gates, linear, madd, with_scratch, KernelPath};
+use super::kernels::{gates, linear, madd, with_scratch, KernelPath};
 use super::layers::{Gru, Linear};
 use super::network::Network;
 
@@ -13,13 +14,19 @@ impl Network {
     /// [`forward_sample`](Self::forward_sample) of two samples.
     pub fn forward_pair(&self, path: KernelPath, inputs: [&[f32]; 2], out: [&mut [f32]; 2]) {
         #[cfg(target_arch = "x86_64")]
-        if let (KernelPath::Avx512, Network::Seq2seq { encoder, decoder, head }) = (path, self) {
+        if let (KernelPath::Avx512 | KernelPath::Avx2Fma, Network::Seq2seq { encoder, decoder, head }) = (path, self) {
             let len = self.scratch_len();
             with_scratch(2 * len, |scratch| {
                 let (a, b) = scratch.split_at_mut(len);
-                // SAFETY: `Avx512` is only ever chosen where the CPU reports it (`KernelPath::detect`
-                // and `available`).
-                unsafe { seq2seq_pair_avx512(encoder, decoder, head, inputs, out, [a, b]) }
+                // SAFETY: a path is only ever chosen where the CPU reports its features
+                // (`KernelPath::detect` and `available`).
+                unsafe {
+                    if path == KernelPath::Avx512 {
+                        seq2seq_pair_avx512(encoder, decoder, head, inputs, out, [a, b])
+                    } else {
+                        seq2seq_pair_avx2_fma(encoder, decoder, head, inputs, out, [a, b])
+                    }
+                }
             });
             return;
         }
@@ -29,11 +36,37 @@ impl Network {
     }
 }
 
-/// The encoder-decoder of `kernels::forward` for both samples, step by step, compiled for AVX-512 (the
-/// only path that pairs).
+/// The encoder-decoder of `kernels::forward` for both samples, step by step, compiled for AVX-512.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
 unsafe fn seq2seq_pair_avx512(
+    encoder: &Gru,
+    decoder: &Gru,
+    head: &Linear,
+    inputs: [&[f32]; 2],
+    out: [&mut [f32]; 2],
+    scratch: [&mut [f32]; 2],
+) {
+    seq2seq_pair::<96>(encoder, decoder, head, inputs, out, scratch)
+}
+
+/// [`seq2seq_pair_avx512`] compiled for AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn seq2seq_pair_avx2_fma(
+    encoder: &Gru,
+    decoder: &Gru,
+    head: &Linear,
+    inputs: [&[f32]; 2],
+    out: [&mut [f32]; 2],
+    scratch: [&mut [f32]; 2],
+) {
+    seq2seq_pair::<48>(encoder, decoder, head, inputs, out, scratch)
+}
+
+/// Both samples' pass in row blocks of `WIDE` rows (then 8, then 1).
+#[inline(always)]
+fn seq2seq_pair<const WIDE: usize>(
     encoder: &Gru,
     decoder: &Gru,
     head: &Linear,
@@ -56,17 +89,22 @@ unsafe fn seq2seq_pair_avx512(
     let (eih, ebih) = (encoder.weight_ih.as_slice(), encoder.bias_ih.as_slice());
     let (ehh, ebhh) = (encoder.weight_hh.as_slice(), encoder.bias_hh.as_slice());
     for (xa, xb) in inputs[0].chunks_exact(nf).zip(inputs[1].chunks_exact(nf)) {
-        affine_pair::<FMA>(eih, ebih, [xa, xb], [&mut *gia, &mut *gib]);
-        affine_pair::<FMA>(ehh, ebhh, [&*ha, &*hb], [&mut *gha, &mut *ghb]);
+        affine_pair::<FMA, WIDE>(eih, ebih, [xa, xb], [&mut *gia, &mut *gib]);
+        affine_pair::<FMA, WIDE>(ehh, ebhh, [&*ha, &*hb], [&mut *gha, &mut *ghb]);
         gates::<FMA>(gia, gha, ha);
         gates::<FMA>(gib, ghb, hb);
     }
     // The decoder's input is the encoder's final state at every step: project it once.
-    affine_pair::<FMA>(decoder.weight_ih.as_slice(), decoder.bias_ih.as_slice(), [&*ha, &*hb], [&mut *ca, &mut *cb]);
+    affine_pair::<FMA, WIDE>(
+        decoder.weight_ih.as_slice(),
+        decoder.bias_ih.as_slice(),
+        [&*ha, &*hb],
+        [&mut *ca, &mut *cb],
+    );
     let (dhh, dbhh) = (decoder.weight_hh.as_slice(), decoder.bias_hh.as_slice());
     let [out_a, out_b] = out;
     for (oa, ob) in out_a.chunks_exact_mut(2).zip(out_b.chunks_exact_mut(2)) {
-        affine_pair::<FMA>(dhh, dbhh, [&*ha, &*hb], [&mut *gha, &mut *ghb]);
+        affine_pair::<FMA, WIDE>(dhh, dbhh, [&*ha, &*hb], [&mut *gha, &mut *ghb]);
         gates::<FMA>(ca, gha, ha);
         gates::<FMA>(cb, ghb, hb);
         linear::<FMA>(head, ha, oa);
@@ -74,11 +112,23 @@ unsafe fn seq2seq_pair_avx512(
     }
 }
 
-/// `acc[i] = bias + W x[i]` for both samples, in the row blocks of `kernels::affine`.
+/// `acc[i] = bias + W x[i]` for both samples, in row blocks of `WIDE`, 8 and 1 rows.
 #[inline(always)]
-fn affine_pair<const FMA: bool>(weight: &[f32], bias: &[f32], x: [&[f32]; 2], acc: [&mut [f32]; 2]) {
+fn affine_pair<const FMA: bool, const WIDE: usize>(weight: &[f32], bias: &[f32], x: [&[f32]; 2], acc: [&mut [f32]; 2]) {
     let [a, b] = acc;
-    for_row_blocks!(a.len(), start => affine_block_pair::<FMA>(weight, bias, x, [&mut *a, &mut *b], start));
+    let (rows, mut start) = (a.len(), 0);
+    while rows - start >= WIDE {
+        affine_block_pair::<FMA, WIDE>(weight, bias, x, [&mut *a, &mut *b], start);
+        start += WIDE;
+    }
+    while rows - start >= 8 {
+        affine_block_pair::<FMA, 8>(weight, bias, x, [&mut *a, &mut *b], start);
+        start += 8;
+    }
+    while rows - start >= 1 {
+        affine_block_pair::<FMA, 1>(weight, bias, x, [&mut *a, &mut *b], start);
+        start += 1;
+    }
 }
 
 /// Rows `start..start + N` of [`affine_pair`]: each weight column loaded once for both accumulators.

@@ -1,9 +1,10 @@
 //! The GRU as a `TrajectoryPredictor`: calibration, batched pure-Rust inference and the shipped model.
 
+use std::cell::RefCell;
 use std::path::Path;
 use std::sync::Arc;
 
-use super::config::{constant_velocity_extension, GruConfig};
+use super::config::{ConstantVelocity, GruConfig};
 use super::kernels::KernelPath;
 use super::network::{Network, TensorMap};
 use super::weights::GruWeights;
@@ -67,12 +68,12 @@ impl GruPredictor {
         &self.network
     }
 
-    /// Network output for calibrated histories (each `history_len` points, metres) as calibrated futures;
-    /// `lane_centers_y[b]` is the centre of the lane history `b`'s last point is in, in its calibrated
-    /// frame (read by road-aware models only; may be empty otherwise). With
-    /// [`GruConfig::lateral_mirror_averaging`] each prediction is averaged with the mirror image of its
-    /// mirrored history's (one batch of twice the size). Errors name a short history or, for a road-aware
-    /// model, a missing lane centre.
+    /// Network output for calibrated histories (each at least `history_len` points, metres; the first
+    /// `history_len` are read) as calibrated futures; `lane_centers_y[b]` is the centre of the lane
+    /// history `b`'s last point is in, in its calibrated frame (read by road-aware models only; may be
+    /// empty otherwise). With [`GruConfig::lateral_mirror_averaging`] each prediction is averaged with the
+    /// mirror image of its mirrored history's (one batch of twice the size). Errors name a short history
+    /// or, for a road-aware model, a missing lane centre.
     pub fn forward_calibrated(
         &self,
         histories: &[&[[f32; 2]]],
@@ -95,74 +96,144 @@ impl GruPredictor {
                 ),
             ));
         }
-        if !self.config.lateral_mirror_averaging {
-            return Ok(self.network_futures(histories, lane_centers_y));
-        }
-        // Reflection about the lane centre is, in the frame calibrated on the last point, `y -> -y`
-        // for the points and the lane centre alike.
-        let mirror = |p: &[f32; 2]| [p[0], -p[1]];
-        let mirrored: Vec<Vec<[f32; 2]>> = histories.iter().map(|h| h.iter().map(mirror).collect()).collect();
-        let mut both: Vec<&[[f32; 2]]> = histories.to_vec();
-        both.extend(mirrored.iter().map(|h| h.as_slice()));
-        let mut centers = lane_centers_y.to_vec();
-        centers.extend(lane_centers_y.iter().map(|c| -c));
-        let futures = self.network_futures(&both, &centers);
-        let (direct, reflected) = futures.split_at(histories.len());
-        Ok(direct
-            .iter()
-            .zip(reflected)
-            .map(|(d, r)| d.iter().zip(r).map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] - q[1])]).collect())
-            .collect())
+        Ok(with_prediction_scratch(|s| {
+            s.clear();
+            for h in histories {
+                s.histories.extend_from_slice(&h[..m]);
+            }
+            if self.config.lane_offset_input {
+                s.centers.extend_from_slice(lane_centers_y);
+            }
+            let points = self.calibrated_futures(s, histories.len());
+            split_rows(&s.futures, histories.len(), points)
+        }))
     }
 
-    /// The network's futures for histories already checked by [`forward_calibrated`](Self::forward_calibrated),
-    /// one sample at a time through the fused kernels.
-    fn network_futures(&self, histories: &[&[[f32; 2]]], lane_centers_y: &[f32]) -> Vec<Vec<[f32; 2]>> {
+    /// The calibrated futures (`points` per history, returned; at least one, as the config's lengths are
+    /// validated) of the `n` histories and lane centres in
+    /// `s`, into `s.futures`: features, normalisation, the network two samples at a time (with mirror
+    /// averaging, a history and its mirror image), the outputs' denormalisation and the average.
+    fn calibrated_futures(&self, s: &mut PredictionScratch, n: usize) -> usize {
         let c = &self.config;
         let (m, nf) = (c.history_len, c.feature_count());
+        let mirrored = c.lateral_mirror_averaging;
+        if mirrored {
+            // Reflection about the lane centre is, in the frame calibrated on the last point, `y -> -y`
+            // for the points and the lane centre alike.
+            s.histories.extend_from_within(..n * m);
+            s.histories[n * m..].iter_mut().for_each(|p| p[1] = -p[1]);
+            let centers = s.centers.len();
+            s.centers.extend_from_within(..);
+            s.centers[centers..].iter_mut().for_each(|y| *y = -*y);
+        }
+        let samples = if mirrored { 2 * n } else { n };
+        let history = |b: usize| s.histories[b * m..(b + 1) * m].as_flattened();
+        s.inputs.clear();
+        for b in 0..samples {
+            let start = s.inputs.len();
+            c.extend_input_features(history(b), s.centers.get(b).copied().unwrap_or(0.0), &mut s.inputs);
+            for (i, f) in s.inputs[start..].iter_mut().enumerate() {
+                *f = (*f - c.input_mean[i % nf]) / c.input_std[i % nf];
+            }
+        }
         let steps = self.network.output_steps(m, c.future_len);
-        let flat: Vec<Vec<f32>> = histories.iter().map(|h| h[..m].iter().flatten().copied().collect()).collect();
-        let inputs: Vec<Vec<f32>> = flat
-            .iter()
-            .enumerate()
-            .map(|(b, h)| {
-                let mut features = c.input_features(h, lane_centers_y.get(b).copied().unwrap_or(0.0));
-                for (i, f) in features.iter_mut().enumerate() {
-                    *f = (*f - c.input_mean[i % nf]) / c.input_std[i % nf];
+        let (input_len, output_len) = (m * nf, 2 * steps);
+        s.outputs.clear();
+        s.outputs.resize(samples * output_len, 0.0);
+        let mut inputs = s.inputs.chunks_exact(2 * input_len);
+        let mut outputs = s.outputs.chunks_exact_mut(2 * output_len);
+        for (input, output) in (&mut inputs).zip(&mut outputs) {
+            let (first, second) = input.split_at(input_len);
+            let (first_out, second_out) = output.split_at_mut(output_len);
+            self.network.forward_pair(self.kernels, [first, second], [first_out, second_out]);
+        }
+        if !inputs.remainder().is_empty() {
+            self.network.forward_sample(self.kernels, inputs.remainder(), outputs.into_remainder());
+        }
+        let points = steps.min(c.future_len);
+        let outputs = &s.outputs;
+        let future = |b: usize| {
+            let base = c.residual_over_constant_velocity.then(|| ConstantVelocity::of(history(b)));
+            (0..points).map(move |k| {
+                let o = &outputs[b * output_len + 2 * k..];
+                let base = base.map_or([0.0; 2], |cv| cv.point(k + 1));
+                [
+                    o[0] * c.target_std[0] + c.target_mean[0] + base[0],
+                    o[1] * c.target_std[1] + c.target_mean[1] + base[1],
+                ]
+            })
+        };
+        s.futures.clear();
+        for b in 0..n {
+            if mirrored {
+                let averaged = future(b).zip(future(n + b)).map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] - q[1])]);
+                s.futures.extend(averaged);
+            } else {
+                s.futures.extend(future(b));
+            }
+        }
+        points
+    }
+
+    /// The absolute futures (`points` per history, returned) of absolute histories, into `s.absolute`:
+    /// calibration, the network, and the paper's offset alignment; with the road, every point kept on it.
+    fn absolute_futures(
+        &self,
+        histories: &[&[[f64; 2]]],
+        lanes: Option<&LaneLayout>,
+        s: &mut PredictionScratch,
+    ) -> Result<usize, PredictorError> {
+        let c = &self.config;
+        let m = c.history_len;
+        match lanes {
+            Some(lanes) => lanes.validate()?,
+            None if c.lane_offset_input => {
+                return Err(PredictorError::invalid("lanes", "this model reads the lane layout; the request has none"))
+            }
+            None => {}
+        }
+        s.clear();
+        for (i, h) in histories.iter().enumerate() {
+            if h.len() < m {
+                return Err(PredictorError::invalid(
+                    "history",
+                    format!("sample {i}: needs {m} points, got {}", h.len()),
+                ));
+            }
+            if h.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(PredictorError::invalid("history", format!("sample {i}: must be finite")));
+            }
+            let h = &h[h.len() - m..];
+            let origin = c.calibration.origin(h, None);
+            s.histories.extend(h.iter().map(|p| [(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]));
+            if let (Some(lanes), true) = (lanes, c.lane_offset_input) {
+                s.centers.push((lanes.center_of_lane_at(h[m - 1][1]) - origin[1]) as f32);
+            }
+            s.origins.push((origin, h[m - 1]));
+        }
+        let points = self.calibrated_futures(s, histories.len());
+        let PredictionScratch { futures, origins, absolute, .. } = s;
+        for (future, &(origin, current)) in futures.chunks_exact(points).zip(origins.iter()) {
+            let start = absolute.len();
+            absolute.extend(future.iter().map(|p| [p[0] as f64 + origin[0], p[1] as f64 + origin[1]]));
+            let abs = &mut absolute[start..];
+            if c.calibration == Calibration::SplittingPointX && abs.len() >= 2 {
+                // Paper Sec. IV-B: shift the prediction so that its start lines up with the TV's current
+                // position (the point one step before the first predicted one).
+                let start = [2.0 * abs[0][0] - abs[1][0], 2.0 * abs[0][1] - abs[1][1]];
+                let offset = [current[0] - start[0], current[1] - start[1]];
+                for p in abs.iter_mut() {
+                    p[0] += offset[0];
+                    p[1] += offset[1];
                 }
-                features
-            })
-            .collect();
-        let mut outputs = vec![vec![0.0_f32; 2 * steps]; inputs.len()];
-        // Two samples at a time (with mirror averaging, a history and its mirror image), an odd last alone.
-        for (pair, out) in inputs.chunks_exact(2).zip(outputs.chunks_exact_mut(2)) {
-            let (first, second) = out.split_at_mut(1);
-            self.network.forward_pair(self.kernels, [&pair[0], &pair[1]], [&mut first[0], &mut second[0]]);
+            }
+            if let Some(lanes) = lanes {
+                for p in abs.iter_mut() {
+                    p[1] = lanes.clamp_to_road(p[1]);
+                }
+            }
         }
-        if let (Some(input), Some(out)) =
-            (inputs.chunks_exact(2).remainder().first(), outputs.chunks_exact_mut(2).into_remainder().first_mut())
-        {
-            self.network.forward_sample(self.kernels, input, out);
-        }
-        flat.iter()
-            .zip(&outputs)
-            .map(|(h, out)| {
-                let base = if c.residual_over_constant_velocity {
-                    constant_velocity_extension(h, c.future_len)
-                } else {
-                    vec![0.0; 2 * c.future_len]
-                };
-                out.chunks_exact(2)
-                    .zip(base.chunks_exact(2))
-                    .map(|(o, base)| {
-                        [
-                            o[0] * c.target_std[0] + c.target_mean[0] + base[0],
-                            o[1] * c.target_std[1] + c.target_mean[1] + base[1],
-                        ]
-                    })
-                    .collect()
-            })
-            .collect()
+        Ok(points)
     }
 
     /// This predictor on the kernels of `path` (the run-time choice is the widest the CPU has), for
@@ -188,96 +259,103 @@ impl GruPredictor {
         histories: &[&[[f64; 2]]],
         lanes: Option<&LaneLayout>,
     ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
-        let m = self.config.history_len;
-        match lanes {
-            Some(lanes) => lanes.validate()?,
-            None if self.config.lane_offset_input => {
-                return Err(PredictorError::invalid("lanes", "this model reads the lane layout; the request has none"))
-            }
-            None => {}
-        }
-        let mut origins = Vec::with_capacity(histories.len());
-        let mut calibrated: Vec<Vec<[f32; 2]>> = Vec::with_capacity(histories.len());
-        let mut lane_centers_y = Vec::with_capacity(histories.len());
-        for (i, h) in histories.iter().enumerate() {
-            if h.len() < m {
-                return Err(PredictorError::invalid(
-                    "history",
-                    format!("sample {i}: needs {m} points, got {}", h.len()),
-                ));
-            }
-            if h.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(PredictorError::invalid("history", format!("sample {i}: must be finite")));
-            }
-            let h = &h[h.len() - m..];
-            let origin = self.config.calibration.origin(h, None);
-            calibrated.push(h.iter().map(|p| [(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]).collect());
-            if let Some(lanes) = lanes {
-                lane_centers_y.push((lanes.center_of_lane_at(h[m - 1][1]) - origin[1]) as f32);
-            }
-            origins.push((origin, h[m - 1]));
-        }
-        let refs: Vec<&[[f32; 2]]> = calibrated.iter().map(|v| v.as_slice()).collect();
-        let futures = self.forward_calibrated(&refs, &lane_centers_y)?;
-        Ok(futures
-            .into_iter()
-            .zip(origins)
-            .map(|(f, (origin, current))| {
-                let mut abs: Vec<[f64; 2]> =
-                    f.iter().map(|p| [p[0] as f64 + origin[0], p[1] as f64 + origin[1]]).collect();
-                if self.config.calibration == Calibration::SplittingPointX && abs.len() >= 2 {
-                    // Paper Sec. IV-B: shift the prediction so that its start lines up with the TV's
-                    // current position (the point one step before the first predicted one).
-                    let start = [2.0 * abs[0][0] - abs[1][0], 2.0 * abs[0][1] - abs[1][1]];
-                    let offset = [current[0] - start[0], current[1] - start[1]];
-                    for p in &mut abs {
-                        p[0] += offset[0];
-                        p[1] += offset[1];
-                    }
-                }
-                if let Some(lanes) = lanes {
-                    for p in &mut abs {
-                        p[1] = lanes.clamp_to_road(p[1]);
-                    }
-                }
-                abs
-            })
-            .collect())
+        with_prediction_scratch(|s| {
+            let points = self.absolute_futures(histories, lanes, s)?;
+            Ok(split_rows(&s.absolute, histories.len(), points))
+        })
     }
+
+    /// The errors [`TrajectoryPredictor::predict`] gives for `request` before running the network.
+    fn check_request(&self, request: &PredictionRequest<'_>) -> Result<(), PredictorError> {
+        request.validate()?;
+        if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
+            return Err(PredictorError::invalid(
+                "history_dt_s",
+                format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Buffers of one thread's predictions, sized by its first call and reused by every later one: a
+/// prediction allocates nothing but what it returns.
+#[derive(Default)]
+struct PredictionScratch {
+    /// Calibrated histories, `history_len` points each, back to back; with mirror averaging followed by
+    /// their mirror images.
+    histories: Vec<[f32; 2]>,
+    /// Each calibrated history's lane centre (road-aware models only).
+    centers: Vec<f32>,
+    /// Each absolute history's calibration origin and last point.
+    origins: Vec<([f64; 2], [f64; 2])>,
+    /// Normalised network inputs, one sample after another.
+    inputs: Vec<f32>,
+    /// Network outputs, one sample after another.
+    outputs: Vec<f32>,
+    /// Calibrated (mirror-averaged) futures, one history's after another.
+    futures: Vec<[f32; 2]>,
+    /// Absolute futures, one history's after another.
+    absolute: Vec<[f64; 2]>,
+}
+
+impl PredictionScratch {
+    /// Empties every buffer (keeping its capacity).
+    fn clear(&mut self) {
+        self.histories.clear();
+        self.centers.clear();
+        self.origins.clear();
+        self.absolute.clear();
+    }
+}
+
+thread_local! {
+    static PREDICTION_SCRATCH: RefCell<PredictionScratch> = RefCell::new(PredictionScratch::default());
+}
+
+fn with_prediction_scratch<R>(work: impl FnOnce(&mut PredictionScratch) -> R) -> R {
+    PREDICTION_SCRATCH.with(|s| work(&mut s.borrow_mut()))
+}
+
+/// `rows` vectors of `len` values each from the flat `values`.
+fn split_rows<T: Copy>(values: &[T], rows: usize, len: usize) -> Vec<Vec<T>> {
+    (0..rows).map(|r| values[r * len..(r + 1) * len].to_vec()).collect()
 }
 
 /// Positions at `step_dt_s, 2 step_dt_s, ..` (`steps` of them) by linear interpolation of `future`
 /// (points `dt_s` apart, the first `dt_s` after `current`); beyond the last point it extrapolates linearly.
 pub fn resample(current: [f64; 2], future: &[[f64; 2]], dt_s: f64, steps: usize, step_dt_s: f64) -> Vec<[f64; 2]> {
+    let mut out = Vec::with_capacity(steps);
+    resample_into(current, future, dt_s, steps, step_dt_s, &mut out);
+    out
+}
+
+/// [`resample`] into `out` (replacing its contents).
+fn resample_into(
+    current: [f64; 2],
+    future: &[[f64; 2]],
+    dt_s: f64,
+    steps: usize,
+    step_dt_s: f64,
+    out: &mut Vec<[f64; 2]>,
+) {
     let point = |i: usize| if i == 0 { current } else { future[i - 1] };
     let n = future.len();
-    (1..=steps)
-        .map(|k| {
-            let u = k as f64 * step_dt_s / dt_s;
-            let i = (u.floor() as usize).min(n.saturating_sub(1));
-            let frac = u - i as f64;
-            let (a, b) = (point(i), point(i + 1));
-            [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1])]
-        })
-        .collect()
+    out.clear();
+    out.extend((1..=steps).map(|k| {
+        let u = k as f64 * step_dt_s / dt_s;
+        let i = (u.floor() as usize).min(n.saturating_sub(1));
+        let frac = u - i as f64;
+        let (a, b) = (point(i), point(i + 1));
+        [a[0] + frac * (b[0] - a[0]), a[1] + frac * (b[1] - a[1])]
+    }));
 }
 
 impl GruPredictor {
     /// [`TrajectoryPredictor::predict`] of each request, the network run once per group of requests on
     /// the same road (mirror averaging and lane input included), each resampled to its own steps.
     pub fn predict_requests(&self, requests: &[PredictionRequest<'_>]) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
-        for request in requests {
-            request.validate()?;
-            if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
-                return Err(PredictorError::invalid(
-                    "history_dt_s",
-                    format!(
-                        "the model was trained on points {} s apart, got {}",
-                        self.config.dt_s, request.history_dt_s
-                    ),
-                ));
-            }
-        }
+        requests.iter().try_for_each(|r| self.check_request(r))?;
         let mut out = vec![Vec::new(); requests.len()];
         let mut done = vec![false; requests.len()];
         for first in 0..requests.len() {
@@ -288,12 +366,15 @@ impl GruPredictor {
             let group: Vec<usize> =
                 (first..requests.len()).filter(|&i| !done[i] && requests[i].lanes == lanes).collect();
             let histories: Vec<&[[f64; 2]]> = group.iter().map(|&i| requests[i].history).collect();
-            let futures = self.predict_batch(&histories, lanes.as_ref())?;
-            for (&i, future) in group.iter().zip(futures) {
-                let r = &requests[i];
-                out[i] = resample(r.current_position()?, &future, self.config.dt_s, r.steps, r.step_dt_s);
-                done[i] = true;
-            }
+            with_prediction_scratch(|s| -> Result<(), PredictorError> {
+                let points = self.absolute_futures(&histories, lanes.as_ref(), s)?;
+                for (&i, future) in group.iter().zip(s.absolute.chunks_exact(points)) {
+                    let r = &requests[i];
+                    resample_into(r.current_position()?, future, self.config.dt_s, r.steps, r.step_dt_s, &mut out[i]);
+                    done[i] = true;
+                }
+                Ok(())
+            })?;
         }
         Ok(out)
     }
@@ -305,7 +386,19 @@ impl TrajectoryPredictor for GruPredictor {
     }
 
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
-        self.predict_requests(std::slice::from_ref(request)).map(|mut p| p.remove(0))
+        let mut out = Vec::with_capacity(request.steps);
+        self.predict_into(request, &mut out)?;
+        Ok(out)
+    }
+
+    fn predict_into(&mut self, request: &PredictionRequest<'_>, out: &mut Vec<[f64; 2]>) -> Result<(), PredictorError> {
+        self.check_request(request)?;
+        with_prediction_scratch(|s| {
+            let points = self.absolute_futures(std::slice::from_ref(&request.history), request.lanes.as_ref(), s)?;
+            let current = request.current_position()?;
+            resample_into(current, &s.absolute[..points], self.config.dt_s, request.steps, request.step_dt_s, out);
+            Ok(())
+        })
     }
 
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {

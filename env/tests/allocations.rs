@@ -1,0 +1,69 @@
+//! The batch step allocates nothing once its buffers exist: a counting global allocator around steps of
+//! a 16-environment batch, in both autoreset modes, on a pool of one thread and of two (whose workers'
+//! allocations count too: the counter is global, and this binary runs one test). A reset and the step
+//! after it, once per episode, may allocate, and so may a step that meets a problem shape or an episode length for the
+//! first time; replaying episodes the buffers have seen allocates nothing.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv};
+use env::DriverRegistry;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static COUNTING: Counting = Counting;
+
+#[test]
+fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
+    const ENVS: usize = 16;
+    let config = AgentEnvConfig { max_episode_steps: 12, ..AgentEnvConfig::default() };
+    let seeds: Vec<u64> = (0..ENVS as u64).collect();
+    // Speeding up or slowing down a little in lane, differently per environment.
+    let actions: Vec<[f64; 2]> = (0..ENVS).map(|i| [0.1 - 0.01 * i as f64, 0.0]).collect();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            let mut batch = BatchAgentEnv::new(&config, ENVS, mode, &DriverRegistry::new()).expect("a valid config");
+            // The first pass sizes the solvers' and the episode record's buffers; the second replays the
+            // same episodes and must allocate nothing outside resets.
+            for pass in 0..2 {
+                batch.reset(Some(&seeds)).expect("valid seeds");
+                let mut quiet_steps = 0;
+                for step in 0..config.max_episode_steps {
+                    let before = ALLOCATIONS.load(Ordering::Relaxed);
+                    let out = pool.install(|| batch.step(&actions)).expect("valid actions");
+                    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                    let reset = match mode {
+                        AutoresetMode::NextStep => out.infos.iter().any(Option::is_none),
+                        AutoresetMode::SameStep => (0..ENVS).any(|i| out.final_observation(i).is_some()),
+                    };
+                    // A reset's first step re-sizes what the reset dropped (the MPC's previous plan).
+                    if pass == 1 && step > 0 && !reset {
+                        assert_eq!(allocations, 0, "{threads} threads, {mode:?}, step {step}");
+                        quiet_steps += 1;
+                    }
+                }
+                // Every episode runs to its limit: all but the first step (and SameStep's last) are checked.
+                assert!(pass == 0 || quiet_steps >= 10, "{threads} threads, {mode:?}: {quiet_steps} steps checked");
+            }
+        }
+    }
+}
