@@ -2,40 +2,11 @@
 //! closed-loop calls of both problem shapes (with and without the safety constraint), and around the
 //! calls of a copy made mid-way.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "support/counting_allocator.rs"]
+mod counting_allocator;
 
 use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
-
-struct Counting;
-
-thread_local! {
-    /// Per thread, so that the test harness's other threads do not count.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static COUNTING: Counting = Counting;
-
-fn allocations_of(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
-    f();
-    ALLOCATIONS.with(Cell::get) - before
-}
+use counting_allocator::allocations_of;
 
 /// A TV cutting in ahead of the EV from the right lane, `step` control periods into the manoeuvre.
 fn cut_in(step: usize) -> Vec<[f64; 2]> {
@@ -57,7 +28,7 @@ fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
         let tv = cut_in(step);
         let request = MpcRequest::new(ev, 7.875, 20.0);
         let request = if step % 5 == 4 { request } else { request.with_tv_positions(&tv) };
-        let allocations = allocations_of(|| mpc.solve_into(&request, &mut solution).unwrap());
+        let ((), allocations) = allocations_of(|| mpc.solve_into(&request, &mut solution).unwrap());
         if step >= 5 {
             assert_eq!(allocations, 0, "call {step} ({} solver iterations)", solution.iterations);
         }
@@ -70,7 +41,7 @@ fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
             for later in step + 1..step + 20 {
                 let tv = cut_in(later);
                 let request = MpcRequest::new(ev, 7.875, 20.0).with_tv_positions(&tv);
-                let allocations = allocations_of(|| copy.solve_into(&request, &mut copy_solution).unwrap());
+                let ((), allocations) = allocations_of(|| copy.solve_into(&request, &mut copy_solution).unwrap());
                 if later >= step + 5 {
                     assert_eq!(allocations, 0, "the copy's call {later}");
                 }

@@ -64,6 +64,20 @@ fn with_backend(mut config: MpcConfig, backend: QpBackendKind) -> MpcConfig {
     config
 }
 
+/// clarabel's solution of `r` at the tightest of 1e-15 .. 1e-12 (gap and feasibility tolerances) it
+/// reaches, and that tolerance; `None` where it solves at none (an infeasible request). Its gap tolerance
+/// is relative, so at 1e-12 a request far beyond the state bounds (objective ~1e6) may stop ~1e-6 short
+/// of its optimum, which moves the inputs by up to ~2e-5; at 1e-15, which clarabel reaches on most
+/// requests, the backends agree to ~1e-7.
+fn reference_solution(config: &MpcConfig, r: &RandomRequest) -> Option<(MpcSolution, f64)> {
+    [1e-15, 1e-14, 1e-13, 1e-12].into_iter().find_map(|tol| {
+        let solver =
+            SolverConfig { tol_gap_abs: tol, tol_gap_rel: tol, tol_feas: tol, max_iter: 1000, ..SolverConfig::tight() };
+        let solution = solve(&mut Mpc::new(MpcConfig { solver, ..config.clone() }).unwrap(), r);
+        (solution.status == MpcStatus::Solved).then_some((solution, tol))
+    })
+}
+
 fn max_input_difference(a: &MpcSolution, b: &MpcSolution) -> f64 {
     a.inputs
         .iter()
@@ -83,14 +97,17 @@ fn condensed_backend_matches_tight_clarabel_on_random_requests() {
 fn compare_on_random_requests(seed: u64, cases: usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut worst_u, mut worst_objective, mut stand_ins) = (0.0f64, 0.0f64, 0);
+    // How many references each tolerance gave, 1e-15 first; requests without one.
+    let (mut by_tolerance, mut unsolved) = ([0; 4], 0);
     for case in 0..cases {
         let config = random_config(&mut rng);
         let request = random_request(&mut rng);
-        let reference = solve(&mut Mpc::new(with_backend(config.clone(), QpBackendKind::Clarabel)).unwrap(), &request);
-        let fast = solve(&mut Mpc::new(with_backend(config, QpBackendKind::Condensed)).unwrap(), &request);
-        if reference.status != MpcStatus::Solved {
+        let fast = solve(&mut Mpc::new(with_backend(config.clone(), QpBackendKind::Condensed)).unwrap(), &request);
+        let Some((reference, tol)) = reference_solution(&config, &request) else {
+            unsolved += 1;
             continue;
-        }
+        };
+        by_tolerance[(tol.log10() + 15.0).round() as usize] += 1;
         assert!(!fast.status.is_fallback(), "case {case}: no plan where clarabel solved ({})", fast.solver_status);
         let du = max_input_difference(&fast, &reference);
         let dobj = (fast.objective - reference.objective).abs() / (1.0 + reference.objective.abs());
@@ -103,11 +120,13 @@ fn compare_on_random_requests(seed: u64, cases: usize) {
         }
         worst_u = worst_u.max(du);
         worst_objective = worst_objective.max(dobj);
-        assert!(du < 1e-4, "case {case}: inputs differ by {du} ({:?} vs {:?})", fast.inputs[0], reference.inputs[0]);
+        assert!(du < 1e-5, "case {case}: inputs differ by {du} ({:?} vs {:?})", fast.inputs[0], reference.inputs[0]);
         assert!(dobj < 1e-6, "case {case}: objectives {} vs {}", fast.objective, reference.objective);
     }
-    eprintln!("seed {seed}, {cases} cases: worst input difference {worst_u:.2e}, worst relative objective difference {worst_objective:.2e}, clarabel stand-ins {stand_ins}");
+    eprintln!("seed {seed}, {cases} cases: worst input difference {worst_u:.2e}, worst relative objective difference {worst_objective:.2e}, clarabel stand-ins {stand_ins}, references at 1e-15 / 1e-14 / 1e-13 / 1e-12 {by_tolerance:?}, none {unsolved}");
     assert!(stand_ins < cases / 100, "{stand_ins} stand-ins");
+    // The comparison covers the space: few requests lack a reference, most have the tightest.
+    assert!(unsolved < cases / 50 && by_tolerance[0] > cases * 9 / 10, "{by_tolerance:?}, {unsolved} without");
 }
 
 /// A closed-loop sequence: the EV-MPC's own plan applied, a TV cutting in from the right lane. Returns

@@ -4,32 +4,12 @@
 //! after it, once per episode, may allocate, and so may a step that meets a problem shape or an episode length for the
 //! first time; replaying episodes the buffers have seen allocates nothing.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+#[path = "../../controller/tests/support/counting_allocator.rs"]
+mod counting_allocator;
 
+use counting_allocator::allocations_of;
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv};
 use env::DriverRegistry;
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static COUNTING: Counting = Counting;
 
 #[test]
 fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
@@ -48,9 +28,8 @@ fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
                 batch.reset(Some(&seeds)).expect("valid seeds");
                 let mut quiet_steps = 0;
                 for step in 0..config.max_episode_steps {
-                    let before = ALLOCATIONS.load(Ordering::Relaxed);
-                    let out = pool.install(|| batch.step(&actions)).expect("valid actions");
-                    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+                    let (out, allocations) = allocations_of(|| pool.install(|| batch.step(&actions)));
+                    let out = out.expect("valid actions");
                     let reset = match mode {
                         AutoresetMode::NextStep => out.infos.iter().any(Option::is_none),
                         AutoresetMode::SameStep => (0..ENVS).any(|i| out.final_observation(i).is_some()),

@@ -2,40 +2,11 @@
 //! `predict_into` calls with a kept output buffer, on every kernel path this CPU runs, with and without the
 //! road; and the result equals `predict`'s.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+#[path = "../../controller/tests/support/counting_allocator.rs"]
+mod counting_allocator;
 
+use counting_allocator::allocations_of;
 use predictor::{GruPredictor, KernelPath, LaneLayout, PredictionRequest, TrajectoryPredictor};
-
-struct Counting;
-
-thread_local! {
-    /// Per thread, so that the test harness's other threads do not count.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static COUNTING: Counting = Counting;
-
-fn allocations_of(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
-    f();
-    ALLOCATIONS.with(Cell::get) - before
-}
 
 /// A TV changing lanes at `v` m/s, `shift` history samples into the manoeuvre (30 points, 0.1 s apart).
 fn history(v: f64, shift: usize) -> Vec<[f64; 2]> {
@@ -54,7 +25,7 @@ fn a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first() {
             let steps = if step < 10 { 10 } else { 15 };
             let request =
                 PredictionRequest { lanes: Some(road), ..PredictionRequest::new(&h, 0.1, 0.0, 20.0, steps, 0.2) };
-            let allocations = allocations_of(|| gru.predict_into(&request, &mut out).expect("a valid request"));
+            let ((), allocations) = allocations_of(|| gru.predict_into(&request, &mut out).expect("a valid request"));
             if step == 0 {
                 assert!(allocations > 0, "the first call sizes the output buffer (the counter counts)");
             } else if step != 10 {

@@ -33,6 +33,9 @@ pub(crate) struct OneStep {
     pub truncated: bool,
 }
 
+/// Per vehicle (EV, TV), the inputs meta-actions chose and the statistics of the MPCs that computed them.
+type MetaInputs = ([Option<ControlInput>; 2], [Option<MpcStats>; 2]);
+
 /// A step's rewards (in agent order; unused entries 0) and outcome flags.
 struct Outcome {
     rewards: [f64; 2],
@@ -348,11 +351,7 @@ impl AgentEnv {
     }
 
     /// The agents' inputs for meta-actions (each agent's MPC consulted), checked, and those MPCs' statistics.
-    #[allow(clippy::type_complexity)]
-    fn meta_inputs(
-        &mut self,
-        actions: &[usize],
-    ) -> Result<([Option<ControlInput>; 2], [Option<MpcStats>; 2]), EnvError> {
+    fn meta_inputs(&mut self, actions: &[usize]) -> Result<MetaInputs, EnvError> {
         if self.config.action != ActionKind::Meta {
             return Err(EnvError::InvalidAction {
                 vehicle: "agents".into(),
