@@ -14,7 +14,7 @@ use env::DriverRegistry;
 #[test]
 fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
     const ENVS: usize = 16;
-    let config = AgentEnvConfig { max_episode_steps: 12, ..AgentEnvConfig::default() };
+    let config = AgentEnvConfig { max_episode_steps: 40, ..AgentEnvConfig::default() };
     let seeds: Vec<u64> = (0..ENVS as u64).collect();
     // Speeding up or slowing down a little in lane, differently per environment.
     let actions: Vec<[f64; 2]> = (0..ENVS).map(|i| [0.1 - 0.01 * i as f64, 0.0]).collect();
@@ -26,22 +26,29 @@ fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
             // same episodes and must allocate nothing outside resets.
             for pass in 0..2 {
                 batch.reset(Some(&seeds)).expect("valid seeds");
-                let mut quiet_steps = 0;
-                for step in 0..config.max_episode_steps {
-                    let (out, allocations) = allocations_of(|| pool.install(|| batch.step(&actions)));
-                    let out = out.expect("valid actions");
-                    let reset = match mode {
-                        AutoresetMode::NextStep => out.infos.iter().any(Option::is_none),
-                        AutoresetMode::SameStep => (0..ENVS).any(|i| out.final_observation(i).is_some()),
-                    };
-                    // A reset's first step re-sizes what the reset dropped (the MPC's previous plan).
-                    if pass == 1 && step > 0 && !reset {
-                        assert_eq!(allocations, 0, "{threads} threads, {mode:?}, step {step}");
-                        quiet_steps += 1;
+                // The steps are taken from inside the pool, as a pool's caller does in the evaluation
+                // runner: a call from outside queues a job in rayon's injector, which allocates one block
+                // per 63 calls (not the batch's doing).
+                let quiet_steps = pool.install(|| {
+                    let mut quiet_steps = 0;
+                    for step in 0..config.max_episode_steps {
+                        let (out, allocations) = allocations_of(|| batch.step(&actions));
+                        let out = out.expect("valid actions");
+                        let reset = match mode {
+                            AutoresetMode::NextStep => out.infos.iter().any(Option::is_none),
+                            AutoresetMode::SameStep => (0..ENVS).any(|i| out.final_observation(i).is_some()),
+                        };
+                        if step == 0 {
+                            // A reset's first step re-sizes what the reset dropped (the MPC's previous plan).
+                            assert!(allocations > 0, "the counter counts");
+                        } else if pass == 1 && !reset {
+                            assert_eq!(allocations, 0, "{threads} threads, {mode:?}, step {step}");
+                            quiet_steps += 1;
+                        }
                     }
-                }
-                // Every episode runs to its limit: all but the first step (and SameStep's last) are checked.
-                assert!(pass == 0 || quiet_steps >= 10, "{threads} threads, {mode:?}: {quiet_steps} steps checked");
+                    quiet_steps
+                });
+                assert!(pass == 0 || quiet_steps >= 35, "{threads} threads, {mode:?}: {quiet_steps} steps checked");
             }
         }
     }

@@ -1,12 +1,12 @@
 //! A GRU prediction allocates nothing once its thread's buffers exist: a counting global allocator around
 //! `predict_into` calls with a kept output buffer, on every kernel path this CPU runs, with and without the
-//! road; and the result equals `predict`'s.
+//! road; and the result equals the batch path's, resampled.
 
 #[path = "../../controller/tests/support/counting_allocator.rs"]
 mod counting_allocator;
 
 use counting_allocator::allocations_of;
-use predictor::{GruPredictor, KernelPath, LaneLayout, PredictionRequest, TrajectoryPredictor};
+use predictor::{resample, GruPredictor, KernelPath, LaneLayout, PredictionRequest, TrajectoryPredictor};
 
 /// A TV changing lanes at `v` m/s, `shift` history samples into the manoeuvre (30 points, 0.1 s apart).
 fn history(v: f64, shift: usize) -> Vec<[f64; 2]> {
@@ -31,7 +31,9 @@ fn a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first() {
             } else if step != 10 {
                 assert_eq!(allocations, 0, "{path:?} call {step}");
             }
-            assert_eq!(out, gru.predict(&request).expect("a valid request"), "{path:?} call {step}");
+            // The batch path, resampled by hand, gives the same points.
+            let future = gru.predict_batch(&[&h], Some(&road)).expect("a valid history").remove(0);
+            assert_eq!(out, resample(h[29], &future, 0.1, steps, 0.2), "{path:?} call {step}");
         }
     }
 }

@@ -30,7 +30,7 @@ pub enum AutoresetMode {
 
 /// One step of every sub-environment (single-agent), flat arrays of `num_envs` entries. The batch keeps
 /// it and overwrites it on every step, so that a step allocates nothing once its buffers exist.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct BatchStep {
     /// `num_envs * obs_len`, row per environment.
     pub observations: Vec<f32>,
@@ -43,6 +43,19 @@ pub struct BatchStep {
     has_final_observation: Vec<bool>,
     /// `None` for a sub-environment that was reset in this step ([`AutoresetMode::NextStep`]).
     pub infos: Vec<Option<StepInfo>>,
+}
+
+/// Equal content: the final observations are compared where there is one (the other rows of their
+/// buffer hold whatever an earlier step left).
+impl PartialEq for BatchStep {
+    fn eq(&self, other: &Self) -> bool {
+        self.observations == other.observations
+            && self.rewards == other.rewards
+            && self.terminated == other.terminated
+            && self.truncated == other.truncated
+            && self.infos == other.infos
+            && (0..self.rewards.len()).all(|i| self.final_observation(i) == other.final_observation(i))
+    }
 }
 
 impl BatchStep {

@@ -309,7 +309,7 @@ fn forward<const FMA: bool>(network: &Network, inputs: &[f32], out: &mut [f32], 
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use std::collections::HashMap;
 
     use nalgebra::DMatrix;
@@ -323,7 +323,7 @@ mod tests {
 
     /// A network of `config`'s shapes with weights drawn uniformly from +-0.5 (large enough that the gates
     /// leave their linear range).
-    fn random_network(config: &GruConfig, seed: u64) -> Network {
+    pub(in crate::gru) fn random_network(config: &GruConfig, seed: u64) -> Network {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let tensors: HashMap<_, _> = config
             .tensor_shapes()

@@ -162,24 +162,35 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    use crate::gru::config::GruConfig;
+    use crate::gru::kernels::tests::random_network;
     use crate::gru::kernels::KernelPath;
+    use crate::gru::network::Network;
     use crate::GruPredictor;
 
     #[test]
     fn a_pair_computes_bit_for_bit_what_two_single_passes_compute_on_every_path() {
-        let gru = GruPredictor::shipped();
-        let (network, config) = (gru.network(), gru.config());
-        let len = config.history_len * config.feature_count();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let inputs: Vec<Vec<f32>> = (0..2).map(|_| (0..len).map(|_| rng.random_range(-3.0..3.0)).collect()).collect();
-        let steps = 2 * network.output_steps(config.history_len, config.future_len);
-        for path in KernelPath::available() {
-            let (mut a, mut b) = (vec![0.0; steps], vec![0.0; steps]);
-            network.forward_pair(path, [&inputs[0], &inputs[1]], [&mut a, &mut b]);
-            for (sample, paired) in inputs.iter().zip([&a, &b]) {
-                let mut single = vec![0.0; steps];
-                network.forward_sample(path, sample, &mut single);
-                assert_eq!(&single, paired, "{path:?}");
+        // The shipped model (3H = 96: two 48-row blocks on AVX2) and random ones whose 3H = 60 and 150
+        // also take the 8- and 1-row blocks.
+        let shipped = GruPredictor::shipped();
+        let configs = [GruConfig::seq2seq(20), GruConfig::seq2seq(50).with_lane_offset_input()];
+        let mut networks: Vec<(Network, GruConfig)> =
+            configs.into_iter().enumerate().map(|(seed, c)| (random_network(&c, seed as u64), c)).collect();
+        networks.push((shipped.network().clone(), shipped.config().clone()));
+        for (network, config) in &networks {
+            let len = config.history_len * config.feature_count();
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let inputs: Vec<Vec<f32>> =
+                (0..2).map(|_| (0..len).map(|_| rng.random_range(-3.0..3.0)).collect()).collect();
+            let steps = 2 * network.output_steps(config.history_len, config.future_len);
+            for path in KernelPath::available() {
+                let (mut a, mut b) = (vec![0.0; steps], vec![0.0; steps]);
+                network.forward_pair(path, [&inputs[0], &inputs[1]], [&mut a, &mut b]);
+                for (sample, paired) in inputs.iter().zip([&a, &b]) {
+                    let mut single = vec![0.0; steps];
+                    network.forward_sample(path, sample, &mut single);
+                    assert_eq!(&single, paired, "hidden {} {path:?}", config.hidden);
+                }
             }
         }
     }

@@ -43,6 +43,8 @@ impl GruPredictor {
     }
 
     pub fn from_weights(weights: &GruWeights) -> Result<Self, PredictorError> {
+        // The fields are public: a config built in code is checked here as a parsed one is.
+        weights.config.validate()?;
         let tensors = TensorMap::new(&weights.config, weights.tensors.clone())?;
         Ok(Self {
             config: weights.config.clone(),
