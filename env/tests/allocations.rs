@@ -1,8 +1,9 @@
 //! The batch step allocates nothing once its buffers exist: a counting global allocator around steps of
-//! a 16-environment batch, in both autoreset modes, on a pool of one thread and of two (whose workers'
-//! allocations count too: the counter is global, and this binary runs one test). A reset and the step
-//! after it, once per episode, may allocate, and so may a step that meets a problem shape or an episode length for the
-//! first time; replaying episodes the buffers have seen allocates nothing.
+//! a 16-environment batch with continuous actions against the TV's MPC, in both autoreset modes, on a
+//! pool of one thread and of two (the counter is global, so the workers' allocations count; this binary
+//! runs one test). A reset and the step after it may allocate, and so may a step that meets a problem
+//! shape or an episode length for the first time; replaying episodes the buffers have seen allocates
+//! nothing.
 
 #[path = "../../controller/tests/support/counting_allocator.rs"]
 mod counting_allocator;

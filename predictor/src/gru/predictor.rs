@@ -112,9 +112,9 @@ impl GruPredictor {
     }
 
     /// The calibrated futures (`points` per history, returned; at least one, as the config's lengths are
-    /// validated) of the `n` histories and lane centres in
-    /// `s`, into `s.futures`: features, normalisation, the network two samples at a time (with mirror
-    /// averaging, a history and its mirror image), the outputs' denormalisation and the average.
+    /// validated) of the `n` histories and lane centres in `s`, into `s.futures`: features,
+    /// normalisation, the network two samples at a time (with mirror averaging, a history and its mirror
+    /// image), the outputs' denormalisation and the average.
     fn calibrated_futures(&self, s: &mut PredictionScratch, n: usize) -> usize {
         let c = &self.config;
         let (m, nf) = (c.history_len, c.feature_count());
