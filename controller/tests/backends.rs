@@ -66,9 +66,8 @@ fn with_backend(mut config: MpcConfig, backend: QpBackendKind) -> MpcConfig {
 
 /// clarabel's solution of `r` at the tightest of 1e-15 .. 1e-12 (gap and feasibility tolerances) it
 /// reaches, and that tolerance; `None` where it solves at none (an infeasible request). Its gap tolerance
-/// is relative, so at 1e-12 a request far beyond the state bounds (objective ~1e6) may stop ~1e-6 short
-/// of its optimum, which moves the inputs by up to ~2e-5; at 1e-15, which clarabel reaches on most
-/// requests, the backends agree to ~1e-7.
+/// is relative: on a request far beyond the state bounds, whose objective is large, a loose one stops
+/// short of the optimum by more than the inputs' tolerance (docs/architecture.md).
 fn reference_solution(config: &MpcConfig, r: &RandomRequest) -> Option<(MpcSolution, f64)> {
     [1e-15, 1e-14, 1e-13, 1e-12].into_iter().find_map(|tol| {
         let solver =

@@ -30,7 +30,7 @@ pub enum AutoresetMode {
 
 /// One step of every sub-environment (single-agent), flat arrays of `num_envs` entries. The batch keeps
 /// it and overwrites it on every step, so that a step allocates nothing once its buffers exist.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct BatchStep {
     /// `num_envs * obs_len`, row per environment.
     pub observations: Vec<f32>,

@@ -11,10 +11,9 @@
 //! Each solve runs the dual active-set method ([`dual_active_set`], Goldfarb and Idnani 1983 as in DAQP)
 //! from the previous solution's active set shifted by one step ([`WarmStart`]): finite but for degenerate
 //! cycles (which the iteration limit ends), its result accepted only once the KKT conditions hold on it
-//! ([`kkt_check`]). If it does not end in an
-//! accepted optimum within its iteration limit, a Mehrotra (1992) predictor-corrector interior point on
-//! the dense problem solves it ([`interior_point`]) and its active set is polished into the exact
-//! optimum by the dual method. All buffers are sized at construction; a solve allocates nothing.
+//! ([`kkt_check`]). If it does not end in an accepted optimum within its iteration limit, a Mehrotra
+//! (1992) predictor-corrector interior point on the dense problem solves it ([`interior_point`]) and its
+//! active set is polished into the exact optimum by the dual method. All buffers are sized at construction; a solve allocates nothing.
 
 mod active_set;
 mod dual_active_set;
@@ -43,11 +42,10 @@ pub struct CondensedSettings {
     /// Reuse the previous solution's active set (shifted by one step) as the first guess. Default true.
     pub warm_start: bool,
     /// Iterations of the dual active-set method (each a step towards the working set's minimiser or a
-    /// change of the working set) before
-    /// the interior point takes over (0: the interior point alone, its result still polished by the
-    /// dual method). The method ends by itself unless degenerate steps cycle; the limit bounds the work
-    /// of such a problem. Default 100 (`lanechange bench` reports the share of calls that still
-    /// reach the interior point, docs/benchmarks.md).
+    /// change of the working set) before the interior point takes over (0: the interior point alone, its
+    /// result still polished by the dual method). The method ends by itself unless degenerate steps
+    /// cycle; the limit bounds the work of such a problem. Default 100 (`lanechange bench` reports the
+    /// share of calls that still reach the interior point, docs/benchmarks.md).
     pub max_active_set_solves: u32,
 }
 
