@@ -111,6 +111,10 @@ fn mpc_bad_input_fails_with_a_message_naming_the_problem() {
         (r#"{"state": [0, 1, 0, 2], "v_ref": 1}"#, "y_ref"),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "speed": 3}"#, "speed"),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "tv_positions": [[0, 0]]}"#, "tv_positions"),
+        (
+            r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "tv_positions": [[0, 0], [1, 2, 3]]}"#,
+            "at `tv_positions`: point 1 has 3 coordinates, expected [x, y]",
+        ),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": 0}}"#, "horizon"),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "linearization_points": []}"#, "linearization_points"),
         ("not json", "invalid JSON"),

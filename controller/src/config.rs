@@ -15,8 +15,11 @@ use crate::validation::{require_at_most, require_non_negative, require_ordered, 
 pub struct MpcConfig {
     /// Prediction horizon `N`, steps. Paper: 10.
     pub horizon: usize,
-    /// Sampling time `T`, seconds. Paper: 0.2.
-    pub dt: f64,
+    /// Sampling time `T`, seconds. `None` (default): the control period of the simulation the MPC runs in
+    /// (the environment sets it, so the two cannot disagree); a standalone MPC uses the paper's
+    /// [`PAPER_SAMPLING_TIME_S`]. Read it through [`sampling_time_s`](Self::sampling_time_s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
     pub vehicle: BicycleModel,
     pub weights: CostWeights,
     pub bounds: Bounds,
@@ -30,7 +33,7 @@ impl Default for MpcConfig {
     fn default() -> Self {
         Self {
             horizon: 10,
-            dt: 0.2,
+            dt: None,
             vehicle: BicycleModel::default(),
             weights: CostWeights::default(),
             bounds: Bounds::default(),
@@ -115,6 +118,10 @@ pub struct Bounds {
     /// imposed as a tighter steering bound at the current speed. Paper: none.
     pub max_lateral_accel: Option<f64>,
 }
+
+/// The paper's sampling time `T` (Sec. IV-B), seconds: the default of an MPC used without a simulation, and
+/// the default control period of the environment's simulation.
+pub const PAPER_SAMPLING_TIME_S: f64 = 0.2;
 
 /// The paper's lateral bounds (Sec. IV-B road: three 5.25 m lanes, `l_veh = 1.0`), metres: the default of
 /// an MPC used without a road. The env derives its MPCs' bounds from its road and vehicle footprint
@@ -323,6 +330,11 @@ const PRESET_TABLE: [(&str, PresetConstructor); 4] = [
 ];
 
 impl MpcConfig {
+    /// The sampling time `T` in seconds: `dt`, or the paper's where unset.
+    pub fn sampling_time_s(&self) -> f64 {
+        self.dt.unwrap_or(PAPER_SAMPLING_TIME_S)
+    }
+
     /// The paper's MPC (same as `Default`).
     pub fn paper() -> Self {
         Self::default()
@@ -374,8 +386,10 @@ impl MpcConfig {
         if self.horizon == 0 || self.horizon > 200 {
             return Err(ConfigError::new("horizon", format!("must be in 1..=200, got {}", self.horizon)));
         }
-        require_positive("dt", self.dt)?;
-        require_at_most("dt", self.dt, MAX_DT_S)?;
+        if let Some(dt) = self.dt {
+            require_positive("dt", dt)?;
+            require_at_most("dt", dt, MAX_DT_S)?;
+        }
         self.vehicle.validate()?;
         let w = &self.weights;
         for (i, &q) in w.state.iter().enumerate() {

@@ -25,10 +25,10 @@ struct Fixture {
 impl Fixture {
     fn new(config: &MpcConfig, state: VehicleState, y_ref: f64, v_ref: f64, tv: &[[f64; 2]]) -> Self {
         let xi0 = state.to_vector();
-        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+        let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.sampling_time_s());
         let planes = (1..=config.horizon)
             .map(|k| {
-                let d = k as f64 * config.dt * state.v;
+                let d = k as f64 * config.sampling_time_s() * state.v;
                 let point = [state.x + d * state.psi.cos(), state.y + d * state.psi.sin()];
                 config.safety.ellipse.tangent_half_plane(point, tv[k - 1])
             })
@@ -82,7 +82,7 @@ impl Fixture {
         // States: ||xi_k - ref_k||^2 with Q (k < N) or S (k = N); ref_k = (x0 + k T v_ref, y_ref, 0, v_ref).
         for k in 1..=n {
             let weights = if k == n { w.terminal } else { w.state };
-            let reference = [self.xi0[0] + k as f64 * c.dt * self.v_ref, self.y_ref, 0.0, self.v_ref];
+            let reference = [self.xi0[0] + k as f64 * c.sampling_time_s() * self.v_ref, self.y_ref, 0.0, self.v_ref];
             for j in l.first_state()..4 {
                 p[(l.xi(k, j), l.xi(k, j))] += 2.0 * weights[j];
                 q[l.xi(k, j)] -= 2.0 * weights[j] * reference[j];
@@ -263,7 +263,7 @@ fn condensed_problem(
     v_ref: f64,
 ) -> (DMatrix<f64>, DVector<f64>, DMatrix<f64>, DVector<f64>) {
     let n = config.horizon;
-    let lin = DiscreteLinearModel::around(&config.vehicle, &state.to_vector(), config.dt);
+    let lin = DiscreteLinearModel::around(&config.vehicle, &state.to_vector(), config.sampling_time_s());
     // xi_k = G_k u + h_k
     let mut g = vec![DMatrix::<f64>::zeros(4, 2 * n)];
     let mut h = vec![DVector::from_column_slice(state.to_vector().as_slice())];
@@ -281,7 +281,8 @@ fn condensed_problem(
     let mut lin_term = DVector::<f64>::zeros(2 * n);
     for k in 1..=n {
         let w = if k == n { config.weights.terminal } else { config.weights.state };
-        let reference = DVector::from_column_slice(&[state.x + k as f64 * config.dt * v_ref, y_ref, 0.0, v_ref]);
+        let reference =
+            DVector::from_column_slice(&[state.x + k as f64 * config.sampling_time_s() * v_ref, y_ref, 0.0, v_ref]);
         let wq = DMatrix::from_diagonal(&DVector::from_column_slice(&w));
         hess += 2.0 * g[k].transpose() * &wq * &g[k];
         lin_term += 2.0 * g[k].transpose() * &wq * (&h[k] - reference);

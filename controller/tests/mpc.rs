@@ -215,7 +215,7 @@ type BadField = (&'static str, Box<dyn Fn(&mut MpcConfig)>);
 fn every_config_field_is_validated_by_name() {
     let cases: Vec<BadField> = vec![
         ("horizon", Box::new(|c| c.horizon = 0)),
-        ("dt", Box::new(|c| c.dt = -0.1)),
+        ("dt", Box::new(|c| c.dt = Some(-0.1))),
         ("vehicle.l_front", Box::new(|c| c.vehicle.l_front = 0.0)),
         ("vehicle.l_rear", Box::new(|c| c.vehicle.l_rear = f64::NAN)),
         ("weights.state[1]", Box::new(|c| c.weights.state[1] = -1.0)),
@@ -367,7 +367,7 @@ fn cost_without_slack_penalties(
     let mut cost = 0.0;
     for (k, xi) in sol.states.iter().enumerate() {
         let q = if k == config.horizon { &w.terminal } else { &w.state };
-        let x_ref = x0 + k as f64 * config.dt * v_ref;
+        let x_ref = x0 + k as f64 * config.sampling_time_s() * v_ref;
         cost += q[0] * (xi.x - x_ref).powi(2)
             + q[1] * (xi.y - y_ref).powi(2)
             + q[2] * xi.psi.powi(2)

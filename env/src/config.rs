@@ -46,7 +46,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
-            control_period_s: 0.2,
+            control_period_s: controller::PAPER_SAMPLING_TIME_S,
             integration_step_s: 0.05,
             history_dt_s: 0.1,
             history_len: 30,
@@ -144,11 +144,15 @@ impl SimConfig {
     pub fn validate_mpc(&self, prefix: &str, mpc: &MpcConfig) -> Result<(), EnvError> {
         mpc.validate().map_err(|e| EnvError::from_controller_config(prefix, e))?;
         // The plan shift between calls, the warm start and the oracle's look-ahead all advance by one
-        // control period per MPC step: the MPC's sampling time is the control period.
-        if (mpc.dt - self.control_period_s).abs() > 1e-12 {
+        // control period per MPC step: the MPC's sampling time is the control period. Unset, it follows
+        // (`resolve_mpc`); set, it must agree.
+        if let Some(dt) = mpc.dt.filter(|dt| (dt - self.control_period_s).abs() > 1e-12) {
             return Err(EnvError::config(
                 format!("{prefix}.dt"),
-                format!("must equal control_period_s ({}), got {}", self.control_period_s, mpc.dt),
+                format!(
+                    "must equal control_period_s ({}) or be left unset to follow it, got {dt}",
+                    self.control_period_s
+                ),
             ));
         }
         let (y_min, y_max) = self.lateral_bounds(mpc);
@@ -161,15 +165,18 @@ impl SimConfig {
         Ok(())
     }
 
-    /// The MPC config of `role`'s vehicle with its lateral bounds resolved: unset ones follow the road,
-    /// half the vehicle width inside each edge (the paper's 1.0 / 14.75 on its road). Drivers are built
-    /// from this, so a wider road is usable by the MPCs without touching their configs.
+    /// The MPC config of `role`'s vehicle resolved on this simulation: an unset sampling time is the
+    /// control period, unset lateral bounds follow the road, half the vehicle width inside each edge (the
+    /// paper's 1.0 / 14.75 on its road). Drivers are built from this, so another control period or a wider
+    /// road is usable by the MPCs without touching their configs.
     pub fn mpc(&self, role: Role) -> MpcConfig {
         self.resolve_mpc(if role == Role::Ev { self.ev_mpc.clone() } else { self.tv_mpc.clone() })
     }
 
-    /// `mpc` with its unset lateral bounds following this simulation's road (see [`mpc`](Self::mpc)).
+    /// `mpc` with its unset sampling time and lateral bounds following this simulation (see
+    /// [`mpc`](Self::mpc)).
     pub fn resolve_mpc(&self, mut mpc: MpcConfig) -> MpcConfig {
+        mpc.dt = Some(self.control_period_s);
         let (y_min, y_max) = self.lateral_bounds(&mpc);
         (mpc.bounds.y_min, mpc.bounds.y_max) = (Some(y_min), Some(y_max));
         mpc

@@ -1,5 +1,6 @@
 //! The simulation's contract: step API, errors that change nothing, determinism, drivers, batching.
 
+use controller::MpcConfig;
 use env::{
     rollout, ControlInput, DriverKind, DrivingTask, EnvError, Road, Role, Scenario, SimConfig, Simulation, Trajectory,
     VehicleState,
@@ -218,19 +219,27 @@ fn scripted_driver_follows_the_papers_lane_change_path() {
     assert!((end.y - 7.875).abs() < 0.05 && (end.v - 20.0).abs() < 1e-9, "{end:?}");
 }
 
+/// Also at twice the paper's control period, set in one place: the MPC's unset sampling time follows it.
+/// The paper's weights are tuned for its 0.2 s; over longer holds its steering swings between the bounds
+/// (the Euler model of eq. 1 misjudges a 0.4 s turn), so the longer period drives the comfort preset.
 #[test]
 fn tv_mpc_changes_lane_and_tracks_reference_speed() {
-    let mut s = sim(DriverKind::ConstantSpeed, DriverKind::Mpc);
-    // The EV drives in the top lane, out of the way of the TV's change from the bottom to the middle lane.
-    let mut scenario = Scenario::paper();
-    scenario.ev_start.y = 13.125;
-    scenario.ev_task = DrivingTask::keep_lane(2, 20.0);
-    s.reset_to(scenario).unwrap();
-    let t = rollout(&mut s, 50).unwrap();
-    assert_eq!(t.len(), 50);
-    let tv = t.tv_states.last().unwrap();
-    assert!((tv.y - 7.875).abs() < 0.05 && (tv.v - 20.0).abs() < 0.3, "{tv:?}");
-    assert!(t.tv_mpc.iter().all(|m| m.is_some()));
+    for (control_period_s, tv_mpc) in [(0.2, MpcConfig::paper()), (0.4, MpcConfig::comfort())] {
+        let config = SimConfig { control_period_s, tv_mpc, ..SimConfig::default() };
+        assert_eq!(config.mpc(Role::Tv).sampling_time_s(), control_period_s);
+        let mut s = Simulation::with_drivers(config, DriverKind::ConstantSpeed, DriverKind::Mpc).unwrap();
+        // The EV drives in the top lane, out of the way of the TV's change from the bottom to the middle lane.
+        let mut scenario = Scenario::paper();
+        scenario.ev_start.y = 13.125;
+        scenario.ev_task = DrivingTask::keep_lane(2, 20.0);
+        s.reset_to(scenario).unwrap();
+        let steps = (10.0 / control_period_s).round() as usize;
+        let t = rollout(&mut s, steps).unwrap();
+        assert_eq!((t.len(), t.dt), (steps, control_period_s));
+        let tv = t.tv_states.last().unwrap();
+        assert!((tv.y - 7.875).abs() < 0.05 && (tv.v - 20.0).abs() < 0.3, "T = {control_period_s}: {tv:?}");
+        assert!(t.tv_mpc.iter().all(|m| m.is_some()));
+    }
 }
 
 #[test]
@@ -310,12 +319,12 @@ fn invalid_configs_name_the_field() {
         ("ev_mpc.horizon", Box::new(|c| c.ev_mpc.horizon = 0)),
         ("tv_mpc.weights.input[1]", Box::new(|c| c.tv_mpc.weights.input[1] = -1.0)),
         ("ev_mpc.bounds.y_max", Box::new(|c| c.ev_mpc.bounds.y_max = Some(30.0))),
-        ("tv_mpc.dt", Box::new(|c| c.tv_mpc.dt = 0.1)),
+        ("tv_mpc.dt", Box::new(|c| c.tv_mpc.dt = Some(0.1))),
         (
             "ev_mpc.dt",
             Box::new(|c| {
                 c.control_period_s = 0.4;
-                c.tv_mpc.dt = 0.4;
+                c.ev_mpc.dt = Some(0.2);
             }),
         ),
         ("scenario.gap", Box::new(|c| c.scenario.gap = [10.0, 5.0])),

@@ -50,9 +50,8 @@ pub fn factory(py: Python<'_>, (name, object, mpc, reactive): &DriverSpec) -> Py
     let factory: DriverFactory = Arc::new(move |sim, role| -> Result<Box<dyn env::Driver>, EnvError> {
         let config = match &mpc {
             Some(own) => {
-                let resolved = sim.resolve_mpc(own.clone());
-                sim.validate_mpc(&driver_name, &resolved)?;
-                resolved
+                sim.validate_mpc(&driver_name, own)?;
+                sim.resolve_mpc(own.clone())
             }
             None if reactive => sim.resolve_mpc(sim.reactive.mpc.clone()),
             None => sim.mpc(role),

@@ -124,9 +124,10 @@ impl PyMpc {
         self.config.horizon
     }
 
+    /// Sampling time ``T``, seconds: the config's ``dt``, or the paper's 0.2 where unset.
     #[getter]
     fn dt(&self) -> f64 {
-        self.config.dt
+        self.config.sampling_time_s()
     }
 
     /// Solves one MPC problem.
@@ -199,7 +200,7 @@ impl PyMpc {
         v_ref: Option<&Bound<'_, PyAny>>,
         previous_inputs: Option<&Bound<'_, PyAny>>,
         warm_start: bool,
-        threads: Option<i64>,
+        threads: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyMpcBatchSolution> {
         let n = self.config.horizon;
         let states = arrays::matrix::<4>(states, None, "states")?;
@@ -265,18 +266,32 @@ impl PyMpc {
         format!(
             "Mpc(horizon={}, dt={}, backend={})",
             self.config.horizon,
-            self.config.dt,
+            self.config.sampling_time_s(),
             self.config.solver.backend.as_str()
         )
     }
 }
 
 impl PyMpc {
-    fn pool_for(&self, threads: Option<i64>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
+    /// The pool of `threads` workers (an int in 1..=1024; any other int, however large, is a
+    /// `ConfigError`, a bool or a non-int a `TypeError`, as for `num_envs`), or `None` for rayon's global pool.
+    fn pool_for(&self, threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
         let Some(requested) = threads else { return Ok(None) };
-        let threads = match usize::try_from(requested) {
-            Ok(t @ 1..=1024) => t,
-            _ => return Err(ConfigError::new_err(format!("`threads` must be in 1..=1024, got {requested}"))),
+        let out_of_range = || ConfigError::new_err(format!("`threads` must be in 1..=1024, got {requested}"));
+        let not_an_int = || {
+            let kind = requested.get_type().name().map_or_else(|_| "?".to_owned(), |n| n.to_string());
+            pyo3::exceptions::PyTypeError::new_err(format!("`threads` must be an int, got {kind}"))
+        };
+        if requested.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(not_an_int());
+        }
+        let threads = match requested.extract::<i64>() {
+            Ok(t @ 1..=1024) => t as usize,
+            Ok(_) => return Err(out_of_range()),
+            Err(e) if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(requested.py()) => {
+                return Err(out_of_range())
+            }
+            Err(_) => return Err(not_an_int()),
         };
         let mut cached = lock(&self.pool)?;
         if let Some((count, pool)) = cached.as_ref() {

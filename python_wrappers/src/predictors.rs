@@ -117,7 +117,7 @@ impl PyPredictionRequest {
             heading,
             speed,
             steps,
-            step_dt_s: step_dt_s.unwrap_or(mpc.dt),
+            step_dt_s: step_dt_s.unwrap_or(mpc.sampling_time_s()),
             lanes: lanes.map(|(lane_count, lane_width)| LaneLayout { lane_count, lane_width }),
             ego_state: ego_state.map(|s| arrays::fixed::<4>(s, "ego_state")).transpose()?,
             ego_history,

@@ -155,8 +155,9 @@ def test_errors_of_the_core_config_name_the_keyword_that_set_the_field() -> None
     for bad, kind in [(2.5, TypeError), ("4", TypeError), (True, TypeError), (0, lanechange_mpc.ConfigError), (-1, lanechange_mpc.ConfigError)]:
         with pytest.raises(kind, match="num_envs"):
             gym.make_vec("LaneChangeMPC-v0", num_envs=bad, vectorization_mode="vector_entry_point")
-    with pytest.raises(lanechange_mpc.ConfigError, match="threads"):
-        lanechange_mpc.Mpc().solve_batch([[0.0, 7.875, 0.0, 20.0]], threads=-1)
+    for bad, kind in [(-1, lanechange_mpc.ConfigError), (2**70, lanechange_mpc.ConfigError), (True, TypeError), ("2", TypeError)]:
+        with pytest.raises(kind, match="threads"):
+            lanechange_mpc.Mpc().solve_batch([[0.0, 7.875, 0.0, 20.0]], threads=bad)
 
 
 def test_a_closed_environment_refuses_to_step_and_closes_again() -> None:

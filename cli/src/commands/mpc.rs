@@ -22,14 +22,29 @@ struct Problem {
     state: VehicleState,
     y_ref: f64,
     v_ref: f64,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "points")]
     tv_positions: Option<Vec<[f64; 2]>>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "points")]
     linearization_points: Option<Vec<[f64; 2]>>,
     #[serde(default)]
     previous_input: Option<ControlInput>,
     #[serde(default)]
     config: MpcConfig,
+}
+
+/// `N x [x, y]` points, each checked for its two coordinates (serde's fixed-size arrays report a third one
+/// as "trailing characters").
+fn points<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<Option<Vec<[f64; 2]>>, D::Error> {
+    let Some(rows) = Option::<Vec<Vec<f64>>>::deserialize(deserializer)? else { return Ok(None) };
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| {
+            <[f64; 2]>::try_from(row.as_slice()).map_err(|_| {
+                serde::de::Error::custom(format!("point {i} has {} coordinates, expected [x, y]", row.len()))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
 }
 
 #[derive(Serialize)]

@@ -167,7 +167,7 @@ impl Mpc {
             _ => request,
         };
         let xi0 = request.state.to_vector();
-        let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, self.config.dt);
+        let linear = DiscreteLinearModel::around(&self.config.vehicle, &xi0, self.config.sampling_time_s());
         let previous_input = request.previous_input.unwrap_or(ControlInput::ZERO);
         let steer_bound = self.steer_bound(request.state.v);
         let with_safety = request.tv_positions.is_some();
@@ -203,7 +203,7 @@ impl Mpc {
             b.planes.clear();
             if let Some(tv) = request.tv_positions {
                 b.planes.extend(b.points.iter().zip(tv).enumerate().map(|(k, (&point, &centre))| {
-                    config.safety.ellipse_at_step(k + 1, config.dt).tangent_half_plane(point, centre)
+                    config.safety.ellipse_at_step(k + 1, config.sampling_time_s()).tangent_half_plane(point, centre)
                 }));
             }
             let problem = MpcProblem { safety: with_safety.then_some(b.planes.as_slice()), ..base };
@@ -304,7 +304,7 @@ impl Mpc {
         tv: &'p [[f64; 2]],
         alternative: &'p [[f64; 2]],
     ) -> &'p [[f64; 2]] {
-        let (safety, dt) = (&self.config.safety, self.config.dt);
+        let (safety, dt) = (&self.config.safety, self.config.sampling_time_s());
         let closest = |centres: &[[f64; 2]]| {
             centres.iter().enumerate().fold(f64::INFINITY, |m, (i, &c)| {
                 m.min(safety.ellipse_at_step(i + 1, dt).value(state.constant_speed_position((i + 1) as f64 * dt), c))
@@ -319,7 +319,7 @@ impl Mpc {
 
     /// The linearisation points of `config`'s mode into `points` (steps `1..N`).
     fn default_linearization_points(&self, state: &VehicleState, tv: &[[f64; 2]], points: &mut Vec<[f64; 2]>) {
-        let (n, dt) = (self.config.horizon, self.config.dt);
+        let (n, dt) = (self.config.horizon, self.config.sampling_time_s());
         points.clear();
         match (&self.config.safety.linearization, &self.previous_plan) {
             (LinearizationMode::PreviousPlan, Some(plan)) if plan.shifts == 0 && !plan.braking => {
@@ -431,7 +431,7 @@ fn car_following_points(config: &MpcConfig, state: &VehicleState, tv: &[[f64; 2]
     }
     let behind = tv.first().is_none_or(|c| state.x <= c[0]);
     for (k, (p, &c)) in points.iter_mut().zip(tv).enumerate() {
-        *p = config.safety.ellipse_at_step(k + 1, config.dt).car_following_point(*p, c, behind);
+        *p = config.safety.ellipse_at_step(k + 1, config.sampling_time_s()).car_following_point(*p, c, behind);
     }
 }
 

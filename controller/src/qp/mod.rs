@@ -80,7 +80,7 @@ impl MpcProblem<'_> {
 
     /// `xi_ref` of step `k`: `(x_0 + k T v_ref, y_ref, 0, v_ref)`.
     pub fn reference(&self, k: usize) -> [f64; 4] {
-        [self.xi0[0] + k as f64 * self.config.dt * self.v_ref, self.y_ref, 0.0, self.v_ref]
+        [self.xi0[0] + k as f64 * self.config.sampling_time_s() * self.v_ref, self.y_ref, 0.0, self.v_ref]
     }
 
     /// Diagonal state weights of step `k`: `Q` for `k < N`, the terminal `S` at `k = N`.

@@ -158,7 +158,7 @@ impl Driver for GameMpcDriver {
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {
         let task = self.task.ok_or_else(|| EnvError::State("game_mpc driver used before reset".into()))?;
         let config = self.own.config();
-        let (n, dt) = (config.horizon, config.dt);
+        let (n, dt) = (config.horizon, config.sampling_time_s());
         let hedge = onset_hedge(config, ctx).map_err(|e| self.failed(e))?;
         let mut other_plan = if self.other_plan.len() == n {
             shifted(&self.other_plan)

@@ -91,7 +91,7 @@ impl Driver for MpcDriver {
                     heading: ctx.other.psi,
                     speed: ctx.other.v,
                     steps: config.horizon,
-                    step_dt_s: config.dt,
+                    step_dt_s: config.sampling_time_s(),
                     true_future: ctx.other_future,
                     lanes: Some(*ctx.road),
                     ego_state: Some(ctx.own.into()),
@@ -161,7 +161,7 @@ pub(super) fn onset_hedge(
             ctx.other.psi,
             ctx.other.v,
             config.horizon,
-            config.dt,
+            config.sampling_time_s(),
         );
         Ok(Some(ConstantVelocity.predict(&request)?))
     } else {

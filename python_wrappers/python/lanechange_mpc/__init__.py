@@ -53,7 +53,7 @@ def default_config() -> dict[str, Any]:
     road, footprint, vehicle, both MPCs (horizon, weights, bounds, safety, solver backend), scenario
     distribution, timing. ``gymnasium.make("LaneChangeMPC-v0", sim_config=default_config())`` is the
     default environment. Limits (rejected with the field named): at most 10,000 RK4 substeps per
-    control period, MPC ``dt`` equal to ``control_period_s``, horizon 1..200, lanes 1..10 of at most 20 m,
+    control period, an MPC ``dt`` left unset (it follows ``control_period_s``) or equal to it, horizon 1..200, lanes 1..10 of at most 20 m,
     speed bounds at most 150 m/s, weights at most 1e6, slack penalties at most 1e8."""
     return json.loads(_core.default_sim_config_json())
 

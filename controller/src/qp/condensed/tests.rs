@@ -34,7 +34,7 @@ fn with_safety_problem<R>(f: impl FnOnce(&MpcProblem<'_>, CondensedData) -> R) -
     let config = MpcConfig::comfort();
     let state = VehicleState::new(3.0, 6.0, 0.1, 22.0);
     let xi0 = state.to_vector();
-    let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.dt);
+    let model = DiscreteLinearModel::around(&config.vehicle, &xi0, config.sampling_time_s());
     let ellipse = SafetyEllipse::default();
     let planes: Vec<_> = (1..=10)
         .map(|k| ellipse.tangent_half_plane([3.0 + 4.0 * k as f64, 6.0], [12.0 + 3.0 * k as f64, 4.0]))
