@@ -16,9 +16,8 @@ pub struct MpcConfig {
     /// Prediction horizon `N`, steps. Paper: 10.
     pub horizon: usize,
     /// Sampling time `T`, seconds. `None` (default): the control period of the simulation the MPC runs in
-    /// (the environment sets it, so the two cannot disagree); a standalone MPC uses the paper's
+    /// (the environment fills it in; one that is set must equal it); a standalone MPC uses the paper's
     /// [`PAPER_SAMPLING_TIME_S`]. Read it through [`sampling_time_s`](Self::sampling_time_s).
-    #[serde(skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
     pub vehicle: BicycleModel,
     pub weights: CostWeights,

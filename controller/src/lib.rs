@@ -28,7 +28,8 @@ pub mod validation;
 
 pub use config::{
     Bounds, CostWeights, LinearizationMode, MpcConfig, OnsetHedge, PredictionMargin, SafetyConfig, SlackPenalty,
-    SolverConfig, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S, PAPER_LATERAL_BOUNDS_M, PAPER_SAMPLING_TIME_S,
+    SolverConfig, MAX_DT_S, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S, PAPER_LATERAL_BOUNDS_M,
+    PAPER_SAMPLING_TIME_S,
 };
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;

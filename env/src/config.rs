@@ -109,20 +109,37 @@ impl SimConfig {
         ] {
             require_positive(field, v)?;
         }
+        // The MPCs' sampling time follows the control period (`resolve_mpc`), within the controller's bound.
+        controller::validation::require_at_most("control_period_s", self.control_period_s, controller::MAX_DT_S)?;
         if self.control_period_s / self.integration_step_s > MAX_SUBSTEPS_PER_PERIOD {
             return Err(EnvError::config(
                 "integration_step_s",
                 format!(
-                    "gives {:.3e} RK4 steps per control period, more than the limit of {MAX_SUBSTEPS_PER_PERIOD}",
+                    "control_period_s ({}) / integration_step_s ({}) gives {:.3e} RK4 steps per control period, more \
+                     than the limit of {MAX_SUBSTEPS_PER_PERIOD}",
+                    self.control_period_s,
+                    self.integration_step_s,
                     self.control_period_s / self.integration_step_s
                 ),
             ));
         }
         if whole_ratio(self.history_dt_s, self.integration_step_s).is_none() {
-            return Err(EnvError::config("history_dt_s", "must be a whole multiple of integration_step_s"));
+            return Err(EnvError::config(
+                "history_dt_s",
+                format!(
+                    "must be a whole multiple of integration_step_s ({}), got {}",
+                    self.integration_step_s, self.history_dt_s
+                ),
+            ));
         }
         if whole_ratio(self.control_period_s, self.history_dt_s).is_none() {
-            return Err(EnvError::config("control_period_s", "must be a whole multiple of history_dt_s"));
+            return Err(EnvError::config(
+                "control_period_s",
+                format!(
+                    "must be a whole multiple of history_dt_s ({}), got {}",
+                    self.history_dt_s, self.control_period_s
+                ),
+            ));
         }
         if self.history_len < 2 || self.history_len > 1000 {
             return Err(EnvError::config("history_len", format!("must be in 2..=1000, got {}", self.history_len)));
@@ -176,7 +193,7 @@ impl SimConfig {
     /// `mpc` with its unset sampling time and lateral bounds following this simulation (see
     /// [`mpc`](Self::mpc)).
     pub fn resolve_mpc(&self, mut mpc: MpcConfig) -> MpcConfig {
-        mpc.dt = Some(self.control_period_s);
+        mpc.dt.get_or_insert(self.control_period_s);
         let (y_min, y_max) = self.lateral_bounds(&mpc);
         (mpc.bounds.y_min, mpc.bounds.y_max) = (Some(y_min), Some(y_max));
         mpc

@@ -29,7 +29,8 @@ pub fn record_tv_trajectories(
     seed: u64,
 ) -> Result<Vec<ManoeuvreTrajectory>, EnvError> {
     let ev = DriverKind::CvMpc.build(config, crate::Role::Ev)?;
-    let tv: Box<dyn crate::drivers::Driver> = Box::new(MpcDriver::new(tv_mpc.clone())?);
+    config.validate_mpc("tv_mpc", tv_mpc)?;
+    let tv: Box<dyn crate::drivers::Driver> = Box::new(MpcDriver::new(config.resolve_mpc(tv_mpc.clone()))?);
     let mut config = config.clone();
     config.scenario.gap_acceptance = None;
     let mut sim = Simulation::new(config.clone(), ev, Some(tv))?;

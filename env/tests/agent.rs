@@ -55,7 +55,7 @@ fn observations_are_ego_centric_and_inside_their_bounds() {
 fn batch_autoreset_modes() {
     let config = AgentEnvConfig { max_episode_steps: 2, ..AgentEnvConfig::default() };
     for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
-        let mut batch = BatchAgentEnv::new(&config, 3, mode, &DriverRegistry::new()).unwrap();
+        let mut batch = BatchAgentEnv::new(&config, 3, mode, &[DriverRegistry::new()]).unwrap();
         batch.reset(Some(&[0, 1, 2])).unwrap();
         assert!(batch.reset(Some(&[0, 1])).is_err(), "one seed per environment");
         let actions = vec![[0.0, 0.0]; 3];
@@ -85,9 +85,16 @@ fn batch_autoreset_modes() {
         &AgentEnvConfig { agents: vec![Role::Ev, Role::Tv], ..AgentEnvConfig::default() },
         2,
         AutoresetMode::NextStep,
-        &DriverRegistry::new()
+        &[DriverRegistry::new()]
     )
     .is_err());
+    // One registry shared by every environment, or one per environment: any other count names the field.
+    let two = [DriverRegistry::new(), DriverRegistry::new()];
+    for n in [1, 3] {
+        let made = BatchAgentEnv::new(&AgentEnvConfig::default(), n, AutoresetMode::NextStep, &two);
+        assert!(matches!(&made, Err(EnvError::Config { field, .. }) if field == "drivers"), "{n}: {:?}", made.err());
+    }
+    assert!(BatchAgentEnv::new(&AgentEnvConfig::default(), 2, AutoresetMode::NextStep, &two).is_ok());
 }
 
 #[test]
@@ -237,7 +244,7 @@ fn a_restored_snapshot_continues_bit_for_bit_across_steps_baselines_and_resets()
 #[test]
 fn a_restored_batch_continues_bit_for_bit() {
     let config = AgentEnvConfig { max_episode_steps: 6, ..AgentEnvConfig::default() };
-    let mut batch = BatchAgentEnv::new(&config, 3, AutoresetMode::NextStep, &DriverRegistry::new()).unwrap();
+    let mut batch = BatchAgentEnv::new(&config, 3, AutoresetMode::NextStep, &[DriverRegistry::new()]).unwrap();
     batch.reset(Some(&[4, 5, 6])).unwrap();
     let actions = [[0.2, 0.05], [-0.3, 0.0], [0.0, -0.1]];
     for _ in 0..4 {
@@ -245,7 +252,7 @@ fn a_restored_batch_continues_bit_for_bit() {
     }
     // Through the binary form, as pickling does.
     let snapshot = env::agent::BatchSnapshot::from_bytes(&batch.snapshot().to_bytes().unwrap()).unwrap();
-    let mut copy = BatchAgentEnv::restore(&snapshot, &DriverRegistry::new()).unwrap();
+    let mut copy = BatchAgentEnv::restore(&snapshot, &[DriverRegistry::new()]).unwrap();
     for k in 0..12 {
         let (x, y) = (batch.step(&actions).unwrap(), copy.step(&actions).unwrap());
         assert_eq!(without_wall_clock_batch(x), without_wall_clock_batch(y), "step {k} (autoresets included)");
@@ -629,7 +636,7 @@ fn a_batch_step_that_fails_in_one_environment_is_refused_until_reset() {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let registry = registry_with_one_failing_driver();
-            let mut batch = BatchAgentEnv::new(&config, 16, AutoresetMode::NextStep, &registry).unwrap();
+            let mut batch = BatchAgentEnv::new(&config, 16, AutoresetMode::NextStep, std::slice::from_ref(&registry)).unwrap();
             batch.reset(Some(&(0..16).collect::<Vec<_>>())).unwrap();
             let actions = vec![[0.0, 0.0]; 16];
             batch.step(&actions).unwrap();
@@ -648,7 +655,7 @@ fn a_batch_step_that_fails_in_one_environment_is_refused_until_reset() {
             };
             assert!(refused(&mut batch));
             assert!(refused(&mut batch.clone()));
-            let restored = BatchAgentEnv::restore(&batch.snapshot(), &registry);
+            let restored = BatchAgentEnv::restore(&batch.snapshot(), std::slice::from_ref(&registry));
             assert!(refused(&mut restored.unwrap()));
             batch.reset(None).unwrap();
             batch.step(&actions).unwrap();

@@ -22,7 +22,7 @@ fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
     for threads in [1, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
         for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
-            let mut batch = BatchAgentEnv::new(&config, ENVS, mode, &DriverRegistry::new()).expect("a valid config");
+            let mut batch = BatchAgentEnv::new(&config, ENVS, mode, &[DriverRegistry::new()]).expect("a valid config");
             // The first pass sizes the solvers' and the episode record's buffers; the second replays the
             // same episodes and must allocate nothing outside resets.
             for pass in 0..2 {

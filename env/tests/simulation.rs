@@ -301,6 +301,8 @@ type BadField = (&'static str, Box<dyn Fn(&mut SimConfig)>);
 fn invalid_configs_name_the_field() {
     let cases: Vec<BadField> = vec![
         ("control_period_s", Box::new(|c| c.control_period_s = 0.25)),
+        // Beyond the controller's longest sampling time, which the MPCs' unset `dt` would follow.
+        ("control_period_s", Box::new(|c| c.control_period_s = 6.0)),
         ("integration_step_s", Box::new(|c| c.integration_step_s = f64::NAN)),
         // ~1e299 RK4 substeps per step would never return: the work of a step is bounded.
         ("integration_step_s", Box::new(|c| c.integration_step_s = 1e-300)),

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use crate::arrays;
-use crate::drivers::{clone_specs, factory, registry, DriverSpec};
+use crate::drivers::{clone_specs, factory, registry, DriverSpec, PredictorObjects};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
@@ -111,7 +111,7 @@ impl AgentEnv {
     #[pyo3(signature = (config_json, timing = false, drivers = Vec::new()))]
     fn new(py: Python<'_>, config_json: &str, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
         let config: AgentEnvConfig = parse_config("environment config", config_json)?;
-        let registry = registry(py, &drivers)?;
+        let registry = registry(py, &drivers, PredictorObjects::Given)?;
         Ok(Self { inner: Mutex::new(guarded(|| RustAgentEnv::with_registry(config, registry))?), timing, drivers })
     }
 
@@ -133,14 +133,15 @@ impl AgentEnv {
     }
 
     /// Pickled as its full-state snapshot in binary form (see :meth:`get_state_bytes`).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, &self.drivers)
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py, Vec<DriverSpec>>> {
+        let drivers = clone_specs(py, &self.drivers);
+        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, drivers)
     }
 
     /// Adds an MPC driver with a Python predictor (a ``(name, predictor, mpc_json)`` spec) for
     /// :meth:`baseline_action`.
     fn register_driver(&mut self, py: Python<'_>, spec: DriverSpec) -> PyResult<()> {
-        let (name, factory) = factory(py, &spec)?;
+        let (name, factory) = factory(py, &spec, PredictorObjects::Given)?;
         lock(&self.inner)?.register_driver(&name, factory).map_err(to_py)?;
         self.drivers.push(spec);
         Ok(())
@@ -167,7 +168,7 @@ impl AgentEnv {
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
     fn from_state(py: Python<'_>, state: &Bound<'_, PyAny>, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
         let snapshot = read_snapshot("environment state", state, AgentEnvSnapshot::from_bytes)?;
-        let registry = registry(py, &drivers)?;
+        let registry = registry(py, &drivers, PredictorObjects::Given)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
         Ok(Self { inner: Mutex::new(env), timing, drivers })
     }

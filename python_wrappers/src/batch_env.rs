@@ -3,11 +3,12 @@
 use std::sync::Mutex;
 
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
+use env::DriverRegistry;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
-use crate::drivers::{clone_specs, registry, DriverSpec};
+use crate::drivers::{clone_specs, registry, DriverSpec, PredictorObjects};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
@@ -18,14 +19,16 @@ use crate::snapshots::{config_difference, read_snapshot, reduced, Reduced};
 pub struct BatchEnv {
     inner: Mutex<BatchAgentEnv>,
     timing: bool,
-    /// The specs the registry was built from, so that a pickled copy can rebuild it.
-    drivers: Vec<DriverSpec>,
+    /// The specs each sub-environment's registry was built from (one list per sub-environment, or none),
+    /// so that a pickled copy can rebuild them.
+    drivers: Vec<Vec<DriverSpec>>,
 }
 
 #[pymethods]
 impl BatchEnv {
     /// :param autoreset: ``"next_step"`` (Gymnasium) or ``"same_step"`` (stable-baselines3).
-    /// :param drivers: as for ``AgentEnv``.
+    /// :param drivers: one list per sub-environment, each as for ``AgentEnv`` (so that each can have its
+    /// own predictor objects), or an empty list.
     #[new]
     #[pyo3(signature = (config_json, num_envs, autoreset, timing = false, drivers = Vec::new()))]
     fn new(
@@ -34,7 +37,7 @@ impl BatchEnv {
         num_envs: usize,
         autoreset: &str,
         timing: bool,
-        drivers: Vec<DriverSpec>,
+        drivers: Vec<Vec<DriverSpec>>,
     ) -> PyResult<Self> {
         let config: AgentEnvConfig = parse_config("environment config", config_json)?;
         // Named as serde names it, like every enum that crosses into Python.
@@ -44,9 +47,9 @@ impl BatchEnv {
                     "invalid autoreset `{autoreset}`: expected \"next_step\" or \"same_step\""
                 ))
             })?;
-        let registry = registry(py, &drivers)?;
+        let registries = registries(py, &drivers)?;
         Ok(Self {
-            inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registry))?),
+            inner: Mutex::new(guarded(|| BatchAgentEnv::new(&config, num_envs, mode, &registries))?),
             timing,
             drivers,
         })
@@ -55,7 +58,7 @@ impl BatchEnv {
     /// A copy of every sub-environment in the same state, without replay (see ``AgentEnv.copy``).
     fn copy(&self, py: Python<'_>) -> PyResult<Self> {
         let batch = lock(&self.inner)?.clone();
-        Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
+        Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_spec_lists(py, &self.drivers) })
     }
 
     /// The first difference of ``other`` from this batch (``num_envs``, ``autoreset`` or the dotted path
@@ -75,8 +78,9 @@ impl BatchEnv {
     }
 
     /// Pickled as its full-state snapshot in binary form (see :meth:`get_state_bytes`).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
-        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, &self.drivers)
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py, Vec<Vec<DriverSpec>>>> {
+        let drivers = clone_spec_lists(py, &self.drivers);
+        reduced(&py.get_type::<Self>(), lock(&self.inner)?.snapshot().to_bytes(), self.timing, drivers)
     }
 
     /// ``(low, high, names)`` of one sub-environment's observation entries (see ``AgentEnv.obs_spec``).
@@ -111,10 +115,15 @@ impl BatchEnv {
     /// A batch in exactly the state that :meth:`get_state` or :meth:`get_state_bytes` returned.
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
-    fn from_state(py: Python<'_>, state: &Bound<'_, PyAny>, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
+    fn from_state(
+        py: Python<'_>,
+        state: &Bound<'_, PyAny>,
+        timing: bool,
+        drivers: Vec<Vec<DriverSpec>>,
+    ) -> PyResult<Self> {
         let snapshot = read_snapshot("vector environment state", state, BatchSnapshot::from_bytes)?;
-        let registry = registry(py, &drivers)?;
-        let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registry)))?;
+        let registries = registries(py, &drivers)?;
+        let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registries)))?;
         Ok(Self { inner: Mutex::new(batch), timing, drivers })
     }
 
@@ -196,4 +205,17 @@ fn sub_env(batch: &BatchAgentEnv, index: usize) -> PyResult<&env::agent::AgentEn
         .envs()
         .nth(index)
         .ok_or_else(|| pyo3::exceptions::PyIndexError::new_err(format!("index {index} out of 0..{n}")))
+}
+
+/// One registry per list of `drivers` (one list per sub-environment), or one empty registry for none.
+fn registries(py: Python<'_>, drivers: &[Vec<DriverSpec>]) -> PyResult<Vec<DriverRegistry>> {
+    if drivers.is_empty() {
+        return Ok(vec![DriverRegistry::new()]);
+    }
+    drivers.iter().map(|specs| registry(py, specs, PredictorObjects::Given)).collect()
+}
+
+/// Copies of each sub-environment's specs (see [`clone_specs`]).
+fn clone_spec_lists(py: Python<'_>, drivers: &[Vec<DriverSpec>]) -> Vec<Vec<DriverSpec>> {
+    drivers.iter().map(|specs| clone_specs(py, specs)).collect()
 }

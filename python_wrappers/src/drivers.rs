@@ -31,18 +31,33 @@ pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
 
 /// The registry of `specs`: each builds an [`MpcDriver`] (or a [`ReactiveMpcDriver`]) named as
 /// registered, on its own MPC config (lateral bounds resolved on the simulation's road, checked like the
-/// simulation's own MPCs) or the driven vehicle's (`reactive.mpc` for a reactive driver).
-pub fn registry(py: Python<'_>, specs: &[DriverSpec]) -> PyResult<DriverRegistry> {
+/// simulation's own MPCs) or the driven vehicle's (`reactive.mpc` for a reactive driver), calling the
+/// predictor objects as `objects` says.
+pub fn registry(py: Python<'_>, specs: &[DriverSpec], objects: PredictorObjects) -> PyResult<DriverRegistry> {
     let mut registry = DriverRegistry::new();
     for spec in specs {
-        let (name, factory) = factory(py, spec)?;
+        let (name, factory) = factory(py, spec, objects)?;
         registry.register(&name, factory).map_err(to_py)?;
     }
     Ok(registry)
 }
 
+/// Which Python object each driver built from a spec calls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PredictorObjects {
+    /// The spec's own object: an environment's drivers (a batch has one spec list per sub-environment,
+    /// each with its own objects, made on the Python side).
+    Given,
+    /// A copy of it per driver built (a deep copy unless it is `shared`) (see [`PyPredictor::own_copy`]): an evaluation's episodes.
+    CopiedPerDriver,
+}
+
 /// The name and factory of one spec (see [`registry`]).
-pub fn factory(py: Python<'_>, (name, object, mpc, reactive): &DriverSpec) -> PyResult<(String, DriverFactory)> {
+pub fn factory(
+    py: Python<'_>,
+    (name, object, mpc, reactive): &DriverSpec,
+    objects: PredictorObjects,
+) -> PyResult<(String, DriverFactory)> {
     let predictor = PyPredictor::new(object.bind(py))?;
     let mpc =
         mpc.as_deref().map(|text| mpc_config_from_json(&format!("driver `{name}` MPC config"), text)).transpose()?;
@@ -56,7 +71,12 @@ pub fn factory(py: Python<'_>, (name, object, mpc, reactive): &DriverSpec) -> Py
             None if reactive => sim.resolve_mpc(sim.reactive.mpc.clone()),
             None => sim.mpc(role),
         };
-        let predictor = predictor.clone_box();
+        let predictor: Box<dyn TrajectoryPredictor> = match objects {
+            PredictorObjects::Given => predictor.clone_box(),
+            PredictorObjects::CopiedPerDriver => Box::new(
+                predictor.own_copy(&driver_name).map_err(|e| EnvError::predictor_failed(driver_name.clone(), &e))?,
+            ),
+        };
         Ok(if reactive {
             Box::new(ReactiveMpcDriver::with_predictor(driver_name.clone(), sim, config, predictor)?)
         } else {

@@ -43,7 +43,8 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
 /// Metrics of ``ev_driver`` against ``tv_driver`` over seeded randomised episodes (and the paper scenario
 /// first when ``include_paper``), computed in parallel. Returns a JSON list of per-episode metrics.
 /// ``drivers``: ``(name, predictor, mpc_json)`` specs of MPC drivers with Python predictors that the two
-/// names may refer to (their predictors are called from the episodes' threads, one at a time).
+/// names may refer to (each episode drives with its own copy of a predictor, see
+/// ``lanechange_mpc.drivers.copy_predictor``, called from the episode's thread).
 #[pyfunction]
 #[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new()))]
 #[allow(clippy::too_many_arguments)]
@@ -61,7 +62,7 @@ fn evaluate_episodes(
         Some(text) => parse_config("config", text)?,
         None => SimConfig::default(),
     };
-    let registry = drivers::registry(py, &drivers)?;
+    let registry = drivers::registry(py, &drivers, drivers::PredictorObjects::CopiedPerDriver)?;
     let (ev, tv) = (DriverName::from(ev_driver), DriverName::from(tv_driver));
     let episodes = py.detach(|| {
         errors::guarded(|| {

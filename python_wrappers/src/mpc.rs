@@ -110,7 +110,9 @@ impl PyMpc {
         Ok(Self { config, single: Mutex::new(single), rows: Mutex::new(Vec::new()), pool: Mutex::new(None) })
     }
 
-    /// The full config as a dict (every field, defaults filled in).
+    /// The full config as a dict (every field, defaults filled in; ``dt`` is ``None`` when unset, which
+    /// a standalone MPC reads as the paper's 0.2 s: an environment's MPC config taken from
+    /// ``default_config()`` at another ``control_period_s`` needs its ``dt`` set to reproduce it).
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let text = serde_json::to_string(&self.config)

@@ -8,8 +8,9 @@ use pyo3::prelude::*;
 use crate::arrays::describe;
 use crate::predictors::PyPredictionRequest;
 
-/// A user predictor: any Python object with `predict(request) -> array (steps, 2)`. Copies of it (a
-/// cloned driver, every sub-environment of a batch) share the one Python object.
+/// A user predictor: any Python object with `predict(request) -> array (steps, 2)`. Its clones share the
+/// one Python object (an oracle's look-ahead calls it on the states it simulates); [`own_copy`](Self::own_copy)
+/// gives a driver a copy of its own (each sub-environment of a batch gets its own from the Python side).
 pub struct PyPredictor {
     object: Py<PyAny>,
     /// The object's `name` attribute, else its class name: what errors and results call it.
@@ -32,6 +33,20 @@ impl PyPredictor {
         let needs_true_future =
             object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
         Ok(Self { object: object.clone().unbind(), name, needs_true_future })
+    }
+
+    /// This predictor on the object a copy of driver `driver` calls (`lanechange_mpc.drivers.copy_predictor`:
+    /// a deep copy, or the object itself when it is `shared`): what an evaluation episode drives with, so
+    /// that a predictor keeping state between calls starts every episode as given and the episodes'
+    /// results do not depend on which thread ran them when.
+    pub fn own_copy(&self, driver: &str) -> Result<Self, PredictorError> {
+        Python::attach(|py| {
+            let copied = py
+                .import("lanechange_mpc.drivers")
+                .and_then(|drivers| drivers.call_method1("copy_predictor", (self.object.bind(py), driver)))
+                .map_err(|e| PredictorError::failed_with(&self.name, e.to_string(), e))?;
+            Ok(Self { object: copied.unbind(), name: self.name.clone(), needs_true_future: self.needs_true_future })
+        })
     }
 
     fn fail(&self, reason: impl Into<String>) -> PredictorError {

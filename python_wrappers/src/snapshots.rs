@@ -6,24 +6,22 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyType};
 use serde::de::DeserializeOwned;
 
-use crate::drivers::{clone_specs, DriverSpec};
 use crate::errors::{parse_large, to_py, ConfigError};
 
 /// What `__reduce__` of an environment class returns: `from_state` and its arguments (the binary
-/// full-state snapshot, the timing flag, the driver specs).
-pub type Reduced<'py> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>, bool, Vec<DriverSpec>));
+/// full-state snapshot, the timing flag, the driver specs `D`: one list, or one list per sub-environment).
+pub type Reduced<'py, D> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>, bool, D));
 
 /// `__reduce__` of an environment class `class` (``AgentEnv`` or ``BatchEnv``): its `from_state` with the
-/// binary snapshot `state`, the timing flag and copies of the driver specs.
-pub fn reduced<'py>(
+/// binary snapshot `state`, the timing flag and `drivers` (copies of the specs: `crate::drivers::clone_specs`).
+pub fn reduced<'py, D>(
     class: &Bound<'py, PyType>,
     state: Result<Vec<u8>, EnvError>,
     timing: bool,
-    specs: &[DriverSpec],
-) -> PyResult<Reduced<'py>> {
-    let py = class.py();
-    let bytes = PyBytes::new(py, &state.map_err(to_py)?);
-    Ok((class.getattr("from_state")?, (bytes, timing, clone_specs(py, specs))))
+    drivers: D,
+) -> PyResult<Reduced<'py, D>> {
+    let bytes = PyBytes::new(class.py(), &state.map_err(to_py)?);
+    Ok((class.getattr("from_state")?, (bytes, timing, drivers)))
 }
 
 /// The snapshot in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON. Errors name

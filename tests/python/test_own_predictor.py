@@ -252,6 +252,27 @@ def test_mpc_policy_with_a_user_predictor_acts_like_the_built_in_driver():
         obs, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             break
+    # Its episode is the evaluation's, to the last digit (the action maps back to the very input, not
+    # through float32 and back); only the driver's own prediction errors are not the agent's record.
+    for driver in ("gru_mpc", "cv_mpc"):
+        policy = MpcPolicy(env, driver)
+        for seed in (1, 2):
+            obs, _ = env.reset(options={"scenario_seed": seed})
+            terminated = truncated = False
+            while not (terminated or truncated):
+                obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
+            evaluated = evaluate_drivers([driver], episodes=1, seed=seed, include_paper=False, progress=False)[0][1][0]
+            own = {k: v for k, v in without_timing(env.unwrapped.episode_metrics()).items() if "prediction" not in k}
+            assert own == {k: evaluated[k] for k in own}, (driver, seed)
+    # A copy taken between the baseline's answer and the step maps it back the same way (the input, in
+    # float64, is the one the original applies).
+    obs, _ = env.reset(seed=3)
+    for _ in range(3):
+        action = MpcPolicy(env, "cv_mpc").predict(obs)[0]
+        twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+        obs, _, _, _, info = env.step(action)
+        for twin in twins:
+            assert twin.step(action)[4]["ev_input"] == info["ev_input"]
     with pytest.raises(lanechange_mpc.ConfigError, match="gru_mpc"):
         MpcPolicy(env, "gru")
     meta = gym.make("LaneChangeMPC-v0", action="meta")
@@ -413,9 +434,28 @@ def test_an_interrupt_inside_a_predictor_stops_the_caller_as_itself(exception):
         env.step(action)  # usable again
 
 
+class FailsOnceAmongCopies(NumpyConstantVelocity):
+    """Raises at the ``at``-th call that it and its copies make together (a count kept on the class, which
+    copies share), so one sub-environment of a vector environment fails while the others go on."""
+
+    name = "fails_once"
+    calls_by_all = 0
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
+        type(self).calls_by_all += 1
+        if type(self).calls_by_all == self.at:
+            raise RuntimeError("model exploded")
+        return super().predict(request)
+
+
 def test_a_vector_step_that_fails_in_one_environment_says_so_and_is_refused_until_reset():
+    FailsOnceAmongCopies.calls_by_all = 0
     vector = gym.make_vec(
-        "LaneChangeMPC-v0", num_envs=4, vectorization_mode="vector_entry_point", agent="tv", ev_driver=MpcDriver(Broken("raises", after=5))
+        "LaneChangeMPC-v0", num_envs=4, vectorization_mode="vector_entry_point", agent="tv", ev_driver=MpcDriver(FailsOnceAmongCopies(at=6))
     )
     vector.reset(seed=0)
     vector.step(np.zeros((4, 2)))
@@ -449,3 +489,100 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
 
     with pytest.raises(lanechange_mpc.ConfigError, match="ev_driver.*true future"):
         gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Oracle()))
+
+
+class SmoothedSpeed:
+    """A predictor with state between calls: the TV's speed low-pass filtered over its calls (as a filter or
+    a recurrent model keeps one), so its answers depend on every call it has seen."""
+
+    name = "smoothed"
+
+    def __init__(self) -> None:
+        self.speed: float | None = None
+        self.calls = 0
+
+    def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
+        self.calls += 1
+        self.speed = request.speed if self.speed is None else 0.5 * (self.speed + request.speed)
+        x, y = request.position
+        d = np.arange(1, request.steps + 1) * request.step_dt_s * self.speed
+        return np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+
+
+class SharedSmoothedSpeed(SmoothedSpeed):
+    shared = True
+
+
+def test_each_sub_environment_drives_with_its_own_copy_of_a_stateful_predictor():
+    action, steps = np.array([0.2, 0.0], dtype=np.float32), 12
+    mine = SmoothedSpeed()
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=4, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(mine))
+    vec_obs = [vec.reset(seed=10)[0]]
+    for _ in range(steps):
+        vec_obs.append(vec.step(np.tile(action, (4, 1)))[0])
+    # Sub-environment i is the single environment of seed 10 + i with a predictor of its own.
+    for i in (0, 3):
+        single = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(SmoothedSpeed()))
+        single_obs = [single.reset(seed=10 + i)[0]] + [single.step(action)[0] for _ in range(steps)]
+        np.testing.assert_array_equal(np.stack([o[i] for o in vec_obs]), np.stack(single_obs))
+    assert mine.calls == steps, "sub-environment 0 calls the object given, the others their copies"
+    # Copies of the vector environment continue bit for bit, their predictors' states included.
+    twins = [copy.deepcopy(vec), pickle.loads(pickle.dumps(vec))]
+    for _ in range(5):
+        a = vec.step(np.tile(action, (4, 1)))
+        for twin in twins:
+            np.testing.assert_array_equal(a[0], twin.step(np.tile(action, (4, 1)))[0])
+    assert mine.calls == steps + 5
+    # A shared predictor is one object for every sub-environment and copy.
+    shared = SharedSmoothedSpeed()
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=4, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(shared))
+    vec.reset(seed=10)
+    vec.step(np.tile(action, (4, 1)))
+    copy.deepcopy(vec).step(np.tile(action, (4, 1)))
+    assert shared.calls == 8
+
+
+def without_timing(metrics: dict) -> dict:
+    return {k: v for k, v in metrics.items() if "solve_time" not in k}
+
+
+def test_an_evaluation_gives_each_episode_a_fresh_copy_of_a_stateful_predictor():
+    mine = SmoothedSpeed()
+    runs = [[without_timing(row) for row in evaluate([], predictors={"smoothed": mine}, episodes=6, progress=False)] for _ in range(3)]
+    assert runs[0] == runs[1] == runs[2], "episodes do not depend on which thread ran them when"
+    assert mine.calls == 0, "the object given is copied, not called"
+    # Each episode is the one a fresh predictor drives alone: the first seeded episode equals its own
+    # one-episode evaluation.
+    first = evaluate_drivers([MpcDriver(SmoothedSpeed())], episodes=3, include_paper=False, progress=False)
+    alone = evaluate_drivers([MpcDriver(SmoothedSpeed())], episodes=1, include_paper=False, progress=False)
+    assert without_timing(first[0][1][0]) == without_timing(alone[0][1][0])
+
+
+def test_a_predictor_that_cannot_be_deep_copied_is_named_unless_it_is_shared(tmp_path):
+    class Logging(NumpyConstantVelocity):
+        def __init__(self, log) -> None:
+            super().__init__()
+            self.log = log
+
+    with open(tmp_path / "log.txt", "w") as log:
+        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Logging(log), name="logging_mpc"))
+        env.reset(seed=0)
+        for copy_env in (copy.deepcopy, lambda e: e.unwrapped.get_state()):
+            with pytest.raises(TypeError, match="cannot copy driver 'logging_mpc'.*shared = True"):
+                copy_env(env)
+        with pytest.raises(TypeError, match="cannot copy driver 'numpy_cv_mpc'"):
+            gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", agent="tv", ev_driver=MpcDriver(Logging(log)))
+        # An evaluation finds out before any episode runs (its episodes copy the predictor).
+        with pytest.raises(TypeError, match="cannot copy driver 'logging_mpc'"):
+            evaluate(["mpc"], predictors={"logging": Logging(log)}, episodes=2, progress=False)
+        shared = Logging(log)
+        shared.shared = True
+        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(shared))
+        env.reset(seed=0)
+        twin = copy.deepcopy(env)
+        env.step(np.zeros(2))
+        twin.step(np.zeros(2))
+        state = env.unwrapped.get_state()
+        env.unwrapped.set_state(state)
+        env.step(np.zeros(2))
+        assert shared.calls == 3, "copies and restored states of a shared predictor call the one object"

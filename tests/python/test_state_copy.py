@@ -255,8 +255,10 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
     batch_bytes = lanechange_mpc._core.BatchEnv(lanechange_mpc._core.default_agent_config_json(), 2, "next_step").get_state_bytes()
     with pytest.raises(lanechange_mpc.ConfigError, match="a batch's snapshot, a single environment's is needed"):
         env.set_state(dict(state, core=batch_bytes))
-    with pytest.raises(lanechange_mpc.ConfigError, match="version 3"):
+    with pytest.raises(lanechange_mpc.ConfigError, match=f"version {lanechange_mpc._form.STATE_VERSION}, got 2"):
         env.set_state(dict(state, version=2))
+    with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
+        env.set_state({key: value for key, value in state.items() if key != "drivers"})
     env.step(np.zeros(2, np.float32))  # a refused snapshot left the environment as it was
 
 

@@ -42,10 +42,15 @@ def test_make_vec_sub_env_i_plays_the_episode_of_a_single_env_seeded_seed_plus_i
         single = single_trajectory(5 + i, actions[:, i, :])
         for k, o in enumerate(single):
             np.testing.assert_allclose(o, history[k][i], atol=1e-6)
-    # A seed list gives one seed per sub-environment (Gymnasium's convention), not just the first.
-    obs_list, _ = venv.reset(seed=[9, 3, 5, 7])
+    # A seed list gives one seed per sub-environment (Gymnasium's convention), not just the first; the
+    # reset info holds the single environment's, per sub-environment.
+    obs_list, infos = venv.reset(seed=[9, 3, 5, 7])
     for i, seed in enumerate([9, 3, 5, 7]):
         np.testing.assert_allclose(obs_list[i], single_trajectory(seed, actions[:0, i, :])[0], atol=1e-6)
+        _, info = gym.make("LaneChangeMPC-v0").reset(seed=seed)
+        assert set(infos) == set(info) | {f"_{key}" for key in info}
+        for key in info:
+            assert infos[f"_{key}"][i] and np.array_equal(infos[key][i], info[key]), key
     with pytest.raises(ValueError, match="4 seeds"):
         venv.reset(seed=[1, 2])
 

@@ -218,7 +218,7 @@ fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<[f64; 3]> {
     let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build();
     let pools = [pool(1)?, pool(2)?];
     let batch_of = |n: usize| -> anyhow::Result<BatchAgentEnv> {
-        let mut batch = BatchAgentEnv::new(&config, n, AutoresetMode::NextStep, &DriverRegistry::new())?;
+        let mut batch = BatchAgentEnv::new(&config, n, AutoresetMode::NextStep, &[DriverRegistry::new()])?;
         batch.reset(Some(&(0..n as u64).collect::<Vec<_>>()))?;
         Ok(batch)
     };

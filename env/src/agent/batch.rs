@@ -132,13 +132,28 @@ pub struct BatchAgentEnv {
     failed_step: Option<String>,
 }
 
+/// The registry of environment `i` of `num_envs`: the one shared registry, or the `i`-th of one per
+/// environment; any other count is an error.
+fn registry_of(registries: &[DriverRegistry], i: usize, num_envs: usize) -> Result<&DriverRegistry, EnvError> {
+    match registries.len() {
+        1 => Ok(&registries[0]),
+        n if n == num_envs => Ok(&registries[i]),
+        n => Err(EnvError::config(
+            "drivers",
+            format!("expected one driver registry for every environment or one per environment ({num_envs}), got {n}"),
+        )),
+    }
+}
+
 impl BatchAgentEnv {
-    /// `num_envs` environments of `config`, whose drivers may be `registry`'s.
+    /// `num_envs` environments of `config`, whose drivers may be those of `registries`: one registry
+    /// shared by every environment, or one per environment (so that drivers whose predictors keep state
+    /// between calls can have their own in each).
     pub fn new(
         config: &AgentEnvConfig,
         num_envs: usize,
         mode: AutoresetMode,
-        registry: &DriverRegistry,
+        registries: &[DriverRegistry],
     ) -> Result<Self, EnvError> {
         if num_envs == 0 || num_envs > MAX_NUM_ENVS {
             return Err(EnvError::config("num_envs", format!("must be in 1..={MAX_NUM_ENVS}, got {num_envs}")));
@@ -146,15 +161,13 @@ impl BatchAgentEnv {
         if config.agents.len() != 1 {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
-        let slots = (0..num_envs)
-            .map(|_| {
-                AgentEnv::with_registry(config.clone(), registry.clone()).map(|env| Slot {
-                    env,
-                    needs_reset: true,
-                    spare_info: None,
+        let slots =
+            (0..num_envs)
+                .map(|i| {
+                    AgentEnv::with_registry(config.clone(), registry_of(registries, i, num_envs)?.clone())
+                        .map(|env| Slot { env, needs_reset: true, spare_info: None })
                 })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+                .collect::<Result<Vec<_>, _>>()?;
         Ok(Self::of_slots(slots, mode))
     }
 
@@ -184,8 +197,8 @@ impl BatchAgentEnv {
     }
 
     /// A batch in exactly the state of `snapshot`'s (sub-environments restored in parallel), its registered
-    /// drivers built from `registry`.
-    pub fn restore(snapshot: &BatchSnapshot, registry: &DriverRegistry) -> Result<Self, EnvError> {
+    /// drivers built from `registries` (one shared, or one per environment, as for [`new`](Self::new)).
+    pub fn restore(snapshot: &BatchSnapshot, registries: &[DriverRegistry]) -> Result<Self, EnvError> {
         if snapshot.slots.is_empty() {
             return Err(EnvError::config("num_envs", "a snapshot needs at least one environment"));
         }
@@ -195,11 +208,13 @@ impl BatchAgentEnv {
                 format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len()),
             ));
         }
+        let count = snapshot.slots.len();
         let slots = snapshot
             .slots
             .par_iter()
-            .map(|s| {
-                AgentEnv::restore(&s.env, registry.clone()).map(|env| Slot {
+            .enumerate()
+            .map(|(i, s)| {
+                AgentEnv::restore(&s.env, registry_of(registries, i, count)?.clone()).map(|env| Slot {
                     env,
                     needs_reset: s.needs_reset,
                     spare_info: None,

@@ -15,7 +15,8 @@ use crate::simulation::Role;
 pub struct ObservationConfig {
     /// Append the other vehicle's last 30 positions (0.1 s apart) relative to the agent's vehicle.
     pub history: bool,
-    /// Append the shipped GRU's prediction of the other vehicle at the MPC's 10 steps (0.2 s apart).
+    /// Append the shipped GRU's prediction of the other vehicle 1..10 control periods ahead (10 points
+    /// whatever the MPC horizon).
     pub prediction: bool,
 }
 

@@ -73,10 +73,21 @@ pub struct AgentEnv {
     trajectory: Option<Trajectory>,
     /// Per agent (config order), the MPC that executes its meta-actions (`action = meta` only).
     meta: Vec<MetaController>,
+    /// Per vehicle, the last [`baseline_action`](Self::baseline_action) since the last step and the input
+    /// it normalises: the next step applies that input for an action equal to it bit for bit, so that
+    /// stepping with a baseline's action drives exactly as the baseline (normalising and back rounds).
+    baseline_inputs: [Option<BaselineInput>; 2],
+}
+
+/// A baseline's normalised action and the input it came from (see `AgentEnv::baseline_inputs`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BaselineInput {
+    pub action: [f64; 2],
+    pub input: ControlInput,
 }
 
 /// The version of [`AgentEnvSnapshot`]'s layout; [`AgentEnv::restore`] refuses others.
-pub const SNAPSHOT_VERSION: u32 = 4;
+pub const SNAPSHOT_VERSION: u32 = 5;
 
 /// A baseline driver's part of an [`AgentEnvSnapshot`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -101,6 +112,8 @@ pub struct AgentEnvSnapshot {
     /// Per agent with `action = meta`: its reference `(lane, speed m/s)` and its MPC driver's state.
     pub meta: Vec<(usize, f64, DriverState)>,
     pub baselines: Vec<BaselineSnapshot>,
+    /// Per vehicle, the baseline action the next step maps back exactly (see [`BaselineInput`]).
+    pub baseline_inputs: [Option<BaselineInput>; 2],
 }
 
 impl AgentEnvSnapshot {
@@ -156,7 +169,17 @@ impl AgentEnv {
                 config.agents.iter().map(|&role| MetaController::new(&s.mpc(role))).collect::<Result<_, _>>()?
             }
         };
-        Ok(Self { config, sim, layout, predictor, registry, baselines: Vec::new(), trajectory: None, meta })
+        Ok(Self {
+            config,
+            sim,
+            layout,
+            predictor,
+            registry,
+            baselines: Vec::new(),
+            trajectory: None,
+            meta,
+            baseline_inputs: [None; 2],
+        })
     }
 
     /// Adds a driver that [`baseline_action`](Self::baseline_action) can then name.
@@ -177,6 +200,7 @@ impl AgentEnv {
                 .iter()
                 .map(|(role, name, driver)| BaselineSnapshot { role: *role, name: name.clone(), state: driver.state() })
                 .collect(),
+            baseline_inputs: self.baseline_inputs,
         }
     }
 
@@ -232,6 +256,7 @@ impl AgentEnv {
             }
         }
         env.trajectory = snapshot.trajectory.clone();
+        env.baseline_inputs = snapshot.baseline_inputs;
         Ok(env)
     }
 
@@ -285,6 +310,7 @@ impl AgentEnv {
         for (role, meta) in self.config.agents.iter().zip(&mut self.meta) {
             meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
+        self.baseline_inputs = [None; 2];
         self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
         Ok(self.observations())
     }
@@ -345,7 +371,10 @@ impl AgentEnv {
                     reason: format!("action must be finite, got {a:?}"),
                 });
             }
-            inputs[*role as usize] = Some(self.denormalise(*role, *a));
+            inputs[*role as usize] = Some(match self.baseline_inputs[*role as usize] {
+                Some(b) if b.action.map(f64::to_bits) == a.map(f64::to_bits) => b.input,
+                _ => self.denormalise(*role, *a),
+            });
         }
         Ok(inputs)
     }
@@ -447,6 +476,7 @@ impl AgentEnv {
         info: &mut StepInfo,
     ) -> Result<Outcome, EnvError> {
         let mut record = self.sim.step(inputs[0], inputs[1])?;
+        self.baseline_inputs = [None; 2];
         let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
         record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
         record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
@@ -488,8 +518,10 @@ impl AgentEnv {
             }
         };
         let driver = self.baselines[index].2.as_mut();
-        let decision = self.sim.consult(role, driver)?;
-        Ok(self.normalise(role, decision.input))
+        let input = self.sim.consult(role, driver)?.input;
+        let action = self.normalise(role, input);
+        self.baseline_inputs[role as usize] = Some(BaselineInput { action, input });
+        Ok(action)
     }
 
     fn mpc(&self, role: Role) -> &MpcConfig {

@@ -15,7 +15,7 @@ from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
-STATE_VERSION = 3
+STATE_VERSION = 4
 
 
 class RustForm:
@@ -41,10 +41,11 @@ class RustForm:
         #: Names of the discrete actions with ``action="meta"`` (empty for continuous actions).
         self.action_names = setup.action_names
         self._timing_info = bool(setup.form.timing_info)
-        #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines).
-        self._drivers = list(setup.drivers)
         self._batch = num_envs is not None
-        specs = [d.spec() for d in self._drivers]
+        #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines):
+        #: a list, or for a batch one list per sub-environment (see :func:`per_environment`).
+        self._drivers = per_environment(list(setup.drivers), int(num_envs)) if self._batch else list(setup.drivers)
+        specs = self._specs(self._drivers)
         try:
             if self._batch:
                 self._core = _core.BatchEnv(setup.config_json, int(num_envs), autoreset, self._timing_info, specs)
@@ -126,16 +127,22 @@ class RustForm:
         self._open_core().register_driver(driver.spec())
         self._drivers.append(driver)
 
+    def _specs(self, drivers: list[Any]) -> list[Any]:
+        """The Rust core's driver specs of ``drivers`` (a batch's: one list per sub-environment, or none)."""
+        if not self._batch:
+            return [d.spec() for d in drivers]
+        return [[d.spec() for d in env_drivers] for env_drivers in drivers] if drivers[0] else []
+
     def _restore_core(self, core_state: str | bytes, drivers: list[Any]) -> Any:
         core_type = _core.BatchEnv if self._batch else _core.AgentEnv
-        return core_type.from_state(core_state, self._timing_info, [d.spec() for d in drivers])
+        return core_type.from_state(core_state, self._timing_info, self._specs(drivers))
 
     def _copy_core(self) -> Any:
         """The core's state for a copy, at the cost of the state's size: the Rust core itself copied, or,
         when drivers with Python predictors are registered, its full-state snapshot (restored on a copy of
         those predictors, so a copy never shares a predictor object with the original)."""
         core = self._open_core()
-        return core.get_state_bytes() if self._drivers else core.copy()
+        return core.get_state_bytes() if self._specs(self._drivers) else core.copy()
 
     def _core_from(self, core: Any, drivers: list[Any]) -> Any:
         return self._restore_core(core, drivers) if isinstance(core, (str, bytes)) else core.copy()
@@ -152,7 +159,7 @@ class RustForm:
     def set_state(self, state: dict[str, Any]) -> None:
         """Puts this environment in the state of :meth:`get_state`'s snapshot, which must come from an
         environment of the same config (a ``ConfigError`` names the first field that differs)."""
-        if not isinstance(state, dict) or state.get("version") != STATE_VERSION or "core" not in state:
+        if not isinstance(state, dict) or state.get("version") != STATE_VERSION or "core" not in state or "drivers" not in state:
             found = state.get("version") if isinstance(state, dict) else type(state).__name__
             raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
@@ -163,7 +170,7 @@ class RustForm:
         missing = [name for name in self._EPISODE_ATTRIBUTES if name not in state]
         if missing:
             raise _core.ConfigError(f"invalid environment state: the snapshot lacks {missing}")
-        drivers = copy.deepcopy(state.get("drivers", []))
+        drivers = copy.deepcopy(state["drivers"])
         core = self._core_from(state["core"], drivers)
         # The spaces, agent names and episode length of this environment were set up for its own config.
         differs = self._open_core().config_difference(core)
@@ -217,6 +224,13 @@ class RustForm:
                 state[name] = value.restored()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
+
+
+def per_environment(drivers: list[Any], num_envs: int) -> list[list[Any]]:
+    """``num_envs`` driver lists for a batch's sub-environments: the first ``drivers`` themselves, each
+    other a deep copy (:meth:`lanechange_mpc.MpcDriver.__deepcopy__`: a ``shared`` predictor stays one
+    object), so that a predictor keeping state between calls keeps it per sub-environment."""
+    return [drivers] + [copy.deepcopy(drivers) for _ in range(num_envs - 1)]
 
 
 def _pair(action: Any, what: str) -> tuple[float, float]:

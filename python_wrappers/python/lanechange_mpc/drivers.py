@@ -66,9 +66,11 @@ class MpcDriver:
 
     def __deepcopy__(self, memo: dict[int, Any]) -> MpcDriver:
         # A copied environment continues with a copy of the predictor, so a stateful predictor's copy
-        # continues bit for bit too.
+        # continues bit for bit too (see `copy_predictor`).
         twin = MpcDriver.__new__(MpcDriver)
-        twin.__dict__.update({key: copy.deepcopy(value, memo) for key, value in self.__dict__.items()})
+        memo[id(self)] = twin
+        predictor = copy_predictor(self.predictor, self.name, memo)
+        twin.__dict__.update({key: predictor if key == "predictor" else copy.deepcopy(value, memo) for key, value in self.__dict__.items()})
         return twin
 
     def __getstate__(self) -> dict[str, Any]:
@@ -85,6 +87,23 @@ class MpcDriver:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("reactive", False)  # pickled before reactive drivers existed
+
+
+def copy_predictor(predictor: Any, driver: str, memo: dict[int, Any] | None = None) -> Any:
+    """The object a copy of driver ``driver`` (an environment's copy, another sub-environment, an
+    evaluation episode) calls: a deep copy of ``predictor``, or ``predictor`` itself when it declares
+    ``shared = True`` (its ``predict`` keeps no state between calls). One that cannot be deep-copied is a
+    ``TypeError`` naming the driver and both ways out."""
+    if getattr(predictor, "shared", False):
+        return predictor
+    try:
+        return copy.deepcopy(predictor, memo)
+    except Exception as e:  # noqa: BLE001 - any copying failure is reported the same way
+        raise TypeError(
+            f"cannot copy driver {driver!r}: its predictor {predictor!r} cannot be deep-copied ({e}). "
+            "Give its class a __deepcopy__, or set `shared = True` on it if its predict keeps no state "
+            "between calls (every copy then calls the one object)."
+        ) from e
 
 
 def as_driver(value: Any, what: str) -> str | MpcDriver:

@@ -51,8 +51,8 @@ class LaneChangeEnv(RustForm, gym.Env):
 
     ``observation="history"`` appends the other vehicle's last 30 positions (0.1 s apart, oldest first) as
     ``(dx, dy)`` pairs relative to the ego vehicle (60 values, bounded as 4 and 5);
-    ``"prediction"`` appends the shipped GRU's prediction of the other vehicle at the MPC's 10 steps
-    (0.2 .. 2.0 s ahead) the same way (20 values); ``"history+prediction"`` appends both.
+    ``"prediction"`` appends the shipped GRU's prediction of the other vehicle 1..10 control periods
+    ahead (0.2 .. 2.0 s by default; 10 points whatever the MPC horizon) the same way (20 values); ``"history+prediction"`` appends both.
 
     ## Rewards
     ``-reward_scale * stage_cost - collision_penalty * collision - off_road_penalty * off_road`` with the
@@ -152,8 +152,12 @@ class LaneChangeEnv(RustForm, gym.Env):
 
     def baseline_action(self, driver: str = "gru_mpc") -> np.ndarray:
         """The normalised action ``driver`` (a built-in name or a registered :class:`lanechange_mpc.MpcDriver`'s
-        name) would take for the agent's vehicle now."""
-        return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float32)
+        name) would take for the agent's vehicle now, in float64: stepping with it drives exactly as the
+        driver does in an evaluation (the action space's float32 would round it; the step maps the action
+        back to the very input), for a predictor that carries no state from one episode to the next. A driver whose MPC
+        linearises along its previous plan (``linearization="previous_plan"``) keeps that plan between
+        calls, so its answer depends on whether it was asked at the steps before."""
+        return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:
         """Registers an :class:`lanechange_mpc.MpcDriver` for :meth:`baseline_action`; returns its name."""

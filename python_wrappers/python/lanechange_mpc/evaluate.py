@@ -22,7 +22,7 @@ import numpy as np
 from lanechange_mpc import _core
 from lanechange_mpc._config import int_argument
 from lanechange_mpc._core import MAX_EPISODE_STEPS, MAX_EPISODES
-from lanechange_mpc.drivers import MpcDriver
+from lanechange_mpc.drivers import MpcDriver, copy_predictor
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
 CHUNK = 50
@@ -43,9 +43,11 @@ def evaluate_drivers(
 
     :param drivers: built-in EV driver names (and :class:`lanechange_mpc.MpcDriver` values).
     :param predictors: ``{name: predictor}``: each adds the EV MPC on that predictor as the row
-        ``<name>_mpc`` (an :class:`lanechange_mpc.MpcDriver` value keeps its own name and MPC). Episodes
-        run in parallel threads that take turns calling the predictor, so it must not rely on the order of
-        its calls.
+        ``<name>_mpc`` (an :class:`lanechange_mpc.MpcDriver` value keeps its own name and MPC). Each
+        episode drives with a fresh deep copy of the predictor (one that is ``shared`` is called itself),
+        so a predictor's state between calls never crosses episodes and the results do not depend on the
+        order in which the worker threads ran them; ``predict`` runs on those threads, so thread-local
+        settings (``torch.no_grad()`` around the call) do not reach it.
     """
     from tqdm import tqdm
 
@@ -55,10 +57,14 @@ def evaluate_drivers(
     for name, predictor in (predictors or {}).items():
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     named = [(driver, []) if isinstance(driver, str) else (driver.name, [driver.spec()]) for driver in rows]
-    # A call without episodes checks the drivers and counts alone: all of them before any episode runs, so
-    # that a misspelt last driver does not discard the others' work.
+    # A call without episodes checks the drivers and counts alone, and each predictor is copied once as an
+    # episode copies it: all of them before any episode runs, so that a misspelt last driver or one whose
+    # predictor cannot be copied does not discard the others' work.
     for name, specs in named:
         _core.evaluate_episodes(name, tv_driver, [], steps, False, config, specs)
+    for driver in rows:
+        if isinstance(driver, MpcDriver):
+            copy_predictor(driver.predictor, driver.name)
     results = []
     with tqdm(total=len(rows) * (episodes + int(include_paper)), disable=not progress, unit="episode") as bar:
         for name, specs in named:

@@ -114,6 +114,10 @@ def make_case(index: int, seed: int, steps: int) -> dict[str, Any]:
 
     rng = np.random.default_rng([seed, index])
     config = lanechange_mpc.default_config()
+    # The MPCs' sampling times, unset (they follow the control period), are drawn from as set to it: so
+    # that they are perturbed too, and a seed's cases stay those of runs before `dt` became optional.
+    for mpc in (config["ev_mpc"], config["tv_mpc"], config["reactive"]["mpc"], config["game"]["tv_mpc"]):
+        mpc["dt"] = config["control_period_s"]
     leaves = _leaves(config)
     changes = {}
     for _ in range(int(rng.integers(0, 4))):

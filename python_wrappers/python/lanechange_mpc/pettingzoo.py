@@ -74,10 +74,11 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     def baseline_action(self, agent: str, driver: str) -> np.ndarray:
         """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
-        would take for ``agent``'s vehicle now: an MPC baseline for either player."""
+        would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for
+        the single environment's ``baseline_action``)."""
         if agent not in self.possible_agents:
             raise ValueError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
-        return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float32)
+        return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:
         """Registers an :class:`lanechange_mpc.MpcDriver` for :meth:`baseline_action`; returns its name."""

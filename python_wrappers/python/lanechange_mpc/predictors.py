@@ -27,7 +27,17 @@ __all__ = ["ConstantVelocity", "Gru", "PredictionRequest", "Predictor", "predict
 
 @runtime_checkable
 class Predictor(Protocol):
-    """What the MPC drivers call: the TV's positions at the requested steps, shape ``(request.steps, 2)``."""
+    """What the MPC drivers call: the TV's positions at the requested steps, shape ``(request.steps, 2)``.
+
+    Optional attributes: ``name`` (what results call it), ``needs_true_future`` (an oracle: the request
+    carries the TV's true future) and ``shared``. Each environment drives with its own object, so state a
+    predictor keeps between calls never mixes environments: the single environment calls the object
+    given; each further sub-environment of a vector environment a deep copy of it, made when the vector
+    environment is built; each episode of an evaluation a fresh deep copy (the object given is not called
+    there, and episodes run on worker threads); copies and restored states of an environment the
+    snapshot's copy. ``shared = True`` declares that ``predict`` keeps no state between calls: one object
+    then serves all of them and is never copied (a large model, or one that cannot be deep-copied).
+    """
 
     def predict(self, request: PredictionRequest) -> np.ndarray: ...
 

@@ -48,7 +48,16 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         else:
             seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
-        return self._reset_batch(seeds, self.np_random), {}
+        obs = self._reset_batch(seeds, self.np_random)
+        # The single environment's reset info in Gymnasium's vector layout (an array over the
+        # sub-environments per key, with its `_key` mask).
+        core = self._open_core()
+        states = [core.vehicle_states(i) for i in range(self.num_envs)]
+        infos: dict[str, Any] = {}
+        for key in states[0]:
+            infos[key] = np.array([state[key] for state in states])
+            infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return obs, infos
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         # The infos come from Rust in Gymnasium's vector layout, `_key` masks included.
