@@ -48,7 +48,8 @@ pub enum PredictorObjects {
     /// The spec's own object: an environment's drivers (a batch has one spec list per sub-environment,
     /// each with its own objects, made on the Python side).
     Given,
-    /// A copy of it per driver built (a deep copy unless it is `shared`) (see [`PyPredictor::own_copy`]): an evaluation's episodes.
+    /// A copy of it per driver built, a deep copy unless it is `shared` ([`PyPredictor::own_copy`]): an
+    /// evaluation's episodes.
     CopiedPerDriver,
 }
 

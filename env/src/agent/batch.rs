@@ -140,7 +140,9 @@ fn registry_of(registries: &[DriverRegistry], i: usize, num_envs: usize) -> Resu
         n if n == num_envs => Ok(&registries[i]),
         n => Err(EnvError::config(
             "drivers",
-            format!("expected one driver registry for every environment or one per environment ({num_envs}), got {n}"),
+            format!(
+                "expected one driver registry shared by every environment or one per environment ({num_envs}), got {n}"
+            ),
         )),
     }
 }

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import pickle
+from collections.abc import Callable
 from typing import Any
 
 from lanechange_mpc._core import ConfigError, driver_names, mpc_presets
@@ -74,14 +75,11 @@ class MpcDriver:
         return twin
 
     def __getstate__(self) -> dict[str, Any]:
-        try:
-            pickle.dumps(self.predictor)
-        except Exception as e:  # noqa: BLE001 - any pickling failure is reported the same way
-            raise TypeError(
-                f"cannot pickle driver {self.name!r}: its predictor {self.predictor!r} cannot be pickled ({e}). "
-                "Define the predictor's class at module level with picklable state, or copy the environment "
-                "with copy.deepcopy instead."
-            ) from e
+        _or_type_error(
+            lambda: pickle.dumps(self.predictor),
+            f"cannot pickle driver {self.name!r}: its predictor {self.predictor!r} cannot be pickled",
+            "Define the predictor's class at module level with picklable state, or copy the environment with copy.deepcopy instead.",
+        )
         return dict(self.__dict__)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -96,14 +94,21 @@ def copy_predictor(predictor: Any, driver: str, memo: dict[int, Any] | None = No
     ``TypeError`` naming the driver and both ways out."""
     if getattr(predictor, "shared", False):
         return predictor
+    return _or_type_error(
+        lambda: copy.deepcopy(predictor, memo),
+        f"cannot copy driver {driver!r}: its predictor {predictor!r} cannot be deep-copied",
+        "Give its class a __deepcopy__, or set `shared = True` on it if its predict keeps no state between calls "
+        "(every copy then calls the one object).",
+    )
+
+
+def _or_type_error(attempt: Callable[[], Any], failure: str, advice: str) -> Any:
+    """``attempt()``; any exception it raises becomes a ``TypeError`` saying ``failure``, why and ``advice``
+    (pickling or copying a user's predictor can fail in any way)."""
     try:
-        return copy.deepcopy(predictor, memo)
-    except Exception as e:  # noqa: BLE001 - any copying failure is reported the same way
-        raise TypeError(
-            f"cannot copy driver {driver!r}: its predictor {predictor!r} cannot be deep-copied ({e}). "
-            "Give its class a __deepcopy__, or set `shared = True` on it if its predict keeps no state "
-            "between calls (every copy then calls the one object)."
-        ) from e
+        return attempt()
+    except Exception as e:  # noqa: BLE001 - any failure is reported the same way
+        raise TypeError(f"{failure} ({e}). {advice}") from e
 
 
 def as_driver(value: Any, what: str) -> str | MpcDriver:

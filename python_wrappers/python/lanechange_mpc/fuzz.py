@@ -114,8 +114,8 @@ def make_case(index: int, seed: int, steps: int) -> dict[str, Any]:
 
     rng = np.random.default_rng([seed, index])
     config = lanechange_mpc.default_config()
-    # The MPCs' sampling times, unset (they follow the control period), are drawn from as set to it: so
-    # that they are perturbed too, and a seed's cases stay those of runs before `dt` became optional.
+    # The MPCs' sampling times are unset (they follow the control period); set to it here, they are
+    # perturbed like every other number, and each set one must still agree with the control period.
     for mpc in (config["ev_mpc"], config["tv_mpc"], config["reactive"]["mpc"], config["game"]["tv_mpc"]):
         mpc["dt"] = config["control_period_s"]
     leaves = _leaves(config)
