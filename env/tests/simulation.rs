@@ -506,3 +506,90 @@ fn a_simulation_restored_from_its_json_snapshot_continues_bit_for_bit_for_every_
         }
     }
 }
+
+/// A predictor that learns from its calls: constant velocity, biased sideways by how many calls it has
+/// answered since its last reset, and counting its resets (shared between its clones).
+#[derive(Clone)]
+struct LearningPredictor {
+    calls_since_reset: usize,
+    resets: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    fail_reset: bool,
+}
+
+impl predictor::TrajectoryPredictor for LearningPredictor {
+    fn name(&self) -> &str {
+        "learning"
+    }
+
+    fn predict(
+        &mut self,
+        request: &predictor::PredictionRequest<'_>,
+    ) -> Result<Vec<[f64; 2]>, predictor::PredictorError> {
+        self.calls_since_reset += 1;
+        let bias_m = 0.05 * self.calls_since_reset as f64;
+        let cv = predictor::ConstantVelocity.predict(request)?;
+        Ok(cv.into_iter().map(|[x, y]| [x, y + bias_m]).collect())
+    }
+
+    fn reset(&mut self) -> Result<(), predictor::PredictorError> {
+        if self.fail_reset {
+            return Err(predictor::PredictorError::failed("learning", "reset refused"));
+        }
+        self.calls_since_reset = 0;
+        self.resets.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn clone_box(&self) -> Box<dyn predictor::TrajectoryPredictor> {
+        Box::new(self.clone())
+    }
+}
+
+fn learning_sim(fail_reset: bool) -> (Simulation, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
+    let config = SimConfig::default();
+    let resets = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let predictor = LearningPredictor { calls_since_reset: 0, resets: resets.clone(), fail_reset };
+    let ev = env::MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(predictor)).unwrap();
+    let tv = env::MpcDriver::new(config.mpc(Role::Tv)).unwrap();
+    (Simulation::new(config, Some(Box::new(ev)), Some(Box::new(tv))).unwrap(), resets)
+}
+
+#[test]
+fn a_predictor_that_learns_starts_every_episode_over_but_a_restored_one_continues() {
+    let episode = |sim: &mut Simulation, seed| {
+        sim.reset(Some(seed)).unwrap();
+        serde_json::to_string(&rollout(sim, 25).unwrap()).unwrap()
+    };
+    let (mut reused, resets) = learning_sim(false);
+    episode(&mut reused, 3);
+    let after_another = episode(&mut reused, 9);
+    assert_eq!(resets.load(std::sync::atomic::Ordering::SeqCst), 2, "one reset per episode");
+    assert_eq!(after_another, episode(&mut learning_sim(false).0, 9), "the first episode leaked into the second");
+
+    // A snapshot mid-episode restores the predictor's memory with the driver's clone, without a reset.
+    reused.reset(Some(9)).unwrap();
+    for _ in 0..10 {
+        reused.step(None, None).unwrap();
+    }
+    let mut copy = reused.clone();
+    let resets_before = resets.load(std::sync::atomic::Ordering::SeqCst);
+    copy.restore(&reused.snapshot()).unwrap();
+    assert_eq!(resets.load(std::sync::atomic::Ordering::SeqCst), resets_before, "a restore is no new episode");
+    for k in 0..10 {
+        let (a, b) = (reused.step(None, None).unwrap(), copy.step(None, None).unwrap());
+        assert_eq!(serde_json::to_value(&a).unwrap(), serde_json::to_value(&b).unwrap(), "step {k}");
+    }
+}
+
+#[test]
+fn a_predictor_whose_reset_fails_names_the_driver_and_the_episode_does_not_start() {
+    let (mut sim, _) = learning_sim(true);
+    match sim.reset(Some(1)) {
+        Err(EnvError::Driver { vehicle, reason, .. }) => {
+            assert_eq!(vehicle, "learning_mpc");
+            assert!(reason.contains("reset refused"), "{reason}");
+        }
+        other => panic!("expected a driver error, got {other:?}"),
+    }
+    assert!(matches!(sim.step(None, None), Err(EnvError::State(_))));
+}

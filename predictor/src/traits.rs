@@ -97,6 +97,15 @@ pub trait TrajectoryPredictor: Send {
         Ok(())
     }
 
+    /// A new episode starts: a predictor that learns from its calls (a filter's estimate, a recurrent
+    /// state, statistics) forgets what the last episode taught it, so that an episode's predictions do not
+    /// depend on the episodes before it. Called before the episode's first [`predict`](Self::predict), not
+    /// when a snapshot is restored (the predictor then continues from the state copied with it). The
+    /// built-in predictors keep nothing between calls.
+    fn reset(&mut self) -> Result<(), PredictorError> {
+        Ok(())
+    }
+
     /// Whether [`PredictionRequest::true_future`] must be filled in (costly for the simulation).
     fn needs_true_future(&self) -> bool {
         false

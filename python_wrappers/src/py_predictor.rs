@@ -17,6 +17,8 @@ pub struct PyPredictor {
     name: String,
     /// The object's `needs_true_future` attribute (default false): oracles get the TV's true future.
     needs_true_future: bool,
+    /// Whether the object has a callable `reset()`, called when an episode starts.
+    resets: bool,
 }
 
 impl PyPredictor {
@@ -32,7 +34,8 @@ impl PyPredictor {
         let name = object.getattr("name").ok().and_then(|n| n.extract::<String>().ok()).unwrap_or(class);
         let needs_true_future =
             object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
-        Ok(Self { object: object.clone().unbind(), name, needs_true_future })
+        let resets = object.getattr("reset").map(|r| r.is_callable()).unwrap_or(false);
+        Ok(Self { object: object.clone().unbind(), name, needs_true_future, resets })
     }
 
     /// This predictor on the object a copy of driver `driver` calls (`lanechange_mpc.drivers.copy_predictor`:
@@ -45,8 +48,18 @@ impl PyPredictor {
                 .import("lanechange_mpc.drivers")
                 .and_then(|drivers| drivers.call_method1("copy_predictor", (self.object.bind(py), driver)))
                 .map_err(|e| PredictorError::failed_with(&self.name, e.to_string(), e))?;
-            Ok(Self { object: copied.unbind(), name: self.name.clone(), needs_true_future: self.needs_true_future })
+            Ok(Self { object: copied.unbind(), ..self.same_object(py) })
         })
+    }
+
+    /// This predictor on the same Python object (what a clone of a driver shares).
+    fn same_object(&self, py: Python<'_>) -> Self {
+        Self {
+            object: self.object.clone_ref(py),
+            name: self.name.clone(),
+            needs_true_future: self.needs_true_future,
+            resets: self.resets,
+        }
     }
 
     fn fail(&self, reason: impl Into<String>) -> PredictorError {
@@ -118,15 +131,25 @@ impl TrajectoryPredictor for PyPredictor {
         Python::attach(|py| self.answer(py, request))
     }
 
+    fn reset(&mut self) -> Result<(), PredictorError> {
+        if !self.resets {
+            return Ok(());
+        }
+        keep_python_thread_state();
+        Python::attach(|py| {
+            self.object
+                .bind(py)
+                .call_method0(pyo3::intern!(py, "reset"))
+                .map(|_| ())
+                .map_err(|e| PredictorError::failed_with(&self.name, format!("reset raised {e}"), e))
+        })
+    }
+
     fn needs_true_future(&self) -> bool {
         self.needs_true_future
     }
 
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
-        Box::new(Python::attach(|py| Self {
-            object: self.object.clone_ref(py),
-            name: self.name.clone(),
-            needs_true_future: self.needs_true_future,
-        }))
+        Box::new(Python::attach(|py| self.same_object(py)))
     }
 }

@@ -586,3 +586,96 @@ def test_a_predictor_that_cannot_be_deep_copied_is_named_unless_it_is_shared(tmp
         env.unwrapped.set_state(state)
         env.step(np.zeros(2))
         assert shared.calls == 3, "copies and restored states of a shared predictor call the one object"
+
+
+class ResettingSmoothedSpeed(SmoothedSpeed):
+    """The filter above with the protocol's optional ``reset()``: it forgets the last episode's speed."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.speed = None
+        self.resets += 1
+
+
+def test_a_predictor_with_reset_starts_every_episode_over_in_every_form():
+    action, steps = np.array([0.2, 0.0], dtype=np.float32), 8
+
+    def episode(env, seed=None):
+        return np.stack([env.reset(seed=seed)[0]] + [env.step(action)[0] for _ in range(steps)])
+
+    def filtered_speed_after(predictor, seeds):
+        env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(predictor))
+        episodes = [episode(env, seed) for seed in seeds]
+        return episodes[-1], predictor.speed
+
+    mine = ResettingSmoothedSpeed()
+    after_another, speed = filtered_speed_after(mine, [3, 9])
+    assert mine.resets == 2, "one reset per episode"
+    alone, speed_alone = filtered_speed_after(ResettingSmoothedSpeed(), [9])
+    np.testing.assert_array_equal(after_another, alone)
+    assert speed == speed_alone
+    # Without reset() the filter's speed runs on from the episode before (what the hook is for).
+    assert filtered_speed_after(SmoothedSpeed(), [3, 9])[1] != speed_alone
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+
+    # A copy or a restored state is no new episode: it continues with the snapshot's memory, bit for bit.
+    env.reset(seed=9)
+    for _ in range(5):
+        env.step(action)
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    state = env.unwrapped.get_state()
+    restored = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(ResettingSmoothedSpeed()))
+    restored.reset(seed=0)  # Gymnasium's order check wants a reset before the first step
+    restored.unwrapped.set_state(state)
+    twins.append(restored)
+    resets = mine.resets
+    for _ in range(4):
+        obs = env.step(action)[0]
+        for twin in twins:
+            np.testing.assert_array_equal(obs, twin.step(action)[0])
+    assert mine.resets == resets
+
+    # The vector environment's autoreset starts each sub-environment's next episode over, in its own copy.
+    class CountingSinceReset(NumpyConstantVelocity):
+        log: list[tuple[int, int]] = []  # a class attribute: one log for the object and its deep copies
+
+        def reset(self) -> None:
+            self.calls = 0
+
+        def predict(self, request):
+            answer = super().predict(request)
+            CountingSinceReset.log.append((id(self), self.calls))
+            return answer
+
+    vec = gym.make_vec(
+        "LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=steps, tv_driver=MpcDriver(CountingSinceReset())
+    )
+    vec.reset(seed=20)
+    for _ in range(2 * steps + 1):  # two episodes and the autoreset step between them
+        vec.step(np.tile(action, (2, 1)))
+    per_object: dict[int, list[int]] = {}
+    for owner, calls in CountingSinceReset.log:
+        per_object.setdefault(owner, []).append(calls)
+    assert sorted(per_object.values()) == [[*range(1, steps + 1)] * 2] * 2
+
+
+def test_a_predictor_whose_reset_raises_stops_the_reset_with_the_drivers_name():
+    class RefusesReset(NumpyConstantVelocity):
+        refuse = True
+
+        def reset(self) -> None:
+            if self.refuse:
+                raise RuntimeError("no calibration file")
+
+    mine = RefusesReset()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+    with pytest.raises(DriverError, match=r"numpy_cv_mpc.*reset raised.*no calibration file"):
+        env.reset(seed=0)
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="reset"):
+        env.step(np.zeros(2))
+    mine.refuse = False
+    env.reset(seed=0)
+    env.step(np.zeros(2))

@@ -312,6 +312,9 @@ impl AgentEnv {
         }
         self.baseline_inputs = [None; 2];
         self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
+        for (_, _, driver) in &mut self.baselines {
+            driver.start_episode()?;
+        }
         Ok(self.observations())
     }
 

@@ -134,6 +134,14 @@ pub trait Driver: Send {
     /// Starts an episode with `task` on `road`.
     fn reset(&mut self, task: &DrivingTask, road: &Road);
 
+    /// A new episode starts, after [`reset`](Self::reset): what the driver keeps across episodes outside
+    /// its [`state`](Self::state) (a predictor's own memory) starts over. Not called when a snapshot is
+    /// restored, which also resets the driver, so a restored driver continues like the original. The
+    /// default does nothing, which is right for a driver whose memory is all in its state.
+    fn start_episode(&mut self) -> Result<(), EnvError> {
+        Ok(())
+    }
+
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError>;
 
     /// How many future control periods of the other vehicle's true trajectory this driver needs in

@@ -77,6 +77,13 @@ impl Driver for MpcDriver {
         self.mpc.reset();
     }
 
+    fn start_episode(&mut self) -> Result<(), EnvError> {
+        match self.predictor.as_mut() {
+            Some(p) => p.reset().map_err(|e| EnvError::predictor_failed(self.name.clone(), &e)),
+            None => Ok(()),
+        }
+    }
+
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {
         let task = self.task.ok_or_else(|| EnvError::State(format!("{} driver used before reset", self.name)))?;
         let config = self.mpc.config();

@@ -170,6 +170,10 @@ impl Driver for ReactiveMpcDriver {
         self.mpc.reset(&DrivingTask::keep_lane(task.lane, task.reference_speed), road);
     }
 
+    fn start_episode(&mut self) -> Result<(), EnvError> {
+        self.mpc.start_episode()
+    }
+
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {
         let task = self.task.ok_or_else(|| EnvError::State(format!("{} driver used before reset", self.name())))?;
         self.reference_lane = self.decide_lane(&task, ctx);

@@ -101,6 +101,13 @@ impl Vehicle {
     }
 }
 
+/// Whether placing the vehicles at a scenario's start begins a new episode or restores a snapshot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum EpisodeStart {
+    New,
+    Restored,
+}
+
 /// Two vehicles on a straight highway (SPEC sections 1-3, 7). A clone continues like the original: its
 /// drivers are copies in the same state ([`Driver::clone_box`]).
 #[derive(Clone)]
@@ -174,6 +181,13 @@ impl Simulation {
 
     /// Starts an episode from a given scenario (e.g. [`Scenario::paper`]).
     pub fn reset_to(&mut self, scenario: Scenario) -> Result<&Scenario, EnvError> {
+        self.place(scenario, EpisodeStart::New)
+    }
+
+    /// Puts the vehicles at `scenario`'s start and resets their drivers to its tasks; a new episode also
+    /// [starts](Driver::start_episode) the drivers' episode, a restored one does not (its drivers' memory
+    /// is the snapshot's).
+    fn place(&mut self, scenario: Scenario, start: EpisodeStart) -> Result<&Scenario, EnvError> {
         scenario.validate(&self.config.road)?;
         let road = self.config.road;
         let (len, dt) = (self.config.history_len, self.config.history_dt_s);
@@ -191,6 +205,17 @@ impl Simulation {
         self.time_s = 0.0;
         self.steps_taken = 0;
         self.terminated = false;
+        if start == EpisodeStart::New {
+            let started = [&mut self.ev, &mut self.tv]
+                .into_iter()
+                .filter_map(|vehicle| vehicle.driver.as_deref_mut())
+                .try_for_each(|d| d.start_episode());
+            if let Err(e) = started {
+                // Half started: stepping must wait for the next reset.
+                self.scenario = None;
+                return Err(e);
+            }
+        }
         Ok(self.scenario.insert(scenario))
     }
 

@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{Role, Simulation, Vehicle};
+use super::{EpisodeStart, Role, Simulation, Vehicle};
 use crate::drivers::DriverState;
 use crate::error::EnvError;
 use crate::scenario::Scenario;
@@ -89,7 +89,7 @@ impl Simulation {
             self.set_rng_state(&state.rng);
             return Ok(());
         };
-        self.reset_to(scenario.clone())?;
+        self.place(scenario.clone(), EpisodeStart::Restored)?;
         let len = self.config.history_len;
         if !state.time_s.is_finite() {
             return Err(EnvError::config("state.time_s", "must be finite"));

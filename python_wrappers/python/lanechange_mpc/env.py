@@ -154,7 +154,8 @@ class LaneChangeEnv(RustForm, gym.Env):
         """The normalised action ``driver`` (a built-in name or a registered :class:`lanechange_mpc.MpcDriver`'s
         name) would take for the agent's vehicle now, in float64: stepping with it drives exactly as the
         driver does in an evaluation (the action space's float32 would round it; the step maps the action
-        back to the very input), for a predictor that carries no state from one episode to the next. A
+        back to the very input), for a predictor that starts every episode over (it keeps no state, or forgets
+        it in ``reset()``). A
         driver whose MPC linearises along its previous plan (``linearization="previous_plan"``) keeps that
         plan between calls, so its answer depends on whether it was asked at the steps before."""
         return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float64)

@@ -5,8 +5,9 @@ A predictor is any object with ``predict(request) -> array (steps, 2)``: the TV'
 (:class:`PredictionRequest`) carries the TV's observed history (``(M, 2)``, ``history_dt_s`` apart,
 oldest first, the last row current), its heading and speed, how many steps are wanted and how far apart,
 the road's lanes, and the requesting vehicle's own state and history (for interaction-aware
-predictors). Optional attributes: ``name`` (a str for results; default the class name) and
-``needs_true_future = True`` (oracle-style: ``request.true_future`` is then filled in). The MPC drivers
+predictors). Optional attributes: ``name`` (a str for results; default the class name),
+``needs_true_future = True`` (oracle-style: ``request.true_future`` is then filled in), ``shared`` and a
+method ``reset()``, called when an episode starts (see :class:`Predictor`). The MPC drivers
 call ``predict`` once per vehicle and control step; the built-in predictors also have
 ``predict_batch(requests) -> array (B, steps, 2)`` for offline use.
 
@@ -37,6 +38,12 @@ class Predictor(Protocol):
     there, and episodes run on worker threads); copies and restored states of an environment the
     snapshot's copy. ``shared = True`` declares that ``predict`` keeps no state between calls: one object
     then serves all of them and is never copied (a large model, or one that cannot be deep-copied).
+
+    A method ``reset()`` (optional) forgets what earlier episodes taught the predictor: each environment
+    calls it on its object when an episode starts (``reset``, a vector environment's autoreset, each
+    evaluation episode), before the episode's first ``predict``; restoring a state is no new episode and
+    does not call it. An exception in it is a :class:`lanechange_mpc.DriverError` from the environment's
+    ``reset``.
     """
 
     def predict(self, request: PredictionRequest) -> np.ndarray: ...
