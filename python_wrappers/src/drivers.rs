@@ -73,7 +73,7 @@ pub fn factory(
             None => sim.mpc(role),
         };
         let predictor: Box<dyn TrajectoryPredictor> = match objects {
-            PredictorObjects::Given => predictor.clone_box(),
+            PredictorObjects::Given => Box::new(predictor.on_same_object()),
             PredictorObjects::CopiedPerDriver => Box::new(
                 predictor.own_copy(&driver_name).map_err(|e| EnvError::predictor_failed(driver_name.clone(), &e))?,
             ),

@@ -8,17 +8,16 @@ use pyo3::prelude::*;
 use crate::arrays::describe;
 use crate::predictors::PyPredictionRequest;
 
-/// A user predictor: any Python object with `predict(request) -> array (steps, 2)`. Its clones share the
-/// one Python object (an oracle's look-ahead calls it on the states it simulates); [`own_copy`](Self::own_copy)
-/// gives a driver a copy of its own (each sub-environment of a batch gets its own from the Python side).
+/// A user predictor: any Python object with `predict(request) -> array (steps, 2)`. An environment's
+/// drivers call the object they were given ([`on_same_object`](Self::on_same_object)); a clone (a driver
+/// simulated ahead by an oracle) and [`own_copy`](Self::own_copy) (an evaluation episode's driver) call a
+/// copy of their own, so that neither changes the state the object keeps between calls.
 pub struct PyPredictor {
     object: Py<PyAny>,
     /// The object's `name` attribute, else its class name: what errors and results call it.
     name: String,
     /// The object's `needs_true_future` attribute (default false): oracles get the TV's true future.
     needs_true_future: bool,
-    /// Whether the object has a callable `reset()`, called when an episode starts.
-    resets: bool,
 }
 
 impl PyPredictor {
@@ -34,8 +33,7 @@ impl PyPredictor {
         let name = object.getattr("name").ok().and_then(|n| n.extract::<String>().ok()).unwrap_or(class);
         let needs_true_future =
             object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
-        let resets = object.getattr("reset").map(|r| r.is_callable()).unwrap_or(false);
-        Ok(Self { object: object.clone().unbind(), name, needs_true_future, resets })
+        Ok(Self { object: object.clone().unbind(), name, needs_true_future })
     }
 
     /// This predictor on the object a copy of driver `driver` calls (`lanechange_mpc.drivers.copy_predictor`:
@@ -52,14 +50,13 @@ impl PyPredictor {
         })
     }
 
-    /// This predictor on the same Python object (what a clone of a driver shares).
+    /// This predictor on the same Python object: what an environment's driver calls.
+    pub fn on_same_object(&self) -> Self {
+        Python::attach(|py| self.same_object(py))
+    }
+
     fn same_object(&self, py: Python<'_>) -> Self {
-        Self {
-            object: self.object.clone_ref(py),
-            name: self.name.clone(),
-            needs_true_future: self.needs_true_future,
-            resets: self.resets,
-        }
+        Self { object: self.object.clone_ref(py), name: self.name.clone(), needs_true_future: self.needs_true_future }
     }
 
     fn fail(&self, reason: impl Into<String>) -> PredictorError {
@@ -131,17 +128,33 @@ impl TrajectoryPredictor for PyPredictor {
         Python::attach(|py| self.answer(py, request))
     }
 
+    /// Calls the object's `reset()`, looked up now (an attribute set after the environment was built
+    /// counts); none, or `reset = None`, is no reset. Anything else that is not a plain method (a value, a
+    /// coroutine function) is an error rather than a reset silently skipped.
     fn reset(&mut self) -> Result<(), PredictorError> {
-        if !self.resets {
-            return Ok(());
-        }
         keep_python_thread_state();
         Python::attach(|py| {
-            self.object
-                .bind(py)
-                .call_method0(pyo3::intern!(py, "reset"))
-                .map(|_| ())
-                .map_err(|e| PredictorError::failed_with(&self.name, format!("reset raised {e}"), e))
+            let object = self.object.bind(py);
+            let reset = match object.getattr_opt(pyo3::intern!(py, "reset")) {
+                Ok(Some(reset)) if !reset.is_none() => reset,
+                Ok(_) => return Ok(()),
+                Err(e) => {
+                    return Err(PredictorError::failed_with(&self.name, format!("reading `reset` raised {e}"), e))
+                }
+            };
+            if !reset.is_callable() {
+                return Err(
+                    self.fail(format!("`reset` must be a method taking no arguments, got {}", describe(&reset)))
+                );
+            }
+            let returned =
+                reset.call0().map_err(|e| PredictorError::failed_with(&self.name, format!("reset raised {e}"), e))?;
+            if returned.hasattr(pyo3::intern!(py, "__await__")).unwrap_or(false) {
+                // Closed, as it will never run (Python would warn that it was never awaited).
+                let _ = returned.call_method0(pyo3::intern!(py, "close"));
+                return Err(self.fail("reset returned an awaitable (an `async def`?); it must be a plain method"));
+            }
+            Ok(())
         })
     }
 
@@ -149,7 +162,9 @@ impl TrajectoryPredictor for PyPredictor {
         self.needs_true_future
     }
 
+    /// A copy for a driver simulated ahead: [`own_copy`](Self::own_copy), or, for an object that cannot be
+    /// copied (the forms have refused it everywhere else unless it is `shared`), the object itself.
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
-        Box::new(Python::attach(|py| self.same_object(py)))
+        Box::new(self.own_copy(&self.name).unwrap_or_else(|_| self.on_same_object()))
     }
 }

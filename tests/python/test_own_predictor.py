@@ -679,3 +679,193 @@ def test_a_predictor_whose_reset_raises_stops_the_reset_with_the_drivers_name():
     mine.refuse = False
     env.reset(seed=0)
     env.step(np.zeros(2))
+
+
+class ResetFailsOnceAmongCopies(NumpyConstantVelocity):
+    """Refuses the ``at``-th reset that it and its copies make together (a count on the class, which copies
+    share), so one sub-environment of a vector environment fails to start its episode while the others do."""
+
+    name = "reset_fails_once"
+    resets_by_all = 0
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def reset(self) -> None:
+        type(self).resets_by_all += 1
+        if type(self).resets_by_all == self.at:
+            raise RuntimeError("lost its calibration")
+
+
+@pytest.mark.parametrize("when", ["reset", "autoreset"])
+def test_a_vector_reset_that_fails_in_one_environment_says_so_and_is_refused_until_reset(when):
+    steps = 2
+    ResetFailsOnceAmongCopies.resets_by_all = 0
+    vector = gym.make_vec(
+        "LaneChangeMPC-v0",
+        num_envs=4,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=steps,
+        agent="tv",
+        ev_driver=MpcDriver(ResetFailsOnceAmongCopies(at=3 if when == "reset" else 7)),
+    )
+    if when == "reset":
+        with pytest.raises(DriverError, match=r"environment \d.*lost its calibration.*reset again"):
+            vector.reset(seed=0)
+    else:
+        vector.reset(seed=0)
+        for _ in range(steps):
+            vector.step(np.zeros((4, 2)))
+        with pytest.raises(DriverError, match=r"environment \d.*lost its calibration"):
+            vector.step(np.zeros((4, 2)))  # the autoreset step
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="failed a (reset|step) that the others took"):
+        vector.step(np.zeros((4, 2)))
+    # A reset starts every sub-environment over: they step again as a vector environment never failed.
+    fresh = gym.make_vec(
+        "LaneChangeMPC-v0", num_envs=4, vectorization_mode="vector_entry_point", agent="tv", ev_driver=MpcDriver(NumpyConstantVelocity())
+    )
+    for env in (vector, fresh):
+        env.reset(seed=0)
+    for _ in range(steps):
+        np.testing.assert_array_equal(vector.step(np.zeros((4, 2)))[0], fresh.step(np.zeros((4, 2)))[0])
+
+
+class LoggedSpeedFilter(ResettingSmoothedSpeed):
+    """The resetting filter, logging its calls on the class (shared by its copies) with the object's id."""
+
+    log: list[tuple[str, int]] = []
+
+    def reset(self) -> None:
+        super().reset()
+        LoggedSpeedFilter.log.append(("reset", id(self)))
+
+    def predict(self, request):
+        LoggedSpeedFilter.log.append(("predict", id(self)))
+        return super().predict(request)
+
+
+def test_a_baseline_drivers_predictor_is_reset_before_its_first_prediction_and_at_each_episode():
+    LoggedSpeedFilter.log = []
+    mine = LoggedSpeedFilter()
+    mine.speed = 99.0  # left over from an earlier use
+    env = gym.make("LaneChangeMPC-v0")
+    obs, _ = env.reset(seed=0)
+    policy = MpcPolicy(env, predictor=mine)  # registered mid-episode: its driver starts on first use
+    for _ in range(2):
+        for _ in range(3):
+            obs = env.step(policy.predict(obs)[0])[0]
+        obs, _ = env.reset(seed=1)
+    assert LoggedSpeedFilter.log == [("reset", id(mine))] + [("predict", id(mine))] * 3 + [("reset", id(mine))] + [("predict", id(mine))] * 3 + [
+        ("reset", id(mine))
+    ]
+
+
+def test_an_oracle_looking_ahead_drives_a_copy_of_the_other_drivers_predictor():
+    LoggedSpeedFilter.log = []
+    mine = LoggedSpeedFilter()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+    oracle = MpcPolicy(env, "oracle_mpc")
+    obs, _ = env.reset(seed=0)
+    actions = []
+    for _ in range(10):
+        actions.append(oracle.predict(obs)[0])
+        obs = env.step(actions[-1])[0]
+    assert [event for event in LoggedSpeedFilter.log if event[1] == id(mine)] == [("reset", id(mine))] + [("predict", id(mine))] * 10, (
+        "the TV's own object answers once per step; the look-ahead's calls go to copies"
+    )
+    # So the oracle's questions leave the episode as it is: replaying its actions gives the same one.
+    replay = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(LoggedSpeedFilter()))
+    replayed = replay.reset(seed=0)[0]
+    for action in actions:
+        replayed = replay.step(action)[0]
+    np.testing.assert_array_equal(replayed, obs)
+
+
+@pytest.mark.parametrize("form", ["single", "vector"])
+def test_after_a_failed_reset_copies_work_and_refuse_to_step_until_reset(form):
+    ResetFailsOnceAmongCopies.resets_by_all = 0
+    envs = 1 if form == "single" else 2
+    keywords = dict(agent="tv", ev_driver=MpcDriver(ResetFailsOnceAmongCopies(at=envs + 1)))  # the second reset's first
+    env = (
+        gym.make("LaneChangeMPC-v0", **keywords)
+        if form == "single"
+        else gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", **keywords)
+    )
+    action = np.zeros(2) if form == "single" else np.zeros((2, 2))
+    env.reset(seed=0)
+    env.step(action)
+    with pytest.raises(DriverError, match="lost its calibration"):
+        env.reset(seed=1)
+    restored = type(env.unwrapped)(**keywords) if form == "single" else None
+    copies = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    if restored is not None:
+        restored.reset(seed=5)
+        restored.set_state(env.unwrapped.get_state())
+        copies.append(restored)
+    for twin in [env, *copies]:
+        with pytest.raises(lanechange_mpc.EpisodeStateError, match="reset"):
+            twin.step(action)
+        twin.reset(seed=1)
+        twin.step(action)
+
+
+def test_a_baseline_drivers_failed_reset_leaves_no_episode_under_way():
+    ResetFailsOnceAmongCopies.resets_by_all = 0
+    env = gym.make("LaneChangeMPC-v0")
+    policy = MpcPolicy(env, predictor=ResetFailsOnceAmongCopies(at=2))
+    obs, _ = env.reset(seed=0)
+    env.step(policy.predict(obs)[0])  # the driver starts here: reset 1
+    with pytest.raises(DriverError, match="lost its calibration"):
+        env.reset(seed=1)  # reset 2
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="reset failed"):
+        env.step(np.zeros(2))
+    obs, _ = env.reset(seed=1)
+    env.step(policy.predict(obs)[0])
+
+
+def test_a_reset_that_is_not_a_plain_method_is_an_error_and_one_set_later_counts():
+    class Valued(NumpyConstantVelocity):
+        reset = 5
+
+    class Asynchronous(NumpyConstantVelocity):
+        async def reset(self) -> None:
+            pass
+
+    class Disabled(NumpyConstantVelocity):
+        reset = None
+
+    for predictor, message in ((Valued(), "`reset` must be a method taking no arguments, got"), (Asynchronous(), "awaitable")):
+        env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(predictor))
+        with pytest.raises(DriverError, match=message):
+            env.reset(seed=0)
+    gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(Disabled())).reset(seed=0)
+    later = NumpyConstantVelocity()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(later))
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    later.reset = lambda: setattr(later, "calls", 0)
+    env.reset(seed=0)
+    assert later.calls == 0, "a reset set on the object after the environment was built is called"
+
+
+def test_the_public_submodules_are_reachable_after_a_plain_import():
+    code = "import lanechange_mpc; print(lanechange_mpc.env.LaneChangeEnv.__name__, lanechange_mpc.policies.MpcPolicy.__name__)"
+    out = subprocess.run([REPO / ".venv/bin/python", "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["LaneChangeEnv", "MpcPolicy"]
+
+
+def test_mpc_drivers_show_the_predictor_objects_an_environment_and_its_copies_call():
+    mine = ResettingSmoothedSpeed()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    twin = copy.deepcopy(env)
+    (driver,) = twin.unwrapped.mpc_drivers
+    assert env.unwrapped.mpc_drivers[0].predictor is mine and driver.predictor is not mine
+    assert (driver.predictor.speed, driver.predictor.calls) == (mine.speed, mine.calls)
+    twin.step(np.zeros(2))
+    assert (driver.predictor.calls, mine.calls) == (2, 1)
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(mine))
+    objects = [drivers[0].predictor for drivers in vec.unwrapped.mpc_drivers]
+    assert objects[0] is mine and len({id(o) for o in objects}) == 3

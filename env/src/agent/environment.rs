@@ -297,8 +297,20 @@ impl AgentEnv {
         &self.sim
     }
 
-    /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given).
+    /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given). If a
+    /// driver fails to start it, no episode is under way: stepping waits for the next reset, and a snapshot
+    /// holds no part of the episode before.
     pub fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
+        let started = self.start_episode(seed, scenario);
+        if started.is_err() {
+            self.sim.abandon_episode();
+            self.trajectory = None;
+            self.baseline_inputs = [None; 2];
+        }
+        started
+    }
+
+    fn start_episode(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
         let scenario = match scenario {
             Some(s) => self.sim.reset_to(s)?.clone(),
             None => self.sim.reset(seed)?.clone(),
@@ -515,6 +527,7 @@ impl AgentEnv {
                 let mut driver = self.registry.build("driver", name, s, role)?.expect("only `external` has no driver");
                 if let Some(scenario) = self.sim.scenario() {
                     driver.reset(if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &s.road);
+                    driver.start_episode()?;
                 }
                 self.baselines.push((role, name.clone(), driver));
                 self.baselines.len() - 1

@@ -211,12 +211,17 @@ impl Simulation {
                 .filter_map(|vehicle| vehicle.driver.as_deref_mut())
                 .try_for_each(|d| d.start_episode());
             if let Err(e) = started {
-                // Half started: stepping must wait for the next reset.
-                self.scenario = None;
+                self.abandon_episode();
                 return Err(e);
             }
         }
         Ok(self.scenario.insert(scenario))
+    }
+
+    /// Leaves the episode half started by a failed reset: stepping waits for the next reset, and a
+    /// snapshot holds the random generator alone (as before the first reset).
+    pub fn abandon_episode(&mut self) {
+        self.scenario = None;
     }
 
     /// Advances one control period. `None` lets the vehicle's driver act; an externally driven vehicle
@@ -228,7 +233,9 @@ impl Simulation {
         tv_input: Option<ControlInput>,
     ) -> Result<StepRecord, EnvError> {
         if self.scenario.is_none() {
-            return Err(EnvError::State("call reset before step".into()));
+            return Err(EnvError::State(
+                "call reset before step (no episode has started, or the last reset failed)".into(),
+            ));
         }
         if self.terminated {
             return Err(EnvError::State("the episode has terminated (collision or off-road); call reset".into()));

@@ -4,7 +4,9 @@ Predictive Controlled Vehicles")."""
 
 from __future__ import annotations
 
+import importlib
 import json
+import pkgutil
 from typing import Any
 
 from lanechange_mpc import _core, predictors
@@ -96,3 +98,14 @@ def paper_scenario(ev_driver: str = "gru_mpc", steps: int = 11, config: dict[str
     """
     text = paper_scenario_json(ev_driver, steps, None if config is None else json.dumps(config))
     return json.loads(text)
+
+
+#: The public submodules, imported on first use (``lanechange_mpc.env.LaneChangeEnv`` after a plain
+#: ``import lanechange_mpc``) so that importing the package stays as cheap as its core.
+_SUBMODULES = frozenset(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"lanechange_mpc.{name}")
+    raise AttributeError(f"module 'lanechange_mpc' has no attribute {name!r}")

@@ -113,6 +113,16 @@ class RustForm:
             frames.append(core.render_rgb(i, *self.render_size, hud))
         return frames
 
+    @property
+    def mpc_drivers(self) -> tuple[Any, ...]:
+        """The :class:`lanechange_mpc.MpcDriver` values this environment drives with and answers baseline
+        actions with, so their ``predictor`` is the object it calls: the one given, or, in a copy or a
+        restored state, the copy's own (which a handle to the object given no longer reaches). A vector
+        environment has one tuple per sub-environment."""
+        if self._batch:
+            return tuple(tuple(env_drivers) for env_drivers in self._drivers)
+        return tuple(self._drivers)
+
     def _register_driver(self, driver: Any) -> None:
         """Adds an :class:`lanechange_mpc.MpcDriver` for baseline actions (kept for state copies). A driver
         of a registered name counts as that one if its predictor's class, MPC config and kind match (a

@@ -124,6 +124,7 @@ class LaneChangeEnv(RustForm, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         episode_seed, scenario = episode_from_reset(self.np_random, options)
+        self._needs_reset = True  # until the core has started the episode (a driver may fail to)
         (obs,) = self._open_core().reset(episode_seed, scenario)
         self._needs_reset = False
         self._last_reward = None
@@ -135,7 +136,7 @@ class LaneChangeEnv(RustForm, gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
-            raise _core.EpisodeStateError("call reset() before step() (the episode has not started or has terminated)")
+            raise _core.EpisodeStateError("call reset() before step() (no episode has started, the last one has ended, or its reset failed)")
         obs, reward, terminated, truncated, info = self._step_one(action)
         # The core returns Python floats and bools (what SB3's checker asks for).
         self._needs_reset = terminated or truncated
