@@ -1,7 +1,8 @@
 """Writes the tables of docs/benchmarks.md from the benchmark files, so that every figure there is one a
 command wrote: results/benchmarks/lanechange_bench.json (`lanechange bench --json`), its held-out twin
-lanechange_bench_seed10000.json (`--seed 10000`) and python_bench.json (`python -m lanechange_mpc.bench
---steps 20000 --rounds 3 --mpc --copies --out ...`). The tables replace what lies between the markers
+lanechange_bench_seed10000.json (`--seed 10000`), python_bench.json (`python -m lanechange_mpc.bench
+--steps 20000 --rounds 3 --mpc --copies --out ...`) and batched_predictor.json (`python -m
+lanechange_mpc.bench --batched-predictor --steps 64000 --rounds 5 --out ...`). The tables replace what lies between the markers
 `<!-- tables: begin -->` and `<!-- tables: end -->`.
 
     .venv/bin/python scripts/benchmark_tables.py [--check]
@@ -146,9 +147,19 @@ def python_tables(p: dict[str, Any]) -> list[str]:
     return rows
 
 
+def batched_predictor_table(p: dict[str, Any]) -> list[str]:
+    rows = [
+        "| native vector env, TV-MPC on a shared numpy CV predictor (steps/s, best of interleaved rounds) | `predict` per sub-environment | `predict_batch` per step | ratio |",
+        "| --- | --- | --- | --- |",
+    ]
+    for n, row in p["batched_predictor"].items():
+        rows.append(f"| {n} envs | {rate(row['per_call_steps_per_s'])} | {rate(row['batched_steps_per_s'])} | {row['batched_over_per_call']:.2f}x |")
+    return rows
+
+
 def tables() -> str:
     default, heldout, python = load("lanechange_bench.json"), load("lanechange_bench_seed10000.json"), load("python_bench.json")
-    return "\n".join([*rust_table(default, heldout), "", *python_tables(python)])
+    return "\n".join([*rust_table(default, heldout), "", *python_tables(python), "", *batched_predictor_table(load("batched_predictor.json"))])
 
 
 def main(argv: list[str] | None = None) -> int:

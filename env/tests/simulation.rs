@@ -593,3 +593,47 @@ fn a_predictor_whose_reset_fails_names_the_driver_and_the_episode_does_not_start
     }
     assert!(matches!(sim.step(None, None), Err(EnvError::State(_))));
 }
+
+#[test]
+fn a_supplied_prediction_replaces_the_predictors_call_in_its_own_context_only() {
+    use predictor::TrajectoryPredictor;
+    let mut original = sim(DriverKind::GruMpc, DriverKind::Mpc);
+    original.reset(Some(4)).unwrap();
+    for _ in 0..6 {
+        original.step(None, None).unwrap();
+    }
+    let answer = |s: &Simulation, predictor: &mut dyn TrajectoryPredictor| {
+        predictor.predict(&s.prediction_request(Role::Ev).expect("the GRU-MPC asks")).unwrap()
+    };
+    assert!(original.prediction_request(Role::Tv).is_none(), "the TV-MPC has no predictor");
+    let step = |s: &mut Simulation| serde_json::to_value(s.step(None, None).unwrap()).unwrap();
+
+    // The GRU's own answer, supplied, gives the step the GRU's call gives.
+    let mut supplied = original.clone();
+    let gru = answer(&supplied, &mut predictor::GruPredictor::shipped());
+    supplied.supply_prediction(Role::Ev, gru).unwrap();
+    assert_eq!(step(&mut supplied), step(&mut original.clone()));
+
+    // Another answer is used instead of the predictor's ...
+    let mut other = original.clone();
+    let cv = answer(&other, &mut predictor::ConstantVelocity);
+    other.supply_prediction(Role::Ev, cv.clone()).unwrap();
+    let with_cv = step(&mut other);
+    assert_eq!(with_cv["ev_prediction_of_tv"], serde_json::to_value(&cv).unwrap());
+    assert_ne!(with_cv, step(&mut original.clone()));
+    // ... but only in the context it answers: a step later it is ignored, and a wrong length is refused.
+    let mut stale = original.clone();
+    stale.supply_prediction(Role::Ev, cv.clone()).unwrap();
+    stale
+        .restore(&{
+            let mut later = original.clone();
+            later.step(None, None).unwrap();
+            later.snapshot()
+        })
+        .unwrap();
+    let mut later = original.clone();
+    later.step(None, None).unwrap();
+    assert_eq!(step(&mut stale), step(&mut later));
+    assert!(original.supply_prediction(Role::Ev, cv[..3].to_vec()).is_err());
+    assert!(original.supply_prediction(Role::Tv, cv).is_err());
+}

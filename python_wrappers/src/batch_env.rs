@@ -3,7 +3,7 @@
 use std::sync::Mutex;
 
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
-use env::DriverRegistry;
+use env::{DriverRegistry, EnvError};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
@@ -12,6 +12,8 @@ use crate::drivers::{clone_specs, registry, DriverSpec, PredictorObjects};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
+use crate::predictors::PyPredictionRequest;
+use crate::py_predictor::PyPredictor;
 use crate::snapshots::{config_difference, read_snapshot, reduced, Reduced};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
@@ -177,6 +179,29 @@ impl BatchEnv {
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
         batch_step_result(py, step, (n, obs_len), mode, options)
+    }
+
+    /// Answers the prediction requests that the driven vehicles' drivers (all named ``driver``, on
+    /// ``predictor``) will make at the next step in one call of ``predictor.predict_batch(requests) ->
+    /// array (len(requests), steps, 2)``, and hands each driver its row, so that the step calls no
+    /// ``predict``. Returns how many requests were answered (sub-environments about to autoreset make
+    /// none). A wrong answer is a ``DriverError`` naming ``driver``, and nothing is handed over.
+    fn supply_predictions(&self, py: Python<'_>, predictor: &Bound<'_, PyAny>, driver: &str) -> PyResult<usize> {
+        let predictor = PyPredictor::new(predictor)?;
+        // Owned requests: the environment is not held while the predictor runs (it may look at it).
+        let (indices, requests): (Vec<usize>, Vec<PyPredictionRequest>) = lock(&self.inner)?
+            .prediction_requests()
+            .enumerate()
+            .filter_map(|(i, r)| Some((i, PyPredictionRequest::from_request(&r?))))
+            .unzip();
+        let answers = predictor
+            .answer_batch(py, requests)
+            .map_err(|e| to_py(EnvError::predictor_failed(driver.to_owned(), &e)))?;
+        let mut inner = lock(&self.inner)?;
+        for (&i, positions) in indices.iter().zip(answers) {
+            inner.supply_prediction(i, positions).map_err(to_py)?;
+        }
+        Ok(indices.len())
     }
 
     /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`

@@ -1,7 +1,8 @@
 //! A Python object with `predict(request)` as one more `TrajectoryPredictor`: the MPC drivers, the
 //! simulation and the evaluation use it exactly like the built-in predictors.
 
-use numpy::{AllowTypeChange, PyArrayLike2};
+use numpy::ndarray::ArrayView2;
+use numpy::{AllowTypeChange, PyArrayLike2, PyArrayLike3};
 use predictor::{PredictionRequest, PredictorError, TrajectoryPredictor};
 use pyo3::prelude::*;
 
@@ -65,33 +66,73 @@ impl PyPredictor {
 
     /// The object's answer to `request`, checked: shape `(steps, 2)`, finite.
     fn answer(&self, py: Python<'_>, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
-        let steps = request.steps;
-        let expected = || {
-            format!(
-                "expected an array of shape ({steps}, 2): [x, y] in metres at {} s, {} s, ... ahead",
-                request.step_dt_s,
-                2.0 * request.step_dt_s
-            )
-        };
         let argument = Py::new(py, PyPredictionRequest::from_request(request)).map_err(|e| self.fail(e.to_string()))?;
         let value = self
             .object
             .bind(py)
             .call_method1(pyo3::intern!(py, "predict"), (argument,))
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict raised {e}"), e))?;
+        let expected = || expected_shape("", request);
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
         let view = array.as_array();
-        if view.dim() != (steps, 2) {
+        if view.dim() != (request.steps, 2) {
             return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
         }
-        let rows: Vec<[f64; 2]> = view.rows().into_iter().map(|r| [r[0], r[1]]).collect();
-        if let Some(k) = rows.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
-            return Err(self
-                .fail(format!("returned a non-finite position {:?} at row {k}; every value must be finite", rows[k])));
-        }
-        Ok(rows)
+        self.finite_rows(view, "")
     }
+
+    /// The object's `predict_batch(requests) -> array (len(requests), steps, 2)`, checked like
+    /// [`answer`](Self::answer) row by row, for requests of one driver (so of one `steps` and spacing).
+    pub fn answer_batch(
+        &self,
+        py: Python<'_>,
+        requests: Vec<PyPredictionRequest>,
+    ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+        let Some(first) = requests.first().cloned() else { return Ok(Vec::new()) };
+        let first = first.as_request();
+        let count = requests.len();
+        let arguments = requests
+            .into_iter()
+            .map(|r| Py::new(py, r))
+            .collect::<PyResult<Vec<_>>>()
+            .map_err(|e| self.fail(e.to_string()))?;
+        let value = self
+            .object
+            .bind(py)
+            .call_method1(pyo3::intern!(py, "predict_batch"), (arguments,))
+            .map_err(|e| PredictorError::failed_with(&self.name, format!("predict_batch raised {e}"), e))?;
+        let expected = || expected_shape(&format!("{count}, "), &first);
+        let array: PyArrayLike3<'_, f64, AllowTypeChange> =
+            value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
+        let view = array.as_array();
+        if view.dim() != (count, first.steps, 2) {
+            return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
+        }
+        view.outer_iter().enumerate().map(|(i, rows)| self.finite_rows(rows, &format!("request {i}, "))).collect()
+    }
+
+    /// `view`'s rows as positions, all finite.
+    fn finite_rows(&self, view: ArrayView2<'_, f64>, place: &str) -> Result<Vec<[f64; 2]>, PredictorError> {
+        let rows: Vec<[f64; 2]> = view.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        match rows.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+            Some(k) => Err(self.fail(format!(
+                "returned a non-finite position {:?} at {place}row {k}; every value must be finite",
+                rows[k]
+            ))),
+            None => Ok(rows),
+        }
+    }
+}
+
+/// What a predictor must return for `request`, with `leading` dimensions before `(steps, 2)`.
+fn expected_shape(leading: &str, request: &PredictionRequest<'_>) -> String {
+    format!(
+        "expected an array of shape ({leading}{}, 2): [x, y] in metres at {} s, {} s, ... ahead",
+        request.steps,
+        request.step_dt_s,
+        2.0 * request.step_dt_s
+    )
 }
 
 std::thread_local! {

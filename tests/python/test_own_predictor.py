@@ -869,3 +869,134 @@ def test_mpc_drivers_show_the_predictor_objects_an_environment_and_its_copies_ca
     vec = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(mine))
     objects = [drivers[0].predictor for drivers in vec.unwrapped.mpc_drivers]
     assert objects[0] is mine and len({id(o) for o in objects}) == 3
+
+
+class BatchedConstantVelocity(NumpyConstantVelocity):
+    """The numpy CV predictor, shared and answering a batch of requests in one vectorised call."""
+
+    shared = True
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.batches: list[int] = []
+
+    def predict_batch(self, requests: list[predictors.PredictionRequest]) -> np.ndarray:
+        self.batches.append(len(requests))
+        position = np.array([r.position for r in requests])
+        heading, speed = np.array([r.heading for r in requests]), np.array([r.speed for r in requests])
+        d = np.arange(1, requests[0].steps + 1)[None, :] * requests[0].step_dt_s * speed[:, None]
+        return np.stack([position[:, :1] + d * np.cos(heading)[:, None], position[:, 1:] + d * np.sin(heading)[:, None]], axis=2)
+
+
+class SharedConstantVelocity(NumpyConstantVelocity):
+    shared = True
+
+
+@pytest.mark.parametrize("form", ["vector", "sb3"])
+def test_a_vector_env_asks_a_shared_batch_predictor_once_per_step_and_drives_as_with_single_calls(form):
+    from lanechange_mpc.sb3 import make_vec_env
+
+    n, steps = 4, 30
+
+    def run(predictor):
+        keywords = dict(tv_driver=MpcDriver(predictor), max_episode_steps=7, info="full")
+        if form == "vector":
+            env = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point", **keywords)
+            record = [env.reset(seed=5)[0]]
+            step = env.step
+        else:
+            env = make_vec_env(n, **keywords)
+            env.seed(5)
+            record = [env.reset()]
+
+            def step(actions):
+                env.step_async(actions)
+                return env.step_wait()
+
+        rng = np.random.default_rng(1)
+        for _ in range(steps):
+            record.extend(np.asarray(part, dtype=np.float64).ravel() for part in step(rng.uniform(-1, 1, (n, 2)))[:3])
+        return record, env
+
+    batched = BatchedConstantVelocity()
+    with_batches, env = run(batched)
+    one_by_one = SharedConstantVelocity()
+    with_single_calls, _ = run(one_by_one)
+    for a, b in zip(with_batches, with_single_calls):
+        np.testing.assert_array_equal(a, b)
+    assert batched.calls == 0, "the batch answers every request: predict is never called"
+    assert len(batched.batches) == steps and sum(batched.batches) == one_by_one.calls
+    if form == "vector":
+        assert min(batched.batches) < n, "sub-environments about to autoreset (next step) make no request"
+    else:
+        assert set(batched.batches) == {n}, "SB3's autoreset is in the same step: every sub-environment asks"
+    # Copies batch too, on the one shared object, and continue bit for bit.
+    twin = copy.deepcopy(env)
+    before = len(batched.batches)
+    actions = np.zeros((n, 2))
+    if form == "vector":
+        np.testing.assert_array_equal(env.step(actions)[0], twin.step(actions)[0])
+    else:
+        env.step_async(actions)
+        twin.step_async(actions)
+        np.testing.assert_array_equal(env.step_wait()[0], twin.step_wait()[0])
+    assert len(batched.batches) == before + 2 and batched.calls == 0
+
+
+@pytest.mark.parametrize("mode", ["shape", "nan", "raises"])
+def test_a_bad_batch_answer_names_the_driver_and_hands_nothing_over(mode):
+    class Bad(BatchedConstantVelocity):
+        name = "bad_batch"
+        broken = True
+
+        def predict_batch(self, requests):
+            answer = super().predict_batch(requests)
+            if not self.broken:
+                return answer
+            if mode == "raises":
+                raise RuntimeError("out of memory")
+            if mode == "nan":
+                answer[1, 2, 0] = np.nan
+                return answer
+            return answer[:, :-1]
+
+    bad = Bad()
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(bad))
+    fresh = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(BatchedConstantVelocity()))
+    for env in (vec, fresh):
+        env.reset(seed=2)
+    message = {
+        "shape": r"shape \(3, 10, 2\).*got shape \[3, 9, 2\]",
+        "nan": "non-finite position.*request 1, row 2",
+        "raises": "predict_batch raised.*out of memory",
+    }[mode]
+    with pytest.raises(DriverError, match=rf"bad_batch_mpc.*{message}"):
+        vec.step(np.zeros((3, 2)))
+    bad.broken = False  # nothing was stepped: the environment goes on as if the failed call never happened
+    for _ in range(3):
+        np.testing.assert_array_equal(vec.step(np.zeros((3, 2)))[0], fresh.step(np.zeros((3, 2)))[0])
+
+
+def test_a_predictor_calling_its_own_environment_from_inside_a_step_gets_an_error_not_a_hang():
+    code = """
+import gymnasium as gym, numpy as np, lanechange_mpc
+from lanechange_mpc import MpcDriver
+
+class Peeking:
+    shared = True
+    env = None
+    def predict(self, request):
+        self.env.unwrapped.get_state()
+        return np.zeros((request.steps, 2))
+
+peeking = Peeking()
+env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(peeking))
+peeking.env = env
+env.reset(seed=0)
+try:
+    env.step(np.zeros(2))
+except lanechange_mpc.DriverError as e:
+    print(type(e.__cause__).__name__, e)
+"""
+    out = subprocess.run([REPO / ".venv/bin/python", "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    assert "Peeking_mpc driver failed" in out and "borrowed" in out, out

@@ -1,5 +1,6 @@
 //! Many single-agent environments stepped together in Rust threads, with Gymnasium's or SB3's autoreset, and their snapshots.
 
+use predictor::PredictionRequest;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -234,6 +235,30 @@ impl BatchAgentEnv {
 
     pub fn envs(&self) -> impl Iterator<Item = &AgentEnv> {
         self.slots.iter().map(|s| &s.env)
+    }
+
+    /// The request each sub-environment's driven vehicle's driver will put to its predictor at the next
+    /// step ([`Simulation::prediction_request`](crate::Simulation::prediction_request)), for one batched
+    /// call that answers them all (then [`supply_prediction`](Self::supply_prediction)); `None` for a
+    /// sub-environment that autoresets at the next step or whose driver makes none.
+    pub fn prediction_requests(&self) -> impl Iterator<Item = Option<PredictionRequest<'_>>> {
+        self.slots.iter().map(|s| {
+            if s.needs_reset || self.failed_step.is_some() {
+                return None;
+            }
+            s.env.simulation().prediction_request(s.env.driven_role()?)
+        })
+    }
+
+    /// Hands sub-environment `index`'s driven vehicle's driver the answer to its request of
+    /// [`prediction_requests`](Self::prediction_requests) for the next step.
+    pub fn supply_prediction(&mut self, index: usize, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        let count = self.slots.len();
+        let slot = self
+            .slots
+            .get_mut(index)
+            .ok_or_else(|| EnvError::config("index", format!("no environment {index} in a batch of {count}")))?;
+        slot.env.supply_prediction(positions)
     }
 
     /// Resets every environment; environment `i` draws its scenario from `seeds[i]` when seeds are

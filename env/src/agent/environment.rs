@@ -297,6 +297,21 @@ impl AgentEnv {
         &self.sim
     }
 
+    /// The vehicle no agent drives (`None` with two agents): its driver acts at every step.
+    pub fn driven_role(&self) -> Option<Role> {
+        match self.config.agents.as_slice() {
+            [agent] => Some(agent.other()),
+            _ => None,
+        }
+    }
+
+    /// [`Simulation::supply_prediction`] for the driven vehicle's driver: its next step uses `positions`
+    /// instead of calling its predictor.
+    pub fn supply_prediction(&mut self, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        let role = self.driven_role().ok_or_else(|| EnvError::State("both vehicles are driven by agents".into()))?;
+        self.sim.supply_prediction(role, positions)
+    }
+
     /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given). If a
     /// driver fails to start it, no episode is under way: stepping waits for the next reset, and a snapshot
     /// holds no part of the episode before.

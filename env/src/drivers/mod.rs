@@ -18,6 +18,7 @@ pub use registry::{DriverFactory, DriverName, DriverRegistry, MAX_DRIVER_NAME_CH
 pub use scripted_lane_change::ScriptedLaneChangeDriver;
 
 use controller::{ControlInput, MpcSolution, MpcState, MpcStatus, QpBackendKind, VehicleState};
+use predictor::PredictionRequest;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EnvError;
@@ -143,6 +144,22 @@ pub trait Driver: Send {
     }
 
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError>;
+
+    /// The prediction request [`act`](Self::act) would put to this driver's predictor in `ctx`, for a
+    /// caller that answers many drivers' requests in one batched call and hands each its answer with
+    /// [`supply_prediction`](Self::supply_prediction); `None` (the default) for a driver without a
+    /// predictor, or one that needs the other vehicle's true future.
+    fn prediction_request<'a>(&self, _ctx: &DriverContext<'a>) -> Option<PredictionRequest<'a>> {
+        None
+    }
+
+    /// Gives the next [`act`](Self::act) the answer to [`prediction_request`](Self::prediction_request)
+    /// in `ctx`, so that it does not call its predictor; an act in another context ignores it. Answers
+    /// must be exactly what the predictor would have returned. The default, for drivers that make no
+    /// request, is an error.
+    fn supply_prediction(&mut self, _ctx: &DriverContext<'_>, _positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        Err(EnvError::State(format!("driver {} makes no prediction request", self.name())))
+    }
 
     /// How many future control periods of the other vehicle's true trajectory this driver needs in
     /// [`DriverContext::other_future`] (0 = none; only oracle-style drivers ask).

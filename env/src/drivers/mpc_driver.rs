@@ -20,6 +20,32 @@ pub struct MpcDriver {
     road: Road,
     /// The last call's plan, whose buffers the next call reuses (nothing carried: every call overwrites it).
     solution: MpcSolution,
+    /// A prediction answered for the next act by a batched call ([`Driver::supply_prediction`]), with the
+    /// context it answers; transient, so never part of the state.
+    supplied: Option<SuppliedPrediction>,
+}
+
+/// A supplied prediction and the context of its request: an act in any other context (a step that
+/// failed before acting, a restored state) calls the predictor instead.
+#[derive(Clone)]
+struct SuppliedPrediction {
+    time_s: f64,
+    own: [f64; 4],
+    other: [f64; 4],
+    positions: Vec<[f64; 2]>,
+}
+
+impl SuppliedPrediction {
+    fn answers(&self, ctx: &DriverContext<'_>) -> bool {
+        let (own, other): ([f64; 4], [f64; 4]) = (ctx.own.into(), ctx.other.into());
+        self.time_s.to_bits() == ctx.time_s.to_bits()
+            && bitwise_equal(&self.own, &own)
+            && bitwise_equal(&self.other, &other)
+    }
+}
+
+fn bitwise_equal(a: &[f64; 4], b: &[f64; 4]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 impl MpcDriver {
@@ -33,6 +59,7 @@ impl MpcDriver {
             task: None,
             road: Road::default(),
             solution: MpcSolution::default(),
+            supplied: None,
         })
     }
 
@@ -59,6 +86,23 @@ impl MpcDriver {
         &self.mpc
     }
 
+    /// The request to the predictor in `ctx` (the other vehicle as observed, the road, this vehicle).
+    fn request<'a>(&self, ctx: &DriverContext<'a>) -> PredictionRequest<'a> {
+        let config = self.mpc.config();
+        PredictionRequest {
+            history: ctx.other_history,
+            history_dt_s: ctx.history_dt_s,
+            heading: ctx.other.psi,
+            speed: ctx.other.v,
+            steps: config.horizon,
+            step_dt_s: config.sampling_time_s(),
+            true_future: ctx.other_future,
+            lanes: Some(*ctx.road),
+            ego_state: Some(ctx.own.into()),
+            ego_history: ctx.own_history,
+        }
+    }
+
     /// Replaces the task (a new reference lane or speed) without resetting the MPC: its previous plan and
     /// warm start stay, as for a driver changing its mind on the road.
     pub fn set_task(&mut self, task: DrivingTask) {
@@ -75,6 +119,7 @@ impl Driver for MpcDriver {
         self.task = Some(*task);
         self.road = *road;
         self.mpc.reset();
+        self.supplied = None;
     }
 
     fn start_episode(&mut self) -> Result<(), EnvError> {
@@ -90,24 +135,17 @@ impl Driver for MpcDriver {
         let y_ref = self.road.lane_center(task.reference_lane_at(ctx.time_s));
         let driver_error = |e: predictor::PredictorError| EnvError::predictor_failed(self.name.clone(), &e);
         let mut hedge = None;
+        let supplied = self.supplied.take().filter(|s| s.answers(ctx));
+        let request = self.request(ctx);
         let predicted = match self.predictor.as_mut() {
             Some(p) => {
-                let request = PredictionRequest {
-                    history: ctx.other_history,
-                    history_dt_s: ctx.history_dt_s,
-                    heading: ctx.other.psi,
-                    speed: ctx.other.v,
-                    steps: config.horizon,
-                    step_dt_s: config.sampling_time_s(),
-                    true_future: ctx.other_future,
-                    lanes: Some(*ctx.road),
-                    ego_state: Some(ctx.own.into()),
-                    ego_history: ctx.own_history,
-                };
                 if !p.needs_true_future() {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
                 }
-                Some(p.predict(&request).map_err(driver_error)?)
+                Some(match supplied {
+                    Some(s) => s.positions,
+                    None => p.predict(&request).map_err(driver_error)?,
+                })
             }
             None => None,
         };
@@ -124,6 +162,24 @@ impl Driver for MpcDriver {
             mpc: Some(MpcStats::from_solution(&self.solution)),
             predicted_other: predicted,
         })
+    }
+
+    fn prediction_request<'a>(&self, ctx: &DriverContext<'a>) -> Option<PredictionRequest<'a>> {
+        self.predictor.as_ref().filter(|p| !p.needs_true_future()).map(|_| self.request(ctx))
+    }
+
+    fn supply_prediction(&mut self, ctx: &DriverContext<'_>, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        let horizon = self.mpc.config().horizon;
+        if self.prediction_request(ctx).is_none() || positions.len() != horizon {
+            return Err(EnvError::State(format!(
+                "driver {} takes a supplied prediction of {horizon} positions only for its own request, got {}",
+                self.name,
+                positions.len()
+            )));
+        }
+        let (own, other) = (ctx.own.into(), ctx.other.into());
+        self.supplied = Some(SuppliedPrediction { time_s: ctx.time_s, own, other, positions });
+        Ok(())
     }
 
     fn other_future_steps(&self) -> usize {

@@ -4,7 +4,7 @@
 
 use controller::validation::{require_non_negative, require_positive};
 use controller::{MpcConfig, VehicleState};
-use predictor::{ConstantVelocity, TrajectoryPredictor};
+use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
 
 use super::{state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcDriver};
@@ -172,6 +172,14 @@ impl Driver for ReactiveMpcDriver {
 
     fn start_episode(&mut self) -> Result<(), EnvError> {
         self.mpc.start_episode()
+    }
+
+    fn prediction_request<'a>(&self, ctx: &DriverContext<'a>) -> Option<PredictionRequest<'a>> {
+        self.mpc.prediction_request(ctx)
+    }
+
+    fn supply_prediction(&mut self, ctx: &DriverContext<'_>, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        self.mpc.supply_prediction(ctx, positions)
     }
 
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {

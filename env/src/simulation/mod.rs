@@ -3,6 +3,7 @@
 
 use controller::{BicycleModel, ControlInput, MpcConfig, VehicleState};
 use nalgebra::Vector4;
+use predictor::PredictionRequest;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -330,28 +331,60 @@ impl Simulation {
     /// What `driver` would do for `role`'s vehicle now, from the same observations a vehicle's own
     /// driver gets (used for baseline policies that drive an agent's vehicle).
     pub fn consult(&self, role: Role, driver: &mut dyn Driver) -> Result<DriverDecision, EnvError> {
-        let (own, other) = match role {
-            Role::Ev => (&self.ev, &self.tv),
-            Role::Tv => (&self.tv, &self.ev),
-        };
+        let (own, other) = self.own_and_other(role);
         let future_steps = driver.other_future_steps();
         let future = if future_steps > 0 {
             simulate_ahead(&self.config, other, own.state, own.history_slice(), self.time_s, future_steps)
         } else {
             None
         };
-        let ctx = DriverContext {
+        driver.act(&self.context(role, future.as_deref()))
+    }
+
+    /// The request `role`'s driver would put to its predictor if the simulation stepped now
+    /// ([`Driver::prediction_request`]), for answering many simulations' requests in one batched call;
+    /// `None` without an episode under way or such a driver.
+    pub fn prediction_request(&self, role: Role) -> Option<PredictionRequest<'_>> {
+        if self.scenario.is_none() || self.terminated {
+            return None;
+        }
+        self.vehicle(role).driver.as_deref()?.prediction_request(&self.context(role, None))
+    }
+
+    /// Hands `role`'s driver the answer to its [`prediction_request`](Self::prediction_request) for the
+    /// next step ([`Driver::supply_prediction`]).
+    pub fn supply_prediction(&mut self, role: Role, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
+        let mut driver = self
+            .vehicle_mut(role)
+            .driver
+            .take()
+            .ok_or_else(|| EnvError::State(format!("the {} has no driver to take a prediction", role.as_str())))?;
+        let supplied = driver.supply_prediction(&self.context(role, None), positions);
+        self.vehicle_mut(role).driver = Some(driver);
+        supplied
+    }
+
+    fn own_and_other(&self, role: Role) -> (&Vehicle, &Vehicle) {
+        match role {
+            Role::Ev => (&self.ev, &self.tv),
+            Role::Tv => (&self.tv, &self.ev),
+        }
+    }
+
+    /// What `role`'s driver observes now.
+    fn context<'a>(&'a self, role: Role, other_future: Option<&'a [[f64; 2]]>) -> DriverContext<'a> {
+        let (own, other) = self.own_and_other(role);
+        DriverContext {
             time_s: self.time_s,
             own: own.state,
             other: other.state,
             other_history: other.history_slice(),
             own_history: own.history_slice(),
             history_dt_s: self.config.history_dt_s,
-            other_future: future.as_deref(),
+            other_future,
             previous_input: own.last_input,
             road: &self.config.road,
-        };
-        driver.act(&ctx)
+        }
     }
 
     /// Ellipse value of the EV's centre around the TV (EV MPC's ellipse).

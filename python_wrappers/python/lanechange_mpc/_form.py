@@ -45,6 +45,9 @@ class RustForm:
         #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines):
         #: a list, or for a batch one list per sub-environment (see :func:`per_environment`).
         self._drivers = per_environment(list(setup.drivers), int(num_envs)) if self._batch else list(setup.drivers)
+        #: The driven vehicle's driver when a vector environment answers its requests in one batched call
+        #: per step (its predictor is ``shared`` and has ``predict_batch``; see :meth:`_step_batch`).
+        self._batched_driver = next((d.name for d in setup.drivers[:1] if self._batch and answers_in_batches(d.predictor)), None)
         specs = self._specs(self._drivers)
         try:
             if self._batch:
@@ -94,6 +97,10 @@ class RustForm:
         """One step of a ``BatchEnv`` core with an action per sub-environment."""
         core = self._open_core()
         n = core.num_envs
+        if self._batched_driver is not None:
+            # One predict_batch call answers every sub-environment's driver (all on the one shared object).
+            driver = next(d for d in self._drivers[0] if d.name == self._batched_driver)
+            core.supply_predictions(driver.predictor, driver.name)
         if self.action_kind == "meta":
             return core.step_meta(meta_indices(actions, n, "actions"))
         if type(actions) is np.ndarray and actions.shape == (n, 2) and actions.dtype.kind == "f":
@@ -234,6 +241,16 @@ class RustForm:
                 state[name] = value.restored()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
+
+
+def answers_in_batches(predictor: Any) -> bool:
+    """Whether a vector environment asks ``predictor`` once per step for all its sub-environments: it is
+    ``shared`` (one object serves them all), has ``predict_batch`` and needs no true future."""
+    return (
+        bool(getattr(predictor, "shared", False))
+        and callable(getattr(predictor, "predict_batch", None))
+        and not getattr(predictor, "needs_true_future", False)
+    )
 
 
 def per_environment(drivers: list[Any], num_envs: int) -> list[list[Any]]:

@@ -9,7 +9,10 @@ vehicle, continuous actions, 5 Hz policy, 15 Hz simulation) measured in the same
 and 49 and a rollout planner's time per decision (``state_copies`` key). ``--mpc`` adds the cost of the Python face of the MPC and of your own predictor (``mpc`` key): ``Mpc.solve``
 against the same Rust call, ``solve_batch`` of 1024 problems on 1 and 2 threads, the Python-predictor
 path per EV call beyond the predictor's own time, and a 501-episode evaluation with a numpy
-constant-velocity predictor against the built-in ``cv_mpc``. ``--out`` also writes the JSON to a file.
+constant-velocity predictor against the built-in ``cv_mpc``. ``--batched-predictor`` measures instead
+(alone, ``batched_predictor`` key) native vector envs of 8 and 64 environments whose TV-MPC runs on a
+shared numpy constant-velocity predictor, asked once per sub-environment (``predict``) against once per
+step (``predict_batch``), interleaved. ``--out`` also writes the JSON to a file.
 """
 
 from __future__ import annotations
@@ -169,6 +172,43 @@ class NumpyConstantVelocity:
         out[:, 0] = x + d * math.cos(request.heading)
         out[:, 1] = y + d * math.sin(request.heading)
         return out
+
+
+class SharedNumpyConstantVelocity(NumpyConstantVelocity):
+    """The numpy predictor declared stateless, so one object serves every sub-environment."""
+
+    shared = True
+
+
+class BatchedNumpyConstantVelocity(SharedNumpyConstantVelocity):
+    """The same predictions for a whole batch of requests in one vectorised call."""
+
+    def predict_batch(self, requests: list[Any]) -> np.ndarray:
+        steps, dt = requests[0].steps, requests[0].step_dt_s
+        position = np.array([r.position for r in requests])
+        heading = np.array([r.heading for r in requests])[:, None]
+        d = self._k[None, :steps] * dt * np.array([r.speed for r in requests])[:, None]
+        return np.stack([position[:, :1] + d * np.cos(heading), position[:, 1:] + d * np.sin(heading)], axis=2)
+
+
+def batched_predictor_measurements(steps: int, rounds: int) -> dict[str, Any]:
+    """Steps/s of native vector envs whose TV-MPC runs on a user predictor asked per sub-environment or
+    per step (see the module docstring), best of ``rounds`` interleaved rounds."""
+    from lanechange_mpc import MpcDriver
+
+    out: dict[str, Any] = {}
+    for num_envs in (8, 64):
+        envs = {
+            kind: gym.make_vec("LaneChangeMPC-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(predictor))
+            for kind, predictor in (("per_call", SharedNumpyConstantVelocity()), ("batched", BatchedNumpyConstantVelocity()))
+        }
+        best = dict.fromkeys(envs, 0.0)
+        for _ in range(rounds):
+            for kind, env in envs.items():
+                best[kind] = max(best[kind], timed_vector_steps(env, steps))
+        out[str(num_envs)] = {f"{kind}_steps_per_s": value for kind, value in best.items()}
+        out[str(num_envs)]["batched_over_per_call"] = best["batched"] / best["per_call"]
+    return out
 
 
 def best_of(repeats: int, measure: Any) -> float:
@@ -336,8 +376,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--memory-steps", type=int_argument(0, 10**9), default=0, help="also measure peak RSS over this many steps (e.g. 1000000)")
     parser.add_argument("--mpc", action="store_true", help="also measure Mpc.solve, solve_batch and the Python-predictor path")
     parser.add_argument("--copies", action="store_true", help="also measure state copies (deepcopy, get/set_state, pickle) and a rollout planner")
+    parser.add_argument(
+        "--batched-predictor", action="store_true", help="measure only vector envs on a user predictor asked per sub-environment vs per step"
+    )
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
+    if args.batched_predictor:
+        return _report({"batched_predictor": batched_predictor_measurements(args.steps, max(1, args.rounds))}, args.out)
     result = throughput(args.steps, max(1, args.rounds))
     single = result["single_env_steps_per_s"]
     highway = highway_env_steps_per_s(max(100, args.steps // 10))
@@ -349,11 +394,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         result["mpc"] = mpc_measurements()
     if args.copies:
         result["state_copies"] = state_copy_measurements()
+    return _report(result, args.out)
+
+
+def _report(result: dict[str, Any], out: Path | None) -> dict[str, Any]:
+    """Prints ``result`` as JSON and, with ``out``, writes it there too."""
     text = json.dumps(result, indent=2)
     print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text + "\n")
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
     return result
 
 
