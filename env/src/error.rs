@@ -53,6 +53,20 @@ impl EnvError {
         }
     }
 
+    /// This error with `note` (where it happened) appended to its reason; the kind is kept.
+    pub fn noting(self, note: &str) -> Self {
+        match self {
+            Self::Config { field, reason } => Self::Config { field, reason: format!("{reason} ({note})") },
+            Self::InvalidAction { vehicle, reason } => {
+                Self::InvalidAction { vehicle, reason: format!("{reason} ({note})") }
+            }
+            Self::State(reason) => Self::State(format!("{reason} ({note})")),
+            Self::Driver { vehicle, reason, origin } => {
+                Self::Driver { vehicle, reason: format!("{reason} ({note})"), origin }
+            }
+        }
+    }
+
     /// A config error of a nested config re-rooted under its field `prefix` (e.g. `sim`); other errors
     /// unchanged.
     pub fn under(self, prefix: &str) -> Self {

@@ -1000,3 +1000,10 @@ except lanechange_mpc.DriverError as e:
 """
     out = subprocess.run([REPO / ".venv/bin/python", "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
     assert "Peeking_mpc driver failed" in out and "borrowed" in out, out
+
+
+def test_an_evaluation_error_says_in_which_episode_it_happened():
+    with pytest.raises(DriverError, match=r"broken_raises_mpc driver failed.*model exploded.*\(in the episode of seed 7\)"):
+        evaluate_drivers([MpcDriver(Broken("raises"))], episodes=1, seed=7, include_paper=False, progress=False)
+    with pytest.raises(DriverError, match=r"\(in the paper scenario\)"):
+        evaluate_drivers([MpcDriver(Broken("raises"))], episodes=0, include_paper=True, progress=False)

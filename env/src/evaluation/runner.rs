@@ -52,11 +52,19 @@ pub fn evaluate_episodes(
     check_evaluated_driver("tv_driver", tv, registry)?;
     let run = |scenario: Option<u64>| -> Result<EpisodeMetrics, crate::EnvError> {
         let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
-        match scenario {
-            Some(seed) => sim.reset(Some(seed))?,
-            None => sim.reset_to(crate::Scenario::paper())?,
+        let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
+            match scenario {
+                Some(seed) => sim.reset(Some(seed))?,
+                None => sim.reset_to(crate::Scenario::paper())?,
+            };
+            Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, steps)?))
         };
-        let metrics = EpisodeMetrics::from_trajectory(&crate::rollout(&mut sim, steps)?);
+        let metrics = episode(&mut sim).map_err(|e| {
+            e.noting(&match scenario {
+                Some(seed) => format!("in the episode of seed {seed}"),
+                None => "in the paper scenario".to_owned(),
+            })
+        })?;
         on_episode();
         Ok(metrics)
     };
