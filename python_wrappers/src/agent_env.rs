@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use crate::arrays;
-use crate::drivers::{clone_specs, factory, registry, DriverSpec, PredictorObjects};
+use crate::drivers::{check_copyable, clone_specs, factory, registry, DriverSpec, PredictorObjects};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
@@ -116,8 +116,10 @@ impl AgentEnv {
     }
 
     /// A copy in the same state (drivers, warm starts, random generator, step count), at the cost of the
-    /// state's size: no replay. Its drivers share the Python predictor objects.
+    /// state's size: no replay. Not for an environment with Python-predictor drivers (a ``ConfigError``
+    /// says what to do instead).
     fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+        check_copyable(!self.drivers.is_empty())?;
         let env = lock(&self.inner)?.clone();
         Ok(Self { inner: Mutex::new(env), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
     }

@@ -8,7 +8,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
-use crate::drivers::{clone_specs, registry, DriverSpec, PredictorObjects};
+use crate::drivers::{check_copyable, clone_specs, registry, DriverSpec, PredictorObjects};
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
@@ -59,6 +59,7 @@ impl BatchEnv {
 
     /// A copy of every sub-environment in the same state, without replay (see ``AgentEnv.copy``).
     fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+        check_copyable(self.drivers.iter().any(|specs| !specs.is_empty()))?;
         let batch = lock(&self.inner)?.clone();
         Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_spec_lists(py, &self.drivers) })
     }

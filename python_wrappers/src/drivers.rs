@@ -87,6 +87,21 @@ pub fn factory(
     Ok((name.clone(), factory))
 }
 
+/// Refuses `copy()` of a core whose drivers call Python predictors (`has_python_drivers`): its copy must
+/// call copies of those objects, which only the caller can make, so such a core is copied through its
+/// snapshot and copied predictors (what `copy.deepcopy` of the forms does). A clone in Rust would also
+/// copy the predictors while the environment is held, where a predictor that refers to its environment
+/// would wait for itself.
+pub fn check_copyable(has_python_drivers: bool) -> PyResult<()> {
+    if has_python_drivers {
+        return Err(crate::errors::ConfigError::new_err(
+            "copy() of an environment whose drivers call Python predictors: use get_state_bytes() and from_state() \
+             with copies of the predictors (as copy.deepcopy of lanechange_mpc's environments does)",
+        ));
+    }
+    Ok(())
+}
+
 /// Copies of `specs` (new references to the same predictor objects).
 pub fn clone_specs(py: Python<'_>, specs: &[DriverSpec]) -> Vec<DriverSpec> {
     specs

@@ -1007,3 +1007,14 @@ def test_an_evaluation_error_says_in_which_episode_it_happened():
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=1, seed=7, include_paper=False, progress=False)
     with pytest.raises(DriverError, match=r"\(in the paper scenario\)"):
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=0, include_paper=True, progress=False)
+
+
+def test_the_cores_copy_refuses_python_drivers_and_the_forms_copy_them_with_their_predictors():
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(ResettingSmoothedSpeed()))
+    env.reset(seed=0)
+    with pytest.raises(lanechange_mpc.ConfigError, match="get_state_bytes"):
+        env.unwrapped._core.copy()
+    assert copy.deepcopy(env).unwrapped.mpc_drivers[0].predictor is not env.unwrapped.mpc_drivers[0].predictor
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(ResettingSmoothedSpeed()))
+    with pytest.raises(lanechange_mpc.ConfigError, match="get_state_bytes"):
+        vec.unwrapped._core.copy()
