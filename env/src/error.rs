@@ -37,14 +37,12 @@ impl EnvError {
     /// driver failure is still one).
     pub fn in_environment(self, index: usize, note: &str) -> Self {
         match self {
-            Self::Config { field, reason } => {
-                Self::Config { field, reason: format!("{reason} (environment {index}; {note})") }
-            }
+            Self::Config { .. } => self.map_reason(|reason| format!("{reason} (environment {index}; {note})")),
+            Self::State(_) => self.map_reason(|reason| format!("environment {index}: {reason}; {note}")),
             Self::InvalidAction { vehicle, reason } => Self::InvalidAction {
                 vehicle: format!("{vehicle} of environment {index}"),
                 reason: format!("{reason}; {note}"),
             },
-            Self::State(reason) => Self::State(format!("environment {index}: {reason}; {note}")),
             Self::Driver { vehicle, reason, origin } => Self::Driver {
                 vehicle: format!("environment {index}'s {vehicle}"),
                 reason: format!("{reason}; {note}"),
@@ -55,15 +53,15 @@ impl EnvError {
 
     /// This error with `note` (where it happened) appended to its reason; the kind is kept.
     pub fn noting(self, note: &str) -> Self {
+        self.map_reason(|reason| format!("{reason} ({note})"))
+    }
+
+    fn map_reason(self, change: impl FnOnce(String) -> String) -> Self {
         match self {
-            Self::Config { field, reason } => Self::Config { field, reason: format!("{reason} ({note})") },
-            Self::InvalidAction { vehicle, reason } => {
-                Self::InvalidAction { vehicle, reason: format!("{reason} ({note})") }
-            }
-            Self::State(reason) => Self::State(format!("{reason} ({note})")),
-            Self::Driver { vehicle, reason, origin } => {
-                Self::Driver { vehicle, reason: format!("{reason} ({note})"), origin }
-            }
+            Self::Config { field, reason } => Self::Config { field, reason: change(reason) },
+            Self::InvalidAction { vehicle, reason } => Self::InvalidAction { vehicle, reason: change(reason) },
+            Self::State(reason) => Self::State(change(reason)),
+            Self::Driver { vehicle, reason, origin } => Self::Driver { vehicle, reason: change(reason), origin },
         }
     }
 

@@ -621,19 +621,15 @@ fn a_supplied_prediction_replaces_the_predictors_call_in_its_own_context_only() 
     let with_cv = step(&mut other);
     assert_eq!(with_cv["ev_prediction_of_tv"], serde_json::to_value(&cv).unwrap());
     assert_ne!(with_cv, step(&mut original.clone()));
-    // ... but only in the context it answers: a step later it is ignored, and a wrong length is refused.
+    // ... but only in the context it answers: after a step in which the EV took an external input (its
+    // driver did not act), the driver's next act asks its predictor again.
+    let external = ControlInput::new(0.5, 0.0);
     let mut stale = original.clone();
     stale.supply_prediction(Role::Ev, cv.clone()).unwrap();
-    stale
-        .restore(&{
-            let mut later = original.clone();
-            later.step(None, None).unwrap();
-            later.snapshot()
-        })
-        .unwrap();
-    let mut later = original.clone();
-    later.step(None, None).unwrap();
-    assert_eq!(step(&mut stale), step(&mut later));
+    stale.step(Some(external), None).unwrap();
+    let mut unsupplied = original.clone();
+    unsupplied.step(Some(external), None).unwrap();
+    assert_eq!(step(&mut stale), step(&mut unsupplied));
     assert!(original.supply_prediction(Role::Ev, cv[..3].to_vec()).is_err());
     assert!(original.supply_prediction(Role::Tv, cv).is_err());
 }

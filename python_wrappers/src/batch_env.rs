@@ -167,48 +167,51 @@ impl BatchEnv {
     /// of arrays, names as object arrays) with a ``_key`` mask beside each (False where an environment was
     /// reset instead of stepped), or SB3's list of dicts with ``TimeLimit.truncated`` and
     /// ``terminal_observation``. The config's ``info = "minimal"`` keeps only the outcome flags.
+    /// ``batched = (predictor, driver)``: once the actions are checked, the prediction requests of the
+    /// driven vehicles' drivers named ``driver`` are answered in one ``predictor.predict_batch(requests)``
+    /// call, whose rows replace their ``predict`` calls in this step.
     #[allow(clippy::type_complexity)]
-    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray2<'py, f64>) -> PyResult<BatchStepResult<'py>> {
+    #[pyo3(signature = (actions, batched = None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+        batched: Option<(Bound<'py, PyAny>, String)>,
+    ) -> PyResult<BatchStepResult<'py>> {
+        let actions: Vec<[f64; 2]> = {
+            let inner = lock(&self.inner)?;
+            let (n, a) = (inner.num_envs(), actions.as_array());
+            if a.ncols() != 2 || a.nrows() != n {
+                return Err(InvalidActionError::new_err(format!(
+                    "actions must have shape ({n}, 2), got {:?}",
+                    a.shape()
+                )));
+            }
+            let actions = a.rows().into_iter().map(|r| [r[0], r[1]]).collect::<Vec<_>>();
+            inner.check_actions(&actions).map_err(to_py)?;
+            actions
+        };
+        self.supply_predictions(py, batched)?;
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
-        let a = actions.as_array();
-        if a.ncols() != 2 || a.nrows() != n {
-            return Err(InvalidActionError::new_err(format!("actions must have shape ({n}, 2), got {:?}", a.shape())));
-        }
-        let actions: Vec<[f64; 2]> = a.rows().into_iter().map(|r| [r[0], r[1]]).collect();
         let (mode, options) = (inner.mode(), self.info_options(&inner));
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
         batch_step_result(py, step, (n, obs_len), mode, options)
     }
 
-    /// Answers the prediction requests that the driven vehicles' drivers (all named ``driver``, on
-    /// ``predictor``) will make at the next step in one call of ``predictor.predict_batch(requests) ->
-    /// array (len(requests), steps, 2)``, and hands each driver its row, so that the step calls no
-    /// ``predict``. Returns how many requests were answered (sub-environments about to autoreset make
-    /// none). A wrong answer is a ``DriverError`` naming ``driver``, and nothing is handed over.
-    fn supply_predictions(&self, py: Python<'_>, predictor: &Bound<'_, PyAny>, driver: &str) -> PyResult<usize> {
-        let predictor = PyPredictor::new(predictor)?;
-        // Owned requests: the environment is not held while the predictor runs (it may look at it).
-        let (indices, requests): (Vec<usize>, Vec<PyPredictionRequest>) = lock(&self.inner)?
-            .prediction_requests()
-            .enumerate()
-            .filter_map(|(i, r)| Some((i, PyPredictionRequest::from_request(&r?))))
-            .unzip();
-        let answers = predictor
-            .answer_batch(py, requests)
-            .map_err(|e| to_py(EnvError::predictor_failed(driver.to_owned(), &e)))?;
-        let mut inner = lock(&self.inner)?;
-        for (&i, positions) in indices.iter().zip(answers) {
-            inner.supply_prediction(i, positions).map_err(to_py)?;
-        }
-        Ok(indices.len())
-    }
-
     /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
-    /// returns.
+    /// returns, and takes ``batched`` as it does.
     #[allow(clippy::type_complexity)]
-    fn step_meta<'py>(&mut self, py: Python<'py>, actions: Vec<usize>) -> PyResult<BatchStepResult<'py>> {
+    #[pyo3(signature = (actions, batched = None))]
+    fn step_meta<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<usize>,
+        batched: Option<(Bound<'py, PyAny>, String)>,
+    ) -> PyResult<BatchStepResult<'py>> {
+        lock(&self.inner)?.check_meta_actions(&actions).map_err(to_py)?;
+        self.supply_predictions(py, batched)?;
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
         let (mode, options) = (inner.mode(), self.info_options(&inner));
@@ -219,6 +222,30 @@ impl BatchEnv {
 }
 
 impl BatchEnv {
+    /// With `batched = (predictor, driver)`: answers the prediction requests that the driven vehicles'
+    /// drivers named `driver` (on `predictor`) will make at the next step in one call of
+    /// `predictor.predict_batch(requests) -> array (len(requests), steps, 2)`, and hands each its row, so
+    /// that the step calls no `predict`. Returns how many requests were answered (sub-environments about
+    /// to autoreset make none). A wrong answer is a `DriverError` naming `driver`, and nothing is handed
+    /// over.
+    fn supply_predictions(&self, py: Python<'_>, batched: Option<(Bound<'_, PyAny>, String)>) -> PyResult<usize> {
+        let Some((predictor, driver)) = batched else { return Ok(0) };
+        let predictor = PyPredictor::new(&predictor)?;
+        // Owned requests: the environment is not held while the predictor runs (it may look at it).
+        let (indices, requests): (Vec<usize>, Vec<PyPredictionRequest>) = lock(&self.inner)?
+            .prediction_requests(&driver)
+            .enumerate()
+            .filter_map(|(i, r)| Some((i, PyPredictionRequest::from_request(&r?))))
+            .unzip();
+        let answers =
+            predictor.answer_batch(py, requests).map_err(|e| to_py(EnvError::predictor_failed(driver.clone(), &e)))?;
+        let mut inner = lock(&self.inner)?;
+        for (&i, positions) in indices.iter().zip(answers) {
+            inner.supply_prediction(i, positions).map_err(to_py)?;
+        }
+        Ok(indices.len())
+    }
+
     fn info_options(&self, batch: &BatchAgentEnv) -> InfoOptions {
         InfoOptions::of(batch.config(), self.timing)
     }

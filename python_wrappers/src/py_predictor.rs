@@ -19,6 +19,9 @@ pub struct PyPredictor {
     name: String,
     /// The object's `needs_true_future` attribute (default false): oracles get the TV's true future.
     needs_true_future: bool,
+    /// Why a clone could not copy the object (see `clone_box`): every call then fails with it, rather
+    /// than calling the original.
+    copy_failure: Option<String>,
 }
 
 impl PyPredictor {
@@ -34,7 +37,7 @@ impl PyPredictor {
         let name = object.getattr("name").ok().and_then(|n| n.extract::<String>().ok()).unwrap_or(class);
         let needs_true_future =
             object.getattr("needs_true_future").ok().and_then(|v| v.is_truthy().ok()).unwrap_or(false);
-        Ok(Self { object: object.clone().unbind(), name, needs_true_future })
+        Ok(Self { object: object.clone().unbind(), name, needs_true_future, copy_failure: None })
     }
 
     /// This predictor on the object a copy of driver `driver` calls (`lanechange_mpc.drivers.copy_predictor`:
@@ -57,7 +60,12 @@ impl PyPredictor {
     }
 
     fn same_object(&self, py: Python<'_>) -> Self {
-        Self { object: self.object.clone_ref(py), name: self.name.clone(), needs_true_future: self.needs_true_future }
+        Self {
+            object: self.object.clone_ref(py),
+            name: self.name.clone(),
+            needs_true_future: self.needs_true_future,
+            copy_failure: self.copy_failure.clone(),
+        }
     }
 
     fn fail(&self, reason: impl Into<String>) -> PredictorError {
@@ -74,7 +82,7 @@ impl PyPredictor {
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict raised {e}"), e))?;
         let expected = || expected_shape("", request);
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
-            value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
+            value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
         if view.dim() != (request.steps, 2) {
             return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
@@ -104,12 +112,22 @@ impl PyPredictor {
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict_batch raised {e}"), e))?;
         let expected = || expected_shape(&format!("{count}, "), &first);
         let array: PyArrayLike3<'_, f64, AllowTypeChange> =
-            value.extract().map_err(|_| self.fail(format!("{}, got {}", expected(), describe(&value))))?;
+            value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
         if view.dim() != (count, first.steps, 2) {
             return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
         }
         view.outer_iter().enumerate().map(|(i, rows)| self.finite_rows(rows, &format!("request {i}, "))).collect()
+    }
+
+    /// The error for an answer that is no array of the expected shape: what came, and, when numpy cannot
+    /// convert it either (a tensor that requires grad), numpy's reason, kept as the error's cause.
+    fn not_an_array(&self, py: Python<'_>, value: &Bound<'_, PyAny>, expected: String) -> PredictorError {
+        let reason = format!("{expected}, got {}", describe(value));
+        match py.import("numpy").and_then(|numpy| numpy.call_method1("asarray", (value, "float64"))) {
+            Err(e) => PredictorError::failed_with(&self.name, format!("{reason}, which numpy cannot convert: {e}"), e),
+            Ok(_) => self.fail(reason),
+        }
     }
 
     /// `view`'s rows as positions, all finite.
@@ -164,6 +182,9 @@ impl TrajectoryPredictor for PyPredictor {
     }
 
     fn predict(&mut self, request: &PredictionRequest<'_>) -> Result<Vec<[f64; 2]>, PredictorError> {
+        if let Some(failure) = &self.copy_failure {
+            return Err(self.fail(failure.clone()));
+        }
         request.validate()?;
         keep_python_thread_state();
         Python::attach(|py| self.answer(py, request))
@@ -203,9 +224,13 @@ impl TrajectoryPredictor for PyPredictor {
         self.needs_true_future
     }
 
-    /// A copy for a driver simulated ahead: [`own_copy`](Self::own_copy), or, for an object that cannot be
-    /// copied (the forms have refused it everywhere else unless it is `shared`), the object itself.
+    /// A copy for a driver simulated ahead (an oracle's look-ahead): [`own_copy`](Self::own_copy). For an
+    /// object that cannot be copied, a predictor whose every call fails saying why: calling the original
+    /// would change the state it keeps for the episode.
     fn clone_box(&self) -> Box<dyn TrajectoryPredictor> {
-        Box::new(self.own_copy(&self.name).unwrap_or_else(|_| self.on_same_object()))
+        Box::new(self.own_copy("simulated ahead").unwrap_or_else(|e| Self {
+            copy_failure: Some(format!("a driver simulated ahead (an oracle's look-ahead) needs a copy of it: {e}")),
+            ..self.on_same_object()
+        }))
     }
 }

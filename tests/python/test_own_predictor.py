@@ -8,6 +8,7 @@ import json
 import math
 import pickle
 import subprocess
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -16,6 +17,7 @@ from conftest import REPO, cli
 
 import lanechange_mpc
 from lanechange_mpc import DriverError, Mpc, MpcDriver, predictors
+from lanechange_mpc.bench import BatchedNumpyConstantVelocity
 from lanechange_mpc.evaluate import evaluate, evaluate_drivers
 from lanechange_mpc.policies import MpcPolicy
 
@@ -871,25 +873,28 @@ def test_mpc_drivers_show_the_predictor_objects_an_environment_and_its_copies_ca
     assert objects[0] is mine and len({id(o) for o in objects}) == 3
 
 
-class BatchedConstantVelocity(NumpyConstantVelocity):
-    """The numpy CV predictor, shared and answering a batch of requests in one vectorised call."""
-
-    shared = True
+class BatchedConstantVelocity(BatchedNumpyConstantVelocity):
+    """The benchmark's vectorised constant-velocity predictor (shared), counting its calls; ``predict`` is a
+    batch of one, so that a batch's rows are its answers to the last bit."""
 
     def __init__(self) -> None:
         super().__init__()
+        self.calls = 0
         self.batches: list[int] = []
+
+    def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
+        self.calls += 1
+        return BatchedNumpyConstantVelocity.predict_batch(self, [request])[0]
 
     def predict_batch(self, requests: list[predictors.PredictionRequest]) -> np.ndarray:
         self.batches.append(len(requests))
-        position = np.array([r.position for r in requests])
-        heading, speed = np.array([r.heading for r in requests]), np.array([r.speed for r in requests])
-        d = np.arange(1, requests[0].steps + 1)[None, :] * requests[0].step_dt_s * speed[:, None]
-        return np.stack([position[:, :1] + d * np.cos(heading)[:, None], position[:, 1:] + d * np.sin(heading)[:, None]], axis=2)
+        return super().predict_batch(requests)
 
 
-class SharedConstantVelocity(NumpyConstantVelocity):
-    shared = True
+class SharedConstantVelocity(BatchedConstantVelocity):
+    """The same predictor asked call by call."""
+
+    predict_batch = None  # type: ignore[assignment]
 
 
 @pytest.mark.parametrize("form", ["vector", "sb3"])
@@ -1018,3 +1023,96 @@ def test_the_cores_copy_refuses_python_drivers_and_the_forms_copy_them_with_thei
     vec = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(ResettingSmoothedSpeed()))
     with pytest.raises(lanechange_mpc.ConfigError, match="get_state_bytes"):
         vec.unwrapped._core.copy()
+
+
+def test_a_predictor_shared_by_a_driver_and_baselines_starts_once_per_episode_and_never_mid_episode():
+    LoggedSpeedFilter.log = []
+    mine = LoggedSpeedFilter()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(2))
+    env.unwrapped.baseline_action("smoothed_mpc")  # the TV's own driver asked for the EV: the same object
+    env.reset(seed=1)
+    events = [event for event, owner in LoggedSpeedFilter.log if owner == id(mine)]
+    assert events == ["reset", "predict", "predict", "predict", "predict", "reset"]
+    # The PettingZoo form: one driver asked for both vehicles starts its object once per episode.
+    LoggedSpeedFilter.log = []
+    both = LoggedSpeedFilter()
+    pz = lanechange_mpc.parallel_env()
+    pz.add_driver(MpcDriver(both))
+    pz.reset(seed=0)
+    pz.baseline_action("ev", "smoothed_mpc")
+    pz.baseline_action("tv", "smoothed_mpc")
+    pz.reset(seed=1)
+    pz.baseline_action("ev", "smoothed_mpc")
+    assert [event for event, _ in LoggedSpeedFilter.log] == ["reset", "predict", "predict", "reset", "predict"]
+
+
+def test_an_oracle_facing_a_predictor_it_cannot_copy_says_so_instead_of_calling_the_original():
+    import threading
+
+    class Locked(NumpyConstantVelocity):
+        def __init__(self) -> None:
+            super().__init__()
+            self.lock = threading.Lock()
+
+    mine = Locked()
+    env = gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(mine))
+    oracle = MpcPolicy(env, "oracle_mpc")
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(DriverError, match=r"simulated ahead.*cannot be deep-copied.*simulated ahead for the ev's oracle_mpc"):
+        oracle.predict(obs)
+    assert mine.calls == 0
+    env.step(np.zeros(2))  # the episode itself goes on
+    assert mine.calls == 1
+
+
+def test_a_reset_with_a_scenario_the_road_refuses_keeps_the_episode_under_way():
+    keywords = dict(sim_config={"road": {"lane_count": 1}}, tv_driver="constant_speed")
+    env, twin = gym.make("LaneChangeMPC-v0", **keywords), gym.make("LaneChangeMPC-v0", **keywords)
+    for e in (env, twin):
+        e.reset(seed=0)
+        e.step(np.zeros(2))
+    with pytest.raises(lanechange_mpc.ConfigError):
+        env.reset(options={"scenario": "paper"})  # the paper's scenario needs three lanes
+    for _ in range(3):
+        np.testing.assert_array_equal(env.step(np.zeros(2))[0], twin.step(np.zeros(2))[0])
+
+
+def test_batching_follows_the_drivers_of_a_restored_state_and_waits_for_valid_actions():
+    class Unshared(BatchedConstantVelocity):
+        shared = False
+
+    def vector(predictor):
+        return gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(predictor))
+
+    batched = BatchedConstantVelocity()
+    env = vector(batched)
+    env.reset(seed=0)
+    for source in (SharedConstantVelocity(), Unshared()):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            other = vector(source)
+        other.reset(seed=4)
+        other.step(np.zeros((3, 2)))
+        env.unwrapped.set_state(other.unwrapped.get_state())
+        before = len(batched.batches)
+        np.testing.assert_array_equal(env.step(np.zeros((3, 2)))[0], other.step(np.zeros((3, 2)))[0])
+        assert len(batched.batches) == before, "the restored drivers' predictors answer, call by call"
+    env.unwrapped.set_state(vector(batched).unwrapped.get_state())
+    env.reset(seed=0)
+    before = len(batched.batches)
+    with pytest.raises(lanechange_mpc.InvalidActionError):
+        env.step(np.array([[0.0, 0.0], [np.nan, 0.0], [0.0, 0.0]]))
+    assert len(batched.batches) == before, "no batch is asked for actions that are refused"
+    env.step(np.zeros((3, 2)))
+    assert len(batched.batches) == before + 1
+
+
+def test_a_predict_batch_without_shared_gets_a_warning_that_it_is_asked_per_call():
+    class Unshared(BatchedConstantVelocity):
+        shared = False
+
+    with pytest.warns(UserWarning, match=r"predict_batch but is not `shared = True`"):
+        gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(Unshared()))

@@ -237,16 +237,17 @@ impl BatchAgentEnv {
         self.slots.iter().map(|s| &s.env)
     }
 
-    /// The request each sub-environment's driven vehicle's driver will put to its predictor at the next
-    /// step ([`Simulation::prediction_request`](crate::Simulation::prediction_request)), for one batched
-    /// call that answers them all (then [`supply_prediction`](Self::supply_prediction)); `None` for a
-    /// sub-environment that autoresets at the next step or whose driver makes none.
-    pub fn prediction_requests(&self) -> impl Iterator<Item = Option<PredictionRequest<'_>>> {
-        self.slots.iter().map(|s| {
+    /// The request each sub-environment's driven vehicle's driver, if it is named `driver`, will put to
+    /// its predictor at the next step ([`Simulation::prediction_request`](crate::Simulation::prediction_request)),
+    /// for one batched call that answers them all (then [`supply_prediction`](Self::supply_prediction));
+    /// `None` for a sub-environment that autoresets at the next step or whose driver makes none.
+    pub fn prediction_requests<'a>(&'a self, driver: &'a str) -> impl Iterator<Item = Option<PredictionRequest<'a>>> {
+        self.slots.iter().map(move |s| {
             if s.needs_reset || self.failed_step.is_some() {
                 return None;
             }
-            s.env.simulation().prediction_request(s.env.driven_role()?)
+            let (role, sim) = (s.env.driven_role()?, s.env.simulation());
+            (sim.driver_name(role) == driver).then(|| sim.prediction_request(role)).flatten()
         })
     }
 
@@ -299,6 +300,13 @@ impl BatchAgentEnv {
 
     /// Steps every environment with its normalised action (`actions.len() == num_envs`).
     pub fn step(&mut self, actions: &[[f64; 2]]) -> Result<&BatchStep, EnvError> {
+        self.check_actions(actions)?;
+        self.step_with(actions, AgentEnv::step_one_into)
+    }
+
+    /// The error [`step`](Self::step) gives `actions` before stepping anything, if any (so that a caller
+    /// can check them before work of its own, such as answering the drivers' prediction requests).
+    pub fn check_actions(&self, actions: &[[f64; 2]]) -> Result<(), EnvError> {
         if actions.len() != self.slots.len() {
             return Err(EnvError::InvalidAction {
                 vehicle: "batch".into(),
@@ -311,11 +319,17 @@ impl BatchAgentEnv {
                 reason: format!("action must be finite, got {a:?}"),
             });
         }
-        self.step_with(actions, AgentEnv::step_one_into)
+        Ok(())
     }
 
     /// Steps every environment with its meta-action index (`actions.len() == num_envs`).
     pub fn step_meta(&mut self, actions: &[usize]) -> Result<&BatchStep, EnvError> {
+        self.check_meta_actions(actions)?;
+        self.step_with(actions, |env, &a, obs, info| env.step_meta_one_into(a, obs, info))
+    }
+
+    /// The error [`step_meta`](Self::step_meta) gives `actions` before stepping anything, if any.
+    pub fn check_meta_actions(&self, actions: &[usize]) -> Result<(), EnvError> {
         if actions.len() != self.slots.len() {
             return Err(EnvError::InvalidAction {
                 vehicle: "batch".into(),
@@ -328,7 +342,7 @@ impl BatchAgentEnv {
                 reason: format!("meta-action must be in 0..{}, got {a}", super::META_ACTIONS.len()),
             });
         }
-        self.step_with(actions, |env, &a, obs, info| env.step_meta_one_into(a, obs, info))
+        Ok(())
     }
 
     /// Steps (or autoresets) every environment into the kept [`BatchStep`], `act` applying its action and

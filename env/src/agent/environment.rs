@@ -316,8 +316,14 @@ impl AgentEnv {
     /// driver fails to start it, no episode is under way: stepping waits for the next reset, and a snapshot
     /// holds no part of the episode before.
     pub fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
-        let started = self.start_episode(seed, scenario);
-        if started.is_err() {
+        let placed = match scenario {
+            Some(s) => self.sim.reset_to(s).cloned(),
+            None => self.sim.reset(seed).cloned(),
+        };
+        let started = placed.and_then(|scenario| self.start_episode(&scenario));
+        // A scenario the simulation refused changed nothing, and the episode under way goes on; a driver
+        // that failed to start left none.
+        if started.is_err() && (self.sim.scenario().is_none() || self.trajectory_outlived_its_episode()) {
             self.sim.abandon_episode();
             self.trajectory = None;
             self.baseline_inputs = [None; 2];
@@ -325,11 +331,14 @@ impl AgentEnv {
         started
     }
 
-    fn start_episode(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
-        let scenario = match scenario {
-            Some(s) => self.sim.reset_to(s)?.clone(),
-            None => self.sim.reset(seed)?.clone(),
-        };
+    /// Whether the episode's record is from before the simulation's last reset.
+    fn trajectory_outlived_its_episode(&self) -> bool {
+        self.trajectory.as_ref().is_some_and(|t| t.ev_states.len() != self.sim.steps_taken() + 1)
+    }
+
+    /// After the simulation's reset to `scenario`: the baselines, meta-action controllers and the episode's
+    /// record start, and each baseline's predictor once ([`Self::shares_a_started_predictor`]).
+    fn start_episode(&mut self, scenario: &Scenario) -> Result<Vec<Vec<f32>>, EnvError> {
         let road = self.sim.config().road;
         for (role, _, driver) in &mut self.baselines {
             driver.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
@@ -339,10 +348,20 @@ impl AgentEnv {
         }
         self.baseline_inputs = [None; 2];
         self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
-        for (_, _, driver) in &mut self.baselines {
-            driver.start_episode()?;
+        let starting: Vec<usize> = (0..self.baselines.len()).filter(|&i| !self.shares_a_started_predictor(i)).collect();
+        for i in starting {
+            self.baselines[i].2.start_episode()?;
         }
         Ok(self.observations())
+    }
+
+    /// Whether baseline `index` shares its predictor object with a driver started before it in this
+    /// episode: a simulation driver or an earlier baseline of the same name (built from the same registered
+    /// driver, so on the same object), which must not be started again mid-use.
+    fn shares_a_started_predictor(&self, index: usize) -> bool {
+        let name = &self.baselines[index].1;
+        [Role::Ev, Role::Tv].into_iter().any(|role| self.sim.driver_name(role) == name.as_str())
+            || self.baselines[..index].iter().any(|(_, earlier, _)| earlier == name)
     }
 
     /// Applies one normalised action per agent (`[-1, 1]^2`, mapped linearly onto
@@ -542,10 +561,17 @@ impl AgentEnv {
                 let mut driver = self.registry.build("driver", name, s, role)?.expect("only `external` has no driver");
                 if let Some(scenario) = self.sim.scenario() {
                     driver.reset(if role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &s.road);
-                    driver.start_episode()?;
                 }
                 self.baselines.push((role, name.clone(), driver));
-                self.baselines.len() - 1
+                let index = self.baselines.len() - 1;
+                if self.sim.scenario().is_some() && !self.shares_a_started_predictor(index) {
+                    // Built mid-episode on an object no driver uses yet: its episode starts now.
+                    if let Err(e) = self.baselines[index].2.start_episode() {
+                        self.baselines.pop();
+                        return Err(e);
+                    }
+                }
+                index
             }
         };
         let driver = self.baselines[index].2.as_mut();

@@ -21,12 +21,12 @@ pub struct MpcDriver {
     /// The last call's plan, whose buffers the next call reuses (nothing carried: every call overwrites it).
     solution: MpcSolution,
     /// A prediction answered for the next act by a batched call ([`Driver::supply_prediction`]), with the
-    /// context it answers; transient, so never part of the state.
+    /// context it answers. Not part of the state: the next act uses or drops it, and a reset drops it.
     supplied: Option<SuppliedPrediction>,
 }
 
-/// A supplied prediction and the context of its request: an act in any other context (a step that
-/// failed before acting, a restored state) calls the predictor instead.
+/// A supplied prediction and the context of its request: an act in any other context (the vehicle was
+/// stepped with an external input in between, so the driver did not act) calls the predictor instead.
 #[derive(Clone)]
 struct SuppliedPrediction {
     time_s: f64,
@@ -136,9 +136,9 @@ impl Driver for MpcDriver {
         let driver_error = |e: predictor::PredictorError| EnvError::predictor_failed(self.name.clone(), &e);
         let mut hedge = None;
         let supplied = self.supplied.take().filter(|s| s.answers(ctx));
-        let request = self.request(ctx);
-        let predicted = match self.predictor.as_mut() {
-            Some(p) => {
+        let request = self.predictor.is_some().then(|| self.request(ctx));
+        let predicted = match (self.predictor.as_mut(), request) {
+            (Some(p), Some(request)) => {
                 if !p.needs_true_future() {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
                 }
@@ -147,7 +147,7 @@ impl Driver for MpcDriver {
                     None => p.predict(&request).map_err(driver_error)?,
                 })
             }
-            None => None,
+            _ => None,
         };
         let mut request = MpcRequest::new(ctx.own, y_ref, task.reference_speed).with_previous_input(ctx.previous_input);
         if let Some(p) = predicted.as_deref() {
@@ -169,10 +169,16 @@ impl Driver for MpcDriver {
     }
 
     fn supply_prediction(&mut self, ctx: &DriverContext<'_>, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
-        let horizon = self.mpc.config().horizon;
-        if self.prediction_request(ctx).is_none() || positions.len() != horizon {
+        if self.prediction_request(ctx).is_none() {
             return Err(EnvError::State(format!(
-                "driver {} takes a supplied prediction of {horizon} positions only for its own request, got {}",
+                "driver {} makes no prediction request to answer (no predictor, or one that needs the true future)",
+                self.name
+            )));
+        }
+        let horizon = self.mpc.config().horizon;
+        if positions.len() != horizon {
+            return Err(EnvError::State(format!(
+                "driver {} needs a prediction of {horizon} positions (its horizon), got {}",
                 self.name,
                 positions.len()
             )));

@@ -335,6 +335,7 @@ impl Simulation {
         let future_steps = driver.other_future_steps();
         let future = if future_steps > 0 {
             simulate_ahead(&self.config, other, own.state, own.history_slice(), self.time_s, future_steps)
+                .map_err(|e| e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name())))?
         } else {
             None
         };
@@ -474,7 +475,7 @@ fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, 
 
 /// The true positions of `vehicle` over the next `steps` control periods, obtained by running a copy of
 /// its driver with the requesting vehicle frozen where it is now. `None` if `vehicle` has no driver (its
-/// future depends on the caller) or its driver fails.
+/// future depends on the caller); the copy's error if it fails.
 fn simulate_ahead(
     config: &SimConfig,
     vehicle: &Vehicle,
@@ -482,8 +483,9 @@ fn simulate_ahead(
     requester_history: &[[f64; 2]],
     time_s: f64,
     steps: usize,
-) -> Option<Vec<[f64; 2]>> {
-    let mut driver = vehicle.driver.as_ref()?.clone_box();
+) -> Result<Option<Vec<[f64; 2]>>, EnvError> {
+    let Some(driver) = vehicle.driver.as_ref() else { return Ok(None) };
+    let mut driver = driver.clone_box();
     let mpc = if vehicle.role == Role::Ev { &config.ev_mpc } else { &config.tv_mpc };
     let mut state = vehicle.state.to_vector();
     let mut last_input = vehicle.last_input;
@@ -502,12 +504,12 @@ fn simulate_ahead(
             previous_input: last_input,
             road: &config.road,
         };
-        let u = clip(driver.act(&ctx).ok()?.input, mpc);
+        let u = clip(driver.act(&ctx)?.input, mpc);
         for _ in 0..config.substeps_per_period() {
             state = plant_step(&config.vehicle, &state, &u, config.integration_step_s);
         }
         last_input = u;
         future.push([state[0], state[1]]);
     }
-    Some(future)
+    Ok(Some(future))
 }

@@ -106,6 +106,15 @@ _SUBMODULES = frozenset(m.name for m in pkgutil.iter_modules(__path__) if not m.
 
 
 def __getattr__(name: str) -> Any:
-    if name in _SUBMODULES:
+    if name not in _SUBMODULES:
+        raise AttributeError(f"module 'lanechange_mpc' has no attribute {name!r}")
+    try:
         return importlib.import_module(f"lanechange_mpc.{name}")
-    raise AttributeError(f"module 'lanechange_mpc' has no attribute {name!r}")
+    except ModuleNotFoundError as e:
+        # An optional dependency (stable-baselines3, ray) is missing: hasattr() says False, and the
+        # message says what to install.
+        raise AttributeError(f"lanechange_mpc.{name} needs the package {e.name!r}, which is not installed") from e
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_SUBMODULES})

@@ -5,6 +5,7 @@ keywords, the Rust core and the drivers it was built with, action dispatch, and 
 from __future__ import annotations
 
 import copy
+import warnings
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -45,9 +46,17 @@ class RustForm:
         #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines):
         #: a list, or for a batch one list per sub-environment (see :func:`per_environment`).
         self._drivers = per_environment(list(setup.drivers), int(num_envs)) if self._batch else list(setup.drivers)
-        #: The driven vehicle's driver when a vector environment answers its requests in one batched call
-        #: per step (its predictor is ``shared`` and has ``predict_batch``; see :meth:`_step_batch`).
-        self._batched_driver = next((d.name for d in setup.drivers[:1] if self._batch and answers_in_batches(d.predictor)), None)
+        #: The name of the driver of the vehicle no agent drives, if it is an :class:`MpcDriver` (the
+        #: keyword of that vehicle; one for the agent's own vehicle is refused): a vector environment asks
+        #: its predictor once per step when it answers in batches (see :meth:`_step_batch`).
+        self._driven_driver = _driven_driver_name(setup.options, agents) if self._batch else None
+        driven = next((d for d in setup.drivers if d.name == self._driven_driver), None)
+        if driven is not None and callable(getattr(driven.predictor, "predict_batch", None)) and not answers_in_batches(driven.predictor):
+            warnings.warn(
+                f"driver {driven.name!r}: its predictor has predict_batch but is not `shared = True` (or needs the true future), so "
+                "each sub-environment calls predict on its own copy; declare it shared if predict keeps no state between calls",
+                stacklevel=3,
+            )
         specs = self._specs(self._drivers)
         try:
             if self._batch:
@@ -97,16 +106,22 @@ class RustForm:
         """One step of a ``BatchEnv`` core with an action per sub-environment."""
         core = self._open_core()
         n = core.num_envs
-        if self._batched_driver is not None:
-            # One predict_batch call answers every sub-environment's driver (all on the one shared object).
-            driver = next(d for d in self._drivers[0] if d.name == self._batched_driver)
-            core.supply_predictions(driver.predictor, driver.name)
+        batched = self._batched_predictor()
         if self.action_kind == "meta":
-            return core.step_meta(meta_indices(actions, n, "actions"))
+            return core.step_meta(meta_indices(actions, n, "actions"), batched)
         if type(actions) is np.ndarray and actions.shape == (n, 2) and actions.dtype.kind == "f":
             # The common case goes straight to Rust, which rejects NaN and infinity naming the environment.
-            return core.step(actions if actions.dtype == np.float64 else actions.astype(np.float64))
-        return core.step(action_array(actions, (n, 2), "actions"))
+            return core.step(actions if actions.dtype == np.float64 else actions.astype(np.float64), batched)
+        return core.step(action_array(actions, (n, 2), "actions"), batched)
+
+    def _batched_predictor(self) -> tuple[Any, str] | None:
+        """``(predictor, driver name)`` when the driven vehicle's drivers are asked in one batched call per
+        step: their predictor (sub-environment 0's, the one object they all call) answers in batches.
+        Looked up at each step, as a restored state brings its own drivers."""
+        if self._driven_driver is None:
+            return None
+        driver = next((d for d in self._drivers[0] if d.name == self._driven_driver), None)
+        return (driver.predictor, driver.name) if driver is not None and answers_in_batches(driver.predictor) else None
 
     def _batch_frames(self, indices: Any) -> list[np.ndarray]:
         """Frames of the batch's sub-environments ``indices`` (with the HUD when ``render_hud``)."""
@@ -241,6 +256,14 @@ class RustForm:
                 state[name] = value.restored()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
+
+
+def _driven_driver_name(options: Any, agents: list[str]) -> str | None:
+    """The name of the :class:`MpcDriver` of the one vehicle no agent drives, if there is such a driver."""
+    if len(agents) != 1:
+        return None
+    driver = options.tv_driver if agents[0] == "ev" else options.ev_driver
+    return None if isinstance(driver, str) else driver.name
 
 
 def answers_in_batches(predictor: Any) -> bool:

@@ -124,8 +124,11 @@ class LaneChangeEnv(RustForm, gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         episode_seed, scenario = episode_from_reset(self.np_random, options)
-        self._needs_reset = True  # until the core has started the episode (a driver may fail to)
-        (obs,) = self._open_core().reset(episode_seed, scenario)
+        try:
+            (obs,) = self._open_core().reset(episode_seed, scenario)
+        except _core.DriverError:
+            self._needs_reset = True  # a driver failed to start the episode: none is under way
+            raise
         self._needs_reset = False
         self._last_reward = None
         # The step infos' keys for the same quantities: `ev_state`, `tv_state`, `time_s` (+ the drivers).

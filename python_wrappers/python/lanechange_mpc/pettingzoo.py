@@ -48,13 +48,17 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
         episode_seed, scenario = episode_from_reset(self._np_random, options, strict=False)
-        obs = self._open_core().reset(episode_seed, scenario)
+        try:
+            obs = self._open_core().reset(episode_seed, scenario)
+        except _core.DriverError:
+            self.agents = []  # a driver failed to start the episode: none is under way
+            raise
         self.agents = list(self.possible_agents)
         return dict(zip(self.agents, obs)), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
-            raise _core.EpisodeStateError("call reset() before step() (the episode has ended)")
+            raise _core.EpisodeStateError("call reset() before step() (no episode has started, the last one has ended, or its reset failed)")
         missing = set(self.agents) - set(actions)
         if missing:
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")

@@ -44,6 +44,10 @@ class Predictor(Protocol):
     evaluation episode), before the episode's first ``predict``; restoring a state is no new episode and
     does not call it. An exception in it is a :class:`lanechange_mpc.DriverError` from the environment's
     ``reset``.
+
+    A ``shared`` predictor with ``predict_batch(requests) -> array (len(requests), steps, 2)`` is asked
+    once per step by a vector environment, for all its sub-environments (rows in their order, each what
+    ``predict`` would answer).
     """
 
     def predict(self, request: PredictionRequest) -> np.ndarray: ...
