@@ -676,3 +676,70 @@ fn an_oracle_against_the_agents_vehicle_is_refused_when_the_environment_is_built
     env.reset(Some(1), None).unwrap();
     assert!(env.baseline_action(Role::Ev, &"oracle_mpc".into()).unwrap().iter().all(|a| a.is_finite()));
 }
+
+/// A constant-velocity predictor whose episode start fails from its `fail_from`-th reset on (counted
+/// across its clones).
+#[derive(Clone)]
+struct ResetFails {
+    resets: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    fail_from: usize,
+}
+
+impl predictor::TrajectoryPredictor for ResetFails {
+    fn name(&self) -> &str {
+        "reset_fails"
+    }
+
+    fn predict(
+        &mut self,
+        request: &predictor::PredictionRequest<'_>,
+    ) -> Result<Vec<[f64; 2]>, predictor::PredictorError> {
+        predictor::ConstantVelocity.predict(request)
+    }
+
+    fn reset(&mut self) -> Result<(), predictor::PredictorError> {
+        let n = self.resets.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+        if n >= self.fail_from {
+            return Err(predictor::PredictorError::failed("reset_fails", "lost its calibration"));
+        }
+        Ok(())
+    }
+
+    fn clone_box(&self) -> Box<dyn predictor::TrajectoryPredictor> {
+        Box::new(self.clone())
+    }
+}
+
+#[test]
+fn a_baseline_that_fails_to_start_leaves_no_episode_and_a_refused_scenario_keeps_the_one_under_way() {
+    let resets = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut registry = DriverRegistry::new();
+    let predictor = ResetFails { resets: resets.clone(), fail_from: 2 };
+    let factory: env::DriverFactory = std::sync::Arc::new(move |sim: &env::SimConfig, role: Role| {
+        Ok(Box::new(env::MpcDriver::named("fragile_mpc", sim.mpc(role), Box::new(predictor.clone()))?)
+            as Box<dyn env::Driver>)
+    });
+    registry.register("fragile_mpc", factory).unwrap();
+    let mut env = AgentEnv::with_registry(AgentEnvConfig::default(), registry.clone()).unwrap();
+    env.reset(Some(1), None).unwrap();
+    env.baseline_action(Role::Ev, &"fragile_mpc".into()).unwrap(); // built mid-episode: reset 1
+    env.step(&[[0.0, 0.0]]).unwrap();
+    assert!(matches!(env.reset(Some(2), None), Err(EnvError::Driver { .. })), "reset 2 fails");
+    assert!(matches!(env.step(&[[0.0, 0.0]]), Err(EnvError::State(_))), "no episode is under way");
+    let restored = AgentEnv::restore(&env.snapshot(), registry).unwrap();
+    assert!(restored.simulation().scenario().is_none(), "its snapshot holds none either");
+
+    // The paper's scenario on a one-lane road is refused before anything changes.
+    let one_lane = AgentEnvConfig {
+        sim: env::SimConfig { road: env::Road { lane_count: 1, ..env::Road::default() }, ..env::SimConfig::default() },
+        tv_driver: DriverKind::ConstantSpeed.into(),
+        ..AgentEnvConfig::default()
+    };
+    let (mut env, mut twin) = (AgentEnv::new(one_lane.clone()).unwrap(), AgentEnv::new(one_lane).unwrap());
+    for e in [&mut env, &mut twin] {
+        e.reset(Some(0), None).unwrap();
+        e.step(&[[0.1, 0.0]]).unwrap();
+    }
+    assert!(matches!(env.reset(None, Some(Scenario::paper())), Err(EnvError::Config { .. })));
+    assert_eq!(env.step(&[[0.1, 0.0]]).unwrap().observations, twin.step(&[[0.1, 0.0]]).unwrap().observations);
+}

@@ -320,20 +320,19 @@ impl AgentEnv {
             Some(s) => self.sim.reset_to(s).cloned(),
             None => self.sim.reset(seed).cloned(),
         };
-        let started = placed.and_then(|scenario| self.start_episode(&scenario));
-        // A scenario the simulation refused changed nothing, and the episode under way goes on; a driver
-        // that failed to start left none.
-        if started.is_err() && (self.sim.scenario().is_none() || self.trajectory_outlived_its_episode()) {
+        let started = match placed {
+            Ok(scenario) => self.start_episode(&scenario),
+            // A scenario the simulation refused changed nothing: the episode under way goes on.
+            Err(e) if self.sim.scenario().is_some() => return Err(e),
+            Err(e) => Err(e),
+        };
+        if started.is_err() {
+            // A driver failed to start the episode: none is under way.
             self.sim.abandon_episode();
             self.trajectory = None;
             self.baseline_inputs = [None; 2];
         }
         started
-    }
-
-    /// Whether the episode's record is from before the simulation's last reset.
-    fn trajectory_outlived_its_episode(&self) -> bool {
-        self.trajectory.as_ref().is_some_and(|t| t.ev_states.len() != self.sim.steps_taken() + 1)
     }
 
     /// After the simulation's reset to `scenario`: the baselines, meta-action controllers and the episode's
