@@ -149,11 +149,15 @@ def python_tables(p: dict[str, Any]) -> list[str]:
 
 def batched_predictor_table(p: dict[str, Any]) -> list[str]:
     rows = [
-        "| native vector env, TV-MPC on a shared numpy CV predictor (steps/s, best of interleaved rounds) | `predict` per sub-environment | `predict_batch` per step | ratio |",
+        "| shared numpy CV predictor (steps/s of a native vector env on the TV-MPC, best of interleaved rounds) | `predict` per request | `predict_batch` per step | ratio |",
         "| --- | --- | --- | --- |",
     ]
-    for n, row in p["batched_predictor"].items():
+    measured = p["batched_predictor"]
+    for n in ("8", "64"):
+        row = measured[n]
         rows.append(f"| {n} envs | {rate(row['per_call_steps_per_s'])} | {rate(row['batched_steps_per_s'])} | {row['batched_over_per_call']:.2f}x |")
+    e = measured["evaluation_501"]
+    rows.append(f"| 501-episode evaluation, seconds | {e['per_call_s']:.2f} | {e['batched_s']:.2f} | {e['per_call_over_batched']:.2f}x |")
     return rows
 
 

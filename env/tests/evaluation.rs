@@ -180,3 +180,39 @@ fn the_terminal_table_keeps_to_120_characters_and_aligns_its_columns() {
     // Right-aligned numbers: every row ends where the header does.
     assert!(lines.iter().all(|l| l.len() == lines[0].len()), "{table}");
 }
+
+#[test]
+fn a_lockstep_evaluation_answered_by_the_drivers_own_predictor_equals_the_parallel_one() {
+    use predictor::TrajectoryPredictor;
+    let (config, registry) = (env::SimConfig::default(), env::DriverRegistry::new());
+    let (ev, tv) = (env::DriverKind::GruMpc.into(), env::DriverKind::Mpc.into());
+    let seeds: Vec<u64> = (0..12).collect();
+    let parallel = env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, 50, true, || {}).unwrap();
+    let mut gru = predictor::GruPredictor::shipped();
+    let (mut calls, mut answered) = (0, 0);
+    let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
+        calls += 1;
+        answered += requests.len();
+        requests.iter().map(|r| gru.predict(r).map_err(|e| env::EnvError::predictor_failed("gru_mpc", &e))).collect()
+    };
+    let lockstep =
+        env::evaluation::evaluate_episodes_in_lockstep(&config, &ev, &tv, &registry, &seeds, 50, true, &mut answer)
+            .unwrap();
+    let without_timing = |m: &[env::evaluation::EpisodeMetrics]| {
+        m.iter()
+            .map(|e| {
+                let mut v = serde_json::to_value(e).unwrap();
+                v.as_object_mut().unwrap().retain(|k, _| !k.contains("solve_time"));
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(without_timing(&lockstep), without_timing(&parallel));
+    assert!(calls <= 50 && answered > calls * 10, "{calls} calls answered {answered} requests");
+    // A wrong number of answers is an error, not a step on stale predictions.
+    let mut short = |requests: &[predictor::PredictionRequest<'_>]| Ok(vec![vec![[0.0, 0.0]; 10]; requests.len() - 1]);
+    assert!(env::evaluation::evaluate_episodes_in_lockstep(
+        &config, &ev, &tv, &registry, &seeds, 50, false, &mut short
+    )
+    .is_err());
+}

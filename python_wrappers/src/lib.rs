@@ -44,9 +44,11 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
 /// first when ``include_paper``), computed in parallel. Returns a JSON list of per-episode metrics.
 /// ``drivers``: ``(name, predictor, mpc_json)`` specs of MPC drivers with Python predictors that the two
 /// names may refer to (each episode drives with its own copy of a predictor, see
-/// ``lanechange_mpc.drivers.copy_predictor``, called from the episode's thread).
+/// ``lanechange_mpc.drivers.copy_predictor``, called from the episode's thread). ``batched``: the
+/// ``ev_driver``'s predictor when it is ``shared`` and has ``predict_batch``: the episodes then run side
+/// by side, and one ``predict_batch`` call per control period answers all their requests.
 #[pyfunction]
-#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new()))]
+#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new(), batched = None))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_episodes(
     py: Python<'_>,
@@ -57,6 +59,7 @@ fn evaluate_episodes(
     include_paper: bool,
     config_json: Option<&str>,
     drivers: Vec<drivers::DriverSpec>,
+    batched: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
     let config: SimConfig = match config_json {
         Some(text) => parse_config("config", text)?,
@@ -64,9 +67,29 @@ fn evaluate_episodes(
     };
     let registry = drivers::registry(py, &drivers, drivers::PredictorObjects::CopiedPerDriver)?;
     let (ev, tv) = (DriverName::from(ev_driver), DriverName::from(tv_driver));
+    let batched = batched.map(|object| py_predictor::PyPredictor::new(&object)).transpose()?;
     let episodes = py.detach(|| {
-        errors::guarded(|| {
-            env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})
+        errors::guarded(|| match &batched {
+            None => {
+                env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})
+            }
+            Some(predictor) => {
+                let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
+                    let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
+                    Python::attach(|py| predictor.answer_batch(py, owned))
+                        .map_err(|e| env::EnvError::predictor_failed(ev_driver, &e))
+                };
+                env::evaluation::evaluate_episodes_in_lockstep(
+                    &config,
+                    &ev,
+                    &tv,
+                    &registry,
+                    &seeds,
+                    steps,
+                    include_paper,
+                    &mut answer,
+                )
+            }
         })
     })?;
     serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))

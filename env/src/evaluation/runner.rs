@@ -1,6 +1,9 @@
 //! Runs a pair of drivers over seeded episodes in parallel and measures each.
 
+use predictor::PredictionRequest;
+
 use super::EpisodeMetrics;
+use crate::Role;
 
 /// Most seeded episodes of one evaluation: every episode's metrics (with its solve times) are kept for
 /// the tables and plots.
@@ -36,6 +39,137 @@ pub fn evaluate_episodes(
     on_episode: impl Fn() + Sync,
 ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
     use rayon::prelude::*;
+    let jobs = checked_jobs(ev, tv, registry, seeds, steps, include_paper)?;
+    let run = |job: Episode| -> Result<EpisodeMetrics, crate::EnvError> {
+        let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
+        let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
+            job.start(sim)?;
+            Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, steps)?))
+        };
+        let metrics = episode(&mut sim).map_err(|e| job.note(e))?;
+        on_episode();
+        Ok(metrics)
+    };
+    jobs.into_par_iter().map(run).collect()
+}
+
+/// Answers one step's prediction requests of the evaluated EV driver across episodes, a row per request
+/// (a batched predictor's one call).
+pub type BatchAnswer<'f> = dyn FnMut(&[PredictionRequest<'_>]) -> Result<Vec<Vec<[f64; 2]>>, crate::EnvError> + 'f;
+
+/// Episodes run side by side by [`evaluate_episodes_in_lockstep`]: bounds the simulations alive at once.
+const LOCKSTEP_EPISODES: usize = 1024;
+
+/// [`evaluate_episodes`] with the EV driver's predictions answered by `answer`, once per control period for
+/// all the episodes under way ([`crate::Driver::supply_prediction`]), which then step in parallel: for a
+/// predictor that is cheapest asked for many requests at once. The episodes are the ones
+/// [`evaluate_episodes`] gives when `answer`'s rows are what the driver's predictor would return.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_episodes_in_lockstep(
+    config: &crate::SimConfig,
+    ev: &crate::DriverName,
+    tv: &crate::DriverName,
+    registry: &crate::DriverRegistry,
+    seeds: &[u64],
+    steps: usize,
+    include_paper: bool,
+    answer: &mut BatchAnswer<'_>,
+) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
+    use rayon::prelude::*;
+    let jobs = checked_jobs(ev, tv, registry, seeds, steps, include_paper)?;
+    let mut metrics = Vec::with_capacity(jobs.len());
+    for chunk in jobs.chunks(LOCKSTEP_EPISODES) {
+        let mut runs = chunk
+            .iter()
+            .map(|&job| {
+                let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
+                job.start(&mut sim)
+                    .and_then(|()| crate::Trajectory::start(&sim))
+                    .map_err(|e| job.note(e))
+                    .map(|trajectory| LockstepRun { job, sim, trajectory, done: false })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        for _ in 0..steps {
+            let (asking, answers) = {
+                let (asking, requests): (Vec<usize>, Vec<PredictionRequest<'_>>) = runs
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, r)| !r.done && r.sim.driver_name(Role::Ev) == ev.as_str())
+                    .filter_map(|(i, r)| Some((i, r.sim.prediction_request(Role::Ev)?)))
+                    .unzip();
+                if requests.is_empty() {
+                    (asking, Vec::new())
+                } else {
+                    (asking, answer(&requests)?)
+                }
+            };
+            if answers.len() != asking.len() {
+                return Err(crate::EnvError::State(format!(
+                    "{} answers to {} prediction requests",
+                    answers.len(),
+                    asking.len()
+                )));
+            }
+            for (i, positions) in asking.into_iter().zip(answers) {
+                runs[i].sim.supply_prediction(Role::Ev, positions).map_err(|e| runs[i].job.note(e))?;
+            }
+            runs.par_iter_mut().filter(|r| !r.done).try_for_each(|r| -> Result<(), crate::EnvError> {
+                let record = r.sim.step(None, None).map_err(|e| r.job.note(e))?;
+                r.done = record.terminated;
+                r.trajectory.push(record);
+                Ok(())
+            })?;
+            if runs.iter().all(|r| r.done) {
+                break;
+            }
+        }
+        metrics.extend(runs.iter().map(|r| EpisodeMetrics::from_trajectory(&r.trajectory)));
+    }
+    Ok(metrics)
+}
+
+/// One episode of a lockstep evaluation, under way.
+struct LockstepRun {
+    job: Episode,
+    sim: crate::Simulation,
+    trajectory: crate::Trajectory,
+    done: bool,
+}
+
+/// An evaluation's episode: a seeded randomised scenario, or the paper's.
+#[derive(Debug, Clone, Copy)]
+enum Episode {
+    Seeded(u64),
+    Paper,
+}
+
+impl Episode {
+    fn start(self, sim: &mut crate::Simulation) -> Result<(), crate::EnvError> {
+        match self {
+            Self::Seeded(seed) => sim.reset(Some(seed)).map(|_| ()),
+            Self::Paper => sim.reset_to(crate::Scenario::paper()).map(|_| ()),
+        }
+    }
+
+    /// `e` saying in which episode it happened.
+    fn note(self, e: crate::EnvError) -> crate::EnvError {
+        e.noting(&match self {
+            Self::Seeded(seed) => format!("in the episode of seed {seed}"),
+            Self::Paper => "in the paper scenario".to_owned(),
+        })
+    }
+}
+
+/// The episodes of an evaluation (the paper scenario first, when `include_paper`), after checking the
+/// counts and the drivers.
+fn checked_jobs(
+    ev: &crate::DriverName,
+    tv: &crate::DriverName,
+    registry: &crate::DriverRegistry,
+    seeds: &[u64],
+    steps: usize,
+    include_paper: bool,
+) -> Result<Vec<Episode>, crate::EnvError> {
     if seeds.len() > MAX_EPISODES {
         return Err(crate::EnvError::config(
             "episodes",
@@ -50,25 +184,5 @@ pub fn evaluate_episodes(
     }
     check_evaluated_driver("ev_driver", ev, registry)?;
     check_evaluated_driver("tv_driver", tv, registry)?;
-    let run = |scenario: Option<u64>| -> Result<EpisodeMetrics, crate::EnvError> {
-        let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
-        let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
-            match scenario {
-                Some(seed) => sim.reset(Some(seed))?,
-                None => sim.reset_to(crate::Scenario::paper())?,
-            };
-            Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, steps)?))
-        };
-        let metrics = episode(&mut sim).map_err(|e| {
-            e.noting(&match scenario {
-                Some(seed) => format!("in the episode of seed {seed}"),
-                None => "in the paper scenario".to_owned(),
-            })
-        })?;
-        on_episode();
-        Ok(metrics)
-    };
-    let jobs: Vec<Option<u64>> =
-        include_paper.then_some(None).into_iter().chain(seeds.iter().map(|&s| Some(s))).collect();
-    jobs.into_par_iter().map(run).collect()
+    Ok(include_paper.then_some(Episode::Paper).into_iter().chain(seeds.iter().map(|&s| Episode::Seeded(s))).collect())
 }

@@ -14,6 +14,7 @@ from gymnasium.spaces import Box, Discrete
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms
+from lanechange_mpc.drivers import answers_in_batches
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
 STATE_VERSION = 4
@@ -264,16 +265,6 @@ def _driven_driver_name(options: Any, agents: list[str]) -> str | None:
         return None
     driver = options.tv_driver if agents[0] == "ev" else options.ev_driver
     return None if isinstance(driver, str) else driver.name
-
-
-def answers_in_batches(predictor: Any) -> bool:
-    """Whether a vector environment asks ``predictor`` once per step for all its sub-environments: it is
-    ``shared`` (one object serves them all), has ``predict_batch`` and needs no true future."""
-    return (
-        bool(getattr(predictor, "shared", False))
-        and callable(getattr(predictor, "predict_batch", None))
-        and not getattr(predictor, "needs_true_future", False)
-    )
 
 
 def per_environment(drivers: list[Any], num_envs: int) -> list[list[Any]]:

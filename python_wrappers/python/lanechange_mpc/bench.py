@@ -12,7 +12,7 @@ path per EV call beyond the predictor's own time, and a 501-episode evaluation w
 constant-velocity predictor against the built-in ``cv_mpc``. ``--batched-predictor`` measures instead
 (alone, ``batched_predictor`` key) native vector envs of 8 and 64 environments whose TV-MPC runs on a
 shared numpy constant-velocity predictor, asked once per sub-environment (``predict``) against once per
-step (``predict_batch``), interleaved. ``--out`` also writes the JSON to a file.
+step (``predict_batch``), interleaved, and a 501-episode evaluation of the same two. ``--out`` also writes the JSON to a file.
 """
 
 from __future__ import annotations
@@ -208,6 +208,20 @@ def batched_predictor_measurements(steps: int, rounds: int) -> dict[str, Any]:
                 best[kind] = max(best[kind], timed_vector_steps(env, steps))
         out[str(num_envs)] = {f"{kind}_steps_per_s": value for kind, value in best.items()}
         out[str(num_envs)]["batched_over_per_call"] = best["batched"] / best["per_call"]
+    from lanechange_mpc.evaluate import evaluate_drivers
+
+    def evaluation_s(predictor: Any) -> float:
+        start = time.perf_counter()
+        evaluate_drivers([MpcDriver(predictor, name="numpy_cv_mpc")], episodes=500, progress=False)
+        return time.perf_counter() - start
+
+    per_call, batched = SharedNumpyConstantVelocity(), BatchedNumpyConstantVelocity()
+    seconds = {"per_call": float("inf"), "batched": float("inf")}
+    for _ in range(rounds):
+        seconds["per_call"] = min(seconds["per_call"], evaluation_s(per_call))
+        seconds["batched"] = min(seconds["batched"], evaluation_s(batched))
+    out["evaluation_501"] = {f"{kind}_s": value for kind, value in seconds.items()}
+    out["evaluation_501"]["per_call_over_batched"] = seconds["per_call"] / seconds["batched"]
     return out
 
 

@@ -102,6 +102,17 @@ def copy_predictor(predictor: Any, driver: str, memo: dict[int, Any] | None = No
     )
 
 
+def answers_in_batches(predictor: Any) -> bool:
+    """Whether ``predictor`` is asked once per step for all the sub-environments of a vector environment
+    (or the episodes of an evaluation): it is ``shared`` (one object serves them all), has
+    ``predict_batch`` and needs no true future."""
+    return (
+        bool(getattr(predictor, "shared", False))
+        and callable(getattr(predictor, "predict_batch", None))
+        and not getattr(predictor, "needs_true_future", False)
+    )
+
+
 def _or_type_error(attempt: Callable[[], Any], failure: str, advice: str) -> Any:
     """``attempt()``; any exception it raises becomes a ``TypeError`` saying ``failure``, why and ``advice``
     (pickling or copying a user's predictor can fail in any way)."""

@@ -22,7 +22,7 @@ import numpy as np
 from lanechange_mpc import _core
 from lanechange_mpc._config import int_argument
 from lanechange_mpc._core import MAX_EPISODE_STEPS, MAX_EPISODES
-from lanechange_mpc.drivers import MpcDriver, copy_predictor
+from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
 CHUNK = 50
@@ -57,6 +57,9 @@ def evaluate_drivers(
     for name, predictor in (predictors or {}).items():
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     named = [(driver, []) if isinstance(driver, str) else (driver.name, [driver.spec()]) for driver in rows]
+    # A shared predictor with predict_batch answers each control period's requests of all the episodes of
+    # a chunk in one call (the episodes then run side by side).
+    batched = {d.name: d.predictor for d in rows if isinstance(d, MpcDriver) and answers_in_batches(d.predictor)}
     # A call without episodes checks the drivers and counts alone, and each predictor is copied once as an
     # episode copies it: all of them before any episode runs, so that a misspelt last driver or one whose
     # predictor cannot be copied does not discard the others' work.
@@ -73,7 +76,7 @@ def evaluate_drivers(
             chunks = [seeds[i : i + CHUNK] for i in range(0, len(seeds), CHUNK)] or [[]]
             for k, chunk in enumerate(chunks):
                 paper = include_paper and k == 0
-                metrics += json.loads(_core.evaluate_episodes(name, tv_driver, chunk, steps, paper, config, specs))
+                metrics += json.loads(_core.evaluate_episodes(name, tv_driver, chunk, steps, paper, config, specs, batched.get(name)))
                 bar.update(len(chunk) + int(paper))
             results.append((name, metrics))
     return results
