@@ -1,7 +1,7 @@
 //! The paper's claim in closed loop, on scenarios never used to tune anything (seeds 10000..10199): the
 //! EV-MPC fed the shipped GRU's prediction against the same MPC fed constant velocity.
 
-use env::evaluation::{evaluate_episodes, DriverSummary, PredictionPhase};
+use env::evaluation::{DriverSummary, Evaluation, PredictionPhase};
 use env::{DriverKind, MpcConfig, SimConfig};
 
 const SEEDS: std::ops::Range<u64> = 10_000..10_200;
@@ -10,16 +10,16 @@ const STEPS: usize = 50;
 fn summary(preset: &str, ev: DriverKind) -> DriverSummary {
     let config = SimConfig { ev_mpc: MpcConfig::preset(preset).unwrap(), ..SimConfig::default() };
     let seeds: Vec<u64> = SEEDS.collect();
-    let episodes = evaluate_episodes(
-        &config,
-        &ev.into(),
-        &DriverKind::Mpc.into(),
-        &env::DriverRegistry::new(),
-        &seeds,
-        STEPS,
-        false,
-        || {},
-    )
+    let episodes = Evaluation {
+        config: &config,
+        ev: &ev.into(),
+        tv: &DriverKind::Mpc.into(),
+        registry: &env::DriverRegistry::new(),
+        seeds: &seeds,
+        steps: STEPS,
+        include_paper: false,
+    }
+    .run(|| {})
     .unwrap();
     DriverSummary::from_episodes(ev.as_str(), &episodes)
 }

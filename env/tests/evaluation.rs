@@ -187,7 +187,16 @@ fn a_lockstep_evaluation_answered_by_the_drivers_own_predictor_equals_the_parall
     let (config, registry) = (env::SimConfig::default(), env::DriverRegistry::new());
     let (ev, tv) = (env::DriverKind::GruMpc.into(), env::DriverKind::Mpc.into());
     let seeds: Vec<u64> = (0..12).collect();
-    let parallel = env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, 50, true, || {}).unwrap();
+    let evaluation = env::evaluation::Evaluation {
+        config: &config,
+        ev: &ev,
+        tv: &tv,
+        registry: &registry,
+        seeds: &seeds,
+        steps: 50,
+        include_paper: true,
+    };
+    let parallel = evaluation.run(|| {}).unwrap();
     let mut gru = predictor::GruPredictor::shipped();
     let (mut calls, mut answered) = (0, 0);
     let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
@@ -195,9 +204,7 @@ fn a_lockstep_evaluation_answered_by_the_drivers_own_predictor_equals_the_parall
         answered += requests.len();
         requests.iter().map(|r| gru.predict(r).map_err(|e| env::EnvError::predictor_failed("gru_mpc", &e))).collect()
     };
-    let lockstep =
-        env::evaluation::evaluate_episodes_in_lockstep(&config, &ev, &tv, &registry, &seeds, 50, true, &mut answer)
-            .unwrap();
+    let lockstep = evaluation.run_in_lockstep(&mut answer).unwrap();
     let without_timing = |m: &[env::evaluation::EpisodeMetrics]| {
         m.iter()
             .map(|e| {
@@ -211,8 +218,5 @@ fn a_lockstep_evaluation_answered_by_the_drivers_own_predictor_equals_the_parall
     assert!(calls <= 50 && answered > calls * 10, "{calls} calls answered {answered} requests");
     // A wrong number of answers is an error, not a step on stale predictions.
     let mut short = |requests: &[predictor::PredictionRequest<'_>]| Ok(vec![vec![[0.0, 0.0]; 10]; requests.len() - 1]);
-    assert!(env::evaluation::evaluate_episodes_in_lockstep(
-        &config, &ev, &tv, &registry, &seeds, 50, false, &mut short
-    )
-    .is_err());
+    assert!(evaluation.run_in_lockstep(&mut short).is_err());
 }

@@ -254,16 +254,16 @@ fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
 fn parallel_evaluation_episodes_equal_sequential_rollouts() {
     let seeds: Vec<u64> = (10..16).collect();
     let (ev, tv) = (DriverKind::CvMpc.into(), DriverKind::Mpc.into());
-    let parallel = env::evaluation::evaluate_episodes(
-        &SimConfig::default(),
-        &ev,
-        &tv,
-        &env::DriverRegistry::new(),
-        &seeds,
-        30,
-        false,
-        || {},
-    )
+    let parallel = env::evaluation::Evaluation {
+        config: &SimConfig::default(),
+        ev: &ev,
+        tv: &tv,
+        registry: &env::DriverRegistry::new(),
+        seeds: &seeds,
+        steps: 30,
+        include_paper: false,
+    }
+    .run(|| {})
     .unwrap();
     for (seed, p) in seeds.iter().zip(&parallel) {
         let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);

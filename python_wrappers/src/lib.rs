@@ -68,28 +68,23 @@ fn evaluate_episodes(
     let registry = drivers::registry(py, &drivers, drivers::PredictorObjects::CopiedPerDriver)?;
     let (ev, tv) = (DriverName::from(ev_driver), DriverName::from(tv_driver));
     let batched = batched.map(|object| py_predictor::PyPredictor::new(&object)).transpose()?;
+    let evaluation = env::evaluation::Evaluation {
+        config: &config,
+        ev: &ev,
+        tv: &tv,
+        registry: &registry,
+        seeds: &seeds,
+        steps,
+        include_paper,
+    };
     let episodes = py.detach(|| {
         errors::guarded(|| match &batched {
-            None => {
-                env::evaluation::evaluate_episodes(&config, &ev, &tv, &registry, &seeds, steps, include_paper, || {})
-            }
-            Some(predictor) => {
-                let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
-                    let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
-                    Python::attach(|py| predictor.answer_batch(py, owned))
-                        .map_err(|e| env::EnvError::predictor_failed(ev_driver, &e))
-                };
-                env::evaluation::evaluate_episodes_in_lockstep(
-                    &config,
-                    &ev,
-                    &tv,
-                    &registry,
-                    &seeds,
-                    steps,
-                    include_paper,
-                    &mut answer,
-                )
-            }
+            None => evaluation.run(|| {}),
+            Some(predictor) => evaluation.run_in_lockstep(&mut |requests: &[predictor::PredictionRequest<'_>]| {
+                let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
+                Python::attach(|py| predictor.answer_batch(py, owned))
+                    .map_err(|e| env::EnvError::predictor_failed(ev_driver, &e))
+            }),
         })
     })?;
     serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))

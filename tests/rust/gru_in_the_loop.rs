@@ -1,14 +1,17 @@
 //! The shipped GRU inside the EV's MPC: the paper scenario, and 200 randomised scenarios with the
 //! defensive preset (issue 5's target: no collision).
 
-use env::evaluation::evaluate_episodes;
+use env::evaluation::Evaluation;
 use env::{rollout, DriverKind, DriverRegistry, MpcConfig, Scenario, SimConfig, Simulation};
 
 /// Collisions and off-road episodes of `ev` over seeds `0..episodes` (50 steps each, in parallel).
 fn failures(config: &SimConfig, ev: DriverKind, episodes: u64) -> (usize, usize) {
     let seeds: Vec<u64> = (0..episodes).collect();
     let (ev, tv) = (ev.into(), DriverKind::Mpc.into());
-    let metrics = evaluate_episodes(config, &ev, &tv, &DriverRegistry::new(), &seeds, 50, false, || {}).unwrap();
+    let registry = DriverRegistry::new();
+    let evaluation =
+        Evaluation { config, ev: &ev, tv: &tv, registry: &registry, seeds: &seeds, steps: 50, include_paper: false };
+    let metrics = evaluation.run(|| {}).unwrap();
     (metrics.iter().filter(|m| m.collision).count(), metrics.iter().filter(|m| m.off_road).count())
 }
 

@@ -2,7 +2,7 @@
 
 use clap::Args;
 use env::evaluation::{
-    evaluate_episodes, summaries_csv, summaries_markdown, summaries_terminal, DriverSummary, EpisodeMetrics,
+    summaries_csv, summaries_markdown, summaries_terminal, DriverSummary, EpisodeMetrics, Evaluation,
 };
 use env::{DriverKind, DriverRegistry};
 
@@ -44,16 +44,16 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     let mut results: Vec<(String, Vec<EpisodeMetrics>)> = Vec::new();
     for &driver in &args.drivers {
         bar.set_message(driver.to_string());
-        let episodes = evaluate_episodes(
-            &config,
-            &driver.into(),
-            &args.tv.into(),
-            &DriverRegistry::new(),
-            &seeds,
-            args.run.steps,
-            !args.no_paper,
-            || bar.inc(1),
-        )?;
+        let episodes = Evaluation {
+            config: &config,
+            ev: &driver.into(),
+            tv: &args.tv.into(),
+            registry: &DriverRegistry::new(),
+            seeds: &seeds,
+            steps: args.run.steps,
+            include_paper: !args.no_paper,
+        }
+        .run(|| bar.inc(1))?;
         results.push((driver.to_string(), episodes));
     }
     bar.finish_and_clear();

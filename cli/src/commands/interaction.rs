@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use clap::{Args, ValueEnum};
 use controller::{OnsetHedge, PredictionMargin};
-use env::evaluation::{aligned_table, evaluate_episodes, DriverSummary};
+use env::evaluation::{aligned_table, DriverSummary, Evaluation};
 use env::{DriverKind, DriverRegistry, MpcConfig};
 use serde::Serialize;
 
@@ -161,16 +161,16 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
             h.apply(&mut config.ev_mpc);
         }
         bar.set_message(format!("{ev} ({}) vs {tv}", hedge.map_or("-", |h| h.as_str())));
-        let episodes = evaluate_episodes(
-            &config,
-            &ev.into(),
-            &tv.into(),
-            &DriverRegistry::new(),
-            &seeds,
-            args.run.steps,
-            true,
-            || bar.inc(1),
-        )?;
+        let episodes = Evaluation {
+            config: &config,
+            ev: &ev.into(),
+            tv: &tv.into(),
+            registry: &DriverRegistry::new(),
+            seeds: &seeds,
+            steps: args.run.steps,
+            include_paper: true,
+        }
+        .run(|| bar.inc(1))?;
         rows.push(Row {
             ev_driver: ev.to_string(),
             hedge: hedge.map_or("-", |h| h.as_str()),

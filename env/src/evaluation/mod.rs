@@ -10,7 +10,7 @@ mod tables;
 
 pub use episode::EpisodeMetrics;
 pub use prediction_errors::{PredictionErrorSums, PredictionPhase};
-pub use runner::{check_evaluated_driver, evaluate_episodes, evaluate_episodes_in_lockstep, BatchAnswer, MAX_EPISODES};
+pub use runner::{check_evaluated_driver, BatchAnswer, Evaluation, MAX_EPISODES};
 pub use summary::{DriverSummary, SUMMARY_COLUMNS};
 pub use tables::{aligned_table, summaries_csv, summaries_markdown, summaries_terminal};
 

@@ -23,109 +23,128 @@ pub fn check_evaluated_driver(
     Ok(())
 }
 
-/// Rolls out `ev` against `tv` over the seeded randomised scenarios `seeds` (and the paper scenario first,
-/// when `include_paper`), `steps` control periods each, in parallel; `on_episode` is called after each.
-/// At most [`MAX_EPISODES`] seeds and [`MAX_EPISODE_STEPS`](crate::agent::MAX_EPISODE_STEPS) steps; the
-/// drivers and counts are checked before any episode runs, so a call without episodes checks them alone.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_episodes(
-    config: &crate::SimConfig,
-    ev: &crate::DriverName,
-    tv: &crate::DriverName,
-    registry: &crate::DriverRegistry,
-    seeds: &[u64],
-    steps: usize,
-    include_paper: bool,
-    on_episode: impl Fn() + Sync,
-) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
-    use rayon::prelude::*;
-    let jobs = checked_jobs(ev, tv, registry, seeds, steps, include_paper)?;
-    let run = |job: Episode| -> Result<EpisodeMetrics, crate::EnvError> {
-        let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
-        let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
-            job.start(sim)?;
-            Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, steps)?))
-        };
-        let metrics = episode(&mut sim).map_err(|e| job.note(e))?;
-        on_episode();
-        Ok(metrics)
-    };
-    jobs.into_par_iter().map(run).collect()
+/// An evaluation: `ev` against `tv` over the seeded randomised scenarios `seeds` (and the paper scenario
+/// first, when `include_paper`), `steps` control periods each. At most [`MAX_EPISODES`] seeds and
+/// [`MAX_EPISODE_STEPS`](crate::agent::MAX_EPISODE_STEPS) steps; the drivers and counts are checked before
+/// any episode runs, so a run without episodes checks them alone.
+#[derive(Clone, Copy)]
+pub struct Evaluation<'a> {
+    pub config: &'a crate::SimConfig,
+    pub ev: &'a crate::DriverName,
+    pub tv: &'a crate::DriverName,
+    /// Where the names that are not built in are registered.
+    pub registry: &'a crate::DriverRegistry,
+    pub seeds: &'a [u64],
+    pub steps: usize,
+    pub include_paper: bool,
 }
 
 /// Answers one step's prediction requests of the evaluated EV driver across episodes, a row per request
 /// (a batched predictor's one call).
 pub type BatchAnswer<'f> = dyn FnMut(&[PredictionRequest<'_>]) -> Result<Vec<Vec<[f64; 2]>>, crate::EnvError> + 'f;
 
-/// Episodes run side by side by [`evaluate_episodes_in_lockstep`]: bounds the simulations alive at once.
+/// Episodes run side by side by [`Evaluation::run_in_lockstep`]: bounds the simulations alive at once.
 const LOCKSTEP_EPISODES: usize = 1024;
 
-/// [`evaluate_episodes`] with the EV driver's predictions answered by `answer`, once per control period for
-/// all the episodes under way ([`crate::Driver::supply_prediction`]), which then step in parallel: for a
-/// predictor that is cheapest asked for many requests at once. The episodes are the ones
-/// [`evaluate_episodes`] gives when `answer`'s rows are what the driver's predictor would return.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_episodes_in_lockstep(
-    config: &crate::SimConfig,
-    ev: &crate::DriverName,
-    tv: &crate::DriverName,
-    registry: &crate::DriverRegistry,
-    seeds: &[u64],
-    steps: usize,
-    include_paper: bool,
-    answer: &mut BatchAnswer<'_>,
-) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
-    use rayon::prelude::*;
-    let jobs = checked_jobs(ev, tv, registry, seeds, steps, include_paper)?;
-    let mut metrics = Vec::with_capacity(jobs.len());
-    for chunk in jobs.chunks(LOCKSTEP_EPISODES) {
-        let mut runs = chunk
-            .iter()
-            .map(|&job| {
-                let mut sim = crate::Simulation::with_named_drivers(config.clone(), ev, tv, registry)?;
-                job.start(&mut sim)
-                    .and_then(|()| crate::Trajectory::start(&sim))
-                    .map_err(|e| job.note(e))
-                    .map(|trajectory| LockstepRun { job, sim, trajectory, done: false })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        for _ in 0..steps {
-            let (asking, answers) = {
-                let (asking, requests): (Vec<usize>, Vec<PredictionRequest<'_>>) = runs
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, r)| !r.done && r.sim.driver_name(Role::Ev) == ev.as_str())
-                    .filter_map(|(i, r)| Some((i, r.sim.prediction_request(Role::Ev)?)))
-                    .unzip();
-                if requests.is_empty() {
-                    (asking, Vec::new())
-                } else {
-                    (asking, answer(&requests)?)
-                }
+impl Evaluation<'_> {
+    /// Each episode's metrics, the episodes run in parallel; `on_episode` is called after each.
+    pub fn run(&self, on_episode: impl Fn() + Sync) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
+        use rayon::prelude::*;
+        let jobs = self.checked_jobs()?;
+        let run = |job: Episode| -> Result<EpisodeMetrics, crate::EnvError> {
+            let mut sim = self.simulation()?;
+            let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
+                job.start(sim)?;
+                Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, self.steps)?))
             };
-            if answers.len() != asking.len() {
-                return Err(crate::EnvError::State(format!(
-                    "{} answers to {} prediction requests",
-                    answers.len(),
-                    asking.len()
-                )));
-            }
-            for (i, positions) in asking.into_iter().zip(answers) {
-                runs[i].sim.supply_prediction(Role::Ev, positions).map_err(|e| runs[i].job.note(e))?;
-            }
-            runs.par_iter_mut().filter(|r| !r.done).try_for_each(|r| -> Result<(), crate::EnvError> {
-                let record = r.sim.step(None, None).map_err(|e| r.job.note(e))?;
-                r.done = record.terminated;
-                r.trajectory.push(record);
-                Ok(())
-            })?;
-            if runs.iter().all(|r| r.done) {
-                break;
-            }
-        }
-        metrics.extend(runs.iter().map(|r| EpisodeMetrics::from_trajectory(&r.trajectory)));
+            let metrics = episode(&mut sim).map_err(|e| job.note(e))?;
+            on_episode();
+            Ok(metrics)
+        };
+        jobs.into_par_iter().map(run).collect()
     }
-    Ok(metrics)
+
+    /// [`run`](Self::run) with the EV driver's predictions answered by `answer`, once per control period
+    /// for all the episodes under way ([`crate::Driver::supply_prediction`]), which then step in parallel:
+    /// for a predictor that is cheapest asked for many requests at once. The episodes are the ones
+    /// [`run`](Self::run) gives when `answer`'s rows are what the driver's predictor would return.
+    pub fn run_in_lockstep(&self, answer: &mut BatchAnswer<'_>) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
+        use rayon::prelude::*;
+        let jobs = self.checked_jobs()?;
+        let mut metrics = Vec::with_capacity(jobs.len());
+        for chunk in jobs.chunks(LOCKSTEP_EPISODES) {
+            let mut runs = chunk
+                .iter()
+                .map(|&job| {
+                    let mut sim = self.simulation()?;
+                    job.start(&mut sim)
+                        .and_then(|()| crate::Trajectory::start(&sim))
+                        .map_err(|e| job.note(e))
+                        .map(|trajectory| LockstepRun { job, sim, trajectory, done: false })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            for _ in 0..self.steps {
+                let (asking, answers) = {
+                    let (asking, requests): (Vec<usize>, Vec<PredictionRequest<'_>>) = runs
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, r)| !r.done && r.sim.driver_name(Role::Ev) == self.ev.as_str())
+                        .filter_map(|(i, r)| Some((i, r.sim.prediction_request(Role::Ev)?)))
+                        .unzip();
+                    if requests.is_empty() {
+                        (asking, Vec::new())
+                    } else {
+                        (asking, answer(&requests)?)
+                    }
+                };
+                if answers.len() != asking.len() {
+                    return Err(crate::EnvError::State(format!(
+                        "{} answers to {} prediction requests",
+                        answers.len(),
+                        asking.len()
+                    )));
+                }
+                for (i, positions) in asking.into_iter().zip(answers) {
+                    runs[i].sim.supply_prediction(Role::Ev, positions).map_err(|e| runs[i].job.note(e))?;
+                }
+                runs.par_iter_mut().filter(|r| !r.done).try_for_each(|r| -> Result<(), crate::EnvError> {
+                    let record = r.sim.step(None, None).map_err(|e| r.job.note(e))?;
+                    r.done = record.terminated;
+                    r.trajectory.push(record);
+                    Ok(())
+                })?;
+                if runs.iter().all(|r| r.done) {
+                    break;
+                }
+            }
+            metrics.extend(runs.iter().map(|r| EpisodeMetrics::from_trajectory(&r.trajectory)));
+        }
+        Ok(metrics)
+    }
+
+    fn simulation(&self) -> Result<crate::Simulation, crate::EnvError> {
+        crate::Simulation::with_named_drivers(self.config.clone(), self.ev, self.tv, self.registry)
+    }
+
+    /// The episodes (the paper scenario first, when asked for), after checking the counts and drivers.
+    fn checked_jobs(&self) -> Result<Vec<Episode>, crate::EnvError> {
+        if self.seeds.len() > MAX_EPISODES {
+            return Err(crate::EnvError::config(
+                "episodes",
+                format!("must be at most {MAX_EPISODES}, got {}", self.seeds.len()),
+            ));
+        }
+        if self.steps == 0 || self.steps > crate::agent::MAX_EPISODE_STEPS {
+            return Err(crate::EnvError::config(
+                "steps",
+                format!("must be in 1..={}, got {}", crate::agent::MAX_EPISODE_STEPS, self.steps),
+            ));
+        }
+        check_evaluated_driver("ev_driver", self.ev, self.registry)?;
+        check_evaluated_driver("tv_driver", self.tv, self.registry)?;
+        let seeded = self.seeds.iter().map(|&s| Episode::Seeded(s));
+        Ok(self.include_paper.then_some(Episode::Paper).into_iter().chain(seeded).collect())
+    }
 }
 
 /// One episode of a lockstep evaluation, under way.
@@ -158,31 +177,4 @@ impl Episode {
             Self::Paper => "in the paper scenario".to_owned(),
         })
     }
-}
-
-/// The episodes of an evaluation (the paper scenario first, when `include_paper`), after checking the
-/// counts and the drivers.
-fn checked_jobs(
-    ev: &crate::DriverName,
-    tv: &crate::DriverName,
-    registry: &crate::DriverRegistry,
-    seeds: &[u64],
-    steps: usize,
-    include_paper: bool,
-) -> Result<Vec<Episode>, crate::EnvError> {
-    if seeds.len() > MAX_EPISODES {
-        return Err(crate::EnvError::config(
-            "episodes",
-            format!("must be at most {MAX_EPISODES}, got {}", seeds.len()),
-        ));
-    }
-    if steps == 0 || steps > crate::agent::MAX_EPISODE_STEPS {
-        return Err(crate::EnvError::config(
-            "steps",
-            format!("must be in 1..={}, got {steps}", crate::agent::MAX_EPISODE_STEPS),
-        ));
-    }
-    check_evaluated_driver("ev_driver", ev, registry)?;
-    check_evaluated_driver("tv_driver", tv, registry)?;
-    Ok(include_paper.then_some(Episode::Paper).into_iter().chain(seeds.iter().map(|&s| Episode::Seeded(s))).collect())
 }
