@@ -181,42 +181,60 @@ fn the_terminal_table_keeps_to_120_characters_and_aligns_its_columns() {
     assert!(lines.iter().all(|l| l.len() == lines[0].len()), "{table}");
 }
 
+/// Episode metrics without the wall-clock solve times (which differ from run to run).
+fn without_timing(metrics: &[env::evaluation::EpisodeMetrics]) -> Vec<serde_json::Value> {
+    metrics
+        .iter()
+        .map(|e| {
+            let mut v = serde_json::to_value(e).unwrap();
+            v.as_object_mut().unwrap().retain(|k, _| !k.contains("solve_time"));
+            v
+        })
+        .collect()
+}
+
+/// The evaluation `evaluation` with the EV driver's requests answered by `predictor`, and how many calls
+/// it took.
+fn answered_by(
+    evaluation: &env::evaluation::Evaluation<'_>,
+    predictor: &mut dyn predictor::TrajectoryPredictor,
+) -> (Vec<env::evaluation::EpisodeMetrics>, usize) {
+    let mut calls = 0;
+    let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
+        calls += 1;
+        requests.iter().map(|r| predictor.predict(r).map_err(|e| env::EnvError::predictor_failed("ev", &e))).collect()
+    };
+    let metrics = evaluation.run_in_lockstep(&mut answer).unwrap();
+    (metrics, calls)
+}
+
 #[test]
-fn a_lockstep_evaluation_answered_by_the_drivers_own_predictor_equals_the_parallel_one() {
-    use predictor::TrajectoryPredictor;
+fn a_lockstep_evaluation_drives_with_the_answers_it_is_given() {
     let (config, registry) = (env::SimConfig::default(), env::DriverRegistry::new());
-    let (ev, tv) = (env::DriverKind::GruMpc.into(), env::DriverKind::Mpc.into());
     let seeds: Vec<u64> = (0..12).collect();
-    let evaluation = env::evaluation::Evaluation {
+    let (gru_mpc, cv_mpc, mpc) =
+        (env::DriverKind::GruMpc.into(), env::DriverKind::CvMpc.into(), env::DriverKind::Mpc.into());
+    let gru_evaluation = env::evaluation::Evaluation {
         config: &config,
-        ev: &ev,
-        tv: &tv,
+        ev: &gru_mpc,
+        tv: &mpc,
         registry: &registry,
         seeds: &seeds,
         steps: 50,
         include_paper: true,
     };
-    let parallel = evaluation.run(|| {}).unwrap();
-    let mut gru = predictor::GruPredictor::shipped();
-    let (mut calls, mut answered) = (0, 0);
-    let mut answer = |requests: &[predictor::PredictionRequest<'_>]| {
-        calls += 1;
-        answered += requests.len();
-        requests.iter().map(|r| gru.predict(r).map_err(|e| env::EnvError::predictor_failed("gru_mpc", &e))).collect()
-    };
-    let lockstep = evaluation.run_in_lockstep(&mut answer).unwrap();
-    let without_timing = |m: &[env::evaluation::EpisodeMetrics]| {
-        m.iter()
-            .map(|e| {
-                let mut v = serde_json::to_value(e).unwrap();
-                v.as_object_mut().unwrap().retain(|k, _| !k.contains("solve_time"));
-                v
-            })
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(without_timing(&lockstep), without_timing(&parallel));
-    assert!(calls <= 50 && answered > calls * 10, "{calls} calls answered {answered} requests");
+    let cv_evaluation = env::evaluation::Evaluation { ev: &cv_mpc, ..gru_evaluation };
+    // Answered by the GRU, the GRU-MPC's episodes are the parallel runner's, one call per control period
+    // (the paper scenario runs all 50) ...
+    let (with_gru, calls) = answered_by(&gru_evaluation, &mut predictor::GruPredictor::shipped());
+    assert_eq!(without_timing(&with_gru), without_timing(&gru_evaluation.run(|| {}).unwrap()));
+    assert_eq!(calls, 50);
+    // ... and answered by constant velocity, they are the CV-MPC's: the answers drive, not the driver's
+    // own predictor.
+    let (with_cv, _) = answered_by(&gru_evaluation, &mut predictor::ConstantVelocity);
+    assert_eq!(without_timing(&with_cv), without_timing(&cv_evaluation.run(|| {}).unwrap()));
     // A wrong number of answers is an error, not a step on stale predictions.
     let mut short = |requests: &[predictor::PredictionRequest<'_>]| Ok(vec![vec![[0.0, 0.0]; 10]; requests.len() - 1]);
-    assert!(evaluation.run_in_lockstep(&mut short).is_err());
+    let refused = gru_evaluation.run_in_lockstep(&mut short);
+    assert!(matches!(refused, Err(env::EnvError::State(reason)) if reason.contains("answers to")));
 }

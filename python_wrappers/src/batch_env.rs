@@ -3,7 +3,7 @@
 use std::sync::Mutex;
 
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
-use env::{DriverRegistry, EnvError};
+use env::DriverRegistry;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
@@ -237,8 +237,7 @@ impl BatchEnv {
             .enumerate()
             .filter_map(|(i, r)| Some((i, PyPredictionRequest::from_request(&r?))))
             .unzip();
-        let answers =
-            predictor.answer_batch(py, requests).map_err(|e| to_py(EnvError::predictor_failed(driver.clone(), &e)))?;
+        let answers = predictor.answer_batch(py, &driver, requests).map_err(to_py)?;
         let mut inner = lock(&self.inner)?;
         for (&i, positions) in indices.iter().zip(answers) {
             inner.supply_prediction(i, positions).map_err(to_py)?;

@@ -45,8 +45,9 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
 /// ``drivers``: ``(name, predictor, mpc_json)`` specs of MPC drivers with Python predictors that the two
 /// names may refer to (each episode drives with its own copy of a predictor, see
 /// ``lanechange_mpc.drivers.copy_predictor``, called from the episode's thread). ``batched``: the
-/// ``ev_driver``'s predictor when it is ``shared`` and has ``predict_batch``: the episodes then run side
-/// by side, and one ``predict_batch`` call per control period answers all their requests.
+/// ``ev_driver``'s predictor, the very object its spec holds, when it is ``shared`` and has
+/// ``predict_batch`` (the caller's to check): the episodes then run side by side, built on the calling
+/// thread, and one ``predict_batch`` call per control period answers all their requests.
 #[pyfunction]
 #[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new(), batched = None))]
 #[allow(clippy::too_many_arguments)]
@@ -82,8 +83,7 @@ fn evaluate_episodes(
             None => evaluation.run(|| {}),
             Some(predictor) => evaluation.run_in_lockstep(&mut |requests: &[predictor::PredictionRequest<'_>]| {
                 let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
-                Python::attach(|py| predictor.answer_batch(py, owned))
-                    .map_err(|e| env::EnvError::predictor_failed(ev_driver, &e))
+                Python::attach(|py| predictor.answer_batch(py, ev_driver, owned))
             }),
         })
     })?;

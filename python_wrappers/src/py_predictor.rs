@@ -91,8 +91,19 @@ impl PyPredictor {
     }
 
     /// The object's `predict_batch(requests) -> array (len(requests), steps, 2)`, checked like
-    /// [`answer`](Self::answer) row by row, for requests of one driver (so of one `steps` and spacing).
+    /// [`answer`](Self::answer) row by row, as the answers to driver `driver`'s requests (so of one
+    /// `steps` and spacing; a failure is the driver's): what both batched paths, vector steps and
+    /// lockstep evaluations, hand their drivers.
     pub fn answer_batch(
+        &self,
+        py: Python<'_>,
+        driver: &str,
+        requests: Vec<PyPredictionRequest>,
+    ) -> Result<Vec<Vec<[f64; 2]>>, env::EnvError> {
+        self.checked_batch(py, requests).map_err(|e| env::EnvError::predictor_failed(driver.to_owned(), &e))
+    }
+
+    fn checked_batch(
         &self,
         py: Python<'_>,
         requests: Vec<PyPredictionRequest>,

@@ -1118,16 +1118,21 @@ def test_a_predict_batch_without_shared_gets_a_warning_that_it_is_asked_per_call
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", tv_driver=MpcDriver(Unshared()))
 
 
+class RaisingBatch(BatchedConstantVelocity):
+    def predict_batch(self, requests):
+        raise RuntimeError("out of memory")
+
+
 def test_an_evaluation_asks_a_shared_batch_predictor_once_per_control_period_with_the_same_results():
     batched, one_by_one = BatchedConstantVelocity(), SharedConstantVelocity()
     results = [evaluate_drivers([MpcDriver(p, name="mine_mpc")], episodes=60, seed=3, progress=False)[0][1] for p in (batched, one_by_one)]
     assert [without_timing(m) for m in results[0]] == [without_timing(m) for m in results[1]]
     assert batched.calls == 0 and sum(batched.batches) == one_by_one.calls
-    assert len(batched.batches) <= 2 * 50, "a call per control period of each chunk of episodes"
+    # The first chunk is the paper scenario and 50 seeds, asked together at its first control period.
+    assert batched.batches[0] == 51 and len(batched.batches) <= 2 * 50
     with pytest.raises(DriverError, match=r"bad_mpc driver failed.*predict_batch raised.*out of memory"):
-
-        class Bad(BatchedConstantVelocity):
-            def predict_batch(self, requests):
-                raise RuntimeError("out of memory")
-
-        evaluate_drivers([MpcDriver(Bad(), name="bad_mpc")], episodes=2, progress=False)
+        evaluate_drivers([MpcDriver(RaisingBatch(), name="bad_mpc")], episodes=2, progress=False)
+    unshared = BatchedConstantVelocity()
+    unshared.shared = False
+    with pytest.warns(UserWarning, match="is not `shared = True`"):
+        evaluate_drivers([MpcDriver(unshared, name="unshared_mpc")], episodes=1, include_paper=False, progress=False)

@@ -312,9 +312,10 @@ impl AgentEnv {
         self.sim.supply_prediction(role, positions)
     }
 
-    /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given). If a
-    /// driver fails to start it, no episode is under way: stepping waits for the next reset, and a snapshot
-    /// holds no part of the episode before.
+    /// Starts an episode: the given scenario, or a randomised one (re-seeded when `seed` is given). A
+    /// scenario the simulation refuses changes nothing (an episode under way goes on). If anything else
+    /// fails (a driver's start), no episode is under way: stepping waits for the next reset, and a
+    /// snapshot holds no part of the episode before.
     pub fn reset(&mut self, seed: Option<u64>, scenario: Option<Scenario>) -> Result<Vec<Vec<f32>>, EnvError> {
         let placed = match scenario {
             Some(s) => self.sim.reset_to(s).cloned(),
@@ -327,7 +328,8 @@ impl AgentEnv {
             Err(e) => Err(e),
         };
         if started.is_err() {
-            // A driver failed to start the episode: none is under way.
+            // Anything else failed (a driver's start, or a refused scenario with no episode under way):
+            // none is under way.
             self.sim.abandon_episode();
             self.trajectory = None;
             self.baseline_inputs = [None; 2];

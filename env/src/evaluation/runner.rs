@@ -1,4 +1,5 @@
-//! Runs a pair of drivers over seeded episodes in parallel and measures each.
+//! Runs a pair of drivers over seeded episodes and measures each: in parallel, or in lockstep with one
+//! batched prediction call per control period.
 
 use predictor::PredictionRequest;
 
@@ -88,7 +89,7 @@ impl Evaluation<'_> {
                     let (asking, requests): (Vec<usize>, Vec<PredictionRequest<'_>>) = runs
                         .iter()
                         .enumerate()
-                        .filter(|(_, r)| !r.done && r.sim.driver_name(Role::Ev) == self.ev.as_str())
+                        .filter(|(_, r)| !r.done)
                         .filter_map(|(i, r)| Some((i, r.sim.prediction_request(Role::Ev)?)))
                         .unzip();
                     if requests.is_empty() {

@@ -5,7 +5,6 @@ keywords, the Rust core and the drivers it was built with, action dispatch, and 
 from __future__ import annotations
 
 import copy
-import warnings
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -14,7 +13,7 @@ from gymnasium.spaces import Box, Discrete
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms
-from lanechange_mpc.drivers import answers_in_batches
+from lanechange_mpc.drivers import answers_in_batches, warn_if_batches_go_unused
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
 STATE_VERSION = 4
@@ -52,12 +51,8 @@ class RustForm:
         #: its predictor once per step when it answers in batches (see :meth:`_step_batch`).
         self._driven_driver = _driven_driver_name(setup.options, agents) if self._batch else None
         driven = next((d for d in setup.drivers if d.name == self._driven_driver), None)
-        if driven is not None and callable(getattr(driven.predictor, "predict_batch", None)) and not answers_in_batches(driven.predictor):
-            warnings.warn(
-                f"driver {driven.name!r}: its predictor has predict_batch but is not `shared = True` (or needs the true future), so "
-                "each sub-environment calls predict on its own copy; declare it shared if predict keeps no state between calls",
-                stacklevel=3,
-            )
+        if driven is not None:
+            warn_if_batches_go_unused(driven, stacklevel=3)
         specs = self._specs(self._drivers)
         try:
             if self._batch:

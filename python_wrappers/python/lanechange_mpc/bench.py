@@ -193,7 +193,8 @@ class BatchedNumpyConstantVelocity(SharedNumpyConstantVelocity):
 
 def batched_predictor_measurements(steps: int, rounds: int) -> dict[str, Any]:
     """Steps/s of native vector envs whose TV-MPC runs on a user predictor asked per sub-environment or
-    per step (see the module docstring), best of ``rounds`` interleaved rounds."""
+    per step, and seconds of a 501-episode evaluation of its EV-MPC asked per request or per control
+    period (see the module docstring), best of ``rounds`` interleaved rounds."""
     from lanechange_mpc import MpcDriver
 
     out: dict[str, Any] = {}

@@ -12,10 +12,11 @@ from __future__ import annotations
 import copy
 import json
 import pickle
+import warnings
 from collections.abc import Callable
 from typing import Any
 
-from lanechange_mpc._core import ConfigError, driver_names, mpc_presets
+from lanechange_mpc._core import ConfigError, ConstantVelocity, Gru, driver_names, mpc_presets
 from lanechange_mpc.predictors import predictor_name
 
 
@@ -110,6 +111,20 @@ def answers_in_batches(predictor: Any) -> bool:
         bool(getattr(predictor, "shared", False))
         and callable(getattr(predictor, "predict_batch", None))
         and not getattr(predictor, "needs_true_future", False)
+    )
+
+
+def warn_if_batches_go_unused(driver: MpcDriver, stacklevel: int) -> None:
+    """Warns when ``driver``'s predictor has a ``predict_batch`` that will not be asked (it is not
+    ``shared``, or needs the true future); the built-in predictors' ``predict_batch`` is for offline use."""
+    predictor = driver.predictor
+    if isinstance(predictor, (Gru, ConstantVelocity)) or answers_in_batches(predictor) or not callable(getattr(predictor, "predict_batch", None)):
+        return
+    warnings.warn(
+        f"driver {driver.name!r}: its predictor has predict_batch but is not `shared = True` (or needs the true future), so "
+        "it is asked request by request, each sub-environment or episode on its own copy; declare it shared if predict "
+        "keeps no state between calls",
+        stacklevel=stacklevel + 1,
     )
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from lanechange_mpc import _core
 from lanechange_mpc._config import int_argument
 from lanechange_mpc._core import MAX_EPISODE_STEPS, MAX_EPISODES
-from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor
+from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, warn_if_batches_go_unused
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
 CHUNK = 50
@@ -47,7 +47,9 @@ def evaluate_drivers(
         episode drives with a fresh deep copy of the predictor (one that is ``shared`` is called itself),
         so a predictor's state between calls never crosses episodes and the results do not depend on the
         order in which the worker threads ran them; ``predict`` runs on those threads, so thread-local
-        settings (``torch.no_grad()`` around the call) do not reach it.
+        settings (``torch.no_grad()`` around the call) do not reach it. A ``shared`` predictor with
+        ``predict_batch`` is asked instead once per control period for all the episodes of a chunk, on
+        the calling thread (the episodes run in lockstep; docs/own-predictor.md).
     """
     from tqdm import tqdm
 
@@ -60,6 +62,9 @@ def evaluate_drivers(
     # A shared predictor with predict_batch answers each control period's requests of all the episodes of
     # a chunk in one call (the episodes then run side by side).
     batched = {d.name: d.predictor for d in rows if isinstance(d, MpcDriver) and answers_in_batches(d.predictor)}
+    for driver in rows:
+        if isinstance(driver, MpcDriver):
+            warn_if_batches_go_unused(driver, stacklevel=2)
     # A call without episodes checks the drivers and counts alone, and each predictor is copied once as an
     # episode copies it: all of them before any episode runs, so that a misspelt last driver or one whose
     # predictor cannot be copied does not discard the others' work.

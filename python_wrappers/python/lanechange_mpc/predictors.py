@@ -46,8 +46,8 @@ class Predictor(Protocol):
     ``reset``.
 
     A ``shared`` predictor with ``predict_batch(requests) -> array (len(requests), steps, 2)`` is asked
-    once per step by a vector environment, for all its sub-environments (rows in their order, each what
-    ``predict`` would answer).
+    once per step by a vector environment for all its sub-environments, and once per control period by an
+    evaluation for the episodes under way (rows in their order, each what ``predict`` would answer).
     """
 
     def predict(self, request: PredictionRequest) -> np.ndarray: ...
