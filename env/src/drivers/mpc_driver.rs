@@ -1,6 +1,6 @@
 //! The paper's MPC as a driver: without a predictor the TV's lane-changing MPC, with one the EV's safety-constrained MPC.
 
-use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution};
+use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 
 use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
@@ -30,22 +30,15 @@ pub struct MpcDriver {
 #[derive(Clone)]
 struct SuppliedPrediction {
     time_s: f64,
-    own: [f64; 4],
-    other: [f64; 4],
+    own: VehicleState,
+    other: VehicleState,
     positions: Vec<[f64; 2]>,
 }
 
 impl SuppliedPrediction {
     fn answers(&self, ctx: &DriverContext<'_>) -> bool {
-        let (own, other): ([f64; 4], [f64; 4]) = (ctx.own.into(), ctx.other.into());
-        self.time_s.to_bits() == ctx.time_s.to_bits()
-            && bitwise_equal(&self.own, &own)
-            && bitwise_equal(&self.other, &other)
+        (self.time_s, self.own, self.other) == (ctx.time_s, ctx.own, ctx.other)
     }
-}
-
-fn bitwise_equal(a: &[f64; 4], b: &[f64; 4]) -> bool {
-    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 impl MpcDriver {
@@ -86,9 +79,9 @@ impl MpcDriver {
         &self.mpc
     }
 
-    /// The request to the predictor in `ctx` (the other vehicle as observed, the road, this vehicle).
-    fn request<'a>(&self, ctx: &DriverContext<'a>) -> PredictionRequest<'a> {
-        let config = self.mpc.config();
+    /// The request to the predictor of an MPC of `config` in `ctx` (the other vehicle as observed, the
+    /// road, this vehicle).
+    fn request<'a>(config: &MpcConfig, ctx: &DriverContext<'a>) -> PredictionRequest<'a> {
         PredictionRequest {
             history: ctx.other_history,
             history_dt_s: ctx.history_dt_s,
@@ -136,18 +129,17 @@ impl Driver for MpcDriver {
         let driver_error = |e: predictor::PredictorError| EnvError::predictor_failed(self.name.clone(), &e);
         let mut hedge = None;
         let supplied = self.supplied.take().filter(|s| s.answers(ctx));
-        let request = self.predictor.is_some().then(|| self.request(ctx));
-        let predicted = match (self.predictor.as_mut(), request) {
-            (Some(p), Some(request)) => {
+        let predicted = match self.predictor.as_mut() {
+            Some(p) => {
                 if !p.needs_true_future() {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
                 }
                 Some(match supplied {
                     Some(s) => s.positions,
-                    None => p.predict(&request).map_err(driver_error)?,
+                    None => p.predict(&Self::request(config, ctx)).map_err(driver_error)?,
                 })
             }
-            _ => None,
+            None => None,
         };
         let mut request = MpcRequest::new(ctx.own, y_ref, task.reference_speed).with_previous_input(ctx.previous_input);
         if let Some(p) = predicted.as_deref() {
@@ -165,7 +157,7 @@ impl Driver for MpcDriver {
     }
 
     fn prediction_request<'a>(&self, ctx: &DriverContext<'a>) -> Option<PredictionRequest<'a>> {
-        self.predictor.as_ref().filter(|p| !p.needs_true_future()).map(|_| self.request(ctx))
+        self.predictor.as_ref().filter(|p| !p.needs_true_future()).map(|_| Self::request(self.mpc.config(), ctx))
     }
 
     fn supply_prediction(&mut self, ctx: &DriverContext<'_>, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
@@ -183,8 +175,7 @@ impl Driver for MpcDriver {
                 positions.len()
             )));
         }
-        let (own, other) = (ctx.own.into(), ctx.other.into());
-        self.supplied = Some(SuppliedPrediction { time_s: ctx.time_s, own, other, positions });
+        self.supplied = Some(SuppliedPrediction { time_s: ctx.time_s, own: ctx.own, other: ctx.other, positions });
         Ok(())
     }
 
