@@ -22,6 +22,10 @@ pub enum ModelChoice {
     Seq2seq,
 }
 
+/// Most passes over the training data of one run: bounds its time (the help text states it; a test
+/// checks that the two agree).
+pub const MAX_EPOCHS: u64 = 100_000;
+
 /// Train a GRU trajectory predictor.
 #[derive(Parser)]
 #[command(name = "lanechange train-predictor", version)]
@@ -31,7 +35,7 @@ pub struct TrainArgs {
     #[arg(long, value_enum, default_value = "seq2seq")]
     pub model: ModelChoice,
     /// Passes over the training data, 1 ..= 100,000.
-    #[arg(long, default_value_t = 30, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=100_000))]
+    #[arg(long, default_value_t = 30, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_EPOCHS))]
     pub epochs: usize,
     /// Seed of the data split, the initialisation and the mini-batch order.
     #[arg(long, default_value_t = 0)]

@@ -17,6 +17,41 @@ fn every_subcommand_has_help() {
     assert!(lanechange().arg("--help").output().unwrap().status.success());
 }
 
+/// `n` as the help texts spell it: `100000` -> `100,000`.
+fn with_thousands_separators(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// The bounds the help texts state are the ones the parsers enforce: the bound passes the parser (a run
+/// that then fails on something else, before any work) and one more is refused naming the flag.
+#[test]
+fn help_texts_state_the_bounds_the_parsers_enforce() {
+    let steps = env::agent::MAX_EPISODE_STEPS as u64;
+    for (sub, flag, bound) in [
+        ("evaluate", "--episodes", lanechange_cli::commands::MAX_EPISODES),
+        ("evaluate", "--steps", steps),
+        ("paper", "--steps", steps),
+    ] {
+        let help = String::from_utf8_lossy(&lanechange().args([sub, "--help"]).output().unwrap().stdout).into_owned();
+        let text = help.split(flag).nth(1).unwrap_or_default().split("\n  -").next().unwrap_or_default().to_owned();
+        assert!(text.contains(&format!("at most {}", with_thousands_separators(bound))), "{sub} {flag}: {text}");
+        let beyond =
+            lanechange().args([sub, flag, &(bound + 1).to_string(), "--config", "/nonexistent.json"]).output().unwrap();
+        assert!(String::from_utf8_lossy(&beyond.stderr).contains(flag), "{sub} {flag} {}", bound + 1);
+        let at = lanechange().args([sub, flag, &bound.to_string(), "--config", "/nonexistent.json"]).output().unwrap();
+        assert!(String::from_utf8_lossy(&at.stderr).contains("cannot read /nonexistent.json"), "{sub} {flag} {bound}");
+    }
+    assert_eq!(with_thousands_separators(1_234_567), "1,234,567");
+}
+
 #[test]
 fn paper_writes_json_and_png_deterministically() {
     let dir = tempfile::tempdir().unwrap();

@@ -13,7 +13,7 @@ use crate::drivers::{check_copyable, clone_specs, factory, registry, DriverSpec,
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
-use crate::snapshots::{config_difference, read_snapshot, reduced, Reduced};
+use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced};
 
 /// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.vehicle_states``).
 pub(crate) fn vehicle_states_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
@@ -153,15 +153,13 @@ impl AgentEnv {
     /// starts, clock, step count, random generator, the episode's record, meta-action and baseline
     /// drivers), restored by :meth:`from_state` without replaying anything.
     fn get_state(&self) -> PyResult<String> {
-        serde_json::to_string(&lock(&self.inner)?.snapshot())
-            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+        state_json(&lock(&self.inner)?.snapshot())
     }
 
     /// The state of :meth:`get_state` in a compact binary form (versioned, validated when read; bit for
     /// bit, so floats survive exactly): what pickling uses.
     fn get_state_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let bytes = lock(&self.inner)?.snapshot().to_bytes().map_err(to_py)?;
-        Ok(PyBytes::new(py, &bytes))
+        state_bytes(py, lock(&self.inner)?.snapshot().to_bytes())
     }
 
     /// An environment in exactly the state that :meth:`get_state` (``str``) or :meth:`get_state_bytes`

@@ -14,7 +14,7 @@ use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
 use crate::predictors::PyPredictionRequest;
 use crate::py_predictor::PyPredictor;
-use crate::snapshots::{config_difference, read_snapshot, reduced, Reduced};
+use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
 #[pyclass(module = "lanechange_mpc._core")]
@@ -105,14 +105,12 @@ impl BatchEnv {
 
     /// Every sub-environment's state as JSON (see ``AgentEnv.get_state``).
     fn get_state(&self) -> PyResult<String> {
-        serde_json::to_string(&lock(&self.inner)?.snapshot())
-            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+        state_json(&lock(&self.inner)?.snapshot())
     }
 
     /// Every sub-environment's state in binary form (see ``AgentEnv.get_state_bytes``).
     fn get_state_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let bytes = lock(&self.inner)?.snapshot().to_bytes().map_err(to_py)?;
-        Ok(PyBytes::new(py, &bytes))
+        state_bytes(py, lock(&self.inner)?.snapshot().to_bytes())
     }
 
     /// A batch in exactly the state that :meth:`get_state` or :meth:`get_state_bytes` returned.

@@ -20,8 +20,17 @@ pub fn reduced<'py, D>(
     timing: bool,
     drivers: D,
 ) -> PyResult<Reduced<'py, D>> {
-    let bytes = PyBytes::new(class.py(), &state.map_err(to_py)?);
-    Ok((class.getattr("from_state")?, (bytes, timing, drivers)))
+    Ok((class.getattr("from_state")?, (state_bytes(class.py(), state)?, timing, drivers)))
+}
+
+/// `get_state` of an environment class: its snapshot as JSON.
+pub fn state_json<T: serde::Serialize>(snapshot: &T) -> PyResult<String> {
+    serde_json::to_string(snapshot).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
+}
+
+/// `get_state_bytes` of an environment class: its binary snapshot (`to_bytes`) as Python `bytes`.
+pub fn state_bytes(py: Python<'_>, state: Result<Vec<u8>, EnvError>) -> PyResult<Bound<'_, PyBytes>> {
+    Ok(PyBytes::new(py, &state.map_err(to_py)?))
 }
 
 /// The snapshot in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON. Errors name
