@@ -60,10 +60,16 @@ fn wrong_number_of_tv_positions_is_rejected() {
     let tv = vec![[0.0, 0.0]; 3];
     let err = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&tv)).unwrap_err();
     assert!(matches!(&err, ControllerError::InvalidRequest { field, .. } if field == "tv_positions"), "{err}");
-    let mut bad = merging_tv();
-    bad[4][1] = f64::INFINITY;
-    let err = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&bad)).unwrap_err();
-    assert!(err.to_string().contains("tv_positions"), "{err}");
+    // Infinite, and finite but so far away that the constraint's squares would overflow.
+    for far in [f64::INFINITY, 1e300, -2.0 * controller::MAX_POSITION_M] {
+        let mut bad = merging_tv();
+        bad[4][1] = far;
+        let err = mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&bad)).unwrap_err();
+        assert!(matches!(&err, ControllerError::InvalidRequest { field, .. } if field == "tv_positions"), "{err}");
+    }
+    let mut edge = merging_tv();
+    edge[4][1] = controller::MAX_POSITION_M;
+    assert!(mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&edge)).is_ok(), "the bound itself is accepted");
 }
 
 #[test]

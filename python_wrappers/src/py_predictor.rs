@@ -141,13 +141,15 @@ impl PyPredictor {
         }
     }
 
-    /// `view`'s rows as positions, all finite.
+    /// `view`'s rows as positions, each coordinate finite and within the MPC's
+    /// [`MAX_POSITION_M`](controller::MAX_POSITION_M) (checked here to name the row and the predictor).
     fn finite_rows(&self, view: ArrayView2<'_, f64>, place: &str) -> Result<Vec<[f64; 2]>, PredictorError> {
         let rows: Vec<[f64; 2]> = view.rows().into_iter().map(|r| [r[0], r[1]]).collect();
-        match rows.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        match rows.iter().position(|p| !p.iter().all(|c| c.abs() <= controller::MAX_POSITION_M)) {
             Some(k) => Err(self.fail(format!(
-                "returned a non-finite position {:?} at {place}row {k}; every value must be finite",
-                rows[k]
+                "returned the position {:?} at {place}row {k}; every value must be finite and at most {:e} m in magnitude",
+                rows[k],
+                controller::MAX_POSITION_M
             ))),
             None => Ok(rows),
         }

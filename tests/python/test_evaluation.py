@@ -124,6 +124,7 @@ def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
         (["--drivers", "cv_mpc,external", "--episodes", "1"], "`external` has no actions"),
         (["--drivers", "cv_mpc,cv_mpc", "--episodes", "1"], "listed twice"),
         (["--predictor", "no_such_module:Thing"], "ModuleNotFoundError"),
+        (["--predictor", "json:dumps"], "json:dumps is not a predictor"),
     ],
 )
 def test_bad_evaluation_arguments_are_usage_errors(argv, message, tmp_path, capsys) -> None:

@@ -61,6 +61,9 @@ class Broken:
         if self.mode == "inf":
             good[0, 0] = np.inf
             return good
+        if self.mode == "huge":  # finite, but its squared error would overflow the evaluation's metrics
+            good[5, 0] = 1e300
+            return good
         return "not an array"
 
 
@@ -345,7 +348,7 @@ def test_the_evaluation_cli_takes_a_predictor_and_writes_every_output(tmp_path):
     assert [s["driver"] for s in summaries] == ["cv_mpc", "mine_mpc"]
 
 
-@pytest.mark.parametrize("mode", ["raises", "shape", "steps", "nan", "inf", "type"])
+@pytest.mark.parametrize("mode", ["raises", "shape", "steps", "nan", "inf", "huge", "type"])
 def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
     env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Broken(mode, after=2)))
     env.reset(seed=0)
@@ -358,8 +361,9 @@ def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
         "raises": "model exploded",
         "shape": r"got shape [\[(]10, 1",
         "steps": r"\(10, 2\).*got shape [\[(]9, 2",
-        "nan": "non-finite",
-        "inf": "non-finite",
+        "nan": r"\[.*NaN\] at row 3; every value must be finite",
+        "inf": r"\[inf, .*\] at row 0; every value must be finite",
+        "huge": r"\[1e300, .*\] at row 5; every value must be finite and at most 1e9 m",
         "type": "got a str",
     }[mode]
     assert __import__("re").search(expected, message), message
@@ -480,11 +484,23 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
             return np.tile(request.position, (request.steps, 1))
 
     env = gym.make("LaneChangeMPC-v0").unwrapped
-    env.reset(seed=0)
-    name = env.add_driver(MpcDriver(NumpyConstantVelocity()))
-    assert env.add_driver(MpcDriver(NumpyConstantVelocity())) == name, "the same kind of driver again is the one registered"
+    obs, _ = env.reset(seed=0)
+    mine = NumpyConstantVelocity()
+    name = env.add_driver(MpcDriver(mine))
+    assert env.add_driver(MpcDriver(mine)) == name, "a driver on the same object again is the one registered"
+    restored = gym.make("LaneChangeMPC-v0").unwrapped
+    restored.set_state(env.get_state())
+    for copied in (copy.deepcopy(env), restored):
+        assert copied.add_driver(MpcDriver(mine)) == name, "a copy's driver calls a copy of the same object"
+    # Another object of the class (a second checkpoint of one model) would be answered by the first one.
+    for other in (NumpyConstantVelocity(), Still()):
+        with pytest.raises(lanechange_mpc.ConfigError, match="another driver named 'numpy_cv_mpc'"):
+            env.add_driver(MpcDriver(other))
     with pytest.raises(lanechange_mpc.ConfigError, match="another driver named 'numpy_cv_mpc'"):
-        env.add_driver(MpcDriver(Still()))
+        MpcPolicy(env, predictor=NumpyConstantVelocity())
+    assert np.array_equal(MpcPolicy(env, name).predict(obs)[0], MpcPolicy(env, predictor=mine).predict(obs)[0]), "asked by its name"
+    with pytest.raises(TypeError, match="got the class NumpyConstantVelocity: pass an instance"):
+        MpcDriver(NumpyConstantVelocity)
 
     class Oracle(NumpyConstantVelocity):
         needs_true_future = True
@@ -972,7 +988,7 @@ def test_a_bad_batch_answer_names_the_driver_and_hands_nothing_over(mode):
         env.reset(seed=2)
     message = {
         "shape": r"shape \(3, 10, 2\).*got shape \[3, 9, 2\]",
-        "nan": "non-finite position.*request 1, row 2",
+        "nan": r"\[NaN, .*\] at request 1, row 2; every value must be finite",
         "raises": "predict_batch raised.*out of memory",
     }[mode]
     with pytest.raises(DriverError, match=rf"bad_batch_mpc.*{message}"):
@@ -1012,6 +1028,18 @@ def test_an_evaluation_error_says_in_which_episode_it_happened():
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=1, seed=7, include_paper=False, progress=False)
     with pytest.raises(DriverError, match=r"\(in the paper scenario\)"):
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=0, include_paper=True, progress=False)
+
+
+def test_an_evaluation_refuses_two_rows_of_one_name_before_any_episode():
+    first, second = Broken("raises", after=10**9), Broken("raises")  # one name; the second would fail at once
+    for drivers, given in (
+        (["cv_mpc", "cv_mpc"], None),
+        ([], {"a": MpcDriver(first), "b": MpcDriver(second)}),
+        ([MpcDriver(first)], {"broken_raises": second}),
+    ):
+        with pytest.raises(lanechange_mpc.ConfigError, match="two rows are named '(cv_mpc|broken_raises_mpc)'"):
+            evaluate_drivers(drivers, episodes=1, predictors=given, progress=False)
+    assert first.calls == 0 and second.calls == 0
 
 
 def test_the_cores_copy_refuses_python_drivers_and_the_forms_copy_them_with_their_predictors():

@@ -6,7 +6,7 @@
 mod request;
 mod solvers;
 
-pub use request::{MpcRequest, MpcSolution, MpcStatus};
+pub use request::{MpcRequest, MpcSolution, MpcStatus, MAX_POSITION_M};
 use solvers::QpSolvers;
 pub use solvers::SolverState;
 
@@ -400,8 +400,11 @@ impl Mpc {
                         format!("needs {n} points (k = 1..N), got {}", p.len()),
                     ));
                 }
-                if p.iter().flatten().any(|c| !c.is_finite()) {
-                    return Err(ControllerError::invalid_request(name, "must be finite"));
+                if let Some(c) = p.iter().flatten().find(|c| !(c.abs() <= MAX_POSITION_M)) {
+                    return Err(ControllerError::invalid_request(
+                        name,
+                        format!("must be finite and at most {MAX_POSITION_M:e} m in magnitude, got {c}"),
+                    ));
                 }
             }
         }

@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 use crate::model::{ControlInput, VehicleState};
 use crate::qp::QpBackendKind;
 
+/// Largest magnitude of a coordinate in the positions an MPC request carries (`tv_positions`,
+/// `alternative_tv_positions`, `linearization_points`), metres: a million kilometres, beyond any road,
+/// and far enough inside f64's range that the squares of the safety constraint and of a prediction's
+/// error stay finite. A prediction beyond it is a predictor's fault, reported as such.
+pub const MAX_POSITION_M: f64 = 1e9;
+
 /// What one MPC call is asked to do.
 #[derive(Debug, Clone, Copy)]
 pub struct MpcRequest<'a> {

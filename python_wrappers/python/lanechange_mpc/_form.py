@@ -143,13 +143,16 @@ class RustForm:
 
     def _register_driver(self, driver: Any) -> None:
         """Adds an :class:`lanechange_mpc.MpcDriver` for baseline actions (kept for state copies). A driver
-        of a registered name counts as that one if its predictor's class, MPC config and kind match (a
-        copied environment's drivers are copies of the caller's); any other is refused, naming it."""
+        of a registered name counts as that one if it has the same MPC config and kind and the registered
+        one calls its predictor object or a copy of it (a copied environment's drivers call copies of the
+        caller's); any other is refused, naming it, since answering with the registered one would answer
+        with another predictor (two checkpoints of one model class share a name)."""
         same_name = next((d for d in self._drivers if d.name == driver.name), None)
         if same_name is not None:
-            if (type(same_name.predictor), same_name.mpc, same_name.reactive) != (type(driver.predictor), driver.mpc, driver.reactive):
+            if not same_name.copies(driver.predictor) or (same_name.mpc, same_name.reactive) != (driver.mpc, driver.reactive):
                 raise _core.ConfigError(
-                    f"invalid driver: another driver named {driver.name!r} is registered ({same_name!r}); give this one another `name`"
+                    f"invalid driver: another driver named {driver.name!r} is registered ({same_name!r}); give this one "
+                    f"another `name`, or ask the registered one by its name"
                 )
             return
         self._open_core().register_driver(driver.spec())

@@ -39,6 +39,10 @@ class MpcDriver:
     def __init__(
         self, predictor: Any, *, preset: str | None = None, mpc: dict[str, Any] | None = None, name: str | None = None, reactive: bool = False
     ) -> None:
+        if isinstance(predictor, type):
+            raise TypeError(
+                f"`predictor` must be a predictor object, got the class {predictor.__name__}: pass an instance, {predictor.__name__}(...)"
+            )
         if not callable(getattr(predictor, "predict", None)):
             raise TypeError(f"`predictor` needs a method predict(request) -> array (steps, 2); {type(predictor).__name__} has none")
         if preset is not None and mpc is not None:
@@ -66,13 +70,22 @@ class MpcDriver:
     def __repr__(self) -> str:
         return f"MpcDriver({self.predictor!r}, mpc={self.mpc!r}, name={self.name!r}, reactive={self.reactive!r})"
 
+    def copies(self, predictor: Any) -> bool:
+        """Whether this driver calls ``predictor`` itself or a copy made of it (a copied or restored
+        environment's drivers call copies of the objects given): how an environment tells a driver it
+        already has from another one of the same name."""
+        return predictor is self.predictor or predictor is self.__dict__.get("_copied_from")
+
     def __deepcopy__(self, memo: dict[int, Any]) -> MpcDriver:
         # A copied environment continues with a copy of the predictor, so a stateful predictor's copy
-        # continues bit for bit too (see `copy_predictor`).
+        # continues bit for bit too (see `copy_predictor`). The copy remembers the object it descends
+        # from (not copied: the caller's own), for `copies`.
         twin = MpcDriver.__new__(MpcDriver)
         memo[id(self)] = twin
         predictor = copy_predictor(self.predictor, self.name, memo)
-        twin.__dict__.update({key: predictor if key == "predictor" else copy.deepcopy(value, memo) for key, value in self.__dict__.items()})
+        twin.__dict__.update({key: copy.deepcopy(value, memo) for key, value in self.__dict__.items() if key not in ("predictor", "_copied_from")})
+        twin.predictor = predictor
+        twin._copied_from = self.__dict__.get("_copied_from", self.predictor)
         return twin
 
     def __getstate__(self) -> dict[str, Any]:
@@ -81,7 +94,8 @@ class MpcDriver:
             f"cannot pickle driver {self.name!r}: its predictor {self.predictor!r} cannot be pickled",
             "Define the predictor's class at module level with picklable state, or copy the environment with copy.deepcopy instead.",
         )
-        return dict(self.__dict__)
+        # An unpickled driver descends from no object of the process that reads it.
+        return {key: value for key, value in self.__dict__.items() if key != "_copied_from"}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)

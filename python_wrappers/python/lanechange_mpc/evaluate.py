@@ -59,6 +59,13 @@ def evaluate_drivers(
     for name, predictor in (predictors or {}).items():
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     named = [(driver, []) if isinstance(driver, str) else (driver.name, [driver.spec()]) for driver in rows]
+    names = [name for name, _ in named]
+    repeated = next((name for i, name in enumerate(names) if name in names[:i]), None)
+    if repeated is not None:
+        raise _core.ConfigError(
+            f"invalid argument `drivers`/`predictors`: two rows are named {repeated!r}, so the results could not tell them "
+            "apart; list a driver once, and give each predictor's driver its own `name`"
+        )
     # A shared predictor with predict_batch answers each control period's requests of all the episodes of
     # a chunk in one call (the episodes then run side by side).
     batched = {d.name: d.predictor for d in rows if isinstance(d, MpcDriver) and answers_in_batches(d.predictor)}
@@ -110,7 +117,8 @@ def terminal_table(summaries: list[dict[str, Any]]) -> str:
 
 
 def load_predictor(reference: str) -> tuple[str, Any]:
-    """``(name, predictor)`` from ``module:Name`` (a class is called without arguments)."""
+    """``(name, predictor)`` from ``module:Name`` (a class is called without arguments); a ``TypeError`` when
+    it names no predictor."""
     from lanechange_mpc.predictors import predictor_name
 
     module_name, sep, attribute = reference.partition(":")
@@ -120,6 +128,8 @@ def load_predictor(reference: str) -> tuple[str, Any]:
     for part in attribute.split("."):
         target = getattr(target, part)
     predictor = target() if isinstance(target, type) else target
+    if not callable(getattr(predictor, "predict", None)):
+        raise TypeError(f"{reference} is not a predictor: expected a class or an object with predict(request), got {type(predictor).__name__}")
     return predictor_name(predictor), predictor
 
 

@@ -22,7 +22,9 @@ class MpcPolicy:
         evaluate_policy(policy, env, n_eval_episodes=10)
 
     :param env: a continuous-action ``LaneChangeMPC-v0`` environment (wrappers allowed).
-    :param driver: name of the built-in driver, or an :class:`lanechange_mpc.MpcDriver`.
+    :param driver: name of a built-in driver or of one the environment has (``env.unwrapped.mpc_drivers``:
+        its own, or one added for a policy before, in a copied or restored environment too), or an
+        :class:`lanechange_mpc.MpcDriver`.
     :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
         protocol): the policy is then ``MpcDriver(predictor, preset=preset)``.
     :param preset: the MPC preset of ``predictor``'s driver (default: the environment's MPC config).
@@ -49,7 +51,7 @@ class MpcPolicy:
         if isinstance(driver, MpcDriver):
             self.driver = self._base.add_driver(driver)
         else:
-            valid = [d for d in driver_names() if d != "external"]
+            valid = [d for d in driver_names() if d != "external"] + [d.name for d in self._base.mpc_drivers]
             if driver not in valid:
                 raise ConfigError(f"invalid argument `driver`: {driver!r}; expected one of {valid}, a lanechange_mpc.MpcDriver, or predictor=...")
             self.driver = driver
