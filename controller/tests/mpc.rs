@@ -69,7 +69,10 @@ fn wrong_number_of_tv_positions_is_rejected() {
     }
     let mut edge = merging_tv();
     edge[4][1] = controller::MAX_POSITION_M;
-    assert!(mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&edge)).is_ok(), "the bound itself is accepted");
+    assert!(
+        mpc.solve(&MpcRequest::new(EV, 7.875, 20.0).with_tv_positions(&edge)).is_ok(),
+        "the bound itself is accepted"
+    );
 }
 
 #[test]

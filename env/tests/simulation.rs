@@ -242,6 +242,39 @@ fn tv_mpc_changes_lane_and_tracks_reference_speed() {
     }
 }
 
+/// The oracle predicts the TV's true future bit for bit: each step's prediction is the positions the TV
+/// then drives through, and a simulation restored from a snapshot at that step (which keeps no look-ahead
+/// from the step before and runs one anew) takes the same step, for the TV-MPC whose look-ahead is
+/// reused and for the reactive TV whose look-ahead is not.
+#[test]
+fn the_oracles_prediction_is_the_tvs_true_future_and_equals_a_fresh_look_ahead() {
+    for (tv, seeds) in [(DriverKind::Mpc, 0..12), (DriverKind::ReactiveMpc, 0..4)] {
+        for seed in seeds {
+            let mut s = sim(DriverKind::OracleMpc, tv);
+            s.reset(Some(seed)).unwrap();
+            let (mut predictions, mut tv_positions) = (Vec::new(), Vec::new());
+            for k in 0..40 {
+                let mut fresh = sim(DriverKind::OracleMpc, tv);
+                fresh.restore(&s.snapshot()).unwrap();
+                let (a, b) = (s.step(None, None).unwrap(), fresh.step(None, None).unwrap());
+                assert_eq!(a.ev_prediction_of_tv, b.ev_prediction_of_tv, "{tv:?} seed {seed} step {k}");
+                assert_eq!((a.ev_input, a.tv_state), (b.ev_input, b.tv_state), "{tv:?} seed {seed} step {k}");
+                predictions.push(a.ev_prediction_of_tv.unwrap());
+                tv_positions.push(a.tv_state.position());
+                if a.terminated {
+                    break;
+                }
+            }
+            if tv == DriverKind::Mpc {
+                for (k, predicted) in predictions.iter().enumerate().filter(|(k, p)| k + p.len() <= tv_positions.len())
+                {
+                    assert_eq!(predicted[..], tv_positions[k..k + predicted.len()], "seed {seed} step {k}");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
     let mut s = sim(DriverKind::OracleMpc, DriverKind::External);

@@ -161,6 +161,15 @@ pub trait Driver: Send {
         Err(EnvError::State(format!("driver {} makes no prediction request", self.name())))
     }
 
+    /// Whether [`act`](Self::act) reads nothing of the other vehicle (its state, history, future) nor
+    /// its own vehicle's history: its decision then follows from its own state, previous input, the
+    /// clock, the road and its internal state alone, so a look-ahead of this driver does not depend on
+    /// where the other vehicle is frozen, and the simulation reuses it from one period to the next.
+    /// `false` (the default) is always correct.
+    fn reads_only_own_vehicle(&self) -> bool {
+        false
+    }
+
     /// How many future control periods of the other vehicle's true trajectory this driver needs in
     /// [`DriverContext::other_future`] (0 = none; only oracle-style drivers ask).
     fn other_future_steps(&self) -> usize {

@@ -179,6 +179,11 @@ impl Driver for MpcDriver {
         Ok(())
     }
 
+    /// Without a predictor the MPC has no safety constraint: it drives its lane and speed alone.
+    fn reads_only_own_vehicle(&self) -> bool {
+        self.predictor.is_none()
+    }
+
     fn other_future_steps(&self) -> usize {
         match &self.predictor {
             Some(p) if p.needs_true_future() => self.mpc.config().horizon,

@@ -13,7 +13,9 @@ use crate::drivers::{Driver, DriverContext, DriverDecision, DriverKind, DriverNa
 use crate::error::EnvError;
 use crate::geometry::{rectangle_distance, rectangles_overlap};
 use crate::scenario::Scenario;
+use look_ahead::{LookAhead, Requester};
 
+mod look_ahead;
 mod snapshot;
 pub use snapshot::{RngState, SimulationSnapshot, VehicleSnapshot};
 
@@ -121,6 +123,9 @@ pub struct Simulation {
     steps_taken: usize,
     terminated: bool,
     rng: ChaCha8Rng,
+    /// The TV's look-ahead for an EV driver that reads its true future, kept for the next control
+    /// period (never part of a snapshot: it only saves work, see [`LookAhead::reuse_or_run`]).
+    tv_look_ahead: Option<LookAhead>,
 }
 
 impl Simulation {
@@ -140,6 +145,7 @@ impl Simulation {
             steps_taken: 0,
             terminated: false,
             rng: ChaCha8Rng::seed_from_u64(0),
+            tv_look_ahead: None,
         })
     }
 
@@ -206,6 +212,7 @@ impl Simulation {
         self.time_s = 0.0;
         self.steps_taken = 0;
         self.terminated = false;
+        self.tv_look_ahead = None;
         if start == EpisodeStart::New {
             let started = [&mut self.ev, &mut self.tv]
                 .into_iter()
@@ -223,6 +230,7 @@ impl Simulation {
     /// snapshot holds the random generator alone (as before the first reset).
     pub fn abandon_episode(&mut self) {
         self.scenario = None;
+        self.tv_look_ahead = None;
     }
 
     /// Advances one control period. `None` lets the vehicle's driver act; an externally driven vehicle
@@ -323,19 +331,44 @@ impl Simulation {
         }
         let mut driver =
             self.vehicle_mut(role).driver.take().expect("checked in step: a vehicle without input has a driver");
-        let decision = self.consult(role, driver.as_mut());
+        let decision = if role == Role::Ev && driver.other_future_steps() > 0 {
+            self.act_on_tv_look_ahead(driver.as_mut())
+        } else {
+            self.consult(role, driver.as_mut())
+        };
         self.vehicle_mut(role).driver = Some(driver);
         decision
+    }
+
+    /// `consult` for the EV's own driver when it reads the TV's true future, keeping the TV's look-ahead
+    /// for the next period. Only the EV's: it acts first, so the TV's driver has not yet acted in this
+    /// period and its look-ahead's first period is the one the TV then drives.
+    fn act_on_tv_look_ahead(&mut self, driver: &mut dyn Driver) -> Result<DriverDecision, EnvError> {
+        let kept = self.tv_look_ahead.take();
+        let requester = self.requester(Role::Ev);
+        let look_ahead = LookAhead::reuse_or_run(kept, &self.config, &self.tv, requester, driver.other_future_steps())
+            .map_err(|e| e.noting(&format!("simulated ahead for the ev's {}", driver.name())))?;
+        let future = look_ahead.as_ref().map(LookAhead::positions);
+        let decision = driver.act(&self.context(Role::Ev, future.as_deref()));
+        self.tv_look_ahead = look_ahead;
+        decision
+    }
+
+    /// `role`'s vehicle as a look-ahead of the other one freezes it, and the clock.
+    fn requester(&self, role: Role) -> Requester<'_> {
+        let own = self.vehicle(role);
+        Requester { state: own.state, history: own.history_slice(), steps_taken: self.steps_taken, time_s: self.time_s }
     }
 
     /// What `driver` would do for `role`'s vehicle now, from the same observations a vehicle's own
     /// driver gets (used for baseline policies that drive an agent's vehicle).
     pub fn consult(&self, role: Role, driver: &mut dyn Driver) -> Result<DriverDecision, EnvError> {
-        let (own, other) = self.own_and_other(role);
         let future_steps = driver.other_future_steps();
         let future = if future_steps > 0 {
-            simulate_ahead(&self.config, other, own.state, own.history_slice(), self.time_s, future_steps)
+            let (_, other) = self.own_and_other(role);
+            LookAhead::run(&self.config, other, self.requester(role), future_steps)
                 .map_err(|e| e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name())))?
+                .map(|l| l.positions())
         } else {
             None
         };
@@ -417,6 +450,7 @@ impl Simulation {
 
     /// Replaces a vehicle's driver (`None` = external), started on the current episode's task.
     pub fn set_driver(&mut self, role: Role, mut driver: Option<Box<dyn Driver>>) {
+        self.tv_look_ahead = None;
         if let (Some(d), Some(s)) = (driver.as_mut(), self.scenario.as_ref()) {
             d.reset(if role == Role::Ev { &s.ev_task } else { &s.tv_task }, &self.config.road);
         }
@@ -471,45 +505,4 @@ fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, 
     let mut next = model.rk4_step(state, &ControlInput::new(accel, input.steer).to_vector(), h);
     next[3] = if accel > input.accel { 0.0 } else { next[3].max(0.0) };
     next
-}
-
-/// The true positions of `vehicle` over the next `steps` control periods, obtained by running a copy of
-/// its driver with the requesting vehicle frozen where it is now. `None` if `vehicle` has no driver (its
-/// future depends on the caller); the copy's error if it fails.
-fn simulate_ahead(
-    config: &SimConfig,
-    vehicle: &Vehicle,
-    requester_state: VehicleState,
-    requester_history: &[[f64; 2]],
-    time_s: f64,
-    steps: usize,
-) -> Result<Option<Vec<[f64; 2]>>, EnvError> {
-    let Some(driver) = vehicle.driver.as_ref() else { return Ok(None) };
-    let mut driver = driver.clone_box();
-    let mpc = if vehicle.role == Role::Ev { &config.ev_mpc } else { &config.tv_mpc };
-    let mut state = vehicle.state.to_vector();
-    let mut last_input = vehicle.last_input;
-    let mut future = Vec::with_capacity(steps);
-    for k in 0..steps {
-        let ctx = DriverContext {
-            time_s: time_s + k as f64 * config.control_period_s,
-            own: VehicleState::from_vector(&state),
-            other: requester_state,
-            other_history: requester_history,
-            // The simulated vehicle's history is not advanced ahead: the oracle's look-ahead drivers are
-            // the other vehicle's own, which read it only through their predictors.
-            own_history: &vehicle.history,
-            history_dt_s: config.history_dt_s,
-            other_future: None,
-            previous_input: last_input,
-            road: &config.road,
-        };
-        let u = clip(driver.act(&ctx)?.input, mpc);
-        for _ in 0..config.substeps_per_period() {
-            state = plant_step(&config.vehicle, &state, &u, config.integration_step_s);
-        }
-        last_input = u;
-        future.push([state[0], state[1]]);
-    }
-    Ok(Some(future))
 }
