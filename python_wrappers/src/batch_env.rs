@@ -186,7 +186,10 @@ impl BatchEnv {
                 )));
             }
             let actions = a.rows().into_iter().map(|r| [r[0], r[1]]).collect::<Vec<_>>();
-            inner.check_actions(&actions).map_err(to_py)?;
+            // A batched call comes first, so bad actions must be found before it (the step checks them too).
+            if batched.is_some() {
+                inner.check_actions(&actions).map_err(to_py)?;
+            }
             actions
         };
         self.supply_predictions(py, batched)?;
@@ -208,7 +211,9 @@ impl BatchEnv {
         actions: Vec<usize>,
         batched: Option<(Bound<'py, PyAny>, String)>,
     ) -> PyResult<BatchStepResult<'py>> {
-        lock(&self.inner)?.check_meta_actions(&actions).map_err(to_py)?;
+        if batched.is_some() {
+            lock(&self.inner)?.check_meta_actions(&actions).map_err(to_py)?;
+        }
         self.supply_predictions(py, batched)?;
         let mut inner = lock(&self.inner)?;
         let (n, obs_len) = (inner.num_envs(), inner.obs_len());
