@@ -36,8 +36,8 @@ installed=$(cat "$stamp" 2>/dev/null || true)
 if [ "$MODE" = full ] && [ "$installed" != "$full" ]; then
     # torch's CUDA wheels (the only torch 2.13.0 on PyPI) make the full venv ~6 GB; a full disk would
     # otherwise surface deep inside pip as an OSError. No pip cache: it would hold the wheels twice.
-    free_gb=$(df -Pk . | awk 'NR == 2 { print int($4 / 1048576) }')
-    if [ "$free_gb" -lt 8 ]; then
+    free_gb=$(df -Pk . 2>/dev/null | awk 'NR == 2 { print int($4 / 1048576) }' || true)
+    if [ -n "$free_gb" ] && [ "$free_gb" -lt 8 ]; then
         echo "warning: ${free_gb} GB free here; the test venv needs about 8 GB while it installs" >&2
     fi
     echo "==> pip install -r requirements-dev.txt"

@@ -22,8 +22,7 @@ pub enum ModelChoice {
     Seq2seq,
 }
 
-/// Most passes over the training data of one run: bounds its time (the help text states it; a test
-/// checks that the two agree).
+/// Most passes over the training data of one run: bounds its time (the `--epochs` help states it).
 pub const MAX_EPOCHS: u64 = 100_000;
 
 /// Train a GRU trajectory predictor.

@@ -275,6 +275,63 @@ fn the_oracles_prediction_is_the_tvs_true_future_and_equals_a_fresh_look_ahead()
     }
 }
 
+/// A TV driver that reads only its own vehicle and remembers how often it acted (its acceleration grows
+/// with each act), so that a copy of it that acted more often drives on differently.
+#[derive(Clone)]
+struct CountingDriver {
+    acts: u32,
+}
+
+impl env::Driver for CountingDriver {
+    fn name(&self) -> &str {
+        "counting"
+    }
+
+    fn reset(&mut self, _task: &DrivingTask, _road: &Road) {
+        self.acts = 0;
+    }
+
+    fn act(&mut self, _ctx: &env::DriverContext<'_>) -> Result<env::DriverDecision, EnvError> {
+        self.acts += 1;
+        Ok(env::DriverDecision::input(ControlInput::new(0.1 * f64::from(self.acts), 0.0)))
+    }
+
+    fn reads_only_own_vehicle(&self) -> bool {
+        true
+    }
+
+    fn clone_box(&self) -> Box<dyn env::Driver> {
+        Box::new(self.clone())
+    }
+}
+
+/// A look-ahead kept from the step before is reused only when the TV's own driver drove that period: a
+/// TV given its driver's very inputs from outside (its driver then never acts) gets the oracle's
+/// prediction of its driver as it is, as a look-ahead made anew (`consult`) gives it, and so does a
+/// simulation cloned mid-episode.
+#[test]
+fn a_kept_look_ahead_is_reused_only_after_the_tvs_own_driver_drove() {
+    let config = SimConfig::default();
+    let counting = |config: &SimConfig| {
+        let ev = DriverKind::OracleMpc.build(config, Role::Ev).unwrap();
+        Simulation::new(config.clone(), ev, Some(Box::new(CountingDriver { acts: 0 }))).unwrap()
+    };
+    let mut original = counting(&config);
+    original.reset(Some(3)).unwrap();
+    let tv_inputs: Vec<_> = (0..12).map(|_| original.step(None, None).unwrap().tv_input).collect();
+    let mut replay = counting(&config);
+    replay.reset(Some(3)).unwrap();
+    let mut anew = DriverKind::OracleMpc.build(&config, Role::Ev).unwrap().unwrap();
+    anew.reset(&replay.scenario().unwrap().ev_task, &config.road);
+    for (k, &u) in tv_inputs.iter().enumerate() {
+        let expected = replay.consult(Role::Ev, anew.as_mut()).unwrap().predicted_other;
+        let mut clone = replay.clone();
+        for s in [&mut replay, &mut clone] {
+            assert_eq!(s.step(None, Some(u)).unwrap().ev_prediction_of_tv, expected, "step {k}");
+        }
+    }
+}
+
 #[test]
 fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
     let mut s = sim(DriverKind::OracleMpc, DriverKind::External);

@@ -501,6 +501,12 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
     assert np.array_equal(MpcPolicy(env, name).predict(obs)[0], MpcPolicy(env, predictor=mine).predict(obs)[0]), "asked by its name"
     with pytest.raises(TypeError, match="got the class NumpyConstantVelocity: pass an instance"):
         MpcDriver(NumpyConstantVelocity)
+    dropped = NumpyConstantVelocity()
+    twin = copy.deepcopy(copy.deepcopy(MpcDriver(dropped)))
+    assert twin.copies(dropped) and not twin.copies(mine), "a copy of a copy descends from the first object"
+    del dropped
+    __import__("gc").collect()
+    assert twin._copied_from() is None, "a copy does not keep its caller's object alive"
 
     class Oracle(NumpyConstantVelocity):
         needs_true_future = True

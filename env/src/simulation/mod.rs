@@ -270,6 +270,10 @@ impl Simulation {
         }
         let ev_decision = self.decide(Role::Ev, ev_input)?;
         let tv_decision = self.decide(Role::Tv, tv_input)?;
+        if tv_input.is_some() {
+            // The TV's driver did not act, so a copy of it in a kept look-ahead is a period ahead of it.
+            self.tv_look_ahead = None;
+        }
         let ev_u = clip(ev_decision.input, &self.config.ev_mpc);
         let tv_u = clip(tv_decision.input, &self.config.tv_mpc);
 

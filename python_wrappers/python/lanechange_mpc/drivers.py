@@ -13,6 +13,7 @@ import copy
 import json
 import pickle
 import warnings
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -74,18 +75,20 @@ class MpcDriver:
         """Whether this driver calls ``predictor`` itself or a copy made of it (a copied or restored
         environment's drivers call copies of the objects given): how an environment tells a driver it
         already has from another one of the same name."""
-        return predictor is self.predictor or predictor is self.__dict__.get("_copied_from")
+        origin = self.__dict__.get("_copied_from")
+        return predictor is self.predictor or (origin is not None and predictor is origin())
 
     def __deepcopy__(self, memo: dict[int, Any]) -> MpcDriver:
         # A copied environment continues with a copy of the predictor, so a stateful predictor's copy
         # continues bit for bit too (see `copy_predictor`). The copy remembers the object it descends
-        # from (not copied: the caller's own), for `copies`.
+        # from (the caller's own, not copied) for `copies`, weakly where the object allows it, so that a
+        # copy does not keep a model alive that its caller has dropped.
         twin = MpcDriver.__new__(MpcDriver)
         memo[id(self)] = twin
         predictor = copy_predictor(self.predictor, self.name, memo)
         twin.__dict__.update({key: copy.deepcopy(value, memo) for key, value in self.__dict__.items() if key not in ("predictor", "_copied_from")})
         twin.predictor = predictor
-        twin._copied_from = self.__dict__.get("_copied_from", self.predictor)
+        twin._copied_from = self.__dict__.get("_copied_from") or _reference(self.predictor)
         return twin
 
     def __getstate__(self) -> dict[str, Any]:
@@ -100,6 +103,15 @@ class MpcDriver:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self.__dict__.setdefault("reactive", False)  # pickled before reactive drivers existed
+
+
+def _reference(value: Any) -> Callable[[], Any]:
+    """A call that returns ``value`` while it lives: a weak reference, or a strong one for objects that
+    take no weak references."""
+    try:
+        return weakref.ref(value)
+    except TypeError:
+        return lambda: value
 
 
 def copy_predictor(predictor: Any, driver: str, memo: dict[int, Any] | None = None) -> Any:
