@@ -513,6 +513,16 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
 
     with pytest.raises(lanechange_mpc.ConfigError, match="ev_driver.*true future"):
         gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Oracle()))
+    with pytest.raises(lanechange_mpc.ConfigError, match="tv_driver.*true future"):
+        gym.make("LaneChangeMPC-v0", tv_driver=MpcDriver(Oracle(), reactive=True))
+    # Facing a driven EV, a reactive TV baseline on an oracle reads the EV's simulated future.
+    driven = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver="cv_mpc")
+    assert np.isfinite(MpcPolicy(driven, MpcDriver(Oracle(), reactive=True)).predict(driven.reset(seed=0)[0])[0]).all()
+    players = lanechange_mpc.pettingzoo.parallel_env()
+    players.reset(seed=0)
+    players.add_driver(MpcDriver(Oracle(), name="my_oracle_mpc"))
+    with pytest.raises(DriverError, match="my_oracle_mpc.*true future is unknown: it has no driver to simulate ahead"):
+        players.baseline_action("ev", "my_oracle_mpc")
 
 
 class SmoothedSpeed:

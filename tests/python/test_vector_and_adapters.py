@@ -222,6 +222,20 @@ def test_pettingzoo_parallel_api() -> None:
     assert set(rewards) == {"ev", "tv"}
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step({"ev": np.zeros(2)})
+    with pytest.raises(lanechange_mpc.InvalidActionError, match="not playing: \\[\"'bogus'\"\\]"):
+        env.step({"ev": np.zeros(2), "tv": np.zeros(2), "bogus": np.zeros(2)})
+    for bad in (np.array([1j, 0]), np.array(["1", "0"]), np.array([True, False]), [None, 0.0]):
+        with pytest.raises(lanechange_mpc.InvalidActionError, match="action of 'ev' must be (real )?numbers"):
+            env.step({"ev": bad, "tv": np.zeros(2)})
+    for space in (env.observation_space, env.action_space):
+        with pytest.raises(ValueError, match="invalid agent 'nobody'"):
+            space("nobody")
+    with pytest.raises(TypeError, match="add_driver takes a lanechange_mpc.MpcDriver"):
+        env.add_driver("gru_mpc")
+    meta = lanechange_mpc.parallel_env(action="meta")
+    meta.reset(seed=0)
+    with pytest.raises(lanechange_mpc.ConfigError, match="baseline is meta-action 0"):
+        meta.baseline_action("tv", "game_mpc")
     with pytest.warns(UserWarning, match="unknown reset options"):
         env.reset(options={"scenery": "paper"})
     with pytest.raises(lanechange_mpc.ConfigError, match="scenario_seed"):

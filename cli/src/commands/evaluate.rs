@@ -11,7 +11,7 @@ use crate::{plot, progress};
 #[derive(Args)]
 pub struct EvaluateArgs {
     /// EV drivers to compare (comma-separated): mpc (no safety constraint), gru_mpc, cv_mpc, oracle_mpc,
-    /// scripted, constant_speed.
+    /// game_mpc, reactive_mpc, scripted, constant_speed.
     #[arg(long, value_delimiter = ',', default_value = "gru_mpc,cv_mpc,oracle_mpc,mpc")]
     drivers: Vec<DriverKind>,
     /// TV driver.

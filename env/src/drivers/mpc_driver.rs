@@ -133,6 +133,12 @@ impl Driver for MpcDriver {
             Some(p) => {
                 if !p.needs_true_future() {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
+                } else if ctx.other_future.is_none() {
+                    return Err(driver_error(predictor::PredictorError::invalid(
+                        "true_future",
+                        "the other vehicle's true future is unknown: it has no driver to simulate ahead (an agent \
+                         or external inputs drive it)",
+                    )));
                 }
                 Some(match supplied {
                     Some(s) => s.positions,

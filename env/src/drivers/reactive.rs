@@ -178,6 +178,11 @@ impl Driver for ReactiveMpcDriver {
         self.mpc.prediction_request(ctx)
     }
 
+    /// Its MPC's: a reactive driver on an oracle-style predictor reads the other vehicle's true future.
+    fn other_future_steps(&self) -> usize {
+        self.mpc.other_future_steps()
+    }
+
     fn supply_prediction(&mut self, ctx: &DriverContext<'_>, positions: Vec<[f64; 2]>) -> Result<(), EnvError> {
         self.mpc.supply_prediction(ctx, positions)
     }

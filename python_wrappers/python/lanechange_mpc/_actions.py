@@ -36,9 +36,13 @@ def meta_indices(value: Any, count: int, what: str = "meta-action") -> list[int]
 def action_array(value: Any, shape: tuple[int, ...], what: str = "action") -> np.ndarray:
     """``value`` as a float64 array of ``shape``; raises ``InvalidActionError`` naming ``what`` otherwise."""
     try:
-        a = np.asarray(value, dtype=np.float64)
+        a = np.asarray(value)
     except (TypeError, ValueError) as e:
         raise InvalidActionError(f"{what} must be numbers, got {value!r}") from e
+    # Not bools, complex numbers (numpy would drop the imaginary part), strings or objects.
+    if a.dtype.kind not in "iuf":
+        raise InvalidActionError(f"{what} must be real numbers, got {value!r} (dtype {a.dtype})")
+    a = a.astype(np.float64, copy=False)
     if a.shape != shape:
         raise InvalidActionError(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -272,7 +272,9 @@ def form_setup(agents: list[str], options: dict[str, Any], render_mode: str | No
     form_names = [f.name for f in fields(FormOptions)]
     unknown = sorted(set(options) - set(env_names) - set(form_names))
     if unknown:
-        valid = (["agent"] if len(agents) == 1 else []) + ["render_mode", *form_names, *env_names]
+        # The driver keyword of a vehicle an agent drives is refused below, so it is not listed as valid.
+        drivable = [n for n in env_names if n not in {f"{a}_driver" for a in agents}]
+        valid = (["agent"] if len(agents) == 1 else []) + ["render_mode", *form_names, *drivable]
         raise TypeError(f"unknown keyword argument(s) {unknown}; valid: {valid}")
     for vehicle in agents:
         key = f"{vehicle}_driver"

@@ -13,7 +13,7 @@ from gymnasium.spaces import Box, Discrete
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
 from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms
-from lanechange_mpc.drivers import answers_in_batches, warn_if_batches_go_unused
+from lanechange_mpc.drivers import MpcDriver, answers_in_batches, warn_if_batches_go_unused
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
 STATE_VERSION = 4
@@ -147,6 +147,8 @@ class RustForm:
         one calls its predictor object or a copy of it (a copied environment's drivers call copies of the
         caller's); any other is refused, naming it, since answering with the registered one would answer
         with another predictor (two checkpoints of one model class share a name)."""
+        if not isinstance(driver, MpcDriver):
+            raise TypeError(f"add_driver takes a lanechange_mpc.MpcDriver (built-in drivers need no adding), got {type(driver).__name__}")
         same_name = next((d for d in self._drivers if d.name == driver.name), None)
         if same_name is not None:
             if not same_name.copies(driver.predictor) or (same_name.mpc, same_name.reactive) != (driver.mpc, driver.reactive):

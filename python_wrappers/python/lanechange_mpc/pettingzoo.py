@@ -38,10 +38,16 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     def observation_space(self, agent: str) -> spaces.Box:
         # The same object on every call (PettingZoo's API test checks it).
+        self._check_agent(agent)
         return self._observation_space
 
     def action_space(self, agent: str) -> spaces.Space:
+        self._check_agent(agent)
         return self._action_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise ValueError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         # Seeded like the single environment: the same seed gives the same scenario.
@@ -62,6 +68,9 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         missing = set(self.agents) - set(actions)
         if missing:
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
+        unknown = set(actions) - set(self.agents)
+        if unknown:
+            raise _core.InvalidActionError(f"actions for agents that are not playing: {sorted(map(repr, unknown))}; the agents are {self.agents}")
         ordered = [actions[agent] for agent in self.possible_agents]
         obs, rewards, terminated, truncated, info = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
         self._last_rewards = list(rewards)
@@ -79,9 +88,15 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
     def baseline_action(self, agent: str, driver: str) -> np.ndarray:
         """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
         would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for
-        the single environment's ``baseline_action``)."""
-        if agent not in self.possible_agents:
-            raise ValueError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
+        the single environment's ``baseline_action``). A meta-action environment (``action="meta"``) has
+        none: its actions are references for each vehicle's own GRU-MPC, whose baseline is meta-action 0
+        (``keep``)."""
+        self._check_agent(agent)
+        if self.action_kind == "meta":
+            raise _core.ConfigError(
+                "a meta-action env's actions are references for each vehicle's own GRU-MPC: baseline_action gives "
+                "continuous actions, which it does not take; the GRU-MPC baseline is meta-action 0 (keep)"
+            )
         return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:

@@ -218,7 +218,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "versions": {"stable_baselines3": stable_baselines3.__version__},
     }
     run = evaluate_and_record(model, name, args, env_kwargs, ACTION_OF[args.algo], "run.json", run)
-    print(f"{name}: trained {args.timesteps} steps in {train_wall:.0f} s; wrote {args.out}")
+    # SB3 trains whole rollouts, so it may take more steps than the budget asked for.
+    print(f"{name}: trained {run['trained_timesteps']} steps (budget {args.timesteps}) in {train_wall:.0f} s; wrote {args.out}")
     return run
 
 
