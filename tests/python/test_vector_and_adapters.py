@@ -236,6 +236,10 @@ def test_pettingzoo_parallel_api() -> None:
     meta.reset(seed=0)
     with pytest.raises(lanechange_mpc.ConfigError, match="baseline is meta-action 0"):
         meta.baseline_action("tv", "game_mpc")
+    single = gym.make("LaneChangeMPC-v0", action="meta").unwrapped
+    single.reset(seed=0)
+    with pytest.raises(lanechange_mpc.ConfigError, match="baseline is meta-action 0"):
+        single.baseline_action("gru_mpc")
     with pytest.warns(UserWarning, match="unknown reset options"):
         env.reset(options={"scenery": "paper"})
     with pytest.raises(lanechange_mpc.ConfigError, match="scenario_seed"):

@@ -141,6 +141,14 @@ class RustForm:
             return tuple(tuple(env_drivers) for env_drivers in self._drivers)
         return tuple(self._drivers)
 
+    def _check_continuous_actions(self) -> None:
+        """``baseline_action`` gives continuous actions, which a meta-action environment does not take."""
+        if self.action_kind == "meta":
+            raise _core.ConfigError(
+                "a meta-action env's actions are references for each vehicle's own GRU-MPC: baseline_action gives "
+                "continuous actions, which it does not take; the GRU-MPC baseline is meta-action 0 (keep)"
+            )
+
     def _register_driver(self, driver: Any) -> None:
         """Adds an :class:`lanechange_mpc.MpcDriver` for baseline actions (kept for state copies). A driver
         of a registered name counts as that one if it has the same MPC config and kind and the registered

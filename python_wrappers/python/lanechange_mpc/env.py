@@ -161,7 +161,9 @@ class LaneChangeEnv(RustForm, gym.Env):
         back to the very input), for a predictor that starts every episode over (it keeps no state, or forgets
         it in ``reset()``). A
         driver whose MPC linearises along its previous plan (``linearization="previous_plan"``) keeps that
-        plan between calls, so its answer depends on whether it was asked at the steps before."""
+        plan between calls, so its answer depends on whether it was asked at the steps before. A meta-action
+        environment has none (:class:`lanechange_mpc.policies.MpcPolicy` gives its meta-action baseline)."""
+        self._check_continuous_actions()
         return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:

@@ -92,11 +92,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         none: its actions are references for each vehicle's own GRU-MPC, whose baseline is meta-action 0
         (``keep``)."""
         self._check_agent(agent)
-        if self.action_kind == "meta":
-            raise _core.ConfigError(
-                "a meta-action env's actions are references for each vehicle's own GRU-MPC: baseline_action gives "
-                "continuous actions, which it does not take; the GRU-MPC baseline is meta-action 0 (keep)"
-            )
+        self._check_continuous_actions()
         return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:
