@@ -333,6 +333,16 @@ fn a_kept_look_ahead_is_reused_only_after_the_tvs_own_driver_drove() {
 }
 
 #[test]
+fn two_drivers_that_read_each_others_true_future_are_refused_when_built() {
+    let err =
+        Simulation::with_drivers(SimConfig::default(), DriverKind::OracleMpc, DriverKind::OracleMpc).err().unwrap();
+    assert!(
+        matches!(&err, EnvError::Config { field, reason } if field == "tv_driver" && reason.contains("cannot face each other")),
+        "{err}"
+    );
+}
+
+#[test]
 fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
     let mut s = sim(DriverKind::OracleMpc, DriverKind::External);
     s.reset_to(Scenario::paper()).unwrap();

@@ -518,11 +518,20 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
     # Facing a driven EV, a reactive TV baseline on an oracle reads the EV's simulated future.
     driven = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver="cv_mpc")
     assert np.isfinite(MpcPolicy(driven, MpcDriver(Oracle(), reactive=True)).predict(driven.reset(seed=0)[0])[0]).all()
+
+    class ReadsTheFuture:
+        needs_true_future = True
+
+        def predict(self, request):
+            return request.true_future
+
     players = lanechange_mpc.pettingzoo.parallel_env()
     players.reset(seed=0)
-    players.add_driver(MpcDriver(Oracle(), name="my_oracle_mpc"))
-    with pytest.raises(DriverError, match="my_oracle_mpc.*true future is unknown: it has no driver to simulate ahead"):
+    players.add_driver(MpcDriver(ReadsTheFuture(), name="my_oracle_mpc"))
+    players.add_driver(MpcDriver(Oracle(), name="falls_back_mpc"))
+    with pytest.raises(DriverError, match="my_oracle_mpc.*got a NoneType.*its request had no true future: the other vehicle has no driver"):
         players.baseline_action("ev", "my_oracle_mpc")
+    assert np.isfinite(players.baseline_action("ev", "falls_back_mpc")).all(), "a predictor may fall back without the future"
 
 
 class SmoothedSpeed:

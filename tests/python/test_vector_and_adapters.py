@@ -222,10 +222,14 @@ def test_pettingzoo_parallel_api() -> None:
     assert set(rewards) == {"ev", "tv"}
     with pytest.raises(lanechange_mpc.InvalidActionError):
         env.step({"ev": np.zeros(2)})
-    with pytest.raises(lanechange_mpc.InvalidActionError, match="not playing: \\[\"'bogus'\"\\]"):
+    with pytest.raises(lanechange_mpc.InvalidActionError, match="not playing: \\['bogus'\\]"):
         env.step({"ev": np.zeros(2), "tv": np.zeros(2), "bogus": np.zeros(2)})
-    for bad in (np.array([1j, 0]), np.array(["1", "0"]), np.array([True, False]), [None, 0.0]):
-        with pytest.raises(lanechange_mpc.InvalidActionError, match="action of 'ev' must be (real )?numbers"):
+    from decimal import Decimal
+    from fractions import Fraction
+
+    env.step({"ev": [Decimal("0.1"), Fraction(1, 2)], "tv": np.zeros(2)})  # objects that are numbers convert
+    for bad in (np.array([1j, 0]), np.array(["1", "0"]), np.array([True, False]), [None, 0.0], [1j, 0.0]):
+        with pytest.raises(lanechange_mpc.InvalidActionError, match="action of 'ev' must be (real numbers|numbers|finite)"):
             env.step({"ev": bad, "tv": np.zeros(2)})
     for space in (env.observation_space, env.action_space):
         with pytest.raises(ValueError, match="invalid agent 'nobody'"):
@@ -234,11 +238,11 @@ def test_pettingzoo_parallel_api() -> None:
         env.add_driver("gru_mpc")
     meta = lanechange_mpc.parallel_env(action="meta")
     meta.reset(seed=0)
-    with pytest.raises(lanechange_mpc.ConfigError, match="baseline is meta-action 0"):
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"MpcPolicy\(env\) gives the meta-action baseline"):
         meta.baseline_action("tv", "game_mpc")
     single = gym.make("LaneChangeMPC-v0", action="meta").unwrapped
     single.reset(seed=0)
-    with pytest.raises(lanechange_mpc.ConfigError, match="baseline is meta-action 0"):
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"MpcPolicy\(env\) gives the meta-action baseline"):
         single.baseline_action("gru_mpc")
     with pytest.warns(UserWarning, match="unknown reset options"):
         env.reset(options={"scenery": "paper"})

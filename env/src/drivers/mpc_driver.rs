@@ -103,6 +103,11 @@ impl MpcDriver {
     }
 }
 
+/// Why a request of a predictor that needs the true future carries none.
+const UNKNOWN_FUTURE: &str =
+    "its request had no true future: the other vehicle has no driver to simulate ahead (an agent \
+                              or external inputs drive it), or this driver is itself a copy being simulated ahead";
+
 impl Driver for MpcDriver {
     fn name(&self) -> &str {
         &self.name
@@ -131,18 +136,18 @@ impl Driver for MpcDriver {
         let supplied = self.supplied.take().filter(|s| s.answers(ctx));
         let predicted = match self.predictor.as_mut() {
             Some(p) => {
+                let unknown_future = p.needs_true_future() && ctx.other_future.is_none();
                 if !p.needs_true_future() {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
-                } else if ctx.other_future.is_none() {
-                    return Err(driver_error(predictor::PredictorError::invalid(
-                        "true_future",
-                        "the other vehicle's true future is unknown: it has no driver to simulate ahead (an agent \
-                         or external inputs drive it)",
-                    )));
                 }
+                // A predictor may fall back when the future is unknown; one that fails is told why it is.
+                let failed = |e| match unknown_future {
+                    true => driver_error(e).noting(UNKNOWN_FUTURE),
+                    false => driver_error(e),
+                };
                 Some(match supplied {
                     Some(s) => s.positions,
-                    None => p.predict(&Self::request(config, ctx)).map_err(driver_error)?,
+                    None => p.predict(&Self::request(config, ctx)).map_err(failed)?,
                 })
             }
             None => None,

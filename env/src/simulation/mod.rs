@@ -136,6 +136,19 @@ impl Simulation {
         tv_driver: Option<Box<dyn Driver>>,
     ) -> Result<Self, EnvError> {
         config.validate()?;
+        if let (Some(ev), Some(tv)) = (&ev_driver, &tv_driver) {
+            if ev.other_future_steps() > 0 && tv.other_future_steps() > 0 {
+                return Err(EnvError::config(
+                    "tv_driver",
+                    format!(
+                        "`{}` and `{}` both read the other vehicle's true future, which each finds by simulating the \
+                         other ahead: two such drivers cannot face each other",
+                        ev.name(),
+                        tv.name()
+                    ),
+                ));
+            }
+        }
         Ok(Self {
             config,
             ev: Vehicle::new(Role::Ev, ev_driver),

@@ -39,10 +39,14 @@ def action_array(value: Any, shape: tuple[int, ...], what: str = "action") -> np
         a = np.asarray(value)
     except (TypeError, ValueError) as e:
         raise InvalidActionError(f"{what} must be numbers, got {value!r}") from e
-    # Not bools, complex numbers (numpy would drop the imaginary part), strings or objects.
-    if a.dtype.kind not in "iuf":
+    # Not bools, complex numbers (numpy would drop the imaginary part) or strings; objects (Decimal,
+    # Fraction, ints beyond int64) if they convert to float.
+    if a.dtype.kind not in "iufO":
         raise InvalidActionError(f"{what} must be real numbers, got {value!r} (dtype {a.dtype})")
-    a = a.astype(np.float64, copy=False)
+    try:
+        a = a.astype(np.float64, copy=False)
+    except (TypeError, ValueError) as e:
+        raise InvalidActionError(f"{what} must be real numbers, got {value!r}") from e
     if a.shape != shape:
         raise InvalidActionError(f"{what} must have shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):

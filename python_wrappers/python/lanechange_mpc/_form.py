@@ -146,7 +146,8 @@ class RustForm:
         if self.action_kind == "meta":
             raise _core.ConfigError(
                 "a meta-action env's actions are references for each vehicle's own GRU-MPC: baseline_action gives "
-                "continuous actions, which it does not take; the GRU-MPC baseline is meta-action 0 (keep)"
+                "continuous actions, which it does not take; MpcPolicy(env) gives the meta-action baseline, keep (0): the "
+                "vehicle's own GRU-MPC on its current reference"
             )
 
     def _register_driver(self, driver: Any) -> None:

@@ -70,7 +70,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
         unknown = set(actions) - set(self.agents)
         if unknown:
-            raise _core.InvalidActionError(f"actions for agents that are not playing: {sorted(map(repr, unknown))}; the agents are {self.agents}")
+            raise _core.InvalidActionError(f"actions for agents that are not playing: {sorted(map(str, unknown))}; the agents are {self.agents}")
         ordered = [actions[agent] for agent in self.possible_agents]
         obs, rewards, terminated, truncated, info = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
         self._last_rewards = list(rewards)
@@ -89,8 +89,8 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
         would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for
         the single environment's ``baseline_action``). A meta-action environment (``action="meta"``) has
-        none: its actions are references for each vehicle's own GRU-MPC, whose baseline is meta-action 0
-        (``keep``)."""
+        none: its actions are references for each vehicle's own GRU-MPC (``keep``, 0, drives it on its
+        current reference)."""
         self._check_agent(agent)
         self._check_continuous_actions()
         return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float64)

@@ -143,7 +143,7 @@ def compare_with_baselines(
 #: The caption of a learned TV's tables: every row drives the TV, every metric is measured on the EV.
 TV_AGENT_CAPTION = (
     "Rows: the TV's driver (the learned TV, then tv_<driver> baselines) against the same EV driver; "
-    "every metric is the EV's (its collisions, distances, speed, comfort), except the off-road rate, which counts either vehicle leaving the road."
+    "the metrics are the EV's (its collisions, distances, speed, comfort), except the off-road rate (either vehicle leaving the road), the cut-in columns (the TV's) and the game columns (either vehicle's game driver)."
 )
 
 
