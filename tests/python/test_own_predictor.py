@@ -496,8 +496,23 @@ def test_a_second_driver_under_a_registered_name_is_refused_and_an_own_oracle_ne
     for other in (NumpyConstantVelocity(), Still()):
         with pytest.raises(lanechange_mpc.ConfigError, match="another driver named 'numpy_cv_mpc'"):
             env.add_driver(MpcDriver(other))
-    with pytest.raises(lanechange_mpc.ConfigError, match="another driver named 'numpy_cv_mpc'"):
-        MpcPolicy(env, predictor=NumpyConstantVelocity())
+
+    # A policy made on another object of the class acts with that object, under a name of its own.
+    class Offset(NumpyConstantVelocity):
+        def __init__(self, dy):
+            super().__init__()
+            self.dy = dy
+
+        def predict(self, request):
+            return super().predict(request) + [0.0, self.dy]
+
+    a, b = Offset(0.0), Offset(-5.25)
+    pa, pb = MpcPolicy(env, predictor=a), MpcPolicy(env, predictor=b)
+    assert (pa.driver, pb.driver, MpcPolicy(env, predictor=b).driver) == ("numpy_cv_mpc_2", "numpy_cv_mpc_3", "numpy_cv_mpc_3")
+    lone = gym.make("LaneChangeMPC-v0").unwrapped
+    lone_obs, _ = lone.reset(seed=0)
+    assert np.array_equal(pb.predict(obs)[0], MpcPolicy(lone, predictor=b).predict(lone_obs)[0]), "b's own answer"
+    assert not np.array_equal(pa.predict(obs)[0], pb.predict(obs)[0])
     assert np.array_equal(MpcPolicy(env, name).predict(obs)[0], MpcPolicy(env, predictor=mine).predict(obs)[0]), "asked by its name"
     with pytest.raises(TypeError, match="got the class NumpyConstantVelocity: pass an instance"):
         MpcDriver(NumpyConstantVelocity)

@@ -26,7 +26,9 @@ class MpcPolicy:
         its own, or one added for a policy before, in a copied or restored environment too), or an
         :class:`lanechange_mpc.MpcDriver`.
     :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
-        protocol): the policy is then ``MpcDriver(predictor, preset=preset)``.
+        protocol): the policy is then ``MpcDriver(predictor, preset=preset)``, under its default name or,
+        if the environment has another driver of that name, the first free ``<name>_2``, ``<name>_3``, ...
+        (``policy.driver``).
     :param preset: the MPC preset of ``predictor``'s driver (default: the environment's MPC config).
     On a meta-action environment (``action="meta"``) the actions are references for the vehicle's own
     GRU-MPC, so the ``gru_mpc`` baseline is action 0 (``keep``: its task's lane and speed), returned as a
@@ -47,7 +49,7 @@ class MpcPolicy:
                 f"a meta-action env's actions are references for the vehicle's own GRU-MPC: only `gru_mpc` (action 0, keep) has a meta-action form, got {driver!r}"
             )
         if predictor is not None:
-            driver = MpcDriver(predictor, preset=preset)
+            driver = _named_apart(MpcDriver(predictor, preset=preset), self._base.mpc_drivers)
         if isinstance(driver, MpcDriver):
             self.driver = self._base.add_driver(driver)
         else:
@@ -69,3 +71,17 @@ class MpcPolicy:
         if np.asarray(observation).ndim == 2:
             return np.asarray(action)[None, ...], None
         return action, None
+
+
+def _named_apart(driver: MpcDriver, registered: tuple[Any, ...]) -> MpcDriver:
+    """``driver`` under its default name, or, when the environment has another driver of that name (one on
+    another object of the predictor's class: a second checkpoint, a policy made again with a new
+    instance), under the first free ``<name>_2``, ``<name>_3``, ...: each policy then acts with its own
+    predictor. A registered driver on this very object (or its copy) is reused."""
+    base, k = driver.name, 1
+    while True:
+        same = next((d for d in registered if d.name == driver.name), None)
+        if same is None or (same.copies(driver.predictor) and (same.mpc, same.reactive) == (driver.mpc, driver.reactive)):
+            return driver
+        k += 1
+        driver.name = f"{base}_{k}"
