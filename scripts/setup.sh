@@ -34,7 +34,7 @@ full=$(requirements_digest requirements-dev.txt)
 runtime=$(requirements_digest)
 installed=$(cat "$stamp" 2>/dev/null || true)
 if [ "$MODE" = full ] && [ "$installed" != "$full" ]; then
-    # torch's CUDA wheels (the only torch 2.13.0 on PyPI) make the full venv ~6 GB; a full disk would
+    # torch's CUDA wheels (the only torch 2.13.0 on PyPI) make the full venv large; a full disk would
     # otherwise surface deep inside pip as an OSError. No pip cache: it would hold the wheels twice.
     free_gb=$(df -Pk . 2>/dev/null | awk 'NR == 2 { print int($4 / 1048576) }' || true)
     if [ -n "$free_gb" ] && [ "$free_gb" -lt 8 ]; then

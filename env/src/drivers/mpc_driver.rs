@@ -104,9 +104,8 @@ impl MpcDriver {
 }
 
 /// Why a request of a predictor that needs the true future carries none.
-const UNKNOWN_FUTURE: &str =
-    "its request had no true future: the other vehicle has no driver to simulate ahead (an agent \
-                              or external inputs drive it), or this driver is itself a copy being simulated ahead";
+const UNKNOWN_FUTURE: &str = "its request had no true future: the other vehicle has no driver to simulate ahead (an \
+                              agent or external inputs drive it), or this driver is itself a copy being simulated ahead";
 
 impl Driver for MpcDriver {
     fn name(&self) -> &str {
@@ -141,10 +140,7 @@ impl Driver for MpcDriver {
                     hedge = onset_hedge(config, ctx).map_err(driver_error)?;
                 }
                 // A predictor may fall back when the future is unknown; one that fails is told why it is.
-                let failed = |e| match unknown_future {
-                    true => driver_error(e).noting(UNKNOWN_FUTURE),
-                    false => driver_error(e),
-                };
+                let failed = |e| if unknown_future { driver_error(e).noting(UNKNOWN_FUTURE) } else { driver_error(e) };
                 Some(match supplied {
                     Some(s) => s.positions,
                     None => p.predict(&Self::request(config, ctx)).map_err(failed)?,

@@ -364,7 +364,7 @@ impl Simulation {
         let kept = self.tv_look_ahead.take();
         let requester = self.requester(Role::Ev);
         let look_ahead = LookAhead::reuse_or_run(kept, &self.config, &self.tv, requester, driver.other_future_steps())
-            .map_err(|e| e.noting(&format!("simulated ahead for the ev's {}", driver.name())))?;
+            .map_err(|e| simulated_ahead_for(e, Role::Ev, driver))?;
         let future = look_ahead.as_ref().map(LookAhead::positions);
         let decision = driver.act(&self.context(Role::Ev, future.as_deref()));
         self.tv_look_ahead = look_ahead;
@@ -384,7 +384,7 @@ impl Simulation {
         let future = if future_steps > 0 {
             let (_, other) = self.own_and_other(role);
             LookAhead::run(&self.config, other, self.requester(role), future_steps)
-                .map_err(|e| e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name())))?
+                .map_err(|e| simulated_ahead_for(e, role, driver))?
                 .map(|l| l.positions())
         } else {
             None
@@ -504,6 +504,11 @@ impl Simulation {
     pub fn is_terminated(&self) -> bool {
         self.terminated
     }
+}
+
+/// `e`, a failure of the look-ahead made for `role`'s `driver`, saying so.
+fn simulated_ahead_for(e: EnvError, role: Role, driver: &dyn Driver) -> EnvError {
+    e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name()))
 }
 
 fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {

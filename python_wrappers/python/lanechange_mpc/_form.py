@@ -160,7 +160,7 @@ class RustForm:
             raise TypeError(f"add_driver takes a lanechange_mpc.MpcDriver (built-in drivers need no adding), got {type(driver).__name__}")
         same_name = next((d for d in self._drivers if d.name == driver.name), None)
         if same_name is not None:
-            if not same_name.copies(driver.predictor) or (same_name.mpc, same_name.reactive) != (driver.mpc, driver.reactive):
+            if not same_name.stands_for(driver):
                 raise _core.ConfigError(
                     f"invalid driver: another driver named {driver.name!r} is registered ({same_name!r}); give this one "
                     f"another `name`, or ask the registered one by its name"

@@ -78,6 +78,11 @@ class MpcDriver:
         origin = self.__dict__.get("_copied_from")
         return predictor is self.predictor or (origin is not None and predictor is origin())
 
+    def stands_for(self, other: MpcDriver) -> bool:
+        """Whether ``other`` (a driver of this one's name) is this driver: the same MPC config and kind, on
+        its predictor object or one this driver's predictor is a copy of."""
+        return self.copies(other.predictor) and (self.mpc, self.reactive) == (other.mpc, other.reactive)
+
     def __deepcopy__(self, memo: dict[int, Any]) -> MpcDriver:
         # A copied environment continues with a copy of the predictor, so a stateful predictor's copy
         # continues bit for bit too (see `copy_predictor`). The copy remembers the object it descends

@@ -81,7 +81,7 @@ def _named_apart(driver: MpcDriver, registered: tuple[Any, ...]) -> MpcDriver:
     base, k = driver.name, 1
     while True:
         same = next((d for d in registered if d.name == driver.name), None)
-        if same is None or (same.copies(driver.predictor) and (same.mpc, same.reactive) == (driver.mpc, driver.reactive)):
+        if same is None or same.stands_for(driver):
             return driver
         k += 1
         driver.name = f"{base}_{k}"
