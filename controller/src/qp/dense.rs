@@ -35,12 +35,24 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 
 /// Solves `L y = b` in place for the leading `n x n` block of `l` (leading dimension `ld`).
 pub(crate) fn forward_substitute(l: &[f64], ld: usize, n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[k * ld + i] * b[k];
+    forward_substitute_from(l, ld, n, b, 0);
+}
+
+/// [`forward_substitute`] of a `b` whose entries before `first` are `+0.0` (a unit vector `e_first`, say):
+/// those entries of `y` are `+0.0` too and their terms change no other entry, so they are skipped.
+///
+/// Column by column: once `y_k` is known, `l[i, k] y_k` is subtracted from every later entry (a contiguous
+/// axpy down column `k`). Each entry sees the same subtractions in the same order (`k` ascending) and the
+/// same final division as in the row-by-row form `y_i = (b_i - sum_k l[i, k] y_k) / l[i, i]`, so the
+/// result is that form's bit for bit.
+pub(crate) fn forward_substitute_from(l: &[f64], ld: usize, n: usize, b: &mut [f64], first: usize) {
+    for k in first..n {
+        let column = &l[k * ld..k * ld + n];
+        let y = b[k] / column[k];
+        b[k] = y;
+        for (entry, lik) in b[k + 1..n].iter_mut().zip(&column[k + 1..]) {
+            *entry -= lik * y;
         }
-        b[i] = s / l[i * ld + i];
     }
 }
 
@@ -82,6 +94,35 @@ pub(crate) fn dot(g: &[f64], x: &[f64], len: usize) -> f64 {
     g[..len].iter().zip(&x[..len]).map(|(a, b)| a * b).sum()
 }
 
+/// [`dot`] of four vectors with `x` (every slice of one length), in the same order each, so the values are
+/// `dot`'s bit for bit; the four chains of additions run side by side instead of one after another (a dot
+/// of 20 terms waits on 20 dependent additions).
+pub(crate) fn dot4(v: [&[f64]; 4], x: &[f64]) -> [f64; 4] {
+    let len = x.len();
+    let v = v.map(|v| &v[..len]);
+    // `Iterator::sum` folds from -0.0.
+    let mut sums = [-0.0; 4];
+    for (c, &xc) in x.iter().enumerate() {
+        for (sum, vj) in sums.iter_mut().zip(&v) {
+            *sum += vj[c] * xc;
+        }
+    }
+    sums
+}
+
+/// `out[j] = vector(j)[..len] . x[..len]` for `j < out.len()`: [`dot`]'s values, four at a time ([`dot4`]).
+pub(crate) fn dots<'a>(vector: impl Fn(usize) -> &'a [f64], x: &[f64], len: usize, out: &mut [f64]) {
+    let x = &x[..len];
+    let done = out.len() / 4 * 4;
+    for (b, block) in out.chunks_exact_mut(4).enumerate() {
+        let j = 4 * b;
+        block.copy_from_slice(&dot4([vector(j), vector(j + 1), vector(j + 2), vector(j + 3)], x));
+    }
+    for (j, value) in out.iter_mut().enumerate().skip(done) {
+        *value = dot(vector(j), x, len);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,6 +141,61 @@ mod tests {
         let expected = spd.cholesky().unwrap().solve(&nalgebra::DVector::from_vec(rhs));
         for i in 0..n {
             assert!((x[i] - expected[i]).abs() < 1e-12, "{} vs {}", x[i], expected[i]);
+        }
+    }
+
+    /// Values of mixed signs and magnitudes, so that a change of summation order would show in the bits.
+    fn awkward(i: usize) -> f64 {
+        let x = ((i * 7919 + 13) % 1009) as f64 / 1009.0 - 0.45;
+        x * 10f64.powi((i % 7) as i32 - 3)
+    }
+
+    #[test]
+    fn column_forward_substitution_is_the_row_form_bit_for_bit() {
+        let n = 20;
+        let b = DMatrix::from_fn(n, n, |i, j| awkward(i * n + j));
+        let spd = &b * b.transpose() + DMatrix::identity(n, n);
+        let mut l = spd.as_slice().to_vec();
+        assert!(cholesky_in_place(&mut l, n));
+        let row_form = |rhs: &[f64]| {
+            let mut y = rhs.to_vec();
+            for i in 0..n {
+                let mut s = y[i];
+                for k in 0..i {
+                    s -= l[k * n + i] * y[k];
+                }
+                y[i] = s / l[i * n + i];
+            }
+            y
+        };
+        let rhs: Vec<f64> = (0..n).map(|i| awkward(3 * i + 1)).collect();
+        let mut y = rhs.clone();
+        forward_substitute(&l, n, n, &mut y);
+        assert_eq!(
+            y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            row_form(&rhs).iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        for first in [0, 1, 7, n - 1] {
+            let mut unit = vec![0.0; n];
+            unit[first] = 1.0;
+            let expected = row_form(&unit);
+            forward_substitute_from(&l, n, n, &mut unit, first);
+            assert_eq!(
+                unit.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+        }
+    }
+
+    #[test]
+    fn four_dots_at_a_time_are_dot_bit_for_bit() {
+        let (len, count) = (19, 11);
+        let vectors: Vec<Vec<f64>> = (0..count).map(|j| (0..len).map(|c| awkward(j * 31 + c)).collect()).collect();
+        let x: Vec<f64> = (0..len).map(|c| awkward(1000 + c)).collect();
+        let mut out = vec![f64::NAN; count];
+        dots(|j| &vectors[j], &x, len, &mut out);
+        for (j, value) in out.iter().enumerate() {
+            assert_eq!(value.to_bits(), dot(&vectors[j], &x, len).to_bits(), "vector {j}");
         }
     }
 

@@ -27,7 +27,9 @@ mod working_set_factor;
 use super::active_set::{ActiveSet, BoundState, RowState};
 use super::kkt_check::{optimality_holds, tolerance_at, Candidate};
 use super::{BaseKey, CondensedData};
-use crate::qp::dense::{backward_substitute, cholesky_in_place, dot, forward_substitute};
+use crate::qp::dense::{
+    backward_substitute, cholesky_in_place, dot, dots, forward_substitute, forward_substitute_from,
+};
 use working_set_factor::WorkingSetFactor;
 
 /// A constraint whose pivot in `K` falls below this fraction of its own diagonal entry is linearly
@@ -192,6 +194,9 @@ pub(super) struct DualActiveSet {
     solution: Vec<f64>,
     input_multipliers: Vec<f64>,
     row_multipliers: Vec<f64>,
+    /// `g_r'u` of every row at the current primal point.
+    row_values: Vec<f64>,
+    /// Of the KKT check.
     scratch: Vec<f64>,
 }
 
@@ -217,7 +222,8 @@ impl DualActiveSet {
             solution: vec![0.0; n],
             input_multipliers: vec![0.0; n],
             row_multipliers: vec![0.0; m],
-            scratch: vec![0.0; 2 * n],
+            row_values: vec![0.0; m],
+            scratch: vec![0.0; 2 * n + m],
         }
     }
 
@@ -443,17 +449,18 @@ impl DualActiveSet {
         let c = member.constraint;
         self.project(data, c.slot);
         let n = self.n;
-        let own = &self.projected[c.slot * n..(c.slot + 1) * n];
-        for (entry, other) in self.column.iter_mut().zip(self.members.iter()) {
-            let o = other.constraint;
-            *entry = c.sign() * o.sign() * dot(&self.projected[o.slot * n..], own, n);
+        let (members, projected) = (&self.members, &self.projected);
+        let own = &projected[c.slot * n..(c.slot + 1) * n];
+        let k = members.len();
+        dots(|j| &projected[members[j].constraint.slot * n..], own, n, &mut self.column[..k]);
+        for (entry, other) in self.column.iter_mut().zip(members.iter()) {
+            *entry *= c.sign() * other.constraint.sign();
         }
         let (slack_diagonal, _) = member.slack_terms(data);
         let diagonal = dot(own, own, n) + slack_diagonal;
         // A member beyond its bound adds its slack term to its pivot, so it is never dependent; any
         // positive pivot will do (a relative test could refuse it where 1/2q is small next to a'H^-1a).
         let relative_pivot = if slack_diagonal > 0.0 { 0.0 } else { DEPENDENT_PIVOT };
-        let k = self.members.len();
         if !self.factor.append(&self.column[..k], diagonal, relative_pivot) {
             return false;
         }
@@ -489,11 +496,17 @@ impl DualActiveSet {
         }
         let column = &mut self.projected[slot * n..(slot + 1) * n];
         column.fill(0.0);
-        match slot.checked_sub(n) {
-            None => column[slot] = 1.0,
-            Some(r) => column[..data.row_len[r]].copy_from_slice(&data.row(r)[..data.row_len[r]]),
-        }
-        forward_substitute(&self.hessian_factor, n, n, column);
+        let first_nonzero = match slot.checked_sub(n) {
+            None => {
+                column[slot] = 1.0;
+                slot
+            }
+            Some(r) => {
+                column[..data.row_len[r]].copy_from_slice(&data.row(r)[..data.row_len[r]]);
+                0
+            }
+        };
+        forward_substitute_from(&self.hessian_factor, n, n, column, first_nonzero);
         self.projected_gradient[slot] = dot(column, &self.scaled_gradient, n);
         self.projected_stamp[slot] = self.epoch;
     }
@@ -528,8 +541,9 @@ impl DualActiveSet {
 
     /// The constraint outside the working set violated by the most per unit of its normal, beyond the
     /// primal tolerance of its bound. A row no input moves is never chosen (its penalty is a constant).
-    fn most_violated(&self, data: &CondensedData, tolerance: f64) -> Option<Constraint> {
+    fn most_violated(&mut self, data: &CondensedData, tolerance: f64) -> Option<Constraint> {
         let n = self.n;
+        data.row_values(&self.solution, &mut self.row_values);
         let mut worst: Option<(f64, Constraint)> = None;
         let mut offer = |violation: f64, constraint: Constraint| {
             if worst.is_none_or(|(w, _)| violation > w) {
@@ -552,7 +566,7 @@ impl DualActiveSet {
                 continue;
             }
             let (g, len) = (data.row(r), data.row_len[r]);
-            let value = dot(g, &self.solution, len) + data.row_offset[r];
+            let value = self.row_values[r] + data.row_offset[r];
             let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
             let (violation, upper) = if value > hi + tolerance_at(tolerance, hi) {
                 (value - hi, true)

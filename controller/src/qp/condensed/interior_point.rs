@@ -8,7 +8,7 @@
 
 use super::active_set::{ActiveSet, BoundState, RowState};
 use super::CondensedData;
-use crate::qp::dense::{add_rank_one_lower, cholesky_in_place, cholesky_solve, dot};
+use crate::qp::dense::{add_rank_one_lower, cholesky_in_place, cholesky_solve, dots};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum IpmStatus {
@@ -171,8 +171,8 @@ impl InteriorPoint {
             let (lo, hi) = (data.lower[i], data.upper[i]);
             self.u[i] = if lo < 0.0 && hi > 0.0 { 0.0 } else { 0.5 * (lo + hi) };
         }
+        data.row_values(&self.u, &mut self.row_value);
         for r in 0..data.n_rows() {
-            self.row_value[r] = dot(data.row(r), &self.u, data.row_len[r]);
             for side in [2 * r, 2 * r + 1] {
                 let (sign, b) = side_bound(side, data.row_offset[r], data.row_lower[r], data.row_upper[r]);
                 let p = &mut self.rows;
@@ -199,8 +199,9 @@ impl InteriorPoint {
         let mut primal = 0.0f64;
         let mut complementarity = 0.0;
         let mut pairs = 0usize;
-        for (i, d) in self.dual_residual.iter_mut().enumerate() {
-            *d = data.gradient[i] + dot(&data.hessian[i * n..], &self.u, n);
+        dots(|i| &data.hessian[i * n..], &self.u, n, &mut self.dual_residual);
+        for (d, g) in self.dual_residual.iter_mut().zip(&data.gradient) {
+            *d += g;
         }
         for side in 0..2 * n {
             let p = &mut self.inputs;
@@ -215,8 +216,8 @@ impl InteriorPoint {
             complementarity += p[side].t * p[side].lambda;
             pairs += 1;
         }
+        data.row_values(&self.u, &mut self.row_value);
         for r in 0..data.n_rows() {
-            self.row_value[r] = dot(data.row(r), &self.u, data.row_len[r]);
             let mut multiplier = 0.0;
             for side in [2 * r, 2 * r + 1] {
                 let p = &mut self.rows;
@@ -344,8 +345,8 @@ impl InteriorPoint {
             p[side].dlambda = p[side].w * (a_du + rho);
             p[side].dt = (-rc_t - p[side].t * p[side].dlambda) * p[side].inv_lambda;
         }
+        data.row_values(&self.du, &mut self.row_step);
         for r in 0..data.n_rows() {
-            self.row_step[r] = dot(data.row(r), &self.du, data.row_len[r]);
             let p = &mut self.rows;
             for (side, sign) in [(2 * r, 1.0), (2 * r + 1, -1.0)] {
                 if !p[side].present {

@@ -9,7 +9,7 @@
 //! NaN fails it).
 
 use super::CondensedData;
-use crate::qp::dense::dot;
+use crate::qp::dense::dots;
 
 /// `tolerance * (1 + |magnitude|)`.
 pub(super) fn tolerance_at(tolerance: f64, magnitude: f64) -> f64 {
@@ -25,7 +25,7 @@ pub(super) struct Candidate<'a> {
     pub row_multipliers: &'a [f64],
 }
 
-/// Whether `candidate` is the optimum of `data` to `tolerance`. `scratch` holds `2n` values.
+/// Whether `candidate` is the optimum of `data` to `tolerance`. `scratch` holds `2n + m` values.
 pub(super) fn optimality_holds(
     data: &CondensedData,
     candidate: &Candidate<'_>,
@@ -37,10 +37,11 @@ pub(super) fn optimality_holds(
     if !u.iter().chain(input_multipliers).chain(row_multipliers).all(|v| v.is_finite()) {
         return false;
     }
-    let (curvature, constraints) = scratch[..2 * n].split_at_mut(n);
-    for (i, c) in curvature.iter_mut().enumerate() {
-        *c = dot(&data.hessian[i * n..], u, n);
-    }
+    let (curvature, rest) = scratch.split_at_mut(n);
+    let (constraints, row_values) = rest.split_at_mut(n);
+    let row_values = &mut row_values[..data.n_rows()];
+    dots(|i| &data.hessian[i * n..], u, n, curvature);
+    data.row_values(u, row_values);
     constraints.copy_from_slice(input_multipliers);
     for (r, &y) in row_multipliers.iter().enumerate() {
         if y != 0.0 {
@@ -77,7 +78,7 @@ pub(super) fn optimality_holds(
     inputs_hold
         && (0..data.n_rows()).all(|r| {
             let (g, len) = (data.row(r), data.row_len[r]);
-            let value = dot(g, u, len) + data.row_offset[r];
+            let value = row_values[r] + data.row_offset[r];
             if !value.is_finite() || !bounds_valid(data.row_lower[r], data.row_upper[r]) {
                 return false;
             }

@@ -23,7 +23,7 @@ mod kkt_check;
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
-use super::dense::add_rank_one_lower;
+use super::dense::{add_rank_one_lower, dot, dot4};
 use super::{BackendWarmState, MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
@@ -139,6 +139,21 @@ impl CondensedData {
 
     pub fn row(&self, r: usize) -> &[f64] {
         &self.rows[r * self.n..(r + 1) * self.n]
+    }
+
+    /// `out[r] = g_r'u` for every row: the [`dot`] of its `row_len` entries, four rows at a time ([`dot4`])
+    /// over the longest of the four (a shorter row's further entries are zeros, whose products leave each
+    /// sum as it was but for the sign of an exact zero).
+    pub fn row_values(&self, u: &[f64], out: &mut [f64]) {
+        let done = out.len() / 4 * 4;
+        for (b, block) in out.chunks_exact_mut(4).enumerate() {
+            let r = 4 * b;
+            let len = self.row_len[r..r + 4].iter().copied().max().unwrap_or(0);
+            block.copy_from_slice(&dot4([self.row(r), self.row(r + 1), self.row(r + 2), self.row(r + 3)], &u[..len]));
+        }
+        for (r, value) in out.iter_mut().enumerate().skip(done) {
+            *value = dot(self.row(r), u, self.row_len[r]);
+        }
     }
 
     /// The first safety row (after the `3N` state rows); the only rows an SQP pass condenses again.

@@ -1,6 +1,6 @@
 //! Tests of the condensed backend's internals: its condensing against the MPC objective and a fresh
 //! assembly, the dual active-set method from any warm start, through a dependent constraint, with a kept
-//! factor against a fresh solver, and the KKT check. (The optimum itself is compared with clarabel and a
+//! factor against a fresh solver, the rows' values, and the KKT check. (The optimum itself is compared with clarabel and a
 //! brute-force enumeration in `kkt_tests`.)
 
 use super::*;
@@ -83,6 +83,20 @@ fn a_pass_with_new_half_planes_condenses_like_a_fresh_buffer() {
             let mut fresh = CondensedData::new(10, true);
             fresh.assemble(&changed);
             assert!(data == fresh, "reused data differs from a fresh assembly");
+        }
+    });
+}
+
+#[test]
+fn row_values_are_each_rows_dot() {
+    with_safety_problem(|_, data| {
+        let u: Vec<f64> = (0..data.n).map(|i| ((i * 7 + 3) % 11) as f64 / 5.0 - 1.0).collect();
+        let mut values = vec![f64::NAN; data.n_rows()];
+        data.row_values(&u, &mut values);
+        for (r, value) in values.iter().enumerate() {
+            let expected = dot(data.row(r), &u, data.row_len[r]);
+            // Equal as numbers (an exact zero may differ in sign), and bit for bit otherwise.
+            assert!(*value == expected && (expected == 0.0 || value.to_bits() == expected.to_bits()), "row {r}");
         }
     });
 }
