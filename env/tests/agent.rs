@@ -563,14 +563,25 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(serde_json::from_str::<env::agent::AgentEnvSnapshot>(&truncated[..truncated.len() / 2]).is_err());
     assert!(refused(&|_| {}).is_empty(), "the untouched snapshot restores");
 
-    // The binary form: a foreign, truncated, other-kind or other-version input is refused, saying which.
+    // The binary form: a foreign, truncated, changed, other-kind or other-version input is refused,
+    // saying which.
     use env::agent::{AgentEnvSnapshot, BatchSnapshot};
     let bytes = env.snapshot().to_bytes().unwrap();
     let error = |b: &[u8]| AgentEnvSnapshot::from_bytes(b).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(error(&bytes).is_empty(), "the untouched binary snapshot reads");
     assert!(error(b"not a snapshot at all").contains("header"));
     assert!(error(&bytes[..bytes.len() / 2]).contains("truncated"));
-    assert!(error(&[&bytes[..], &[0]].concat()).contains("after its end"));
+    assert!(error(&[&bytes[..], &[0]].concat()).contains("checksum"));
+    for i in (11..bytes.len()).step_by(41) {
+        let mut changed = bytes.clone();
+        changed[i] ^= 0x10;
+        assert!(error(&changed).contains("checksum"), "byte {i}");
+    }
+    // Bytes after the encoding under a checksum that covers them (written so, not corrupted).
+    let content = &bytes[..bytes.len() - 4];
+    let extended = [content, &[0]].concat();
+    let resealed = [&extended[..], &crc32fast::hash(&extended).to_le_bytes()].concat();
+    assert!(error(&resealed).contains("after its end"));
     let mut other_version = bytes.clone();
     other_version[7] = other_version[7].wrapping_add(1);
     assert!(error(&other_version).contains("state.version"));

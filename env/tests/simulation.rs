@@ -179,6 +179,30 @@ fn steering_off_the_road_terminates_the_episode() {
 }
 
 #[test]
+fn a_vehicle_turning_full_circles_keeps_its_heading_in_minus_pi_to_pi() {
+    let mut s = sim(DriverKind::External, DriverKind::ConstantSpeed);
+    s.reset_to(straight_scenario(VehicleState::new(0.0, 2.625, 0.0, 8.0), VehicleState::new(100.0, 13.125, 0.0, 8.0)))
+        .unwrap();
+    let mut turned = 0.0;
+    let mut previous = 0.0;
+    for _ in 0..40 {
+        let r = s.step(Some(ControlInput::new(0.0, 0.52)), None).unwrap();
+        assert!(!r.terminated, "the circle stays on the road, clear of the TV");
+        let psi = r.ev_state.psi;
+        assert!(-std::f64::consts::PI < psi && psi <= std::f64::consts::PI, "{psi}");
+        // Each period turns less than half a circle, so the wrapped difference is the turn.
+        let mut change = psi - previous;
+        if change < -std::f64::consts::PI {
+            change += std::f64::consts::TAU;
+        }
+        assert!(change > 0.0, "a left turn turns left: {change}");
+        turned += change;
+        previous = psi;
+    }
+    assert!(turned > std::f64::consts::TAU, "more than a full circle: {turned} rad");
+}
+
+#[test]
 fn constant_speed_driver_keeps_speed_and_lane() {
     let mut s = sim(DriverKind::ConstantSpeed, DriverKind::ConstantSpeed);
     s.reset_to(straight_scenario(VehicleState::new(0.0, 8.5, 0.05, 20.0), VehicleState::new(100.0, 7.875, 0.0, 15.0)))

@@ -118,10 +118,15 @@ impl AgentEnv {
     /// A copy in the same state (drivers, warm starts, random generator, step count), at the cost of the
     /// state's size: no replay. Not for an environment with Python-predictor drivers (a ``ConfigError``
     /// says what to do instead).
-    fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+    ///
+    /// :param timing: whether the copy's infos carry solve times (``None``: as this environment's), since
+    ///     a restored snapshot takes the setting of the environment it is restored into.
+    #[pyo3(signature = (timing = None))]
+    fn copy(&self, py: Python<'_>, timing: Option<bool>) -> PyResult<Self> {
         check_copyable(!self.drivers.is_empty())?;
         let env = lock(&self.inner)?.clone();
-        Ok(Self { inner: Mutex::new(env), timing: self.timing, drivers: clone_specs(py, &self.drivers) })
+        let timing = timing.unwrap_or(self.timing);
+        Ok(Self { inner: Mutex::new(env), timing, drivers: clone_specs(py, &self.drivers) })
     }
 
     /// The dotted path of the first config field in which ``other`` differs from this environment

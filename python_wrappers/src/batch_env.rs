@@ -58,10 +58,12 @@ impl BatchEnv {
     }
 
     /// A copy of every sub-environment in the same state, without replay (see ``AgentEnv.copy``).
-    fn copy(&self, py: Python<'_>) -> PyResult<Self> {
+    #[pyo3(signature = (timing = None))]
+    fn copy(&self, py: Python<'_>, timing: Option<bool>) -> PyResult<Self> {
         check_copyable(self.drivers.iter().any(|specs| !specs.is_empty()))?;
         let batch = lock(&self.inner)?.clone();
-        Ok(Self { inner: Mutex::new(batch), timing: self.timing, drivers: clone_spec_lists(py, &self.drivers) })
+        let timing = timing.unwrap_or(self.timing);
+        Ok(Self { inner: Mutex::new(batch), timing, drivers: clone_spec_lists(py, &self.drivers) })
     }
 
     /// The first difference of ``other`` from this batch (``num_envs``, ``autoreset`` or the dotted path

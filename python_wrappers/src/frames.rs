@@ -1,6 +1,6 @@
 //! `rgb_array` frames of an environment, with bounded size and HUD text.
 
-use env::agent::{render_rgb, AgentEnv as RustAgentEnv};
+use env::agent::{render_rgb, AgentEnv as RustAgentEnv, MIN_RENDER_SIDE};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 
@@ -13,8 +13,9 @@ pub(crate) const MAX_RENDER_SIDE: u32 = 8192;
 pub const MAX_HUD_LINES: usize = 16;
 pub const MAX_HUD_LINE_CHARS: usize = 200;
 
-/// The frame of `env` as `uint8 (height, width, 3)` with `hud` text lines; sides beyond
-/// [`MAX_RENDER_SIDE`] and HUDs beyond [`MAX_HUD_LINES`] x [`MAX_HUD_LINE_CHARS`] are refused.
+/// The frame of `env` as `uint8 (height, width, 3)` with `hud` text lines; sides outside
+/// [`MIN_RENDER_SIDE`]`..=`[`MAX_RENDER_SIDE`] and HUDs beyond [`MAX_HUD_LINES`] x [`MAX_HUD_LINE_CHARS`]
+/// are refused.
 pub fn frame<'py>(
     py: Python<'py>,
     env: &RustAgentEnv,
@@ -25,9 +26,10 @@ pub fn frame<'py>(
     if env.simulation().scenario().is_none() {
         return Err(crate::errors::EpisodeStateError::new_err("call reset before render"));
     }
-    if width > MAX_RENDER_SIDE || height > MAX_RENDER_SIDE {
+    let sides = MIN_RENDER_SIDE..=MAX_RENDER_SIDE;
+    if !sides.contains(&width) || !sides.contains(&height) {
         return Err(crate::errors::ConfigError::new_err(format!(
-            "invalid config field `render_width`/`render_height`: must be at most {MAX_RENDER_SIDE}, got {width} x {height}"
+            "invalid config field `render_width`/`render_height`: each must be in {MIN_RENDER_SIDE}..={MAX_RENDER_SIDE}, got {width} x {height}"
         )));
     }
     if hud.len() > MAX_HUD_LINES || hud.iter().any(|l| l.chars().count() > MAX_HUD_LINE_CHARS) {
@@ -35,7 +37,6 @@ pub fn frame<'py>(
             "invalid config field `hud`: at most {MAX_HUD_LINES} lines of at most {MAX_HUD_LINE_CHARS} characters"
         )));
     }
-    let (w, h) = (width.max(16), height.max(16));
-    let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), w, h, hud)))?;
-    Ok(PyArray1::from_vec(py, pixels).reshape([h as usize, w as usize, 3])?.into_any())
+    let pixels = guarded(|| Ok(render_rgb(env.simulation(), env.last_tv_prediction(), width, height, hud)))?;
+    Ok(PyArray1::from_vec(py, pixels).reshape([height as usize, width as usize, 3])?.into_any())
 }

@@ -180,7 +180,7 @@ fn vector_infos<'py>(
         return Ok(d);
     }
     masked!(d, &mask, "time_s", filled(py, infos, f64::NAN, |i| i.record.time_s));
-    masked!(d, &mask, "step", filled(py, infos, 0u64, |i| i.record.step as u64));
+    masked!(d, &mask, "step", filled(py, infos, 0i64, |i| i.record.step as i64));
     masked!(d, &mask, "distance_m", filled(py, infos, f64::NAN, |i| i.record.distance_m));
     masked!(d, &mask, "ellipse_value", filled(py, infos, f64::NAN, |i| i.record.ellipse_value));
     masked!(d, &mask, "ev_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.ev_state))?);

@@ -166,6 +166,7 @@ fn _bench_rust_mpc_solve_us(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_RENDER_SIDE", frames::MAX_RENDER_SIDE)?;
+    m.add("MIN_RENDER_SIDE", env::agent::MIN_RENDER_SIDE)?;
     m.add("MAX_NUM_ENVS", env::agent::MAX_NUM_ENVS)?;
     m.add("MAX_EPISODES", env::evaluation::MAX_EPISODES)?;
     m.add("MAX_EPISODE_STEPS", env::agent::MAX_EPISODE_STEPS)?;

@@ -225,6 +225,80 @@ def test_invalid_config_names_the_field() -> None:
         gym.make("LaneChangeMPC-v0", sim_config={"control_period_s": float("inf")})
 
 
+def test_keywords_take_numpy_numbers_and_refuse_values_of_other_types() -> None:
+    env = LaneChangeEnv(max_episode_steps=np.int64(7), reward_scale=np.float32(2.0), sim_config={"control_period_s": np.float64(0.2)})
+    env.reset(seed=0)
+    assert env.unwrapped._open_core().config_difference(LaneChangeEnv(max_episode_steps=7, reward_scale=2.0)._open_core()) is None
+    for keyword, value in [
+        ("render_width", 100.7),
+        ("render_width", "300"),
+        ("render_hud", "no"),
+        ("timing_info", 1),
+        ("max_episode_steps", 7.0),
+        ("collision_penalty", "1"),
+    ]:
+        with pytest.raises(TypeError, match=f"`{keyword}`"):
+            LaneChangeEnv(**{keyword: value})
+    with pytest.raises(lanechange_mpc.ConfigError, match="`render_height`"):
+        LaneChangeEnv(render_mode="rgb_array", render_height=lanechange_mpc._core.MIN_RENDER_SIDE - 1)
+    with pytest.raises(lanechange_mpc.ConfigError, match="`timing_info`"):
+        LaneChangeEnv(timing_info=True, info="minimal")
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`sim_config\.ev_mpc\.horizon`"):
+        LaneChangeEnv(sim_config={"ev_mpc": {"horizon": object()}})
+
+
+def test_a_refused_reset_leaves_the_episode_and_the_random_stream_as_they_were() -> None:
+    env, twin = LaneChangeEnv(), LaneChangeEnv()
+    for e in (env, twin):
+        e.reset(seed=4)
+        e.step(np.zeros(2, np.float32))
+    for options, error, message in [
+        ({"scenario": "bogus"}, lanechange_mpc.ConfigError, "`scenario`"),
+        ({"scenario": 3}, lanechange_mpc.ConfigError, "`scenario`"),
+        ({"scenario": "paper", "scenario_seed": 4}, lanechange_mpc.ConfigError, "`scenario_seed`"),
+        ({"scenario_seed": -1}, lanechange_mpc.ConfigError, "`scenario_seed`"),
+        ({"speed": 3}, ValueError, "unknown reset options"),
+        ([("scenario", "paper")], TypeError, "options"),
+    ]:
+        with pytest.raises(error, match=message):
+            env.reset(seed=9, options=options)
+    with pytest.raises(TypeError, match="`seed`"):
+        env.reset(seed=1.5)
+    np.testing.assert_array_equal(env.step(np.zeros(2, np.float32))[0], twin.step(np.zeros(2, np.float32))[0])
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+    np.testing.assert_array_equal(env.reset(seed=np.int64(6))[0], twin.reset(seed=6)[0])
+
+
+def test_asking_a_baseline_twice_gives_one_answer_and_changes_nothing() -> None:
+    asked_once, asked_twice = LaneChangeEnv(), LaneChangeEnv()
+    for e in (asked_once, asked_twice):
+        e.reset(seed=1)
+    for _ in range(30):
+        action = asked_once.baseline_action("gru_mpc")
+        again = [asked_twice.baseline_action("gru_mpc") for _ in range(3)]
+        assert all(a.tobytes() == action.tobytes() for a in again)
+        once, twice = asked_once.step(action), asked_twice.step(again[-1])
+        np.testing.assert_array_equal(once[0], twice[0])
+        if once[2] or once[3]:
+            break
+
+
+def test_a_full_circle_is_observed_as_the_heading_it_ends_at() -> None:
+    env = LaneChangeEnv()
+    _, info = env.reset(seed=8)
+    assert info["ev_state"][1] < 3.0, "the EV starts in the lowest lane, so a left circle stays on the road"
+    psi, turned, previous = env.observation_names.index("ego_psi"), 0.0, 0.0
+    for k in range(50):
+        # Slow down, then turn left at full lock.
+        obs, _, terminated, _, info = env.step(np.array([-1.0, 0.0] if k < 7 else [0.05, 1.0], np.float32))
+        heading = info["ev_state"][2]
+        assert -np.pi < heading <= np.pi and obs[psi] == np.float32(heading)
+        turned += (heading - previous) % (2 * np.pi) if heading != previous else 0.0
+        previous = heading
+        assert not terminated
+    assert turned > 1.5 * np.pi, f"the heading went past pi: {turned} rad"
+
+
 def test_mpc_status_is_spelled_as_in_the_cli() -> None:
     env = gym.make("LaneChangeMPC-v0")
     env.reset(seed=0)

@@ -243,19 +243,23 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
     text = json.dumps(core)
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
         env.set_state(dict(state, core=text[: len(text) // 2]))
-    # The binary form: truncated, trailing bytes, foreign bytes, another kind of snapshot.
+    # The binary form: truncated, trailing bytes, foreign bytes, any changed byte after the header (a
+    # CRC-32 detects every change of up to 32 consecutive bits), another kind of snapshot.
     binary = state["core"]
+    header = 11
+    changed = [binary[:i] + bytes([binary[i] ^ (1 << (i % 8))]) + binary[i + 1 :] for i in range(header, len(binary), 97)]
     for bad, message in [
         (binary[: len(binary) // 2], "truncated"),
-        (binary + b"\0", "after its end"),
+        (binary + b"\0", "checksum"),
         (b"pickle me", "header"),
+        *((c, "checksum") for c in changed),
     ]:
         with pytest.raises(lanechange_mpc.ConfigError, match=message):
             env.set_state(dict(state, core=bad))
     batch_bytes = lanechange_mpc._core.BatchEnv(lanechange_mpc._core.default_agent_config_json(), 2, "next_step").get_state_bytes()
     with pytest.raises(lanechange_mpc.ConfigError, match="a batch's snapshot, a single environment's is needed"):
         env.set_state(dict(state, core=batch_bytes))
-    with pytest.raises(lanechange_mpc.ConfigError, match=f"version {lanechange_mpc._form.STATE_VERSION}, got 2"):
+    with pytest.raises(lanechange_mpc.ConfigError, match=f"version {lanechange_mpc._form.STATE_VERSION}, got version 2"):
         env.set_state(dict(state, version=2))
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
         env.set_state({key: value for key, value in state.items() if key != "drivers"})
@@ -285,3 +289,15 @@ def test_a_snapshot_of_an_environment_configured_otherwise_is_refused_naming_the
     twin = gym.make("LaneChangeMPC-v0").unwrapped
     twin.reset(seed=3)
     assert_same(target.step(np.zeros(2, np.float32)), twin.step(np.zeros(2, np.float32)), "after refusals")
+
+
+def test_a_restored_state_takes_the_timing_setting_of_the_environment_it_is_restored_into() -> None:
+    timed, plain = LaneChangeEnv(timing_info=True), LaneChangeEnv()
+    timed.reset(seed=0)
+    plain.reset(seed=0)
+    for target, source, expect in [(plain, timed, False), (timed, plain, True)]:
+        state = source.get_state()
+        for snapshot in (state, pickle.loads(pickle.dumps(state))):
+            target.set_state(snapshot)
+            info = target.step(np.zeros(2, np.float32))[4]
+            assert ("solve_time_us" in info["tv_mpc"]) == expect

@@ -306,3 +306,54 @@ def test_every_form_takes_the_same_keywords_and_names_them_all_on_a_typo() -> No
         assert env.unwrapped.render_size == (48, 24) and env.unwrapped.render_hud, form
         with pytest.raises(lanechange_mpc.ConfigError, match="render_width"):
             make(render_mode="rgb_array", render_width=0)
+
+
+def test_unseeded_sub_environments_play_different_episodes_and_seeded_ones_repeat() -> None:
+    n = 4
+    first_obs = []
+    for _ in range(2):
+        venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        obs, _ = venv.reset()
+        assert len({o.tobytes() for o in obs}) == n, "each sub-environment starts its own episode"
+        first_obs.append(obs)
+    assert not np.array_equal(*first_obs), "two unseeded vector envs draw fresh episodes"
+    sb3_obs = make_vec_env(n).reset()
+    assert len({o.tobytes() for o in sb3_obs}) == n
+    # Seeded once, the unseeded resets after it repeat as Gymnasium's seeding contract asks.
+    runs = []
+    for _ in range(2):
+        venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        venv.reset(seed=3)
+        runs.append(venv.reset()[0])
+        sb3 = make_vec_env(n)
+        sb3.seed(3)
+        sb3.reset()
+        runs.append(sb3.reset())
+    np.testing.assert_array_equal(runs[0], runs[2])
+    np.testing.assert_array_equal(runs[1], runs[3])
+    # NumPy integer seeds are the same seeds.
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    np.testing.assert_array_equal(venv.reset(seed=np.int64(5))[0], venv.reset(seed=5)[0])
+
+
+def test_the_sb3_form_refuses_reset_options_and_actions_of_another_shape() -> None:
+    venv = make_vec_env(3)
+    with pytest.raises(ValueError, match="no reset options"):
+        venv.set_options({"scenario": "paper"})
+    venv.set_options(None)
+    venv.reset()
+    for bad in (np.zeros((2, 3)), np.zeros(6), np.zeros((3, 1, 2))):
+        venv.step_async(bad)
+        with pytest.raises(lanechange_mpc.InvalidActionError):
+            venv.step_wait()
+    one = make_vec_env(1)
+    one.reset()
+    one.step_async(np.zeros(2))
+    assert one.step_wait()[0].shape == (1, 8), "one environment's action may come without the batch axis"
+
+
+def test_vector_info_steps_are_int64() -> None:
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    infos = venv.step(np.zeros((2, 2)))[4]
+    assert infos["step"].dtype == np.int64

@@ -79,15 +79,18 @@ pub struct AgentEnv {
     baseline_inputs: [Option<BaselineInput>; 2],
 }
 
-/// A baseline's normalised action and the input it came from (see `AgentEnv::baseline_inputs`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// A baseline's normalised action and the input it came from (see `AgentEnv::baseline_inputs`), and the
+/// driver that answered: asked again before the next step, it gives the same answer without another solve
+/// (a solve warm-starts the next, which would move the answer in its last digits).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BaselineInput {
     pub action: [f64; 2],
     pub input: ControlInput,
+    pub driver: DriverName,
 }
 
 /// The version of [`AgentEnvSnapshot`]'s layout; [`AgentEnv::restore`] refuses others.
-pub const SNAPSHOT_VERSION: u32 = 5;
+pub const SNAPSHOT_VERSION: u32 = 6;
 
 /// A baseline driver's part of an [`AgentEnvSnapshot`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -178,7 +181,7 @@ impl AgentEnv {
             baselines: Vec::new(),
             trajectory: None,
             meta,
-            baseline_inputs: [None; 2],
+            baseline_inputs: [None, None],
         })
     }
 
@@ -200,7 +203,7 @@ impl AgentEnv {
                 .iter()
                 .map(|(role, name, driver)| BaselineSnapshot { role: *role, name: name.clone(), state: driver.state() })
                 .collect(),
-            baseline_inputs: self.baseline_inputs,
+            baseline_inputs: self.baseline_inputs.clone(),
         }
     }
 
@@ -256,7 +259,7 @@ impl AgentEnv {
             }
         }
         env.trajectory = snapshot.trajectory.clone();
-        env.baseline_inputs = snapshot.baseline_inputs;
+        env.baseline_inputs = snapshot.baseline_inputs.clone();
         Ok(env)
     }
 
@@ -332,7 +335,7 @@ impl AgentEnv {
             // none is under way.
             self.sim.abandon_episode();
             self.trajectory = None;
-            self.baseline_inputs = [None; 2];
+            self.baseline_inputs = [None, None];
         }
         started
     }
@@ -347,7 +350,7 @@ impl AgentEnv {
         for (role, meta) in self.config.agents.iter().zip(&mut self.meta) {
             meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
-        self.baseline_inputs = [None; 2];
+        self.baseline_inputs = [None, None];
         self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
         let starting: Vec<usize> = (0..self.baselines.len()).filter(|&i| !self.shares_a_started_predictor(i)).collect();
         for i in starting {
@@ -421,7 +424,7 @@ impl AgentEnv {
                     reason: format!("action must be finite, got {a:?}"),
                 });
             }
-            inputs[*role as usize] = Some(match self.baseline_inputs[*role as usize] {
+            inputs[*role as usize] = Some(match &self.baseline_inputs[*role as usize] {
                 Some(b) if b.action.map(f64::to_bits) == a.map(f64::to_bits) => b.input,
                 _ => self.denormalise(*role, *a),
             });
@@ -526,7 +529,7 @@ impl AgentEnv {
         info: &mut StepInfo,
     ) -> Result<Outcome, EnvError> {
         let mut record = self.sim.step(inputs[0], inputs[1])?;
-        self.baseline_inputs = [None; 2];
+        self.baseline_inputs = [None, None];
         let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
         record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
         record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
@@ -575,10 +578,15 @@ impl AgentEnv {
                 index
             }
         };
+        if let Some(answered) = &self.baseline_inputs[role as usize] {
+            if &answered.driver == name {
+                return Ok(answered.action);
+            }
+        }
         let driver = self.baselines[index].2.as_mut();
         let input = self.sim.consult(role, driver)?.input;
         let action = self.normalise(role, input);
-        self.baseline_inputs[role as usize] = Some(BaselineInput { action, input });
+        self.baseline_inputs[role as usize] = Some(BaselineInput { action, input, driver: name.clone() });
         Ok(action)
     }
 

@@ -17,4 +17,4 @@ pub use environment::{
 };
 pub use meta::{ActionKind, MetaController, META_ACTIONS, META_SPEED_STEP_M_S};
 pub use observation::ObservationLayout;
-pub use render::render_rgb;
+pub use render::{render_rgb, MIN_RENDER_SIDE};

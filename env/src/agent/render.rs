@@ -7,6 +7,10 @@ use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Strok
 
 use crate::simulation::{Role, Simulation};
 
+/// Smallest frame side drawn, pixels: a smaller request is drawn at this size (callers that take sizes
+/// from users refuse smaller ones instead).
+pub const MIN_RENDER_SIDE: u32 = 16;
+
 /// Metres of road shown ahead of and behind the EV.
 const VIEW_AHEAD_M: f64 = 55.0;
 const VIEW_BEHIND_M: f64 = 25.0;
@@ -27,7 +31,7 @@ pub fn render_rgb(
     height: u32,
     hud: &[String],
 ) -> Vec<u8> {
-    let (width, height) = (width.max(16), height.max(16));
+    let (width, height) = (width.max(MIN_RENDER_SIDE), height.max(MIN_RENDER_SIDE));
     let mut pixmap = Pixmap::new(width, height).expect("non-zero size");
     pixmap.fill(Color::from_rgba8(70, 140, 70, 255));
     let road = sim.config().road;

@@ -1,6 +1,8 @@
 //! The compact binary form of environment snapshots (what pickling and copies with Python drivers use): a
-//! fixed header (magic, kind, layout version) followed by the snapshot in postcard's serde encoding. The
-//! JSON form stays the readable one; both hold the same fields.
+//! fixed header (magic, kind, layout version), the snapshot in postcard's serde encoding, and a CRC-32 of
+//! both, so that a corrupted snapshot is refused rather than restored as another valid state (most
+//! changed bytes of a postcard encoding still decode). The JSON form stays the readable one; both hold
+//! the same fields.
 //!
 //! A snapshot's config is the one part whose deserialisation needs a self-describing format (an MPC config
 //! may be a preset name or its fields), so in the binary form it travels as its JSON text
@@ -25,13 +27,18 @@ pub(crate) enum SnapshotKind {
 /// Header length: magic, kind byte, little-endian `u32` version.
 const HEADER_LEN: usize = MAGIC.len() + 1 + 4;
 
-/// `value` after the header of `kind`.
+/// Length of the trailing checksum: the little-endian CRC-32 of everything before it.
+const CHECKSUM_LEN: usize = 4;
+
+/// `value` after the header of `kind`, then the checksum.
 pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<u8>, EnvError> {
     let mut bytes = Vec::with_capacity(4096);
     bytes.extend_from_slice(MAGIC);
     bytes.push(kind as u8);
     bytes.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
     postcard::to_io(value, &mut bytes).map_err(|e| EnvError::config("state", format!("cannot encode: {e}")))?;
+    let checksum = crc32fast::hash(&bytes);
+    bytes.extend_from_slice(&checksum.to_le_bytes());
     Ok(bytes)
 }
 
@@ -39,7 +46,7 @@ pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<
 /// that says which.
 pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> Result<T, EnvError> {
     let invalid = |reason: String| EnvError::config("state", reason);
-    if bytes.len() < HEADER_LEN || &bytes[..MAGIC.len()] != MAGIC {
+    if bytes.len() < HEADER_LEN + CHECKSUM_LEN || &bytes[..MAGIC.len()] != MAGIC {
         return Err(invalid("not a LaneChangeMPC environment snapshot (its header is missing)".into()));
     }
     let found_kind = bytes[MAGIC.len()];
@@ -59,7 +66,12 @@ pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> R
             format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {version}"),
         ));
     }
-    let (value, rest) = postcard::take_from_bytes(&bytes[HEADER_LEN..])
+    let (content, checksum) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
+    let checksum = u32::from_le_bytes(checksum.try_into().expect("four checksum bytes"));
+    if crc32fast::hash(content) != checksum {
+        return Err(invalid("corrupt or truncated snapshot: its checksum does not match its bytes".into()));
+    }
+    let (value, rest) = postcard::take_from_bytes(&content[HEADER_LEN..])
         .map_err(|e| invalid(format!("truncated or corrupt snapshot: {e}")))?;
     if !rest.is_empty() {
         return Err(invalid(format!("corrupt snapshot: {} bytes after its end", rest.len())));

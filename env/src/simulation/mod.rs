@@ -517,14 +517,36 @@ fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {
 }
 
 /// One integration step of the plant (`h` seconds, input held): the bicycle model's RK4 step, except
-/// that brakes stop a vehicle rather than drive it backwards (the model's `v' = a` would). The
-/// deceleration is capped at what stops the vehicle at the end of the step: the speed is linear in time
-/// under a held acceleration, so the stages' speeds stay non-negative (to rounding), and a capped step
-/// ends at rest.
+/// that brakes stop a vehicle rather than drive it backwards (the model's `v' = a` would), and that the
+/// heading stays in `(-pi, pi]`. The deceleration is capped at what stops the vehicle at the end of the
+/// step: the speed is linear in time under a held acceleration, so the stages' speeds stay non-negative
+/// (to rounding), and a capped step ends at rest.
 fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, h: f64) -> Vector4<f64> {
     let stopping = -state[3].max(0.0) / h;
     let accel = input.accel.max(stopping);
     let mut next = model.rk4_step(state, &ControlInput::new(accel, input.steer).to_vector(), h);
     next[3] = if accel > input.accel { 0.0 } else { next[3].max(0.0) };
+    next[2] = wrapped_heading(next[2]);
     next
+}
+
+/// `psi` (rad) as the same direction in `(-pi, pi]`, unchanged (bit for bit) when it is in that range
+/// already. A vehicle that turns a full circle (full steering does within a few control periods) points
+/// the way it started: its observation, its reward's heading term and an MPC's heading cost, all of
+/// which read the heading as a deviation from the road's direction, must see it so.
+pub(crate) fn wrapped_heading(psi: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if psi > PI || psi <= -PI {
+        let turned = psi - TAU * ((psi + PI) / TAU).floor();
+        // Rounding may leave it a hair outside the range.
+        if turned <= -PI {
+            turned + TAU
+        } else if turned > PI {
+            turned - TAU
+        } else {
+            turned
+        }
+    } else {
+        psi
+    }
 }

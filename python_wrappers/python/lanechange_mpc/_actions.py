@@ -26,10 +26,10 @@ def meta_indices(value: Any, count: int, what: str = "meta-action") -> list[int]
     """``count`` meta-action indices from ``value`` (an int, or an array of ``count`` ints)."""
     a = np.asarray(value)
     if a.dtype.kind not in "iu" and not (a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a))):
-        raise InvalidActionError(f"{what} must be integers in 0..{len(META_ACTIONS)}, got {value!r}")
+        raise InvalidActionError(f"{what} must be integers from 0 to {len(META_ACTIONS) - 1}, got {value!r}")
     flat = a.reshape(-1).astype(np.int64)
     if flat.size != count or np.any(flat < 0) or np.any(flat >= len(META_ACTIONS)):
-        raise InvalidActionError(f"{what} must be {count} integer(s) in 0..{len(META_ACTIONS)} {META_ACTIONS}, got {value!r}")
+        raise InvalidActionError(f"{what} must be {count} integer(s) from 0 to {len(META_ACTIONS) - 1} {META_ACTIONS}, got {value!r}")
     return [int(x) for x in flat]
 
 

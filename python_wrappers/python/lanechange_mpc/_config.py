@@ -8,7 +8,7 @@ import math
 import re
 import warnings
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -56,8 +56,10 @@ class EnvOptions:
 
         for name in ("ev_driver", "tv_driver"):
             as_driver(getattr(self, name), name)
-        if not isinstance(self.max_episode_steps, int) or isinstance(self.max_episode_steps, bool):
-            raise TypeError(f"argument `max_episode_steps` must be an int, got {type(self.max_episode_steps).__name__}")
+        # Frozen: NumPy numbers (a value read from an array) are stored as the Python numbers JSON takes.
+        object.__setattr__(self, "max_episode_steps", integer_argument("max_episode_steps", self.max_episode_steps))
+        for name in ("reward_scale", "collision_penalty", "off_road_penalty"):
+            object.__setattr__(self, name, number_argument(name, getattr(self, name)))
         if self.sim_config is not None and not isinstance(self.sim_config, dict):
             raise TypeError(f"argument `sim_config` must be a dict of SimConfig fields, got {type(self.sim_config).__name__}")
 
@@ -76,7 +78,7 @@ class EnvOptions:
             "reward": {"scale": self.reward_scale, "collision_penalty": self.collision_penalty, "off_road_penalty": self.off_road_penalty},
             "max_episode_steps": self.max_episode_steps,
             "info": self.info,
-            "sim": self.sim_config or {},
+            "sim": _plain(self.sim_config or {}, "sim_config"),
         }
         for name in ("reward_scale", "collision_penalty", "off_road_penalty"):
             value = getattr(self, name)
@@ -117,6 +119,42 @@ def _driver_name(driver: Any) -> str:
     return driver if isinstance(driver, str) else driver.name
 
 
+def integer_argument(name: str, value: Any) -> int:
+    """Keyword ``name``'s value as a Python int: an int or a NumPy integer (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"argument `{name}` must be an int, got {type(value).__name__} {value!r}")
+    return int(value)
+
+
+def number_argument(name: str, value: Any) -> float:
+    """Keyword ``name``'s value as a Python float: an int, a float or a NumPy number (not a bool)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"argument `{name}` must be a number, got {type(value).__name__} {value!r}")
+    return float(value)
+
+
+def flag_argument(name: str, value: Any) -> bool:
+    """Keyword ``name``'s value as a Python bool: ``True``/``False`` or a NumPy bool (a string such as
+    ``"no"`` would be truthy)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"argument `{name}` must be a bool, got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
+def _plain(value: Any, path: str) -> Any:
+    """A nested config with NumPy scalars as the Python values JSON takes (a value read from an array);
+    anything JSON cannot hold raises ``ConfigError`` naming its dotted path."""
+    if isinstance(value, dict):
+        return {key: _plain(v, f"{path}.{key}") for key, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, np.generic) and isinstance(value, (np.bool_, np.integer, np.floating)):
+        return value.item()
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise ConfigError(f"invalid config field `{path}`: {type(value).__name__} {value!r} is not a JSON value")
+
+
 def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
     """``(dotted path, value)`` of the first NaN or infinite number in a nested config, else ``None``."""
     if isinstance(value, float) and not math.isfinite(value):
@@ -135,28 +173,64 @@ def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
 
 
 RESET_OPTIONS = ("scenario", "scenario_seed")
+#: The values of the ``scenario`` reset option (``None`` is ``"random"``).
+SCENARIOS = ("paper", "random")
 
 
-def episode_from_reset(np_random: Any, options: dict[str, Any] | None, strict: bool = True) -> tuple[int, str | None]:
-    """The Rust core's episode seed and named scenario for a ``reset(options=...)``: the seed is drawn
-    from ``np_random`` (so Gymnasium's seeding contract holds: seeded once, a reproducible sequence of
-    episodes) unless ``scenario_seed`` picks the scenario of ``lanechange evaluate``'s seed directly.
-    Unknown options raise ``ValueError`` (only a warning with ``strict=False``: PettingZoo's API test passes
-    arbitrary options); a bad ``scenario_seed`` raises ``ConfigError``."""
-    options = options or {}
+class ResetRequest(NamedTuple):
+    """A ``reset(options=...)`` checked: its named scenario and the ``scenario_seed`` that picks a
+    randomised scenario directly (``None``: drawn from the environment's ``np_random``)."""
+
+    scenario: str | None
+    scenario_seed: int | None
+
+    def episode_seed(self, np_random: Any) -> int:
+        """The Rust core's episode seed: drawn from ``np_random`` (so Gymnasium's seeding contract holds:
+        seeded once, a reproducible sequence of episodes; drawn with a ``scenario_seed`` too, so that the
+        episodes after it do not depend on whether one was given) unless ``scenario_seed`` picks the
+        scenario of ``lanechange evaluate``'s seed directly."""
+        drawn = int(np_random.integers(0, 2**63 - 1))
+        return drawn if self.scenario_seed is None else self.scenario_seed
+
+
+def reset_request(options: Any, strict: bool = True) -> ResetRequest:
+    """``options`` of a ``reset`` checked before the reset changes anything, so a refused reset leaves the
+    environment (its episode and its ``np_random``) as it was. Unknown options raise ``ValueError`` (only
+    a warning with ``strict=False``: PettingZoo's API test passes arbitrary options); a bad value raises
+    ``ConfigError`` naming the option."""
+    if options is None:
+        options = {}
+    if not isinstance(options, dict):
+        raise TypeError(f"reset `options` must be a dict or None, got {type(options).__name__}")
     unknown = set(options) - set(RESET_OPTIONS)
     if unknown:
-        message = f"unknown reset options {sorted(unknown)}; supported: {list(RESET_OPTIONS)}"
+        message = f"unknown reset options {sorted(unknown, key=str)}; supported: {list(RESET_OPTIONS)}"
         if strict:
             raise ValueError(message)
         warnings.warn(message + " (ignored)", stacklevel=3)
-    seed = int(np_random.integers(0, 2**63 - 1))
-    if "scenario_seed" in options:
-        seed = options["scenario_seed"]
+    scenario = options.get("scenario")
+    if scenario is not None and (not isinstance(scenario, str) or scenario not in SCENARIOS):
+        raise ConfigError(f"invalid option `scenario`: must be one of {list(SCENARIOS)} or None, got {scenario!r}")
+    seed = options.get("scenario_seed")
+    if seed is not None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**64:
-            raise ConfigError(f"invalid config field `scenario_seed`: must be an integer in [0, 2**64), got {seed!r}")
+            raise ConfigError(f"invalid option `scenario_seed`: must be an integer in [0, 2**64), got {seed!r}")
+        if scenario == "paper":
+            raise ConfigError(
+                "invalid option `scenario_seed`: it picks a randomised scenario, and the paper scenario is fixed (leave one of them out)"
+            )
         seed = int(seed)
-    return seed, options.get("scenario")
+    return ResetRequest(scenario, seed)
+
+
+def seed_value(seed: Any, what: str = "seed") -> int | None:
+    """A ``reset`` seed as Gymnasium's seeding takes it: ``None`` or a Python int (NumPy integers convert;
+    a bool, a float or anything else is refused, naming ``what``)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"`{what}` must be an int or None, got {type(seed).__name__} {seed!r}")
+    return int(seed)
 
 
 def env_count(num_envs: Any) -> int:
@@ -195,12 +269,14 @@ def first_episode_seed(seed: int) -> int:
 
 def render_settings(render_mode: str | None, width: Any, height: Any, modes: list[str]) -> tuple[str | None, tuple[int, int]]:
     """``(render_mode, (width, height))`` checked for every form: the mode must be one of ``modes`` (or
-    ``None``), each side in ``1..=MAX_RENDER_SIDE`` pixels."""
+    ``None``), each side an int in ``MIN_RENDER_SIDE..=MAX_RENDER_SIDE`` pixels."""
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {modes} or None")
-    size = (int(width), int(height))
-    if not all(1 <= side <= _core.MAX_RENDER_SIDE for side in size):
-        raise ConfigError(f"invalid config field `render_width`/`render_height`: each must be in 1..={_core.MAX_RENDER_SIDE}, got {size}")
+    size = (integer_argument("render_width", width), integer_argument("render_height", height))
+    low, high = _core.MIN_RENDER_SIDE, _core.MAX_RENDER_SIDE
+    for name, side in zip(("render_width", "render_height"), size):
+        if not low <= side <= high:
+            raise ConfigError(f"invalid config field `{name}`: must be in {low}..={high} pixels, got {side}")
     return render_mode, size
 
 
@@ -243,6 +319,10 @@ class FormOptions:
     #: seed and actions give identical infos).
     timing_info: bool = False
 
+    def __post_init__(self) -> None:
+        for name in ("render_hud", "timing_info"):
+            object.__setattr__(self, name, flag_argument(name, getattr(self, name)))
+
 
 @dataclass(frozen=True)
 class FormSetup:
@@ -283,6 +363,10 @@ def form_setup(agents: list[str], options: dict[str, Any], render_mode: str | No
     form = FormOptions(**{k: v for k, v in options.items() if k in form_names})
     render_mode, render_size = render_settings(render_mode, form.render_width, form.render_height, render_modes)
     env_options = EnvOptions(**{k: v for k, v in options.items() if k in env_names})
+    if form.timing_info and env_options.info == "minimal":
+        raise ConfigError(
+            'invalid argument `timing_info`: it adds the MPC solve times to the full infos, and `info="minimal"` has none (drop one of them)'
+        )
     names = list(META_ACTIONS) if env_options.action == "meta" else []
     return FormSetup(
         env_options,

@@ -12,11 +12,11 @@ from gymnasium.spaces import Box, Discrete
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
-from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms
+from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms, seed_value
 from lanechange_mpc.drivers import MpcDriver, answers_in_batches, warn_if_batches_go_unused
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
-STATE_VERSION = 4
+STATE_VERSION = 5
 
 
 class RustForm:
@@ -72,11 +72,10 @@ class RustForm:
     def _reset_batch(self, seeds: list[int | None], fresh: np.random.Generator) -> np.ndarray:
         """Resets every sub-environment of a ``BatchEnv`` core: sub-environment ``i`` plays the first
         episode of a single environment reset with ``seeds[i]``, a fresh episode drawn from ``fresh``
-        where that is ``None``; with no seed at all each continues its own random stream."""
-        core = self._open_core()
-        if all(s is None for s in seeds):
-            return core.reset(None)
-        return core.reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in seeds])
+        where that is ``None`` (so that unseeded sub-environments play different episodes, as those of
+        Gymnasium's and SB3's own vector forms do); later episodes come from each one's random stream."""
+        checked = [seed_value(s, f"seed of sub-environment {i}") for i, s in enumerate(seeds)]
+        return self._open_core().reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in checked])
 
     def _step_agents(self, actions: list[Any], what: list[str]) -> tuple:
         """One step of an ``AgentEnv`` core with one action per agent (``what`` names each in errors)."""
@@ -187,7 +186,8 @@ class RustForm:
         return core.get_state_bytes() if self._specs(self._drivers) else core.copy()
 
     def _core_from(self, core: Any, drivers: list[Any]) -> Any:
-        return self._restore_core(core, drivers) if isinstance(core, (str, bytes)) else core.copy()
+        """A core in the snapshot's state with this environment's own settings (``timing_info``)."""
+        return self._restore_core(core, drivers) if isinstance(core, (str, bytes)) else core.copy(self._timing_info)
 
     def get_state(self) -> dict[str, Any]:
         """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
@@ -201,9 +201,12 @@ class RustForm:
     def set_state(self, state: dict[str, Any]) -> None:
         """Puts this environment in the state of :meth:`get_state`'s snapshot, which must come from an
         environment of the same config (a ``ConfigError`` names the first field that differs)."""
-        if not isinstance(state, dict) or state.get("version") != STATE_VERSION or "core" not in state or "drivers" not in state:
-            found = state.get("version") if isinstance(state, dict) else type(state).__name__
-            raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found!r}")
+        if not isinstance(state, dict) or state.get("version") != STATE_VERSION:
+            found = f"version {state.get('version')!r}" if isinstance(state, dict) else f"a {type(state).__name__}"
+            raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found}")
+        lacking = [key for key in ("core", "drivers") if key not in state]
+        if lacking:
+            raise _core.ConfigError(f"invalid environment state: the snapshot lacks {lacking}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
         if not isinstance(state["core"], (str, bytes, expected)):
             raise _core.ConfigError(

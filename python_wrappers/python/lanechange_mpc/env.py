@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec
+from lanechange_mpc._config import hud_lines, observation_spec, reset_request, seed_value
 from lanechange_mpc._form import RustForm
 
 
@@ -67,7 +67,9 @@ class LaneChangeEnv(RustForm, gym.Env):
     ``sim_config={"scenario": {"gap_acceptance": None}}`` turns it off). Same seed, same episode.
     ``options={"scenario": "paper"}`` gives the paper's scenario: EV ``(28, 7.875, 0, 20)``, TV
     ``(36, 2.625, 0, 18)`` changing into the middle lane at once; ``options={"scenario_seed": s}`` gives
-    the scenario that ``lanechange evaluate`` and :mod:`lanechange_mpc.evaluate` use for seed ``s``.
+    the scenario that ``lanechange evaluate`` and :mod:`lanechange_mpc.evaluate` use for seed ``s`` (not
+    with ``"paper"``). A reset with other options or values is refused before it changes anything: the
+    episode under way and the random stream stay as they were.
 
     ## Episode End
     Termination: the vehicles' rectangles overlap (collision) or a vehicle leaves the road. Truncation:
@@ -122,10 +124,10 @@ class LaneChangeEnv(RustForm, gym.Env):
         self._figure = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        episode_seed, scenario = episode_from_reset(self.np_random, options)
+        request = reset_request(options)
+        super().reset(seed=seed_value(seed))
         try:
-            (obs,) = self._open_core().reset(episode_seed, scenario)
+            (obs,) = self._open_core().reset(request.episode_seed(self.np_random), request.scenario)
         except _core.DriverError:
             self._needs_reset = True  # a driver failed to start the episode: none is under way
             raise
@@ -159,10 +161,12 @@ class LaneChangeEnv(RustForm, gym.Env):
         name) would take for the agent's vehicle now, in float64: stepping with it drives exactly as the
         driver does in an evaluation (the action space's float32 would round it; the step maps the action
         back to the very input), for a predictor that starts every episode over (it keeps no state, or forgets
-        it in ``reset()``). A
-        driver whose MPC linearises along its previous plan (``linearization="previous_plan"``) keeps that
-        plan between calls, so its answer depends on whether it was asked at the steps before. A meta-action
-        environment has none (:class:`lanechange_mpc.policies.MpcPolicy` gives its meta-action baseline)."""
+        it in ``reset()``). Each driver is one object kept through the episode, as in an evaluation; asked
+        again before the next step it gives the same answer without solving again. Its MPC warm-starts from
+        the steps at which it was asked, so a driver asked only at some steps may answer later ones
+        differently in the last digits (and by more with ``linearization="previous_plan"``, which linearises
+        along its previous plan). A meta-action environment has none
+        (:class:`lanechange_mpc.policies.MpcPolicy` gives its meta-action baseline)."""
         self._check_continuous_actions()
         return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float64)
 

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import episode_from_reset, hud_lines, observation_spec
+from lanechange_mpc._config import hud_lines, observation_spec, reset_request, seed_value
 from lanechange_mpc._form import RustForm
 
 try:
@@ -51,11 +51,12 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         # Seeded like the single environment: the same seed gives the same scenario.
+        request = reset_request(options, strict=False)
+        seed = seed_value(seed)
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
-        episode_seed, scenario = episode_from_reset(self._np_random, options, strict=False)
         try:
-            obs = self._open_core().reset(episode_seed, scenario)
+            obs = self._open_core().reset(request.episode_seed(self._np_random), request.scenario)
         except _core.DriverError:
             self.agents = []  # a driver failed to start the episode: none is under way
             raise

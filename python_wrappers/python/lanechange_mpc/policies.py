@@ -15,7 +15,10 @@ class MpcPolicy:
     ``oracle_mpc``, ``mpc``, ``scripted``, ``constant_speed``) or the MPC on your own predictor.
 
     The MPC needs more than the observation (the other vehicle's history, its true future for the oracle),
-    so the policy is bound to the environment it acts in::
+    so the policy is bound to the environment it acts in: ``predict`` answers for that environment's
+    current state whatever observation it is given. A planner that acts in copies builds a policy per copy
+    (``MpcPolicy(copy, "gru_mpc")`` takes a registered driver by name) or copies both together
+    (``copy.deepcopy((env, policy))``)::
 
         env = gymnasium.make("LaneChangeMPC-v0")
         policy = MpcPolicy(env, "gru_mpc")                # or MpcPolicy(env, predictor=mine)

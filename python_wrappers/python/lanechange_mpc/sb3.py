@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._config import env_count, observation_spec
+from lanechange_mpc._config import env_count, observation_spec, seed_value
 from lanechange_mpc._form import RustForm
 
 try:
@@ -27,11 +27,14 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards")
+    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards", "_np_random")
 
     def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
         # render_mode (set by _build) is read back by VecEnv.__init__ through get_attr.
         self.agent, self._last_rewards = agent, None
+        #: Draws the episodes of sub-environments reset without a seed: seeded by a seeded reset, from
+        #: fresh entropy at a first unseeded one.
+        self._np_random: np.random.Generator | None = None
         num_envs = env_count(num_envs)
         setup = self._build([agent], options, render_mode, num_envs=num_envs, autoreset="same_step")
         observation_space, self.observation_names = observation_spec(self._core)
@@ -41,17 +44,30 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._actions: np.ndarray | list[int] | None = None
 
     def reset(self) -> np.ndarray:
-        obs = self._reset_batch(list(self._seeds), np.random.default_rng())
+        seeds = [seed_value(s, f"seed of environment {i}") for i, s in enumerate(self._seeds)]
+        given = [s for s in seeds if s is not None]
+        if given or self._np_random is None:
+            self._np_random = np.random.default_rng(given or None)
+        obs = self._reset_batch(seeds, self._np_random)
         self._reset_seeds()
         self._reset_options()
         return obs
 
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """SB3's reset options: this form takes none, as Gymnasium's vector form (the paper scenario and
+        ``scenario_seed`` are options of the single environment); anything but ``None`` or empty dicts is
+        refused here, before a reset."""
+        given = options if isinstance(options, list) else [options]
+        if any(o for o in given):
+            raise ValueError("the SB3 VecEnv takes no reset options (the paper scenario and scenario_seed are single-env options)")
+        super().set_options(options)
+
     def step_async(self, actions: np.ndarray) -> None:
-        if self.action_kind == "meta" or np.size(actions) != 2 * self.num_envs:
-            self._actions = actions
-        else:
-            # SB3 may pass (num_envs,) for one-dimensional action spaces and (num_envs, 2) here.
-            self._actions = np.reshape(actions, (self.num_envs, 2))
+        # SB3 passes (num_envs, 2); one environment's (2,) is unambiguous too. Any other shape goes on as
+        # it is and is refused (a transposed batch would scramble the actions if it were reshaped).
+        if self.action_kind != "meta" and self.num_envs == 1 and np.shape(actions) == (2,):
+            actions = np.reshape(actions, (1, 2))
+        self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:

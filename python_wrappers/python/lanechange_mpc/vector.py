@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from lanechange_mpc._config import env_count, observation_spec, tile_frames
+from lanechange_mpc._config import env_count, observation_spec, seed_value, tile_frames
 from lanechange_mpc._form import RustForm
 
 
@@ -44,9 +44,10 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"expected {self.num_envs} seeds (one per sub-environment), got {len(seed)}")
-            seeds = list(seed)
+            seeds = [seed_value(s, f"seed of sub-environment {i}") for i, s in enumerate(seed)]
         else:
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+            first = seed_value(seed)
+            seeds = [None if first is None else first + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
         obs = self._reset_batch(seeds, self.np_random)
         # The single environment's reset info in Gymnasium's vector layout (an array over the
