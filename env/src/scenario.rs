@@ -69,27 +69,52 @@ impl Scenario {
 
     pub fn validate(&self, road: &Road) -> Result<(), EnvError> {
         for (name, s) in [("ev_start", &self.ev_start), ("tv_start", &self.tv_start)] {
-            if !s.is_finite() {
-                return Err(EnvError::config(format!("scenario.{name}"), "must be finite"));
-            }
+            require_reachable(format!("scenario.{name}"), s)?;
         }
         for (name, t) in [("ev_task", &self.ev_task), ("tv_task", &self.tv_task)] {
-            if t.lane >= road.lane_count || t.target_lane >= road.lane_count {
-                return Err(EnvError::config(
-                    format!("scenario.{name}.target_lane"),
-                    format!("road has {} lanes", road.lane_count),
-                ));
-            }
-            require_non_negative(format_args!("scenario.{name}.reference_speed"), t.reference_speed)?;
-            let timing_valid = t.lane_change_duration_s.is_finite()
-                && t.lane_change_duration_s > 0.0
-                && t.lane_change_start_s.is_finite();
-            if !timing_valid {
-                return Err(EnvError::config(
-                    format!("scenario.{name}.lane_change_duration_s"),
-                    "must be finite and > 0",
-                ));
-            }
+            t.validate_at(&format!("scenario.{name}"), road)?;
+        }
+        Ok(())
+    }
+}
+
+/// `state` is one a simulation can be in: finite, positions within the MPC's bound
+/// ([`controller::MAX_POSITION_M`]), a speed from rest up, the heading within one turn (the plant keeps
+/// it in `(-pi, pi]`). A scenario's start and a snapshot's vehicles are checked alike; the error names
+/// `field`.
+pub(crate) fn require_reachable(field: String, state: &VehicleState) -> Result<(), EnvError> {
+    let bound = controller::MAX_POSITION_M;
+    let reachable = state.is_finite()
+        && state.x.abs() <= bound
+        && state.y.abs() <= bound
+        && state.v >= 0.0
+        && state.psi.abs() <= std::f64::consts::PI;
+    if reachable {
+        Ok(())
+    } else {
+        Err(EnvError::config(
+            field,
+            format!("needs finite values, |x|, |y| <= {bound} m, v >= 0 and |psi| <= pi, got {state:?}"),
+        ))
+    }
+}
+
+impl DrivingTask {
+    /// Lanes of `road`, a non-negative reference speed and finite timing; an error names `prefix.field`
+    /// (a scenario's task, or a driver's in a snapshot).
+    pub fn validate_at(&self, prefix: &str, road: &Road) -> Result<(), EnvError> {
+        if self.lane >= road.lane_count || self.target_lane >= road.lane_count {
+            return Err(EnvError::config(
+                format!("{prefix}.target_lane"),
+                format!("road has {} lanes", road.lane_count),
+            ));
+        }
+        require_non_negative(format_args!("{prefix}.reference_speed"), self.reference_speed)?;
+        let timing_valid = self.lane_change_duration_s.is_finite()
+            && self.lane_change_duration_s > 0.0
+            && self.lane_change_start_s.is_finite();
+        if !timing_valid {
+            return Err(EnvError::config(format!("{prefix}.lane_change_duration_s"), "must be finite and > 0"));
         }
         Ok(())
     }

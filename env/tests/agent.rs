@@ -559,6 +559,12 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
         .contains("other_plan"));
     assert!(refused(&|v| v["trajectory"]["ev_states"].as_array_mut().unwrap().truncate(2)).contains("state.trajectory"));
     assert!(refused(&|v| v["surprise"] = 1.into()).contains("unknown field"));
+    // Values no simulation reaches.
+    assert!(refused(&|v| v["sim"]["time_s"] = (-5.0).into()).contains("state.time_s"));
+    assert!(refused(&|v| v["sim"]["ev"]["state"][0] = (-1e300).into()).contains("state.ev.state"));
+    assert!(refused(&|v| v["sim"]["tv"]["state"][2] = 4.0.into()).contains("state.tv.state"));
+    assert!(refused(&|v| v["sim"]["tv"]["state"][3] = (-1.0).into()).contains("state.tv.state"));
+    assert!(refused(&|v| v["sim"]["tv"]["history"][0][1] = 2e9.into()).contains("state.tv.history"));
     let truncated = serde_json::to_string(&good).unwrap();
     assert!(serde_json::from_str::<env::agent::AgentEnvSnapshot>(&truncated[..truncated.len() / 2]).is_err());
     assert!(refused(&|_| {}).is_empty(), "the untouched snapshot restores");
@@ -587,6 +593,17 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(error(&other_version).contains("state.version"));
     let batch = BatchSnapshot::from_bytes(&bytes).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(batch.contains("single environment's snapshot, a batch's is needed"), "{batch}");
+}
+
+#[test]
+fn a_snapshot_of_a_driver_task_off_the_road_is_refused() {
+    let mut env = every_driver_env(Role::Ev, DriverKind::Mpc, env::agent::ActionKind::Continuous);
+    env.reset(Some(1), None).unwrap();
+    let mut v = serde_json::to_value(env.snapshot()).unwrap();
+    v["sim"]["tv"]["driver"]["mpc"]["task"]["target_lane"] = 7.into();
+    let snapshot: env::agent::AgentEnvSnapshot = serde_json::from_value(v).unwrap();
+    let error = AgentEnv::restore(&snapshot, DriverRegistry::new()).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(error.contains("state.task.target_lane"), "{error}");
 }
 
 #[test]

@@ -492,6 +492,15 @@ fn invalid_scenarios_are_rejected() {
     let mut sc = Scenario::paper();
     sc.ev_start.v = f64::INFINITY;
     assert!(s.reset_to(sc).is_err());
+    for unreachable in [
+        VehicleState::new(0.0, 2.625, 0.0, -1.0),
+        VehicleState::new(0.0, 2.625, 3.5, 20.0),
+        VehicleState::new(2e9, 2.625, 0.0, 20.0),
+    ] {
+        let sc = Scenario { tv_start: unreachable, ..Scenario::paper() };
+        let error = s.reset_to(sc).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(error.contains("scenario.tv_start"), "{error}");
+    }
 }
 
 #[test]

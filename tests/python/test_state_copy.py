@@ -157,7 +157,7 @@ def test_in_process_copies_copy_the_rust_state() -> None:
         expected = env.step(action)
         assert_same(twin.step(action), expected, "deepcopy")
         assert_same(fresh.step(action), expected, "pickled state")
-    with pytest.raises(lanechange_mpc.ConfigError, match="needs a BatchEnv"):
+    with pytest.raises(lanechange_mpc.ConfigError, match="a LaneChangeEnv.s snapshot, this is a LaneChangeVectorEnv"):
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point").set_state(state)
 
 
@@ -301,3 +301,12 @@ def test_a_restored_state_takes_the_timing_setting_of_the_environment_it_is_rest
             target.set_state(snapshot)
             info = target.step(np.zeros(2, np.float32))[4]
             assert ("solve_time_us" in info["tv_mpc"]) == expect
+
+
+def test_a_snapshot_of_another_form_is_refused_naming_both() -> None:
+    sb3 = make_vec_env(2)
+    sb3.reset()
+    vector = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    vector.reset(seed=0)
+    with pytest.raises(lanechange_mpc.ConfigError, match="LaneChangeVecEnv's snapshot, this is a LaneChangeVectorEnv"):
+        vector.set_state(sb3.get_state())

@@ -209,6 +209,9 @@ impl Driver for MpcDriver {
     fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
         match state {
             DriverState::Mpc { task, mpc } => {
+                if let Some(task) = task {
+                    task.validate_at("state.task", &self.road)?;
+                }
                 self.mpc.set_state(mpc).map_err(mpc_state_error)?;
                 self.task = *task;
                 Ok(())

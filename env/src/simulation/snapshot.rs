@@ -1,7 +1,7 @@
 //! Full-state snapshots of a [`Simulation`]: what it carries between steps (vehicles, histories,
 //! drivers' states, clock, random generator), written and restored at the cost of the state's size.
 
-use controller::{ControlInput, VehicleState};
+use controller::{ControlInput, VehicleState, MAX_POSITION_M};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::{EpisodeStart, Role, Simulation, Vehicle};
 use crate::drivers::DriverState;
 use crate::error::EnvError;
-use crate::scenario::Scenario;
+use crate::scenario::{require_reachable, Scenario};
 
 /// A vehicle's part of a [`SimulationSnapshot`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,16 +91,21 @@ impl Simulation {
         };
         self.place(scenario.clone(), EpisodeStart::Restored)?;
         let len = self.config.history_len;
-        if !state.time_s.is_finite() {
-            return Err(EnvError::config("state.time_s", "must be finite"));
+        if !(state.time_s.is_finite() && state.time_s >= 0.0) {
+            return Err(EnvError::config("state.time_s", format!("must be finite and >= 0, got {}", state.time_s)));
         }
+        let on_the_map = |p: &[f64; 2]| p.iter().all(|c| c.abs() <= MAX_POSITION_M);
         for (vehicle, snapshot, role) in [(&mut self.ev, &state.ev, Role::Ev), (&mut self.tv, &state.tv, Role::Tv)] {
             let field = |name: &str| format!("state.{}.{name}", role.as_str());
-            if !snapshot.state.is_finite() || !snapshot.last_input.is_finite() {
-                return Err(EnvError::config(field("state"), "must be finite"));
+            require_reachable(field("state"), &snapshot.state)?;
+            if !snapshot.last_input.is_finite() {
+                return Err(EnvError::config(field("last_input"), "must be finite"));
             }
-            if snapshot.history.len() != len || snapshot.history.iter().flatten().any(|v| !v.is_finite()) {
-                return Err(EnvError::config(field("history"), format!("needs {len} finite positions")));
+            if snapshot.history.len() != len || !snapshot.history.iter().all(on_the_map) {
+                return Err(EnvError::config(
+                    field("history"),
+                    format!("needs {len} positions within {MAX_POSITION_M} m"),
+                ));
             }
             match (vehicle.driver.as_mut(), &snapshot.driver) {
                 (Some(driver), Some(driver_state)) => driver.set_state(driver_state)?,

@@ -193,7 +193,7 @@ class RustForm:
         """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
         the same kind restores it, including the step count that truncates the episode."""
         # The drivers first: pickling them explains an unpicklable predictor before the core is reached.
-        state = {"version": STATE_VERSION, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
+        state = {"version": STATE_VERSION, "form": type(self).__name__, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
         for name in self._EPISODE_ATTRIBUTES:
             state[name] = _copy_value(getattr(self, name, None), {})
         return state
@@ -204,9 +204,11 @@ class RustForm:
         if not isinstance(state, dict) or state.get("version") != STATE_VERSION:
             found = f"version {state.get('version')!r}" if isinstance(state, dict) else f"a {type(state).__name__}"
             raise _core.ConfigError(f"invalid environment state: expected a get_state() snapshot of version {STATE_VERSION}, got {found}")
-        lacking = [key for key in ("core", "drivers") if key not in state]
+        lacking = [key for key in ("form", "core", "drivers") if key not in state]
         if lacking:
             raise _core.ConfigError(f"invalid environment state: the snapshot lacks {lacking}")
+        if state["form"] != type(self).__name__:
+            raise _core.ConfigError(f"invalid environment state: it is a {state['form']}'s snapshot, this is a {type(self).__name__}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
         if not isinstance(state["core"], (str, bytes, expected)):
             raise _core.ConfigError(

@@ -45,7 +45,10 @@ class MpcPolicy:
         self.env = env
         self._base = env.unwrapped
         if not hasattr(self._base, "baseline_action"):
-            raise TypeError("MpcPolicy needs a LaneChangeMPC-v0 environment")
+            raise TypeError(
+                f"MpcPolicy acts in one LaneChangeMPC-v0 environment (gymnasium.make's, wrappers allowed), got a {type(self._base).__name__}; "
+                "for a vector form's sub-environments, evaluate the driver itself (lanechange_mpc.evaluate.evaluate_drivers)"
+            )
         self._meta = getattr(self._base, "action_kind", "continuous") == "meta"
         if self._meta and (driver != "gru_mpc" or predictor is not None):
             raise ConfigError(
