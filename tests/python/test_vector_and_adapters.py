@@ -357,3 +357,23 @@ def test_vector_info_steps_are_int64() -> None:
     venv.reset(seed=0)
     infos = venv.step(np.zeros((2, 2)))[4]
     assert infos["step"].dtype == np.int64
+
+
+def test_sb3_and_pettingzoo_reset_infos_are_the_single_envs() -> None:
+    _, single = gym.make("LaneChangeMPC-v0").reset(seed=4)
+    venv = make_vec_env(2, max_episode_steps=3)
+    venv.seed(4)
+    venv.reset()
+    assert set(venv.reset_infos[0]) == set(single)
+    assert all(np.array_equal(venv.reset_infos[0][key], single[key]) for key in single)
+    for _ in range(3):
+        venv.step_async(np.zeros((2, 2), np.float32))
+        obs, _, dones, _ = venv.step_wait()
+    assert dones.all()
+    for i in range(2):
+        # The new episode's start: its observation's ego_y and ego_v.
+        info = venv.reset_infos[i]
+        assert info["step"] == 0 and obs[i][0] == np.float32(info["ev_state"][1]) and obs[i][2] == np.float32(info["ev_state"][3])
+    _, infos = lanechange_mpc.parallel_env().reset(seed=4)
+    for agent in ("ev", "tv"):
+        assert all(np.array_equal(infos[agent][key], single[key]) for key in ("ev_state", "tv_state", "time_s", "step"))

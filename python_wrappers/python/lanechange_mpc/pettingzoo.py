@@ -61,7 +61,9 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             self.agents = []  # a driver failed to start the episode: none is under way
             raise
         self.agents = list(self.possible_agents)
-        return dict(zip(self.agents, obs)), {a: {} for a in self.agents}
+        # The single environment's reset info (both states, time, step, drivers), for each agent.
+        states = self._open_core().vehicle_states()
+        return dict(zip(self.agents, obs)), {a: dict(states) for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:

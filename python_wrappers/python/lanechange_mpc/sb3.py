@@ -51,6 +51,9 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         obs = self._reset_batch(seeds, self._np_random)
         self._reset_seeds()
         self._reset_options()
+        # The single environment's reset info per environment, as DummyVecEnv keeps it.
+        core = self._open_core()
+        self.reset_infos = [core.vehicle_states(i) for i in range(self.num_envs)]
         return obs
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
@@ -76,6 +79,10 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         obs, rewards, terminated, truncated, infos = self._step_batch(self._actions)
         self._last_rewards = rewards
         self._actions = None
+        # An environment reset in this step has its new episode's reset info, as in DummyVecEnv.
+        core = self._open_core()
+        for i in np.flatnonzero(terminated | truncated):
+            self.reset_infos[i] = core.vehicle_states(int(i))
         return obs, rewards.astype(np.float32), terminated | truncated, infos
 
     def close(self) -> None:
