@@ -307,6 +307,14 @@ impl ScenarioDistribution {
         if self.lane_change_duration[0] <= 0.0 {
             return Err(EnvError::config("scenario.lane_change_duration", "must be > 0"));
         }
+        // So that every drawn start is one a simulation can be in ([`require_reachable`]).
+        let most_gap_m = controller::MAX_POSITION_M / 2.0;
+        if self.gap[0].abs() > most_gap_m || self.gap[1].abs() > most_gap_m {
+            return Err(EnvError::config(
+                "scenario.gap",
+                format!("must be within +-{most_gap_m} m, got {:?}", self.gap),
+            ));
+        }
         require_non_negative("scenario.ev_reference_speed", self.ev_reference_speed)?;
         if !(0.0..=1.0).contains(&self.merge_probability) {
             return Err(EnvError::config("scenario.merge_probability", "must be in [0, 1]"));

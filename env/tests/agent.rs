@@ -596,6 +596,26 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
 }
 
 #[test]
+fn a_driver_task_on_a_wide_road_restores_with_or_without_an_episode() {
+    // Six lanes: a task in lane 3 or above exists only on this road, not on the default one. The
+    // meta-action controller's driver is restored with or without an episode.
+    let mut config = AgentEnvConfig { action: env::agent::ActionKind::Meta, ..AgentEnvConfig::default() };
+    config.sim.road.lane_count = 6;
+    let mut env = AgentEnv::new(config).unwrap();
+    let seed =
+        (0..200).find(|&s| env.reset(Some(s), None).is_ok() && env.simulation().scenario().unwrap().ev_task.lane >= 3);
+    assert!(seed.is_some(), "some seed puts the EV in lane 3 or above");
+    let mut v = serde_json::to_value(env.snapshot()).unwrap();
+    let snapshot: env::agent::AgentEnvSnapshot = serde_json::from_value(v.clone()).unwrap();
+    assert!(AgentEnv::restore(&snapshot, DriverRegistry::new()).is_ok());
+    // The state of a simulation whose episode did not start: its drivers' tasks wait for the next reset.
+    v["sim"]["scenario"] = serde_json::Value::Null;
+    let snapshot: env::agent::AgentEnvSnapshot = serde_json::from_value(v).unwrap();
+    let restored = AgentEnv::restore(&snapshot, DriverRegistry::new());
+    assert!(restored.is_ok(), "{:?}", restored.err());
+}
+
+#[test]
 fn a_snapshot_of_a_driver_task_off_the_road_is_refused() {
     let mut env = every_driver_env(Role::Ev, DriverKind::Mpc, env::agent::ActionKind::Continuous);
     env.reset(Some(1), None).unwrap();

@@ -275,7 +275,8 @@ def test_asking_a_baseline_twice_gives_one_answer_and_changes_nothing() -> None:
         e.reset(seed=1)
     for _ in range(30):
         action = asked_once.baseline_action("gru_mpc")
-        again = [asked_twice.baseline_action("gru_mpc") for _ in range(3)]
+        # Asked again, also after another driver: one answer, and the step maps it back exactly.
+        again = [asked_twice.baseline_action(d) for d in ("gru_mpc", "cv_mpc", "gru_mpc")][::2]
         assert all(a.tobytes() == action.tobytes() for a in again)
         once, twice = asked_once.step(action), asked_twice.step(again[-1])
         np.testing.assert_array_equal(once[0], twice[0])

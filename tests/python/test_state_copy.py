@@ -157,7 +157,7 @@ def test_in_process_copies_copy_the_rust_state() -> None:
         expected = env.step(action)
         assert_same(twin.step(action), expected, "deepcopy")
         assert_same(fresh.step(action), expected, "pickled state")
-    with pytest.raises(lanechange_mpc.ConfigError, match="a LaneChangeEnv.s snapshot, this is a LaneChangeVectorEnv"):
+    with pytest.raises(lanechange_mpc.ConfigError, match="snapshot of a single environment, this is a Gymnasium vector environment"):
         gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point").set_state(state)
 
 
@@ -308,5 +308,5 @@ def test_a_snapshot_of_another_form_is_refused_naming_both() -> None:
     sb3.reset()
     vector = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
     vector.reset(seed=0)
-    with pytest.raises(lanechange_mpc.ConfigError, match="LaneChangeVecEnv's snapshot, this is a LaneChangeVectorEnv"):
+    with pytest.raises(lanechange_mpc.ConfigError, match="snapshot of a SB3 VecEnv, this is a Gymnasium vector environment"):
         vector.set_state(sb3.get_state())

@@ -319,18 +319,27 @@ def test_unseeded_sub_environments_play_different_episodes_and_seeded_ones_repea
     assert not np.array_equal(*first_obs), "two unseeded vector envs draw fresh episodes"
     sb3_obs = make_vec_env(n).reset()
     assert len({o.tobytes() for o in sb3_obs}) == n
-    # Seeded once, the unseeded resets after it repeat as Gymnasium's seeding contract asks.
-    runs = []
-    for _ in range(2):
-        venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
-        venv.reset(seed=3)
-        runs.append(venv.reset()[0])
-        sb3 = make_vec_env(n)
-        sb3.seed(3)
-        sb3.reset()
-        runs.append(sb3.reset())
-    np.testing.assert_array_equal(runs[0], runs[2])
-    np.testing.assert_array_equal(runs[1], runs[3])
+    # Seeded once, the unseeded resets after it play the episodes of single environments seeded s + i,
+    # reset again: new ones, repeatable, as Gymnasium's sync vector env gives.
+    single = []
+    for i in range(n):
+        env = gym.make("LaneChangeMPC-v0")
+        env.reset(seed=3 + i)
+        single.append([env.reset()[0], env.reset()[0]])
+    sync = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="sync")
+    sync.reset(seed=3)
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    first = venv.reset(seed=3)[0]
+    sb3 = make_vec_env(n)
+    sb3.seed(3)
+    sb3.reset()
+    for k in range(2):
+        expected = np.array([s[k] for s in single])
+        np.testing.assert_array_equal(sync.reset()[0], expected)
+        again = venv.reset()[0]
+        np.testing.assert_array_equal(again, expected)
+        assert not (again == first).all(axis=1).any(), "every sub-environment plays a new episode"
+        np.testing.assert_array_equal(sb3.reset(), expected)
     # NumPy integer seeds are the same seeds.
     venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point")
     np.testing.assert_array_equal(venv.reset(seed=np.int64(5))[0], venv.reset(seed=5)[0])

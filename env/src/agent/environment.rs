@@ -73,15 +73,17 @@ pub struct AgentEnv {
     trajectory: Option<Trajectory>,
     /// Per agent (config order), the MPC that executes its meta-actions (`action = meta` only).
     meta: Vec<MetaController>,
-    /// Per vehicle, the last [`baseline_action`](Self::baseline_action) since the last step and the input
-    /// it normalises: the next step applies that input for an action equal to it bit for bit, so that
-    /// stepping with a baseline's action drives exactly as the baseline (normalising and back rounds).
-    baseline_inputs: [Option<BaselineInput>; 2],
+    /// Per vehicle, the answers of [`baseline_action`](Self::baseline_action) since the last step, one per
+    /// driver asked, and the inputs they normalise: the next step applies that input for an action equal
+    /// to one of them bit for bit, so that stepping with a baseline's action drives exactly as the baseline
+    /// (normalising and back rounds).
+    baseline_inputs: [Vec<BaselineInput>; 2],
 }
 
 /// A baseline's normalised action and the input it came from (see `AgentEnv::baseline_inputs`), and the
 /// driver that answered: asked again before the next step, it gives the same answer without another solve
-/// (a solve warm-starts the next, which would move the answer in its last digits).
+/// (a solve warm-starts the next, which would move the answer in its last digits), whatever other drivers
+/// were asked in between.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BaselineInput {
     pub action: [f64; 2],
@@ -115,8 +117,8 @@ pub struct AgentEnvSnapshot {
     /// Per agent with `action = meta`: its reference `(lane, speed m/s)` and its MPC driver's state.
     pub meta: Vec<(usize, f64, DriverState)>,
     pub baselines: Vec<BaselineSnapshot>,
-    /// Per vehicle, the baseline action the next step maps back exactly (see [`BaselineInput`]).
-    pub baseline_inputs: [Option<BaselineInput>; 2],
+    /// Per vehicle, the baseline actions the next step maps back exactly (see [`BaselineInput`]).
+    pub baseline_inputs: [Vec<BaselineInput>; 2],
 }
 
 impl AgentEnvSnapshot {
@@ -181,7 +183,7 @@ impl AgentEnv {
             baselines: Vec::new(),
             trajectory: None,
             meta,
-            baseline_inputs: [None, None],
+            baseline_inputs: [Vec::new(), Vec::new()],
         })
     }
 
@@ -335,7 +337,7 @@ impl AgentEnv {
             // none is under way.
             self.sim.abandon_episode();
             self.trajectory = None;
-            self.baseline_inputs = [None, None];
+            self.baseline_inputs.iter_mut().for_each(Vec::clear);
         }
         started
     }
@@ -350,7 +352,7 @@ impl AgentEnv {
         for (role, meta) in self.config.agents.iter().zip(&mut self.meta) {
             meta.reset(if *role == Role::Ev { &scenario.ev_task } else { &scenario.tv_task }, &road);
         }
-        self.baseline_inputs = [None, None];
+        self.baseline_inputs.iter_mut().for_each(Vec::clear);
         self.trajectory = Some(Trajectory::restart(self.trajectory.take(), &self.sim)?);
         let starting: Vec<usize> = (0..self.baselines.len()).filter(|&i| !self.shares_a_started_predictor(i)).collect();
         for i in starting {
@@ -424,9 +426,11 @@ impl AgentEnv {
                     reason: format!("action must be finite, got {a:?}"),
                 });
             }
-            inputs[*role as usize] = Some(match &self.baseline_inputs[*role as usize] {
-                Some(b) if b.action.map(f64::to_bits) == a.map(f64::to_bits) => b.input,
-                _ => self.denormalise(*role, *a),
+            let answered =
+                self.baseline_inputs[*role as usize].iter().find(|b| b.action.map(f64::to_bits) == a.map(f64::to_bits));
+            inputs[*role as usize] = Some(match answered {
+                Some(b) => b.input,
+                None => self.denormalise(*role, *a),
             });
         }
         Ok(inputs)
@@ -529,7 +533,7 @@ impl AgentEnv {
         info: &mut StepInfo,
     ) -> Result<Outcome, EnvError> {
         let mut record = self.sim.step(inputs[0], inputs[1])?;
-        self.baseline_inputs = [None, None];
+        self.baseline_inputs.iter_mut().for_each(Vec::clear);
         let truncated = !record.terminated && record.step >= self.config.max_episode_steps;
         record.ev_mpc = record.ev_mpc.or(agent_mpc[0]);
         record.tv_mpc = record.tv_mpc.or(agent_mpc[1]);
@@ -578,15 +582,13 @@ impl AgentEnv {
                 index
             }
         };
-        if let Some(answered) = &self.baseline_inputs[role as usize] {
-            if &answered.driver == name {
-                return Ok(answered.action);
-            }
+        if let Some(answered) = self.baseline_inputs[role as usize].iter().find(|b| &b.driver == name) {
+            return Ok(answered.action);
         }
         let driver = self.baselines[index].2.as_mut();
         let input = self.sim.consult(role, driver)?.input;
         let action = self.normalise(role, input);
-        self.baseline_inputs[role as usize] = Some(BaselineInput { action, input, driver: name.clone() });
+        self.baseline_inputs[role as usize].push(BaselineInput { action, input, driver: name.clone() });
         Ok(action)
     }
 

@@ -63,7 +63,7 @@ impl MetaController {
             _ => {
                 return Err(EnvError::InvalidAction {
                     vehicle: "agent".into(),
-                    reason: format!("meta-action must be in 0..{}, got {action}", META_ACTIONS.len()),
+                    reason: format!("meta-action must be from 0 to {}, got {action}", META_ACTIONS.len() - 1),
                 })
             }
         }

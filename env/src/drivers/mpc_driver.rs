@@ -209,7 +209,9 @@ impl Driver for MpcDriver {
     fn set_state(&mut self, state: &DriverState) -> Result<(), EnvError> {
         match state {
             DriverState::Mpc { task, mpc } => {
-                if let Some(task) = task {
+                // Against the road of this driver's episode; one never reset (the snapshot of a simulation
+                // that has not started an episode) has none yet, and its next reset sets the task anew.
+                if let (Some(task), Some(_)) = (task, self.task) {
                     task.validate_at("state.task", &self.road)?;
                 }
                 self.mpc.set_state(mpc).map_err(mpc_state_error)?;

@@ -531,7 +531,7 @@ fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, 
 }
 
 /// `psi` (rad) as the same direction in `(-pi, pi]`, unchanged (bit for bit) when it is in that range
-/// already. A vehicle that turns a full circle (full steering does within a few control periods) points
+/// already. A vehicle that turns a full circle (full steering does within seconds) points
 /// the way it started: its observation, its reward's heading term and an MPC's heading cost, all of
 /// which read the heading as a deviation from the road's direction, must see it so.
 pub(crate) fn wrapped_heading(psi: f64) -> f64 {

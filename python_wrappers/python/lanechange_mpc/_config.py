@@ -130,7 +130,10 @@ def number_argument(name: str, value: Any) -> float:
     """Keyword ``name``'s value as a Python float: an int, a float or a NumPy number (not a bool)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"argument `{name}` must be a number, got {type(value).__name__} {value!r}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:
+        raise ConfigError(f"invalid config field `{name}`: must be a finite number, got {value!r}") from None
 
 
 def flag_argument(name: str, value: Any) -> bool:
@@ -185,11 +188,10 @@ class ResetRequest(NamedTuple):
     scenario_seed: int | None
 
     def episode_seed(self, np_random: Any) -> int:
-        """The Rust core's episode seed: drawn from ``np_random`` (so Gymnasium's seeding contract holds:
-        seeded once, a reproducible sequence of episodes; drawn with a ``scenario_seed`` too, so that the
-        episodes after it do not depend on whether one was given) unless ``scenario_seed`` picks the
-        scenario of ``lanechange evaluate``'s seed directly."""
-        drawn = int(np_random.integers(0, 2**63 - 1))
+        """The Rust core's episode seed: drawn from ``np_random`` (:func:`episode_seed`; drawn with a
+        ``scenario_seed`` too, so that the episodes after it do not depend on whether one was given) unless
+        ``scenario_seed`` picks the scenario of ``lanechange evaluate``'s seed directly."""
+        drawn = episode_seed(np_random)
         return drawn if self.scenario_seed is None else self.scenario_seed
 
 
@@ -257,14 +259,12 @@ def int_argument(low: int, high: int) -> Any:
     return parse
 
 
-def first_episode_seed(seed: int) -> int:
-    """The Rust core's episode seed of the first episode after ``reset(seed=seed)`` of a single
-    environment (drawn from Gymnasium's ``np_random(seed)``): the vector and SB3 forms give sub-environment
-    ``i`` the episode of a single environment reset with ``seed + i``."""
-    from gymnasium.utils import seeding
-
-    generator, _ = seeding.np_random(seed)
-    return int(generator.integers(0, 2**63 - 1))
+def episode_seed(np_random: np.random.Generator) -> int:
+    """The Rust core's seed of the episode a reset draws from an environment's ``np_random``: so
+    Gymnasium's seeding contract holds (seeded once, a reproducible sequence of episodes), and the vector
+    and SB3 forms, keeping one such generator per sub-environment, reset as their sub-environments would
+    if they were single environments."""
+    return int(np_random.integers(0, 2**63 - 1))
 
 
 def render_settings(render_mode: str | None, width: Any, height: Any, modes: list[str]) -> tuple[str | None, tuple[int, int]]:

@@ -9,10 +9,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.spaces import Box, Discrete
+from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
 from lanechange_mpc._actions import META_ACTIONS, action_array, meta_indices
-from lanechange_mpc._config import FormSetup, first_episode_seed, form_setup, in_keyword_terms, seed_value
+from lanechange_mpc._config import FormSetup, episode_seed, form_setup, in_keyword_terms
 from lanechange_mpc.drivers import MpcDriver, answers_in_batches, warn_if_batches_go_unused
 
 #: Version of the snapshots :meth:`RustForm.get_state` returns; :meth:`RustForm.set_state` refuses others.
@@ -24,6 +25,8 @@ class RustForm:
     attributes that change while the environment runs (e.g. its ``np_random``)."""
 
     _EPISODE_ATTRIBUTES: tuple[str, ...] = ()
+    #: Which form this is, in its snapshots (a subclass keeps its form's, so it restores their snapshots).
+    _FORM: str = ""
     #: Attributes never copied (display handles); a copy recreates them on demand.
     _TRANSIENT_ATTRIBUTES: tuple[str, ...] = ("_figure", "_image")
 
@@ -43,6 +46,8 @@ class RustForm:
         self.action_names = setup.action_names
         self._timing_info = bool(setup.form.timing_info)
         self._batch = num_envs is not None
+        #: A batch's per sub-environment generators of its explicit resets (see :meth:`_reset_batch`).
+        self._episode_generators: list[np.random.Generator | None] = [None] * int(num_envs) if self._batch else []
         #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines):
         #: a list, or for a batch one list per sub-environment (see :func:`per_environment`).
         self._drivers = per_environment(list(setup.drivers), int(num_envs)) if self._batch else list(setup.drivers)
@@ -69,13 +74,18 @@ class RustForm:
             raise _core.EpisodeStateError("the environment is closed")
         return self._core
 
-    def _reset_batch(self, seeds: list[int | None], fresh: np.random.Generator) -> np.ndarray:
-        """Resets every sub-environment of a ``BatchEnv`` core: sub-environment ``i`` plays the first
-        episode of a single environment reset with ``seeds[i]``, a fresh episode drawn from ``fresh``
-        where that is ``None`` (so that unseeded sub-environments play different episodes, as those of
-        Gymnasium's and SB3's own vector forms do); later episodes come from each one's random stream."""
-        checked = [seed_value(s, f"seed of sub-environment {i}") for i, s in enumerate(seeds)]
-        return self._open_core().reset([first_episode_seed(s) if s is not None else int(fresh.integers(0, 2**63 - 1)) for s in checked])
+    def _reset_batch(self, seeds: list[int | None]) -> np.ndarray:
+        """Resets every sub-environment of a ``BatchEnv`` core (``seeds`` checked by :func:`seed_value`) as
+        Gymnasium's and SB3's own vector forms reset theirs: sub-environment ``i`` keeps the generator of a
+        single environment, seeded by ``seeds[i]`` when that is given and from fresh entropy at its first
+        unseeded reset, and plays the episode that single environment's reset would draw from it (so
+        ``reset(seed=s)`` then ``reset()`` plays what a single environment's ``reset(seed=s + i)`` then
+        ``reset()`` does). Episodes after an autoreset come from the Rust core's own streams."""
+        generators = self._episode_generators
+        for i, seed in enumerate(seeds):
+            if seed is not None or generators[i] is None:
+                generators[i], _ = seeding.np_random(seed)
+        return self._open_core().reset([episode_seed(g) for g in generators])
 
     def _step_agents(self, actions: list[Any], what: list[str]) -> tuple:
         """One step of an ``AgentEnv`` core with one action per agent (``what`` names each in errors)."""
@@ -193,7 +203,7 @@ class RustForm:
         """A snapshot (picklable when the drivers' predictors are); :meth:`set_state` on an environment of
         the same kind restores it, including the step count that truncates the episode."""
         # The drivers first: pickling them explains an unpicklable predictor before the core is reached.
-        state = {"version": STATE_VERSION, "form": type(self).__name__, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
+        state = {"version": STATE_VERSION, "form": self._FORM, "drivers": copy.deepcopy(self._drivers), "core": self._copy_core()}
         for name in self._EPISODE_ATTRIBUTES:
             state[name] = _copy_value(getattr(self, name, None), {})
         return state
@@ -207,8 +217,8 @@ class RustForm:
         lacking = [key for key in ("form", "core", "drivers") if key not in state]
         if lacking:
             raise _core.ConfigError(f"invalid environment state: the snapshot lacks {lacking}")
-        if state["form"] != type(self).__name__:
-            raise _core.ConfigError(f"invalid environment state: it is a {state['form']}'s snapshot, this is a {type(self).__name__}")
+        if state["form"] != self._FORM:
+            raise _core.ConfigError(f"invalid environment state: it is the snapshot of a {state['form']}, this is a {self._FORM}")
         expected = _core.BatchEnv if self._batch else _core.AgentEnv
         if not isinstance(state["core"], (str, bytes, expected)):
             raise _core.ConfigError(
@@ -260,6 +270,8 @@ class RustForm:
         for name, value in state.items():
             if isinstance(value, np.random.Generator):
                 state[name] = _GeneratorState.of(value)
+            elif _is_generator_list(value):
+                state[name] = [None if g is None else _GeneratorState.of(g) for g in value]
             elif type(value) in (Box, Discrete):
                 state[name] = _SpaceState.of(value)
         return state
@@ -269,6 +281,8 @@ class RustForm:
         for name, value in state.items():
             if isinstance(value, (_GeneratorState, _SpaceState)):
                 state[name] = value.restored()
+            elif isinstance(value, list) and any(isinstance(g, _GeneratorState) for g in value):
+                state[name] = [g.restored() if isinstance(g, _GeneratorState) else g for g in value]
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
 
@@ -366,7 +380,18 @@ def _space_from(definition: tuple[Any, ...]) -> Box | Discrete:
 
 
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
-    """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
+    """``copy.deepcopy``, with a faster path for NumPy generators and lists of them (a batch's per
+    sub-environment generators): their pickling deep copy is slow."""
     if isinstance(value, np.random.Generator):
         return _GeneratorState.of(value).restored()
+    if _is_generator_list(value):
+        return [None if g is None else _GeneratorState.of(g).restored() for g in value]
     return copy.deepcopy(value, memo)
+
+
+def _is_generator_list(value: Any) -> bool:
+    return (
+        isinstance(value, list)
+        and any(isinstance(g, np.random.Generator) for g in value)
+        and all(g is None or isinstance(g, np.random.Generator) for g in value)
+    )

@@ -111,6 +111,7 @@ class LaneChangeEnv(RustForm, gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
     _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_reward")
+    _FORM = "single environment"
 
     def __init__(self, agent: str = "ev", *, render_mode: str | None = None, **options: Any) -> None:
         setup = self._build([agent], options, render_mode)

@@ -25,6 +25,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
     _EPISODE_ATTRIBUTES = ("agents", "_np_random", "_last_rewards")
+    _FORM = "PettingZoo environment"
 
     def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:
         self.possible_agents = ["ev", "tv"]

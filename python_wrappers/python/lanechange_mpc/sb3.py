@@ -27,14 +27,12 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards", "_np_random")
+    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards", "_episode_generators")
+    _FORM = "SB3 VecEnv"
 
     def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
         # render_mode (set by _build) is read back by VecEnv.__init__ through get_attr.
         self.agent, self._last_rewards = agent, None
-        #: Draws the episodes of sub-environments reset without a seed: seeded by a seeded reset, from
-        #: fresh entropy at a first unseeded one.
-        self._np_random: np.random.Generator | None = None
         num_envs = env_count(num_envs)
         setup = self._build([agent], options, render_mode, num_envs=num_envs, autoreset="same_step")
         observation_space, self.observation_names = observation_spec(self._core)
@@ -44,11 +42,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._actions: np.ndarray | list[int] | None = None
 
     def reset(self) -> np.ndarray:
-        seeds = [seed_value(s, f"seed of environment {i}") for i, s in enumerate(self._seeds)]
-        given = [s for s in seeds if s is not None]
-        if given or self._np_random is None:
-            self._np_random = np.random.default_rng(given or None)
-        obs = self._reset_batch(seeds, self._np_random)
+        obs = self._reset_batch([seed_value(s, f"seed of environment {i}") for i, s in enumerate(self._seeds)])
         self._reset_seeds()
         self._reset_options()
         # The single environment's reset info per environment, as DummyVecEnv keeps it.

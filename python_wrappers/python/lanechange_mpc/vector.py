@@ -4,7 +4,9 @@
 Autoreset follows Gymnasium 1.x's next-step mode: the step after an episode ends resets that
 sub-environment (its action is ignored, reward 0). ``reset(seed=s)`` gives sub-environment ``i`` the
 first episode of a single environment reset with ``seed=s + i`` (a list gives one seed per
-sub-environment); later episodes come from each sub-environment's own random stream.
+sub-environment); a reset without a seed, the episode that single environment's next ``reset()`` would
+draw (from fresh entropy if it was never seeded), as Gymnasium's own vector forms reset theirs. Episodes
+after an autoreset come from each sub-environment's own random stream in Rust.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_last_rewards")
+    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_last_rewards", "_episode_generators")
+    _FORM = "Gymnasium vector environment"
 
     def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
         self.agent, self.num_envs = agent, env_count(num_envs)
@@ -49,7 +52,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
             first = seed_value(seed)
             seeds = [None if first is None else first + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
-        obs = self._reset_batch(seeds, self.np_random)
+        obs = self._reset_batch(seeds)
         # The single environment's reset info in Gymnasium's vector layout (an array over the
         # sub-environments per key, with its `_key` mask).
         core = self._open_core()

@@ -142,8 +142,9 @@ impl CondensedData {
     }
 
     /// `out[r] = g_r'u` for every row: the [`dot`] of its `row_len` entries, four rows at a time ([`dot4`])
-    /// over the longest of the four (a shorter row's further entries are zeros, whose products leave each
-    /// sum as it was but for the sign of an exact zero).
+    /// over the longest of the four. For a finite `u` (every candidate an accepted solve has) a shorter
+    /// row's further entries are zeros whose products leave its sum as it was but for the sign of an exact
+    /// zero; a non-finite `u` beyond a row's length makes its value NaN, which fails every check.
     pub fn row_values(&self, u: &[f64], out: &mut [f64]) {
         let done = out.len() / 4 * 4;
         for (b, block) in out.chunks_exact_mut(4).enumerate() {
