@@ -89,10 +89,14 @@ def test_every_form_gives_the_single_env_info_in_its_layout_at_both_info_levels(
         expected = [single.step(actions[0])[4], single.step(actions[0])[4]]
         venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", info=level, max_episode_steps=2)
         venv.reset(seed=[3, 3])
+        reset_keys = set(single.reset(seed=3)[1])
         for k in range(3):
             _, _, _, _, infos = venv.step(actions[:2])
             stepped = np.array([k < 2, k < 2])
-            _masks_everywhere(infos, stepped)
+            # The third step autoresets both: their entries are the reset's info, the step keys masked out.
+            _masks_everywhere({key: v for key, v in infos.items() if k < 2 or key.lstrip("_") not in reset_keys}, stepped)
+            if k == 2:
+                assert all(infos[f"_{key}"].all() for key in reset_keys)
             if k < 2:
                 assert {key for key in infos if not key.startswith("_")} == {key for key, v in expected[k].items() if v is not None}
                 assert infos["collision"][1] == expected[k]["collision"]
@@ -386,3 +390,27 @@ def test_sb3_and_pettingzoo_reset_infos_are_the_single_envs() -> None:
     _, infos = lanechange_mpc.parallel_env().reset(seed=4)
     for agent in ("ev", "tv"):
         assert all(np.array_equal(infos[agent][key], single[key]) for key in ("ev_state", "tv_state", "time_s", "step"))
+
+
+@pytest.mark.parametrize("info", ["full", "minimal"])
+def test_the_autoreset_step_infos_are_the_reset_infos_as_in_gymnasiums_sync_vector_env(info: str) -> None:
+    n = 3
+    ours = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=2, info=info)
+    sync = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="sync", max_episode_steps=2, info=info)
+    for venv in (ours, sync):
+        venv.reset(seed=7)
+    actions = np.zeros((n, 2))
+    for _ in range(3):
+        a, b = ours.step(actions), sync.step(actions)
+    # The third step autoresets every sub-environment (the new episodes come from the Rust streams, so
+    # they differ from the sync env's: the keys, masks and meaning agree).
+    obs, infos, expected = a[0], a[4], b[4]
+    assert set(expected) <= set(infos)
+    # Keys of the steps that none took here are present, masked out everywhere.
+    assert all(not infos[f"_{key}"].any() for key in set(infos) - set(expected) if not key.startswith("_"))
+    for key in expected:
+        if not key.startswith("_"):
+            np.testing.assert_array_equal(infos[f"_{key}"], expected[f"_{key}"], err_msg=key)
+    for i in range(n):
+        assert infos["step"][i] == 0 and infos["time_s"][i] == 0.0 and infos["ev_driver"][i] == expected["ev_driver"][i]
+        assert obs[i][0] == np.float32(infos["ev_state"][i][1]), "the reset info is the new episode's"
