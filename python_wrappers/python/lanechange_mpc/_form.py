@@ -46,8 +46,10 @@ class RustForm:
         self.action_names = setup.action_names
         self._timing_info = bool(setup.form.timing_info)
         self._batch = num_envs is not None
-        #: A batch's per sub-environment generators of its explicit resets (see :meth:`_reset_batch`).
-        self._episode_generators: list[np.random.Generator | None] = [None] * int(num_envs) if self._batch else []
+        #: A batch's per sub-environment generators of its explicit resets (see :meth:`_reset_batch`), as
+        #: their PCG64 positions (:func:`_pcg64_position`), a row each, all zero until the first reset: a
+        #: copy costs a small array.
+        self._episode_generators = np.zeros((int(num_envs) if self._batch else 0, _PCG64_WORDS), dtype=np.uint64)
         #: The :class:`lanechange_mpc.MpcDriver` values the core builds drivers from (config and baselines):
         #: a list, or for a batch one list per sub-environment (see :func:`per_environment`).
         self._drivers = per_environment(list(setup.drivers), int(num_envs)) if self._batch else list(setup.drivers)
@@ -81,11 +83,16 @@ class RustForm:
         unseeded reset, and plays the episode that single environment's reset would draw from it (so
         ``reset(seed=s)`` then ``reset()`` plays what a single environment's ``reset(seed=s + i)`` then
         ``reset()`` does). Episodes after an autoreset come from the Rust core's own streams."""
-        generators = self._episode_generators
+        positions = self._episode_generators
+        episodes = []
         for i, seed in enumerate(seeds):
-            if seed is not None or generators[i] is None:
-                generators[i], _ = seeding.np_random(seed)
-        return self._open_core().reset([episode_seed(g) for g in generators])
+            if seed is not None or not positions[i, 0]:
+                generator, _ = seeding.np_random(seed)
+            else:
+                generator = _pcg64_at(positions[i])
+            episodes.append(episode_seed(generator))
+            positions[i] = _pcg64_position(generator)
+        return self._open_core().reset(episodes)
 
     def _step_agents(self, actions: list[Any], what: list[str]) -> tuple:
         """One step of an ``AgentEnv`` core with one action per agent (``what`` names each in errors)."""
@@ -270,8 +277,6 @@ class RustForm:
         for name, value in state.items():
             if isinstance(value, np.random.Generator):
                 state[name] = _GeneratorState.of(value)
-            elif _is_generator_list(value):
-                state[name] = [None if g is None else _GeneratorState.of(g) for g in value]
             elif type(value) in (Box, Discrete):
                 state[name] = _SpaceState.of(value)
         return state
@@ -281,8 +286,6 @@ class RustForm:
         for name, value in state.items():
             if isinstance(value, (_GeneratorState, _SpaceState)):
                 state[name] = value.restored()
-            elif isinstance(value, list) and any(isinstance(g, _GeneratorState) for g in value):
-                state[name] = [g.restored() if isinstance(g, _GeneratorState) else g for g in value]
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
 
@@ -380,18 +383,31 @@ def _space_from(definition: tuple[Any, ...]) -> Box | Discrete:
 
 
 def _copy_value(value: Any, memo: dict[int, Any]) -> Any:
-    """``copy.deepcopy``, with a faster path for NumPy generators and lists of them (a batch's per
-    sub-environment generators): their pickling deep copy is slow."""
+    """``copy.deepcopy``, with a faster path for NumPy generators (their pickling deep copy is slow)."""
     if isinstance(value, np.random.Generator):
         return _GeneratorState.of(value).restored()
-    if _is_generator_list(value):
-        return [None if g is None else _GeneratorState.of(g).restored() for g in value]
     return copy.deepcopy(value, memo)
 
 
-def _is_generator_list(value: Any) -> bool:
-    return (
-        isinstance(value, list)
-        and any(isinstance(g, np.random.Generator) for g in value)
-        and all(g is None or isinstance(g, np.random.Generator) for g in value)
-    )
+#: Words of a PCG64 generator's position (Gymnasium's ``seeding.np_random`` makes PCG64 generators): a
+#: flag that there is one, its 128-bit state and increment as high and low words, its buffered 32 bits.
+_PCG64_WORDS = 7
+_LOW_64 = (1 << 64) - 1
+
+
+def _pcg64_position(generator: np.random.Generator) -> list[int]:
+    state = generator.bit_generator.state
+    s, inc = state["state"]["state"], state["state"]["inc"]
+    return [1, s >> 64, s & _LOW_64, inc >> 64, inc & _LOW_64, state["has_uint32"], state["uinteger"]]
+
+
+def _pcg64_at(position: np.ndarray) -> np.random.Generator:
+    _, s_high, s_low, inc_high, inc_low, has_uint32, uinteger = (int(w) for w in position)
+    bit_generator = np.random.PCG64(_PLACEHOLDER_SEED)
+    bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": (s_high << 64) | s_low, "inc": (inc_high << 64) | inc_low},
+        "has_uint32": has_uint32,
+        "uinteger": uinteger,
+    }
+    return np.random.Generator(bit_generator)
