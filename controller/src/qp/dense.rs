@@ -110,16 +110,19 @@ pub(crate) fn dot4(v: [&[f64]; 4], x: &[f64]) -> [f64; 4] {
     sums
 }
 
-/// `out[j] = vector(j)[..len] . x[..len]` for `j < out.len()`: [`dot`]'s values, four at a time ([`dot4`]).
-pub(crate) fn dots<'a>(vector: impl Fn(usize) -> &'a [f64], x: &[f64], len: usize, out: &mut [f64]) {
-    let x = &x[..len];
+/// `out[j] = vector(j)[..len(j)] . x[..len(j)]` for `j < out.len()`: [`dot`]'s values, four at a time
+/// ([`dot4`]) over the longest of the four. A vector must be zero beyond its length: for a finite `x`
+/// those products leave its sum as it was but for the sign of an exact zero, and a non-finite `x` there
+/// makes it NaN, which fails every check downstream.
+pub(crate) fn dots<'a>(vector: impl Fn(usize) -> &'a [f64], len: impl Fn(usize) -> usize, x: &[f64], out: &mut [f64]) {
     let done = out.len() / 4 * 4;
     for (b, block) in out.chunks_exact_mut(4).enumerate() {
         let j = 4 * b;
-        block.copy_from_slice(&dot4([vector(j), vector(j + 1), vector(j + 2), vector(j + 3)], x));
+        let longest = (j..j + 4).map(&len).max().unwrap_or(0);
+        block.copy_from_slice(&dot4([vector(j), vector(j + 1), vector(j + 2), vector(j + 3)], &x[..longest]));
     }
     for (j, value) in out.iter_mut().enumerate().skip(done) {
-        *value = dot(vector(j), x, len);
+        *value = dot(vector(j), x, len(j));
     }
 }
 
@@ -193,7 +196,7 @@ mod tests {
         let vectors: Vec<Vec<f64>> = (0..count).map(|j| (0..len).map(|c| awkward(j * 31 + c)).collect()).collect();
         let x: Vec<f64> = (0..len).map(|c| awkward(1000 + c)).collect();
         let mut out = vec![f64::NAN; count];
-        dots(|j| &vectors[j], &x, len, &mut out);
+        dots(|j| &vectors[j], |_| len, &x, &mut out);
         for (j, value) in out.iter().enumerate() {
             assert_eq!(value.to_bits(), dot(&vectors[j], &x, len).to_bits(), "vector {j}");
         }

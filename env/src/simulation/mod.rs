@@ -534,7 +534,7 @@ fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, 
 /// already. A vehicle that turns a full circle (full steering does within seconds) points
 /// the way it started: its observation, its reward's heading term and an MPC's heading cost, all of
 /// which read the heading as a deviation from the road's direction, must see it so.
-pub(crate) fn wrapped_heading(psi: f64) -> f64 {
+fn wrapped_heading(psi: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     if psi > PI || psi <= -PI {
         let turned = psi - TAU * ((psi + PI) / TAU).floor();

@@ -228,11 +228,7 @@ def reset_request(options: Any, strict: bool = True) -> ResetRequest:
 def seed_value(seed: Any, what: str = "seed") -> int | None:
     """A ``reset`` seed as Gymnasium's seeding takes it: ``None`` or a Python int (NumPy integers convert;
     a bool, a float or anything else is refused, naming ``what``)."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"`{what}` must be an int or None, got {type(seed).__name__} {seed!r}")
-    return int(seed)
+    return None if seed is None else integer_argument(what, seed)
 
 
 def env_count(num_envs: Any) -> int:

@@ -42,7 +42,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._actions: np.ndarray | list[int] | None = None
 
     def reset(self) -> np.ndarray:
-        obs = self._reset_batch([seed_value(s, f"seed of environment {i}") for i, s in enumerate(self._seeds)])
+        obs = self._reset_batch([seed_value(s, f"seed[{i}]") for i, s in enumerate(self._seeds)])
         self._reset_seeds()
         self._reset_options()
         # The single environment's reset info per environment, as DummyVecEnv keeps it.

@@ -47,7 +47,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         if isinstance(seed, (list, tuple)):
             if len(seed) != self.num_envs:
                 raise ValueError(f"expected {self.num_envs} seeds (one per sub-environment), got {len(seed)}")
-            seeds = [seed_value(s, f"seed of sub-environment {i}") for i, s in enumerate(seed)]
+            seeds = [seed_value(s, f"seed[{i}]") for i, s in enumerate(seed)]
         else:
             first = seed_value(seed)
             seeds = [None if first is None else first + i for i in range(self.num_envs)]

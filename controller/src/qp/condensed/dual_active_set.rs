@@ -452,7 +452,7 @@ impl DualActiveSet {
         let (members, projected) = (&self.members, &self.projected);
         let own = &projected[c.slot * n..(c.slot + 1) * n];
         let k = members.len();
-        dots(|j| &projected[members[j].constraint.slot * n..], own, n, &mut self.column[..k]);
+        dots(|j| &projected[members[j].constraint.slot * n..], |_| n, own, &mut self.column[..k]);
         for (entry, other) in self.column.iter_mut().zip(members.iter()) {
             *entry *= c.sign() * other.constraint.sign();
         }

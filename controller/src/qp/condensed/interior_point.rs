@@ -199,7 +199,7 @@ impl InteriorPoint {
         let mut primal = 0.0f64;
         let mut complementarity = 0.0;
         let mut pairs = 0usize;
-        dots(|i| &data.hessian[i * n..], &self.u, n, &mut self.dual_residual);
+        dots(|i| &data.hessian[i * n..], |_| n, &self.u, &mut self.dual_residual);
         for (d, g) in self.dual_residual.iter_mut().zip(&data.gradient) {
             *d += g;
         }

@@ -40,7 +40,7 @@ pub(super) fn optimality_holds(
     let (curvature, rest) = scratch.split_at_mut(n);
     let (constraints, row_values) = rest.split_at_mut(n);
     let row_values = &mut row_values[..data.n_rows()];
-    dots(|i| &data.hessian[i * n..], u, n, curvature);
+    dots(|i| &data.hessian[i * n..], |_| n, u, curvature);
     data.row_values(u, row_values);
     constraints.copy_from_slice(input_multipliers);
     for (r, &y) in row_multipliers.iter().enumerate() {

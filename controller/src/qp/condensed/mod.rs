@@ -23,7 +23,7 @@ mod kkt_check;
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
-use super::dense::{add_rank_one_lower, dot, dot4};
+use super::dense::{add_rank_one_lower, dots};
 use super::{BackendWarmState, MpcProblem, QpBackend, QpConvergence, QpOutcome, WarmStart, BOUNDED_STATES};
 use crate::config::MpcConfig;
 use crate::error::ControllerError;
@@ -141,20 +141,9 @@ impl CondensedData {
         &self.rows[r * self.n..(r + 1) * self.n]
     }
 
-    /// `out[r] = g_r'u` for every row: the [`dot`] of its `row_len` entries, four rows at a time ([`dot4`])
-    /// over the longest of the four. For a finite `u` (every candidate an accepted solve has) a shorter
-    /// row's further entries are zeros whose products leave its sum as it was but for the sign of an exact
-    /// zero; a non-finite `u` beyond a row's length makes its value NaN, which fails every check.
+    /// `out[r] = g_r'u` for every row (its `row_len` entries; [`dots`]: the rows are zero beyond).
     pub fn row_values(&self, u: &[f64], out: &mut [f64]) {
-        let done = out.len() / 4 * 4;
-        for (b, block) in out.chunks_exact_mut(4).enumerate() {
-            let r = 4 * b;
-            let len = self.row_len[r..r + 4].iter().copied().max().unwrap_or(0);
-            block.copy_from_slice(&dot4([self.row(r), self.row(r + 1), self.row(r + 2), self.row(r + 3)], &u[..len]));
-        }
-        for (r, value) in out.iter_mut().enumerate().skip(done) {
-            *value = dot(self.row(r), u, self.row_len[r]);
-        }
+        dots(|r| self.row(r), |r| self.row_len[r], u, out);
     }
 
     /// The first safety row (after the `3N` state rows); the only rows an SQP pass condenses again.
