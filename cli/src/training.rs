@@ -42,12 +42,13 @@ pub struct TrainArgs {
     /// Output folder: model.safetensors, metrics.json, training_curve.png, test_rmse_hist.png.
     #[arg(long)]
     pub out: PathBuf,
-    /// Hidden size of the seq2seq encoder and decoder.
-    #[arg(long, default_value_t = 32)]
+    /// Hidden size of the seq2seq encoder and decoder, 1 ..= 1024.
+    #[arg(long, default_value_t = 32, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=predictor::MAX_HIDDEN as u64))]
     pub hidden: usize,
     #[arg(long, default_value_t = 132, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     pub batch_size: usize,
-    #[arg(long, default_value_t = 0.01)]
+    /// Adam's learning rate, a finite number > 0.
+    #[arg(long, default_value_t = 0.01, value_parser = positive_finite)]
     pub learning_rate: f64,
     /// The seq2seq model also reads each history point's offset from the lane centre of the last
     /// observed point (road-aware; needs the road at run time). The shipped model does.
@@ -59,8 +60,24 @@ pub struct TrainArgs {
     pub lateral_mirror_averaging: bool,
     /// Learning-rate factor applied after every epoch. Default: 1 (constant, as in the paper) for the
     /// paper model, 0.88 for seq2seq (0.01 -> 2e-4 over 30 epochs).
-    #[arg(long)]
+    #[arg(long, value_parser = decay_factor)]
     pub lr_decay: Option<f64>,
+}
+
+fn positive_finite(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("must be a finite number > 0, got {v}")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+fn decay_factor(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        Ok(v) => Err(format!("must be in (0, 1] (a factor per epoch), got {v}")),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 #[derive(Serialize)]
@@ -135,7 +152,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         bar.set_length(total as u64);
         bar.set_position(i as u64);
         bar.set_message(format!("rmse {rmse:.4}"));
-    });
+    })?;
     bar.finish_and_clear();
 
     let mut weights = outcome.weights;

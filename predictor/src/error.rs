@@ -7,6 +7,9 @@ pub enum PredictorError {
     /// The request lacks what this predictor needs, or holds non-finite numbers.
     #[error("invalid prediction request field `{field}`: {reason}")]
     InvalidRequest { field: String, reason: String },
+    /// A network or training config that cannot be used (named by its field).
+    #[error("invalid predictor config field `{field}`: {reason}")]
+    InvalidConfig { field: String, reason: String },
     /// A weight file that cannot be used: corrupt, truncated, or not matching its config.
     #[error("invalid weight file: {0}")]
     Weights(String),
@@ -37,6 +40,10 @@ impl std::fmt::Debug for ErrorOrigin {
 impl PredictorError {
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::InvalidRequest { field: field.into(), reason: reason.into() }
+    }
+
+    pub fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::InvalidConfig { field: field.into(), reason: reason.into() }
     }
 
     pub fn weights(reason: impl Into<String>) -> Self {

@@ -12,6 +12,7 @@ use tch::nn::{self, Module, OptimizerConfig, RNN};
 use tch::{Device, Kind, Tensor};
 
 use crate::dataset::Dataset;
+use crate::error::PredictorError;
 use crate::gru::{Architecture, GruConfig, GruWeights};
 
 /// Optimiser settings. Defaults are the paper's: Adam, learning rate 0.01, 30 epochs, mini-batch 132
@@ -32,6 +33,38 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self { epochs: 30, batch_size: 132, learning_rate: 0.01, lr_decay_per_epoch: 1.0, grad_clip: 1.0, seed: 0 }
+    }
+}
+
+impl TrainConfig {
+    /// Checks every setting before a run: a learning rate or decay that is not a positive finite number
+    /// turns every weight into NaN within an iteration or an epoch, a run that reports nothing wrong.
+    pub fn validate(&self) -> Result<(), PredictorError> {
+        if self.epochs == 0 || self.batch_size == 0 {
+            return Err(PredictorError::config(
+                if self.epochs == 0 { "epochs" } else { "batch_size" },
+                "must be at least 1",
+            ));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(PredictorError::config(
+                "learning_rate",
+                format!("must be a finite number > 0, got {}", self.learning_rate),
+            ));
+        }
+        if !(self.lr_decay_per_epoch > 0.0 && self.lr_decay_per_epoch <= 1.0) {
+            return Err(PredictorError::config(
+                "lr_decay_per_epoch",
+                format!("must be in (0, 1] (a factor per epoch), got {}", self.lr_decay_per_epoch),
+            ));
+        }
+        if !(self.grad_clip.is_finite() && self.grad_clip >= 0.0) {
+            return Err(PredictorError::config(
+                "grad_clip",
+                format!("must be a finite number >= 0 (0 = off), got {}", self.grad_clip),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -157,13 +190,18 @@ fn normalised(values: &[f32], mean: &[f32], std: &[f32], len: usize, indices: &[
 }
 
 /// Trains `config`'s network on `data` (normalisation fitted first); `on_iteration(i, total, rmse)`
-/// reports progress.
+/// reports progress. A run whose weights end non-finite (diverged) is an error, not a model.
 pub fn train(
     mut config: GruConfig,
     data: &Dataset,
     tc: &TrainConfig,
     mut on_iteration: impl FnMut(usize, usize, f64),
-) -> TrainOutcome {
+) -> Result<TrainOutcome, PredictorError> {
+    tc.validate()?;
+    config.validate()?;
+    if data.is_empty() {
+        return Err(PredictorError::config("data", "needs at least one training sample"));
+    }
     let started = Instant::now();
     tch::set_num_threads(1);
     let targets = training_targets(&config, data);
@@ -173,7 +211,9 @@ pub fn train(
     let (target_mean, target_std) = feature_stats(&targets, 2);
     (config.target_mean, config.target_std) = ([target_mean[0], target_mean[1]], [target_std[0], target_std[1]]);
     let net = TchNetwork::new(config.clone(), tc.seed);
-    let mut opt = nn::Adam::default().build(&net.vs, tc.learning_rate).expect("Adam over a CPU var store");
+    let mut opt = nn::Adam::default()
+        .build(&net.vs, tc.learning_rate)
+        .map_err(|e| PredictorError::config("learning_rate", format!("the optimiser refused it: {e}")))?;
     let mut rng = ChaCha8Rng::seed_from_u64(tc.seed);
     let mut order: Vec<usize> = (0..data.len()).collect();
     let batches_per_epoch = data.len().div_ceil(tc.batch_size.max(1));
@@ -201,7 +241,17 @@ pub fn train(
         lr *= tc.lr_decay_per_epoch;
         opt.set_lr(lr);
     }
-    TrainOutcome { weights: net.export(), train_rmse, wall_time_s: started.elapsed().as_secs_f64() }
+    let weights = net.export();
+    if weights.tensors.values().any(|(_, values)| values.iter().any(|v| !v.is_finite())) {
+        return Err(PredictorError::config(
+            "learning_rate",
+            format!(
+                "training diverged: the weights are not finite after {} iterations; try a lower rate",
+                train_rmse.len()
+            ),
+        ));
+    }
+    Ok(TrainOutcome { weights, train_rmse, wall_time_s: started.elapsed().as_secs_f64() })
 }
 
 #[cfg(test)]
@@ -253,11 +303,42 @@ mod tests {
     }
 
     #[test]
+    fn a_setting_that_would_train_to_nan_is_refused_by_name_before_any_work() {
+        assert_eq!(TrainConfig::default().validate(), Ok(()));
+        let base = TrainConfig::default;
+        for (tc, field) in [
+            (TrainConfig { learning_rate: f64::NAN, ..base() }, "learning_rate"),
+            (TrainConfig { learning_rate: f64::INFINITY, ..base() }, "learning_rate"),
+            (TrainConfig { learning_rate: 0.0, ..base() }, "learning_rate"),
+            (TrainConfig { lr_decay_per_epoch: f64::NAN, ..base() }, "lr_decay_per_epoch"),
+            (TrainConfig { lr_decay_per_epoch: 0.0, ..base() }, "lr_decay_per_epoch"),
+            (TrainConfig { lr_decay_per_epoch: 5.0, ..base() }, "lr_decay_per_epoch"),
+            (TrainConfig { grad_clip: -1.0, ..base() }, "grad_clip"),
+            (TrainConfig { epochs: 0, ..base() }, "epochs"),
+            (TrainConfig { batch_size: 0, ..base() }, "batch_size"),
+        ] {
+            let err = train(GruConfig::seq2seq(4), &paper_dataset(0).train, &tc, |_, _, _| panic!("no iteration runs"))
+                .err()
+                .unwrap_or_else(|| panic!("{tc:?} was accepted"));
+            assert!(matches!(&err, PredictorError::InvalidConfig { field: f, .. } if f == field), "{tc:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_diverging_run_is_an_error_not_a_model() {
+        let small = paper_dataset(0).train.select(&(0..64).collect::<Vec<_>>());
+        let tc =
+            TrainConfig { epochs: 1, batch_size: 32, learning_rate: 1e30, grad_clip: 0.0, ..TrainConfig::default() };
+        let err = train(GruConfig::seq2seq(4), &small, &tc, |_, _, _| {}).err().expect("weights of 1e30 steps");
+        assert!(err.to_string().contains("diverged"), "{err}");
+    }
+
+    #[test]
     fn short_training_run_reduces_the_loss() {
         let split = paper_dataset(0);
         let small = split.train.select(&(0..600).collect::<Vec<_>>());
         let tc = TrainConfig { epochs: 4, batch_size: 64, ..TrainConfig::default() };
-        let outcome = train(GruConfig::seq2seq(16), &small, &tc, |_, _, _| {});
+        let outcome = train(GruConfig::seq2seq(16), &small, &tc, |_, _, _| {}).unwrap();
         let first: f64 = outcome.train_rmse[..5].iter().sum::<f64>() / 5.0;
         let last: f64 = outcome.train_rmse[outcome.train_rmse.len() - 5..].iter().sum::<f64>() / 5.0;
         assert!(last < 0.5 * first, "training RMSE {first} -> {last}");

@@ -196,11 +196,10 @@ impl BatchEnv {
         };
         self.supply_predictions(py, batched)?;
         let mut inner = lock(&self.inner)?;
-        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
-        let (mode, options) = (inner.mode(), self.info_options(&inner));
+        let options = self.info_options(&inner);
         let env = &mut *inner;
-        let step = py.detach(|| guarded(|| env.step(&actions)))?;
-        batch_step_result(py, step, (n, obs_len), mode, options)
+        py.detach(|| guarded(|| env.step(&actions).map(drop)))?;
+        batch_step_result(py, &inner, options)
     }
 
     /// Steps every environment with its meta-action index (``action="meta"``); returns what :meth:`step`
@@ -218,11 +217,10 @@ impl BatchEnv {
         }
         self.supply_predictions(py, batched)?;
         let mut inner = lock(&self.inner)?;
-        let (n, obs_len) = (inner.num_envs(), inner.obs_len());
-        let (mode, options) = (inner.mode(), self.info_options(&inner));
+        let options = self.info_options(&inner);
         let env = &mut *inner;
-        let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
-        batch_step_result(py, step, (n, obs_len), mode, options)
+        py.detach(|| guarded(|| env.step_meta(&actions).map(drop)))?;
+        batch_step_result(py, &inner, options)
     }
 }
 

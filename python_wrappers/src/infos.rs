@@ -2,8 +2,8 @@
 //! (Gymnasium's dict of arrays with `_key` masks, or stable-baselines3's list of dicts), built here once
 //! per step so that the Python forms pass them on untouched.
 
-use env::agent::{AutoresetMode, BatchStep, InfoLevel, StepInfo};
-use env::{GameStats, MpcStats};
+use env::agent::{AutoresetMode, BatchAgentEnv, BatchStep, InfoLevel, StepInfo};
+use env::{GameStats, MpcStats, Role, Simulation};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -91,14 +91,13 @@ pub type BatchStepResult<'py> = (
 /// `terminal_observation`.
 pub fn batch_step_result<'py>(
     py: Python<'py>,
-    step: &BatchStep,
-    shape: (usize, usize),
-    mode: AutoresetMode,
+    batch: &BatchAgentEnv,
     options: InfoOptions,
 ) -> PyResult<BatchStepResult<'py>> {
-    let obs = PyArray1::from_slice(py, &step.observations).reshape([shape.0, shape.1])?.into_any();
-    let infos = match mode {
-        AutoresetMode::NextStep => vector_infos(py, &step.infos, options)?.into_any(),
+    let step = batch.last_step();
+    let obs = PyArray1::from_slice(py, &step.observations).reshape([batch.num_envs(), batch.obs_len()])?.into_any();
+    let infos = match batch.mode() {
+        AutoresetMode::NextStep => vector_infos(py, batch, options)?.into_any(),
         AutoresetMode::SameStep => sb3_infos(py, step, options)?.into_any(),
     };
     Ok((
@@ -166,25 +165,30 @@ fn names<'py, T>(
     PyArray1::from_vec(py, values)
 }
 
-fn vector_infos<'py>(
-    py: Python<'py>,
-    infos: &[Option<StepInfo>],
-    options: InfoOptions,
-) -> PyResult<Bound<'py, PyDict>> {
+/// The step's infos in Gymnasium's vector layout. A sub-environment autoreset in this step took no step:
+/// as in Gymnasium's own vector forms, its entries are its reset info (`vehicle_states`: both states, time,
+/// step count, drivers), and the keys only a step has are masked out for it.
+fn vector_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv, options: InfoOptions) -> PyResult<Bound<'py, PyDict>> {
+    let infos = &batch.last_step().infos;
     let d = PyDict::new(py);
     let mask = PyArray1::from_iter(py, infos.iter().map(Option::is_some));
     masked!(d, &mask, "collision", filled(py, infos, false, |i| i.record.collision));
     masked!(d, &mask, "ev_off_road", filled(py, infos, false, |i| i.record.ev_off_road));
     masked!(d, &mask, "tv_off_road", filled(py, infos, false, |i| i.record.tv_off_road));
-    if options.level == InfoLevel::Minimal {
+    let full = options.level == InfoLevel::Full;
+    if infos.iter().any(Option::is_none) {
+        reset_vector_infos(py, &d, batch, full)?;
+    } else if full {
+        masked!(d, &mask, "time_s", filled(py, infos, f64::NAN, |i| i.record.time_s));
+        masked!(d, &mask, "step", filled(py, infos, 0i64, |i| i.record.step as i64));
+        masked!(d, &mask, "ev_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.ev_state))?);
+        masked!(d, &mask, "tv_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.tv_state))?);
+    }
+    if !full {
         return Ok(d);
     }
-    masked!(d, &mask, "time_s", filled(py, infos, f64::NAN, |i| i.record.time_s));
-    masked!(d, &mask, "step", filled(py, infos, 0i64, |i| i.record.step as i64));
     masked!(d, &mask, "distance_m", filled(py, infos, f64::NAN, |i| i.record.distance_m));
     masked!(d, &mask, "ellipse_value", filled(py, infos, f64::NAN, |i| i.record.ellipse_value));
-    masked!(d, &mask, "ev_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.ev_state))?);
-    masked!(d, &mask, "tv_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.tv_state))?);
     masked!(d, &mask, "ev_input", rows(py, infos, |i| <[f64; 2]>::from(i.record.ev_input))?);
     masked!(d, &mask, "tv_input", rows(py, infos, |i| <[f64; 2]>::from(i.record.tv_input))?);
     masked!(
@@ -202,6 +206,72 @@ fn vector_infos<'py>(
         masked!(d, &mask, "tv_mpc", vector_mpc(py, &tv, &mask, options.timing)?);
     }
     Ok(d)
+}
+
+/// The keys a reset info shares with a step's (states, time, step count: the step's values, or the
+/// reset's; present for every sub-environment with `full` infos, else only for those reset) and those only
+/// a reset info has (the drivers' names), for a step in which some sub-environment was reset.
+fn reset_vector_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentEnv, full: bool) -> PyResult<()> {
+    /// Where a sub-environment's entries come from.
+    enum Source<'a> {
+        Stepped(&'a StepInfo),
+        Reset(&'a Simulation),
+    }
+    let sources: Vec<Option<Source>> = batch
+        .last_step()
+        .infos
+        .iter()
+        .zip(batch.envs())
+        .map(|(info, env)| match info {
+            Some(info) => full.then_some(Source::Stepped(info)),
+            None => Some(Source::Reset(env.simulation())),
+        })
+        .collect();
+    let present = PyArray1::from_iter(py, sources.iter().map(Option::is_some));
+    let state = |role: Role| {
+        move |s: &Source| match s {
+            Source::Stepped(i) => {
+                <[f64; 4]>::from(if role == Role::Ev { i.record.ev_state } else { i.record.tv_state })
+            }
+            Source::Reset(sim) => <[f64; 4]>::from(sim.state(role)),
+        }
+    };
+    masked!(
+        d,
+        &present,
+        "time_s",
+        filled(py, &sources, f64::NAN, |s| match s {
+            Source::Stepped(i) => i.record.time_s,
+            Source::Reset(sim) => sim.time_s(),
+        })
+    );
+    masked!(
+        d,
+        &present,
+        "step",
+        filled(py, &sources, 0i64, |s| match s {
+            Source::Stepped(i) => i.record.step as i64,
+            Source::Reset(sim) => sim.steps_taken() as i64,
+        })
+    );
+    masked!(d, &present, "ev_state", rows(py, &sources, state(Role::Ev))?);
+    masked!(d, &present, "tv_state", rows(py, &sources, state(Role::Tv))?);
+    let reset = PyArray1::from_iter(py, batch.last_step().infos.iter().map(Option::is_none));
+    let driver = |role: Role| -> Vec<Py<PyAny>> {
+        batch
+            .last_step()
+            .infos
+            .iter()
+            .zip(batch.envs())
+            .map(|(info, env)| match info {
+                Some(_) => py.None(),
+                None => PyString::new(py, env.simulation().driver_name(role)).into_any().unbind(),
+            })
+            .collect()
+    };
+    masked!(d, &reset, "ev_driver", PyArray1::from_vec(py, driver(Role::Ev)));
+    masked!(d, &reset, "tv_driver", PyArray1::from_vec(py, driver(Role::Tv)));
+    Ok(())
 }
 
 fn vector_mpc<'py>(

@@ -414,3 +414,32 @@ def test_the_autoreset_step_infos_are_the_reset_infos_as_in_gymnasiums_sync_vect
     for i in range(n):
         assert infos["step"][i] == 0 and infos["time_s"][i] == 0.0 and infos["ev_driver"][i] == expected["ev_driver"][i]
         assert obs[i][0] == np.float32(infos["ev_state"][i][1]), "the reset info is the new episode's"
+
+
+@pytest.mark.parametrize("info", ["full", "minimal"])
+def test_a_step_that_resets_some_sub_environments_gives_each_its_own_info(info: str) -> None:
+    n = 4
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=n, vectorization_mode="vector_entry_point", info=info)
+    venv.reset(seed=3)
+    core = venv.unwrapped._open_core()
+    rng = np.random.default_rng(0)
+    mixed_steps = 0
+    for _ in range(80):
+        # Hard steering ends episodes (off the road) at different steps in different sub-environments.
+        _, _, _, _, infos = venv.step(rng.uniform(-1, 1, (n, 2)))
+        reset = ~infos["_collision"]
+        mixed_steps += bool(reset.any() and not reset.all())
+        for i in range(n):
+            if reset[i]:
+                states = core.vehicle_states(i)
+                assert infos["_ev_state"][i] and infos["_ev_driver"][i] and infos["_step"][i]
+                assert infos["step"][i] == 0 and infos["time_s"][i] == 0.0
+                assert infos["ev_driver"][i] == states["ev_driver"] and infos["tv_driver"][i] == states["tv_driver"]
+                np.testing.assert_array_equal(infos["ev_state"][i], states["ev_state"])
+                np.testing.assert_array_equal(infos["tv_state"][i], states["tv_state"])
+            else:
+                assert "ev_driver" not in infos or not infos["_ev_driver"][i]
+                assert ("ev_state" in infos and infos["_ev_state"][i]) == (info == "full")
+        if info == "full":
+            assert infos["_ev_state"].all() and np.array_equal(infos["_distance_m"], ~reset)
+    assert mixed_steps > 0, "some step reset only some sub-environments"

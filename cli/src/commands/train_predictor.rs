@@ -27,8 +27,10 @@ pub fn run(args: TrainPredictorArgs) -> anyhow::Result<()> {
         .args(&args.args)
         .status()
         .with_context(|| format!("cannot run {}", trainer.display()))?;
-    if !status.success() {
-        bail!("lanechange-train failed ({status})");
+    match status.code() {
+        Some(0) => Ok(()),
+        // The trainer has printed its own error: end with its exit code, adding nothing.
+        Some(code) => std::process::exit(code),
+        None => bail!("lanechange-train was stopped ({status})"),
     }
-    Ok(())
 }

@@ -237,6 +237,12 @@ impl BatchAgentEnv {
         self.slots.iter().map(|s| &s.env)
     }
 
+    /// What the last [`step`](Self::step) or [`step_meta`](Self::step_meta) returned, read beside the
+    /// sub-environments (whose states are the reset ones where a row's info is `None`).
+    pub fn last_step(&self) -> &BatchStep {
+        &self.out
+    }
+
     /// The request each sub-environment's driven vehicle's driver, if it is named `driver`, will put to
     /// its predictor at the next step ([`Simulation::prediction_request`](crate::Simulation::prediction_request)),
     /// for one batched call that answers them all (then [`supply_prediction`](Self::supply_prediction));

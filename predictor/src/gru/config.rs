@@ -17,6 +17,10 @@ pub enum Architecture {
     Seq2seq,
 }
 
+/// The largest hidden size a config may have: bounds a weight file's memory (3 `H x H` matrices per
+/// layer) and a prediction's work.
+pub const MAX_HIDDEN: usize = 1024;
+
 /// Everything needed to rebuild a trained network; stored in the weight file's metadata.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -106,9 +110,9 @@ impl GruConfig {
     }
 
     pub fn validate(&self) -> Result<(), PredictorError> {
-        let bad = |field: &str, reason: &str| Err(PredictorError::invalid(format!("config.{field}"), reason));
-        if self.hidden == 0 || self.hidden > 1024 {
-            return bad("hidden", "must be in 1..=1024");
+        let bad = |field: &str, reason: &str| Err(PredictorError::config(field, reason));
+        if self.hidden == 0 || self.hidden > MAX_HIDDEN {
+            return bad("hidden", &format!("must be in 1..={MAX_HIDDEN}"));
         }
         if self.history_len < 2 || self.future_len == 0 {
             return bad("history_len", "needs at least 2 history points and 1 future point");

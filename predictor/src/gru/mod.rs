@@ -8,7 +8,7 @@ mod pair_kernels;
 mod predictor;
 mod weights;
 
-pub use config::{constant_velocity_extension, Architecture, GruConfig};
+pub use config::{constant_velocity_extension, Architecture, GruConfig, MAX_HIDDEN};
 pub use kernels::KernelPath;
 pub use predictor::{resample, GruPredictor};
 pub use weights::{GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};

@@ -64,34 +64,11 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         return obs, infos
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        # The infos come from Rust in Gymnasium's vector layout, `_key` masks included.
+        # The infos come from Rust in Gymnasium's vector layout, `_key` masks included, and a
+        # sub-environment autoreset in this step has its reset info there, as in Gymnasium's vector forms.
         obs, rewards, terminated, truncated, infos = self._step_batch(actions)
         self._last_rewards = rewards
-        # A sub-environment autoreset in this step took no step (its `collision` entry is masked out at
-        # both info levels); as in Gymnasium's own vector forms, its entries are its reset's info.
-        reset = np.flatnonzero(~infos["_collision"])
-        if reset.size:
-            self._add_reset_infos(infos, reset)
         return obs, rewards, terminated, truncated, infos
-
-    def _add_reset_infos(self, infos: dict[str, Any], indices: np.ndarray) -> None:
-        core = self._open_core()
-        resets = {int(i): core.vehicle_states(int(i)) for i in indices}
-        for key, value in next(iter(resets.values())).items():
-            if key in infos:
-                # The core's masks are one array shared by every key: this key's becomes its own.
-                infos[f"_{key}"] = infos[f"_{key}"].copy()
-            else:
-                # A key the steps' infos lack (the drivers' names; every state key at info="minimal").
-                infos[key] = (
-                    np.empty(self.num_envs, dtype=object)
-                    if isinstance(value, str)
-                    else np.zeros((self.num_envs, *np.shape(value)), dtype=np.asarray(value).dtype)
-                )
-                infos[f"_{key}"] = np.zeros(self.num_envs, dtype=bool)
-            for i, states in resets.items():
-                infos[key][i] = states[key]
-                infos[f"_{key}"][i] = True
 
     def render_frames(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
