@@ -329,7 +329,7 @@ mod tests {
         let small = paper_dataset(0).train.select(&(0..64).collect::<Vec<_>>());
         let tc =
             TrainConfig { epochs: 1, batch_size: 32, learning_rate: 1e30, grad_clip: 0.0, ..TrainConfig::default() };
-        let err = train(GruConfig::seq2seq(4), &small, &tc, |_, _, _| {}).err().expect("weights of 1e30 steps");
+        let err = train(GruConfig::seq2seq(4), &small, &tc, |_, _, _| {}).expect_err("weights of 1e30 steps");
         assert!(err.to_string().contains("diverged"), "{err}");
     }
 
