@@ -56,9 +56,13 @@ fn batch_autoreset_modes() {
     let config = AgentEnvConfig { max_episode_steps: 2, ..AgentEnvConfig::default() };
     for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
         let mut batch = BatchAgentEnv::new(&config, 3, mode, &[DriverRegistry::new()]).unwrap();
+        let actions = vec![[0.0, 0.0]; 3];
+        // Before a reset a step would start episodes the caller never saw: refused, as a single env does.
+        assert!(matches!(batch.step(&actions), Err(EnvError::State(m)) if m.contains("no episode has started")));
+        let mut restored = BatchAgentEnv::restore(&batch.snapshot(), &[DriverRegistry::new()]).unwrap();
+        assert!(restored.step(&actions).is_err(), "and so does its restored copy");
         batch.reset(Some(&[0, 1, 2])).unwrap();
         assert!(batch.reset(Some(&[0, 1])).is_err(), "one seed per environment");
-        let actions = vec![[0.0, 0.0]; 3];
         batch.step(&actions).unwrap();
         let second = batch.step(&actions).unwrap().clone();
         assert_eq!(second.truncated, vec![true; 3]);

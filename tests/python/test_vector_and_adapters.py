@@ -443,3 +443,17 @@ def test_a_step_that_resets_some_sub_environments_gives_each_its_own_info(info: 
         if info == "full":
             assert infos["_ev_state"].all() and np.array_equal(infos["_distance_m"], ~reset)
     assert mixed_steps > 0, "some step reset only some sub-environments"
+
+
+def test_every_batched_form_refuses_a_step_before_its_first_reset() -> None:
+    # Each would otherwise start episodes the caller never saw (all the same one), as no single env does.
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="no episode has started"):
+        venv.step(np.zeros((2, 2)))
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 2)))
+    sb3 = make_vec_env(2)
+    with pytest.raises(lanechange_mpc.EpisodeStateError, match="no episode has started"):
+        sb3.step(np.zeros((2, 2), np.float32))
+    sb3.reset()
+    sb3.step(np.zeros((2, 2), np.float32))

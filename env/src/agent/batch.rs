@@ -127,9 +127,9 @@ pub struct BatchAgentEnv {
     mode: AutoresetMode,
     /// The latest step, overwritten by the next.
     out: BatchStep,
-    /// Why stepping is refused until the next successful reset: a step or reset in which some
-    /// sub-environments failed and the others went on, so the caller never saw those observations.
-    /// Clones and snapshots keep it.
+    /// Why stepping is refused until the next successful reset: no reset yet (a step would start episodes
+    /// the caller never saw, all alike), or a step or reset in which some sub-environments failed and the
+    /// others went on, so the caller never saw those observations. Clones and snapshots keep it.
     failed_step: Option<String>,
 }
 
@@ -174,9 +174,11 @@ impl BatchAgentEnv {
         Ok(Self::of_slots(slots, mode))
     }
 
+    /// A batch of `slots` that steps only after a reset (a restored one takes its snapshot's refusal).
     fn of_slots(slots: Vec<Slot>, mode: AutoresetMode) -> Self {
         let obs_len = slots[0].env.layout().len();
-        Self { out: BatchStep::sized(slots.len(), obs_len), obs_len, slots, mode, failed_step: None }
+        let failed_step = Some("no episode has started".to_owned());
+        Self { out: BatchStep::sized(slots.len(), obs_len), obs_len, slots, mode, failed_step }
     }
 
     pub fn num_envs(&self) -> usize {
@@ -359,7 +361,7 @@ impl BatchAgentEnv {
         act: impl Fn(&mut AgentEnv, &A, &mut [f32], &mut StepInfo) -> Result<OneStep, EnvError> + Sync,
     ) -> Result<&BatchStep, EnvError> {
         if let Some(failure) = &self.failed_step {
-            return Err(EnvError::State(format!("{failure}: call reset before stepping again")));
+            return Err(EnvError::State(format!("{failure}: call reset() before step()")));
         }
         let (mode, obs_len) = (self.mode, self.obs_len);
         let out = &mut self.out;
