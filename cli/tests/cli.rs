@@ -417,3 +417,10 @@ fn bad_counts_seeds_driver_lists_and_output_folders_are_refused_before_any_work(
         assert!(out.stdout.is_empty(), "{args:?} ran before refusing: {}", String::from_utf8_lossy(&out.stdout));
     }
 }
+
+#[test]
+fn the_last_u64_is_a_seed_like_any_other() {
+    let args = ["evaluate", "--drivers", "mpc", "--episodes", "1", "--no-paper", "--seed", "18446744073709551615"];
+    let out = lanechange().args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

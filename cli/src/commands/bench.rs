@@ -134,8 +134,8 @@ struct ClosedLoopCalls {
     tv_interior_point: Vec<f64>,
 }
 
-/// The MPC calls of closed-loop episodes (GRU-MPC EV, TV-MPC) of seeds `first_seed..first_seed + episodes`.
-fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> anyhow::Result<ClosedLoopCalls> {
+/// The MPC calls of closed-loop episodes (GRU-MPC EV, TV-MPC) of `seeds`.
+fn closed_loop_calls(config: SimConfig, seeds: &[u64]) -> anyhow::Result<ClosedLoopCalls> {
     let mut sim = Simulation::with_drivers(config, DriverKind::GruMpc, DriverKind::Mpc)?;
     let mut calls = ClosedLoopCalls {
         ev_us: Vec::new(),
@@ -145,7 +145,7 @@ fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> any
         tv_interior_point: Vec::new(),
     };
     let reached = |m: &env::MpcStats| f64::from(u8::from(m.interior_point_passes > 0));
-    for seed in first_seed..first_seed + episodes as u64 {
+    for &seed in seeds {
         sim.reset(Some(seed))?;
         while !sim.is_terminated() && sim.steps_taken() < 50 {
             let record = sim.step(None, None)?;
@@ -164,11 +164,11 @@ fn closed_loop_calls(config: SimConfig, first_seed: u64, episodes: usize) -> any
 }
 
 /// Wall times (microseconds) of whole simulation steps with the game driver on both vehicles (each runs
-/// its iterated best response) over closed-loop episodes of seeds `first_seed..first_seed + episodes`.
-fn time_game_steps(config: SimConfig, first_seed: u64, episodes: usize) -> anyhow::Result<Vec<f64>> {
+/// its iterated best response) over closed-loop episodes of `seeds`.
+fn time_game_steps(config: SimConfig, seeds: &[u64]) -> anyhow::Result<Vec<f64>> {
     let mut sim = Simulation::with_drivers(config, DriverKind::GameMpc, DriverKind::GameMpc)?;
     let mut times = Vec::new();
-    for seed in first_seed..first_seed + episodes as u64 {
+    for &seed in seeds {
         sim.reset(Some(seed))?;
         while !sim.is_terminated() && sim.steps_taken() < 50 {
             let t = Instant::now();
@@ -254,7 +254,7 @@ fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<[f64; 3]> {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let reps = args.repetitions;
     let episodes = (reps / 50).max(2);
-    super::seed_range(args.seed, episodes as u64)?;
+    let seeds = super::seed_range(args.seed, episodes as u64)?;
     let bar = progress::bar(13 * reps as u64 + (reps / 16) as u64, "benchmark");
     // Realistic problem data: the states and predictions of the paper scenario, cycled.
     let paper = run_paper(SimConfig::default(), PredictorChoice::Gru, 11)?;
@@ -272,7 +272,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         let mut sim_config = config.clone();
         sim_config.ev_mpc.solver.backend = backend;
         sim_config.tv_mpc.solver.backend = backend;
-        let calls = closed_loop_calls(sim_config.clone(), args.seed, episodes)?;
+        let calls = closed_loop_calls(sim_config.clone(), &seeds)?;
         bar.inc(reps as u64);
         let sim = time_simulation(sim_config, reps)?;
         bar.inc(reps as u64);
@@ -281,9 +281,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let mut cold = config.clone();
     cold.ev_mpc.solver.backend = QpBackendKind::Condensed;
     cold.ev_mpc.solver.condensed.warm_start = false;
-    let cold_calls = closed_loop_calls(cold, args.seed, episodes)?;
+    let cold_calls = closed_loop_calls(cold, &seeds)?;
     bar.inc(reps as u64);
-    let game_steps = time_game_steps(config.clone(), args.seed, episodes)?;
+    let game_steps = time_game_steps(config.clone(), &seeds)?;
     bar.inc(reps as u64);
     let batch_us = time_batch(7, (reps / 30).max(20))?;
     bar.inc(reps as u64);

@@ -69,7 +69,7 @@ impl EpisodeArgs {
 
     /// The seeds `seed..seed + episodes`, or an error if they would run past the last `u64`.
     pub fn seeds(&self) -> anyhow::Result<Vec<u64>> {
-        seed_range(self.seed, self.episodes).map(|seeds| seeds.collect())
+        seed_range(self.seed, self.episodes)
     }
 
     /// Creates the output folder before any episode runs, so that a folder that cannot be written costs
@@ -90,11 +90,11 @@ pub fn episode_steps() -> clap::builder::RangedU64ValueParser<usize> {
     clap::builder::RangedU64ValueParser::new().range(1..=env::agent::MAX_EPISODE_STEPS as u64)
 }
 
-/// `first..first + count`, or an error naming `--seed` if the end does not fit a `u64`.
-pub fn seed_range(first: u64, count: u64) -> anyhow::Result<std::ops::Range<u64>> {
-    match first.checked_add(count) {
-        Some(end) => Ok(first..end),
-        None => anyhow::bail!("--seed {first} + {count} episodes must not exceed {}", u64::MAX),
+/// The `count` seeds from `first` on, or an error naming `--seed` if the last does not fit a `u64`.
+pub fn seed_range(first: u64, count: u64) -> anyhow::Result<Vec<u64>> {
+    match first.checked_add(count.saturating_sub(1)) {
+        Some(_) => Ok((0..count).map(|i| first + i).collect()),
+        None => anyhow::bail!("--seed {first} with {count} episodes runs past the last seed, {}", u64::MAX),
     }
 }
 
