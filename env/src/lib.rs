@@ -34,7 +34,7 @@ pub use recording::record_tv_trajectories;
 pub use road::Road;
 pub use scenario::{first_control_step_at_or_after, DrivingTask, GapAcceptance, Scenario, ScenarioDistribution};
 pub use simulation::{RngState, Role, Simulation, SimulationSnapshot, StepRecord, VehicleSnapshot};
-pub use trajectory::{rollout, rollout_with, Trajectory};
+pub use trajectory::{rollout, rollout_until, rollout_with, Trajectory};
 
 /// Re-exported so users of the env need not depend on the other crates for the basic types.
 pub use controller::{ControlInput, MpcConfig, VehicleState};

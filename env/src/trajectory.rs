@@ -137,10 +137,34 @@ pub fn rollout(sim: &mut Simulation, max_steps: usize) -> Result<Trajectory, Env
 pub fn rollout_with(
     sim: &mut Simulation,
     max_steps: usize,
-    mut actions: impl FnMut(&Simulation) -> (Option<ControlInput>, Option<ControlInput>),
+    actions: impl FnMut(&Simulation) -> (Option<ControlInput>, Option<ControlInput>),
 ) -> Result<Trajectory, EnvError> {
+    rollout_stopping(sim, max_steps, actions, || false).map(|(trajectory, _)| trajectory)
+}
+
+/// Like [`rollout`], abandoned (`None`) before any step at which `stop()` holds: for a caller that can be
+/// interrupted, or whose result no longer matters.
+pub fn rollout_until(
+    sim: &mut Simulation,
+    max_steps: usize,
+    stop: impl Fn() -> bool,
+) -> Result<Option<Trajectory>, EnvError> {
+    let (trajectory, stopped) = rollout_stopping(sim, max_steps, |_| (None, None), stop)?;
+    Ok((!stopped).then_some(trajectory))
+}
+
+/// The trajectory so far, and whether `stop()` ended it.
+fn rollout_stopping(
+    sim: &mut Simulation,
+    max_steps: usize,
+    mut actions: impl FnMut(&Simulation) -> (Option<ControlInput>, Option<ControlInput>),
+    stop: impl Fn() -> bool,
+) -> Result<(Trajectory, bool), EnvError> {
     let mut trajectory = Trajectory::start(sim)?;
     for _ in 0..max_steps {
+        if stop() {
+            return Ok((trajectory, true));
+        }
         let (ev, tv) = actions(sim);
         let record = sim.step(ev, tv)?;
         let done = record.terminated;
@@ -149,5 +173,5 @@ pub fn rollout_with(
             break;
         }
     }
-    Ok(trajectory)
+    Ok((trajectory, false))
 }

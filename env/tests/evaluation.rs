@@ -3,6 +3,9 @@
 use env::evaluation::{
     summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, PredictionPhase, SUMMARY_COLUMNS,
 };
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+
 use env::{ControlInput, Footprint, Road, Scenario, Trajectory, VehicleState};
 
 fn hand_made() -> Trajectory {
@@ -237,4 +240,93 @@ fn a_lockstep_evaluation_drives_with_the_answers_it_is_given() {
     let mut short = |requests: &[predictor::PredictionRequest<'_>]| Ok(vec![vec![[0.0, 0.0]; 10]; requests.len() - 1]);
     let refused = gru_evaluation.run_in_lockstep(&mut short);
     assert!(matches!(refused, Err(env::EnvError::State(reason)) if reason.contains("answers to")));
+}
+
+/// A TV driver that keeps its speed and counts its decisions in `calls`; it fails at its third decision of
+/// an episode with `fails`, and sets `stop` at the fifth decision overall with `stops`.
+#[derive(Clone)]
+struct CountingDriver {
+    calls: Arc<AtomicUsize>,
+    in_episode: usize,
+    fails: bool,
+    stop: Option<Arc<AtomicBool>>,
+}
+
+impl env::Driver for CountingDriver {
+    fn name(&self) -> &str {
+        "counting"
+    }
+    fn reset(&mut self, _: &env::DrivingTask, _: &Road) {
+        self.in_episode = 0;
+    }
+    fn act(&mut self, _: &env::DriverContext<'_>) -> Result<env::DriverDecision, env::EnvError> {
+        self.in_episode += 1;
+        if self.calls.fetch_add(1, Ordering::SeqCst) + 1 == 5 {
+            if let Some(stop) = &self.stop {
+                stop.store(true, Ordering::SeqCst);
+            }
+        }
+        if self.fails && self.in_episode == 3 {
+            return Err(env::EnvError::driver("TV", "third decision"));
+        }
+        Ok(env::DriverDecision::input(ControlInput::new(0.0, 0.0)))
+    }
+    fn clone_box(&self) -> Box<dyn env::Driver> {
+        Box::new(self.clone())
+    }
+}
+
+fn counting_registry(driver: CountingDriver) -> env::DriverRegistry {
+    let factory: env::DriverFactory =
+        Arc::new(move |_: &env::SimConfig, _: env::Role| Ok(Box::new(driver.clone()) as Box<dyn env::Driver>));
+    let mut registry = env::DriverRegistry::new();
+    registry.register("counting", factory).unwrap();
+    registry
+}
+
+#[test]
+fn an_evaluation_reports_the_first_failing_episode_in_seed_order_whichever_thread_met_it() {
+    let calls = Arc::new(AtomicUsize::new(0));
+    let registry = counting_registry(CountingDriver { calls, in_episode: 0, fails: true, stop: None });
+    let (config, mpc, counting) =
+        (env::SimConfig::default(), env::DriverKind::Mpc.into(), env::DriverName::from("counting"));
+    let seeds: Vec<u64> = (7..39).collect();
+    let evaluation = env::evaluation::Evaluation {
+        config: &config,
+        ev: &mpc,
+        tv: &counting,
+        registry: &registry,
+        seeds: &seeds,
+        steps: 10,
+        include_paper: false,
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for _ in 0..8 {
+        let error = pool.install(|| evaluation.run(|| {})).expect_err("every episode fails").to_string();
+        assert!(error.contains("third decision") && error.contains("seed 7)"), "{error}");
+    }
+}
+
+#[test]
+fn a_stopped_evaluation_ends_within_a_control_period_of_each_episode_under_way() {
+    let (calls, stop) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicBool::new(false)));
+    let driver = CountingDriver { calls: calls.clone(), in_episode: 0, fails: false, stop: Some(stop.clone()) };
+    let registry = counting_registry(driver);
+    let (config, mpc, counting) =
+        (env::SimConfig::default(), env::DriverKind::Mpc.into(), env::DriverName::from("counting"));
+    let seeds: Vec<u64> = (0..16).collect();
+    let evaluation = env::evaluation::Evaluation {
+        config: &config,
+        ev: &mpc,
+        tv: &counting,
+        registry: &registry,
+        seeds: &seeds,
+        steps: 50,
+        include_paper: true,
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let result = pool.install(|| evaluation.run_until(&stop, || {}));
+    assert!(matches!(&result, Err(env::EnvError::State(m)) if m.contains("stopped")), "{result:?}");
+    // The fifth decision sets the flag; each of the two threads takes at most one more step.
+    assert!(calls.load(Ordering::SeqCst) <= 5 + 2, "{} decisions after the stop", calls.load(Ordering::SeqCst));
 }

@@ -78,16 +78,58 @@ fn evaluate_episodes(
         steps,
         include_paper,
     };
-    let episodes = py.detach(|| {
-        errors::guarded(|| match &batched {
-            None => evaluation.run(|| {}),
-            Some(predictor) => evaluation.run_in_lockstep(&mut |requests: &[predictor::PredictionRequest<'_>]| {
-                let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
-                Python::attach(|py| predictor.answer_batch(py, ev_driver, owned))
-            }),
-        })
-    })?;
+    let episodes = match &batched {
+        None => run_interruptibly(py, &evaluation)?,
+        // The batched predictor runs on this thread, where Python raises an interrupt inside its call.
+        Some(predictor) => py.detach(|| {
+            errors::guarded(|| {
+                evaluation.run_in_lockstep(&mut |requests: &[predictor::PredictionRequest<'_>]| {
+                    let owned = requests.iter().map(predictors::PyPredictionRequest::from_request).collect();
+                    Python::attach(|py| predictor.answer_batch(py, ev_driver, owned))
+                })
+            })
+        })?,
+    };
     serde_json::to_string(&episodes).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// `evaluation.run` on the worker threads while this (Python's main) thread watches for an interrupt:
+/// Python handles signals on its main thread only, and a Rust call holding it would leave Ctrl-C pending
+/// until every episode had run. On an interrupt every episode stops at its next control period, and the
+/// interrupt (`KeyboardInterrupt`, or what the signal handler raised) is the call's error.
+fn run_interruptibly(
+    py: Python<'_>,
+    evaluation: &env::evaluation::Evaluation<'_>,
+) -> PyResult<Vec<env::evaluation::EpisodeMetrics>> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    /// How long an interrupt may wait to be seen.
+    const SIGNAL_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+    let stop = AtomicBool::new(false);
+    py.detach(|| {
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::scope(|scope| {
+            scope.spawn(|| {
+                // A send fails only once the receiver is gone, and the scope keeps it until this returns.
+                let _ = done.send(errors::guarded(|| evaluation.run_until(&stop, || {})));
+            });
+            let mut interrupt = None;
+            loop {
+                match finished.recv_timeout(SIGNAL_POLL) {
+                    Ok(result) => return interrupt.map_or(result, Err),
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) if interrupt.is_none() => {
+                        if let Err(e) = Python::attach(|py| py.check_signals()) {
+                            stop.store(true, Ordering::Relaxed);
+                            interrupt = Some(e);
+                        }
+                    }
+                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                        return Err(errors::InternalError::new_err("the evaluation thread ended without a result"));
+                    }
+                }
+            }
+        })
+    })
 }
 
 /// ``(csv, markdown, summaries_json)`` of ``[(driver, [episode metrics]), ...]`` given as JSON.

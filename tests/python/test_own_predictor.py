@@ -8,6 +8,7 @@ import json
 import math
 import pickle
 import subprocess
+import time
 import warnings
 
 import gymnasium as gym
@@ -309,6 +310,32 @@ def test_the_evaluation_of_a_numpy_cv_predictor_equals_cv_mpc(preset):
         for key, value in a.items():
             if key != "solve_times_us":
                 assert_close(b[key], value, key)
+
+
+def test_a_reactive_tv_on_a_user_predictor_is_evaluated_like_the_built_in_one():
+    kwargs = dict(episodes=12, seed=40, progress=False)
+    (builtin,) = evaluate_drivers(["gru_mpc"], tv_driver="reactive_mpc", **kwargs)
+    (mine,) = evaluate_drivers(["gru_mpc"], tv_driver=MpcDriver(NumpyConstantVelocity(), reactive=True), **kwargs)
+    for a, b in zip(builtin[1], mine[1]):
+        for key, value in a.items():
+            if key != "solve_times_us":
+                assert_close(b[key], value, key)
+
+
+@pytest.mark.parametrize(
+    "bad, error",
+    [
+        (dict(episodes=-1), r"`episodes`: must be in 0\.\."),
+        (dict(episodes=2.0), r"`episodes` must be an int"),
+        (dict(seed=-1), r"`seed`"),
+        (dict(seed=2**64 - 1, episodes=2), r"`seed`"),
+        (dict(predictors=[NumpyConstantVelocity()]), r"`predictors` must be a dict"),
+        (dict(tv_driver=3), r"`tv_driver` must be a driver name or an MpcDriver"),
+    ],
+)
+def test_bad_evaluation_arguments_are_refused_by_name(bad, error):
+    with pytest.raises((TypeError, ValueError), match=error):
+        evaluate_drivers([], progress=False, **bad)
 
 
 def test_the_shipped_gru_as_a_user_predictor_equals_gru_mpc():
@@ -1204,3 +1231,30 @@ def test_an_evaluation_asks_a_shared_batch_predictor_once_per_control_period_wit
     unshared.shared = False
     with pytest.warns(UserWarning, match="is not `shared = True`"):
         evaluate_drivers([MpcDriver(unshared, name="unshared_mpc")], episodes=1, include_paper=False, progress=False)
+
+
+class Interrupting(NumpyConstantVelocity):
+    """A slow predictor (2 ms a call, like a small network) that interrupts the main thread (as Ctrl-C
+    does) at its 20th call of all its copies'."""
+
+    name = "interrupting"
+    calls_of_all_copies = [0]
+
+    def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
+        self.calls_of_all_copies[0] += 1
+        if self.calls_of_all_copies[0] == 20:
+            import _thread
+
+            _thread.interrupt_main()
+        time.sleep(0.002)
+        return super().predict(request)
+
+
+def test_an_interrupt_stops_an_evaluation_within_a_few_calls_of_its_episodes_under_way():
+    Interrupting.calls_of_all_copies[0] = 0
+    with pytest.raises(KeyboardInterrupt):
+        evaluate([], predictors={"i": Interrupting()}, episodes=49, progress=False)
+    # The whole run would make ~2500 calls (50 episodes of 50 steps, ~5 s); the interrupt is seen within
+    # the main thread's next look (50 ms: ~25 calls), after which every episode under way stops at its
+    # next step.
+    assert Interrupting.calls_of_all_copies[0] < 20 + 200

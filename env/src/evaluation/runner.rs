@@ -1,6 +1,8 @@
 //! Runs a pair of drivers over seeded episodes and measures each: in parallel, or in lockstep with one
 //! batched prediction call per control period.
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
 use predictor::PredictionRequest;
 
 use super::EpisodeMetrics;
@@ -48,21 +50,53 @@ pub type BatchAnswer<'f> = dyn FnMut(&[PredictionRequest<'_>]) -> Result<Vec<Vec
 const LOCKSTEP_EPISODES: usize = 1024;
 
 impl Evaluation<'_> {
-    /// Each episode's metrics, the episodes run in parallel; `on_episode` is called after each.
+    /// Each episode's metrics, the episodes run in parallel; `on_episode` is called after each. An error is
+    /// the one of the first failing episode in the order of the seeds (the paper scenario first), whichever
+    /// thread met it first, so a run reports the same error every time.
     pub fn run(&self, on_episode: impl Fn() + Sync) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
+        self.run_until(&AtomicBool::new(false), on_episode)
+    }
+
+    /// [`run`](Self::run), stopped within a control period of every episode under way once `stop` is set
+    /// (from another thread: a caller watching for an interrupt), with an [`EnvError::State`](crate::EnvError)
+    /// saying so.
+    pub fn run_until(
+        &self,
+        stop: &AtomicBool,
+        on_episode: impl Fn() + Sync,
+    ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
         let jobs = self.checked_jobs()?;
-        let run = |job: Episode| -> Result<EpisodeMetrics, crate::EnvError> {
-            let mut sim = self.simulation()?;
-            let episode = |sim: &mut crate::Simulation| -> Result<EpisodeMetrics, crate::EnvError> {
-                job.start(sim)?;
-                Ok(EpisodeMetrics::from_trajectory(&crate::rollout(sim, self.steps)?))
+        // The lowest index of a failed episode: the episodes after it stop, as they cannot change the
+        // error reported; those before it run on, and one of them may fail first in seed order.
+        let first_failure = AtomicUsize::new(usize::MAX);
+        let run = |(i, job): (usize, Episode)| -> Option<Result<EpisodeMetrics, crate::EnvError>> {
+            let stopped = || stop.load(Ordering::Relaxed) || i > first_failure.load(Ordering::Relaxed);
+            if stopped() {
+                return None;
+            }
+            let episode = || -> Result<Option<crate::Trajectory>, crate::EnvError> {
+                let mut sim = self.simulation()?;
+                job.start(&mut sim)?;
+                crate::rollout_until(&mut sim, self.steps, stopped)
             };
-            let metrics = episode(&mut sim).map_err(|e| job.note(e))?;
+            let result = match episode() {
+                Ok(None) => return None,
+                Ok(Some(trajectory)) => Ok(EpisodeMetrics::from_trajectory(&trajectory)),
+                Err(e) => {
+                    first_failure.fetch_min(i, Ordering::Relaxed);
+                    Err(job.note(e))
+                }
+            };
             on_episode();
-            Ok(metrics)
+            Some(result)
         };
-        jobs.into_par_iter().map(run).collect()
+        let outcomes: Vec<_> = jobs.into_par_iter().enumerate().map(run).collect();
+        if stop.load(Ordering::Relaxed) {
+            return Err(crate::EnvError::State("the evaluation was stopped".to_owned()));
+        }
+        // Every episode before the first failure ran to its end, so the first `None` comes after an error.
+        outcomes.into_iter().map_while(|outcome| outcome).collect()
     }
 
     /// [`run`](Self::run) with the EV driver's predictions answered by `answer`, once per control period

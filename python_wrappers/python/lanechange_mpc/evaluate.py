@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import int_argument
+from lanechange_mpc._config import int_argument, integer_argument
 from lanechange_mpc._core import MAX_EPISODE_STEPS, MAX_EPISODES
 from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, warn_if_batches_go_unused
 
@@ -33,7 +33,7 @@ def evaluate_drivers(
     episodes: int = 100,
     seed: int = 0,
     steps: int = 50,
-    tv_driver: str = "mpc",
+    tv_driver: str | MpcDriver = "mpc",
     include_paper: bool = True,
     sim_config: dict[str, Any] | None = None,
     progress: bool = True,
@@ -42,6 +42,9 @@ def evaluate_drivers(
     """Per-episode metrics of each driver over seeds ``seed .. seed + episodes - 1`` (+ the paper scenario).
 
     :param drivers: built-in EV driver names (and :class:`lanechange_mpc.MpcDriver` values).
+    :param tv_driver: the TV's driver in every row: a built-in name, or an :class:`lanechange_mpc.MpcDriver`
+        (``MpcDriver(mine, reactive=True)``: a reactive TV on your own predictor), copied per episode as
+        the EV's are.
     :param predictors: ``{name: predictor}``: each adds the EV MPC on that predictor as the row
         ``<name>_mpc`` (an :class:`lanechange_mpc.MpcDriver` value keeps its own name and MPC). Each
         episode drives with a fresh deep copy of the predictor (one that is ``shared`` is called itself),
@@ -54,11 +57,24 @@ def evaluate_drivers(
     from tqdm import tqdm
 
     config = None if sim_config is None else json.dumps(sim_config)
+    episodes, seed = integer_argument("episodes", episodes), integer_argument("seed", seed)
+    if not 0 <= episodes <= MAX_EPISODES:
+        raise _core.ConfigError(f"invalid argument `episodes`: must be in 0..={MAX_EPISODES}, got {episodes}")
+    if not 0 <= seed <= seed + max(episodes, 1) - 1 <= 2**64 - 1:
+        raise _core.ConfigError(f"invalid argument `seed`: the seeds from {seed} on ({episodes} of them) must be in 0..={2**64 - 1}")
     seeds = list(range(seed, seed + episodes))
     rows: list[str | MpcDriver] = list(drivers)
+    if not isinstance(predictors, (dict, type(None))):
+        raise TypeError(f"argument `predictors` must be a dict {{name: predictor}}, got {type(predictors).__name__}")
     for name, predictor in (predictors or {}).items():
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
-    named = [(driver, []) if isinstance(driver, str) else (driver.name, [driver.spec()]) for driver in rows]
+    if isinstance(tv_driver, MpcDriver):
+        tv_name, tv_specs = tv_driver.name, [tv_driver.spec()]
+    elif isinstance(tv_driver, str):
+        tv_name, tv_specs = tv_driver, []
+    else:
+        raise TypeError(f"argument `tv_driver` must be a driver name or an MpcDriver, got {type(tv_driver).__name__}")
+    named = [(driver, tv_specs) if isinstance(driver, str) else (driver.name, [driver.spec(), *tv_specs]) for driver in rows]
     names = [name for name, _ in named]
     repeated = next((name for i, name in enumerate(names) if name in names[:i]), None)
     if repeated is not None:
@@ -76,8 +92,8 @@ def evaluate_drivers(
     # episode copies it: all of them before any episode runs, so that a misspelt last driver or one whose
     # predictor cannot be copied does not discard the others' work.
     for name, specs in named:
-        _core.evaluate_episodes(name, tv_driver, [], steps, False, config, specs)
-    for driver in rows:
+        _core.evaluate_episodes(name, tv_name, [], steps, False, config, specs)
+    for driver in [*rows, tv_driver]:
         if isinstance(driver, MpcDriver):
             copy_predictor(driver.predictor, driver.name)
     results = []
@@ -88,7 +104,7 @@ def evaluate_drivers(
             chunks = [seeds[i : i + CHUNK] for i in range(0, len(seeds), CHUNK)] or [[]]
             for k, chunk in enumerate(chunks):
                 paper = include_paper and k == 0
-                metrics += json.loads(_core.evaluate_episodes(name, tv_driver, chunk, steps, paper, config, specs, batched.get(name)))
+                metrics += json.loads(_core.evaluate_episodes(name, tv_name, chunk, steps, paper, config, specs, batched.get(name)))
                 bar.update(len(chunk) + int(paper))
             results.append((name, metrics))
     return results
@@ -191,8 +207,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     )
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"), help="output folder")
     args = parser.parse_args(argv)
-    if args.seed + args.episodes > 2**64 - 1:
-        parser.error(f"argument --seed: {args.seed} + {args.episodes} episodes must not exceed {2**64 - 1}")
+    if args.seed + max(args.episodes, 1) - 1 > 2**64 - 1:
+        parser.error(f"argument --seed: {args.seed} with {args.episodes} episodes runs past the last seed, {2**64 - 1}")
     drivers = [d for d in args.drivers.split(",") if d]
     repeated = next((d for i, d in enumerate(drivers) if d in drivers[:i]), None)
     if repeated is not None:
