@@ -322,6 +322,10 @@ def test_a_reactive_tv_on_a_user_predictor_is_evaluated_like_the_built_in_one():
                 assert_close(b[key], value, key)
 
 
+class MisNamed(NumpyConstantVelocity):
+    name = 5  # type: ignore[assignment]
+
+
 @pytest.mark.parametrize(
     "bad, error",
     [
@@ -331,11 +335,17 @@ def test_a_reactive_tv_on_a_user_predictor_is_evaluated_like_the_built_in_one():
         (dict(seed=2**64 - 1, episodes=2), r"`seed`"),
         (dict(predictors=[NumpyConstantVelocity()]), r"`predictors` must be a dict"),
         (dict(tv_driver=3), r"`tv_driver` must be a driver name or an MpcDriver"),
+        (dict(predictors={"": NumpyConstantVelocity()}), r"keys of `predictors` name result rows"),
     ],
 )
 def test_bad_evaluation_arguments_are_refused_by_name(bad, error):
     with pytest.raises((TypeError, ValueError), match=error):
         evaluate_drivers([], progress=False, **bad)
+
+
+def test_a_predictor_name_that_would_name_results_badly_is_refused():
+    with pytest.raises(TypeError, match="`name` must be a non-empty str, got int 5"):
+        MpcDriver(MisNamed())
 
 
 def test_the_shipped_gru_as_a_user_predictor_equals_gru_mpc():

@@ -67,6 +67,8 @@ def evaluate_drivers(
     if not isinstance(predictors, (dict, type(None))):
         raise TypeError(f"argument `predictors` must be a dict {{name: predictor}}, got {type(predictors).__name__}")
     for name, predictor in (predictors or {}).items():
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"the keys of `predictors` name result rows: non-empty strs, got {name!r}")
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     if isinstance(tv_driver, MpcDriver):
         tv_name, tv_specs = tv_driver.name, [tv_driver.spec()]

@@ -54,6 +54,11 @@ class Predictor(Protocol):
 
 
 def predictor_name(predictor: Any) -> str:
-    """What results call ``predictor``: its ``name`` attribute if it is a str, else its class name."""
+    """What results call ``predictor``: its ``name`` attribute, or its class name if it has none (or
+    ``None``); a ``name`` that is not a non-empty str is a ``TypeError``, since it would name results."""
     name = getattr(predictor, "name", None)
-    return name if isinstance(name, str) else type(predictor).__name__
+    if name is None:
+        return type(predictor).__name__
+    if not isinstance(name, str) or not name:
+        raise TypeError(f"the predictor's `name` must be a non-empty str, got {type(name).__name__} {name!r}")
+    return name
