@@ -2,7 +2,7 @@
 //! simulation and the evaluation use it exactly like the built-in predictors.
 
 use numpy::ndarray::ArrayView2;
-use numpy::{AllowTypeChange, PyArrayLike2, PyArrayLike3};
+use numpy::{AllowTypeChange, PyArrayDescrMethods, PyArrayLike2, PyArrayLike3, PyUntypedArray, PyUntypedArrayMethods};
 use predictor::{PredictionRequest, PredictorError, TrajectoryPredictor};
 use pyo3::prelude::*;
 
@@ -81,6 +81,7 @@ impl PyPredictor {
             .call_method1(pyo3::intern!(py, "predict"), (argument,))
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict raised {e}"), e))?;
         let expected = || expected_shape("", request);
+        self.check_real(py, &value, expected)?;
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
@@ -122,6 +123,7 @@ impl PyPredictor {
             .call_method1(pyo3::intern!(py, "predict_batch"), (arguments,))
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict_batch raised {e}"), e))?;
         let expected = || expected_shape(&format!("{count}, "), &first);
+        self.check_real(py, &value, expected)?;
         let array: PyArrayLike3<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
@@ -129,6 +131,36 @@ impl PyPredictor {
             return Err(self.fail(format!("{}, got shape {:?}", expected(), view.shape())));
         }
         view.outer_iter().enumerate().map(|(i, rows)| self.finite_rows(rows, &format!("request {i}, "))).collect()
+    }
+
+    /// Refuses an answer of numbers that are not real (complex, strings, bools), which numpy would turn into
+    /// floats only by dropping an imaginary part or parsing text; one numpy cannot read as an array at
+    /// all, or only as a scalar, is left to the conversion, whose error says more.
+    fn check_real(
+        &self,
+        py: Python<'_>,
+        value: &Bound<'_, PyAny>,
+        expected: impl Fn() -> String,
+    ) -> Result<(), PredictorError> {
+        let converted;
+        let array = match value.cast::<PyUntypedArray>() {
+            Ok(array) => array,
+            Err(_) => {
+                let numpy = py.import("numpy");
+                let Ok(array) = numpy.and_then(|numpy| numpy.call_method1("asarray", (value,))) else { return Ok(()) };
+                converted = array;
+                let Ok(array) = converted.cast::<PyUntypedArray>() else { return Ok(()) };
+                array
+            }
+        };
+        match array.dtype().kind() {
+            // A scalar (a str, None) is described better by the shape error that follows.
+            _ if array.ndim() == 0 => Ok(()),
+            b'f' | b'i' | b'u' => Ok(()),
+            _ => {
+                Err(self.fail(format!("{}, got an array of dtype {} (real numbers needed)", expected(), array.dtype())))
+            }
+        }
     }
 
     /// The error for an answer that is no array of the expected shape: what came, and, when numpy cannot

@@ -62,6 +62,10 @@ class Broken:
         if self.mode == "inf":
             good[0, 0] = np.inf
             return good
+        if self.mode == "complex":  # numpy would drop the imaginary part with a warning
+            return good + 1j
+        if self.mode == "text":  # numpy would parse the strings
+            return good.astype(str).tolist()
         if self.mode == "huge":  # finite, but its squared error would overflow the evaluation's metrics
             good[5, 0] = 1e300
             return good
@@ -385,7 +389,7 @@ def test_the_evaluation_cli_takes_a_predictor_and_writes_every_output(tmp_path):
     assert [s["driver"] for s in summaries] == ["cv_mpc", "mine_mpc"]
 
 
-@pytest.mark.parametrize("mode", ["raises", "shape", "steps", "nan", "inf", "huge", "type"])
+@pytest.mark.parametrize("mode", ["raises", "shape", "steps", "nan", "inf", "huge", "type", "complex", "text"])
 def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
     env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=MpcDriver(Broken(mode, after=2)))
     env.reset(seed=0)
@@ -402,6 +406,8 @@ def test_a_bad_predictor_gets_a_named_error_and_the_env_stays_usable(mode):
         "inf": r"\[inf, .*\] at row 0; every value must be finite",
         "huge": r"\[1e300, .*\] at row 5; every value must be finite and at most 1e9 m",
         "type": "got a str",
+        "complex": r"got an array of dtype complex128 \(real numbers needed\)",
+        "text": r"got an array of dtype <U\d+ \(real numbers needed\)",
     }[mode]
     assert __import__("re").search(expected, message), message
     if mode == "raises":
