@@ -361,6 +361,13 @@ def test_baseline_policies_run_in_evaluate_policy() -> None:
     for driver in ["gru_mpc", "cv_mpc", "oracle_mpc"]:
         mean, std = evaluate_policy(MpcPolicy(env, driver), env, n_eval_episodes=2)
         assert np.isfinite(mean) and np.isfinite(std)
+    policy = MpcPolicy(env, "cv_mpc")
+    obs, _ = env.reset(seed=1)
+    single, _ = policy.predict(obs)
+    one, _ = policy.predict(obs[None])
+    assert single.shape == (2,) and one.shape == (1, 2) and np.array_equal(one[0], single)
+    with pytest.raises(ValueError, match="batch of one; got shape \\(5, 8\\)"):
+        policy.predict(np.stack([obs] * 5))
 
 
 def test_default_config_round_trips_through_sim_config() -> None:

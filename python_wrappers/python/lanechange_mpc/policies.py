@@ -72,11 +72,20 @@ class MpcPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
         """:return: the driver's normalised action (a meta-action index on meta-action envs), batched like
-        ``observation``, and no recurrent state."""
+        ``observation`` (a batch of one, as SB3's ``evaluate_policy`` passes for one environment), and no
+        recurrent state.
+
+        :raises ValueError: for a batch of more than one observation: the policy answers for its one
+            environment's state.
+        """
+        batched = np.ndim(observation) == 2
+        if batched and np.shape(observation)[0] != 1:
+            raise ValueError(
+                f"MpcPolicy answers for the state of its one environment, so for one observation or a batch of one; got shape "
+                f"{np.shape(observation)} (for many environments, a policy per environment, or lanechange_mpc.evaluate.evaluate_drivers)"
+            )
         action = np.int64(0) if self._meta else self._base.baseline_action(self.driver)
-        if np.asarray(observation).ndim == 2:
-            return np.asarray(action)[None, ...], None
-        return action, None
+        return (np.asarray(action)[None, ...], None) if batched else (action, None)
 
 
 def _named_apart(driver: MpcDriver, registered: tuple[Any, ...]) -> MpcDriver:
