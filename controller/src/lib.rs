@@ -28,13 +28,13 @@ pub mod validation;
 
 pub use config::{
     Bounds, CostWeights, LinearizationMode, MpcConfig, OnsetHedge, PredictionMargin, SafetyConfig, SlackPenalty,
-    SolverConfig, MAX_DT_S, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S, PAPER_LATERAL_BOUNDS_M,
-    PAPER_SAMPLING_TIME_S,
+    SolverConfig, MAX_ACCEL_M_S2, MAX_DT_S, MAX_HEDGE_WINDOW_S, MAX_PREDICTION_MARGIN_M_PER_S, MAX_SPEED_M_S,
+    PAPER_LATERAL_BOUNDS_M, PAPER_SAMPLING_TIME_S,
 };
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;
 pub use model::{BicycleModel, ControlInput, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
-pub use mpc::{Mpc, MpcRequest, MpcSolution, MpcState, MpcStatus, MAX_POSITION_M};
+pub use mpc::{Mpc, MpcRequest, MpcSolution, MpcState, MpcStatus, MAX_POSITION_M, MAX_STATE_SPEED_M_S};
 pub use qp::{CondensedSettings, QpBackendKind};
 pub use safety::{HalfPlane, SafetyEllipse};
 

@@ -48,10 +48,27 @@ fn default_tolerance_result_matches_tight_solve() {
 }
 
 #[test]
-fn nan_state_is_an_error_naming_the_field() {
+fn a_state_or_reference_no_vehicle_can_have_is_an_error_naming_the_field() {
     let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
-    let err = mpc.solve(&MpcRequest::new(VehicleState::new(0.0, f64::NAN, 0.0, 10.0), 7.875, 20.0)).unwrap_err();
-    assert!(matches!(&err, ControllerError::InvalidRequest { field, .. } if field == "state"), "{err}");
+    let state = |x, y, psi, v| VehicleState::new(x, y, psi, v);
+    for (request, field) in [
+        (MpcRequest::new(state(0.0, f64::NAN, 0.0, 10.0), 7.875, 20.0), "state"),
+        (MpcRequest::new(state(1e300, 7.875, 0.0, 10.0), 7.875, 20.0), "state"),
+        (MpcRequest::new(state(0.0, 7.875, 100.0, 10.0), 7.875, 20.0), "state"),
+        (MpcRequest::new(state(0.0, 7.875, 0.0, -1.0), 7.875, 20.0), "state"),
+        (MpcRequest::new(state(0.0, 7.875, 0.0, 1e300), 7.875, 20.0), "state"),
+        (MpcRequest::new(EV, 1e200, 20.0), "y_ref"),
+        (MpcRequest::new(EV, 7.875, -5.0), "v_ref"),
+        (MpcRequest::new(EV, 7.875, 1000.0), "v_ref"),
+    ] {
+        let err = mpc.solve(&request).unwrap_err();
+        assert!(matches!(&err, ControllerError::InvalidRequest { field: f, .. } if f == field), "{request:?}: {err}");
+    }
+    let edge = state(-controller::MAX_POSITION_M, 7.875, -std::f64::consts::PI, controller::MAX_STATE_SPEED_M_S);
+    assert!(
+        mpc.solve(&MpcRequest::new(edge, 7.875, controller::MAX_SPEED_M_S)).is_ok(),
+        "the bounds themselves are accepted"
+    );
 }
 
 #[test]

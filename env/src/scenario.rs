@@ -1,8 +1,8 @@
 //! Initial conditions and driving tasks: the paper's scenario (Sec. IV-B) and a seeded distribution of
 //! randomised ones.
 
-use controller::validation::{require_non_negative, require_positive};
-use controller::VehicleState;
+use controller::validation::{require_at_most, require_non_negative, require_positive};
+use controller::{VehicleState, MAX_SPEED_M_S};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -87,14 +87,17 @@ pub(crate) fn require_reachable(field: String, state: &VehicleState) -> Result<(
     let reachable = state.is_finite()
         && state.x.abs() <= bound
         && state.y.abs() <= bound
-        && state.v >= 0.0
+        && (0.0..=controller::MAX_STATE_SPEED_M_S).contains(&state.v)
         && state.psi.abs() <= std::f64::consts::PI;
     if reachable {
         Ok(())
     } else {
         Err(EnvError::config(
             field,
-            format!("needs finite values, |x|, |y| <= {bound} m, v >= 0 and |psi| <= pi, got {state:?}"),
+            format!(
+                "needs finite values, |x|, |y| <= {bound} m, 0 <= v <= {:e} m/s and |psi| <= pi, got {state:?}",
+                controller::MAX_STATE_SPEED_M_S
+            ),
         ))
     }
 }
@@ -110,6 +113,7 @@ impl DrivingTask {
             ));
         }
         require_non_negative(format_args!("{prefix}.reference_speed"), self.reference_speed)?;
+        require_at_most(format_args!("{prefix}.reference_speed"), self.reference_speed, MAX_SPEED_M_S)?;
         let timing_valid = self.lane_change_duration_s.is_finite()
             && self.lane_change_duration_s > 0.0
             && self.lane_change_start_s.is_finite();
@@ -303,6 +307,15 @@ impl ScenarioDistribution {
             if lo < 0.0 {
                 return Err(EnvError::config(field, format!("speeds must be >= 0, got {lo}")));
             }
+        }
+        // Starts and references within the speeds an MPC may be configured for.
+        for (field, [_, hi]) in [
+            ("scenario.ev_speed", self.ev_speed),
+            ("scenario.tv_speed", self.tv_speed),
+            ("scenario.tv_reference_speed", self.tv_reference_speed),
+            ("scenario.ev_reference_speed", [self.ev_reference_speed; 2]),
+        ] {
+            require_at_most(field, hi, MAX_SPEED_M_S)?;
         }
         if self.lane_change_duration[0] <= 0.0 {
             return Err(EnvError::config("scenario.lane_change_duration", "must be > 0"));

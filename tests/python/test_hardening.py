@@ -146,6 +146,12 @@ def test_errors_of_the_core_config_name_the_keyword_that_set_the_field() -> None
     for keywords, name in [
         ({"reward_scale": -1.0}, "`reward_scale`"),
         ({"reward_scale": float("nan")}, "`reward_scale`"),
+        # Finite, but its rewards would not be.
+        ({"reward_scale": 1e308}, "`reward_scale`"),
+        ({"collision_penalty": 1e300}, "`collision_penalty`"),
+        # Starts no MPC may be configured for.
+        ({"sim_config": {"scenario": {"ev_speed": [1e9, 1e9]}}}, "`sim_config.scenario.ev_speed`"),
+        ({"sim_config": {"scenario": {"ev_reference_speed": 1000.0}}}, "`sim_config.scenario.ev_reference_speed`"),
         ({"sim_config": {"ev_mpc": {"horizon": 0}}}, "`sim_config.ev_mpc.horizon`"),
         ({"sim_config": {"ev_mpc": {"horizon": "ten"}}}, "`sim_config.ev_mpc.horizon`"),
     ]:

@@ -6,13 +6,13 @@
 mod request;
 mod solvers;
 
-pub use request::{MpcRequest, MpcSolution, MpcStatus, MAX_POSITION_M};
+pub use request::{MpcRequest, MpcSolution, MpcStatus, MAX_POSITION_M, MAX_STATE_SPEED_M_S};
 use solvers::QpSolvers;
 pub use solvers::SolverState;
 
 use std::time::Instant;
 
-use crate::config::{LinearizationMode, MpcConfig};
+use crate::config::{LinearizationMode, MpcConfig, MAX_SPEED_M_S};
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
 use crate::model::{ControlInput, VehicleState};
@@ -376,17 +376,32 @@ impl Mpc {
 
     fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
         let n = self.config.horizon;
-        if !r.state.is_finite() {
+        let s = r.state;
+        let state_valid = s.is_finite()
+            && s.x.abs() <= MAX_POSITION_M
+            && s.y.abs() <= MAX_POSITION_M
+            && s.psi.abs() <= std::f64::consts::PI
+            && (0.0..=MAX_STATE_SPEED_M_S).contains(&s.v);
+        if !state_valid {
             return Err(ControllerError::invalid_request(
                 "state",
-                format!("must be finite, got {:?}", <[f64; 4]>::from(r.state)),
+                format!(
+                    "must be finite with |x|, |y| <= {MAX_POSITION_M:e} m, |psi| <= pi and 0 <= v <= {MAX_STATE_SPEED_M_S:e} m/s, got {:?}",
+                    <[f64; 4]>::from(s)
+                ),
             ));
         }
-        if !r.y_ref.is_finite() {
-            return Err(ControllerError::invalid_request("y_ref", "must be finite"));
+        if !(r.y_ref.abs() <= MAX_POSITION_M) {
+            return Err(ControllerError::invalid_request(
+                "y_ref",
+                format!("must be finite and at most {MAX_POSITION_M:e} m in magnitude, got {}", r.y_ref),
+            ));
         }
-        if !r.v_ref.is_finite() {
-            return Err(ControllerError::invalid_request("v_ref", "must be finite"));
+        if !(0.0..=MAX_SPEED_M_S).contains(&r.v_ref) {
+            return Err(ControllerError::invalid_request(
+                "v_ref",
+                format!("must be in 0..={MAX_SPEED_M_S} m/s (the largest speed bound), got {}", r.v_ref),
+            ));
         }
         for (name, points) in [
             ("tv_positions", r.tv_positions),

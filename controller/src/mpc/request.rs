@@ -11,6 +11,12 @@ use crate::qp::QpBackendKind;
 /// error stay finite. A prediction beyond it is a predictor's fault, reported as such.
 pub const MAX_POSITION_M: f64 = 1e9;
 
+/// Largest speed a request's (or a simulation's) state may have, metres per second: above any speed a
+/// vehicle can have within [`MAX_POSITION_M`] (from rest at the largest acceleration bound,
+/// [`MAX_ACCEL_M_S2`](crate::MAX_ACCEL_M_S2), reaching it takes `v^2 / (2 a)` = 1e10 m), and low enough that
+/// every cost of such a state is finite.
+pub const MAX_STATE_SPEED_M_S: f64 = 1e6;
+
 /// What one MPC call is asked to do.
 #[derive(Debug, Clone, Copy)]
 pub struct MpcRequest<'a> {

@@ -1,6 +1,6 @@
 //! The agent environment's config: which vehicles the agents drive, the other drivers, observations, actions, reward, episode length.
 
-use controller::validation::require_non_negative;
+use controller::validation::{require_at_most, require_non_negative};
 use serde::{Deserialize, Serialize};
 
 use super::meta::ActionKind;
@@ -56,6 +56,10 @@ pub enum InfoLevel {
 /// Longest accepted episode, control periods: an episode's record grows with its steps, so this bounds
 /// its memory.
 pub const MAX_EPISODE_STEPS: usize = 100_000;
+
+/// Largest reward scale or penalty: with it and the bounded states and cost weights, every reward is
+/// finite (Gymnasium's checker and every learner need that).
+pub const MAX_REWARD_WEIGHT: f64 = 1e9;
 
 /// Everything about an agent environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -117,6 +121,7 @@ impl AgentEnvConfig {
             ("reward.off_road_penalty", r.off_road_penalty),
         ] {
             require_non_negative(field, v)?;
+            require_at_most(field, v, MAX_REWARD_WEIGHT)?;
         }
         if self.max_episode_steps == 0 || self.max_episode_steps > MAX_EPISODE_STEPS {
             return Err(EnvError::config(
