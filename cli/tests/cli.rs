@@ -424,3 +424,20 @@ fn the_last_u64_is_a_seed_like_any_other() {
     let out = lanechange().args(args).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn a_json_input_is_one_object_of_bounded_size() {
+    let array = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(array.path(), "[0.4]").unwrap();
+    let array = array.path().to_str().unwrap();
+    for (args, message) in [
+        // serde would read `[0.4]` as the first field, `control_period_s`.
+        (vec!["paper", "--config", array], "expected an object"),
+        (vec!["mpc", "--problem", "/dev/zero"], "larger than 64 MiB"),
+    ] {
+        let out = lanechange().args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(message), "{args:?}: {stderr}");
+    }
+}

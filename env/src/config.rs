@@ -146,6 +146,17 @@ impl SimConfig {
         }
         crate::road::validate_road(&self.road)?;
         self.footprint.validate()?;
+        // The MPCs' default lateral bounds keep half a vehicle inside each road edge, and the lane-centre
+        // references a vehicle clear of the lanes beside it.
+        if self.footprint.width > self.road.lane_width {
+            return Err(EnvError::config(
+                "road.lane_width",
+                format!(
+                    "must be at least footprint.width ({} m), so that a vehicle fits in its lane, got {}",
+                    self.footprint.width, self.road.lane_width
+                ),
+            ));
+        }
         self.vehicle.validate().map_err(|e| EnvError::config(e.field, e.reason))?;
         self.validate_mpc("ev_mpc", &self.ev_mpc)?;
         self.validate_mpc("tv_mpc", &self.tv_mpc)?;

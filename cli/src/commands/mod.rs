@@ -14,9 +14,26 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::Args;
 
-/// Reads and parses a JSON file, naming the file and the path of the offending field on failure.
+/// The largest JSON input file read: far above any config, problem or history, and a bound on the memory
+/// a mistaken path (`/dev/zero`, a data set) can take.
+const MAX_JSON_BYTES: u64 = 64 << 20;
+
+/// Reads and parses a JSON file holding one object (every input of the CLI is one), naming the file and
+/// the path of the offending field on failure.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<T> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    use std::io::Read;
+    let cannot_read = || format!("cannot read {}", path.display());
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|file| file.take(MAX_JSON_BYTES + 1).read_to_string(&mut text))
+        .with_context(cannot_read)?;
+    if text.len() as u64 > MAX_JSON_BYTES {
+        anyhow::bail!("{} is larger than {} MiB, the most a JSON input may be", path.display(), MAX_JSON_BYTES >> 20);
+    }
+    // serde reads a struct from an array too, field by field in order: a JSON input is an object.
+    if !text.trim_start().starts_with('{') {
+        anyhow::bail!("invalid JSON in {}: expected an object {{...}}", path.display());
+    }
     let de = &mut serde_json::Deserializer::from_str(&text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let at = e.path().to_string();

@@ -101,6 +101,7 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         trajectory.tv_driver
     );
     println!("  collision:              {}", trajectory.collision);
+    println!("  off the road:           {}", trajectory.off_road);
     println!("  min ellipse value:      {:.3}", trajectory.min_ellipse_value);
     println!("  min rectangle distance: {:.3} m", trajectory.min_distance_m);
     println!("  EV speed: start {:.2}, min {:.2}, end {:.2} m/s", speeds[0], min_speed, speeds[speeds.len() - 1]);
