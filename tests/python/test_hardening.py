@@ -184,3 +184,21 @@ def test_a_closed_environment_refuses_to_step_and_closes_again() -> None:
     pz.close()
     with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
         pz.reset(seed=0)
+
+
+@pytest.mark.parametrize(
+    "module, argv, flag",
+    [
+        ("fuzz", ["--cases", "0"], "--cases"),
+        ("fuzz", ["--steps", "-3"], "--steps"),
+        ("fuzz", ["--timeout", "nan"], "--timeout"),
+        ("fuzz", ["--seed", "-1"], "--seed"),
+        ("bench", ["--out", "/proc/no/such.json"], "--out"),
+    ],
+)
+def test_the_python_tools_refuse_bad_arguments_before_any_work(module, argv, flag, capsys) -> None:
+    import importlib
+
+    with pytest.raises(SystemExit) as exit_:
+        importlib.import_module(f"lanechange_mpc.{module}").main(argv)
+    assert exit_.value.code == 2 and f"argument {flag}" in capsys.readouterr().err

@@ -8,6 +8,7 @@ import math
 import re
 import warnings
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -253,6 +254,30 @@ def int_argument(low: int, high: int) -> Any:
         return value
 
     return parse
+
+
+def positive_float_argument(text: str) -> float:
+    """An ``argparse`` type: a finite number > 0 (anything else is a usage error, exit code 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {value}")
+    return value
+
+
+def writable_path(text: str) -> Path:
+    """An ``argparse`` type: a file path that can be written, checked (its folder made, the file opened for
+    appending) before any work, so that a long run does not end in an unwritable path."""
+    path = Path(text)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("a"):
+            pass
+    except OSError as e:
+        raise argparse.ArgumentTypeError(f"cannot write {path}: {e.strerror or e}") from None
+    return path
 
 
 def episode_seed(np_random: np.random.Generator) -> int:

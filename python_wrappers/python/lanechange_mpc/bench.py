@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import lanechange_mpc  # noqa: F401  (registers the environment)
-from lanechange_mpc._config import int_argument
+from lanechange_mpc._config import int_argument, writable_path
 
 
 def timed_random_steps(env: gym.Env, steps: int) -> float:
@@ -394,7 +394,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument(
         "--batched-predictor", action="store_true", help="measure only vector envs on a user predictor asked per sub-environment vs per step"
     )
-    parser.add_argument("--out", type=Path, default=None, help="also write the JSON to this file")
+    parser.add_argument("--out", type=writable_path, default=None, help="also write the JSON to this file (checked before the run)")
     args = parser.parse_args(argv)
     if args.batched_predictor:
         return _report({"batched_predictor": batched_predictor_measurements(args.steps, max(1, args.rounds))}, args.out)

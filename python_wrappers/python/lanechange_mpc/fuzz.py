@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from lanechange_mpc._config import int_argument, positive_float_argument
+from lanechange_mpc._core import MAX_EPISODE_STEPS
+
 FORMS = ("single", "vector", "sb3", "pettingzoo")
 #: How a fuzzed user predictor answers (``good`` is the constant-velocity prediction).
 PREDICTOR_MODES = ("good", "raises", "shape", "steps", "nan", "inf", "not_array", "huge")
@@ -341,11 +344,11 @@ def fuzz(cases: int, seed: int = 0, steps: int = 30, timeout_s: float = 60.0) ->
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=30, help="steps per case")
-    parser.add_argument("--timeout", type=float, default=60.0, help="time limit per case, seconds")
+    parser = argparse.ArgumentParser(prog="python -m lanechange_mpc.fuzz", description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int_argument(1, 10**7), default=200, help="fuzzed environments")
+    parser.add_argument("--seed", type=int_argument(0, 2**63 - 1), default=0, help="seed of the first case")
+    parser.add_argument("--steps", type=int_argument(1, MAX_EPISODE_STEPS), default=30, help="steps per case")
+    parser.add_argument("--timeout", type=positive_float_argument, default=60.0, help="time limit per case, seconds")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
