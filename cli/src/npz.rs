@@ -8,6 +8,7 @@ use anyhow::Context;
 pub enum NpyArray<'a> {
     F32 { shape: Vec<usize>, values: &'a [f32] },
     F64Scalar(f64),
+    I64Scalar(i64),
     Text(String),
 }
 
@@ -24,6 +25,7 @@ impl NpyArray<'_> {
                 ("<f4".into(), shape.clone(), values.iter().flat_map(|v| v.to_le_bytes()).collect())
             }
             Self::F64Scalar(v) => ("<f8".into(), Vec::new(), v.to_le_bytes().to_vec()),
+            Self::I64Scalar(v) => ("<i8".into(), Vec::new(), v.to_le_bytes().to_vec()),
             Self::Text(s) => (
                 format!("<U{}", s.chars().count()),
                 Vec::new(),

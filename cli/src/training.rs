@@ -64,19 +64,25 @@ pub struct TrainArgs {
     pub lr_decay: Option<f64>,
 }
 
+/// `--learning-rate`: a number `TrainConfig::validate` accepts as one.
 fn positive_finite(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!("must be a finite number > 0, got {v}")),
-        Err(e) => Err(e.to_string()),
-    }
+    let rate = text.parse::<f64>().map_err(|e| e.to_string())?;
+    let checked = TrainConfig { learning_rate: rate, ..TrainConfig::default() }.validate();
+    checked.map(|()| rate).map_err(|e| reason_of(&e))
 }
 
+/// `--lr-decay`: a factor `TrainConfig::validate` accepts as one.
 fn decay_factor(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
-        Ok(v) => Err(format!("must be in (0, 1] (a factor per epoch), got {v}")),
-        Err(e) => Err(e.to_string()),
+    let decay = text.parse::<f64>().map_err(|e| e.to_string())?;
+    let checked = TrainConfig { lr_decay_per_epoch: decay, ..TrainConfig::default() }.validate();
+    checked.map(|()| decay).map_err(|e| reason_of(&e))
+}
+
+/// The rule a config error states, without the field (clap names the flag).
+fn reason_of(e: &predictor::PredictorError) -> String {
+    match e {
+        predictor::PredictorError::InvalidConfig { reason, .. } => reason.clone(),
+        other => other.to_string(),
     }
 }
 

@@ -357,6 +357,12 @@ fn dataset_out_npz_writes_numpy_arrays_by_extension() {
     let header = String::from_utf8_lossy(&bytes[10..138]);
     assert!(header.contains("'shape': (3973, 30, 2)"), "{header}");
     assert_eq!(bytes.len(), 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize + 3973 * 30 * 2 * 4);
+    // A count is an integer, as numpy would store it.
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut archive.by_name("lane_count.npy").unwrap(), &mut bytes).unwrap();
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    assert!(String::from_utf8_lossy(&bytes[10..10 + header_len]).contains("'descr': '<i8'"));
+    assert_eq!(i64::from_le_bytes(bytes[10 + header_len..].try_into().unwrap()), 3);
 }
 
 #[test]

@@ -10,7 +10,20 @@ pub fn require_at_most(field: impl Display, value: f64, max: f64) -> Result<(), 
     if value.abs() <= max {
         Ok(())
     } else {
-        Err(ConfigError::new(field.to_string(), format!("must be at most {max:e} in magnitude, got {value}")))
+        Err(ConfigError::new(
+            field.to_string(),
+            format!("must be at most {} in magnitude, got {}", shown(max), shown(value)),
+        ))
+    }
+}
+
+/// `value` as a message shows it: plainly in the everyday range, else in exponent form (Rust prints
+/// 1e308 with all 309 digits).
+fn shown(value: f64) -> String {
+    if value != 0.0 && !(1e-4..1e7).contains(&value.abs()) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
     }
 }
 
@@ -18,7 +31,7 @@ pub fn require_positive(field: impl Display, value: f64) -> Result<(), ConfigErr
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError::new(field.to_string(), format!("must be a finite number > 0, got {value}")))
+        Err(ConfigError::new(field.to_string(), format!("must be a finite number > 0, got {}", shown(value))))
     }
 }
 
@@ -26,7 +39,7 @@ pub fn require_non_negative(field: impl Display, value: f64) -> Result<(), Confi
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(ConfigError::new(field.to_string(), format!("must be a finite number >= 0, got {value}")))
+        Err(ConfigError::new(field.to_string(), format!("must be a finite number >= 0, got {}", shown(value))))
     }
 }
 

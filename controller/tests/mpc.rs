@@ -59,7 +59,7 @@ fn a_state_or_reference_no_vehicle_can_have_is_an_error_naming_the_field() {
         (MpcRequest::new(state(0.0, 7.875, 0.0, 1e300), 7.875, 20.0), "state"),
         (MpcRequest::new(EV, 1e200, 20.0), "y_ref"),
         (MpcRequest::new(EV, 7.875, -5.0), "v_ref"),
-        (MpcRequest::new(EV, 7.875, 1000.0), "v_ref"),
+        (MpcRequest::new(EV, 7.875, 1e300), "v_ref"),
     ] {
         let err = mpc.solve(&request).unwrap_err();
         assert!(matches!(&err, ControllerError::InvalidRequest { field: f, .. } if f == field), "{request:?}: {err}");

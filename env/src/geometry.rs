@@ -1,6 +1,6 @@
 //! Vehicle footprints: oriented rectangles, their overlap (the collision criterion) and distance.
 
-use controller::validation::require_positive;
+use controller::validation::{require_at_most, require_positive};
 use controller::VehicleState;
 use serde::{Deserialize, Serialize};
 
@@ -27,7 +27,8 @@ impl Footprint {
         for (field, v) in [("footprint.length", self.length), ("footprint.width", self.width)] {
             require_positive(field, v)?;
         }
-        Ok(())
+        // A vehicle fits in its lane, and no lane is wider than this.
+        Ok(require_at_most("footprint.width", self.width, predictor::MAX_LANE_WIDTH_M)?)
     }
 
     /// Corners in counter-clockwise order (front-left first), metres.

@@ -78,27 +78,13 @@ impl Scenario {
     }
 }
 
-/// `state` is one a simulation can be in: finite, positions within the MPC's bound
-/// ([`controller::MAX_POSITION_M`]), a speed from rest up, the heading within one turn (the plant keeps
-/// it in `(-pi, pi]`). A scenario's start and a snapshot's vehicles are checked alike; the error names
-/// `field`.
+/// `state` is one a simulation can be in ([`controller::is_reachable`]). A scenario's start and a
+/// snapshot's vehicles are checked alike; the error names `field`.
 pub(crate) fn require_reachable(field: String, state: &VehicleState) -> Result<(), EnvError> {
-    let bound = controller::MAX_POSITION_M;
-    let reachable = state.is_finite()
-        && state.x.abs() <= bound
-        && state.y.abs() <= bound
-        && (0.0..=controller::MAX_STATE_SPEED_M_S).contains(&state.v)
-        && state.psi.abs() <= std::f64::consts::PI;
-    if reachable {
+    if controller::is_reachable(state) {
         Ok(())
     } else {
-        Err(EnvError::config(
-            field,
-            format!(
-                "needs finite values, |x|, |y| <= {bound} m, 0 <= v <= {:e} m/s and |psi| <= pi, got {state:?}",
-                controller::MAX_STATE_SPEED_M_S
-            ),
-        ))
+        Err(EnvError::config(field, format!("needs {}, got {state:?}", controller::reachable_rule())))
     }
 }
 

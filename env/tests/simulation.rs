@@ -439,7 +439,7 @@ fn invalid_configs_name_the_field() {
         ("road.lane_width", Box::new(|c| c.road.lane_width = 1e12)),
         // A vehicle that does not fit in its lane: named by the road, not by the MPC bounds it breaks.
         ("road.lane_width", Box::new(|c| c.road.lane_width = 0.5)),
-        ("road.lane_width", Box::new(|c| c.footprint.width = 1e6)),
+        ("footprint.width", Box::new(|c| c.footprint.width = 1e6)),
         ("scenario.ev_speed", Box::new(|c| c.scenario.ev_speed = [1e9, 1e9])),
         ("scenario.tv_reference_speed", Box::new(|c| c.scenario.tv_reference_speed = [20.0, 1000.0])),
         ("ev_mpc.bounds.v_max", Box::new(|c| c.ev_mpc.bounds.v_max = 1e6)),

@@ -176,14 +176,7 @@ fn vector_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv, options: InfoOption
     masked!(d, &mask, "ev_off_road", filled(py, infos, false, |i| i.record.ev_off_road));
     masked!(d, &mask, "tv_off_road", filled(py, infos, false, |i| i.record.tv_off_road));
     let full = options.level == InfoLevel::Full;
-    if infos.iter().any(Option::is_none) {
-        reset_vector_infos(py, &d, batch, full)?;
-    } else if full {
-        masked!(d, &mask, "time_s", filled(py, infos, f64::NAN, |i| i.record.time_s));
-        masked!(d, &mask, "step", filled(py, infos, 0i64, |i| i.record.step as i64));
-        masked!(d, &mask, "ev_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.ev_state))?);
-        masked!(d, &mask, "tv_state", rows(py, infos, |i| <[f64; 4]>::from(i.record.tv_state))?);
-    }
+    state_infos(py, &d, batch, full)?;
     if !full {
         return Ok(d);
     }
@@ -209,9 +202,13 @@ fn vector_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv, options: InfoOption
 }
 
 /// The keys a reset info shares with a step's (states, time, step count: the step's values, or the
-/// reset's; present for every sub-environment with `full` infos, else only for those reset) and those only
-/// a reset info has (the drivers' names), for a step in which some sub-environment was reset.
-fn reset_vector_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentEnv, full: bool) -> PyResult<()> {
+/// reset's; present for every sub-environment with `full` infos, else only for those reset) and, in a step
+/// that reset some sub-environment, those only a reset info has (the drivers' names).
+fn state_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentEnv, full: bool) -> PyResult<()> {
+    let any_reset = batch.last_step().infos.iter().any(Option::is_none);
+    if !full && !any_reset {
+        return Ok(());
+    }
     /// Where a sub-environment's entries come from.
     enum Source<'a> {
         Stepped(&'a StepInfo),
@@ -256,6 +253,9 @@ fn reset_vector_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &Batc
     );
     masked!(d, &present, "ev_state", rows(py, &sources, state(Role::Ev))?);
     masked!(d, &present, "tv_state", rows(py, &sources, state(Role::Tv))?);
+    if !any_reset {
+        return Ok(());
+    }
     let reset = PyArray1::from_iter(py, batch.last_step().infos.iter().map(Option::is_none));
     let driver = |role: Role| -> Vec<Py<PyAny>> {
         batch

@@ -134,11 +134,13 @@ impl PyMpc {
 
     /// Solves one MPC problem.
     ///
-    /// :param state: the vehicle's ``(x, y, psi, v)`` (m, m, rad, m/s).
+    /// :param state: the vehicle's ``(x, y, psi, v)`` (m, m, rad, m/s): coordinates within 1e9 m, ``|psi| <=
+    ///     pi`` (wrap it), ``0 <= v <= 1e6`` (a ``ConfigError`` names ``state`` otherwise).
     /// :param prediction: the other vehicle's predicted centre ``(N, 2)`` for steps ``k = 1..N`` (or
     ///     ``(N + 1, 2)`` starting with its position now, which is dropped); ``None``: no safety constraint.
-    /// :param y_ref: reference lateral position, metres (default: the middle lane's centre, 7.875).
-    /// :param v_ref: reference speed, m/s (default 20).
+    /// :param y_ref: reference lateral position, metres, within 1e9 m (default: the middle lane's centre,
+    ///     7.875).
+    /// :param v_ref: reference speed, ``0 ..= 1e6`` m/s (default 20).
     /// :param previous_input: ``(a, delta)`` applied in the last period (for the rate penalties).
     /// :param warm_start: ``False`` forgets the previous call (its plan and active set), as at an
     ///     episode's start.

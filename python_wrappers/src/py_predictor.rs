@@ -81,7 +81,7 @@ impl PyPredictor {
             .call_method1(pyo3::intern!(py, "predict"), (argument,))
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict raised {e}"), e))?;
         let expected = || expected_shape("", request);
-        self.check_real(py, &value, expected)?;
+        let value = self.real_array(py, value, expected)?;
         let array: PyArrayLike2<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
@@ -123,7 +123,7 @@ impl PyPredictor {
             .call_method1(pyo3::intern!(py, "predict_batch"), (arguments,))
             .map_err(|e| PredictorError::failed_with(&self.name, format!("predict_batch raised {e}"), e))?;
         let expected = || expected_shape(&format!("{count}, "), &first);
-        self.check_real(py, &value, expected)?;
+        let value = self.real_array(py, value, expected)?;
         let array: PyArrayLike3<'_, f64, AllowTypeChange> =
             value.extract().map_err(|_| self.not_an_array(py, &value, expected()))?;
         let view = array.as_array();
@@ -133,33 +133,35 @@ impl PyPredictor {
         view.outer_iter().enumerate().map(|(i, rows)| self.finite_rows(rows, &format!("request {i}, "))).collect()
     }
 
-    /// Refuses an answer of numbers that are not real (complex, strings, bools), which numpy would turn into
-    /// floats only by dropping an imaginary part or parsing text; one numpy cannot read as an array at
-    /// all, or only as a scalar, is left to the conversion, whose error says more.
-    fn check_real(
+    /// `value` as the array to read the answer from, refused if its numbers are not real (complex,
+    /// strings, bools), which numpy would turn into floats only by dropping an imaginary part or parsing
+    /// text. A non-array is converted here once; one numpy cannot convert, or only to a scalar, and
+    /// object arrays are passed on to the conversion to floats, whose error says more.
+    fn real_array<'py>(
         &self,
-        py: Python<'_>,
-        value: &Bound<'_, PyAny>,
+        py: Python<'py>,
+        value: Bound<'py, PyAny>,
         expected: impl Fn() -> String,
-    ) -> Result<(), PredictorError> {
-        let converted;
-        let array = match value.cast::<PyUntypedArray>() {
-            Ok(array) => array,
-            Err(_) => {
-                let numpy = py.import("numpy");
-                let Ok(array) = numpy.and_then(|numpy| numpy.call_method1("asarray", (value,))) else { return Ok(()) };
-                converted = array;
-                let Ok(array) = converted.cast::<PyUntypedArray>() else { return Ok(()) };
-                array
+    ) -> Result<Bound<'py, PyAny>, PredictorError> {
+        let array = if value.cast::<PyUntypedArray>().is_ok() {
+            value.clone()
+        } else {
+            match py.import("numpy").and_then(|numpy| numpy.call_method1("asarray", (&value,))) {
+                Ok(array) => array,
+                Err(_) => return Ok(value),
             }
         };
-        match array.dtype().kind() {
-            // A scalar (a str, None) is described better by the shape error that follows.
-            _ if array.ndim() == 0 => Ok(()),
-            b'f' | b'i' | b'u' => Ok(()),
-            _ => {
-                Err(self.fail(format!("{}, got an array of dtype {} (real numbers needed)", expected(), array.dtype())))
-            }
+        let Ok(untyped) = array.cast::<PyUntypedArray>() else { return Ok(value) };
+        if untyped.ndim() == 0 {
+            return Ok(value);
+        }
+        match untyped.dtype().kind() {
+            b'f' | b'i' | b'u' | b'O' => Ok(array.clone()),
+            _ => Err(self.fail(format!(
+                "{}, got an array of dtype {} (real numbers needed)",
+                expected(),
+                untyped.dtype()
+            ))),
         }
     }
 

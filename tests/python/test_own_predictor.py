@@ -1270,7 +1270,8 @@ def test_an_interrupt_stops_an_evaluation_within_a_few_calls_of_its_episodes_und
     Interrupting.calls_of_all_copies[0] = 0
     with pytest.raises(KeyboardInterrupt):
         evaluate([], predictors={"i": Interrupting()}, episodes=49, progress=False)
-    # The whole run would make ~2500 calls (50 episodes of 50 steps, ~5 s); the interrupt is seen within
-    # the main thread's next look (50 ms: ~25 calls), after which every episode under way stops at its
-    # next step.
+    # The whole run would make about 2500 calls (50 episodes of up to 50 steps). The interrupt is seen at
+    # the main thread's next look for signals, a few predictor calls later, and every episode under way
+    # then stops at its next step; an interrupt seen only at the end of a chunk of 50 episodes would
+    # come after all of them.
     assert Interrupting.calls_of_all_copies[0] < 20 + 200

@@ -102,7 +102,7 @@ fn write_split_npz(split: &Split, file: std::fs::File) -> anyhow::Result<()> {
     }
     let calibration = serde_json::to_value(split.train.calibration)?.as_str().unwrap_or_default().to_owned();
     arrays.push(("dt_s".into(), NpyArray::F64Scalar(predictor::dataset::SAMPLE_DT_S)));
-    arrays.push(("lane_count".into(), NpyArray::F64Scalar(split.train.lanes.lane_count as f64)));
+    arrays.push(("lane_count".into(), NpyArray::I64Scalar(split.train.lanes.lane_count as i64)));
     arrays.push(("lane_width_m".into(), NpyArray::F64Scalar(split.train.lanes.lane_width)));
     arrays.push(("calibration".into(), NpyArray::Text(calibration)));
     write_npz(std::io::BufWriter::new(file), &arrays)

@@ -37,7 +37,8 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
     let de = &mut serde_json::Deserializer::from_str(&text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let at = e.path().to_string();
-        let where_ = if at == "." { String::new() } else { format!(" at `{at}`") };
+        // "." is the whole input, "?" a position the parser did not reach (a truncated file).
+        let where_ = if at == "." || at == "?" { String::new() } else { format!(" at `{at}`") };
         anyhow::anyhow!("invalid JSON in {}{where_}: {}", path.display(), e.inner())
     })
 }

@@ -12,6 +12,18 @@ pub struct TrainPredictorArgs {
     args: Vec<String>,
 }
 
+/// An error whose message has been printed already: `main` ends with its exit code and prints nothing.
+#[derive(Debug)]
+pub struct ExitWith(pub u8);
+
+impl std::fmt::Display for ExitWith {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "exit code {}", self.0)
+    }
+}
+
+impl std::error::Error for ExitWith {}
+
 /// Runs the trainer binary that sits next to this one; it links libtorch, which `lanechange` must not.
 pub fn run(args: TrainPredictorArgs) -> anyhow::Result<()> {
     let me = std::env::current_exe().context("cannot locate the lanechange binary")?;
@@ -30,7 +42,7 @@ pub fn run(args: TrainPredictorArgs) -> anyhow::Result<()> {
     match status.code() {
         Some(0) => Ok(()),
         // The trainer has printed its own error: end with its exit code, adding nothing.
-        Some(code) => std::process::exit(code),
+        Some(code) => Err(ExitWith(u8::try_from(code).unwrap_or(1)).into()),
         None => bail!("lanechange-train was stopped ({status})"),
     }
 }

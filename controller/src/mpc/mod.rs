@@ -6,13 +6,15 @@
 mod request;
 mod solvers;
 
-pub use request::{MpcRequest, MpcSolution, MpcStatus, MAX_POSITION_M, MAX_STATE_SPEED_M_S};
+pub use request::{
+    is_reachable, reachable_rule, MpcRequest, MpcSolution, MpcStatus, MAX_POSITION_M, MAX_STATE_SPEED_M_S,
+};
 use solvers::QpSolvers;
 pub use solvers::SolverState;
 
 use std::time::Instant;
 
-use crate::config::{LinearizationMode, MpcConfig, MAX_SPEED_M_S};
+use crate::config::{LinearizationMode, MpcConfig};
 use crate::error::ControllerError;
 use crate::linear_model::DiscreteLinearModel;
 use crate::model::{ControlInput, VehicleState};
@@ -376,19 +378,10 @@ impl Mpc {
 
     fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
         let n = self.config.horizon;
-        let s = r.state;
-        let state_valid = s.is_finite()
-            && s.x.abs() <= MAX_POSITION_M
-            && s.y.abs() <= MAX_POSITION_M
-            && s.psi.abs() <= std::f64::consts::PI
-            && (0.0..=MAX_STATE_SPEED_M_S).contains(&s.v);
-        if !state_valid {
+        if !is_reachable(&r.state) {
             return Err(ControllerError::invalid_request(
                 "state",
-                format!(
-                    "must be finite with |x|, |y| <= {MAX_POSITION_M:e} m, |psi| <= pi and 0 <= v <= {MAX_STATE_SPEED_M_S:e} m/s, got {:?}",
-                    <[f64; 4]>::from(s)
-                ),
+                format!("needs {}, got {:?}", reachable_rule(), <[f64; 4]>::from(r.state)),
             ));
         }
         if !(r.y_ref.abs() <= MAX_POSITION_M) {
@@ -397,10 +390,12 @@ impl Mpc {
                 format!("must be finite and at most {MAX_POSITION_M:e} m in magnitude, got {}", r.y_ref),
             ));
         }
-        if !(0.0..=MAX_SPEED_M_S).contains(&r.v_ref) {
+        // A reference is often a vehicle's own speed (the game's model of the other vehicle), which the
+        // plant does not cap at any MPC's bound: the reachable speeds are the references' range too.
+        if !(0.0..=MAX_STATE_SPEED_M_S).contains(&r.v_ref) {
             return Err(ControllerError::invalid_request(
                 "v_ref",
-                format!("must be in 0..={MAX_SPEED_M_S} m/s (the largest speed bound), got {}", r.v_ref),
+                format!("must be in 0..={MAX_STATE_SPEED_M_S:e} m/s, got {}", r.v_ref),
             ));
         }
         for (name, points) in [

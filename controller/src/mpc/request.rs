@@ -17,6 +17,24 @@ pub const MAX_POSITION_M: f64 = 1e9;
 /// every cost of such a state is finite.
 pub const MAX_STATE_SPEED_M_S: f64 = 1e6;
 
+/// Whether a vehicle can be in `state`: finite, both coordinates within [`MAX_POSITION_M`], the heading
+/// in `[-pi, pi]` (simulations wrap it) and `0 <= v <=` [`MAX_STATE_SPEED_M_S`]. What MPC requests,
+/// scenario starts and restored snapshots are checked against ([`reachable_rule`] says it in errors).
+pub fn is_reachable(state: &VehicleState) -> bool {
+    state.is_finite()
+        && state.x.abs() <= MAX_POSITION_M
+        && state.y.abs() <= MAX_POSITION_M
+        && state.psi.abs() <= std::f64::consts::PI
+        && (0.0..=MAX_STATE_SPEED_M_S).contains(&state.v)
+}
+
+/// [`is_reachable`] in words, for the errors that refuse a state.
+pub fn reachable_rule() -> String {
+    format!(
+        "finite values with |x|, |y| <= {MAX_POSITION_M:e} m, |psi| <= pi and 0 <= v <= {MAX_STATE_SPEED_M_S:e} m/s"
+    )
+}
+
 /// What one MPC call is asked to do.
 #[derive(Debug, Clone, Copy)]
 pub struct MpcRequest<'a> {

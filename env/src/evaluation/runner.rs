@@ -52,7 +52,8 @@ const LOCKSTEP_EPISODES: usize = 1024;
 impl Evaluation<'_> {
     /// Each episode's metrics, the episodes run in parallel; `on_episode` is called after each. An error is
     /// the one of the first failing episode in the order of the seeds (the paper scenario first), whichever
-    /// thread met it first, so a run reports the same error every time.
+    /// thread met it first, so a run reports the same error every time: the episodes after a failing one
+    /// stop, those before it run to their end (one of them may fail too).
     pub fn run(&self, on_episode: impl Fn() + Sync) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         self.run_until(&AtomicBool::new(false), on_episode)
     }
@@ -142,12 +143,18 @@ impl Evaluation<'_> {
                 for (i, positions) in asking.into_iter().zip(answers) {
                     runs[i].sim.supply_prediction(Role::Ev, positions).map_err(|e| runs[i].job.note(e))?;
                 }
-                runs.par_iter_mut().filter(|r| !r.done).try_for_each(|r| -> Result<(), crate::EnvError> {
-                    let record = r.sim.step(None, None).map_err(|e| r.job.note(e))?;
-                    r.done = record.terminated;
-                    r.trajectory.push(record);
-                    Ok(())
-                })?;
+                // Every episode takes the step, and the error reported is the first in seed order.
+                let stepped: Vec<Result<(), crate::EnvError>> = runs
+                    .par_iter_mut()
+                    .filter(|r| !r.done)
+                    .map(|r| {
+                        let record = r.sim.step(None, None).map_err(|e| r.job.note(e))?;
+                        r.done = record.terminated;
+                        r.trajectory.push(record);
+                        Ok(())
+                    })
+                    .collect();
+                stepped.into_iter().collect::<Result<(), _>>()?;
                 if runs.iter().all(|r| r.done) {
                     break;
                 }

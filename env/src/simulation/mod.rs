@@ -141,8 +141,8 @@ impl Simulation {
                 return Err(EnvError::config(
                     "tv_driver",
                     format!(
-                        "`{}` and `{}` both read the other vehicle's true future, which each finds by simulating the \
-                         other ahead: two such drivers cannot face each other",
+                        "the EV's `{}` and the TV's `{}` both read the other vehicle's true future, which each finds \
+                         by simulating the other ahead: two such drivers cannot face each other",
                         ev.name(),
                         tv.name()
                     ),

@@ -268,15 +268,24 @@ def positive_float_argument(text: str) -> float:
 
 
 def writable_path(text: str) -> Path:
-    """An ``argparse`` type: a file path that can be written, checked (its folder made, the file opened for
-    appending) before any work, so that a long run does not end in an unwritable path."""
+    """An ``argparse`` type: a file path that can be written, checked before any work (so that a long run
+    does not end in an unwritable path) by opening it for appending, its folders made for the test; what
+    the test made is removed again, so a run refused later leaves nothing behind."""
     path = Path(text)
+    made = [p for p in reversed(path.absolute().parents) if not p.exists()]
+    existed = path.exists()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("a"):
             pass
     except OSError as e:
         raise argparse.ArgumentTypeError(f"cannot write {path}: {e.strerror or e}") from None
+    finally:
+        if not existed and path.is_file():
+            path.unlink()
+        for folder in reversed(made):
+            if folder.is_dir():
+                folder.rmdir()
     return path
 
 

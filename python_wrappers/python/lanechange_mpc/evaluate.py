@@ -57,12 +57,7 @@ def evaluate_drivers(
     from tqdm import tqdm
 
     config = None if sim_config is None else json.dumps(sim_config)
-    episodes, seed = integer_argument("episodes", episodes), integer_argument("seed", seed)
-    if not 0 <= episodes <= MAX_EPISODES:
-        raise _core.ConfigError(f"invalid argument `episodes`: must be in 0..={MAX_EPISODES}, got {episodes}")
-    if not 0 <= seed <= seed + max(episodes, 1) - 1 <= 2**64 - 1:
-        raise _core.ConfigError(f"invalid argument `seed`: the seeds from {seed} on ({episodes} of them) must be in 0..={2**64 - 1}")
-    seeds = list(range(seed, seed + episodes))
+    seeds = seed_list(integer_argument("seed", seed), integer_argument("episodes", episodes))
     rows: list[str | MpcDriver] = list(drivers)
     if not isinstance(predictors, (dict, type(None))):
         raise TypeError(f"argument `predictors` must be a dict {{name: predictor}}, got {type(predictors).__name__}")
@@ -71,6 +66,10 @@ def evaluate_drivers(
             raise TypeError(f"the keys of `predictors` name result rows: non-empty strs, got {name!r}")
         rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
     if isinstance(tv_driver, MpcDriver):
+        if any(isinstance(row, MpcDriver) and row.name == tv_driver.name for row in rows):
+            raise _core.ConfigError(
+                f"invalid argument `tv_driver`: {tv_driver.name!r} is also an EV row; give the TV's MpcDriver a `name` of its own"
+            )
         tv_name, tv_specs = tv_driver.name, [tv_driver.spec()]
     elif isinstance(tv_driver, str):
         tv_name, tv_specs = tv_driver, []
@@ -110,6 +109,16 @@ def evaluate_drivers(
                 bar.update(len(chunk) + int(paper))
             results.append((name, metrics))
     return results
+
+
+def seed_list(seed: int, episodes: int) -> list[int]:
+    """The ``episodes`` seeds from ``seed`` on; a ``ConfigError`` naming the argument if the count is out of
+    range or a seed would not be a ``u64``."""
+    if not 0 <= episodes <= MAX_EPISODES:
+        raise _core.ConfigError(f"invalid argument `episodes`: must be in 0..={MAX_EPISODES}, got {episodes}")
+    if not 0 <= seed <= seed + max(episodes, 1) - 1 <= 2**64 - 1:
+        raise _core.ConfigError(f"invalid argument `seed`: the {episodes} seeds from {seed} on must be in 0..={2**64 - 1}")
+    return list(range(seed, seed + episodes))
 
 
 def evaluate(
@@ -209,8 +218,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     )
     parser.add_argument("--out", type=Path, default=Path("out/evaluation"), help="output folder")
     args = parser.parse_args(argv)
-    if args.seed + max(args.episodes, 1) - 1 > 2**64 - 1:
-        parser.error(f"argument --seed: {args.seed} with {args.episodes} episodes runs past the last seed, {2**64 - 1}")
+    try:
+        seed_list(args.seed, args.episodes)
+    except _core.ConfigError as e:
+        parser.error(f"argument --seed: {e}")
     drivers = [d for d in args.drivers.split(",") if d]
     repeated = next((d for i, d in enumerate(drivers) if d in drivers[:i]), None)
     if repeated is not None:

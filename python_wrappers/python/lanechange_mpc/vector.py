@@ -59,7 +59,8 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         states = [core.vehicle_states(i) for i in range(self.num_envs)]
         infos: dict[str, Any] = {}
         for key in states[0]:
-            infos[key] = np.array([state[key] for state in states])
+            # Names as an object array, as the autoreset steps' infos and Gymnasium's vector forms hold them.
+            infos[key] = np.array([state[key] for state in states], dtype=object if isinstance(states[0][key], str) else None)
             infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
         return obs, infos
 
