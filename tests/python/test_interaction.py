@@ -142,3 +142,18 @@ def test_a_reactive_driver_on_a_users_predictor_equals_the_built_in_one():
         runs.append(np.array(states))
     np.testing.assert_allclose(runs[1], runs[0], rtol=0, atol=1e-9)
     assert np.ptp(runs[0][:, 1]) > 1.0, "the TV changed lanes in this episode"
+
+
+def test_the_game_tv_faces_an_agent_faster_than_any_mpc_speed_bound() -> None:
+    # The plant does not cap an agent's speed; the game driver's model of it starts at that speed.
+    from lanechange_mpc.env import LaneChangeEnv
+
+    env = LaneChangeEnv(tv_driver="game_mpc", max_episode_steps=400)
+    env.reset(seed=0)
+    speed = 0.0
+    for _ in range(130):
+        _, _, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
+        speed = info["ev_state"][3]
+        if terminated or truncated:
+            break
+    assert speed > 150.0, "the agent got past every MPC speed bound without the game driver failing"
