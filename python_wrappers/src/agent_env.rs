@@ -30,8 +30,9 @@ pub(crate) fn vehicle_states_dict<'py>(py: Python<'py>, sim: &env::Simulation) -
 /// `(observation, reward, terminated, truncated, info)` of a single agent's step.
 type OneStepResult<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, Bound<'py, PyDict>);
 
-/// `(observations, rewards, terminated, truncated, info)` of one step.
-type StepResult<'py> = (Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, bool, Bound<'py, PyDict>);
+/// `(observations, rewards, terminated, truncated, infos)` of one step, an observation, reward and info
+/// per agent (each info its own dict, so that one agent's wrapper editing it leaves the other's alone).
+type StepResult<'py> = (Vec<Bound<'py, PyArray1<f32>>>, Vec<f64>, bool, bool, Vec<Bound<'py, PyDict>>);
 
 fn role(name: &str) -> PyResult<Role> {
     match name {
@@ -52,9 +53,9 @@ fn scenario(name: Option<&str>) -> PyResult<Option<Scenario>> {
 }
 
 fn step_result<'py>(py: Python<'py>, step: env::agent::AgentStep, options: InfoOptions) -> PyResult<StepResult<'py>> {
-    let info = info_dict(py, &step.info, options)?;
+    let infos = step.observations.iter().map(|_| info_dict(py, &step.info, options)).collect::<PyResult<_>>()?;
     let obs = step.observations.into_iter().map(|o| arrays::observation(py, o)).collect();
-    Ok((obs, step.rewards, step.terminated, step.truncated, info))
+    Ok((obs, step.rewards, step.terminated, step.truncated, infos))
 }
 
 fn one_step_result<'py>(

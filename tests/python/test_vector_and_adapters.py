@@ -457,3 +457,23 @@ def test_every_batched_form_refuses_a_step_before_its_first_reset() -> None:
         sb3.step(np.zeros((2, 2), np.float32))
     sb3.reset()
     sb3.step(np.zeros((2, 2), np.float32))
+
+
+def test_the_pettingzoo_agents_own_their_infos_and_bad_calls_are_refused_by_name() -> None:
+    env = lanechange_mpc.parallel_env()
+    assert env.observation_names == gym.make("LaneChangeMPC-v0").unwrapped.observation_names
+    _, infos = env.reset(seed=0)
+    infos["ev"]["ev_state"][1] = -999.0
+    assert infos["tv"]["ev_state"][1] != -999.0, "each agent's reset info is its own"
+    _, _, _, _, infos = env.step({"ev": np.zeros(2), "tv": np.zeros(2)})
+    infos["ev"]["stage_costs"][1] = -1.0
+    assert infos["tv"]["stage_costs"][1] != -1.0 and infos["ev"].keys() == infos["tv"].keys()
+    for bad in ([np.zeros(2), np.zeros(2)], None, np.zeros((2, 2))):
+        with pytest.raises(lanechange_mpc.InvalidActionError, match=r"a dict \{agent: action\}"):
+            env.step(bad)
+    state = env.get_state()
+    state["agents"] = ["ev"]
+    with pytest.raises(lanechange_mpc.ConfigError, match="`agents`"):
+        lanechange_mpc.parallel_env().set_state(state)
+    env.close()
+    assert env.agents == [], "a closed environment has no agent playing"

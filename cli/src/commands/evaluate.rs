@@ -62,10 +62,9 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summaries)?);
     } else {
         println!(
-            "{} seeded episodes (seeds {}..{}){} of {} steps, EV MPC preset {}, TV driver {}:\n",
+            "{} seeded episodes (seeds {}){} of {} steps, EV MPC preset {}, TV driver {}:\n",
             args.run.episodes,
-            args.run.seed,
-            args.run.seed + args.run.episodes,
+            super::seed_span(&seeds),
             if args.no_paper { "" } else { " + the paper scenario" },
             args.run.steps,
             args.ev.ev_mpc.as_deref().unwrap_or(if args.run.config.is_some() { "from --config" } else { "paper" }),

@@ -180,10 +180,9 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     println!(
-        "{} seeded episodes (seeds {}..{}) + the paper scenario, {} planned cut-ins, EV MPC preset {}:\n",
+        "{} seeded episodes (seeds {}) + the paper scenario, {} planned cut-ins, EV MPC preset {}:\n",
         args.run.episodes,
-        args.run.seed,
-        args.run.seed + args.run.episodes, // checked by `seeds`
+        super::seed_span(&seeds),
         if args.every_cut_in { "every" } else { "gap-accepted" },
         args.ev_mpc
     );

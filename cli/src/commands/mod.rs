@@ -108,6 +108,14 @@ pub fn episode_steps() -> clap::builder::RangedU64ValueParser<usize> {
     clap::builder::RangedU64ValueParser::new().range(1..=env::agent::MAX_EPISODE_STEPS as u64)
 }
 
+/// The seeds of `seeds` (consecutive) as a header shows them: `first..=last`, or `none`.
+pub fn seed_span(seeds: &[u64]) -> String {
+    match (seeds.first(), seeds.last()) {
+        (Some(first), Some(last)) => format!("{first}..={last}"),
+        _ => "none".to_owned(),
+    }
+}
+
 /// The `count` seeds from `first` on, or an error naming `--seed` if the last does not fit a `u64`.
 pub fn seed_range(first: u64, count: u64) -> anyhow::Result<Vec<u64>> {
     match first.checked_add(count.saturating_sub(1)) {

@@ -33,7 +33,8 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         self._last_rewards: list[float | None] = [None, None]
         setup = self._build(self.possible_agents, options, render_mode)
         self.max_episode_steps = setup.options.max_episode_steps
-        self._observation_space, _ = observation_spec(self._core)
+        #: Names of the observation entries (the same for both agents, each ego-centric).
+        self._observation_space, self.observation_names = observation_spec(self._core)
         self._action_space = setup.action_space
         self._np_random: np.random.Generator | None = None
 
@@ -63,12 +64,14 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             raise
         self.agents = list(self.possible_agents)
         # The single environment's reset info (both states, time, step, drivers), for each agent.
-        states = self._open_core().vehicle_states()
-        return dict(zip(self.agents, obs)), {a: dict(states) for a in self.agents}
+        # Each agent's its own dict (a wrapper editing one leaves the other's alone).
+        return dict(zip(self.agents, obs)), {a: self._open_core().vehicle_states() for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise _core.EpisodeStateError("call reset() before step() (no episode has started, the last one has ended, or its reset failed)")
+        if not isinstance(actions, dict):
+            raise _core.InvalidActionError(f"actions must be a dict {{agent: action}} for the agents {self.agents}, got {type(actions).__name__}")
         missing = set(self.agents) - set(actions)
         if missing:
             raise _core.InvalidActionError(f"missing actions for {sorted(missing)}")
@@ -76,7 +79,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         if unknown:
             raise _core.InvalidActionError(f"actions for agents that are not playing: {sorted(map(str, unknown))}; the agents are {self.agents}")
         ordered = [actions[agent] for agent in self.possible_agents]
-        obs, rewards, terminated, truncated, info = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
+        obs, rewards, terminated, truncated, infos = self._step_agents(ordered, [f"action of {agent!r}" for agent in self.possible_agents])
         self._last_rewards = list(rewards)
         agents = list(self.agents)
         if terminated or truncated:
@@ -86,7 +89,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             {a: float(r) for a, r in zip(agents, rewards)},
             {a: bool(terminated) for a in agents},
             {a: bool(truncated) for a in agents},
-            {a: dict(info) for a in agents},
+            dict(zip(agents, infos)),
         )
 
     def baseline_action(self, agent: str, driver: str) -> np.ndarray:
@@ -112,8 +115,18 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
         return core.render_rgb(*self.render_size, hud)
 
     def close(self) -> None:
-        """Frees the Rust core: afterwards ``reset`` and ``step`` raise ``EpisodeStateError``."""
+        """Frees the Rust core: afterwards ``reset`` and ``step`` raise ``EpisodeStateError`` (and no agent
+        is playing)."""
         self._core = None
+        self.agents = []
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """As for every form (:meth:`lanechange_mpc._form.RustForm.set_state`); the snapshot's ``agents``
+        must be both or none (between episodes), as only this form's steps leave them."""
+        agents = state.get("agents") if isinstance(state, dict) else None
+        if agents not in ([], self.possible_agents):
+            raise _core.ConfigError(f"invalid environment state: its `agents` must be [] or {self.possible_agents}, got {agents!r}")
+        super().set_state(state)
 
 
 def parallel_env(**kwargs: Any) -> LaneChangeParallelEnv:
