@@ -284,48 +284,48 @@ fn counting_registry(driver: CountingDriver) -> env::DriverRegistry {
     registry
 }
 
-#[test]
-fn an_evaluation_reports_the_first_failing_episode_in_seed_order_whichever_thread_met_it() {
-    let calls = Arc::new(AtomicUsize::new(0));
-    let registry = counting_registry(CountingDriver { calls, in_episode: 0, fails: true, stop: None });
+/// `run` of the evaluation of the MPC EV against `driver` as the TV over `seeds` (and the paper scenario
+/// with `include_paper`), `steps` each, on a pool of two threads.
+fn against_counting_tv<R: Send>(
+    driver: CountingDriver,
+    seeds: &[u64],
+    steps: usize,
+    include_paper: bool,
+    run: impl Fn(&env::evaluation::Evaluation<'_>) -> R + Send + Sync,
+) -> R {
+    let registry = counting_registry(driver);
     let (config, mpc, counting) =
         (env::SimConfig::default(), env::DriverKind::Mpc.into(), env::DriverName::from("counting"));
-    let seeds: Vec<u64> = (7..39).collect();
     let evaluation = env::evaluation::Evaluation {
         config: &config,
         ev: &mpc,
         tv: &counting,
         registry: &registry,
-        seeds: &seeds,
-        steps: 10,
-        include_paper: false,
+        seeds,
+        steps,
+        include_paper,
     };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    for _ in 0..8 {
-        let error = pool.install(|| evaluation.run(|| {})).expect_err("every episode fails").to_string();
-        assert!(error.contains("third decision") && error.contains("seed 7)"), "{error}");
-    }
+    rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| run(&evaluation))
+}
+
+#[test]
+fn an_evaluation_reports_the_first_failing_episode_in_seed_order_whichever_thread_met_it() {
+    let driver = CountingDriver { calls: Arc::new(AtomicUsize::new(0)), in_episode: 0, fails: true, stop: None };
+    let seeds: Vec<u64> = (7..39).collect();
+    against_counting_tv(driver, &seeds, 10, false, |evaluation| {
+        for _ in 0..8 {
+            let error = evaluation.run(|| {}).expect_err("every episode fails").to_string();
+            assert!(error.contains("third decision") && error.contains("seed 7)"), "{error}");
+        }
+    });
 }
 
 #[test]
 fn a_stopped_evaluation_ends_within_a_control_period_of_each_episode_under_way() {
     let (calls, stop) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicBool::new(false)));
     let driver = CountingDriver { calls: calls.clone(), in_episode: 0, fails: false, stop: Some(stop.clone()) };
-    let registry = counting_registry(driver);
-    let (config, mpc, counting) =
-        (env::SimConfig::default(), env::DriverKind::Mpc.into(), env::DriverName::from("counting"));
     let seeds: Vec<u64> = (0..16).collect();
-    let evaluation = env::evaluation::Evaluation {
-        config: &config,
-        ev: &mpc,
-        tv: &counting,
-        registry: &registry,
-        seeds: &seeds,
-        steps: 50,
-        include_paper: true,
-    };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    let result = pool.install(|| evaluation.run_until(&stop, || {}));
+    let result = against_counting_tv(driver, &seeds, 50, true, |evaluation| evaluation.run_until(&stop, || {}));
     assert!(matches!(&result, Err(env::EnvError::State(m)) if m.contains("stopped")), "{result:?}");
     // The fifth decision sets the flag; each of the two threads takes at most one more step.
     assert!(calls.load(Ordering::SeqCst) <= 5 + 2, "{} decisions after the stop", calls.load(Ordering::SeqCst));
