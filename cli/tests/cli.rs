@@ -137,6 +137,18 @@ fn mpc_accepts_config_overrides_and_linearization_points() {
     let json: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["inputs"].as_array().unwrap().len(), 5);
     assert_eq!(json["linearization_points"], serde_json::json!(points));
+    // A preset name stands for its fields, as in a SimConfig.
+    let plain = serde_json::json!({"state": [28.0, 7.875, 0.05, 20.0], "y_ref": 5.0, "v_ref": 22.0});
+    let (mut by_name, mut by_fields) = (plain.clone(), plain.clone());
+    by_name["config"] = serde_json::json!("defensive");
+    by_fields["config"] = serde_json::to_value(controller::MpcConfig::defensive()).unwrap();
+    let inputs = |p: &Value| -> Value {
+        let out = solve(&p.to_string());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<Value>(&out.stdout).unwrap()["inputs"].clone()
+    };
+    assert_eq!(inputs(&by_name), inputs(&by_fields));
+    assert_ne!(inputs(&by_name), inputs(&plain), "the preset is not the default config");
 }
 
 #[test]

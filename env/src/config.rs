@@ -64,7 +64,7 @@ impl Default for SimConfig {
 
 /// An [`MpcConfig`] given by its fields, or by the name of one of [`MpcConfig::preset_names`]. A visitor rather
 /// than an intermediate JSON value, so that errors inside the fields keep their path (`ev_mpc.horizon`).
-pub(crate) fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<MpcConfig, D::Error> {
+pub fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<MpcConfig, D::Error> {
     struct PresetOrFields;
 
     impl<'de> serde::de::Visitor<'de> for PresetOrFields {

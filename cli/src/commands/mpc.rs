@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Args)]
 pub struct MpcArgs {
     /// Problem JSON: {"state": [x, y, psi, v], "y_ref": m, "v_ref": m/s, "tv_positions"?: N x [x, y],
-    /// "linearization_points"?: N x [x, y], "previous_input"?: [a, delta], "config"?: {MPC config fields}}.
+    /// "linearization_points"?: N x [x, y], "previous_input"?: [a, delta], "config"?: {MPC config fields} or a preset name}.
     #[arg(long)]
     problem: PathBuf,
 }
@@ -28,7 +28,7 @@ struct Problem {
     linearization_points: Option<Vec<[f64; 2]>>,
     #[serde(default)]
     previous_input: Option<ControlInput>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "env::mpc_config_or_preset")]
     config: MpcConfig,
 }
 

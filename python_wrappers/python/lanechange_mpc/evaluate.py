@@ -245,7 +245,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     try:
         results = evaluate_drivers(drivers, args.episodes, args.seed, args.steps, args.tv_driver, sim_config=sim_config, predictors=predictors)
     except _core.ConfigError as e:
-        parser.error(str(e))
+        # The core names its config fields; a user of this command gave flags.
+        flags = {"`ev_driver`": "--drivers", "`tv_driver`": "--tv-driver", "`seed`": "--seed", "`episodes`": "--episodes"}
+        flag = next((f for field, f in flags.items() if field in str(e)), None)
+        parser.error(f"argument {flag}: {e}" if flag else str(e))
     summaries = write_results(results, args.out)
     print(terminal_table(summaries))
     print(f"wrote {args.out}/results.csv, results.md (every column), episodes.json, distributions.png")
