@@ -195,7 +195,7 @@ impl AgentEnv {
     /// Starts an episode; returns one observation per agent.
     #[pyo3(signature = (seed = None, scenario = None))]
     fn reset<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         seed: Option<u64>,
         scenario: Option<&str>,
@@ -209,7 +209,7 @@ impl AgentEnv {
 
     /// Applies one normalised action per agent; returns ``(observations, rewards, terminated,
     /// truncated, info)`` (truncated after ``max_episode_steps``).
-    fn step<'py>(&mut self, py: Python<'py>, actions: Vec<[f64; 2]>) -> PyResult<StepResult<'py>> {
+    fn step<'py>(&self, py: Python<'py>, actions: Vec<[f64; 2]>) -> PyResult<StepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step(&actions)))?;
@@ -218,7 +218,7 @@ impl AgentEnv {
 
     /// The single agent's step with a float array ``(a, delta)`` (float32 or float64, shape ``(2,)``):
     /// what :meth:`step` returns, unwrapped from the per-agent lists. The Gymnasium form's hot path.
-    fn step_one<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<OneStepResult<'py>> {
+    fn step_one<'py>(&self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<OneStepResult<'py>> {
         let pair = action_pair(action)?;
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
@@ -227,7 +227,7 @@ impl AgentEnv {
     }
 
     /// The single agent's step with a meta-action index: what :meth:`step_one` returns.
-    fn step_meta_one<'py>(&mut self, py: Python<'py>, action: usize) -> PyResult<OneStepResult<'py>> {
+    fn step_meta_one<'py>(&self, py: Python<'py>, action: usize) -> PyResult<OneStepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&[action])))?;
@@ -235,7 +235,7 @@ impl AgentEnv {
     }
 
     /// Applies one meta-action index per agent (``action="meta"``); returns what :meth:`step` returns.
-    fn step_meta<'py>(&mut self, py: Python<'py>, actions: Vec<usize>) -> PyResult<StepResult<'py>> {
+    fn step_meta<'py>(&self, py: Python<'py>, actions: Vec<usize>) -> PyResult<StepResult<'py>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let step = py.detach(|| guarded(|| env.step_meta(&actions)))?;
@@ -243,7 +243,7 @@ impl AgentEnv {
     }
 
     /// The normalised action a driver (built in or registered) would take for a vehicle now.
-    fn baseline_action(&mut self, py: Python<'_>, vehicle: &str, driver: &str) -> PyResult<[f64; 2]> {
+    fn baseline_action(&self, py: Python<'_>, vehicle: &str, driver: &str) -> PyResult<[f64; 2]> {
         let (vehicle, driver) = (role(vehicle)?, DriverName::from(driver));
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;

@@ -154,7 +154,7 @@ impl BatchEnv {
     /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one
     /// seed per environment), or continues its own random stream without seeds.
     #[pyo3(signature = (seeds = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
+    fn reset<'py>(&self, py: Python<'py>, seeds: Option<Vec<u64>>) -> PyResult<Bound<'py, PyAny>> {
         let mut inner = lock(&self.inner)?;
         let env = &mut *inner;
         let obs = py.detach(|| guarded(|| env.reset(seeds.as_deref())))?;
@@ -173,7 +173,7 @@ impl BatchEnv {
     #[allow(clippy::type_complexity)]
     #[pyo3(signature = (actions, batched = None))]
     fn step<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
         batched: Option<(Bound<'py, PyAny>, String)>,
@@ -207,7 +207,7 @@ impl BatchEnv {
     #[allow(clippy::type_complexity)]
     #[pyo3(signature = (actions, batched = None))]
     fn step_meta<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         actions: Vec<usize>,
         batched: Option<(Bound<'py, PyAny>, String)>,

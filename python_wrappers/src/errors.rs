@@ -97,8 +97,18 @@ pub fn catch_panics<T>(work: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     }
 }
 
-/// The value behind a pyclass's mutex; a poisoned one (an earlier panic) is an `EpisodeStateError`.
+/// The value behind a pyclass's mutex, or an `EpisodeStateError`: while another call holds it (a step
+/// under way on another thread, or a predictor calling the environment that asked it), since waiting
+/// with the GIL held would deadlock with that call, which needs the GIL to return; or if an earlier panic
+/// poisoned it.
 pub fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
-    m.lock()
-        .map_err(|_| EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one"))
+    m.try_lock().map_err(|e| match e {
+        std::sync::TryLockError::WouldBlock => EpisodeStateError::new_err(
+            "the environment is in use by another call (a step on another thread, or a predictor calling the \
+             environment that asked it): an environment serves one call at a time",
+        ),
+        std::sync::TryLockError::Poisoned(_) => {
+            EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one")
+        }
+    })
 }

@@ -1103,7 +1103,7 @@ except lanechange_mpc.DriverError as e:
     print(type(e.__cause__).__name__, e)
 """
     out = subprocess.run([REPO / ".venv/bin/python", "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
-    assert "Peeking_mpc driver failed" in out and "borrowed" in out, out
+    assert out.startswith("EpisodeStateError ") and "Peeking_mpc driver failed" in out and "in use by another call" in out, out
 
 
 def test_an_evaluation_error_says_in_which_episode_it_happened():
