@@ -123,9 +123,8 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
     def set_state(self, state: dict[str, Any]) -> None:
         """As for every form (:meth:`lanechange_mpc._form.RustForm.set_state`); the snapshot's ``agents``
         must be both or none (between episodes), as only this form's steps leave them."""
-        agents = state.get("agents") if isinstance(state, dict) else None
-        if agents not in ([], self.possible_agents):
-            raise _core.ConfigError(f"invalid environment state: its `agents` must be [] or {self.possible_agents}, got {agents!r}")
+        if isinstance(state, dict) and state.get("agents", []) not in ([], self.possible_agents):
+            raise _core.ConfigError(f"invalid environment state: its `agents` must be [] or {self.possible_agents}, got {state['agents']!r}")
         super().set_state(state)
 
 
