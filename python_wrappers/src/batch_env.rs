@@ -161,6 +161,13 @@ impl BatchEnv {
         Ok(PyArray1::from_vec(py, obs).reshape([inner.num_envs(), inner.obs_len()])?.into_any())
     }
 
+    /// Every sub-environment's reset info (``vehicle_states``) in Gymnasium's vector layout, ``_key`` masks
+    /// included: what the vector form's ``reset`` returns, and its autoreset steps hold for the
+    /// sub-environments they reset.
+    fn reset_infos<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        crate::infos::vector_reset_infos(py, &*lock(&self.inner)?)
+    }
+
     /// ``(observations, rewards, terminated, truncated, infos)``, the infos in the layout of the autoreset
     /// mode's ecosystem: Gymnasium's dict of arrays over the environments (the single environment's keys;
     /// ``ev_state``/``tv_state`` ``(n, 4)``, ``ev_input``/``tv_input`` ``(n, 2)``, ``ev_mpc``/``tv_mpc`` dicts

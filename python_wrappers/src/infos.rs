@@ -176,7 +176,8 @@ fn vector_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv, options: InfoOption
     masked!(d, &mask, "ev_off_road", filled(py, infos, false, |i| i.record.ev_off_road));
     masked!(d, &mask, "tv_off_road", filled(py, infos, false, |i| i.record.tv_off_road));
     let full = options.level == InfoLevel::Full;
-    state_infos(py, &d, batch, full)?;
+    let reset: Vec<bool> = infos.iter().map(Option::is_none).collect();
+    state_infos(py, &d, batch, &reset, full)?;
     if !full {
         return Ok(d);
     }
@@ -201,11 +202,25 @@ fn vector_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv, options: InfoOption
     Ok(d)
 }
 
-/// The keys a reset info shares with a step's (states, time, step count: the step's values, or the
-/// reset's; present for every sub-environment with `full` infos, else only for those reset) and, in a step
-/// that reset some sub-environment, those only a reset info has (the drivers' names).
-fn state_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentEnv, full: bool) -> PyResult<()> {
-    let any_reset = batch.last_step().infos.iter().any(Option::is_none);
+/// Every sub-environment's reset info (`vehicle_states`: both states, time, step count, drivers) in
+/// Gymnasium's vector layout: a batch reset's infos.
+pub fn vector_reset_infos<'py>(py: Python<'py>, batch: &BatchAgentEnv) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    state_infos(py, &d, batch, &vec![true; batch.num_envs()], false)?;
+    Ok(d)
+}
+
+/// The keys a reset info shares with a step's (states, time, step count: the last step's values, or the
+/// reset's where `reset`; present for every sub-environment with `full` infos, else only for those reset)
+/// and, where some sub-environment was reset, those only a reset info has (the drivers' names).
+fn state_infos<'py>(
+    py: Python<'py>,
+    d: &Bound<'py, PyDict>,
+    batch: &BatchAgentEnv,
+    reset: &[bool],
+    full: bool,
+) -> PyResult<()> {
+    let any_reset = reset.contains(&true);
     if !full && !any_reset {
         return Ok(());
     }
@@ -219,9 +234,10 @@ fn state_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentE
         .infos
         .iter()
         .zip(batch.envs())
-        .map(|(info, env)| match info {
-            Some(info) => full.then_some(Source::Stepped(info)),
-            None => Some(Source::Reset(env.simulation())),
+        .zip(reset)
+        .map(|((info, env), &reset)| match info {
+            Some(info) if !reset => full.then_some(Source::Stepped(info)),
+            _ => Some(Source::Reset(env.simulation())),
         })
         .collect();
     let present = PyArray1::from_iter(py, sources.iter().map(Option::is_some));
@@ -256,21 +272,19 @@ fn state_infos<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, batch: &BatchAgentE
     if !any_reset {
         return Ok(());
     }
-    let reset = PyArray1::from_iter(py, batch.last_step().infos.iter().map(Option::is_none));
+    let reset_mask = PyArray1::from_slice(py, reset);
     let driver = |role: Role| -> Vec<Py<PyAny>> {
         batch
-            .last_step()
-            .infos
-            .iter()
-            .zip(batch.envs())
-            .map(|(info, env)| match info {
-                Some(_) => py.None(),
-                None => PyString::new(py, env.simulation().driver_name(role)).into_any().unbind(),
+            .envs()
+            .zip(reset)
+            .map(|(env, &reset)| match reset {
+                true => PyString::new(py, env.simulation().driver_name(role)).into_any().unbind(),
+                false => py.None(),
             })
             .collect()
     };
-    masked!(d, &reset, "ev_driver", PyArray1::from_vec(py, driver(Role::Ev)));
-    masked!(d, &reset, "tv_driver", PyArray1::from_vec(py, driver(Role::Tv)));
+    masked!(d, &reset_mask, "ev_driver", PyArray1::from_vec(py, driver(Role::Ev)));
+    masked!(d, &reset_mask, "tv_driver", PyArray1::from_vec(py, driver(Role::Tv)));
     Ok(())
 }
 

@@ -53,15 +53,9 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
             seeds = [None if first is None else first + i for i in range(self.num_envs)]
         super().reset(seed=seeds[0])
         obs = self._reset_batch(seeds)
-        # The single environment's reset info in Gymnasium's vector layout (an array over the
-        # sub-environments per key, with its `_key` mask).
-        core = self._open_core()
-        states = [core.vehicle_states(i) for i in range(self.num_envs)]
-        infos: dict[str, Any] = {}
-        for key in states[0]:
-            # Names as an object array, as the autoreset steps' infos and Gymnasium's vector forms hold them.
-            infos[key] = np.array([state[key] for state in states], dtype=object if isinstance(states[0][key], str) else None)
-            infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        # The single environment's reset info in Gymnasium's vector layout (from the same builder as the
+        # autoreset steps' reset infos).
+        infos = self._open_core().reset_infos()
         return obs, infos
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
