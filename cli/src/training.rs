@@ -48,7 +48,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 132, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     pub batch_size: usize,
     /// Adam's learning rate, a finite number > 0.
-    #[arg(long, default_value_t = 0.01, value_parser = positive_finite)]
+    #[arg(long, default_value_t = 0.01, value_parser = learning_rate)]
     pub learning_rate: f64,
     /// The seq2seq model also reads each history point's offset from the lane centre of the last
     /// observed point (road-aware; needs the road at run time). The shipped model does.
@@ -64,18 +64,23 @@ pub struct TrainArgs {
     pub lr_decay: Option<f64>,
 }
 
-/// `--learning-rate`: a number `TrainConfig::validate` accepts as one.
-fn positive_finite(text: &str) -> Result<f64, String> {
-    let rate = text.parse::<f64>().map_err(|e| e.to_string())?;
-    let checked = TrainConfig { learning_rate: rate, ..TrainConfig::default() }.validate();
-    checked.map(|()| rate).map_err(|e| reason_of(&e))
+/// `--learning-rate`: a rate `TrainConfig::validate` accepts.
+fn learning_rate(text: &str) -> Result<f64, String> {
+    accepted(text, |tc, rate| tc.learning_rate = rate)
 }
 
-/// `--lr-decay`: a factor `TrainConfig::validate` accepts as one.
+/// `--lr-decay`: a factor `TrainConfig::validate` accepts.
 fn decay_factor(text: &str) -> Result<f64, String> {
-    let decay = text.parse::<f64>().map_err(|e| e.to_string())?;
-    let checked = TrainConfig { lr_decay_per_epoch: decay, ..TrainConfig::default() }.validate();
-    checked.map(|()| decay).map_err(|e| reason_of(&e))
+    accepted(text, |tc, decay| tc.lr_decay_per_epoch = decay)
+}
+
+/// The number in `text` if `TrainConfig::validate` accepts the default config with it `set`, so that a
+/// flag and the library share one rule.
+fn accepted(text: &str, set: impl Fn(&mut TrainConfig, f64)) -> Result<f64, String> {
+    let value = text.parse::<f64>().map_err(|e| e.to_string())?;
+    let mut tc = TrainConfig::default();
+    set(&mut tc, value);
+    tc.validate().map(|()| value).map_err(|e| reason_of(&e))
 }
 
 /// The rule a config error states, without the field (clap names the flag).
