@@ -1,4 +1,5 @@
-//! `lanechange`: run the paper scenario, solve single MPC problems, evaluate drivers and benchmark.
+//! `lanechange`: the command line's entry point; each subcommand (paper scenario, single MPC solves, evaluation,
+//! interaction studies, benchmarks, data sets, predictions, predictor training) lives in `commands`.
 
 use std::process::ExitCode;
 
@@ -38,7 +39,18 @@ enum Command {
     TrainPredictor(commands::train_predictor::TrainPredictorArgs),
 }
 
+/// Lets the process end quietly when the reader of its output goes away (`lanechange mpc ... | head`), as
+/// Unix tools do: Rust starts with SIGPIPE ignored, so a print to the closed pipe would panic instead.
+fn end_quietly_on_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: restoring a signal's default disposition at the start of `main`, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    end_quietly_on_closed_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Paper(a) => commands::paper::run(a),

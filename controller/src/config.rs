@@ -103,11 +103,12 @@ pub struct Bounds {
     pub y_max: Option<f64>,
     /// `|psi| <= psi_max`, radians. Paper: 1.2.
     pub psi_max: f64,
-    /// Lowest speed, metres per second. Paper: 0.
+    /// Lowest speed (a soft bound, at least 0), metres per second. Paper: 0.
     pub v_min: f64,
     /// Highest speed, metres per second. Paper: 70.
     pub v_max: f64,
-    /// Lowest acceleration (strongest braking), metres per second squared. Paper: -9.
+    /// Lowest acceleration (strongest braking, below 0: the braking fallback applies it), metres per
+    /// second squared. Paper: -9.
     pub accel_min: f64,
     /// Highest acceleration, metres per second squared. Paper: 6.
     pub accel_max: f64,
@@ -213,8 +214,8 @@ pub enum OnsetHedge {
     /// The prediction alone (the paper's constraint).
     None,
     /// For `window_s` seconds after the TV's history first shows a lateral manoeuvre, the constraint uses
-    /// per step the more binding of the prediction and the constant-velocity one
-    /// ([`crate::MpcRequest::alternative_tv_positions`]): the EV is at least as cautious as the
+    /// whichever of the prediction and the constant-velocity one comes nearer to the EV, as a whole
+    /// trajectory ([`crate::MpcRequest::alternative_tv_positions`]): the EV is at least as cautious as the
     /// conventional MPC while the manoeuvre begins. A predictor that sees the true future (the oracle)
     /// is not hedged.
     ConstantVelocityWithin { window_s: f64 },
@@ -269,8 +270,8 @@ impl SafetyConfig {
 
 /// QP solver settings: which backend solves the MPC's QP, the condensed backend's settings, and
 /// clarabel's (used when `backend = "clarabel"` and whenever clarabel stands in for the condensed backend).
-/// clarabel's defaults are its own, except iterative refinement, which is off: on this QP it costs a large
-/// share of the solve time and changes `u` by less than clarabel's own tolerance (docs/architecture.md).
+/// clarabel's defaults are its own, except iterative refinement, which is off: on this QP it changes `u` by
+/// less than clarabel's own tolerance, so it would cost time for nothing (docs/architecture.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverConfig {
@@ -412,11 +413,20 @@ impl MpcConfig {
         require_ordered("bounds.y_min", y_min, "bounds.y_max", y_max)?;
         require_positive("bounds.psi_max", b.psi_max)?;
         require_ordered("bounds.v_min", b.v_min, "bounds.v_max", b.v_max)?;
+        // A vehicle never reverses, so a speed bound below 0 would never bind.
+        require_non_negative("bounds.v_min", b.v_min)?;
         require_at_most("bounds.v_min", b.v_min, MAX_SPEED_M_S)?;
         require_at_most("bounds.v_max", b.v_max, MAX_SPEED_M_S)?;
         require_ordered("bounds.accel_min", b.accel_min, "bounds.accel_max", b.accel_max)?;
         require_at_most("bounds.accel_min", b.accel_min, MAX_ACCEL_M_S2)?;
         require_at_most("bounds.accel_max", b.accel_max, MAX_ACCEL_M_S2)?;
+        // The braking fallback applies `accel_min`: it must brake.
+        if b.accel_min >= 0.0 {
+            return Err(ConfigError::new(
+                "bounds.accel_min",
+                format!("must be below 0 (braking), got {}", b.accel_min),
+            ));
+        }
         require_positive("bounds.steer_max", b.steer_max)?;
         if b.steer_max >= std::f64::consts::FRAC_PI_2 {
             return Err(ConfigError::new("bounds.steer_max", format!("must be below pi/2 rad, got {}", b.steer_max)));

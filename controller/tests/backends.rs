@@ -87,7 +87,7 @@ fn max_input_difference(a: &MpcSolution, b: &MpcSolution) -> f64 {
 
 #[test]
 fn condensed_backend_matches_tight_clarabel_on_random_requests() {
-    // Seed 2024 is the set the backend was debugged on; 31337 was never looked at before this test ran.
+    // Two seed ranges: 2024 is the set the backend was tuned on, 31337 a held-out one.
     for (seed, cases) in [(2024, 10_000), (31337, 4_000)] {
         compare_on_random_requests(seed, cases);
     }

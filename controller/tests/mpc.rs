@@ -252,6 +252,8 @@ fn every_config_field_is_validated_by_name() {
         ("bounds.psi_max", Box::new(|c| c.bounds.psi_max = 0.0)),
         ("bounds.v_min", Box::new(|c| c.bounds.v_min = 80.0)),
         ("bounds.accel_min", Box::new(|c| c.bounds.accel_min = 7.0)),
+        ("bounds.v_min", Box::new(|c| c.bounds.v_min = -10.0)),
+        ("bounds.accel_min", Box::new(|c| c.bounds.accel_min = 0.5)),
         ("bounds.steer_max", Box::new(|c| c.bounds.steer_max = 2.0)),
         ("bounds.max_lateral_accel", Box::new(|c| c.bounds.max_lateral_accel = Some(-1.0))),
         ("safety.ellipse.semi_axis_x", Box::new(|c| c.safety.ellipse.semi_axis_x = 0.0)),

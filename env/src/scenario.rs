@@ -11,6 +11,7 @@ use crate::road::Road;
 
 /// What a vehicle's driver is asked to do in an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DrivingTask {
     /// Lane the vehicle starts in.
     pub lane: usize,
@@ -42,6 +43,7 @@ impl DrivingTask {
 
 /// One episode's initial states and tasks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Scenario {
     pub ev_start: VehicleState,
     pub tv_start: VehicleState,
@@ -92,20 +94,23 @@ impl DrivingTask {
     /// Lanes of `road`, a non-negative reference speed and finite timing; an error names `prefix.field`
     /// (a scenario's task, or a driver's in a snapshot).
     pub fn validate_at(&self, prefix: &str, road: &Road) -> Result<(), EnvError> {
-        if self.lane >= road.lane_count || self.target_lane >= road.lane_count {
-            return Err(EnvError::config(
-                format!("{prefix}.target_lane"),
-                format!("road has {} lanes", road.lane_count),
-            ));
+        for (name, lane) in [("lane", self.lane), ("target_lane", self.target_lane)] {
+            if lane >= road.lane_count {
+                return Err(EnvError::config(
+                    format!("{prefix}.{name}"),
+                    format!("must be a lane of the road, 0..{}, got {lane}", road.lane_count),
+                ));
+            }
         }
         require_non_negative(format_args!("{prefix}.reference_speed"), self.reference_speed)?;
         require_at_most(format_args!("{prefix}.reference_speed"), self.reference_speed, MAX_SPEED_M_S)?;
-        let timing_valid = self.lane_change_duration_s.is_finite()
-            && self.lane_change_duration_s > 0.0
-            && self.lane_change_start_s.is_finite();
-        if !timing_valid {
-            return Err(EnvError::config(format!("{prefix}.lane_change_duration_s"), "must be finite and > 0"));
+        if !self.lane_change_start_s.is_finite() {
+            return Err(EnvError::config(
+                format!("{prefix}.lane_change_start_s"),
+                format!("must be finite, got {}", self.lane_change_start_s),
+            ));
         }
+        require_positive(format_args!("{prefix}.lane_change_duration_s"), self.lane_change_duration_s)?;
         Ok(())
     }
 }
@@ -139,7 +144,7 @@ pub struct ScenarioDistribution {
 /// start only when the EV, its new follower, keeps `min_gap_m` bumper to bumper while braking at most
 /// `max_imposed_braking_m_s2` to the TV's speed; both extrapolated at their initial speeds. Without it, a
 /// randomised TV may swerve into the EV from beside it (a TV driven by the paper's MPC reaches the next
-/// lane within ~0.6 s), which no predictor can foresee from the TV's past. The paper's scenario
+/// lane within a second), which no predictor can foresee from the TV's past. The paper's scenario
 /// satisfies it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -102,6 +102,21 @@ fn batch_autoreset_modes() {
 }
 
 #[test]
+fn a_new_batch_reset_without_seeds_plays_a_different_episode_in_each_environment() {
+    let config = AgentEnvConfig::default();
+    let mut batch = BatchAgentEnv::new(&config, 4, AutoresetMode::NextStep, &[DriverRegistry::new()]).unwrap();
+    batch.reset(None).unwrap();
+    let scenarios: Vec<Scenario> = batch.envs().map(|e| e.simulation().scenario().unwrap().clone()).collect();
+    for i in 0..4 {
+        assert!(scenarios[..i].iter().all(|s| *s != scenarios[i]), "environment {i} repeats an episode");
+    }
+    // The first environment's stream is a single environment's.
+    let mut single = AgentEnv::new(config).unwrap();
+    single.reset(None, None).unwrap();
+    assert_eq!(single.simulation().scenario(), Some(&scenarios[0]));
+}
+
+#[test]
 fn invalid_agent_configs_name_the_field() {
     let bad = [
         (AgentEnvConfig { agents: vec![], ..AgentEnvConfig::default() }, "agents"),
@@ -360,6 +375,21 @@ fn a_history_spacing_the_gru_cannot_read_is_rejected_at_construction() {
 }
 
 #[test]
+fn a_history_shorter_than_the_gru_reads_is_refused_where_a_gru_driver_is_built() {
+    let sim = env::SimConfig { history_len: 10, ..env::SimConfig::default() };
+    assert!(env::Simulation::with_drivers(sim.clone(), DriverKind::CvMpc, DriverKind::Mpc).is_ok());
+    match env::Simulation::with_drivers(sim.clone(), DriverKind::GruMpc, DriverKind::Mpc) {
+        Err(EnvError::Config { field, reason }) => {
+            assert_eq!(field, "history_len");
+            assert!(reason.contains("reads 30 points, got 10"), "{reason}");
+        }
+        other => panic!("accepted or wrong error: {:?}", other.err()),
+    }
+    let config = AgentEnvConfig { sim, action: env::agent::ActionKind::Meta, ..AgentEnvConfig::default() };
+    assert!(matches!(AgentEnv::new(config), Err(EnvError::Config { field, .. }) if field == "sim.history_len"));
+}
+
+#[test]
 fn a_single_environment_truncates_at_its_step_limit_and_a_restored_copy_too() {
     let config = AgentEnvConfig { max_episode_steps: 6, ..AgentEnvConfig::default() };
     let mut env = AgentEnv::new(config).unwrap();
@@ -565,6 +595,10 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(refused(&|v| v["surprise"] = 1.into()).contains("unknown field"));
     // Values no simulation reaches.
     assert!(refused(&|v| v["sim"]["time_s"] = (-5.0).into()).contains("state.time_s"));
+    assert!(
+        refused(&|v| v["sim"]["steps_taken"] = 1_000_000.into()).contains("state.time_s"),
+        "clock and count disagree"
+    );
     assert!(refused(&|v| v["sim"]["ev"]["state"][0] = (-1e300).into()).contains("state.ev.state"));
     assert!(refused(&|v| v["sim"]["tv"]["state"][2] = 4.0.into()).contains("state.tv.state"));
     assert!(refused(&|v| v["sim"]["tv"]["state"][3] = (-1.0).into()).contains("state.tv.state"));

@@ -61,6 +61,115 @@ fn non_finite_action_is_rejected_and_changes_nothing() {
     s.step(Some(ControlInput::ZERO), None).unwrap();
 }
 
+/// A user's driver with a bug: it answers `input`.
+#[derive(Clone)]
+struct Answering(ControlInput);
+
+impl env::Driver for Answering {
+    fn name(&self) -> &str {
+        "answering"
+    }
+
+    fn reset(&mut self, _: &DrivingTask, _: &Road) {}
+
+    fn act(&mut self, _: &env::DriverContext<'_>) -> Result<env::DriverDecision, EnvError> {
+        Ok(env::DriverDecision::input(self.0))
+    }
+
+    fn clone_box(&self) -> Box<dyn env::Driver> {
+        Box::new(self.clone())
+    }
+}
+
+/// A driver of one's own with memory: it accelerates by its count of control periods so far.
+#[derive(Clone)]
+struct Counting(u32);
+
+impl env::Driver for Counting {
+    fn name(&self) -> &str {
+        "counting"
+    }
+
+    fn reset(&mut self, _: &DrivingTask, _: &Road) {
+        self.0 = 0;
+    }
+
+    fn act(&mut self, _: &env::DriverContext<'_>) -> Result<env::DriverDecision, EnvError> {
+        self.0 += 1;
+        Ok(env::DriverDecision::input(ControlInput::new(0.1 * f64::from(self.0), 0.0)))
+    }
+
+    fn clone_box(&self) -> Box<dyn env::Driver> {
+        Box::new(self.clone())
+    }
+
+    fn state(&self) -> env::DriverState {
+        env::DriverState::Custom(self.0.to_le_bytes().to_vec())
+    }
+
+    fn set_state(&mut self, state: &env::DriverState) -> Result<(), EnvError> {
+        match state {
+            env::DriverState::Custom(bytes) if bytes.len() == 4 => {
+                self.0 = u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]);
+                Ok(())
+            }
+            other => Err(EnvError::driver("counting", format!("cannot take the state {other:?}"))),
+        }
+    }
+}
+
+#[test]
+fn a_custom_drivers_memory_travels_in_a_snapshot_as_its_own_encoding() {
+    let build = || {
+        let config = SimConfig::default();
+        let tv = DriverKind::ConstantSpeed.build(&config, Role::Tv).unwrap();
+        Simulation::new(config, Some(Box::new(Counting(0))), tv).unwrap()
+    };
+    let mut original = build();
+    original.reset(Some(5)).unwrap();
+    for _ in 0..7 {
+        original.step(None, None).unwrap();
+    }
+    let json = serde_json::to_string(&original.snapshot()).unwrap();
+    let mut restored = build();
+    restored.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+    for _ in 0..5 {
+        assert_eq!(original.step(None, None).unwrap(), restored.step(None, None).unwrap());
+    }
+}
+
+#[test]
+fn a_refused_snapshot_leaves_no_episode_under_way() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    s.reset(Some(2)).unwrap();
+    s.step(None, None).unwrap();
+    let mut snapshot = s.snapshot();
+    snapshot.tv.history.truncate(3);
+    let mut other = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    other.reset(Some(9)).unwrap();
+    assert!(other.restore(&snapshot).is_err());
+    assert!(matches!(other.step(None, None), Err(EnvError::State(_))), "a half-restored episode does not run");
+}
+
+#[test]
+fn a_driver_answering_a_non_finite_input_is_an_error_naming_it_and_moves_nothing() {
+    for input in [ControlInput::new(f64::NAN, 0.0), ControlInput::new(0.0, f64::INFINITY)] {
+        let config = SimConfig::default();
+        let tv = DriverKind::ConstantSpeed.build(&config, Role::Tv).unwrap();
+        let mut s = Simulation::new(config, Some(Box::new(Answering(input))), tv).unwrap();
+        s.reset_to(Scenario::paper()).unwrap();
+        let (ev, tv) = (s.state(Role::Ev), s.state(Role::Tv));
+        match s.step(None, None) {
+            Err(EnvError::Driver { vehicle, reason, .. }) => {
+                assert_eq!(vehicle, "answering");
+                assert!(reason.contains("non-finite input"), "{reason}");
+            }
+            other => panic!("expected a driver error, got {other:?}"),
+        }
+        assert_eq!((s.state(Role::Ev), s.state(Role::Tv), s.steps_taken()), (ev, tv, 0));
+    }
+}
+
 #[test]
 fn external_inputs_are_clipped_to_the_input_bounds() {
     let mut s = sim(DriverKind::External, DriverKind::External);
@@ -79,6 +188,20 @@ fn same_seed_gives_the_same_episode_and_different_seeds_differ() {
     };
     assert_eq!(run(42), run(42));
     assert_ne!(run(42), run(43));
+}
+
+#[test]
+fn two_runs_of_an_episode_have_equal_trajectories_whatever_their_solve_times() {
+    let mut s = sim(DriverKind::GruMpc, DriverKind::Mpc);
+    let mut run = |seed| {
+        s.reset(Some(seed)).unwrap();
+        rollout(&mut s, 20).unwrap()
+    };
+    let (first, second) = (run(42), run(42));
+    let times = |t: &Trajectory| t.ev_mpc.iter().flatten().map(|m| m.solve_time_us).collect::<Vec<_>>();
+    assert_ne!(times(&first), times(&second), "wall-clock times differ between runs");
+    assert_eq!(first, second);
+    assert_ne!(first, run(43));
 }
 
 #[test]

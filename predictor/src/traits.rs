@@ -33,8 +33,9 @@ pub struct PredictionRequest<'a> {
 }
 
 impl<'a> PredictionRequest<'a> {
-    /// A request from the TV's history and motion only: no true future, road or ego vehicle (set those
-    /// fields when they are known).
+    /// A request from the TV's history and motion only: no true future, road or ego vehicle (add those
+    /// with the `with_*` methods when they are known; a road-aware predictor such as the shipped GRU
+    /// refuses a request without [`with_lanes`](Self::with_lanes)).
     pub fn new(
         history: &'a [[f64; 2]],
         history_dt_s: f64,
@@ -55,6 +56,25 @@ impl<'a> PredictionRequest<'a> {
             ego_state: None,
             ego_history: &[],
         }
+    }
+
+    /// This request on the road `lanes`.
+    pub fn with_lanes(mut self, lanes: LaneLayout) -> Self {
+        self.lanes = Some(lanes);
+        self
+    }
+
+    /// This request with the TV's true future (for an oracle).
+    pub fn with_true_future(mut self, future: &'a [[f64; 2]]) -> Self {
+        self.true_future = Some(future);
+        self
+    }
+
+    /// This request from an ego vehicle in `state` `[x, y, psi, v]` that has driven through `history`.
+    pub fn with_ego(mut self, state: [f64; 4], history: &'a [[f64; 2]]) -> Self {
+        self.ego_state = Some(state);
+        self.ego_history = history;
+        self
     }
 
     /// The current TV position (last history point).
@@ -100,8 +120,10 @@ pub trait TrajectoryPredictor: Send {
     /// A new episode starts: a predictor that learns from its calls (a filter's estimate, a recurrent
     /// state, statistics) forgets what the last episode taught it, so that an episode's predictions do not
     /// depend on the episodes before it. Called before the episode's first [`predict`](Self::predict), not
-    /// when a snapshot is restored (the predictor then continues from the state copied with it). The
-    /// built-in predictors keep nothing between calls.
+    /// when a snapshot is restored: the predictor then continues from the state it has, which is the
+    /// original's in a copy made with `clone` (and in a Python environment's copy, which pickles its
+    /// predictors), while a Rust snapshot carries none of a predictor's memory. The built-in predictors
+    /// keep nothing between calls.
     fn reset(&mut self) -> Result<(), PredictorError> {
         Ok(())
     }

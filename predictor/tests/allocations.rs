@@ -23,8 +23,7 @@ fn a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first() {
             let h = history(15.0 + step as f64, step);
             // The MPC's horizon (10 points 0.2 s apart), then a longer one: the buffer grows once more.
             let steps = if step < 10 { 10 } else { 15 };
-            let request =
-                PredictionRequest { lanes: Some(road), ..PredictionRequest::new(&h, 0.1, 0.0, 20.0, steps, 0.2) };
+            let request = PredictionRequest::new(&h, 0.1, 0.0, 20.0, steps, 0.2).with_lanes(road);
             let ((), allocations) = allocations_of(|| gru.predict_into(&request, &mut out).expect("a valid request"));
             if step == 0 {
                 assert!(allocations > 0, "the first call sizes the output buffer (the counter counts)");

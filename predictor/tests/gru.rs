@@ -120,8 +120,7 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
     // Halfway through the paper's lane change the model finishes it in the target lane.
     let path = predictor::dataset::LaneChangePath::paper(20.0).points();
     let history = &path[11..41]; // ends at t = 4 s, the manoeuvre's midpoint
-    let request =
-        PredictionRequest { lanes: Some(PAPER_ROAD), ..PredictionRequest::new(history, 0.1, 0.0, 20.0, 10, 0.2) };
+    let request = PredictionRequest::new(history, 0.1, 0.0, 20.0, 10, 0.2).with_lanes(PAPER_ROAD);
     let predicted = gru.predict(&request).unwrap();
     // MPC step k (0.2 k s ahead) is path point 40 + 2 k.
     for k in 1..=10 {
@@ -135,12 +134,11 @@ fn shipped_model_continues_straight_driving_and_lane_changes() {
 fn gru_requests_are_validated() {
     let mut gru = GruPredictor::shipped();
     let h = straight_history(20.0, 7.875);
-    let mut request =
-        PredictionRequest { lanes: Some(PAPER_ROAD), ..PredictionRequest::new(&h, 0.2, 0.0, 20.0, 10, 0.2) };
+    let mut request = PredictionRequest::new(&h, 0.2, 0.0, 20.0, 10, 0.2).with_lanes(PAPER_ROAD);
     assert!(gru.predict(&request).unwrap_err().to_string().contains("history_dt_s"));
     request.history_dt_s = 0.1;
     request.history = &h[..10];
-    assert!(gru.predict(&request).unwrap_err().to_string().contains("needs 30 points"));
+    assert!(gru.predict(&request).unwrap_err().to_string().contains("reads 30 points, got 10"));
     let mut bad = h.clone();
     bad[3][0] = f64::NAN;
     request.history = &bad;

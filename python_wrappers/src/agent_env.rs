@@ -252,7 +252,7 @@ impl AgentEnv {
 
     /// An RGB frame, ``uint8`` of shape ``(height, width, 3)``, with ``hud`` text lines in its top-left
     /// corner.
-    #[pyo3(signature = (width = 640, height = 200, hud = Vec::new()))]
+    #[pyo3(signature = (width, height, hud = Vec::new()))]
     fn render_rgb<'py>(
         &self,
         py: Python<'py>,

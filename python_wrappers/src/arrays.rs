@@ -2,10 +2,11 @@
 
 use numpy::ndarray::{Array2, Array3};
 use numpy::{
-    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayLike1, PyArrayLike2, PyArrayLike3,
-    PyUntypedArrayMethods,
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayLike1, PyArrayLike2,
+    PyArrayLike3, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+use pyo3::types::PyBool;
 
 use crate::errors::ConfigError;
 
@@ -40,10 +41,15 @@ pub fn vector<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>>
 pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
     if value.is_instance_of::<pyo3::types::PyList>() || value.is_instance_of::<pyo3::types::PyTuple>() {
         if let Ok(values) = value.extract::<[f64; N]>() {
+            let items = value.try_iter()?.collect::<PyResult<Vec<_>>>()?;
+            if items.iter().any(|item| item.is_instance_of::<PyBool>()) {
+                return Err(not_real(value, what));
+            }
             finite(&values, what)?;
             return Ok(values);
         }
     }
+    let value = &real(value, what)?;
     let a: PyArrayLike1<'_, f64, AllowTypeChange> = value
         .extract()
         .map_err(|_| ConfigError::new_err(format!("`{what}` must be {N} numbers, got {}", describe(value))))?;
@@ -61,14 +67,17 @@ pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[
 
 /// A float array of shape `(rows, W)` (any row count when `rows` is `None`) of finite values.
 pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, what: &str) -> PyResult<Vec<[f64; W]>> {
+    let value = &real(value, what)?;
     let a: PyArrayLike2<'_, f64, AllowTypeChange> = value.extract().map_err(|_| {
         ConfigError::new_err(format!("`{what}` must be a 2-D array of numbers, got {}", describe(value)))
     })?;
     let view = a.as_array();
     let (n, w) = view.dim();
     if w != W || rows.is_some_and(|r| r != n) {
-        let expected = rows.map_or("n".to_owned(), |r| r.to_string());
-        return Err(ConfigError::new_err(format!("`{what}` must have shape ({expected}, {W}), got ({n}, {w})")));
+        return Err(ConfigError::new_err(match rows {
+            Some(r) => format!("`{what}` must have shape ({r}, {W}), got ({n}, {w})"),
+            None => format!("`{what}` must have {W} columns, got shape ({n}, {w})"),
+        }));
     }
     let out: Vec<[f64; W]> = view.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect();
     finite(out.as_flattened(), what)?;
@@ -82,16 +91,17 @@ pub fn stack<const W: usize>(
     rows: Option<usize>,
     what: &str,
 ) -> PyResult<Vec<Vec<[f64; W]>>> {
+    let value = &real(value, what)?;
     let a: PyArrayLike3<'_, f64, AllowTypeChange> = value.extract().map_err(|_| {
         ConfigError::new_err(format!("`{what}` must be a 3-D array of numbers, got {}", describe(value)))
     })?;
     let view = a.as_array();
     let (b, n, w) = view.dim();
     if b != blocks || w != W || rows.is_some_and(|r| r != n) {
-        let expected = rows.map_or("n".to_owned(), |r| r.to_string());
-        return Err(ConfigError::new_err(format!(
-            "`{what}` must have shape ({blocks}, {expected}, {W}), got ({b}, {n}, {w})"
-        )));
+        return Err(ConfigError::new_err(match rows {
+            Some(r) => format!("`{what}` must have shape ({blocks}, {r}, {W}), got ({b}, {n}, {w})"),
+            None => format!("`{what}` must have {blocks} blocks of {W} columns, got shape ({b}, {n}, {w})"),
+        }));
     }
     let out: Vec<Vec<[f64; W]>> = view
         .outer_iter()
@@ -101,6 +111,47 @@ pub fn stack<const W: usize>(
         finite(block.as_flattened(), what)?;
     }
     Ok(out)
+}
+
+/// `value` as the array to read numbers from, refused unless they are real numbers: numpy would turn
+/// complex numbers into floats by dropping their imaginary part, strings by parsing them and bools into
+/// 0 and 1. A non-array is converted here; one numpy cannot convert goes on to the caller's conversion,
+/// whose error names what came, as do object arrays (of `Decimal`s, say).
+pub fn real<'py>(value: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyAny>> {
+    let array = if value.cast::<PyUntypedArray>().is_ok() {
+        value.clone()
+    } else {
+        match value.py().import("numpy").and_then(|numpy| numpy.call_method1("asarray", (value,))) {
+            Ok(array) => array,
+            Err(_) => return Ok(value.clone()),
+        }
+    };
+    match array.cast::<PyUntypedArray>() {
+        Ok(untyped) if !holds_real_numbers(untyped) => Err(not_real(value, what)),
+        Ok(_) => Ok(array),
+        Err(_) => Ok(value.clone()),
+    }
+}
+
+/// Whether `array`'s dtype holds numbers that convert to floats without loss of meaning: floats, ints,
+/// or objects (converted one by one, which refuses what is not a number).
+pub fn holds_real_numbers(array: &Bound<'_, PyUntypedArray>) -> bool {
+    matches!(array.dtype().kind(), b'f' | b'i' | b'u' | b'O')
+}
+
+/// A number given as a Python or NumPy scalar, refused unless it is a real number (see [`real`]) that
+/// a float holds.
+pub fn real_scalar(value: &Bound<'_, PyAny>, what: &str) -> PyResult<f64> {
+    let refused =
+        || ConfigError::new_err(format!("`{what}` must be a real number a float holds, got {}", describe(value)));
+    let exact =
+        value.is_exact_instance_of::<pyo3::types::PyFloat>() || value.is_exact_instance_of::<pyo3::types::PyInt>();
+    let value = if exact { value.clone() } else { real(value, what).map_err(|_| refused())? };
+    value.extract::<f64>().map_err(|_| refused())
+}
+
+fn not_real(value: &Bound<'_, PyAny>, what: &str) -> PyErr {
+    ConfigError::new_err(format!("`{what}` must be real numbers, got {}", describe(value)))
 }
 
 fn finite(values: &[f64], what: &str) -> PyResult<()> {

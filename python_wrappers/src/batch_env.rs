@@ -132,7 +132,7 @@ impl BatchEnv {
 
     /// The frame of sub-environment ``index``, ``uint8`` of shape ``(height, width, 3)``, with ``hud``
     /// text lines.
-    #[pyo3(signature = (index, width = 640, height = 200, hud = Vec::new()))]
+    #[pyo3(signature = (index, width, height, hud = Vec::new()))]
     fn render_rgb<'py>(
         &self,
         py: Python<'py>,

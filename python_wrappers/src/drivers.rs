@@ -19,6 +19,12 @@ pub type DriverSpec = (String, Py<PyAny>, Option<String>, bool);
 /// An MPC config from JSON holding either its fields or a preset name (errors name the field).
 pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
     let value: serde_json::Value = parse_config(what, text)?;
+    if !(value.is_object() || value.is_string()) {
+        return Err(ConfigError::new_err(format!(
+            "invalid {what}: expected a preset name or a dict of fields, got the JSON {}",
+            json_kind(&value)
+        )));
+    }
     let config = match value.as_str() {
         Some(preset) => {
             MpcConfig::preset(preset).map_err(|e| ConfigError::new_err(format!("invalid {what}: {}", e.reason)))?
@@ -27,6 +33,18 @@ pub fn mpc_config_from_json(what: &str, text: &str) -> PyResult<MpcConfig> {
     };
     config.validate().map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.field, e.reason)))?;
     Ok(config)
+}
+
+/// What kind of JSON value `value` is, for an error message.
+fn json_kind(value: &serde_json::Value) -> &'static str {
+    match value {
+        serde_json::Value::Null => "null",
+        serde_json::Value::Bool(_) => "bool",
+        serde_json::Value::Number(_) => "number",
+        serde_json::Value::String(_) => "string",
+        serde_json::Value::Array(_) => "array (a list)",
+        serde_json::Value::Object(_) => "object",
+    }
 }
 
 /// The registry of `specs`: each builds an [`MpcDriver`] (or a [`ReactiveMpcDriver`]) named as

@@ -3,7 +3,7 @@
 use env::EnvError;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
-use std::sync::{Mutex, MutexGuard};
+use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use pyo3::PyResult;
 use pyo3::{PyErr, Python};
@@ -111,4 +111,21 @@ pub fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
             EpisodeStateError::new_err("the environment was poisoned by an earlier panic; create a new one")
         }
     })
+}
+
+/// The value behind the mutex of an object whose calls never enter Python while they hold it (an
+/// `Mpc`): another thread's call holding it finishes by itself, so this one waits, with the GIL
+/// released (that call needs the GIL to return).
+pub fn lock_waiting<'a, T>(py: Python<'_>, m: &'a Mutex<T>, what: &str) -> PyResult<MutexGuard<'a, T>> {
+    loop {
+        match m.try_lock() {
+            Ok(guard) => return Ok(guard),
+            Err(TryLockError::WouldBlock) => py.detach(|| std::thread::sleep(std::time::Duration::from_micros(50))),
+            Err(TryLockError::Poisoned(_)) => {
+                return Err(EpisodeStateError::new_err(format!(
+                    "the {what} was poisoned by an earlier panic; create a new one"
+                )))
+            }
+        }
+    }
 }

@@ -1,13 +1,10 @@
 //! `rgb_array` frames of an environment, with bounded size and HUD text.
 
-use env::agent::{render_rgb, AgentEnv as RustAgentEnv, MIN_RENDER_SIDE};
+use env::agent::{render_rgb, AgentEnv as RustAgentEnv, MAX_RENDER_SIDE, MIN_RENDER_SIDE};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 
 use crate::errors::guarded;
-
-/// Largest frame side `render_rgb` accepts, pixels (a 8192 x 8192 frame is 200 MB).
-pub(crate) const MAX_RENDER_SIDE: u32 = 8192;
 
 /// Most HUD lines, and characters per line, a frame accepts (bounded drawing work).
 pub const MAX_HUD_LINES: usize = 16;

@@ -49,7 +49,7 @@ fn paper_scenario_json(py: Python<'_>, ev_driver: &str, steps: usize, config_jso
 /// ``predict_batch`` (the caller's to check): the episodes then run side by side, built on the calling
 /// thread, and one ``predict_batch`` call per control period answers all their requests.
 #[pyfunction]
-#[pyo3(signature = (ev_driver, tv_driver, seeds, steps = 50, include_paper = true, config_json = None, drivers = Vec::new(), batched = None))]
+#[pyo3(signature = (ev_driver, tv_driver, seeds, steps, include_paper = true, config_json = None, drivers = Vec::new(), batched = None))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_episodes(
     py: Python<'_>,
@@ -207,11 +207,13 @@ fn _bench_rust_mpc_solve_us(
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("MAX_RENDER_SIDE", frames::MAX_RENDER_SIDE)?;
+    m.add("MAX_RENDER_SIDE", env::agent::MAX_RENDER_SIDE)?;
+    m.add("DEFAULT_RENDER_SIZE", env::agent::DEFAULT_RENDER_SIZE)?;
     m.add("MIN_RENDER_SIDE", env::agent::MIN_RENDER_SIDE)?;
     m.add("MAX_NUM_ENVS", env::agent::MAX_NUM_ENVS)?;
     m.add("MAX_EPISODES", env::evaluation::MAX_EPISODES)?;
     m.add("MAX_EPISODE_STEPS", env::agent::MAX_EPISODE_STEPS)?;
+    m.add("DEFAULT_EPISODE_STEPS", env::agent::DEFAULT_EPISODE_STEPS)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_sim_config_json, m)?)?;

@@ -4,23 +4,40 @@
 use std::sync::{Arc, Mutex};
 
 use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
-use numpy::{PyArray1, PyArray2, PyArray3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
 use crate::arrays;
 use crate::drivers::mpc_config_from_json;
-use crate::errors::{lock, ConfigError};
+use crate::errors::{lock_waiting, ConfigError};
 
-/// Most problems one `solve_batch` call takes (each keeps a warm-started MPC of ~10 KB).
+/// Most problems one `solve_batch` call takes (each keeps a warm-started MPC), which bounds its memory.
 pub const MAX_BATCH: usize = 65_536;
 
-/// Problems per rayon task: one solve costs a few microseconds, about what handing a task to another
-/// thread does.
+/// Problems per rayon task: one solve costs about what handing a task to another thread does, so single
+/// problems would spend the batch on hand-offs (docs/benchmarks.md times a batch).
 const PROBLEMS_PER_TASK: usize = 16;
 
 fn controller_error(e: controller::ControllerError) -> PyErr {
     ConfigError::new_err(e.to_string())
+}
+
+/// A request error in the terms of the Python arguments: the request field renamed to the argument it
+/// came from (`tv_positions` is `prediction`), with the batch row (`states[3]`) where there is one.
+fn request_error(e: controller::ControllerError, row: Option<usize>) -> PyErr {
+    let controller::ControllerError::InvalidRequest { field, reason } = &e else { return controller_error(e) };
+    let single = match field.as_str() {
+        "tv_positions" => "prediction",
+        "alternative_tv_positions" => "alternative_prediction",
+        other => other,
+    };
+    let argument = match (row, single) {
+        (None, name) => name.to_owned(),
+        (Some(i), "y_ref" | "v_ref") => format!("{single}[{i}]"),
+        (Some(i), name) => format!("{name}s[{i}]"),
+    };
+    ConfigError::new_err(format!("invalid MPC request argument `{argument}`: {reason}"))
 }
 
 /// The paper scenario's EV task (middle lane, 20 m/s): the default reference of a solve.
@@ -32,7 +49,8 @@ fn paper_ev_reference() -> (f64, f64) {
 /// An MPC config from a preset name, a dict of fields (as ``sim_config["ev_mpc"]``) or ``None`` (the paper's).
 pub fn config_from(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<MpcConfig> {
     let Some(config) = config else { return Ok(MpcConfig::default()) };
-    let text: String = py.import("json")?.call_method1("dumps", (config,))?.extract()?;
+    // The package's conversion: NumPy numbers as Python ones, a NaN or a non-JSON value named by its path.
+    let text: String = py.import("lanechange_mpc._config")?.call_method1("config_json", (config,))?.extract()?;
     mpc_config_from_json("MPC config", &text)
 }
 
@@ -66,6 +84,10 @@ struct OwnedRequest {
 
 impl OwnedRequest {
     fn solve(&self, mpc: &mut Mpc) -> Result<MpcSolution, controller::ControllerError> {
+        mpc.solve(&self.request())
+    }
+
+    fn request(&self) -> MpcRequest<'_> {
         let mut request = MpcRequest::new(self.state, self.y_ref, self.v_ref);
         if let Some(tv) = &self.tv {
             request = request.with_tv_positions(tv);
@@ -79,7 +101,7 @@ impl OwnedRequest {
         if let Some(u) = self.previous_input {
             request = request.with_previous_input(u);
         }
-        mpc.solve(&request)
+        request
     }
 }
 
@@ -100,7 +122,7 @@ pub struct PyMpc {
 
 #[pymethods]
 impl PyMpc {
-    /// :param config: a preset name (``"paper"``, ``"comfort"``, ``"defensive"``), a dict of MPC config
+    /// :param config: a preset name (one of ``mpc_presets()``), a dict of MPC config
     ///     fields (missing ones take the paper's values; errors name the field) or ``None`` (the paper's).
     #[new]
     #[pyo3(signature = (config = None))]
@@ -151,10 +173,11 @@ impl PyMpc {
     #[allow(clippy::too_many_arguments)]
     fn solve(
         &self,
+        py: Python<'_>,
         state: &Bound<'_, PyAny>,
         prediction: Option<&Bound<'_, PyAny>>,
-        y_ref: Option<f64>,
-        v_ref: Option<f64>,
+        y_ref: Option<&Bound<'_, PyAny>>,
+        v_ref: Option<&Bound<'_, PyAny>>,
         previous_input: Option<&Bound<'_, PyAny>>,
         warm_start: bool,
         alternative_prediction: Option<&Bound<'_, PyAny>>,
@@ -164,8 +187,8 @@ impl PyMpc {
         let (default_y, default_v) = paper_ev_reference();
         let request = OwnedRequest {
             state: VehicleState::from(arrays::fixed::<4>(state, "state")?),
-            y_ref: y_ref.unwrap_or(default_y),
-            v_ref: v_ref.unwrap_or(default_v),
+            y_ref: y_ref.map_or(Ok(default_y), |y| arrays::real_scalar(y, "y_ref"))?,
+            v_ref: v_ref.map_or(Ok(default_v), |v| arrays::real_scalar(v, "v_ref"))?,
             tv: prediction.map(|p| self::prediction(p, n, "prediction")).transpose()?,
             alternative: alternative_prediction
                 .map(|p| self::prediction(p, n, "alternative_prediction"))
@@ -177,11 +200,11 @@ impl PyMpc {
                 .map(|u| arrays::fixed::<2>(u, "previous_input").map(ControlInput::from))
                 .transpose()?,
         };
-        let mut mpc = lock(&self.single)?;
+        let mut mpc = lock_waiting(py, &self.single, "MPC")?;
         if !warm_start {
             mpc.reset();
         }
-        Ok(PyMpcSolution(request.solve(&mut mpc).map_err(controller_error)?))
+        Ok(PyMpcSolution(request.solve(&mut mpc).map_err(|e| request_error(e, None))?))
     }
 
     /// Solves ``B`` independent problems in Rust threads with the GIL released; row ``i`` is warm-started
@@ -248,7 +271,13 @@ impl PyMpc {
             })
             .collect();
         let pool = self.pool_for(threads)?;
-        let mut rows = lock(&self.rows)?;
+        // Every row is checked before any is solved: a refused batch changes no row's warm start.
+        let single = lock_waiting(py, &self.single, "MPC")?;
+        for (i, request) in requests.iter().enumerate() {
+            single.validate_request(&request.request()).map_err(|e| request_error(e, Some(i)))?;
+        }
+        drop(single);
+        let mut rows = lock_waiting(py, &self.rows, "MPC")?;
         if rows.len() != b {
             *rows =
                 (0..b).map(|_| Mpc::new(self.config.clone())).collect::<Result<_, _>>().map_err(controller_error)?;
@@ -297,7 +326,7 @@ impl PyMpc {
             }
             Err(_) => return Err(not_an_int()),
         };
-        let mut cached = lock(&self.pool)?;
+        let mut cached = lock_waiting(requested.py(), &self.pool, "MPC")?;
         if let Some((count, pool)) = cached.as_ref() {
             if *count == threads {
                 return Ok(Some(pool.clone()));
@@ -314,24 +343,26 @@ impl PyMpc {
     }
 }
 
-/// One value for every row, or one per row.
+/// One value for every row, or one per row (real numbers, finite; the MPC checks their ranges).
 fn per_row(value: Option<&Bound<'_, PyAny>>, b: usize, default: f64, what: &str) -> PyResult<Vec<f64>> {
     let Some(value) = value else { return Ok(vec![default; b]) };
-    if let Ok(v) = value.extract::<f64>() {
+    let array = arrays::real(value, what)?;
+    if array.cast::<numpy::PyUntypedArray>().map_or(true, |a| a.ndim() == 0) {
+        let v = arrays::real_scalar(value, what)?;
         if !v.is_finite() {
-            return Err(ConfigError::new_err(format!("`{what}` must be finite")));
+            return Err(ConfigError::new_err(format!("`{what}` must be finite, got {v}")));
         }
         return Ok(vec![v; b]);
     }
-    let a: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = value.extract().map_err(|_| {
+    let a: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = array.extract().map_err(|_| {
         ConfigError::new_err(format!("`{what}` must be a number or {b} numbers, got {}", arrays::describe(value)))
     })?;
     let v: Vec<f64> = a.as_array().to_vec();
-    if v.len() != b || v.iter().any(|x| !x.is_finite()) {
-        return Err(ConfigError::new_err(format!(
-            "`{what}` must be a number or {b} finite numbers, got {} values",
-            v.len()
-        )));
+    if v.len() != b {
+        return Err(ConfigError::new_err(format!("`{what}` must be a number or {b} numbers, got {} numbers", v.len())));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(ConfigError::new_err(format!("`{what}[{i}]` must be finite, got {}", v[i])));
     }
     Ok(v)
 }
@@ -369,7 +400,21 @@ impl PyMpcSolution {
     /// The largest safety slack (0 without a prediction).
     #[getter]
     fn max_safety_slack(&self) -> f64 {
-        self.0.safety_slacks.iter().copied().fold(0.0, f64::max)
+        self.0.max_safety_slack()
+    }
+
+    /// Soft-bound slacks ``(N, 3)``: how far the planned ``y`` (m), ``psi`` (rad) and ``v`` (m/s) of steps
+    /// ``k = 1..N`` lie beyond their soft bounds (0 within them).
+    #[getter]
+    fn state_bound_slacks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        arrays::rows(py, &self.0.state_bound_slacks)
+    }
+
+    /// The status word of the QP backend whose plan this is (or of the last failed solve), e.g.
+    /// ``"Solved"``; finer than :attr:`status`.
+    #[getter]
+    fn solver_status(&self) -> &str {
+        &self.0.solver_status
     }
 
     /// EV linearisation points ``(N, 2)`` of the safety constraint (empty without a prediction).
@@ -476,10 +521,28 @@ impl PyMpcBatchSolution {
 
     #[getter]
     fn max_safety_slack<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        arrays::vector(
-            py,
-            &self.0.iter().map(|s| s.safety_slacks.iter().copied().fold(0.0, f64::max)).collect::<Vec<_>>(),
-        )
+        arrays::vector(py, &self.0.iter().map(MpcSolution::max_safety_slack).collect::<Vec<_>>())
+    }
+
+    /// ``(B, N)``; ``(B, 0)`` without predictions.
+    #[getter]
+    fn safety_slacks<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let width = self.0.first().map_or(0, |s| s.safety_slacks.len());
+        let flat: Vec<f64> = self.0.iter().flat_map(|s| s.safety_slacks.iter().copied()).collect();
+        numpy::ndarray::Array2::from_shape_vec((self.0.len(), width), flat)
+            .expect("every row has as many slacks")
+            .into_pyarray(py)
+    }
+
+    /// The plans' costs; NaN for fallback plans.
+    #[getter]
+    fn objective<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        arrays::vector(py, &self.0.iter().map(|s| s.objective).collect::<Vec<_>>())
+    }
+
+    #[getter]
+    fn clarabel_stand_ins<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_vec(py, self.0.iter().map(|s| s.clarabel_stand_ins).collect())
     }
 
     /// Row ``i`` as a single :class:`MpcSolution`.

@@ -2,7 +2,7 @@
 //! simulation and the evaluation use it exactly like the built-in predictors.
 
 use numpy::ndarray::ArrayView2;
-use numpy::{AllowTypeChange, PyArrayDescrMethods, PyArrayLike2, PyArrayLike3, PyUntypedArray, PyUntypedArrayMethods};
+use numpy::{AllowTypeChange, PyArrayLike2, PyArrayLike3, PyUntypedArray, PyUntypedArrayMethods};
 use predictor::{PredictionRequest, PredictorError, TrajectoryPredictor};
 use pyo3::prelude::*;
 
@@ -155,9 +155,9 @@ impl PyPredictor {
         if untyped.ndim() == 0 {
             return Ok(value);
         }
-        match untyped.dtype().kind() {
-            b'f' | b'i' | b'u' | b'O' => Ok(array.clone()),
-            _ => Err(self.fail(format!(
+        match crate::arrays::holds_real_numbers(untyped) {
+            true => Ok(array.clone()),
+            false => Err(self.fail(format!(
                 "{}, got an array of dtype {} (real numbers needed)",
                 expected(),
                 untyped.dtype()

@@ -8,6 +8,7 @@ import json
 import math
 import pickle
 import subprocess
+import threading
 import time
 import warnings
 
@@ -154,6 +155,88 @@ def test_solve_batch_equals_one_solve_per_row_and_keeps_a_warm_start_per_row():
     assert first[0].inputs.tolist() == first.inputs[0].tolist()
     with pytest.raises(lanechange_mpc.ConfigError, match="predictions"):
         mpc.solve_batch(states, tvs[:, :5])
+
+
+def test_a_refused_batch_changes_no_row_and_names_the_row():
+    cfg = {"safety": {"linearization": "previous_plan"}}
+    rng = np.random.default_rng(5)
+    states = np.column_stack([rng.uniform(0, 20, 8), np.full(8, 7.875), np.zeros(8), rng.uniform(15, 25, 8)])
+    tvs = np.stack([np.column_stack([s[0] + 10 + 3.6 * np.arange(1, 11), np.full(10, 5.0)]) for s in states])
+    untouched, refused = Mpc(cfg), Mpc(cfg)
+    untouched.solve_batch(states, tvs)
+    refused.solve_batch(states, tvs)
+    bad = states.copy()
+    bad[-1, 3] = -1.0
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`states\[7\]`"):
+        refused.solve_batch(bad, tvs - [0.0, 5.0])
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`predictions\[2\]`"):
+        refused.solve_batch(states, np.where(np.arange(8)[:, None, None] == 2, 2e9, tvs))
+    moved = (states + [4.0, 0, 0, 0], tvs + [4.0, 0.0])
+    assert refused.solve_batch(*moved).inputs.tolist() == untouched.solve_batch(*moved).inputs.tolist()
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda m: m.solve(["28", "7.875", "0", "20"]),
+        lambda m: m.solve([True, False, False, True]),
+        lambda m: m.solve(np.array([28, 7.875, 0, 20], dtype=complex)),
+        lambda m: m.solve([28, 7.875, 0, 20], np.full((10, 2), "1")),
+        lambda m: m.solve([28, 7.875, 0, 20], y_ref=True),
+        lambda m: m.solve([28, 7.875, 0, 20], v_ref=np.complex128(20)),
+        lambda m: m.solve([28, 7.875, 0, 20], v_ref=10**400),
+        lambda m: m.solve_batch(np.tile([28, 7.875, 0, 20], (3, 1)), y_ref=b"abc"),
+        lambda m: m.solve_batch(np.tile([28, 7.875, 0, 20], (3, 1)).astype(bool)),
+    ],
+)
+def test_mpc_inputs_must_be_real_numbers(call):
+    with pytest.raises(lanechange_mpc.ConfigError, match="real number"):
+        call(Mpc())
+
+
+def test_an_mpc_config_is_a_preset_name_or_a_dict_whose_bad_fields_are_named_at_construction():
+    with pytest.raises(lanechange_mpc.ConfigError, match="preset name or a dict"):
+        Mpc([5, 0.1])
+    with pytest.raises(lanechange_mpc.ConfigError, match="`dt`: must be a finite number"):
+        Mpc({"dt": float("nan")})
+    assert Mpc({"horizon": np.int64(12)}).horizon == 12, "NumPy numbers are numbers"
+    with pytest.raises(lanechange_mpc.ConfigError, match="horizon"):
+        MpcDriver(NumpyConstantVelocity(), mpc={"horizon": 0})
+    with pytest.raises(lanechange_mpc.ConfigError, match="bogus"):
+        MpcDriver(NumpyConstantVelocity(), mpc={"bogus": 1})
+    assert "hedged" in lanechange_mpc.mpc_presets()
+
+
+def test_a_fallback_plan_reports_how_far_it_violates_the_safety_constraint():
+    mpc = Mpc({"solver": {"condensed": {"max_dual_iterations": 1}, "max_iter": 1}})
+    mpc.solve([28, 7.875, 0, 20])
+    cutting_in = np.column_stack([30.0 + 3.6 * np.arange(1, 11), np.linspace(5.0, 7.875, 10)])
+    plan = mpc.solve([28, 7.875, 0, 20], cutting_in)
+    assert plan.status.startswith("fallback") and plan.solver_status != "Solved"
+    assert plan.safety_slacks.shape == (10,) and plan.max_safety_slack > 0
+    assert plan.state_bound_slacks.shape == (10, 3) and math.isnan(plan.objective)
+    batch = mpc.solve_batch(np.array([[28, 7.875, 0, 20]] * 2), np.stack([cutting_in] * 2))
+    assert batch.safety_slacks.shape == (2, 10) and batch.objective.shape == (2,) and batch.clarabel_stand_ins.shape == (2,)
+
+
+def test_one_mpc_serves_batches_from_two_threads_one_at_a_time():
+
+    mpc, errors = Mpc(), []
+    states = np.tile([28.0, 7.875, 0.0, 20.0], (256, 1))
+
+    def solve():
+        try:
+            for _ in range(5):
+                mpc.solve_batch(states)
+        except Exception as e:  # noqa: BLE001 - collected for the assertion
+            errors.append(e)
+
+    threads = [threading.Thread(target=solve) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
 
 
 def test_the_built_in_predictors_answer_a_request():
@@ -1161,7 +1244,6 @@ def test_a_predictor_shared_by_a_driver_and_baselines_starts_once_per_episode_an
 
 
 def test_an_oracle_facing_a_predictor_it_cannot_copy_says_so_instead_of_calling_the_original():
-    import threading
 
     class Locked(NumpyConstantVelocity):
         def __init__(self) -> None:
@@ -1255,10 +1337,15 @@ class Interrupting(NumpyConstantVelocity):
 
     name = "interrupting"
     calls_of_all_copies = [0]
+    # The copies run on worker threads: the count and the one interrupt are taken under a lock, or two
+    # threads could both step past the 20th call unseen.
+    counting = threading.Lock()
 
     def predict(self, request: predictors.PredictionRequest) -> np.ndarray:
-        self.calls_of_all_copies[0] += 1
-        if self.calls_of_all_copies[0] == 20:
+        with self.counting:
+            self.calls_of_all_copies[0] += 1
+            twentieth = self.calls_of_all_copies[0] == 20
+        if twentieth:
             import _thread
 
             _thread.interrupt_main()

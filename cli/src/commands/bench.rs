@@ -6,6 +6,7 @@ use std::time::Instant;
 use clap::Args;
 use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, QpBackendKind, VehicleState};
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv};
+use env::evaluation::{mean, percentile};
 use env::{DriverKind, DriverRegistry, SimConfig, Simulation};
 use predictor::{GruPredictor, LaneLayout};
 use serde::Serialize;
@@ -89,12 +90,6 @@ struct BenchResult {
 
 fn median(v: &[f64]) -> f64 {
     percentile(v, 0.5)
-}
-
-fn percentile(v: &[f64], q: f64) -> f64 {
-    let mut sorted = v.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 /// Times `reps` MPC calls cycling through `requests` (a closed-loop sequence, so warm starts see what
@@ -182,10 +177,6 @@ fn time_game_steps(config: SimConfig, seeds: &[u64]) -> anyhow::Result<Vec<f64>>
 /// Whole nanoseconds as microseconds, so the JSON shows `21.557`, not `21.557000000000002`.
 fn microseconds(d: std::time::Duration) -> f64 {
     d.as_nanos() as f64 / 1e3
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Times `reps` simulation steps (TV driven by its MPC, a fixed EV action), resetting every 50 steps.
@@ -333,10 +324,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         mpc_ev_p99_us_clarabel: percentile(ev_clarabel, 0.99),
         mpc_tv_us_clarabel: median(tv_clarabel),
         mpc_tv_p99_us_clarabel: percentile(tv_clarabel, 0.99),
-        mpc_ev_iterations_mean: mean(&calls.ev_iterations),
-        mpc_ev_iterations_mean_cold: mean(&cold_calls.ev_iterations),
-        mpc_ev_interior_point_percent: 100.0 * mean(&calls.ev_interior_point),
-        mpc_tv_interior_point_percent: 100.0 * mean(&calls.tv_interior_point),
+        mpc_ev_iterations_mean: mean(calls.ev_iterations.iter().copied()),
+        mpc_ev_iterations_mean_cold: mean(cold_calls.ev_iterations.iter().copied()),
+        mpc_ev_interior_point_percent: 100.0 * mean(calls.ev_interior_point.iter().copied()),
+        mpc_tv_interior_point_percent: 100.0 * mean(calls.tv_interior_point.iter().copied()),
         sim_step_us,
         sim_steps_per_s: 1e6 / sim_step_us,
         sim_step_us_clarabel: median(&sim_clarabel),

@@ -1,11 +1,9 @@
 //! `lanechange interaction`: every EV driver, with each hedge of its safety constraint, against every TV
 //! driver on the same seeded episodes: safety next to efficiency (docs/interaction.md).
 
-use std::fmt::Write as _;
-
 use clap::{Args, ValueEnum};
 use controller::{OnsetHedge, PredictionMargin};
-use env::evaluation::{aligned_table, DriverSummary, Evaluation};
+use env::evaluation::{aligned_table, csv_table, fixed_or_dash, markdown_table, DriverSummary, Evaluation};
 use env::{DriverKind, DriverRegistry, MpcConfig};
 use serde::Serialize;
 
@@ -83,55 +81,33 @@ struct Row {
 /// The columns of the compact table, with how each is read from a row.
 type Column = (&'static str, fn(&Row) -> String);
 
-fn number(v: f64, decimals: usize) -> String {
-    if v.is_finite() {
-        format!("{v:.decimals$}")
-    } else {
-        "-".to_owned()
-    }
-}
-
 const COLUMNS: [Column; 11] = [
     ("ev driver", |r| r.ev_driver.clone()),
     ("hedge", |r| r.hedge.to_owned()),
     ("tv driver", |r| r.tv_driver.clone()),
-    ("collisions %", |r| number(100.0 * r.summary.collision_rate, 1)),
-    ("off-road %", |r| number(100.0 * r.summary.off_road_rate, 1)),
-    ("min ellipse", |r| number(r.summary.worst_min_ellipse_value, 3)),
-    ("speed m/s", |r| number(r.summary.mean_speed_m_s, 3)),
-    ("lost s", |r| number(r.summary.mean_time_lost_s, 3)),
-    ("jerk", |r| number(r.summary.mean_abs_jerk, 3)),
-    ("cut-ins %", |r| number(100.0 * r.summary.cut_in_completion_rate, 1)),
-    ("game %", |r| number(100.0 * r.summary.game_converged_rate, 1)),
+    ("collisions %", |r| fixed_or_dash(100.0 * r.summary.collision_rate, 1)),
+    ("off-road %", |r| fixed_or_dash(100.0 * r.summary.off_road_rate, 1)),
+    ("min ellipse", |r| fixed_or_dash(r.summary.worst_min_ellipse_value, 3)),
+    ("speed m/s", |r| fixed_or_dash(r.summary.mean_speed_m_s, 3)),
+    ("lost s", |r| fixed_or_dash(r.summary.mean_time_lost_s, 3)),
+    ("jerk", |r| fixed_or_dash(r.summary.mean_abs_jerk, 3)),
+    ("cut-ins %", |r| fixed_or_dash(100.0 * r.summary.cut_in_completion_rate, 1)),
+    ("game %", |r| fixed_or_dash(100.0 * r.summary.game_converged_rate, 1)),
 ];
 
-fn markdown(rows: &[Row]) -> String {
-    let mut out = format!("| {} |\n|{}\n", COLUMNS.map(|c| c.0).join(" | "), " --- |".repeat(COLUMNS.len()));
-    for r in rows {
-        let _ = writeln!(out, "| {} |", COLUMNS.map(|c| c.1(r)).join(" | "));
-    }
-    out
-}
-
-fn csv(rows: &[Row]) -> String {
-    let mut out = COLUMNS.map(|c| c.0).join(",") + "\n";
-    for r in rows {
-        let _ = writeln!(out, "{}", COLUMNS.map(|c| c.1(r)).join(","));
-    }
-    out
+/// Each row's cells in [`COLUMNS`] order.
+fn cells(rows: &[Row]) -> Vec<Vec<String>> {
+    rows.iter().map(|r| COLUMNS.iter().map(|c| c.1(r)).collect()).collect()
 }
 
 /// Aligned columns for a terminal (under 120 characters for the built-in driver names).
 fn terminal(rows: &[Row]) -> String {
-    let cells: Vec<Vec<String>> = rows.iter().map(|r| COLUMNS.iter().map(|c| c.1(r)).collect()).collect();
-    aligned_table(&COLUMNS.map(|c| c.0), &cells, 3, " ")
+    aligned_table(&COLUMNS.map(|c| c.0), &cells(rows), 3, " ")
 }
 
 pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
     let mut base = args.run.sim_config()?;
-    let solver = base.ev_mpc.solver.clone();
-    base.ev_mpc = MpcConfig::preset(&args.ev_mpc).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
-    base.ev_mpc.solver = solver;
+    super::apply_ev_preset(&mut base, &args.ev_mpc)?;
     if args.every_cut_in {
         base.scenario.gap_acceptance = None;
     }
@@ -190,8 +166,9 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
     println!("(min ellipse: the worst episode's; lost s: time lost against the reference speed; jerk: mean |da/dt|,");
     println!(" m/s^3; cut-ins %: acceptable TV cut-ins completed; game %: best-response steps converged)");
     if let Some(out) = &args.run.out {
-        std::fs::write(out.join("results.md"), markdown(&rows))?;
-        std::fs::write(out.join("results.csv"), csv(&rows))?;
+        let header = COLUMNS.map(|c| c.0);
+        std::fs::write(out.join("results.md"), markdown_table(&header, cells(&rows)))?;
+        std::fs::write(out.join("results.csv"), csv_table(&header, cells(&rows)))?;
         std::fs::write(out.join("summaries.json"), serde_json::to_string_pretty(&rows)?)?;
         eprintln!("wrote {}/results.md, results.csv, summaries.json", out.display());
     }

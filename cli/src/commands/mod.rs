@@ -66,7 +66,7 @@ pub struct EpisodeArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Control periods per episode (50 = 10 s), at most 100,000.
-    #[arg(long, default_value_t = 50, value_parser = episode_steps())]
+    #[arg(long, default_value_t = env::agent::DEFAULT_EPISODE_STEPS, value_parser = episode_steps())]
     pub steps: usize,
     /// Optional SimConfig JSON (an `--ev-mpc` preset replaces its `ev_mpc` except the solver block).
     #[arg(long)]
@@ -145,13 +145,20 @@ pub fn check_distinct<T: PartialEq + std::fmt::Display>(flag: &str, values: &[T]
     }
 }
 
+/// `config`'s EV MPC replaced by the preset `--ev-mpc` names, except its solver block: a preset is a
+/// controller, the solver settings stay the config's.
+pub fn apply_ev_preset(config: &mut env::SimConfig, preset: &str) -> anyhow::Result<()> {
+    let solver = config.ev_mpc.solver.clone();
+    config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
+    config.ev_mpc.solver = solver;
+    Ok(())
+}
+
 impl EvMpcArgs {
     /// `config` with these options applied (the preset first, then the hedge).
     pub fn apply(&self, config: &mut env::SimConfig) -> anyhow::Result<()> {
         if let Some(preset) = &self.ev_mpc {
-            let solver = config.ev_mpc.solver.clone();
-            config.ev_mpc = env::MpcConfig::preset(preset).map_err(|e| anyhow::anyhow!("--ev-mpc: {}", e.reason))?;
-            config.ev_mpc.solver = solver;
+            apply_ev_preset(config, preset)?;
         }
         if self.no_onset_hedge {
             config.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;

@@ -270,7 +270,9 @@ impl Mpc {
             }
             None => {
                 let status = failure.map_or("Unsolved", |f| f.status);
-                self.fallback_into(&linear, request.state, &b.points, status, solution);
+                // Measured against the call's own constraints: the first pass's half-planes.
+                let problem = MpcProblem { safety: with_safety.then_some(b.planes.as_slice()), ..base };
+                self.fallback_into(&problem, request.state, &b.points, status, &mut b.plan, solution);
             }
         }
         self.buffers = buffers;
@@ -339,13 +341,15 @@ impl Mpc {
 
     /// The previous plan shifted by one step if the last solved plan has steps left (a plan solved `j`
     /// calls ago is used `N - 1` times at most), else full braking with zero steering; states are the
-    /// linearised model's rollout of those inputs. Fills every plan field of `solution`.
+    /// linearised model's rollout of those inputs, and the slacks how far they violate `problem`'s soft
+    /// bounds and safety half-planes (`plan` is scratch). Fills every plan field of `solution`.
     fn fallback_into(
         &self,
-        linear: &DiscreteLinearModel,
+        problem: &MpcProblem<'_>,
         state: VehicleState,
         linearization_points: &[[f64; 2]],
         solver_status: &str,
+        plan: &mut PlanEvaluation,
         solution: &mut MpcSolution,
     ) {
         let n = self.config.horizon;
@@ -361,22 +365,27 @@ impl Mpc {
                 MpcStatus::FallbackBraking
             }
         };
-        solution.states.clear();
-        solution.states.push(state);
+        plan.states.clear();
+        plan.states.push(state.to_vector());
         let mut xi = state.to_vector();
         for u in &solution.inputs {
-            xi = linear.step(&xi, &u.to_vector());
-            solution.states.push(VehicleState::from_vector(&xi));
+            xi = problem.model.step(&xi, &u.to_vector());
+            plan.states.push(xi);
         }
-        solution.safety_slacks.clear();
-        solution.state_bound_slacks.clear();
+        problem.slacks_into(plan);
+        solution.states.clear();
+        solution.states.extend(plan.states.iter().map(VehicleState::from_vector));
+        refill(&mut solution.safety_slacks, &plan.safety_slacks);
+        refill(&mut solution.state_bound_slacks, &plan.bound_slacks);
         refill(&mut solution.linearization_points, linearization_points);
         set_text(&mut solution.solver_status, solver_status);
         solution.backend = self.config.solver.backend;
         solution.objective = f64::NAN;
     }
 
-    fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
+    /// The check every [`solve`](Self::solve) makes first: a caller with many requests (a batch) runs it
+    /// on all of them before solving any, so that a bad one changes no warm start.
+    pub fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
         let n = self.config.horizon;
         if !is_reachable(&r.state) {
             return Err(ControllerError::invalid_request(

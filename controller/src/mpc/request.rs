@@ -179,7 +179,16 @@ impl Default for MpcSolution {
 
 impl MpcSolution {
     /// The input to apply now.
+    ///
+    /// # Panics
+    /// On a solution no solve has filled (the [`Default`] one): every solve returns `N >= 1` inputs.
     pub fn first_input(&self) -> ControlInput {
         self.inputs[0]
+    }
+
+    /// The largest safety slack of the plan, ellipse-value units (0 without a safety constraint): how far
+    /// the plan gives up on the constraint, the one number a record keeps of it.
+    pub fn max_safety_slack(&self) -> f64 {
+        self.safety_slacks.iter().copied().fold(0.0, f64::max)
     }
 }

@@ -136,6 +136,12 @@ impl MpcProblem<'_> {
     /// MPC call allocates nothing once they exist.
     pub fn evaluate_into(&self, inputs: &[[f64; 2]], plan: &mut PlanEvaluation) {
         self.rollout_into(inputs, &mut plan.states);
+        self.slacks_into(plan);
+        plan.objective = self.objective(inputs, &plan.states, &plan.bound_slacks, &plan.safety_slacks);
+    }
+
+    /// The soft-bound and safety violations of `plan.states` (a solved plan's, or a fallback's).
+    pub fn slacks_into(&self, plan: &mut PlanEvaluation) {
         let limits = self.state_limits();
         let states = &plan.states;
         plan.bound_slacks.clear();
@@ -149,7 +155,6 @@ impl MpcProblem<'_> {
             plan.safety_slacks
                 .extend((1..=self.horizon()).map(|k| (-planes[k - 1].margin([states[k][0], states[k][1]])).max(0.0)));
         }
-        plan.objective = self.objective(inputs, &plan.states, &plan.bound_slacks, &plan.safety_slacks);
     }
 
     /// The cost of eq. 2a (`k = 0` term included) plus the input-rate and slack penalties of a plan.

@@ -164,13 +164,13 @@ impl BatchAgentEnv {
         if config.agents.len() != 1 {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
-        let slots =
-            (0..num_envs)
-                .map(|i| {
-                    AgentEnv::with_registry(config.clone(), registry_of(registries, i, num_envs)?.clone())
-                        .map(|env| Slot { env, needs_reset: true, spare_info: None })
-                })
-                .collect::<Result<Vec<_>, _>>()?;
+        let slots = (0..num_envs)
+            .map(|i| {
+                let mut env = AgentEnv::with_registry(config.clone(), registry_of(registries, i, num_envs)?.clone())?;
+                env.use_random_stream(i as u64);
+                Ok::<_, EnvError>(Slot { env, needs_reset: true, spare_info: None })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Self::of_slots(slots, mode))
     }
 
@@ -271,7 +271,8 @@ impl BatchAgentEnv {
     }
 
     /// Resets every environment; environment `i` draws its scenario from `seeds[i]` when seeds are
-    /// given (one per environment), else continues its own random stream.
+    /// given (one per environment), else continues its own random stream (stream `i` of seed 0 until a
+    /// seeded reset: the environments of a new batch never play one episode in lockstep).
     pub fn reset(&mut self, seeds: Option<&[u64]>) -> Result<Vec<f32>, EnvError> {
         if let Some(seeds) = seeds {
             if seeds.len() != self.slots.len() {

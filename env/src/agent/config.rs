@@ -28,8 +28,8 @@ pub struct ObservationConfig {
 pub struct RewardConfig {
     /// Default 0.01: the stage cost of 5 m/s below the reference speed (25) becomes -0.25 per step.
     pub scale: f64,
-    /// Default 100: larger than what a poor but surviving driver accumulates over an episode (a random
-    /// policy's ~-25), so ending an episode early never pays; with 10 PPO learned to crash at once.
+    /// Default 100: larger than the stage costs a poor but surviving driver accumulates over an episode,
+    /// so that ending an episode early never pays (a penalty below them teaches an agent to crash at once).
     pub collision_penalty: f64,
     /// Default 100, for the same reason.
     pub off_road_penalty: f64,
@@ -56,6 +56,10 @@ pub enum InfoLevel {
 /// Longest accepted episode, control periods: an episode's record grows with its steps, so this bounds
 /// its memory.
 pub const MAX_EPISODE_STEPS: usize = 100_000;
+
+/// Control periods an episode lasts unless configured otherwise: the paper's 10 s at its 0.2 s period.
+/// The evaluations' default episode length too, so that a learned agent and its baselines run as long.
+pub const DEFAULT_EPISODE_STEPS: usize = 50;
 
 /// Largest reward scale or penalty: with it and the bounded states and cost weights, every reward is
 /// finite (Gymnasium's checker and every learner need that).
@@ -93,7 +97,7 @@ impl Default for AgentEnvConfig {
             observation: ObservationConfig::default(),
             action: ActionKind::default(),
             reward: RewardConfig::default(),
-            max_episode_steps: 50,
+            max_episode_steps: DEFAULT_EPISODE_STEPS,
             info: InfoLevel::Full,
             sim: SimConfig::default(),
         }
@@ -130,22 +134,15 @@ impl AgentEnvConfig {
             ));
         }
         self.sim.validate().map_err(|e| e.under("sim"))?;
-        // The shipped GRU reads histories at the spacing it was trained on: check it here, not at the first
-        // prediction.
+        // The shipped GRU reads histories of its length and spacing (GRU-MPC, predictions, meta-actions):
+        // checked here, not at the first prediction.
         let driven_by_gru = |name: &DriverName, role: Role| name.is(DriverKind::GruMpc) && !self.agents.contains(&role);
         let uses_gru = driven_by_gru(&self.ev_driver, Role::Ev)
             || driven_by_gru(&self.tv_driver, Role::Tv)
             || self.observation.prediction
             || self.action == ActionKind::Meta;
-        let gru_dt_s = predictor::GruPredictor::shipped().config().dt_s;
-        if uses_gru && (self.sim.history_dt_s - gru_dt_s).abs() > 1e-9 {
-            return Err(EnvError::config(
-                "sim.history_dt_s",
-                format!(
-                    "the shipped GRU reads histories {gru_dt_s} s apart (GRU-MPC, predictions, meta-actions), got {}",
-                    self.sim.history_dt_s
-                ),
-            ));
+        if uses_gru {
+            crate::drivers::check_gru_histories(&self.sim).map_err(|e| e.under("sim"))?;
         }
         Ok(())
     }

@@ -298,6 +298,11 @@ impl AgentEnv {
         self.layout
     }
 
+    /// See [`Simulation::use_random_stream`].
+    pub(crate) fn use_random_stream(&mut self, stream: u64) {
+        self.sim.use_random_stream(stream);
+    }
+
     pub fn simulation(&self) -> &Simulation {
         &self.sim
     }

@@ -11,6 +11,13 @@ use crate::simulation::{Role, Simulation};
 /// from users refuse smaller ones instead).
 pub const MIN_RENDER_SIDE: u32 = 16;
 
+/// Largest frame side callers that take sizes from users accept, pixels (bounded memory: an 8192 x 8192
+/// frame is 200 MB).
+pub const MAX_RENDER_SIDE: u32 = 8192;
+
+/// `(width, height)` of a frame unless configured otherwise, pixels: a wide strip of road.
+pub const DEFAULT_RENDER_SIZE: (u32, u32) = (640, 200);
+
 /// Metres of road shown ahead of and behind the EV.
 const VIEW_AHEAD_M: f64 = 55.0;
 const VIEW_BEHIND_M: f64 = 25.0;

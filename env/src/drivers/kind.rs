@@ -72,7 +72,10 @@ impl DriverKind {
         let steer_max = mpc.bounds.steer_max;
         Ok(Some(match self {
             Self::Mpc => Box::new(MpcDriver::new(mpc)?),
-            Self::GruMpc => Box::new(MpcDriver::with_predictor(mpc, Box::new(GruPredictor::shipped()))?),
+            Self::GruMpc => {
+                check_gru_histories(sim)?;
+                Box::new(MpcDriver::with_predictor(mpc, Box::new(GruPredictor::shipped()))?)
+            }
             Self::CvMpc => Box::new(MpcDriver::with_predictor(mpc, Box::new(ConstantVelocity))?),
             Self::OracleMpc => Box::new(MpcDriver::with_predictor(mpc, Box::new(Oracle))?),
             Self::ReactiveMpc => Box::new(ReactiveMpcDriver::new(sim)?),
@@ -82,6 +85,17 @@ impl DriverKind {
             Self::External => return Ok(None),
         }))
     }
+}
+
+/// `sim`'s histories are what the shipped GRU reads ([`GruPredictor::check_histories`]); an error names the
+/// `SimConfig` field.
+pub(crate) fn check_gru_histories(sim: &SimConfig) -> Result<(), EnvError> {
+    GruPredictor::shipped().check_histories(sim.history_len, sim.history_dt_s).map_err(|e| match e {
+        predictor::PredictorError::InvalidRequest { field, reason } => {
+            EnvError::config(field, format!("the shipped GRU {reason}"))
+        }
+        other => EnvError::config("history_len", other.to_string()),
+    })
 }
 
 impl fmt::Display for DriverKind {

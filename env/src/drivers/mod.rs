@@ -11,6 +11,7 @@ mod scripted_lane_change;
 
 pub use constant_speed::ConstantSpeedDriver;
 pub use game::{GameConfig, GameMpcDriver, GameStats, MAX_GAME_ROUNDS};
+pub(crate) use kind::check_gru_histories;
 pub use kind::DriverKind;
 pub use mpc_driver::MpcDriver;
 pub use reactive::{ReactiveConfig, ReactiveMpcDriver};
@@ -51,8 +52,9 @@ pub struct DriverContext<'a> {
 
 /// Solver statistics of an MPC driver's call. Serialised by hand: JSON leaves `game` out when it is
 /// `None` (records of the other drivers stay as they were), binary formats always write it (their structs
-/// have no optional fields).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// have no optional fields). Equal when what serialisation keeps is: two runs of one episode have equal
+/// records, whatever their wall-clock times.
+#[derive(Debug, Clone, Copy, Deserialize)]
 pub struct MpcStats {
     pub status: MpcStatus,
     /// The QP backend whose plan was applied (clarabel when it stood in for the condensed backend).
@@ -75,6 +77,14 @@ pub struct MpcStats {
     /// The iterated best response of a game driver (`None` for the other drivers).
     #[serde(default)]
     pub game: Option<GameStats>,
+}
+
+impl PartialEq for MpcStats {
+    fn eq(&self, other: &Self) -> bool {
+        let serialised =
+            |m: &Self| (m.status, m.backend, m.clarabel_stand_ins, m.iterations, m.max_safety_slack, m.game);
+        serialised(self) == serialised(other)
+    }
 }
 
 impl Serialize for MpcStats {
@@ -105,7 +115,7 @@ impl MpcStats {
             iterations: s.iterations,
             solve_time_us: s.solve_time_us,
             interior_point_passes: s.interior_point_passes,
-            max_safety_slack: s.safety_slacks.iter().copied().fold(0.0, f64::max),
+            max_safety_slack: s.max_safety_slack(),
             game: None,
         }
     }
@@ -183,7 +193,8 @@ pub trait Driver: Send {
     /// [`reset`](Self::reset), for snapshots: a driver of the same config that is reset with the same task
     /// and then given this state continues exactly like this one. The default, [`DriverState::Stateless`],
     /// is right for a driver whose decisions depend only on its task and the context; a driver that
-    /// remembers anything else must override both methods, or its snapshots restore it as just reset.
+    /// remembers anything else must override both methods ([`DriverState::Custom`] carries its own
+    /// encoding), or its snapshots restore it as just reset. A copy made with `clone` needs neither.
     fn state(&self) -> DriverState {
         DriverState::Stateless
     }
@@ -213,6 +224,9 @@ pub enum DriverState {
     Reactive { reference_lane: usize, mpc: Box<DriverState> },
     /// The game driver: both MPCs and the other vehicle's last plan.
     Game { own: MpcState, other: MpcState, other_plan: Vec<[f64; 2]> },
+    /// A driver of your own: its memory in an encoding of its choice (`serde_json::to_vec` of a struct,
+    /// say), handed back to its [`Driver::set_state`] as it was written.
+    Custom(Vec<u8>),
 }
 
 impl DriverState {
@@ -223,6 +237,7 @@ impl DriverState {
             Self::Scripted { .. } => "scripted",
             Self::Reactive { .. } => "reactive",
             Self::Game { .. } => "game",
+            Self::Custom(_) => "custom",
         }
     }
 }

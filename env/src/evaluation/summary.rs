@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{mean, nan_as_null, EpisodeMetrics, PredictionErrorSums};
+use super::{mean, nan_as_null, percentile_of_sorted, EpisodeMetrics, PredictionErrorSums};
 
 /// One row of the results table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -105,16 +105,13 @@ pub const SUMMARY_COLUMNS: [&str; 33] = [
 
 impl DriverSummary {
     pub fn from_episodes(driver: &str, episodes: &[EpisodeMetrics]) -> Self {
-        let n = episodes.len().max(1) as f64;
+        // Of no episodes every rate is undefined (NaN), not 0.
+        let n = episodes.len() as f64;
         let fraction = |f: fn(&EpisodeMetrics) -> bool| episodes.iter().filter(|e| f(e)).count() as f64 / n;
         let worst = |f: fn(&EpisodeMetrics) -> f64| episodes.iter().map(f).fold(f64::INFINITY, f64::min);
         let mut times: Vec<f64> = episodes.iter().flat_map(|e| e.solve_times_us.iter().copied()).collect();
         times.sort_by(f64::total_cmp);
-        let p99 = if times.is_empty() {
-            f64::NAN
-        } else {
-            times[((times.len() as f64 * 0.99).ceil() as usize).clamp(1, times.len()) - 1]
-        };
+        let p99 = percentile_of_sorted(&times, 0.99);
         let finite_mean = |f: fn(&EpisodeMetrics) -> f64| mean(episodes.iter().map(f).filter(|v| v.is_finite()));
         let per_call = |count: u32| if times.is_empty() { f64::NAN } else { count as f64 / times.len() as f64 };
         let acceptable: Vec<&EpisodeMetrics> = episodes.iter().filter(|e| e.tv_cut_in_acceptable).collect();

@@ -4,29 +4,48 @@ use super::{DriverSummary, SUMMARY_COLUMNS};
 
 /// The summaries as CSV (header [`SUMMARY_COLUMNS`]; empty cells for undefined values).
 pub fn summaries_csv(rows: &[DriverSummary]) -> String {
-    let mut out = SUMMARY_COLUMNS.join(",") + "\n";
-    for r in rows {
-        out += &r.values().join(",");
+    csv_table(&SUMMARY_COLUMNS, rows.iter().map(DriverSummary::values))
+}
+
+/// The summaries as a Markdown table ("-" for undefined values).
+pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
+    let dashed = |r: &DriverSummary| r.values().map(|v| if v.is_empty() { "-".into() } else { v });
+    markdown_table(&SUMMARY_COLUMNS, rows.iter().map(dashed))
+}
+
+/// `rows` of cells under `header` as CSV lines (cells written as they are).
+pub fn csv_table<R: AsRef<[String]>>(header: &[&str], rows: impl IntoIterator<Item = R>) -> String {
+    let mut out = header.join(",") + "\n";
+    for cells in rows {
+        out += &cells.as_ref().join(",");
         out.push('\n');
     }
     out
 }
 
-/// The summaries as a Markdown table ("-" for undefined values).
-pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
-    let mut out = format!("| {} |\n|{}\n", SUMMARY_COLUMNS.join(" | "), " --- |".repeat(SUMMARY_COLUMNS.len()));
-    for r in rows {
-        let cells: Vec<String> = r.values().into_iter().map(|v| if v.is_empty() { "-".into() } else { v }).collect();
-        out += &format!("| {} |\n", cells.join(" | "));
+/// `rows` of cells under `header` as a Markdown table.
+pub fn markdown_table<R: AsRef<[String]>>(header: &[&str], rows: impl IntoIterator<Item = R>) -> String {
+    let mut out = format!("| {} |\n|{}\n", header.join(" | "), " --- |".repeat(header.len()));
+    for cells in rows {
+        out += &format!("| {} |\n", cells.as_ref().join(" | "));
     }
     out
+}
+
+/// `value` with `decimals` decimals, or "-" where it is undefined (NaN or infinite): a table's number cell.
+pub fn fixed_or_dash(value: f64, decimals: usize) -> String {
+    if value.is_finite() {
+        format!("{value:.decimals$}")
+    } else {
+        "-".to_owned()
+    }
 }
 
 /// The key columns of the summaries as an aligned plain-text table for a terminal (at most ~120
 /// characters wide for driver names of up to 16 characters); the full table is
 /// [`summaries_markdown`] / [`summaries_csv`]. Undefined values show as `-`.
 pub fn summaries_terminal(rows: &[DriverSummary]) -> String {
-    let number = |v: f64, decimals: usize| if v.is_finite() { format!("{v:.decimals$}") } else { "-".to_owned() };
+    let number = fixed_or_dash;
     let header = [
         "driver",
         "episodes",

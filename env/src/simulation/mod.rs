@@ -184,6 +184,13 @@ impl Simulation {
         &self.config
     }
 
+    /// Makes the unseeded resets of a simulation not yet seeded draw from random stream `stream` of seed 0
+    /// (ChaCha8's independent streams): the simulations of a batch reset without seeds play different
+    /// episodes, stream 0 being a single simulation's.
+    pub(crate) fn use_random_stream(&mut self, stream: u64) {
+        self.rng.set_stream(stream);
+    }
+
     /// Starts a randomised episode. With a seed the random generator is re-seeded first (same seed, same
     /// episode); without one the generator continues from its state.
     pub fn reset(&mut self, seed: Option<u64>) -> Result<&Scenario, EnvError> {
@@ -366,7 +373,7 @@ impl Simulation {
         let look_ahead = LookAhead::reuse_or_run(kept, &self.config, &self.tv, requester, driver.other_future_steps())
             .map_err(|e| simulated_ahead_for(e, Role::Ev, driver))?;
         let future = look_ahead.as_ref().map(LookAhead::positions);
-        let decision = driver.act(&self.context(Role::Ev, future.as_deref()));
+        let decision = driver.act(&self.context(Role::Ev, future.as_deref())).and_then(|d| usable(d, driver));
         self.tv_look_ahead = look_ahead;
         decision
     }
@@ -389,7 +396,7 @@ impl Simulation {
         } else {
             None
         };
-        driver.act(&self.context(role, future.as_deref()))
+        driver.act(&self.context(role, future.as_deref())).and_then(|d| usable(d, driver))
     }
 
     /// The request `role`'s driver would put to its predictor if the simulation stepped now
@@ -507,6 +514,16 @@ impl Simulation {
 }
 
 /// `e`, a failure of the look-ahead made for `role`'s `driver`, saying so.
+/// `decision`, refused if its input is not finite: a driver's bug (a NaN from a user's driver) is an error
+/// naming it, not a vehicle that stops or leaves the road.
+fn usable(decision: DriverDecision, driver: &dyn Driver) -> Result<DriverDecision, EnvError> {
+    if decision.input.is_finite() {
+        Ok(decision)
+    } else {
+        Err(EnvError::driver(driver.name(), format!("returned the non-finite input {:?}", decision.input)))
+    }
+}
+
 fn simulated_ahead_for(e: EnvError, role: Role, driver: &dyn Driver) -> EnvError {
     e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name()))
 }

@@ -80,9 +80,17 @@ impl Simulation {
     /// Puts this simulation in `state` (see [`SimulationSnapshot`]): its scenario's reset gives the drivers
     /// their tasks, then the vehicles, drivers, clock and random generator take the state's values. A state
     /// that does not fit this simulation (a history of another length, a driver where there is none, a
-    /// driver's state of another kind, a non-finite value) is an error naming the field; the simulation may
-    /// then be anywhere and must be reset.
+    /// driver's state of another kind, a non-finite value, a clock that disagrees with the step count) is
+    /// an error naming the field, after which no episode is under way: the simulation must be reset.
     pub fn restore(&mut self, state: &SimulationSnapshot) -> Result<(), EnvError> {
+        let restored = self.restore_parts(state);
+        if restored.is_err() {
+            self.abandon_episode();
+        }
+        restored
+    }
+
+    fn restore_parts(&mut self, state: &SimulationSnapshot) -> Result<(), EnvError> {
         let Some(scenario) = &state.scenario else {
             // Never reset: only the random generator has a position.
             self.scenario = None;
@@ -91,8 +99,13 @@ impl Simulation {
         };
         self.place(scenario.clone(), EpisodeStart::Restored)?;
         let len = self.config.history_len;
-        if !(state.time_s.is_finite() && state.time_s >= 0.0) {
-            return Err(EnvError::config("state.time_s", format!("must be finite and >= 0, got {}", state.time_s)));
+        // The clock is the step count's: a step sets it to `steps_taken * control_period_s`.
+        let clock = state.steps_taken as f64 * self.config.control_period_s;
+        if !(state.time_s.is_finite() && (state.time_s - clock).abs() <= 1e-9 * clock.max(1.0)) {
+            return Err(EnvError::config(
+                "state.time_s",
+                format!("must be steps_taken x control_period_s = {clock} s, got {}", state.time_s),
+            ));
         }
         let on_the_map = |p: &[f64; 2]| p.iter().all(|c| c.abs() <= MAX_POSITION_M);
         for (vehicle, snapshot, role) in [(&mut self.ev, &state.ev, Role::Ev), (&mut self.tv, &state.tv, Role::Tv)] {

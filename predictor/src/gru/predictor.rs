@@ -270,10 +270,24 @@ impl GruPredictor {
     /// The errors [`TrajectoryPredictor::predict`] gives for `request` before running the network.
     fn check_request(&self, request: &PredictionRequest<'_>) -> Result<(), PredictorError> {
         request.validate()?;
-        if (request.history_dt_s - self.config.dt_s).abs() > 1e-9 {
+        self.check_histories(request.history.len(), request.history_dt_s)
+    }
+
+    /// Whether histories of `len` points `dt_s` seconds apart are what this model reads: at least its
+    /// `history_len` points, at the spacing it was trained on. The one rule, checked by every request and
+    /// by a simulation's config that gives the model its histories (so that a mismatch is refused where
+    /// it is configured, not at the first prediction).
+    pub fn check_histories(&self, len: usize, dt_s: f64) -> Result<(), PredictorError> {
+        if (dt_s - self.config.dt_s).abs() > 1e-9 {
             return Err(PredictorError::invalid(
                 "history_dt_s",
-                format!("the model was trained on points {} s apart, got {}", self.config.dt_s, request.history_dt_s),
+                format!("the model was trained on points {} s apart, got {dt_s}", self.config.dt_s),
+            ));
+        }
+        if len < self.config.history_len {
+            return Err(PredictorError::invalid(
+                "history_len",
+                format!("the model reads {} points, got {len}", self.config.history_len),
             ));
         }
         Ok(())

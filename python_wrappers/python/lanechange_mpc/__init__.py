@@ -22,6 +22,7 @@ from lanechange_mpc._core import (
     MpcSolution,
     __version__,
     driver_names,
+    mpc_presets,
     paper_scenario_json,
 )
 from lanechange_mpc.drivers import MpcDriver
@@ -40,6 +41,7 @@ __all__ = [
     "__version__",
     "default_config",
     "driver_names",
+    "mpc_presets",
     "paper_scenario",
     "paper_scenario_json",
     "parallel_env",

@@ -79,15 +79,12 @@ class EnvOptions:
             "reward": {"scale": self.reward_scale, "collision_penalty": self.collision_penalty, "off_road_penalty": self.off_road_penalty},
             "max_episode_steps": self.max_episode_steps,
             "info": self.info,
-            "sim": _plain(self.sim_config or {}, "sim_config"),
+            "sim": plain_config(self.sim_config or {}, "sim_config"),
         }
         for name in ("reward_scale", "collision_penalty", "off_road_penalty"):
             value = getattr(self, name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise ConfigError(f"invalid config field `{name}`: must be a finite number, got {value}")
-        bad = _first_non_finite(config["sim"], "sim_config")
-        if bad is not None:
-            raise ConfigError(f"invalid config field `{bad[0]}`: must be a finite number, got {bad[1]}")
         try:
             return json.dumps(config, allow_nan=False)
         except (TypeError, ValueError) as e:
@@ -145,11 +142,32 @@ def flag_argument(name: str, value: Any) -> bool:
     return bool(value)
 
 
+def config_json(value: Any, path: str = "") -> str:
+    """A config (a dict of fields, or a preset name) as the JSON the Rust core reads (see
+    :func:`plain_config`)."""
+    return json.dumps(plain_config(value, path), allow_nan=False)
+
+
+def plain_config(value: Any, path: str) -> Any:
+    """A nested config with NumPy numbers as Python ones; a value JSON cannot hold or a NaN or infinite
+    number is a ``ConfigError`` naming its dotted path below ``path``."""
+    plain = _plain(value, path)
+    bad = _first_non_finite(plain, path)
+    if bad is not None:
+        raise ConfigError(f"invalid config field `{bad[0]}`: must be a finite number, got {bad[1]}")
+    return plain
+
+
+def _field(path: str, key: Any) -> str:
+    """The dotted path of ``key`` under ``path`` (the top level has no prefix)."""
+    return f"{path}.{key}" if path else str(key)
+
+
 def _plain(value: Any, path: str) -> Any:
     """A nested config with NumPy scalars as the Python values JSON takes (a value read from an array);
     anything JSON cannot hold raises ``ConfigError`` naming its dotted path."""
     if isinstance(value, dict):
-        return {key: _plain(v, f"{path}.{key}") for key, v in value.items()}
+        return {key: _plain(v, _field(path, key)) for key, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v, f"{path}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, np.generic) and isinstance(value, (np.bool_, np.integer, np.floating)):
@@ -164,7 +182,7 @@ def _first_non_finite(value: Any, path: str) -> tuple[str, float] | None:
     if isinstance(value, float) and not math.isfinite(value):
         return path, value
     if isinstance(value, dict):
-        items = ((f"{path}.{key}", v) for key, v in value.items())
+        items = ((_field(path, key), v) for key, v in value.items())
     elif isinstance(value, (list, tuple)):
         items = ((f"{path}[{i}]", v) for i, v in enumerate(value))
     else:
@@ -341,8 +359,8 @@ class FormOptions:
     """The keywords every form takes besides ``agent``, ``render_mode`` and :class:`EnvOptions`'s: how its
     frames look and whether its infos carry wall-clock times."""
 
-    render_width: int = 640
-    render_height: int = 200
+    render_width: int = _core.DEFAULT_RENDER_SIZE[0]
+    render_height: int = _core.DEFAULT_RENDER_SIZE[1]
     #: Frames carry a head-up display: time, both speeds, who drives each vehicle, the last reward(s).
     render_hud: bool = False
     #: Adds the MPC drivers' wall-clock ``solve_time_us`` to the infos (off by default, so that the same

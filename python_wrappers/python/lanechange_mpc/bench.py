@@ -96,7 +96,7 @@ def throughput(steps: int, rounds: int) -> dict[str, Any]:
     for _ in range(rounds):
         for key, (kind, make) in makers.items():
             env = make()
-            # Vector envs: at least 500 batch steps (fewer varied by 2x between runs).
+            # Vector envs: at least 500 batch steps (shorter runs measure mostly the host's noise).
             rate = timed_random_steps(env, steps) if kind == "single" else timed_vector_steps(env, max(steps, 500 * env.num_envs))
             best[key] = max(best.get(key, 0.0), rate)
         for tv, by_info in profile_envs.items():

@@ -10,14 +10,14 @@ warm starts and the metrics are those of the built-in ``gru_mpc`` and ``cv_mpc``
 from __future__ import annotations
 
 import copy
-import json
 import pickle
 import warnings
 import weakref
 from collections.abc import Callable
 from typing import Any
 
-from lanechange_mpc._core import ConfigError, ConstantVelocity, Gru, driver_names, mpc_presets
+from lanechange_mpc._config import config_json
+from lanechange_mpc._core import ConfigError, ConstantVelocity, Gru, Mpc, driver_names, mpc_presets
 from lanechange_mpc.predictors import predictor_name
 
 
@@ -26,7 +26,7 @@ class MpcDriver:
 
     :param predictor: any object with ``predict(request) -> array (steps, 2)`` (the
         :class:`lanechange_mpc.predictors.Predictor` protocol).
-    :param preset: an MPC preset (``"paper"``, ``"comfort"``, ``"defensive"``); default: the MPC config
+    :param preset: an MPC preset (one of :func:`lanechange_mpc.mpc_presets`); default: the MPC config
         of the vehicle it drives (``sim_config["ev_mpc"]`` or ``["tv_mpc"]``).
     :param mpc: MPC config fields instead of a preset (as ``sim_config["ev_mpc"]``); errors name the field.
     :param name: the driver's name in infos and results (default ``"<predictor name>_mpc"``, or
@@ -52,6 +52,8 @@ class MpcDriver:
             raise ConfigError(f"invalid argument `preset`: {preset!r}; expected one of {mpc_presets()}")
         if mpc is not None and not isinstance(mpc, dict):
             raise TypeError(f"`mpc` must be a dict of MPC config fields, got {type(mpc).__name__}")
+        if mpc is not None:
+            Mpc(mpc)  # a bad field is refused here, named, rather than when an environment builds the driver
         if not isinstance(reactive, bool):
             raise TypeError(f"`reactive` must be a bool, got {type(reactive).__name__}")
         self.predictor = predictor
@@ -66,7 +68,7 @@ class MpcDriver:
 
     def spec(self) -> tuple[str, Any, str | None, bool]:
         """``(name, predictor, mpc config JSON or None, reactive)``, as the Rust core takes it."""
-        return self.name, self.predictor, None if self.mpc is None else json.dumps(self.mpc), self.reactive
+        return self.name, self.predictor, None if self.mpc is None else config_json(self.mpc, "mpc"), self.reactive
 
     def __repr__(self) -> str:
         return f"MpcDriver({self.predictor!r}, mpc={self.mpc!r}, name={self.name!r}, reactive={self.reactive!r})"
@@ -107,7 +109,7 @@ class MpcDriver:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.__dict__.setdefault("reactive", False)  # pickled before reactive drivers existed
+        self.__dict__.setdefault("reactive", False)  # a driver pickled without the field is not reactive
 
 
 def _reference(value: Any) -> Callable[[], Any]:

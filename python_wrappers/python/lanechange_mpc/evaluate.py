@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ import numpy as np
 
 from lanechange_mpc import _core
 from lanechange_mpc._config import int_argument, integer_argument
-from lanechange_mpc._core import MAX_EPISODE_STEPS, MAX_EPISODES
+from lanechange_mpc._core import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, MAX_EPISODES
 from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, warn_if_batches_go_unused
 
 BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
@@ -32,7 +33,7 @@ def evaluate_drivers(
     drivers: tuple[str, ...] | list[str] = BASELINES,
     episodes: int = 100,
     seed: int = 0,
-    steps: int = 50,
+    steps: int = DEFAULT_EPISODE_STEPS,
     tv_driver: str | MpcDriver = "mpc",
     include_paper: bool = True,
     sim_config: dict[str, Any] | None = None,
@@ -205,7 +206,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         "--episodes", type=int_argument(0, MAX_EPISODES), default=100, help="seeded episodes (seeds SEED, SEED + 1, ...), plus the paper scenario"
     )
     parser.add_argument("--seed", type=int_argument(0, 2**64 - 1), default=0, help="first seed")
-    parser.add_argument("--steps", type=int_argument(1, MAX_EPISODE_STEPS), default=50, help="control periods per episode (50 = 10 s)")
+    parser.add_argument(
+        "--steps", type=int_argument(1, MAX_EPISODE_STEPS), default=DEFAULT_EPISODE_STEPS, help="control periods per episode (50 = 10 s)"
+    )
     parser.add_argument("--drivers", default=",".join(BASELINES), help="comma-separated EV drivers")
     parser.add_argument("--tv-driver", default="mpc", help="TV driver")
     parser.add_argument("--ev-mpc", choices=_core.mpc_presets(), default="paper", help="MPC preset of the EV drivers")
@@ -249,6 +252,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         flags = {"`ev_driver`": "--drivers", "`tv_driver`": "--tv-driver", "`seed`": "--seed", "`episodes`": "--episodes"}
         flag = next((f for field, f in flags.items() if field in str(e)), None)
         parser.error(f"argument {flag}: {e}" if flag else str(e))
+    except _core.DriverError as e:
+        # A driver failing in an episode (a predictor's bad answer) is the run's outcome, not a traceback.
+        sys.exit(f"error: {e}")
     summaries = write_results(results, args.out)
     print(terminal_table(summaries))
     print(f"wrote {args.out}/results.csv, results.md (every column), episodes.json, distributions.png")

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc._config import int_argument, positive_float_argument
-from lanechange_mpc._core import MAX_EPISODE_STEPS
+from lanechange_mpc._core import MAX_EPISODE_STEPS, ConstantVelocity
 
 FORMS = ("single", "vector", "sb3", "pettingzoo")
 #: How a fuzzed user predictor answers (``good`` is the constant-velocity prediction).
@@ -40,12 +40,11 @@ class FuzzPredictor:
     def __init__(self, mode: str, after: int) -> None:
         self.mode, self.after, self.calls = mode, after, 0
         self.name = f"fuzz_{mode}"
+        self._good = ConstantVelocity()
 
     def predict(self, request: Any) -> Any:
         self.calls += 1
-        x, y = request.position
-        d = np.arange(1, request.steps + 1) * request.step_dt_s * request.speed
-        good = np.stack([x + d * math.cos(request.heading), y + d * math.sin(request.heading)], axis=1)
+        good = self._good.predict(request)
         if self.calls <= self.after or self.mode == "good":
             return good
         if self.mode == "raises":

@@ -11,8 +11,8 @@ from lanechange_mpc.drivers import MpcDriver
 
 
 class MpcPolicy:
-    """Drives the agent's vehicle with an MPC driver: a built-in one (``gru_mpc``, ``cv_mpc``,
-    ``oracle_mpc``, ``mpc``, ``scripted``, ``constant_speed``) or the MPC on your own predictor.
+    """Drives the agent's vehicle with an MPC driver: a built-in one (one of
+    :func:`lanechange_mpc.driver_names`) or the MPC on your own predictor.
 
     The MPC needs more than the observation (the other vehicle's history, its true future for the oracle),
     so the policy is bound to the environment it acts in: ``predict`` answers for that environment's

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import lanechange_mpc
+from lanechange_mpc._core import DEFAULT_EPISODE_STEPS
 from lanechange_mpc.evaluate import evaluate_drivers, terminal_table, write_results
 
 
@@ -106,23 +107,29 @@ def evaluate_agent(
 
 
 def baseline_results(
-    agent: str, episodes: int, seed: int, ev_driver: str = "gru_mpc", tv_driver: str = "mpc", sim_config: dict[str, Any] | None = None
+    agent: str,
+    episodes: int,
+    seed: int,
+    ev_driver: str = "gru_mpc",
+    tv_driver: str = "mpc",
+    sim_config: dict[str, Any] | None = None,
+    steps: int = DEFAULT_EPISODE_STEPS,
 ) -> list[tuple[str, list[dict[str, Any]]]]:
     """The MPC baselines on the scenarios :func:`evaluate_agent` uses (seeds ``seed ..`` + the paper
-    scenario). For a learned EV: the four baseline EV drivers (paper preset) and the defensive GRU-MPC,
+    scenario), ``steps`` control periods long (the learned agent's ``max_episode_steps``). For a learned EV: the four baseline EV drivers (paper preset) and the defensive GRU-MPC,
     against ``tv_driver``, or against it with ``sim_config`` when one is given. For a learned TV: the
     paper's TV-MPC and the reactive TV against the same ``ev_driver`` (rows ``tv_<driver>``; the metrics
     are the EV's, as in the learned TV's row)."""
     if agent == "ev":
         if sim_config is not None:
-            return evaluate_drivers(episodes=episodes, seed=seed, tv_driver=tv_driver, sim_config=sim_config, progress=False)
-        baselines = evaluate_drivers(episodes=episodes, seed=seed, tv_driver=tv_driver, progress=False)
-        defensive = evaluate_drivers(["gru_mpc"], episodes, seed, tv_driver=tv_driver, sim_config={"ev_mpc": "defensive"}, progress=False)
+            return evaluate_drivers(episodes=episodes, seed=seed, steps=steps, tv_driver=tv_driver, sim_config=sim_config, progress=False)
+        baselines = evaluate_drivers(episodes=episodes, seed=seed, steps=steps, tv_driver=tv_driver, progress=False)
+        defensive = evaluate_drivers(["gru_mpc"], episodes, seed, steps, tv_driver=tv_driver, sim_config={"ev_mpc": "defensive"}, progress=False)
         return baselines + [("gru_mpc_defensive", m) for _, m in defensive]
     return [
         (f"tv_{tv}", m)
         for tv in ("mpc", "reactive_mpc")
-        for _, m in evaluate_drivers([ev_driver], episodes, seed, tv_driver=tv, sim_config=sim_config, progress=False)
+        for _, m in evaluate_drivers([ev_driver], episodes, seed, steps, tv_driver=tv, sim_config=sim_config, progress=False)
     ]
 
 
@@ -170,6 +177,7 @@ def evaluate_and_record(
         ev_driver=args.ev_driver,
         tv_driver=args.tv_driver,
         sim_config=env_kwargs.get("sim_config"),
+        steps=env_kwargs.get("max_episode_steps", DEFAULT_EPISODE_STEPS),
     )
     record = {
         **record,
