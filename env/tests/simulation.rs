@@ -138,6 +138,65 @@ fn a_custom_drivers_memory_travels_in_a_snapshot_as_its_own_encoding() {
     }
 }
 
+/// A driver that counts the episodes it was started on.
+#[derive(Clone)]
+struct Starts(std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl env::Driver for Starts {
+    fn name(&self) -> &str {
+        "starts"
+    }
+
+    fn reset(&mut self, _: &DrivingTask, _: &Road) {}
+
+    fn start_episode(&mut self) -> Result<(), EnvError> {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+
+    fn act(&mut self, _: &env::DriverContext<'_>) -> Result<env::DriverDecision, EnvError> {
+        Ok(env::DriverDecision::input(ControlInput::ZERO))
+    }
+
+    fn clone_box(&self) -> Box<dyn env::Driver> {
+        Box::new(self.clone())
+    }
+}
+
+#[test]
+fn a_driver_set_mid_episode_starts_that_episode_and_a_pairing_new_refuses_is_refused() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    s.reset(Some(4)).unwrap();
+    s.step(None, None).unwrap();
+    let starts = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    s.set_driver(Role::Ev, Some(Box::new(Starts(starts.clone())))).unwrap();
+    assert_eq!(starts.load(std::sync::atomic::Ordering::SeqCst), 1);
+    s.step(None, None).unwrap();
+    s.set_driver(Role::Tv, None).unwrap();
+    let oracle = DriverKind::OracleMpc.build(s.config(), Role::Ev).unwrap();
+    assert!(matches!(s.set_driver(Role::Ev, oracle), Err(EnvError::Config { field, .. }) if field == "ev_driver"));
+    assert_eq!(s.driver_name(Role::Ev), "starts", "the refused driver changed nothing");
+}
+
+#[test]
+fn an_mpc_driver_planning_at_another_sampling_time_is_refused() {
+    let config = SimConfig::default();
+    let mut mpc = config.mpc(Role::Ev);
+    mpc.dt = Some(0.1);
+    let ev = env::MpcDriver::with_predictor(mpc, Box::new(predictor::ConstantVelocity)).unwrap();
+    let tv = DriverKind::Mpc.build(&config, Role::Tv).unwrap();
+    match Simulation::new(config.clone(), Some(Box::new(ev)), tv) {
+        Err(EnvError::Config { field, reason }) => {
+            assert_eq!(field, "ev_driver");
+            assert!(reason.contains("plans 0.1 s steps"), "{reason}");
+        }
+        other => panic!("accepted or wrong error: {:?}", other.err()),
+    }
+    let built = env::MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(predictor::ConstantVelocity)).unwrap();
+    assert!(Simulation::new(config.clone(), Some(Box::new(built)), DriverKind::Mpc.build(&config, Role::Tv).unwrap())
+        .is_ok());
+}
+
 #[test]
 fn a_refused_snapshot_leaves_no_episode_under_way() {
     let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
@@ -490,11 +549,19 @@ fn two_drivers_that_read_each_others_true_future_are_refused_when_built() {
 }
 
 #[test]
-fn oracle_driver_cannot_see_the_future_of_an_external_tv() {
-    let mut s = sim(DriverKind::OracleMpc, DriverKind::External);
-    s.reset_to(Scenario::paper()).unwrap();
-    let err = s.step(None, Some(ControlInput::ZERO)).unwrap_err();
-    assert!(err.to_string().contains("true_future"), "{err}");
+fn an_oracle_facing_an_external_vehicle_is_refused_when_the_simulation_is_built() {
+    for (ev, tv, field) in [
+        (DriverKind::OracleMpc, DriverKind::External, "ev_driver"),
+        (DriverKind::External, DriverKind::OracleMpc, "tv_driver"),
+    ] {
+        match Simulation::with_drivers(SimConfig::default(), ev, tv) {
+            Err(EnvError::Config { field: f, reason }) => {
+                assert_eq!(f, field);
+                assert!(reason.contains("true future"), "{reason}");
+            }
+            other => panic!("accepted or wrong error: {:?}", other.err()),
+        }
+    }
 }
 
 #[test]

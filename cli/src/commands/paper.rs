@@ -64,7 +64,7 @@ fn run_episode(
     let mut sim = Simulation::with_drivers(config.clone(), ev, DriverKind::Mpc)?;
     if let (PredictorChoice::Gru, Some(path)) = (predictor, model) {
         let gru = GruPredictor::load(path)?;
-        sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(gru))?)));
+        sim.set_driver(Role::Ev, Some(Box::new(MpcDriver::with_predictor(config.mpc(Role::Ev), Box::new(gru))?)))?;
     }
     match seed {
         Some(seed) => sim.reset(Some(seed))?,

@@ -149,15 +149,7 @@ impl AgentEnv {
             if config.agents.contains(&role) {
                 return registry.check(field, name).map(|()| None);
             }
-            let built = registry.build(field, name, s, role)?;
-            // An oracle simulates the other vehicle's driver ahead; an agent's vehicle has none.
-            if built.as_ref().is_some_and(|d| d.other_future_steps() > 0) && config.agents.contains(&role.other()) {
-                return Err(EnvError::config(
-                    field,
-                    format!("`{name}` needs the other vehicle's true future, which the agent's vehicle does not have"),
-                ));
-            }
-            Ok(built)
+            registry.build(field, name, s, role)
         };
         let ev = driver("ev_driver", &config.ev_driver, Role::Ev)?;
         let tv = driver("tv_driver", &config.tv_driver, Role::Tv)?;

@@ -147,6 +147,10 @@ impl Driver for GameMpcDriver {
         "game_mpc"
     }
 
+    fn sampling_time_s(&self) -> Option<f64> {
+        Some(self.own.config().sampling_time_s())
+    }
+
     fn reset(&mut self, task: &DrivingTask, road: &Road) {
         self.task = Some(*task);
         self.road = *road;

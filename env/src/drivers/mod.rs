@@ -189,6 +189,12 @@ pub trait Driver: Send {
     /// A copy in the same internal state, used to simulate a driver ahead (oracle predictions).
     fn clone_box(&self) -> Box<dyn Driver>;
 
+    /// The sampling time its plans assume, seconds (an MPC's `T`), if it plans: a simulation refuses a
+    /// driver whose `T` is not its control period (build MPC drivers from [`SimConfig::mpc`](crate::SimConfig::mpc)).
+    fn sampling_time_s(&self) -> Option<f64> {
+        None
+    }
+
     /// What this driver carries from one control period to the next beyond the task of its last
     /// [`reset`](Self::reset), for snapshots: a driver of the same config that is reset with the same task
     /// and then given this state continues exactly like this one. The default, [`DriverState::Stateless`],

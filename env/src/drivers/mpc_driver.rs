@@ -112,6 +112,10 @@ impl Driver for MpcDriver {
         &self.name
     }
 
+    fn sampling_time_s(&self) -> Option<f64> {
+        Some(self.mpc.config().sampling_time_s())
+    }
+
     fn reset(&mut self, task: &DrivingTask, road: &Road) {
         self.task = Some(*task);
         self.road = *road;

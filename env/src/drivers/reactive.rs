@@ -163,6 +163,10 @@ impl Driver for ReactiveMpcDriver {
         self.mpc.name()
     }
 
+    fn sampling_time_s(&self) -> Option<f64> {
+        self.mpc.sampling_time_s()
+    }
+
     fn reset(&mut self, task: &DrivingTask, road: &Road) {
         self.task = Some(*task);
         self.road = *road;

@@ -136,19 +136,7 @@ impl Simulation {
         tv_driver: Option<Box<dyn Driver>>,
     ) -> Result<Self, EnvError> {
         config.validate()?;
-        if let (Some(ev), Some(tv)) = (&ev_driver, &tv_driver) {
-            if ev.other_future_steps() > 0 && tv.other_future_steps() > 0 {
-                return Err(EnvError::config(
-                    "tv_driver",
-                    format!(
-                        "the EV's `{}` and the TV's `{}` both read the other vehicle's true future, which each finds \
-                         by simulating the other ahead: two such drivers cannot face each other",
-                        ev.name(),
-                        tv.name()
-                    ),
-                ));
-            }
-        }
+        check_pairing(ev_driver.as_deref(), tv_driver.as_deref(), config.control_period_s)?;
         Ok(Self {
             config,
             ev: Vehicle::new(Role::Ev, ev_driver),
@@ -472,13 +460,23 @@ impl Simulation {
         self.vehicle(role).driver.is_some()
     }
 
-    /// Replaces a vehicle's driver (`None` = external), started on the current episode's task.
-    pub fn set_driver(&mut self, role: Role, mut driver: Option<Box<dyn Driver>>) {
-        self.tv_look_ahead = None;
+    /// Replaces a vehicle's driver (`None` = external), reset to the current episode's task and its episode
+    /// started, as at a reset. A pairing [`new`](Self::new) refuses is refused here, changing nothing; so is
+    /// a driver whose start fails.
+    pub fn set_driver(&mut self, role: Role, mut driver: Option<Box<dyn Driver>>) -> Result<(), EnvError> {
+        let other = self.vehicle(role.other()).driver.as_deref();
+        let period = self.config.control_period_s;
+        match role {
+            Role::Ev => check_pairing(driver.as_deref(), other, period)?,
+            Role::Tv => check_pairing(other, driver.as_deref(), period)?,
+        }
         if let (Some(d), Some(s)) = (driver.as_mut(), self.scenario.as_ref()) {
             d.reset(if role == Role::Ev { &s.ev_task } else { &s.tv_task }, &self.config.road);
+            d.start_episode()?;
         }
+        self.tv_look_ahead = None;
         self.vehicle_mut(role).driver = driver;
+        Ok(())
     }
 
     fn vehicle_mut(&mut self, role: Role) -> &mut Vehicle {
@@ -514,6 +512,53 @@ impl Simulation {
 }
 
 /// `e`, a failure of the look-ahead made for `role`'s `driver`, saying so.
+/// Refuses drivers that cannot drive in a simulation of `control_period_s` or face each other: a driver
+/// planning at another sampling time; a driver reading the other vehicle's true future (an oracle, which
+/// finds it by simulating that vehicle's driver ahead) against a vehicle without a driver, or against
+/// another such driver.
+fn check_pairing(ev: Option<&dyn Driver>, tv: Option<&dyn Driver>, control_period_s: f64) -> Result<(), EnvError> {
+    for (field, driver, other) in [("ev_driver", ev, tv), ("tv_driver", tv, ev)] {
+        if let Some(t) = driver.and_then(|d| d.sampling_time_s()) {
+            if (t - control_period_s).abs() > 1e-9 * control_period_s {
+                return Err(EnvError::config(
+                    field,
+                    format!(
+                        "`{}` plans {t} s steps, the simulation's control period is {control_period_s} s (build an MPC \
+                         driver from SimConfig::mpc, which sets its dt)",
+                        driver.map_or("", |d| d.name())
+                    ),
+                ));
+            }
+        }
+        if let (Some(d), None) = (driver, other) {
+            if d.other_future_steps() > 0 {
+                return Err(EnvError::config(
+                    field,
+                    format!(
+                        "`{}` needs the other vehicle's true future, which a vehicle without a driver (external, or \
+                         an agent's) does not have",
+                        d.name()
+                    ),
+                ));
+            }
+        }
+    }
+    if let (Some(ev), Some(tv)) = (ev, tv) {
+        if ev.other_future_steps() > 0 && tv.other_future_steps() > 0 {
+            return Err(EnvError::config(
+                "tv_driver",
+                format!(
+                    "the EV's `{}` and the TV's `{}` both read the other vehicle's true future, which each finds by \
+                     simulating the other ahead: two such drivers cannot face each other",
+                    ev.name(),
+                    tv.name()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// `decision`, refused if its input is not finite: a driver's bug (a NaN from a user's driver) is an error
 /// naming it, not a vehicle that stops or leaves the road.
 fn usable(decision: DriverDecision, driver: &dyn Driver) -> Result<DriverDecision, EnvError> {
