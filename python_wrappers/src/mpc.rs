@@ -3,7 +3,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
+use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, MpcSolution, MpcState, VehicleState};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use rayon::prelude::*;
@@ -293,6 +293,60 @@ impl PyMpc {
             None => solve_all(),
         });
         Ok(PyMpcBatchSolution(solutions.map_err(controller_error)?))
+    }
+
+    /// A copy in the same state (previous plans and warm starts, of the single solve and of every batch
+    /// row): it continues bit for bit like this one. The thread pool is not copied.
+    fn __deepcopy__(&self, py: Python<'_>, _memo: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let single = lock_waiting(py, &self.single, "MPC")?.clone();
+        let rows = lock_waiting(py, &self.rows, "MPC")?.clone();
+        Ok(Self {
+            config: self.config.clone(),
+            single: Mutex::new(single),
+            rows: Mutex::new(rows),
+            pool: Mutex::new(None),
+        })
+    }
+
+    fn __copy__(&self, py: Python<'_>) -> PyResult<Self> {
+        self.__deepcopy__(py, &py.None().into_bound(py))
+    }
+
+    /// Pickled as its config and state (JSON, exact for floats): unpickled, it continues like this one.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, String, String))> {
+        let single = lock_waiting(py, &self.single, "MPC")?.state();
+        let rows: Vec<MpcState> = lock_waiting(py, &self.rows, "MPC")?.iter().map(Mpc::state).collect();
+        let text =
+            |e: serde_json::Result<String>| e.map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()));
+        Ok((
+            py.get_type::<Self>().getattr("_from_state")?,
+            (
+                text(serde_json::to_string(&self.config))?,
+                text(serde_json::to_string(&single))?,
+                text(serde_json::to_string(&rows))?,
+            ),
+        ))
+    }
+
+    /// The MPC that :meth:`__reduce__` pickled (config, the single solve's state, the batch rows' states).
+    #[staticmethod]
+    fn _from_state(config: &str, single: &str, rows: &str) -> PyResult<Self> {
+        let config = mpc_config_from_json("MPC config", config)?;
+        let invalid =
+            |what: &str, e: serde_json::Error| ConfigError::new_err(format!("invalid MPC state `{what}`: {e}"));
+        let single_state: MpcState = serde_json::from_str(single).map_err(|e| invalid("single", e))?;
+        let row_states: Vec<MpcState> = serde_json::from_str(rows).map_err(|e| invalid("rows", e))?;
+        let mut single = Mpc::new(config.clone()).map_err(controller_error)?;
+        single.set_state(&single_state).map_err(controller_error)?;
+        let rows = row_states
+            .iter()
+            .map(|state| {
+                let mut mpc = Mpc::new(config.clone()).map_err(controller_error)?;
+                mpc.set_state(state).map_err(controller_error)?;
+                Ok(mpc)
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(Self { config, single: Mutex::new(single), rows: Mutex::new(rows), pool: Mutex::new(None) })
     }
 
     fn __repr__(&self) -> String {

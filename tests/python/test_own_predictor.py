@@ -219,6 +219,26 @@ def test_a_fallback_plan_reports_how_far_it_violates_the_safety_constraint():
     assert batch.safety_slacks.shape == (2, 10) and batch.objective.shape == (2,) and batch.clarabel_stand_ins.shape == (2,)
 
 
+@pytest.mark.parametrize("duplicate", [copy.deepcopy, copy.copy, lambda m: pickle.loads(pickle.dumps(m))])
+def test_a_copied_or_pickled_mpc_continues_bit_for_bit_like_the_original(duplicate):
+    tv = np.array(paper_problem()["tv_positions"])
+    states = np.tile([28.0, 7.875, 0.0, 20.0], (3, 1)) + [[0, 0, 0, 0], [1, 0, 0, 0], [2, 0, 0, 0]]
+    original = Mpc({"safety": {"linearization": "previous_plan"}})
+    original.solve([28, 7.875, 0, 20], tv)
+    original.solve_batch(states, np.stack([tv] * 3))
+    twin, fresh = duplicate(original), Mpc(original.config)
+    state_mattered = False
+    for k in range(1, 4):
+        request = ([28 + 4 * k, 7.875, 0, 20], tv + [4 * k, 0])
+        a, b, c = original.solve(*request), twin.solve(*request), fresh.solve(*request)
+        assert a.inputs.tolist() == b.inputs.tolist() and a.iterations == b.iterations
+        state_mattered |= a.inputs.tolist() != c.inputs.tolist()
+        shifted = (states + [4 * k, 0, 0, 0], np.stack([tv + [4 * k, 0]] * 3))
+        assert original.solve_batch(*shifted).inputs.tolist() == twin.solve_batch(*shifted).inputs.tolist()
+    assert state_mattered, "an MPC without the copied state plans otherwise: the copy carried it"
+    assert twin.config == original.config
+
+
 def test_one_mpc_serves_batches_from_two_threads_one_at_a_time():
 
     mpc, errors = Mpc(), []

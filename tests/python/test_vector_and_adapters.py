@@ -66,6 +66,8 @@ def test_vector_infos_carry_the_single_env_keys() -> None:
     assert not missing, f"vector infos lack {missing}"
     assert infos["ev_state"].shape == (3, 4) and infos["tv_input"].shape == (3, 2)
     assert list(infos["tv_mpc"]["status"]) == ["solved"] * 3 and infos["tv_mpc"]["iterations"].shape == (3,)
+    # The nested MPC statistics too: the two layouts are built by two functions, held together here.
+    assert {key for key in infos["tv_mpc"] if not key.startswith("_")} == set(info["tv_mpc"])
     np.testing.assert_allclose(infos["ev_state"][0], info["ev_state"])
 
 
