@@ -26,6 +26,9 @@ pub enum ControllerError {
     /// A request value that cannot be used (NaN state, wrong number of TV positions, ...).
     #[error("invalid MPC request field `{field}`: {reason}")]
     InvalidRequest { field: String, reason: String },
+    /// An [`MpcState`](crate::MpcState) that does not fit this MPC (another horizon's plan or problem).
+    #[error("invalid MPC state field `{field}`: {reason}")]
+    InvalidState { field: String, reason: String },
     /// clarabel refused the problem data (a bug in the QP assembly, not a user error).
     #[error("QP setup failed: {0}")]
     Solver(String),
@@ -34,5 +37,9 @@ pub enum ControllerError {
 impl ControllerError {
     pub fn invalid_request(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self::InvalidRequest { field: field.into(), reason: reason.into() }
+    }
+
+    pub fn invalid_state(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self::InvalidState { field: field.into(), reason: reason.into() }
     }
 }

@@ -568,6 +568,9 @@ fn a_state_read_as_json_continues_bit_for_bit_on_a_fresh_mpc_and_a_foreign_state
     let mut other_horizon = Mpc::new(MpcConfig { horizon: 12, ..MpcConfig::default() }).unwrap();
     let before = other_horizon.state();
     let err = other_horizon.set_state(&state).unwrap_err();
-    assert!(err.to_string().contains("previous_plan"), "{err}");
+    assert!(
+        matches!(&err, controller::ControllerError::InvalidState { field, .. } if field == "previous_plan"),
+        "a state, not a request: {err}"
+    );
     assert_eq!(other_horizon.state(), before, "a refused state changes nothing");
 }

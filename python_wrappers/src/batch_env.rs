@@ -145,10 +145,15 @@ impl BatchEnv {
         frame(py, sub_env(&inner, index)?, width, height, &hud)
     }
 
-    /// Sub-environment ``index``'s states, time, step count and drivers (see ``AgentEnv.vehicle_states``).
-    fn vehicle_states<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    /// The states, time, step count and drivers (see ``AgentEnv.vehicle_states``) of the sub-environments
+    /// ``indices``, one dict each, in one call (SB3's ``reset_infos`` of the environments a step reset).
+    fn vehicle_states<'py>(
+        &self,
+        py: Python<'py>,
+        indices: Vec<usize>,
+    ) -> PyResult<Vec<Bound<'py, pyo3::types::PyDict>>> {
         let inner = lock(&self.inner)?;
-        crate::agent_env::vehicle_states_dict(py, sub_env(&inner, index)?.simulation())
+        indices.iter().map(|&i| crate::agent_env::vehicle_states_dict(py, sub_env(&inner, i)?.simulation())).collect()
     }
 
     /// Observations ``(num_envs, obs_len)``; environment ``i`` draws its scenario from ``seeds[i]`` (one

@@ -433,7 +433,7 @@ def test_a_step_that_resets_some_sub_environments_gives_each_its_own_info(info: 
         mixed_steps += bool(reset.any() and not reset.all())
         for i in range(n):
             if reset[i]:
-                states = core.vehicle_states(i)
+                (states,) = core.vehicle_states([i])
                 assert infos["_ev_state"][i] and infos["_ev_driver"][i] and infos["_step"][i]
                 assert infos["step"][i] == 0 and infos["time_s"][i] == 0.0
                 assert infos["ev_driver"][i] == states["ev_driver"] and infos["tv_driver"][i] == states["tv_driver"]

@@ -117,8 +117,8 @@ impl Mpc {
         if let Some(plan) = &state.previous_plan {
             let n = self.config.horizon;
             if plan.inputs.len() != n || plan.states.len() != n + 1 {
-                return Err(ControllerError::invalid_request(
-                    "state.previous_plan",
+                return Err(ControllerError::invalid_state(
+                    "previous_plan",
                     format!("{} inputs and {} states for a horizon of {n}", plan.inputs.len(), plan.states.len()),
                 ));
             }

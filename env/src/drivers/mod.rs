@@ -257,8 +257,14 @@ pub(crate) fn state_mismatch(driver: &str, kind: &str, found: &DriverState) -> E
 }
 
 /// A controller error of a restored MPC state as a snapshot error.
+/// An MPC state that does not fit, as the snapshot field it came from (`state.previous_plan`).
 pub(crate) fn mpc_state_error(e: controller::ControllerError) -> EnvError {
-    EnvError::config("state", e.to_string())
+    match e {
+        controller::ControllerError::InvalidState { field, reason } => {
+            EnvError::config(format!("state.{field}"), reason)
+        }
+        other => EnvError::config("state", other.to_string()),
+    }
 }
 
 impl Clone for Box<dyn Driver> {

@@ -143,7 +143,7 @@ class RustForm:
         rewards = getattr(self, "_last_rewards", None)
         frames = []
         for i in indices:
-            hud = hud_lines(core.vehicle_states(i), [self.agent], [None if rewards is None else float(rewards[i])]) if self.render_hud else []
+            hud = hud_lines(core.vehicle_states([i])[0], [self.agent], [None if rewards is None else float(rewards[i])]) if self.render_hud else []
             frames.append(core.render_rgb(i, *self.render_size, hud))
         return frames
 

@@ -46,8 +46,7 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._reset_seeds()
         self._reset_options()
         # The single environment's reset info per environment, as DummyVecEnv keeps it.
-        core = self._open_core()
-        self.reset_infos = [core.vehicle_states(i) for i in range(self.num_envs)]
+        self.reset_infos = self._open_core().vehicle_states(list(range(self.num_envs)))
         return obs
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
@@ -74,9 +73,10 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self._last_rewards = rewards
         self._actions = None
         # An environment reset in this step has its new episode's reset info, as in DummyVecEnv.
-        core = self._open_core()
-        for i in np.flatnonzero(terminated | truncated):
-            self.reset_infos[i] = core.vehicle_states(int(i))
+        reset = np.flatnonzero(terminated | truncated).tolist()
+        if reset:
+            for i, info in zip(reset, self._open_core().vehicle_states(reset)):
+                self.reset_infos[i] = info
         return obs, rewards.astype(np.float32), terminated | truncated, infos
 
     def close(self) -> None:

@@ -432,7 +432,7 @@ impl QpBackend for CondensedQp {
         };
         let (rows, inputs) = (self.last_active_set.rows.len(), self.last_active_set.inputs.len());
         if set.rows.len() != rows || set.inputs.len() != inputs {
-            return Err(ControllerError::invalid_request(
+            return Err(ControllerError::invalid_state(
                 "warm_state",
                 format!(
                     "an active set of {} rows and {} inputs for a problem of {rows} and {inputs}",
