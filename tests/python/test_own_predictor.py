@@ -110,6 +110,19 @@ def test_a_python_solve_equals_the_rust_mpc_bit_for_bit(tmp_path, preset):
     assert s.max_safety_slack == max(rust["slacks"]) and s.backend == rust["backend"] and s.solve_time_us > 0
 
 
+def test_the_cli_solves_with_an_alternative_prediction_as_python_does(tmp_path):
+    problem = paper_problem()
+    cutting_in = [[x - 2.0, 7.875] for x, _ in problem["tv_positions"]]  # already in the EV's lane, nearer
+    path = tmp_path / "problem.json"
+    path.write_text(json.dumps({**problem, "alternative_tv_positions": cutting_in}))
+    rust = json.loads(subprocess.run([cli(), "mpc", "--problem", str(path)], check=True, capture_output=True, text=True).stdout)
+    tv = np.array(problem["tv_positions"])
+    s = Mpc().solve(problem["state"], tv, y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"], alternative_prediction=np.array(cutting_in))
+    assert s.inputs.tolist() == rust["inputs"]
+    alone = Mpc().solve(problem["state"], tv, y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"])
+    assert alone.inputs.tolist() != rust["inputs"], "the alternative is the nearer prediction: it binds"
+
+
 def test_mpc_accepts_the_prediction_with_or_without_the_current_position_and_names_bad_input():
     tv = np.array(paper_problem()["tv_positions"])
     with_now = np.vstack([[36.0, 2.625], tv])

@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
 use clap::Args;
 use controller::{ControlInput, Mpc, MpcConfig, MpcRequest, VehicleState};
 use serde::{Deserialize, Serialize};
@@ -10,6 +9,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Args)]
 pub struct MpcArgs {
     /// Problem JSON: {"state": [x, y, psi, v], "y_ref": m, "v_ref": m/s, "tv_positions"?: N x [x, y],
+    /// "alternative_tv_positions"?: N x [x, y] (a second prediction; the nearer one is used),
     /// "linearization_points"?: N x [x, y], "previous_input"?: [a, delta], "config"?: {MPC config fields} or a preset name}.
     #[arg(long)]
     problem: PathBuf,
@@ -24,6 +24,8 @@ struct Problem {
     v_ref: f64,
     #[serde(default, deserialize_with = "points")]
     tv_positions: Option<Vec<[f64; 2]>>,
+    #[serde(default, deserialize_with = "points")]
+    alternative_tv_positions: Option<Vec<[f64; 2]>>,
     #[serde(default, deserialize_with = "points")]
     linearization_points: Option<Vec<[f64; 2]>>,
     #[serde(default)]
@@ -67,14 +69,15 @@ struct Output {
 }
 
 pub fn run(args: MpcArgs) -> anyhow::Result<()> {
+    // The MPC checks the request (and names a field given without `tv_positions`).
     let problem: Problem = super::read_json(&args.problem)?;
-    if problem.linearization_points.is_some() && problem.tv_positions.is_none() {
-        bail!("problem field `linearization_points` needs `tv_positions`");
-    }
     let mut mpc = Mpc::new(problem.config)?;
     let mut request = MpcRequest::new(problem.state, problem.y_ref, problem.v_ref);
     if let Some(tv) = problem.tv_positions.as_deref() {
         request = request.with_tv_positions(tv);
+    }
+    if let Some(alternative) = problem.alternative_tv_positions.as_deref() {
+        request = request.with_alternative_tv_positions(alternative);
     }
     if let Some(points) = problem.linearization_points.as_deref() {
         request = request.with_linearization_points(points);
