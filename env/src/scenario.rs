@@ -31,9 +31,16 @@ impl DrivingTask {
         Self { lane, target_lane: lane, lane_change_start_s: 0.0, lane_change_duration_s: 4.0, reference_speed }
     }
 
+    /// Whether the task's lane change (if it has one) is due at time `t_s`, seconds: at or after its
+    /// start, to within 1e-9 s (the clock is a multiple of the control period, the start need not be).
+    /// The one rule every driver and the scenario's reference follow.
+    pub fn lane_change_due(&self, t_s: f64) -> bool {
+        self.target_lane != self.lane && t_s + 1e-9 >= self.lane_change_start_s
+    }
+
     /// Lane whose centre is the reference at time `t_s`.
     pub fn reference_lane_at(&self, t_s: f64) -> usize {
-        if t_s + 1e-9 >= self.lane_change_start_s {
+        if self.lane_change_due(t_s) {
             self.target_lane
         } else {
             self.lane
@@ -241,7 +248,7 @@ impl GapAcceptance {
         if acceptable(first_control_step_at_or_after(planned_s, control_period_s)) {
             return Some(planned_s);
         }
-        let first = (lo / control_period_s - 1e-9).ceil().max(0.0) as i64;
+        let first = control_steps_at_or_after(lo, control_period_s) as i64;
         let last = (hi / control_period_s + 1e-9).floor() as i64;
         (first..=last)
             .map(|k| k as f64 * control_period_s)
@@ -253,7 +260,12 @@ impl GapAcceptance {
 /// Drivers act at multiples of the control period: a manoeuvre planned for `t_s` begins at the first one
 /// at or after it, seconds.
 pub fn first_control_step_at_or_after(t_s: f64, control_period_s: f64) -> f64 {
-    (t_s / control_period_s - 1e-9).ceil().max(0.0) * control_period_s
+    control_steps_at_or_after(t_s, control_period_s) * control_period_s
+}
+
+/// The index of the first control step at or after `t_s` (to within a billionth of a period), as a float.
+fn control_steps_at_or_after(t_s: f64, control_period_s: f64) -> f64 {
+    (t_s / control_period_s - 1e-9).ceil().max(0.0)
 }
 
 impl Default for ScenarioDistribution {

@@ -133,7 +133,7 @@ impl ReactiveMpcDriver {
 
     fn decide_lane(&self, task: &DrivingTask, ctx: &DriverContext<'_>) -> usize {
         let wish = task.target_lane;
-        if wish == task.lane || ctx.time_s + 1e-9 < task.lane_change_start_s {
+        if !task.lane_change_due(ctx.time_s) {
             return task.lane;
         }
         let starting = self.reference_lane != wish;

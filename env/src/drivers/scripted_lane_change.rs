@@ -41,7 +41,7 @@ impl Driver for ScriptedLaneChangeDriver {
         let task = self.task.ok_or_else(|| EnvError::State("scripted driver used before reset".into()))?;
         let own = &ctx.own;
         let (y0, y_target) = self.lane_ys;
-        if self.manoeuvre.is_none() && task.target_lane != task.lane && ctx.time_s + 1e-9 >= task.lane_change_start_s {
+        if self.manoeuvre.is_none() && task.lane_change_due(ctx.time_s) {
             self.manoeuvre = Some((own.x, own.x + own.v * task.lane_change_duration_s));
         }
         let steer = match self.manoeuvre {
