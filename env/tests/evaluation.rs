@@ -1,7 +1,7 @@
 //! Evaluation metrics on a hand-made trajectory, against values computed by hand.
 
 use env::evaluation::{
-    summaries_csv, summaries_markdown, DriverSummary, EpisodeMetrics, PredictionPhase, SUMMARY_COLUMNS,
+    summaries_csv, summaries_markdown, summary_columns, DriverSummary, EpisodeMetrics, PredictionPhase,
 };
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -84,8 +84,19 @@ fn summaries_aggregate_and_format_every_column() {
     assert_eq!((s.clarabel_stand_in_rate, s.mpc_fallback_rate), (0.5, 1.0));
     let csv = summaries_csv(std::slice::from_ref(&s));
     let mut lines = csv.lines();
-    assert_eq!(lines.next().unwrap().split(',').collect::<Vec<_>>(), SUMMARY_COLUMNS.to_vec());
-    assert_eq!(lines.next().unwrap().split(',').count(), SUMMARY_COLUMNS.len());
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header, summary_columns());
+    assert_eq!((header.len(), header[0], header[2]), (33, "driver", "collision_rate"));
+    assert_eq!(
+        &header[24..27],
+        [
+            "prediction_rmse_before_onset_0.5s_m",
+            "prediction_rmse_before_onset_1s_m",
+            "prediction_rmse_before_onset_2s_m"
+        ]
+    );
+    assert_eq!(header[32], "prediction_rmse_steady_2s_m");
+    assert_eq!(lines.next().unwrap().split(',').count(), header.len());
     let md = summaries_markdown(&[s]);
     assert_eq!(md.lines().count(), 3);
     assert!(md.contains("| hand | 2 | 0.5000 |"));

@@ -256,9 +256,11 @@ fn two_runs_of_an_episode_have_equal_trajectories_whatever_their_solve_times() {
         s.reset(Some(seed)).unwrap();
         rollout(&mut s, 20).unwrap()
     };
-    let (first, second) = (run(42), run(42));
-    let times = |t: &Trajectory| t.ev_mpc.iter().flatten().map(|m| m.solve_time_us).collect::<Vec<_>>();
-    assert_ne!(times(&first), times(&second), "wall-clock times differ between runs");
+    let (first, mut second) = (run(42), run(42));
+    // Wall-clock times differ between runs; made to differ here whatever the clock measured.
+    for stats in second.ev_mpc.iter_mut().flatten() {
+        stats.solve_time_us += 1.0;
+    }
     assert_eq!(first, second);
     assert_ne!(first, run(43));
 }

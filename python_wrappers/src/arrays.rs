@@ -41,8 +41,7 @@ pub fn vector<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>>
 pub fn fixed<const N: usize>(value: &Bound<'_, PyAny>, what: &str) -> PyResult<[f64; N]> {
     if value.is_instance_of::<pyo3::types::PyList>() || value.is_instance_of::<pyo3::types::PyTuple>() {
         if let Ok(values) = value.extract::<[f64; N]>() {
-            let items = value.try_iter()?.collect::<PyResult<Vec<_>>>()?;
-            if items.iter().any(|item| item.is_instance_of::<PyBool>()) {
+            if !elements_are_real(value)? {
                 return Err(not_real(value, what));
             }
             finite(&values, what)?;
@@ -118,6 +117,9 @@ pub fn stack<const W: usize>(
 /// 0 and 1. A non-array is converted here; one numpy cannot convert goes on to the caller's conversion,
 /// whose error names what came, as do object arrays (of `Decimal`s, say).
 pub fn real<'py>(value: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, PyAny>> {
+    if !elements_are_real(value)? {
+        return Err(not_real(value, what));
+    }
     let array = if value.cast::<PyUntypedArray>().is_ok() {
         value.clone()
     } else {
@@ -137,6 +139,54 @@ pub fn real<'py>(value: &Bound<'py, PyAny>, what: &str) -> PyResult<Bound<'py, P
 /// or objects (converted one by one, which refuses what is not a number).
 pub fn holds_real_numbers(array: &Bound<'_, PyUntypedArray>) -> bool {
     matches!(array.dtype().kind(), b'f' | b'i' | b'u' | b'O')
+}
+
+/// Whether no element of `value` (nested lists and tuples, an array, an object array's elements, or a
+/// scalar) is a bool, a string, bytes or a complex number, NumPy's included: numpy would convert a list
+/// mixing them with numbers to floats (`[True, 8.0]` to `[1.0, 8.0]`), and an object array's strings by
+/// parsing them. Plain floats and ints, the common case, are checked by type alone. Nesting deeper than
+/// any accepted shape is left to the shape checks (so the recursion is bounded).
+fn elements_are_real(value: &Bound<'_, PyAny>) -> PyResult<bool> {
+    elements_are_real_below(value, 0)
+}
+
+fn elements_are_real_below(value: &Bound<'_, PyAny>, depth: usize) -> PyResult<bool> {
+    use pyo3::types::{PyBytes, PyComplex, PyFloat, PyInt, PyList, PyString, PyTuple};
+    if value.is_exact_instance_of::<PyFloat>() || value.is_exact_instance_of::<PyInt>() {
+        return Ok(true);
+    }
+    if value.is_instance_of::<PyBool>()
+        || value.is_instance_of::<PyString>()
+        || value.is_instance_of::<PyBytes>()
+        || value.is_instance_of::<PyComplex>()
+    {
+        return Ok(false);
+    }
+    if depth > 4 {
+        return Ok(true);
+    }
+    let all_real = |items: Bound<'_, PyAny>| -> PyResult<bool> {
+        for item in items.try_iter()? {
+            if !elements_are_real_below(&item?, depth + 1)? {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    };
+    if value.is_instance_of::<PyList>() || value.is_instance_of::<PyTuple>() {
+        return all_real(value.clone());
+    }
+    if let Ok(array) = value.cast::<PyUntypedArray>() {
+        return match array.dtype().kind() {
+            b'O' => all_real(value.call_method0("ravel")?),
+            _ => Ok(holds_real_numbers(array)),
+        };
+    }
+    // Another scalar (a NumPy one, a Decimal): its kind as numpy reads it.
+    match value.py().import("numpy").and_then(|numpy| numpy.call_method1("asarray", (value,))) {
+        Ok(array) => Ok(array.cast::<PyUntypedArray>().map_or(true, |a| holds_real_numbers(a))),
+        Err(_) => Ok(true),
+    }
 }
 
 /// A number given as a Python or NumPy scalar, refused unless it is a real number (see [`real`]) that
@@ -166,6 +216,10 @@ fn finite(values: &[f64], what: &str) -> PyResult<()> {
 pub fn describe(value: &Bound<'_, PyAny>) -> String {
     match value.cast::<numpy::PyUntypedArray>() {
         Ok(a) => format!("an array of shape {:?} and dtype {}", a.shape(), a.dtype()),
-        Err(_) => format!("a {}", value.get_type().name().map_or_else(|_| "value".to_owned(), |n| n.to_string())),
+        Err(_) => {
+            let name = value.get_type().name().map_or_else(|_| "value".to_owned(), |n| n.to_string());
+            let article = if name.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+            format!("{article} {name}")
+        }
     }
 }

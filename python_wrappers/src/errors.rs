@@ -115,12 +115,24 @@ pub fn lock<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
 
 /// The value behind the mutex of an object whose calls never enter Python while they hold it (an
 /// `Mpc`): another thread's call holding it finishes by itself, so this one waits, with the GIL
-/// released (that call needs the GIL to return).
+/// released (that call needs the GIL to return) and Ctrl-C still heard. Except on a rayon worker: one
+/// that holds the lock further up its stack runs other jobs while it waits for its own (a Python
+/// predictor calling the object inside a parallel evaluation), and waiting there would never end, so it
+/// is refused as [`lock`] refuses.
 pub fn lock_waiting<'a, T>(py: Python<'_>, m: &'a Mutex<T>, what: &str) -> PyResult<MutexGuard<'a, T>> {
     loop {
         match m.try_lock() {
             Ok(guard) => return Ok(guard),
-            Err(TryLockError::WouldBlock) => py.detach(|| std::thread::sleep(std::time::Duration::from_micros(50))),
+            Err(TryLockError::WouldBlock) if rayon::current_thread_index().is_some() => {
+                return Err(EpisodeStateError::new_err(format!(
+                    "the {what} is in use by another call, and this call runs on a worker thread, where waiting \
+                     for it could never end: give each thread (each predictor copy) its own {what}"
+                )))
+            }
+            Err(TryLockError::WouldBlock) => {
+                py.check_signals()?;
+                py.detach(|| std::thread::sleep(std::time::Duration::from_micros(50)));
+            }
             Err(TryLockError::Poisoned(_)) => {
                 return Err(EpisodeStateError::new_err(format!(
                     "the {what} was poisoned by an earlier panic; create a new one"

@@ -400,14 +400,16 @@ impl PyMpc {
 /// One value for every row, or one per row (real numbers, finite; the MPC checks their ranges).
 fn per_row(value: Option<&Bound<'_, PyAny>>, b: usize, default: f64, what: &str) -> PyResult<Vec<f64>> {
     let Some(value) = value else { return Ok(vec![default; b]) };
-    let array = arrays::real(value, what)?;
-    if array.cast::<numpy::PyUntypedArray>().map_or(true, |a| a.ndim() == 0) {
+    let scalar = !(value.is_instance_of::<pyo3::types::PyList>() || value.is_instance_of::<pyo3::types::PyTuple>())
+        && value.cast::<numpy::PyUntypedArray>().map_or(true, |a| a.ndim() == 0);
+    if scalar {
         let v = arrays::real_scalar(value, what)?;
         if !v.is_finite() {
             return Err(ConfigError::new_err(format!("`{what}` must be finite, got {v}")));
         }
         return Ok(vec![v; b]);
     }
+    let array = arrays::real(value, what)?;
     let a: numpy::PyArrayLike1<'_, f64, numpy::AllowTypeChange> = array.extract().map_err(|_| {
         ConfigError::new_err(format!("`{what}` must be a number or {b} numbers, got {}", arrays::describe(value)))
     })?;

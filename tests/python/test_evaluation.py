@@ -133,3 +133,11 @@ def test_bad_evaluation_arguments_are_usage_errors(argv, message, tmp_path, caps
     with pytest.raises(SystemExit) as exit_:
         main([*argv, "--out", str(tmp_path / "out")])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_baselines_compared_with_an_agent_run_as_long_as_its_episodes():
+    from lanechange_mpc.training import episode_steps
+
+    # The environment's own limit, or gymnasium.make's shorter TimeLimit (a longer one never binds).
+    assert (episode_steps("ev", {}), episode_steps("tv", {"ev_driver": "cv_mpc"})) == (50, 50)
+    assert (episode_steps("ev", {"max_episode_steps": 20}), episode_steps("ev", {"max_episode_steps": 80})) == (20, 50)

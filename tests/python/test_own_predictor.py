@@ -117,7 +117,9 @@ def test_the_cli_solves_with_an_alternative_prediction_as_python_does(tmp_path):
     path.write_text(json.dumps({**problem, "alternative_tv_positions": cutting_in}))
     rust = json.loads(subprocess.run([cli(), "mpc", "--problem", str(path)], check=True, capture_output=True, text=True).stdout)
     tv = np.array(problem["tv_positions"])
-    s = Mpc().solve(problem["state"], tv, y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"], alternative_prediction=np.array(cutting_in))
+    s = Mpc().solve(
+        problem["state"], tv, y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"], alternative_prediction=np.array(cutting_in)
+    )
     assert s.inputs.tolist() == rust["inputs"]
     alone = Mpc().solve(problem["state"], tv, y_ref=7.875, v_ref=20.0, previous_input=problem["previous_input"])
     assert alone.inputs.tolist() != rust["inputs"], "the alternative is the nearer prediction: it binds"
@@ -191,6 +193,11 @@ def test_a_refused_batch_changes_no_row_and_names_the_row():
 @pytest.mark.parametrize(
     "call",
     [
+        lambda m: m.solve([np.complex128(28 + 5j), 7.875, 0, 20]),
+        lambda m: m.solve([28, 7.875, 0, 20], previous_input=[np.True_, 0.0]),
+        lambda m: m.solve([28, 7.875, 0, 20], np.array([[str(30 + k), "8"] for k in range(10)], dtype=object)),
+        lambda m: m.solve_batch(np.tile([28, 7.875, 0, 20], (3, 1)), y_ref=[True, 8, 8]),
+        lambda m: m.solve_batch([[0, 7.875, 0, True]] * 3),
         lambda m: m.solve(["28", "7.875", "0", "20"]),
         lambda m: m.solve([True, False, False, True]),
         lambda m: m.solve(np.array([28, 7.875, 0, 20], dtype=complex)),
@@ -205,6 +212,22 @@ def test_a_refused_batch_changes_no_row_and_names_the_row():
 def test_mpc_inputs_must_be_real_numbers(call):
     with pytest.raises(lanechange_mpc.ConfigError, match="real number"):
         call(Mpc())
+
+
+def test_mpc_inputs_take_every_kind_of_real_number():
+    import decimal
+    import fractions
+
+    tv = np.array(paper_problem()["tv_positions"])
+    reference = Mpc().solve([28.0, 7.875, 0.0, 20.0], tv, y_ref=7.875, v_ref=20.0).inputs.tolist()
+    for state, prediction, v_ref in [
+        (np.array([28, 7.875, 0, 20], np.float32), tv.astype(np.float32), np.float32(20)),
+        ([np.int64(28), np.float64(7.875), 0, 20], tv.tolist(), np.int64(20)),
+        ((28, 7.875, 0, 20), [tuple(p) for p in tv], 20),
+        ([decimal.Decimal(28), fractions.Fraction(63, 8), 0, 20], tv.astype(object), np.array(20.0)),
+    ]:
+        solved = Mpc().solve(state, prediction, y_ref=7.875, v_ref=v_ref)
+        np.testing.assert_allclose(solved.inputs, reference, atol=1e-4)  # float32 rounds the positions
 
 
 def test_an_mpc_config_is_a_preset_name_or_a_dict_whose_bad_fields_are_named_at_construction():
@@ -253,14 +276,15 @@ def test_a_copied_or_pickled_mpc_continues_bit_for_bit_like_the_original(duplica
 
 
 def test_one_mpc_serves_batches_from_two_threads_one_at_a_time():
-
     mpc, errors = Mpc(), []
-    states = np.tile([28.0, 7.875, 0.0, 20.0], (256, 1))
+    states = np.tile([28.0, 7.875, 0.0, 20.0], (2048, 1))
+    start = threading.Barrier(2)
 
     def solve():
+        start.wait()  # both at once, each batch long enough for the other to arrive while it runs
         try:
             for _ in range(5):
-                mpc.solve_batch(states)
+                mpc.solve_batch(states, threads=1)
         except Exception as e:  # noqa: BLE001 - collected for the assertion
             errors.append(e)
 
@@ -1395,3 +1419,26 @@ def test_an_interrupt_stops_an_evaluation_within_a_few_calls_of_its_episodes_und
     # then stops at its next step; an interrupt seen only at the end of a chunk of 50 episodes would
     # come after all of them.
     assert Interrupting.calls_of_all_copies[0] < 20 + 200
+
+
+def test_an_mpc_shared_by_the_workers_of_an_evaluation_never_hangs_it():
+    # A predictor calling one module-level Mpc from the evaluation's worker threads: a worker waiting for
+    # a batch it holds further up its own stack would wait forever; it is refused instead.
+    code = """
+import numpy as np, lanechange_mpc
+from lanechange_mpc import Mpc, MpcDriver
+from lanechange_mpc.evaluate import evaluate_drivers
+SHARED = Mpc()
+class UsesTheSharedMpc:
+    def predict(self, request):
+        SHARED.solve_batch(np.tile([28.0, 7.875, 0.0, 20.0], (64, 1)), threads=1)
+        x, y = request.position
+        return np.array([[x + request.speed * request.step_dt_s * k, y] for k in range(1, request.steps + 1)])
+try:
+    evaluate_drivers([], episodes=400, steps=10, predictors={"p": MpcDriver(UsesTheSharedMpc())}, progress=False)
+    print("finished")
+except lanechange_mpc.DriverError as e:
+    print(type(e.__cause__).__name__, e)
+"""
+    out = subprocess.run([REPO / ".venv/bin/python", "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    assert out.startswith("finished") or ("EpisodeStateError" in out and "give each thread" in out), out

@@ -92,7 +92,7 @@ impl DriverKind {
 pub(crate) fn check_gru_histories(sim: &SimConfig) -> Result<(), EnvError> {
     GruPredictor::shipped().check_histories(sim.history_len, sim.history_dt_s).map_err(|e| match e {
         predictor::PredictorError::InvalidRequest { field, reason } => {
-            EnvError::config(field, format!("the shipped GRU {reason}"))
+            EnvError::config(field, format!("the shipped GRU: {reason}"))
         }
         other => EnvError::config("history_len", other.to_string()),
     })

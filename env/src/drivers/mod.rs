@@ -256,8 +256,8 @@ pub(crate) fn state_mismatch(driver: &str, kind: &str, found: &DriverState) -> E
     )
 }
 
-/// A controller error of a restored MPC state as a snapshot error.
-/// An MPC state that does not fit, as the snapshot field it came from (`state.previous_plan`).
+/// A controller error of a restored MPC state as a snapshot error: a state that does not fit is named as
+/// the snapshot field it came from (`state.previous_plan`).
 pub(crate) fn mpc_state_error(e: controller::ControllerError) -> EnvError {
     match e {
         controller::ControllerError::InvalidState { field, reason } => {

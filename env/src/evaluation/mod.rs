@@ -11,7 +11,7 @@ mod tables;
 pub use episode::EpisodeMetrics;
 pub use prediction_errors::{PredictionErrorSums, PredictionPhase};
 pub use runner::{check_evaluated_driver, BatchAnswer, Evaluation, MAX_EPISODES};
-pub use summary::{DriverSummary, SUMMARY_COLUMNS};
+pub use summary::{summary_columns, DriverSummary};
 pub use tables::{
     aligned_table, csv_table, fixed_or_dash, markdown_table, summaries_csv, summaries_markdown, summaries_terminal,
 };

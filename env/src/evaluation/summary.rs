@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{mean, nan_as_null, percentile_of_sorted, EpisodeMetrics, PredictionErrorSums};
+use super::{mean, nan_as_null, percentile_of_sorted, EpisodeMetrics, PredictionErrorSums, PREDICTION_HORIZONS_S};
 
 /// One row of the results table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,43 +65,59 @@ pub struct DriverSummary {
     pub prediction_errors: PredictionErrorSums,
 }
 
-/// Column names of [`DriverSummary`] in table order: the prediction RMSEs per [`PredictionPhase`] and
-/// horizon last (`prediction_rmse_<phase>_<horizon>_m`).
-pub const SUMMARY_COLUMNS: [&str; 33] = [
-    "driver",
-    "episodes",
-    "collision_rate",
-    "off_road_rate",
-    "mean_min_ellipse_value",
-    "worst_min_ellipse_value",
-    "mean_min_distance_m",
-    "worst_min_distance_m",
-    "mean_speed_m_s",
-    "mean_time_lost_s",
-    "mean_time_to_recover_s",
-    "not_recovered_rate",
-    "mean_abs_jerk",
-    "mean_abs_steering_rate",
-    "mean_solve_time_us",
-    "p99_solve_time_us",
-    "clarabel_stand_in_rate",
-    "mpc_fallback_rate",
-    "acceptable_cut_ins",
-    "cut_in_completion_rate",
-    "game_converged_rate",
-    "mean_game_rounds",
-    "prediction_rmse_1s_m",
-    "prediction_rmse_2s_m",
-    "prediction_rmse_before_onset_0.5s_m",
-    "prediction_rmse_before_onset_1s_m",
-    "prediction_rmse_before_onset_2s_m",
-    "prediction_rmse_after_onset_0.5s_m",
-    "prediction_rmse_after_onset_1s_m",
-    "prediction_rmse_after_onset_2s_m",
-    "prediction_rmse_steady_0.5s_m",
-    "prediction_rmse_steady_1s_m",
-    "prediction_rmse_steady_2s_m",
+/// A column of the results table: its name and a row's cell (empty where the value is undefined).
+type Column = (&'static str, fn(&DriverSummary) -> String);
+
+/// A number's cell: four decimals, empty where undefined.
+fn cell(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.4}")
+    } else {
+        String::new()
+    }
+}
+
+/// The columns of the pooled metrics, in table order; the prediction RMSEs per phase and horizon follow
+/// ([`summary_columns`]).
+const POOLED_COLUMNS: [Column; 24] = [
+    ("driver", |s| s.driver.clone()),
+    ("episodes", |s| s.episodes.to_string()),
+    ("collision_rate", |s| cell(s.collision_rate)),
+    ("off_road_rate", |s| cell(s.off_road_rate)),
+    ("mean_min_ellipse_value", |s| cell(s.mean_min_ellipse_value)),
+    ("worst_min_ellipse_value", |s| cell(s.worst_min_ellipse_value)),
+    ("mean_min_distance_m", |s| cell(s.mean_min_distance_m)),
+    ("worst_min_distance_m", |s| cell(s.worst_min_distance_m)),
+    ("mean_speed_m_s", |s| cell(s.mean_speed_m_s)),
+    ("mean_time_lost_s", |s| cell(s.mean_time_lost_s)),
+    ("mean_time_to_recover_s", |s| cell(s.mean_time_to_recover_s)),
+    ("not_recovered_rate", |s| cell(s.not_recovered_rate)),
+    ("mean_abs_jerk", |s| cell(s.mean_abs_jerk)),
+    ("mean_abs_steering_rate", |s| cell(s.mean_abs_steering_rate)),
+    ("mean_solve_time_us", |s| cell(s.mean_solve_time_us)),
+    ("p99_solve_time_us", |s| cell(s.p99_solve_time_us)),
+    ("clarabel_stand_in_rate", |s| cell(s.clarabel_stand_in_rate)),
+    ("mpc_fallback_rate", |s| cell(s.mpc_fallback_rate)),
+    ("acceptable_cut_ins", |s| s.acceptable_cut_ins.to_string()),
+    ("cut_in_completion_rate", |s| cell(s.cut_in_completion_rate)),
+    ("game_converged_rate", |s| cell(s.game_converged_rate)),
+    ("mean_game_rounds", |s| cell(s.mean_game_rounds)),
+    ("prediction_rmse_1s_m", |s| cell(s.prediction_rmse_1s_m)),
+    ("prediction_rmse_2s_m", |s| cell(s.prediction_rmse_2s_m)),
 ];
+
+/// The [`PredictionPhase`](super::PredictionPhase)s' names in the RMSE columns, in declaration order.
+const PHASE_NAMES: [&str; 3] = ["before_onset", "after_onset", "steady"];
+
+/// Column names of [`DriverSummary`] in table order: the pooled metrics, then the prediction RMSE per
+/// phase and horizon ([`PREDICTION_HORIZONS_S`]), `prediction_rmse_<phase>_<horizon>s_m`.
+pub fn summary_columns() -> Vec<String> {
+    let pooled = POOLED_COLUMNS.iter().map(|(name, _)| (*name).to_owned());
+    let rmse = PHASE_NAMES
+        .iter()
+        .flat_map(|phase| PREDICTION_HORIZONS_S.iter().map(move |h| format!("prediction_rmse_{phase}_{h}s_m")));
+    pooled.chain(rmse).collect()
+}
 
 impl DriverSummary {
     pub fn from_episodes(driver: &str, episodes: &[EpisodeMetrics]) -> Self {
@@ -153,43 +169,12 @@ impl DriverSummary {
         }
     }
 
-    pub(crate) fn values(&self) -> [String; 33] {
-        let f = |v: f64| if v.is_finite() { format!("{v:.4}") } else { String::new() };
+    /// The row's cells in [`summary_columns`] order.
+    pub(crate) fn values(&self) -> Vec<String> {
         let e = &self.prediction_errors;
-        [
-            self.driver.clone(),
-            self.episodes.to_string(),
-            f(self.collision_rate),
-            f(self.off_road_rate),
-            f(self.mean_min_ellipse_value),
-            f(self.worst_min_ellipse_value),
-            f(self.mean_min_distance_m),
-            f(self.worst_min_distance_m),
-            f(self.mean_speed_m_s),
-            f(self.mean_time_lost_s),
-            f(self.mean_time_to_recover_s),
-            f(self.not_recovered_rate),
-            f(self.mean_abs_jerk),
-            f(self.mean_abs_steering_rate),
-            f(self.mean_solve_time_us),
-            f(self.p99_solve_time_us),
-            f(self.clarabel_stand_in_rate),
-            f(self.mpc_fallback_rate),
-            self.acceptable_cut_ins.to_string(),
-            f(self.cut_in_completion_rate),
-            f(self.game_converged_rate),
-            f(self.mean_game_rounds),
-            f(self.prediction_rmse_1s_m),
-            f(self.prediction_rmse_2s_m),
-            f(e.rmse(0, 0)),
-            f(e.rmse(0, 1)),
-            f(e.rmse(0, 2)),
-            f(e.rmse(1, 0)),
-            f(e.rmse(1, 1)),
-            f(e.rmse(1, 2)),
-            f(e.rmse(2, 0)),
-            f(e.rmse(2, 1)),
-            f(e.rmse(2, 2)),
-        ]
+        let pooled = POOLED_COLUMNS.iter().map(|(_, value)| value(self));
+        let rmse =
+            (0..PHASE_NAMES.len()).flat_map(|p| (0..PREDICTION_HORIZONS_S.len()).map(move |h| cell(e.rmse(p, h))));
+        pooled.chain(rmse).collect()
     }
 }

@@ -1,21 +1,24 @@
 //! The summaries as CSV, Markdown and a terminal table of the key columns.
 
-use super::{DriverSummary, SUMMARY_COLUMNS};
+use super::summary::summary_columns;
+use super::DriverSummary;
 
-/// The summaries as CSV (header [`SUMMARY_COLUMNS`]; empty cells for undefined values).
+/// The summaries as CSV (header [`summary_columns`]; empty cells for undefined values).
 pub fn summaries_csv(rows: &[DriverSummary]) -> String {
-    csv_table(&SUMMARY_COLUMNS, rows.iter().map(DriverSummary::values))
+    csv_table(&summary_columns(), rows.iter().map(DriverSummary::values))
 }
 
 /// The summaries as a Markdown table ("-" for undefined values).
 pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
-    let dashed = |r: &DriverSummary| r.values().map(|v| if v.is_empty() { "-".into() } else { v });
-    markdown_table(&SUMMARY_COLUMNS, rows.iter().map(dashed))
+    let dashed = |r: &DriverSummary| -> Vec<String> {
+        r.values().into_iter().map(|v| if v.is_empty() { "-".into() } else { v }).collect()
+    };
+    markdown_table(&summary_columns(), rows.iter().map(dashed))
 }
 
 /// `rows` of cells under `header` as CSV lines (cells written as they are).
-pub fn csv_table<R: AsRef<[String]>>(header: &[&str], rows: impl IntoIterator<Item = R>) -> String {
-    let mut out = header.join(",") + "\n";
+pub fn csv_table<H: AsRef<str>, R: AsRef<[String]>>(header: &[H], rows: impl IntoIterator<Item = R>) -> String {
+    let mut out = names(header).join(",") + "\n";
     for cells in rows {
         out += &cells.as_ref().join(",");
         out.push('\n');
@@ -24,12 +27,16 @@ pub fn csv_table<R: AsRef<[String]>>(header: &[&str], rows: impl IntoIterator<It
 }
 
 /// `rows` of cells under `header` as a Markdown table.
-pub fn markdown_table<R: AsRef<[String]>>(header: &[&str], rows: impl IntoIterator<Item = R>) -> String {
-    let mut out = format!("| {} |\n|{}\n", header.join(" | "), " --- |".repeat(header.len()));
+pub fn markdown_table<H: AsRef<str>, R: AsRef<[String]>>(header: &[H], rows: impl IntoIterator<Item = R>) -> String {
+    let mut out = format!("| {} |\n|{}\n", names(header).join(" | "), " --- |".repeat(header.len()));
     for cells in rows {
         out += &format!("| {} |\n", cells.as_ref().join(" | "));
     }
     out
+}
+
+fn names<H: AsRef<str>>(header: &[H]) -> Vec<&str> {
+    header.iter().map(AsRef::as_ref).collect()
 }
 
 /// `value` with `decimals` decimals, or "-" where it is undefined (NaN or infinite): a table's number cell.

@@ -511,7 +511,6 @@ impl Simulation {
     }
 }
 
-/// `e`, a failure of the look-ahead made for `role`'s `driver`, saying so.
 /// Refuses drivers that cannot drive in a simulation of `control_period_s` or face each other: a driver
 /// planning at another sampling time; a driver reading the other vehicle's true future (an oracle, which
 /// finds it by simulating that vehicle's driver ahead) against a vehicle without a driver, or against
@@ -569,6 +568,7 @@ fn usable(decision: DriverDecision, driver: &dyn Driver) -> Result<DriverDecisio
     }
 }
 
+/// `e`, a failure of the look-ahead made for `role`'s `driver`, saying so.
 fn simulated_ahead_for(e: EnvError, role: Role, driver: &dyn Driver) -> EnvError {
     e.noting(&format!("simulated ahead for the {}'s {}", role.as_str(), driver.name()))
 }

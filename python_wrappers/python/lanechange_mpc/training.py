@@ -87,6 +87,16 @@ def opponent_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kwargs
 
 
+def episode_steps(agent: str, env_kwargs: dict[str, Any]) -> int:
+    """The control periods an episode of ``gymnasium.make("LaneChangeMPC-v0", agent=agent, **env_kwargs)``
+    lasts at most: the environment's own limit, or the shorter ``TimeLimit`` that ``gymnasium.make`` adds
+    for its ``max_episode_steps`` keyword. The baselines compared with an agent run as long."""
+    env = gym.make("LaneChangeMPC-v0", agent=agent, **env_kwargs)
+    limits = [env.unwrapped.max_episode_steps, env.spec.max_episode_steps if env.spec is not None else None]
+    env.close()
+    return min(limit for limit in limits if limit is not None)
+
+
 def evaluate_agent(
     model: Any, agent: str, seeds: list[int], include_paper: bool = True, action: str = "continuous", env_kwargs: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
@@ -177,7 +187,7 @@ def evaluate_and_record(
         ev_driver=args.ev_driver,
         tv_driver=args.tv_driver,
         sim_config=env_kwargs.get("sim_config"),
-        steps=env_kwargs.get("max_episode_steps", DEFAULT_EPISODE_STEPS),
+        steps=episode_steps(args.agent, env_kwargs),
     )
     record = {
         **record,
