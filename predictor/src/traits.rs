@@ -33,9 +33,9 @@ pub struct PredictionRequest<'a> {
 }
 
 impl<'a> PredictionRequest<'a> {
-    /// A request from the TV's history and motion only: no true future, road or ego vehicle (add those
-    /// with the `with_*` methods when they are known; a road-aware predictor such as the shipped GRU
-    /// refuses a request without [`with_lanes`](Self::with_lanes)).
+    /// A request from the TV's history and motion only: no true future, road or ego vehicle (set those
+    /// fields when they are known; a road-aware predictor such as the shipped GRU refuses a request
+    /// without [`with_lanes`](Self::with_lanes)).
     pub fn new(
         history: &'a [[f64; 2]],
         history_dt_s: f64,
@@ -61,19 +61,6 @@ impl<'a> PredictionRequest<'a> {
     /// This request on the road `lanes`.
     pub fn with_lanes(mut self, lanes: LaneLayout) -> Self {
         self.lanes = Some(lanes);
-        self
-    }
-
-    /// This request with the TV's true future (for an oracle).
-    pub fn with_true_future(mut self, future: &'a [[f64; 2]]) -> Self {
-        self.true_future = Some(future);
-        self
-    }
-
-    /// This request from an ego vehicle in `state` `[x, y, psi, v]` that has driven through `history`.
-    pub fn with_ego(mut self, state: [f64; 4], history: &'a [[f64; 2]]) -> Self {
-        self.ego_state = Some(state);
-        self.ego_history = history;
         self
     }
 
