@@ -9,6 +9,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::EnvError;
 use crate::road::Road;
 
+/// Duration of the scripted lane change of the paper's path (its stage II), seconds: the paper scenario's,
+/// and a lane-keeping task's placeholder.
+pub const PAPER_LANE_CHANGE_DURATION_S: f64 = 4.0;
+
 /// What a vehicle's driver is asked to do in an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -28,7 +32,13 @@ pub struct DrivingTask {
 impl DrivingTask {
     /// Keep `lane` at `reference_speed`.
     pub fn keep_lane(lane: usize, reference_speed: f64) -> Self {
-        Self { lane, target_lane: lane, lane_change_start_s: 0.0, lane_change_duration_s: 4.0, reference_speed }
+        Self {
+            lane,
+            target_lane: lane,
+            lane_change_start_s: 0.0,
+            lane_change_duration_s: PAPER_LANE_CHANGE_DURATION_S,
+            reference_speed,
+        }
     }
 
     /// Whether the task's lane change (if it has one) is due at time `t_s`, seconds: at or after its
@@ -59,18 +69,20 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// The paper's scenario: EV `(28, 7.875, 0, 20)` keeping the middle lane at 20 m/s, TV
-    /// `(36, 2.625, 0, 18)` changing from the bottom lane into the middle lane at once, reference 20 m/s.
+    /// The paper's scenario on its road ([`Road::default`]): EV `(28, 7.875, 0, 20)` keeping the middle
+    /// lane at 20 m/s, TV `(36, 2.625, 0, 18)` changing from the bottom lane into the middle lane at once,
+    /// reference 20 m/s (the `y` are the lanes' centres).
     pub fn paper() -> Self {
+        let road = Road::default();
         Self {
-            ev_start: VehicleState::new(28.0, 7.875, 0.0, 20.0),
-            tv_start: VehicleState::new(36.0, 2.625, 0.0, 18.0),
+            ev_start: VehicleState::new(28.0, road.lane_center(1), 0.0, 20.0),
+            tv_start: VehicleState::new(36.0, road.lane_center(0), 0.0, 18.0),
             ev_task: DrivingTask::keep_lane(1, 20.0),
             tv_task: DrivingTask {
                 lane: 0,
                 target_lane: 1,
                 lane_change_start_s: 0.0,
-                lane_change_duration_s: 4.0,
+                lane_change_duration_s: PAPER_LANE_CHANGE_DURATION_S,
                 reference_speed: 20.0,
             },
         }
