@@ -271,7 +271,7 @@ impl AgentEnv {
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
     }
 
-    /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "ev_driver", "tv_driver"}``
+    /// Current states ``{"ev_state": [x, y, psi, v], "tv_state": [...], "time_s", "step", "ev_driver", "tv_driver"}``
     /// (the keys of the step infos for the same quantities).
     fn vehicle_states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         vehicle_states_dict(py, lock(&self.inner)?.simulation())

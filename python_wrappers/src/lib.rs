@@ -174,6 +174,12 @@ fn driver_names() -> Vec<&'static str> {
     DriverKind::ALL.iter().map(|k| k.as_str()).collect()
 }
 
+/// The EV drivers an evaluation compares unless told otherwise (`env::evaluation::BASELINE_EV_DRIVERS`).
+#[pyfunction]
+fn baseline_drivers() -> Vec<&'static str> {
+    env::evaluation::BASELINE_EV_DRIVERS.iter().map(|k| k.as_str()).collect()
+}
+
 /// Names of the MPC presets, accepted wherever a config takes an MPC (`{"ev_mpc": "defensive"}`).
 #[pyfunction]
 fn mpc_presets() -> Vec<&'static str> {
@@ -220,6 +226,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_agent_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(meta_action_names, m)?)?;
     m.add_function(wrap_pyfunction!(mpc_presets, m)?)?;
+    m.add_function(wrap_pyfunction!(baseline_drivers, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
     m.add_function(wrap_pyfunction!(summarise, m)?)?;
     m.add_function(wrap_pyfunction!(summaries_terminal, m)?)?;

@@ -6,6 +6,7 @@ the tests of each command."""
 
 from __future__ import annotations
 
+import functools
 import re
 import shlex
 import subprocess
@@ -23,6 +24,14 @@ def blocks(page: Path, language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", page.read_text(), flags=re.S)
 
 
+@functools.cache
+def subcommands() -> list[str]:
+    """The CLI's subcommands, as its ``--help`` lists them (so that a new one is checked too)."""
+    help_text = subprocess.run([str(CLI), "--help"], capture_output=True, text=True, check=True, timeout=60).stdout
+    listed = help_text.split("Commands:")[1].split("Options:")[0]
+    return [line.split()[0] for line in listed.splitlines() if line.strip() and line.split()[0] != "help"]
+
+
 def quoted_commands(page: Path) -> list[list[str]]:
     """Commands in code blocks and inline code: ``target/release/lanechange ...`` and ``python -m lanechange_mpc...``."""
     text = page.read_text()
@@ -32,7 +41,7 @@ def quoted_commands(page: Path) -> list[list[str]]:
     for line in candidates:
         line = line.split("#")[0].strip()
         match = re.search(
-            r"(?:target/release/)?(lanechange\s+(?:paper|mpc|evaluate|bench|dataset|predict|train-predictor)\b.*|python -m lanechange_mpc\.\S+.*)",
+            rf"(?:target/release/)?(lanechange\s+(?:{'|'.join(map(re.escape, subcommands()))})(?![\w-]).*|python -m lanechange_mpc\.\S+.*)",
             line,
         )
         if not match:
@@ -80,3 +89,20 @@ def test_linked_files_exist(page: Path) -> None:
 def test_quoted_scripts_exist(page: Path) -> None:
     for script in re.findall(r"bash (scripts/[\w-]+\.sh)", page.read_text()):
         assert (REPO / script).is_file(), f"{page.name} quotes a missing {script}"
+
+
+def test_the_documented_info_keys_are_the_infos_keys() -> None:
+    import gymnasium as gym
+    import numpy as np
+
+    from lanechange_mpc.env import LaneChangeEnv
+
+    env = gym.make("LaneChangeMPC-v0")
+    _, reset_info = env.reset(seed=0)
+    step_info = env.step(np.zeros(2, np.float32))[4]
+    keys = {*reset_info, *step_info, *step_info["tv_mpc"]}
+    bullet = (REPO / "docs" / "environment.md").read_text().split("- **info**:")[1].split("\n- ")[0]
+    undocumented = {key for key in keys if f"`{key}`" not in bullet}
+    assert not undocumented, f"docs/environment.md's info bullet lacks {undocumented}"
+    docstring = LaneChangeEnv.__doc__ or ""
+    assert not {key for key in keys if f"``{key}``" not in docstring}, "the env's docstring lacks info keys"

@@ -12,7 +12,7 @@ use crate::{plot, progress};
 pub struct EvaluateArgs {
     /// EV drivers to compare (comma-separated): mpc (no safety constraint), gru_mpc, cv_mpc, oracle_mpc,
     /// game_mpc, reactive_mpc, scripted, constant_speed.
-    #[arg(long, value_delimiter = ',', default_value = "gru_mpc,cv_mpc,oracle_mpc,mpc")]
+    #[arg(long, value_delimiter = ',', default_values_t = env::evaluation::BASELINE_EV_DRIVERS)]
     drivers: Vec<DriverKind>,
     /// TV driver.
     #[arg(long, default_value = "mpc")]

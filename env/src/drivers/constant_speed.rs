@@ -2,7 +2,7 @@
 
 use controller::ControlInput;
 
-use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision};
+use super::{lane_keeping_steer, Driver, DriverContext, DriverDecision, DriverKind};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -23,7 +23,7 @@ impl ConstantSpeedDriver {
 
 impl Driver for ConstantSpeedDriver {
     fn name(&self) -> &str {
-        "constant_speed"
+        DriverKind::ConstantSpeed.as_str()
     }
 
     fn reset(&mut self, task: &DrivingTask, road: &Road) {

@@ -7,7 +7,9 @@ use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
 
 use super::mpc_driver::onset_hedge;
-use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
+use super::{
+    mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverKind, DriverState, MpcStats,
+};
 use crate::config::SimConfig;
 use crate::error::EnvError;
 use crate::road::Road;
@@ -144,7 +146,7 @@ fn largest_move(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
 
 impl Driver for GameMpcDriver {
     fn name(&self) -> &str {
-        "game_mpc"
+        DriverKind::GameMpc.as_str()
     }
 
     fn sampling_time_s(&self) -> Option<f64> {

@@ -72,12 +72,13 @@ impl DriverKind {
         let steer_max = mpc.bounds.steer_max;
         Ok(Some(match self {
             Self::Mpc => Box::new(MpcDriver::new(mpc)?),
+            // Named by their kind: the name a config, a result row and a record give is this one.
             Self::GruMpc => {
                 check_gru_histories(sim)?;
-                Box::new(MpcDriver::with_predictor(mpc, Box::new(GruPredictor::shipped()))?)
+                Box::new(MpcDriver::named(self.as_str(), mpc, Box::new(GruPredictor::shipped()))?)
             }
-            Self::CvMpc => Box::new(MpcDriver::with_predictor(mpc, Box::new(ConstantVelocity))?),
-            Self::OracleMpc => Box::new(MpcDriver::with_predictor(mpc, Box::new(Oracle))?),
+            Self::CvMpc => Box::new(MpcDriver::named(self.as_str(), mpc, Box::new(ConstantVelocity))?),
+            Self::OracleMpc => Box::new(MpcDriver::named(self.as_str(), mpc, Box::new(Oracle))?),
             Self::ReactiveMpc => Box::new(ReactiveMpcDriver::new(sim)?),
             Self::GameMpc => Box::new(GameMpcDriver::for_role(sim, role)?),
             Self::Scripted => Box::new(ScriptedLaneChangeDriver::new(sim.vehicle, steer_max)),
@@ -112,5 +113,40 @@ impl FromStr for DriverKind {
             let names: Vec<&str> = Self::ALL.iter().map(|k| k.as_str()).collect();
             EnvError::config("driver", format!("unknown driver `{s}`; expected one of {}", names.join(", ")))
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DriverKind;
+    use crate::{Role, SimConfig};
+
+    /// Its index in [`DriverKind::ALL`]. The match is exhaustive, so a new kind does not compile until it
+    /// is given an index here, which is the reminder to list it in `ALL` (whose order the test checks).
+    fn position(kind: DriverKind) -> usize {
+        match kind {
+            DriverKind::Mpc => 0,
+            DriverKind::GruMpc => 1,
+            DriverKind::CvMpc => 2,
+            DriverKind::OracleMpc => 3,
+            DriverKind::ReactiveMpc => 4,
+            DriverKind::GameMpc => 5,
+            DriverKind::Scripted => 6,
+            DriverKind::ConstantSpeed => 7,
+            DriverKind::External => 8,
+        }
+    }
+
+    #[test]
+    fn every_kind_is_listed_once_and_its_driver_bears_its_name() {
+        for (i, kind) in DriverKind::ALL.into_iter().enumerate() {
+            assert_eq!(position(kind), i, "{kind} listed out of place");
+            assert_eq!(kind.as_str().parse::<DriverKind>().unwrap(), kind);
+            let config = SimConfig::default();
+            match kind.build(&config, Role::Tv).unwrap() {
+                Some(driver) => assert_eq!(driver.name(), kind.as_str()),
+                None => assert_eq!(kind, DriverKind::External),
+            }
+        }
     }
 }

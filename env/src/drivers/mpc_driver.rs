@@ -3,7 +3,9 @@
 use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 
-use super::{mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcStats};
+use super::{
+    mpc_state_error, state_mismatch, Driver, DriverContext, DriverDecision, DriverKind, DriverState, MpcStats,
+};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -46,7 +48,7 @@ impl MpcDriver {
     pub fn new(config: MpcConfig) -> Result<Self, EnvError> {
         let mpc = Mpc::new(config).map_err(|e| EnvError::config("mpc", e.to_string()))?;
         Ok(Self {
-            name: "mpc".into(),
+            name: DriverKind::Mpc.as_str().into(),
             mpc,
             predictor: None,
             task: None,

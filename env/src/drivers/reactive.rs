@@ -7,7 +7,7 @@ use controller::{MpcConfig, VehicleState};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
 
-use super::{state_mismatch, Driver, DriverContext, DriverDecision, DriverState, MpcDriver};
+use super::{state_mismatch, Driver, DriverContext, DriverDecision, DriverKind, DriverState, MpcDriver};
 use crate::config::SimConfig;
 use crate::error::EnvError;
 use crate::road::Road;
@@ -110,7 +110,7 @@ impl ReactiveMpcDriver {
     /// vehicle.
     pub fn new(sim: &SimConfig) -> Result<Self, EnvError> {
         let mpc = sim.resolve_mpc(sim.reactive.mpc.clone());
-        Self::with_predictor("reactive_mpc", sim, mpc, Box::new(ConstantVelocity))
+        Self::with_predictor(DriverKind::ReactiveMpc.as_str(), sim, mpc, Box::new(ConstantVelocity))
     }
 
     /// Under `name`, with the decision of `sim.reactive`, the MPC `mpc` (bounds resolved) and `predictor`

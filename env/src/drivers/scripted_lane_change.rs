@@ -2,7 +2,7 @@
 
 use controller::{BicycleModel, ControlInput};
 
-use super::{lane_keeping_steer, state_mismatch, Driver, DriverContext, DriverDecision, DriverState};
+use super::{lane_keeping_steer, state_mismatch, Driver, DriverContext, DriverDecision, DriverKind, DriverState};
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::DrivingTask;
@@ -28,7 +28,7 @@ impl ScriptedLaneChangeDriver {
 
 impl Driver for ScriptedLaneChangeDriver {
     fn name(&self) -> &str {
-        "scripted"
+        DriverKind::Scripted.as_str()
     }
 
     fn reset(&mut self, task: &DrivingTask, road: &Road) {

@@ -33,6 +33,11 @@ mod nan_as_null {
     }
 }
 
+/// The EV drivers an evaluation compares unless told otherwise (the paper's study): the GRU-MPC, the
+/// MPC on constant-velocity and on true (oracle) predictions, and the MPC without safety constraint.
+pub const BASELINE_EV_DRIVERS: [crate::DriverKind; 4] =
+    [crate::DriverKind::GruMpc, crate::DriverKind::CvMpc, crate::DriverKind::OracleMpc, crate::DriverKind::Mpc];
+
 /// Within this of the reference speed the EV counts as recovered, metres per second.
 pub const RECOVERY_TOLERANCE_M_S: f64 = 0.5;
 

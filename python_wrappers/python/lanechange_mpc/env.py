@@ -86,13 +86,13 @@ class LaneChangeEnv(RustForm, gym.Env):
     timing_info=False)``; ``render_width``, ``render_height``, ``render_hud`` (frames with a head-up display) and
     ``timing_info`` are the forms' own keywords (``lanechange_mpc._config.FormOptions``), the others after ``agent``
     those of :class:`lanechange_mpc.EnvOptions`; every form (vector, SB3, PettingZoo) takes them all.
-    ``info`` (``info="full"``, the default) holds ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``, ``tv_off_road``, both
-    states and inputs, ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_stand_ins``/
+    ``info`` (``info="full"``, the default) holds ``time_s``, ``step``, ``distance_m``, ``ellipse_value``, ``collision``, ``ev_off_road``,
+    ``tv_off_road``, both states and inputs (``ev_state``, ``tv_state``, ``ev_input``, ``tv_input``), ``stage_costs`` and the MPC drivers' ``status``/``backend``/``clarabel_stand_ins``/
     ``iterations``/``max_safety_slack``
     (``ev_mpc``/``tv_mpc``); ``timing_info=True`` adds their wall-clock ``solve_time_us`` (off by default so
     that the same seed and actions give identical infos); ``info="minimal"`` keeps only ``collision``,
     ``ev_off_road`` and ``tv_off_road`` (a cheaper step for training loops). The reset ``info`` has ``ev_state``, ``tv_state``,
-    ``time_s``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) carries
+    ``time_s``, ``step``, ``ev_driver`` and ``tv_driver``. The native vector form (``gymnasium.make_vec``) carries
     the same keys as arrays with Gymnasium's ``_key`` masks, the SB3 ``VecEnv`` as SB3's list of dicts;
     both take ``render_mode="rgb_array"`` and the same seeds
     (sub-environment ``i`` of ``reset(seed=s)`` plays the first episode of ``reset(seed=s + i)`` here).

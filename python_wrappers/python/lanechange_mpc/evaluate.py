@@ -3,7 +3,7 @@
 Runs GRU-MPC, constant-velocity MPC, oracle MPC and the MPC without safety constraint as the EV over the
 same N seeded randomised scenarios plus the paper scenario (in Rust, in parallel) and writes
 ``DIR/results.csv``, ``DIR/results.md``, ``DIR/episodes.json`` and per-driver distribution plots. The
-metrics are those of ``env::evaluation`` (see the README's results section). ``--predictor
+metrics are those of ``env::evaluation`` (their columns: docs/cli.md; the results: docs/results.md). ``--predictor
 module:Name`` adds the MPC on your own predictor (a class, called without arguments, or an instance;
 see :mod:`lanechange_mpc.predictors`) as one more row, ``<name>_mpc``; :func:`evaluate` does the same
 from Python with ``predictors={"mine": obj}``.
@@ -25,7 +25,7 @@ from lanechange_mpc._config import int_argument, integer_argument
 from lanechange_mpc._core import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, MAX_EPISODES
 from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, warn_if_batches_go_unused
 
-BASELINES = ("gru_mpc", "cv_mpc", "oracle_mpc", "mpc")
+BASELINES = tuple(_core.baseline_drivers())
 CHUNK = 50
 
 
