@@ -136,8 +136,15 @@ def test_bad_evaluation_arguments_are_usage_errors(argv, message, tmp_path, caps
 
 
 def test_baselines_compared_with_an_agent_run_as_long_as_its_episodes():
-    from lanechange_mpc.training import episode_steps
+    from lanechange_mpc.training import episode_steps, evaluate_agent
 
-    # The environment's own limit, or gymnasium.make's shorter TimeLimit (a longer one never binds).
     assert (episode_steps("ev", {}), episode_steps("tv", {"ev_driver": "cv_mpc"})) == (50, 50)
-    assert (episode_steps("ev", {"max_episode_steps": 20}), episode_steps("ev", {"max_episode_steps": 80})) == (20, 50)
+    assert (episode_steps("ev", {"max_episode_steps": 20}), episode_steps("ev", {"max_episode_steps": 80})) == (20, 80)
+
+    class Keep:
+        def predict(self, obs, deterministic=True):
+            return 0, None
+
+    # The agent's episodes are as long as its training's: the keyword reaches the environment itself.
+    metrics = evaluate_agent(Keep(), "ev", [0], include_paper=False, action="meta", env_kwargs={"max_episode_steps": 80})
+    assert [m["steps"] for m in metrics] == [80]

@@ -202,3 +202,13 @@ def test_the_python_tools_refuse_bad_arguments_before_any_work(module, argv, fla
     with pytest.raises(SystemExit) as exit_:
         importlib.import_module(f"lanechange_mpc.{module}").main(argv)
     assert exit_.value.code == 2 and f"argument {flag}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tv_driver, reason", [("bogus", "unknown driver"), ("oracle_mpc", "true future")])
+def test_the_rl_comparison_refuses_a_driver_that_cannot_run_before_any_training(tv_driver, reason, tmp_path, capsys) -> None:
+    from lanechange_mpc import sb3_compare
+
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exit_:
+        sb3_compare.main(["--algo", "ppo", "--tv-driver", tv_driver, "--out", str(out)])
+    assert exit_.value.code == 2 and reason in capsys.readouterr().err and not out.exists()

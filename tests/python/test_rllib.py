@@ -270,3 +270,14 @@ def test_a_killed_run_resumes_from_its_checkpoint_to_its_budget(tmp_path: Path) 
     steps = [h["env_steps_sampled_lifetime"] for h in result["iterations"]]
     assert steps == sorted(steps) and steps[0] <= killed_at < steps[-1], "one learning curve across the kill"
     assert result["command"][3:] == argv
+
+
+def test_ppo_trains_on_meta_actions(ray_session: None) -> None:
+    # Its categorical policy has no state-independent log std (the Gaussian's option refused to build).
+    rllib_train.register()
+    algo = rllib_train.build_config("ppo", 256, 0, 2, 0, {"agent": "ev", "action": "meta"}).build_algo()
+    try:
+        history, _ = rllib_train.train(algo, 256, log=False)
+        assert history[-1]["env_steps_sampled_lifetime"] >= 256
+    finally:
+        algo.stop()

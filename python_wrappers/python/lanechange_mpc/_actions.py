@@ -45,7 +45,7 @@ def action_array(value: Any, shape: tuple[int, ...], what: str = "action") -> np
         raise InvalidActionError(f"{what} must be real numbers, got {value!r} (dtype {a.dtype})")
     try:
         a = a.astype(np.float64, copy=False)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:  # OverflowError: an int beyond any float
         raise InvalidActionError(f"{what} must be real numbers, got {value!r}") from e
     if a.shape != shape:
         raise InvalidActionError(f"{what} must have shape {shape}, got {a.shape}")

@@ -110,7 +110,13 @@ class RustForm:
             if isinstance(action, (int, np.integer)) and not isinstance(action, bool) and 0 <= action < len(META_ACTIONS):
                 return core.step_meta_one(int(action))
             return core.step_meta_one(meta_indices(action, 1, "meta-action")[0])
-        if type(action) is not np.ndarray or action.shape != (2,) or action.dtype.char not in "fd" or not action.flags.c_contiguous:
+        if (
+            type(action) is not np.ndarray
+            or action.shape != (2,)
+            or action.dtype.char not in "fd"
+            or not action.dtype.isnative
+            or not action.flags.c_contiguous
+        ):
             action = np.ascontiguousarray(action_array(action, (2,), "action"))
         return core.step_one(action)
 

@@ -107,7 +107,15 @@ def build_config(algo: str, timesteps: int, env_runners: int, envs_per_runner: i
                 vf_clip_param=1e9,
                 grad_clip=0.5,
             )
-            .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=[64, 64], fcnet_activation="tanh", vf_share_layers=False, free_log_std=True))
+            # A state-independent log std is a Gaussian's: the meta-actions' categorical has none.
+            .rl_module(
+                model_config=DefaultModelConfig(
+                    fcnet_hiddens=[64, 64],
+                    fcnet_activation="tanh",
+                    vf_share_layers=False,
+                    free_log_std=env_config.get("action", "continuous") != "meta",
+                )
+            )
         )
     elif algo == "sac":
         from ray.rllib.algorithms.sac import SACConfig

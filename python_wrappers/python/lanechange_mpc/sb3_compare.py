@@ -23,7 +23,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lanechange_mpc.training import add_common_arguments, evaluate_and_record, opponent_kwargs, parse_with_resume, plot_learning_curve, positive
+from lanechange_mpc.training import (
+    add_common_arguments,
+    evaluate_and_record,
+    evaluation_env,
+    opponent_kwargs,
+    parse_with_resume,
+    plot_learning_curve,
+    positive,
+)
 
 #: The action interface each algorithm learns on.
 ACTION_OF = {"ppo": "continuous", "sac": "continuous", "dqn": "meta"}
@@ -193,8 +201,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--n-envs", type=positive(1), default=8, help="native vectorised environments of PPO and DQN")
     add_common_arguments(parser, checkpoint_every=20_000)
     args = parse_with_resume(parser, argv, f"{CHECKPOINT_FOLDER}/checkpoint.json")
-    args.out.mkdir(parents=True, exist_ok=True)
     env_kwargs = opponent_kwargs(args)
+    try:  # a bad driver or preset is a usage error, found before any training
+        evaluation_env(args.agent, ACTION_OF[args.algo], env_kwargs).close()
+    except ValueError as e:
+        parser.error(str(e))
+    args.out.mkdir(parents=True, exist_ok=True)
 
     model, train_wall, resumed_at = train(
         args.algo, args.timesteps, args.seed, args.out, args.agent, args.n_envs, env_kwargs, args.checkpoint_every, args.resume is not None, args.argv

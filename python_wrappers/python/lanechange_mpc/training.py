@@ -18,6 +18,7 @@ import numpy as np
 
 import lanechange_mpc
 from lanechange_mpc._core import DEFAULT_EPISODE_STEPS
+from lanechange_mpc.env import LaneChangeEnv
 from lanechange_mpc.evaluate import evaluate_drivers, terminal_table, write_results
 
 
@@ -87,14 +88,19 @@ def opponent_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return kwargs
 
 
+def evaluation_env(agent: str, action: str, env_kwargs: dict[str, Any]) -> LaneChangeEnv:
+    """The environment :func:`evaluate_agent` runs the agent in: built with the training's keywords by
+    the class itself, so that ``max_episode_steps`` is the environment's own limit, as in the training's
+    vector forms (``gymnasium.make`` would turn it into a ``TimeLimit`` over the default 50 steps)."""
+    return LaneChangeEnv(agent=agent, action=action, **env_kwargs)
+
+
 def episode_steps(agent: str, env_kwargs: dict[str, Any]) -> int:
-    """The control periods an episode of ``gymnasium.make("LaneChangeMPC-v0", agent=agent, **env_kwargs)``
-    lasts at most: the environment's own limit, or the shorter ``TimeLimit`` that ``gymnasium.make`` adds
-    for its ``max_episode_steps`` keyword. The baselines compared with an agent run as long."""
-    env = gym.make("LaneChangeMPC-v0", agent=agent, **env_kwargs)
-    limits = [env.unwrapped.max_episode_steps, env.spec.max_episode_steps if env.spec is not None else None]
+    """The control periods the agent's evaluation episodes last at most (:func:`evaluation_env`): the
+    baselines compared with it run as long."""
+    env = evaluation_env(agent, "continuous", env_kwargs)
     env.close()
-    return min(limit for limit in limits if limit is not None)
+    return env.max_episode_steps
 
 
 def evaluate_agent(
@@ -102,7 +108,7 @@ def evaluate_agent(
 ) -> list[dict[str, Any]]:
     """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions), with
     the training's ``env_kwargs``."""
-    env = gym.make("LaneChangeMPC-v0", agent=agent, action=action, **(env_kwargs or {}))
+    env = evaluation_env(agent, action, env_kwargs or {})
     scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
     metrics = []
     for options in scenarios:

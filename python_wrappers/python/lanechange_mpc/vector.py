@@ -36,7 +36,7 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         self.agent, self.num_envs = agent, env_count(num_envs)
         self._last_rewards: np.ndarray | None = None
         setup = self._build([agent], options, render_mode, num_envs=self.num_envs, autoreset="next_step")
-        self.single_observation_space, _ = observation_spec(self._core)
+        self.single_observation_space, self.observation_names = observation_spec(self._core)
         self.single_action_space = setup.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
