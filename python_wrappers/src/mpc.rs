@@ -272,11 +272,9 @@ impl PyMpc {
             .collect();
         let pool = self.pool_for(threads)?;
         // Every row is checked before any is solved: a refused batch changes no row's warm start.
-        let single = lock_waiting(py, &self.single, "MPC")?;
         for (i, request) in requests.iter().enumerate() {
-            single.validate_request(&request.request()).map_err(|e| request_error(e, Some(i)))?;
+            request.request().validate(&self.config).map_err(|e| request_error(e, Some(i)))?;
         }
-        drop(single);
         let mut rows = lock_waiting(py, &self.rows, "MPC")?;
         if rows.len() != b {
             *rows =
@@ -336,16 +334,13 @@ impl PyMpc {
             |what: &str, e: serde_json::Error| ConfigError::new_err(format!("invalid MPC state `{what}`: {e}"));
         let single_state: MpcState = serde_json::from_str(single).map_err(|e| invalid("single", e))?;
         let row_states: Vec<MpcState> = serde_json::from_str(rows).map_err(|e| invalid("rows", e))?;
-        let mut single = Mpc::new(config.clone()).map_err(controller_error)?;
-        single.set_state(&single_state).map_err(controller_error)?;
-        let rows = row_states
-            .iter()
-            .map(|state| {
-                let mut mpc = Mpc::new(config.clone()).map_err(controller_error)?;
-                mpc.set_state(state).map_err(controller_error)?;
-                Ok(mpc)
-            })
-            .collect::<PyResult<Vec<_>>>()?;
+        let restored = |state: &MpcState| -> PyResult<Mpc> {
+            let mut mpc = Mpc::new(config.clone()).map_err(controller_error)?;
+            mpc.set_state(state).map_err(controller_error)?;
+            Ok(mpc)
+        };
+        let single = restored(&single_state)?;
+        let rows = row_states.iter().map(restored).collect::<PyResult<Vec<_>>>()?;
         Ok(Self { config, single: Mutex::new(single), rows: Mutex::new(rows), pool: Mutex::new(None) })
     }
 

@@ -157,7 +157,7 @@ impl Mpc {
     /// [`solve`](Self::solve) into `solution`'s buffers: with the condensed backend a call then allocates
     /// nothing (a closed loop reuses one solution). On an error `solution` is left unspecified.
     pub fn solve_into(&mut self, request: &MpcRequest<'_>, solution: &mut MpcSolution) -> Result<(), ControllerError> {
-        self.validate_request(request)?;
+        request.validate(&self.config)?;
         // With two predictions, the more binding one stands for the TV from here on.
         let hedged;
         let request = match (request.tv_positions, request.alternative_tv_positions) {
@@ -382,11 +382,14 @@ impl Mpc {
         solution.backend = self.config.solver.backend;
         solution.objective = f64::NAN;
     }
+}
 
-    /// The check every [`solve`](Self::solve) makes first: a caller with many requests (a batch) runs it
-    /// on all of them before solving any, so that a bad one changes no warm start.
-    pub fn validate_request(&self, r: &MpcRequest<'_>) -> Result<(), ControllerError> {
-        let n = self.config.horizon;
+impl MpcRequest<'_> {
+    /// The check every [`Mpc::solve`] makes first, against the `config` of the MPC it is for: a caller
+    /// with many requests (a batch) runs it on all of them before solving any, so that a bad one changes
+    /// no warm start.
+    pub fn validate(&self, config: &MpcConfig) -> Result<(), ControllerError> {
+        let (r, n) = (self, config.horizon);
         if !is_reachable(&r.state) {
             return Err(ControllerError::invalid_request(
                 "state",

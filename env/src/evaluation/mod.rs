@@ -64,7 +64,7 @@ pub fn percentile(values: &[f64], q: f64) -> f64 {
 }
 
 /// [`percentile`] of values already in ascending order.
-pub fn percentile_of_sorted(sorted: &[f64], q: f64) -> f64 {
+pub(crate) fn percentile_of_sorted(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

@@ -517,29 +517,26 @@ impl Simulation {
 /// another such driver.
 fn check_pairing(ev: Option<&dyn Driver>, tv: Option<&dyn Driver>, control_period_s: f64) -> Result<(), EnvError> {
     for (field, driver, other) in [("ev_driver", ev, tv), ("tv_driver", tv, ev)] {
-        if let Some(t) = driver.and_then(|d| d.sampling_time_s()) {
-            if (t - control_period_s).abs() > 1e-9 * control_period_s {
-                return Err(EnvError::config(
-                    field,
-                    format!(
-                        "`{}` plans {t} s steps, the simulation's control period is {control_period_s} s (build an MPC \
-                         driver from SimConfig::mpc, which sets its dt)",
-                        driver.map_or("", |d| d.name())
-                    ),
-                ));
-            }
+        let Some(d) = driver else { continue };
+        if let Some(t) = d.sampling_time_s().filter(|t| (t - control_period_s).abs() > 1e-9 * control_period_s) {
+            return Err(EnvError::config(
+                field,
+                format!(
+                    "`{}` plans {t} s steps, the simulation's control period is {control_period_s} s (build an MPC \
+                     driver from SimConfig::mpc, which sets its dt)",
+                    d.name()
+                ),
+            ));
         }
-        if let (Some(d), None) = (driver, other) {
-            if d.other_future_steps() > 0 {
-                return Err(EnvError::config(
-                    field,
-                    format!(
-                        "`{}` needs the other vehicle's true future, which a vehicle without a driver (external, or \
-                         an agent's) does not have",
-                        d.name()
-                    ),
-                ));
-            }
+        if other.is_none() && d.other_future_steps() > 0 {
+            return Err(EnvError::config(
+                field,
+                format!(
+                    "`{}` needs the other vehicle's true future, which a vehicle without a driver (external, or an \
+                     agent's) does not have",
+                    d.name()
+                ),
+            ));
         }
     }
     if let (Some(ev), Some(tv)) = (ev, tv) {
