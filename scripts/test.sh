@@ -10,7 +10,7 @@ cargo clippy --release --locked --workspace --all-targets --quiet -- -D warnings
 .venv/bin/ruff check python_wrappers tests scripts
 .venv/bin/ruff format --check python_wrappers tests scripts
 .venv/bin/python -m mypy.stubtest --ignore-disjoint-bases --concise lanechange_mpc._core
-.venv/bin/python scripts/benchmark_tables.py --check
+.venv/bin/python scripts/doc_tables.py --check
 echo "==> cargo test --release --workspace"
 cargo test --release --locked --workspace --exclude lanechange-python
 echo "==> cargo test --release -p lanechange-predictor --features train (tch against the pure-Rust GRU)"
