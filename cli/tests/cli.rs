@@ -165,6 +165,11 @@ fn mpc_bad_input_fails_with_a_message_naming_the_problem() {
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": 0}}"#, "horizon"),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "linearization_points": []}"#, "linearization_points"),
         ("not json", "invalid JSON"),
+        // In a JSON author's words, not Rust's ("expected usize").
+        (
+            r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": -1}}"#,
+            "at `config.horizon`: invalid value: integer `-1`, expected a non-negative integer at line 1",
+        ),
     ];
     for (problem, needle) in cases {
         let out = solve(problem);

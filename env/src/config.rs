@@ -90,6 +90,25 @@ pub fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -
     deserializer.deserialize_any(PresetOrFields)
 }
 
+/// A config parse error's text in the words of someone writing JSON or a Python dict: serde names the
+/// Rust type a field has ("expected usize", "expected f64"), which says nothing to them.
+pub fn plain_parse_error(message: &str) -> String {
+    const RUST_TYPES: [(&str, &str); 9] = [
+        ("usize", "a non-negative integer"),
+        ("u64", "a non-negative integer"),
+        ("u32", "a non-negative integer"),
+        ("u16", "a non-negative integer"),
+        ("u8", "a non-negative integer"),
+        ("i64", "an integer"),
+        ("i32", "an integer"),
+        ("f64", "a number"),
+        ("f32", "a number"),
+    ];
+    RUST_TYPES.iter().fold(message.to_owned(), |text, (rust, plain)| {
+        text.replace(&format!("expected {rust}"), &format!("expected {plain}"))
+    })
+}
+
 /// `value / unit` when it is a whole number (within 1e-9), else `None`.
 fn whole_ratio(value: f64, unit: f64) -> Option<usize> {
     let r = value / unit;
@@ -223,5 +242,21 @@ impl SimConfig {
     /// RK4 steps between two history samples.
     pub fn substeps_per_history_sample(&self) -> usize {
         whole_ratio(self.history_dt_s, self.integration_step_s).unwrap_or(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_errors_name_json_types_instead_of_rust_ones() {
+        let message = |json: &str| plain_parse_error(&serde_json::from_str::<SimConfig>(json).unwrap_err().to_string());
+        assert!(message(r#"{"history_len": -1}"#).contains("expected a non-negative integer"));
+        assert!(message(r#"{"control_period_s": "x"}"#).contains("expected a number"));
+        let u32_field = r#"{"ev_mpc": {"solver": {"condensed": {"max_dual_iterations": 1e3}}}}"#;
+        assert!(message(u32_field).contains("expected a non-negative integer"), "{}", message(u32_field));
+        // Text that names no Rust type is kept as it is.
+        assert_eq!(plain_parse_error("expected a preset name"), "expected a preset name");
     }
 }

@@ -22,7 +22,7 @@ mod scenario;
 mod simulation;
 mod trajectory;
 
-pub use config::{mpc_config_or_preset, SimConfig, MAX_SUBSTEPS_PER_PERIOD};
+pub use config::{mpc_config_or_preset, plain_parse_error, SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
     ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry,
     DriverState, GameConfig, GameMpcDriver, GameStats, MpcDriver, MpcStats, ReactiveConfig, ReactiveMpcDriver,

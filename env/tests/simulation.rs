@@ -210,6 +210,29 @@ fn a_refused_snapshot_leaves_no_episode_under_way() {
     assert!(matches!(other.step(None, None), Err(EnvError::State(_))), "a half-restored episode does not run");
 }
 
+/// Two drivers that keep the same kind of state (every MPC driver's is its MPC's) are still told apart: a
+/// CV-MPC's snapshot would otherwise restore into a GRU-MPC and continue as another run.
+#[test]
+fn a_snapshot_restores_only_into_a_simulation_with_the_same_drivers() {
+    let mut s = sim(DriverKind::CvMpc, DriverKind::Mpc);
+    s.reset(Some(2)).unwrap();
+    s.step(None, None).unwrap();
+    let snapshot = s.snapshot();
+    assert_eq!((snapshot.ev.driver_name.as_str(), snapshot.tv.driver_name.as_str()), ("cv_mpc", "mpc"));
+    let mut other = sim(DriverKind::GruMpc, DriverKind::Mpc);
+    let message = other.restore(&snapshot).unwrap_err().to_string();
+    assert!(
+        message.contains("state.ev.driver_name") && message.contains("`cv_mpc`") && message.contains("`gru_mpc`"),
+        "{message}"
+    );
+    let mut external =
+        Simulation::new(SimConfig::default(), DriverKind::CvMpc.build(&SimConfig::default(), Role::Ev).unwrap(), None)
+            .unwrap();
+    let message = external.restore(&snapshot).unwrap_err().to_string();
+    assert!(message.contains("state.tv.driver_name") && message.contains("`external`"), "{message}");
+    sim(DriverKind::CvMpc, DriverKind::Mpc).restore(&snapshot).unwrap();
+}
+
 #[test]
 fn a_driver_answering_a_non_finite_input_is_an_error_naming_it_and_moves_nothing() {
     for input in [ControlInput::new(f64::NAN, 0.0), ControlInput::new(0.0, f64::INFINITY)] {

@@ -62,11 +62,20 @@ pub fn to_py(e: EnvError) -> PyErr {
     }
 }
 
-/// Parses JSON config text, naming the path of a bad field.
+/// Parses JSON config text, naming the path of a bad field. The text is this module's rendering of a
+/// Python value, so the parser's line and column would point into text the user never saw: left out.
 pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> Result<T, PyErr> {
     let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de)
-        .map_err(|e| ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), e.inner())))
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let inner = e.inner();
+        let mut message = inner.to_string();
+        if inner.line() > 0 {
+            if let Some(position) = message.rfind(" at line ") {
+                message.truncate(position);
+            }
+        }
+        ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), env::plain_parse_error(&message)))
+    })
 }
 
 /// [`parse_config`] for large documents (state snapshots): parsed without tracking the path, which costs

@@ -223,6 +223,14 @@ def test_invalid_config_names_the_field() -> None:
         gym.make("LaneChangeMPC-v0", sim_config={"ev_mpc": {"weights": {"state": [0.0, float("nan"), 0.0, 1.0]}}})
     with pytest.raises(lanechange_mpc.ConfigError, match=r"sim_config\.control_period_s"):
         gym.make("LaneChangeMPC-v0", sim_config={"control_period_s": float("inf")})
+    # A field of the wrong type is described in JSON's and Python's words, without a position in text the
+    # caller never wrote.
+    for value, expected in [(-1, "a non-negative integer"), (2.5, "a non-negative integer"), ("x", "a non-negative integer")]:
+        with pytest.raises(lanechange_mpc.ConfigError, match=r"ev_mpc\.horizon") as raised:
+            gym.make("LaneChangeMPC-v0", sim_config={"ev_mpc": {"horizon": value}})
+        assert expected in str(raised.value) and "usize" not in str(raised.value) and "line 1" not in str(raised.value)
+    with pytest.raises(lanechange_mpc.ConfigError, match="expected a number"):
+        gym.make("LaneChangeMPC-v0", sim_config={"control_period_s": "fast"})
 
 
 def test_keywords_take_numpy_numbers_and_refuse_values_of_other_types() -> None:

@@ -39,7 +39,11 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
         let at = e.path().to_string();
         // "." is the whole input, "?" a position the parser did not reach (a truncated file).
         let where_ = if at == "." || at == "?" { String::new() } else { format!(" at `{at}`") };
-        anyhow::anyhow!("invalid JSON in {}{where_}: {}", path.display(), e.inner())
+        anyhow::anyhow!(
+            "invalid JSON in {}{where_}: {}",
+            path.display(),
+            env::plain_parse_error(&e.inner().to_string())
+        )
     })
 }
 

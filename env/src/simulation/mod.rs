@@ -92,6 +92,10 @@ impl Vehicle {
         Self { role, state: VehicleState::default(), driver, history: Vec::new(), last_input: ControlInput::ZERO }
     }
 
+    fn driver_name(&self) -> &str {
+        self.driver.as_deref().map_or("external", |d| d.name())
+    }
+
     fn history_slice(&self) -> &[[f64; 2]] {
         &self.history
     }
@@ -452,8 +456,9 @@ impl Simulation {
         self.vehicle(role).last_input
     }
 
+    /// The driver's [`Driver::name`], `"external"` for an externally driven vehicle.
     pub fn driver_name(&self, role: Role) -> &str {
-        self.vehicle(role).driver.as_deref().map_or("external", |d| d.name())
+        self.vehicle(role).driver_name()
     }
 
     pub fn has_driver(&self, role: Role) -> bool {

@@ -18,11 +18,14 @@ pub struct VehicleSnapshot {
     /// Positions `history_dt_s` apart, oldest first, last = current.
     pub history: Vec<[f64; 2]>,
     pub last_input: ControlInput,
+    /// [`Simulation::driver_name`]: a snapshot is restored only into a simulation with the same drivers
+    /// (two drivers can keep the same kind of state, as every MPC driver does).
+    pub driver_name: String,
     /// The driver's state ([`Driver::state`]); `None` for an externally driven vehicle.
     pub driver: Option<DriverState>,
 }
 
-/// Everything a [`Simulation`] carries between steps besides its config and drivers' identities:
+/// Everything a [`Simulation`] carries between steps besides its config:
 /// [`Simulation::restore`] on a simulation of the same config and drivers continues exactly like the
 /// one [`Simulation::snapshot`] was read from, at the cost of the state's size (nothing is replayed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,6 +67,7 @@ impl Simulation {
             state: v.state,
             history: v.history.clone(),
             last_input: v.last_input,
+            driver_name: v.driver_name().to_owned(),
             driver: v.driver.as_ref().map(|d| d.state()),
         };
         SimulationSnapshot {
@@ -79,8 +83,8 @@ impl Simulation {
 
     /// Puts this simulation in `state` (see [`SimulationSnapshot`]): its scenario's reset gives the drivers
     /// their tasks, then the vehicles, drivers, clock and random generator take the state's values. A state
-    /// that does not fit this simulation (a history of another length, a driver where there is none, a
-    /// driver's state of another kind, a non-finite value, a clock that disagrees with the step count) is
+    /// that does not fit this simulation (a history of another length, another driver, a driver's state of
+    /// another kind, a non-finite value, a clock that disagrees with the step count) is
     /// an error naming the field, after which no episode is under way: the simulation must be reset.
     pub fn restore(&mut self, state: &SimulationSnapshot) -> Result<(), EnvError> {
         let restored = self.restore_parts(state);
@@ -118,6 +122,16 @@ impl Simulation {
                 return Err(EnvError::config(
                     field("history"),
                     format!("needs {len} positions within {MAX_POSITION_M} m"),
+                ));
+            }
+            if snapshot.driver_name != vehicle.driver_name() {
+                return Err(EnvError::config(
+                    field("driver_name"),
+                    format!(
+                        "the snapshot's driver is `{}`, this simulation's `{}`",
+                        snapshot.driver_name,
+                        vehicle.driver_name()
+                    ),
                 ));
             }
             match (vehicle.driver.as_mut(), &snapshot.driver) {
