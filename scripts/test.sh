@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-echo "==> style: cargo fmt --check, cargo clippy -D warnings, ruff check, ruff format --check, stubtest, benchmark tables"
+echo "==> style: cargo fmt --check, cargo clippy -D warnings, ruff check, ruff format --check, stubtest, the docs' result tables"
 cargo fmt --all --check
 cargo clippy --release --locked --workspace --all-targets --quiet -- -D warnings
 .venv/bin/ruff check python_wrappers tests scripts

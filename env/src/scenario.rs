@@ -175,6 +175,13 @@ pub struct GapAcceptance {
     pub max_imposed_braking_m_s2: f64,
 }
 
+impl GapAcceptance {
+    /// Largest accepted gap, metres: beyond a kilometre no cut-in is ever acceptable.
+    pub const MAX_GAP_M: f64 = 1000.0;
+    /// Largest accepted imposed braking, metres per second squared (ten times a car's hardest).
+    pub const MAX_BRAKING_M_S2: f64 = 100.0;
+}
+
 impl Default for GapAcceptance {
     fn default() -> Self {
         Self { min_gap_m: 2.0, max_imposed_braking_m_s2: 4.0 }
@@ -189,7 +196,13 @@ impl GapAcceptance {
     /// [`validate`](Self::validate) for a criterion held at the config path `prefix`.
     pub fn validate_at(&self, prefix: &str) -> Result<(), EnvError> {
         require_non_negative(format_args!("{prefix}.min_gap_m"), self.min_gap_m)?;
-        Ok(require_positive(format_args!("{prefix}.max_imposed_braking_m_s2"), self.max_imposed_braking_m_s2)?)
+        require_at_most(format_args!("{prefix}.min_gap_m"), self.min_gap_m, Self::MAX_GAP_M)?;
+        require_positive(format_args!("{prefix}.max_imposed_braking_m_s2"), self.max_imposed_braking_m_s2)?;
+        Ok(require_at_most(
+            format_args!("{prefix}.max_imposed_braking_m_s2"),
+            self.max_imposed_braking_m_s2,
+            Self::MAX_BRAKING_M_S2,
+        )?)
     }
 
     /// Centre-to-centre gap (metres) that a cut-in in front of an EV at `ev_speed` by a TV at `tv_speed`

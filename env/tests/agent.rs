@@ -593,6 +593,9 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
         .contains("other_plan"));
     assert!(refused(&|v| v["trajectory"]["ev_states"].as_array_mut().unwrap().truncate(2)).contains("state.trajectory"));
     assert!(refused(&|v| v["surprise"] = 1.into()).contains("unknown field"));
+    // An episode whose record is missing, or that ended without a reason in it.
+    assert!(refused(&|v| v["trajectory"] = serde_json::Value::Null).contains("needs its record"));
+    assert!(refused(&|v| v["sim"]["terminated"] = true.into()).contains("state.sim.terminated"));
     // Values no simulation reaches.
     assert!(refused(&|v| v["sim"]["time_s"] = (-5.0).into()).contains("state.time_s"));
     assert!(
@@ -646,8 +649,10 @@ fn a_driver_task_on_a_wide_road_restores_with_or_without_an_episode() {
     let mut v = serde_json::to_value(env.snapshot()).unwrap();
     let snapshot: env::agent::AgentEnvSnapshot = serde_json::from_value(v.clone()).unwrap();
     assert!(AgentEnv::restore(&snapshot, DriverRegistry::new()).is_ok());
-    // The state of a simulation whose episode did not start: its drivers' tasks wait for the next reset.
+    // The state of a simulation whose episode did not start (no scenario, no record): its drivers' tasks
+    // wait for the next reset.
     v["sim"]["scenario"] = serde_json::Value::Null;
+    v["trajectory"] = serde_json::Value::Null;
     let snapshot: env::agent::AgentEnvSnapshot = serde_json::from_value(v).unwrap();
     let restored = AgentEnv::restore(&snapshot, DriverRegistry::new());
     assert!(restored.is_ok(), "{:?}", restored.err());

@@ -986,3 +986,25 @@ fn a_supplied_prediction_replaces_the_predictors_call_in_its_own_context_only() 
     assert!(original.supply_prediction(Role::Ev, cv[..3].to_vec()).is_err());
     assert!(original.supply_prediction(Role::Tv, cv).is_err());
 }
+
+/// `DriverKind::reads_safety_hedges` says which EV drivers a hedge of the EV's MPC config changes (the
+/// `interaction` command gives those a row per hedge): on the paper scenario, a growing prediction margin
+/// moves exactly those drivers' EVs.
+#[test]
+fn the_safety_hedges_change_exactly_the_drivers_that_read_them() {
+    let mut margin = SimConfig::default();
+    margin.ev_mpc.safety.prediction_margin.lateral_m_per_s = 2.0;
+    let ev_states = |config: &SimConfig, kind: DriverKind| {
+        let mut s = Simulation::with_drivers(config.clone(), kind, DriverKind::Mpc).unwrap();
+        s.reset_to(Scenario::paper()).unwrap();
+        let mut states = Vec::new();
+        while !s.is_terminated() && s.steps_taken() < 11 {
+            states.push(s.step(None, None).unwrap().ev_state);
+        }
+        states
+    };
+    for kind in DriverKind::ALL.into_iter().filter(|&k| k != DriverKind::External) {
+        let changed = ev_states(&SimConfig::default(), kind) != ev_states(&margin, kind);
+        assert_eq!(changed, kind.reads_safety_hedges(), "{kind}");
+    }
+}

@@ -79,7 +79,9 @@ pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, wha
         }));
     }
     let out: Vec<[f64; W]> = view.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect();
-    finite(out.as_flattened(), what)?;
+    if let Some(i) = out.iter().position(|row| !row.iter().all(|v| v.is_finite())) {
+        return Err(not_finite(&format!("{what}[{i}]")));
+    }
     Ok(out)
 }
 
@@ -106,8 +108,8 @@ pub fn stack<const W: usize>(
         .outer_iter()
         .map(|block| block.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect())
         .collect();
-    for block in &out {
-        finite(block.as_flattened(), what)?;
+    if let Some(b) = out.iter().position(|block| !block.as_flattened().iter().all(|v| v.is_finite())) {
+        return Err(not_finite(&format!("{what}[{b}]")));
     }
     Ok(out)
 }
@@ -208,8 +210,13 @@ fn finite(values: &[f64], what: &str) -> PyResult<()> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
-        Err(ConfigError::new_err(format!("`{what}` must be finite (no NaN or infinity)")))
+        Err(not_finite(what))
     }
+}
+
+/// A batch names the row (`states[7]`), as its other checks do.
+fn not_finite(what: &str) -> PyErr {
+    ConfigError::new_err(format!("`{what}` must be finite (no NaN or infinity)"))
 }
 
 /// A short description of a Python value for error messages: its shape for arrays, else its type.

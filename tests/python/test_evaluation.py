@@ -72,6 +72,18 @@ def test_rust_cli_evaluation_matches_the_python_one(tmp_path: Path) -> None:
         assert {k: v for k, v in r.items() if k not in timing} == {k: v for k, v in p.items() if k not in timing}
     for name in ["results.md", "episodes.json", "min_distance_cdf.png", "min_ellipse_cdf.png"]:
         assert (tmp_path / "rust" / name).stat().st_size > 0
+    # Every column of the tables is in the summaries too: the Python ones and the CLI's --json.
+    summaries = evaluate.evaluate(["cv_mpc"], episodes=3, seed=4, progress=False)
+    cli = json.loads(
+        subprocess.run(
+            [str(CLI), "evaluate", "--episodes", "3", "--seed", "4", "--drivers", "cv_mpc", "--json"], check=True, capture_output=True
+        ).stdout
+    )
+    for summary in (summaries[0], cli[0]):
+        assert set(COLUMNS) <= set(summary)
+        for column in set(COLUMNS[1:]) - timing:
+            value, cell = summary[column], py[1][column]
+            assert (value is None) if cell == "" else abs(value - float(cell)) <= 5e-5, column
 
 
 def test_ev_mpc_preset_reaches_the_drivers(tmp_path: Path) -> None:

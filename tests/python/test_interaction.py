@@ -47,6 +47,14 @@ def test_a_game_drivers_iterated_best_response_is_in_the_infos_of_every_form():
         ({"reactive": {"mpc": {"horizon": 0}}}, "reactive.mpc.horizon"),
         ({"game": {"max_rounds": 0}}, "game.max_rounds"),
         ({"game": {"tolerance_m": float("nan")}}, "game.tolerance_m"),
+        # Finite but beyond any driver: a mistaken unit, refused rather than driven with.
+        ({"reactive": {"politeness": 1e300}}, "reactive.politeness"),
+        ({"reactive": {"threshold_m_s2": 1e30}}, "reactive.threshold_m_s2"),
+        ({"reactive": {"wish_bias_m_s2": 1e30}}, "reactive.wish_bias_m_s2"),
+        ({"reactive": {"safety": {"min_gap_m": 1e12}}}, "reactive.safety.min_gap_m"),
+        ({"reactive": {"safety": {"max_imposed_braking_m_s2": 1e300}}}, "reactive.safety.max_imposed_braking_m_s2"),
+        ({"scenario": {"gap_acceptance": {"min_gap_m": 5000.0}}}, "scenario.gap_acceptance.min_gap_m"),
+        ({"game": {"tolerance_m": 1e300}}, "game.tolerance_m"),
     ],
 )
 def test_bad_interaction_settings_name_their_field(sim_config, field):

@@ -186,6 +186,13 @@ def test_a_refused_batch_changes_no_row_and_names_the_row():
         refused.solve_batch(bad, tvs - [0.0, 5.0])
     with pytest.raises(lanechange_mpc.ConfigError, match=r"`predictions\[2\]`"):
         refused.solve_batch(states, np.where(np.arange(8)[:, None, None] == 2, 2e9, tvs))
+    # NaN and infinity too: the row, not only the argument.
+    nan_state, nan_prediction = states.copy(), tvs.copy()
+    nan_state[5, 1], nan_prediction[3, 4, 0] = np.nan, np.inf
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`states\[5\]` must be finite"):
+        refused.solve_batch(nan_state, tvs)
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"`predictions\[3\]` must be finite"):
+        refused.solve_batch(states, nan_prediction)
     moved = (states + [4.0, 0, 0, 0], tvs + [4.0, 0.0])
     assert refused.solve_batch(*moved).inputs.tolist() == untouched.solve_batch(*moved).inputs.tolist()
 
@@ -441,6 +448,13 @@ def test_a_user_predictor_in_the_pettingzoo_form():
         mine = env.baseline_action("ev", name)
         assert mine.tolist() == env.baseline_action("ev", "cv_mpc").tolist()
         obs, *_ = env.step({"ev": mine, "tv": np.zeros(2)})
+
+
+def test_a_predictor_named_like_a_built_in_gets_a_row_of_its_own_next_to_it():
+    kwargs = dict(episodes=1, seed=0, include_paper=False, progress=False)
+    rows = evaluate_drivers(["cv_mpc"], predictors={"cv": NumpyConstantVelocity()}, **kwargs)
+    assert [name for name, _ in rows] == ["cv_mpc", "user_cv_mpc"]
+    assert rows[0][1][0]["min_ellipse_value"] == pytest.approx(rows[1][1][0]["min_ellipse_value"], abs=1e-9)
 
 
 @pytest.mark.parametrize("preset", ["paper", "defensive"])

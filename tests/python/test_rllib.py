@@ -202,6 +202,9 @@ def test_sac_runs_in_a_running_ray_with_a_relative_out(ray_session: None, tmp_pa
         (["--algo", "ppo", "--address", "auto", "--num-cpus", "2"], "--num-cpus: only for a local Ray"),
         (["--algo", "ppo", "--seed", "-1"], "--seed: must be at least 0"),
         (["--algo", "ppo", "--seed", str(2**31)], "--seed: at most"),
+        # A driver for the agent's own vehicle would be dropped without a word.
+        (["--algo", "ppo", "--ev-driver", "game_mpc"], "--ev-driver: the agent drives the EV; --tv-driver chooses"),
+        (["--algo", "ppo", "--agent", "tv", "--tv-driver", "reactive_mpc"], "--tv-driver: the agent drives the TV; --ev-driver"),
     ],
 )
 def test_bad_command_lines_stop_with_a_clear_error(args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

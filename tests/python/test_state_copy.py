@@ -110,13 +110,15 @@ def test_vector_sb3_and_pettingzoo_copies_continue_bit_for_bit() -> None:
 
 
 @pytest.mark.parametrize("action", ["continuous", "meta"])
-def test_pickled_spaces_are_equal_their_own_and_sample_on_from_the_same_generator_state(action: str) -> None:
+@pytest.mark.parametrize("copier", ["pickle", "deepcopy"])
+def test_copied_spaces_are_equal_their_own_and_sample_on_from_the_same_generator_state(action: str, copier: str) -> None:
     env = gym.make("LaneChangeMPC-v0", action=action)
     env.reset(seed=2)
     env.action_space.seed(9)
     env.action_space.sample()  # a used generator travels with the space
+    copy_of = {"pickle": lambda e: pickle.loads(pickle.dumps(e)), "deepcopy": copy.deepcopy}[copier]
     for _ in range(2):  # the second unpickling copies the space the first one built
-        twin = pickle.loads(pickle.dumps(env)).unwrapped
+        twin = copy_of(env).unwrapped
         original = env.unwrapped
         for name in ("action_space", "observation_space"):
             space, copied = getattr(original, name), getattr(twin, name)
@@ -126,6 +128,41 @@ def test_pickled_spaces_are_equal_their_own_and_sample_on_from_the_same_generato
         state = original.action_space.np_random.bit_generator.state
         assert_same(draws, [original.action_space.sample() for _ in range(5)], f"{action} samples")
         original.action_space.np_random.bit_generator.state = state  # the next round pickles this state
+
+
+def test_a_vector_copy_samples_from_its_own_generators() -> None:
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", action="meta")
+    venv.reset(seed=0)
+    venv.action_space.seed(1)
+    expected = copy.deepcopy(venv).action_space
+    twin = copy.deepcopy(venv)
+    assert twin.action_space is not venv.action_space and twin.single_action_space is not venv.single_action_space
+    twin.action_space.seed(123)  # reseeding the copy leaves the original's stream as it was
+    assert_same([venv.action_space.sample() for _ in range(3)], [expected.sample() for _ in range(3)], "vector samples")
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("drivers", None, "`drivers` is None"),
+        ("drivers", ["x"], "lanechange_mpc.MpcDriver"),
+        ("_np_random", "x", "`_np_random` is 'x', expected Generator or None"),
+        ("_needs_reset", "yes", "`_needs_reset`"),
+        ("_last_reward", "abc", "`_last_reward`"),
+    ],
+)
+def test_a_snapshot_with_python_attributes_of_the_wrong_kind_is_refused_and_changes_nothing(key: str, value: Any, message: str) -> None:
+    source = LaneChangeEnv()
+    source.reset(seed=0)
+    state = source.get_state()
+    state[key] = value
+    env = LaneChangeEnv()
+    env.reset(seed=1)
+    before = env.get_state()
+    with pytest.raises(lanechange_mpc.ConfigError, match=re.escape(message)):
+        env.set_state(state)
+    assert env.get_state()["core"].get_state() == before["core"].get_state()
+    copy.deepcopy(env).reset(seed=0)  # still usable
 
 
 def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:

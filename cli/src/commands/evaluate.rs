@@ -14,8 +14,8 @@ pub struct EvaluateArgs {
     /// game_mpc, reactive_mpc, scripted, constant_speed.
     #[arg(long, value_delimiter = ',', default_values_t = env::evaluation::BASELINE_EV_DRIVERS)]
     drivers: Vec<DriverKind>,
-    /// TV driver.
-    #[arg(long, default_value = "mpc")]
+    /// TV driver (also `--tv-driver`, the Python evaluation's name for it).
+    #[arg(long, visible_alias = "tv-driver", default_value = "mpc")]
     tv: DriverKind,
     /// Leave the paper scenario out.
     #[arg(long)]
@@ -37,6 +37,9 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     config.validate()?;
     super::check_drivers("--drivers", &args.drivers)?;
     super::check_drivers("--tv", &[args.tv])?;
+    if args.ev.ev_mpc.is_some() || args.ev.no_onset_hedge {
+        super::note_unhedged_ev_drivers(&args.drivers);
+    }
     let seeds = args.run.seeds()?;
     args.run.create_out()?;
     let per_driver = seeds.len() as u64 + u64::from(!args.no_paper);
@@ -59,7 +62,7 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let summaries: Vec<DriverSummary> = results.iter().map(|(d, e)| DriverSummary::from_episodes(d, e)).collect();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summaries)?);
+        println!("{}", serde_json::to_string_pretty(&env::evaluation::summaries_json(&summaries)?)?);
     } else {
         println!(
             "{} seeded episodes (seeds {}){} of {} steps, EV MPC preset {}, TV driver {}:\n",

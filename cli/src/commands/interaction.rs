@@ -48,7 +48,8 @@ impl Hedge {
 
 #[derive(Args)]
 pub struct InteractionArgs {
-    /// EV drivers (comma-separated); drivers without a prediction (mpc) get one row, not one per hedge.
+    /// EV drivers (comma-separated); drivers the hedges do not change (mpc, reactive_mpc, which plans with
+    /// `reactive.mpc`) get one row, not one per hedge.
     #[arg(long, value_delimiter = ',', default_value = "gru_mpc,cv_mpc,oracle_mpc,game_mpc,mpc")]
     ev_drivers: Vec<DriverKind>,
     /// Hedges of the EV's safety constraint (comma-separated).
@@ -114,13 +115,13 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
     base.validate()?;
     super::check_drivers("--ev-drivers", &args.ev_drivers)?;
     super::check_drivers("--tv-drivers", &args.tv_drivers)?;
+    super::note_unhedged_ev_drivers(&args.ev_drivers);
     let hedges: Vec<&str> = args.hedges.iter().map(Hedge::as_str).collect();
     super::check_distinct("--hedges", &hedges)?;
-    let predicts = |d: DriverKind| !matches!(d, DriverKind::Mpc | DriverKind::Scripted | DriverKind::ConstantSpeed);
     let mut jobs: Vec<(DriverKind, Option<Hedge>, DriverKind)> = Vec::new();
     for &tv in &args.tv_drivers {
         for &ev in &args.ev_drivers {
-            if predicts(ev) {
+            if ev.reads_safety_hedges() {
                 jobs.extend(args.hedges.iter().map(|&h| (ev, Some(h), tv)));
             } else {
                 jobs.push((ev, None, tv));

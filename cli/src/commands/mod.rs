@@ -158,6 +158,17 @@ pub fn apply_ev_preset(config: &mut env::SimConfig, preset: &str) -> anyhow::Res
     Ok(())
 }
 
+/// Says on stderr that the EV MPC preset and hedges leave a `reactive_mpc` EV among `drivers` as it is
+/// (it plans with `reactive.mpc`), so that its rows are not read as the preset's.
+pub fn note_unhedged_ev_drivers(drivers: &[env::DriverKind]) {
+    if drivers.contains(&env::DriverKind::ReactiveMpc) {
+        eprintln!(
+            "note: reactive_mpc plans with its own MPC config `reactive.mpc` (default \"defensive\"): \
+             the EV MPC preset and hedges do not change it"
+        );
+    }
+}
+
 impl EvMpcArgs {
     /// `config` with these options applied (the preset first, then the hedge).
     pub fn apply(&self, config: &mut env::SimConfig) -> anyhow::Result<()> {

@@ -244,12 +244,27 @@ impl AgentEnv {
             driver.set_state(&baseline.state)?;
             env.baselines.push((baseline.role, baseline.name.clone(), driver));
         }
-        if let Some(t) = &snapshot.trajectory {
-            if t.ev_states.len() != env.sim.steps_taken() + 1 {
-                return Err(EnvError::config(
-                    "state.trajectory",
-                    format!("{} states for {} steps taken", t.ev_states.len(), env.sim.steps_taken()),
-                ));
+        // The record is what the episode's metrics are computed from: an episode under way has one, and it
+        // tells how the episode ended.
+        match (&snapshot.trajectory, env.sim.scenario().is_some()) {
+            (Some(t), true) => {
+                if t.ev_states.len() != env.sim.steps_taken() + 1 {
+                    return Err(EnvError::config(
+                        "state.trajectory",
+                        format!("{} states for {} steps taken", t.ev_states.len(), env.sim.steps_taken()),
+                    ));
+                }
+                if env.sim.is_terminated() && !(t.collision || t.off_road) {
+                    return Err(EnvError::config(
+                        "state.sim.terminated",
+                        "the episode's record has neither a collision nor an off-road step to have ended it",
+                    ));
+                }
+            }
+            (None, false) => {}
+            (None, true) => return Err(EnvError::config("state.trajectory", "an episode under way needs its record")),
+            (Some(_), false) => {
+                return Err(EnvError::config("state.trajectory", "a record, but no episode under way (no scenario)"))
             }
         }
         env.trajectory = snapshot.trajectory.clone();

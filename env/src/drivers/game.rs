@@ -1,7 +1,7 @@
 //! The two-player game driver (`game_mpc`): each control step, the driven vehicle's MPC and a model of
 //! the other vehicle's MPC are solved by iterated best response, each against the other's current plan.
 
-use controller::validation::require_positive;
+use controller::validation::{require_at_most, require_positive};
 use controller::{Mpc, MpcConfig, MpcRequest, MpcSolution, VehicleState};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
@@ -18,6 +18,10 @@ use crate::simulation::Role;
 
 /// Most best-response rounds accepted per control step (each round is two MPC solves).
 pub const MAX_GAME_ROUNDS: usize = 100;
+
+/// Largest accepted convergence tolerance, metres: a tolerance of a road's length would call every first
+/// round converged.
+pub const MAX_GAME_TOLERANCE_M: f64 = 100.0;
 
 /// Settings of the iterated best response (docs/interaction.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,7 +55,8 @@ impl GameConfig {
                 format!("must be in 1..={MAX_GAME_ROUNDS}, got {}", self.max_rounds),
             ));
         }
-        Ok(require_positive("game.tolerance_m", self.tolerance_m)?)
+        require_positive("game.tolerance_m", self.tolerance_m)?;
+        Ok(require_at_most("game.tolerance_m", self.tolerance_m, MAX_GAME_TOLERANCE_M)?)
     }
 }
 

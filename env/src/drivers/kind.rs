@@ -64,6 +64,14 @@ impl DriverKind {
         }
     }
 
+    /// Whether the safety hedges of the vehicle's MPC config (`safety.onset_hedge`,
+    /// `safety.prediction_margin` of `ev_mpc` / `tv_mpc`) change this driver: the MPC drivers with a
+    /// safety constraint, but `reactive_mpc`, which plans with its own `reactive.mpc` whichever vehicle
+    /// it drives.
+    pub fn reads_safety_hedges(&self) -> bool {
+        matches!(self, Self::GruMpc | Self::CvMpc | Self::OracleMpc | Self::GameMpc)
+    }
+
     /// Builds the driver for `role`'s vehicle of a simulation with config `sim` (`None` for
     /// [`DriverKind::External`]): MPC drivers use the role's MPC config with its bounds resolved
     /// ([`SimConfig::mpc`]).

@@ -2,7 +2,7 @@
 //! MOBIL-style safety and incentive criterion on the current gap and speeds, and its MPC avoids its own
 //! prediction of the other vehicle.
 
-use controller::validation::{require_non_negative, require_positive};
+use controller::validation::{require_at_most, require_non_negative, require_positive};
 use controller::{MpcConfig, VehicleState};
 use predictor::{ConstantVelocity, PredictionRequest, TrajectoryPredictor};
 use serde::{Deserialize, Serialize};
@@ -12,6 +12,14 @@ use crate::config::SimConfig;
 use crate::error::EnvError;
 use crate::road::Road;
 use crate::scenario::{DrivingTask, GapAcceptance};
+
+/// Largest accepted politeness: beyond a few, a driver weighs the other's braking far above its own,
+/// and a larger value is a mistaken unit rather than a driver.
+pub const MAX_POLITENESS: f64 = 10.0;
+
+/// Largest accepted threshold and wish bias, metres per second squared: ten times the hardest braking a
+/// car manages, so that either decides every change on its own.
+pub const MAX_DECISION_ACCEL_M_S2: f64 = 100.0;
 
 /// The lane-change decision of the `reactive_mpc` driver, after MOBIL (Kesting, Treiber & Helbing 2007,
 /// "General lane-changing model MOBIL for car-following models", TRR 1999) with the kinematic braking
@@ -64,8 +72,11 @@ impl ReactiveConfig {
     pub fn validate(&self) -> Result<(), EnvError> {
         self.safety.validate_at("reactive.safety")?;
         require_non_negative("reactive.politeness", self.politeness)?;
+        require_at_most("reactive.politeness", self.politeness, MAX_POLITENESS)?;
         require_non_negative("reactive.threshold_m_s2", self.threshold_m_s2)?;
-        Ok(require_positive("reactive.wish_bias_m_s2", self.wish_bias_m_s2)?)
+        require_at_most("reactive.threshold_m_s2", self.threshold_m_s2, MAX_DECISION_ACCEL_M_S2)?;
+        require_positive("reactive.wish_bias_m_s2", self.wish_bias_m_s2)?;
+        Ok(require_at_most("reactive.wish_bias_m_s2", self.wish_bias_m_s2, MAX_DECISION_ACCEL_M_S2)?)
     }
 
     /// Whether the driven vehicle `own` may change into the lane at `target_y` now, given the other vehicle

@@ -113,10 +113,17 @@ const PHASE_NAMES: [&str; 3] = ["before_onset", "after_onset", "steady"];
 /// phase and horizon ([`PREDICTION_HORIZONS_S`]), `prediction_rmse_<phase>_<horizon>s_m`.
 pub fn summary_columns() -> Vec<String> {
     let pooled = POOLED_COLUMNS.iter().map(|(name, _)| (*name).to_owned());
-    let rmse = PHASE_NAMES
-        .iter()
-        .flat_map(|phase| PREDICTION_HORIZONS_S.iter().map(move |h| format!("prediction_rmse_{phase}_{h}s_m")));
-    pooled.chain(rmse).collect()
+    pooled.chain(phase_rmse_columns().map(|(name, _, _)| name)).collect()
+}
+
+/// `(column name, phase index, horizon index)` of each prediction RMSE per phase and horizon.
+fn phase_rmse_columns() -> impl Iterator<Item = (String, usize, usize)> {
+    PHASE_NAMES.iter().enumerate().flat_map(|(p, phase)| {
+        PREDICTION_HORIZONS_S
+            .iter()
+            .enumerate()
+            .map(move |(h, horizon)| (format!("prediction_rmse_{phase}_{horizon}s_m"), p, h))
+    })
 }
 
 impl DriverSummary {
@@ -171,10 +178,14 @@ impl DriverSummary {
 
     /// The row's cells in [`summary_columns`] order.
     pub(crate) fn values(&self) -> Vec<String> {
-        let e = &self.prediction_errors;
         let pooled = POOLED_COLUMNS.iter().map(|(_, value)| value(self));
-        let rmse =
-            (0..PHASE_NAMES.len()).flat_map(|p| (0..PREDICTION_HORIZONS_S.len()).map(move |h| cell(e.rmse(p, h))));
-        pooled.chain(rmse).collect()
+        pooled.chain(self.prediction_rmse_by_phase().map(|(_, rmse)| cell(rmse))).collect()
+    }
+
+    /// The prediction RMSE per phase and horizon as `(column name, metres)` (NaN without predictions in
+    /// that phase), as the tables show it: what a caller of the serialised summary, which holds only the
+    /// sums, would otherwise compute again.
+    pub fn prediction_rmse_by_phase(&self) -> impl Iterator<Item = (String, f64)> + '_ {
+        phase_rmse_columns().map(|(name, p, h)| (name, self.prediction_errors.rmse(p, h)))
     }
 }

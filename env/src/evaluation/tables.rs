@@ -8,6 +8,22 @@ pub fn summaries_csv(rows: &[DriverSummary]) -> String {
     csv_table(&summary_columns(), rows.iter().map(DriverSummary::values))
 }
 
+/// The summaries as JSON: each [`DriverSummary`]'s fields and its prediction RMSE per phase and horizon
+/// under the CSV's column names (`null` where undefined), so that every column of the tables is there.
+pub fn summaries_json(rows: &[DriverSummary]) -> serde_json::Result<serde_json::Value> {
+    let mut out = Vec::with_capacity(rows.len());
+    for row in rows {
+        let mut value = serde_json::to_value(row)?;
+        if let Some(fields) = value.as_object_mut() {
+            for (name, rmse) in row.prediction_rmse_by_phase() {
+                fields.insert(name, if rmse.is_finite() { rmse.into() } else { serde_json::Value::Null });
+            }
+        }
+        out.push(value);
+    }
+    Ok(serde_json::Value::Array(out))
+}
+
 /// The summaries as a Markdown table ("-" for undefined values).
 pub fn summaries_markdown(rows: &[DriverSummary]) -> String {
     let dashed = |r: &DriverSummary| -> Vec<String> {

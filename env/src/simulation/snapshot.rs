@@ -108,7 +108,7 @@ impl Simulation {
         if !(state.time_s.is_finite() && (state.time_s - clock).abs() <= 1e-9 * clock.max(1.0)) {
             return Err(EnvError::config(
                 "state.time_s",
-                format!("must be steps_taken x control_period_s = {clock} s, got {}", state.time_s),
+                format!("must be steps_taken x control_period_s = {clock} s, got {:e} s", state.time_s),
             ));
         }
         let on_the_map = |p: &[f64; 2]| p.iter().all(|c| c.abs() <= MAX_POSITION_M);

@@ -8,7 +8,7 @@ import copy
 from typing import Any, NamedTuple
 
 import numpy as np
-from gymnasium.spaces import Box, Discrete
+from gymnasium.spaces import Box, Discrete, MultiDiscrete, Space
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
@@ -22,9 +22,10 @@ STATE_VERSION = 5
 
 class RustForm:
     """Subclasses call :meth:`_build` in ``__init__`` and list in ``_EPISODE_ATTRIBUTES`` the Python
-    attributes that change while the environment runs (e.g. its ``np_random``)."""
+    attributes that change while the environment runs (e.g. its ``np_random``), each with the types a
+    snapshot's value may have."""
 
-    _EPISODE_ATTRIBUTES: tuple[str, ...] = ()
+    _EPISODE_ATTRIBUTES: dict[str, tuple[type, ...]] = {}
     #: Which form this is, in its snapshots (a subclass keeps its form's, so it restores their snapshots).
     _FORM: str = ""
     #: Attributes never copied (display handles); a copy recreates them on demand.
@@ -240,6 +241,7 @@ class RustForm:
         missing = [name for name in self._EPISODE_ATTRIBUTES if name not in state]
         if missing:
             raise _core.ConfigError(f"invalid environment state: the snapshot lacks {missing}")
+        self._check_drivers(state["drivers"])
         drivers = copy.deepcopy(state["drivers"])
         core = self._core_from(state["core"], drivers)
         # The spaces, agent names and episode length of this environment were set up for its own config.
@@ -249,21 +251,50 @@ class RustForm:
                 f"invalid environment state: it was taken from an environment configured otherwise (`{differs}` differs); "
                 "restore it into an environment made with the same options"
             )
+        self._check_episode_attributes(state)
         self._core = core
         self._drivers = drivers
         for name in self._EPISODE_ATTRIBUTES:
             setattr(self, name, _copy_value(state[name], {}))
 
+    def _check_episode_attributes(self, state: dict[str, Any]) -> None:
+        """Refuses a snapshot whose Python attributes this environment could not run with (a hand-edited
+        one: each would fail later, at a reset or a copy, with an unrelated error)."""
+        for name, types in self._EPISODE_ATTRIBUTES.items():
+            value, current = state[name], getattr(self, name, None)
+            if not isinstance(value, types):
+                _refuse_state(name, value, " or ".join("None" if t is type(None) else t.__name__ for t in types))
+            if isinstance(value, np.ndarray) and isinstance(current, np.ndarray) and value.shape != current.shape:
+                _refuse_state(f"{name}.shape", value.shape, str(current.shape))
+
+    def _check_drivers(self, drivers: Any) -> None:
+        """Refuses a snapshot's drivers unless they are :class:`MpcDriver` values, a list per
+        sub-environment for a batch (whose count the snapshot's config is checked against)."""
+        if self._batch:
+            if not (isinstance(drivers, list) and all(isinstance(d, list) for d in drivers)):
+                _refuse_state("drivers", drivers, "a list of lists of lanechange_mpc.MpcDriver (one per sub-environment)")
+            flat = [d for env_drivers in drivers for d in env_drivers]
+        else:
+            if not isinstance(drivers, list):
+                _refuse_state("drivers", drivers, "a list of lanechange_mpc.MpcDriver")
+            flat = drivers
+        if not all(isinstance(d, MpcDriver) for d in flat):
+            _refuse_state("drivers", drivers, "lanechange_mpc.MpcDriver values")
+
     def __deepcopy__(self, memo: dict[int, Any]) -> Any:
         """A copy at the cost of the state's size: the Rust core copied, the attributes that change while
-        the environment runs (``_EPISODE_ATTRIBUTES``, the drivers) deep-copied, and those fixed at
-        construction (spaces, spec, names, render settings) shared."""
+        the environment runs (``_EPISODE_ATTRIBUTES``, the drivers) deep-copied, the spaces copied with
+        their own random generators (sampling the copy's leaves the original's as it was), and what is
+        fixed at construction (spec, names, render settings, the spaces' bounds) shared."""
         twin = type(self).__new__(type(self))
         memo[id(self)] = twin
         twin.__dict__.update(self.__dict__)
         for key in self._TRANSIENT_ATTRIBUTES:
             if key in twin.__dict__:
                 twin.__dict__[key] = None
+        for key, value in self.__dict__.items():
+            if isinstance(value, Space):
+                twin.__dict__[key] = _independent_space(value, memo)
         for key in (*self._EPISODE_ATTRIBUTES, "_drivers"):
             if key in self.__dict__:
                 twin.__dict__[key] = _copy_value(self.__dict__[key], memo)
@@ -294,6 +325,22 @@ class RustForm:
                 state[name] = value.restored()
         self.__dict__.update(state)
         self._core = None if core is None else self._restore_core(core, self._drivers)
+
+
+def _refuse_state(what: str, found: Any, expected: str) -> None:
+    raise _core.ConfigError(f"invalid environment state: `{what}` is {found!r:.60}, expected {expected}")
+
+
+def _independent_space(space: Space, memo: dict[int, Any]) -> Space:
+    """``space`` with a random generator of its own in the same state. The common flat spaces share their
+    bounds (never written) with ``space``; others are deep-copied."""
+    if type(space) not in (Box, Discrete, MultiDiscrete):
+        return copy.deepcopy(space, memo)
+    twin = object.__new__(type(space))
+    twin.__dict__.update(space.__dict__)
+    rng = space._np_random
+    twin._np_random = None if rng is None else _GeneratorState.of(rng).restored()
+    return twin
 
 
 def _driven_driver_name(options: Any, agents: list[str]) -> str | None:

@@ -21,6 +21,12 @@ from lanechange_mpc._core import ConfigError, ConstantVelocity, Gru, Mpc, driver
 from lanechange_mpc.predictors import predictor_name
 
 
+def mpc_driver_name(base: str) -> str:
+    """The name of the MPC driver on the predictor called ``base``: ``<base>_mpc``, or ``user_<base>_mpc``
+    where that is a built-in driver's (a predictor called ``cv`` does not take ``cv_mpc``'s place)."""
+    return f"{base}_mpc" if f"{base}_mpc" not in driver_names() else f"user_{base}_mpc"
+
+
 class MpcDriver:
     """The paper's MPC with the safety constraint on ``predictor``'s prediction of the other vehicle.
 
@@ -60,8 +66,7 @@ class MpcDriver:
         self.mpc: str | dict[str, Any] | None = preset if preset is not None else mpc
         self.reactive = reactive
         if name is None:
-            base = ("reactive_" if reactive else "") + predictor_name(predictor)
-            name = f"{base}_mpc" if f"{base}_mpc" not in driver_names() else f"user_{base}_mpc"
+            name = mpc_driver_name(("reactive_" if reactive else "") + predictor_name(predictor))
         if not isinstance(name, str):
             raise TypeError(f"`name` must be a str, got {type(name).__name__}")
         self.name = name

@@ -110,7 +110,12 @@ class LaneChangeEnv(RustForm, gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human", "ansi"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_needs_reset", "_last_reward")
+    _EPISODE_ATTRIBUTES = {
+        "_np_random": (np.random.Generator, type(None)),
+        "_np_random_seed": (int, type(None)),
+        "_needs_reset": (bool,),
+        "_last_reward": (float, type(None)),
+    }
     _FORM = "single environment"
 
     def __init__(self, agent: str = "ev", *, render_mode: str | None = None, **options: Any) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from lanechange_mpc import _core
 from lanechange_mpc._config import int_argument, integer_argument
 from lanechange_mpc._core import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, MAX_EPISODES
-from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, warn_if_batches_go_unused
+from lanechange_mpc.drivers import MpcDriver, answers_in_batches, copy_predictor, mpc_driver_name, warn_if_batches_go_unused
 
 BASELINES = tuple(_core.baseline_drivers())
 CHUNK = 50
@@ -47,7 +47,8 @@ def evaluate_drivers(
         (``MpcDriver(mine, reactive=True)``: a reactive TV on your own predictor), copied per episode as
         the EV's are.
     :param predictors: ``{name: predictor}``: each adds the EV MPC on that predictor as the row
-        ``<name>_mpc`` (an :class:`lanechange_mpc.MpcDriver` value keeps its own name and MPC). Each
+        ``<name>_mpc`` (``user_<name>_mpc`` where that is a built-in driver's; an :class:`lanechange_mpc.MpcDriver`
+        value keeps its own name and MPC). Each
         episode drives with a fresh deep copy of the predictor (one that is ``shared`` is called itself),
         so a predictor's state between calls never crosses episodes and the results do not depend on the
         order in which the worker threads ran them; ``predict`` runs on those threads, so thread-local
@@ -65,7 +66,7 @@ def evaluate_drivers(
     for name, predictor in (predictors or {}).items():
         if not isinstance(name, str) or not name:
             raise TypeError(f"the keys of `predictors` name result rows: non-empty strs, got {name!r}")
-        rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=f"{name}_mpc"))
+        rows.append(predictor if isinstance(predictor, MpcDriver) else MpcDriver(predictor, name=mpc_driver_name(name)))
     if isinstance(tv_driver, MpcDriver):
         if any(isinstance(row, MpcDriver) and row.name == tv_driver.name for row in rows):
             raise _core.ConfigError(

@@ -24,7 +24,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     metadata = {"render_modes": ["rgb_array"], "name": "lanechange_mpc_v0", "render_fps": 5}
 
-    _EPISODE_ATTRIBUTES = ("agents", "_np_random", "_last_rewards")
+    _EPISODE_ATTRIBUTES = {"agents": (list,), "_np_random": (np.random.Generator, type(None)), "_last_rewards": (list,)}
     _FORM = "PettingZoo environment"
 
     def __init__(self, *, render_mode: str | None = None, **options: Any) -> None:

@@ -27,7 +27,14 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
-    _EPISODE_ATTRIBUTES = ("_seeds", "_options", "_actions", "reset_infos", "_last_rewards", "_episode_generators")
+    _EPISODE_ATTRIBUTES = {
+        "_seeds": (list,),
+        "_options": (list,),
+        "_actions": (np.ndarray, list, type(None)),
+        "reset_infos": (list,),
+        "_last_rewards": (np.ndarray, type(None)),
+        "_episode_generators": (np.ndarray,),
+    }
     _FORM = "SB3 VecEnv"
 
     def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:

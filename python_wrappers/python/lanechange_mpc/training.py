@@ -42,8 +42,10 @@ def add_common_arguments(parser: argparse.ArgumentParser, checkpoint_every: int)
     evaluation, the output folder and checkpoints (``checkpoint_every`` env steps by default)."""
     parser.add_argument("--seed", type=positive(0), default=0)
     parser.add_argument("--agent", choices=["ev", "tv"], default="ev", help="the vehicle the RL agent drives")
-    parser.add_argument("--ev-driver", default="gru_mpc", help="the EV's driver when the agent drives the TV")
-    parser.add_argument("--tv-driver", default="mpc", help="the TV's driver when the agent drives the EV (reactive_mpc: a TV that reacts)")
+    parser.add_argument("--ev-driver", default=None, help="the EV's driver when the agent drives the TV (default gru_mpc)")
+    parser.add_argument(
+        "--tv-driver", default=None, help="the TV's driver when the agent drives the EV (default mpc; reactive_mpc: a TV that reacts)"
+    )
     parser.add_argument("--ev-mpc", default=None, help="MPC preset of the EV's MPC drivers (default: the paper's)")
     parser.add_argument("--eval-episodes", type=positive(0), default=100, help="seeded evaluation episodes (+ the paper scenario)")
     parser.add_argument("--eval-seed", type=positive(0), default=0)
@@ -75,6 +77,13 @@ def parse_with_resume(parser: argparse.ArgumentParser, argv: list[str] | None, c
         args.out, args.resume = folder, folder
     if args.algo is None or args.out is None:
         parser.error("the arguments --algo and --out are required (or --resume DIR)")
+    # The agent's own vehicle has no driver: a driver named for it would be dropped without a word.
+    own = "--ev-driver" if args.agent == "ev" else "--tv-driver"
+    if (args.ev_driver if args.agent == "ev" else args.tv_driver) is not None:
+        other = "--tv-driver" if args.agent == "ev" else "--ev-driver"
+        parser.error(f"argument {own}: the agent drives the {args.agent.upper()}; {other} chooses its opponent's driver")
+    args.ev_driver = args.ev_driver or "gru_mpc"
+    args.tv_driver = args.tv_driver or "mpc"
     args.argv = given
     return args
 

@@ -29,7 +29,12 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
-    _EPISODE_ATTRIBUTES = ("_np_random", "_np_random_seed", "_last_rewards", "_episode_generators")
+    _EPISODE_ATTRIBUTES = {
+        "_np_random": (np.random.Generator, type(None)),
+        "_np_random_seed": (int, type(None)),
+        "_last_rewards": (np.ndarray, type(None)),
+        "_episode_generators": (np.ndarray,),
+    }
     _FORM = "Gymnasium vector environment"
 
     def __init__(self, num_envs: int = 1, *, agent: str = "ev", render_mode: str | None = None, **options: Any) -> None:
