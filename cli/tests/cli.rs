@@ -414,6 +414,24 @@ fn interaction_tables_every_pair_with_one_row_per_hedge_of_a_predicting_ev() {
     assert!(std::fs::read_to_string(dir.path().join("results.md")).unwrap().lines().count() == 8);
 }
 
+/// A `reactive_mpc` EV plans with `reactive.mpc`: the hedges do not change it, so it gets one row, and the
+/// command says why.
+#[test]
+fn interaction_gives_an_ev_the_hedges_do_not_change_one_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = lanechange()
+        .args(["interaction", "--episodes", "1", "--ev-drivers", "reactive_mpc", "--tv-drivers", "mpc", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reactive_mpc plans with its own MPC config"));
+    let rows: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summaries.json")).unwrap()).unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 1);
+    assert_eq!(rows[0]["hedge"], "-");
+}
+
 /// Counts past their bounds, seeds that would wrap, repeated or agent-only drivers and an output folder
 /// that cannot be made are refused with exit code 2 before any episode runs.
 #[test]
@@ -431,6 +449,11 @@ fn bad_counts_seeds_driver_lists_and_output_folders_are_refused_before_any_work(
         (vec!["evaluate", "--drivers", "cv_mpc,cv_mpc", "--episodes", "1"], "listed twice"),
         (vec!["evaluate", "--drivers", "external", "--episodes", "1"], "`external`"),
         (vec!["interaction", "--hedges", "none,none", "--episodes", "1"], "listed twice"),
+        (vec!["evaluate", "--tv", "oracle_mpc", "--episodes", "1"], "--drivers oracle_mpc with --tv oracle_mpc"),
+        (
+            vec!["interaction", "--ev-drivers", "cv_mpc,oracle_mpc", "--tv-drivers", "oracle_mpc", "--episodes", "1"],
+            "--ev-drivers oracle_mpc with --tv-drivers oracle_mpc",
+        ),
         (vec!["evaluate", "--drivers", "mpc", "--episodes", "1", "--no-paper", "--out", not_a_folder], "cannot create"),
     ] {
         let out = lanechange().args(&args).output().unwrap();

@@ -37,6 +37,11 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     config.validate()?;
     super::check_drivers("--drivers", &args.drivers)?;
     super::check_drivers("--tv", &[args.tv])?;
+    // A driver that cannot face the TV's (two oracles) is refused before any episode runs.
+    for &driver in &args.drivers {
+        env::Simulation::with_drivers(config.clone(), driver, args.tv)
+            .map_err(|e| anyhow::anyhow!("--drivers {driver} with --tv {}: {e}", args.tv))?;
+    }
     if args.ev.ev_mpc.is_some() || args.ev.no_onset_hedge {
         super::note_unhedged_ev_drivers(&args.drivers);
     }

@@ -128,6 +128,13 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
             }
         }
     }
+    // A pair that cannot face each other (two oracles) is refused before any episode runs.
+    for &tv in &args.tv_drivers {
+        for &ev in &args.ev_drivers {
+            env::Simulation::with_drivers(base.clone(), ev, tv)
+                .map_err(|e| anyhow::anyhow!("--ev-drivers {ev} with --tv-drivers {tv}: {e}"))?;
+        }
+    }
     let seeds = args.run.seeds()?;
     args.run.create_out()?;
     let bar = progress::bar((seeds.len() as u64 + 1) * jobs.len() as u64, "episodes");
