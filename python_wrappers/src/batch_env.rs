@@ -14,7 +14,7 @@ use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
 use crate::predictors::PyPredictionRequest;
 use crate::py_predictor::PyPredictor;
-use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced};
+use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced, SnapshotOf};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
 #[pyclass(module = "lanechange_mpc._core")]
@@ -124,7 +124,7 @@ impl BatchEnv {
         timing: bool,
         drivers: Vec<Vec<DriverSpec>>,
     ) -> PyResult<Self> {
-        let snapshot = read_snapshot("vector environment state", state, BatchSnapshot::from_bytes)?;
+        let snapshot = read_snapshot(SnapshotOf::Batch, state, BatchSnapshot::from_bytes)?;
         let registries = registries(py, &drivers)?;
         let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registries)))?;
         Ok(Self { inner: Mutex::new(batch), timing, drivers })

@@ -33,10 +33,35 @@ pub fn state_bytes(py: Python<'_>, state: Result<Vec<u8>, EnvError>) -> PyResult
     Ok(PyBytes::new(py, &state.map_err(to_py)?))
 }
 
-/// The snapshot in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON. Errors name
-/// `what` and never lose the caller's environment (nothing is built until the whole snapshot reads).
+/// Which environment a snapshot is of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SnapshotOf {
+    Single,
+    Batch,
+}
+
+impl SnapshotOf {
+    /// How errors name the snapshot.
+    fn what(self) -> &'static str {
+        match self {
+            Self::Single => "environment state",
+            Self::Batch => "vector environment state",
+        }
+    }
+
+    fn whose(self) -> &'static str {
+        match self {
+            Self::Single => "a single environment's",
+            Self::Batch => "a batch's",
+        }
+    }
+}
+
+/// The snapshot of `of` in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON.
+/// Errors name the snapshot and never lose the caller's environment (nothing is built until the whole
+/// snapshot reads).
 pub fn read_snapshot<T: DeserializeOwned>(
-    what: &str,
+    of: SnapshotOf,
     state: &Bound<'_, PyAny>,
     from_bytes: fn(&[u8]) -> Result<T, EnvError>,
 ) -> PyResult<T> {
@@ -44,12 +69,33 @@ pub fn read_snapshot<T: DeserializeOwned>(
         return from_bytes(bytes.as_bytes()).map_err(to_py);
     }
     match state.extract::<&str>() {
-        Ok(text) => parse_large(what, text),
+        Ok(text) => parse_large(of.what(), text).map_err(|e| other_kind_in(text, of).unwrap_or(e)),
         Err(_) => Err(ConfigError::new_err(format!(
-            "invalid {what}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
+            "invalid {}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
+            of.what(),
             state.get_type().name()?
         ))),
     }
+}
+
+/// For JSON that did not read as a snapshot of `of`: if it is the other kind's (a batch's holds `slots`,
+/// a single environment's `sim`), the error that says so, as the binary form's header does.
+fn other_kind_in(text: &str, of: SnapshotOf) -> Option<PyErr> {
+    let value: serde_json::Value = serde_json::from_str(text).ok()?;
+    let fields = value.as_object()?;
+    let found = match (fields.contains_key("slots"), fields.contains_key("sim")) {
+        (true, false) => SnapshotOf::Batch,
+        (false, true) => SnapshotOf::Single,
+        _ => return None,
+    };
+    (found != of).then(|| {
+        ConfigError::new_err(format!(
+            "invalid {}: this is {} snapshot, {} is needed",
+            of.what(),
+            found.whose(),
+            of.whose()
+        ))
+    })
 }
 
 /// The dotted path of the first field in which `a` and `b` differ (`None` when they are equal): what

@@ -1263,6 +1263,18 @@ except lanechange_mpc.DriverError as e:
 def test_an_evaluation_error_says_in_which_episode_it_happened():
     with pytest.raises(DriverError, match=r"broken_raises_mpc driver failed.*model exploded.*\(in the episode of seed 7\)"):
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=1, seed=7, include_paper=False, progress=False)
+
+    class NanAtRequestOne(BatchedConstantVelocity):
+        name = "nan_at_one"
+
+        def predict_batch(self, requests):
+            answer = super().predict_batch(requests)
+            answer[1, 0, 0] = np.nan
+            return answer
+
+    # A batch answer names its request by index; the error says which episode each index is.
+    with pytest.raises(DriverError, match=r"at request 1, row 0.*at control step 0, the requests in order from: the paper scenario, seeds 3-5"):
+        evaluate_drivers([MpcDriver(NanAtRequestOne())], episodes=3, seed=3, progress=False)
     with pytest.raises(DriverError, match=r"\(in the paper scenario\)"):
         evaluate_drivers([MpcDriver(Broken("raises"))], episodes=0, include_paper=True, progress=False)
 

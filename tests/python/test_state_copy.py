@@ -347,3 +347,11 @@ def test_a_snapshot_of_another_form_is_refused_naming_both() -> None:
     vector.reset(seed=0)
     with pytest.raises(lanechange_mpc.ConfigError, match="snapshot of a SB3 VecEnv, this is a Gymnasium vector environment"):
         vector.set_state(sb3.get_state())
+    # The cores' JSON snapshots, each given to the other kind: named as the binary form's header names them.
+    single = gym.make("LaneChangeMPC-v0").unwrapped
+    single.reset(seed=0)
+    single_json, batch_json = single._open_core().get_state(), vector._open_core().get_state()
+    with pytest.raises(lanechange_mpc.ConfigError, match="this is a batch's snapshot, a single environment's is needed"):
+        lanechange_mpc._core.AgentEnv.from_state(batch_json, False, [])
+    with pytest.raises(lanechange_mpc.ConfigError, match="this is a single environment's snapshot, a batch's is needed"):
+        lanechange_mpc._core.BatchEnv.from_state(single_json, False, [])

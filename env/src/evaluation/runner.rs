@@ -119,7 +119,7 @@ impl Evaluation<'_> {
                         .map(|trajectory| LockstepRun { job, sim, trajectory, done: false })
                 })
                 .collect::<Result<Vec<_>, _>>()?;
-            for _ in 0..self.steps {
+            for step in 0..self.steps {
                 let (asking, answers) = {
                     let (asking, requests): (Vec<usize>, Vec<PredictionRequest<'_>>) = runs
                         .iter()
@@ -130,7 +130,10 @@ impl Evaluation<'_> {
                     if requests.is_empty() {
                         (asking, Vec::new())
                     } else {
-                        (asking, answer(&requests)?)
+                        let answers = answer(&requests).map_err(|e| {
+                            e.noting(&Episode::describe_requests(asking.iter().map(|&i| runs[i].job), step))
+                        })?;
+                        (asking, answers)
                     }
                 };
                 if answers.len() != asking.len() {
@@ -210,6 +213,35 @@ impl Episode {
             Self::Seeded(seed) => sim.reset(Some(seed)).map(|_| ()),
             Self::Paper => sim.reset_to(crate::Scenario::paper()).map(|_| ()),
         }
+    }
+
+    /// Which episodes a lockstep batch's requests came from, in request order, at control step `step`
+    /// (consecutive seeds as ranges): a batch answer's error names a request by its index.
+    fn describe_requests(episodes: impl Iterator<Item = Self>, step: usize) -> String {
+        let mut parts: Vec<String> = Vec::new();
+        let mut run: Option<(u64, u64)> = None;
+        let close = |run: &mut Option<(u64, u64)>, parts: &mut Vec<String>| {
+            if let Some((first, last)) = run.take() {
+                parts.push(if first == last { format!("seed {first}") } else { format!("seeds {first}-{last}") });
+            }
+        };
+        for episode in episodes {
+            match (episode, run) {
+                (Self::Seeded(seed), Some((first, last))) if last.checked_add(1) == Some(seed) => {
+                    run = Some((first, seed))
+                }
+                (Self::Seeded(seed), _) => {
+                    close(&mut run, &mut parts);
+                    run = Some((seed, seed));
+                }
+                (Self::Paper, _) => {
+                    close(&mut run, &mut parts);
+                    parts.push("the paper scenario".to_owned());
+                }
+            }
+        }
+        close(&mut run, &mut parts);
+        format!("at control step {step}, the requests in order from: {}", parts.join(", "))
     }
 
     /// `e` saying in which episode it happened.
