@@ -19,7 +19,7 @@ pub fn require_at_most(field: impl Display, value: f64, max: f64) -> Result<(), 
 
 /// `value` as a message shows it: plainly in the everyday range, else in exponent form (Rust prints
 /// 1e308 with all 309 digits).
-fn shown(value: f64) -> String {
+pub fn shown(value: f64) -> String {
     if value != 0.0 && !(1e-4..1e7).contains(&value.abs()) {
         format!("{value:e}")
     } else {

@@ -93,14 +93,16 @@ pub fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -
 /// A config parse error's text in the words of someone writing JSON or a Python dict: serde names the
 /// Rust type a field has ("expected usize", "expected f64"), which says nothing to them.
 pub fn plain_parse_error(message: &str) -> String {
+    // The narrower integers keep their bound: "integer `8589934592`, expected a non-negative integer"
+    // would contradict itself.
     const RUST_TYPES: [(&str, &str); 9] = [
         ("usize", "a non-negative integer"),
         ("u64", "a non-negative integer"),
-        ("u32", "a non-negative integer"),
-        ("u16", "a non-negative integer"),
-        ("u8", "a non-negative integer"),
+        ("u32", "a non-negative integer at most 4294967295"),
+        ("u16", "a non-negative integer at most 65535"),
+        ("u8", "a non-negative integer at most 255"),
         ("i64", "an integer"),
-        ("i32", "an integer"),
+        ("i32", "an integer from -2147483648 to 2147483647"),
         ("f64", "a number"),
         ("f32", "a number"),
     ];
@@ -254,8 +256,12 @@ mod tests {
         let message = |json: &str| plain_parse_error(&serde_json::from_str::<SimConfig>(json).unwrap_err().to_string());
         assert!(message(r#"{"history_len": -1}"#).contains("expected a non-negative integer"));
         assert!(message(r#"{"control_period_s": "x"}"#).contains("expected a number"));
-        let u32_field = r#"{"ev_mpc": {"solver": {"condensed": {"max_dual_iterations": 1e3}}}}"#;
-        assert!(message(u32_field).contains("expected a non-negative integer"), "{}", message(u32_field));
+        let u32_field = r#"{"ev_mpc": {"solver": {"condensed": {"max_dual_iterations": 8589934592}}}}"#;
+        assert!(
+            message(u32_field).contains("expected a non-negative integer at most 4294967295"),
+            "{}",
+            message(u32_field)
+        );
         // Text that names no Rust type is kept as it is.
         assert_eq!(plain_parse_error("expected a preset name"), "expected a preset name");
     }

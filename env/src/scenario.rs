@@ -175,13 +175,6 @@ pub struct GapAcceptance {
     pub max_imposed_braking_m_s2: f64,
 }
 
-impl GapAcceptance {
-    /// Largest accepted gap, metres: beyond a kilometre no cut-in is ever acceptable.
-    pub const MAX_GAP_M: f64 = 1000.0;
-    /// Largest accepted imposed braking, metres per second squared (ten times a car's hardest).
-    pub const MAX_BRAKING_M_S2: f64 = 100.0;
-}
-
 impl Default for GapAcceptance {
     fn default() -> Self {
         Self { min_gap_m: 2.0, max_imposed_braking_m_s2: 4.0 }
@@ -189,6 +182,12 @@ impl Default for GapAcceptance {
 }
 
 impl GapAcceptance {
+    /// Largest accepted gap, metres: beyond a kilometre no cut-in is ever acceptable, so a larger value is
+    /// a mistaken unit.
+    pub const MAX_GAP_M: f64 = 1000.0;
+    /// Largest accepted imposed braking, metres per second squared: ten times a car's hardest.
+    pub const MAX_BRAKING_M_S2: f64 = 100.0;
+
     pub fn validate(&self) -> Result<(), EnvError> {
         self.validate_at("scenario.gap_acceptance")
     }

@@ -595,6 +595,7 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(refused(&|v| v["surprise"] = 1.into()).contains("unknown field"));
     // An episode whose record is missing, or that ended without a reason in it.
     assert!(refused(&|v| v["trajectory"] = serde_json::Value::Null).contains("needs its record"));
+    assert!(refused(&|v| v["sim"]["scenario"] = serde_json::Value::Null).contains("no episode under way"));
     assert!(refused(&|v| v["sim"]["terminated"] = true.into()).contains("state.sim.terminated"));
     // Values no simulation reaches.
     assert!(refused(&|v| v["sim"]["time_s"] = (-5.0).into()).contains("state.time_s"));

@@ -989,11 +989,15 @@ fn a_supplied_prediction_replaces_the_predictors_call_in_its_own_context_only() 
 
 /// `DriverKind::reads_safety_hedges` says which EV drivers a hedge of the EV's MPC config changes (the
 /// `interaction` command gives those a row per hedge): on the paper scenario, a growing prediction margin
-/// moves exactly those drivers' EVs.
+/// moves exactly those drivers' EVs, and the onset hedge none of the others.
 #[test]
 fn the_safety_hedges_change_exactly_the_drivers_that_read_them() {
     let mut margin = SimConfig::default();
     margin.ev_mpc.safety.prediction_margin.lateral_m_per_s = 2.0;
+    // Nor does the onset hedge change the others (of those that read the hedges, it leaves the CV-MPC as
+    // it is too: its alternative is its own prediction).
+    let mut no_onset_hedge = SimConfig::default();
+    no_onset_hedge.ev_mpc.safety.onset_hedge = controller::OnsetHedge::None;
     let ev_states = |config: &SimConfig, kind: DriverKind| {
         let mut s = Simulation::with_drivers(config.clone(), kind, DriverKind::Mpc).unwrap();
         s.reset_to(Scenario::paper()).unwrap();
@@ -1004,7 +1008,10 @@ fn the_safety_hedges_change_exactly_the_drivers_that_read_them() {
         states
     };
     for kind in DriverKind::ALL.into_iter().filter(|&k| k != DriverKind::External) {
-        let changed = ev_states(&SimConfig::default(), kind) != ev_states(&margin, kind);
-        assert_eq!(changed, kind.reads_safety_hedges(), "{kind}");
+        let default = ev_states(&SimConfig::default(), kind);
+        assert_eq!(default != ev_states(&margin, kind), kind.reads_safety_hedges(), "{kind}");
+        if !kind.reads_safety_hedges() {
+            assert_eq!(default, ev_states(&no_onset_hedge, kind), "{kind}");
+        }
     }
 }

@@ -79,9 +79,7 @@ pub fn matrix<const W: usize>(value: &Bound<'_, PyAny>, rows: Option<usize>, wha
         }));
     }
     let out: Vec<[f64; W]> = view.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect();
-    if let Some(i) = out.iter().position(|row| !row.iter().all(|v| v.is_finite())) {
-        return Err(not_finite(&format!("{what}[{i}]")));
-    }
+    finite_rows(out.iter().map(|row| row.as_slice()), what)?;
     Ok(out)
 }
 
@@ -108,9 +106,7 @@ pub fn stack<const W: usize>(
         .outer_iter()
         .map(|block| block.rows().into_iter().map(|r| std::array::from_fn(|j| r[j])).collect())
         .collect();
-    if let Some(b) = out.iter().position(|block| !block.as_flattened().iter().all(|v| v.is_finite())) {
-        return Err(not_finite(&format!("{what}[{b}]")));
-    }
+    finite_rows(out.iter().map(|block| block.as_flattened()), what)?;
     Ok(out)
 }
 
@@ -214,9 +210,18 @@ fn finite(values: &[f64], what: &str) -> PyResult<()> {
     }
 }
 
-/// A batch names the row (`states[7]`), as its other checks do.
 fn not_finite(what: &str) -> PyErr {
     ConfigError::new_err(format!("`{what}` must be finite (no NaN or infinity)"))
+}
+
+/// [`finite`] of each row (or block) of `what`, an error naming the first bad one (`states[7]`).
+fn finite_rows<'a>(rows: impl Iterator<Item = &'a [f64]>, what: &str) -> PyResult<()> {
+    for (i, row) in rows.enumerate() {
+        if !row.iter().all(|v| v.is_finite()) {
+            return Err(not_finite(&format!("{what}[{i}]")));
+        }
+    }
+    Ok(())
 }
 
 /// A short description of a Python value for error messages: its shape for arrays, else its type.

@@ -138,8 +138,7 @@ fn summarise(results_json: &str) -> PyResult<(String, String, String)> {
     let results: Vec<(String, Vec<env::evaluation::EpisodeMetrics>)> = parse_config("results", results_json)?;
     let rows: Vec<env::evaluation::DriverSummary> =
         results.iter().map(|(d, e)| env::evaluation::DriverSummary::from_episodes(d, e)).collect();
-    let json = env::evaluation::summaries_json(&rows)
-        .map(|value| value.to_string())
+    let json = serde_json::to_string(&env::evaluation::summaries_json(&rows))
         .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
     Ok((env::evaluation::summaries_csv(&rows), env::evaluation::summaries_markdown(&rows), json))
 }

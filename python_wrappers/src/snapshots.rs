@@ -69,7 +69,7 @@ pub fn read_snapshot<T: DeserializeOwned>(
         return from_bytes(bytes.as_bytes()).map_err(to_py);
     }
     match state.extract::<&str>() {
-        Ok(text) => parse_large(of.what(), text).map_err(|e| other_kind_in(text, of).unwrap_or(e)),
+        Ok(text) => parse_large(of.what(), text).map_err(|e| misread_why(text, of).unwrap_or(e)),
         Err(_) => Err(ConfigError::new_err(format!(
             "invalid {}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
             of.what(),
@@ -78,9 +78,10 @@ pub fn read_snapshot<T: DeserializeOwned>(
     }
 }
 
-/// For JSON that did not read as a snapshot of `of`: if it is the other kind's (a batch's holds `slots`,
-/// a single environment's `sim`), the error that says so, as the binary form's header does.
-fn other_kind_in(text: &str, of: SnapshotOf) -> Option<PyErr> {
+/// For JSON that did not read as a snapshot of `of`, the reason a field's error would hide: the other
+/// kind's snapshot (a batch's holds `slots`, a single environment's `sim`), as the binary form's header
+/// says, or another layout version (whose fields differ; the binary form's header says that too).
+fn misread_why(text: &str, of: SnapshotOf) -> Option<PyErr> {
     let value: serde_json::Value = serde_json::from_str(text).ok()?;
     let fields = value.as_object()?;
     let found = match (fields.contains_key("slots"), fields.contains_key("sim")) {
@@ -88,12 +89,23 @@ fn other_kind_in(text: &str, of: SnapshotOf) -> Option<PyErr> {
         (false, true) => SnapshotOf::Single,
         _ => return None,
     };
-    (found != of).then(|| {
-        ConfigError::new_err(format!(
+    if found != of {
+        return Some(ConfigError::new_err(format!(
             "invalid {}: this is {} snapshot, {} is needed",
             of.what(),
             found.whose(),
             of.whose()
+        )));
+    }
+    let version = match found {
+        SnapshotOf::Single => fields.get("version"),
+        SnapshotOf::Batch => value.pointer("/slots/0/env/version"),
+    }?;
+    (version.as_u64() != Some(u64::from(env::agent::SNAPSHOT_VERSION))).then(|| {
+        ConfigError::new_err(format!(
+            "invalid {}: this build reads snapshots of version {}, got {version}",
+            of.what(),
+            env::agent::SNAPSHOT_VERSION
         ))
     })
 }

@@ -107,7 +107,7 @@ def test_ev_mpc_preset_reaches_the_drivers(tmp_path: Path) -> None:
 def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
     run = sb3_compare.main(["--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--seed", "1", "--eval-episodes", "2", "--out", str(tmp_path)])
     rows = read_csv(tmp_path / "results.csv")
-    assert [r["driver"] for r in rows] == ["ppo_ev", "gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "gru_mpc_defensive"]
+    assert [r["driver"] for r in rows] == ["ppo_ev", "gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "game_mpc", "gru_mpc_defensive"]
     for name in ["model.zip", "progress.csv", "run.json", "results.md"]:
         assert (tmp_path / name).stat().st_size > 0
     recorded = json.loads((tmp_path / "run.json").read_text())
@@ -116,7 +116,7 @@ def test_sb3_comparison_runs_end_to_end(tmp_path: Path) -> None:
     tv = sb3_compare.main(
         ["--algo", "sac", "--agent", "tv", "--timesteps", "64", "--seed", "1", "--eval-episodes", "1", "--out", str(tmp_path / "tv")]
     )
-    assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc", "tv_reactive_mpc"]
+    assert [s["driver"] for s in tv["summaries"]] == ["sac_tv", "tv_mpc", "tv_reactive_mpc", "tv_game_mpc"]
     assert (tmp_path / "tv" / "results.md").read_text().startswith("Rows: the TV's driver"), "a learned TV's table says whose metrics it shows"
     assert not (tmp_path / "results.md").read_text().startswith("Rows:")
     dqn = sb3_compare.main(

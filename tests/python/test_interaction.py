@@ -80,7 +80,7 @@ def test_a_red_team_sweep_writes_its_table_and_reuses_finished_runs(tmp_path):
     assert [r["ev"] for r in rows] == ["gru_mpc_defensive"]
     run = json.loads((tmp_path / "gru_mpc_defensive" / "seed0" / "run.json").read_text())
     assert run["agent"] == "tv" and run["opponent"] == {"ev_driver": "gru_mpc"} and run["sim_config"] == {"ev_mpc": "defensive"}
-    assert [s["driver"] for s in run["summaries"]] == ["ppo_tv", "tv_mpc", "tv_reactive_mpc"]
+    assert [s["driver"] for s in run["summaries"]] == ["ppo_tv", "tv_mpc", "tv_reactive_mpc", "tv_game_mpc"]
     assert "gru_mpc_defensive" in (tmp_path / "results.md").read_text()
     # A second sweep finds the run and trains nothing (the model file stays as it was).
     model = tmp_path / "gru_mpc_defensive" / "seed0" / "model.zip"

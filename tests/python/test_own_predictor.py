@@ -501,6 +501,20 @@ def test_bad_evaluation_arguments_are_refused_by_name(bad, error):
         evaluate_drivers([], progress=False, **bad)
 
 
+def test_a_driver_pair_that_cannot_face_each_other_is_refused_before_any_episode_runs():
+    class Counting(NumpyConstantVelocity):
+        name = "counting"
+        calls = 0
+
+        def predict(self, request):
+            type(self).calls += 1
+            return super().predict(request)
+
+    with pytest.raises(lanechange_mpc.ConfigError, match=r"cannot face each other$"):
+        evaluate_drivers([MpcDriver(Counting()), "oracle_mpc"], tv_driver="oracle_mpc", episodes=3, progress=False)
+    assert Counting.calls == 0, "the first row's episodes did not run"
+
+
 def test_a_predictor_name_that_would_name_results_badly_is_refused():
     with pytest.raises(TypeError, match="`name` must be a non-empty str, got int 5"):
         MpcDriver(MisNamed())

@@ -60,7 +60,7 @@ ITERATION_KEYS = {
     "episodes_completed",
     "wall_time_s",
 }
-BASELINES = ["gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "gru_mpc_defensive"]
+BASELINES = ["gru_mpc", "cv_mpc", "oracle_mpc", "mpc", "game_mpc", "gru_mpc_defensive"]
 PPO_ARGS = [
     "--algo",
     "ppo",

@@ -16,6 +16,7 @@ import pytest
 import lanechange_mpc
 from lanechange_mpc.env import LaneChangeEnv
 from lanechange_mpc.policies import MpcPolicy
+from lanechange_mpc.predictors import ConstantVelocity
 from lanechange_mpc.sb3 import make_vec_env
 
 
@@ -117,7 +118,7 @@ def test_copied_spaces_are_equal_their_own_and_sample_on_from_the_same_generator
     env.action_space.seed(9)
     env.action_space.sample()  # a used generator travels with the space
     copy_of = {"pickle": lambda e: pickle.loads(pickle.dumps(e)), "deepcopy": copy.deepcopy}[copier]
-    for _ in range(2):  # the second unpickling copies the space the first one built
+    for _ in range(2):  # pickling: the second unpickling copies the space the first one built
         twin = copy_of(env).unwrapped
         original = env.unwrapped
         for name in ("action_space", "observation_space"):
@@ -163,6 +164,18 @@ def test_a_snapshot_with_python_attributes_of_the_wrong_kind_is_refused_and_chan
         env.set_state(state)
     assert env.get_state()["core"].get_state() == before["core"].get_state()
     copy.deepcopy(env).reset(seed=0)  # still usable
+
+
+@pytest.mark.parametrize("drivers", ["no lists", "one list", "too many lists"])
+def test_a_vector_snapshot_needs_a_driver_list_per_sub_environment(drivers: str) -> None:
+    predictor = lanechange_mpc.MpcDriver(ConstantVelocity())
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", tv_driver=predictor)
+    venv.reset(seed=0)
+    state = venv.get_state()
+    state["drivers"] = {"no lists": [], "one list": state["drivers"][:1], "too many lists": state["drivers"] * 2}[drivers]
+    with pytest.raises(lanechange_mpc.ConfigError, match="`drivers`"):
+        venv.set_state(state)
+    copy.deepcopy(venv).step(np.zeros((3, 2)))  # left as it was
 
 
 def test_a_closed_env_has_no_state_and_a_bad_state_names_the_problem() -> None:

@@ -37,37 +37,40 @@ pub fn run(args: EvaluateArgs) -> anyhow::Result<()> {
     config.validate()?;
     super::check_drivers("--drivers", &args.drivers)?;
     super::check_drivers("--tv", &[args.tv])?;
-    // A driver that cannot face the TV's (two oracles) is refused before any episode runs.
-    for &driver in &args.drivers {
-        env::Simulation::with_drivers(config.clone(), driver, args.tv)
-            .map_err(|e| anyhow::anyhow!("--drivers {driver} with --tv {}: {e}", args.tv))?;
-    }
     if args.ev.ev_mpc.is_some() || args.ev.no_onset_hedge {
         super::note_unhedged_ev_drivers(&args.drivers);
     }
     let seeds = args.run.seeds()?;
+    let (registry, tv) = (DriverRegistry::new(), args.tv.into());
+    let names: Vec<env::DriverName> = args.drivers.iter().map(|&d| d.into()).collect();
+    let evaluations: Vec<Evaluation<'_>> = names
+        .iter()
+        .map(|ev| Evaluation {
+            config: &config,
+            ev,
+            tv: &tv,
+            registry: &registry,
+            seeds: &seeds,
+            steps: args.run.steps,
+            include_paper: !args.no_paper,
+        })
+        .collect();
+    // Every evaluation is checked (a pair that cannot face each other: two oracles) before any runs.
+    for evaluation in &evaluations {
+        evaluation.check().map_err(|e| anyhow::anyhow!("--drivers {} with --tv {}: {e}", evaluation.ev, args.tv))?;
+    }
     args.run.create_out()?;
     let per_driver = seeds.len() as u64 + u64::from(!args.no_paper);
     let bar = progress::bar(per_driver * args.drivers.len() as u64, "episodes");
     let mut results: Vec<(String, Vec<EpisodeMetrics>)> = Vec::new();
-    for &driver in &args.drivers {
-        bar.set_message(driver.to_string());
-        let episodes = Evaluation {
-            config: &config,
-            ev: &driver.into(),
-            tv: &args.tv.into(),
-            registry: &DriverRegistry::new(),
-            seeds: &seeds,
-            steps: args.run.steps,
-            include_paper: !args.no_paper,
-        }
-        .run(|| bar.inc(1))?;
-        results.push((driver.to_string(), episodes));
+    for evaluation in &evaluations {
+        bar.set_message(evaluation.ev.to_string());
+        results.push((evaluation.ev.to_string(), evaluation.run(|| bar.inc(1))?));
     }
     bar.finish_and_clear();
     let summaries: Vec<DriverSummary> = results.iter().map(|(d, e)| DriverSummary::from_episodes(d, e)).collect();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&env::evaluation::summaries_json(&summaries)?)?);
+        println!("{}", serde_json::to_string_pretty(&env::evaluation::summaries_json(&summaries))?);
     } else {
         println!(
             "{} seeded episodes (seeds {}){} of {} steps, EV MPC preset {}, TV driver {}:\n",

@@ -4,7 +4,7 @@
 use clap::{Args, ValueEnum};
 use controller::{OnsetHedge, PredictionMargin};
 use env::evaluation::{aligned_table, csv_table, fixed_or_dash, markdown_table, DriverSummary, Evaluation};
-use env::{DriverKind, DriverRegistry, MpcConfig};
+use env::{DriverKind, DriverName, DriverRegistry, MpcConfig, SimConfig};
 use serde::Serialize;
 
 use crate::progress;
@@ -128,33 +128,44 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
             }
         }
     }
-    // A pair that cannot face each other (two oracles) is refused before any episode runs.
-    for &tv in &args.tv_drivers {
-        for &ev in &args.ev_drivers {
-            env::Simulation::with_drivers(base.clone(), ev, tv)
-                .map_err(|e| anyhow::anyhow!("--ev-drivers {ev} with --tv-drivers {tv}: {e}"))?;
-        }
-    }
     let seeds = args.run.seeds()?;
-    args.run.create_out()?;
-    let bar = progress::bar((seeds.len() as u64 + 1) * jobs.len() as u64, "episodes");
-    let mut rows = Vec::with_capacity(jobs.len());
-    for (ev, hedge, tv) in jobs {
-        let mut config = base.clone();
-        if let Some(h) = hedge {
-            h.apply(&mut config.ev_mpc);
-        }
-        bar.set_message(format!("{ev} ({}) vs {tv}", hedge.map_or("-", |h| h.as_str())));
-        let episodes = Evaluation {
-            config: &config,
-            ev: &ev.into(),
-            tv: &tv.into(),
-            registry: &DriverRegistry::new(),
+    let registry = DriverRegistry::new();
+    let configs: Vec<SimConfig> = jobs
+        .iter()
+        .map(|(_, hedge, _)| {
+            let mut config = base.clone();
+            if let Some(h) = hedge {
+                h.apply(&mut config.ev_mpc);
+            }
+            config
+        })
+        .collect();
+    let names: Vec<(DriverName, DriverName)> = jobs.iter().map(|&(ev, _, tv)| (ev.into(), tv.into())).collect();
+    let evaluations: Vec<Evaluation<'_>> = configs
+        .iter()
+        .zip(&names)
+        .map(|(config, (ev, tv))| Evaluation {
+            config,
+            ev,
+            tv,
+            registry: &registry,
             seeds: &seeds,
             steps: args.run.steps,
             include_paper: true,
-        }
-        .run(|| bar.inc(1))?;
+        })
+        .collect();
+    // Every evaluation is checked (a pair that cannot face each other: two oracles) before any runs.
+    for evaluation in &evaluations {
+        evaluation
+            .check()
+            .map_err(|e| anyhow::anyhow!("--ev-drivers {} with --tv-drivers {}: {e}", evaluation.ev, evaluation.tv))?;
+    }
+    args.run.create_out()?;
+    let bar = progress::bar((seeds.len() as u64 + 1) * jobs.len() as u64, "episodes");
+    let mut rows = Vec::with_capacity(jobs.len());
+    for (&(ev, hedge, tv), evaluation) in jobs.iter().zip(&evaluations) {
+        bar.set_message(format!("{ev} ({}) vs {tv}", hedge.map_or("-", |h| h.as_str())));
+        let episodes = evaluation.run(|| bar.inc(1))?;
         rows.push(Row {
             ev_driver: ev.to_string(),
             hedge: hedge.map_or("-", |h| h.as_str()),

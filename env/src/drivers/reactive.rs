@@ -18,7 +18,7 @@ use crate::scenario::{DrivingTask, GapAcceptance};
 pub const MAX_POLITENESS: f64 = 10.0;
 
 /// Largest accepted threshold and wish bias, metres per second squared: ten times the hardest braking a
-/// car manages, so that either decides every change on its own.
+/// car manages. Beyond it either term alone decides every change, so a larger value is a mistaken unit.
 pub const MAX_DECISION_ACCEL_M_S2: f64 = 100.0;
 
 /// The lane-change decision of the `reactive_mpc` driver, after MOBIL (Kesting, Treiber & Helbing 2007,

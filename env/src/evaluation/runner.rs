@@ -50,6 +50,12 @@ pub type BatchAnswer<'f> = dyn FnMut(&[PredictionRequest<'_>]) -> Result<Vec<Vec
 const LOCKSTEP_EPISODES: usize = 1024;
 
 impl Evaluation<'_> {
+    /// What [`run`](Self::run) checks before any episode (counts, drivers, their pairing): a caller with
+    /// several evaluations checks them all first, so that a bad last one does not discard the others' work.
+    pub fn check(&self) -> Result<(), crate::EnvError> {
+        self.checked_jobs().map(|_| ())
+    }
+
     /// Each episode's metrics, the episodes run in parallel; `on_episode` is called after each. An error is
     /// the one of the first failing episode in the order of the seeds (the paper scenario first), whichever
     /// thread met it first, so a run reports the same error every time: the episodes after a failing one
@@ -187,6 +193,9 @@ impl Evaluation<'_> {
         }
         check_evaluated_driver("ev_driver", self.ev, self.registry)?;
         check_evaluated_driver("tv_driver", self.tv, self.registry)?;
+        // The pairing: two drivers that cannot face each other (two oracles) are refused here, not in the
+        // first episode.
+        self.simulation()?;
         let seeded = self.seeds.iter().map(|&s| Episode::Seeded(s));
         Ok(self.include_paper.then_some(Episode::Paper).into_iter().chain(seeded).collect())
     }

@@ -1,5 +1,8 @@
 //! The summaries as CSV, Markdown and a terminal table of the key columns.
 
+use serde::ser::SerializeMap;
+use serde::Serialize;
+
 use super::summary::summary_columns;
 use super::DriverSummary;
 
@@ -8,20 +11,35 @@ pub fn summaries_csv(rows: &[DriverSummary]) -> String {
     csv_table(&summary_columns(), rows.iter().map(DriverSummary::values))
 }
 
-/// The summaries as JSON: each [`DriverSummary`]'s fields and its prediction RMSE per phase and horizon
-/// under the CSV's column names (`null` where undefined), so that every column of the tables is there.
-pub fn summaries_json(rows: &[DriverSummary]) -> serde_json::Result<serde_json::Value> {
-    let mut out = Vec::with_capacity(rows.len());
-    for row in rows {
-        let mut value = serde_json::to_value(row)?;
-        if let Some(fields) = value.as_object_mut() {
-            for (name, rmse) in row.prediction_rmse_by_phase() {
-                fields.insert(name, if rmse.is_finite() { rmse.into() } else { serde_json::Value::Null });
-            }
+/// A summary as JSON shows it: the [`DriverSummary`]'s fields, then its prediction RMSE per phase and
+/// horizon under the CSV's column names (`null` where undefined), so that every column of the tables is
+/// there, in the tables' order.
+#[derive(Serialize)]
+pub struct SummaryJson<'a> {
+    #[serde(flatten)]
+    summary: &'a DriverSummary,
+    #[serde(flatten)]
+    phases: PhaseColumns,
+}
+
+/// The per-phase RMSE entries, as a map in table order.
+struct PhaseColumns(Vec<(String, f64)>);
+
+impl Serialize for PhaseColumns {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(self.0.len()))?;
+        for (name, rmse) in &self.0 {
+            map.serialize_entry(name, &rmse.is_finite().then_some(*rmse))?;
         }
-        out.push(value);
+        map.end()
     }
-    Ok(serde_json::Value::Array(out))
+}
+
+/// `rows` as [`SummaryJson`] values (serialise them with any serde format).
+pub fn summaries_json(rows: &[DriverSummary]) -> Vec<SummaryJson<'_>> {
+    rows.iter()
+        .map(|summary| SummaryJson { summary, phases: PhaseColumns(summary.prediction_rmse_by_phase().collect()) })
+        .collect()
 }
 
 /// The summaries as a Markdown table ("-" for undefined values).

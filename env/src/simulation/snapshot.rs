@@ -1,6 +1,7 @@
 //! Full-state snapshots of a [`Simulation`]: what it carries between steps (vehicles, histories,
 //! drivers' states, clock, random generator), written and restored at the cost of the state's size.
 
+use controller::validation::shown;
 use controller::{ControlInput, VehicleState, MAX_POSITION_M};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -108,7 +109,7 @@ impl Simulation {
         if !(state.time_s.is_finite() && (state.time_s - clock).abs() <= 1e-9 * clock.max(1.0)) {
             return Err(EnvError::config(
                 "state.time_s",
-                format!("must be steps_taken x control_period_s = {clock} s, got {:e} s", state.time_s),
+                format!("must be steps_taken x control_period_s = {} s, got {} s", shown(clock), shown(state.time_s)),
             ));
         }
         let on_the_map = |p: &[f64; 2]| p.iter().all(|c| c.abs() <= MAX_POSITION_M);

@@ -5,7 +5,7 @@ keywords, the Rust core and the drivers it was built with, action dispatch, and 
 from __future__ import annotations
 
 import copy
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, NoReturn
 
 import numpy as np
 from gymnasium.spaces import Box, Discrete, MultiDiscrete, Space
@@ -251,27 +251,34 @@ class RustForm:
                 f"invalid environment state: it was taken from an environment configured otherwise (`{differs}` differs); "
                 "restore it into an environment made with the same options"
             )
-        self._check_episode_attributes(state)
+        self._check_episode_attributes(state, len(drivers))
         self._core = core
         self._drivers = drivers
         for name in self._EPISODE_ATTRIBUTES:
             setattr(self, name, _copy_value(state[name], {}))
 
-    def _check_episode_attributes(self, state: dict[str, Any]) -> None:
-        """Refuses a snapshot whose Python attributes this environment could not run with (a hand-edited
-        one: each would fail later, at a reset or a copy, with an unrelated error)."""
+    def _check_episode_attributes(self, state: dict[str, Any], driver_lists: int) -> None:
+        """Refuses a snapshot (of this environment's config) whose Python attributes, or a batch's count of
+        driver lists (``driver_lists``), this environment could not run with: a hand-edited one, which
+        would fail later, at a reset or a copy, with an unrelated error."""
         for name, types in self._EPISODE_ATTRIBUTES.items():
-            value, current = state[name], getattr(self, name, None)
+            value = state[name]
             if not isinstance(value, types):
                 _refuse_state(name, value, " or ".join("None" if t is type(None) else t.__name__ for t in types))
-            if isinstance(value, np.ndarray) and isinstance(current, np.ndarray) and value.shape != current.shape:
-                _refuse_state(f"{name}.shape", value.shape, str(current.shape))
+        if self._batch:
+            # One generator position and one driver list per sub-environment.
+            generators = state.get("_episode_generators")
+            if isinstance(generators, np.ndarray) and generators.shape != self._episode_generators.shape:
+                _refuse_state("_episode_generators.shape", generators.shape, str(self._episode_generators.shape))
+            if driver_lists != len(self._drivers):
+                _refuse_state("drivers", f"{driver_lists} lists", f"{len(self._drivers)}, one per sub-environment")
 
     def _check_drivers(self, drivers: Any) -> None:
         """Refuses a snapshot's drivers unless they are :class:`MpcDriver` values, a list per
-        sub-environment for a batch (whose count the snapshot's config is checked against)."""
+        sub-environment for a batch (their count is checked once the snapshot's config is known to be
+        this environment's: :meth:`_check_episode_attributes`)."""
         if self._batch:
-            if not (isinstance(drivers, list) and all(isinstance(d, list) for d in drivers)):
+            if not (isinstance(drivers, list) and drivers and all(isinstance(d, list) for d in drivers)):
                 _refuse_state("drivers", drivers, "a list of lists of lanechange_mpc.MpcDriver (one per sub-environment)")
             flat = [d for env_drivers in drivers for d in env_drivers]
         else:
@@ -327,19 +334,23 @@ class RustForm:
         self._core = None if core is None else self._restore_core(core, self._drivers)
 
 
-def _refuse_state(what: str, found: Any, expected: str) -> None:
+def _refuse_state(what: str, found: Any, expected: str) -> NoReturn:
     raise _core.ConfigError(f"invalid environment state: `{what}` is {found!r:.60}, expected {expected}")
 
 
 def _independent_space(space: Space, memo: dict[int, Any]) -> Space:
-    """``space`` with a random generator of its own in the same state. The common flat spaces share their
-    bounds (never written) with ``space``; others are deep-copied."""
+    """``space`` with a random generator of its own in the same state, once per copy (``memo``: a wrapper
+    holding the same space gets the same copy). The common flat spaces share their bounds (never
+    written) with ``space``; others are deep-copied."""
+    if id(space) in memo:
+        return memo[id(space)]
     if type(space) not in (Box, Discrete, MultiDiscrete):
         return copy.deepcopy(space, memo)
     twin = object.__new__(type(space))
     twin.__dict__.update(space.__dict__)
     rng = space._np_random
     twin._np_random = None if rng is None else _GeneratorState.of(rng).restored()
+    memo[id(space)] = twin
     return twin
 
 

@@ -91,14 +91,15 @@ def evaluate_drivers(
     for driver in rows:
         if isinstance(driver, MpcDriver):
             warn_if_batches_go_unused(driver, stacklevel=2)
-    # A call without episodes checks the drivers and counts alone, and each predictor is copied once as an
-    # episode copies it: all of them before any episode runs, so that a misspelt last driver or one whose
+    # Each predictor is copied once as an episode copies it (a predictor that cannot be copied is named
+    # here, before the core meets it), then a call without episodes checks the drivers, counts and
+    # pairings alone: all of them before any episode runs, so that a misspelt last driver or one whose
     # predictor cannot be copied does not discard the others' work.
-    for name, specs in named:
-        _core.evaluate_episodes(name, tv_name, [], steps, False, config, specs)
     for driver in [*rows, tv_driver]:
         if isinstance(driver, MpcDriver):
             copy_predictor(driver.predictor, driver.name)
+    for name, specs in named:
+        _core.evaluate_episodes(name, tv_name, [], steps, False, config, specs)
     results = []
     with tqdm(total=len(rows) * (episodes + int(include_paper)), disable=not progress, unit="episode") as bar:
         for name, specs in named:

@@ -29,8 +29,9 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
     _EPISODE_ATTRIBUTES = {
         "_seeds": (list,),
-        "_options": (list,),
-        "_actions": (np.ndarray, list, type(None)),
+        "_options": (list, tuple),
+        # Whatever step_async was given: step_wait checks it.
+        "_actions": (object,),
         "reset_infos": (list,),
         "_last_rewards": (np.ndarray, type(None)),
         "_episode_generators": (np.ndarray,),

@@ -19,7 +19,7 @@ import numpy as np
 import lanechange_mpc
 from lanechange_mpc._core import DEFAULT_EPISODE_STEPS
 from lanechange_mpc.env import LaneChangeEnv
-from lanechange_mpc.evaluate import evaluate_drivers, terminal_table, write_results
+from lanechange_mpc.evaluate import BASELINES, evaluate_drivers, terminal_table, write_results
 
 
 def positive(minimum: int) -> Callable[[str], int]:
@@ -141,19 +141,21 @@ def baseline_results(
     steps: int = DEFAULT_EPISODE_STEPS,
 ) -> list[tuple[str, list[dict[str, Any]]]]:
     """The MPC baselines on the scenarios :func:`evaluate_agent` uses (seeds ``seed ..`` + the paper
-    scenario), ``steps`` control periods long (the learned agent's ``max_episode_steps``). For a learned EV: the four baseline EV drivers (paper preset) and the defensive GRU-MPC,
-    against ``tv_driver``, or against it with ``sim_config`` when one is given. For a learned TV: the
-    paper's TV-MPC and the reactive TV against the same ``ev_driver`` (rows ``tv_<driver>``; the metrics
-    are the EV's, as in the learned TV's row)."""
+    scenario), ``steps`` control periods long (the learned agent's ``max_episode_steps``). For a learned
+    EV: the four baseline EV drivers (paper preset), the game EV, and the defensive GRU-MPC, against
+    ``tv_driver``, or the drivers but the defensive one with ``sim_config`` when one is given. For a
+    learned TV: the paper's TV-MPC, the reactive TV and the game TV against the same ``ev_driver`` (rows
+    ``tv_<driver>``; the metrics are the EV's, as in the learned TV's row)."""
     if agent == "ev":
+        drivers = [*BASELINES, "game_mpc"]
         if sim_config is not None:
-            return evaluate_drivers(episodes=episodes, seed=seed, steps=steps, tv_driver=tv_driver, sim_config=sim_config, progress=False)
-        baselines = evaluate_drivers(episodes=episodes, seed=seed, steps=steps, tv_driver=tv_driver, progress=False)
+            return evaluate_drivers(drivers, episodes, seed, steps, tv_driver=tv_driver, sim_config=sim_config, progress=False)
+        baselines = evaluate_drivers(drivers, episodes, seed, steps, tv_driver=tv_driver, progress=False)
         defensive = evaluate_drivers(["gru_mpc"], episodes, seed, steps, tv_driver=tv_driver, sim_config={"ev_mpc": "defensive"}, progress=False)
         return baselines + [("gru_mpc_defensive", m) for _, m in defensive]
     return [
         (f"tv_{tv}", m)
-        for tv in ("mpc", "reactive_mpc")
+        for tv in ("mpc", "reactive_mpc", "game_mpc")
         for _, m in evaluate_drivers([ev_driver], episodes, seed, steps, tv_driver=tv, sim_config=sim_config, progress=False)
     ]
 
