@@ -14,7 +14,7 @@ pub use runner::{check_evaluated_driver, BatchAnswer, Evaluation, MAX_EPISODES};
 pub use summary::{summary_columns, DriverSummary};
 pub use tables::{
     aligned_table, csv_table, fixed_or_dash, markdown_table, summaries_csv, summaries_json, summaries_markdown,
-    summaries_terminal,
+    summaries_terminal, SummaryJson,
 };
 
 /// JSON has no NaN: undefined metrics are written as `null` and read back as NaN.
