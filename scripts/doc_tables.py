@@ -194,7 +194,7 @@ def fixed(value: str, digits: int) -> str:
 
 def share(row: dict[str, str], column: str) -> str:
     """A rate of episodes to 3 decimals, from its episode count: the CSV's 4-decimal rate rounded once more
-    could land on the wrong side (118 / 501 = 0.23553 is written 0.2355)."""
+    can land on the wrong side of a half (a rate just above x.xxx5 is written x.xxx5, then rounded down)."""
     episodes = int(row["episodes"])
     return f"{round(float(row[column]) * episodes) / episodes:.3f}"
 

@@ -2,7 +2,7 @@
 
 use std::sync::Mutex;
 
-use env::agent::{AgentEnv as RustAgentEnv, AgentEnvConfig, AgentEnvSnapshot};
+use env::agent::{AgentEnv as RustAgentEnv, AgentEnvConfig, AgentEnvSnapshot, SnapshotKind};
 use env::{DriverName, Role, Scenario};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
@@ -13,7 +13,7 @@ use crate::drivers::{check_copyable, clone_specs, factory, registry, DriverSpec,
 use crate::errors::{guarded, lock, parse_config, to_py, ConfigError, EpisodeStateError, InvalidActionError};
 use crate::frames::frame;
 use crate::infos::{info_dict, InfoOptions};
-use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced, SnapshotOf};
+use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced};
 
 /// A simulation's current states, time, step count and driver names as a dict (see ``AgentEnv.vehicle_states``).
 pub(crate) fn vehicle_states_dict<'py>(py: Python<'py>, sim: &env::Simulation) -> PyResult<Bound<'py, PyDict>> {
@@ -173,7 +173,7 @@ impl AgentEnv {
     #[staticmethod]
     #[pyo3(signature = (state, timing = false, drivers = Vec::new()))]
     fn from_state(py: Python<'_>, state: &Bound<'_, PyAny>, timing: bool, drivers: Vec<DriverSpec>) -> PyResult<Self> {
-        let snapshot = read_snapshot(SnapshotOf::Single, state, AgentEnvSnapshot::from_bytes)?;
+        let snapshot = read_snapshot(SnapshotKind::AgentEnv, "environment state", state, AgentEnvSnapshot::from_bytes)?;
         let registry = registry(py, &drivers, PredictorObjects::Given)?;
         let env = py.detach(|| guarded(|| RustAgentEnv::restore(&snapshot, registry)))?;
         Ok(Self { inner: Mutex::new(env), timing, drivers })

@@ -2,7 +2,7 @@
 
 use std::sync::Mutex;
 
-use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot};
+use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv, BatchSnapshot, SnapshotKind};
 use env::DriverRegistry;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
@@ -14,7 +14,7 @@ use crate::frames::frame;
 use crate::infos::{batch_step_result, BatchStepResult, InfoOptions};
 use crate::predictors::PyPredictionRequest;
 use crate::py_predictor::PyPredictor;
-use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced, SnapshotOf};
+use crate::snapshots::{config_difference, read_snapshot, reduced, state_bytes, state_json, Reduced};
 
 /// Many single-agent environments stepped in Rust threads, with autoreset.
 #[pyclass(module = "lanechange_mpc._core")]
@@ -124,7 +124,8 @@ impl BatchEnv {
         timing: bool,
         drivers: Vec<Vec<DriverSpec>>,
     ) -> PyResult<Self> {
-        let snapshot = read_snapshot(SnapshotOf::Batch, state, BatchSnapshot::from_bytes)?;
+        let snapshot =
+            read_snapshot(SnapshotKind::Batch, "vector environment state", state, BatchSnapshot::from_bytes)?;
         let registries = registries(py, &drivers)?;
         let batch = py.detach(|| guarded(|| BatchAgentEnv::restore(&snapshot, &registries)))?;
         Ok(Self { inner: Mutex::new(batch), timing, drivers })

@@ -1,6 +1,7 @@
 //! Environment snapshots crossing into Python: `from_state` reads either form (the JSON of `get_state`, the
 //! binary of `get_state_bytes`), and pickling goes through the binary one.
 
+use env::agent::{misread_json, SnapshotKind};
 use env::EnvError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyType};
@@ -33,35 +34,12 @@ pub fn state_bytes(py: Python<'_>, state: Result<Vec<u8>, EnvError>) -> PyResult
     Ok(PyBytes::new(py, &state.map_err(to_py)?))
 }
 
-/// Which environment a snapshot is of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SnapshotOf {
-    Single,
-    Batch,
-}
-
-impl SnapshotOf {
-    /// How errors name the snapshot.
-    fn what(self) -> &'static str {
-        match self {
-            Self::Single => "environment state",
-            Self::Batch => "vector environment state",
-        }
-    }
-
-    fn whose(self) -> &'static str {
-        match self {
-            Self::Single => "a single environment's",
-            Self::Batch => "a batch's",
-        }
-    }
-}
-
-/// The snapshot of `of` in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON.
-/// Errors name the snapshot and never lose the caller's environment (nothing is built until the whole
-/// snapshot reads).
+/// The snapshot of `kind` in `state`: `bytes` in the binary form (read by `from_bytes`), `str` as JSON.
+/// Errors name `what` (or say what the binary header would: the other kind, another version) and never
+/// lose the caller's environment (nothing is built until the whole snapshot reads).
 pub fn read_snapshot<T: DeserializeOwned>(
-    of: SnapshotOf,
+    kind: SnapshotKind,
+    what: &str,
     state: &Bound<'_, PyAny>,
     from_bytes: fn(&[u8]) -> Result<T, EnvError>,
 ) -> PyResult<T> {
@@ -69,45 +47,12 @@ pub fn read_snapshot<T: DeserializeOwned>(
         return from_bytes(bytes.as_bytes()).map_err(to_py);
     }
     match state.extract::<&str>() {
-        Ok(text) => parse_large(of.what(), text).map_err(|e| misread_why(text, of).unwrap_or(e)),
+        Ok(text) => parse_large(what, text).map_err(|e| misread_json(kind, text).map_or(e, to_py)),
         Err(_) => Err(ConfigError::new_err(format!(
-            "invalid {}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
-            of.what(),
+            "invalid {what}: expected the str of get_state() or the bytes of get_state_bytes(), got {}",
             state.get_type().name()?
         ))),
     }
-}
-
-/// For JSON that did not read as a snapshot of `of`, the reason a field's error would hide: the other
-/// kind's snapshot (a batch's holds `slots`, a single environment's `sim`), as the binary form's header
-/// says, or another layout version (whose fields differ; the binary form's header says that too).
-fn misread_why(text: &str, of: SnapshotOf) -> Option<PyErr> {
-    let value: serde_json::Value = serde_json::from_str(text).ok()?;
-    let fields = value.as_object()?;
-    let found = match (fields.contains_key("slots"), fields.contains_key("sim")) {
-        (true, false) => SnapshotOf::Batch,
-        (false, true) => SnapshotOf::Single,
-        _ => return None,
-    };
-    if found != of {
-        return Some(ConfigError::new_err(format!(
-            "invalid {}: this is {} snapshot, {} is needed",
-            of.what(),
-            found.whose(),
-            of.whose()
-        )));
-    }
-    let version = match found {
-        SnapshotOf::Single => fields.get("version"),
-        SnapshotOf::Batch => value.pointer("/slots/0/env/version"),
-    }?;
-    (version.as_u64() != Some(u64::from(env::agent::SNAPSHOT_VERSION))).then(|| {
-        ConfigError::new_err(format!(
-            "invalid {}: this build reads snapshots of version {}, got {version}",
-            of.what(),
-            env::agent::SNAPSHOT_VERSION
-        ))
-    })
 }
 
 /// The dotted path of the first field in which `a` and `b` differ (`None` when they are equal): what

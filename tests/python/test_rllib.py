@@ -276,7 +276,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_to_its_budget(tmp_path: Path) 
 
 
 def test_ppo_trains_on_meta_actions(ray_session: None) -> None:
-    # Its categorical policy has no state-independent log std (the Gaussian's option refused to build).
+    # Its categorical policy builds without the state-independent log std, an option of Gaussian policies only.
     rllib_train.register()
     algo = rllib_train.build_config("ppo", 256, 0, 2, 0, {"agent": "ev", "action": "meta"}).build_algo()
     try:

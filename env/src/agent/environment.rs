@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::config::AgentEnvConfig;
 use super::meta::{ActionKind, MetaController};
 use super::observation::ObservationLayout;
-use super::snapshot_bytes::{decode, encode, SnapshotKind};
+use super::snapshot_bytes::{decode, encode, other_version, SnapshotKind};
 use crate::drivers::{Driver, DriverKind, DriverName, DriverRegistry, DriverState, MpcStats};
 use crate::error::EnvError;
 use crate::scenario::Scenario;
@@ -207,10 +207,7 @@ impl AgentEnv {
     /// another version, or one whose parts do not fit its config, is an error naming the field.
     pub fn restore(snapshot: &AgentEnvSnapshot, registry: DriverRegistry) -> Result<Self, EnvError> {
         if snapshot.version != SNAPSHOT_VERSION {
-            return Err(EnvError::config(
-                "state.version",
-                format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {}", snapshot.version),
-            ));
+            return Err(other_version(snapshot.version));
         }
         let mut env = if registry.is_empty() {
             Self::built_in(&snapshot.config)?

@@ -20,3 +20,4 @@ pub use environment::{
 pub use meta::{ActionKind, MetaController, META_ACTIONS, META_SPEED_STEP_M_S};
 pub use observation::ObservationLayout;
 pub use render::{render_rgb, DEFAULT_RENDER_SIZE, MAX_RENDER_SIDE, MIN_RENDER_SIDE};
+pub use snapshot_bytes::{misread_json, SnapshotKind};

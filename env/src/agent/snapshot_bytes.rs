@@ -2,7 +2,8 @@
 //! fixed header (magic, kind, layout version), the snapshot in postcard's serde encoding, and a CRC-32 of
 //! both, so that a corrupted snapshot is refused rather than restored as another valid state (most
 //! changed bytes of a postcard encoding still decode). The JSON form stays the readable one; both hold
-//! the same fields.
+//! the same fields, and a JSON snapshot that does not read gets the header's diagnoses too
+//! ([`misread_json`]).
 //!
 //! A snapshot's config is the one part whose deserialisation needs a self-describing format (an MPC config
 //! may be a preset name or its fields), so in the binary form it travels as its JSON text
@@ -17,11 +18,55 @@ use crate::error::EnvError;
 /// The first bytes of every binary snapshot.
 const MAGIC: &[u8; 6] = b"LCMPC\0";
 
-/// What a binary snapshot holds, so that one kind's bytes are not read as the other's.
+/// What a snapshot holds, so that one kind's bytes (or JSON) are not read as the other's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum SnapshotKind {
+pub enum SnapshotKind {
     AgentEnv = 1,
     Batch = 2,
+}
+
+impl SnapshotKind {
+    /// Whose snapshot the kind with header byte `code` is, as errors say it.
+    fn whose(code: u8) -> &'static str {
+        match code {
+            1 => "a single environment's",
+            2 => "a batch's",
+            _ => "an unknown kind of",
+        }
+    }
+}
+
+fn wrong_kind(found: u8, needed: SnapshotKind) -> EnvError {
+    EnvError::config(
+        "state",
+        format!("this is {} snapshot, {} is needed", SnapshotKind::whose(found), SnapshotKind::whose(needed as u8)),
+    )
+}
+
+/// A snapshot of another layout version than this build's.
+pub(crate) fn other_version(found: impl std::fmt::Display) -> EnvError {
+    EnvError::config("state.version", format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {found}"))
+}
+
+/// For JSON text that did not read as a snapshot of `kind`, the reason a field's error would hide, if it
+/// is one the binary form's header states: the other kind's snapshot (a batch's holds `slots`, a single
+/// environment's `sim`) or another layout version (whose fields differ).
+pub fn misread_json(kind: SnapshotKind, text: &str) -> Option<EnvError> {
+    let value: serde_json::Value = serde_json::from_str(text).ok()?;
+    let fields = value.as_object()?;
+    let found = match (fields.contains_key("slots"), fields.contains_key("sim")) {
+        (true, false) => SnapshotKind::Batch,
+        (false, true) => SnapshotKind::AgentEnv,
+        _ => return None,
+    };
+    if found != kind {
+        return Some(wrong_kind(found as u8, kind));
+    }
+    let version = match found {
+        SnapshotKind::AgentEnv => fields.get("version"),
+        SnapshotKind::Batch => value.pointer("/slots/0/env/version"),
+    }?;
+    (version.as_u64() != Some(u64::from(SNAPSHOT_VERSION))).then(|| other_version(version))
 }
 
 /// Header length: magic, kind byte, little-endian `u32` version.
@@ -51,20 +96,12 @@ pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> R
     }
     let found_kind = bytes[MAGIC.len()];
     if found_kind != kind as u8 {
-        let name = |k: u8| match k {
-            1 => "a single environment's",
-            2 => "a batch's",
-            _ => "an unknown kind of",
-        };
-        return Err(invalid(format!("this is {} snapshot, {} is needed", name(found_kind), name(kind as u8))));
+        return Err(wrong_kind(found_kind, kind));
     }
     let version_bytes: [u8; 4] = bytes[MAGIC.len() + 1..HEADER_LEN].try_into().expect("four header bytes");
     let version = u32::from_le_bytes(version_bytes);
     if version != SNAPSHOT_VERSION {
-        return Err(EnvError::config(
-            "state.version",
-            format!("this build reads snapshots of version {SNAPSHOT_VERSION}, got {version}"),
-        ));
+        return Err(other_version(version));
     }
     let (content, checksum) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
     let checksum = u32::from_le_bytes(checksum.try_into().expect("four checksum bytes"));
