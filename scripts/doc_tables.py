@@ -10,7 +10,9 @@ of its page and is replaced whole:
   scripts/evaluations.sh`) and the RL table from results/rl/*/results.csv and run.json (`bash
   scripts/rl_runs.sh` and the DQN command of that page);
 - docs/paper-scenario.md, `paper_scenario`: results/paper*/paper_scenario.json (`bash scripts/evaluations.sh`);
-- docs/interaction.md, `red_team`: results/red_team/summary.json (`python -m lanechange_mpc.red_team ...`).
+- docs/interaction.md, `red_team`: results/red_team/summary.json (`python -m lanechange_mpc.red_team ...`),
+  and `self_play`, `self_play_heldout`: results/self_play/summary.json (`python -m lanechange_mpc.self_play ...`, whose own
+  table this is).
 
     .venv/bin/python scripts/doc_tables.py [--check]
 
@@ -299,6 +301,14 @@ def red_team_table() -> list[str]:
     return rows
 
 
+def self_play_table(evaluation: str) -> list[str]:
+    """The rounds of results/self_play/summary.json on the seeds of `evaluation`, as `python -m
+    lanechange_mpc.self_play` writes them."""
+    from lanechange_mpc.self_play import table
+
+    return table(load("self_play/summary.json")[evaluation]).splitlines()
+
+
 def paper_scenario_table() -> list[str]:
     rows = [
         "| EV driver (`--predictor`, options) | collision | closest footprint distance | smallest ellipse value | EV speed min / end | EV lowest y | TV final y |",
@@ -333,7 +343,11 @@ PAGES: dict[str, dict[str, Callable[[], list[str]]]] = {
         "rl": rl_table,
     },
     "docs/paper-scenario.md": {"paper_scenario": paper_scenario_table},
-    "docs/interaction.md": {"red_team": red_team_table},
+    "docs/interaction.md": {
+        "red_team": red_team_table,
+        "self_play": lambda: self_play_table("evaluation"),
+        "self_play_heldout": lambda: self_play_table("heldout"),
+    },
 }
 
 MARKER = re.compile(r"<!-- table (\w+): begin -->\n.*?<!-- table \1: end -->", re.DOTALL)

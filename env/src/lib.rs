@@ -25,8 +25,8 @@ mod trajectory;
 pub use config::{mpc_config_or_preset, plain_parse_error, SimConfig, MAX_SUBSTEPS_PER_PERIOD};
 pub use drivers::{
     ConstantSpeedDriver, Driver, DriverContext, DriverDecision, DriverFactory, DriverKind, DriverName, DriverRegistry,
-    DriverState, GameConfig, GameMpcDriver, GameStats, MpcDriver, MpcStats, ReactiveConfig, ReactiveMpcDriver,
-    ScriptedLaneChangeDriver, MAX_DRIVER_NAME_CHARS, MAX_GAME_ROUNDS,
+    DriverState, GameConfig, GameMpcDriver, GameStats, LaneChangePhase, MpcDriver, MpcStats, ReactiveConfig,
+    ReactiveMpcDriver, ScriptedLaneChangeDriver, MAX_DRIVER_NAME_CHARS, MAX_GAME_ROUNDS,
 };
 pub use error::EnvError;
 pub use geometry::{rectangle_distance, rectangles_overlap, Footprint};

@@ -2,8 +2,8 @@
 //! according to the current gap, and the game drivers' iterated best response converges and is reported.
 
 use env::{
-    rollout, rollout_with, ControlInput, DriverKind, DrivingTask, EnvError, Role, Scenario, SimConfig, Simulation,
-    VehicleState,
+    rollout, rollout_with, ControlInput, DriverKind, DrivingTask, EnvError, LaneChangePhase, Role, Scenario, SimConfig,
+    Simulation, Trajectory, VehicleState,
 };
 
 /// An EV in the middle lane and a TV in the bottom lane `gap_m` ahead (negative: behind), the TV wishing
@@ -23,6 +23,15 @@ fn cut_in(gap_m: f64, ev_speed: f64, tv_speed: f64) -> Scenario {
     }
 }
 
+/// The reactive TV's lane-change phase at each step, and the phases in order with repeats merged.
+fn phases(t: &Trajectory) -> (Vec<LaneChangePhase>, Vec<LaneChangePhase>) {
+    let each: Vec<LaneChangePhase> =
+        t.tv_mpc.iter().map(|m| m.and_then(|m| m.lane_change).expect("the reactive TV reports its phase")).collect();
+    let mut runs = each.clone();
+    runs.dedup();
+    (each, runs)
+}
+
 fn simulation(ev: DriverKind, tv: DriverKind, scenario: Scenario) -> Simulation {
     let mut sim = Simulation::with_drivers(SimConfig::default(), ev, tv).unwrap();
     sim.reset_to(scenario).unwrap();
@@ -40,6 +49,9 @@ fn beside_an_ev_that_does_not_react_the_reactive_tv_waits_where_the_papers_tv_co
     assert_eq!(reactive.len(), 50);
     let largest_y = reactive.tv_states.iter().map(|s| s.y).fold(f64::MIN, f64::max);
     assert!(largest_y < 5.25 - 0.9, "the TV never left its lane (largest y {largest_y} m)");
+    assert_eq!(phases(&reactive).1, [LaneChangePhase::Waiting], "it waited at every step");
+    // The paper's TV has no decision to report.
+    assert!(paper.tv_mpc.iter().all(|m| m.is_some_and(|m| m.lane_change.is_none())));
 }
 
 #[test]
@@ -52,6 +64,21 @@ fn the_reactive_tv_completes_an_acceptable_cut_in() {
     assert!((last.y - 7.875).abs() < 0.5, "the TV ends in the EV's lane, y {} m", last.y);
     let metrics = env::evaluation::EpisodeMetrics::from_trajectory(&t);
     assert!(metrics.tv_cut_in_acceptable && metrics.tv_cut_in_completed);
+    // Begun at once, completed from the step its centre crossed into the target lane.
+    let (each, runs) = phases(&t);
+    assert_eq!(runs, [LaneChangePhase::Changing, LaneChangePhase::Completed]);
+    let completed = each.iter().position(|p| *p == LaneChangePhase::Completed).unwrap();
+    assert!(t.tv_states[completed].y > 5.25 && t.tv_states[completed - 1].y <= 5.25);
+}
+
+#[test]
+fn a_lane_change_planned_for_later_is_not_due_until_its_start() {
+    let mut scenario = cut_in(25.0, 20.0, 20.0);
+    scenario.tv_task.lane_change_start_s = 2.0;
+    let t = rollout(&mut simulation(DriverKind::GruMpc, DriverKind::ReactiveMpc, scenario), 20).unwrap();
+    let (each, _) = phases(&t);
+    // The decision of step k is taken at k * 0.2 s.
+    assert!(each[..10].iter().all(|p| *p == LaneChangePhase::NotDue) && each[10] == LaneChangePhase::Changing);
 }
 
 #[test]
@@ -81,6 +108,13 @@ fn an_ev_that_speeds_into_the_gap_makes_the_reactive_tv_abort() {
     assert!((level.1.y - 2.625).abs() < 0.5, "the TV was back in its lane, y {} m", level.1.y);
     let (ev, tv) = (t.ev_states.last().unwrap(), t.tv_states.last().unwrap());
     assert!(tv.x < ev.x && (tv.y - 7.875).abs() < 0.5, "finally behind the EV in its lane: {tv:?}");
+    // The phases tell the same story: under way, given up once, waiting while the EV passes, then again
+    // under way and completed.
+    use LaneChangePhase::{Aborted, Changing, Completed, Waiting};
+    let (each, runs) = phases(&t);
+    assert_eq!(runs, [Changing, Aborted, Waiting, Changing, Completed]);
+    let aborted = each.iter().position(|p| *p == Aborted).unwrap();
+    assert!(t.tv_states[aborted].y > 2.625 + 0.3, "it had begun when it aborted");
 }
 
 #[test]

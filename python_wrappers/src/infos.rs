@@ -3,7 +3,7 @@
 //! per step so that the Python forms pass them on untouched.
 
 use env::agent::{AutoresetMode, BatchAgentEnv, BatchStep, InfoLevel, StepInfo};
-use env::{GameStats, MpcStats, Role, Simulation};
+use env::{GameStats, LaneChangePhase, MpcStats, Role, Simulation};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::intern;
 use pyo3::prelude::*;
@@ -69,6 +69,9 @@ fn mpc_dict<'py>(py: Python<'py>, s: &MpcStats, timing: bool) -> PyResult<Bound<
         game.set_item(intern!(py, "converged"), g.converged)?;
         game.set_item(intern!(py, "residual_m"), g.residual_m)?;
         m.set_item(intern!(py, "game"), game)?;
+    }
+    if let Some(phase) = s.lane_change {
+        m.set_item(intern!(py, "lane_change"), PyString::intern(py, phase.as_str()))?;
     }
     Ok(m)
 }
@@ -310,6 +313,10 @@ fn vector_mpc<'py>(
         masked!(game, mask, "converged", filled(py, &games, false, |g| g.converged));
         masked!(game, mask, "residual_m", filled(py, &games, f64::NAN, |g| g.residual_m));
         masked!(m, mask, "game", game);
+    }
+    let phases: Vec<Option<LaneChangePhase>> = stats.iter().map(|s| s.and_then(|s| s.lane_change)).collect();
+    if phases.iter().any(Option::is_some) {
+        masked!(m, mask, "lane_change", names(py, &phases, |p| p.as_str()));
     }
     Ok(m)
 }

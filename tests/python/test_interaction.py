@@ -40,6 +40,24 @@ def test_a_game_drivers_iterated_best_response_is_in_the_infos_of_every_form():
     assert infos["tv_mpc"]["game"]["converged"].dtype == np.bool_
 
 
+def test_the_reactive_tvs_lane_change_phase_is_in_the_infos_of_every_form():
+    # The paper scenario's cut-in is due at once; the EV keeps its lane ahead, so the reactive TV
+    # begins and completes it.
+    env = gym.make("LaneChangeMPC-v0", tv_driver="reactive_mpc")
+    env.reset(options={"scenario": "paper"})
+    phases = [env.step(np.zeros(2))[4]["tv_mpc"]["lane_change"] for _ in range(30)]
+    assert set(phases) <= {"not_due", "waiting", "changing", "aborted", "completed"}
+    assert phases[0] == "changing" and phases[-1] == "completed"
+    paper_tv = gym.make("LaneChangeMPC-v0")
+    paper_tv.reset(options={"scenario": "paper"})
+    assert "lane_change" not in paper_tv.step(np.zeros(2))[4]["tv_mpc"]
+    vec = gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="vector_entry_point", tv_driver="reactive_mpc")
+    vec.reset(seed=0)
+    _, _, _, _, infos = vec.step(np.zeros((2, 2)))
+    lane_change = infos["tv_mpc"]["lane_change"]
+    assert lane_change.shape == (2,) and set(lane_change) <= {"not_due", "waiting", "changing"} and infos["tv_mpc"]["_lane_change"].all()
+
+
 @pytest.mark.parametrize(
     "sim_config, field",
     [

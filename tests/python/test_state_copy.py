@@ -286,7 +286,7 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
         (lambda c: c["sim"]["tv"]["history"].pop(), "state.tv.history"),
         (lambda c: c["sim"]["tv"].update(driver="stateless"), "mpc state"),
         # An older layout: its version is named, not the field it lacks.
-        (lambda c: (c.update(version=6), c["sim"]["ev"].pop("driver_name")), "reads snapshots of version 7, got 6"),
+        (lambda c: (c.update(version=6), c["sim"]["ev"].pop("driver_name")), "reads snapshots of version 8, got 6"),
     ]:
         tampered = json.loads(json.dumps(core))
         edit(tampered)

@@ -218,9 +218,12 @@ def test_subproc_vec_env_over_the_single_env() -> None:
 
 
 def test_pettingzoo_parallel_api() -> None:
-    from pettingzoo.test import parallel_api_test
+    from pettingzoo.test import parallel_api_test, render_test
+    from pettingzoo.utils.conversions import parallel_to_aec
 
     parallel_api_test(lanechange_mpc.parallel_env(), num_cycles=60)
+    # As docs/environment.md gives it: render_test asks for "human" first, which this form does not draw.
+    render_test(lambda render_mode=None: parallel_to_aec(lanechange_mpc.parallel_env(render_mode="rgb_array")))
     env = lanechange_mpc.parallel_env()
     obs, infos = env.reset(seed=3)
     assert set(obs) == {"ev", "tv"} and env.observation_space("ev") is env.observation_space("ev")

@@ -92,7 +92,7 @@ pub struct BaselineInput {
 }
 
 /// The version of [`AgentEnvSnapshot`]'s layout; [`AgentEnv::restore`] refuses others.
-pub const SNAPSHOT_VERSION: u32 = 7;
+pub const SNAPSHOT_VERSION: u32 = 8;
 
 /// A baseline driver's part of an [`AgentEnvSnapshot`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -14,7 +14,7 @@ pub use game::{GameConfig, GameMpcDriver, GameStats, MAX_GAME_ROUNDS};
 pub(crate) use kind::check_gru_histories;
 pub use kind::DriverKind;
 pub use mpc_driver::MpcDriver;
-pub use reactive::{ReactiveConfig, ReactiveMpcDriver};
+pub use reactive::{LaneChangePhase, ReactiveConfig, ReactiveMpcDriver};
 pub use registry::{DriverFactory, DriverName, DriverRegistry, MAX_DRIVER_NAME_CHARS};
 pub use scripted_lane_change::ScriptedLaneChangeDriver;
 
@@ -50,10 +50,12 @@ pub struct DriverContext<'a> {
     pub road: &'a Road,
 }
 
-/// Solver statistics of an MPC driver's call. Serialised by hand: JSON leaves `game` out when it is
-/// `None` (records of the other drivers stay as they were), binary formats always write it (their structs
-/// have no optional fields). Equal when what serialisation keeps is: two runs of one episode have equal
-/// records, whatever their wall-clock times.
+/// What an MPC driver's call did: the solver's statistics, and the decisions of the drivers that decide
+/// more than the input (a game driver's best response, a reactive driver's lane change). Serialised by
+/// hand: JSON leaves `game` and `lane_change` out when they are `None` (records of the other drivers stay
+/// as they were), binary formats always write them (their structs have no optional fields). Equal when
+/// what serialisation keeps is: two runs of one episode have equal records, whatever their wall-clock
+/// times.
 #[derive(Debug, Clone, Copy, Deserialize)]
 pub struct MpcStats {
     pub status: MpcStatus,
@@ -77,12 +79,16 @@ pub struct MpcStats {
     /// The iterated best response of a game driver (`None` for the other drivers).
     #[serde(default)]
     pub game: Option<GameStats>,
+    /// Where a reactive driver's lane change stands after this step (`None` for the other drivers).
+    #[serde(default)]
+    pub lane_change: Option<LaneChangePhase>,
 }
 
 impl PartialEq for MpcStats {
     fn eq(&self, other: &Self) -> bool {
-        let serialised =
-            |m: &Self| (m.status, m.backend, m.clarabel_stand_ins, m.iterations, m.max_safety_slack, m.game);
+        let serialised = |m: &Self| {
+            (m.status, m.backend, m.clarabel_stand_ins, m.iterations, m.max_safety_slack, m.game, m.lane_change)
+        };
         serialised(self) == serialised(other)
     }
 }
@@ -90,8 +96,11 @@ impl PartialEq for MpcStats {
 impl Serialize for MpcStats {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
-        let write_game = self.game.is_some() || !serializer.is_human_readable();
-        let mut s = serializer.serialize_struct("MpcStats", 5 + usize::from(write_game))?;
+        let binary = !serializer.is_human_readable();
+        let write_game = self.game.is_some() || binary;
+        let write_lane_change = self.lane_change.is_some() || binary;
+        let mut s =
+            serializer.serialize_struct("MpcStats", 5 + usize::from(write_game) + usize::from(write_lane_change))?;
         s.serialize_field("status", &self.status)?;
         s.serialize_field("backend", &self.backend)?;
         s.serialize_field("clarabel_stand_ins", &self.clarabel_stand_ins)?;
@@ -101,6 +110,11 @@ impl Serialize for MpcStats {
             s.serialize_field("game", &self.game)?;
         } else {
             s.skip_field("game")?;
+        }
+        if write_lane_change {
+            s.serialize_field("lane_change", &self.lane_change)?;
+        } else {
+            s.skip_field("lane_change")?;
         }
         s.end()
     }
@@ -117,6 +131,7 @@ impl MpcStats {
             interior_point_passes: s.interior_point_passes,
             max_safety_slack: s.max_safety_slack(),
             game: None,
+            lane_change: None,
         }
     }
 }

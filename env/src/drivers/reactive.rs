@@ -101,6 +101,36 @@ impl ReactiveConfig {
     }
 }
 
+/// Where the reactive driver's planned lane change stands after a control step's decision (in its MPC
+/// statistics, so in the step's record and info).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaneChangePhase {
+    /// No lane change is due: none is planned, or its start time has not come.
+    NotDue,
+    /// Due but not begun: the safety or the incentive criterion fails, so the driver keeps its lane.
+    Waiting,
+    /// Under way, the vehicle's centre still in its own lane.
+    Changing,
+    /// Was under way and the safety criterion failed at this step: the reference is back at the own
+    /// lane's centre (the next steps wait to begin again).
+    Aborted,
+    /// The centre is in the target lane: the change is completed, for the rest of the episode.
+    Completed,
+}
+
+impl LaneChangePhase {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::NotDue => "not_due",
+            Self::Waiting => "waiting",
+            Self::Changing => "changing",
+            Self::Aborted => "aborted",
+            Self::Completed => "completed",
+        }
+    }
+}
+
 /// The reactive driver (`reactive_mpc`): the paper's MPC with the safety constraint on its prediction of
 /// the other vehicle (constant velocity by default), and a lane change decided every control step by
 /// [`ReactiveConfig`]. A clone continues like the original.
@@ -142,16 +172,17 @@ impl ReactiveMpcDriver {
         self.reference_lane
     }
 
-    fn decide_lane(&self, task: &DrivingTask, ctx: &DriverContext<'_>) -> usize {
+    /// The lane to track from now, and what that decision is.
+    fn decide_lane(&self, task: &DrivingTask, ctx: &DriverContext<'_>) -> (usize, LaneChangePhase) {
         let wish = task.target_lane;
         if !task.lane_change_due(ctx.time_s) {
-            return task.lane;
+            return (task.lane, LaneChangePhase::NotDue);
         }
         let starting = self.reference_lane != wish;
         if !starting && self.road.lane_of(ctx.own.y) == wish {
             // Under way with the centre in the target lane: completed (an aborting vehicle that swings
             // over the line on its way back is not).
-            return wish;
+            return (wish, LaneChangePhase::Completed);
         }
         let allowed = self.decision.allows(
             &ctx.own,
@@ -161,10 +192,10 @@ impl ReactiveMpcDriver {
             self.length_m,
             starting,
         );
-        if allowed {
-            wish
-        } else {
-            task.lane
+        match (allowed, starting) {
+            (true, _) => (wish, LaneChangePhase::Changing),
+            (false, true) => (task.lane, LaneChangePhase::Waiting),
+            (false, false) => (task.lane, LaneChangePhase::Aborted),
         }
     }
 }
@@ -204,9 +235,14 @@ impl Driver for ReactiveMpcDriver {
 
     fn act(&mut self, ctx: &DriverContext<'_>) -> Result<DriverDecision, EnvError> {
         let task = self.task.ok_or_else(|| EnvError::State(format!("{} driver used before reset", self.name())))?;
-        self.reference_lane = self.decide_lane(&task, ctx);
-        self.mpc.set_task(DrivingTask::keep_lane(self.reference_lane, task.reference_speed));
-        self.mpc.act(ctx)
+        let (lane, phase) = self.decide_lane(&task, ctx);
+        self.reference_lane = lane;
+        self.mpc.set_task(DrivingTask::keep_lane(lane, task.reference_speed));
+        let mut decision = self.mpc.act(ctx)?;
+        if let Some(stats) = decision.mpc.as_mut() {
+            stats.lane_change = Some(phase);
+        }
+        Ok(decision)
     }
 
     fn clone_box(&self) -> Box<dyn Driver> {

@@ -97,7 +97,8 @@ class LaneChangeEnv(RustForm, gym.Env):
     both take ``render_mode="rgb_array"`` and the same seeds
     (sub-environment ``i`` of ``reset(seed=s)`` plays the first episode of ``reset(seed=s + i)`` here).
     Drivers: ``mpc``, ``gru_mpc``, ``cv_mpc``, ``oracle_mpc``, ``reactive_mpc`` (looks at the other
-    vehicle: re-decides its lane change every step, MOBIL-style), ``game_mpc`` (iterated best response of
+    vehicle: re-decides its lane change every step, MOBIL-style; its ``info[...]["lane_change"]`` is
+    ``not_due``, ``waiting``, ``changing``, ``aborted`` or ``completed``), ``game_mpc`` (iterated best response of
     both vehicles' MPCs; its ``info["ev_mpc"/"tv_mpc"]["game"]`` holds ``rounds``, ``converged``,
     ``residual_m``), ``scripted``, ``constant_speed``, or a :class:`lanechange_mpc.MpcDriver` (the MPC on
     your own predictor) for the vehicle the agent does not drive; a driver keyword for the agent's own

@@ -92,6 +92,13 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
             dict(zip(agents, infos)),
         )
 
+    def episode_metrics(self) -> dict[str, Any]:
+        """Evaluation metrics of the current episode, computed as by the baseline evaluation (the EV's, as
+        in an evaluation; the cut-in columns are the TV's)."""
+        import json
+
+        return json.loads(self._open_core().episode_metrics())
+
     def baseline_action(self, agent: str, driver: str) -> np.ndarray:
         """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
         would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for

@@ -90,7 +90,7 @@ def train(
         state["resumed_at"].append(int(model.num_timesteps))
         _keep_progress_until(out, model.num_timesteps)
     elif algo == "ppo":
-        model = PPO("MlpPolicy", env, n_steps=max(64, 2048 // n_envs), batch_size=256, seed=seed, device="cpu", verbose=0)
+        model = ppo_model(env, seed, n_envs)
     elif algo == "sac":
         model = SAC("MlpPolicy", env, learning_starts=1000, seed=seed, device="cpu", verbose=0)
     else:
@@ -109,6 +109,14 @@ def train(
     _merge_progress(out)
     model.save(out / "model.zip")
     return model, wall, list(state["resumed_at"])
+
+
+def ppo_model(env: Any, seed: int, n_envs: int) -> Any:
+    """The PPO learner of every run here: SB3's defaults, with rollouts of about 2048 steps over the
+    ``n_envs`` environments and minibatches of 256."""
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", env, n_steps=max(64, 2048 // n_envs), batch_size=256, seed=seed, device="cpu", verbose=0)
 
 
 def _checkpointer(folder: Path, every: int, state: dict[str, Any]) -> Any:

@@ -1,0 +1,116 @@
+"""Learning against a learned opponent: the opponent vector environment steps exactly as the two-agent
+environment driven by hand with the opponent's answers, and the self-play sweep alternates its
+learners, each against the other's latest policy, and keeps finished rounds."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lanechange_mpc import parallel_env
+from lanechange_mpc.opponent import OpponentVecEnv
+from lanechange_mpc.self_play import main as self_play
+
+
+class SteerFromObservation:
+    """A deterministic opponent whose action depends on what it observes (so a wrong observation batch
+    changes the trajectory); records the ``deterministic`` flags it was asked with."""
+
+    def __init__(self) -> None:
+        self.flags: list[bool] = []
+
+    def predict(self, observations, deterministic=False):
+        self.flags.append(deterministic)
+        observations = np.asarray(observations, dtype=np.float64)
+        return np.tanh(observations[..., :2] * [0.3, -2.0]).astype(np.float32), None
+
+
+def learner_actions(step: int, n: int) -> np.ndarray:
+    return np.stack([np.array([np.sin(0.3 * step + i), 0.2 * np.cos(0.7 * step - i)], dtype=np.float32) for i in range(n)])
+
+
+def test_the_opponent_env_steps_like_the_two_agent_env_given_the_opponents_answers():
+    n, steps = 2, 60  # past the first episodes' 50-step limit: autoresets included
+    opponent = SteerFromObservation()
+    vec = OpponentVecEnv(n, opponent, agent="tv")
+    vec.seed(7)
+    obs = vec.reset()
+    by_hand = [parallel_env() for _ in range(n)]
+    hand_obs = [env.reset(seed=7 + i)[0] for i, env in enumerate(by_hand)]
+    np.testing.assert_array_equal(obs, np.stack([o["tv"] for o in hand_obs]))
+    ends = 0
+    for k in range(steps):
+        actions = learner_actions(k, n)
+        obs, rewards, dones, infos = vec.step(actions)
+        for i, env in enumerate(by_hand):
+            answer = SteerFromObservation().predict(hand_obs[i]["ev"])[0]
+            o, r, term, trunc, _ = env.step({"tv": actions[i], "ev": answer})
+            assert rewards[i] == np.float32(r["tv"])
+            assert dones[i] == (term["tv"] or trunc["tv"])
+            if dones[i]:
+                ends += 1
+                np.testing.assert_array_equal(infos[i]["terminal_observation"], o["tv"])
+                assert infos[i]["TimeLimit.truncated"] == (trunc["tv"] and not term["tv"])
+                o, _ = env.reset()
+            else:
+                assert "terminal_observation" not in infos[i]
+            hand_obs[i] = o
+            np.testing.assert_array_equal(obs[i], o["tv"])
+    assert ends >= n and set(opponent.flags) == {True}
+
+
+def test_the_opponent_env_refuses_an_opponent_without_predict_or_with_the_wrong_count_of_actions():
+    with pytest.raises(TypeError, match="predict"):
+        OpponentVecEnv(2, object())
+
+    class OneAnswer:
+        def predict(self, observations, deterministic=True):
+            return np.zeros((1, 2), dtype=np.float32), None
+
+    vec = OpponentVecEnv(2, OneAnswer())
+    vec.reset()
+    with pytest.raises(ValueError, match=r"shape \(1, 2\) for a batch of 2 observations of the TV; expected \(2, 2\)"):
+        vec.step(np.zeros((2, 2), dtype=np.float32))
+
+
+def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp_path):
+    argv = [
+        "--rounds",
+        "3",
+        "--timesteps",
+        "64",
+        "--n-envs",
+        "2",
+        "--seeds",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--heldout-seed",
+        "50",
+        "--out",
+        str(tmp_path),
+    ]
+    summary = self_play(argv)
+    records = [json.loads((tmp_path / "seed0" / f"round{k}_{a}" / "round.json").read_text()) for k, a in ((1, "ev"), (2, "tv"), (3, "ev"))]
+    assert [r["opponent"] for r in records] == ["mpc", "round1_ev", "round2_tv"]
+    # Each side keeps training its own model: the EV's third round continues its first.
+    assert records[2]["trained_timesteps"] == 2 * records[0]["trained_timesteps"]
+    first, second = (r["evaluations"]["evaluation"] for r in records[:2])
+    assert set(first["summaries"]) == {"ppo_ev_vs_tv_mpc"}
+    assert set(second["summaries"]) == {"ppo_ev_vs_ppo_tv", "ppo_ev_vs_tv_mpc", "gru_mpc_vs_ppo_tv"}
+    assert second["summaries"]["ppo_ev_vs_ppo_tv"]["episodes"] == 2 and first["pair_mean_return"] == {"ev": None, "tv": None}
+    assert all(np.isfinite(list(r["evaluations"][e]["pair_mean_return"].values())).all() for r in records[1:] for e in ("evaluation", "heldout"))
+    # The held-out evaluation plays other scenarios (seed 50 and the paper scenario, not seed 0 and it).
+    heldout = json.loads((tmp_path / "seed0" / "round2_tv" / "heldout" / "episodes.json").read_text())
+    evaluated = json.loads((tmp_path / "seed0" / "round2_tv" / "evaluation" / "episodes.json").read_text())
+    assert heldout[0][1][0] == evaluated[0][1][0] and heldout[0][1][1] != evaluated[0][1][1]
+    assert [s["trained"] for s in summary["evaluation"]] == ["ev", "tv", "ev"] and summary["heldout"][0]["eval_seeds"] == [50, 50]
+    text = (tmp_path / "results.md").read_text()
+    assert "Seeds 0..0 and the paper scenario" in text and "Seeds 50..50" in text and text.count("| 3 | EV |") == 2
+    # A second sweep trains nothing: the models stay as they were.
+    models = sorted((tmp_path / "seed0").glob("round*/model.zip"))
+    stamps = [m.stat().st_mtime_ns for m in models]
+    assert self_play(argv) == summary and [m.stat().st_mtime_ns for m in models] == stamps
+    # A sweep of other settings does not take these rounds for its own.
+    with pytest.raises(SystemExit, match="another sweep"):
+        self_play([*argv, "--eval-seed", "5"])
