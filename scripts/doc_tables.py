@@ -282,8 +282,8 @@ def rl_table() -> list[str]:
 def red_team_table() -> list[str]:
     """The collision rates of results/red_team/summary.json (`python -m lanechange_mpc.red_team`)."""
     rows = [
-        "| EV driver (preset) | PPO TV collisions, mean ± sd over 3 seeds | range | paper TV-MPC | reactive TV |",
-        "| --- | --- | --- | --- | --- |",
+        "| EV driver (preset) | PPO TV collisions, mean ± sd over 3 seeds | range | paper TV-MPC | reactive TV | game TV |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     names = {"gru_mpc": "GRU-MPC", "cv_mpc": "CV-MPC", "game_mpc": "game EV"}
 
@@ -296,7 +296,7 @@ def red_team_table() -> list[str]:
         rows.append(
             f"| {names[ev['ev_driver']]} ({preset}) | {statistics.mean(rates):.1f} ± {statistics.stdev(rates):.1f} % | "
             f"{min(rates):.1f} - {max(rates):.1f} % | {percent(ev['tv_mpc_collision_rate'])} | "
-            f"{percent(ev['tv_reactive_mpc_collision_rate'])} |"
+            f"{percent(ev['tv_reactive_mpc_collision_rate'])} | {percent(ev['tv_game_mpc_collision_rate'])} |"
         )
     return rows
 

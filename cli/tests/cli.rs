@@ -412,6 +412,12 @@ fn interaction_tables_every_pair_with_one_row_per_hedge_of_a_predicting_ev() {
     assert!(rows.as_array().unwrap().iter().all(|r| r["summary"]["episodes"] == 3));
     assert!(rows[3]["summary"]["game_converged_rate"].as_f64().is_some());
     assert!(std::fs::read_to_string(dir.path().join("results.md")).unwrap().lines().count() == 8);
+    // Every summary has the columns of `lanechange evaluate --json`, the per-phase RMSEs included: the
+    // GRU-MPC's steady-phase error is a number, the MPC without predictor has none.
+    for row in rows.as_array().unwrap() {
+        let steady = &row["summary"]["prediction_rmse_steady_1s_m"];
+        assert_eq!(steady.is_f64(), row["ev_driver"] == "gru_mpc", "{row}");
+    }
 }
 
 /// A `reactive_mpc` EV plans with `reactive.mpc`: the hedges do not change it, so it gets one row, and the

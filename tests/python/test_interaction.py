@@ -100,6 +100,14 @@ def test_a_red_team_sweep_writes_its_table_and_reuses_finished_runs(tmp_path):
     assert run["agent"] == "tv" and run["opponent"] == {"ev_driver": "gru_mpc"} and run["sim_config"] == {"ev_mpc": "defensive"}
     assert [s["driver"] for s in run["summaries"]] == ["ppo_tv", "tv_mpc", "tv_reactive_mpc", "tv_game_mpc"]
     assert "gru_mpc_defensive" in (tmp_path / "results.md").read_text()
+    # A run recorded before a baseline TV was in the tables gets that row's rate evaluated afresh: the
+    # rate its table has.
+    from lanechange_mpc.red_team import baseline_collision_rate
+
+    for tv in ("mpc", "game_mpc"):
+        recorded = next(s for s in run["summaries"] if s["driver"] == f"tv_{tv}")
+        older = dict(run, summaries=[s for s in run["summaries"] if s is not recorded])
+        assert baseline_collision_rate(older, tv) == recorded["collision_rate"] == rows[0][f"tv_{tv}_collision_rate"]
     # A second sweep finds the run and trains nothing (the model file stays as it was).
     model = tmp_path / "gru_mpc_defensive" / "seed0" / "model.zip"
     stamp = model.stat().st_mtime_ns

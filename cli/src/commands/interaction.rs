@@ -3,7 +3,9 @@
 
 use clap::{Args, ValueEnum};
 use controller::{OnsetHedge, PredictionMargin};
-use env::evaluation::{aligned_table, csv_table, fixed_or_dash, markdown_table, DriverSummary, Evaluation};
+use env::evaluation::{
+    aligned_table, csv_table, fixed_or_dash, markdown_table, DriverSummary, Evaluation, SummaryJson,
+};
 use env::{DriverKind, DriverName, DriverRegistry, MpcConfig, SimConfig};
 use serde::Serialize;
 
@@ -71,12 +73,27 @@ pub struct InteractionArgs {
 }
 
 /// One cell block of the table: an EV driver with a hedge against a TV driver.
-#[derive(Serialize)]
 struct Row {
     ev_driver: String,
     hedge: &'static str,
     tv_driver: String,
     summary: DriverSummary,
+}
+
+/// A row in `summaries.json`: its summary as `lanechange evaluate --json` gives one (every column of the
+/// evaluation tables, the per-phase prediction RMSEs included).
+#[derive(Serialize)]
+struct RowJson<'a> {
+    ev_driver: &'a str,
+    hedge: &'a str,
+    tv_driver: &'a str,
+    summary: SummaryJson<'a>,
+}
+
+impl<'a> From<&'a Row> for RowJson<'a> {
+    fn from(r: &'a Row) -> Self {
+        Self { ev_driver: &r.ev_driver, hedge: r.hedge, tv_driver: &r.tv_driver, summary: SummaryJson::of(&r.summary) }
+    }
 }
 
 /// The columns of the compact table, with how each is read from a row.
@@ -188,7 +205,8 @@ pub fn run(args: InteractionArgs) -> anyhow::Result<()> {
         let header = COLUMNS.map(|c| c.0);
         std::fs::write(out.join("results.md"), markdown_table(&header, cells(&rows)))?;
         std::fs::write(out.join("results.csv"), csv_table(&header, cells(&rows)))?;
-        std::fs::write(out.join("summaries.json"), serde_json::to_string_pretty(&rows)?)?;
+        let json: Vec<RowJson> = rows.iter().map(RowJson::from).collect();
+        std::fs::write(out.join("summaries.json"), serde_json::to_string_pretty(&json)?)?;
         eprintln!("wrote {}/results.md, results.csv, summaries.json", out.display());
     }
     Ok(())

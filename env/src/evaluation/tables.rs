@@ -35,11 +35,16 @@ impl Serialize for PhaseColumns {
     }
 }
 
+impl<'a> SummaryJson<'a> {
+    /// `summary` as JSON shows it.
+    pub fn of(summary: &'a DriverSummary) -> Self {
+        Self { summary, phases: PhaseColumns(summary.prediction_rmse_by_phase().collect()) }
+    }
+}
+
 /// `rows` as [`SummaryJson`] values (serialise them with any serde format).
 pub fn summaries_json(rows: &[DriverSummary]) -> Vec<SummaryJson<'_>> {
-    rows.iter()
-        .map(|summary| SummaryJson { summary, phases: PhaseColumns(summary.prediction_rmse_by_phase().collect()) })
-        .collect()
+    rows.iter().map(SummaryJson::of).collect()
 }
 
 /// The summaries as a Markdown table ("-" for undefined values).

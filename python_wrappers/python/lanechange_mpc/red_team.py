@@ -3,8 +3,8 @@
 For every EV driver (and MPC preset) a PPO TV is trained against it with
 :mod:`lanechange_mpc.sb3_compare` (``--agent tv``, the TV's own reward, the same budget and seeds for
 every EV) and evaluated on the baseline scenarios; the table reports the collision rate the learned TV
-reaches per EV (mean and spread over the seeds) next to the paper's TV-MPC and the reactive TV against
-the same EV: how robust each EV is to a TV that learns to exploit it. Runs already in ``DIR`` (their
+reaches per EV (mean and spread over the seeds) next to the paper's TV-MPC, the reactive TV and the game
+TV against the same EV: how robust each EV is to a TV that learns to exploit it. Runs already in ``DIR`` (their
 ``run.json``) are kept, so a killed sweep continues where it stopped.
 """
 
@@ -41,16 +41,36 @@ def run_one(name: str, ev_driver: str, preset: str, seed: int, timesteps: int, e
     return sb3_compare.main(argv)
 
 
+def baseline_collision_rate(run: dict[str, Any], tv_driver: str) -> float:
+    """The collision rate of the baseline TV ``tv_driver`` against the run's EV on the run's evaluation
+    scenarios: from its table, or, for a run recorded before that baseline was in the tables, evaluated
+    here (the baselines are deterministic, so this is the row the run would have had)."""
+    summary = next((s for s in run["summaries"] if s["driver"] == f"tv_{tv_driver}"), None)
+    if summary is not None:
+        return summary["collision_rate"]
+    from lanechange_mpc.evaluate import evaluate_drivers
+
+    first, last = run["eval_seeds"] or [0, -1]
+    ((_, metrics),) = evaluate_drivers(
+        [run["opponent"]["ev_driver"]], last - first + 1, first, tv_driver=tv_driver, sim_config=run["sim_config"], progress=False
+    )
+    return sum(m["collision"] for m in metrics) / len(metrics)
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """The Markdown table of :func:`main`'s rows."""
-    header = "| EV driver | PPO TV collisions % (mean ± sd) | min - max % | paper TV-MPC % | reactive TV % |\n| --- | --- | --- | --- | --- |\n"
+    header = (
+        "| EV driver | PPO TV collisions % (mean ± sd) | min - max % | paper TV-MPC % | reactive TV % | game TV % |\n"
+        "| --- | --- | --- | --- | --- | --- |\n"
+    )
     lines = []
     for r in rows:
         rates = [100 * c for c in r["ppo_tv_collision_rates"]]
         spread = statistics.stdev(rates) if len(rates) > 1 else 0.0
         lines.append(
             f"| {r['ev']} | {statistics.mean(rates):.1f} ± {spread:.1f} | {min(rates):.1f} - {max(rates):.1f} | "
-            f"{100 * r['tv_mpc_collision_rate']:.1f} | {100 * r['tv_reactive_mpc_collision_rate']:.1f} |"
+            f"{100 * r['tv_mpc_collision_rate']:.1f} | {100 * r['tv_reactive_mpc_collision_rate']:.1f} | "
+            f"{100 * r['tv_game_mpc_collision_rate']:.1f} |"
         )
     return header + "\n".join(lines) + "\n"
 
@@ -80,8 +100,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                 "seeds": args.seeds,
                 "timesteps": args.timesteps,
                 "ppo_tv_collision_rates": [d["ppo_tv"]["collision_rate"] for d in by_driver],
-                "tv_mpc_collision_rate": by_driver[0]["tv_mpc"]["collision_rate"],
-                "tv_reactive_mpc_collision_rate": by_driver[0]["tv_reactive_mpc"]["collision_rate"],
+                **{f"tv_{tv}_collision_rate": baseline_collision_rate(runs[0], tv) for tv in ("mpc", "reactive_mpc", "game_mpc")},
             }
         )
         (args.out / "summary.json").write_text(json.dumps(rows, indent=2))
