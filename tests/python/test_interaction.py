@@ -40,7 +40,7 @@ def test_a_game_drivers_iterated_best_response_is_in_the_infos_of_every_form():
     assert infos["tv_mpc"]["game"]["converged"].dtype == np.bool_
 
 
-def test_the_reactive_tvs_lane_change_phase_is_in_the_infos_of_every_form():
+def test_the_reactive_tvs_lane_change_phase_is_in_the_infos_of_the_single_vector_and_sb3_forms():
     # The paper scenario's cut-in is due at once; the EV keeps its lane ahead, so the reactive TV
     # begins and completes it.
     env = gym.make("LaneChangeMPC-v0", tv_driver="reactive_mpc")
@@ -56,6 +56,11 @@ def test_the_reactive_tvs_lane_change_phase_is_in_the_infos_of_every_form():
     _, _, _, _, infos = vec.step(np.zeros((2, 2)))
     lane_change = infos["tv_mpc"]["lane_change"]
     assert lane_change.shape == (2,) and set(lane_change) <= {"not_due", "waiting", "changing"} and infos["tv_mpc"]["_lane_change"].all()
+    from lanechange_mpc.sb3 import make_vec_env
+
+    sb3 = make_vec_env(2, tv_driver="reactive_mpc")
+    sb3.reset()
+    assert all(i["tv_mpc"]["lane_change"] in {"not_due", "waiting", "changing"} for i in sb3.step(np.zeros((2, 2)))[3])
 
 
 @pytest.mark.parametrize(

@@ -68,12 +68,26 @@ def test_the_opponent_env_refuses_an_opponent_without_predict_or_with_the_wrong_
             return np.zeros((1, 2), dtype=np.float32), None
 
     vec = OpponentVecEnv(2, OneAnswer())
+    with pytest.raises(ValueError, match="no reset options"):
+        vec.set_options({"scenario": "paper"})
     vec.reset()
     with pytest.raises(ValueError, match=r"shape \(1, 2\) for a batch of 2 observations of the TV; expected \(2, 2\)"):
         vec.step(np.zeros((2, 2), dtype=np.float32))
 
 
-def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp_path):
+def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp_path, monkeypatch):
+    from stable_baselines3 import PPO
+
+    from lanechange_mpc import self_play as module
+
+    # Every opponent the learners meet, with a copy of its parameters at the time (the live model trains on).
+    met = []
+
+    def recording(num_envs, opponent, **kwargs):
+        met.append({k: v.clone() for k, v in opponent.policy.state_dict().items()})
+        return OpponentVecEnv(num_envs, opponent, **kwargs)
+
+    monkeypatch.setattr(module, "OpponentVecEnv", recording)
     argv = [
         "--rounds",
         "3",
@@ -93,6 +107,11 @@ def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp
     summary = self_play(argv)
     records = [json.loads((tmp_path / "seed0" / f"round{k}_{a}" / "round.json").read_text()) for k, a in ((1, "ev"), (2, "tv"), (3, "ev"))]
     assert [r["opponent"] for r in records] == ["mpc", "round1_ev", "round2_tv"]
+    # Rounds 2 and 3 met the other side's policy as the round before saved it.
+    assert len(met) == 2
+    for opponent, folder in zip(met, ("round1_ev", "round2_tv")):
+        saved = PPO.load(tmp_path / "seed0" / folder / "model.zip", device="cpu").policy.state_dict()
+        assert all((opponent[k] == v).all() for k, v in saved.items())
     # Each side keeps training its own model: the EV's third round continues its first.
     assert records[2]["trained_timesteps"] == 2 * records[0]["trained_timesteps"]
     first, second = (r["evaluations"]["evaluation"] for r in records[:2])
@@ -114,3 +133,19 @@ def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp
     # A sweep of other settings does not take these rounds for its own.
     with pytest.raises(SystemExit, match="another sweep"):
         self_play([*argv, "--eval-seed", "5"])
+    # A sweep killed after round 2 resumes as if it had not been: round 3 (the EV's round 1 model loaded
+    # and trained on) ends with the same evaluations.
+    import shutil
+
+    shutil.rmtree(tmp_path / "seed0" / "round3_ev")
+    assert self_play(argv) == summary
+    resumed = json.loads((tmp_path / "seed0" / "round3_ev" / "round.json").read_text())
+    assert without_solve_times(resumed["evaluations"]) == without_solve_times(records[2]["evaluations"])
+    assert resumed["trained_timesteps"] == records[2]["trained_timesteps"]
+
+
+def without_solve_times(value):
+    """``value`` without its wall-clock entries (the MPC solve times), recursively."""
+    if isinstance(value, dict):
+        return {k: without_solve_times(v) for k, v in value.items() if not k.endswith("solve_time_us")}
+    return value

@@ -295,3 +295,42 @@ pub(crate) fn lane_keeping_steer(own: &VehicleState, y_target: f64, steer_max: f
     let steer = -0.04 * (own.y - y_target) - 0.8 * own.psi;
     steer.clamp(-steer_max, steer_max)
 }
+
+#[cfg(test)]
+mod tests {
+    use controller::{MpcStatus, QpBackendKind};
+
+    use super::{GameStats, LaneChangePhase, MpcStats};
+
+    fn stats(game: Option<GameStats>, lane_change: Option<LaneChangePhase>) -> MpcStats {
+        MpcStats {
+            status: MpcStatus::Solved,
+            backend: QpBackendKind::Condensed,
+            clarabel_stand_ins: 0,
+            iterations: 2,
+            solve_time_us: 4.0,
+            interior_point_passes: 0,
+            max_safety_slack: 0.25,
+            game,
+            lane_change,
+        }
+    }
+
+    #[test]
+    fn json_leaves_out_the_decisions_a_driver_does_not_make_and_binary_keeps_every_field() {
+        let plain = stats(None, None);
+        let json = serde_json::to_value(plain).unwrap();
+        assert!(json.get("game").is_none() && json.get("lane_change").is_none(), "{json}");
+        let reactive = stats(None, Some(LaneChangePhase::Aborted));
+        let json = serde_json::to_value(reactive).unwrap();
+        assert_eq!(json["lane_change"], "aborted");
+        let game = stats(Some(GameStats { rounds: 3, converged: true, residual_m: 1e-3 }), None);
+        for value in [plain, reactive, game] {
+            // Equal as serialisation keeps it: the wall-clock time is not.
+            let from_json: MpcStats = serde_json::from_value(serde_json::to_value(value).unwrap()).unwrap();
+            assert_eq!(from_json, value);
+            let from_binary: MpcStats = postcard::from_bytes(&postcard::to_allocvec(&value).unwrap()).unwrap();
+            assert_eq!(from_binary, value);
+        }
+    }
+}

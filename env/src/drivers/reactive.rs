@@ -115,7 +115,7 @@ pub enum LaneChangePhase {
     /// Was under way and the safety criterion failed at this step: the reference is back at the own
     /// lane's centre (the next steps wait to begin again).
     Aborted,
-    /// The centre is in the target lane: the change is completed, for the rest of the episode.
+    /// The centre is in the target lane: the change is completed (while the centre stays there).
     Completed,
 }
 

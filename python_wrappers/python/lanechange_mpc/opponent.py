@@ -31,12 +31,13 @@ class OpponentVecEnv(VecEnv):
     with ``PPO.load``) is an opponent as it is. The observations are the environment's own, shape
     ``(num_envs, obs_len)``: an opponent trained behind ``VecNormalize`` or ``VecFrameStack`` needs its
     ``predict`` wrapped to apply them (``vec_normalize.normalize_obs(observations)`` first), and its
-    answer must be one action per environment, ``(num_envs, 2)`` (or ``(num_envs,)`` meta-actions).
+    answer must be one action per environment, ``(num_envs, 2)`` (or ``(num_envs,)`` meta-actions). A
+    recurrent opponent's state is not carried from step to step: every answer starts from none.
 
     Same-step autoreset as SB3's own vector environments: a finished episode's last observation is in
     ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` tells a time limit from a
     termination. ``seed(s)`` then ``reset()`` gives environment ``i`` the episodes of a
-    ``LaneChangeMPC-v0`` reset with ``seed=s + i``. Other keywords as for ``gymnasium.make`` (but
+    ``LaneChangeMPC-v0`` reset with ``seed=s + i``; as the native ``VecEnv``, it takes no reset options. Other keywords as for ``gymnasium.make`` (but
     ``agent``, and the drivers of vehicles that agents drive).
     """
 
@@ -69,12 +70,19 @@ class OpponentVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         self.reset_infos = []
         for i, env in enumerate(self.envs):
-            obs, infos = env.reset(seed=self._seeds[i], options=self._options[i] or None)
+            obs, infos = env.reset(seed=self._seeds[i])
             self._keep(i, obs)
             self.reset_infos.append(infos[self.agent])
         self._reset_seeds()
         self._reset_options()
         return self._observations[self.agent].copy()
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """No reset options, as in the native ``VecEnv`` (:meth:`lanechange_mpc.sb3.LaneChangeVecEnv.set_options`)."""
+        given = options if isinstance(options, list) else [options]
+        if any(o for o in given):
+            raise ValueError("the opponent VecEnv takes no reset options (the paper scenario and scenario_seed are single-env options)")
+        super().set_options(options)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -105,7 +113,9 @@ class OpponentVecEnv(VecEnv):
         return self._observations[self.agent].copy(), rewards, dones, infos
 
     def _opponent_actions(self) -> np.ndarray:
-        actions, _ = self.opponent.predict(self._observations[self.opponent_agent], deterministic=self.deterministic_opponent)
+        # A copy: an opponent that keeps what it is given (a frame stack) must not see the buffer change.
+        observations = self._observations[self.opponent_agent].copy()
+        actions, _ = self.opponent.predict(observations, deterministic=self.deterministic_opponent)
         actions = np.asarray(actions)
         expected = (self.num_envs, *self.action_space.shape)
         if actions.shape != expected:
@@ -138,10 +148,3 @@ class OpponentVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [isinstance(self.envs[i], wrapper_class) for i in self._get_indices(indices)]
-
-    def _get_indices(self, indices: VecEnvIndices) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices

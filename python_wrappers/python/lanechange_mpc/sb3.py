@@ -115,13 +115,6 @@ class LaneChangeVecEnv(RustForm, VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
-    def _get_indices(self, indices: VecEnvIndices) -> Sequence[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, int):
-            return [indices]
-        return indices
-
 
 def make_vec_env(n_envs: int = 1, **kwargs: Any) -> LaneChangeVecEnv:
     """``n_envs`` native environments as an SB3 ``VecEnv`` (keyword arguments as for ``gymnasium.make``)."""

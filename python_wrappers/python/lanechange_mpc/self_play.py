@@ -8,16 +8,18 @@ the other side's learner against the latest policy of this one, frozen, on
 :class:`lanechange_mpc.opponent.OpponentVecEnv` (each side keeps training its own model from round to
 round; PPO trains whole rollouts of about 2048 steps, so a round's budget is rounded up to a multiple of
 them). Every learner has its own vehicle's reward. After each round the latest pair is evaluated on
-the baseline evaluation's scenarios (seeds ``eval_seed ..`` + the paper scenario) and on held-out
-ones (seeds ``heldout_seed ..`` + the paper scenario), with deterministic actions, with each learned vehicle also against the MPC driver of the other, so that a policy that
-only beats its current opponent shows. Runs already in ``DIR`` (a round's ``round.json`` and
-``model.zip``) are kept, so a killed sweep continues where it stopped.
+the baseline evaluation's scenarios (seeds ``eval_seed ..`` + the paper scenario) and on held-out ones
+(seeds ``heldout_seed ..`` + the paper scenario), with deterministic actions, and so is each learned
+vehicle against the MPC driver of the other, so that a policy that only beats its current opponent
+shows. Rounds already in ``DIR`` (a round's ``round.json`` and ``model.zip``) are kept, so a killed
+sweep continues where it stopped, as it would have gone on: each round seeds its learner afresh.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -26,14 +28,14 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc.opponent import OTHER_AGENT, OpponentVecEnv
-from lanechange_mpc.training import evaluate_agent, positive
+from lanechange_mpc.training import evaluate_agent, evaluation_scenarios, positive
 
 #: The built-in driver each vehicle has where no learned policy drives it yet, and in the evaluations
 #: against an MPC.
 MPC_DRIVER = {"ev": "gru_mpc", "tv": "mpc"}
 
 
-def opponents_of(agent: str) -> str:
+def other_driver_keyword(agent: str) -> str:
     """The ``gymnasium.make`` keyword of the other vehicle's driver."""
     return f"{OTHER_AGENT[agent]}_driver"
 
@@ -46,10 +48,9 @@ def evaluate_pair(
     from lanechange_mpc.pettingzoo import LaneChangeParallelEnv
 
     env = LaneChangeParallelEnv()
-    scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
     policies = {"ev": ev_policy, "tv": tv_policy}
     metrics, returns = [], {"ev": [], "tv": []}
-    for options in scenarios:
+    for options in evaluation_scenarios(seeds, include_paper):
         obs, _ = env.reset(options=options)
         total = {"ev": 0.0, "tv": 0.0}
         while env.agents:
@@ -69,7 +70,6 @@ def train_round(model: Any, agent: str, opponent: Any, timesteps: int, n_envs: i
     ``opponent`` (a policy, or ``None`` for the other vehicle's MPC driver); logs ``folder/progress.csv``
     and saves ``folder/model.zip``. Returns the model and the wall time."""
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
@@ -78,15 +78,17 @@ def train_round(model: Any, agent: str, opponent: Any, timesteps: int, n_envs: i
 
     torch.set_num_threads(1)
     if opponent is None:
-        env = make_vec_env(n_envs, agent=agent, **{opponents_of(agent): MPC_DRIVER[OTHER_AGENT[agent]]})
+        env = make_vec_env(n_envs, agent=agent, **{other_driver_keyword(agent): MPC_DRIVER[OTHER_AGENT[agent]]})
     else:
         env = OpponentVecEnv(n_envs, opponent, agent=agent)
     env = VecMonitor(env)
-    env.seed(seed)
     if model is None:
-        model = ppo_model(env, seed, n_envs)
+        model = ppo_model(env, seed, n_envs)  # seeds the generators and the environments
     else:
+        # A continued learner draws from generators seeded for this round, so that a round trained after
+        # a resume (its model loaded from the round before) goes as it would have in one sweep.
         model.set_env(env)
+        model.set_random_seed(seed)
     folder.mkdir(parents=True, exist_ok=True)
     model.set_logger(configure(str(folder), ["csv"]))
     started = time.perf_counter()
@@ -94,7 +96,6 @@ def train_round(model: Any, agent: str, opponent: Any, timesteps: int, n_envs: i
     wall = time.perf_counter() - started
     model.save(folder / "model.zip")
     env.close()
-    assert isinstance(model, PPO)
     return model, wall
 
 
@@ -112,7 +113,7 @@ def evaluate_round(policies: dict[str, Any], seeds: list[int], folder: Path) -> 
     for agent, policy in policies.items():
         if policy is not None:
             other = OTHER_AGENT[agent]
-            kwargs = {opponents_of(agent): MPC_DRIVER[other]}
+            kwargs = {other_driver_keyword(agent): MPC_DRIVER[other]}
             name = f"ppo_ev_vs_tv_{MPC_DRIVER['tv']}" if agent == "ev" else f"{MPC_DRIVER['ev']}_vs_ppo_tv"
             rows.append((name, evaluate_agent(policy, agent, seeds, env_kwargs=kwargs)))
     summaries = write_results(rows, folder)
@@ -158,6 +159,12 @@ EVALUATION, HELDOUT = "evaluation", "heldout"
 def evaluation_ranges(args: argparse.Namespace) -> dict[str, int]:
     """The first seed of each evaluation's scenarios."""
     return {EVALUATION: args.eval_seed, HELDOUT: args.heldout_seed}
+
+
+def scenarios_heading(seeds: list[int]) -> str:
+    """What an evaluation of the seeds ``[first, last]`` plays (none when ``last < first``)."""
+    first, last = seeds
+    return f"Seeds {first}..{last} and the paper scenario" if last >= first else "The paper scenario"
 
 
 def summarise(per_seed: list[list[dict[str, Any]]], seeds: list[int], evaluation: str) -> list[dict[str, Any]]:
@@ -225,7 +232,9 @@ def run_seed(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
             "eval_seeds": evaluation_ranges(args),
             "evaluations": evaluations,
         }
-        record_file.write_text(json.dumps(record, indent=2))
+        # Written aside and renamed: a sweep killed meanwhile leaves no half record to resume from.
+        record_file.with_suffix(".tmp").write_text(json.dumps(record, indent=2))
+        os.replace(record_file.with_suffix(".tmp"), record_file)
         records.append(record)
         collisions = ", ".join(f"{row} {100 * s['collision_rate']:.1f} %" for row, s in evaluations[EVALUATION]["summaries"].items())
         print(f"seed {seed} round {k}: the {agent.upper()} trained against {record['opponent']}; collisions: {collisions}", flush=True)
@@ -259,9 +268,7 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict[str, Any]]]:
     summary = {name: summarise(per_seed, args.seeds, name) for name in evaluation_ranges(args)}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
-    tables = "\n".join(
-        f"Seeds {rows[0]['eval_seeds'][0]}..{rows[0]['eval_seeds'][1]} and the paper scenario:\n\n{table(rows)}" for rows in summary.values()
-    )
+    tables = "\n".join(f"{scenarios_heading(rows[0]['eval_seeds'])}:\n\n{table(rows)}" for rows in summary.values())
     (args.out / "results.md").write_text(tables)
     print(tables)
     return summary

@@ -112,15 +112,20 @@ def episode_steps(agent: str, env_kwargs: dict[str, Any]) -> int:
     return env.max_episode_steps
 
 
+def evaluation_scenarios(seeds: list[int], include_paper: bool = True) -> list[dict[str, Any]]:
+    """The reset options of the baseline evaluation's scenarios: the paper scenario first, then the
+    episodes of ``seeds`` (what ``evaluate_drivers`` runs, in its order)."""
+    return ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
+
+
 def evaluate_agent(
     model: Any, agent: str, seeds: list[int], include_paper: bool = True, action: str = "continuous", env_kwargs: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
     """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions), with
     the training's ``env_kwargs``."""
     env = evaluation_env(agent, action, env_kwargs or {})
-    scenarios: list[dict[str, Any]] = ([{"scenario": "paper"}] if include_paper else []) + [{"scenario_seed": s} for s in seeds]
     metrics = []
-    for options in scenarios:
+    for options in evaluation_scenarios(seeds, include_paper):
         obs, _ = env.reset(options=options)
         done = False
         while not done:
