@@ -130,9 +130,11 @@ def test_a_self_play_sweep_alternates_the_learners_and_keeps_finished_rounds(tmp
     models = sorted((tmp_path / "seed0").glob("round*/model.zip"))
     stamps = [m.stat().st_mtime_ns for m in models]
     assert self_play(argv) == summary and [m.stat().st_mtime_ns for m in models] == stamps
-    # A sweep of other settings does not take these rounds for its own.
-    with pytest.raises(SystemExit, match="another sweep"):
-        self_play([*argv, "--eval-seed", "5"])
+    # A sweep of other settings does not take these rounds for its own, nor adds its own beside them.
+    for other in (["--eval-seed", "5"], ["--first", "tv"]):
+        with pytest.raises(SystemExit, match="a sweep of other settings"):
+            self_play([*argv, *other])
+    assert not (tmp_path / "seed0" / "round1_tv").exists()
     # A sweep killed after round 2 resumes as if it had not been: round 3 (the EV's round 1 model loaded
     # and trained on) ends with the same evaluations.
     import shutil

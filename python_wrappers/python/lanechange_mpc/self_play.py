@@ -138,8 +138,9 @@ def table(summary: list[dict[str, Any]]) -> str:
         if not present:
             return "-"
         scale = 100 if percent else 1
-        spread = statistics.stdev(present) * scale if len(present) > 1 else 0.0
-        return f"{statistics.mean(present) * scale:.1f} ± {spread:.1f}" + (" %" if percent else "")
+        # One seed has no spread to show.
+        spread = f" ± {statistics.stdev(present) * scale:.1f}" if len(present) > 1 else ""
+        return f"{statistics.mean(present) * scale:.1f}{spread}" + (" %" if percent else "")
 
     headers = ["round", "trained", *(c[0] for c in COLUMNS), "pair: EV return", "pair: TV return"]
     lines = ["| " + " | ".join(headers) + " |", "|" + " --- |" * len(headers)]
@@ -189,6 +190,27 @@ def summarise(per_seed: list[list[dict[str, Any]]], seeds: list[int], evaluation
     return summary
 
 
+def claim_folder(args: argparse.Namespace) -> None:
+    """Writes the sweep's settings to ``args.out/sweep.json``, or, when the folder already has them, exits
+    unless they are these: rounds trained with other settings are not this sweep's to resume (more
+    rounds or seeds are)."""
+    settings = {
+        "first": args.first,
+        "timesteps": args.timesteps,
+        "n_envs": args.n_envs,
+        "eval_episodes": args.eval_episodes + 1,
+        "eval_seeds": evaluation_ranges(args),
+    }
+    record = args.out / "sweep.json"
+    if record.exists():
+        kept = json.loads(record.read_text())
+        if kept != settings:
+            raise SystemExit(f"{args.out} holds a sweep of other settings ({kept}, not {settings}): give another --out")
+        return
+    args.out.mkdir(parents=True, exist_ok=True)
+    record.write_text(json.dumps(settings, indent=2))
+
+
 def run_seed(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
     """Every round of one seed; rounds already in ``args.out`` are loaded instead of trained."""
     from stable_baselines3 import PPO
@@ -201,18 +223,9 @@ def run_seed(seed: int, args: argparse.Namespace) -> list[dict[str, Any]]:
         folder = args.out / f"seed{seed}" / f"round{k}_{agent}"
         record_file = folder / "round.json"
         if record_file.exists() and (folder / "model.zip").exists():
-            record = json.loads(record_file.read_text())
-            settings = {
-                "timesteps": args.timesteps,
-                "n_envs": args.n_envs,
-                "eval_episodes": args.eval_episodes + 1,
-                "eval_seeds": evaluation_ranges(args),
-            }
-            kept = {key: record.get(key) for key in settings}
-            if kept != settings:
-                raise SystemExit(f"{folder} holds a round of another sweep ({kept}, not {settings}): give another --out")
             models[agent] = PPO.load(folder / "model.zip", device="cpu")
-            records.append(record)
+            records.append(json.loads(record_file.read_text()))
+            print(f"seed {seed} round {k}: kept from {folder}", flush=True)
             continue
         opponent = models[OTHER_AGENT[agent]]
         models[agent], wall = train_round(models[agent], agent, opponent, args.timesteps, args.n_envs, seed + 1000 * (k - 1), folder)
@@ -264,6 +277,7 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict[str, Any]]]:
     parser.add_argument("--heldout-seed", type=positive(0), default=10_000, help="first seed of the held-out evaluation's scenarios")
     parser.add_argument("--out", type=Path, required=True, help="output folder; finished rounds found there are kept")
     args = parser.parse_args(argv)
+    claim_folder(args)
     per_seed = [run_seed(seed, args) for seed in args.seeds]
     summary = {name: summarise(per_seed, args.seeds, name) for name in evaluation_ranges(args)}
     args.out.mkdir(parents=True, exist_ok=True)
