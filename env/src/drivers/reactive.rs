@@ -120,6 +120,7 @@ pub enum LaneChangePhase {
 }
 
 impl LaneChangePhase {
+    /// The phase's name in infos, as serde writes it.
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::NotDue => "not_due",

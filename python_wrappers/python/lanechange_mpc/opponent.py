@@ -37,8 +37,9 @@ class OpponentVecEnv(VecEnv):
     Same-step autoreset as SB3's own vector environments: a finished episode's last observation is in
     ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` tells a time limit from a
     termination. ``seed(s)`` then ``reset()`` gives environment ``i`` the episodes of a
-    ``LaneChangeMPC-v0`` reset with ``seed=s + i``; as the native ``VecEnv``, it takes no reset options. Other keywords as for ``gymnasium.make`` (but
-    ``agent``, and the drivers of vehicles that agents drive).
+    ``LaneChangeMPC-v0`` reset with ``seed=s + i``; like the native ``VecEnv``, it takes no reset
+    options. Other keywords as for ``gymnasium.make`` (but ``agent``, and the drivers of vehicles that
+    agents drive).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
