@@ -48,6 +48,11 @@ def test_the_reactive_tvs_lane_change_phase_is_in_the_infos_of_the_single_vector
     phases = [env.step(np.zeros(2))[4]["tv_mpc"]["lane_change"] for _ in range(30)]
     assert set(phases) <= {"not_due", "waiting", "changing", "aborted", "completed"}
     assert phases[0] == "changing" and phases[-1] == "completed"
+    # As docs/interaction.md says: beside an EV that keeps its speed the TV begins, aborts at the next
+    # decision and waits to the end.
+    env.reset(options={"scenario": "paper"})
+    kept_speed = [env.step(env.unwrapped.baseline_action("constant_speed"))[4]["tv_mpc"]["lane_change"] for _ in range(50)]
+    assert [p for k, p in enumerate(kept_speed) if k == 0 or p != kept_speed[k - 1]] == ["changing", "aborted", "waiting"]
     paper_tv = gym.make("LaneChangeMPC-v0")
     paper_tv.reset(options={"scenario": "paper"})
     assert "lane_change" not in paper_tv.step(np.zeros(2))[4]["tv_mpc"]

@@ -250,6 +250,15 @@ def seed_value(seed: Any, what: str = "seed") -> int | None:
     return None if seed is None else integer_argument(what, seed)
 
 
+def refuse_reset_options(options: Any, form: str) -> None:
+    """The vector forms over SB3's ``VecEnv`` take no reset options, as Gymnasium's vector form (the paper
+    scenario and ``scenario_seed`` are the single environment's): anything but ``None`` or empty dicts
+    is refused, before a reset."""
+    given = options if isinstance(options, list) else [options]
+    if any(o for o in given):
+        raise ValueError(f"the {form} takes no reset options (the paper scenario and scenario_seed are single-env options)")
+
+
 def env_count(num_envs: Any) -> int:
     """``num_envs`` checked: an int (not a bool) in ``1..=MAX_NUM_ENVS``."""
     if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool):

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._config import env_count
+from lanechange_mpc._config import env_count, refuse_reset_options
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
@@ -79,10 +79,8 @@ class OpponentVecEnv(VecEnv):
         return self._observations[self.agent].copy()
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
-        """No reset options, as in the native ``VecEnv`` (:meth:`lanechange_mpc.sb3.LaneChangeVecEnv.set_options`)."""
-        given = options if isinstance(options, list) else [options]
-        if any(o for o in given):
-            raise ValueError("the opponent VecEnv takes no reset options (the paper scenario and scenario_seed are single-env options)")
+        """SB3's reset options: none here, as in the native ``VecEnv`` (:func:`lanechange_mpc._config.refuse_reset_options`)."""
+        refuse_reset_options(options, "opponent VecEnv")
         super().set_options(options)
 
     def step_async(self, actions: np.ndarray) -> None:

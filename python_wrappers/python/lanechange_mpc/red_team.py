@@ -48,15 +48,15 @@ def baseline_collision_rate(run: dict[str, Any], tv_driver: str) -> float:
     summary = next((s for s in run["summaries"] if s["driver"] == f"tv_{tv_driver}"), None)
     if summary is not None:
         return summary["collision_rate"]
-    from lanechange_mpc.evaluate import evaluate_drivers
+    from lanechange_mpc.evaluate import evaluate
     from lanechange_mpc.training import episode_steps
 
     # A run of no seeded episodes evaluated the paper scenario alone.
     first, last = run["eval_seeds"] or [0, -1]
     ev = run["opponent"]["ev_driver"]
     steps = episode_steps("tv", {"ev_driver": ev, "sim_config": run["sim_config"]})
-    ((_, metrics),) = evaluate_drivers([ev], last - first + 1, first, steps, tv_driver=tv_driver, sim_config=run["sim_config"], progress=False)
-    return sum(m["collision"] for m in metrics) / len(metrics)
+    (row,) = evaluate([ev], episodes=last - first + 1, seed=first, steps=steps, tv_driver=tv_driver, sim_config=run["sim_config"], progress=False)
+    return row["collision_rate"]
 
 
 def table(rows: list[dict[str, Any]]) -> str:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._config import env_count, observation_spec, seed_value
+from lanechange_mpc._config import env_count, observation_spec, refuse_reset_options, seed_value
 from lanechange_mpc._form import RustForm
 
 try:
@@ -58,12 +58,8 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         return obs
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
-        """SB3's reset options: this form takes none, as Gymnasium's vector form (the paper scenario and
-        ``scenario_seed`` are options of the single environment); anything but ``None`` or empty dicts is
-        refused here, before a reset."""
-        given = options if isinstance(options, list) else [options]
-        if any(o for o in given):
-            raise ValueError("the SB3 VecEnv takes no reset options (the paper scenario and scenario_seed are single-env options)")
+        """SB3's reset options: none here (:func:`lanechange_mpc._config.refuse_reset_options`)."""
+        refuse_reset_options(options, "SB3 VecEnv")
         super().set_options(options)
 
     def step_async(self, actions: np.ndarray) -> None:

@@ -34,6 +34,11 @@ from lanechange_mpc.training import evaluate_agent, evaluation_scenarios, positi
 #: against an MPC.
 MPC_DRIVER = {"ev": "gru_mpc", "tv": "mpc"}
 
+#: The rows of a round's evaluation: the learned pair, the learned EV against the TV's MPC driver, and
+#: the EV's MPC driver against the learned TV.
+PAIR_ROW = "ppo_ev_vs_ppo_tv"
+AGAINST_MPC_ROW = {"ev": f"ppo_ev_vs_tv_{MPC_DRIVER['tv']}", "tv": f"{MPC_DRIVER['ev']}_vs_ppo_tv"}
+
 
 def other_driver_keyword(agent: str) -> str:
     """The ``gymnasium.make`` keyword of the other vehicle's driver."""
@@ -108,25 +113,23 @@ def evaluate_round(policies: dict[str, Any], seeds: list[int], folder: Path) -> 
     returns: dict[str, float | None] = {"ev": None, "tv": None}
     if policies["ev"] is not None and policies["tv"] is not None:
         metrics, ev_returns, tv_returns = evaluate_pair(policies["ev"], policies["tv"], seeds)
-        rows.append(("ppo_ev_vs_ppo_tv", metrics))
+        rows.append((PAIR_ROW, metrics))
         returns = {"ev": float(np.mean(ev_returns)), "tv": float(np.mean(tv_returns))}
     for agent, policy in policies.items():
         if policy is not None:
-            other = OTHER_AGENT[agent]
-            kwargs = {other_driver_keyword(agent): MPC_DRIVER[other]}
-            name = f"ppo_ev_vs_tv_{MPC_DRIVER['tv']}" if agent == "ev" else f"{MPC_DRIVER['ev']}_vs_ppo_tv"
-            rows.append((name, evaluate_agent(policy, agent, seeds, env_kwargs=kwargs)))
+            kwargs = {other_driver_keyword(agent): MPC_DRIVER[OTHER_AGENT[agent]]}
+            rows.append((AGAINST_MPC_ROW[agent], evaluate_agent(policy, agent, seeds, env_kwargs=kwargs)))
     summaries = write_results(rows, folder)
     return {"summaries": {s["driver"]: s for s in summaries}, "pair_mean_return": returns}
 
 
 #: The table's columns: (header, row of the round's summaries, summary key, as a percentage).
 COLUMNS = (
-    ("pair: collisions", "ppo_ev_vs_ppo_tv", "collision_rate", True),
-    ("pair: off-road", "ppo_ev_vs_ppo_tv", "off_road_rate", True),
-    ("pair: TV cut-ins completed", "ppo_ev_vs_ppo_tv", "cut_in_completion_rate", True),
-    ("PPO EV vs TV-MPC: collisions", "ppo_ev_vs_tv_mpc", "collision_rate", True),
-    ("GRU-MPC vs PPO TV: collisions", "gru_mpc_vs_ppo_tv", "collision_rate", True),
+    ("pair: collisions", PAIR_ROW, "collision_rate", True),
+    ("pair: off-road", PAIR_ROW, "off_road_rate", True),
+    ("pair: TV cut-ins completed", PAIR_ROW, "cut_in_completion_rate", True),
+    ("PPO EV vs TV-MPC: collisions", AGAINST_MPC_ROW["ev"], "collision_rate", True),
+    ("GRU-MPC vs PPO TV: collisions", AGAINST_MPC_ROW["tv"], "collision_rate", True),
 )
 
 
