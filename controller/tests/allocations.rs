@@ -15,7 +15,12 @@ fn cut_in(step: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
-#[test]
+/// Run without libtest's harness (`harness = false` in Cargo.toml): a panic fails the binary.
+fn main() {
+    a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first();
+    println!("test a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first ... ok");
+}
+
 fn a_closed_loop_of_mpc_calls_allocates_nothing_after_the_first() {
     let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
     // The same calls through `solve` (a fresh solution each time): the reused buffers hold no stale values.

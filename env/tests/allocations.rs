@@ -1,7 +1,7 @@
 //! The batch step allocates nothing once its buffers exist: a counting global allocator around steps of
 //! a 16-environment batch with continuous actions against the TV's MPC, in both autoreset modes, on a
 //! pool of one thread and of two (the counter is global, so the workers' allocations count; this binary
-//! runs one test). A reset and the step after it may allocate, and so may a step that meets a problem
+//! runs without libtest's harness). A reset and the step after it may allocate, and so may a step that meets a problem
 //! shape or an episode length for the first time; replaying episodes the buffers have seen allocates
 //! nothing.
 
@@ -12,7 +12,12 @@ use counting_allocator::allocations_of;
 use env::agent::{AgentEnvConfig, AutoresetMode, BatchAgentEnv};
 use env::DriverRegistry;
 
-#[test]
+/// Run without libtest's harness (`harness = false` in Cargo.toml): a panic fails the binary.
+fn main() {
+    a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode();
+    println!("test a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode ... ok");
+}
+
 fn a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode() {
     const ENVS: usize = 16;
     let config = AgentEnvConfig { max_episode_steps: 40, ..AgentEnvConfig::default() };

@@ -13,7 +13,12 @@ fn history(v: f64, shift: usize) -> Vec<[f64; 2]> {
     (0..30).map(|i| [50.0 + v * 0.1 * (i + shift) as f64, (2.625 + 0.05 * (i + shift) as f64).min(7.875)]).collect()
 }
 
-#[test]
+/// Run without libtest's harness (`harness = false` in Cargo.toml): a panic fails the binary.
+fn main() {
+    a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first();
+    println!("test a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first ... ok");
+}
+
 fn a_gru_prediction_into_a_kept_buffer_allocates_nothing_after_the_first() {
     let road = LaneLayout::default();
     for path in KernelPath::available() {

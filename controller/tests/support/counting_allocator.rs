@@ -1,7 +1,7 @@
 //! A global allocator that counts allocations and reallocations, for the tests that assert a hot path
 //! allocates nothing (the MPC call, a GRU prediction, a batch step). The count is process-wide, so
-//! worker threads' allocations count too; each test binary that includes this file holds one test, so
-//! that the harness's other threads stay idle.
+//! worker threads' allocations count too; each test binary that includes this file runs without
+//! libtest's harness (`harness = false`), whose own threads would otherwise allocate at any moment.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
