@@ -5,7 +5,8 @@ of its page and is replaced whole:
 - docs/benchmarks.md, `benchmarks`: results/benchmarks/lanechange_bench.json (`lanechange bench --json`),
   its held-out twin lanechange_bench_seed10000.json (`--seed 10000`), python_bench.json (`python -m
   lanechange_mpc.bench --steps 20000 --rounds 3 --mpc --copies --out ...`) and batched_predictor.json
-  (`python -m lanechange_mpc.bench --batched-predictor --steps 64000 --rounds 5 --out ...`);
+  (`python -m lanechange_mpc.bench --batched-predictor --steps 64000 --rounds 5 --out ...`), and for the
+  thread-placement table lanechange_bench_threads.json (`lanechange bench --json`, another host);
 - docs/results.md: the evaluation tables from results/evaluation*/results.csv (`bash
   scripts/evaluations.sh`) and the RL table from results/rl/*/results.csv and run.json (`bash
   scripts/rl_runs.sh` and the DQN command of that page);
@@ -172,6 +173,28 @@ def batched_predictor_table(p: dict[str, Any]) -> list[str]:
     return rows
 
 
+def threads_table(b: dict[str, Any]) -> list[str]:
+    """Thread placement, from one `lanechange bench --json` run: each ratio is over the 1-thread time."""
+
+    def cell(key: str, ratio: str) -> str:
+        return f"{us(b[key])} ({b[ratio]:.2f}x)"
+
+    return [
+        "| thread placement (`lanechange bench --json`, per env / per prediction) | 1 thread | 2 threads placed by the scheduler | 2 threads pinned one per CPU |",
+        "| --- | --- | --- | --- |",
+        f"| 64-env `BatchAgentEnv` step | {us(b['batch64_step_us_per_env_1_thread'])} | "
+        f"{cell('batch64_step_us_per_env_2_threads', 'batch64_speedup_2_over_1')} | "
+        f"{cell('batch64_step_us_per_env_2_pinned_threads', 'batch64_speedup_2_pinned_over_1')} |",
+        f"| the same, a 2 ms pause before every step | {us(b['batch64_paused_step_us_per_env_1_thread'])} | "
+        f"{cell('batch64_paused_step_us_per_env_2_threads', 'batch64_paused_speedup_2_over_1')} | "
+        f"{cell('batch64_paused_step_us_per_env_2_pinned_threads', 'batch64_paused_speedup_2_pinned_over_1')} |",
+        f"| the same 64 envs as two independent 32-env batches on two OS threads | - | "
+        f"{cell('batch64_step_us_per_env_two_independent_halves', 'batch64_speedup_two_independent_halves_over_1')} | - |",
+        f"| GRU predictions, batch 64, `{b['gru_kernels']}` | {us(b['gru_batch64_us_per_sample'])} | - | "
+        f"{cell('gru_batch64_2_threads_us_per_sample', 'gru_batch64_speedup_2_over_1')} |",
+    ]
+
+
 def benchmark_tables() -> list[str]:
     default, heldout = load("benchmarks/lanechange_bench.json"), load("benchmarks/lanechange_bench_seed10000.json")
     return [
@@ -180,6 +203,8 @@ def benchmark_tables() -> list[str]:
         *python_tables(load("benchmarks/python_bench.json")),
         "",
         *batched_predictor_table(load("benchmarks/batched_predictor.json")),
+        "",
+        *threads_table(load("benchmarks/lanechange_bench_threads.json")),
     ]
 
 

@@ -52,6 +52,10 @@ fn end_quietly_on_closed_pipe() {
 fn main() -> ExitCode {
     end_quietly_on_closed_pipe();
     let cli = Cli::parse();
+    if let Err(e) = env::threads::configure_global_pool() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     let result = match cli.command {
         Command::Paper(a) => commands::paper::run(a),
         Command::Mpc(a) => commands::mpc::run(a),

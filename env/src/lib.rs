@@ -8,7 +8,8 @@
 //! - [`Simulation`]: `reset(seed)` / `reset_to(scenario)` and `step(ev_input, tv_input)`, where `None`
 //!   lets the vehicle's driver act;
 //! - [`rollout`] collects a whole episode as a serde [`Trajectory`];
-//! - [`agent::BatchAgentEnv`] steps many environments in parallel (rayon), with Gymnasium's or SB3's autoreset.
+//! - [`agent::BatchAgentEnv`] steps many environments in parallel (rayon), with Gymnasium's or SB3's autoreset;
+//! - [`threads::configure_global_pool`] pins the process's rayon workers one per CPU (entry points call it).
 
 pub mod agent;
 mod config;
@@ -20,6 +21,7 @@ mod recording;
 mod road;
 mod scenario;
 mod simulation;
+pub mod threads;
 mod trajectory;
 
 pub use config::{mpc_config_or_preset, plain_parse_error, SimConfig, MAX_SUBSTEPS_PER_PERIOD};

@@ -170,6 +170,45 @@ fn batched_inference_equals_one_at_a_time() {
     }
 }
 
+/// A batch split over a rayon pool answers what one thread does, bit for bit, whatever the pool's size,
+/// in every batch entry point; and a bad history is still named by its place in the whole batch.
+#[test]
+fn a_batch_split_over_the_pool_answers_what_one_thread_does() {
+    let gru = GruPredictor::shipped();
+    let histories: Vec<Vec<[f64; 2]>> = (0..23)
+        .map(|s| (0..30).map(|i| [2.0 * i as f64 + s as f64, 2.625 + 0.01 * (i * (s % 5)) as f64]).collect())
+        .collect();
+    let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
+    let requests: Vec<PredictionRequest<'_>> =
+        refs.iter().map(|h| PredictionRequest::new(h, 0.1, 0.0, 20.0, 10, 0.2).with_lanes(PAPER_ROAD)).collect();
+    let calibrated: Vec<Vec<[f32; 2]>> = histories
+        .iter()
+        .map(|h| h.iter().map(|p| [(p[0] - h[29][0]) as f32, (p[1] - 2.625) as f32]).collect())
+        .collect();
+    let calibrated_refs: Vec<&[[f32; 2]]> = calibrated.iter().map(|h| h.as_slice()).collect();
+    let centers = vec![0.0_f32; calibrated.len()];
+    let pool = |threads: usize| rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a pool");
+    let answers = |threads: usize| {
+        pool(threads).install(|| {
+            (
+                gru.predict_batch(&refs, Some(&PAPER_ROAD)).expect("valid histories"),
+                gru.predict_requests(&requests).expect("valid requests"),
+                gru.forward_calibrated(&calibrated_refs, &centers).expect("valid histories"),
+            )
+        })
+    };
+    let one_thread = answers(1);
+    for threads in [2, 3, 5] {
+        assert!(answers(threads) == one_thread, "{threads} threads");
+    }
+    let mut with_a_short_one = refs.clone();
+    with_a_short_one[17] = &histories[17][..20];
+    for threads in [1, 3] {
+        let error = pool(threads).install(|| gru.predict_batch(&with_a_short_one, Some(&PAPER_ROAD))).unwrap_err();
+        assert!(error.to_string().contains("sample 17: needs 30 points, got 20"), "{error}");
+    }
+}
+
 /// Random histories (straight, swerving, leaving the road, on roads of 1 to 5 lanes of 3 to 6 m): every
 /// predicted point is on the road.
 #[test]

@@ -213,6 +213,16 @@ fn _bench_rust_mpc_solve_us(
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Vector environments, evaluations and GRU batches run on this module's own rayon pool (a copy of
+    // rayon private to the extension), built here pinned one worker per CPU (`env::threads`).
+    let placement = env::threads::configure_global_pool().map_err(pyo3::exceptions::PyValueError::new_err)?;
+    m.add(
+        "PINNED_CPUS",
+        match placement {
+            env::threads::ThreadPlacement::Pinned { cpus } => Some(cpus),
+            env::threads::ThreadPlacement::Free => None,
+        },
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_RENDER_SIDE", env::agent::MAX_RENDER_SIDE)?;
     m.add("DEFAULT_RENDER_SIZE", env::agent::DEFAULT_RENDER_SIZE)?;

@@ -1,6 +1,10 @@
-"""The benchmark script runs and memory stays flat over many episodes."""
+"""The benchmark script runs, memory stays flat over many episodes, and the thread pool is pinned as documented."""
 
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
 
 from lanechange_mpc import bench
 
@@ -17,3 +21,20 @@ def test_memory_stays_flat_over_many_episodes() -> None:
     m = bench.memory_growth_mb(20_000, num_envs=16)
     # 20k steps = 400 episodes of 50 steps: a per-episode leak of even 10 kB would show up.
     assert m["max_rss_after_mb"] - m["max_rss_before_mb"] < 4.0, m
+
+
+def _import_in_a_fresh_process(**variables: str) -> subprocess.CompletedProcess[str]:
+    environment = {k: v for k, v in os.environ.items() if k not in ("LANECHANGE_PIN_THREADS", "RAYON_NUM_THREADS")}
+    code = "from lanechange_mpc import _core; print(_core.PINNED_CPUS)"
+    return subprocess.run([sys.executable, "-c", code], env={**environment, **variables}, capture_output=True, text=True, timeout=120)
+
+
+def test_the_module_pins_its_pool_one_worker_per_allowed_cpu_unless_told_not_to() -> None:
+    cpus = sorted(os.sched_getaffinity(0))
+    expected = str(cpus) if len(cpus) > 1 else "None"
+    assert _import_in_a_fresh_process().stdout.strip() == expected
+    assert _import_in_a_fresh_process(LANECHANGE_PIN_THREADS="0").stdout.strip() == "None"
+    assert _import_in_a_fresh_process(RAYON_NUM_THREADS="1").stdout.strip() == "None"
+    refused = _import_in_a_fresh_process(LANECHANGE_PIN_THREADS="on")
+    assert refused.returncode != 0
+    assert 'ValueError: LANECHANGE_PIN_THREADS must be 0 or 1, got "on"' in refused.stderr

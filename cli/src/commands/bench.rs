@@ -67,10 +67,20 @@ struct BenchResult {
     game_step_us: f64,
     game_step_p99_us: f64,
     /// One step of a 64-environment `BatchAgentEnv` (default config: agent EV, TV-MPC; zero actions,
-    /// autoreset) per environment, on a rayon pool of 1 and of 2 threads, and their ratio.
+    /// autoreset) per environment, on a rayon pool of 1 and of 2 threads placed by the scheduler, and
+    /// their ratio; then on 2 threads pinned one per CPU (the pool the entry points build).
     batch64_step_us_per_env_1_thread: f64,
     batch64_step_us_per_env_2_threads: f64,
     batch64_speedup_2_over_1: f64,
+    batch64_step_us_per_env_2_pinned_threads: f64,
+    batch64_speedup_2_pinned_over_1: f64,
+    /// The same with a 2 ms pause before every step (not counted), in which the workers fall asleep:
+    /// 1 thread, 2 placed by the scheduler, 2 pinned, and the two ratios.
+    batch64_paused_step_us_per_env_1_thread: f64,
+    batch64_paused_step_us_per_env_2_threads: f64,
+    batch64_paused_step_us_per_env_2_pinned_threads: f64,
+    batch64_paused_speedup_2_over_1: f64,
+    batch64_paused_speedup_2_pinned_over_1: f64,
     /// Two independent 32-environment batches on two OS threads at once, per environment, and the 1-thread
     /// time over it: what two cores give work that shares nothing on this machine.
     batch64_step_us_per_env_two_independent_halves: f64,
@@ -80,8 +90,12 @@ struct BenchResult {
     /// One GRU prediction (pure Rust, shipped model, mirror-averaged: two network passes), on the
     /// run-time kernels.
     gru_us: f64,
-    /// 64 GRU predictions at once, per prediction.
+    /// 64 GRU predictions at once, per prediction, on one thread.
     gru_batch64_us_per_sample: f64,
+    /// The same batch split over a rayon pool of 2 pinned threads (`GruPredictor::predict_batch` splits
+    /// over the pool it runs in), per prediction, and the 1-thread time over it.
+    gru_batch64_2_threads_us_per_sample: f64,
+    gru_batch64_speedup_2_over_1: f64,
     /// The same two on the portable kernels, interleaved with the run-time ones.
     gru_portable_us: f64,
     gru_portable_batch64_us_per_sample: f64,
@@ -198,48 +212,77 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     Ok(step_times)
 }
 
+/// Per-environment times of 64-environment batch steps, medians over rounds (see [`time_batch`]).
+struct BatchTimes {
+    one_thread: f64,
+    two_threads: f64,
+    two_pinned_threads: f64,
+    two_independent_halves: f64,
+    /// With [`BATCH_PAUSE`] before every step, the pause not counted: 1 thread, 2 free, 2 pinned.
+    paused: [f64; 3],
+}
+
+/// The pause before every step of the paused measurement: about a policy's forward pass on a batch,
+/// in which the pool's workers fall asleep.
+const BATCH_PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
+
 /// Medians over `rounds` of the per-environment time of `steps` batch steps of 64 environments: on a pool
-/// of 1 and of 2 threads, and as two independent 32-environment batches stepped by two OS threads at once
-/// (each on a pool of its own thread). The last is what two cores give work that shares nothing: the
-/// 2-thread pool's distance from it is the batch's own overhead (hand-off, stealing), the rest is the
-/// machine's. The three interleave round by round so that all see the same host.
-fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<[f64; 3]> {
+/// of 1 thread, of 2 threads placed by the scheduler and of 2 pinned one per CPU (the entry points' pool,
+/// `env::threads`), and as two independent 32-environment batches stepped by two OS threads at once
+/// (each on a pool of its own thread); then the three pools again with a pause before every step. The
+/// halves are what two cores give work that shares nothing: a pool's distance from them is the batch's
+/// own overhead (hand-off, stealing), the rest is the machine's. All interleave round by round so that
+/// they see the same host.
+fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<BatchTimes> {
     const ENVS: usize = 64;
     let config = AgentEnvConfig::default();
     let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build();
-    let pools = [pool(1)?, pool(2)?];
+    let pinned = env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(2).build()?;
+    let pools = [pool(1)?, pool(2)?, pinned];
     let batch_of = |n: usize| -> anyhow::Result<BatchAgentEnv> {
         let mut batch = BatchAgentEnv::new(&config, n, AutoresetMode::NextStep, &[DriverRegistry::new()])?;
         batch.reset(Some(&(0..n as u64).collect::<Vec<_>>()))?;
         Ok(batch)
     };
-    let run = |batch: &mut BatchAgentEnv| -> Result<(), env::EnvError> {
-        let actions = vec![[0.0, 0.0]; batch.num_envs()];
-        (0..steps).try_for_each(|_| batch.step(&actions).map(|_| ()))
+    let actions = vec![[0.0, 0.0]; ENVS];
+    let run = |batch: &mut BatchAgentEnv, steps: usize| -> Result<(), env::EnvError> {
+        (0..steps).try_for_each(|_| batch.step(&actions[..batch.num_envs()]).map(|_| ()))
     };
     let mut batch = batch_of(ENVS)?;
     let mut halves = [batch_of(ENVS / 2)?, batch_of(ENVS / 2)?];
     let half_pools = [pool(1)?, pool(1)?];
-    let mut per_env: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(rounds));
-    let per_env_us = |t: Instant| microseconds(t.elapsed()) / (steps * ENVS) as f64;
+    let mut per_env: [Vec<f64>; 7] = std::array::from_fn(|_| Vec::with_capacity(rounds));
+    let per_env_us = |elapsed: std::time::Duration, steps: usize| microseconds(elapsed) / (steps * ENVS) as f64;
+    let paused_steps = (steps / 4).max(5);
     for _ in 0..rounds {
         for (pool, times) in pools.iter().zip(&mut per_env) {
             let t = Instant::now();
-            pool.install(|| run(&mut batch))?;
-            times.push(per_env_us(t));
+            pool.install(|| run(&mut batch, steps))?;
+            times.push(per_env_us(t.elapsed(), steps));
         }
         let t = Instant::now();
         std::thread::scope(|scope| {
             let workers: Vec<_> = halves
                 .iter_mut()
                 .zip(&half_pools)
-                .map(|(half, pool)| scope.spawn(|| pool.install(|| run(half))))
+                .map(|(half, pool)| scope.spawn(|| pool.install(|| run(half, steps))))
                 .collect();
             workers.into_iter().try_for_each(|w| w.join().expect("a bench thread does not panic"))
         })?;
-        per_env[2].push(per_env_us(t));
+        per_env[3].push(per_env_us(t.elapsed(), steps));
+        for (pool, times) in pools.iter().zip(&mut per_env[4..]) {
+            let mut stepping = std::time::Duration::ZERO;
+            for _ in 0..paused_steps {
+                std::thread::sleep(BATCH_PAUSE);
+                let t = Instant::now();
+                pool.install(|| run(&mut batch, 1))?;
+                stepping += t.elapsed();
+            }
+            times.push(per_env_us(stepping, paused_steps));
+        }
     }
-    Ok(per_env.map(|t| median(&t)))
+    let [one_thread, two_threads, two_pinned_threads, two_independent_halves, p1, p2, p3] = per_env.map(|t| median(&t));
+    Ok(BatchTimes { one_thread, two_threads, two_pinned_threads, two_independent_halves, paused: [p1, p2, p3] })
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -276,10 +319,15 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     bar.inc(reps as u64);
     let game_steps = time_game_steps(config.clone(), &seeds)?;
     bar.inc(reps as u64);
-    let batch_us = time_batch(7, (reps / 30).max(20))?;
+    let batch_times_per_env = time_batch(7, (reps / 30).max(20))?;
     bar.inc(reps as u64);
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time, on the
-    // run-time kernels and the portable ones, interleaved.
+    // run-time kernels and the portable ones, interleaved; the batch on one thread (what a core does)
+    // and, on the run-time kernels, on two.
+    let gru_pools = [
+        rayon::ThreadPoolBuilder::new().num_threads(1).build()?,
+        env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(2).build()?,
+    ];
     let gru = GruPredictor::shipped();
     let portable =
         gru.clone().with_kernel_path(predictor::KernelPath::Portable).expect("the portable path runs anywhere");
@@ -287,7 +335,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
     let lanes = LaneLayout::default();
     let mut gru_times = [Vec::with_capacity(reps), Vec::with_capacity(reps)];
-    let mut batch_times = [Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16)];
+    let mut batch_times = [Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16)];
     for i in 0..reps {
         for (model, times) in [&gru, &portable].into_iter().zip(&mut gru_times) {
             let t = Instant::now();
@@ -295,9 +343,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             times.push(microseconds(t.elapsed()));
         }
         if i % 16 == 0 {
-            for (model, times) in [&gru, &portable].into_iter().zip(&mut batch_times) {
+            let runs = [(&gru, &gru_pools[0]), (&portable, &gru_pools[0]), (&gru, &gru_pools[1])];
+            for ((model, pool), times) in runs.into_iter().zip(&mut batch_times) {
                 let t = Instant::now();
-                model.predict_batch(&batch, Some(&lanes))?;
+                pool.install(|| model.predict_batch(&batch, Some(&lanes)))?;
                 times.push(microseconds(t.elapsed()) / 64.0);
             }
         }
@@ -333,14 +382,24 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         sim_step_us_clarabel: median(&sim_clarabel),
         game_step_us: median(&game_steps),
         game_step_p99_us: percentile(&game_steps, 0.99),
-        batch64_step_us_per_env_1_thread: batch_us[0],
-        batch64_step_us_per_env_2_threads: batch_us[1],
-        batch64_speedup_2_over_1: batch_us[0] / batch_us[1],
-        batch64_step_us_per_env_two_independent_halves: batch_us[2],
-        batch64_speedup_two_independent_halves_over_1: batch_us[0] / batch_us[2],
+        batch64_step_us_per_env_1_thread: batch_times_per_env.one_thread,
+        batch64_step_us_per_env_2_threads: batch_times_per_env.two_threads,
+        batch64_speedup_2_over_1: batch_times_per_env.one_thread / batch_times_per_env.two_threads,
+        batch64_step_us_per_env_2_pinned_threads: batch_times_per_env.two_pinned_threads,
+        batch64_speedup_2_pinned_over_1: batch_times_per_env.one_thread / batch_times_per_env.two_pinned_threads,
+        batch64_paused_step_us_per_env_1_thread: batch_times_per_env.paused[0],
+        batch64_paused_step_us_per_env_2_threads: batch_times_per_env.paused[1],
+        batch64_paused_step_us_per_env_2_pinned_threads: batch_times_per_env.paused[2],
+        batch64_paused_speedup_2_over_1: batch_times_per_env.paused[0] / batch_times_per_env.paused[1],
+        batch64_paused_speedup_2_pinned_over_1: batch_times_per_env.paused[0] / batch_times_per_env.paused[2],
+        batch64_step_us_per_env_two_independent_halves: batch_times_per_env.two_independent_halves,
+        batch64_speedup_two_independent_halves_over_1: batch_times_per_env.one_thread
+            / batch_times_per_env.two_independent_halves,
         gru_kernels: gru.kernel_path().as_str(),
         gru_us: median(&gru_times[0]),
         gru_batch64_us_per_sample: median(&batch_times[0]),
+        gru_batch64_2_threads_us_per_sample: median(&batch_times[2]),
+        gru_batch64_speedup_2_over_1: median(&batch_times[0]) / median(&batch_times[2]),
         gru_portable_us: median(&gru_times[1]),
         gru_portable_batch64_us_per_sample: median(&batch_times[1]),
         repetitions: reps,
@@ -404,20 +463,33 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.game_step_us, r.game_step_p99_us
         );
         println!(
-            "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x); two independent halves {:.1} us ({:.2}x)",
+            "  64-env batch step, per env  {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x), {:.1} us on 2 pinned ({:.2}x); two independent halves {:.1} us ({:.2}x)",
             r.batch64_step_us_per_env_1_thread,
             r.batch64_step_us_per_env_2_threads,
             r.batch64_speedup_2_over_1,
+            r.batch64_step_us_per_env_2_pinned_threads,
+            r.batch64_speedup_2_pinned_over_1,
             r.batch64_step_us_per_env_two_independent_halves,
             r.batch64_speedup_two_independent_halves_over_1
+        );
+        println!(
+            "    with a 2 ms pause per step {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x), {:.1} us on 2 pinned ({:.2}x)",
+            r.batch64_paused_step_us_per_env_1_thread,
+            r.batch64_paused_step_us_per_env_2_threads,
+            r.batch64_paused_speedup_2_over_1,
+            r.batch64_paused_step_us_per_env_2_pinned_threads,
+            r.batch64_paused_speedup_2_pinned_over_1
         );
         println!(
             "  GRU prediction              {:7.1} us ({} kernels), portable {:.1} us",
             r.gru_us, r.gru_kernels, r.gru_portable_us
         );
         println!(
-            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us",
-            r.gru_batch64_us_per_sample, r.gru_portable_batch64_us_per_sample
+            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; on 2 threads {:.1} us ({:.2}x)",
+            r.gru_batch64_us_per_sample,
+            r.gru_portable_batch64_us_per_sample,
+            r.gru_batch64_2_threads_us_per_sample,
+            r.gru_batch64_speedup_2_over_1
         );
     }
     Ok(())

@@ -1,8 +1,11 @@
 //! The GRU as a `TrajectoryPredictor`: calibration, batched pure-Rust inference and the shipped model.
 
 use std::cell::RefCell;
+use std::ops::Range;
 use std::path::Path;
 use std::sync::Arc;
+
+use rayon::prelude::*;
 
 use super::config::{ConstantVelocity, GruConfig};
 use super::kernels::KernelPath;
@@ -98,17 +101,19 @@ impl GruPredictor {
                 ),
             ));
         }
-        Ok(with_prediction_scratch(|s| {
-            s.clear();
-            for h in histories {
-                s.histories.extend_from_slice(&h[..m]);
-            }
-            if self.config.lane_offset_input {
-                s.centers.extend_from_slice(lane_centers_y);
-            }
-            let points = self.calibrated_futures(s, histories.len());
-            split_rows(&s.futures, histories.len(), points)
-        }))
+        over_pool(histories.len(), |part| {
+            with_prediction_scratch(|s| {
+                s.clear();
+                for h in &histories[part.clone()] {
+                    s.histories.extend_from_slice(&h[..m]);
+                }
+                if self.config.lane_offset_input {
+                    s.centers.extend_from_slice(&lane_centers_y[part.clone()]);
+                }
+                let points = self.calibrated_futures(s, part.len());
+                Ok(split_rows(&s.futures, part.len(), points))
+            })
+        })
     }
 
     /// The calibrated futures (`points` per history, returned; at least one, as the config's lengths are
@@ -177,24 +182,26 @@ impl GruPredictor {
         points
     }
 
-    /// The absolute futures (`points` per history, returned) of absolute histories, into `s.absolute`:
-    /// calibration, the network, and the paper's offset alignment; with the road, every point kept on it.
-    fn absolute_futures(
+    /// The error of a road this model cannot predict on: an invalid one, or none for a road-aware model.
+    fn check_lanes(&self, lanes: Option<&LaneLayout>) -> Result<(), PredictorError> {
+        match lanes {
+            Some(lanes) => lanes.validate(),
+            None if self.config.lane_offset_input => {
+                Err(PredictorError::invalid("lanes", "this model reads the lane layout; the request has none"))
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// The errors of absolute histories (named by their place in `histories`) and of the road that
+    /// [`Self::absolute_futures`] would meet, checked before a batch is split.
+    fn check_absolute_histories(
         &self,
         histories: &[&[[f64; 2]]],
         lanes: Option<&LaneLayout>,
-        s: &mut PredictionScratch,
-    ) -> Result<usize, PredictorError> {
-        let c = &self.config;
-        let m = c.history_len;
-        match lanes {
-            Some(lanes) => lanes.validate()?,
-            None if c.lane_offset_input => {
-                return Err(PredictorError::invalid("lanes", "this model reads the lane layout; the request has none"))
-            }
-            None => {}
-        }
-        s.clear();
+    ) -> Result<(), PredictorError> {
+        self.check_lanes(lanes)?;
+        let m = self.config.history_len;
         for (i, h) in histories.iter().enumerate() {
             if h.len() < m {
                 return Err(PredictorError::invalid(
@@ -205,6 +212,23 @@ impl GruPredictor {
             if h.iter().flatten().any(|v| !v.is_finite()) {
                 return Err(PredictorError::invalid("history", format!("sample {i}: must be finite")));
             }
+        }
+        Ok(())
+    }
+
+    /// The absolute futures (`points` per history, returned) of absolute histories checked by
+    /// [`Self::check_absolute_histories`], into `s.absolute`: calibration, the network, and the paper's
+    /// offset alignment; with the road, every point kept on it.
+    fn absolute_futures(
+        &self,
+        histories: &[&[[f64; 2]]],
+        lanes: Option<&LaneLayout>,
+        s: &mut PredictionScratch,
+    ) -> usize {
+        let c = &self.config;
+        let m = c.history_len;
+        s.clear();
+        for h in histories {
             let h = &h[h.len() - m..];
             let origin = c.calibration.origin(h, None);
             s.histories.extend(h.iter().map(|p| [(p[0] - origin[0]) as f32, (p[1] - origin[1]) as f32]));
@@ -235,7 +259,7 @@ impl GruPredictor {
                 }
             }
         }
-        Ok(points)
+        points
     }
 
     /// This predictor on the kernels of `path` (the run-time choice is the widest the CPU has), for
@@ -261,15 +285,19 @@ impl GruPredictor {
         histories: &[&[[f64; 2]]],
         lanes: Option<&LaneLayout>,
     ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
-        with_prediction_scratch(|s| {
-            let points = self.absolute_futures(histories, lanes, s)?;
-            Ok(split_rows(&s.absolute, histories.len(), points))
+        self.check_absolute_histories(histories, lanes)?;
+        over_pool(histories.len(), |part| {
+            with_prediction_scratch(|s| {
+                let points = self.absolute_futures(&histories[part.clone()], lanes, s);
+                Ok(split_rows(&s.absolute, part.len(), points))
+            })
         })
     }
 
     /// The errors [`TrajectoryPredictor::predict`] gives for `request` before running the network.
     fn check_request(&self, request: &PredictionRequest<'_>) -> Result<(), PredictorError> {
         request.validate()?;
+        self.check_lanes(request.lanes.as_ref())?;
         self.check_histories(request.history.len(), request.history_dt_s)
     }
 
@@ -372,6 +400,14 @@ impl GruPredictor {
     /// the same road (mirror averaging and lane input included), each resampled to its own steps.
     pub fn predict_requests(&self, requests: &[PredictionRequest<'_>]) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
         requests.iter().try_for_each(|r| self.check_request(r))?;
+        over_pool(requests.len(), |part| self.predict_checked_requests(&requests[part]))
+    }
+
+    /// [`Self::predict_requests`] of requests that passed [`Self::check_request`], on this thread.
+    fn predict_checked_requests(
+        &self,
+        requests: &[PredictionRequest<'_>],
+    ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
         let mut out = vec![Vec::new(); requests.len()];
         let mut done = vec![false; requests.len()];
         for first in 0..requests.len() {
@@ -383,7 +419,7 @@ impl GruPredictor {
                 (first..requests.len()).filter(|&i| !done[i] && requests[i].lanes == lanes).collect();
             let histories: Vec<&[[f64; 2]]> = group.iter().map(|&i| requests[i].history).collect();
             with_prediction_scratch(|s| -> Result<(), PredictorError> {
-                let points = self.absolute_futures(&histories, lanes.as_ref(), s)?;
+                let points = self.absolute_futures(&histories, lanes.as_ref(), s);
                 for (&i, future) in group.iter().zip(s.absolute.chunks_exact(points)) {
                     let r = &requests[i];
                     resample_into(r.current_position()?, future, self.config.dt_s, r.steps, r.step_dt_s, &mut out[i]);
@@ -394,6 +430,36 @@ impl GruPredictor {
         }
         Ok(out)
     }
+}
+
+/// The fewest predictions that a call splits over the rayon pool it runs in (the global pool, one
+/// thread per core, unless the caller installed another). A prediction costs several times what
+/// handing work to a waiting thread does, so a few are already worth splitting.
+const POOL_SPLIT_MIN_PREDICTIONS: usize = 4;
+
+/// `predict` of the batch `0..n`, split into one contiguous part per thread of the current rayon pool
+/// when the batch is large enough, the parts' results concatenated in order. Splitting leaves every
+/// prediction's bits as they are: no sample's arithmetic reads another's
+/// (`kernels::tests::a_batch_predicts_what_each_history_predicts_alone`), so the answer does not depend
+/// on the number of threads.
+fn over_pool<R: Send>(
+    n: usize,
+    predict: impl Fn(Range<usize>) -> Result<Vec<R>, PredictorError> + Sync,
+) -> Result<Vec<R>, PredictorError> {
+    // The batch size first: asking for the pool's size starts the global pool, whose threads a single
+    // prediction has no use for.
+    if n < POOL_SPLIT_MIN_PREDICTIONS || rayon::current_num_threads() < 2 {
+        return predict(0..n);
+    }
+    let threads = rayon::current_num_threads();
+    let part = n.div_ceil(threads);
+    let parts: Vec<_> =
+        (0..n.div_ceil(part)).into_par_iter().map(|k| predict(k * part..n.min((k + 1) * part))).collect();
+    let mut out = Vec::with_capacity(n);
+    for answers in parts {
+        out.extend(answers?);
+    }
+    Ok(out)
 }
 
 impl TrajectoryPredictor for GruPredictor {
@@ -410,7 +476,7 @@ impl TrajectoryPredictor for GruPredictor {
     fn predict_into(&mut self, request: &PredictionRequest<'_>, out: &mut Vec<[f64; 2]>) -> Result<(), PredictorError> {
         self.check_request(request)?;
         with_prediction_scratch(|s| {
-            let points = self.absolute_futures(std::slice::from_ref(&request.history), request.lanes.as_ref(), s)?;
+            let points = self.absolute_futures(std::slice::from_ref(&request.history), request.lanes.as_ref(), s);
             let current = request.current_position()?;
             resample_into(current, &s.absolute[..points], self.config.dt_s, request.steps, request.step_dt_s, out);
             Ok(())

@@ -13,6 +13,7 @@ __all__ = [
     "MAX_EPISODES",
     "MAX_EPISODE_STEPS",
     "DEFAULT_EPISODE_STEPS",
+    "PINNED_CPUS",
     "paper_scenario_json",
     "driver_names",
     "default_sim_config_json",
@@ -54,6 +55,9 @@ MAX_NUM_ENVS: int
 MAX_EPISODES: int
 MAX_EPISODE_STEPS: int
 DEFAULT_EPISODE_STEPS: int
+#: The CPUs this module's thread pool is pinned to, worker ``i`` on ``PINNED_CPUS[i % len]``; ``None``
+#: when its workers are placed by the scheduler (``LANECHANGE_PIN_THREADS=0``, one CPU, not Linux).
+PINNED_CPUS: list[int] | None
 
 #: ``(name, predictor, mpc config JSON or None, reactive)`` of an MPC driver with a Python predictor.
 _DriverSpec = tuple[str, Any, str | None, bool]

@@ -1,0 +1,103 @@
+//! The process's rayon pool, which batches, evaluations and GRU batches run on: one worker per CPU the
+//! process may use, each pinned to a CPU of its own unless `LANECHANGE_PIN_THREADS=0` (or
+//! `RAYON_NUM_THREADS` asks for another count, which rayon then gets unpinned).
+//!
+//! Why pin: a batch step hands half its environments to a worker that has slept since the last step.
+//! On a Linux guest this project runs on, the scheduler then queues that worker behind the busy thread
+//! on the waker's CPU instead of the idle one, so after an idle gap of a few milliseconds (a policy's
+//! forward pass between two steps) the whole step ran on one core; pinned, the worker can only wake
+//! on its own CPU (docs/benchmarks.md, "The batch"). EnvPool offers the same binding
+//! (`thread_affinity_offset`).
+
+use std::sync::OnceLock;
+
+/// The environment variable that turns pinning off (`0`) or on (`1`, the default).
+pub const PIN_THREADS_VARIABLE: &str = "LANECHANGE_PIN_THREADS";
+
+/// How the pool's workers were placed: the outcome of [`configure_global_pool`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ThreadPlacement {
+    /// Worker `i` runs only on `cpus[i % cpus.len()]` (the CPUs this process may use, in order).
+    Pinned { cpus: Vec<usize> },
+    /// The scheduler places the workers: pinning turned off, not supported on this platform, or the
+    /// global pool was built before this module was asked.
+    Free,
+}
+
+/// Builds rayon's global pool once per process, pinned as the module doc says, and returns how its
+/// workers are placed (the same answer on every later call). An invalid `LANECHANGE_PIN_THREADS` is
+/// an error naming it; the pool is then left unbuilt, for rayon's defaults at its first use.
+pub fn configure_global_pool() -> Result<ThreadPlacement, String> {
+    static PLACEMENT: OnceLock<ThreadPlacement> = OnceLock::new();
+    if let Some(placement) = PLACEMENT.get() {
+        return Ok(placement.clone());
+    }
+    let pin = match std::env::var(PIN_THREADS_VARIABLE).as_deref() {
+        Err(_) | Ok("1") => true,
+        Ok("0") => false,
+        Ok(other) => return Err(format!("{PIN_THREADS_VARIABLE} must be 0 or 1, got {other:?}")),
+    };
+    let cpus = if pin { allowed_cpus() } else { Vec::new() };
+    // Pinned only with one worker per CPU: fewer (`RAYON_NUM_THREADS=1` in each of several processes)
+    // would all sit on the first CPUs, more would share CPUs the scheduler could have balanced.
+    let one_per_cpu = rayon_threads_variable().is_none_or(|threads| threads == cpus.len());
+    let placement = if cpus.len() > 1 && one_per_cpu {
+        match pinned_pool_builder(cpus.clone()).build_global() {
+            Ok(()) => ThreadPlacement::Pinned { cpus },
+            Err(_) => ThreadPlacement::Free,
+        }
+    } else {
+        // One CPU (nothing to place) or pinning off: rayon's defaults, built lazily at first use.
+        ThreadPlacement::Free
+    };
+    Ok(PLACEMENT.get_or_init(|| placement).clone())
+}
+
+/// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: one per CPU).
+fn rayon_threads_variable() -> Option<usize> {
+    std::env::var("RAYON_NUM_THREADS").ok()?.parse().ok().filter(|&n| n > 0)
+}
+
+/// A pool builder whose worker `i` runs only on `cpus[i % cpus.len()]` (all CPUs when `cpus` is empty);
+/// the thread count is the builder's to set (rayon's default: `RAYON_NUM_THREADS`, else one per CPU).
+pub fn pinned_pool_builder(cpus: Vec<usize>) -> rayon::ThreadPoolBuilder {
+    rayon::ThreadPoolBuilder::new().start_handler(move |worker| {
+        if !cpus.is_empty() {
+            pin_current_thread(cpus[worker % cpus.len()]);
+        }
+    })
+}
+
+/// The CPUs this process may run on (its affinity mask, which `taskset` and cgroup cpusets narrow), in
+/// increasing order; empty where the platform does not say.
+#[cfg(target_os = "linux")]
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: `cpu_set_t` is plain data, zeroed is its empty set; `sched_getaffinity` writes at most
+    // `size_of::<cpu_set_t>()` bytes into it, and `CPU_ISSET` reads it within `CPU_SETSIZE`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize).filter(|&cpu| libc::CPU_ISSET(cpu, &set)).collect()
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+pub fn allowed_cpus() -> Vec<usize> {
+    Vec::new()
+}
+
+/// Restricts the calling thread to `cpu`; a refusal (a CPU taken away since) leaves it free.
+#[cfg(target_os = "linux")]
+fn pin_current_thread(cpu: usize) {
+    // SAFETY: as in `allowed_cpus`; `cpu` came from the affinity mask, so it is below `CPU_SETSIZE`.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn pin_current_thread(_cpu: usize) {}
