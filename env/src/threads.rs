@@ -8,8 +8,16 @@
 //! forward pass between two steps) the whole step ran on one core; pinned, the worker can only wake
 //! on its own CPU (docs/benchmarks.md, "The batch"). EnvPool offers the same binding
 //! (`thread_affinity_offset`).
+//!
+//! What pinning costs: threads a worker starts inherit its one-CPU mask (a Python predictor's own
+//! thread pool, run from a parallel evaluation, stays on that worker's CPU), and several processes
+//! sharing the CPUs pin their workers alike, so the scheduler cannot move one off a CPU another
+//! process keeps busy. Such set-ups run with `LANECHANGE_PIN_THREADS=0`, or with `taskset` giving each
+//! process CPUs of its own, within which it is pinned.
 
 use std::sync::OnceLock;
+
+use crate::error::EnvError;
 
 /// The environment variable that turns pinning off (`0`) or on (`1`, the default).
 pub const PIN_THREADS_VARIABLE: &str = "LANECHANGE_PIN_THREADS";
@@ -19,41 +27,52 @@ pub const PIN_THREADS_VARIABLE: &str = "LANECHANGE_PIN_THREADS";
 pub enum ThreadPlacement {
     /// Worker `i` runs only on `cpus[i % cpus.len()]` (the CPUs this process may use, in order).
     Pinned { cpus: Vec<usize> },
-    /// The scheduler places the workers: pinning turned off, not supported on this platform, or the
-    /// global pool was built before this module was asked.
+    /// The scheduler places the workers: pinning turned off, one CPU, a thread count other than one
+    /// per allowed CPU (`RAYON_NUM_THREADS`, a cgroup CPU quota), not Linux, or the global pool was built
+    /// before this module was asked.
     Free,
 }
 
 /// Builds rayon's global pool once per process, pinned as the module doc says, and returns how its
-/// workers are placed (the same answer on every later call). An invalid `LANECHANGE_PIN_THREADS` is
-/// an error naming it; the pool is then left unbuilt, for rayon's defaults at its first use.
+/// workers are placed (the same answer on every later call). Entry points call it just before their
+/// first parallel work, not at start-up: a pool's threads do not survive a `fork`, and a process forked
+/// from one that only imported the module must still be able to build its own. An invalid
+/// `LANECHANGE_PIN_THREADS` is an error naming it; the pool is then left to rayon's defaults.
 pub fn configure_global_pool() -> Result<ThreadPlacement, String> {
-    static PLACEMENT: OnceLock<ThreadPlacement> = OnceLock::new();
-    if let Some(placement) = PLACEMENT.get() {
-        return Ok(placement.clone());
-    }
+    static PLACEMENT: OnceLock<Result<ThreadPlacement, String>> = OnceLock::new();
+    PLACEMENT.get_or_init(build_global_pool).clone()
+}
+
+fn build_global_pool() -> Result<ThreadPlacement, String> {
     let pin = match std::env::var(PIN_THREADS_VARIABLE).as_deref() {
         Err(_) | Ok("1") => true,
         Ok("0") => false,
         Ok(other) => return Err(format!("{PIN_THREADS_VARIABLE} must be 0 or 1, got {other:?}")),
     };
     let cpus = if pin { allowed_cpus() } else { Vec::new() };
-    // Pinned only with one worker per CPU: fewer (`RAYON_NUM_THREADS=1` in each of several processes)
-    // would all sit on the first CPUs, more would share CPUs the scheduler could have balanced.
-    let one_per_cpu = rayon_threads_variable().is_none_or(|threads| threads == cpus.len());
-    let placement = if cpus.len() > 1 && one_per_cpu {
-        match pinned_pool_builder(cpus.clone()).build_global() {
-            Ok(()) => ThreadPlacement::Pinned { cpus },
-            Err(_) => ThreadPlacement::Free,
-        }
-    } else {
-        // One CPU (nothing to place) or pinning off: rayon's defaults, built lazily at first use.
-        ThreadPlacement::Free
-    };
-    Ok(PLACEMENT.get_or_init(|| placement).clone())
+    // Rayon's own count: `RAYON_NUM_THREADS`, else the available parallelism (which also counts a
+    // cgroup CPU quota). Pinned only with one worker per allowed CPU: fewer (a quota, or
+    // `RAYON_NUM_THREADS=1` in each of several processes) would all sit on the first CPUs, more would
+    // share CPUs the scheduler could have balanced.
+    let threads =
+        rayon_threads_variable().or_else(|| std::thread::available_parallelism().ok().map(usize::from)).unwrap_or(1);
+    if cpus.len() > 1
+        && threads == cpus.len()
+        && pinned_pool_builder(cpus.clone()).num_threads(threads).build_global().is_ok()
+    {
+        return Ok(ThreadPlacement::Pinned { cpus });
+    }
+    // One CPU, pinning off, another count, or a pool built before: rayon's defaults.
+    Ok(ThreadPlacement::Free)
 }
 
-/// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: one per CPU).
+/// [`configure_global_pool`] for this crate's parallel work (batches, evaluations), its error as a
+/// config error naming the variable.
+pub(crate) fn ensure_global_pool() -> Result<(), EnvError> {
+    configure_global_pool().map(|_| ()).map_err(|reason| EnvError::config(PIN_THREADS_VARIABLE, reason))
+}
+
+/// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: rayon's own).
 fn rayon_threads_variable() -> Option<usize> {
     std::env::var("RAYON_NUM_THREADS").ok()?.parse().ok().filter(|&n| n > 0)
 }

@@ -161,7 +161,8 @@ fn batched_inference_equals_one_at_a_time() {
     let histories: Vec<Vec<[f64; 2]>> =
         (0..7).map(|i| straight_history(10.0 + 3.0 * i as f64, 2.625 + 0.5 * i as f64)).collect();
     let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
-    let batched = gru.predict_batch(&refs, Some(&PAPER_ROAD)).unwrap();
+    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let batched = one_thread.install(|| gru.predict_batch(&refs, Some(&PAPER_ROAD))).unwrap();
     for (h, b) in histories.iter().zip(&batched) {
         let single = gru.predict_batch(&[h.as_slice()], Some(&PAPER_ROAD)).unwrap().remove(0);
         for (p, q) in single.iter().zip(b) {
@@ -197,9 +198,15 @@ fn a_batch_split_over_the_pool_answers_what_one_thread_does() {
             )
         })
     };
-    let one_thread = answers(1);
+    type Answers = (Vec<Vec<[f64; 2]>>, Vec<Vec<[f64; 2]>>, Vec<Vec<[f32; 2]>>);
+    let bits = |(batch, requests, calibrated): Answers| {
+        let wide = batch.iter().chain(&requests).flatten().flatten().map(|v| v.to_bits());
+        let narrow = calibrated.iter().flatten().flatten().map(|v| u64::from(v.to_bits()));
+        wide.chain(narrow).collect::<Vec<u64>>()
+    };
+    let one_thread = bits(answers(1));
     for threads in [2, 3, 5] {
-        assert!(answers(threads) == one_thread, "{threads} threads");
+        assert!(bits(answers(threads)) == one_thread, "{threads} threads");
     }
     let mut with_a_short_one = refs.clone();
     with_a_short_one[17] = &histories[17][..20];

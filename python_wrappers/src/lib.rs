@@ -211,18 +211,27 @@ fn _bench_rust_mpc_solve_us(
     Ok(started.elapsed().as_secs_f64() * 1e6 / repeats.max(1) as f64)
 }
 
+/// The CPUs this module's thread pool is pinned to, worker ``i`` on ``cpus[i % len(cpus)]``, or ``None``
+/// when the scheduler places its workers (``LANECHANGE_PIN_THREADS=0``, one CPU, a ``RAYON_NUM_THREADS``
+/// other than the CPU count, not Linux). Builds the pool if no parallel work has yet (a copy of rayon
+/// private to this extension; vector environments, evaluations and batches build it at their first use,
+/// so that a process forked after the import builds its own). ``ConfigError`` for an invalid variable.
+#[pyfunction]
+fn pinned_cpus() -> PyResult<Option<Vec<usize>>> {
+    match ensure_thread_pool()? {
+        env::threads::ThreadPlacement::Pinned { cpus } => Ok(Some(cpus)),
+        env::threads::ThreadPlacement::Free => Ok(None),
+    }
+}
+
+/// `env::threads::configure_global_pool` for this module's own parallel calls (`Mpc.solve_batch`,
+/// `Gru.predict_batch`), its error a `ConfigError`.
+pub(crate) fn ensure_thread_pool() -> PyResult<env::threads::ThreadPlacement> {
+    env::threads::configure_global_pool().map_err(errors::ConfigError::new_err)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    // Vector environments, evaluations and GRU batches run on this module's own rayon pool (a copy of
-    // rayon private to the extension), built here pinned one worker per CPU (`env::threads`).
-    let placement = env::threads::configure_global_pool().map_err(pyo3::exceptions::PyValueError::new_err)?;
-    m.add(
-        "PINNED_CPUS",
-        match placement {
-            env::threads::ThreadPlacement::Pinned { cpus } => Some(cpus),
-            env::threads::ThreadPlacement::Free => None,
-        },
-    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MAX_RENDER_SIDE", env::agent::MAX_RENDER_SIDE)?;
     m.add("DEFAULT_RENDER_SIZE", env::agent::DEFAULT_RENDER_SIZE)?;
@@ -232,6 +241,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MAX_EPISODE_STEPS", env::agent::MAX_EPISODE_STEPS)?;
     m.add("DEFAULT_EPISODE_STEPS", env::agent::DEFAULT_EPISODE_STEPS)?;
     m.add_function(wrap_pyfunction!(paper_scenario_json, m)?)?;
+    m.add_function(wrap_pyfunction!(pinned_cpus, m)?)?;
     m.add_function(wrap_pyfunction!(driver_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_sim_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(default_agent_config_json, m)?)?;

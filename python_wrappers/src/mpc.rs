@@ -271,6 +271,9 @@ impl PyMpc {
             })
             .collect();
         let pool = self.pool_for(threads)?;
+        if pool.is_none() {
+            crate::ensure_thread_pool()?;
+        }
         // Every row is checked before any is solved: a refused batch changes no row's warm start.
         for (i, request) in requests.iter().enumerate() {
             request.request().validate(&self.config).map_err(|e| request_error(e, Some(i)))?;

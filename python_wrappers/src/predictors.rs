@@ -301,8 +301,20 @@ impl PyGru {
     ) -> PyResult<Bound<'py, PyArray3<f64>>> {
         same_steps(&requests)?;
         let owned: Vec<PyPredictionRequest> = requests.iter().map(|r| (**r).clone()).collect();
+        // On a rayon worker (a Python predictor inside a parallel evaluation) the batch stays on this
+        // thread: waiting for its parts there would run other episodes' jobs, and their Python
+        // predictors, on this stack, under whatever locks the caller holds.
+        let on_a_worker = rayon::current_thread_index().is_some();
+        if !on_a_worker {
+            crate::ensure_thread_pool()?;
+        }
         let answers = py.detach(|| {
-            self.inner.predict_requests(&owned.iter().map(PyPredictionRequest::as_request).collect::<Vec<_>>())
+            let requests = owned.iter().map(PyPredictionRequest::as_request).collect::<Vec<_>>();
+            if on_a_worker {
+                self.inner.predict_requests_on_this_thread(&requests)
+            } else {
+                self.inner.predict_requests(&requests)
+            }
         });
         batch_answer(py, &requests, answers.map_err(predictor_error)?)
     }

@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from lanechange_mpc import bench
 
 
@@ -25,10 +27,11 @@ def test_memory_stays_flat_over_many_episodes() -> None:
 
 def _import_in_a_fresh_process(**variables: str) -> subprocess.CompletedProcess[str]:
     environment = {k: v for k, v in os.environ.items() if k not in ("LANECHANGE_PIN_THREADS", "RAYON_NUM_THREADS")}
-    code = "from lanechange_mpc import _core; print(_core.PINNED_CPUS)"
+    code = "from lanechange_mpc import _core; print(_core.pinned_cpus())"
     return subprocess.run([sys.executable, "-c", code], env={**environment, **variables}, capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="CPU affinity is Linux's")
 def test_the_module_pins_its_pool_one_worker_per_allowed_cpu_unless_told_not_to() -> None:
     cpus = sorted(os.sched_getaffinity(0))
     expected = str(cpus) if len(cpus) > 1 else "None"
@@ -37,4 +40,20 @@ def test_the_module_pins_its_pool_one_worker_per_allowed_cpu_unless_told_not_to(
     assert _import_in_a_fresh_process(RAYON_NUM_THREADS="1").stdout.strip() == "None"
     refused = _import_in_a_fresh_process(LANECHANGE_PIN_THREADS="on")
     assert refused.returncode != 0
-    assert 'ValueError: LANECHANGE_PIN_THREADS must be 0 or 1, got "on"' in refused.stderr
+    assert 'ConfigError: LANECHANGE_PIN_THREADS must be 0 or 1, got "on"' in refused.stderr
+
+
+def test_a_process_forked_after_the_import_runs_a_vector_env() -> None:
+    """The pool is built at the first parallel work, not at the import: a fork's child has no threads of
+    its parent's pool, and must build its own."""
+    code = (
+        "import multiprocessing as mp, numpy as np, gymnasium as gym, lanechange_mpc\n"
+        "def child(q):\n"
+        "    v = gym.make_vec('LaneChangeMPC-v0', num_envs=4, vectorization_mode='vector_entry_point')\n"
+        "    v.reset(seed=0); v.step(np.zeros((4, 2), dtype=np.float32)); q.put('stepped')\n"
+        "if __name__ == '__main__':\n"
+        "    q = mp.get_context('fork').Queue(); p = mp.get_context('fork').Process(target=child, args=(q,))\n"
+        "    p.start(); print(q.get(timeout=60)); p.join(60)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.strip() == "stepped", done.stderr

@@ -164,6 +164,7 @@ impl BatchAgentEnv {
         if config.agents.len() != 1 {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
+        crate::threads::ensure_global_pool()?;
         let slots = (0..num_envs)
             .map(|i| {
                 let mut env = AgentEnv::with_registry(config.clone(), registry_of(registries, i, num_envs)?.clone())?;

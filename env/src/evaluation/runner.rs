@@ -73,6 +73,7 @@ impl Evaluation<'_> {
         on_episode: impl Fn() + Sync,
     ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
+        crate::threads::ensure_global_pool()?;
         let jobs = self.checked_jobs()?;
         // The lowest index of a failed episode: the episodes after it stop, as they cannot change the
         // error reported; those before it run on, and one of them may fail first in seed order.
@@ -112,6 +113,7 @@ impl Evaluation<'_> {
     /// [`run`](Self::run) gives when `answer`'s rows are what the driver's predictor would return.
     pub fn run_in_lockstep(&self, answer: &mut BatchAnswer<'_>) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
+        crate::threads::ensure_global_pool()?;
         let jobs = self.checked_jobs()?;
         let mut metrics = Vec::with_capacity(jobs.len());
         for chunk in jobs.chunks(LOCKSTEP_EPISODES) {

@@ -382,7 +382,10 @@ pub(super) mod tests {
             .map(|s| (0..30).map(|i| [1.5 * i as f64 + s as f64, 1.0 + 0.05 * (i * (s % 7)) as f64]).collect())
             .collect();
         let refs: Vec<&[[f64; 2]]> = histories.iter().map(|h| h.as_slice()).collect();
-        let batch = gru.predict_batch(&refs, Some(&lanes)).expect("valid histories");
+        // On one thread, so that the batch runs as one (a pool splits it, into single histories on a
+        // machine of 21 cores or more).
+        let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a pool");
+        let batch = one_thread.install(|| gru.predict_batch(&refs, Some(&lanes))).expect("valid histories");
         for (history, together) in refs.iter().zip(&batch) {
             let alone = gru.predict_batch(&[history], Some(&lanes)).expect("a valid history");
             let worst = together

@@ -403,6 +403,16 @@ impl GruPredictor {
         over_pool(requests.len(), |part| self.predict_checked_requests(&requests[part]))
     }
 
+    /// [`Self::predict_requests`] on the calling thread only, for a caller that must not wait for other
+    /// threads (one on a pool's worker, under locks that the pool's other jobs may take).
+    pub fn predict_requests_on_this_thread(
+        &self,
+        requests: &[PredictionRequest<'_>],
+    ) -> Result<Vec<Vec<[f64; 2]>>, PredictorError> {
+        requests.iter().try_for_each(|r| self.check_request(r))?;
+        self.predict_checked_requests(requests)
+    }
+
     /// [`Self::predict_requests`] of requests that passed [`Self::check_request`], on this thread.
     fn predict_checked_requests(
         &self,

@@ -13,8 +13,8 @@ __all__ = [
     "MAX_EPISODES",
     "MAX_EPISODE_STEPS",
     "DEFAULT_EPISODE_STEPS",
-    "PINNED_CPUS",
     "paper_scenario_json",
+    "pinned_cpus",
     "driver_names",
     "default_sim_config_json",
     "default_agent_config_json",
@@ -55,14 +55,15 @@ MAX_NUM_ENVS: int
 MAX_EPISODES: int
 MAX_EPISODE_STEPS: int
 DEFAULT_EPISODE_STEPS: int
-#: The CPUs this module's thread pool is pinned to, worker ``i`` on ``PINNED_CPUS[i % len]``; ``None``
-#: when its workers are placed by the scheduler (``LANECHANGE_PIN_THREADS=0``, one CPU, not Linux).
-PINNED_CPUS: list[int] | None
 
 #: ``(name, predictor, mpc config JSON or None, reactive)`` of an MPC driver with a Python predictor.
 _DriverSpec = tuple[str, Any, str | None, bool]
 
 def paper_scenario_json(ev_driver: str = "gru_mpc", steps: int = 11, config_json: str | None = None) -> str: ...
+def pinned_cpus() -> list[int] | None:
+    """The CPUs this module's thread pool is pinned to (worker ``i`` on ``cpus[i % len(cpus)]``), or ``None``
+    when the scheduler places its workers; builds the pool if no parallel work has yet."""
+
 def driver_names() -> list[str]: ...
 def default_sim_config_json() -> str: ...
 def default_agent_config_json() -> str: ...
