@@ -6,7 +6,8 @@ of its page and is replaced whole:
   its held-out twin lanechange_bench_seed10000.json (`--seed 10000`), python_bench.json (`python -m
   lanechange_mpc.bench --steps 20000 --rounds 3 --mpc --copies --out ...`) and batched_predictor.json
   (`python -m lanechange_mpc.bench --batched-predictor --steps 64000 --rounds 5 --out ...`), and for the
-  thread-placement table lanechange_bench_threads.json (`lanechange bench --json`, another host);
+  thread-placement tables lanechange_bench_threads.json (`lanechange bench --json`, another host) and
+  thread_placement.json (`python -m lanechange_mpc.bench --thread-placement --steps 20000 --rounds 10 --out ...`);
 - docs/results.md: the evaluation tables from results/evaluation*/results.csv (`bash
   scripts/evaluations.sh`) and the RL table from results/rl/*/results.csv and run.json (`bash
   scripts/rl_runs.sh` and the DQN command of that page);
@@ -195,6 +196,21 @@ def threads_table(b: dict[str, Any]) -> list[str]:
     ]
 
 
+def python_placement_table(m: dict[str, Any]) -> list[str]:
+    """The Python forms with the pool pinned and left to the scheduler (`python -m lanechange_mpc.bench --thread-placement`)."""
+    pinned, free = m["pinned"], m["free"]
+    return [
+        "| `python -m lanechange_mpc.bench --thread-placement` (steps/s, best of alternating processes) | pool pinned one worker per CPU | left to the scheduler | pinned / scheduler |",
+        "| --- | --- | --- | --- |",
+        f"| `env.step` through `gymnasium.make` | {rate(pinned['single_env_steps_per_s'])} | {rate(free['single_env_steps_per_s'])} | - |",
+        f"| native vector env, 64 envs | {rate(pinned['vector64_steps_per_s'])} | {rate(free['vector64_steps_per_s'])} | "
+        f"{m['vector64_pinned_over_free']:.2f}x |",
+        f"| the same, a {m['pause_s'] * 1000:.0f} ms pause before every step | {rate(pinned['vector64_paused_steps_per_s'])} | "
+        f"{rate(free['vector64_paused_steps_per_s'])} | {m['vector64_paused_pinned_over_free']:.2f}x |",
+        f"| 64-env vector env / single env | {pinned['vector64_over_single']:.2f}x | {free['vector64_over_single']:.2f}x | - |",
+    ]
+
+
 def benchmark_tables() -> list[str]:
     default, heldout = load("benchmarks/lanechange_bench.json"), load("benchmarks/lanechange_bench_seed10000.json")
     return [
@@ -205,6 +221,8 @@ def benchmark_tables() -> list[str]:
         *batched_predictor_table(load("benchmarks/batched_predictor.json")),
         "",
         *threads_table(load("benchmarks/lanechange_bench_threads.json")),
+        "",
+        *python_placement_table(load("benchmarks/thread_placement.json")["thread_placement"]),
     ]
 
 

@@ -57,3 +57,13 @@ def test_a_process_forked_after_the_import_runs_a_vector_env() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.stdout.strip() == "stepped", done.stderr
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2, reason="pinning needs 2 CPUs")
+def test_the_thread_placement_measurement_runs_each_placement_in_its_own_process() -> None:
+    measured = bench.main(["--thread-placement", "--steps", "64", "--rounds", "1"])["thread_placement"]
+    assert measured["pinned"]["pinned_cpus"] == sorted(os.sched_getaffinity(0))
+    assert measured["free"]["pinned_cpus"] is None
+    for row in (measured["pinned"], measured["free"]):
+        assert row["vector64_steps_per_s"] > 0 and row["vector64_paused_steps_per_s"] > 0 and row["single_env_steps_per_s"] > 0
+    assert measured["vector64_pinned_over_free"] == measured["pinned"]["vector64_steps_per_s"] / measured["free"]["vector64_steps_per_s"]

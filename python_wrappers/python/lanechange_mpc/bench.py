@@ -12,7 +12,10 @@ path per EV call beyond the predictor's own time, and a 501-episode evaluation w
 constant-velocity predictor against the built-in ``cv_mpc``. ``--batched-predictor`` measures instead
 (alone, ``batched_predictor`` key) native vector envs of 8 and 64 environments whose TV-MPC runs on a
 shared numpy constant-velocity predictor, asked once per sub-environment (``predict``) against once per
-step (``predict_batch``), interleaved, and a 501-episode evaluation of the same two. ``--out`` also writes the JSON to a file.
+step (``predict_batch``), interleaved, and a 501-episode evaluation of the same two. ``--thread-placement``
+measures instead (alone, ``thread_placement`` key) the single env and the 64-env native vector env, back
+to back and with a 2 ms pause before every vector step, with the thread pool pinned one worker per CPU
+and left to the scheduler (child processes, alternating). ``--out`` also writes the JSON to a file.
 """
 
 from __future__ import annotations
@@ -45,16 +48,21 @@ def timed_random_steps(env: gym.Env, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def timed_vector_steps(venv: Any, steps: int) -> float:
-    """Steps/s of a vector env (Gymnasium's or SB3's) driven by uniformly random float32 actions."""
+def timed_vector_steps(venv: Any, steps: int, pause_s: float = 0.0) -> float:
+    """Steps/s of a vector env (Gymnasium's or SB3's) driven by uniformly random float32 actions; with
+    ``pause_s``, a sleep that long before every step (a policy's forward pass), not counted."""
     num_envs = venv.num_envs
     venv.reset(seed=0) if isinstance(venv, gym.vector.VectorEnv) else venv.reset()
     rng = np.random.default_rng(0)
     batches = [rng.uniform(-1.0, 1.0, size=(num_envs, 2)).astype(np.float32) for _ in range(max(1, steps // num_envs))]
-    start = time.perf_counter()
+    stepping = 0.0
     for actions in batches:
+        if pause_s:
+            time.sleep(pause_s)
+        start = time.perf_counter()
         venv.step(actions)
-    return len(batches) * num_envs / (time.perf_counter() - start)
+        stepping += time.perf_counter() - start
+    return len(batches) * num_envs / stepping
 
 
 def _core_steps_us(env: Any, steps: int) -> float:
@@ -123,6 +131,53 @@ def throughput(steps: int, rounds: int) -> dict[str, Any]:
         "vector64_minimal_over_single": best["vector64_minimal"] / single,
         "step_profile": profile,
     }
+
+
+#: The pause before every step of the paused vector-env measurement, seconds (as in ``lanechange bench``).
+PLACEMENT_PAUSE_S = 0.002
+
+
+def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
+    """The single env and the 64-env native vector env, back to back and with a pause before every
+    step, in child processes whose pool is pinned (``LANECHANGE_PIN_THREADS=1``) or left to the
+    scheduler (``0``): the pool is built once per process, so each placement needs its own. The children
+    alternate over ``rounds`` and the best round of each counts."""
+    import os
+    import subprocess
+    import sys
+
+    inherited = {k: v for k, v in os.environ.items() if k not in ("LANECHANGE_PIN_THREADS", "RAYON_NUM_THREADS")}
+    code = f"from lanechange_mpc import bench; bench._placement_child({steps})"
+    best: dict[str, dict[str, Any]] = {"pinned": {}, "free": {}}
+    for _ in range(rounds):
+        for name, flag in (("pinned", "1"), ("free", "0")):
+            child = subprocess.run(
+                [sys.executable, "-c", code], env={**inherited, "LANECHANGE_PIN_THREADS": flag}, capture_output=True, text=True, check=True
+            )
+            for key, value in json.loads(child.stdout).items():
+                best[name][key] = max(best[name].get(key, 0.0), value) if isinstance(value, float) else value
+    for row in best.values():
+        row["vector64_over_single"] = row["vector64_steps_per_s"] / row["single_env_steps_per_s"]
+    pinned, free = best["pinned"], best["free"]
+    return {
+        **best,
+        "pause_s": PLACEMENT_PAUSE_S,
+        "vector64_pinned_over_free": pinned["vector64_steps_per_s"] / free["vector64_steps_per_s"],
+        "vector64_paused_pinned_over_free": pinned["vector64_paused_steps_per_s"] / free["vector64_paused_steps_per_s"],
+    }
+
+
+def _placement_child(steps: int) -> None:
+    """One child of :func:`thread_placement_measurements`: prints its rates as JSON."""
+    from lanechange_mpc import _core
+
+    single = timed_random_steps(gym.make("LaneChangeMPC-v0"), steps)
+    venv = gym.make_vec("LaneChangeMPC-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    vector = timed_vector_steps(venv, max(steps, 500 * 64))
+    # Fewer paused steps: each waits PLACEMENT_PAUSE_S first.
+    paused = timed_vector_steps(venv, 100 * 64, pause_s=PLACEMENT_PAUSE_S)
+    rates = {"single_env_steps_per_s": single, "vector64_steps_per_s": vector, "vector64_paused_steps_per_s": paused}
+    print(json.dumps({"pinned_cpus": _core.pinned_cpus(), **rates}))
 
 
 def highway_env_steps_per_s(steps: int) -> float | None:
@@ -394,8 +449,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument(
         "--batched-predictor", action="store_true", help="measure only vector envs on a user predictor asked per sub-environment vs per step"
     )
+    parser.add_argument(
+        "--thread-placement", action="store_true", help="measure only the single and 64-env vector env with the pool pinned and left to the scheduler"
+    )
     parser.add_argument("--out", type=writable_path, default=None, help="also write the JSON to this file (checked before the run)")
     args = parser.parse_args(argv)
+    if args.thread_placement:
+        return _report({"thread_placement": thread_placement_measurements(args.steps, max(1, args.rounds))}, args.out)
     if args.batched_predictor:
         return _report({"batched_predictor": batched_predictor_measurements(args.steps, max(1, args.rounds))}, args.out)
     result = throughput(args.steps, max(1, args.rounds))
