@@ -191,7 +191,8 @@ def threads_table(b: dict[str, Any]) -> list[str]:
         f"{cell('batch64_paused_step_us_per_env_2_pinned_threads', 'batch64_paused_speedup_2_pinned_over_1')} |",
         f"| the same 64 envs as two independent 32-env batches on two OS threads | - | "
         f"{cell('batch64_step_us_per_env_two_independent_halves', 'batch64_speedup_two_independent_halves_over_1')} | - |",
-        f"| GRU predictions, batch 64, `{b['gru_kernels']}` | {us(b['gru_batch64_us_per_sample'])} | - | "
+        f"| GRU predictions, batch 64, `{b['gru_kernels']}`, each batch after a 2 ms pause | {us(b['gru_batch64_us_per_sample'])} | "
+        f"{cell('gru_batch64_2_free_threads_us_per_sample', 'gru_batch64_speedup_2_free_over_1')} | "
         f"{cell('gru_batch64_2_threads_us_per_sample', 'gru_batch64_speedup_2_over_1')} |",
     ]
 
@@ -199,10 +200,12 @@ def threads_table(b: dict[str, Any]) -> list[str]:
 def python_placement_table(m: dict[str, Any]) -> list[str]:
     """The Python forms with the pool pinned and left to the scheduler (`python -m lanechange_mpc.bench --thread-placement`)."""
     pinned, free = m["pinned"], m["free"]
+    assert pinned["pinned_cpus"], "the pinned column's pool was not pinned"
     return [
         "| `python -m lanechange_mpc.bench --thread-placement` (steps/s, best of alternating processes) | pool pinned one worker per CPU | left to the scheduler | pinned / scheduler |",
         "| --- | --- | --- | --- |",
-        f"| `env.step` through `gymnasium.make` | {rate(pinned['single_env_steps_per_s'])} | {rate(free['single_env_steps_per_s'])} | - |",
+        f"| `env.step` through `gymnasium.make` (runs no pool: its ratio is the host's noise) | {rate(pinned['single_env_steps_per_s'])} | "
+        f"{rate(free['single_env_steps_per_s'])} | {m['single_env_pinned_over_free']:.2f}x |",
         f"| native vector env, 64 envs | {rate(pinned['vector64_steps_per_s'])} | {rate(free['vector64_steps_per_s'])} | "
         f"{m['vector64_pinned_over_free']:.2f}x |",
         f"| the same, a {m['pause_s'] * 1000:.0f} ms pause before every step | {rate(pinned['vector64_paused_steps_per_s'])} | "

@@ -36,9 +36,16 @@ pub enum ThreadPlacement {
 /// Builds rayon's global pool once per process, pinned as the module doc says, and returns how its
 /// workers are placed (the same answer on every later call). Entry points call it just before their
 /// first parallel work, not at start-up: a pool's threads do not survive a `fork`, and a process forked
-/// from one that only imported the module must still be able to build its own. An invalid
-/// `LANECHANGE_PIN_THREADS` is an error naming it; the pool is then left to rayon's defaults.
+/// from one that only imported the module must still be able to build its own (one forked after the
+/// first parallel work cannot: fork before it, or start children with `spawn`). An invalid
+/// `LANECHANGE_PIN_THREADS` is an error naming it, given again by every later call. A GRU batch run
+/// before any entry point (the predictor crate alone) builds rayon's default pool instead.
 pub fn configure_global_pool() -> Result<ThreadPlacement, String> {
+    placement().map_err(|reason| format!("{PIN_THREADS_VARIABLE} {reason}"))
+}
+
+/// The outcome of the one build, its error without the variable's name.
+fn placement() -> Result<ThreadPlacement, String> {
     static PLACEMENT: OnceLock<Result<ThreadPlacement, String>> = OnceLock::new();
     PLACEMENT.get_or_init(build_global_pool).clone()
 }
@@ -47,15 +54,10 @@ fn build_global_pool() -> Result<ThreadPlacement, String> {
     let pin = match std::env::var(PIN_THREADS_VARIABLE).as_deref() {
         Err(_) | Ok("1") => true,
         Ok("0") => false,
-        Ok(other) => return Err(format!("{PIN_THREADS_VARIABLE} must be 0 or 1, got {other:?}")),
+        Ok(other) => return Err(format!("must be 0 or 1, got {other:?}")),
     };
     let cpus = if pin { allowed_cpus() } else { Vec::new() };
-    // Rayon's own count: `RAYON_NUM_THREADS`, else the available parallelism (which also counts a
-    // cgroup CPU quota). Pinned only with one worker per allowed CPU: fewer (a quota, or
-    // `RAYON_NUM_THREADS=1` in each of several processes) would all sit on the first CPUs, more would
-    // share CPUs the scheduler could have balanced.
-    let threads =
-        rayon_threads_variable().or_else(|| std::thread::available_parallelism().ok().map(usize::from)).unwrap_or(1);
+    let threads = rayon_thread_count();
     if cpus.len() > 1
         && threads == cpus.len()
         && pinned_pool_builder(cpus.clone()).num_threads(threads).build_global().is_ok()
@@ -66,13 +68,28 @@ fn build_global_pool() -> Result<ThreadPlacement, String> {
     Ok(ThreadPlacement::Free)
 }
 
+/// Whether [`configure_global_pool`] pins by default in this process: more than one allowed CPU and
+/// rayon's thread count equal to their number (pinned only with one worker per allowed CPU: fewer, a
+/// cgroup quota or `RAYON_NUM_THREADS=1` in each of several processes, would all sit on the first
+/// CPUs, more would share CPUs the scheduler could have balanced).
+pub fn pins_by_default() -> bool {
+    let cpus = allowed_cpus().len();
+    cpus > 1 && rayon_thread_count() == cpus
+}
+
+/// Rayon's own count: `RAYON_NUM_THREADS`, else the available parallelism (which also counts a cgroup
+/// CPU quota).
+fn rayon_thread_count() -> usize {
+    rayon_threads_variable().or_else(|| std::thread::available_parallelism().ok().map(usize::from)).unwrap_or(1)
+}
+
 /// [`configure_global_pool`] for this crate's parallel work (batches, evaluations), its error as a
 /// config error naming the variable.
 pub(crate) fn ensure_global_pool() -> Result<(), EnvError> {
-    configure_global_pool().map(|_| ()).map_err(|reason| EnvError::config(PIN_THREADS_VARIABLE, reason))
+    placement().map(|_| ()).map_err(|reason| EnvError::config(PIN_THREADS_VARIABLE, reason))
 }
 
-/// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: rayon's own).
+/// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: none).
 fn rayon_threads_variable() -> Option<usize> {
     std::env::var("RAYON_NUM_THREADS").ok()?.parse().ok().filter(|&n| n > 0)
 }

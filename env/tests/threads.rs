@@ -1,7 +1,7 @@
 //! The process's rayon pool as the entry points build it: one worker per allowed CPU, each pinned to its
 //! own. Alone in its binary, so that nothing builds rayon's global pool before the test does.
 
-use env::threads::{allowed_cpus, configure_global_pool, ThreadPlacement, PIN_THREADS_VARIABLE};
+use env::threads::{allowed_cpus, configure_global_pool, pins_by_default, ThreadPlacement, PIN_THREADS_VARIABLE};
 
 #[test]
 fn the_global_pool_has_one_pinned_worker_per_allowed_cpu() {
@@ -10,8 +10,8 @@ fn the_global_pool_has_one_pinned_worker_per_allowed_cpu() {
     }
     let placement = configure_global_pool().expect("no invalid variable set");
     let cpus = allowed_cpus();
-    if cpus.len() < 2 {
-        assert_eq!(placement, ThreadPlacement::Free);
+    if !pins_by_default() {
+        assert_eq!(placement, ThreadPlacement::Free, "one CPU, or a quota of fewer than {}", cpus.len());
         return;
     }
     assert_eq!(placement, ThreadPlacement::Pinned { cpus: cpus.clone() });
@@ -37,7 +37,7 @@ fn the_variables_choose_the_placement() {
         let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
         stdout.lines().find_map(|l| l.strip_prefix("placement: ").map(str::to_owned)).unwrap_or(stdout)
     };
-    let pinned = if cpus.len() > 1 {
+    let pinned = if pins_by_default() {
         format!("{:?}", Ok::<_, String>(ThreadPlacement::Pinned { cpus: cpus.clone() }))
     } else {
         format!("{:?}", Ok::<_, String>(ThreadPlacement::Free))

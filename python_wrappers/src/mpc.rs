@@ -271,7 +271,11 @@ impl PyMpc {
             })
             .collect();
         let pool = self.pool_for(threads)?;
-        if pool.is_none() {
+        // On a rayon worker (a Python predictor inside a parallel evaluation) the default batch stays on
+        // this thread, as `Gru.predict_batch`'s does: waiting for its parts there would run other
+        // episodes' jobs on this stack while it holds this object's rows.
+        let on_a_worker = rayon::current_thread_index().is_some();
+        if pool.is_none() && !on_a_worker {
             crate::ensure_thread_pool()?;
         }
         // Every row is checked before any is solved: a refused batch changes no row's warm start.
@@ -286,7 +290,11 @@ impl PyMpc {
             rows.iter_mut().for_each(Mpc::reset);
         }
         let rows = &mut *rows;
+        let on_this_thread = on_a_worker && pool.is_none();
         let mut solve_all = move || -> Result<Vec<MpcSolution>, controller::ControllerError> {
+            if on_this_thread {
+                return rows.iter_mut().zip(&requests).map(|(mpc, r)| r.solve(mpc)).collect();
+            }
             rows.par_iter_mut().with_min_len(PROBLEMS_PER_TASK).zip(&requests).map(|(mpc, r)| r.solve(mpc)).collect()
         };
         let solutions = py.detach(move || match &pool {

@@ -93,9 +93,12 @@ struct BenchResult {
     /// 64 GRU predictions at once, per prediction, on one thread.
     gru_batch64_us_per_sample: f64,
     /// The same batch split over a rayon pool of 2 pinned threads (`GruPredictor::predict_batch` splits
-    /// over the pool it runs in), per prediction, and the 1-thread time over it.
+    /// over the pool it runs in), per prediction, and the 1-thread time over it; then on 2 threads
+    /// placed by the scheduler. Each batch runs after a 2 ms pause (as the paused batch steps).
     gru_batch64_2_threads_us_per_sample: f64,
     gru_batch64_speedup_2_over_1: f64,
+    gru_batch64_2_free_threads_us_per_sample: f64,
+    gru_batch64_speedup_2_free_over_1: f64,
     /// The same two on the portable kernels, interleaved with the run-time ones.
     gru_portable_us: f64,
     gru_portable_batch64_us_per_sample: f64,
@@ -323,10 +326,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     bar.inc(reps as u64);
     // GRU inference on the TV histories of the paper scenario's first step, one and 64 at a time, on the
     // run-time kernels and the portable ones, interleaved; the batch on one thread (what a core does)
-    // and, on the run-time kernels, on two.
+    // and, on the run-time kernels, on two pinned and two placed by the scheduler, each batch after a
+    // pause.
     let gru_pools = [
         rayon::ThreadPoolBuilder::new().num_threads(1).build()?,
         env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(2).build()?,
+        rayon::ThreadPoolBuilder::new().num_threads(2).build()?,
     ];
     let gru = GruPredictor::shipped();
     let portable =
@@ -335,7 +340,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let batch: Vec<&[[f64; 2]]> = vec![history.as_slice(); 64];
     let lanes = LaneLayout::default();
     let mut gru_times = [Vec::with_capacity(reps), Vec::with_capacity(reps)];
-    let mut batch_times = [Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16), Vec::with_capacity(reps / 16)];
+    let mut batch_times: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(reps / 16));
     for i in 0..reps {
         for (model, times) in [&gru, &portable].into_iter().zip(&mut gru_times) {
             let t = Instant::now();
@@ -343,8 +348,12 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             times.push(microseconds(t.elapsed()));
         }
         if i % 16 == 0 {
-            let runs = [(&gru, &gru_pools[0]), (&portable, &gru_pools[0]), (&gru, &gru_pools[1])];
+            let runs =
+                [(&gru, &gru_pools[0]), (&portable, &gru_pools[0]), (&gru, &gru_pools[1]), (&gru, &gru_pools[2])];
             for ((model, pool), times) in runs.into_iter().zip(&mut batch_times) {
+                // Every batch after the same idle gap, so that no pool finds the other CPU still awake
+                // from the run before it.
+                std::thread::sleep(BATCH_PAUSE);
                 let t = Instant::now();
                 pool.install(|| model.predict_batch(&batch, Some(&lanes)))?;
                 times.push(microseconds(t.elapsed()) / 64.0);
@@ -400,6 +409,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         gru_batch64_us_per_sample: median(&batch_times[0]),
         gru_batch64_2_threads_us_per_sample: median(&batch_times[2]),
         gru_batch64_speedup_2_over_1: median(&batch_times[0]) / median(&batch_times[2]),
+        gru_batch64_2_free_threads_us_per_sample: median(&batch_times[3]),
+        gru_batch64_speedup_2_free_over_1: median(&batch_times[0]) / median(&batch_times[3]),
         gru_portable_us: median(&gru_times[1]),
         gru_portable_batch64_us_per_sample: median(&batch_times[1]),
         repetitions: reps,
@@ -485,11 +496,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.gru_us, r.gru_kernels, r.gru_portable_us
         );
         println!(
-            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; on 2 threads {:.1} us ({:.2}x)",
+            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; on 2 pinned threads {:.1} us ({:.2}x), on 2 {:.1} us ({:.2}x)",
             r.gru_batch64_us_per_sample,
             r.gru_portable_batch64_us_per_sample,
             r.gru_batch64_2_threads_us_per_sample,
-            r.gru_batch64_speedup_2_over_1
+            r.gru_batch64_speedup_2_over_1,
+            r.gru_batch64_2_free_threads_us_per_sample,
+            r.gru_batch64_speedup_2_free_over_1
         );
     }
     Ok(())

@@ -214,6 +214,7 @@ impl BatchAgentEnv {
                 format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len()),
             ));
         }
+        crate::threads::ensure_global_pool()?;
         let count = snapshot.slots.len();
         let slots = snapshot
             .slots

@@ -141,7 +141,9 @@ def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
     """The single env and the 64-env native vector env, back to back and with a pause before every
     step, in child processes whose pool is pinned (``LANECHANGE_PIN_THREADS=1``) or left to the
     scheduler (``0``): the pool is built once per process, so each placement needs its own. The children
-    alternate over ``rounds`` and the best round of each counts."""
+    alternate over ``rounds`` (which goes first alternating too) and the best round of each counts. A
+    pinned child whose pool could not be pinned (one CPU, a CPU quota) is an error: there would be
+    nothing to compare."""
     import os
     import subprocess
     import sys
@@ -149,22 +151,43 @@ def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
     inherited = {k: v for k, v in os.environ.items() if k not in ("LANECHANGE_PIN_THREADS", "RAYON_NUM_THREADS")}
     code = f"from lanechange_mpc import bench; bench._placement_child({steps})"
     best: dict[str, dict[str, Any]] = {"pinned": {}, "free": {}}
-    for _ in range(rounds):
-        for name, flag in (("pinned", "1"), ("free", "0")):
+    placements = [("pinned", "1"), ("free", "0")]
+    for round_index in range(rounds):
+        for name, flag in placements[:: 1 if round_index % 2 == 0 else -1]:
             child = subprocess.run(
-                [sys.executable, "-c", code], env={**inherited, "LANECHANGE_PIN_THREADS": flag}, capture_output=True, text=True, check=True
+                [sys.executable, "-c", code], env={**inherited, "LANECHANGE_PIN_THREADS": flag}, capture_output=True, text=True, timeout=1800
             )
-            for key, value in json.loads(child.stdout).items():
+            if child.returncode != 0:
+                raise RuntimeError(f"the {name} child failed:\n{child.stderr}")
+            measured = json.loads(child.stdout.strip().splitlines()[-1])
+            for key, value in measured.items():
                 best[name][key] = max(best[name].get(key, 0.0), value) if isinstance(value, float) else value
+    if best["pinned"]["pinned_cpus"] is None:
+        raise RuntimeError("the pinned child's pool is not pinned (one CPU, or a CPU quota): nothing to compare")
     for row in best.values():
         row["vector64_over_single"] = row["vector64_steps_per_s"] / row["single_env_steps_per_s"]
     pinned, free = best["pinned"], best["free"]
     return {
         **best,
+        "host": _host(),
+        "steps": steps,
+        "rounds": rounds,
         "pause_s": PLACEMENT_PAUSE_S,
         "vector64_pinned_over_free": pinned["vector64_steps_per_s"] / free["vector64_steps_per_s"],
         "vector64_paused_pinned_over_free": pinned["vector64_paused_steps_per_s"] / free["vector64_paused_steps_per_s"],
+        "single_env_pinned_over_free": pinned["single_env_steps_per_s"] / free["single_env_steps_per_s"],
     }
+
+
+def _host() -> dict[str, Any]:
+    """The CPU a measurement ran on (its model and whether it has AVX-512), as Linux reports it."""
+    try:
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return {"cpu_model": None, "avx512": None}
+    fields = dict(line.split(":", 1) for line in cpuinfo.splitlines() if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    return {"cpu_model": fields.get("model name"), "avx512": "avx512f" in fields.get("flags", "").split()}
 
 
 def _placement_child(steps: int) -> None:
