@@ -192,8 +192,8 @@ def threads_table(b: dict[str, Any]) -> list[str]:
         f"| the same 64 envs as two independent 32-env batches on two OS threads | - | "
         f"{cell('batch64_step_us_per_env_two_independent_halves', 'batch64_speedup_two_independent_halves_over_1')} | - |",
         f"| GRU predictions, batch 64, `{b['gru_kernels']}`, each batch after a 2 ms pause | {us(b['gru_batch64_us_per_sample'])} | "
-        f"{cell('gru_batch64_2_free_threads_us_per_sample', 'gru_batch64_speedup_2_free_over_1')} | "
-        f"{cell('gru_batch64_2_threads_us_per_sample', 'gru_batch64_speedup_2_over_1')} |",
+        f"{cell('gru_batch64_2_threads_us_per_sample', 'gru_batch64_speedup_2_over_1')} | "
+        f"{cell('gru_batch64_2_pinned_threads_us_per_sample', 'gru_batch64_speedup_2_pinned_over_1')} |",
     ]
 
 

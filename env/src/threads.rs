@@ -6,7 +6,7 @@
 //! On a Linux guest this project runs on, the scheduler then queues that worker behind the busy thread
 //! on the waker's CPU instead of the idle one, so after an idle gap of a few milliseconds (a policy's
 //! forward pass between two steps) the whole step ran on one core; pinned, the worker can only wake
-//! on its own CPU (docs/benchmarks.md, "The batch"). EnvPool offers the same binding
+//! on its own CPU (docs/benchmarks.md, "Thread placement"). EnvPool offers the same binding
 //! (`thread_affinity_offset`).
 //!
 //! What pinning costs: threads a worker starts inherit its one-CPU mask (a Python predictor's own
@@ -56,25 +56,27 @@ fn build_global_pool() -> Result<ThreadPlacement, String> {
         Ok("0") => false,
         Ok(other) => return Err(format!("must be 0 or 1, got {other:?}")),
     };
-    let cpus = if pin { allowed_cpus() } else { Vec::new() };
-    let threads = rayon_thread_count();
-    if cpus.len() > 1
-        && threads == cpus.len()
-        && pinned_pool_builder(cpus.clone()).num_threads(threads).build_global().is_ok()
+    let cpus = allowed_cpus();
+    if pin
+        && one_worker_per_cpu(&cpus)
+        && pinned_pool_builder(cpus.clone()).num_threads(cpus.len()).build_global().is_ok()
     {
         return Ok(ThreadPlacement::Pinned { cpus });
     }
-    // One CPU, pinning off, another count, or a pool built before: rayon's defaults.
+    // Pinning off, one CPU, another count, or a pool built before: rayon's defaults.
     Ok(ThreadPlacement::Free)
 }
 
-/// Whether [`configure_global_pool`] pins by default in this process: more than one allowed CPU and
-/// rayon's thread count equal to their number (pinned only with one worker per allowed CPU: fewer, a
-/// cgroup quota or `RAYON_NUM_THREADS=1` in each of several processes, would all sit on the first
-/// CPUs, more would share CPUs the scheduler could have balanced).
+/// Whether [`configure_global_pool`] pins by default in this process.
 pub fn pins_by_default() -> bool {
-    let cpus = allowed_cpus().len();
-    cpus > 1 && rayon_thread_count() == cpus
+    one_worker_per_cpu(&allowed_cpus())
+}
+
+/// Whether the pool would have one worker per CPU of `cpus`, and more than one: pinned only then, as
+/// fewer workers (a cgroup quota, or `RAYON_NUM_THREADS=1` in each of several processes) would all sit
+/// on the first CPUs and more would share CPUs the scheduler could have balanced.
+fn one_worker_per_cpu(cpus: &[usize]) -> bool {
+    cpus.len() > 1 && rayon_thread_count() == cpus.len()
 }
 
 /// Rayon's own count: `RAYON_NUM_THREADS`, else the available parallelism (which also counts a cgroup

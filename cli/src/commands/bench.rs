@@ -92,13 +92,14 @@ struct BenchResult {
     gru_us: f64,
     /// 64 GRU predictions at once, per prediction, on one thread.
     gru_batch64_us_per_sample: f64,
-    /// The same batch split over a rayon pool of 2 pinned threads (`GruPredictor::predict_batch` splits
-    /// over the pool it runs in), per prediction, and the 1-thread time over it; then on 2 threads
-    /// placed by the scheduler. Each batch runs after a 2 ms pause (as the paused batch steps).
+    /// The same batch split over a rayon pool of 2 threads placed by the scheduler
+    /// (`GruPredictor::predict_batch` splits over the pool it runs in), per prediction, and the 1-thread
+    /// time over it; then on 2 threads pinned one per CPU. Each batch runs after a 2 ms pause (as the
+    /// paused batch steps).
     gru_batch64_2_threads_us_per_sample: f64,
     gru_batch64_speedup_2_over_1: f64,
-    gru_batch64_2_free_threads_us_per_sample: f64,
-    gru_batch64_speedup_2_free_over_1: f64,
+    gru_batch64_2_pinned_threads_us_per_sample: f64,
+    gru_batch64_speedup_2_pinned_over_1: f64,
     /// The same two on the portable kernels, interleaved with the run-time ones.
     gru_portable_us: f64,
     gru_portable_batch64_us_per_sample: f64,
@@ -215,6 +216,16 @@ fn time_simulation(config: SimConfig, reps: usize) -> anyhow::Result<Vec<f64>> {
     Ok(step_times)
 }
 
+/// A rayon pool of `threads` workers placed by the scheduler.
+fn pool(threads: usize) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build()
+}
+
+/// A rayon pool of `threads` workers pinned one per allowed CPU, as the entry points' pool is.
+fn pinned_pool(threads: usize) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+    env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(threads).build()
+}
+
 /// Per-environment times of 64-environment batch steps, medians over rounds (see [`time_batch`]).
 struct BatchTimes {
     one_thread: f64,
@@ -239,9 +250,7 @@ const BATCH_PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
 fn time_batch(rounds: usize, steps: usize) -> anyhow::Result<BatchTimes> {
     const ENVS: usize = 64;
     let config = AgentEnvConfig::default();
-    let pool = |n: usize| rayon::ThreadPoolBuilder::new().num_threads(n).build();
-    let pinned = env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(2).build()?;
-    let pools = [pool(1)?, pool(2)?, pinned];
+    let pools = [pool(1)?, pool(2)?, pinned_pool(2)?];
     let batch_of = |n: usize| -> anyhow::Result<BatchAgentEnv> {
         let mut batch = BatchAgentEnv::new(&config, n, AutoresetMode::NextStep, &[DriverRegistry::new()])?;
         batch.reset(Some(&(0..n as u64).collect::<Vec<_>>()))?;
@@ -328,11 +337,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     // run-time kernels and the portable ones, interleaved; the batch on one thread (what a core does)
     // and, on the run-time kernels, on two pinned and two placed by the scheduler, each batch after a
     // pause.
-    let gru_pools = [
-        rayon::ThreadPoolBuilder::new().num_threads(1).build()?,
-        env::threads::pinned_pool_builder(env::threads::allowed_cpus()).num_threads(2).build()?,
-        rayon::ThreadPoolBuilder::new().num_threads(2).build()?,
-    ];
+    let gru_pools = [pool(1)?, pool(2)?, pinned_pool(2)?];
     let gru = GruPredictor::shipped();
     let portable =
         gru.clone().with_kernel_path(predictor::KernelPath::Portable).expect("the portable path runs anywhere");
@@ -409,8 +414,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         gru_batch64_us_per_sample: median(&batch_times[0]),
         gru_batch64_2_threads_us_per_sample: median(&batch_times[2]),
         gru_batch64_speedup_2_over_1: median(&batch_times[0]) / median(&batch_times[2]),
-        gru_batch64_2_free_threads_us_per_sample: median(&batch_times[3]),
-        gru_batch64_speedup_2_free_over_1: median(&batch_times[0]) / median(&batch_times[3]),
+        gru_batch64_2_pinned_threads_us_per_sample: median(&batch_times[3]),
+        gru_batch64_speedup_2_pinned_over_1: median(&batch_times[0]) / median(&batch_times[3]),
         gru_portable_us: median(&gru_times[1]),
         gru_portable_batch64_us_per_sample: median(&batch_times[1]),
         repetitions: reps,
@@ -496,13 +501,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.gru_us, r.gru_kernels, r.gru_portable_us
         );
         println!(
-            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; on 2 pinned threads {:.1} us ({:.2}x), on 2 {:.1} us ({:.2}x)",
+            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; after a 2 ms pause on 2 threads {:.1} us ({:.2}x), on 2 pinned {:.1} us ({:.2}x)",
             r.gru_batch64_us_per_sample,
             r.gru_portable_batch64_us_per_sample,
             r.gru_batch64_2_threads_us_per_sample,
             r.gru_batch64_speedup_2_over_1,
-            r.gru_batch64_2_free_threads_us_per_sample,
-            r.gru_batch64_speedup_2_free_over_1
+            r.gru_batch64_2_pinned_threads_us_per_sample,
+            r.gru_batch64_speedup_2_pinned_over_1
         );
     }
     Ok(())
