@@ -13,6 +13,9 @@ pub enum EnvError {
     /// `step` called before `reset`, after the episode ended, or on a batch whose last step or reset failed.
     #[error("{0}")]
     State(String),
+    /// The thread pool cannot serve this process (an invalid setting, or a fork after it was built).
+    #[error("{0}")]
+    ThreadPool(crate::threads::PoolError),
     /// A driver that failed; `origin` is the error its predictor raised, if any.
     #[error("{vehicle} driver failed: {reason}")]
     Driver { vehicle: String, reason: String, origin: Option<predictor::ErrorOrigin> },
@@ -48,6 +51,7 @@ impl EnvError {
                 reason: format!("{reason}; {note}"),
                 origin,
             },
+            Self::ThreadPool(_) => self,
         }
     }
 
@@ -62,6 +66,7 @@ impl EnvError {
             Self::InvalidAction { vehicle, reason } => Self::InvalidAction { vehicle, reason: change(reason) },
             Self::State(reason) => Self::State(change(reason)),
             Self::Driver { vehicle, reason, origin } => Self::Driver { vehicle, reason: change(reason), origin },
+            Self::ThreadPool(_) => self,
         }
     }
 

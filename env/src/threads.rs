@@ -33,28 +33,53 @@ pub enum ThreadPlacement {
     Free,
 }
 
+/// Why the pool cannot serve this process.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PoolError {
+    /// `LANECHANGE_PIN_THREADS` is neither `0` nor `1`.
+    #[error("environment variable {PIN_THREADS_VARIABLE} must be 0 or 1, got {value:?}")]
+    InvalidSetting { value: String },
+    /// This process was forked from the one that built the pool, whose threads a fork does not copy.
+    #[error(
+        "this process was forked from process {built_in} after that one had started its thread pool, whose \
+         threads a fork does not copy: parallel work here would wait for them forever. Fork before the \
+         first parallel work (a vector environment of {POOL_MIN_ENVS} or more sub-environments, an \
+         evaluation, a batch of predictions or MPC problems, `pinned_cpus()`), or start processes with \
+         multiprocessing's \"spawn\" or \"forkserver\""
+    )]
+    Forked { built_in: u32 },
+}
+
+/// The smallest vector environment that steps on the pool (smaller ones step on the calling thread).
+pub const POOL_MIN_ENVS: usize = 16;
+
 /// Builds rayon's global pool once per process, pinned as the module doc says, and returns how its
 /// workers are placed (the same answer on every later call). Entry points call it just before their
 /// first parallel work, not at start-up: a pool's threads do not survive a `fork`, and a process forked
-/// from one that only imported the module must still be able to build its own (one forked after the
-/// first parallel work cannot: fork before it, or start children with `spawn`). An invalid
-/// `LANECHANGE_PIN_THREADS` is an error naming it, given again by every later call. A GRU batch run
-/// before any entry point (the predictor crate alone) builds rayon's default pool instead.
-pub fn configure_global_pool() -> Result<ThreadPlacement, String> {
-    placement().map_err(|reason| format!("{PIN_THREADS_VARIABLE} {reason}"))
+/// from one that only imported the module must still be able to build its own. In a process forked
+/// after the build it is [`PoolError::Forked`] (rather than parallel work that would never end); an
+/// invalid `LANECHANGE_PIN_THREADS` is [`PoolError::InvalidSetting`], given again by every later call.
+/// A GRU batch run before any entry point (the predictor crate alone) builds rayon's default pool
+/// instead.
+pub fn configure_global_pool() -> Result<ThreadPlacement, PoolError> {
+    global_placement().cloned()
 }
 
-/// The outcome of the one build, its error without the variable's name.
-fn placement() -> Result<ThreadPlacement, String> {
-    static PLACEMENT: OnceLock<Result<ThreadPlacement, String>> = OnceLock::new();
-    PLACEMENT.get_or_init(build_global_pool).clone()
+/// [`configure_global_pool`] by reference: what every batch step asks, so it allocates nothing.
+fn global_placement() -> Result<&'static ThreadPlacement, PoolError> {
+    static PLACEMENT: OnceLock<(u32, Result<ThreadPlacement, PoolError>)> = OnceLock::new();
+    let (built_in, outcome) = PLACEMENT.get_or_init(|| (std::process::id(), build_global_pool()));
+    if *built_in != std::process::id() {
+        return Err(PoolError::Forked { built_in: *built_in });
+    }
+    outcome.as_ref().map_err(Clone::clone)
 }
 
-fn build_global_pool() -> Result<ThreadPlacement, String> {
+fn build_global_pool() -> Result<ThreadPlacement, PoolError> {
     let pin = match std::env::var(PIN_THREADS_VARIABLE).as_deref() {
         Err(_) | Ok("1") => true,
         Ok("0") => false,
-        Ok(other) => return Err(format!("must be 0 or 1, got {other:?}")),
+        Ok(other) => return Err(PoolError::InvalidSetting { value: other.to_owned() }),
     };
     let cpus = allowed_cpus();
     if pin
@@ -85,10 +110,9 @@ fn rayon_thread_count() -> usize {
     rayon_threads_variable().or_else(|| std::thread::available_parallelism().ok().map(usize::from)).unwrap_or(1)
 }
 
-/// [`configure_global_pool`] for this crate's parallel work (batches, evaluations), its error as a
-/// config error naming the variable.
+/// [`configure_global_pool`] for this crate's parallel work (batches, evaluations).
 pub(crate) fn ensure_global_pool() -> Result<(), EnvError> {
-    placement().map(|_| ()).map_err(|reason| EnvError::config(PIN_THREADS_VARIABLE, reason))
+    global_placement().map(|_| ()).map_err(EnvError::ThreadPool)
 }
 
 /// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: none).

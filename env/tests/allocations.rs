@@ -14,6 +14,11 @@ use env::DriverRegistry;
 
 /// Run without libtest's harness (`harness = false` in Cargo.toml): a panic fails the binary.
 fn main() {
+    // A batch asks for the process's pool (`env::threads`) before its parallel work, and the pool's
+    // workers allocate on their own threads as they start: built here, and waited for, before anything
+    // is counted.
+    env::threads::configure_global_pool().expect("no thread-pool variable set");
+    rayon::broadcast(|_| ());
     a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode();
     println!("test a_batch_step_allocates_nothing_once_its_buffers_have_seen_the_episode ... ok");
 }

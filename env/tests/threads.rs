@@ -37,23 +37,22 @@ fn the_variables_choose_the_placement() {
         let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
         stdout.lines().find_map(|l| l.strip_prefix("placement: ").map(str::to_owned)).unwrap_or(stdout)
     };
-    let pinned = if pins_by_default() {
-        format!("{:?}", Ok::<_, String>(ThreadPlacement::Pinned { cpus: cpus.clone() }))
-    } else {
-        format!("{:?}", Ok::<_, String>(ThreadPlacement::Free))
-    };
-    let free = format!("{:?}", Ok::<_, String>(ThreadPlacement::Free));
+    let pinned = if pins_by_default() { ThreadPlacement::Pinned { cpus } } else { ThreadPlacement::Free };
+    let (pinned, free) = (format!("{pinned:?}"), format!("{:?}", ThreadPlacement::Free));
     assert_eq!(probe(&[]), pinned);
     assert_eq!(probe(&[(PIN_THREADS_VARIABLE, "1")]), pinned);
     assert_eq!(probe(&[(PIN_THREADS_VARIABLE, "0")]), free);
     assert_eq!(probe(&[("RAYON_NUM_THREADS", "1")]), free, "one worker for several CPUs is not pinned");
     let error = probe(&[(PIN_THREADS_VARIABLE, "yes")]);
-    assert!(error.contains("LANECHANGE_PIN_THREADS must be 0 or 1, got \\\"yes\\\""), "{error}");
+    assert_eq!(error, "error: environment variable LANECHANGE_PIN_THREADS must be 0 or 1, got \"yes\"");
 }
 
 /// Prints the placement this process gets; run by `the_variables_choose_the_placement` only.
 #[test]
 #[ignore = "a probe run by the_variables_choose_the_placement in a process of its own"]
 fn placement_probe() {
-    println!("placement: {:?}", configure_global_pool());
+    match configure_global_pool() {
+        Ok(placement) => println!("placement: {placement:?}"),
+        Err(e) => println!("placement: error: {e}"),
+    }
 }

@@ -39,12 +39,22 @@ create_exception!(
     "A bug in the Rust core (a caught panic); reset the environment."
 );
 
+/// A thread-pool error as Python sees it: an invalid setting is a `ConfigError`, parallel work in a
+/// process forked after the pool was built an `EpisodeStateError`.
+pub fn pool_error(e: env::threads::PoolError) -> PyErr {
+    match e {
+        env::threads::PoolError::InvalidSetting { .. } => ConfigError::new_err(e.to_string()),
+        env::threads::PoolError::Forked { .. } => EpisodeStateError::new_err(e.to_string()),
+    }
+}
+
 pub fn to_py(e: EnvError) -> PyErr {
     let message = e.to_string();
     match e {
         EnvError::Config { .. } => ConfigError::new_err(message),
         EnvError::InvalidAction { .. } => InvalidActionError::new_err(message),
         EnvError::State(_) => EpisodeStateError::new_err(message),
+        EnvError::ThreadPool(e) => pool_error(e),
         EnvError::Driver { origin, .. } => match origin.as_ref().and_then(|o| o.0.downcast_ref::<PyErr>()) {
             Some(raised) => Python::attach(|py| {
                 let raised = raised.clone_ref(py);

@@ -212,10 +212,11 @@ fn _bench_rust_mpc_solve_us(
 }
 
 /// The CPUs this module's thread pool is pinned to, worker ``i`` on ``cpus[i % len(cpus)]``, or ``None``
-/// when the scheduler places its workers (``LANECHANGE_PIN_THREADS=0``, one CPU, a ``RAYON_NUM_THREADS``
-/// other than the CPU count, not Linux). Builds the pool if no parallel work has yet (a copy of rayon
+/// when the scheduler places its workers (``LANECHANGE_PIN_THREADS=0``, one CPU, a thread count other
+/// than one per allowed CPU, not Linux). Builds the pool if no parallel work has yet (a copy of rayon
 /// private to this extension; vector environments, evaluations and batches build it at their first use,
-/// so that a process forked after the import builds its own). ``ConfigError`` for an invalid variable.
+/// so that a process forked after the import builds its own; one forked after the build cannot use it).
+/// ``ConfigError`` for an invalid variable, ``EpisodeStateError`` in a process forked after the build.
 #[pyfunction]
 fn pinned_cpus() -> PyResult<Option<Vec<usize>>> {
     match ensure_thread_pool()? {
@@ -227,7 +228,7 @@ fn pinned_cpus() -> PyResult<Option<Vec<usize>>> {
 /// `env::threads::configure_global_pool` for this module's own parallel calls (`Mpc.solve_batch`,
 /// `Gru.predict_batch`), its error a `ConfigError`.
 pub(crate) fn ensure_thread_pool() -> PyResult<env::threads::ThreadPlacement> {
-    env::threads::configure_global_pool().map_err(errors::ConfigError::new_err)
+    env::threads::configure_global_pool().map_err(errors::pool_error)
 }
 
 #[pymodule]

@@ -116,8 +116,9 @@ pub struct PyMpc {
     single: Mutex<Mpc>,
     /// One MPC per row of :meth:`solve_batch`, so that each row is warm-started from its previous call.
     rows: Mutex<Vec<Mpc>>,
-    /// The thread pool of an explicit `threads` count, kept between calls.
-    pool: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>>,
+    /// The thread pool of an explicit `threads` count and the process that built it, kept between calls
+    /// (a process forked since builds its own: a fork does not copy a pool's threads).
+    pool: Mutex<Option<(usize, u32, Arc<rayon::ThreadPool>)>>,
 }
 
 #[pymethods]
@@ -387,8 +388,8 @@ impl PyMpc {
             Err(_) => return Err(not_an_int()),
         };
         let mut cached = lock_waiting(requested.py(), &self.pool, "MPC")?;
-        if let Some((count, pool)) = cached.as_ref() {
-            if *count == threads {
+        if let Some((count, built_in, pool)) = cached.as_ref() {
+            if *count == threads && *built_in == std::process::id() {
                 return Ok(Some(pool.clone()));
             }
         }
@@ -398,7 +399,7 @@ impl PyMpc {
                 .build()
                 .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?,
         );
-        *cached = Some((threads, pool.clone()));
+        *cached = Some((threads, std::process::id(), pool.clone()));
         Ok(Some(pool))
     }
 }

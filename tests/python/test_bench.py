@@ -52,7 +52,7 @@ def test_the_module_pins_its_pool_one_worker_per_allowed_cpu_unless_told_not_to(
     assert _import_in_a_fresh_process(RAYON_NUM_THREADS="1").stdout.strip() == "None"
     refused = _import_in_a_fresh_process(LANECHANGE_PIN_THREADS="on")
     assert refused.returncode != 0
-    assert 'ConfigError: LANECHANGE_PIN_THREADS must be 0 or 1, got "on"' in refused.stderr
+    assert 'ConfigError: environment variable LANECHANGE_PIN_THREADS must be 0 or 1, got "on"' in refused.stderr
 
 
 def test_every_parallel_entry_point_refuses_an_invalid_pin_setting_with_a_config_error() -> None:
@@ -80,7 +80,7 @@ def test_every_parallel_entry_point_refuses_an_invalid_pin_setting_with_a_config
     lines = done.stdout.strip().splitlines()
     assert [line.split(" refused")[0] for line in lines] == ["vector env", "evaluate", "solve_batch", "predict_batch"], done.stdout + done.stderr
     for line in lines:
-        assert "LANECHANGE_PIN_THREADS" in line and 'must be 0 or 1, got "on"' in line, line
+        assert line.endswith('refused: environment variable LANECHANGE_PIN_THREADS must be 0 or 1, got "on"'), line
 
 
 def test_a_process_forked_after_the_import_runs_a_vector_env() -> None:
@@ -89,8 +89,8 @@ def test_a_process_forked_after_the_import_runs_a_vector_env() -> None:
     code = (
         "import multiprocessing as mp, numpy as np, gymnasium as gym, lanechange_mpc\n"
         "def child(q):\n"
-        "    v = gym.make_vec('LaneChangeMPC-v0', num_envs=4, vectorization_mode='vector_entry_point')\n"
-        "    v.reset(seed=0); v.step(np.zeros((4, 2), dtype=np.float32)); q.put('stepped')\n"
+        "    v = gym.make_vec('LaneChangeMPC-v0', num_envs=16, vectorization_mode='vector_entry_point')\n"
+        "    v.reset(seed=0); v.step(np.zeros((16, 2), dtype=np.float32)); q.put('stepped')\n"
         "if __name__ == '__main__':\n"
         "    q = mp.get_context('fork').Queue(); p = mp.get_context('fork').Process(target=child, args=(q,), daemon=True)\n"
         "    p.start(); print(q.get(timeout=60)); p.join(60)\n"
@@ -131,3 +131,29 @@ def test_a_vector_env_unpickled_in_a_fresh_process_steps_on_the_pinned_pool() ->
     expected = str(sorted(os.sched_getaffinity(0))) if _pins_by_default() else "None"
     assert done.stdout.decode().strip() == expected, done.stderr.decode()
     venv.step(np.zeros((4, 2), dtype=np.float32))
+
+
+def test_a_process_forked_after_the_pool_was_built_is_told_so_instead_of_waiting_forever() -> None:
+    """A fork copies no thread of its parent's pool: in the child, a vector env that would step on the pool
+    is refused with the reason, and one that steps on the calling thread (under 16 environments) runs."""
+    code = (
+        "import multiprocessing as mp, numpy as np, gymnasium as gym, lanechange_mpc\n"
+        "from lanechange_mpc import _core\n"
+        "def child(q):\n"
+        "    small = gym.make_vec('LaneChangeMPC-v0', num_envs=8, vectorization_mode='vector_entry_point')\n"
+        "    small.reset(seed=0); small.step(np.zeros((8, 2), dtype=np.float32))\n"
+        "    try:\n"
+        "        gym.make_vec('LaneChangeMPC-v0', num_envs=16, vectorization_mode='vector_entry_point')\n"
+        "        q.put('built')\n"
+        "    except _core.EpisodeStateError as e:\n"
+        "        q.put(str(e))\n"
+        "if __name__ == '__main__':\n"
+        "    v = gym.make_vec('LaneChangeMPC-v0', num_envs=16, vectorization_mode='vector_entry_point')\n"
+        "    v.reset(seed=0); v.step(np.zeros((16, 2), dtype=np.float32))\n"
+        "    q = mp.get_context('fork').Queue()\n"
+        "    p = mp.get_context('fork').Process(target=child, args=(q,), daemon=True)\n"
+        "    p.start(); print(q.get(timeout=60)); p.join(60)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.startswith("this process was forked from process "), done.stdout + done.stderr
+    assert 'start processes with multiprocessing\'s "spawn"' in done.stdout, done.stdout

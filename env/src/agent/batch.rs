@@ -15,8 +15,24 @@ use crate::error::EnvError;
 pub const MAX_NUM_ENVS: usize = 16_384;
 
 /// Sub-environments stepped by one rayon task: a step costs about what waking a thread does, so small
-/// batches run on the calling thread (docs/benchmarks.md).
-const ENVS_PER_TASK: usize = 8;
+/// batches run on the calling thread (docs/benchmarks.md); one of fewer than two tasks' worth
+/// ([`crate::threads::POOL_MIN_ENVS`]) never reaches the pool.
+const ENVS_PER_TASK: usize = crate::threads::POOL_MIN_ENVS / 2;
+
+/// [`crate::threads::ensure_global_pool`] before a batch of `num_envs` runs its parallel iterators. A
+/// batch too small to reach the pool asks too, as rayon's iterators build a default (unpinned) global
+/// pool at their first use even when they do not split; but in a process forked after the pool was built
+/// it goes on, on the calling thread, where a larger one is refused.
+fn ensure_pool_for(num_envs: usize) -> Result<(), EnvError> {
+    match crate::threads::ensure_global_pool() {
+        Err(EnvError::ThreadPool(crate::threads::PoolError::Forked { .. }))
+            if num_envs < crate::threads::POOL_MIN_ENVS =>
+        {
+            Ok(())
+        }
+        outcome => outcome,
+    }
+}
 
 /// When a finished sub-environment is reset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -164,7 +180,7 @@ impl BatchAgentEnv {
         if config.agents.len() != 1 {
             return Err(EnvError::config("agents", "batched environments control one vehicle each"));
         }
-        crate::threads::ensure_global_pool()?;
+        ensure_pool_for(num_envs)?;
         let slots = (0..num_envs)
             .map(|i| {
                 let mut env = AgentEnv::with_registry(config.clone(), registry_of(registries, i, num_envs)?.clone())?;
@@ -214,11 +230,12 @@ impl BatchAgentEnv {
                 format!("must be in 1..={MAX_NUM_ENVS}, got {}", snapshot.slots.len()),
             ));
         }
-        crate::threads::ensure_global_pool()?;
+        ensure_pool_for(snapshot.slots.len())?;
         let count = snapshot.slots.len();
         let slots = snapshot
             .slots
             .par_iter()
+            .with_min_len(ENVS_PER_TASK)
             .enumerate()
             .map(|(i, s)| {
                 AgentEnv::restore(&s.env, registry_of(registries, i, count)?.clone()).map(|env| Slot {
@@ -284,6 +301,7 @@ impl BatchAgentEnv {
                 ));
             }
         }
+        ensure_pool_for(self.slots.len())?;
         // Every environment resets even when another fails (as in `step_with`).
         let results: Vec<Result<Vec<f32>, EnvError>> = self
             .slots
@@ -366,6 +384,7 @@ impl BatchAgentEnv {
         if let Some(failure) = &self.failed_step {
             return Err(EnvError::State(format!("{failure}: call reset() before step()")));
         }
+        ensure_pool_for(self.slots.len())?;
         let (mode, obs_len) = (self.mode, self.obs_len);
         let out = &mut self.out;
         // Every sub-environment runs its step even when another fails (no short-circuit), so that the

@@ -62,7 +62,10 @@ _DriverSpec = tuple[str, Any, str | None, bool]
 def paper_scenario_json(ev_driver: str = "gru_mpc", steps: int = 11, config_json: str | None = None) -> str: ...
 def pinned_cpus() -> list[int] | None:
     """The CPUs this module's thread pool is pinned to (worker ``i`` on ``cpus[i % len(cpus)]``), or ``None``
-    when the scheduler places its workers; builds the pool if no parallel work has yet."""
+    when the scheduler places its workers (``LANECHANGE_PIN_THREADS=0``, one CPU, a thread count other
+    than one per allowed CPU, not Linux). Builds the pool if no parallel work has yet; a process forked
+    after the build cannot use it. ``ConfigError`` for an invalid variable, ``EpisodeStateError`` in a
+    process forked after the build."""
 
 def driver_names() -> list[str]: ...
 def default_sim_config_json() -> str: ...
