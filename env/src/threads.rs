@@ -110,9 +110,21 @@ fn rayon_thread_count() -> usize {
     rayon_threads_variable().or_else(|| std::thread::available_parallelism().ok().map(usize::from)).unwrap_or(1)
 }
 
-/// [`configure_global_pool`] for this crate's parallel work (batches, evaluations).
-pub(crate) fn ensure_global_pool() -> Result<(), EnvError> {
-    global_placement().map(|_| ()).map_err(EnvError::ThreadPool)
+/// [`configure_global_pool`]'s verdict, allocating nothing, for parallel work of `items` items that
+/// reaches the pool only from `pool_min` items on (rayon splits no smaller work). Smaller work asks too,
+/// as rayon's iterators build a default (unpinned) global pool at their first use even when they do not
+/// split; but in a process forked after the pool was built it goes on, on the calling thread, where
+/// larger work is refused.
+pub fn check_pool_for(items: usize, pool_min: usize) -> Result<(), PoolError> {
+    match global_placement() {
+        Err(PoolError::Forked { .. }) if items < pool_min => Ok(()),
+        outcome => outcome.map(|_| ()),
+    }
+}
+
+/// [`check_pool_for`] as this crate's error.
+pub(crate) fn ensure_pool_for(items: usize, pool_min: usize) -> Result<(), EnvError> {
+    check_pool_for(items, pool_min).map_err(EnvError::ThreadPool)
 }
 
 /// The thread count `RAYON_NUM_THREADS` asks rayon's pools for (unset, unparsable or 0: none).

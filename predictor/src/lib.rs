@@ -26,7 +26,7 @@ pub use constant_velocity::ConstantVelocity;
 pub use error::{ErrorOrigin, PredictorError};
 pub use gru::{
     resample, Architecture, GruConfig, GruPredictor, GruWeights, KernelPath, TrainingDataRecord, CONFIG_KEY,
-    MAX_HIDDEN, TRAINING_DATA_KEY,
+    MAX_HIDDEN, POOL_SPLIT_MIN_PREDICTIONS, TRAINING_DATA_KEY,
 };
 pub use lanes::{LaneLayout, MAX_LANES, MAX_LANE_WIDTH_M};
 pub use oracle::Oracle;

@@ -219,16 +219,16 @@ fn _bench_rust_mpc_solve_us(
 /// ``ConfigError`` for an invalid variable, ``EpisodeStateError`` in a process forked after the build.
 #[pyfunction]
 fn pinned_cpus() -> PyResult<Option<Vec<usize>>> {
-    match ensure_thread_pool()? {
+    match env::threads::configure_global_pool().map_err(errors::pool_error)? {
         env::threads::ThreadPlacement::Pinned { cpus } => Ok(Some(cpus)),
         env::threads::ThreadPlacement::Free => Ok(None),
     }
 }
 
-/// `env::threads::configure_global_pool` for this module's own parallel calls (`Mpc.solve_batch`,
-/// `Gru.predict_batch`), its error a `ConfigError`.
-pub(crate) fn ensure_thread_pool() -> PyResult<env::threads::ThreadPlacement> {
-    env::threads::configure_global_pool().map_err(errors::pool_error)
+/// `env::threads::check_pool_for` for this module's own parallel calls (`Mpc.solve_batch`,
+/// `Gru.predict_batch`) of `items` items, which reach the pool from `pool_min` on.
+pub(crate) fn ensure_thread_pool_for(items: usize, pool_min: usize) -> PyResult<()> {
+    env::threads::check_pool_for(items, pool_min).map_err(errors::pool_error)
 }
 
 #[pymodule]

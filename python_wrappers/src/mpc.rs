@@ -277,7 +277,7 @@ impl PyMpc {
         // episodes' jobs on this stack while it holds this object's rows.
         let on_a_worker = rayon::current_thread_index().is_some();
         if pool.is_none() && !on_a_worker {
-            crate::ensure_thread_pool()?;
+            crate::ensure_thread_pool_for(b, 2 * PROBLEMS_PER_TASK)?;
         }
         // Every row is checked before any is solved: a refused batch changes no row's warm start.
         for (i, request) in requests.iter().enumerate() {

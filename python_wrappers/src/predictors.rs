@@ -306,7 +306,7 @@ impl PyGru {
         // predictors, on this stack, under whatever locks the caller holds.
         let on_a_worker = rayon::current_thread_index().is_some();
         if !on_a_worker {
-            crate::ensure_thread_pool()?;
+            crate::ensure_thread_pool_for(owned.len(), predictor::POOL_SPLIT_MIN_PREDICTIONS)?;
         }
         let answers = py.detach(|| {
             let requests = owned.iter().map(PyPredictionRequest::as_request).collect::<Vec<_>>();

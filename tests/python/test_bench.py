@@ -135,13 +135,21 @@ def test_a_vector_env_unpickled_in_a_fresh_process_steps_on_the_pinned_pool() ->
 
 def test_a_process_forked_after_the_pool_was_built_is_told_so_instead_of_waiting_forever() -> None:
     """A fork copies no thread of its parent's pool: in the child, a vector env that would step on the pool
-    is refused with the reason, and one that steps on the calling thread (under 16 environments) runs."""
+    is refused with the reason, and one that steps on the calling thread (under 16 environments) runs; so
+    does a GRU batch too small to split (under 4), where one that would split is refused."""
     code = (
         "import multiprocessing as mp, numpy as np, gymnasium as gym, lanechange_mpc\n"
         "from lanechange_mpc import _core\n"
         "def child(q):\n"
         "    small = gym.make_vec('LaneChangeMPC-v0', num_envs=8, vectorization_mode='vector_entry_point')\n"
         "    small.reset(seed=0); small.step(np.zeros((8, 2), dtype=np.float32))\n"
+        "    request = _core.PredictionRequest(np.zeros((30, 2)), 0.0, 20.0)\n"
+        "    assert _core.Gru.shipped().predict_batch([request] * 3).shape == (3, 10, 2)\n"
+        "    try:\n"
+        "        _core.Gru.shipped().predict_batch([request] * 4)\n"
+        "        q.put('predicted 4'); return\n"
+        "    except _core.EpisodeStateError:\n"
+        "        pass\n"
         "    try:\n"
         "        gym.make_vec('LaneChangeMPC-v0', num_envs=16, vectorization_mode='vector_entry_point')\n"
         "        q.put('built')\n"

@@ -19,19 +19,9 @@ pub const MAX_NUM_ENVS: usize = 16_384;
 /// ([`crate::threads::POOL_MIN_ENVS`]) never reaches the pool.
 const ENVS_PER_TASK: usize = crate::threads::POOL_MIN_ENVS / 2;
 
-/// [`crate::threads::ensure_global_pool`] before a batch of `num_envs` runs its parallel iterators. A
-/// batch too small to reach the pool asks too, as rayon's iterators build a default (unpinned) global
-/// pool at their first use even when they do not split; but in a process forked after the pool was built
-/// it goes on, on the calling thread, where a larger one is refused.
+/// [`crate::threads::check_pool_for`] before a batch of `num_envs` runs its parallel iterators.
 fn ensure_pool_for(num_envs: usize) -> Result<(), EnvError> {
-    match crate::threads::ensure_global_pool() {
-        Err(EnvError::ThreadPool(crate::threads::PoolError::Forked { .. }))
-            if num_envs < crate::threads::POOL_MIN_ENVS =>
-        {
-            Ok(())
-        }
-        outcome => outcome,
-    }
+    crate::threads::ensure_pool_for(num_envs, crate::threads::POOL_MIN_ENVS)
 }
 
 /// When a finished sub-environment is reset.

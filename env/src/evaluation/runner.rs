@@ -73,8 +73,9 @@ impl Evaluation<'_> {
         on_episode: impl Fn() + Sync,
     ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
-        crate::threads::ensure_global_pool()?;
         let jobs = self.checked_jobs()?;
+        // The episodes split over the pool from two on.
+        crate::threads::ensure_pool_for(jobs.len(), 2)?;
         // The lowest index of a failed episode: the episodes after it stop, as they cannot change the
         // error reported; those before it run on, and one of them may fail first in seed order.
         let first_failure = AtomicUsize::new(usize::MAX);
@@ -113,8 +114,9 @@ impl Evaluation<'_> {
     /// [`run`](Self::run) gives when `answer`'s rows are what the driver's predictor would return.
     pub fn run_in_lockstep(&self, answer: &mut BatchAnswer<'_>) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
-        crate::threads::ensure_global_pool()?;
         let jobs = self.checked_jobs()?;
+        // The episodes split over the pool from two on.
+        crate::threads::ensure_pool_for(jobs.len(), 2)?;
         let mut metrics = Vec::with_capacity(jobs.len());
         for chunk in jobs.chunks(LOCKSTEP_EPISODES) {
             let mut runs = chunk

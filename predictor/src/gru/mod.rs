@@ -10,5 +10,5 @@ mod weights;
 
 pub use config::{constant_velocity_extension, Architecture, GruConfig, MAX_HIDDEN};
 pub use kernels::KernelPath;
-pub use predictor::{resample, GruPredictor};
+pub use predictor::{resample, GruPredictor, POOL_SPLIT_MIN_PREDICTIONS};
 pub use weights::{GruWeights, TrainingDataRecord, CONFIG_KEY, TRAINING_DATA_KEY};

@@ -445,7 +445,7 @@ impl GruPredictor {
 /// The fewest predictions that a call splits over the rayon pool it runs in (the global pool, one
 /// thread per core, unless the caller installed another). A prediction costs several times what
 /// handing work to a waiting thread does, so a few are already worth splitting.
-const POOL_SPLIT_MIN_PREDICTIONS: usize = 4;
+pub const POOL_SPLIT_MIN_PREDICTIONS: usize = 4;
 
 /// `predict` of the batch `0..n`, split into one contiguous part per thread of the current rayon pool
 /// when the batch is large enough, the parts' results concatenated in order. Splitting leaves every
