@@ -3,11 +3,10 @@
 //! `RAYON_NUM_THREADS` asks for another count, which rayon then gets unpinned).
 //!
 //! Why pin: a batch step hands half its environments to a worker that has slept since the last step.
-//! On a Linux guest this project runs on, the scheduler then queues that worker behind the busy thread
-//! on the waker's CPU instead of the idle one, so after an idle gap of a few milliseconds (a policy's
-//! forward pass between two steps) the whole step ran on one core; pinned, the worker can only wake
-//! on its own CPU (docs/benchmarks.md, "Thread placement"). EnvPool offers the same binding
-//! (`thread_affinity_offset`).
+//! A Linux scheduler may queue that worker behind the busy thread on the waker's CPU instead of on the
+//! idle one, and the step then runs on one core until the load balancer moves it; pinned, the worker
+//! can only wake on its own CPU (docs/benchmarks.md, "Thread placement"). EnvPool offers the same
+//! binding (`thread_affinity_offset`).
 //!
 //! What pinning costs: threads a worker starts inherit its one-CPU mask (a Python predictor's own
 //! thread pool, run from a parallel evaluation, stays on that worker's CPU), and several processes

@@ -74,7 +74,7 @@ struct BenchResult {
     batch64_speedup_2_over_1: f64,
     batch64_step_us_per_env_2_pinned_threads: f64,
     batch64_speedup_2_pinned_over_1: f64,
-    /// The same with a 2 ms pause before every step (not counted), in which the workers fall asleep:
+    /// The same with a [`BATCH_PAUSE`] before every step (not counted), in which the workers fall asleep:
     /// 1 thread, 2 placed by the scheduler, 2 pinned, and the two ratios.
     batch64_paused_step_us_per_env_1_thread: f64,
     batch64_paused_step_us_per_env_2_threads: f64,
@@ -94,7 +94,7 @@ struct BenchResult {
     gru_batch64_us_per_sample: f64,
     /// The same batch split over a rayon pool of 2 threads placed by the scheduler
     /// (`GruPredictor::predict_batch` splits over the pool it runs in), per prediction, and the 1-thread
-    /// time over it; then on 2 threads pinned one per CPU. Each batch runs after a 2 ms pause (as the
+    /// time over it; then on 2 threads pinned one per CPU. Each batch runs after a [`BATCH_PAUSE`] (as the
     /// paused batch steps).
     gru_batch64_2_threads_us_per_sample: f64,
     gru_batch64_speedup_2_over_1: f64,
@@ -489,7 +489,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.batch64_speedup_two_independent_halves_over_1
         );
         println!(
-            "    with a 2 ms pause per step {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x), {:.1} us on 2 pinned ({:.2}x)",
+            "    with a {} ms pause per step {:7.1} us on 1 thread, {:.1} us on 2 ({:.2}x), {:.1} us on 2 pinned ({:.2}x)",
+            BATCH_PAUSE.as_millis(),
             r.batch64_paused_step_us_per_env_1_thread,
             r.batch64_paused_step_us_per_env_2_threads,
             r.batch64_paused_speedup_2_over_1,
@@ -501,9 +502,10 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             r.gru_us, r.gru_kernels, r.gru_portable_us
         );
         println!(
-            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; after a 2 ms pause on 2 threads {:.1} us ({:.2}x), on 2 pinned {:.1} us ({:.2}x)",
+            "  GRU prediction, batch of 64 {:7.1} us per prediction, portable {:.1} us; after a {} ms pause on 2 threads {:.1} us ({:.2}x), on 2 pinned {:.1} us ({:.2}x)",
             r.gru_batch64_us_per_sample,
             r.gru_portable_batch64_us_per_sample,
+            BATCH_PAUSE.as_millis(),
             r.gru_batch64_2_threads_us_per_sample,
             r.gru_batch64_speedup_2_over_1,
             r.gru_batch64_2_pinned_threads_us_per_sample,
