@@ -1,77 +1,106 @@
 //! In-place dense kernels for the condensed backend's small symmetric systems (`n = 2N` unknowns):
-//! Cholesky factorisation and triangular solves on column-major buffers allocated once, so a solve
-//! allocates nothing (nalgebra's decompositions take their matrix by value).
+//! a Cholesky factor and its triangular solves on column-major buffers allocated once, so a solve
+//! allocates nothing (nalgebra's decompositions take their matrix by value), and dot products.
 
-/// Overwrites the lower triangle of the `n x n` column-major matrix `a` (leading dimension `n`) with its
-/// Cholesky factor `L` (`a = L L'`). Returns `false` if `a` is not numerically positive definite.
-pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
-    // Left-looking, column by column: column j -= L[j, k] * column k for k < j (contiguous axpys, which
-    // vectorise), then scale by the pivot.
-    for j in 0..n {
-        let (done, rest) = a.split_at_mut(j * n);
-        let column = &mut rest[..n];
-        for k in 0..j {
-            let previous = &done[k * n..(k + 1) * n];
-            let factor = previous[j];
-            if factor != 0.0 {
-                for (c, p) in column[j..].iter_mut().zip(&previous[j..]) {
-                    *c -= factor * p;
+/// The Cholesky factor `L` (`A = L L'`) of an `n x n` symmetric positive definite matrix, in a buffer
+/// allocated once.
+///
+/// Its solves divide by the diagonal and sum in a fixed order: the closed loops (and with them the
+/// recorded training data of the shipped predictor, whose digest a test checks) depend on these bits.
+#[derive(Debug, Clone)]
+pub(crate) struct CholeskyFactor {
+    n: usize,
+    /// The matrix to factor, then `L`, in the lower triangle (column-major, leading dimension `n`).
+    lower: Vec<f64>,
+}
+
+impl CholeskyFactor {
+    pub(crate) fn new(n: usize) -> Self {
+        Self { n, lower: vec![0.0; n * n] }
+    }
+
+    /// The `n x n` column-major matrix [`factorise`](Self::factorise) factors (its lower triangle is read),
+    /// to be filled in place.
+    pub(crate) fn matrix_mut(&mut self) -> &mut [f64] {
+        &mut self.lower
+    }
+
+    /// Overwrites the matrix with its factor. Returns `false` if it is not numerically positive definite
+    /// (the factor is then unusable until the next successful call).
+    pub(crate) fn factorise(&mut self) -> bool {
+        let n = self.n;
+        // Left-looking, column by column: column j -= L[j, k] * column k for k < j (contiguous axpys, which
+        // vectorise), then scale by the pivot.
+        for j in 0..n {
+            let (done, rest) = self.lower.split_at_mut(j * n);
+            let column = &mut rest[..n];
+            for k in 0..j {
+                let previous = &done[k * n..(k + 1) * n];
+                let factor = previous[j];
+                if factor != 0.0 {
+                    for (c, p) in column[j..].iter_mut().zip(&previous[j..]) {
+                        *c -= factor * p;
+                    }
                 }
             }
+            let d = column[j];
+            if !(d > 0.0) || !d.is_finite() {
+                return false;
+            }
+            let d = d.sqrt();
+            column[j] = d;
+            let inverse = 1.0 / d;
+            for c in &mut column[j + 1..] {
+                *c *= inverse;
+            }
         }
-        let d = column[j];
-        if !(d > 0.0) || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        column[j] = d;
-        let inverse = 1.0 / d;
-        for c in &mut column[j + 1..] {
-            *c *= inverse;
+        true
+    }
+
+    /// Solves `L y = b` in place.
+    pub(crate) fn forward_substitute(&self, b: &mut [f64]) {
+        self.forward_substitute_from(b, 0);
+    }
+
+    /// [`forward_substitute`](Self::forward_substitute) of a `b` whose entries before `first` are `+0.0`
+    /// (a unit vector `e_first`, say): those entries of `y` are `+0.0` too and their terms change no other
+    /// entry, so they are skipped.
+    ///
+    /// Column by column: once `y_k` is known, `l[i, k] y_k` is subtracted from every later entry (a
+    /// contiguous axpy down column `k`). Each entry sees the same subtractions in the same order (`k`
+    /// ascending) and the same final division as in the row-by-row form
+    /// `y_i = (b_i - sum_k l[i, k] y_k) / l[i, i]`, so the result is that form's bit for bit.
+    pub(crate) fn forward_substitute_from(&self, b: &mut [f64], first: usize) {
+        let n = self.n;
+        for k in first..n {
+            let column = &self.lower[k * n..(k + 1) * n];
+            let y = b[k] / column[k];
+            b[k] = y;
+            for (entry, lik) in b[k + 1..n].iter_mut().zip(&column[k + 1..]) {
+                *entry -= lik * y;
+            }
         }
     }
-    true
-}
 
-/// Solves `L y = b` in place for the leading `n x n` block of `l` (leading dimension `ld`).
-pub(crate) fn forward_substitute(l: &[f64], ld: usize, n: usize, b: &mut [f64]) {
-    forward_substitute_from(l, ld, n, b, 0);
-}
-
-/// [`forward_substitute`] of a `b` whose entries before `first` are `+0.0` (a unit vector `e_first`, say):
-/// those entries of `y` are `+0.0` too and their terms change no other entry, so they are skipped.
-///
-/// Column by column: once `y_k` is known, `l[i, k] y_k` is subtracted from every later entry (a contiguous
-/// axpy down column `k`). Each entry sees the same subtractions in the same order (`k` ascending) and the
-/// same final division as in the row-by-row form `y_i = (b_i - sum_k l[i, k] y_k) / l[i, i]`, so the
-/// result is that form's bit for bit.
-pub(crate) fn forward_substitute_from(l: &[f64], ld: usize, n: usize, b: &mut [f64], first: usize) {
-    for k in first..n {
-        let column = &l[k * ld..k * ld + n];
-        let y = b[k] / column[k];
-        b[k] = y;
-        for (entry, lik) in b[k + 1..n].iter_mut().zip(&column[k + 1..]) {
-            *entry -= lik * y;
+    /// Solves `L' x = y` in place, row by row of `L'` (column by column of `L`, contiguous):
+    /// `x_i = (y_i - sum_k l[k, i] x_k) / l[i, i]`, `k` ascending.
+    pub(crate) fn backward_substitute(&self, y: &mut [f64]) {
+        let n = self.n;
+        for i in (0..n).rev() {
+            let column = &self.lower[i * n..(i + 1) * n];
+            let mut s = y[i];
+            for k in i + 1..n {
+                s -= column[k] * y[k];
+            }
+            y[i] = s / column[i];
         }
     }
-}
 
-/// Solves `L' x = y` in place (same layout as [`forward_substitute`]).
-pub(crate) fn backward_substitute(l: &[f64], ld: usize, n: usize, y: &mut [f64]) {
-    for i in (0..n).rev() {
-        let mut s = y[i];
-        let column = &l[i * ld..i * ld + n];
-        for k in i + 1..n {
-            s -= column[k] * y[k];
-        }
-        y[i] = s / l[i * ld + i];
+    /// Solves `A x = b` in place.
+    pub(crate) fn solve(&self, b: &mut [f64]) {
+        self.forward_substitute(b);
+        self.backward_substitute(b);
     }
-}
-
-/// Solves `L L' x = b` in place (`L` from [`cholesky_in_place`], leading dimension `n`).
-pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    forward_substitute(l, n, n, b);
-    backward_substitute(l, n, n, b);
 }
 
 /// `a += weight * g g'` on the lower triangle of the leading `len x len` block of the `n x n` matrix `a`
@@ -131,19 +160,34 @@ mod tests {
     use super::*;
     use nalgebra::DMatrix;
 
+    /// The factor of `spd` (column-major, `n x n`).
+    fn factor_of(spd: &DMatrix<f64>) -> CholeskyFactor {
+        let mut factor = CholeskyFactor::new(spd.nrows());
+        factor.matrix_mut().copy_from_slice(spd.as_slice());
+        assert!(factor.factorise());
+        factor
+    }
+
     #[test]
-    fn cholesky_solve_matches_nalgebra_on_a_random_spd_matrix() {
-        let n = 7;
-        let b = DMatrix::from_fn(n, n, |i, j| ((i * 31 + j * 17) % 11) as f64 / 5.0 - 1.0);
-        let spd = &b * b.transpose() + DMatrix::identity(n, n);
-        let rhs: Vec<f64> = (0..n).map(|i| i as f64 - 2.5).collect();
-        let mut a = spd.as_slice().to_vec();
-        assert!(cholesky_in_place(&mut a, n));
-        let mut x = rhs.clone();
-        cholesky_solve(&a, n, &mut x);
-        let expected = spd.cholesky().unwrap().solve(&nalgebra::DVector::from_vec(rhs));
-        for i in 0..n {
-            assert!((x[i] - expected[i]).abs() < 1e-12, "{} vs {}", x[i], expected[i]);
+    fn cholesky_solve_matches_nalgebra_on_random_spd_matrices() {
+        for n in [1, 7, 20] {
+            let b = DMatrix::from_fn(n, n, |i, j| ((i * 31 + j * 17) % 11) as f64 / 5.0 - 1.0);
+            let spd = &b * b.transpose() + DMatrix::identity(n, n);
+            let rhs: Vec<f64> = (0..n).map(|i| i as f64 - 2.5).collect();
+            let mut x = rhs.clone();
+            factor_of(&spd).solve(&mut x);
+            let expected = spd.clone().cholesky().unwrap().solve(&nalgebra::DVector::from_vec(rhs.clone()));
+            for i in 0..n {
+                assert!((x[i] - expected[i]).abs() < 1e-12, "n {n}: {} vs {}", x[i], expected[i]);
+            }
+            // The backward solve alone, against nalgebra's L'.
+            let l = spd.cholesky().unwrap().l();
+            let mut y = rhs.clone();
+            factor_of(&(&l * l.transpose())).backward_substitute(&mut y);
+            let expected = l.transpose().solve_upper_triangular(&nalgebra::DVector::from_vec(rhs)).unwrap();
+            for i in 0..n {
+                assert!((y[i] - expected[i]).abs() < 1e-12, "n {n} backward: {} vs {}", y[i], expected[i]);
+            }
         }
     }
 
@@ -157,9 +201,8 @@ mod tests {
     fn column_forward_substitution_is_the_row_form_bit_for_bit() {
         let n = 20;
         let b = DMatrix::from_fn(n, n, |i, j| awkward(i * n + j));
-        let spd = &b * b.transpose() + DMatrix::identity(n, n);
-        let mut l = spd.as_slice().to_vec();
-        assert!(cholesky_in_place(&mut l, n));
+        let factor = factor_of(&(&b * b.transpose() + DMatrix::identity(n, n)));
+        let l = &factor.lower;
         let row_form = |rhs: &[f64]| {
             let mut y = rhs.to_vec();
             for i in 0..n {
@@ -171,22 +214,17 @@ mod tests {
             }
             y
         };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let rhs: Vec<f64> = (0..n).map(|i| awkward(3 * i + 1)).collect();
         let mut y = rhs.clone();
-        forward_substitute(&l, n, n, &mut y);
-        assert_eq!(
-            y.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-            row_form(&rhs).iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-        );
+        factor.forward_substitute(&mut y);
+        assert_eq!(bits(&y), bits(&row_form(&rhs)));
         for first in [0, 1, 7, n - 1] {
             let mut unit = vec![0.0; n];
             unit[first] = 1.0;
             let expected = row_form(&unit);
-            forward_substitute_from(&l, n, n, &mut unit, first);
-            assert_eq!(
-                unit.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
-            );
+            factor.forward_substitute_from(&mut unit, first);
+            assert_eq!(bits(&unit), bits(&expected));
         }
     }
 
@@ -204,7 +242,8 @@ mod tests {
 
     #[test]
     fn cholesky_rejects_an_indefinite_matrix() {
-        let mut a = vec![1.0, 2.0, 2.0, 1.0];
-        assert!(!cholesky_in_place(&mut a, 2));
+        let mut factor = CholeskyFactor::new(2);
+        factor.matrix_mut().copy_from_slice(&[1.0, 2.0, 2.0, 1.0]);
+        assert!(!factor.factorise());
     }
 }

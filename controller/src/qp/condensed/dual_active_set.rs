@@ -27,9 +27,7 @@ mod working_set_factor;
 use super::active_set::{ActiveSet, BoundState, RowState};
 use super::kkt_check::{optimality_holds, tolerance_at, Candidate};
 use super::{BaseKey, CondensedData};
-use crate::qp::dense::{
-    backward_substitute, cholesky_in_place, dot, dots, forward_substitute, forward_substitute_from,
-};
+use crate::qp::dense::{dot, dots, CholeskyFactor};
 use working_set_factor::WorkingSetFactor;
 
 /// A constraint whose pivot in `K` falls below this fraction of its own diagonal entry is linearly
@@ -170,8 +168,8 @@ enum Step {
 #[derive(Clone)]
 pub(super) struct DualActiveSet {
     n: usize,
-    /// Cholesky factor `L` of `H` (column-major, lower) and `L^-1 f`, for the base data of `factored_for`.
-    hessian_factor: Vec<f64>,
+    /// The Cholesky factor `L` of `H` and `L^-1 f`, for the base data of `factored_for`.
+    hessian_factor: CholeskyFactor,
     factored_for: Option<BaseKey>,
     scaled_gradient: Vec<f64>,
     /// `L^-1 g` of each slot's normal `g` (`e_i` for input `i`, `g_r` for row `r`; `n` entries each) and
@@ -194,8 +192,12 @@ pub(super) struct DualActiveSet {
     solution: Vec<f64>,
     input_multipliers: Vec<f64>,
     row_multipliers: Vec<f64>,
-    /// `g_r'u` of every row at the current primal point.
+    /// `g_r'u` of every row, at the current primal point while `row_values_current`.
     row_values: Vec<f64>,
+    row_values_current: bool,
+    /// `|g_r|` of every row, valid where `row_norm_stamp` is recent enough (as `projected_stamp`).
+    row_norms: Vec<f64>,
+    row_norm_stamp: Vec<u64>,
     /// Of the KKT check.
     scratch: Vec<f64>,
 }
@@ -205,7 +207,7 @@ impl DualActiveSet {
         let slots = n + m;
         Self {
             n,
-            hessian_factor: vec![0.0; n * n],
+            hessian_factor: CholeskyFactor::new(n),
             factored_for: None,
             scaled_gradient: vec![0.0; n],
             projected: vec![0.0; slots * n],
@@ -223,6 +225,9 @@ impl DualActiveSet {
             input_multipliers: vec![0.0; n],
             row_multipliers: vec![0.0; m],
             row_values: vec![0.0; m],
+            row_values_current: false,
+            row_norms: vec![0.0; m],
+            row_norm_stamp: vec![0; m],
             scratch: vec![0.0; 2 * n + m],
         }
     }
@@ -238,14 +243,15 @@ impl DualActiveSet {
     /// holds the final working set whenever the iteration ended at a minimiser) and the iterations done.
     pub fn solve(&mut self, data: &CondensedData, guess: &mut ActiveSet, limit: u32, tolerance: f64) -> (bool, u32) {
         self.epoch += 1;
+        self.row_values_current = false;
         if data.base.is_none() || self.factored_for != data.base {
-            self.hessian_factor.copy_from_slice(&data.hessian);
-            if !cholesky_in_place(&mut self.hessian_factor, self.n) {
+            self.hessian_factor.matrix_mut().copy_from_slice(&data.hessian);
+            if !self.hessian_factor.factorise() {
                 self.factored_for = None;
                 return (false, 0);
             }
             self.scaled_gradient.copy_from_slice(&data.gradient);
-            forward_substitute(&self.hessian_factor, self.n, self.n, &mut self.scaled_gradient);
+            self.hessian_factor.forward_substitute(&mut self.scaled_gradient);
             self.factored_for = data.base;
             self.factor_epoch = self.epoch;
         }
@@ -489,9 +495,7 @@ impl DualActiveSet {
     /// Makes `L^-1 g` of `slot` current.
     fn project(&mut self, data: &CondensedData, slot: usize) {
         let n = self.n;
-        let safety = slot >= n + data.first_safety_row();
-        let valid_from = if safety { self.epoch } else { self.factor_epoch };
-        if self.projected_stamp[slot] >= valid_from {
+        if self.projected_stamp[slot] >= self.valid_from(data, slot) {
             return;
         }
         let column = &mut self.projected[slot * n..(slot + 1) * n];
@@ -506,14 +510,36 @@ impl DualActiveSet {
                 0
             }
         };
-        forward_substitute_from(&self.hessian_factor, n, n, column, first_nonzero);
+        self.hessian_factor.forward_substitute_from(column, first_nonzero);
         self.projected_gradient[slot] = dot(column, &self.scaled_gradient, n);
         self.projected_stamp[slot] = self.epoch;
+    }
+
+    /// The first solve whose values of `slot` are still current: base slots from `factor_epoch` on (their
+    /// data changes with the base), safety rows (rebuilt at every assembly) in the current `epoch` only.
+    fn valid_from(&self, data: &CondensedData, slot: usize) -> u64 {
+        if slot >= self.n + data.first_safety_row() {
+            self.epoch
+        } else {
+            self.factor_epoch
+        }
+    }
+
+    /// `|g_r|`, computed once per validity period of the row (`most_violated` asks for the rows it finds
+    /// violated at every iteration).
+    fn row_norm(&mut self, data: &CondensedData, r: usize) -> f64 {
+        if self.row_norm_stamp[r] < self.valid_from(data, self.n + r) {
+            let (g, len) = (data.row(r), data.row_len[r]);
+            self.row_norms[r] = dot(g, g, len).sqrt();
+            self.row_norm_stamp[r] = self.epoch;
+        }
+        self.row_norms[r]
     }
 
     /// `u = -H^-1 (f + A_W' lambda_W)` (and `extra`'s term, for a constraint about to join).
     fn primal_point(&mut self, extra: Option<Member>) {
         let n = self.n;
+        self.row_values_current = false;
         self.solution.copy_from_slice(&self.scaled_gradient);
         for member in self.members.iter().chain(extra.as_ref()) {
             let weight = member.constraint.sign() * member.lambda;
@@ -524,7 +550,7 @@ impl DualActiveSet {
                 }
             }
         }
-        backward_substitute(&self.hessian_factor, n, n, &mut self.solution);
+        self.hessian_factor.backward_substitute(&mut self.solution);
         for u in &mut self.solution {
             *u = -*u;
         }
@@ -544,6 +570,7 @@ impl DualActiveSet {
     fn most_violated(&mut self, data: &CondensedData, tolerance: f64) -> Option<Constraint> {
         let n = self.n;
         data.row_values(&self.solution, &mut self.row_values);
+        self.row_values_current = true;
         let mut worst: Option<(f64, Constraint)> = None;
         let mut offer = |violation: f64, constraint: Constraint| {
             if worst.is_none_or(|(w, _)| violation > w) {
@@ -565,7 +592,6 @@ impl DualActiveSet {
             if self.in_working_set[n + r] {
                 continue;
             }
-            let (g, len) = (data.row(r), data.row_len[r]);
             let value = self.row_values[r] + data.row_offset[r];
             let (lo, hi) = (data.row_lower[r], data.row_upper[r]);
             let (violation, upper) = if value > hi + tolerance_at(tolerance, hi) {
@@ -575,7 +601,7 @@ impl DualActiveSet {
             } else {
                 continue;
             };
-            let norm = dot(g, g, len).sqrt();
+            let norm = self.row_norm(data, r);
             if norm > 0.0 {
                 offer(violation / norm, Constraint { slot: n + r, upper });
             }
@@ -646,6 +672,7 @@ impl DualActiveSet {
             inputs: &self.solution,
             input_multipliers: &self.input_multipliers,
             row_multipliers: &self.row_multipliers,
+            row_values: self.row_values_current.then_some(self.row_values.as_slice()),
         };
         optimality_holds(data, &candidate, tolerance, &mut self.scratch)
     }

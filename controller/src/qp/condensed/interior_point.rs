@@ -8,7 +8,7 @@
 
 use super::active_set::{ActiveSet, BoundState, RowState};
 use super::CondensedData;
-use crate::qp::dense::{add_rank_one_lower, cholesky_in_place, cholesky_solve, dots};
+use crate::qp::dense::{add_rank_one_lower, dots, CholeskyFactor};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum IpmStatus {
@@ -60,7 +60,7 @@ pub(super) struct InteriorPoint {
     du: Vec<f64>,
     dual_residual: Vec<f64>,
     rhs: Vec<f64>,
-    factor: Vec<f64>,
+    factor: CholeskyFactor,
     /// `g_r'u` and `g_r'du` of every soft row.
     row_value: Vec<f64>,
     row_step: Vec<f64>,
@@ -87,7 +87,7 @@ impl InteriorPoint {
             du: vec![0.0; n],
             dual_residual: vec![0.0; n],
             rhs: vec![0.0; n],
-            factor: vec![0.0; n * n],
+            factor: CholeskyFactor::new(n),
             row_value: vec![0.0; m],
             row_step: vec![0.0; m],
             mu: f64::INFINITY,
@@ -248,14 +248,15 @@ impl InteriorPoint {
     /// Computes the per-side weights and factors `H + sum omega a a'` at the current iterate.
     fn factorise(&mut self, data: &CondensedData) -> bool {
         let n = self.n;
-        self.factor.copy_from_slice(&data.hessian);
+        let matrix = self.factor.matrix_mut();
+        matrix.copy_from_slice(&data.hessian);
         let p = &mut self.inputs;
         for side in 0..2 * n {
             if p[side].present {
                 p[side].inv_lambda = 1.0 / p[side].lambda;
                 p[side].w = p[side].lambda / p[side].t;
                 p[side].omega = p[side].w;
-                self.factor[(side / 2) * (n + 1)] += p[side].w;
+                matrix[(side / 2) * (n + 1)] += p[side].w;
             }
         }
         for r in 0..data.n_rows() {
@@ -276,10 +277,10 @@ impl InteriorPoint {
                 weight += p[side].omega;
             }
             if weight > 0.0 {
-                add_rank_one_lower(&mut self.factor, n, weight, data.row(r), data.row_len[r]);
+                add_rank_one_lower(matrix, n, weight, data.row(r), data.row_len[r]);
             }
         }
-        cholesky_in_place(&mut self.factor, n)
+        self.factor.factorise()
     }
 
     /// Newton direction with complementarity target `target` (0 = affine); the corrector adds the affine
@@ -332,7 +333,7 @@ impl InteriorPoint {
             }
         }
         self.du.copy_from_slice(&self.rhs);
-        cholesky_solve(&self.factor, n, &mut self.du);
+        self.factor.solve(&mut self.du);
 
         let p = &mut self.inputs;
         for side in 0..2 * n {

@@ -23,6 +23,9 @@ pub(super) struct Candidate<'a> {
     pub inputs: &'a [f64],
     pub input_multipliers: &'a [f64],
     pub row_multipliers: &'a [f64],
+    /// `g_r'u` of every row at `inputs` where the caller has computed them already
+    /// ([`CondensedData::row_values`], the products the check would compute); `None`: the check does.
+    pub row_values: Option<&'a [f64]>,
 }
 
 /// Whether `candidate` is the optimum of `data` to `tolerance`. `scratch` holds `2n + m` values.
@@ -33,15 +36,21 @@ pub(super) fn optimality_holds(
     scratch: &mut [f64],
 ) -> bool {
     let n = data.n;
-    let Candidate { inputs: u, input_multipliers, row_multipliers } = *candidate;
+    let Candidate { inputs: u, input_multipliers, row_multipliers, row_values } = *candidate;
     if !u.iter().chain(input_multipliers).chain(row_multipliers).all(|v| v.is_finite()) {
         return false;
     }
     let (curvature, rest) = scratch.split_at_mut(n);
-    let (constraints, row_values) = rest.split_at_mut(n);
-    let row_values = &mut row_values[..data.n_rows()];
+    let (constraints, computed) = rest.split_at_mut(n);
     dots(|i| &data.hessian[i * n..], |_| n, u, curvature);
-    data.row_values(u, row_values);
+    let row_values: &[f64] = match row_values {
+        Some(values) => values,
+        None => {
+            let computed = &mut computed[..data.n_rows()];
+            data.row_values(u, computed);
+            computed
+        }
+    };
     constraints.copy_from_slice(input_multipliers);
     for (r, &y) in row_multipliers.iter().enumerate() {
         if y != 0.0 {

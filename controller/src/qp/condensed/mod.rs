@@ -20,7 +20,7 @@ mod dual_active_set;
 mod interior_point;
 mod kkt_check;
 
-use nalgebra::Vector4;
+use nalgebra::{Matrix4x2, Vector4};
 use serde::{Deserialize, Serialize};
 
 use super::dense::{add_rank_one_lower, dots};
@@ -82,6 +82,8 @@ pub(super) struct CondensedData {
     gamma: Vec<f64>,
     /// Free response `xi_k` for `u = 0`, `k = 1..N`.
     free_response: Vec<Vector4<f64>>,
+    /// `A^s B`, `s = 0..N-1`: the blocks of `gamma`.
+    markov: Vec<Matrix4x2<f64>>,
     /// What the data other than the safety rows was condensed from (`None`: nothing yet).
     base: Option<BaseKey>,
 }
@@ -129,6 +131,7 @@ impl CondensedData {
             penalty_quadratic: vec![0.0; m],
             gamma: vec![0.0; 4 * horizon * n],
             free_response: vec![Vector4::zeros(); horizon],
+            markov: vec![Matrix4x2::zeros(); horizon],
             base: None,
         }
     }
@@ -168,29 +171,33 @@ impl CondensedData {
         let horizon = problem.horizon();
         let n = self.n;
         let (a, b, c) = (&problem.model.a, &problem.model.b, &problem.model.c);
-        // xi_k = free_response_k + Gamma_k u: Gamma_k = A Gamma_{k-1} with B appended for u_{k-1}. Row by
-        // row of Gamma_k over the contiguous columns of the inputs so far; each entry is
-        // `((p_0 + p_1) + p_2) + p_3` of its products `p_j = A_ij Gamma_{k-1, j}`, which is what
-        // `Iterator::sum` (a fold from -0.0) gives bit for bit.
+        // xi_k = free_response_k + Gamma_k u, where Gamma_k = [A^{k-1} B, ..., A B, B] (the effect of u_t on
+        // xi_k is A^{k-1-t} B: the model is linearised once per call, so Gamma is block Toeplitz). The
+        // blocks `A^s B` come from `A^s B = A (A^{s-1} B)`, each entry `((p_0 + p_1) + p_2) + p_3` of its
+        // products `p_j = A_ij (A^{s-1} B)_j`, and are copied into every step's rows.
+        for s in 0..horizon {
+            self.markov[s] = if s == 0 {
+                *b
+            } else {
+                let before = &self.markov[s - 1];
+                Matrix4x2::from_fn(|i, j| {
+                    a[(i, 0)] * before[(0, j)]
+                        + a[(i, 1)] * before[(1, j)]
+                        + a[(i, 2)] * before[(2, j)]
+                        + a[(i, 3)] * before[(3, j)]
+                })
+            };
+        }
         let mut previous = problem.xi0;
         for k in 1..=horizon {
-            let (done, rest) = self.gamma.split_at_mut(4 * (k - 1) * n);
-            let current = &mut rest[..4 * n];
-            current.fill(0.0);
-            if k >= 2 {
-                let (before, cols) = (&done[4 * (k - 2) * n..], 2 * (k - 1));
-                let row = |j: usize| &before[j * n..j * n + cols];
-                for (i, out) in current.chunks_exact_mut(n).enumerate() {
-                    let ai = [a[(i, 0)], a[(i, 1)], a[(i, 2)], a[(i, 3)]];
-                    let products = row(0).iter().zip(row(1)).zip(row(2)).zip(row(3));
-                    for (entry, (((&b0, &b1), &b2), &b3)) in out[..cols].iter_mut().zip(products) {
-                        *entry = ai[0] * b0 + ai[1] * b1 + ai[2] * b2 + ai[3] * b3;
-                    }
+            let current = &mut self.gamma[4 * (k - 1) * n..4 * k * n];
+            for (i, out) in current.chunks_exact_mut(n).enumerate() {
+                for t in 0..k {
+                    let block = &self.markov[k - 1 - t];
+                    out[2 * t] = block[(i, 0)];
+                    out[2 * t + 1] = block[(i, 1)];
                 }
-            }
-            for i in 0..4 {
-                current[i * n + 2 * (k - 1)] = b[(i, 0)];
-                current[i * n + 2 * (k - 1) + 1] = b[(i, 1)];
+                out[2 * k..].fill(0.0);
             }
             previous = a * previous + c;
             self.free_response[k - 1] = previous;
