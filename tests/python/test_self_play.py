@@ -59,6 +59,55 @@ def test_the_opponent_env_steps_like_the_two_agent_env_given_the_opponents_answe
     assert ends >= n and set(opponent.flags) == {True}
 
 
+class RecurrentCounter:
+    """A recurrent opponent in sb3-contrib's ``RecurrentPPO.predict`` form: its state counts the answers
+    since each environment's episode started, and it steers by that count, so a state that is dropped or
+    not restarted changes the trajectory. Records every question's state and episode starts."""
+
+    def __init__(self) -> None:
+        self.questions: list[tuple[object, np.ndarray]] = []
+
+    def predict(self, observations, state=None, episode_start=None, deterministic=False):
+        self.questions.append((None if state is None else state.copy(), np.array(episode_start)))
+        n = len(observations)
+        count = np.zeros(n) if state is None else state.copy()
+        count[np.asarray(episode_start, dtype=bool)] = 0
+        actions = np.stack([np.zeros(n), 0.01 * np.sin(count)], axis=1).astype(np.float32)
+        return actions, count + 1
+
+
+def test_a_recurrent_opponents_state_is_carried_and_restarts_with_each_episode():
+    n = 2
+    opponent = RecurrentCounter()
+    vec = OpponentVecEnv(n, opponent, agent="ev")
+    vec.seed(3)
+    vec.reset()
+    dones_before = np.ones(n, dtype=bool)  # the reset starts every episode
+    returned = None
+    ends = 0
+    for k in range(70):  # past the first episodes' 50-step limit
+        _, _, dones, _ = vec.step(learner_actions(k, n))
+        state, episode_start = opponent.questions[-1]
+        np.testing.assert_array_equal(episode_start, dones_before)
+        if returned is None:
+            assert state is None
+        else:
+            np.testing.assert_array_equal(state, returned)
+        count = np.zeros(n) if state is None else state.copy()
+        count[episode_start] = 0
+        returned = count + 1
+        dones_before = dones.copy()
+        ends += int(dones.sum())
+    assert ends >= n
+    # Each environment's count is the steps of its running episode: restarted at every episode's first step.
+    assert returned.max() <= 50
+    # A reset restarts every environment and drops the state.
+    vec.reset()
+    vec.step(learner_actions(0, n))
+    state, episode_start = opponent.questions[-1]
+    assert state is None and episode_start.all()
+
+
 def test_the_opponent_env_refuses_an_opponent_without_predict_or_with_the_wrong_count_of_actions():
     with pytest.raises(TypeError, match="predict"):
         OpponentVecEnv(2, object())

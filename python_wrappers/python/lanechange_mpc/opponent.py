@@ -4,6 +4,7 @@ which the learner drives one vehicle and a fixed policy the other (the building 
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,6 +21,53 @@ except ImportError as e:  # pragma: no cover - depends on the installation
 OTHER_AGENT = {"ev": "tv", "tv": "ev"}
 
 
+def takes_recurrent_state(predict: Any) -> bool:
+    """Whether ``predict`` takes stable-baselines3's ``state`` and ``episode_start`` keywords (every SB3
+    model's does; a recurrent policy, sb3-contrib's ``RecurrentPPO``, needs them to carry its memory)."""
+    try:
+        parameters = inspect.signature(predict).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    names = {p.name for p in parameters}
+    return {"state", "episode_start"} <= names or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+
+
+class PolicyMemory:
+    """What a policy answering for a batch of environments, step after step, must be told besides the
+    observations: a recurrent policy's state, carried from one answer to the next as stable-baselines3's
+    ``evaluate_policy`` carries it (the state the last answer returned goes with the next question), and
+    ``episode_start[i]``, true on the first step of environment ``i``'s episode (after a reset, or after
+    the step that ended the one before), where a recurrent policy starts from its initial state. A
+    ``predict(observations, deterministic)`` without those keywords is asked as it is."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.state: Any = None
+        self.episode_start = np.ones(num_envs, dtype=bool)
+        self._policy: Any = None
+        self._recurrent = False
+
+    def reset(self) -> None:
+        """Every environment starts a new episode."""
+        self.state = None
+        self.episode_start[:] = True
+
+    def answer(self, policy: Any, observations: np.ndarray, deterministic: bool) -> Any:
+        """``policy``'s actions for this step's observations (one row per environment)."""
+        if policy is not self._policy:
+            self._policy, self._recurrent = policy, takes_recurrent_state(policy.predict)
+            self.state = None
+        if self._recurrent:
+            actions, self.state = policy.predict(observations, state=self.state, episode_start=self.episode_start.copy(), deterministic=deterministic)
+        else:
+            actions, _ = policy.predict(observations, deterministic=deterministic)
+        self.episode_start[:] = False
+        return actions
+
+    def episodes_ended(self, dones: np.ndarray) -> None:
+        """The environments where ``dones`` is true start a new episode at the next answer."""
+        self.episode_start |= np.asarray(dones, dtype=bool)
+
+
 class OpponentVecEnv(VecEnv):
     """``num_envs`` two-vehicle environments (:class:`lanechange_mpc.pettingzoo.LaneChangeParallelEnv`):
     the learner's actions drive ``agent``'s vehicle, ``opponent`` drives the other one, and the learner
@@ -32,7 +80,9 @@ class OpponentVecEnv(VecEnv):
     ``(num_envs, obs_len)``: an opponent trained behind ``VecNormalize`` or ``VecFrameStack`` needs its
     ``predict`` wrapped to apply them (``vec_normalize.normalize_obs(observations)`` first), and its
     answer must be one action per environment, ``(num_envs, 2)`` (or ``(num_envs,)`` meta-actions). A
-    recurrent opponent's state is not carried from step to step: every answer starts from none.
+    recurrent opponent (a ``predict`` that takes SB3's ``state`` and ``episode_start``, as
+    sb3-contrib's ``RecurrentPPO`` does) gets its state carried from step to step, restarting in each
+    environment whose episode ended (:class:`PolicyMemory`).
 
     Same-step autoreset as SB3's own vector environments: a finished episode's last observation is in
     ``info["terminal_observation"]``, ``info["TimeLimit.truncated"]`` tells a time limit from a
@@ -58,6 +108,7 @@ class OpponentVecEnv(VecEnv):
         num_envs = env_count(num_envs)
         self.agent, self.opponent_agent = agent, OTHER_AGENT[agent]
         self.opponent, self.deterministic_opponent = opponent, bool(deterministic_opponent)
+        self._opponent_memory = PolicyMemory(num_envs)
         self.render_mode = render_mode
         self.envs = [LaneChangeParallelEnv(render_mode=render_mode, **options) for _ in range(num_envs)]
         first = self.envs[0]
@@ -76,6 +127,7 @@ class OpponentVecEnv(VecEnv):
             self.reset_infos.append(infos[self.agent])
         self._reset_seeds()
         self._reset_options()
+        self._opponent_memory.reset()
         return self._observations[self.agent].copy()
 
     def set_options(self, options: list[dict] | dict | None = None) -> None:
@@ -109,13 +161,13 @@ class OpponentVecEnv(VecEnv):
                 self.reset_infos[i] = reset_infos[self.agent]
             self._keep(i, obs)
             infos.append(info)
+        self._opponent_memory.episodes_ended(dones)
         return self._observations[self.agent].copy(), rewards, dones, infos
 
     def _opponent_actions(self) -> np.ndarray:
         # A copy: an opponent that keeps what it is given (a frame stack) must not see the buffer change.
         observations = self._observations[self.opponent_agent].copy()
-        actions, _ = self.opponent.predict(observations, deterministic=self.deterministic_opponent)
-        actions = np.asarray(actions)
+        actions = np.asarray(self._opponent_memory.answer(self.opponent, observations, self.deterministic_opponent))
         expected = (self.num_envs, *self.action_space.shape)
         if actions.shape != expected:
             raise ValueError(
