@@ -9,20 +9,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import subprocess
 import time
 from pathlib import Path
 
+from lanechange_mpc.bench import host
+
 DRIVER_SETS = {"4 drivers": "gru_mpc,cv_mpc,oracle_mpc,mpc", "oracle_mpc": "oracle_mpc"}
-
-
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor()
 
 
 def wall_s(binary: str, drivers: str, episodes: int) -> float:
@@ -50,7 +44,7 @@ def main() -> None:
     medians = {s: {b: statistics.median(t) for b, t in by_build.items()} for s, by_build in times.items()}
     result = {
         "command": f"scripts/time_evaluations.py {' '.join('--build ' + b for b in args.build)} --rounds {args.rounds} --episodes {args.episodes}",
-        "host": {"cpu": cpu_model(), "cores": len(__import__("os").sched_getaffinity(0))},
+        "host": host(),
         "episodes": args.episodes + 1,
         "median_wall_s": medians,
         f"speedup_over_{reference}": {s: {b: m[reference] / v for b, v in m.items()} for s, m in medians.items()},

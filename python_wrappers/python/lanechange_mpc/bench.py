@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import time
 from pathlib import Path
@@ -169,7 +170,7 @@ def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
     pinned, free = best["pinned"], best["free"]
     return {
         **best,
-        "host": _host(),
+        "host": host(),
         "steps": steps,
         "rounds": rounds,
         "pause_s": PLACEMENT_PAUSE_S,
@@ -179,15 +180,17 @@ def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
     }
 
 
-def _host() -> dict[str, Any]:
-    """The CPU a measurement ran on (its model and whether it has AVX-512), as Linux reports it."""
+def host() -> dict[str, Any]:
+    """The CPU a measurement ran on (its model, whether it has AVX-512, the CPUs the process may use), as
+    Linux reports it."""
+    cores = len(os.sched_getaffinity(0))
     try:
         cpuinfo = Path("/proc/cpuinfo").read_text()
     except OSError:
-        return {"cpu_model": None, "avx512": None}
+        return {"cpu_model": None, "avx512": None, "cores": cores}
     fields = dict(line.split(":", 1) for line in cpuinfo.splitlines() if ":" in line)
     fields = {k.strip(): v.strip() for k, v in fields.items()}
-    return {"cpu_model": fields.get("model name"), "avx512": "avx512f" in fields.get("flags", "").split()}
+    return {"cpu_model": fields.get("model name"), "avx512": "avx512f" in fields.get("flags", "").split(), "cores": cores}
 
 
 def _placement_child(steps: int) -> None:
