@@ -180,18 +180,19 @@ def threads_table(b: dict[str, Any]) -> list[str]:
     def cell(key: str, ratio: str) -> str:
         return f"{us(b[key])} ({b[ratio]:.2f}x)"
 
+    pause = f"{b['batch_pause_ms']:.0f} ms"
     return [
         "| thread placement (`lanechange bench --json`, per env / per prediction) | 1 thread | 2 threads placed by the scheduler | 2 threads pinned one per CPU |",
         "| --- | --- | --- | --- |",
         f"| 64-env `BatchAgentEnv` step | {us(b['batch64_step_us_per_env_1_thread'])} | "
         f"{cell('batch64_step_us_per_env_2_threads', 'batch64_speedup_2_over_1')} | "
         f"{cell('batch64_step_us_per_env_2_pinned_threads', 'batch64_speedup_2_pinned_over_1')} |",
-        f"| the same, a 2 ms pause before every step | {us(b['batch64_paused_step_us_per_env_1_thread'])} | "
+        f"| the same, a {pause} pause before every step | {us(b['batch64_paused_step_us_per_env_1_thread'])} | "
         f"{cell('batch64_paused_step_us_per_env_2_threads', 'batch64_paused_speedup_2_over_1')} | "
         f"{cell('batch64_paused_step_us_per_env_2_pinned_threads', 'batch64_paused_speedup_2_pinned_over_1')} |",
         f"| the same 64 envs as two independent 32-env batches on two OS threads | - | "
         f"{cell('batch64_step_us_per_env_two_independent_halves', 'batch64_speedup_two_independent_halves_over_1')} | - |",
-        f"| GRU predictions, batch 64, `{b['gru_kernels']}`, each batch after a 2 ms pause | {us(b['gru_batch64_us_per_sample'])} | "
+        f"| GRU predictions, batch 64, `{b['gru_kernels']}`, each batch after a {pause} pause | {us(b['gru_batch64_us_per_sample'])} | "
         f"{cell('gru_batch64_2_threads_us_per_sample', 'gru_batch64_speedup_2_over_1')} | "
         f"{cell('gru_batch64_2_pinned_threads_us_per_sample', 'gru_batch64_speedup_2_pinned_over_1')} |",
     ]
@@ -216,6 +217,14 @@ def python_placement_table(m: dict[str, Any]) -> list[str]:
 
 def benchmark_tables() -> list[str]:
     default, heldout = load("benchmarks/lanechange_bench.json"), load("benchmarks/lanechange_bench_seed10000.json")
+    threads, placement = load("benchmarks/lanechange_bench_threads.json"), load("benchmarks/thread_placement.json")["thread_placement"]
+    # The two placement tables compare paused steps of the Rust batch and of the Python vector form: the
+    # same pause, or their rows do not compare.
+    if abs(placement["pause_s"] * 1e3 - threads["batch_pause_ms"]) > 1e-9:
+        raise SystemExit(
+            f"the thread-placement files paused differently: {threads['batch_pause_ms']} ms (lanechange bench) and "
+            f"{placement['pause_s'] * 1e3} ms (python -m lanechange_mpc.bench --thread-placement)"
+        )
     return [
         *rust_table(default, heldout),
         "",
@@ -223,9 +232,9 @@ def benchmark_tables() -> list[str]:
         "",
         *batched_predictor_table(load("benchmarks/batched_predictor.json")),
         "",
-        *threads_table(load("benchmarks/lanechange_bench_threads.json")),
+        *threads_table(threads),
         "",
-        *python_placement_table(load("benchmarks/thread_placement.json")["thread_placement"]),
+        *python_placement_table(placement),
     ]
 
 

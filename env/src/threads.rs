@@ -42,9 +42,8 @@ pub enum PoolError {
     #[error(
         "this process was forked from process {built_in} after that one had started its thread pool, whose \
          threads a fork does not copy: parallel work here would wait for them forever. Fork before the \
-         first parallel work (a vector environment of {POOL_MIN_ENVS} or more sub-environments, an \
-         evaluation, a batch of predictions or MPC problems, `pinned_cpus()`), or start processes with \
-         multiprocessing's \"spawn\" or \"forkserver\""
+         first parallel work (a batch of {POOL_MIN_ENVS} or more environments, an evaluation, a batch of \
+         predictions), or start a new process rather than a fork"
     )]
     Forked { built_in: u32 },
 }

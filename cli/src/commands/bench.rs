@@ -74,6 +74,9 @@ struct BenchResult {
     batch64_speedup_2_over_1: f64,
     batch64_step_us_per_env_2_pinned_threads: f64,
     batch64_speedup_2_pinned_over_1: f64,
+    /// [`BATCH_PAUSE`], milliseconds: what the paused measurements wait (recorded so that the Python
+    /// bench's paused steps can be checked to wait as long).
+    batch_pause_ms: f64,
     /// The same with a [`BATCH_PAUSE`] before every step (not counted), in which the workers fall asleep:
     /// 1 thread, 2 placed by the scheduler, 2 pinned, and the two ratios.
     batch64_paused_step_us_per_env_1_thread: f64,
@@ -401,6 +404,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         batch64_speedup_2_over_1: batch_times_per_env.one_thread / batch_times_per_env.two_threads,
         batch64_step_us_per_env_2_pinned_threads: batch_times_per_env.two_pinned_threads,
         batch64_speedup_2_pinned_over_1: batch_times_per_env.one_thread / batch_times_per_env.two_pinned_threads,
+        batch_pause_ms: BATCH_PAUSE.as_secs_f64() * 1e3,
         batch64_paused_step_us_per_env_1_thread: batch_times_per_env.paused[0],
         batch64_paused_step_us_per_env_2_threads: batch_times_per_env.paused[1],
         batch64_paused_step_us_per_env_2_pinned_threads: batch_times_per_env.paused[2],
