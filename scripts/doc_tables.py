@@ -180,7 +180,7 @@ def threads_table(b: dict[str, Any]) -> list[str]:
     def cell(key: str, ratio: str) -> str:
         return f"{us(b[key])} ({b[ratio]:.2f}x)"
 
-    pause = f"{b['batch_pause_ms']:.0f} ms"
+    pause = f"{b['batch_pause_ms']:g} ms"
     return [
         "| thread placement (`lanechange bench --json`, per env / per prediction) | 1 thread | 2 threads placed by the scheduler | 2 threads pinned one per CPU |",
         "| --- | --- | --- | --- |",
@@ -220,6 +220,8 @@ def benchmark_tables() -> list[str]:
     threads, placement = load("benchmarks/lanechange_bench_threads.json"), load("benchmarks/thread_placement.json")["thread_placement"]
     # The two placement tables compare paused steps of the Rust batch and of the Python vector form: the
     # same pause, or their rows do not compare.
+    if "batch_pause_ms" not in threads:
+        raise SystemExit("results/benchmarks/lanechange_bench_threads.json records no batch_pause_ms: regenerate it with `lanechange bench --json`")
     if abs(placement["pause_s"] * 1e3 - threads["batch_pause_ms"]) > 1e-9:
         raise SystemExit(
             f"the thread-placement files paused differently: {threads['batch_pause_ms']} ms (lanechange bench) and "

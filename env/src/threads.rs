@@ -16,6 +16,8 @@
 
 use std::sync::OnceLock;
 
+use predictor::POOL_SPLIT_MIN_PREDICTIONS;
+
 use crate::error::EnvError;
 
 /// The environment variable that turns pinning off (`0`) or on (`1`, the default).
@@ -42,8 +44,9 @@ pub enum PoolError {
     #[error(
         "this process was forked from process {built_in} after that one had started its thread pool, whose \
          threads a fork does not copy: parallel work here would wait for them forever. Fork before the \
-         first parallel work (a batch of {POOL_MIN_ENVS} or more environments, an evaluation, a batch of \
-         predictions), or start a new process rather than a fork"
+         first parallel work (a batch of {POOL_MIN_ENVS} or more environments, an evaluation of several \
+         episodes, a batch of {POOL_SPLIT_MIN_PREDICTIONS} or more predictions), or start a new process \
+         rather than a fork"
     )]
     Forked { built_in: u32 },
 }

@@ -46,8 +46,8 @@ pub fn pool_error(e: env::threads::PoolError) -> PyErr {
         env::threads::PoolError::InvalidSetting { .. } => ConfigError::new_err(e.to_string()),
         env::threads::PoolError::Forked { .. } => EpisodeStateError::new_err(format!(
             "{e}. In Python the first parallel work is a vector environment of {} or more sub-environments, an \
-             evaluation, a batch of GRU predictions or MPC problems, or `pinned_cpus()`; start processes with \
-             multiprocessing's \"spawn\" or \"forkserver\"",
+             evaluation, a GRU batch or an `Mpc.solve_batch` large enough to split, or `pinned_cpus()`; \
+             multiprocessing's \"spawn\" or \"forkserver\" start new processes",
             env::threads::POOL_MIN_ENVS
         )),
     }

@@ -164,4 +164,4 @@ def test_a_process_forked_after_the_pool_was_built_is_told_so_instead_of_waiting
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.stdout.startswith("this process was forked from process "), done.stdout + done.stderr
-    assert 'start processes with multiprocessing\'s "spawn"' in done.stdout, done.stdout
+    assert 'multiprocessing\'s "spawn" or "forkserver" start new processes' in done.stdout, done.stdout

@@ -108,6 +108,28 @@ def test_a_recurrent_opponents_state_is_carried_and_restarts_with_each_episode()
     assert state is None and episode_start.all()
 
 
+def test_only_a_predict_naming_state_and_episode_start_is_asked_as_recurrent_and_a_new_policy_starts_afresh():
+    from lanechange_mpc.opponent import PolicyMemory, takes_recurrent_state
+
+    class Forwarding:
+        """A wrapper whose ``**kwargs`` go on to a plain predict, which would refuse SB3's keywords."""
+
+        def predict(self, observations, **kwargs):
+            return SteerFromObservation().predict(observations, **kwargs)
+
+    assert not takes_recurrent_state(Forwarding().predict)
+    assert takes_recurrent_state(RecurrentCounter().predict)
+    memory, observations = PolicyMemory(2), np.zeros((2, 5))
+    first, second = RecurrentCounter(), RecurrentCounter()
+    memory.answer(first, observations, True)
+    memory.answer(first, observations, True)
+    assert first.questions[-1][0] is not None and not first.questions[-1][1].any()
+    memory.answer(second, observations, True)
+    state, episode_start = second.questions[-1]
+    assert state is None and episode_start.all()
+    assert memory.answer(Forwarding(), observations, True).shape == (2, 2)
+
+
 def test_the_opponent_env_refuses_an_opponent_without_predict_or_with_the_wrong_count_of_actions():
     with pytest.raises(TypeError, match="predict"):
         OpponentVecEnv(2, object())

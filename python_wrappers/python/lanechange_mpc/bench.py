@@ -183,7 +183,7 @@ def thread_placement_measurements(steps: int, rounds: int) -> dict[str, Any]:
 def host() -> dict[str, Any]:
     """The CPU a measurement ran on (its model, whether it has AVX-512, the CPUs the process may use), as
     Linux reports it."""
-    cores = len(os.sched_getaffinity(0))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     try:
         cpuinfo = Path("/proc/cpuinfo").read_text()
     except OSError:

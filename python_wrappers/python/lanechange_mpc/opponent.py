@@ -25,11 +25,11 @@ def takes_recurrent_state(predict: Any) -> bool:
     """Whether ``predict`` takes stable-baselines3's ``state`` and ``episode_start`` keywords (every SB3
     model's does; a recurrent policy, sb3-contrib's ``RecurrentPPO``, needs them to carry its memory)."""
     try:
-        parameters = inspect.signature(predict).parameters.values()
+        parameters = inspect.signature(predict).parameters
     except (TypeError, ValueError):
         return False
-    names = {p.name for p in parameters}
-    return {"state", "episode_start"} <= names or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+    # By name only: a wrapper's ``**kwargs`` may forward to a predict that takes neither.
+    return "state" in parameters and "episode_start" in parameters
 
 
 class PolicyMemory:
@@ -54,8 +54,9 @@ class PolicyMemory:
     def answer(self, policy: Any, observations: np.ndarray, deterministic: bool) -> Any:
         """``policy``'s actions for this step's observations (one row per environment)."""
         if policy is not self._policy:
+            # Another policy knows nothing of the last one's state: it starts afresh everywhere.
             self._policy, self._recurrent = policy, takes_recurrent_state(policy.predict)
-            self.state = None
+            self.reset()
         if self._recurrent:
             actions, self.state = policy.predict(observations, state=self.state, episode_start=self.episode_start.copy(), deterministic=deterministic)
         else:
