@@ -108,6 +108,39 @@ def test_a_recurrent_opponents_state_is_carried_and_restarts_with_each_episode()
     assert state is None and episode_start.all()
 
 
+def test_a_recurrent_ppo_opponent_drives_as_with_its_state_carried_by_hand():
+    from sb3_contrib import RecurrentPPO
+
+    from lanechange_mpc.sb3 import make_vec_env
+
+    model = RecurrentPPO("MlpLstmPolicy", make_vec_env(1, agent="tv"), seed=0, policy_kwargs={"lstm_hidden_size": 8, "net_arch": [8]})
+    n, steps = 2, 60  # past the first episodes' 50-step limit: autoresets included
+    vec = OpponentVecEnv(n, model, agent="ev")
+    vec.seed(5)
+    obs = vec.reset()
+    by_hand = [parallel_env() for _ in range(n)]
+    hand_obs = [env.reset(seed=5 + i)[0] for i, env in enumerate(by_hand)]
+    # As SB3's evaluate_policy carries a recurrent policy's state; and, for contrast, never carried.
+    state, episode_start = None, np.ones(n, dtype=bool)
+    differs_without_state = False
+    for k in range(steps):
+        actions = learner_actions(k, n)
+        tv_obs = np.stack([o["tv"] for o in hand_obs])
+        answers, state = model.predict(tv_obs, state=state, episode_start=episode_start, deterministic=True)
+        stateless, _ = model.predict(tv_obs, state=None, episode_start=np.ones(n, dtype=bool), deterministic=True)
+        differs_without_state |= not np.array_equal(stateless, answers)
+        obs, _, dones, _ = vec.step(actions)
+        for i, env in enumerate(by_hand):
+            o, _, term, trunc, _ = env.step({"ev": actions[i], "tv": answers[i]})
+            assert dones[i] == (term["ev"] or trunc["ev"])
+            if dones[i]:
+                o, _ = env.reset()
+            hand_obs[i] = o
+            np.testing.assert_array_equal(obs[i], o["ev"])
+        episode_start = dones
+    assert differs_without_state, "the test needs a policy whose answers depend on its state"
+
+
 def test_only_a_predict_naming_state_and_episode_start_is_asked_as_recurrent_and_a_new_policy_starts_afresh():
     from lanechange_mpc.opponent import PolicyMemory, takes_recurrent_state
 
