@@ -141,8 +141,26 @@ def test_a_recurrent_ppo_opponent_drives_as_with_its_state_carried_by_hand():
     assert differs_without_state, "the test needs a policy whose answers depend on its state"
 
 
+def test_a_recurrent_agents_evaluation_carries_its_state_through_each_episode():
+    from sb3_contrib import RecurrentPPO
+
+    from lanechange_mpc.sb3 import make_vec_env
+    from lanechange_mpc.training import evaluate_agent, evaluation_env
+
+    model = RecurrentPPO("MlpLstmPolicy", make_vec_env(1), seed=1, policy_kwargs={"lstm_hidden_size": 8, "net_arch": [8]})
+    (evaluated,) = evaluate_agent(model, "ev", [4], include_paper=False)
+    env = evaluation_env("ev", "continuous", {})
+    obs, _ = env.reset(options={"scenario_seed": 4})
+    state, episode_start, done = None, np.ones(1, dtype=bool), False
+    while not done:
+        action, state = model.predict(obs[None], state=state, episode_start=episode_start, deterministic=True)
+        obs, _, terminated, truncated, _ = env.step(action[0])
+        episode_start, done = np.zeros(1, dtype=bool), terminated or truncated
+    assert evaluated == env.unwrapped.episode_metrics()
+
+
 def test_only_a_predict_naming_state_and_episode_start_is_asked_as_recurrent_and_a_new_policy_starts_afresh():
-    from lanechange_mpc.opponent import PolicyMemory, takes_recurrent_state
+    from lanechange_mpc.policy_memory import PolicyMemory, takes_recurrent_state
 
     class Forwarding:
         """A wrapper whose ``**kwargs`` go on to a plain predict, which would refuse SB3's keywords."""

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from lanechange_mpc.opponent import OTHER_AGENT, OpponentVecEnv
+from lanechange_mpc.policy_memory import PolicyMemory
 from lanechange_mpc.training import evaluate_agent, evaluation_scenarios, positive
 
 #: The built-in driver each vehicle has where no learned policy drives it yet, and in the evaluations
@@ -49,17 +50,20 @@ def evaluate_pair(
     ev_policy: Any, tv_policy: Any, seeds: list[int], include_paper: bool = True
 ) -> tuple[list[dict[str, Any]], list[float], list[float]]:
     """Both learned policies against each other on the baseline evaluation's scenarios (deterministic
-    actions): the episodes' metrics (those of ``evaluate``, the EV's), and the EV's and TV's returns."""
+    actions, recurrent states carried: :class:`~lanechange_mpc.policy_memory.PolicyMemory`): the episodes' metrics (those of ``evaluate``, the EV's), and the EV's and TV's returns."""
     from lanechange_mpc.pettingzoo import LaneChangeParallelEnv
 
     env = LaneChangeParallelEnv()
     policies = {"ev": ev_policy, "tv": tv_policy}
+    memories = {a: PolicyMemory(1) for a in policies}
     metrics, returns = [], {"ev": [], "tv": []}
     for options in evaluation_scenarios(seeds, include_paper):
         obs, _ = env.reset(options=options)
+        for memory in memories.values():
+            memory.reset()
         total = {"ev": 0.0, "tv": 0.0}
         while env.agents:
-            actions = {a: policies[a].predict(obs[a], deterministic=True)[0] for a in env.agents}
+            actions = {a: memories[a].answer_one(policies[a], obs[a], deterministic=True) for a in env.agents}
             obs, rewards, _, _, _ = env.step(actions)
             for a, r in rewards.items():
                 total[a] += r

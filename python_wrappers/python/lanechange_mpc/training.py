@@ -20,6 +20,7 @@ import lanechange_mpc
 from lanechange_mpc._core import DEFAULT_EPISODE_STEPS
 from lanechange_mpc.env import LaneChangeEnv
 from lanechange_mpc.evaluate import BASELINES, evaluate_drivers, terminal_table, write_results
+from lanechange_mpc.policy_memory import PolicyMemory
 
 
 def positive(minimum: int) -> Callable[[str], int]:
@@ -121,16 +122,18 @@ def evaluation_scenarios(seeds: list[int], include_paper: bool = True) -> list[d
 def evaluate_agent(
     model: Any, agent: str, seeds: list[int], include_paper: bool = True, action: str = "continuous", env_kwargs: dict[str, Any] | None = None
 ) -> list[dict[str, Any]]:
-    """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions), with
-    the training's ``env_kwargs``."""
+    """Metrics of the trained agent on the baseline evaluation's scenarios (deterministic actions, a
+    recurrent model's state carried through each episode: :class:`~lanechange_mpc.policy_memory.PolicyMemory`),
+    with the training's ``env_kwargs``."""
     env = evaluation_env(agent, action, env_kwargs or {})
+    memory = PolicyMemory(1)
     metrics = []
     for options in evaluation_scenarios(seeds, include_paper):
         obs, _ = env.reset(options=options)
+        memory.reset()
         done = False
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, _ = env.step(action)
+            obs, _, terminated, truncated, _ = env.step(memory.answer_one(model, obs, deterministic=True))
             done = terminated or truncated
         metrics.append(env.unwrapped.episode_metrics())
     return metrics
