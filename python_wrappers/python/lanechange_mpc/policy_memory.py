@@ -54,10 +54,10 @@ class PolicyMemory:
         self.episode_start[:] = False
         return actions
 
-    def episodes_ended(self, dones: np.ndarray) -> None:
-        """The environments where ``dones`` is true start a new episode at the next answer."""
-        self.episode_start |= np.asarray(dones, dtype=bool)
-
     def answer_one(self, policy: Any, observation: np.ndarray, deterministic: bool) -> Any:
         """:meth:`answer` for a memory of one environment and its single observation: the one action."""
         return np.asarray(self.answer(policy, np.asarray(observation)[None], deterministic))[0]
+
+    def episodes_ended(self, dones: np.ndarray) -> None:
+        """The environments where ``dones`` is true start a new episode at the next answer."""
+        self.episode_start |= np.asarray(dones, dtype=bool)

@@ -50,7 +50,8 @@ def evaluate_pair(
     ev_policy: Any, tv_policy: Any, seeds: list[int], include_paper: bool = True
 ) -> tuple[list[dict[str, Any]], list[float], list[float]]:
     """Both learned policies against each other on the baseline evaluation's scenarios (deterministic
-    actions, recurrent states carried: :class:`~lanechange_mpc.policy_memory.PolicyMemory`): the episodes' metrics (those of ``evaluate``, the EV's), and the EV's and TV's returns."""
+    actions, recurrent states carried: :class:`~lanechange_mpc.policy_memory.PolicyMemory`): the
+    episodes' metrics (those of ``evaluate``, the EV's), and the EV's and TV's returns."""
     from lanechange_mpc.pettingzoo import LaneChangeParallelEnv
 
     env = LaneChangeParallelEnv()
