@@ -42,7 +42,9 @@ class PolicyMemory:
         self.episode_start[:] = True
 
     def answer(self, policy: Any, observations: np.ndarray, deterministic: bool) -> Any:
-        """``policy``'s actions for this step's observations (one row per environment)."""
+        """``policy``'s actions for this step's observations: one row per environment, or for a memory of
+        one environment its observation alone (as SB3's ``predict`` takes either), which is passed on as
+        it is."""
         if policy is not self._policy:
             # Another policy knows nothing of the last one's state: it starts afresh everywhere.
             self._policy, self._recurrent = policy, takes_recurrent_state(policy.predict)
@@ -53,10 +55,6 @@ class PolicyMemory:
             actions, _ = policy.predict(observations, deterministic=deterministic)
         self.episode_start[:] = False
         return actions
-
-    def answer_one(self, policy: Any, observation: np.ndarray, deterministic: bool) -> Any:
-        """:meth:`answer` for a memory of one environment and its single observation: the one action."""
-        return np.asarray(self.answer(policy, np.asarray(observation)[None], deterministic))[0]
 
     def episodes_ended(self, dones: np.ndarray) -> None:
         """The environments where ``dones`` is true start a new episode at the next answer."""

@@ -64,7 +64,7 @@ def evaluate_pair(
             memory.reset()
         total = {"ev": 0.0, "tv": 0.0}
         while env.agents:
-            actions = {a: memories[a].answer_one(policies[a], obs[a], deterministic=True) for a in env.agents}
+            actions = {a: memories[a].answer(policies[a], obs[a], deterministic=True) for a in env.agents}
             obs, rewards, _, _, _ = env.step(actions)
             for a, r in rewards.items():
                 total[a] += r

@@ -133,7 +133,7 @@ def evaluate_agent(
         memory.reset()
         done = False
         while not done:
-            obs, _, terminated, truncated, _ = env.step(memory.answer_one(model, obs, deterministic=True))
+            obs, _, terminated, truncated, _ = env.step(memory.answer(model, obs, deterministic=True))
             done = terminated or truncated
         metrics.append(env.unwrapped.episode_metrics())
     return metrics
