@@ -82,6 +82,28 @@ impl CholeskyFactor {
         }
     }
 
+    /// [`forward_substitute_from`](Self::forward_substitute_from) of several columns of `buffer`, each
+    /// given as `(offset, first)` (the column is `buffer[offset..offset + n]`), interleaved step by step:
+    /// every column sees its own operations in its own order, so each result is the single solve's bit
+    /// for bit, but the columns' chains of dependent operations overlap.
+    pub(crate) fn forward_substitute_columns(&self, buffer: &mut [f64], columns: &[(usize, usize)]) {
+        let n = self.n;
+        for k in 0..n {
+            let pivot_column = &self.lower[k * n..(k + 1) * n];
+            for &(offset, first) in columns {
+                if k < first {
+                    continue;
+                }
+                let b = &mut buffer[offset..offset + n];
+                let y = b[k] / pivot_column[k];
+                b[k] = y;
+                for (entry, lik) in b[k + 1..].iter_mut().zip(&pivot_column[k + 1..]) {
+                    *entry -= lik * y;
+                }
+            }
+        }
+    }
+
     /// Solves `L' x = y` in place, row by row of `L'` (column by column of `L`, contiguous):
     /// `x_i = (y_i - sum_k l[k, i] x_k) / l[i, i]`, `k` ascending.
     pub(crate) fn backward_substitute(&self, y: &mut [f64]) {
@@ -226,6 +248,27 @@ mod tests {
             factor.forward_substitute_from(&mut unit, first);
             assert_eq!(bits(&unit), bits(&expected));
         }
+    }
+
+    #[test]
+    fn interleaved_columns_are_single_solves_bit_for_bit() {
+        let n = 20;
+        let b = DMatrix::from_fn(n, n, |i, j| awkward(i * n + j + 5));
+        let factor = factor_of(&(&b * b.transpose() + DMatrix::identity(n, n)));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Columns of a buffer, one a unit vector with leading zeros, the others dense.
+        let firsts = [0, 7, 0, n - 1, 3];
+        let mut buffer: Vec<f64> = (0..firsts.len() * n).map(|i| awkward(2 * i + 1)).collect();
+        for (c, &first) in firsts.iter().enumerate() {
+            buffer[c * n..c * n + first].fill(0.0);
+        }
+        let mut expected = buffer.clone();
+        for (c, &first) in firsts.iter().enumerate() {
+            factor.forward_substitute_from(&mut expected[c * n..(c + 1) * n], first);
+        }
+        let columns: Vec<(usize, usize)> = firsts.iter().enumerate().map(|(c, &first)| (c * n, first)).collect();
+        factor.forward_substitute_columns(&mut buffer, &columns);
+        assert_eq!(bits(&buffer), bits(&expected));
     }
 
     #[test]

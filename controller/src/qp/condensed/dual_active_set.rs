@@ -155,6 +155,34 @@ impl Limit {
     }
 }
 
+/// The members `guess` asks for (an earlier solution's active set), each at the multiplier where its mode
+/// begins; sides whose bound is absent (infinite) are left out.
+fn guess_members<'a>(n: usize, data: &'a CondensedData, guess: &'a ActiveSet) -> impl Iterator<Item = Member> + 'a {
+    let inputs = guess.inputs.iter().enumerate().filter_map(|(i, state)| match state {
+        BoundState::Free => None,
+        BoundState::AtUpper => Some((i, true, Mode::OnBound)),
+        BoundState::AtLower => Some((i, false, Mode::OnBound)),
+    });
+    let rows = guess.rows.iter().enumerate().filter_map(move |(r, state)| match state {
+        RowState::Free => None,
+        RowState::AtUpper => Some((n + r, true, Mode::OnBound)),
+        RowState::AtLower => Some((n + r, false, Mode::OnBound)),
+        RowState::AboveUpper => Some((n + r, true, Mode::Beyond)),
+        RowState::BelowLower => Some((n + r, false, Mode::Beyond)),
+    });
+    inputs.chain(rows).filter_map(move |(slot, upper, mode)| {
+        let constraint = Constraint { slot, upper };
+        if !constraint.bound(data).is_finite() {
+            return None;
+        }
+        let lambda = match (mode, constraint.penalty(data)) {
+            (Mode::Beyond, Some((l, _))) => l,
+            _ => 0.0,
+        };
+        Some(Member { constraint, mode, lambda })
+    })
+}
+
 /// What an iteration ended in.
 enum Step {
     Continue,
@@ -178,6 +206,9 @@ pub(super) struct DualActiveSet {
     projected: Vec<f64>,
     projected_gradient: Vec<f64>,
     projected_stamp: Vec<u64>,
+    /// Scratch of [`start_from`](Self::start_from): `(offset in projected, first nonzero)` of each column
+    /// to project (a full-length buffer, so that a copied solver has it too).
+    pending_projections: Vec<(usize, usize)>,
     epoch: u64,
     factor_epoch: u64,
     members: MemberList,
@@ -213,6 +244,7 @@ impl DualActiveSet {
             projected: vec![0.0; slots * n],
             projected_gradient: vec![0.0; slots],
             projected_stamp: vec![0; slots],
+            pending_projections: vec![(0, 0); slots],
             epoch: 0,
             factor_epoch: 0,
             members: MemberList(Vec::with_capacity(slots)),
@@ -275,29 +307,24 @@ impl DualActiveSet {
     /// The working set of `guess`, each member at the multiplier where its mode begins.
     fn start_from(&mut self, data: &CondensedData, guess: &ActiveSet) {
         self.empty_working_set();
-        let n = self.n;
-        let inputs = guess.inputs.iter().enumerate().filter_map(|(i, state)| match state {
-            BoundState::Free => None,
-            BoundState::AtUpper => Some((i, true, Mode::OnBound)),
-            BoundState::AtLower => Some((i, false, Mode::OnBound)),
-        });
-        let rows = guess.rows.iter().enumerate().filter_map(|(r, state)| match state {
-            RowState::Free => None,
-            RowState::AtUpper => Some((n + r, true, Mode::OnBound)),
-            RowState::AtLower => Some((n + r, false, Mode::OnBound)),
-            RowState::AboveUpper => Some((n + r, true, Mode::Beyond)),
-            RowState::BelowLower => Some((n + r, false, Mode::Beyond)),
-        });
-        for (slot, upper, mode) in inputs.chain(rows) {
-            let constraint = Constraint { slot, upper };
-            if !constraint.bound(data).is_finite() {
-                continue;
+        // The members' projections first, side by side: each is a chain of dependent divisions and
+        // subtractions, and chains that do not wait on each other overlap.
+        let mut pending = 0;
+        for member in guess_members(self.n, data, guess) {
+            let slot = member.constraint.slot;
+            if !self.projection_current(data, slot) {
+                let first_nonzero = self.prepare_projection(data, slot);
+                self.pending_projections[pending] = (slot * self.n, first_nonzero);
+                pending += 1;
             }
-            let lambda = match (mode, constraint.penalty(data)) {
-                (Mode::Beyond, Some((l, _))) => l,
-                _ => 0.0,
-            };
-            self.try_join(data, Member { constraint, mode, lambda });
+        }
+        self.hessian_factor.forward_substitute_columns(&mut self.projected, &self.pending_projections[..pending]);
+        for j in 0..pending {
+            let slot = self.pending_projections[j].0 / self.n;
+            self.finish_projection(slot);
+        }
+        for member in guess_members(self.n, data, guess) {
+            self.try_join(data, member);
         }
     }
 
@@ -494,13 +521,25 @@ impl DualActiveSet {
 
     /// Makes `L^-1 g` of `slot` current.
     fn project(&mut self, data: &CondensedData, slot: usize) {
-        let n = self.n;
-        if self.projected_stamp[slot] >= self.valid_from(data, slot) {
+        if self.projection_current(data, slot) {
             return;
         }
+        let first_nonzero = self.prepare_projection(data, slot);
+        let n = self.n;
+        self.hessian_factor.forward_substitute_from(&mut self.projected[slot * n..(slot + 1) * n], first_nonzero);
+        self.finish_projection(slot);
+    }
+
+    fn projection_current(&self, data: &CondensedData, slot: usize) -> bool {
+        self.projected_stamp[slot] >= self.valid_from(data, slot)
+    }
+
+    /// Writes `slot`'s normal into its column of `projected`, returning its first nonzero entry.
+    fn prepare_projection(&mut self, data: &CondensedData, slot: usize) -> usize {
+        let n = self.n;
         let column = &mut self.projected[slot * n..(slot + 1) * n];
         column.fill(0.0);
-        let first_nonzero = match slot.checked_sub(n) {
+        match slot.checked_sub(n) {
             None => {
                 column[slot] = 1.0;
                 slot
@@ -509,9 +548,13 @@ impl DualActiveSet {
                 column[..data.row_len[r]].copy_from_slice(&data.row(r)[..data.row_len[r]]);
                 0
             }
-        };
-        self.hessian_factor.forward_substitute_from(column, first_nonzero);
-        self.projected_gradient[slot] = dot(column, &self.scaled_gradient, n);
+        }
+    }
+
+    /// After the forward substitution of `slot`'s column: its product with `L^-1 f`, and its stamp.
+    fn finish_projection(&mut self, slot: usize) {
+        let n = self.n;
+        self.projected_gradient[slot] = dot(&self.projected[slot * n..(slot + 1) * n], &self.scaled_gradient, n);
         self.projected_stamp[slot] = self.epoch;
     }
 
