@@ -82,19 +82,19 @@ impl CholeskyFactor {
         }
     }
 
-    /// [`forward_substitute_from`](Self::forward_substitute_from) of several columns of `buffer`, each
-    /// given as `(offset, first)` (the column is `buffer[offset..offset + n]`), interleaved step by step:
-    /// every column sees its own operations in its own order, so each result is the single solve's bit
-    /// for bit, but the columns' chains of dependent operations overlap.
+    /// [`forward_substitute_from`](Self::forward_substitute_from) of several columns of `buffer` (column
+    /// `c` is `buffer[c * n..(c + 1) * n]`), each given as `(c, first)`, interleaved step by step: every
+    /// column sees its own operations in its own order, so each result is the single solve's bit for
+    /// bit, but the columns' chains of dependent operations overlap.
     pub(crate) fn forward_substitute_columns(&self, buffer: &mut [f64], columns: &[(usize, usize)]) {
         let n = self.n;
         for k in 0..n {
             let pivot_column = &self.lower[k * n..(k + 1) * n];
-            for &(offset, first) in columns {
+            for &(c, first) in columns {
                 if k < first {
                     continue;
                 }
-                let b = &mut buffer[offset..offset + n];
+                let b = &mut buffer[c * n..(c + 1) * n];
                 let y = b[k] / pivot_column[k];
                 b[k] = y;
                 for (entry, lik) in b[k + 1..].iter_mut().zip(&pivot_column[k + 1..]) {
@@ -266,7 +266,7 @@ mod tests {
         for (c, &first) in firsts.iter().enumerate() {
             factor.forward_substitute_from(&mut expected[c * n..(c + 1) * n], first);
         }
-        let columns: Vec<(usize, usize)> = firsts.iter().enumerate().map(|(c, &first)| (c * n, first)).collect();
+        let columns: Vec<(usize, usize)> = firsts.iter().copied().enumerate().collect();
         factor.forward_substitute_columns(&mut buffer, &columns);
         assert_eq!(bits(&buffer), bits(&expected));
     }

@@ -49,6 +49,9 @@ pub type BatchAnswer<'f> = dyn FnMut(&[PredictionRequest<'_>]) -> Result<Vec<Vec
 /// Episodes run side by side by [`Evaluation::run_in_lockstep`]: bounds the simulations alive at once.
 const LOCKSTEP_EPISODES: usize = 1024;
 
+/// The fewest episodes an evaluation splits over the thread pool (one runs on the calling thread).
+const POOL_MIN_EPISODES: usize = 2;
+
 impl Evaluation<'_> {
     /// What [`run`](Self::run) checks before any episode (counts, drivers, their pairing): a caller with
     /// several evaluations checks them all first, so that a bad last one does not discard the others' work.
@@ -74,8 +77,7 @@ impl Evaluation<'_> {
     ) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
         let jobs = self.checked_jobs()?;
-        // The episodes split over the pool from two on.
-        crate::threads::ensure_pool_for(jobs.len(), 2)?;
+        crate::threads::ensure_pool_for(jobs.len(), POOL_MIN_EPISODES)?;
         // The lowest index of a failed episode: the episodes after it stop, as they cannot change the
         // error reported; those before it run on, and one of them may fail first in seed order.
         let first_failure = AtomicUsize::new(usize::MAX);
@@ -115,8 +117,7 @@ impl Evaluation<'_> {
     pub fn run_in_lockstep(&self, answer: &mut BatchAnswer<'_>) -> Result<Vec<EpisodeMetrics>, crate::EnvError> {
         use rayon::prelude::*;
         let jobs = self.checked_jobs()?;
-        // The episodes split over the pool from two on.
-        crate::threads::ensure_pool_for(jobs.len(), 2)?;
+        crate::threads::ensure_pool_for(jobs.len(), POOL_MIN_EPISODES)?;
         let mut metrics = Vec::with_capacity(jobs.len());
         for chunk in jobs.chunks(LOCKSTEP_EPISODES) {
             let mut runs = chunk

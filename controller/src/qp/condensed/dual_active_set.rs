@@ -206,8 +206,8 @@ pub(super) struct DualActiveSet {
     projected: Vec<f64>,
     projected_gradient: Vec<f64>,
     projected_stamp: Vec<u64>,
-    /// Scratch of [`start_from`](Self::start_from): `(offset in projected, first nonzero)` of each column
-    /// to project (a full-length buffer, so that a copied solver has it too).
+    /// Scratch of [`start_from`](Self::start_from): `(slot, first nonzero)` of each column to project (a
+    /// full-length buffer, so that a copied solver has it too).
     pending_projections: Vec<(usize, usize)>,
     epoch: u64,
     factor_epoch: u64,
@@ -314,14 +314,13 @@ impl DualActiveSet {
             let slot = member.constraint.slot;
             if !self.projection_current(data, slot) {
                 let first_nonzero = self.prepare_projection(data, slot);
-                self.pending_projections[pending] = (slot * self.n, first_nonzero);
+                self.pending_projections[pending] = (slot, first_nonzero);
                 pending += 1;
             }
         }
         self.hessian_factor.forward_substitute_columns(&mut self.projected, &self.pending_projections[..pending]);
         for j in 0..pending {
-            let slot = self.pending_projections[j].0 / self.n;
-            self.finish_projection(slot);
+            self.finish_projection(self.pending_projections[j].0);
         }
         for member in guess_members(self.n, data, guess) {
             self.try_join(data, member);
