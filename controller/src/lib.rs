@@ -33,7 +33,9 @@ pub use config::{
 };
 pub use error::{ConfigError, ControllerError};
 pub use linear_model::DiscreteLinearModel;
-pub use model::{BicycleModel, ControlInput, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN};
+pub use model::{
+    BicycleModel, ControlInput, HeldSteering, VehicleState, INPUT_JACOBIAN_PATTERN, STATE_JACOBIAN_PATTERN,
+};
 pub use mpc::{
     is_reachable, reachable_rule, Mpc, MpcRequest, MpcSolution, MpcState, MpcStatus, MAX_POSITION_M,
     MAX_STATE_SPEED_M_S,

@@ -143,9 +143,21 @@ impl BicycleModel {
 
     /// Continuous dynamics `f_c(xi, u)`.
     pub fn derivative(&self, s: &Vector4<f64>, u: &Vector2<f64>) -> Vector4<f64> {
+        self.derivative_held(s, u[0], &self.held_steering(u[1]))
+    }
+
+    /// What every evaluation of `f_c` under one steering angle shares: its slip angle and that angle's sine.
+    pub fn held_steering(&self, steer: f64) -> HeldSteering {
+        let beta = self.slip_angle(steer);
+        HeldSteering { beta, sin_beta: beta.sin() }
+    }
+
+    /// `f_c(xi, u)` for `u = (accel, steering)`.
+    #[inline(always)]
+    fn derivative_held(&self, s: &Vector4<f64>, accel: f64, steering: &HeldSteering) -> Vector4<f64> {
         let (psi, v) = (s[2], s[3]);
-        let beta = self.slip_angle(u[1]);
-        Vector4::new(v * (psi + beta).cos(), v * (psi + beta).sin(), v / self.l_rear * beta.sin(), u[0])
+        let HeldSteering { beta, sin_beta } = *steering;
+        Vector4::new(v * (psi + beta).cos(), v * (psi + beta).sin(), v / self.l_rear * sin_beta, accel)
     }
 
     /// Analytic Jacobians `(df_c/dxi, df_c/du)` at `(xi, u)`.
@@ -179,12 +191,27 @@ impl BicycleModel {
 
     /// One classical Runge-Kutta step of length `dt` seconds with the input held constant.
     pub fn rk4_step(&self, s: &Vector4<f64>, u: &Vector2<f64>, dt: f64) -> Vector4<f64> {
-        let k1 = self.derivative(s, u);
-        let k2 = self.derivative(&(s + k1 * (dt / 2.0)), u);
-        let k3 = self.derivative(&(s + k2 * (dt / 2.0)), u);
-        let k4 = self.derivative(&(s + k3 * dt), u);
+        self.rk4_step_held(s, u[0], &self.held_steering(u[1]), dt)
+    }
+
+    /// [`rk4_step`](Self::rk4_step) under a steering angle's [`held_steering`](Self::held_steering): the
+    /// integrator's substeps of one control period hold the steering, so its `tan`, `atan` and `sin` are
+    /// evaluated once per period rather than in each of the substeps' four stages. The values are the
+    /// same, bit for bit.
+    pub fn rk4_step_held(&self, s: &Vector4<f64>, accel: f64, steering: &HeldSteering, dt: f64) -> Vector4<f64> {
+        let k1 = self.derivative_held(s, accel, steering);
+        let k2 = self.derivative_held(&(s + k1 * (dt / 2.0)), accel, steering);
+        let k3 = self.derivative_held(&(s + k2 * (dt / 2.0)), accel, steering);
+        let k4 = self.derivative_held(&(s + k3 * dt), accel, steering);
         s + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
     }
+}
+
+/// The slip angle `beta` (rad) of a steering angle and `sin(beta)` ([`BicycleModel::held_steering`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldSteering {
+    beta: f64,
+    sin_beta: f64,
 }
 
 /// `(row, col)` entries of `df_c/dxi` that can be nonzero.

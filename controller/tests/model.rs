@@ -94,6 +94,25 @@ fn rk4_converges_with_fourth_order() {
 }
 
 #[test]
+fn rk4_steps_under_a_held_steering_are_the_textbook_stages_bit_for_bit() {
+    // The integrator evaluates the slip angle once per held steering; the stages must be those of
+    // `derivative` at each stage's state, with the same rounding.
+    let model = BicycleModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200 {
+        let (s, u) = random_point(&mut rng);
+        let dt = rng.random_range(0.001..0.2);
+        let k1 = model.derivative(&s, &u);
+        let k2 = model.derivative(&(s + k1 * (dt / 2.0)), &u);
+        let k3 = model.derivative(&(s + k2 * (dt / 2.0)), &u);
+        let k4 = model.derivative(&(s + k3 * dt), &u);
+        let textbook = s + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
+        assert_eq!(model.rk4_step(&s, &u, dt), textbook);
+        assert_eq!(model.rk4_step_held(&s, u[0], &model.held_steering(u[1]), dt), textbook);
+    }
+}
+
+#[test]
 fn straight_driving_without_input_is_exact() {
     let model = BicycleModel::default();
     let s = model.rk4_step(&Vector4::new(1.0, 2.0, 0.0, 20.0), &Vector2::zeros(), 0.2);

@@ -117,8 +117,9 @@ impl LookAhead {
         };
         let mpc = if vehicle.role == Role::Ev { &config.ev_mpc } else { &config.tv_mpc };
         let u = clip(self.driver.act(&ctx)?.input, mpc);
+        let steering = config.vehicle.held_steering(u.steer);
         for _ in 0..config.substeps_per_period() {
-            state = plant_step(&config.vehicle, &state, &u, config.integration_step_s);
+            state = plant_step(&config.vehicle, &state, &u, &steering, config.integration_step_s);
         }
         self.path.push_back((state, u));
         Ok(())

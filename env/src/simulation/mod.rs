@@ -1,7 +1,7 @@
 //! The two-vehicle simulation: both vehicles' drivers act on the same snapshot, then the nonlinear
 //! bicycle plant is integrated with RK4 over the control period with the inputs held constant.
 
-use controller::{BicycleModel, ControlInput, MpcConfig, VehicleState};
+use controller::{BicycleModel, ControlInput, HeldSteering, MpcConfig, VehicleState};
 use nalgebra::Vector4;
 use predictor::PredictionRequest;
 use rand::SeedableRng;
@@ -297,9 +297,10 @@ impl Simulation {
         let mut ev = self.ev.state.to_vector();
         let mut tv = self.tv.state.to_vector();
         let mut collision = false;
+        let (ev_steering, tv_steering) = (model.held_steering(ev_u.steer), model.held_steering(tv_u.steer));
         for i in 1..=substeps {
-            ev = plant_step(&model, &ev, &ev_u, h);
-            tv = plant_step(&model, &tv, &tv_u, h);
+            ev = plant_step(&model, &ev, &ev_u, &ev_steering, h);
+            tv = plant_step(&model, &tv, &tv_u, &tv_steering, h);
             let (evs, tvs) = (VehicleState::from_vector(&ev), VehicleState::from_vector(&tv));
             collision |= rectangles_overlap(&footprint.corners(&evs), &footprint.corners(&tvs));
             if i % per_sample == 0 {
@@ -580,15 +581,22 @@ fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {
     ControlInput::new(u.accel.clamp(b.accel_min, b.accel_max), u.steer.clamp(-b.steer_max, b.steer_max))
 }
 
-/// One integration step of the plant (`h` seconds, input held): the bicycle model's RK4 step, except
+/// One integration step of the plant (`h` seconds, `input` held; `steering` is its
+/// [`BicycleModel::held_steering`], shared by a period's substeps): the bicycle model's RK4 step, except
 /// that brakes stop a vehicle rather than drive it backwards (the model's `v' = a` would), and that the
 /// heading stays in `(-pi, pi]`. The deceleration is capped at what stops the vehicle at the end of the
 /// step: the speed is linear in time under a held acceleration, so the stages' speeds stay non-negative
 /// (to rounding), and a capped step ends at rest.
-fn plant_step(model: &BicycleModel, state: &Vector4<f64>, input: &ControlInput, h: f64) -> Vector4<f64> {
+fn plant_step(
+    model: &BicycleModel,
+    state: &Vector4<f64>,
+    input: &ControlInput,
+    steering: &HeldSteering,
+    h: f64,
+) -> Vector4<f64> {
     let stopping = -state[3].max(0.0) / h;
     let accel = input.accel.max(stopping);
-    let mut next = model.rk4_step(state, &ControlInput::new(accel, input.steer).to_vector(), h);
+    let mut next = model.rk4_step_held(state, accel, steering, h);
     next[3] = if accel > input.accel { 0.0 } else { next[3].max(0.0) };
     next[2] = wrapped_heading(next[2]);
     next
