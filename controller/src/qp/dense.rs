@@ -29,19 +29,21 @@ impl CholeskyFactor {
     /// (the factor is then unusable until the next successful call).
     pub(crate) fn factorise(&mut self) -> bool {
         let n = self.n;
-        // Left-looking, column by column: column j -= L[j, k] * column k for k < j (contiguous axpys, which
-        // vectorise), then scale by the pivot.
+        // Left-looking, column by column: column j -= L[j, k] * column k for k < j, then scaled by the
+        // pivot. The rows of column j go in blocks whose entries stay in registers over every k; each
+        // entry sees the same subtractions in the same order (k ascending) as in the axpy form, so the
+        // factor is that form's bit for bit.
         for j in 0..n {
             let (done, rest) = self.lower.split_at_mut(j * n);
             let column = &mut rest[..n];
-            for k in 0..j {
-                let previous = &done[k * n..(k + 1) * n];
-                let factor = previous[j];
-                if factor != 0.0 {
-                    for (c, p) in column[j..].iter_mut().zip(&previous[j..]) {
-                        *c -= factor * p;
-                    }
-                }
+            let mut start = j;
+            while start < n {
+                start += match n - start {
+                    8.. => subtract_earlier_columns::<8>(column, done, n, j, start),
+                    4.. => subtract_earlier_columns::<4>(column, done, n, j, start),
+                    2.. => subtract_earlier_columns::<2>(column, done, n, j, start),
+                    _ => subtract_earlier_columns::<1>(column, done, n, j, start),
+                };
             }
             let d = column[j];
             if !(d > 0.0) || !d.is_finite() {
@@ -123,6 +125,31 @@ impl CholeskyFactor {
         self.forward_substitute(b);
         self.backward_substitute(b);
     }
+}
+
+/// Rows `start..start + ROWS` of column `j` of a left-looking Cholesky step: `column[i] -= L[j, k] L[i, k]`
+/// for every earlier column `k` of the factor `done` (leading dimension `n`) whose `L[j, k]` is not zero,
+/// `k` ascending. Returns `ROWS`.
+#[inline(always)]
+fn subtract_earlier_columns<const ROWS: usize>(
+    column: &mut [f64],
+    done: &[f64],
+    n: usize,
+    j: usize,
+    start: usize,
+) -> usize {
+    let block: &mut [f64; ROWS] = (&mut column[start..start + ROWS]).try_into().expect("ROWS rows from start");
+    let mut entries = *block;
+    for previous in done.chunks_exact(n) {
+        let factor = previous[j];
+        if factor != 0.0 {
+            for (entry, p) in entries.iter_mut().zip(&previous[start..start + ROWS]) {
+                *entry -= factor * p;
+            }
+        }
+    }
+    *block = entries;
+    ROWS
 }
 
 /// `a += weight * g g'` on the lower triangle of the leading `len x len` block of the `n x n` matrix `a`
@@ -247,6 +274,47 @@ mod tests {
             let expected = row_form(&unit);
             factor.forward_substitute_from(&mut unit, first);
             assert_eq!(bits(&unit), bits(&expected));
+        }
+    }
+
+    #[test]
+    fn the_blocked_factor_is_the_axpy_form_bit_for_bit() {
+        // The axpy form: column j -= L[j, k] * column k (k ascending, skipped where L[j, k] is zero),
+        // then the pivot's square root and the column scaled by its reciprocal.
+        let axpy_form = |a: &[f64], n: usize| {
+            let mut l = a.to_vec();
+            for j in 0..n {
+                for k in 0..j {
+                    let factor = l[k * n + j];
+                    if factor != 0.0 {
+                        for i in j..n {
+                            l[j * n + i] -= factor * l[k * n + i];
+                        }
+                    }
+                }
+                let d = l[j * n + j].sqrt();
+                l[j * n + j] = d;
+                let inverse = 1.0 / d;
+                for i in j + 1..n {
+                    l[j * n + i] *= inverse;
+                }
+            }
+            l
+        };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // Every row-block size and remainder; a block-diagonal matrix makes exact zeros in L.
+        for n in [1, 2, 3, 5, 8, 9, 15, 20, 23] {
+            let b = DMatrix::from_fn(n, n, |i, j| awkward(i * n + j + 3));
+            let mut spd = &b * b.transpose() + DMatrix::identity(n, n);
+            for (i, j) in (0..n).flat_map(|i| (0..n).map(move |j| (i, j))) {
+                if (i < n / 2) != (j < n / 2) {
+                    spd[(i, j)] = 0.0;
+                }
+            }
+            let factor = factor_of(&spd);
+            let expected = axpy_form(spd.as_slice(), n);
+            let lower = |l: &[f64]| (0..n).flat_map(|j| (j..n).map(move |i| l[j * n + i])).collect::<Vec<_>>();
+            assert_eq!(bits(&lower(&factor.lower)), bits(&lower(&expected)), "n = {n}");
         }
     }
 
