@@ -331,6 +331,7 @@ def rl_table() -> list[str]:
         ("oracle_mpc", "`oracle_mpc`"),
         ("mpc", "`mpc` (no safety constraint)"),
         ("gru_mpc_defensive", "`gru_mpc`, defensive preset"),
+        ("game_mpc", "`game_mpc` (the game EV)"),
     ):
         rows.append(row(f"{label} (same 101 episodes)", baselines[driver]))
     return rows

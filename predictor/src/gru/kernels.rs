@@ -128,7 +128,7 @@ unsafe fn forward_avx512(network: &Network, inputs: &[f32], out: &mut [f32], scr
 
 /// `a * b + c`, fused where the compilation has FMA.
 #[inline(always)]
-pub(super) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     if FMA {
         a.mul_add(b, c)
     } else {
@@ -238,9 +238,9 @@ pub(super) fn gates<const FMA: bool>(gi: &[f32], gh: &[f32], h: &mut [f32]) {
     let inputs = gi_r.iter().zip(gi_z).zip(gi_n);
     let hidden = gh_r.iter().zip(gh_z).zip(gh_n);
     for (h, (((&ir, &iz), &in_), ((&hr, &hz), &hn))) in h.iter_mut().zip(inputs.zip(hidden)) {
-        let r = sigmoid(ir + hr);
-        let z = sigmoid(iz + hz);
-        let n = fast_tanh(madd::<FMA>(r, hn, in_));
+        let r = sigmoid::<FMA>(ir + hr);
+        let z = sigmoid::<FMA>(iz + hz);
+        let n = fast_tanh::<FMA>(madd::<FMA>(r, hn, in_));
         *h = madd::<FMA>(z, *h - n, n);
     }
 }

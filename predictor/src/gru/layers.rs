@@ -4,10 +4,15 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::kernels::madd;
+
 /// `tanh` as a 13/6 rational function on [-7.9, 7.9] (Eigen's `generic_fast_tanh_float`; within 5e-7 of
 /// `f32::tanh`, tested). Unlike libm's `tanhf` it has no branches or calls, so the gate loops vectorise.
+/// The gates are most of a forward pass, and their chains of dependent operations are what they wait
+/// on: the polynomials go by Estrin's scheme (powers `x^2`, `x^4`, `x^8` and independent pairs of terms;
+/// depth 4 instead of Horner's 7), each step fused where the compilation has FMA.
 #[inline(always)]
-pub(crate) fn fast_tanh(x: f32) -> f32 {
+pub(crate) fn fast_tanh<const FMA: bool>(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
     const A1: f32 = 4.893_524_6e-3;
     const A3: f32 = 6.372_619_3e-4;
@@ -22,14 +27,19 @@ pub(crate) fn fast_tanh(x: f32) -> f32 {
     const B6: f32 = 1.198_258_4e-6;
     let x = x.clamp(-CLAMP, CLAMP);
     let x2 = x * x;
-    let p = x * (A1 + x2 * (A3 + x2 * (A5 + x2 * (A7 + x2 * (A9 + x2 * (A11 + x2 * A13))))));
-    let q = B0 + x2 * (B2 + x2 * (B4 + x2 * B6));
-    p / q
+    let x4 = x2 * x2;
+    let x8 = x4 * x4;
+    let low = madd::<FMA>(x4, madd::<FMA>(x2, A7, A5), madd::<FMA>(x2, A3, A1));
+    let high = madd::<FMA>(x4, A13, madd::<FMA>(x2, A11, A9));
+    let p = madd::<FMA>(x8, high, low);
+    let q = madd::<FMA>(x4, madd::<FMA>(x2, B6, B4), madd::<FMA>(x2, B2, B0));
+    x * p / q
 }
 
+/// The logistic function through [`fast_tanh`].
 #[inline(always)]
-pub(crate) fn sigmoid(x: f32) -> f32 {
-    0.5 + 0.5 * fast_tanh(0.5 * x)
+pub(crate) fn sigmoid<const FMA: bool>(x: f32) -> f32 {
+    madd::<FMA>(0.5, fast_tanh::<FMA>(0.5 * x), 0.5)
 }
 
 /// `nn.Linear`: `y = W x + b`, `W` is `[out, in]`.
@@ -133,9 +143,9 @@ impl Gru {
             let (gh_r, gh) = gh.split_at(hs);
             let (gh_z, gh_n) = gh.split_at(hs);
             for j in 0..hs {
-                let r = sigmoid(gi_r[j] + gh_r[j] + b_hr[j]);
-                let z = sigmoid(gi_z[j] + gh_z[j] + b_hz[j]);
-                let n = fast_tanh(gi_n[j] + r * (gh_n[j] + b_hn[j]));
+                let r = sigmoid::<false>(gi_r[j] + gh_r[j] + b_hr[j]);
+                let z = sigmoid::<false>(gi_z[j] + gh_z[j] + b_hz[j]);
+                let n = fast_tanh::<false>(gi_n[j] + r * (gh_n[j] + b_hn[j]));
                 h[j] = (1.0 - z) * n + z * h[j];
             }
         }
@@ -161,11 +171,13 @@ mod tests {
     use super::fast_tanh;
 
     #[test]
-    fn fast_tanh_is_within_5e_7_of_tanh() {
-        let worst =
-            (-200_000..=200_000).map(|i| i as f32 * 1e-4).map(|x| (fast_tanh(x) - x.tanh()).abs()).fold(0.0, f32::max);
-        assert!(worst < 5e-7, "{worst}");
-        assert_eq!(fast_tanh(100.0), fast_tanh(7.905_311));
-        assert!((fast_tanh(100.0) - 1.0).abs() < 1e-6);
+    fn fast_tanh_is_within_5e_7_of_tanh_with_and_without_fused_steps() {
+        let xs = || (-200_000..=200_000).map(|i| i as f32 * 1e-4);
+        let worst = |tanh: fn(f32) -> f32| xs().map(|x| (tanh(x) - x.tanh()).abs()).fold(0.0, f32::max);
+        for tanh in [fast_tanh::<false>, fast_tanh::<true>] {
+            assert!(worst(tanh) < 5e-7, "{}", worst(tanh));
+            assert_eq!(tanh(100.0), tanh(7.905_311));
+            assert!((tanh(100.0) - 1.0).abs() < 1e-6);
+        }
     }
 }
