@@ -95,20 +95,25 @@ fn rk4_converges_with_fourth_order() {
 
 #[test]
 fn rk4_steps_under_a_held_steering_are_the_textbook_stages_bit_for_bit() {
-    // The integrator evaluates the slip angle once per held steering; the stages must be those of
-    // `derivative` at each stage's state, with the same rounding.
+    // The integrator evaluates the slip angle once per held steering; its stages must be the kinematic
+    // bicycle's equations at each stage's state, written out here, with the same rounding.
     let model = BicycleModel::default();
+    let f = |s: &Vector4<f64>, u: &Vector2<f64>| {
+        let beta = (model.l_rear / (model.l_front + model.l_rear) * u[1].tan()).atan();
+        Vector4::new(s[3] * (s[2] + beta).cos(), s[3] * (s[2] + beta).sin(), s[3] / model.l_rear * beta.sin(), u[0])
+    };
+    let bits = |v: Vector4<f64>| v.map(f64::to_bits);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for _ in 0..200 {
         let (s, u) = random_point(&mut rng);
         let dt = rng.random_range(0.001..0.2);
-        let k1 = model.derivative(&s, &u);
-        let k2 = model.derivative(&(s + k1 * (dt / 2.0)), &u);
-        let k3 = model.derivative(&(s + k2 * (dt / 2.0)), &u);
-        let k4 = model.derivative(&(s + k3 * dt), &u);
+        let k1 = f(&s, &u);
+        let k2 = f(&(s + k1 * (dt / 2.0)), &u);
+        let k3 = f(&(s + k2 * (dt / 2.0)), &u);
+        let k4 = f(&(s + k3 * dt), &u);
         let textbook = s + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
-        assert_eq!(model.rk4_step(&s, &u, dt), textbook);
-        assert_eq!(model.rk4_step_held(&s, u[0], &model.held_steering(u[1]), dt), textbook);
+        assert_eq!(bits(model.rk4_step(&s, &u, dt)), bits(textbook));
+        assert_eq!(bits(model.rk4_step_held(&s, u[0], &model.held_steering(u[1]), dt)), bits(textbook));
     }
 }
 

@@ -302,7 +302,8 @@ mod tests {
             l
         };
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        // Every row-block size and remainder; a block-diagonal matrix makes exact zeros in L.
+        // Every row-block size and remainder; a block-diagonal matrix makes exact zeros in L, whose
+        // columns the factorisation skips (for finite values a skip and a subtraction of zero agree).
         for n in [1, 2, 3, 5, 8, 9, 15, 20, 23] {
             let b = DMatrix::from_fn(n, n, |i, j| awkward(i * n + j + 3));
             let mut spd = &b * b.transpose() + DMatrix::identity(n, n);

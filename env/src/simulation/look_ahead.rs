@@ -119,7 +119,7 @@ impl LookAhead {
         let u = clip(self.driver.act(&ctx)?.input, mpc);
         let steering = config.vehicle.held_steering(u.steer);
         for _ in 0..config.substeps_per_period() {
-            state = plant_step(&config.vehicle, &state, &u, &steering, config.integration_step_s);
+            state = plant_step(&config.vehicle, &state, u.accel, &steering, config.integration_step_s);
         }
         self.path.push_back((state, u));
         Ok(())

@@ -299,8 +299,8 @@ impl Simulation {
         let mut collision = false;
         let (ev_steering, tv_steering) = (model.held_steering(ev_u.steer), model.held_steering(tv_u.steer));
         for i in 1..=substeps {
-            ev = plant_step(&model, &ev, &ev_u, &ev_steering, h);
-            tv = plant_step(&model, &tv, &tv_u, &tv_steering, h);
+            ev = plant_step(&model, &ev, ev_u.accel, &ev_steering, h);
+            tv = plant_step(&model, &tv, tv_u.accel, &tv_steering, h);
             let (evs, tvs) = (VehicleState::from_vector(&ev), VehicleState::from_vector(&tv));
             collision |= rectangles_overlap(&footprint.corners(&evs), &footprint.corners(&tvs));
             if i % per_sample == 0 {
@@ -581,23 +581,18 @@ fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {
     ControlInput::new(u.accel.clamp(b.accel_min, b.accel_max), u.steer.clamp(-b.steer_max, b.steer_max))
 }
 
-/// One integration step of the plant (`h` seconds, `input` held; `steering` is its
-/// [`BicycleModel::held_steering`], shared by a period's substeps): the bicycle model's RK4 step, except
+/// One integration step of the plant (`h` seconds; the acceleration `accel` and the steering whose
+/// [`BicycleModel::held_steering`] is `steering`, shared by a period's substeps, held): the bicycle
+/// model's RK4 step, except
 /// that brakes stop a vehicle rather than drive it backwards (the model's `v' = a` would), and that the
 /// heading stays in `(-pi, pi]`. The deceleration is capped at what stops the vehicle at the end of the
 /// step: the speed is linear in time under a held acceleration, so the stages' speeds stay non-negative
 /// (to rounding), and a capped step ends at rest.
-fn plant_step(
-    model: &BicycleModel,
-    state: &Vector4<f64>,
-    input: &ControlInput,
-    steering: &HeldSteering,
-    h: f64,
-) -> Vector4<f64> {
+fn plant_step(model: &BicycleModel, state: &Vector4<f64>, accel: f64, steering: &HeldSteering, h: f64) -> Vector4<f64> {
     let stopping = -state[3].max(0.0) / h;
-    let accel = input.accel.max(stopping);
-    let mut next = model.rk4_step_held(state, accel, steering, h);
-    next[3] = if accel > input.accel { 0.0 } else { next[3].max(0.0) };
+    let applied = accel.max(stopping);
+    let mut next = model.rk4_step_held(state, applied, steering, h);
+    next[3] = if applied > accel { 0.0 } else { next[3].max(0.0) };
     next[2] = wrapped_heading(next[2]);
     next
 }

@@ -128,7 +128,7 @@ unsafe fn forward_avx512(network: &Network, inputs: &[f32], out: &mut [f32], scr
 
 /// `a * b + c`, fused where the compilation has FMA.
 #[inline(always)]
-pub(crate) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+pub(super) fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
     if FMA {
         a.mul_add(b, c)
     } else {

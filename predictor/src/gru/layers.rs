@@ -10,7 +10,7 @@ use super::kernels::madd;
 /// `f32::tanh`, tested). Unlike libm's `tanhf` it has no branches or calls, so the gate loops vectorise.
 /// The gates are most of a forward pass, and their chains of dependent operations are what they wait
 /// on: the polynomials go by Estrin's scheme (powers `x^2`, `x^4`, `x^8` and independent pairs of terms;
-/// depth 4 instead of Horner's 7), each step fused where the compilation has FMA.
+/// with FMA a depth of 4 instead of Horner's 7), each step fused where the compilation has FMA.
 #[inline(always)]
 pub(crate) fn fast_tanh<const FMA: bool>(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
