@@ -581,13 +581,12 @@ fn clip(u: ControlInput, mpc: &MpcConfig) -> ControlInput {
     ControlInput::new(u.accel.clamp(b.accel_min, b.accel_max), u.steer.clamp(-b.steer_max, b.steer_max))
 }
 
-/// One integration step of the plant (`h` seconds; the acceleration `accel` and the steering whose
-/// [`BicycleModel::held_steering`] is `steering`, shared by a period's substeps, held): the bicycle
-/// model's RK4 step, except
-/// that brakes stop a vehicle rather than drive it backwards (the model's `v' = a` would), and that the
-/// heading stays in `(-pi, pi]`. The deceleration is capped at what stops the vehicle at the end of the
-/// step: the speed is linear in time under a held acceleration, so the stages' speeds stay non-negative
-/// (to rounding), and a capped step ends at rest.
+/// One integration step of the plant (`h` seconds, holding the acceleration `accel` and the steering
+/// whose [`BicycleModel::held_steering`] is `steering`, which a period's substeps share): the bicycle
+/// model's RK4 step, except that brakes stop a vehicle rather than drive it backwards (the model's
+/// `v' = a` would), and that the heading stays in `(-pi, pi]`. The deceleration is capped at what stops
+/// the vehicle at the end of the step: the speed is linear in time under a held acceleration, so the
+/// stages' speeds stay non-negative (to rounding), and a capped step ends at rest.
 fn plant_step(model: &BicycleModel, state: &Vector4<f64>, accel: f64, steering: &HeldSteering, h: f64) -> Vector4<f64> {
     let stopping = -state[3].max(0.0) / h;
     let applied = accel.max(stopping);
