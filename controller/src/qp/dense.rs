@@ -73,14 +73,21 @@ impl CholeskyFactor {
     /// ascending) and the same final division as in the row-by-row form
     /// `y_i = (b_i - sum_k l[i, k] y_k) / l[i, i]`, so the result is that form's bit for bit.
     pub(crate) fn forward_substitute_from(&self, b: &mut [f64], first: usize) {
+        for k in first..self.n {
+            self.eliminate(b, k);
+        }
+    }
+
+    /// Step `k` of a column-by-column forward substitution of `b`: `y_k = b_k / l[k, k]`, then
+    /// `l[i, k] y_k` subtracted from every later entry.
+    #[inline(always)]
+    fn eliminate(&self, b: &mut [f64], k: usize) {
         let n = self.n;
-        for k in first..n {
-            let column = &self.lower[k * n..(k + 1) * n];
-            let y = b[k] / column[k];
-            b[k] = y;
-            for (entry, lik) in b[k + 1..n].iter_mut().zip(&column[k + 1..]) {
-                *entry -= lik * y;
-            }
+        let column = &self.lower[k * n..(k + 1) * n];
+        let y = b[k] / column[k];
+        b[k] = y;
+        for (entry, lik) in b[k + 1..n].iter_mut().zip(&column[k + 1..]) {
+            *entry -= lik * y;
         }
     }
 
@@ -91,16 +98,9 @@ impl CholeskyFactor {
     pub(crate) fn forward_substitute_columns(&self, buffer: &mut [f64], columns: &[(usize, usize)]) {
         let n = self.n;
         for k in 0..n {
-            let pivot_column = &self.lower[k * n..(k + 1) * n];
             for &(c, first) in columns {
-                if k < first {
-                    continue;
-                }
-                let b = &mut buffer[c * n..(c + 1) * n];
-                let y = b[k] / pivot_column[k];
-                b[k] = y;
-                for (entry, lik) in b[k + 1..].iter_mut().zip(&pivot_column[k + 1..]) {
-                    *entry -= lik * y;
+                if k >= first {
+                    self.eliminate(&mut buffer[c * n..(c + 1) * n], k);
                 }
             }
         }
