@@ -12,6 +12,8 @@ of its page and is replaced whole:
   scripts/evaluations.sh`) and the RL table from results/rl/*/results.csv and run.json (`bash
   scripts/rl_runs.sh` and the DQN command of that page);
 - docs/paper-scenario.md, `paper_scenario`: results/paper*/paper_scenario.json (`bash scripts/evaluations.sh`);
+- docs/scale-out.md, `rllib_throughput` and `rllib_learning`: results/rl/rllib_*/result.json and results.csv
+  (the `python -m lanechange_mpc.rllib_train` commands of that page);
 - docs/interaction.md, `red_team`: results/red_team/summary.json (`python -m lanechange_mpc.red_team ...`),
   and `self_play`, `self_play_heldout`: results/self_play/summary.json (`python -m lanechange_mpc.self_play ...`, whose own
   table this is).
@@ -313,17 +315,16 @@ def rl_table() -> list[str]:
             f"{fixed(r['mean_abs_steering_rate'], 3)} |"
         )
 
-    # The SAC runs are the first wave's (an earlier code base), not re-run: the label says so.
-    for folder, name, note in [
-        *((f"ppo_seed{s}", f"PPO seed {s}", "") for s in range(3)),
-        *((f"sac_seed{s}", f"SAC seed {s}", "; first wave") for s in range(3)),
-        ("dqn_seed0", "DQN on meta-actions, seed 0", ""),
+    for folder, name in [
+        *((f"ppo_seed{s}", f"PPO seed {s}") for s in range(3)),
+        *((f"sac_seed{s}", f"SAC seed {s}") for s in range(3)),
+        ("dqn_seed0", "DQN on meta-actions, seed 0"),
     ]:
         run = load(f"rl/{folder}/run.json")
         wall = run["train_wall_time_s"]
         duration = f"{wall / 60:.1f} min" if wall >= 60 else f"{wall:.0f} s"
         agent = next(iter(summaries(f"rl/{folder}").values()))
-        rows.append(row(f"{name} ({run['timesteps'] // 1000}k steps, {duration}{note})", agent))
+        rows.append(row(f"{name} ({run['timesteps'] // 1000}k steps, {duration})", agent))
     baselines = summaries("rl/ppo_seed0")
     for driver, label in (
         ("gru_mpc", "`gru_mpc`"),
@@ -389,6 +390,57 @@ def paper_scenario_table() -> list[str]:
     return rows
 
 
+def rllib_runs(*names: str) -> list[tuple[dict[str, Any], dict[str, str]]]:
+    """Each RLlib run's `result.json` (`python -m lanechange_mpc.rllib_train ... --out results/rl/<name>`) and
+    its agent's row of the run's evaluation table."""
+    runs = []
+    for name in names:
+        result = load(f"rl/{name}/result.json")
+        agent = next(row for driver, row in summaries(f"rl/{name}").items() if driver.startswith("rllib_"))
+        runs.append((result, agent))
+    return runs
+
+
+def rllib_label(result: dict[str, Any]) -> str:
+    return f"{result['env_runners']} x {result['envs_per_runner']}"
+
+
+def rllib_throughput_table() -> list[str]:
+    """docs/scale-out.md: the 16,384-step runs' throughput by env runners."""
+    rows = [
+        "| env runners x sub-envs | env steps/s, training (sampling + learning) | env steps/s, sampling alone | train time [s] | load average |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for result, _ in rllib_runs("rllib_ppo_1x8_seed0", "rllib_ppo_2x8_seed0", "rllib_ppo_2x4_seed0"):
+        low, high = min(result["load_average_1m"]), max(result["load_average_1m"])
+        rows.append(
+            f"| {rllib_label(result)} | {rate(result['env_steps_per_s'])} | {rate(result['sampling']['env_steps_per_s'])} | "
+            f"{result['train_wall_time_s']:.1f} | {low:.1f}-{high:.1f} |"
+        )
+    return rows
+
+
+def rllib_learning_table() -> list[str]:
+    """docs/scale-out.md: each RLlib run's learning (first and last iteration) and its evaluation."""
+    rows = [
+        "| run | mean return | mean episode length [steps] | env steps/s training / sampling | evaluation |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    names = ("rllib_ppo_1x8_100k_seed0", "rllib_ppo_2x8_100k_seed0", "rllib_ppo_1x8_seed0", "rllib_ppo_2x8_seed0", "rllib_ppo_2x4_seed0")
+    for result, agent in rllib_runs(*names):
+        first, last = result["iterations"][0], result["iterations"][-1]
+        episodes = int(agent["episodes"])
+        collisions, off_road = (round(float(agent[column]) * episodes) for column in ("collision_rate", "off_road_rate"))
+        rows.append(
+            f"| {rllib_label(result)}, {result['budget_timesteps']:,} steps | "
+            f"{result['episode_return_first']:.1f} -> {result['episode_return_last']:.1f} | "
+            f"{first['episode_len_mean']:.1f} -> {last['episode_len_mean']:.1f} | "
+            f"{rate(result['env_steps_per_s'])} / {rate(result['sampling']['env_steps_per_s'])} | "
+            f"{collisions}, {off_road}, {fixed(agent['mean_speed_m_s'], 2)} |"
+        )
+    return rows
+
+
 #: Each page's tables by marker name.
 PAGES: dict[str, dict[str, Callable[[], list[str]]]] = {
     "docs/benchmarks.md": {"benchmarks": benchmark_tables},
@@ -401,6 +453,7 @@ PAGES: dict[str, dict[str, Callable[[], list[str]]]] = {
         "rl": rl_table,
     },
     "docs/paper-scenario.md": {"paper_scenario": paper_scenario_table},
+    "docs/scale-out.md": {"rllib_throughput": rllib_throughput_table, "rllib_learning": rllib_learning_table},
     "docs/interaction.md": {
         "red_team": red_team_table,
         "self_play": lambda: self_play_table("evaluation"),

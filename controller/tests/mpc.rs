@@ -574,3 +574,32 @@ fn a_state_read_as_json_continues_bit_for_bit_on_a_fresh_mpc_and_a_foreign_state
     );
     assert_eq!(other_horizon.state(), before, "a refused state changes nothing");
 }
+
+#[test]
+fn a_restored_plan_outside_the_input_bounds_or_the_map_is_refused_naming_its_field() {
+    let mut original = Mpc::new(MpcConfig::default()).unwrap();
+    closed_loop_inputs(&mut original, EV, 0, 3);
+    let good = serde_json::to_value(original.state()).unwrap();
+    // Every number of the first input, or of the third state, set to `value`.
+    let with = |part: &str, index: usize, value: f64| {
+        let mut v = good.clone();
+        let item = &mut v["previous_plan"][part][index];
+        match item {
+            serde_json::Value::Array(numbers) => numbers.iter_mut().for_each(|n| *n = value.into()),
+            serde_json::Value::Object(fields) => fields.values_mut().for_each(|n| *n = value.into()),
+            other => panic!("a plan's {part} entry is {other}"),
+        }
+        serde_json::from_value::<controller::MpcState>(v).unwrap()
+    };
+    let refused = |state: &controller::MpcState| {
+        let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+        match mpc.set_state(state) {
+            Err(controller::ControllerError::InvalidState { field, .. }) => field,
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(refused(&with("inputs", 0, 1e300)), "previous_plan.inputs");
+    assert_eq!(refused(&with("inputs", 0, 0.6)), "previous_plan.inputs", "steering beyond steer_max 0.52");
+    assert_eq!(refused(&with("states", 2, 1e300)), "previous_plan.states");
+    assert!(Mpc::new(MpcConfig::default()).unwrap().set_state(&with("inputs", 0, 0.5)).is_ok(), "within the bounds");
+}

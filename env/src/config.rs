@@ -91,7 +91,9 @@ pub fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -
 }
 
 /// A config parse error's text in the words of someone writing JSON or a Python dict: serde names the
-/// Rust type a field has ("expected usize", "expected f64"), which says nothing to them.
+/// Rust type a field has ("expected usize", "expected f64"), which says nothing to them, and calls the
+/// elements beyond a fixed-length array's end "trailing characters" (the config readers parse one value
+/// and never reach text after it, so that is the only place the phrase comes from).
 pub fn plain_parse_error(message: &str) -> String {
     // The narrower integers keep their bound: "integer `8589934592`, expected a non-negative integer"
     // would contradict itself.
@@ -106,9 +108,10 @@ pub fn plain_parse_error(message: &str) -> String {
         ("f64", "a number"),
         ("f32", "a number"),
     ];
-    RUST_TYPES.iter().fold(message.to_owned(), |text, (rust, plain)| {
-        text.replace(&format!("expected {rust}"), &format!("expected {plain}"))
-    })
+    let message = message.replace("trailing characters", "more elements than the field's fixed length");
+    RUST_TYPES
+        .iter()
+        .fold(message, |text, (rust, plain)| text.replace(&format!("expected {rust}"), &format!("expected {plain}")))
 }
 
 /// `value / unit` when it is a whole number (within 1e-9), else `None`.
@@ -264,5 +267,9 @@ mod tests {
         );
         // Text that names no Rust type is kept as it is.
         assert_eq!(plain_parse_error("expected a preset name"), "expected a preset name");
+        // An array one element too long (`[f64; 2]`), read as the config readers read: one value.
+        let too_long = r#"{"ev_mpc": {"weights": {"input_rate": [1, 2, 3]}}}"#;
+        let error = SimConfig::deserialize(&mut serde_json::Deserializer::from_str(too_long)).unwrap_err();
+        assert!(plain_parse_error(&error.to_string()).starts_with("more elements than the field's fixed length"));
     }
 }

@@ -4,8 +4,9 @@ use thiserror::Error;
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum EnvError {
-    /// A configuration value out of range; `field` is its dotted path (e.g. `ev_mpc.horizon`).
-    #[error("invalid config field `{field}`: {reason}")]
+    /// A configuration value out of range; `field` is its dotted path (e.g. `ev_mpc.horizon`), under
+    /// `state` for a snapshot's (`state.version`).
+    #[error("{}", config_message(field, reason))]
     Config { field: String, reason: String },
     /// A caller-supplied action that cannot be applied (NaN, missing for an externally driven vehicle).
     #[error("invalid action for the {vehicle}: {reason}")]
@@ -19,6 +20,15 @@ pub enum EnvError {
     /// A driver that failed; `origin` is the error its predictor raised, if any.
     #[error("{vehicle} driver failed: {reason}")]
     Driver { vehicle: String, reason: String, origin: Option<predictor::ErrorOrigin> },
+}
+
+/// A config error's text: a snapshot's says so, in the words the Python forms' own snapshot checks use.
+fn config_message(field: &str, reason: &str) -> String {
+    match field.strip_prefix("state") {
+        Some("") => format!("invalid environment state: {reason}"),
+        Some(path) if path.starts_with('.') => format!("invalid environment state field `{field}`: {reason}"),
+        _ => format!("invalid config field `{field}`: {reason}"),
+    }
 }
 
 impl EnvError {

@@ -620,19 +620,20 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(error(b"not a snapshot at all").contains("header"));
     assert!(error(&bytes[..bytes.len() / 2]).contains("truncated"));
     assert!(error(&[&bytes[..], &[0]].concat()).contains("checksum"));
-    for i in (11..bytes.len()).step_by(41) {
+    // A changed byte of the header's kind and version too is corruption, not another kind or version.
+    for i in (6..11).chain((11..bytes.len()).step_by(41)) {
         let mut changed = bytes.clone();
         changed[i] ^= 0x10;
-        assert!(error(&changed).contains("checksum"), "byte {i}");
+        assert!(error(&changed).contains("checksum"), "byte {i}: {}", error(&changed));
     }
-    // Bytes after the encoding under a checksum that covers them (written so, not corrupted).
+    // Written so, not corrupted, under a checksum that covers them: bytes after the encoding, and another
+    // layout version.
+    let resealed = |content: &[u8]| [content, &crc32fast::hash(content).to_le_bytes()].concat();
     let content = &bytes[..bytes.len() - 4];
-    let extended = [content, &[0]].concat();
-    let resealed = [&extended[..], &crc32fast::hash(&extended).to_le_bytes()].concat();
-    assert!(error(&resealed).contains("after its end"));
-    let mut other_version = bytes.clone();
+    assert!(error(&resealed(&[content, &[0]].concat())).contains("after its end"));
+    let mut other_version = content.to_vec();
     other_version[7] = other_version[7].wrapping_add(1);
-    assert!(error(&other_version).contains("state.version"));
+    assert!(error(&resealed(&other_version)).contains("state.version"));
     let batch = BatchSnapshot::from_bytes(&bytes).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(batch.contains("single environment's snapshot, a batch's is needed"), "{batch}");
 }

@@ -190,8 +190,12 @@ fn elements_are_real_below(value: &Bound<'_, PyAny>, depth: usize) -> PyResult<b
 /// A number given as a Python or NumPy scalar, refused unless it is a real number (see [`real`]) that
 /// a float holds.
 pub fn real_scalar(value: &Bound<'_, PyAny>, what: &str) -> PyResult<f64> {
-    let refused =
-        || ConfigError::new_err(format!("`{what}` must be a real number a float holds, got {}", describe(value)));
+    let refused = || {
+        ConfigError::new_err(format!(
+            "`{what}` must be a real number that fits a float (a Python or NumPy float or int), got {}",
+            describe(value)
+        ))
+    };
     let exact =
         value.is_exact_instance_of::<pyo3::types::PyFloat>() || value.is_exact_instance_of::<pyo3::types::PyInt>();
     let value = if exact { value.clone() } else { real(value, what).map_err(|_| refused())? };

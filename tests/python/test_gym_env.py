@@ -47,6 +47,33 @@ def test_registration_works_with_and_without_import_and_is_idempotent() -> None:
     assert gym.make("LaneChangeMPC-v0").action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
 
 
+def test_gymnasium_makes_max_episode_steps_warns_and_a_registered_limit_reaches_the_environment(recwarn: pytest.WarningsRecorder) -> None:
+    # gymnasium.make keeps the keyword for its TimeLimit; the environment's own limit stays 50.
+    longer = gym.make("LaneChangeMPC-v0", tv_driver="constant_speed", max_episode_steps=80)
+    with pytest.warns(UserWarning, match=r"TimeLimit\(80\).*end at step 50.*LaneChangeEnv\(max_episode_steps=80\)"):
+        longer.reset(seed=0)
+    steps = 1
+    while not any(longer.step(np.zeros(2))[2:4]):
+        steps += 1
+    assert steps == 50
+    # A registered id's kwargs reach the environment's constructor: its episodes are 80 steps long.
+    gym.register("LaneChangeMPC-test-long-v0", entry_point="lanechange_mpc.env:LaneChangeEnv", kwargs={"max_episode_steps": 80})
+    try:
+        registered = gym.make("LaneChangeMPC-test-long-v0", tv_driver="constant_speed")
+        recwarn.clear()
+        registered.reset(seed=0)
+        gym.make("LaneChangeMPC-v0").reset(seed=0)
+        gym.make("LaneChangeMPC-v0", max_episode_steps=50).reset(seed=0)
+        gym.make("LaneChangeMPC-v0", max_episode_steps=20).reset(seed=0)  # a shorter TimeLimit truncates
+        assert not [w for w in recwarn if "TimeLimit" in str(w.message)], "no warning without a longer TimeLimit"
+        steps = 1
+        while not any(registered.step(np.zeros(2))[2:4]):
+            steps += 1
+        assert steps == 80
+    finally:
+        del gym.registry["LaneChangeMPC-test-long-v0"]
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [{}, {"agent": "tv"}, {"observation": "history+prediction"}, {"tv_driver": "reactive_mpc"}, {"agent": "tv", "ev_driver": "game_mpc"}],
@@ -116,6 +143,21 @@ def test_paper_scenario_through_python_matches_the_cli_json(tmp_path: Path) -> N
         np.testing.assert_allclose(info["ev_state"], expected["ev_states"][k + 1], atol=1e-5)
         np.testing.assert_allclose(info["tv_state"], expected["tv_states"][k + 1], atol=1e-5)
         assert not terminated
+
+
+def test_an_mpc_policys_default_is_the_driver_the_vehicle_has_without_an_agent() -> None:
+    # The TV's is the paper's TV-MPC: an agent TV driven by it is the environment's own TV, step for step.
+    learned_tv = gym.make("LaneChangeMPC-v0", agent="tv")
+    policy = MpcPolicy(learned_tv)
+    assert (policy.driver, MpcPolicy(gym.make("LaneChangeMPC-v0")).driver) == ("mpc", "gru_mpc")
+    own_tv = gym.make("LaneChangeMPC-v0")
+    obs, _ = learned_tv.reset(options={"scenario": "paper"})
+    own_tv.reset(options={"scenario": "paper"})
+    for _ in range(11):
+        obs, *_, info = learned_tv.step(policy.predict(obs)[0])
+        own_info = own_tv.step(own_tv.unwrapped.baseline_action("gru_mpc"))[-1]
+        np.testing.assert_allclose(info["tv_state"], own_info["tv_state"], atol=1e-9)
+        np.testing.assert_allclose(info["ev_state"], own_info["ev_state"], atol=1e-9)
 
 
 def test_reward_is_scaled_negative_stage_cost_and_collision_terminates() -> None:
@@ -355,6 +397,23 @@ def test_record_video_writes_a_file(tmp_path: Path) -> None:
     env.reset(seed=0)
     for _ in range(10):
         env.step(np.zeros(2, np.float32))
+    env.close()
+    videos = list(folder.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0
+
+
+def test_gymnasiums_vector_record_video_records_the_native_vector_env(tmp_path: Path) -> None:
+    # Gymnasium's vector wrappers take `render()` to be one frame per sub-environment and tile them.
+    from gymnasium.wrappers.vector import RecordVideo
+
+    folder = tmp_path / "videos"
+    venv = gym.make_vec(
+        "LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_width=64, render_height=32
+    )
+    env = RecordVideo(venv, str(folder), episode_trigger=lambda e: True, video_length=5, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(np.zeros((3, 2), np.float32))
     env.close()
     videos = list(folder.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0

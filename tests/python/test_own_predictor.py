@@ -1249,13 +1249,16 @@ def test_a_bad_batch_answer_names_the_driver_and_hands_nothing_over(mode):
         np.testing.assert_array_equal(vec.step(np.zeros((3, 2)))[0], fresh.step(np.zeros((3, 2)))[0])
 
 
-def test_a_predictor_calling_its_own_environment_from_inside_a_step_gets_an_error_not_a_hang():
-    code = """
+@pytest.mark.parametrize("shared", [True, False])
+def test_a_predictor_calling_its_own_environment_from_inside_a_step_gets_an_error_not_a_hang(shared: bool):
+    # Unshared, the snapshot copies the predictor, and with it the environment it holds: the error is
+    # still the call's, not the predictor's copyability.
+    code = f"""
 import gymnasium as gym, numpy as np, lanechange_mpc
 from lanechange_mpc import MpcDriver
 
 class Peeking:
-    shared = True
+    shared = {shared}
     env = None
     def predict(self, request):
         self.env.unwrapped.get_state()

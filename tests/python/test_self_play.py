@@ -9,6 +9,7 @@ import pytest
 
 from lanechange_mpc import parallel_env
 from lanechange_mpc.opponent import OpponentVecEnv
+from lanechange_mpc.sb3 import make_vec_env
 from lanechange_mpc.self_play import main as self_play
 
 
@@ -273,3 +274,11 @@ def without_solve_times(value):
     if isinstance(value, dict):
         return {k: without_solve_times(v) for k, v in value.items() if not k.endswith("solve_time_us")}
     return value
+
+
+def test_both_sb3_forms_refuse_a_seed_that_is_no_integer_naming_it():
+    for vec in (make_vec_env(2), OpponentVecEnv(2, SteerFromObservation(), agent="tv")):
+        for bad in ("a", 1.5, True):
+            with pytest.raises((TypeError, ValueError), match="`seed`"):
+                vec.seed(bad)
+        assert list(vec.seed(np.int64(3))) == [3, 4], "a NumPy integer is one"

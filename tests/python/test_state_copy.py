@@ -239,7 +239,7 @@ def _tv_driver(name: str) -> Any:
 @pytest.mark.parametrize("driver", ["mpc", "gru_mpc", "reactive_mpc", "game_mpc", "scripted", "own", "own_reactive"])
 def test_every_copy_of_every_driver_continues_bit_for_bit_from_steps_0_10_and_49_without_replaying(driver: str, action: str) -> None:
     def make() -> Any:
-        return gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver(driver), action=action, max_episode_steps=56)
+        return gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver(driver), action=action, max_episode_steps=50)
 
     def act(k: int) -> Any:
         return [0, 3, 1, 0, 4, 2][k % 6] if action == "meta" else np.array([0.3 * np.sin(0.7 * k), 0.05 * np.cos(0.37 * k)], np.float32)
@@ -270,6 +270,12 @@ def test_every_copy_of_every_driver_continues_bit_for_bit_from_steps_0_10_and_49
             assert_same(run(twin, range(at, at + 9)), expected, f"{driver} {action} {how} at step {at}")
 
 
+def _set_numbers(item: Any, value: float) -> None:
+    """Every number of a JSON list or object (a plan's input, whichever form it is written in) set to ``value``."""
+    for key in range(len(item)) if isinstance(item, list) else list(item):
+        item[key] = value
+
+
 def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() -> None:
     env = gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver("own")).unwrapped
     env.reset(seed=2)
@@ -285,6 +291,8 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
         (lambda c: c.update(version=2), "state.version"),
         (lambda c: c["sim"]["tv"]["history"].pop(), "state.tv.history"),
         (lambda c: c["sim"]["tv"].update(driver="stateless"), "mpc state"),
+        # The plan the TV-MPC applies should its next call fail, with an input no bound allows.
+        (lambda c: _set_numbers(c["sim"]["tv"]["driver"]["mpc"]["mpc"]["previous_plan"]["inputs"][0], 1e300), "previous_plan.inputs"),
         # An older layout: its version is named, not the field it lacks.
         (lambda c: (c.update(version=6), c["sim"]["ev"].pop("driver_name")), "reads snapshots of version 8, got 6"),
     ]:
@@ -295,11 +303,11 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
     text = json.dumps(core)
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
         env.set_state(dict(state, core=text[: len(text) // 2]))
-    # The binary form: truncated, trailing bytes, foreign bytes, any changed byte after the header (a
-    # CRC-32 detects every change of up to 32 consecutive bits), another kind of snapshot.
+    # The binary form: truncated, trailing bytes, foreign bytes, any changed byte after the magic, the
+    # header's kind and version included (a CRC-32 detects every change of up to 32 consecutive bits),
+    # another kind of snapshot.
     binary = state["core"]
-    header = 11
-    changed = [binary[:i] + bytes([binary[i] ^ (1 << (i % 8))]) + binary[i + 1 :] for i in range(header, len(binary), 97)]
+    changed = [binary[:i] + bytes([binary[i] ^ (1 << (i % 8))]) + binary[i + 1 :] for i in [*range(6, 11), *range(11, len(binary), 97)]]
     for bad, message in [
         (binary[: len(binary) // 2], "truncated"),
         (binary + b"\0", "checksum"),

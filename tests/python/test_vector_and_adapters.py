@@ -130,11 +130,9 @@ def test_vector_and_sb3_forms_render_validate_render_mode_and_refuse_use_after_c
         "LaneChangeMPC-v0", num_envs=3, vectorization_mode="vector_entry_point", render_mode="rgb_array", render_width=64, render_height=32
     )
     venv.reset(seed=0)
-    grid = venv.render()
-    assert grid.shape == (2 * 32, 2 * 64, 3) and grid.dtype == np.uint8, "3 frames tiled 2 x 2"
-    frames = venv.render_frames()
-    np.testing.assert_array_equal(grid[:32, 64:], frames[1])
-    assert not grid[32:, 64:].any(), "the empty cell is black"
+    frames = venv.render()
+    assert isinstance(frames, tuple) and len(frames) == 3, "one frame per sub-environment, as Gymnasium's vector forms"
+    assert all(f.shape == (32, 64, 3) and f.dtype == np.uint8 for f in frames)
     venv.close()
     with pytest.raises(lanechange_mpc.EpisodeStateError, match="closed"):
         venv.step(np.zeros((3, 2)))
@@ -285,7 +283,7 @@ def test_every_form_draws_the_hud_and_keeps_the_frame_rate(tmp_path) -> None:
         zoo = lanechange_mpc.parallel_env(render_mode="rgb_array", render_hud=hud)
         zoo.reset(seed=0)
         zoo.step({"ev": np.zeros(2), "tv": np.zeros(2)})
-        frames[hud] = (venv.render_frames()[1], sb3.get_images()[1], zoo.render())
+        frames[hud] = (venv.render()[1], sb3.get_images()[1], zoo.render())
     for plain, with_hud in zip(frames[False], frames[True]):
         # The HUD's text sits in the top-left corner; the rest of the frame is the same drawing.
         assert not np.array_equal(plain[:60, :200], with_hud[:60, :200])

@@ -21,6 +21,10 @@ use crate::model::{ControlInput, VehicleState};
 use crate::qp::{MpcProblem, PlanEvaluation, QpBackendKind, QpConvergence, QpOutcome};
 use crate::safety::HalfPlane;
 
+/// How far, per unit of the bound's magnitude plus one, a restored plan's inputs may lie beyond the input
+/// bounds: the solvers keep bounds to their tolerance, far finer than this.
+const PLAN_BOUND_TOLERANCE: f64 = 1e-6;
+
 /// A persistent MPC: keeps one QP backend per problem shape (with and without safety constraint), its
 /// warm-start information and the previous plan.
 pub struct Mpc {
@@ -103,6 +107,55 @@ impl Mpc {
         Ok(())
     }
 
+    /// Whether a restored plan is one this MPC could have made: its horizon, inputs within the bounds
+    /// (which a solved plan, a shifted one and the braking fallback all keep, to the solvers' tolerance)
+    /// and states within the map. The plan is applied when a later call fails (the fallback), so a
+    /// readable snapshot's plan is checked like its vehicles.
+    fn check_plan(&self, plan: &PreviousPlan) -> Result<(), ControllerError> {
+        let n = self.config.horizon;
+        let invalid =
+            |field: &str, reason: String| Err(ControllerError::invalid_state(format!("previous_plan.{field}"), reason));
+        if plan.inputs.len() != n || plan.states.len() != n + 1 {
+            return Err(ControllerError::invalid_state(
+                "previous_plan",
+                format!("{} inputs and {} states for a horizon of {n}", plan.inputs.len(), plan.states.len()),
+            ));
+        }
+        let b = &self.config.bounds;
+        let within = |value: f64, low: f64, high: f64| {
+            let slack = PLAN_BOUND_TOLERANCE * (1.0 + low.abs().max(high.abs()));
+            value >= low - slack && value <= high + slack
+        };
+        if let Some(k) = plan
+            .inputs
+            .iter()
+            .position(|u| !(within(u.accel, b.accel_min, b.accel_max) && within(u.steer, -b.steer_max, b.steer_max)))
+        {
+            return invalid(
+                "inputs",
+                format!(
+                    "input {k} is ({}, {}); inputs must keep accel_min..=accel_max ({}..={}) and |steer| <= steer_max ({})",
+                    plan.inputs[k].accel, plan.inputs[k].steer, b.accel_min, b.accel_max, b.steer_max
+                ),
+            );
+        }
+        let on_the_map = |s: &VehicleState| {
+            s.is_finite()
+                && [s.x, s.y, s.psi].iter().all(|c| c.abs() <= MAX_POSITION_M)
+                && s.v.abs() <= MAX_STATE_SPEED_M_S
+        };
+        if let Some(k) = plan.states.iter().position(|s| !on_the_map(s)) {
+            return invalid(
+                "states",
+                format!(
+                    "state {k} is {:?}; a plan's states must be finite with |x|, |y|, |psi| <= {MAX_POSITION_M:e} and |v| <= {MAX_STATE_SPEED_M_S:e} m/s",
+                    plan.states[k]
+                ),
+            );
+        }
+        Ok(())
+    }
+
     /// See [`MpcState`].
     pub fn state(&self) -> MpcState {
         MpcState {
@@ -112,16 +165,11 @@ impl Mpc {
     }
 
     /// Puts this MPC in `state` (see [`MpcState`]); an error, leaving the MPC as it was, for a state that
-    /// does not fit its config (a plan of another horizon, an active set of another problem shape).
+    /// does not fit its config (a plan of another horizon or outside the input bounds, an active set of
+    /// another problem shape).
     pub fn set_state(&mut self, state: &MpcState) -> Result<(), ControllerError> {
         if let Some(plan) = &state.previous_plan {
-            let n = self.config.horizon;
-            if plan.inputs.len() != n || plan.states.len() != n + 1 {
-                return Err(ControllerError::invalid_state(
-                    "previous_plan",
-                    format!("{} inputs and {} states for a horizon of {n}", plan.inputs.len(), plan.states.len()),
-                ));
-            }
+            self.check_plan(plan)?;
         }
         let mut solvers = [None, None];
         for (i, slot) in state.solvers.iter().enumerate() {

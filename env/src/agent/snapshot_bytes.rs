@@ -88,11 +88,18 @@ pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<
 }
 
 /// The snapshot of `kind` in `bytes`; a foreign, truncated, tampered or other-version input is an error
-/// that says which.
+/// that says which. The checksum is checked before the header's kind and version, which it covers: a
+/// changed header byte is corruption, not another kind or version (the header and the trailing checksum
+/// keep their places in every version).
 pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> Result<T, EnvError> {
     let invalid = |reason: String| EnvError::config("state", reason);
     if bytes.len() < HEADER_LEN + CHECKSUM_LEN || &bytes[..MAGIC.len()] != MAGIC {
         return Err(invalid("not a LaneChangeMPC environment snapshot (its header is missing)".into()));
+    }
+    let (content, checksum) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
+    let checksum = u32::from_le_bytes(checksum.try_into().expect("four checksum bytes"));
+    if crc32fast::hash(content) != checksum {
+        return Err(invalid("corrupt or truncated snapshot: its checksum does not match its bytes".into()));
     }
     let found_kind = bytes[MAGIC.len()];
     if found_kind != kind as u8 {
@@ -102,11 +109,6 @@ pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> R
     let version = u32::from_le_bytes(version_bytes);
     if version != SNAPSHOT_VERSION {
         return Err(other_version(version));
-    }
-    let (content, checksum) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
-    let checksum = u32::from_le_bytes(checksum.try_into().expect("four checksum bytes"));
-    if crc32fast::hash(content) != checksum {
-        return Err(invalid("corrupt or truncated snapshot: its checksum does not match its bytes".into()));
     }
     let (value, rest) = postcard::take_from_bytes(&content[HEADER_LEN..])
         .map_err(|e| invalid(format!("truncated or corrupt snapshot: {e}")))?;

@@ -24,13 +24,18 @@ INFO_LEVELS = ("full", "minimal")
 _DEFAULTS = json.loads(_core.default_agent_config_json())
 
 
+def default_driver(agent: str) -> str:
+    """The driver of ``agent``'s vehicle when no agent drives it: the paper's GRU-MPC EV and TV-MPC."""
+    return _DEFAULTS[f"{agent}_driver"]
+
+
 @dataclass(frozen=True)
 class EnvOptions:
     """Keyword arguments common to ``LaneChangeMPC-v0``, its vector and SB3 forms and the PettingZoo env,
     with their defaults (read from the Rust core's ``AgentEnvConfig::default()``, where they are written
     down once). An unknown keyword raises ``TypeError``
-    naming it; a bad value raises ``ValueError``/``TypeError`` here or, for ``sim_config`` fields, a
-    ``ConfigError`` naming the field from Rust."""
+    naming it; a bad value a ``ConfigError`` (a ``ValueError``) or ``TypeError`` naming the argument, here
+    or, for ``sim_config`` fields, from Rust."""
 
     #: A built-in driver name or a :class:`lanechange_mpc.MpcDriver` (an MPC on your own predictor).
     ev_driver: Any = _DEFAULTS["ev_driver"]
@@ -48,11 +53,11 @@ class EnvOptions:
 
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
-            raise ValueError(f"invalid argument `action`: {self.action!r}; expected one of {ACTIONS}")
+            raise ConfigError(f"invalid argument `action`: {self.action!r}; expected one of {ACTIONS}")
         if self.info not in INFO_LEVELS:
-            raise ValueError(f"invalid argument `info`: {self.info!r}; expected one of {INFO_LEVELS}")
+            raise ConfigError(f"invalid argument `info`: {self.info!r}; expected one of {INFO_LEVELS}")
         if self.observation not in OBSERVATIONS:
-            raise ValueError(f"invalid argument `observation`: {self.observation!r}; expected one of {OBSERVATIONS}")
+            raise ConfigError(f"invalid argument `observation`: {self.observation!r}; expected one of {OBSERVATIONS}")
         from lanechange_mpc.drivers import as_driver
 
         for name in ("ev_driver", "tv_driver"):
@@ -69,7 +74,7 @@ class EnvOptions:
         rest and names any bad field)."""
         for agent in agents:
             if agent not in AGENTS:
-                raise ValueError(f"invalid argument `agent`: {agent!r}; expected one of {AGENTS}")
+                raise ConfigError(f"invalid argument `agent`: {agent!r}; expected one of {AGENTS}")
         config = {
             "agents": agents,
             "ev_driver": _driver_name(self.ev_driver),
@@ -328,7 +333,7 @@ def render_settings(render_mode: str | None, width: Any, height: Any, modes: lis
     """``(render_mode, (width, height))`` checked for every form: the mode must be one of ``modes`` (or
     ``None``), each side an int in ``MIN_RENDER_SIDE..=MAX_RENDER_SIDE`` pixels."""
     if render_mode is not None and render_mode not in modes:
-        raise ValueError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {modes} or None")
+        raise ConfigError(f"invalid argument `render_mode`: {render_mode!r}; expected one of {modes} or None")
     size = (integer_argument("render_width", width), integer_argument("render_height", height))
     low, high = _core.MIN_RENDER_SIDE, _core.MAX_RENDER_SIDE
     for name, side in zip(("render_width", "render_height"), size):
@@ -348,19 +353,6 @@ def hud_lines(state: dict[str, Any], agents: list[str], rewards: list[float | No
         if reward is not None:
             lines.append(f"reward ({agent.upper()}) {reward:+.3f}")
     return lines
-
-
-def tile_frames(frames: list[np.ndarray]) -> np.ndarray:
-    """Frames of equal size in a near-square grid (row-major; empty cells black)."""
-    count = len(frames)
-    columns = int(math.ceil(math.sqrt(count)))
-    rows = int(math.ceil(count / columns))
-    height, width, channels = frames[0].shape
-    grid = np.zeros((rows * height, columns * width, channels), dtype=frames[0].dtype)
-    for i, frame in enumerate(frames):
-        r, c = divmod(i, columns)
-        grid[r * height : (r + 1) * height, c * width : (c + 1) * width] = frame
-    return grid
 
 
 @dataclass(frozen=True)

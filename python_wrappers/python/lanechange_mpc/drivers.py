@@ -17,7 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from lanechange_mpc._config import config_json
-from lanechange_mpc._core import ConfigError, ConstantVelocity, Gru, Mpc, driver_names, mpc_presets
+from lanechange_mpc._core import ConfigError, ConstantVelocity, EpisodeStateError, Gru, Mpc, driver_names, mpc_presets
 from lanechange_mpc.predictors import predictor_name
 
 
@@ -168,9 +168,13 @@ def warn_if_batches_go_unused(driver: MpcDriver, stacklevel: int) -> None:
 
 def _or_type_error(attempt: Callable[[], Any], failure: str, advice: str) -> Any:
     """``attempt()``; any exception it raises becomes a ``TypeError`` saying ``failure``, why and ``advice``
-    (pickling or copying a user's predictor can fail in any way)."""
+    (pickling or copying a user's predictor can fail in any way), but for an ``EpisodeStateError``: an
+    environment the predictor holds is in use by the very call that copies it, which is that call's
+    fault, not the predictor's."""
     try:
         return attempt()
+    except EpisodeStateError:
+        raise
     except Exception as e:  # noqa: BLE001 - any failure is reported the same way
         raise TypeError(f"{failure} ({e}). {advice}") from e
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+import warnings
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import hud_lines, observation_spec, reset_request, seed_value
+from lanechange_mpc._config import default_driver, hud_lines, observation_spec, reset_request, seed_value
 from lanechange_mpc._form import RustForm
 
 
@@ -76,8 +78,10 @@ class LaneChangeEnv(RustForm, gym.Env):
     after ``max_episode_steps`` steps (default 50 = 10 s; the constructor's keyword), decided by the Rust
     core, so a restored state (``set_state``, pickle, deepcopy) truncates at the right step;
     ``gymnasium.make`` adds no ``TimeLimit``. Gymnasium reserves ``gymnasium.make(...,
-    max_episode_steps=k)`` for its own ``TimeLimit(k)``, which then also truncates (at ``min(k, 50)``) but
-    is not part of the state: ``env.unwrapped.set_state`` does not restore its count.
+    max_episode_steps=k)`` for its own ``TimeLimit(k)``, which then also truncates (at ``min(k, 50)``; a
+    longer one warns at the first reset) but is not part of the state: ``env.unwrapped.set_state`` does
+    not restore its count. A registered id whose ``kwargs`` hold ``max_episode_steps`` gives it to the
+    environment.
 
     ## Arguments
     ``gymnasium.make("LaneChangeMPC-v0", agent="ev", ev_driver="gru_mpc", tv_driver="mpc",
@@ -118,6 +122,9 @@ class LaneChangeEnv(RustForm, gym.Env):
         "_last_reward": (float, type(None)),
     }
     _FORM = "single environment"
+    #: Whether the first reset looked for a longer ``TimeLimit`` around the environment (a class default,
+    #: so that an environment pickled without the attribute reads).
+    _outer_time_limit_checked = False
 
     def __init__(self, agent: str = "ev", *, render_mode: str | None = None, **options: Any) -> None:
         setup = self._build([agent], options, render_mode)
@@ -132,6 +139,9 @@ class LaneChangeEnv(RustForm, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         request = reset_request(options)
+        if not self._outer_time_limit_checked:
+            self._outer_time_limit_checked = True
+            self._warn_about_an_outer_time_limit()
         super().reset(seed=seed_value(seed))
         try:
             (obs,) = self._open_core().reset(request.episode_seed(self.np_random), request.scenario)
@@ -145,6 +155,31 @@ class LaneChangeEnv(RustForm, gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _warn_about_an_outer_time_limit(self) -> None:
+        """Warns when a ``TimeLimit`` of a longer limit wraps this environment: ``gymnasium.make(...,
+        max_episode_steps=k)`` gives ``k`` to the ``TimeLimit`` it adds and not to the environment, which
+        truncates its own episodes, so longer episodes would silently end at the environment's limit (a
+        shorter ``TimeLimit`` does truncate, as documented). Only the wrapper knows it wraps: it is found
+        among the frames of this first ``reset``'s callers."""
+        frame = sys._getframe(2)
+        for _ in range(16):
+            if frame is None:
+                return
+            outer = frame.f_locals.get("self")
+            if isinstance(outer, gym.wrappers.TimeLimit) and outer.unwrapped is self:
+                limit = outer._max_episode_steps
+                if limit > self.max_episode_steps:
+                    warnings.warn(
+                        f"a TimeLimit({limit}) wraps this environment (gymnasium.make's max_episode_steps={limit}), which truncates "
+                        f"its own episodes at max_episode_steps={self.max_episode_steps}: episodes end at step {self.max_episode_steps}. "
+                        f"For {limit}-step episodes give the limit to the environment: lanechange_mpc.env.LaneChangeEnv("
+                        f"max_episode_steps={limit}), or gymnasium.register an id with kwargs={{'max_episode_steps': {limit}}} "
+                        "(entry_point='lanechange_mpc.env:LaneChangeEnv') and make it without max_episode_steps",
+                        stacklevel=3,
+                    )
+                return
+            frame = frame.f_back
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
@@ -163,9 +198,10 @@ class LaneChangeEnv(RustForm, gym.Env):
 
         return json.loads(self._open_core().episode_metrics())
 
-    def baseline_action(self, driver: str = "gru_mpc") -> np.ndarray:
+    def baseline_action(self, driver: str | None = None) -> np.ndarray:
         """The normalised action ``driver`` (a built-in name or a registered :class:`lanechange_mpc.MpcDriver`'s
-        name) would take for the agent's vehicle now, in float64: stepping with it drives exactly as the
+        name; default the one the agent's vehicle has without an agent, as for
+        :class:`lanechange_mpc.policies.MpcPolicy`) would take for the agent's vehicle now, in float64: stepping with it drives exactly as the
         driver does in an evaluation (the action space's float32 would round it; the step maps the action
         back to the very input), for a predictor that starts every episode over (it keeps no state, or forgets
         it in ``reset()``). Each driver is one object kept through the episode, as in an evaluation; asked
@@ -175,6 +211,7 @@ class LaneChangeEnv(RustForm, gym.Env):
         along its previous plan). A meta-action environment has none
         (:class:`lanechange_mpc.policies.MpcPolicy` gives its meta-action baseline)."""
         self._check_continuous_actions()
+        driver = default_driver(self.agent) if driver is None else driver
         return np.asarray(self._open_core().baseline_action(self.agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:

@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from lanechange_mpc._config import env_count, refuse_reset_options
+from lanechange_mpc._config import env_count, refuse_reset_options, seed_value
+from lanechange_mpc._core import ConfigError
 from lanechange_mpc.policy_memory import PolicyMemory
 
 try:
@@ -53,7 +54,7 @@ class OpponentVecEnv(VecEnv):
         from lanechange_mpc.pettingzoo import LaneChangeParallelEnv
 
         if agent not in OTHER_AGENT:
-            raise ValueError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
+            raise ConfigError(f"invalid argument `agent`: {agent!r}; expected 'ev' or 'tv'")
         if not callable(getattr(opponent, "predict", None)):
             raise TypeError(
                 f"`opponent` needs stable-baselines3's predict(observations, deterministic) -> (actions, state); {type(opponent).__name__} has none"
@@ -71,6 +72,10 @@ class OpponentVecEnv(VecEnv):
         self.observation_names = first.observation_names
         self._observations = {a: np.zeros((num_envs, *self.observation_space.shape), dtype=self.observation_space.dtype) for a in OTHER_AGENT}
         self._actions: Any = None
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        # SB3's own adds each sub-environment's index to whatever it is given.
+        return super().seed(seed_value(seed))
 
     def reset(self) -> np.ndarray:
         self.reset_infos = []

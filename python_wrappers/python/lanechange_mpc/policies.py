@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from lanechange_mpc._config import default_driver
 from lanechange_mpc._core import ConfigError, driver_names
 from lanechange_mpc.drivers import MpcDriver
 
@@ -27,7 +28,9 @@ class MpcPolicy:
     :param env: a continuous-action ``LaneChangeMPC-v0`` environment (wrappers allowed).
     :param driver: name of a built-in driver or of one the environment has (``env.unwrapped.mpc_drivers``:
         its own, or one added for a policy before, in a copied or restored environment too), or an
-        :class:`lanechange_mpc.MpcDriver`.
+        :class:`lanechange_mpc.MpcDriver`. Default: the driver the agent's vehicle has when no agent
+        drives it, the paper's: ``gru_mpc`` for the EV, ``mpc`` (the TV-MPC, no safety constraint) for
+        the TV.
     :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
         protocol): the policy is then ``MpcDriver(predictor, preset=preset)``, under its default name or,
         if the environment has another driver of that name, the first free ``<name>_2``, ``<name>_3``, ...
@@ -41,7 +44,7 @@ class MpcPolicy:
         environment.
     """
 
-    def __init__(self, env: Any, driver: str | MpcDriver = "gru_mpc", *, predictor: Any = None, preset: str | None = None) -> None:
+    def __init__(self, env: Any, driver: str | MpcDriver | None = None, *, predictor: Any = None, preset: str | None = None) -> None:
         self.env = env
         self._base = env.unwrapped
         if not hasattr(self._base, "baseline_action"):
@@ -50,6 +53,8 @@ class MpcPolicy:
                 "for a vector form's sub-environments, evaluate the driver itself (lanechange_mpc.evaluate.evaluate_drivers)"
             )
         self._meta = getattr(self._base, "action_kind", "continuous") == "meta"
+        if driver is None:
+            driver = "gru_mpc" if self._meta else default_driver(self._base.agent)
         if self._meta and (driver != "gru_mpc" or predictor is not None):
             raise ConfigError(
                 f"a meta-action env's actions are references for the vehicle's own GRU-MPC: only `gru_mpc` (action 0, keep) has a meta-action form, got {driver!r}"

@@ -49,6 +49,10 @@ class LaneChangeVecEnv(RustForm, VecEnv):
         self.metadata = {**type(self).metadata, **self.metadata}
         self._actions: np.ndarray | list[int] | None = None
 
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        # SB3's own adds each sub-environment's index to whatever it is given.
+        return super().seed(seed_value(seed))
+
     def reset(self) -> np.ndarray:
         obs = self._reset_batch([seed_value(s, f"seed[{i}]") for i, s in enumerate(self._seeds)])
         self._reset_seeds()

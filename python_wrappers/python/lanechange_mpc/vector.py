@@ -17,15 +17,16 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from lanechange_mpc._config import env_count, observation_spec, seed_value, tile_frames
+from lanechange_mpc._config import env_count, observation_spec, seed_value
 from lanechange_mpc._form import RustForm
 
 
 class LaneChangeVectorEnv(RustForm, VectorEnv):
     """``num_envs`` copies of :class:`lanechange_mpc.env.LaneChangeEnv` (same keyword arguments).
 
-    ``render()`` (``render_mode="rgb_array"``) returns all sub-environments' frames tiled in a near-square
-    grid; ``render_frames()`` returns them one by one.
+    ``render()`` (``render_mode="rgb_array"``) returns the sub-environments' frames, a tuple of one per
+    sub-environment, as Gymnasium's vector forms do (its vector ``RecordVideo`` and ``HumanRendering``
+    tile them).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -70,14 +71,10 @@ class LaneChangeVectorEnv(RustForm, VectorEnv):
         self._last_rewards = rewards
         return obs, rewards, terminated, truncated, infos
 
-    def render_frames(self) -> tuple[np.ndarray, ...] | None:
+    def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
             return None
         return tuple(self._batch_frames(range(self.num_envs)))
-
-    def render(self) -> np.ndarray | None:
-        frames = self.render_frames()
-        return None if frames is None else tile_frames(list(frames))
 
     def close_extras(self, **kwargs: Any) -> None:
         self._core = None
