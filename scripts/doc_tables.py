@@ -433,7 +433,7 @@ def rllib_learning_table() -> list[str]:
         collisions, off_road = (round(float(agent[column]) * episodes) for column in ("collision_rate", "off_road_rate"))
         rows.append(
             f"| {rllib_label(result)}, {result['budget_timesteps']:,} steps | "
-            f"{result['episode_return_first']:.1f} -> {result['episode_return_last']:.1f} | "
+            f"{first['episode_return_mean']:.1f} -> {last['episode_return_mean']:.1f} | "
             f"{first['episode_len_mean']:.1f} -> {last['episode_len_mean']:.1f} | "
             f"{rate(result['env_steps_per_s'])} / {rate(result['sampling']['env_steps_per_s'])} | "
             f"{collisions}, {off_road}, {fixed(agent['mean_speed_m_s'], 2)} |"

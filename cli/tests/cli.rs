@@ -165,6 +165,7 @@ fn mpc_bad_input_fails_with_a_message_naming_the_problem() {
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": 0}}"#, "horizon"),
         (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "linearization_points": []}"#, "linearization_points"),
         ("not json", "invalid JSON"),
+        (r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1} {"state": [9, 9, 9, 9]}"#, "text after its object"),
         // In a JSON author's words, not Rust's ("expected usize").
         (
             r#"{"state": [0, 1, 0, 2], "y_ref": 1, "v_ref": 1, "config": {"horizon": -1}}"#,

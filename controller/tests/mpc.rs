@@ -576,7 +576,7 @@ fn a_state_read_as_json_continues_bit_for_bit_on_a_fresh_mpc_and_a_foreign_state
 }
 
 #[test]
-fn a_restored_plan_outside_the_input_bounds_or_the_map_is_refused_naming_its_field() {
+fn a_restored_plan_outside_the_input_bounds_is_refused_naming_its_field_and_one_from_the_maps_edge_restores() {
     let mut original = Mpc::new(MpcConfig::default()).unwrap();
     closed_loop_inputs(&mut original, EV, 0, 3);
     let good = serde_json::to_value(original.state()).unwrap();
@@ -600,6 +600,12 @@ fn a_restored_plan_outside_the_input_bounds_or_the_map_is_refused_naming_its_fie
     };
     assert_eq!(refused(&with("inputs", 0, 1e300)), "previous_plan.inputs");
     assert_eq!(refused(&with("inputs", 0, 0.6)), "previous_plan.inputs", "steering beyond steer_max 0.52");
-    assert_eq!(refused(&with("states", 2, 1e300)), "previous_plan.states");
     assert!(Mpc::new(MpcConfig::default()).unwrap().set_state(&with("inputs", 0, 0.5)).is_ok(), "within the bounds");
+    // A plan solved from the edge of the map predicts beyond it, and its MPC's state restores.
+    let mut at_the_edge = Mpc::new(MpcConfig::default()).unwrap();
+    at_the_edge
+        .solve(&MpcRequest::new(VehicleState::new(controller::MAX_POSITION_M, 7.875, 0.0, 30.0), 7.875, 30.0))
+        .unwrap();
+    let state = at_the_edge.state();
+    assert!(Mpc::new(MpcConfig::default()).unwrap().set_state(&state).is_ok());
 }

@@ -92,8 +92,8 @@ pub fn mpc_config_or_preset<'de, D: serde::Deserializer<'de>>(deserializer: D) -
 
 /// A config parse error's text in the words of someone writing JSON or a Python dict: serde names the
 /// Rust type a field has ("expected usize", "expected f64"), which says nothing to them, and calls the
-/// elements beyond a fixed-length array's end "trailing characters" (the config readers parse one value
-/// and never reach text after it, so that is the only place the phrase comes from).
+/// elements beyond a fixed-length array's end "trailing characters" (within a value, the only place the
+/// phrase comes from: the config readers refuse text after the value in words of their own).
 pub fn plain_parse_error(message: &str) -> String {
     // The narrower integers keep their bound: "integer `8589934592`, expected a non-negative integer"
     // would contradict itself.

@@ -620,12 +620,16 @@ fn a_tampered_or_foreign_snapshot_is_refused_naming_what_is_wrong() {
     assert!(error(b"not a snapshot at all").contains("header"));
     assert!(error(&bytes[..bytes.len() / 2]).contains("truncated"));
     assert!(error(&[&bytes[..], &[0]].concat()).contains("checksum"));
-    // A changed byte of the header's kind and version too is corruption, not another kind or version.
+    // A changed byte of the header's kind and version too is corruption, not another kind or version
+    // (a changed version byte might also be a layout without a checksum: the error says both).
     for i in (6..11).chain((11..bytes.len()).step_by(41)) {
         let mut changed = bytes.clone();
         changed[i] ^= 0x10;
-        assert!(error(&changed).contains("checksum"), "byte {i}: {}", error(&changed));
+        assert!(error(&changed).contains("checksum does not match"), "byte {i}: {}", error(&changed));
     }
+    let mut changed_version = bytes.clone();
+    changed_version[7] ^= 0x10;
+    assert!(error(&changed_version).contains("or one of layout version"), "{}", error(&changed_version));
     // Written so, not corrupted, under a checksum that covers them: bytes after the encoding, and another
     // layout version.
     let resealed = |content: &[u8]| [content, &crc32fast::hash(content).to_le_bytes()].concat();

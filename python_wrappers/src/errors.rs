@@ -80,8 +80,8 @@ pub fn to_py(e: EnvError) -> PyErr {
 /// Parses JSON config text, naming the path of a bad field. The text is this module's rendering of a
 /// Python value, so the parser's line and column would point into text the user never saw: left out.
 pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> Result<T, PyErr> {
-    let de = &mut serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let inner = e.inner();
         let mut message = inner.to_string();
         if inner.line() > 0 {
@@ -90,7 +90,9 @@ pub fn parse_config<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> R
             }
         }
         ConfigError::new_err(format!("invalid {what} field `{}`: {}", e.path(), env::plain_parse_error(&message)))
-    })
+    })?;
+    de.end().map_err(|_| ConfigError::new_err(format!("invalid {what}: text after its JSON value")))?;
+    Ok(value)
 }
 
 /// [`parse_config`] for large documents (state snapshots): parsed without tracking the path, which costs

@@ -56,6 +56,13 @@ def test_gymnasium_makes_max_episode_steps_warns_and_a_registered_limit_reaches_
     while not any(longer.step(np.zeros(2))[2:4]):
         steps += 1
     assert steps == 50
+    # The warning points at the caller's reset, here; Gymnasium's "sync" vector env makes its
+    # sub-environments so too.
+    with pytest.warns(UserWarning, match=r"TimeLimit\(60\)") as caught:
+        gym.make("LaneChangeMPC-v0", max_episode_steps=60).reset(seed=0)
+    assert caught[0].filename == __file__
+    with pytest.warns(UserWarning, match=r"TimeLimit\(70\)"):
+        gym.make_vec("LaneChangeMPC-v0", num_envs=2, vectorization_mode="sync", max_episode_steps=70).reset(seed=0)
     # A registered id's kwargs reach the environment's constructor: its episodes are 80 steps long.
     gym.register("LaneChangeMPC-test-long-v0", entry_point="lanechange_mpc.env:LaneChangeEnv", kwargs={"max_episode_steps": 80})
     try:
@@ -143,6 +150,28 @@ def test_paper_scenario_through_python_matches_the_cli_json(tmp_path: Path) -> N
         np.testing.assert_allclose(info["ev_state"], expected["ev_states"][k + 1], atol=1e-5)
         np.testing.assert_allclose(info["tv_state"], expected["tv_states"][k + 1], atol=1e-5)
         assert not terminated
+
+
+@pytest.mark.parametrize("ev_driver", ["reactive_mpc", "gru_mpc", "mpc"])
+def test_a_gru_mpc_tv_cutting_in_on_the_paper_scenario_hits_the_ev_within_8_steps(ev_driver: str) -> None:
+    # docs/environment.md: its ellipse constraint keeps the EV's predicted centre out, not the corner of
+    # its own footprint turned steeply across the lane; the paper's TV-MPC, the default, does not hit
+    # the GRU-MPC EV.
+    def first_collision(tv_driver: str) -> int | None:
+        env = gym.make("LaneChangeMPC-v0", agent="tv", ev_driver=ev_driver)
+        policy = MpcPolicy(env, tv_driver)
+        obs, _ = env.reset(options={"scenario": "paper"})
+        for step in range(1, 51):
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            if info["collision"]:
+                return step
+            if terminated or truncated:
+                return None
+        return None
+
+    assert (first_collision("gru_mpc") or 99) <= 8
+    if ev_driver == "gru_mpc":
+        assert first_collision("mpc") is None
 
 
 def test_an_mpc_policys_default_is_the_driver_the_vehicle_has_without_an_agent() -> None:

@@ -235,11 +235,12 @@ def _tv_driver(name: str) -> Any:
     return name
 
 
+@pytest.mark.filterwarnings("ignore:a TimeLimit")  # the longer TimeLimit is the point: the core must truncate
 @pytest.mark.parametrize("action", ["continuous", "meta"])
 @pytest.mark.parametrize("driver", ["mpc", "gru_mpc", "reactive_mpc", "game_mpc", "scripted", "own", "own_reactive"])
 def test_every_copy_of_every_driver_continues_bit_for_bit_from_steps_0_10_and_49_without_replaying(driver: str, action: str) -> None:
     def make() -> Any:
-        return gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver(driver), action=action, max_episode_steps=50)
+        return gym.make("LaneChangeMPC-v0", tv_driver=_tv_driver(driver), action=action, max_episode_steps=56)
 
     def act(k: int) -> Any:
         return [0, 3, 1, 0, 4, 2][k % 6] if action == "meta" else np.array([0.3 * np.sin(0.7 * k), 0.05 * np.cos(0.37 * k)], np.float32)
@@ -303,6 +304,8 @@ def test_a_tampered_truncated_or_old_snapshot_is_refused_with_a_clear_error() ->
     text = json.dumps(core)
     with pytest.raises(lanechange_mpc.ConfigError, match="environment state"):
         env.set_state(dict(state, core=text[: len(text) // 2]))
+    with pytest.raises(lanechange_mpc.ConfigError, match="text after its JSON value"):
+        env.set_state(dict(state, core=text + " and more"))
     # The binary form: truncated, trailing bytes, foreign bytes, any changed byte after the magic, the
     # header's kind and version included (a CRC-32 detects every change of up to 32 consecutive bits),
     # another kind of snapshot.

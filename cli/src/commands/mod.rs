@@ -34,8 +34,8 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
     if !text.trim_start().starts_with('{') {
         anyhow::bail!("invalid JSON in {}: expected an object {{...}}", path.display());
     }
-    let de = &mut serde_json::Deserializer::from_str(&text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut de = serde_json::Deserializer::from_str(&text);
+    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let at = e.path().to_string();
         // "." is the whole input, "?" a position the parser did not reach (a truncated file).
         let where_ = if at == "." || at == "?" { String::new() } else { format!(" at `{at}`") };
@@ -44,7 +44,9 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> anyhow::Result<
             path.display(),
             env::plain_parse_error(&e.inner().to_string())
         )
-    })
+    })?;
+    de.end().map_err(|e| anyhow::anyhow!("invalid JSON in {}: text after its object ({e})", path.display()))?;
+    Ok(value)
 }
 
 /// The EV MPC options shared by `paper` and `evaluate`.

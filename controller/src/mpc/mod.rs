@@ -21,9 +21,10 @@ use crate::model::{ControlInput, VehicleState};
 use crate::qp::{MpcProblem, PlanEvaluation, QpBackendKind, QpConvergence, QpOutcome};
 use crate::safety::HalfPlane;
 
-/// How far, per unit of the bound's magnitude plus one, a restored plan's inputs may lie beyond the input
-/// bounds: the solvers keep bounds to their tolerance, far finer than this.
-const PLAN_BOUND_TOLERANCE: f64 = 1e-6;
+/// How far, as a share of the bounded range, a restored plan's inputs may lie beyond the input bounds:
+/// every solver keeps them to its tolerance (relative, at most 1e-3 by the config's validation, 1e-4
+/// for clarabel's almost-solved results), far inside this, while a tampered plan lies far outside.
+const PLAN_BOUND_SLACK: f64 = 0.01;
 
 /// A persistent MPC: keeps one QP backend per problem shape (with and without safety constraint), its
 /// warm-start information and the previous plan.
@@ -109,8 +110,10 @@ impl Mpc {
 
     /// Whether a restored plan is one this MPC could have made: its horizon, inputs within the bounds
     /// (which a solved plan, a shifted one and the braking fallback all keep, to the solvers' tolerance)
-    /// and states within the map. The plan is applied when a later call fails (the fallback), so a
-    /// readable snapshot's plan is checked like its vehicles.
+    /// and finite states. Its inputs are applied when a later call fails (the fallback), so a readable
+    /// snapshot's are checked like its vehicles; its states only linearise the next call (a fallback
+    /// rolls the inputs out afresh), and the linearised model's rollout has no bound of its own to hold
+    /// them to (it starts from any reachable state, out to `MAX_POSITION_M`).
     fn check_plan(&self, plan: &PreviousPlan) -> Result<(), ControllerError> {
         let n = self.config.horizon;
         let invalid =
@@ -123,7 +126,7 @@ impl Mpc {
         }
         let b = &self.config.bounds;
         let within = |value: f64, low: f64, high: f64| {
-            let slack = PLAN_BOUND_TOLERANCE * (1.0 + low.abs().max(high.abs()));
+            let slack = PLAN_BOUND_SLACK * (high - low);
             value >= low - slack && value <= high + slack
         };
         if let Some(k) = plan
@@ -139,19 +142,9 @@ impl Mpc {
                 ),
             );
         }
-        let on_the_map = |s: &VehicleState| {
-            s.is_finite()
-                && [s.x, s.y, s.psi].iter().all(|c| c.abs() <= MAX_POSITION_M)
-                && s.v.abs() <= MAX_STATE_SPEED_M_S
-        };
-        if let Some(k) = plan.states.iter().position(|s| !on_the_map(s)) {
-            return invalid(
-                "states",
-                format!(
-                    "state {k} is {:?}; a plan's states must be finite with |x|, |y|, |psi| <= {MAX_POSITION_M:e} and |v| <= {MAX_STATE_SPEED_M_S:e} m/s",
-                    plan.states[k]
-                ),
-            );
+        if let Some(k) = plan.states.iter().position(|s| !s.is_finite()) {
+            let s = plan.states[k];
+            return invalid("states", format!("state {k} is [{}, {}, {}, {}]; must be finite", s.x, s.y, s.psi, s.v));
         }
         Ok(())
     }

@@ -50,3 +50,17 @@ fn a_failed_sqp_pass_keeps_the_last_solved_pass() {
     assert_eq!(solution.linearization_points, expected.linearization_points);
     assert_eq!(solution.solver_status, "Solved");
 }
+
+#[test]
+fn a_restored_plan_with_a_state_no_number_holds_is_refused() {
+    // JSON cannot write one; a binary snapshot resealed after an edit could.
+    let mut mpc = Mpc::new(MpcConfig::default()).unwrap();
+    mpc.solve(&MpcRequest::new(VehicleState::new(28.0, 7.875, 0.0, 20.0), 7.875, 20.0)).unwrap();
+    let mut state = mpc.state();
+    let plan = state.previous_plan.as_mut().unwrap();
+    plan.states[2].psi = f64::NAN;
+    match Mpc::new(MpcConfig::default()).unwrap().set_state(&state) {
+        Err(ControllerError::InvalidState { field, .. }) => assert_eq!(field, "previous_plan.states"),
+        other => panic!("{other:?}"),
+    }
+}

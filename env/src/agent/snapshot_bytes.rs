@@ -88,25 +88,34 @@ pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<
 }
 
 /// The snapshot of `kind` in `bytes`; a foreign, truncated, tampered or other-version input is an error
-/// that says which. The checksum is checked before the header's kind and version, which it covers: a
-/// changed header byte is corruption, not another kind or version (the header and the trailing checksum
-/// keep their places in every version).
+/// that says which. The checksum is checked before the header's kind and version, which it covers, so
+/// that a changed header byte reads as corruption rather than as another kind or version. Layouts before
+/// 6 had no checksum: bytes whose checksum fails and whose header names another version are either.
 pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> Result<T, EnvError> {
     let invalid = |reason: String| EnvError::config("state", reason);
     if bytes.len() < HEADER_LEN + CHECKSUM_LEN || &bytes[..MAGIC.len()] != MAGIC {
         return Err(invalid("not a LaneChangeMPC environment snapshot (its header is missing)".into()));
     }
+    let version_bytes: [u8; 4] = bytes[MAGIC.len() + 1..HEADER_LEN].try_into().expect("four header bytes");
+    let version = u32::from_le_bytes(version_bytes);
     let (content, checksum) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
     let checksum = u32::from_le_bytes(checksum.try_into().expect("four checksum bytes"));
     if crc32fast::hash(content) != checksum {
-        return Err(invalid("corrupt or truncated snapshot: its checksum does not match its bytes".into()));
+        return Err(if version == SNAPSHOT_VERSION {
+            invalid("corrupt or truncated snapshot: its checksum does not match its bytes".into())
+        } else {
+            EnvError::config(
+                "state.version",
+                format!(
+                    "a corrupt snapshot (its checksum does not match its bytes), or one of layout version {version}: this build reads version {SNAPSHOT_VERSION}"
+                ),
+            )
+        });
     }
     let found_kind = bytes[MAGIC.len()];
     if found_kind != kind as u8 {
         return Err(wrong_kind(found_kind, kind));
     }
-    let version_bytes: [u8; 4] = bytes[MAGIC.len() + 1..HEADER_LEN].try_into().expect("four header bytes");
-    let version = u32::from_le_bytes(version_bytes);
     if version != SNAPSHOT_VERSION {
         return Err(other_version(version));
     }

@@ -34,7 +34,7 @@ class EnvOptions:
     """Keyword arguments common to ``LaneChangeMPC-v0``, its vector and SB3 forms and the PettingZoo env,
     with their defaults (read from the Rust core's ``AgentEnvConfig::default()``, where they are written
     down once). An unknown keyword raises ``TypeError``
-    naming it; a bad value a ``ConfigError`` (a ``ValueError``) or ``TypeError`` naming the argument, here
+    naming it; a bad value raises a ``ConfigError`` (a ``ValueError``) or ``TypeError`` naming the argument, here
     or, for ``sim_config`` fields, from Rust."""
 
     #: A built-in driver name or a :class:`lanechange_mpc.MpcDriver` (an MPC on your own predictor).

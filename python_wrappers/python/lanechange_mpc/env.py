@@ -157,29 +157,31 @@ class LaneChangeEnv(RustForm, gym.Env):
         return obs, info
 
     def _warn_about_an_outer_time_limit(self) -> None:
-        """Warns when a ``TimeLimit`` of a longer limit wraps this environment: ``gymnasium.make(...,
+        """Warns when a longer ``TimeLimit`` wraps this environment: ``gymnasium.make(...,
         max_episode_steps=k)`` gives ``k`` to the ``TimeLimit`` it adds and not to the environment, which
         truncates its own episodes, so longer episodes would silently end at the environment's limit (a
         shorter ``TimeLimit`` does truncate, as documented). Only the wrapper knows it wraps: it is found
-        among the frames of this first ``reset``'s callers."""
-        frame = sys._getframe(2)
-        for _ in range(16):
-            if frame is None:
-                return
+        among the frames of this first ``reset``'s callers, and the warning points at the first caller
+        outside Gymnasium and this package (the user's ``reset``)."""
+        frame, depth = sys._getframe(1).f_back, 3  # reset's caller, and its `stacklevel`
+        limit = None
+        while frame is not None:
             outer = frame.f_locals.get("self")
-            if isinstance(outer, gym.wrappers.TimeLimit) and outer.unwrapped is self:
+            if limit is None and isinstance(outer, gym.wrappers.TimeLimit) and outer.unwrapped is self:
                 limit = outer._max_episode_steps
-                if limit > self.max_episode_steps:
-                    warnings.warn(
-                        f"a TimeLimit({limit}) wraps this environment (gymnasium.make's max_episode_steps={limit}), which truncates "
-                        f"its own episodes at max_episode_steps={self.max_episode_steps}: episodes end at step {self.max_episode_steps}. "
-                        f"For {limit}-step episodes give the limit to the environment: lanechange_mpc.env.LaneChangeEnv("
-                        f"max_episode_steps={limit}), or gymnasium.register an id with kwargs={{'max_episode_steps': {limit}}} "
-                        "(entry_point='lanechange_mpc.env:LaneChangeEnv') and make it without max_episode_steps",
-                        stacklevel=3,
-                    )
-                return
-            frame = frame.f_back
+            elif limit is not None and not frame.f_globals.get("__name__", "").startswith(("gymnasium", "lanechange_mpc")):
+                break
+            frame, depth = frame.f_back, depth + 1
+        if limit is not None and limit > self.max_episode_steps:
+            warnings.warn(
+                f"a TimeLimit({limit}) wraps this environment (as gymnasium.make(..., max_episode_steps={limit}) adds), which "
+                f"truncates its own episodes at max_episode_steps={self.max_episode_steps}: episodes end at step "
+                f"{self.max_episode_steps}. For {limit}-step episodes give the limit to the environment: "
+                f"lanechange_mpc.env.LaneChangeEnv(max_episode_steps={limit}), or gymnasium.register an id with "
+                f"kwargs={{'max_episode_steps': {limit}}} (entry_point='lanechange_mpc.env:LaneChangeEnv') and make it "
+                "without max_episode_steps",
+                stacklevel=depth,
+            )
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._needs_reset:

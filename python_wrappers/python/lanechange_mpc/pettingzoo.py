@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from lanechange_mpc import _core
-from lanechange_mpc._config import hud_lines, observation_spec, reset_request, seed_value
+from lanechange_mpc._config import default_driver, hud_lines, observation_spec, reset_request, seed_value
 from lanechange_mpc._form import RustForm
 
 try:
@@ -49,7 +49,7 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:
-            raise ValueError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
+            raise _core.ConfigError(f"invalid agent {agent!r}; expected one of {self.possible_agents}")
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         # Seeded like the single environment: the same seed gives the same scenario.
@@ -99,14 +99,16 @@ class LaneChangeParallelEnv(RustForm, ParallelEnv):
 
         return json.loads(self._open_core().episode_metrics())
 
-    def baseline_action(self, agent: str, driver: str) -> np.ndarray:
-        """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name)
-        would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for
+    def baseline_action(self, agent: str, driver: str | None = None) -> np.ndarray:
+        """The normalised action ``driver`` (built in, or an added :class:`lanechange_mpc.MpcDriver`'s name;
+        default the one ``agent``'s vehicle has without an agent: ``gru_mpc`` for the EV, ``mpc`` for the
+        TV) would take for ``agent``'s vehicle now: an MPC baseline for either player, in float64 (as for
         the single environment's ``baseline_action``). A meta-action environment (``action="meta"``) has
         none: its actions are references for each vehicle's own GRU-MPC (``keep``, 0, drives it on its
         current reference)."""
         self._check_agent(agent)
         self._check_continuous_actions()
+        driver = default_driver(agent) if driver is None else driver
         return np.asarray(self._open_core().baseline_action(agent, driver), dtype=np.float64)
 
     def add_driver(self, driver: Any) -> str:

@@ -28,9 +28,9 @@ class MpcPolicy:
     :param env: a continuous-action ``LaneChangeMPC-v0`` environment (wrappers allowed).
     :param driver: name of a built-in driver or of one the environment has (``env.unwrapped.mpc_drivers``:
         its own, or one added for a policy before, in a copied or restored environment too), or an
-        :class:`lanechange_mpc.MpcDriver`. Default: the driver the agent's vehicle has when no agent
-        drives it, the paper's: ``gru_mpc`` for the EV, ``mpc`` (the TV-MPC, no safety constraint) for
-        the TV.
+        :class:`lanechange_mpc.MpcDriver`. Default: on a continuous-action environment the driver the
+        agent's vehicle has when no agent drives it, the paper's: ``gru_mpc`` for the EV, ``mpc`` (the
+        TV-MPC, no safety constraint) for the TV; on a meta-action one ``gru_mpc`` (see below).
     :param predictor: an object with ``predict(request)`` (the :class:`lanechange_mpc.predictors.Predictor`
         protocol): the policy is then ``MpcDriver(predictor, preset=preset)``, under its default name or,
         if the environment has another driver of that name, the first free ``<name>_2``, ``<name>_3``, ...
@@ -47,7 +47,7 @@ class MpcPolicy:
     def __init__(self, env: Any, driver: str | MpcDriver | None = None, *, predictor: Any = None, preset: str | None = None) -> None:
         self.env = env
         self._base = env.unwrapped
-        if not hasattr(self._base, "baseline_action"):
+        if not (hasattr(self._base, "baseline_action") and isinstance(getattr(self._base, "agent", None), str)):
             raise TypeError(
                 f"MpcPolicy acts in one LaneChangeMPC-v0 environment (gymnasium.make's, wrappers allowed), got a {type(self._base).__name__}; "
                 "for a vector form's sub-environments, evaluate the driver itself (lanechange_mpc.evaluate.evaluate_drivers)"
