@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The stable-baselines3 comparison runs reported in the README (background on this 2-core machine):
 # PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~2 min each alone) and SAC at 200k steps with
-# seeds 0, 1, 2 (all three at once, ~40 steps/s each next to each other: ~1.5 h), each evaluated on the
+# seeds 0, 1, 2 (all three at once, ~32 steps/s each next to each other: ~1.75 h), each evaluated on the
 # baseline evaluation's 100 seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
