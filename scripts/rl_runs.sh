@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The stable-baselines3 comparison runs reported in the README (background on this 2-core machine):
-# PPO at 200k steps with seeds 0, 1, 2 (two at a time, ~2 min each alone) and SAC at 200k steps with
-# seeds 0, 1, 2 (all three at once, ~32 steps/s each next to each other: ~1.75 h), each evaluated on the
-# baseline evaluation's 100 seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt.
+# PPO at 200k steps with seeds 0, 1, 2 (two at a time) and SAC at 200k steps with seeds 0, 1, 2 (all
+# three at once: SAC's updates make it the slow one), each evaluated on the baseline
+# evaluation's 100 seeded scenarios + the paper scenario. Logs in results/rl/<run>/log.txt, wall times in
+# results/rl/<run>/run.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run() {
@@ -21,7 +22,7 @@ case "${1:-all}" in
          run sac_seed2 --algo sac --timesteps 200000 --seed 2
          wait ;;
     # RL against the reactive driver (docs/interaction.md): a PPO EV against the reactive TV, and a PPO
-    # TV against a reactive EV (~4 min each here).
+    # TV against a reactive EV.
     reactive) run ppo_ev_vs_reactive_tv --algo ppo --timesteps 200000 --seed 0 --tv-driver reactive_mpc
               run ppo_tv_vs_reactive_ev --algo ppo --timesteps 200000 --seed 0 --agent tv --ev-driver reactive_mpc ;;
     all) "$0" ppo; "$0" sac; "$0" reactive ;;

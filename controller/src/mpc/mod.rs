@@ -22,8 +22,8 @@ use crate::qp::{MpcProblem, PlanEvaluation, QpBackendKind, QpConvergence, QpOutc
 use crate::safety::HalfPlane;
 
 /// How far, as a share of the bounded range, a restored plan's inputs may lie beyond the input bounds:
-/// every solver keeps them to its tolerance (relative, at most 1e-3 by the config's validation, 1e-4
-/// for clarabel's almost-solved results), far inside this, while a tampered plan lies far outside.
+/// every solver keeps them to its tolerance (relative, bounded by the config's validation; clarabel's
+/// almost-solved results to its reduced one), far inside this, while a tampered plan lies far outside.
 const PLAN_BOUND_SLACK: f64 = 0.01;
 
 /// A persistent MPC: keeps one QP backend per problem shape (with and without safety constraint), its

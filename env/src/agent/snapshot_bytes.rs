@@ -90,7 +90,7 @@ pub(crate) fn encode<T: Serialize>(kind: SnapshotKind, value: &T) -> Result<Vec<
 /// The snapshot of `kind` in `bytes`; a foreign, truncated, tampered or other-version input is an error
 /// that says which. The checksum is checked before the header's kind and version, which it covers, so
 /// that a changed header byte reads as corruption rather than as another kind or version. Layouts before
-/// 6 had no checksum: bytes whose checksum fails and whose header names another version are either.
+/// 6 carry no checksum: bytes whose checksum fails and whose header names another version are either.
 pub(crate) fn decode<T: DeserializeOwned>(kind: SnapshotKind, bytes: &[u8]) -> Result<T, EnvError> {
     let invalid = |reason: String| EnvError::config("state", reason);
     if bytes.len() < HEADER_LEN + CHECKSUM_LEN || &bytes[..MAGIC.len()] != MAGIC {
